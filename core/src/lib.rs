@@ -1,0 +1,7 @@
+//! Oscilens core: every algorithm of the workbench, headless.
+//!
+//! See ARCHITECTURE.md at the repository root for the map and the conventions
+//! (pixel origin, frames, units).
+
+pub mod camera;
+pub mod lsq;
