@@ -11,6 +11,10 @@ use nalgebra::{DMatrix, DVector};
 
 /// Iteration cap of nalgebra's SVD; it converges in far fewer on finite input.
 const SVD_MAX_SWEEPS: usize = 10_000;
+/// Finite step (a fraction of the velocity) for the second directional derivative.
+const GEODESIC_PROBE: f64 = 0.1;
+/// Largest ratio 2‖a‖/‖v‖ at which the acceleration is still trusted.
+const GEODESIC_MAX_RATIO: f64 = 0.75;
 
 /// Errors of the dense solver.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -53,11 +57,14 @@ pub struct LmOptions {
     pub max_iterations: usize,
     /// Initial λ as a multiple of the largest squared scaled singular value.
     pub initial_damping: f64,
+    /// Add the geodesic acceleration correction (Transtrum & Sethna 2012), which costs
+    /// one residual evaluation per trial step and keeps LM on narrow curved valleys.
+    pub geodesic_acceleration: bool,
 }
 
 impl Default for LmOptions {
     fn default() -> Self {
-        Self { ftol: 1e-14, xtol: 1e-14, gtol: 1e-14, max_iterations: 500, initial_damping: 1e-3 }
+        Self { ftol: 1e-14, xtol: 1e-14, gtol: 1e-14, max_iterations: 500, initial_damping: 0.1, geodesic_acceleration: true }
     }
 }
 
@@ -163,7 +170,27 @@ pub fn levenberg_marquardt<P: LeastSquares>(
                 ut_r.len(),
                 ut_r.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + lambda)),
             );
-            let step_scaled = v_t.tr_mul(&filtered);
+            let velocity_scaled = v_t.tr_mul(&filtered);
+            let velocity = velocity_scaled.component_div(&scale);
+            let mut step_scaled = velocity_scaled.clone();
+            if options.geodesic_acceleration {
+                // Second directional derivative of r along the velocity, by a finite step.
+                let x_probe = &x + &velocity * GEODESIC_PROBE;
+                evaluations += 1;
+                if problem.evaluate(&x_probe, &mut r_new, None) && is_finite(&r_new) {
+                    let jv = &jac * &velocity;
+                    let rvv = ((&r_new - &r) / GEODESIC_PROBE - jv) * (2.0 / GEODESIC_PROBE);
+                    let ut_rvv = svd.u.as_ref().expect("u requested").tr_mul(&rvv);
+                    let accel_filtered = DVector::from_iterator(
+                        ut_rvv.len(),
+                        ut_rvv.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + lambda)),
+                    );
+                    let accel_scaled = v_t.tr_mul(&accel_filtered);
+                    if 2.0 * accel_scaled.norm() <= GEODESIC_MAX_RATIO * velocity_scaled.norm() {
+                        step_scaled += accel_scaled * 0.5;
+                    }
+                }
+            }
             let step = step_scaled.component_div(&scale);
             let x_scaled_norm = x.component_mul(&scale).norm();
             if step_scaled.norm() <= options.xtol * (x_scaled_norm + options.xtol) {
