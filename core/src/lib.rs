@@ -4,4 +4,5 @@
 //! (pixel origin, frames, units).
 
 pub mod camera;
+pub mod geometry;
 pub mod lsq;
