@@ -4,5 +4,8 @@
 //! (pixel origin, frames, units).
 
 pub mod camera;
+pub mod bal;
+pub mod bundle;
 pub mod geometry;
 pub mod lsq;
+pub mod progress;
