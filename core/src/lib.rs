@@ -3,9 +3,13 @@
 //! See ARCHITECTURE.md at the repository root for the map and the conventions
 //! (pixel origin, frames, units).
 
-pub mod camera;
 pub mod bal;
 pub mod bundle;
+pub mod camera;
 pub mod geometry;
 pub mod lsq;
 pub mod progress;
+pub mod report;
+pub mod rig;
+pub mod synth;
+pub mod tracks;

@@ -1,0 +1,213 @@
+//! The measurement rig: cameras (intrinsics, optional poses) and the nominal marker
+//! grid, with its `rig.json` file format.
+//!
+//! `rig.json`: `{"fps", "cameras": [{"name", "width", "height", "fx", "fy", "cx", "cy",
+//! "skew", "dist": [k1,k2,p1,p2,k3], "pose"?: {"R": 3×3 rows, "t": [mm]}}], "grid":
+//! {"rows", "cols", "nominal_mm": [[x,y,z], …], "marker_diameter_mm"?}}`.
+//! Marker j = row·cols + col. The nominal grid defines the world frame (grid in its
+//! Z = 0 plane, mm); poses are cam_from_world.
+
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, Intrinsics, Pose};
+
+/// Errors reading or checking a rig.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The JSON does not match the schema.
+    #[error("{path}: line {line}, column {column}: {message}")]
+    Json {
+        /// File path.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What serde expected.
+        message: String,
+    },
+    /// The content is well-formed but inconsistent.
+    #[error("{path}: {what}")]
+    Invalid {
+        /// File path.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// A pose as stored in `rig.json`: rotation rows and translation (mm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseJson {
+    /// Rotation cam_from_world, row by row.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    /// Translation (mm).
+    pub t: [f64; 3],
+}
+
+impl From<&Pose> for PoseJson {
+    fn from(p: &Pose) -> Self {
+        let m = p.rotation.matrix();
+        let r = [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]);
+        Self { r, t: [p.translation.x, p.translation.y, p.translation.z] }
+    }
+}
+
+impl From<&PoseJson> for Pose {
+    fn from(p: &PoseJson) -> Self {
+        let r = Matrix3::from_fn(|i, j| p.r[i][j]);
+        Pose::new(r, Vector3::from(p.t))
+    }
+}
+
+/// One camera of the rig.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RigCamera {
+    /// Name used in tracks files.
+    pub name: String,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Focal length along u (px).
+    pub fx: f64,
+    /// Focal length along v (px).
+    pub fy: f64,
+    /// Principal point u (px).
+    pub cx: f64,
+    /// Principal point v (px).
+    pub cy: f64,
+    /// Skew (px).
+    #[serde(default)]
+    pub skew: f64,
+    /// Distortion `[k1, k2, p1, p2, k3]`.
+    #[serde(default)]
+    pub dist: [f64; 5],
+    /// Pose cam_from_world, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<PoseJson>,
+}
+
+impl RigCamera {
+    /// The interior orientation.
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics { fx: self.fx, fy: self.fy, cx: self.cx, cy: self.cy, skew: self.skew, dist: self.dist }
+    }
+
+    /// The camera with its pose, when the pose is known.
+    pub fn camera(&self) -> Option<Camera> {
+        self.pose.as_ref().map(|p| Camera { intrinsics: self.intrinsics(), pose: p.into() })
+    }
+}
+
+/// The nominal marker grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    /// Rows (along the beam).
+    pub rows: usize,
+    /// Columns (across the beam).
+    pub cols: usize,
+    /// Nominal marker centres (mm), marker j = row·cols + col.
+    pub nominal_mm: Vec<[f64; 3]>,
+    /// Marker diameter (mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_diameter_mm: Option<f64>,
+}
+
+impl Grid {
+    /// Number of markers.
+    pub fn markers(&self) -> usize {
+        self.nominal_mm.len()
+    }
+
+    /// Nominal position of marker j (mm).
+    pub fn nominal(&self, j: usize) -> Vector3<f64> {
+        Vector3::from(self.nominal_mm[j])
+    }
+}
+
+/// A rig: frame rate, cameras, grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rig {
+    /// Frame rate of the synchronised recordings (frames/s).
+    pub fps: f64,
+    /// The cameras.
+    pub cameras: Vec<RigCamera>,
+    /// The marker grid.
+    pub grid: Grid,
+}
+
+impl Rig {
+    /// Parses and checks `rig.json` text; `path` names the file in errors.
+    pub fn from_json(text: &str, path: &str) -> Result<Self, RigError> {
+        let rig: Rig = serde_json::from_str(text).map_err(|e| RigError::Json {
+            path: path.into(),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })?;
+        rig.validate(path)?;
+        Ok(rig)
+    }
+
+    /// Reads and checks a `rig.json` file.
+    pub fn read(path: &Path) -> Result<Self, RigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: name.clone(), source })?;
+        Self::from_json(&text, &name)
+    }
+
+    /// Writes the rig as pretty JSON.
+    pub fn write(&self, path: &Path) -> Result<(), RigError> {
+        let text = serde_json::to_string_pretty(self).expect("rig serialises");
+        crate::report::write_atomic(path, text.as_bytes()).map_err(|source| RigError::Io { path: path.display().to_string(), source })
+    }
+
+    /// Index of the camera with this name.
+    pub fn camera_index(&self, name: &str) -> Option<usize> {
+        self.cameras.iter().position(|c| c.name == name)
+    }
+
+    /// Checks counts, names and parameter values.
+    pub fn validate(&self, path: &str) -> Result<(), RigError> {
+        let invalid = |what: String| RigError::Invalid { path: path.into(), what };
+        if !(self.fps > 0.0 && self.fps.is_finite()) {
+            return Err(invalid(format!("fps must be a positive number, found {}", self.fps)));
+        }
+        if self.cameras.is_empty() {
+            return Err(invalid("the rig has no cameras".into()));
+        }
+        for (k, c) in self.cameras.iter().enumerate() {
+            c.intrinsics().validate().map_err(|e| invalid(format!("camera {k} ({}): {e}", c.name)))?;
+            if self.cameras[..k].iter().any(|o| o.name == c.name) {
+                return Err(invalid(format!("camera name {:?} appears twice", c.name)));
+            }
+        }
+        let g = &self.grid;
+        if g.rows * g.cols != g.nominal_mm.len() {
+            return Err(invalid(format!(
+                "grid is {}×{} = {} markers but nominal_mm has {}",
+                g.rows,
+                g.cols,
+                g.rows * g.cols,
+                g.nominal_mm.len()
+            )));
+        }
+        if g.nominal_mm.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(invalid("a nominal marker coordinate is not finite".into()));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,264 @@
+//! 2-D marker tracks per camera and 3-D marker trajectories, with their CSV files.
+//!
+//! - `tracks2d.csv`: `frame,t_s,camera,marker,u_px,v_px` — camera by name, distorted
+//!   pixels (centre of the top-left pixel at (0, 0)); a missing observation is a
+//!   missing row.
+//! - `truth.csv`, `trajectories.csv`: `frame,t_s,marker,x_mm,y_mm,z_mm` in the world
+//!   frame of the nominal grid.
+
+use std::io::Write;
+use std::path::Path;
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::report::AtomicFile;
+use crate::rig::Rig;
+
+/// Header of `tracks2d.csv`.
+pub const TRACKS2D_HEADER: [&str; 6] = ["frame", "t_s", "camera", "marker", "u_px", "v_px"];
+/// Header of `trajectories.csv` and `truth.csv`.
+pub const TRAJECTORY_HEADER: [&str; 6] = ["frame", "t_s", "marker", "x_mm", "y_mm", "z_mm"];
+
+/// Errors reading or writing track files.
+#[derive(Debug, thiserror::Error)]
+pub enum TracksError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The header is not the expected one.
+    #[error("{path}: header is {found:?}, expected {expected:?}")]
+    Header {
+        /// File path.
+        path: String,
+        /// Header found.
+        found: Vec<String>,
+        /// Header expected.
+        expected: Vec<String>,
+    },
+    /// A field cannot be read.
+    #[error("{path}: line {line}, field {field}: {what}")]
+    Field {
+        /// File path.
+        path: String,
+        /// 1-based line number.
+        line: u64,
+        /// Column name.
+        field: &'static str,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// One 2-D observation of a marker in a frame by a camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerObservation {
+    /// Frame index.
+    pub frame: u32,
+    /// Camera index in the rig.
+    pub camera: u16,
+    /// Marker index (row·cols + col).
+    pub marker: u32,
+    /// Distorted pixel position (px).
+    pub pixel: Vector2<f64>,
+}
+
+/// All 2-D tracks of a recording.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Tracks2d {
+    /// Time of each frame (s), indexed by frame.
+    pub t_s: Vec<f64>,
+    /// Observations, in any order.
+    pub observations: Vec<MarkerObservation>,
+}
+
+impl Tracks2d {
+    /// Number of frames (one past the largest frame index).
+    pub fn frames(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// Reads `tracks2d.csv`, mapping camera names through the rig.
+    pub fn read(path: &Path, rig: &Rig) -> Result<Self, TracksError> {
+        let name = path.display().to_string();
+        let mut reader = open_csv(path, &TRACKS2D_HEADER)?;
+        let mut tracks = Tracks2d::default();
+        let mut record = csv::StringRecord::new();
+        let markers = rig.grid.markers();
+        loop {
+            match reader.read_record(&mut record) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => return Err(csv_error(&name, e)),
+            }
+            let line = record.position().map_or(0, |p| p.line());
+            let field = |i: usize, field: &'static str| FieldReader { path: &name, line, field, text: record.get(i).unwrap_or("") };
+            let frame: u32 = field(0, "frame").parse()?;
+            let t_s: f64 = field(1, "t_s").parse_finite()?;
+            let camera_name = record.get(2).unwrap_or("");
+            let camera = rig.camera_index(camera_name).ok_or_else(|| TracksError::Field {
+                path: name.clone(),
+                line,
+                field: "camera",
+                what: format!("camera {camera_name:?} is not in the rig"),
+            })?;
+            let marker: u32 = field(3, "marker").parse()?;
+            if marker as usize >= markers {
+                return Err(field(3, "marker").error(format!("marker {marker} is beyond the grid's {markers} markers")));
+            }
+            let u: f64 = field(4, "u_px").parse_finite()?;
+            let v: f64 = field(5, "v_px").parse_finite()?;
+            tracks.set_time(frame as usize, t_s);
+            tracks.observations.push(MarkerObservation { frame, camera: camera as u16, marker, pixel: Vector2::new(u, v) });
+        }
+        Ok(tracks)
+    }
+
+    /// Records the time of a frame, growing the frame list as needed.
+    pub fn set_time(&mut self, frame: usize, t_s: f64) {
+        if frame >= self.t_s.len() {
+            self.t_s.resize(frame + 1, f64::NAN);
+        }
+        self.t_s[frame] = t_s;
+    }
+
+    /// Writes `tracks2d.csv` atomically.
+    pub fn write(&self, path: &Path, rig: &Rig) -> Result<(), TracksError> {
+        let io = |source| TracksError::Io { path: path.display().to_string(), source };
+        let mut file = AtomicFile::create(path).map_err(io)?;
+        writeln!(file, "{}", TRACKS2D_HEADER.join(",")).map_err(io)?;
+        for o in &self.observations {
+            let t = self.t_s.get(o.frame as usize).copied().unwrap_or(f64::NAN);
+            let cam = &rig.cameras[o.camera as usize].name;
+            writeln!(file, "{},{},{},{},{:.6},{:.6}", o.frame, t, cam, o.marker, o.pixel.x, o.pixel.y).map_err(io)?;
+        }
+        file.commit().map_err(io)
+    }
+}
+
+/// 3-D marker positions per frame (mm), frame-major; `None` where not reconstructed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectories {
+    /// Markers per frame.
+    pub markers: usize,
+    /// Time of each frame (s).
+    pub t_s: Vec<f64>,
+    /// Position of marker j in frame f at index f·markers + j (mm).
+    pub positions: Vec<Option<Vector3<f64>>>,
+}
+
+impl Trajectories {
+    /// Empty trajectories for `frames` × `markers`.
+    pub fn new(t_s: Vec<f64>, markers: usize) -> Self {
+        let n = t_s.len() * markers;
+        Self { markers, t_s, positions: vec![None; n] }
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// Position of a marker in a frame.
+    pub fn get(&self, frame: usize, marker: usize) -> Option<Vector3<f64>> {
+        self.positions.get(frame * self.markers + marker).copied().flatten()
+    }
+
+    /// Sets the position of a marker in a frame.
+    pub fn set(&mut self, frame: usize, marker: usize, p: Vector3<f64>) {
+        self.positions[frame * self.markers + marker] = Some(p);
+    }
+
+    /// Writes `frame,t_s,marker,x_mm,y_mm,z_mm` atomically, skipping missing positions.
+    pub fn write(&self, path: &Path) -> Result<(), TracksError> {
+        let io = |source| TracksError::Io { path: path.display().to_string(), source };
+        let mut file = AtomicFile::create(path).map_err(io)?;
+        writeln!(file, "{}", TRAJECTORY_HEADER.join(",")).map_err(io)?;
+        for f in 0..self.frames() {
+            for j in 0..self.markers {
+                if let Some(p) = self.get(f, j) {
+                    writeln!(file, "{f},{},{j},{:.6},{:.6},{:.6}", self.t_s[f], p.x, p.y, p.z).map_err(io)?;
+                }
+            }
+        }
+        file.commit().map_err(io)
+    }
+
+    /// Reads a trajectories or truth CSV with `markers` markers per frame.
+    pub fn read(path: &Path, markers: usize) -> Result<Self, TracksError> {
+        let name = path.display().to_string();
+        let mut reader = open_csv(path, &TRAJECTORY_HEADER)?;
+        let mut t_s = Vec::new();
+        let mut rows = Vec::new();
+        let mut record = csv::StringRecord::new();
+        loop {
+            match reader.read_record(&mut record) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => return Err(csv_error(&name, e)),
+            }
+            let line = record.position().map_or(0, |p| p.line());
+            let field = |i: usize, field: &'static str| FieldReader { path: &name, line, field, text: record.get(i).unwrap_or("") };
+            let frame: usize = field(0, "frame").parse()?;
+            let t: f64 = field(1, "t_s").parse_finite()?;
+            let marker: usize = field(2, "marker").parse()?;
+            if marker >= markers {
+                return Err(field(2, "marker").error(format!("marker {marker} is beyond the grid's {markers} markers")));
+            }
+            let p = Vector3::new(field(3, "x_mm").parse_finite()?, field(4, "y_mm").parse_finite()?, field(5, "z_mm").parse_finite()?);
+            if frame >= t_s.len() {
+                t_s.resize(frame + 1, f64::NAN);
+            }
+            t_s[frame] = t;
+            rows.push((frame, marker, p));
+        }
+        let mut out = Trajectories::new(t_s, markers);
+        for (f, j, p) in rows {
+            out.set(f, j, p);
+        }
+        Ok(out)
+    }
+}
+
+fn open_csv(path: &Path, header: &[&str]) -> Result<csv::Reader<std::fs::File>, TracksError> {
+    let name = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|source| TracksError::Io { path: name.clone(), source })?;
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(file);
+    let found: Vec<String> = reader.headers().map_err(|e| csv_error(&name, e))?.iter().map(str::to_string).collect();
+    if found.iter().map(String::as_str).ne(header.iter().copied()) {
+        return Err(TracksError::Header { path: name, found, expected: header.iter().map(|s| s.to_string()).collect() });
+    }
+    Ok(reader)
+}
+
+fn csv_error(path: &str, e: csv::Error) -> TracksError {
+    let line = e.position().map_or(0, |p| p.line());
+    TracksError::Field { path: path.into(), line, field: "record", what: e.to_string() }
+}
+
+/// One field of one CSV line, parsed with an error that names the place.
+struct FieldReader<'a> {
+    path: &'a str,
+    line: u64,
+    field: &'static str,
+    text: &'a str,
+}
+
+impl FieldReader<'_> {
+    fn error(&self, what: String) -> TracksError {
+        TracksError::Field { path: self.path.into(), line: self.line, field: self.field, what }
+    }
+
+    fn parse<T: std::str::FromStr>(&self) -> Result<T, TracksError> {
+        self.text.parse().map_err(|_| self.error(format!("expected a number of type {}, found {:?}", std::any::type_name::<T>(), self.text)))
+    }
+
+    fn parse_finite(&self) -> Result<f64, TracksError> {
+        let v: f64 = self.parse()?;
+        if v.is_finite() { Ok(v) } else { Err(self.error(format!("expected a finite number, found {:?}", self.text))) }
+    }
+}
