@@ -6,8 +6,10 @@
 pub mod bal;
 pub mod bundle;
 pub mod camera;
+pub mod evaluate;
 pub mod geometry;
 pub mod lsq;
+pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rig;

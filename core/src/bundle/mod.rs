@@ -449,7 +449,6 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             None
         };
         let tol = options.parameter_tolerance;
-        if std::env::var_os("BA_DEBUG").is_some() { eprintln!("it {iterations} cost {cost:.6e} new {new_cost:?} pred {predicted:.3e} lambda {lambda:.2e} step {:.3e}", step_norm2.sqrt()); }
         match new_cost {
             Some(nc) if predicted > 0.0 && (cost - nc) / predicted > 1e-3 => {
                 let rho = (cost - nc) / predicted;

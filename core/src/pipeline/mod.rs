@@ -1,0 +1,42 @@
+//! The steps that turn recordings into results, shared by the GUI and the CLI. Each
+//! long step takes a [`crate::progress::Progress`] for progress and cancel.
+
+mod reconstruct;
+
+pub use reconstruct::{
+    CameraSummary, Iterations, Reconstruction, ReconstructOptions, Reference, RobustLoss, StageRms, Summary, reconstruct,
+};
+
+use crate::bundle::BundleError;
+use crate::geometry::GeometryError;
+
+/// Errors of the pipeline steps.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The tracks hold no usable observation.
+    #[error("the tracks hold no observation seen by two or more cameras")]
+    NoObservations,
+    /// The reference choice does not fit the data.
+    #[error("reference: {what}")]
+    Reference {
+        /// Why.
+        what: String,
+    },
+    /// A camera could not be oriented.
+    #[error("camera {camera}: resection from {observed} reference markers failed")]
+    Resection {
+        /// Camera name.
+        camera: String,
+        /// Markers it saw in the reference.
+        observed: usize,
+        /// Cause.
+        #[source]
+        source: GeometryError,
+    },
+    /// A bundle adjustment failed.
+    #[error("bundle adjustment: {0}")]
+    Bundle(#[from] BundleError),
+    /// The user cancelled.
+    #[error("cancelled")]
+    Cancelled,
+}

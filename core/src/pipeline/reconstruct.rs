@@ -1,0 +1,565 @@
+//! 2-D marker tracks of K calibrated cameras → 3-D marker trajectories (mm), by the
+//! papers' three stages: per-camera resection on the reference frame (linear, planar
+//! homography or DLT), partial bundle adjustment (exterior only, nominal grid as ground
+//! control), full bundle adjustment over every frame (exterior + every marker in every
+//! frame, intrinsics fixed, distortion modelled).
+//!
+//! Reference: `rest:N` uses frame N (the beam at rest); `mean` uses each marker's
+//! median image position for the resection and ties the gauge to each marker's mean
+//! position over time (event cameras have no rest frame).
+//!
+//! Robustness (default): outliers in the reference frame are dropped from the
+//! resection; the first full adjustment runs under a Cauchy (or Huber) loss scaled to
+//! the data; observations beyond [`ReconstructOptions::reject_sigmas`] robust σ are
+//! rejected and counted; a final least-squares adjustment on the rest gives the
+//! result and its covariances.
+//!
+//! Gauge: weak priors hold the reference points at their nominal positions with
+//! [`ReconstructOptions::prior_sigma_mm`] (mean reference: the prior acts on each
+//! marker's frames with σ·√n, which pins its mean and leaves the motion free).
+
+use std::str::FromStr;
+use std::time::Instant;
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::bundle::models::{PoseModel, block_pose, pose_block};
+use crate::bundle::{self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointPrior};
+use crate::camera::{Camera, Pose};
+use crate::geometry::{self, View};
+use crate::progress::Progress;
+use crate::rig::{PoseJson, Rig};
+use crate::tracks::{Tracks2d, Trajectories};
+
+use super::PipelineError;
+
+/// Reprojection error above which a reference-frame observation is dropped from the
+/// resection, as a multiple of the robust σ of the resection residuals.
+const RESECTION_REJECT_SIGMAS: f64 = 5.0;
+/// Lower bound of that threshold (px): the nominal grid's own errors reach ~1 px.
+const RESECTION_REJECT_MIN_PX: f64 = 3.0;
+/// Degrees of freedom of the similarity gauge (rotation, translation, scale).
+const GAUGE_DOF: usize = 7;
+/// Random minimal samples tried by the robust resection.
+const RESECTION_SAMPLES: usize = 300;
+/// Points per sample: enough for the planar and the general (DLT) method.
+const RESECTION_SAMPLE_SIZE: usize = 6;
+/// Seed of the resection's sampling (plus the camera index).
+const RESECTION_SEED: u64 = 0x05C1_1E25;
+/// Cauchy/Huber scale as a multiple of the robust residual σ.
+const LOSS_SCALE_SIGMAS: f64 = 3.0;
+/// Smallest loss scale (px), so that exact data do not make the loss singular.
+const MIN_LOSS_SCALE_PX: f64 = 0.01;
+
+/// Which frame defines the reference (rest) geometry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reference {
+    /// Frame N is the rest state.
+    Rest(usize),
+    /// Each marker's mean position over time is its reference.
+    Mean,
+}
+
+impl FromStr for Reference {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "mean" {
+            return Ok(Reference::Mean);
+        }
+        s.strip_prefix("rest:")
+            .and_then(|n| n.parse().ok())
+            .map(Reference::Rest)
+            .ok_or_else(|| format!("expected rest:N (a frame number) or mean, found {s:?}"))
+    }
+}
+
+impl std::fmt::Display for Reference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Reference::Rest(n) => write!(f, "rest:{n}"),
+            Reference::Mean => write!(f, "mean"),
+        }
+    }
+}
+
+/// The robust loss of the full adjustment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustLoss {
+    /// Cauchy loss, then rejection (default).
+    Cauchy,
+    /// Huber loss, then rejection.
+    Huber,
+    /// Plain least squares, no rejection.
+    None,
+}
+
+impl FromStr for RobustLoss {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "cauchy" => Ok(RobustLoss::Cauchy),
+            "huber" => Ok(RobustLoss::Huber),
+            "none" => Ok(RobustLoss::None),
+            _ => Err(format!("expected cauchy, huber or none, found {s:?}")),
+        }
+    }
+}
+
+/// Settings of the reconstruction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReconstructOptions {
+    /// Reference geometry.
+    pub reference: Reference,
+    /// Robust loss of the full adjustment.
+    pub loss: RobustLoss,
+    /// Rejection threshold on ‖r‖ in robust σ of the residual coordinates.
+    pub reject_sigmas: f64,
+    /// Uncertainty of the nominal grid coordinates used as gauge priors (mm).
+    pub prior_sigma_mm: f64,
+    /// Iteration limit of each adjustment.
+    pub max_iterations: usize,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        Self { reference: Reference::Rest(0), loss: RobustLoss::Cauchy, reject_sigmas: 5.0, prior_sigma_mm: 0.5, max_iterations: 100 }
+    }
+}
+
+/// RMS reprojection error after each stage (px, per observation ‖r‖).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StageRms {
+    /// Linear resection on the reference frame.
+    pub resection: f64,
+    /// Partial adjustment on the reference frame.
+    pub partial_ba: f64,
+    /// Full adjustment over all frames.
+    pub full_ba: f64,
+}
+
+/// One camera in the summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraSummary {
+    /// Camera name.
+    pub name: String,
+    /// Rotation cam_from_world, row by row.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    /// Translation (mm).
+    pub t: [f64; 3],
+    /// Projection centre in the world frame (mm).
+    pub centre_mm: [f64; 3],
+    /// RMS reprojection error in the full adjustment (px).
+    pub rms_px: f64,
+    /// Observations used in the full adjustment.
+    pub observations: usize,
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// RMS per stage (px).
+    pub reprojection_rms_px: StageRms,
+    /// Estimated cameras.
+    pub cameras: Vec<CameraSummary>,
+    /// Frames in the tracks.
+    pub frames: usize,
+    /// Markers in the grid.
+    pub markers: usize,
+    /// Reference used (`rest:N` or `mean`).
+    pub reference: String,
+    /// Loss of the full adjustment.
+    pub loss: RobustLoss,
+    /// Observations in the input.
+    pub observations: usize,
+    /// Observations used by the final adjustment.
+    pub observations_used: usize,
+    /// Observations rejected as outliers by the robust stage.
+    pub rejected_observations: usize,
+    /// Reference-frame observations left out of the resection.
+    pub rejected_reference_observations: usize,
+    /// 3-D points (marker × frame) reconstructed.
+    pub points: usize,
+    /// Redundancy (m − n)/m of the final adjustment (m residual coordinates, n unknowns
+    /// less the 7 gauge degrees of freedom); the expected RMS of ‖r‖ for Gaussian pixel
+    /// noise σ is σ·√(2·redundancy).
+    pub redundancy: f64,
+    /// Robust estimate of the pixel noise σ per coordinate from the final residuals (px).
+    pub noise_sigma_px: f64,
+    /// Iterations of the partial and the full adjustments.
+    pub iterations: Iterations,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// Iteration counts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Iterations {
+    /// Partial adjustment.
+    pub partial_ba: usize,
+    /// Full adjustments (robust + final).
+    pub full_ba: usize,
+}
+
+/// The result of [`reconstruct`].
+#[derive(Debug, Clone)]
+pub struct Reconstruction {
+    /// Estimated camera poses cam_from_world, in rig order.
+    pub poses: Vec<Pose>,
+    /// Marker trajectories (mm).
+    pub trajectories: Trajectories,
+    /// Covariance of each reconstructed position (mm²), same indexing as the trajectories.
+    pub covariances: Vec<Option<Matrix3<f64>>>,
+    /// Figures for `summary.json`.
+    pub summary: Summary,
+}
+
+/// Runs resection → partial BA → full BA.
+pub fn reconstruct(
+    rig: &Rig,
+    tracks: &Tracks2d,
+    options: &ReconstructOptions,
+    progress: &dyn Progress,
+) -> Result<Reconstruction, PipelineError> {
+    let started = Instant::now();
+    let n_cams = rig.cameras.len();
+    let markers = rig.grid.markers();
+    let frames = tracks.frames();
+    if tracks.observations.is_empty() {
+        return Err(PipelineError::NoObservations);
+    }
+    if let Reference::Rest(n) = options.reference {
+        if n >= frames {
+            return Err(PipelineError::Reference { what: format!("reference frame {n} is beyond the last frame {}", frames - 1) });
+        }
+    }
+    let intrinsics: Vec<_> = rig.cameras.iter().map(|c| c.intrinsics()).collect();
+
+    // 1. Resection per camera on the reference observations.
+    progress.update("resection", 0.0);
+    let reference = reference_pixels(tracks, n_cams, markers, options.reference);
+    let mut linear_sq = 0.0;
+    let mut ref_obs = Vec::new();
+    let mut linear_poses = Vec::new();
+    let mut rejected_reference = 0;
+    for k in 0..n_cams {
+        let seen: Vec<(usize, Vector2<f64>)> = (0..markers).filter_map(|j| reference[k][j].map(|p| (j, p))).collect();
+        let fit = robust_resection(rig, k, &seen)?;
+        rejected_reference += seen.len() - fit.inliers.len();
+        linear_sq += fit.linear_sq_sum;
+        for (j, p) in fit.inliers {
+            ref_obs.push(Observation { camera: k as u32, point: j as u32, pixel: p });
+        }
+        linear_poses.push(fit.pose);
+    }
+    let resection_rms = (linear_sq / ref_obs.len() as f64).sqrt();
+    if progress.cancelled() {
+        return Err(PipelineError::Cancelled);
+    }
+
+    // 2. Partial bundle adjustment: exterior only, nominal points fixed.
+    progress.update("partial bundle adjustment", 0.0);
+    let model = PoseModel { intrinsics: intrinsics.clone() };
+    let mut partial = BundleProblem {
+        cameras: linear_poses.iter().map(pose_block).collect(),
+        points: (0..markers).map(|j| rig.grid.nominal(j)).collect(),
+        observations: ref_obs,
+        priors: vec![],
+        fixed_cameras: vec![],
+    };
+    let partial_opts = BundleOptions { mode: BundleMode::Partial, max_iterations: options.max_iterations, ..Default::default() };
+    let partial_report = bundle::solve(&model, &mut partial, &partial_opts, progress)?;
+    let partial_cams: Vec<Camera> =
+        partial.cameras.iter().zip(&intrinsics).map(|(b, i)| Camera { intrinsics: *i, pose: block_pose(b) }).collect();
+
+    // 3. Initial points by triangulation, then the full adjustment.
+    progress.update("triangulation", 0.0);
+    let (mut problem, point_keys) = initial_full_problem(tracks, markers, &partial_cams)?;
+    let observations_in = tracks.observations.len();
+
+    let initial_sigma = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
+    let mut full_iterations = 0;
+    let mut rejected = 0;
+    if options.loss != RobustLoss::None {
+        let scale_px = (LOSS_SCALE_SIGMAS * initial_sigma).max(MIN_LOSS_SCALE_PX);
+        let loss = match options.loss {
+            RobustLoss::Huber => Loss::Huber { scale_px },
+            _ => Loss::Cauchy { scale_px },
+        };
+        set_priors(&mut problem, &point_keys, rig, options, initial_sigma);
+        let opts = BundleOptions { mode: BundleMode::Full, loss, max_iterations: options.max_iterations, ..Default::default() };
+        progress.update("robust bundle adjustment", 0.0);
+        full_iterations += bundle::solve(&model, &mut problem, &opts, progress)?.iterations;
+        let res = bundle::residuals(&model, &problem);
+        let sigma = bundle::robust_sigma_px(&res);
+        let threshold = options.reject_sigmas * sigma;
+        let before = problem.observations.len();
+        let kept: Vec<Observation> =
+            problem.observations.iter().zip(&res).filter(|(_, r)| r.norm() <= threshold).map(|(o, _)| *o).collect();
+        rejected = before - kept.len();
+        problem.observations = kept;
+    }
+    let sigma_now = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
+    set_priors(&mut problem, &point_keys, rig, options, sigma_now);
+    let opts = BundleOptions { mode: BundleMode::Full, max_iterations: options.max_iterations, covariance: true, ..Default::default() };
+    progress.update("full bundle adjustment", 0.0);
+    let full = bundle::solve(&model, &mut problem, &opts, progress)?;
+    full_iterations += full.iterations;
+    let final_sigma = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
+
+    // 4. Collect.
+    let mut trajectories = Trajectories::new(tracks.t_s.clone(), markers);
+    let mut covariances = vec![None; frames * markers];
+    let counts = observations_per_point(&problem);
+    for (i, &(f, j)) in point_keys.iter().enumerate() {
+        // A point that lost its second view to rejection is no longer determined.
+        if counts[i] >= 2 {
+            trajectories.set(f, j, problem.points[i]);
+            covariances[f * markers + j] = full.point_covariances.as_ref().map(|c| c[i]);
+        }
+    }
+    let poses: Vec<Pose> = problem.cameras.iter().map(block_pose).collect();
+    let cameras = rig
+        .cameras
+        .iter()
+        .zip(&poses)
+        .enumerate()
+        .map(|(k, (c, p))| {
+            let pj = PoseJson::from(p);
+            let centre = p.centre();
+            CameraSummary {
+                name: c.name.clone(),
+                r: pj.r,
+                t: pj.t,
+                centre_mm: [centre.x, centre.y, centre.z],
+                rms_px: full.camera_rms_px[k],
+                observations: full.camera_observations[k],
+            }
+        })
+        .collect();
+    // The weak priors only fix the 7-DOF similarity gauge; they add no redundancy.
+    let m = 2 * problem.observations.len();
+    let n = 6 * n_cams + 3 * problem.points.len() - GAUGE_DOF;
+    let summary = Summary {
+        reprojection_rms_px: StageRms { resection: resection_rms, partial_ba: partial_report.rms_px, full_ba: full.rms_px },
+        cameras,
+        frames,
+        markers,
+        reference: options.reference.to_string(),
+        loss: options.loss,
+        observations: observations_in,
+        observations_used: problem.observations.len(),
+        rejected_observations: rejected,
+        rejected_reference_observations: rejected_reference,
+        points: counts.iter().filter(|&&c| c >= 2).count(),
+        redundancy: (m as f64 - n as f64) / m as f64,
+        noise_sigma_px: final_sigma,
+        iterations: Iterations { partial_ba: partial_report.iterations, full_ba: full_iterations },
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    Ok(Reconstruction { poses, trajectories, covariances, summary })
+}
+
+/// Per camera and marker, the reference pixel: the rest frame's observation or the
+/// per-coordinate median over all frames.
+fn reference_pixels(tracks: &Tracks2d, n_cams: usize, markers: usize, reference: Reference) -> Vec<Vec<Option<Vector2<f64>>>> {
+    let mut out = vec![vec![None; markers]; n_cams];
+    match reference {
+        Reference::Rest(n) => {
+            for o in tracks.observations.iter().filter(|o| o.frame as usize == n) {
+                out[o.camera as usize][o.marker as usize] = Some(o.pixel);
+            }
+        }
+        Reference::Mean => {
+            let mut us = vec![vec![Vec::new(); markers]; n_cams];
+            let mut vs = vec![vec![Vec::new(); markers]; n_cams];
+            for o in &tracks.observations {
+                us[o.camera as usize][o.marker as usize].push(o.pixel.x);
+                vs[o.camera as usize][o.marker as usize].push(o.pixel.y);
+            }
+            for k in 0..n_cams {
+                for j in 0..markers {
+                    if let (Some(u), Some(v)) = (median(&mut us[k][j]), median(&mut vs[k][j])) {
+                        out[k][j] = Some(Vector2::new(u, v));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn median(values: &mut [f64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+struct ResectionFit {
+    pose: Pose,
+    inliers: Vec<(usize, Vector2<f64>)>,
+    linear_sq_sum: f64,
+}
+
+/// Linear resection made robust by least median of squares: poses fitted to seeded
+/// random minimal samples are scored by their median residual; the best one decides
+/// the inliers (within [`RESECTION_REJECT_SIGMAS`] robust σ, at least
+/// [`RESECTION_REJECT_MIN_PX`]), and the final linear pose is fitted to those.
+fn robust_resection(rig: &Rig, k: usize, seen: &[(usize, Vector2<f64>)]) -> Result<ResectionFit, PipelineError> {
+    let cam = &rig.cameras[k];
+    let intr = cam.intrinsics();
+    let fit = |set: &[(usize, Vector2<f64>)]| {
+        let world: Vec<Vector3<f64>> = set.iter().map(|(j, _)| rig.grid.nominal(*j)).collect();
+        let image: Vec<Vector2<f64>> = set.iter().map(|(_, p)| *p).collect();
+        geometry::linear_exterior_orientation(&intr, &world, &image)
+            .map(|(pose, _)| Camera { intrinsics: intr, pose })
+            .map_err(|source| PipelineError::Resection { camera: cam.name.clone(), observed: set.len(), source })
+    };
+    let residuals = |camera: &Camera| -> Vec<f64> {
+        seen.iter().map(|(j, p)| camera.project(&rig.grid.nominal(*j)).map_or(f64::INFINITY, |q| (q - p).norm())).collect()
+    };
+    let median = |r: &[f64]| {
+        let mut s = r.to_vec();
+        s.sort_by(f64::total_cmp);
+        s[s.len() / 2]
+    };
+    let mut best = fit(seen)?;
+    let mut best_median = median(&residuals(&best));
+    if seen.len() > RESECTION_SAMPLE_SIZE {
+        let mut rng = ChaCha8Rng::seed_from_u64(RESECTION_SEED + k as u64);
+        for _ in 0..RESECTION_SAMPLES {
+            let sample: Vec<(usize, Vector2<f64>)> =
+                rand::seq::index::sample(&mut rng, seen.len(), RESECTION_SAMPLE_SIZE).iter().map(|i| seen[i]).collect();
+            let Ok(candidate) = fit(&sample) else { continue };
+            let m = median(&residuals(&candidate));
+            if m < best_median {
+                best = candidate;
+                best_median = m;
+            }
+        }
+    }
+    // Median of ‖r‖ → σ per coordinate (the Rayleigh median is 1.1774 σ).
+    let threshold = (RESECTION_REJECT_SIGMAS * best_median / 1.1774).max(RESECTION_REJECT_MIN_PX);
+    let inliers: Vec<(usize, Vector2<f64>)> =
+        seen.iter().zip(residuals(&best)).filter(|(_, r)| *r <= threshold).map(|(o, _)| *o).collect();
+    let camera = fit(&inliers)?;
+    let linear_sq_sum = inliers
+        .iter()
+        .map(|(j, p)| camera.project(&rig.grid.nominal(*j)).map_or(f64::INFINITY, |q| (q - p).norm_squared()))
+        .sum();
+    Ok(ResectionFit { pose: camera.pose, inliers, linear_sq_sum })
+}
+
+/// Builds the full problem: one point per (frame, marker) seen by ≥ 2 cameras,
+/// initialised by triangulation with the partial-BA cameras; also returns the
+/// (frame, marker) of each point.
+fn initial_full_problem(
+    tracks: &Tracks2d,
+    markers: usize,
+    cams: &[Camera],
+) -> Result<(BundleProblem<6>, Vec<(usize, usize)>), PipelineError> {
+    let frames = tracks.frames();
+    let mut views: Vec<Vec<(u16, Vector2<f64>)>> = vec![Vec::new(); frames * markers];
+    for o in &tracks.observations {
+        views[o.frame as usize * markers + o.marker as usize].push((o.camera, o.pixel));
+    }
+    let triangulated: Vec<Option<Vector3<f64>>> = views
+        .par_iter()
+        .map(|v| {
+            if v.len() < 2 {
+                return None;
+            }
+            let mut vs: Vec<View> = v.iter().map(|(k, p)| View { camera: cams[*k as usize], pixel: *p }).collect();
+            robust_triangulate(&mut vs)
+        })
+        .collect();
+    let mut index = vec![u32::MAX; frames * markers];
+    let mut points = Vec::new();
+    let mut keys = Vec::new();
+    for (i, p) in triangulated.iter().enumerate() {
+        if let Some(p) = p {
+            index[i] = points.len() as u32;
+            points.push(*p);
+            keys.push((i / markers, i % markers));
+        }
+    }
+    if points.is_empty() {
+        return Err(PipelineError::NoObservations);
+    }
+    let observations = tracks
+        .observations
+        .iter()
+        .filter_map(|o| {
+            let p = index[o.frame as usize * markers + o.marker as usize];
+            (p != u32::MAX).then_some(Observation { camera: o.camera as u32, point: p, pixel: o.pixel })
+        })
+        .collect();
+    Ok((BundleProblem { cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(), points, observations, priors: vec![], fixed_cameras: vec![] }, keys))
+}
+
+/// Triangulates; while a view lies far off and more than two remain, drops the view
+/// whose removal leaves the best fit (the outlier itself need not have the largest
+/// residual, since it bends the fit towards itself).
+fn robust_triangulate(views: &mut Vec<View>) -> Option<Vector3<f64>> {
+    const OUTLIER_PX: f64 = 5.0;
+    loop {
+        let t = geometry::triangulate(views).ok()?;
+        let worst_px = views
+            .iter()
+            .map(|v| v.camera.project(&t.point).map_or(f64::INFINITY, |q| (q - v.pixel).norm()))
+            .fold(0.0, f64::max);
+        if worst_px <= OUTLIER_PX || views.len() <= 2 {
+            return Some(t.point);
+        }
+        let best = (0..views.len())
+            .filter_map(|i| {
+                let mut others = views.clone();
+                others.remove(i);
+                geometry::triangulate(&others).ok().map(|t| (i, t.rms_px))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))?
+            .0;
+        views.remove(best);
+    }
+}
+
+fn set_priors(problem: &mut BundleProblem<6>, keys: &[(usize, usize)], rig: &Rig, options: &ReconstructOptions, sigma_px: f64) {
+    // Priors are weighted against observations of unit weight, i.e. of σ = sigma_px, so
+    // that the prior's σ in mm keeps its meaning in the covariances.
+    let scale = 1.0 / sigma_px.max(MIN_LOSS_SCALE_PX);
+    let markers = rig.grid.markers();
+    problem.priors = match options.reference {
+        Reference::Rest(n) => keys
+            .iter()
+            .enumerate()
+            .filter(|(_, (f, _))| *f == n)
+            .map(|(i, (_, j))| PointPrior { point: i as u32, position: rig.grid.nominal(*j), sigma_mm: options.prior_sigma_mm * scale })
+            .collect(),
+        Reference::Mean => {
+            let mut count = vec![0usize; markers];
+            keys.iter().for_each(|(_, j)| count[*j] += 1);
+            keys.iter()
+                .enumerate()
+                .map(|(i, (_, j))| PointPrior {
+                    point: i as u32,
+                    position: rig.grid.nominal(*j),
+                    sigma_mm: options.prior_sigma_mm * scale * (count[*j] as f64).sqrt(),
+                })
+                .collect()
+        }
+    };
+}
+
+fn observations_per_point(problem: &BundleProblem<6>) -> Vec<usize> {
+    let mut c = vec![0; problem.points.len()];
+    problem.observations.iter().for_each(|o| c[o.point as usize] += 1);
+    c
+}

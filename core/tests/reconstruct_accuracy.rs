@@ -1,0 +1,109 @@
+//! End-to-end accuracy of resection → partial BA → full BA on the synthetic beam rig,
+//! against ground truth and the rig's noise floor (triangulation with the true cameras).
+
+use oscilens_core::evaluate::{displacement_rms, triangulate_all};
+use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, reconstruct};
+use oscilens_core::progress::Silent;
+use oscilens_core::synth::{NODAL_ROW, Preset, SynthOptions, synthesize, true_cameras};
+
+/// Displacement RMS may exceed the noise floor by this factor.
+const MAX_FLOOR_RATIO: f64 = 1.3;
+/// Absolute bound on the displacement RMS of every marker and axis (mm).
+const MAX_DISP_RMS_MM: f64 = 0.03;
+/// Final reprojection RMS within this fraction of the value the injected noise predicts.
+const MAX_RMS_DEVIATION: f64 = 0.15;
+
+struct Outcome {
+    worst_ratio: f64,
+    worst_rms_mm: f64,
+}
+
+fn check(opts: SynthOptions, recon: ReconstructOptions) -> Outcome {
+    let rec = synthesize(&opts).unwrap();
+    let markers = rec.rig.grid.markers();
+    let result = reconstruct(&rec.rig, &rec.tracks, &recon, &Silent).unwrap();
+    let s = &result.summary;
+    println!("{}", serde_json::to_string(s).unwrap());
+
+    let cams = true_cameras(&rec.true_rig).unwrap();
+    let floor_traj = triangulate_all(&rec.tracks, markers, &cams, Some(&rec.is_outlier));
+    let floor = displacement_rms(&floor_traj, &rec.truth, Some(&result.trajectories));
+    let found = displacement_rms(&result.trajectories, &rec.truth, Some(&floor_traj));
+
+    let mut worst_ratio: f64 = 0.0;
+    let mut worst_rms_mm: f64 = 0.0;
+    for j in 0..markers {
+        for axis in 0..3 {
+            let (e, f) = (found[j][axis], floor[j][axis]);
+            worst_ratio = worst_ratio.max(e / f);
+            worst_rms_mm = worst_rms_mm.max(e);
+            assert!(
+                e <= MAX_FLOOR_RATIO * f && e <= MAX_DISP_RMS_MM,
+                "marker {j} axis {}: displacement RMS {e:.5} mm, noise floor {f:.5} mm",
+                ["X", "Y", "Z"][axis]
+            );
+        }
+    }
+    // Expected RMS of ‖r‖ for Gaussian noise σ: σ·√(2·redundancy).
+    let expected = opts.noise_px * (2.0 * s.redundancy).sqrt();
+    let rms = s.reprojection_rms_px.full_ba;
+    assert!((rms / expected - 1.0).abs() <= MAX_RMS_DEVIATION, "final RMS {rms:.4} px, noise predicts {expected:.4} px");
+    let st = s.reprojection_rms_px;
+    assert!(st.resection > st.partial_ba && st.partial_ba > st.full_ba, "stage RMS must decrease: {st:?}");
+    println!("worst ratio to floor {worst_ratio:.3}, worst displacement RMS {worst_rms_mm:.5} mm");
+    Outcome { worst_ratio, worst_rms_mm }
+}
+
+#[test]
+fn mode1_four_cameras_reach_the_noise_floor() {
+    check(SynthOptions::default(), ReconstructOptions::default());
+}
+
+#[test]
+fn mode1_with_gross_outliers_and_robust_loss_reaches_the_noise_floor() {
+    let opts = SynthOptions { outlier_fraction: 0.01, outlier_px: 50.0, ..SynthOptions::default() };
+    let rec = synthesize(&opts).unwrap();
+    let outliers = rec.is_outlier.iter().filter(|&&o| o).count();
+    assert!(outliers > 1000, "the preset should inject ~1 % outliers, found {outliers}");
+    let out = check(opts, ReconstructOptions { loss: RobustLoss::Cauchy, ..Default::default() });
+    assert!(out.worst_ratio <= MAX_FLOOR_RATIO && out.worst_rms_mm <= MAX_DISP_RMS_MM);
+}
+
+#[test]
+fn mode2_with_the_nodal_row_reaches_the_noise_floor() {
+    let opts = SynthOptions { preset: Preset::BeamMode2, ..SynthOptions::default() };
+    let rec = synthesize(&opts).unwrap();
+    // The nodal row barely moves: its Z amplitude is below 1 % of the tip's.
+    let z_range = |j: usize| {
+        let zs: Vec<f64> = (0..rec.truth.frames()).filter_map(|f| rec.truth.get(f, j)).map(|p| p.z).collect();
+        zs.iter().cloned().fold(f64::MIN, f64::max) - zs.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    let tip = z_range(rec.rig.grid.markers() - 1);
+    assert!(z_range(NODAL_ROW * 3 + 1) < 0.01 * tip, "nodal row moves {} mm vs tip {tip} mm", z_range(NODAL_ROW * 3 + 1));
+    check(opts, ReconstructOptions::default());
+}
+
+#[test]
+fn mean_reference_works_without_a_rest_frame() {
+    let opts = SynthOptions { frames: 400, ..SynthOptions::default() };
+    check(opts, ReconstructOptions { reference: Reference::Mean, ..Default::default() });
+}
+
+#[test]
+#[ignore]
+fn debug_outliers() {
+    let opts = SynthOptions { outlier_fraction: 0.01, outlier_px: 50.0, ..SynthOptions::default() };
+    let rec = synthesize(&opts).unwrap();
+    let result = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &Silent).unwrap();
+    println!("{:?} rejected {} ref {}", result.summary.reprojection_rms_px, result.summary.rejected_observations, result.summary.rejected_reference_observations);
+    for f in 0..rec.truth.frames() {
+        for j in 0..30 {
+            if let (Some(a), Some(b)) = (result.trajectories.get(f, j), rec.truth.get(f, j)) {
+                if (a - b).norm() > 0.2 {
+                    let obs: Vec<_> = rec.tracks.observations.iter().zip(&rec.is_outlier).filter(|(o, _)| o.frame as usize == f && o.marker as usize == j).map(|(o, out)| (o.camera, *out)).collect();
+                    println!("frame {f} marker {j}: error {:.3} mm, views {obs:?}", (a - b).norm());
+                }
+            }
+        }
+    }
+}
