@@ -35,3 +35,21 @@ impl Progress for CancelFlag<'_> {
         self.0.load(Ordering::Relaxed)
     }
 }
+
+/// Forwards progress under a fixed stage name, so that a shared step (a bundle
+/// adjustment) reports as the pipeline stage that runs it.
+pub struct Staged<'a> {
+    /// Where the updates go.
+    pub inner: &'a dyn Progress,
+    /// The stage name reported.
+    pub stage: &'a str,
+}
+
+impl Progress for Staged<'_> {
+    fn update(&self, _stage: &str, fraction: f64) {
+        self.inner.update(self.stage, fraction);
+    }
+    fn cancelled(&self) -> bool {
+        self.inner.cancelled()
+    }
+}

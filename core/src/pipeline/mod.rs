@@ -1,6 +1,8 @@
 //! The steps that turn recordings into results, shared by the GUI and the CLI. Each
 //! long step takes a [`crate::progress::Progress`] for progress and cancel.
 
+pub mod demo;
+pub mod files;
 mod reconstruct;
 
 pub use reconstruct::{
@@ -9,6 +11,9 @@ pub use reconstruct::{
 
 use crate::bundle::BundleError;
 use crate::geometry::GeometryError;
+use crate::rig::RigError;
+use crate::synth::SynthError;
+use crate::tracks::TracksError;
 
 /// Errors of the pipeline steps.
 #[derive(Debug, thiserror::Error)]
@@ -34,8 +39,25 @@ pub enum PipelineError {
         source: GeometryError,
     },
     /// A bundle adjustment failed.
-    #[error("bundle adjustment: {0}")]
+    #[error("bundle adjustment")]
     Bundle(#[from] BundleError),
+    /// A rig file is bad.
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    /// A tracks file is bad.
+    #[error(transparent)]
+    Tracks(#[from] TracksError),
+    /// Synthesis options are bad.
+    #[error(transparent)]
+    Synth(#[from] SynthError),
+    /// A result could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
     /// The user cancelled.
     #[error("cancelled")]
     Cancelled,

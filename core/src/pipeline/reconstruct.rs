@@ -31,7 +31,7 @@ use crate::bundle::models::{PoseModel, block_pose, pose_block};
 use crate::bundle::{self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointPrior};
 use crate::camera::{Camera, Pose};
 use crate::geometry::{self, View};
-use crate::progress::Progress;
+use crate::progress::{Progress, Staged};
 use crate::rig::{PoseJson, Rig};
 use crate::tracks::{Tracks2d, Trajectories};
 
@@ -189,7 +189,9 @@ pub struct Summary {
     /// less the 7 gauge degrees of freedom); the expected RMS of ‖r‖ for Gaussian pixel
     /// noise σ is σ·√(2·redundancy).
     pub redundancy: f64,
-    /// Robust estimate of the pixel noise σ per coordinate from the final residuals (px).
+    /// Robust estimate of the tracks' pixel noise σ per coordinate (px): the robust σ of
+    /// the final residual coordinates divided by √redundancy, since least-squares
+    /// residuals are smaller than the noise that made them.
     pub noise_sigma_px: f64,
     /// Iterations of the partial and the full adjustments.
     pub iterations: Iterations,
@@ -263,7 +265,6 @@ pub fn reconstruct(
     }
 
     // 2. Partial bundle adjustment: exterior only, nominal points fixed.
-    progress.update("partial bundle adjustment", 0.0);
     let model = PoseModel { intrinsics: intrinsics.clone() };
     let mut partial = BundleProblem {
         cameras: linear_poses.iter().map(pose_block).collect(),
@@ -273,7 +274,7 @@ pub fn reconstruct(
         fixed_cameras: vec![],
     };
     let partial_opts = BundleOptions { mode: BundleMode::Partial, max_iterations: options.max_iterations, ..Default::default() };
-    let partial_report = bundle::solve(&model, &mut partial, &partial_opts, progress)?;
+    let partial_report = bundle::solve(&model, &mut partial, &partial_opts, &Staged { inner: progress, stage: "partial bundle adjustment" })?;
     let partial_cams: Vec<Camera> =
         partial.cameras.iter().zip(&intrinsics).map(|(b, i)| Camera { intrinsics: *i, pose: block_pose(b) }).collect();
 
@@ -293,11 +294,10 @@ pub fn reconstruct(
         };
         set_priors(&mut problem, &point_keys, rig, options, initial_sigma);
         let opts = BundleOptions { mode: BundleMode::Full, loss, max_iterations: options.max_iterations, ..Default::default() };
-        progress.update("robust bundle adjustment", 0.0);
-        full_iterations += bundle::solve(&model, &mut problem, &opts, progress)?.iterations;
+        let staged = Staged { inner: progress, stage: "robust bundle adjustment" };
+        full_iterations += bundle::solve(&model, &mut problem, &opts, &staged)?.iterations;
         let res = bundle::residuals(&model, &problem);
-        let sigma = bundle::robust_sigma_px(&res);
-        let threshold = options.reject_sigmas * sigma;
+        let threshold = options.reject_sigmas * pixel_noise_px(&problem, &res, n_cams);
         let before = problem.observations.len();
         let kept: Vec<Observation> =
             problem.observations.iter().zip(&res).filter(|(_, r)| r.norm() <= threshold).map(|(o, _)| *o).collect();
@@ -307,10 +307,9 @@ pub fn reconstruct(
     let sigma_now = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
     let opts = BundleOptions { mode: BundleMode::Full, max_iterations: options.max_iterations, covariance: true, ..Default::default() };
-    progress.update("full bundle adjustment", 0.0);
-    let full = bundle::solve(&model, &mut problem, &opts, progress)?;
+    let full = bundle::solve(&model, &mut problem, &opts, &Staged { inner: progress, stage: "full bundle adjustment" })?;
     full_iterations += full.iterations;
-    let final_sigma = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
+    let final_sigma = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
 
     // 4. Collect.
     let mut trajectories = Trajectories::new(tracks.t_s.clone(), markers);
@@ -342,9 +341,6 @@ pub fn reconstruct(
             }
         })
         .collect();
-    // The weak priors only fix the 7-DOF similarity gauge; they add no redundancy.
-    let m = 2 * problem.observations.len();
-    let n = 6 * n_cams + 3 * problem.points.len() - GAUGE_DOF;
     let summary = Summary {
         reprojection_rms_px: StageRms { resection: resection_rms, partial_ba: partial_report.rms_px, full_ba: full.rms_px },
         cameras,
@@ -357,7 +353,7 @@ pub fn reconstruct(
         rejected_observations: rejected,
         rejected_reference_observations: rejected_reference,
         points: counts.iter().filter(|&&c| c >= 2).count(),
-        redundancy: (m as f64 - n as f64) / m as f64,
+        redundancy: redundancy(&problem, n_cams),
         noise_sigma_px: final_sigma,
         iterations: Iterations { partial_ba: partial_report.iterations, full_ba: full_iterations },
         seconds: started.elapsed().as_secs_f64(),
@@ -529,6 +525,19 @@ fn robust_triangulate(views: &mut Vec<View>) -> Option<Vector3<f64>> {
             .0;
         views.remove(best);
     }
+}
+
+/// Redundancy (m − n)/m of a full problem; the weak priors only fix the gauge.
+fn redundancy(problem: &BundleProblem<6>, n_cams: usize) -> f64 {
+    let m = 2 * problem.observations.len();
+    let n = 6 * n_cams + 3 * problem.points.len() - GAUGE_DOF;
+    (m as f64 - n as f64) / m as f64
+}
+
+/// Pixel noise σ per coordinate estimated from residuals (px), corrected for the
+/// shrinking of least-squares residuals.
+fn pixel_noise_px(problem: &BundleProblem<6>, residuals: &[Vector2<f64>], n_cams: usize) -> f64 {
+    bundle::robust_sigma_px(residuals) / redundancy(problem, n_cams).max(f64::EPSILON).sqrt()
 }
 
 fn set_priors(problem: &mut BundleProblem<6>, keys: &[(usize, usize)], rig: &Rig, options: &ReconstructOptions, sigma_px: f64) {

@@ -1,0 +1,250 @@
+//! Subcommands: `synth tracks`, `reconstruct`, `demo`, `bal`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand};
+use oscilens_core::bundle::models::BalModel;
+use oscilens_core::bundle::{self, BundleOptions};
+use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
+use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
+use oscilens_core::progress::Progress;
+use oscilens_core::rig::Rig;
+use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+use oscilens_core::tracks::Tracks2d;
+
+/// Oscilens: non-contact vibration measurement with cameras.
+#[derive(Debug, Parser)]
+#[command(name = "oscilens", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Synthetic recordings with ground truth.
+    Synth {
+        #[command(subcommand)]
+        what: SynthCommand,
+    },
+    /// 2-D tracks → 3-D trajectories: resection, partial BA, full BA.
+    Reconstruct(ReconstructArgs),
+    /// The embedded default: synthesise the 4-camera mode-1 rig, reconstruct it and
+    /// report the errors against the truth.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+    },
+    /// Solve a "Bundle Adjustment in the Large" problem and print its costs.
+    Bal(BalArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum SynthCommand {
+    /// Writes rig.json, tracks2d.csv and truth.csv of a synthetic beam rig.
+    Tracks(SynthTracksArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SynthTracksArgs {
+    /// Preset: beam-mode1 or beam-mode2.
+    #[arg(long, default_value = "beam-mode1")]
+    preset: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of frames.
+    #[arg(long, default_value_t = SynthOptions::default().frames)]
+    frames: usize,
+    /// Gaussian pixel noise per coordinate (px).
+    #[arg(long, default_value_t = SynthOptions::default().noise_px)]
+    noise_px: f64,
+    /// Fraction of observations dropped.
+    #[arg(long, default_value_t = SynthOptions::default().drop_fraction)]
+    drop: f64,
+    /// Fraction of observations replaced by gross outliers.
+    #[arg(long, default_value_t = 0.0)]
+    outliers: f64,
+    /// Size of the gross outliers (px).
+    #[arg(long, default_value_t = SynthOptions::default().outlier_px)]
+    outlier_px: f64,
+    /// Number of cameras.
+    #[arg(long, default_value_t = SynthOptions::default().cameras)]
+    cameras: usize,
+    /// Marker rows along the beam (1–10).
+    #[arg(long, default_value_t = SynthOptions::default().rows)]
+    rows: usize,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = SynthOptions::default().seed)]
+    seed: u64,
+}
+
+#[derive(Debug, clap::Args)]
+struct ReconstructArgs {
+    /// The rig (intrinsics and nominal grid).
+    #[arg(long)]
+    rig: PathBuf,
+    /// The 2-D tracks (tracks2d.csv).
+    #[arg(long)]
+    tracks: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reference geometry: rest:N (frame N at rest) or mean.
+    #[arg(long, default_value = "rest:0")]
+    reference: String,
+    /// Robust loss of the full adjustment: cauchy, huber or none.
+    #[arg(long, default_value = "cauchy")]
+    loss: String,
+    /// Uncertainty of the nominal grid coordinates (mm), used as the gauge prior.
+    #[arg(long, default_value_t = ReconstructOptions::default().prior_sigma_mm)]
+    prior_sigma_mm: f64,
+}
+
+#[derive(Debug, clap::Args)]
+struct BalArgs {
+    /// The BAL problem file.
+    file: PathBuf,
+    /// Stop when the relative cost reduction falls below this.
+    #[arg(long, default_value_t = 1e-10)]
+    ftol: f64,
+    /// Iteration limit.
+    #[arg(long, default_value_t = 200)]
+    max_iterations: usize,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Prints each new stage to stderr.
+struct StderrProgress {
+    last: Mutex<String>,
+}
+
+impl StderrProgress {
+    fn new() -> Self {
+        Self { last: Mutex::new(String::new()) }
+    }
+}
+
+impl Progress for StderrProgress {
+    fn update(&self, stage: &str, _fraction: f64) {
+        let Ok(mut last) = self.last.lock() else { return };
+        if *last != stage {
+            let _ = writeln!(std::io::stderr(), "… {stage}");
+            *last = stage.to_string();
+        }
+    }
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Synth { what: SynthCommand::Tracks(a) } => synth_tracks(a),
+        Command::Reconstruct(a) => run_reconstruct(a),
+        Command::Demo { out } => run_demo(out),
+        Command::Bal(a) => run_bal(a),
+    }
+}
+
+fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
+    let Some(preset) = Preset::from_name(&a.preset) else {
+        let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+        bail!("unknown preset {:?}; the presets are {}", a.preset, names.join(", "));
+    };
+    let opts = SynthOptions {
+        preset,
+        frames: a.frames,
+        cameras: a.cameras,
+        rows: a.rows,
+        noise_px: a.noise_px,
+        drop_fraction: a.drop,
+        outlier_fraction: a.outliers,
+        outlier_px: a.outlier_px,
+        seed: a.seed,
+    };
+    let rec = synthesize(&opts)?;
+    write_synthetic(&rec, &a.out)?;
+    println!(
+        "wrote {} observations of {} markers × {} frames by {} cameras to {}",
+        rec.tracks.observations.len(),
+        rec.rig.grid.markers(),
+        opts.frames,
+        opts.cameras,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn run_reconstruct(a: ReconstructArgs) -> anyhow::Result<()> {
+    let reference: Reference = a.reference.parse().map_err(anyhow::Error::msg).context("--reference")?;
+    let loss: RobustLoss = a.loss.parse().map_err(anyhow::Error::msg).context("--loss")?;
+    if !(a.prior_sigma_mm > 0.0 && a.prior_sigma_mm.is_finite()) {
+        bail!("--prior-sigma-mm must be a positive number of millimetres, found {}", a.prior_sigma_mm);
+    }
+    let rig = Rig::read(&a.rig)?;
+    let tracks = Tracks2d::read(&a.tracks, &rig)?;
+    let options = ReconstructOptions { reference, loss, prior_sigma_mm: a.prior_sigma_mm, ..Default::default() };
+    let recon = reconstruct(&rig, &tracks, &options, &StderrProgress::new())?;
+    write_reconstruction(&recon, &a.out)?;
+    let s = &recon.summary;
+    println!(
+        "reprojection RMS: resection {:.3} px, partial BA {:.3} px, full BA {:.4} px; {} points, {} observations rejected; results in {}",
+        s.reprojection_rms_px.resection,
+        s.reprojection_rms_px.partial_ba,
+        s.reprojection_rms_px.full_ba,
+        s.points,
+        s.rejected_observations,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn run_demo(out: PathBuf) -> anyhow::Result<()> {
+    let outcome = demo::run_demo(Some(&out), &StderrProgress::new())?;
+    print!("{}", outcome.text());
+    println!("results in {}", out.display());
+    Ok(())
+}
+
+fn run_bal(a: BalArgs) -> anyhow::Result<()> {
+    let name = a.file.display().to_string();
+    let text = std::fs::read_to_string(&a.file).with_context(|| format!("{name}: cannot read"))?;
+    let mut problem = oscilens_core::bal::parse(&text, &name)?;
+    let options = BundleOptions { max_iterations: a.max_iterations, function_tolerance: a.ftol, ..Default::default() };
+    let report = bundle::solve(&BalModel, &mut problem, &options, &StderrProgress::new())?;
+    if a.json {
+        let j = serde_json::json!({
+            "cameras": problem.cameras.len(),
+            "points": problem.points.len(),
+            "observations": problem.observations.len(),
+            "initial_cost": report.initial_cost,
+            "final_cost": report.final_cost,
+            "iterations": report.iterations,
+            "termination": report.termination,
+            "seconds": report.seconds,
+        });
+        println!("{j}");
+    } else {
+        println!(
+            "{}: {} cameras, {} points, {} observations\ninitial cost {:.6e}\nfinal cost   {:.6e}\niterations   {} ({:?})\nseconds      {:.3}",
+            name,
+            problem.cameras.len(),
+            problem.points.len(),
+            problem.observations.len(),
+            report.initial_cost,
+            report.final_cost,
+            report.iterations,
+            report.termination,
+            report.seconds
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,68 @@
+//! Reading the inputs and writing the results of the pipeline steps, so that the CLI
+//! and the GUI produce the same files.
+//!
+//! - synthetic recording: `rig.json`, `tracks2d.csv`, `truth.csv` (+ `truth_rig.json`
+//!   with the true camera poses);
+//! - reconstruction: `trajectories.csv`, `covariance.csv`
+//!   (`frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm2,sxz_mm2,syz_mm2`), `summary.json`.
+
+use std::io::Write;
+use std::path::Path;
+
+use super::{PipelineError, Reconstruction};
+use crate::report::{AtomicFile, write_atomic};
+use crate::synth::SyntheticRecording;
+
+/// Header of `covariance.csv`.
+pub const COVARIANCE_HEADER: &str = "frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm2,sxz_mm2,syz_mm2";
+
+fn io_error(path: &Path, source: std::io::Error) -> PipelineError {
+    PipelineError::Io { path: path.display().to_string(), source }
+}
+
+/// Creates `dir` (and parents) if needed.
+pub fn ensure_dir(dir: &Path) -> Result<(), PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))
+}
+
+/// Writes a synthetic recording into `dir`.
+pub fn write_synthetic(rec: &SyntheticRecording, dir: &Path) -> Result<(), PipelineError> {
+    ensure_dir(dir)?;
+    rec.rig.write(&dir.join("rig.json"))?;
+    rec.true_rig.write(&dir.join("truth_rig.json"))?;
+    rec.tracks.write(&dir.join("tracks2d.csv"), &rec.rig)?;
+    rec.truth.write(&dir.join("truth.csv"))?;
+    Ok(())
+}
+
+/// Writes a reconstruction into `dir`.
+pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), PipelineError> {
+    ensure_dir(dir)?;
+    recon.trajectories.write(&dir.join("trajectories.csv"))?;
+    let cov_path = dir.join("covariance.csv");
+    let io = |e| io_error(&cov_path, e);
+    let mut file = AtomicFile::create(&cov_path).map_err(io)?;
+    writeln!(file, "{COVARIANCE_HEADER}").map_err(io)?;
+    let markers = recon.trajectories.markers;
+    for (i, c) in recon.covariances.iter().enumerate() {
+        if let Some(c) = c {
+            writeln!(
+                file,
+                "{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+                i / markers,
+                i % markers,
+                c[(0, 0)],
+                c[(1, 1)],
+                c[(2, 2)],
+                c[(0, 1)],
+                c[(0, 2)],
+                c[(1, 2)]
+            )
+            .map_err(io)?;
+        }
+    }
+    file.commit().map_err(io)?;
+    let summary_path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&recon.summary).expect("summary serialises");
+    write_atomic(&summary_path, text.as_bytes()).map_err(|e| io_error(&summary_path, e))
+}
