@@ -436,21 +436,26 @@ pub fn triangulate_linear(views: &[View]) -> Result<Vector3<f64>, GeometryError>
     if views.len() < 2 {
         return Err(GeometryError::TooFewPoints { method: "triangulation", needed: 2, found: views.len() });
     }
-    let mut a = DMatrix::<f64>::zeros(2 * views.len(), 4);
-    for (i, v) in views.iter().enumerate() {
+    // Normal matrix AᵀA of the homogeneous system (rows normalised); its smallest
+    // eigenvector is the linear solution, which the refinement then polishes.
+    let mut ata = Matrix4::zeros();
+    for v in views {
         let n = v.camera.intrinsics.normalised_from_pixel(v.pixel)?;
         let r = v.camera.pose.rotation.matrix();
         let t = v.camera.pose.translation;
         let p = |row: usize| Vector4::new(r[(row, 0)], r[(row, 1)], r[(row, 2)], t[row]);
-        let row0 = p(0) - p(2) * n.x;
-        let row1 = p(1) - p(2) * n.y;
-        let (row0, row1) = (row0 / row0.norm(), row1 / row1.norm());
-        for k in 0..4 {
-            a[(2 * i, k)] = row0[k];
-            a[(2 * i + 1, k)] = row1[k];
+        for row in [p(0) - p(2) * n.x, p(1) - p(2) * n.y] {
+            let row = row / row.norm();
+            ata += row * row.transpose();
         }
     }
-    let h = null_vector(a, 4).map_err(|_| GeometryError::Degenerate { what: "rays are parallel or coincide" })?;
+    let eig = ata.symmetric_eigen();
+    let mut order = [0usize, 1, 2, 3];
+    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    if !(eig.eigenvalues[order[1]] > DEGENERACY_RATIO * eig.eigenvalues[order[3]]) {
+        return Err(GeometryError::Degenerate { what: "rays are parallel or coincide" });
+    }
+    let h: Vector4<f64> = eig.eigenvectors.column(order[0]).into();
     if h[3].abs() < 1e-12 * h.norm() {
         return Err(GeometryError::Degenerate { what: "the point lies at infinity (parallel rays)" });
     }

@@ -18,7 +18,7 @@ use crate::camera::{Camera, Intrinsics, Pose};
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File path.
         path: String,
@@ -156,7 +156,8 @@ impl Rig {
             path: path.into(),
             line: e.line(),
             column: e.column(),
-            message: e.to_string(),
+            // serde_json appends " at line L column C", which the variant already says.
+            message: e.to_string().split(" at line ").next().unwrap_or_default().to_string(),
         })?;
         rig.validate(path)?;
         Ok(rig)

@@ -23,7 +23,7 @@ pub const TRAJECTORY_HEADER: [&str; 6] = ["frame", "t_s", "marker", "x_mm", "y_m
 #[derive(Debug, thiserror::Error)]
 pub enum TracksError {
     /// The file could not be opened, read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File path.
         path: String,

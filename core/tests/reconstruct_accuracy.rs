@@ -88,22 +88,3 @@ fn mean_reference_works_without_a_rest_frame() {
     let opts = SynthOptions { frames: 400, ..SynthOptions::default() };
     check(opts, ReconstructOptions { reference: Reference::Mean, ..Default::default() });
 }
-
-#[test]
-#[ignore]
-fn debug_outliers() {
-    let opts = SynthOptions { outlier_fraction: 0.01, outlier_px: 50.0, ..SynthOptions::default() };
-    let rec = synthesize(&opts).unwrap();
-    let result = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &Silent).unwrap();
-    println!("{:?} rejected {} ref {}", result.summary.reprojection_rms_px, result.summary.rejected_observations, result.summary.rejected_reference_observations);
-    for f in 0..rec.truth.frames() {
-        for j in 0..30 {
-            if let (Some(a), Some(b)) = (result.trajectories.get(f, j), rec.truth.get(f, j)) {
-                if (a - b).norm() > 0.2 {
-                    let obs: Vec<_> = rec.tracks.observations.iter().zip(&rec.is_outlier).filter(|(o, _)| o.frame as usize == f && o.marker as usize == j).map(|(o, out)| (o.camera, *out)).collect();
-                    println!("frame {f} marker {j}: error {:.3} mm, views {obs:?}", (a - b).norm());
-                }
-            }
-        }
-    }
-}

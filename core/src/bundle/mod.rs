@@ -192,10 +192,12 @@ impl Default for BundleOptions {
             mode: BundleMode::Full,
             loss: Loss::Squared,
             max_iterations: 100,
-            function_tolerance: 1e-10,
+            // Near the optimum a relative change of 1e-8 in ½Σr² leaves the parameters
+            // within a small fraction of their standard deviations.
+            function_tolerance: 1e-8,
             gradient_tolerance: 1e-12,
             parameter_tolerance: 1e-10,
-            initial_damping: 1e-4,
+            initial_damping: 1e-8,
             covariance: false,
         }
     }
@@ -304,30 +306,55 @@ fn camera_offsets<const C: usize>(problem: &BundleProblem<C>, mode: BundleMode) 
     (offsets, next)
 }
 
-/// Per-chunk accumulation of the reduced system.
-struct Reduced {
-    s: DMatrix<f64>,
-    b: DVector<f64>,
-    cost: f64,
+/// Per-thread accumulation of the reduced camera system in fixed-size C×C blocks
+/// (upper triangle only; block (a, c) at a·K + c for K free cameras).
+struct BlockSystem<const C: usize> {
+    free: usize,
+    s: Vec<SMatrix<f64, C, C>>,
+    b: Vec<SVector<f64, C>>,
+    u_diag: Vec<SVector<f64, C>>,
+    grad: Vec<SVector<f64, C>>,
+    point_grad_max: f64,
     valid: bool,
 }
 
-impl Reduced {
-    fn new(n: usize) -> Self {
-        Self { s: DMatrix::zeros(n, n), b: DVector::zeros(n), cost: 0.0, valid: true }
+impl<const C: usize> BlockSystem<C> {
+    fn new(free: usize) -> Self {
+        Self {
+            free,
+            s: vec![SMatrix::zeros(); free * free],
+            b: vec![SVector::zeros(); free],
+            u_diag: vec![SVector::zeros(); free],
+            grad: vec![SVector::zeros(); free],
+            point_grad_max: 0.0,
+            valid: true,
+        }
     }
+
     fn merge(mut self, other: Self) -> Self {
-        self.s += other.s;
-        self.b += other.b;
-        self.cost += other.cost;
+        self.s.iter_mut().zip(&other.s).for_each(|(a, b)| *a += b);
+        self.b.iter_mut().zip(&other.b).for_each(|(a, b)| *a += b);
+        self.u_diag.iter_mut().zip(&other.u_diag).for_each(|(a, b)| *a += b);
+        self.grad.iter_mut().zip(&other.grad).for_each(|(a, b)| *a += b);
+        self.point_grad_max = self.point_grad_max.max(other.point_grad_max);
         self.valid &= other.valid;
         self
     }
 }
 
+/// The damped reduced system `S δc = b`, with the camera gradient and damping terms.
+struct ReducedSystem {
+    s: DMatrix<f64>,
+    b: DVector<f64>,
+    grad: DVector<f64>,
+    damping: DVector<f64>,
+    point_grad_max: f64,
+}
+
 /// Linearised contribution of one observation.
 struct Linearised<const C: usize> {
-    offset: Option<usize>,
+    /// Index of the camera among the free cameras.
+    block: Option<usize>,
     jc: SMatrix<f64, 2, C>,
     r: Vector2<f64>,
     w: f64,
@@ -438,16 +465,12 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             })
             .collect();
         let new_prepared = prepare(&new_cams);
-        let back = ctx.back_substitute(lambda, &delta_c.delta, &mut new_points);
+        let back = ctx.step_points_and_cost(lambda, &delta_c.delta, &new_prepared, &mut new_points);
         let predicted = delta_c.predicted + back.predicted;
         let step_norm2 = delta_c.delta.norm_squared() + back.step_norm2;
         let param_norm2 = problem.cameras.iter().map(|c| c.norm_squared()).sum::<f64>()
             + if points_free { problem.points.iter().map(|p| p.norm_squared()).sum::<f64>() } else { 0.0 };
-        let new_cost = if back.valid {
-            total_cost(model, &new_prepared, &new_points, &problem.observations, &prior_of, options.loss)
-        } else {
-            None
-        };
+        let new_cost = back.cost;
         let tol = options.parameter_tolerance;
         match new_cost {
             Some(nc) if predicted > 0.0 && (cost - nc) / predicted > 1e-3 => {
@@ -538,27 +561,31 @@ struct ReducedSolution {
 
 /// Solves the damped reduced system; returns the camera step, the camera part of the
 /// predicted reduction and the largest scaled gradient entry of the whole problem.
-fn solve_reduced(system: (Reduced, DVector<f64>, DVector<f64>, f64), n_red: usize) -> Option<(ReducedSolution, f64)> {
-    let (reduced, grad_c, damp_c, point_grad_max) = system;
-    let cam_grad_max = grad_c.iter().zip(damp_c.iter()).map(|(g, d)| g.abs() / d.sqrt().max(1e-300)).fold(0.0_f64, f64::max);
+fn solve_reduced(system: ReducedSystem, n_red: usize) -> Option<(ReducedSolution, f64)> {
+    let ReducedSystem { s, b, grad, damping, point_grad_max } = system;
+    let cam_grad_max = grad
+        .iter()
+        .zip(damping.iter())
+        .map(|(g, d)| g.abs() / d.sqrt().max(1e-300))
+        .fold(0.0_f64, f64::max);
     let grad_max = cam_grad_max.max(point_grad_max);
     if n_red == 0 {
         return Some((ReducedSolution { delta: DVector::zeros(0), predicted: 0.0 }, grad_max));
     }
-    let chol = reduced.s.cholesky()?;
-    let delta = chol.solve(&reduced.b);
+    let delta = s.cholesky()?.solve(&b);
     if delta.iter().any(|v| !v.is_finite()) {
         return None;
     }
     // L(0) − L(δ) = ½ δᵀ(λDδ − g) for the camera unknowns.
-    let predicted = 0.5 * delta.iter().zip(grad_c.iter()).zip(damp_c.iter()).map(|((d, g), dd)| d * (dd * d - g)).sum::<f64>();
+    let predicted = 0.5 * delta.iter().zip(grad.iter()).zip(damping.iter()).map(|((d, g), dd)| d * (dd * d - g)).sum::<f64>();
     Some((ReducedSolution { delta, predicted }, grad_max))
 }
 
-struct BackSubstitution {
+struct StepOutcome {
     predicted: f64,
     step_norm2: f64,
-    valid: bool,
+    /// Cost at the trial parameters; None where the model is undefined there.
+    cost: Option<f64>,
 }
 
 /// Everything a pass over the points needs.
@@ -599,7 +626,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 g += proj.d_point.transpose() * r * w;
             }
             let w_cp = proj.d_camera.transpose() * proj.d_point * w;
-            scratch.push(Linearised { offset: self.offsets[o.camera as usize], jc: proj.d_camera, w_cp, r, w });
+            scratch.push(Linearised { block: self.offsets[o.camera as usize].map(|o| o / C), jc: proj.d_camera, w_cp, r, w });
         }
         if let Some((c, wp)) = self.prior_of[j] {
             if self.points_free {
@@ -610,124 +637,148 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
         Some((v, g))
     }
 
-    /// Builds the damped reduced camera system; also returns the camera gradient, the
-    /// camera damping diagonal and the largest scaled point-gradient entry.
-    fn reduced_system(&self, lambda: f64) -> Option<(Reduced, DVector<f64>, DVector<f64>, f64)> {
-        let n = self.n_red;
+    /// Builds the damped reduced camera system `S = U* − W V*⁻¹ Wᵀ`,
+    /// `b = −g_c + W V*⁻¹ g_p`, in one parallel pass over the points.
+    fn reduced_system(&self, lambda: f64) -> Option<ReducedSystem> {
+        let free = self.n_red / C;
         let n_points = self.problem.points.len();
         let chunks: Vec<usize> = (0..n_points.div_ceil(POINTS_PER_CHUNK)).collect();
-        let (mut reduced, u_diag, grad_c, pmax): (Reduced, DVector<f64>, DVector<f64>, f64) = chunks
+        let acc = chunks
             .par_iter()
             .fold(
-                || (Reduced::new(n), DVector::zeros(n), DVector::zeros(n), 0.0_f64),
-                |(mut acc, mut u_diag, mut grad_c, mut pmax), &chunk| {
+                || BlockSystem::<C>::new(free),
+                |mut acc, &chunk| {
                     let mut scratch = Vec::new();
                     let end = ((chunk + 1) * POINTS_PER_CHUNK).min(n_points);
                     for j in chunk * POINTS_PER_CHUNK..end {
-                        let Some((v, g)) = self.linearise_point(j, &mut scratch) else {
+                        if !acc.valid || !self.accumulate_point(j, lambda, &mut scratch, &mut acc) {
                             acc.valid = false;
-                            return (acc, u_diag, grad_c, pmax);
-                        };
-                        // Camera blocks U and gradient.
-                        for l in &scratch {
-                            let Some(o) = l.offset else { continue };
-                            let u = l.jc.transpose() * l.jc * l.w;
-                            let gc = l.jc.transpose() * l.r * l.w;
-                            let mut block = acc.s.view_mut((o, o), (C, C));
-                            block += u;
-                            for i in 0..C {
-                                u_diag[o + i] += u[(i, i)];
-                                grad_c[o + i] += gc[i];
-                            }
-                        }
-                        if !self.points_free {
-                            continue;
-                        }
-                        for i in 0..3 {
-                            pmax = pmax.max(g[i].abs() / v[(i, i)].clamp(MIN_DIAGONAL, MAX_DIAGONAL).sqrt());
-                        }
-                        let Some(v_inv) = damped(&v, lambda).try_inverse() else {
-                            acc.valid = false;
-                            return (acc, u_diag, grad_c, pmax);
-                        };
-                        // Schur: S −= W V⁻¹ Wᵀ, b += W V⁻¹ g.
-                        for a in &scratch {
-                            let Some(oa) = a.offset else { continue };
-                            let wa_vinv = a.w_cp * v_inv;
-                            let mut b = acc.b.rows_mut(oa, C);
-                            b += wa_vinv * g;
-                            for c in &scratch {
-                                let Some(oc) = c.offset else { continue };
-                                let mut block = acc.s.view_mut((oa, oc), (C, C));
-                                block -= wa_vinv * c.w_cp.transpose();
-                            }
+                            break;
                         }
                     }
-                    (acc, u_diag, grad_c, pmax)
+                    acc
                 },
             )
-            .reduce(
-                || (Reduced::new(n), DVector::zeros(n), DVector::zeros(n), 0.0_f64),
-                |a, b| (a.0.merge(b.0), a.1 + b.1, a.2 + b.2, a.3.max(b.3)),
-            );
-        if !reduced.valid {
+            .reduce(|| BlockSystem::<C>::new(free), BlockSystem::merge);
+        if !acc.valid {
             return None;
         }
-        let damp: DVector<f64> = u_diag.map(|d| d.clamp(MIN_DIAGONAL, MAX_DIAGONAL));
-        for i in 0..n {
-            reduced.s[(i, i)] += lambda * damp[i];
+        let n = self.n_red;
+        let mut s = DMatrix::zeros(n, n);
+        let mut b = DVector::zeros(n);
+        let mut grad = DVector::zeros(n);
+        let mut damping = DVector::zeros(n);
+        for a in 0..free {
+            for c in a..free {
+                let block = &acc.s[a * free + c];
+                s.view_mut((a * C, c * C), (C, C)).copy_from(block);
+                if c != a {
+                    s.view_mut((c * C, a * C), (C, C)).copy_from(&block.transpose());
+                }
+            }
+            for i in 0..C {
+                let d = lambda * acc.u_diag[a][i].clamp(MIN_DIAGONAL, MAX_DIAGONAL);
+                s[(a * C + i, a * C + i)] += d;
+                damping[a * C + i] = d;
+                grad[a * C + i] = acc.grad[a][i];
+                b[a * C + i] = acc.b[a][i] - acc.grad[a][i];
+            }
         }
-        reduced.b -= &grad_c;
-        Some((reduced, grad_c, damp * lambda, pmax))
+        Some(ReducedSystem { s, b, grad, damping, point_grad_max: acc.point_grad_max })
+    }
+
+    /// Adds point j's observations to the reduced system; false where undefined.
+    fn accumulate_point(&self, j: usize, lambda: f64, scratch: &mut Vec<Linearised<C>>, acc: &mut BlockSystem<C>) -> bool {
+        let Some((v, g)) = self.linearise_point(j, scratch) else { return false };
+        for l in scratch.iter() {
+            let Some(a) = l.block else { continue };
+            let u = l.jc.transpose() * l.jc * l.w;
+            acc.s[a * acc.free + a] += u;
+            acc.u_diag[a] += u.diagonal();
+            acc.grad[a] += l.jc.transpose() * l.r * l.w;
+        }
+        if !self.points_free {
+            return true;
+        }
+        for i in 0..3 {
+            acc.point_grad_max = acc.point_grad_max.max(g[i].abs() / v[(i, i)].clamp(MIN_DIAGONAL, MAX_DIAGONAL).sqrt());
+        }
+        let Some(v_inv) = damped(&v, lambda).try_inverse() else { return false };
+        for la in scratch.iter() {
+            let Some(a) = la.block else { continue };
+            let wa_vinv = la.w_cp * v_inv;
+            acc.b[a] += wa_vinv * g;
+            for lc in scratch.iter() {
+                let Some(c) = lc.block else { continue };
+                // Upper triangle only (the lower is its transpose); a diagonal block
+                // takes every ordered pair of its camera's observations.
+                if c >= a {
+                    acc.s[a * acc.free + c] -= wa_vinv * lc.w_cp.transpose();
+                }
+            }
+        }
+        true
     }
 
     /// Back-substitutes the point steps `δp_j = −V_j*⁻¹ (g_j + Σ W_kjᵀ δc_k)` into
-    /// `new_points`, with the point part of the predicted reduction.
-    fn back_substitute(
+    /// `new_points` and evaluates the cost at the new cameras and points in the same
+    /// pass; returns the point part of the predicted reduction too.
+    fn step_points_and_cost(
         &self,
         lambda: f64,
         delta_c: &DVector<f64>,
+        new_prepared: &[M::Prepared],
         new_points: &mut [Vector3<f64>],
-    ) -> BackSubstitution {
-        if !self.points_free {
-            return BackSubstitution { predicted: 0.0, step_norm2: 0.0, valid: true };
-        }
-        let (predicted, step_norm2, valid) = new_points
+    ) -> StepOutcome {
+        let loss = self.options.loss;
+        let (predicted, step_norm2, cost) = new_points
             .par_chunks_mut(POINTS_PER_CHUNK)
             .enumerate()
             .map(|(chunk, out)| {
                 let mut scratch = Vec::new();
-                let mut predicted = 0.0;
-                let mut step2 = 0.0;
+                let (mut predicted, mut step2, mut cost) = (0.0, 0.0, 0.0);
                 for (i, slot) in out.iter_mut().enumerate() {
                     let j = chunk * POINTS_PER_CHUNK + i;
-                    let Some((v, g)) = self.linearise_point(j, &mut scratch) else { return (0.0, 0.0, false) };
-                    let vd = damped(&v, lambda);
-                    let Some(v_inv) = vd.try_inverse() else { return (0.0, 0.0, false) };
-                    let mut rhs = g;
-                    for l in &scratch {
-                        let Some(o) = l.offset else { continue };
-                        let dc = SVector::<f64, C>::from_iterator(delta_c.rows(o, C).iter().copied());
-                        rhs += l.w_cp.transpose() * dc;
+                    let point = if self.points_free {
+                        let Some((v, g)) = self.linearise_point(j, &mut scratch) else { return (0.0, 0.0, None) };
+                        let vd = damped(&v, lambda);
+                        let Some(v_inv) = vd.try_inverse() else { return (0.0, 0.0, None) };
+                        let mut rhs = g;
+                        for l in &scratch {
+                            let Some(a) = l.block else { continue };
+                            let dc = SVector::<f64, C>::from_iterator(delta_c.rows(a * C, C).iter().copied());
+                            rhs += l.w_cp.transpose() * dc;
+                        }
+                        let dp = -(v_inv * rhs);
+                        // ½ δᵀ(λDδ − g) for this point's unknowns.
+                        predicted += 0.5 * (dp.dot(&((vd - v) * dp)) - dp.dot(&g));
+                        step2 += dp.norm_squared();
+                        self.problem.points[j] + dp
+                    } else {
+                        self.problem.points[j]
+                    };
+                    *slot = point;
+                    for &oi in self.index.of(j) {
+                        let o = &self.problem.observations[oi as usize];
+                        let Some(p) = self.model.project(&new_prepared[o.camera as usize], &point, false) else {
+                            return (0.0, 0.0, None);
+                        };
+                        cost += loss.evaluate((p.pixel - o.pixel).norm_squared()).0;
                     }
-                    let dp = -(v_inv * rhs);
-                    // ½ δᵀ(λDδ − g) for this point's unknowns.
-                    let dd = vd - v;
-                    predicted += 0.5 * (dp.dot(&(dd * dp)) - dp.dot(&g));
-                    step2 += dp.norm_squared();
-                    *slot = self.problem.points[j] + dp;
+                    if let Some((c, w)) = self.prior_of[j] {
+                        cost += w * (point - c).norm_squared();
+                    }
                 }
-                (predicted, step2, true)
+                (predicted, step2, Some(cost))
             })
-            .reduce(|| (0.0, 0.0, true), |a, b| (a.0 + b.0, a.1 + b.1, a.2 && b.2));
-        BackSubstitution { predicted, step_norm2, valid }
+            .reduce(|| (0.0, 0.0, Some(0.0)), |a, b| (a.0 + b.0, a.1 + b.1, a.2.zip(b.2).map(|(x, y)| x + y)));
+        StepOutcome { predicted, step_norm2, cost: cost.map(|c| 0.5 * c).filter(|c| c.is_finite()) }
     }
 
     /// Per-point covariance `σ̂²(V⁻¹ + V⁻¹WᵀS⁻¹WV⁻¹)` at the solution (no damping).
     fn point_covariances(&self, factor: f64) -> Option<Vec<Matrix3<f64>>> {
         let s_inv = if self.n_red > 0 {
-            let (reduced, _, _, _) = self.reduced_system(0.0)?;
-            Some(reduced.s.cholesky()?.inverse())
+            Some(self.reduced_system(0.0)?.s.cholesky()?.inverse())
         } else {
             None
         };
@@ -741,7 +792,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                     // Y_k = V⁻¹ W_kjᵀ (3×C), cov += Σ_kl Y_k S⁻¹_kl Y_lᵀ.
                     let ys: Vec<(usize, SMatrix<f64, 3, C>)> = scratch
                         .iter()
-                        .filter_map(|l| l.offset.map(|o| (o, v_inv * l.w_cp.transpose())))
+                        .filter_map(|l| l.block.map(|a| (a * C, v_inv * l.w_cp.transpose())))
                         .collect();
                     for (oa, ya) in &ys {
                         for (ob, yb) in &ys {

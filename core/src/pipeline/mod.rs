@@ -51,7 +51,7 @@ pub enum PipelineError {
     #[error(transparent)]
     Synth(#[from] SynthError),
     /// A result could not be written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// File path.
         path: String,

@@ -42,6 +42,8 @@ use super::PipelineError;
 const RESECTION_REJECT_SIGMAS: f64 = 5.0;
 /// Lower bound of that threshold (px): the nominal grid's own errors reach ~1 px.
 const RESECTION_REJECT_MIN_PX: f64 = 3.0;
+/// Relative cost reduction at which the robust stage stops.
+const ROBUST_STAGE_FUNCTION_TOLERANCE: f64 = 1e-6;
 /// Degrees of freedom of the similarity gauge (rotation, translation, scale).
 const GAUGE_DOF: usize = 7;
 /// Random minimal samples tried by the robust resection.
@@ -293,7 +295,14 @@ pub fn reconstruct(
             _ => Loss::Cauchy { scale_px },
         };
         set_priors(&mut problem, &point_keys, rig, options, initial_sigma);
-        let opts = BundleOptions { mode: BundleMode::Full, loss, max_iterations: options.max_iterations, ..Default::default() };
+        // The final least-squares stage polishes, so the robust stage may stop early.
+        let opts = BundleOptions {
+            mode: BundleMode::Full,
+            loss,
+            max_iterations: options.max_iterations,
+            function_tolerance: ROBUST_STAGE_FUNCTION_TOLERANCE,
+            ..Default::default()
+        };
         let staged = Staged { inner: progress, stage: "robust bundle adjustment" };
         full_iterations += bundle::solve(&model, &mut problem, &opts, &staged)?.iterations;
         let res = bundle::residuals(&model, &problem);
