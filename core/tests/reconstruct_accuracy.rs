@@ -12,6 +12,9 @@ const MAX_FLOOR_RATIO: f64 = 1.3;
 const MAX_DISP_RMS_MM: f64 = 0.03;
 /// Final reprojection RMS within this fraction of the value the injected noise predicts.
 const MAX_RMS_DEVIATION: f64 = 0.15;
+/// The noise part of the error bars (covariance given the cameras) must match the noise
+/// floor, per axis and on average over the markers, to this fraction.
+const MAX_SIGMA_DEVIATION: f64 = 0.15;
 
 struct Outcome {
     worst_ratio: f64,
@@ -50,6 +53,16 @@ fn check(opts: SynthOptions, recon: ReconstructOptions) -> Outcome {
     assert!((rms / expected - 1.0).abs() <= MAX_RMS_DEVIATION, "final RMS {rms:.4} px, noise predicts {expected:.4} px");
     let st = s.reprojection_rms_px;
     assert!(st.resection > st.partial_ba && st.partial_ba > st.full_ba, "stage RMS must decrease: {st:?}");
+    for axis in 0..3 {
+        let actual = floor.iter().map(|e| e[axis]).sum::<f64>() / markers as f64;
+        let predicted = s.median_sigma_mm.given_cameras[axis];
+        assert!(
+            (predicted / actual - 1.0).abs() <= MAX_SIGMA_DEVIATION,
+            "axis {axis}: error bar {predicted:.5} mm vs noise floor {actual:.5} mm"
+        );
+        // The absolute error bar also holds the datum and camera uncertainty.
+        assert!(s.median_sigma_mm.absolute[axis] > predicted);
+    }
     println!("worst ratio to floor {worst_ratio:.3}, worst displacement RMS {worst_rms_mm:.5} mm");
     Outcome { worst_ratio, worst_rms_mm }
 }

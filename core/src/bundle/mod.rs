@@ -182,8 +182,12 @@ pub struct BundleOptions {
     pub parameter_tolerance: f64,
     /// Initial damping λ (multiplies the diagonal of JᵀJ).
     pub initial_damping: f64,
-    /// Compute per-point (and camera) covariances at the end.
+    /// Compute per-point covariances at the end.
     pub covariance: bool,
+    /// When the priors only fix the gauge (weak priors), its degrees of freedom (7 for
+    /// a similarity): the variance factor then counts the observations only, with
+    /// that many fewer unknowns. `None` treats the priors as data.
+    pub gauge_dof: Option<usize>,
 }
 
 impl Default for BundleOptions {
@@ -199,6 +203,7 @@ impl Default for BundleOptions {
             parameter_tolerance: 1e-10,
             initial_damping: 1e-8,
             covariance: false,
+            gauge_dof: None,
         }
     }
 }
@@ -234,6 +239,18 @@ pub struct BundleProblem<const C: usize> {
     pub fixed_cameras: Vec<bool>,
 }
 
+/// Uncertainty of one point (mm²).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointCovariance {
+    /// Full covariance `σ̂²(V⁻¹ + V⁻¹WᵀS⁻¹WV⁻¹)`: includes the uncertainty of the
+    /// cameras and of the datum (the gauge priors), as for an absolute position.
+    pub full: Matrix3<f64>,
+    /// Covariance with the cameras held at their estimates, `σ̂²V⁻¹`: the part due to
+    /// the pixel noise of this point's own observations — the noise floor of a
+    /// displacement between frames, without the (common) camera uncertainty.
+    pub given_cameras: Matrix3<f64>,
+}
+
 /// Outcome of [`solve`].
 #[derive(Debug, Clone)]
 pub struct BundleReport {
@@ -255,9 +272,10 @@ pub struct BundleReport {
     pub camera_observations: Vec<usize>,
     /// A-posteriori variance factor σ̂₀² = Σr²/(m − n) (px²), with the covariances.
     pub variance_factor: Option<f64>,
-    /// Per-point 3×3 covariance (mm²), scaled by the variance factor; full and
-    /// points-only modes with `covariance` set.
-    pub point_covariances: Option<Vec<Matrix3<f64>>>,
+    /// Per-point covariances (mm²), scaled by the variance factor; full and
+    /// points-only modes with `covariance` set. `None` for a point that its
+    /// observations do not determine (fewer than two views, no prior).
+    pub point_covariances: Option<Vec<Option<PointCovariance>>>,
 }
 
 /// Observation indices grouped by point (compressed rows).
@@ -520,9 +538,13 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
     if options.covariance {
         let ctx = Context { model, problem, prepared: &prepared, index: &index, offsets: &offsets, prior_of: &prior_of, options, points_free, n_red };
         let n_params = n_red + if points_free { 3 * n_points } else { 0 };
-        let m = 2 * problem.observations.len() + 3 * problem.priors.len();
-        if m > n_params {
-            let factor = 2.0 * cost / (m - n_params) as f64;
+        let (m, n, sum_sq) = match options.gauge_dof {
+            // Gauge priors are constraints, not data: only the observations count.
+            Some(gauge) => (2 * problem.observations.len(), n_params.saturating_sub(gauge), 2.0 * report_obs_cost(model, &prepared, problem, options.loss)),
+            None => (2 * problem.observations.len() + 3 * problem.priors.len(), n_params, 2.0 * cost),
+        };
+        if m > n {
+            let factor = sum_sq / (m - n) as f64;
             report.variance_factor = Some(factor);
             if points_free {
                 report.point_covariances = ctx.point_covariances(factor);
@@ -531,6 +553,12 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
     }
     report.seconds = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// `½Σρ(‖r‖²)` over the observations alone (no prior terms).
+fn report_obs_cost<const C: usize, M: BundleModel<C>>(model: &M, prepared: &[M::Prepared], problem: &BundleProblem<C>, loss: Loss) -> f64 {
+    let no_priors = vec![None; problem.points.len()];
+    total_cost(model, prepared, &problem.points, &problem.observations, &no_priors, loss).unwrap_or(f64::NAN)
 }
 
 /// RMS of ‖r‖ overall and per camera.
@@ -637,6 +665,11 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
         Some((v, g))
     }
 
+    /// A point without observations or prior has no unknowns worth solving: it stays.
+    fn is_unconstrained(&self, j: usize, scratch: &[Linearised<C>]) -> bool {
+        scratch.is_empty() && self.prior_of[j].is_none()
+    }
+
     /// Builds the damped reduced camera system `S = U* − W V*⁻¹ Wᵀ`,
     /// `b = −g_c + W V*⁻¹ g_p`, in one parallel pass over the points.
     fn reduced_system(&self, lambda: f64) -> Option<ReducedSystem> {
@@ -690,6 +723,9 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
     /// Adds point j's observations to the reduced system; false where undefined.
     fn accumulate_point(&self, j: usize, lambda: f64, scratch: &mut Vec<Linearised<C>>, acc: &mut BlockSystem<C>) -> bool {
         let Some((v, g)) = self.linearise_point(j, scratch) else { return false };
+        if self.is_unconstrained(j, scratch) {
+            return true;
+        }
         for l in scratch.iter() {
             let Some(a) = l.block else { continue };
             let u = l.jc.transpose() * l.jc * l.w;
@@ -741,6 +777,10 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                     let j = chunk * POINTS_PER_CHUNK + i;
                     let point = if self.points_free {
                         let Some((v, g)) = self.linearise_point(j, &mut scratch) else { return (0.0, 0.0, None) };
+                        if self.is_unconstrained(j, &scratch) {
+                            *slot = self.problem.points[j];
+                            continue;
+                        }
                         let vd = damped(&v, lambda);
                         let Some(v_inv) = vd.try_inverse() else { return (0.0, 0.0, None) };
                         let mut rhs = g;
@@ -775,18 +815,18 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
         StepOutcome { predicted, step_norm2, cost: cost.map(|c| 0.5 * c).filter(|c| c.is_finite()) }
     }
 
-    /// Per-point covariance `σ̂²(V⁻¹ + V⁻¹WᵀS⁻¹WV⁻¹)` at the solution (no damping).
-    fn point_covariances(&self, factor: f64) -> Option<Vec<Matrix3<f64>>> {
+    /// Per-point covariances at the solution (no damping); see [`PointCovariance`].
+    fn point_covariances(&self, factor: f64) -> Option<Vec<Option<PointCovariance>>> {
         let s_inv = if self.n_red > 0 {
             Some(self.reduced_system(0.0)?.s.cholesky()?.inverse())
         } else {
             None
         };
-        (0..self.problem.points.len())
+        let covariances = (0..self.problem.points.len())
             .into_par_iter()
             .map_init(Vec::new, |scratch, j| {
                 let (v, _) = self.linearise_point(j, scratch)?;
-                let v_inv = v.try_inverse()?;
+                let v_inv = v.try_inverse().filter(|m| m.iter().all(|x| x.is_finite()))?;
                 let mut cov = v_inv;
                 if let Some(s_inv) = &s_inv {
                     // Y_k = V⁻¹ W_kjᵀ (3×C), cov += Σ_kl Y_k S⁻¹_kl Y_lᵀ.
@@ -801,9 +841,10 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                         }
                     }
                 }
-                Some(cov * factor)
+                Some(PointCovariance { full: cov * factor, given_cameras: v_inv * factor })
             })
-            .collect()
+            .collect();
+        Some(covariances)
     }
 }
 

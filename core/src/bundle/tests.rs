@@ -145,7 +145,7 @@ fn full_adjustment_with_gauge_priors_recovers_points_and_covariance_is_honest() 
     // The priors sit at the true positions, so absolute errors are meaningful here.
     for (j, (p, cov)) in problem.points.iter().zip(&covs).enumerate() {
         let e = p - pts[j];
-        z2 += e.dot(&(cov.try_inverse().unwrap() * e)) / 3.0;
+        z2 += e.dot(&(cov.unwrap().full.try_inverse().unwrap() * e)) / 3.0;
     }
     let mean_z2 = z2 / pts.len() as f64;
     assert!((0.6..1.4).contains(&mean_z2), "normalised squared error {mean_z2}");

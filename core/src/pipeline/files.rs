@@ -3,8 +3,10 @@
 //!
 //! - synthetic recording: `rig.json`, `tracks2d.csv`, `truth.csv` (+ `truth_rig.json`
 //!   with the true camera poses);
-//! - reconstruction: `trajectories.csv`, `covariance.csv`
-//!   (`frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm2,sxz_mm2,syz_mm2`), `summary.json`.
+//! - reconstruction: `trajectories.csv`, `summary.json` and `covariance.csv` with, per
+//!   reconstructed position, the full covariance (`sxx_mm2 … syz_mm2`, absolute
+//!   position: cameras and datum included) and the covariance given the cameras
+//!   (`dxx_mm2 … dyz_mm2`, the pixel-noise part of a displacement between frames).
 
 use std::io::Write;
 use std::path::Path;
@@ -14,7 +16,8 @@ use crate::report::{AtomicFile, write_atomic};
 use crate::synth::SyntheticRecording;
 
 /// Header of `covariance.csv`.
-pub const COVARIANCE_HEADER: &str = "frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm2,sxz_mm2,syz_mm2";
+pub const COVARIANCE_HEADER: &str = "frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm2,sxz_mm2,syz_mm2,\
+dxx_mm2,dyy_mm2,dzz_mm2,dxy_mm2,dxz_mm2,dyz_mm2";
 
 fn io_error(path: &Path, source: std::io::Error) -> PipelineError {
     PipelineError::Io { path: path.display().to_string(), source }
@@ -46,19 +49,13 @@ pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), Pi
     let markers = recon.trajectories.markers;
     for (i, c) in recon.covariances.iter().enumerate() {
         if let Some(c) = c {
-            writeln!(
-                file,
-                "{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
-                i / markers,
-                i % markers,
-                c[(0, 0)],
-                c[(1, 1)],
-                c[(2, 2)],
-                c[(0, 1)],
-                c[(0, 2)],
-                c[(1, 2)]
-            )
-            .map_err(io)?;
+            write!(file, "{},{}", i / markers, i % markers).map_err(io)?;
+            for m in [&c.full, &c.given_cameras] {
+                for (r, k) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)] {
+                    write!(file, ",{:.6e}", m[(r, k)]).map_err(io)?;
+                }
+            }
+            writeln!(file).map_err(io)?;
         }
     }
     file.commit().map_err(io)?;

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::bundle::models::{PoseModel, block_pose, pose_block};
-use crate::bundle::{self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointPrior};
+use crate::bundle::{self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointCovariance, PointPrior};
 use crate::camera::{Camera, Pose};
 use crate::geometry::{self, View};
 use crate::progress::{Progress, Staged};
@@ -195,10 +195,35 @@ pub struct Summary {
     /// the final residual coordinates divided by √redundancy, since least-squares
     /// residuals are smaller than the noise that made them.
     pub noise_sigma_px: f64,
+    /// Median standard deviations of the reconstructed positions (mm).
+    pub median_sigma_mm: MedianSigma,
     /// Iterations of the partial and the full adjustments.
     pub iterations: Iterations,
     /// Wall time (s).
     pub seconds: f64,
+}
+
+/// Median over the reconstructed points of √diag(covariance), per axis X, Y, Z (mm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MedianSigma {
+    /// Absolute position: includes the cameras' and the datum's uncertainty.
+    pub absolute: [f64; 3],
+    /// Given the cameras: the pixel-noise part of a displacement between frames (its
+    /// noise floor; the cameras' uncertainty comes on top).
+    pub given_cameras: [f64; 3],
+}
+
+impl MedianSigma {
+    fn of(covariances: &[Option<PointCovariance>]) -> Self {
+        let median_axis = |pick: &dyn Fn(&PointCovariance) -> Matrix3<f64>, axis: usize| {
+            let mut v: Vec<f64> = covariances.iter().flatten().map(|c| pick(c)[(axis, axis)].sqrt()).collect();
+            median(&mut v).unwrap_or(f64::NAN)
+        };
+        Self {
+            absolute: [0, 1, 2].map(|a| median_axis(&|c| c.full, a)),
+            given_cameras: [0, 1, 2].map(|a| median_axis(&|c| c.given_cameras, a)),
+        }
+    }
 }
 
 /// Iteration counts.
@@ -217,8 +242,9 @@ pub struct Reconstruction {
     pub poses: Vec<Pose>,
     /// Marker trajectories (mm).
     pub trajectories: Trajectories,
-    /// Covariance of each reconstructed position (mm²), same indexing as the trajectories.
-    pub covariances: Vec<Option<Matrix3<f64>>>,
+    /// Covariances of each reconstructed position (mm²), same indexing as the
+    /// trajectories (frame·markers + marker).
+    pub covariances: Vec<Option<PointCovariance>>,
     /// Figures for `summary.json`.
     pub summary: Summary,
 }
@@ -312,10 +338,19 @@ pub fn reconstruct(
             problem.observations.iter().zip(&res).filter(|(_, r)| r.norm() <= threshold).map(|(o, _)| *o).collect();
         rejected = before - kept.len();
         problem.observations = kept;
+        // A point left with one view is no longer determined: it drops out.
+        let counts = observations_per_point(&problem);
+        problem.observations.retain(|o| counts[o.point as usize] >= 2);
     }
     let sigma_now = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
-    let opts = BundleOptions { mode: BundleMode::Full, max_iterations: options.max_iterations, covariance: true, ..Default::default() };
+    let opts = BundleOptions {
+        mode: BundleMode::Full,
+        max_iterations: options.max_iterations,
+        covariance: true,
+        gauge_dof: Some(GAUGE_DOF),
+        ..Default::default()
+    };
     let full = bundle::solve(&model, &mut problem, &opts, &Staged { inner: progress, stage: "full bundle adjustment" })?;
     full_iterations += full.iterations;
     let final_sigma = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
@@ -328,7 +363,7 @@ pub fn reconstruct(
         // A point that lost its second view to rejection is no longer determined.
         if counts[i] >= 2 {
             trajectories.set(f, j, problem.points[i]);
-            covariances[f * markers + j] = full.point_covariances.as_ref().map(|c| c[i]);
+            covariances[f * markers + j] = full.point_covariances.as_ref().and_then(|c| c[i]);
         }
     }
     let poses: Vec<Pose> = problem.cameras.iter().map(block_pose).collect();
@@ -364,6 +399,7 @@ pub fn reconstruct(
         points: counts.iter().filter(|&&c| c >= 2).count(),
         redundancy: redundancy(&problem, n_cams),
         noise_sigma_px: final_sigma,
+        median_sigma_mm: MedianSigma::of(&covariances),
         iterations: Iterations { partial_ba: partial_report.iterations, full_ba: full_iterations },
         seconds: started.elapsed().as_secs_f64(),
     };

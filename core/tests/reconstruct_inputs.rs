@@ -1,0 +1,61 @@
+//! The reconstruction's answers to bad or awkward input: typed errors, cancellation.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use oscilens_core::pipeline::{PipelineError, ReconstructOptions, reconstruct};
+use oscilens_core::progress::{CancelFlag, Progress};
+use oscilens_core::synth::{SynthOptions, synthesize};
+
+fn small() -> oscilens_core::synth::SyntheticRecording {
+    synthesize(&SynthOptions { frames: 50, ..SynthOptions::default() }).unwrap()
+}
+
+#[test]
+fn a_camera_that_sees_nothing_is_named_in_the_error() {
+    let mut rec = small();
+    rec.tracks.observations.retain(|o| o.camera != 2);
+    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
+    assert!(matches!(&err, PipelineError::Resection { camera, observed: 0, .. } if camera == "cam3"), "{err}");
+}
+
+#[test]
+fn collinear_reference_markers_are_a_typed_error() {
+    let mut rec = small();
+    // Camera 1 sees only the first column of markers in the rest frame: a line.
+    rec.tracks.observations.retain(|o| o.camera != 0 || o.frame != 0 || o.marker % 3 == 0);
+    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
+    assert!(matches!(&err, PipelineError::Resection { camera, .. } if camera == "cam1"), "{err}");
+}
+
+#[test]
+fn empty_tracks_are_an_error() {
+    let mut rec = small();
+    rec.tracks.observations.clear();
+    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
+    assert!(matches!(err, PipelineError::NoObservations), "{err}");
+}
+
+/// Cancels as soon as the full adjustment reports.
+struct CancelAtFullBa(AtomicBool);
+
+impl Progress for CancelAtFullBa {
+    fn update(&self, stage: &str, _fraction: f64) {
+        if stage.contains("robust") {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+    fn cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+#[test]
+fn cancelling_stops_the_reconstruction() {
+    let rec = small();
+    let progress = CancelAtFullBa(AtomicBool::new(false));
+    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &progress).unwrap_err();
+    assert!(err.to_string().contains("bundle adjustment") && format!("{:?}", err).contains("Cancelled"), "{err:?}");
+    let flag = AtomicBool::new(true);
+    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &CancelFlag(&flag)).unwrap_err();
+    assert!(format!("{err:?}").contains("Cancelled"), "{err:?}");
+}
