@@ -9,7 +9,10 @@ const BAL_INITIAL_COST: f64 = 2.345198e5;
 const BAL_MAX_FINAL_COST: f64 = 3001.40;
 
 fn oscilens(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_oscilens")).args(args).output().expect("oscilens runs")
+    Command::new(env!("CARGO_BIN_EXE_oscilens"))
+        .args(args)
+        .output()
+        .expect("oscilens runs")
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -20,7 +23,9 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn shared(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(path)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(path)
 }
 
 fn read_json(path: &Path) -> serde_json::Value {
@@ -28,25 +33,55 @@ fn read_json(path: &Path) -> serde_json::Value {
 }
 
 fn header(path: &Path) -> String {
-    std::fs::read_to_string(path).unwrap().lines().next().unwrap().to_string()
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .to_string()
 }
 
 #[test]
 fn demo_writes_results_and_reports_errors_at_the_noise_floor() {
     let dir = temp_dir("demo");
     let out = oscilens(&["demo", "--out", dir.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("worst ratio to the noise floor"), "{text}");
-    for f in ["rig.json", "tracks2d.csv", "truth.csv", "trajectories.csv", "covariance.csv", "summary.json", "errors.txt"] {
+    for f in [
+        "rig.json",
+        "tracks2d.csv",
+        "truth.csv",
+        "trajectories.csv",
+        "covariance.csv",
+        "summary.json",
+        "errors.txt",
+    ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
-    assert_eq!(header(&dir.join("trajectories.csv")), "frame,t_s,marker,x_mm,y_mm,z_mm");
-    assert_eq!(header(&dir.join("tracks2d.csv")), "frame,t_s,camera,marker,u_px,v_px");
+    assert_eq!(
+        header(&dir.join("trajectories.csv")),
+        "frame,t_s,marker,x_mm,y_mm,z_mm"
+    );
+    assert_eq!(
+        header(&dir.join("tracks2d.csv")),
+        "frame,t_s,camera,marker,u_px,v_px"
+    );
     let s = read_json(&dir.join("summary.json"));
     let stage = &s["reprojection_rms_px"];
-    let (res, part, full) = (stage["resection"].as_f64().unwrap(), stage["partial_ba"].as_f64().unwrap(), stage["full_ba"].as_f64().unwrap());
-    assert!(res > part && part > full && full < 0.07, "stage RMS {res} {part} {full}");
+    let (res, part, full) = (
+        stage["resection"].as_f64().unwrap(),
+        stage["partial_ba"].as_f64().unwrap(),
+        stage["full_ba"].as_f64().unwrap(),
+    );
+    assert!(
+        res > part && part > full && full < 0.07,
+        "stage RMS {res} {part} {full}"
+    );
     assert_eq!(s["frames"], 1000);
     assert_eq!(s["markers"], 30);
     assert_eq!(s["cameras"].as_array().unwrap().len(), 4);
@@ -57,10 +92,30 @@ fn demo_writes_results_and_reports_errors_at_the_noise_floor() {
 fn synth_then_reconstruct_with_mean_reference() {
     let dir = temp_dir("roundtrip");
     let d = dir.to_str().unwrap();
-    let out = oscilens(&["synth", "tracks", "--preset", "beam-mode2", "--out", d, "--frames", "200", "--outliers", "0.01", "--seed", "7"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = oscilens(&[
+        "synth",
+        "tracks",
+        "--preset",
+        "beam-mode2",
+        "--out",
+        d,
+        "--frames",
+        "200",
+        "--outliers",
+        "0.01",
+        "--seed",
+        "7",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let rig = read_json(&dir.join("rig.json"));
-    assert!(rig["cameras"][0].get("pose").is_none(), "rig.json must not carry the true poses");
+    assert!(
+        rig["cameras"][0].get("pose").is_none(),
+        "rig.json must not carry the true poses"
+    );
     assert_eq!(rig["grid"]["nominal_mm"].as_array().unwrap().len(), 30);
     let result = dir.join("result");
     let out = oscilens(&[
@@ -74,13 +129,20 @@ fn synth_then_reconstruct_with_mean_reference() {
         "--reference",
         "mean",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = read_json(&result.join("summary.json"));
     assert_eq!(s["reference"], "mean");
     let rejected = s["rejected_observations"].as_u64().unwrap();
     let observations = s["observations"].as_u64().unwrap();
     // About 1 % of the observations are 50 px outliers.
-    assert!((0.006..0.014).contains(&(rejected as f64 / observations as f64)), "rejected {rejected} of {observations}");
+    assert!(
+        (0.006..0.014).contains(&(rejected as f64 / observations as f64)),
+        "rejected {rejected} of {observations}"
+    );
     assert!(s["reprojection_rms_px"]["full_ba"].as_f64().unwrap() < 0.07);
 }
 
@@ -88,11 +150,18 @@ fn synth_then_reconstruct_with_mean_reference() {
 fn bal_ladybug_reaches_scipy_cost() {
     let file = shared("bal/bal-ladybug-problem-49-7776-pre-shrink-1800.txt");
     let out = oscilens(&["bal", file.to_str().unwrap(), "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let initial = j["initial_cost"].as_f64().unwrap();
     let fin = j["final_cost"].as_f64().unwrap();
-    assert!((initial / BAL_INITIAL_COST - 1.0).abs() < 5e-7, "initial cost {initial}");
+    assert!(
+        (initial / BAL_INITIAL_COST - 1.0).abs() < 5e-7,
+        "initial cost {initial}"
+    );
     assert!(fin <= BAL_MAX_FINAL_COST, "final cost {fin}");
     assert_eq!(j["observations"], 10863);
 }
@@ -101,17 +170,32 @@ fn bal_ladybug_reaches_scipy_cost() {
 fn bad_files_get_errors_that_name_the_place() {
     let dir = temp_dir("bad");
     let d = dir.to_str().unwrap();
-    assert!(oscilens(&["synth", "tracks", "--out", d, "--frames", "5"]).status.success());
+    assert!(
+        oscilens(&["synth", "tracks", "--out", d, "--frames", "5"])
+            .status
+            .success()
+    );
     let rig_path = dir.join("rig.json");
 
     // A rig whose first camera lacks "fx".
     let text = std::fs::read_to_string(&rig_path).unwrap();
     let bad_rig = dir.join("bad_rig.json");
     std::fs::write(&bad_rig, text.replacen("\"fx\"", "\"fxx\"", 1)).unwrap();
-    let out = oscilens(&["reconstruct", "--rig", bad_rig.to_str().unwrap(), "--tracks", &format!("{d}/tracks2d.csv"), "--out", d]);
+    let out = oscilens(&[
+        "reconstruct",
+        "--rig",
+        bad_rig.to_str().unwrap(),
+        "--tracks",
+        &format!("{d}/tracks2d.csv"),
+        "--out",
+        d,
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(err.contains("bad_rig.json") && err.contains("line") && err.contains("fx"), "{err}");
+    assert!(
+        err.contains("bad_rig.json") && err.contains("line") && err.contains("fx"),
+        "{err}"
+    );
 
     // A tracks file with a broken number on line 3.
     let tracks = std::fs::read_to_string(dir.join("tracks2d.csv")).unwrap();
@@ -119,7 +203,15 @@ fn bad_files_get_errors_that_name_the_place() {
     lines[2] = lines[2].replacen(",", ",x", 5);
     let bad_tracks = dir.join("bad_tracks.csv");
     std::fs::write(&bad_tracks, lines.join("\n")).unwrap();
-    let out = oscilens(&["reconstruct", "--rig", rig_path.to_str().unwrap(), "--tracks", bad_tracks.to_str().unwrap(), "--out", d]);
+    let out = oscilens(&[
+        "reconstruct",
+        "--rig",
+        rig_path.to_str().unwrap(),
+        "--tracks",
+        bad_tracks.to_str().unwrap(),
+        "--out",
+        d,
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("bad_tracks.csv: line 3, field"), "{err}");
@@ -128,7 +220,15 @@ fn bad_files_get_errors_that_name_the_place() {
     let renamed = tracks.replace(",cam2,", ",camX,");
     let unknown = dir.join("unknown_camera.csv");
     std::fs::write(&unknown, renamed).unwrap();
-    let out = oscilens(&["reconstruct", "--rig", rig_path.to_str().unwrap(), "--tracks", unknown.to_str().unwrap(), "--out", d]);
+    let out = oscilens(&[
+        "reconstruct",
+        "--rig",
+        rig_path.to_str().unwrap(),
+        "--tracks",
+        unknown.to_str().unwrap(),
+        "--out",
+        d,
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("camera \"camX\" is not in the rig"), "{err}");
 
@@ -137,10 +237,26 @@ fn bad_files_get_errors_that_name_the_place() {
     std::fs::write(&bal, "2 1 1\n0 0 1.0 2.0\n0.1\n").unwrap();
     let out = oscilens(&["bal", bal.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("short.bal: line 3: expected parameter of camera 0"), "{err}");
+    assert!(
+        err.contains("short.bal: line 3: expected parameter of camera 0"),
+        "{err}"
+    );
 
     // A reference frame past the end.
-    let out = oscilens(&["reconstruct", "--rig", rig_path.to_str().unwrap(), "--tracks", &format!("{d}/tracks2d.csv"), "--out", d, "--reference", "rest:99"]);
+    let out = oscilens(&[
+        "reconstruct",
+        "--rig",
+        rig_path.to_str().unwrap(),
+        "--tracks",
+        &format!("{d}/tracks2d.csv"),
+        "--out",
+        d,
+        "--reference",
+        "rest:99",
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("reference frame 99 is beyond the last frame 4"), "{err}");
+    assert!(
+        err.contains("reference frame 99 is beyond the last frame 4"),
+        "{err}"
+    );
 }

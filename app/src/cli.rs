@@ -127,13 +127,17 @@ struct StderrProgress {
 
 impl StderrProgress {
     fn new() -> Self {
-        Self { last: Mutex::new(String::new()) }
+        Self {
+            last: Mutex::new(String::new()),
+        }
     }
 }
 
 impl Progress for StderrProgress {
     fn update(&self, stage: &str, _fraction: f64) {
-        let Ok(mut last) = self.last.lock() else { return };
+        let Ok(mut last) = self.last.lock() else {
+            return;
+        };
         if *last != stage {
             let _ = writeln!(std::io::stderr(), "… {stage}");
             *last = stage.to_string();
@@ -147,7 +151,9 @@ impl Progress for StderrProgress {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Synth { what: SynthCommand::Tracks(a) } => synth_tracks(a),
+        Command::Synth {
+            what: SynthCommand::Tracks(a),
+        } => synth_tracks(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
@@ -157,7 +163,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
     let Some(preset) = Preset::from_name(&a.preset) else {
         let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
-        bail!("unknown preset {:?}; the presets are {}", a.preset, names.join(", "));
+        bail!(
+            "unknown preset {:?}; the presets are {}",
+            a.preset,
+            names.join(", ")
+        );
     };
     let opts = SynthOptions {
         preset,
@@ -184,14 +194,30 @@ fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
 }
 
 fn run_reconstruct(a: ReconstructArgs) -> anyhow::Result<()> {
-    let reference: Reference = a.reference.parse().map_err(anyhow::Error::msg).context("--reference")?;
-    let loss: RobustLoss = a.loss.parse().map_err(anyhow::Error::msg).context("--loss")?;
+    let reference: Reference = a
+        .reference
+        .parse()
+        .map_err(anyhow::Error::msg)
+        .context("--reference")?;
+    let loss: RobustLoss = a
+        .loss
+        .parse()
+        .map_err(anyhow::Error::msg)
+        .context("--loss")?;
     if !(a.prior_sigma_mm > 0.0 && a.prior_sigma_mm.is_finite()) {
-        bail!("--prior-sigma-mm must be a positive number of millimetres, found {}", a.prior_sigma_mm);
+        bail!(
+            "--prior-sigma-mm must be a positive number of millimetres, found {}",
+            a.prior_sigma_mm
+        );
     }
     let rig = Rig::read(&a.rig)?;
     let tracks = Tracks2d::read(&a.tracks, &rig)?;
-    let options = ReconstructOptions { reference, loss, prior_sigma_mm: a.prior_sigma_mm, ..Default::default() };
+    let options = ReconstructOptions {
+        reference,
+        loss,
+        prior_sigma_mm: a.prior_sigma_mm,
+        ..Default::default()
+    };
     let recon = reconstruct(&rig, &tracks, &options, &StderrProgress::new())?;
     write_reconstruction(&recon, &a.out)?;
     let s = &recon.summary;
@@ -218,7 +244,11 @@ fn run_bal(a: BalArgs) -> anyhow::Result<()> {
     let name = a.file.display().to_string();
     let text = std::fs::read_to_string(&a.file).with_context(|| format!("{name}: cannot read"))?;
     let mut problem = oscilens_core::bal::parse(&text, &name)?;
-    let options = BundleOptions { max_iterations: a.max_iterations, function_tolerance: a.ftol, ..Default::default() };
+    let options = BundleOptions {
+        max_iterations: a.max_iterations,
+        function_tolerance: a.ftol,
+        ..Default::default()
+    };
     let report = bundle::solve(&BalModel, &mut problem, &options, &StderrProgress::new())?;
     if a.json {
         let j = serde_json::json!({

@@ -24,7 +24,14 @@ const ROWS: usize = 9;
 
 fn recording() -> &'static SyntheticRecording {
     static REC: OnceLock<SyntheticRecording> = OnceLock::new();
-    REC.get_or_init(|| synthesize(&SynthOptions { frames: FRAMES, rows: ROWS, ..SynthOptions::default() }).expect("synthesis"))
+    REC.get_or_init(|| {
+        synthesize(&SynthOptions {
+            frames: FRAMES,
+            rows: ROWS,
+            ..SynthOptions::default()
+        })
+        .expect("synthesis")
+    })
 }
 
 /// The full problem as the pipeline starts it: cameras off by what a partial BA on a
@@ -35,7 +42,10 @@ fn full_problem() -> (PoseModel, BundleProblem<6>) {
     let cams: Vec<Camera> = true_cameras(&rec.true_rig)
         .unwrap()
         .into_iter()
-        .map(|c| Camera { pose: c.pose.perturbed(&[1e-3, -8e-4, 6e-4, 0.8, -0.5, 1.0]), ..c })
+        .map(|c| Camera {
+            pose: c.pose.perturbed(&[1e-3, -8e-4, 6e-4, 0.8, -0.5, 1.0]),
+            ..c
+        })
         .collect();
     let start = triangulate_all(&rec.tracks, markers, &cams, None);
     let mut index = vec![u32::MAX; start.positions.len()];
@@ -52,38 +62,78 @@ fn full_problem() -> (PoseModel, BundleProblem<6>) {
         .iter()
         .filter_map(|o| {
             let p = index[o.frame as usize * markers + o.marker as usize];
-            (p != u32::MAX).then_some(Observation { camera: o.camera as u32, point: p, pixel: o.pixel })
+            (p != u32::MAX).then_some(Observation {
+                camera: o.camera as u32,
+                point: p,
+                pixel: o.pixel,
+            })
         })
         .collect();
     let priors = (0..markers)
         .filter(|&j| index[j] != u32::MAX)
-        .map(|j| PointPrior { point: index[j], position: rec.rig.grid.nominal(j), sigma_mm: 10.0 })
+        .map(|j| PointPrior {
+            point: index[j],
+            position: rec.rig.grid.nominal(j),
+            sigma_mm: 10.0,
+        })
         .collect();
-    let model = PoseModel { intrinsics: rec.rig.cameras.iter().map(|c| c.intrinsics()).collect() };
-    let problem = BundleProblem { cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(), points, observations, priors, fixed_cameras: vec![] };
+    let model = PoseModel {
+        intrinsics: rec.rig.cameras.iter().map(|c| c.intrinsics()).collect(),
+    };
+    let problem = BundleProblem {
+        cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(),
+        points,
+        observations,
+        priors,
+        fixed_cameras: vec![],
+    };
     (model, problem)
 }
 
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn full_ba_27_markers_4_cameras_10000_frames(bencher: divan::Bencher) {
     let (model, problem) = full_problem();
-    bencher.with_inputs(|| problem.clone()).bench_local_values(|mut p| {
-        let report = solve(&model, &mut p, &BundleOptions { covariance: true, ..Default::default() }, &Silent).unwrap();
-        assert!(report.rms_px < 0.07, "rms {}", report.rms_px);
-        report.iterations
-    });
+    bencher
+        .with_inputs(|| problem.clone())
+        .bench_local_values(|mut p| {
+            let report = solve(
+                &model,
+                &mut p,
+                &BundleOptions {
+                    covariance: true,
+                    ..Default::default()
+                },
+                &Silent,
+            )
+            .unwrap();
+            assert!(report.rms_px < 0.07, "rms {}", report.rms_px);
+            report.iterations
+        });
 }
 
 #[divan::bench(sample_count = 3, sample_size = 1)]
 fn reconstruct_27_markers_4_cameras_10000_frames(bencher: divan::Bencher) {
     let rec = recording();
-    bencher.bench(|| reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &Silent).unwrap().summary.reprojection_rms_px);
+    bencher.bench(|| {
+        reconstruct(
+            &rec.rig,
+            &rec.tracks,
+            &ReconstructOptions::default(),
+            &Silent,
+        )
+        .unwrap()
+        .summary
+        .reprojection_rms_px
+    });
 }
 
 fn main() {
     divan::main();
     if let Ok(status) = std::fs::read_to_string("/proc/self/status") {
-        for line in status.lines().filter(|l| l.starts_with("VmHWM") || l.starts_with("VmRSS")) {
+        for line in status
+            .lines()
+            .filter(|l| l.starts_with("VmHWM") || l.starts_with("VmRSS"))
+        {
             println!("{line}");
         }
     }

@@ -24,7 +24,9 @@ pub enum BalError {
         found: String,
     },
     /// An observation names a camera or point outside the header's counts.
-    #[error("{file}: line {line}: observation of camera {camera}, point {point} exceeds {cameras} cameras / {points} points")]
+    #[error(
+        "{file}: line {line}: observation of camera {camera}, point {point} exceeds {cameras} cameras / {points} points"
+    )]
     Index {
         /// File name.
         file: String,
@@ -51,7 +53,12 @@ struct Tokens<'a> {
 
 impl<'a> Tokens<'a> {
     fn new(text: &'a str, source: &'a str) -> Self {
-        Self { source, lines: text.lines().enumerate(), current: "".split_whitespace(), line: 0 }
+        Self {
+            source,
+            lines: text.lines().enumerate(),
+            current: "".split_whitespace(),
+            line: 0,
+        }
     }
 
     fn next_token(&mut self) -> Option<&'a str> {
@@ -67,12 +74,14 @@ impl<'a> Tokens<'a> {
 
     fn parse<T: std::str::FromStr>(&mut self, expected: &str) -> Result<T, BalError> {
         let token = self.next_token();
-        token.and_then(|t| t.parse().ok()).ok_or_else(|| BalError::Parse {
-            file: self.source.to_string(),
-            line: self.line,
-            expected: expected.to_string(),
-            found: token.unwrap_or("end of file").to_string(),
-        })
+        token
+            .and_then(|t| t.parse().ok())
+            .ok_or_else(|| BalError::Parse {
+                file: self.source.to_string(),
+                line: self.line,
+                expected: expected.to_string(),
+                found: token.unwrap_or("end of file").to_string(),
+            })
     }
 }
 
@@ -89,9 +98,20 @@ pub fn parse(text: &str, source: &str) -> Result<BundleProblem<9>, BalError> {
         let x: f64 = tokens.parse("an image x coordinate")?;
         let y: f64 = tokens.parse("an image y coordinate")?;
         if camera >= n_cams || point >= n_points {
-            return Err(BalError::Index { file: source.into(), line: tokens.line, camera, point, cameras: n_cams, points: n_points });
+            return Err(BalError::Index {
+                file: source.into(),
+                line: tokens.line,
+                camera,
+                point,
+                cameras: n_cams,
+                points: n_points,
+            });
         }
-        observations.push(Observation { camera: camera as u32, point: point as u32, pixel: Vector2::new(x, y) });
+        observations.push(Observation {
+            camera: camera as u32,
+            point: point as u32,
+            pixel: Vector2::new(x, y),
+        });
     }
     let mut cameras = Vec::with_capacity(n_cams);
     for k in 0..n_cams {
@@ -109,7 +129,13 @@ pub fn parse(text: &str, source: &str) -> Result<BundleProblem<9>, BalError> {
         }
         points.push(p);
     }
-    Ok(BundleProblem { cameras, points, observations, priors: vec![], fixed_cameras: vec![] })
+    Ok(BundleProblem {
+        cameras,
+        points,
+        observations,
+        priors: vec![],
+        fixed_cameras: vec![],
+    })
 }
 
 #[cfg(test)]
@@ -120,12 +146,25 @@ mod tests {
     fn truncated_file_names_the_line_and_expectation() {
         let text = "1 1 1\n0 0 1.5 2.5\n0.1 0.2\n";
         let err = parse(text, "tiny.txt").unwrap_err();
-        assert_eq!(err.to_string(), "tiny.txt: line 3: expected parameter of camera 0, found \"end of file\"");
+        assert_eq!(
+            err.to_string(),
+            "tiny.txt: line 3: expected parameter of camera 0, found \"end of file\""
+        );
     }
 
     #[test]
     fn out_of_range_observation_is_an_error() {
         let err = parse("1 1 1\n2 0 1 1\n", "x.txt").unwrap_err();
-        assert!(matches!(err, BalError::Index { camera: 2, line: 2, .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                BalError::Index {
+                    camera: 2,
+                    line: 2,
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }

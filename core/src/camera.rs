@@ -69,18 +69,34 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// A distortion-free camera with square pixels and no skew.
     pub fn pinhole(f_px: f64, cx_px: f64, cy_px: f64) -> Self {
-        Self { fx: f_px, fy: f_px, cx: cx_px, cy: cy_px, skew: 0.0, dist: [0.0; 5] }
+        Self {
+            fx: f_px,
+            fy: f_px,
+            cx: cx_px,
+            cy: cy_px,
+            skew: 0.0,
+            dist: [0.0; 5],
+        }
     }
 
     /// Checks that every parameter is finite and the focal lengths are positive.
     pub fn validate(&self) -> Result<(), CameraError> {
         let values = [self.fx, self.fy, self.cx, self.cy, self.skew];
-        if values.iter().chain(self.dist.iter()).any(|v| !v.is_finite()) {
-            return Err(CameraError::InvalidIntrinsics { what: "a parameter is not finite".into() });
+        if values
+            .iter()
+            .chain(self.dist.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(CameraError::InvalidIntrinsics {
+                what: "a parameter is not finite".into(),
+            });
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
             return Err(CameraError::InvalidIntrinsics {
-                what: format!("focal lengths must be positive, found fx={} fy={}", self.fx, self.fy),
+                what: format!(
+                    "focal lengths must be positive, found fx={} fy={}",
+                    self.fx, self.fy
+                ),
             });
         }
         Ok(())
@@ -100,7 +116,10 @@ impl Intrinsics {
         let dxd_dy = x * dradial_dr2 * 2.0 * y + 2.0 * p1 * x + 2.0 * p2 * y;
         let dyd_dx = y * dradial_dr2 * 2.0 * x + 2.0 * p1 * x + 2.0 * p2 * y;
         let dyd_dy = radial + y * dradial_dr2 * 2.0 * y + 6.0 * p1 * y + 2.0 * p2 * x;
-        (Vector2::new(xd, yd), Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy))
+        (
+            Vector2::new(xd, yd),
+            Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy),
+        )
     }
 
     /// Linear part of the camera matrix acting on distorted normalised coordinates.
@@ -110,7 +129,10 @@ impl Intrinsics {
 
     /// Distorted normalised coordinates → pixels.
     pub fn pixel_from_distorted(&self, d: Vector2<f64>) -> Vector2<f64> {
-        Vector2::new(self.fx * d.x + self.skew * d.y + self.cx, self.fy * d.y + self.cy)
+        Vector2::new(
+            self.fx * d.x + self.skew * d.y + self.cx,
+            self.fy * d.y + self.cy,
+        )
     }
 
     /// Pixels → distorted normalised coordinates (inverse of the linear camera matrix).
@@ -129,7 +151,10 @@ impl Intrinsics {
     /// the distortion model, started from the distorted coordinates.
     pub fn normalised_from_pixel(&self, px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
         let target = self.distorted_from_pixel(px);
-        let fail = CameraError::UndistortFailed { u_px: px.x, v_px: px.y };
+        let fail = CameraError::UndistortFailed {
+            u_px: px.x,
+            v_px: px.y,
+        };
         if !target.x.is_finite() || !target.y.is_finite() {
             return Err(fail);
         }
@@ -140,14 +165,20 @@ impl Intrinsics {
             if err.norm() < UNDISTORT_TOL {
                 return Ok(n);
             }
-            let Some(inv) = jac.try_inverse() else { return Err(fail) };
+            let Some(inv) = jac.try_inverse() else {
+                return Err(fail);
+            };
             n -= inv * err;
             if !n.x.is_finite() || !n.y.is_finite() {
                 return Err(fail);
             }
         }
         let (d, _) = self.distort(n);
-        if (d - target).norm() < 1e3 * UNDISTORT_TOL { Ok(n) } else { Err(fail) }
+        if (d - target).norm() < 1e3 * UNDISTORT_TOL {
+            Ok(n)
+        } else {
+            Err(fail)
+        }
     }
 
     /// Undistorts a pixel: the pixel where an ideal pinhole camera with the same
@@ -176,23 +207,36 @@ impl Default for Pose {
 impl Pose {
     /// The identity transform.
     pub fn identity() -> Self {
-        Self { rotation: Rotation3::identity(), translation: Vector3::zeros() }
+        Self {
+            rotation: Rotation3::identity(),
+            translation: Vector3::zeros(),
+        }
     }
 
     /// Builds a pose from a rotation matrix (orthonormalised) and translation (mm).
     pub fn new(rotation: Matrix3<f64>, translation: Vector3<f64>) -> Self {
-        Self { rotation: Rotation3::from_matrix(&rotation), translation }
+        Self {
+            rotation: Rotation3::from_matrix(&rotation),
+            translation,
+        }
     }
 
     /// A camera at `centre_world` (mm) looking at `target_world` with image-up close to
     /// `up_world`.
-    pub fn look_at(centre_world: Vector3<f64>, target_world: Vector3<f64>, up_world: Vector3<f64>) -> Self {
+    pub fn look_at(
+        centre_world: Vector3<f64>,
+        target_world: Vector3<f64>,
+        up_world: Vector3<f64>,
+    ) -> Self {
         let z = (target_world - centre_world).normalize();
         let x = (-up_world).cross(&z).normalize();
         let y = z.cross(&x);
         let rotation = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
         let rotation = Rotation3::from_matrix_unchecked(rotation);
-        Self { rotation, translation: -(rotation * centre_world) }
+        Self {
+            rotation,
+            translation: -(rotation * centre_world),
+        }
     }
 
     /// Maps a world point to the camera frame.
@@ -203,7 +247,10 @@ impl Pose {
     /// The inverse transform (camera → world).
     pub fn inverse(&self) -> Self {
         let r_inv = self.rotation.inverse();
-        Self { rotation: r_inv, translation: -(r_inv * self.translation) }
+        Self {
+            rotation: r_inv,
+            translation: -(r_inv * self.translation),
+        }
     }
 
     /// Projection centre in world coordinates (mm).
@@ -217,7 +264,10 @@ impl Pose {
         let mut rotation = dr * self.rotation;
         rotation.renormalize();
         let translation = self.translation + Vector3::new(delta[3], delta[4], delta[5]);
-        Self { rotation, translation }
+        Self {
+            rotation,
+            translation,
+        }
     }
 
     /// Rotation as a rotation vector (axis × angle, rad).
@@ -254,16 +304,25 @@ impl Camera {
 
     /// Projects a world point and returns the analytic Jacobians with respect to the
     /// pose (left perturbation) and to the point.
-    pub fn project_with_jacobians(&self, p_world: &Vector3<f64>) -> Result<Projection, CameraError> {
+    pub fn project_with_jacobians(
+        &self,
+        p_world: &Vector3<f64>,
+    ) -> Result<Projection, CameraError> {
         let p_cam = self.pose.transform(p_world);
         let (pixel, d_cam) = project_cam_with_jacobian(&self.intrinsics, &p_cam)?;
         let rot = self.pose.rotation.matrix();
         let rp = p_cam - self.pose.translation;
         let mut d_pose = SMatrix::<f64, 2, 6>::zeros();
         // d p_cam / d δω = -[R p]×, d p_cam / d δt = I.
-        d_pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&(d_cam * (-skew(&rp))));
+        d_pose
+            .fixed_view_mut::<2, 3>(0, 0)
+            .copy_from(&(d_cam * (-skew(&rp))));
         d_pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&d_cam);
-        Ok(Projection { pixel, d_pose, d_point: d_cam * rot })
+        Ok(Projection {
+            pixel,
+            d_pose,
+            d_point: d_cam * rot,
+        })
     }
 }
 
@@ -337,12 +396,26 @@ mod tests {
         for k in 0..6 {
             let mut delta = [0.0; 6];
             delta[k] = FD_STEP;
-            let plus = Camera { pose: cam.pose.perturbed(&delta), ..cam }.project(&p).unwrap();
+            let plus = Camera {
+                pose: cam.pose.perturbed(&delta),
+                ..cam
+            }
+            .project(&p)
+            .unwrap();
             delta[k] = -FD_STEP;
-            let minus = Camera { pose: cam.pose.perturbed(&delta), ..cam }.project(&p).unwrap();
+            let minus = Camera {
+                pose: cam.pose.perturbed(&delta),
+                ..cam
+            }
+            .project(&p)
+            .unwrap();
             let fd = (plus - minus) / (2.0 * FD_STEP);
             for row in 0..2 {
-                assert_close(proj.d_pose[(row, k)], fd[row], &format!("d_pose[{row},{k}]"));
+                assert_close(
+                    proj.d_pose[(row, k)],
+                    fd[row],
+                    &format!("d_pose[{row},{k}]"),
+                );
             }
         }
     }
@@ -355,9 +428,14 @@ mod tests {
         for k in 0..3 {
             let mut dp = Vector3::zeros();
             dp[k] = FD_STEP;
-            let fd = (cam.project(&(p + dp)).unwrap() - cam.project(&(p - dp)).unwrap()) / (2.0 * FD_STEP);
+            let fd = (cam.project(&(p + dp)).unwrap() - cam.project(&(p - dp)).unwrap())
+                / (2.0 * FD_STEP);
             for row in 0..2 {
-                assert_close(proj.d_point[(row, k)], fd[row], &format!("d_point[{row},{k}]"));
+                assert_close(
+                    proj.d_point[(row, k)],
+                    fd[row],
+                    &format!("d_point[{row},{k}]"),
+                );
             }
         }
     }
@@ -370,7 +448,10 @@ mod tests {
                 let px = Vector2::new(u as f64, v as f64);
                 let n = intr.normalised_from_pixel(px).unwrap();
                 let back = intr.pixel_from_normalised(n);
-                assert!((back - px).norm() < 1e-9, "pixel {px:?} came back as {back:?}");
+                assert!(
+                    (back - px).norm() < 1e-9,
+                    "pixel {px:?} came back as {back:?}"
+                );
             }
         }
     }
@@ -379,7 +460,10 @@ mod tests {
     fn point_behind_camera_is_an_error_not_nan() {
         let cam = test_camera();
         let behind = cam.pose.centre() - (cam.pose.rotation.inverse() * Vector3::z()) * 10.0;
-        assert!(matches!(cam.project(&behind), Err(CameraError::BehindCamera { .. })));
+        assert!(matches!(
+            cam.project(&behind),
+            Err(CameraError::BehindCamera { .. })
+        ));
     }
 
     #[test]

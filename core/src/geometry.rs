@@ -7,7 +7,10 @@
 //! solutions are computed on Hartley-normalised coordinates and refined by the dense
 //! Levenberg–Marquardt of [`crate::lsq`] on the reprojection error in pixels.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Rotation3, SMatrix, UnitQuaternion, Vector2, Vector3, Vector4};
+use nalgebra::{
+    DMatrix, DVector, Matrix3, Matrix4, Rotation3, SMatrix, UnitQuaternion, Vector2, Vector3,
+    Vector4,
+};
 
 use crate::camera::{Camera, CameraError, Intrinsics, Pose, skew};
 use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt};
@@ -59,10 +62,22 @@ fn normalise_2d(points: &[Vector2<f64>]) -> Result<Matrix3<f64>, GeometryError> 
     let centroid = points.iter().sum::<Vector2<f64>>() / n;
     let mean_dist = points.iter().map(|p| (p - centroid).norm()).sum::<f64>() / n;
     if !(mean_dist > 0.0) || !mean_dist.is_finite() {
-        return Err(GeometryError::Degenerate { what: "all points coincide" });
+        return Err(GeometryError::Degenerate {
+            what: "all points coincide",
+        });
     }
     let s = std::f64::consts::SQRT_2 / mean_dist;
-    Ok(Matrix3::new(s, 0.0, -s * centroid.x, 0.0, s, -s * centroid.y, 0.0, 0.0, 1.0))
+    Ok(Matrix3::new(
+        s,
+        0.0,
+        -s * centroid.x,
+        0.0,
+        s,
+        -s * centroid.y,
+        0.0,
+        0.0,
+        1.0,
+    ))
 }
 
 fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
@@ -71,7 +86,10 @@ fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
 }
 
 /// Checks that 2-D points span a plane (not all on one line).
-fn check_not_collinear_2d(points: &[Vector2<f64>], what: &'static str) -> Result<(), GeometryError> {
+fn check_not_collinear_2d(
+    points: &[Vector2<f64>],
+    what: &'static str,
+) -> Result<(), GeometryError> {
     let n = points.len() as f64;
     let c = points.iter().sum::<Vector2<f64>>() / n;
     let mut cov = nalgebra::Matrix2::zeros();
@@ -88,12 +106,23 @@ fn check_not_collinear_2d(points: &[Vector2<f64>], what: &'static str) -> Result
 }
 
 /// Homography `dst ~ H·src` from ≥ 4 correspondences by the normalised DLT.
-pub fn homography(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f64>, GeometryError> {
+pub fn homography(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+) -> Result<Matrix3<f64>, GeometryError> {
     if src.len() != dst.len() {
-        return Err(GeometryError::LengthMismatch { what: "homography correspondences", left: src.len(), right: dst.len() });
+        return Err(GeometryError::LengthMismatch {
+            what: "homography correspondences",
+            left: src.len(),
+            right: dst.len(),
+        });
     }
     if src.len() < 4 {
-        return Err(GeometryError::TooFewPoints { method: "homography", needed: 4, found: src.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "homography",
+            needed: 4,
+            found: src.len(),
+        });
     }
     check_not_collinear_2d(src, "source points are collinear")?;
     check_not_collinear_2d(dst, "destination points are collinear")?;
@@ -112,10 +141,16 @@ pub fn homography(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<
     }
     let h = null_vector(a, 9)?;
     let hn = Matrix3::from_row_slice(h.as_slice());
-    let t_dst_inv = t_dst.try_inverse().ok_or(GeometryError::Degenerate { what: "normalisation not invertible" })?;
+    let t_dst_inv = t_dst.try_inverse().ok_or(GeometryError::Degenerate {
+        what: "normalisation not invertible",
+    })?;
     let h = t_dst_inv * hn * t_src;
     let scale = h[(2, 2)];
-    Ok(if scale.abs() > f64::EPSILON { h / scale } else { h / h.norm() })
+    Ok(if scale.abs() > f64::EPSILON {
+        h / scale
+    } else {
+        h / h.norm()
+    })
 }
 
 /// Right singular vector of the smallest singular value of `a` (n columns), with a
@@ -129,15 +164,23 @@ fn null_vector(a: DMatrix<f64>, n: usize) -> Result<DVector<f64>, GeometryError>
     } else {
         a
     };
-    let svd = a.try_svd(false, true, f64::EPSILON, 10_000).ok_or(GeometryError::Degenerate { what: "SVD did not converge" })?;
-    let v_t = svd.v_t.ok_or(GeometryError::Degenerate { what: "SVD without V" })?;
+    let svd = a
+        .try_svd(false, true, f64::EPSILON, 10_000)
+        .ok_or(GeometryError::Degenerate {
+            what: "SVD did not converge",
+        })?;
+    let v_t = svd.v_t.ok_or(GeometryError::Degenerate {
+        what: "SVD without V",
+    })?;
     let s = &svd.singular_values;
     let mut order: Vec<usize> = (0..s.len()).collect();
     order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
     let smallest = order[n - 1];
     let second = order[n - 2];
     if !(s[second] > DEGENERACY_RATIO * s[order[0]]) {
-        return Err(GeometryError::Degenerate { what: "the linear system has more than one solution" });
+        return Err(GeometryError::Degenerate {
+            what: "the linear system has more than one solution",
+        });
     }
     Ok(v_t.row(smallest).transpose())
 }
@@ -165,7 +208,11 @@ impl Plane {
 /// Fits a plane to ≥ 3 non-collinear points by the SVD of their scatter.
 pub fn fit_plane(points: &[Vector3<f64>]) -> Result<Plane, GeometryError> {
     if points.len() < 3 {
-        return Err(GeometryError::TooFewPoints { method: "plane fit", needed: 3, found: points.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "plane fit",
+            needed: 3,
+            found: points.len(),
+        });
     }
     let n = points.len() as f64;
     let centroid = points.iter().sum::<Vector3<f64>>() / n;
@@ -179,13 +226,25 @@ pub fn fit_plane(points: &[Vector3<f64>]) -> Result<Plane, GeometryError> {
     order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
     let (l0, l1) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
     if !(l0 > 0.0) || l1 <= DEGENERACY_RATIO * l0 {
-        return Err(GeometryError::Degenerate { what: "points are collinear" });
+        return Err(GeometryError::Degenerate {
+            what: "points are collinear",
+        });
     }
     let a0: Vector3<f64> = eig.eigenvectors.column(order[0]).into();
     let a1: Vector3<f64> = eig.eigenvectors.column(order[1]).into();
     let normal = a0.cross(&a1).normalize();
-    let rms_mm = (points.iter().map(|p| (p - centroid).dot(&normal).powi(2)).sum::<f64>() / n).sqrt();
-    Ok(Plane { centroid, normal, axes: [a0, normal.cross(&a0)], rms_mm })
+    let rms_mm = (points
+        .iter()
+        .map(|p| (p - centroid).dot(&normal).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    Ok(Plane {
+        centroid,
+        normal,
+        axes: [a0, normal.cross(&a0)],
+        rms_mm,
+    })
 }
 
 /// How an exterior orientation was initialised.
@@ -223,7 +282,13 @@ pub fn exterior_orientation(
     let linear_rms_px = rms_reprojection(intrinsics, &linear_pose, world, image_px)?;
     let pose = refine_pose(intrinsics, &linear_pose, world, image_px)?;
     let rms_px = rms_reprojection(intrinsics, &pose, world, image_px)?;
-    Ok(ExteriorOrientation { linear_pose, linear_rms_px, pose, rms_px, method })
+    Ok(ExteriorOrientation {
+        linear_pose,
+        linear_rms_px,
+        pose,
+        rms_px,
+        method,
+    })
 }
 
 /// The closed-form exterior orientation, choosing the planar or the general method.
@@ -233,27 +298,51 @@ pub fn linear_exterior_orientation(
     image_px: &[Vector2<f64>],
 ) -> Result<(Pose, ResectionMethod), GeometryError> {
     if world.len() != image_px.len() {
-        return Err(GeometryError::LengthMismatch { what: "control points and pixels", left: world.len(), right: image_px.len() });
+        return Err(GeometryError::LengthMismatch {
+            what: "control points and pixels",
+            left: world.len(),
+            right: image_px.len(),
+        });
     }
     if world.len() < 4 {
-        return Err(GeometryError::TooFewPoints { method: "exterior orientation", needed: 4, found: world.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "exterior orientation",
+            needed: 4,
+            found: world.len(),
+        });
     }
     let plane = fit_plane(world)?;
-    let extent = world.iter().map(|p| (p - plane.centroid).norm()).fold(0.0, f64::max);
-    let normalised: Vec<Vector2<f64>> =
-        image_px.iter().map(|p| intrinsics.normalised_from_pixel(*p)).collect::<Result<_, _>>()?;
+    let extent = world
+        .iter()
+        .map(|p| (p - plane.centroid).norm())
+        .fold(0.0, f64::max);
+    let normalised: Vec<Vector2<f64>> = image_px
+        .iter()
+        .map(|p| intrinsics.normalised_from_pixel(*p))
+        .collect::<Result<_, _>>()?;
     if plane.rms_mm <= COPLANAR_RATIO * extent {
-        Ok((planar_resection(&plane, world, &normalised)?, ResectionMethod::PlanarHomography))
+        Ok((
+            planar_resection(&plane, world, &normalised)?,
+            ResectionMethod::PlanarHomography,
+        ))
     } else if world.len() >= 6 {
         Ok((dlt_resection(world, &normalised)?, ResectionMethod::Dlt))
     } else {
-        Err(GeometryError::TooFewPoints { method: "DLT resection of non-coplanar points", needed: 6, found: world.len() })
+        Err(GeometryError::TooFewPoints {
+            method: "DLT resection of non-coplanar points",
+            needed: 6,
+            found: world.len(),
+        })
     }
 }
 
 /// Nearest rotation matrix (SVD projection onto SO(3)).
 fn nearest_rotation(m: &Matrix3<f64>) -> Result<Matrix3<f64>, GeometryError> {
-    let svd = m.try_svd(true, true, f64::EPSILON, 10_000).ok_or(GeometryError::Degenerate { what: "SVD did not converge" })?;
+    let svd = m
+        .try_svd(true, true, f64::EPSILON, 10_000)
+        .ok_or(GeometryError::Degenerate {
+            what: "SVD did not converge",
+        })?;
     let (u, v_t) = (svd.u.expect("u"), svd.v_t.expect("v"));
     let mut d = Matrix3::identity();
     if (u * v_t).determinant() < 0.0 {
@@ -262,12 +351,22 @@ fn nearest_rotation(m: &Matrix3<f64>) -> Result<Matrix3<f64>, GeometryError> {
     Ok(u * d * v_t)
 }
 
-fn planar_resection(plane: &Plane, world: &[Vector3<f64>], normalised: &[Vector2<f64>]) -> Result<Pose, GeometryError> {
+fn planar_resection(
+    plane: &Plane,
+    world: &[Vector3<f64>],
+    normalised: &[Vector2<f64>],
+) -> Result<Pose, GeometryError> {
     let [e1, e2] = plane.axes;
-    let plane_xy: Vec<Vector2<f64>> =
-        world.iter().map(|p| Vector2::new((p - plane.centroid).dot(&e1), (p - plane.centroid).dot(&e2))).collect();
+    let plane_xy: Vec<Vector2<f64>> = world
+        .iter()
+        .map(|p| Vector2::new((p - plane.centroid).dot(&e1), (p - plane.centroid).dot(&e2)))
+        .collect();
     let h = homography(&plane_xy, normalised)?;
-    let (h1, h2, h3) = (h.column(0).into_owned(), h.column(1).into_owned(), h.column(2).into_owned());
+    let (h1, h2, h3) = (
+        h.column(0).into_owned(),
+        h.column(1).into_owned(),
+        h.column(2).into_owned(),
+    );
     let mut scale = 2.0 / (h1.norm() + h2.norm());
     if (h3 * scale).z < 0.0 {
         scale = -scale;
@@ -283,12 +382,32 @@ fn planar_resection(plane: &Plane, world: &[Vector3<f64>], normalised: &[Vector2
     Ok(Pose::new(rotation, translation))
 }
 
-fn dlt_resection(world: &[Vector3<f64>], normalised: &[Vector2<f64>]) -> Result<Pose, GeometryError> {
+fn dlt_resection(
+    world: &[Vector3<f64>],
+    normalised: &[Vector2<f64>],
+) -> Result<Pose, GeometryError> {
     let n = world.len() as f64;
     let centroid = world.iter().sum::<Vector3<f64>>() / n;
     let mean_dist = world.iter().map(|p| (p - centroid).norm()).sum::<f64>() / n;
     let s = 3.0_f64.sqrt() / mean_dist;
-    let t_world = Matrix4::new(s, 0.0, 0.0, -s * centroid.x, 0.0, s, 0.0, -s * centroid.y, 0.0, 0.0, s, -s * centroid.z, 0.0, 0.0, 0.0, 1.0);
+    let t_world = Matrix4::new(
+        s,
+        0.0,
+        0.0,
+        -s * centroid.x,
+        0.0,
+        s,
+        0.0,
+        -s * centroid.y,
+        0.0,
+        0.0,
+        s,
+        -s * centroid.z,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    );
     let mut a = DMatrix::<f64>::zeros(2 * world.len(), 12);
     for (i, (p, q)) in world.iter().zip(normalised).enumerate() {
         let ph = t_world * Vector4::new(p.x, p.y, p.z, 1.0);
@@ -309,7 +428,9 @@ fn dlt_resection(world: &[Vector3<f64>], normalised: &[Vector2<f64>]) -> Result<
     let sv = m.singular_values();
     let lambda = sv.sum() / 3.0;
     if !(lambda > 0.0) {
-        return Err(GeometryError::Degenerate { what: "DLT camera matrix is singular" });
+        return Err(GeometryError::Degenerate {
+            what: "DLT camera matrix is singular",
+        });
     }
     let rotation = nearest_rotation(&(m / lambda))?;
     let translation = p.column(3) / lambda;
@@ -323,7 +444,10 @@ pub fn rms_reprojection(
     world: &[Vector3<f64>],
     image_px: &[Vector2<f64>],
 ) -> Result<f64, GeometryError> {
-    let camera = Camera { intrinsics: *intrinsics, pose: *pose };
+    let camera = Camera {
+        intrinsics: *intrinsics,
+        pose: *pose,
+    };
     let mut sum = 0.0;
     for (p, q) in world.iter().zip(image_px) {
         sum += (camera.project(p)? - q).norm_squared();
@@ -339,7 +463,9 @@ pub fn so3_left_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
         return Matrix3::identity() + w * 0.5 + w * w / 6.0;
     }
     let theta = theta2.sqrt();
-    Matrix3::identity() + w * ((1.0 - theta.cos()) / theta2) + w * w * ((theta - theta.sin()) / (theta2 * theta))
+    Matrix3::identity()
+        + w * ((1.0 - theta.cos()) / theta2)
+        + w * w * ((theta - theta.sin()) / (theta2 * theta))
 }
 
 /// Pose refinement: parameters `[ω, t]` with `R = exp(ω)·R₀`, residuals in pixels.
@@ -353,7 +479,10 @@ struct PoseProblem<'a> {
 impl PoseProblem<'_> {
     fn pose(&self, x: &DVector<f64>) -> Pose {
         let omega = Vector3::new(x[0], x[1], x[2]);
-        Pose { rotation: Rotation3::new(omega) * self.start.rotation, translation: Vector3::new(x[3], x[4], x[5]) }
+        Pose {
+            rotation: Rotation3::new(omega) * self.start.rotation,
+            translation: Vector3::new(x[3], x[4], x[5]),
+        }
     }
 }
 
@@ -361,11 +490,21 @@ impl LeastSquares for PoseProblem<'_> {
     fn residual_count(&self) -> usize {
         2 * self.world.len()
     }
-    fn evaluate(&self, x: &DVector<f64>, r: &mut DVector<f64>, mut jac: Option<&mut DMatrix<f64>>) -> bool {
-        let camera = Camera { intrinsics: *self.intrinsics, pose: self.pose(x) };
+    fn evaluate(
+        &self,
+        x: &DVector<f64>,
+        r: &mut DVector<f64>,
+        mut jac: Option<&mut DMatrix<f64>>,
+    ) -> bool {
+        let camera = Camera {
+            intrinsics: *self.intrinsics,
+            pose: self.pose(x),
+        };
         let jl = so3_left_jacobian(&Vector3::new(x[0], x[1], x[2]));
         for (i, (p, q)) in self.world.iter().zip(self.image_px).enumerate() {
-            let Ok(proj) = camera.project_with_jacobians(p) else { return false };
+            let Ok(proj) = camera.project_with_jacobians(p) else {
+                return false;
+            };
             let res = proj.pixel - q;
             r[2 * i] = res.x;
             r[2 * i + 1] = res.y;
@@ -391,13 +530,31 @@ pub fn refine_pose(
     image_px: &[Vector2<f64>],
 ) -> Result<Pose, GeometryError> {
     if world.len() < 3 {
-        return Err(GeometryError::TooFewPoints { method: "pose refinement", needed: 3, found: world.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "pose refinement",
+            needed: 3,
+            found: world.len(),
+        });
     }
-    let problem = PoseProblem { intrinsics, start: *start, world, image_px };
+    let problem = PoseProblem {
+        intrinsics,
+        start: *start,
+        world,
+        image_px,
+    };
     let t = start.translation;
     let x0 = DVector::from_vec(vec![0.0, 0.0, 0.0, t.x, t.y, t.z]);
-    let report = levenberg_marquardt(&problem, x0, &LmOptions { max_iterations: 100, ..LmOptions::default() })
-        .map_err(|_| GeometryError::Degenerate { what: "control points are behind the camera" })?;
+    let report = levenberg_marquardt(
+        &problem,
+        x0,
+        &LmOptions {
+            max_iterations: 100,
+            ..LmOptions::default()
+        },
+    )
+    .map_err(|_| GeometryError::Degenerate {
+        what: "control points are behind the camera",
+    })?;
     Ok(problem.pose(&report.x))
 }
 
@@ -428,13 +585,20 @@ pub fn triangulate(views: &[View]) -> Result<Triangulated, GeometryError> {
     for v in views {
         sum += (v.camera.project(&point)? - v.pixel).norm_squared();
     }
-    Ok(Triangulated { point, rms_px: (sum / views.len() as f64).sqrt() })
+    Ok(Triangulated {
+        point,
+        rms_px: (sum / views.len() as f64).sqrt(),
+    })
 }
 
 /// The linear (DLT) part of [`triangulate`].
 pub fn triangulate_linear(views: &[View]) -> Result<Vector3<f64>, GeometryError> {
     if views.len() < 2 {
-        return Err(GeometryError::TooFewPoints { method: "triangulation", needed: 2, found: views.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "triangulation",
+            needed: 2,
+            found: views.len(),
+        });
     }
     // Normal matrix AᵀA of the homogeneous system (rows normalised); its smallest
     // eigenvector is the linear solution, which the refinement then polishes.
@@ -453,11 +617,15 @@ pub fn triangulate_linear(views: &[View]) -> Result<Vector3<f64>, GeometryError>
     let mut order = [0usize, 1, 2, 3];
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
     if !(eig.eigenvalues[order[1]] > DEGENERACY_RATIO * eig.eigenvalues[order[3]]) {
-        return Err(GeometryError::Degenerate { what: "rays are parallel or coincide" });
+        return Err(GeometryError::Degenerate {
+            what: "rays are parallel or coincide",
+        });
     }
     let h: Vector4<f64> = eig.eigenvectors.column(order[0]).into();
     if h[3].abs() < 1e-12 * h.norm() {
-        return Err(GeometryError::Degenerate { what: "the point lies at infinity (parallel rays)" });
+        return Err(GeometryError::Degenerate {
+            what: "the point lies at infinity (parallel rays)",
+        });
     }
     let point = Vector3::new(h[0], h[1], h[2]) / h[3];
     for v in views {
@@ -484,7 +652,9 @@ fn refine_point(views: &[View], start: Vector3<f64>) -> Result<Vector3<f64>, Geo
             jtr += proj.d_point.transpose() * r;
         }
         let Some(step) = jtj.cholesky().map(|c| c.solve(&(-jtr))) else {
-            return Err(GeometryError::Degenerate { what: "rays do not intersect in a point" });
+            return Err(GeometryError::Degenerate {
+                what: "rays do not intersect in a point",
+            });
         };
         point += step;
         if step.norm() < STEP_TOL_MM * (1.0 + point.norm()) {
@@ -522,14 +692,28 @@ impl Similarity {
 /// Absolute orientation by Horn's closed form with unit quaternions: the rigid (or,
 /// with `with_scale`, similarity) transform minimising `Σ‖dst − (s·R·src + t)‖²`.
 /// The scale is the least-squares one, `s = Σ dst'·R src' / Σ‖src'‖²`.
-pub fn absolute_orientation(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> Result<Similarity, GeometryError> {
+pub fn absolute_orientation(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    with_scale: bool,
+) -> Result<Similarity, GeometryError> {
     if src.len() != dst.len() {
-        return Err(GeometryError::LengthMismatch { what: "absolute orientation points", left: src.len(), right: dst.len() });
+        return Err(GeometryError::LengthMismatch {
+            what: "absolute orientation points",
+            left: src.len(),
+            right: dst.len(),
+        });
     }
     if src.len() < 3 {
-        return Err(GeometryError::TooFewPoints { method: "absolute orientation", needed: 3, found: src.len() });
+        return Err(GeometryError::TooFewPoints {
+            method: "absolute orientation",
+            needed: 3,
+            found: src.len(),
+        });
     }
-    fit_plane(src).map_err(|_| GeometryError::Degenerate { what: "source points are collinear" })?;
+    fit_plane(src).map_err(|_| GeometryError::Degenerate {
+        what: "source points are collinear",
+    })?;
     let n = src.len() as f64;
     let cs = src.iter().sum::<Vector3<f64>>() / n;
     let cd = dst.iter().sum::<Vector3<f64>>() / n;
@@ -541,22 +725,44 @@ pub fn absolute_orientation(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_sca
     let (syx, syy, syz) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
     let (szx, szy, szz) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
     let nmat = Matrix4::new(
-        sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,
-        syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,
-        szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,
-        sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz,
+        sxx + syy + szz,
+        syz - szy,
+        szx - sxz,
+        sxy - syx,
+        syz - szy,
+        sxx - syy - szz,
+        sxy + syx,
+        szx + sxz,
+        szx - sxz,
+        sxy + syx,
+        -sxx + syy - szz,
+        syz + szy,
+        sxy - syx,
+        szx + sxz,
+        syz + szy,
+        -sxx - syy + szz,
     );
     let q = largest_eigenvector(&nmat);
-    let rotation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])).to_rotation_matrix();
+    let rotation =
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+            .to_rotation_matrix();
     let scale = if with_scale {
-        let num: f64 = src.iter().zip(dst).map(|(a, b)| (b - cd).dot(&(rotation * (a - cs)))).sum();
+        let num: f64 = src
+            .iter()
+            .zip(dst)
+            .map(|(a, b)| (b - cd).dot(&(rotation * (a - cs))))
+            .sum();
         let den: f64 = src.iter().map(|a| (a - cs).norm_squared()).sum();
         num / den
     } else {
         1.0
     };
     let translation = cd - rotation * cs * scale;
-    Ok(Similarity { scale, rotation, translation })
+    Ok(Similarity {
+        scale,
+        rotation,
+        translation,
+    })
 }
 
 fn largest_eigenvector(m: &Matrix4<f64>) -> Vector4<f64> {
@@ -567,14 +773,25 @@ fn largest_eigenvector(m: &Matrix4<f64>) -> Vector4<f64> {
 
 /// Weighted mean of rotations: the eigenvector of `Σ wᵢ qᵢqᵢᵀ` with the largest
 /// eigenvalue (Markley et al. 2007), insensitive to the sign of each quaternion.
-pub fn mean_rotation(rotations: &[Rotation3<f64>], weights: Option<&[f64]>) -> Result<Rotation3<f64>, GeometryError> {
+pub fn mean_rotation(
+    rotations: &[Rotation3<f64>],
+    weights: Option<&[f64]>,
+) -> Result<Rotation3<f64>, GeometryError> {
     if rotations.is_empty() {
-        return Err(GeometryError::TooFewPoints { method: "rotation average", needed: 1, found: 0 });
+        return Err(GeometryError::TooFewPoints {
+            method: "rotation average",
+            needed: 1,
+            found: 0,
+        });
     }
-    if let Some(w) = weights {
-        if w.len() != rotations.len() {
-            return Err(GeometryError::LengthMismatch { what: "rotations and weights", left: rotations.len(), right: w.len() });
-        }
+    if let Some(w) = weights
+        && w.len() != rotations.len()
+    {
+        return Err(GeometryError::LengthMismatch {
+            what: "rotations and weights",
+            left: rotations.len(),
+            right: w.len(),
+        });
     }
     let mut acc = Matrix4::zeros();
     for (i, r) in rotations.iter().enumerate() {
@@ -583,7 +800,10 @@ pub fn mean_rotation(rotations: &[Rotation3<f64>], weights: Option<&[f64]>) -> R
         acc += v * v.transpose() * weights.map_or(1.0, |w| w[i]);
     }
     let q = largest_eigenvector(&acc);
-    Ok(UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])).to_rotation_matrix())
+    Ok(
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+            .to_rotation_matrix(),
+    )
 }
 
 #[cfg(test)]
@@ -596,19 +816,35 @@ mod tests {
     const EXACT_PX: f64 = 1e-7;
 
     fn camera() -> Camera {
-        let intrinsics = Intrinsics { fx: 1300.0, fy: 1298.0, cx: 335.0, cy: 231.0, skew: 0.0, dist: [-0.25, 0.08, 0.001, -0.0005, 0.0] };
-        let pose = Pose::look_at(Vector3::new(250.0, 60.0, 430.0), Vector3::new(90.0, 10.0, 0.0), Vector3::new(0.0, -1.0, 0.0));
+        let intrinsics = Intrinsics {
+            fx: 1300.0,
+            fy: 1298.0,
+            cx: 335.0,
+            cy: 231.0,
+            skew: 0.0,
+            dist: [-0.25, 0.08, 0.001, -0.0005, 0.0],
+        };
+        let pose = Pose::look_at(
+            Vector3::new(250.0, 60.0, 430.0),
+            Vector3::new(90.0, 10.0, 0.0),
+            Vector3::new(0.0, -1.0, 0.0),
+        );
         Camera { intrinsics, pose }
     }
 
     fn grid() -> Vec<Vector3<f64>> {
-        (0..10).flat_map(|r| (0..3).map(move |c| Vector3::new(r as f64 * 20.0, c as f64 * 10.0, 0.0))).collect()
+        (0..10)
+            .flat_map(|r| (0..3).map(move |c| Vector3::new(r as f64 * 20.0, c as f64 * 10.0, 0.0)))
+            .collect()
     }
 
     fn assert_pose_close(found: &Pose, expected: &Pose) {
         let rot_err = rotation_angle_between(&found.rotation, &expected.rotation);
         let t_err = (found.translation - expected.translation).norm();
-        assert!(rot_err < 1e-9 && t_err < EXACT_MM, "rotation error {rot_err} rad, translation error {t_err} mm");
+        assert!(
+            rot_err < 1e-9 && t_err < EXACT_MM,
+            "rotation error {rot_err} rad, translation error {t_err} mm"
+        );
     }
 
     #[test]
@@ -622,10 +858,18 @@ mod tests {
 
     #[test]
     fn collinear_points_are_degenerate() {
-        let src: Vec<Vector2<f64>> = (0..6).map(|i| Vector2::new(i as f64, 2.0 * i as f64)).collect();
-        assert!(matches!(homography(&src, &src), Err(GeometryError::Degenerate { .. })));
+        let src: Vec<Vector2<f64>> = (0..6)
+            .map(|i| Vector2::new(i as f64, 2.0 * i as f64))
+            .collect();
+        assert!(matches!(
+            homography(&src, &src),
+            Err(GeometryError::Degenerate { .. })
+        ));
         let world: Vec<Vector3<f64>> = (0..6).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
-        assert!(matches!(fit_plane(&world), Err(GeometryError::Degenerate { .. })));
+        assert!(matches!(
+            fit_plane(&world),
+            Err(GeometryError::Degenerate { .. })
+        ));
         let cam = camera();
         let pixels: Vec<Vector2<f64>> = world.iter().map(|p| cam.project(p).unwrap()).collect();
         assert!(exterior_orientation(&cam.intrinsics, &world, &pixels).is_err());
@@ -636,10 +880,24 @@ mod tests {
         let cam = camera();
         assert!(matches!(
             exterior_orientation(&cam.intrinsics, &[], &[]),
-            Err(GeometryError::TooFewPoints { needed: 4, found: 0, .. })
+            Err(GeometryError::TooFewPoints {
+                needed: 4,
+                found: 0,
+                ..
+            })
         ));
-        let one = [View { camera: cam, pixel: Vector2::new(100.0, 100.0) }];
-        assert!(matches!(triangulate(&one), Err(GeometryError::TooFewPoints { needed: 2, found: 1, .. })));
+        let one = [View {
+            camera: cam,
+            pixel: Vector2::new(100.0, 100.0),
+        }];
+        assert!(matches!(
+            triangulate(&one),
+            Err(GeometryError::TooFewPoints {
+                needed: 2,
+                found: 1,
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -658,8 +916,15 @@ mod tests {
     fn dlt_resection_is_exact_on_general_points() {
         let cam = camera();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let world: Vec<Vector3<f64>> =
-            (0..12).map(|_| Vector3::new(rng.random_range(0.0..180.0), rng.random_range(0.0..30.0), rng.random_range(-20.0..20.0))).collect();
+        let world: Vec<Vector3<f64>> = (0..12)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(0.0..180.0),
+                    rng.random_range(0.0..30.0),
+                    rng.random_range(-20.0..20.0),
+                )
+            })
+            .collect();
         let pixels: Vec<Vector2<f64>> = world.iter().map(|p| cam.project(p).unwrap()).collect();
         let eo = exterior_orientation(&cam.intrinsics, &world, &pixels).unwrap();
         assert_eq!(eo.method, ResectionMethod::Dlt);
@@ -674,10 +939,18 @@ mod tests {
         let world = grid();
         let pixels: Vec<Vector2<f64>> = world
             .iter()
-            .map(|p| cam.project(p).unwrap() + Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)))
+            .map(|p| {
+                cam.project(p).unwrap()
+                    + Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5))
+            })
             .collect();
         let eo = exterior_orientation(&cam.intrinsics, &world, &pixels).unwrap();
-        assert!(eo.rms_px < eo.linear_rms_px, "refined {} ≥ linear {}", eo.rms_px, eo.linear_rms_px);
+        assert!(
+            eo.rms_px < eo.linear_rms_px,
+            "refined {} ≥ linear {}",
+            eo.rms_px,
+            eo.linear_rms_px
+        );
         assert!(eo.rms_px < 0.5);
     }
 
@@ -685,11 +958,24 @@ mod tests {
     fn triangulation_is_exact_and_parallel_rays_are_rejected() {
         let c1 = camera();
         let c2 = Camera {
-            pose: Pose::look_at(Vector3::new(-80.0, -30.0, 470.0), Vector3::new(90.0, 10.0, 0.0), Vector3::new(0.0, -1.0, 0.0)),
+            pose: Pose::look_at(
+                Vector3::new(-80.0, -30.0, 470.0),
+                Vector3::new(90.0, 10.0, 0.0),
+                Vector3::new(0.0, -1.0, 0.0),
+            ),
             ..c1
         };
         let p = Vector3::new(77.0, 12.0, 4.0);
-        let views = [View { camera: c1, pixel: c1.project(&p).unwrap() }, View { camera: c2, pixel: c2.project(&p).unwrap() }];
+        let views = [
+            View {
+                camera: c1,
+                pixel: c1.project(&p).unwrap(),
+            },
+            View {
+                camera: c2,
+                pixel: c2.project(&p).unwrap(),
+            },
+        ];
         let t = triangulate(&views).unwrap();
         assert!((t.point - p).norm() < EXACT_MM, "{}", t.point);
         let same = [views[0], views[0]];
@@ -699,18 +985,36 @@ mod tests {
     #[test]
     fn horn_recovers_similarity_and_rotation_mean_is_central() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let src: Vec<Vector3<f64>> = (0..20).map(|_| Vector3::new(rng.random(), rng.random(), rng.random()) * 100.0).collect();
-        let truth = Similarity { scale: 1.7, rotation: Rotation3::new(Vector3::new(0.3, -1.1, 2.0)), translation: Vector3::new(5.0, -7.0, 9.0) };
+        let src: Vec<Vector3<f64>> = (0..20)
+            .map(|_| Vector3::new(rng.random(), rng.random(), rng.random()) * 100.0)
+            .collect();
+        let truth = Similarity {
+            scale: 1.7,
+            rotation: Rotation3::new(Vector3::new(0.3, -1.1, 2.0)),
+            translation: Vector3::new(5.0, -7.0, 9.0),
+        };
         let dst: Vec<Vector3<f64>> = src.iter().map(|p| truth.apply(p)).collect();
         let fit = absolute_orientation(&src, &dst, true).unwrap();
         assert!((fit.scale - truth.scale).abs() < 1e-12);
         assert!(rotation_angle_between(&fit.rotation, &truth.rotation) < 1e-12);
         assert!((fit.translation - truth.translation).norm() < 1e-9);
-        let rigid = absolute_orientation(&src, &src.iter().map(|p| truth.rotation * p).collect::<Vec<_>>(), false).unwrap();
-        assert!(rotation_angle_between(&rigid.rotation, &truth.rotation) < 1e-12 && rigid.scale == 1.0);
+        let rigid = absolute_orientation(
+            &src,
+            &src.iter().map(|p| truth.rotation * p).collect::<Vec<_>>(),
+            false,
+        )
+        .unwrap();
+        assert!(
+            rotation_angle_between(&rigid.rotation, &truth.rotation) < 1e-12 && rigid.scale == 1.0
+        );
 
         let base = Rotation3::new(Vector3::new(0.2, 0.5, -3.0));
-        let offsets = [Vector3::new(0.01, 0.0, 0.0), Vector3::new(-0.01, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.0), Vector3::new(0.0, -0.02, 0.0)];
+        let offsets = [
+            Vector3::new(0.01, 0.0, 0.0),
+            Vector3::new(-0.01, 0.0, 0.0),
+            Vector3::new(0.0, 0.02, 0.0),
+            Vector3::new(0.0, -0.02, 0.0),
+        ];
         let rots: Vec<Rotation3<f64>> = offsets.iter().map(|o| Rotation3::new(*o) * base).collect();
         let mean = mean_rotation(&rots, None).unwrap();
         assert!(rotation_angle_between(&mean, &base) < 1e-4);
@@ -721,7 +1025,9 @@ mod tests {
         let normal = Vector3::new(0.1, -0.2, 1.0).normalize();
         let a = normal.cross(&Vector3::x()).normalize();
         let b = normal.cross(&a);
-        let pts: Vec<Vector3<f64>> = (0..25).map(|i| a * (i % 5) as f64 * 10.0 + b * (i / 5) as f64 * 7.0 + normal * 3.0).collect();
+        let pts: Vec<Vector3<f64>> = (0..25)
+            .map(|i| a * (i % 5) as f64 * 10.0 + b * (i / 5) as f64 * 7.0 + normal * 3.0)
+            .collect();
         let plane = fit_plane(&pts).unwrap();
         assert!(plane.normal.dot(&normal).abs() > 1.0 - 1e-12);
         assert!(plane.rms_mm < 1e-9);

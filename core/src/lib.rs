@@ -3,6 +3,9 @@
 //! See ARCHITECTURE.md at the repository root for the map and the conventions
 //! (pixel origin, frames, units).
 
+// `!(x > 0.0)` is used on purpose: it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod bal;
 pub mod bundle;
 pub mod camera;

@@ -41,7 +41,12 @@ pub trait LeastSquares {
     fn residual_count(&self) -> usize;
     /// Writes `r(x)` into `r` (length m) and, when asked, `∂r/∂x` into `jac` (m × n).
     /// Returns `false` where the model is undefined at `x` (the step is then rejected).
-    fn evaluate(&self, x: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) -> bool;
+    fn evaluate(
+        &self,
+        x: &DVector<f64>,
+        r: &mut DVector<f64>,
+        jac: Option<&mut DMatrix<f64>>,
+    ) -> bool;
 }
 
 /// Stopping rules and start of the damping.
@@ -64,7 +69,14 @@ pub struct LmOptions {
 
 impl Default for LmOptions {
     fn default() -> Self {
-        Self { ftol: 1e-14, xtol: 1e-14, gtol: 1e-14, max_iterations: 500, initial_damping: 0.1, geodesic_acceleration: true }
+        Self {
+            ftol: 1e-14,
+            xtol: 1e-14,
+            gtol: 1e-14,
+            max_iterations: 500,
+            initial_damping: 0.1,
+            geodesic_acceleration: true,
+        }
     }
 }
 
@@ -134,7 +146,10 @@ pub fn levenberg_marquardt<P: LeastSquares>(
     let n = x0.len();
     let m = problem.residual_count();
     if m < n {
-        return Err(LsqError::Underdetermined { residuals: m, params: n });
+        return Err(LsqError::Underdetermined {
+            residuals: m,
+            params: n,
+        });
     }
     let mut x = x0;
     let mut r = DVector::zeros(m);
@@ -158,8 +173,11 @@ pub fn levenberg_marquardt<P: LeastSquares>(
     let mut iterations = 1;
     let termination = 'outer: loop {
         let grad = jac.tr_mul(&r);
-        let scaled_grad_max =
-            grad.iter().zip(scale.iter()).map(|(g, d)| (g / d).abs()).fold(0.0_f64, f64::max);
+        let scaled_grad_max = grad
+            .iter()
+            .zip(scale.iter())
+            .map(|(g, d)| (g / d).abs())
+            .fold(0.0_f64, f64::max);
         if scaled_grad_max <= options.gtol * cost.max(f64::MIN_POSITIVE).sqrt() {
             break Termination::GradientConverged;
         }
@@ -168,7 +186,9 @@ pub fn levenberg_marquardt<P: LeastSquares>(
         loop {
             let filtered = DVector::from_iterator(
                 ut_r.len(),
-                ut_r.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + lambda)),
+                ut_r.iter()
+                    .zip(svd.singular_values.iter())
+                    .map(|(c, s)| -c * s / (s * s + lambda)),
             );
             let velocity_scaled = v_t.tr_mul(&filtered);
             let velocity = velocity_scaled.component_div(&scale);
@@ -183,7 +203,10 @@ pub fn levenberg_marquardt<P: LeastSquares>(
                     let ut_rvv = svd.u.as_ref().expect("u requested").tr_mul(&rvv);
                     let accel_filtered = DVector::from_iterator(
                         ut_rvv.len(),
-                        ut_rvv.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + lambda)),
+                        ut_rvv
+                            .iter()
+                            .zip(svd.singular_values.iter())
+                            .map(|(c, s)| -c * s / (s * s + lambda)),
                     );
                     let accel_scaled = v_t.tr_mul(&accel_filtered);
                     if 2.0 * accel_scaled.norm() <= GEODESIC_MAX_RATIO * velocity_scaled.norm() {
@@ -200,9 +223,17 @@ pub fn levenberg_marquardt<P: LeastSquares>(
             let x_new = &x + &step;
             evaluations += 1;
             let valid = problem.evaluate(&x_new, &mut r_new, None) && is_finite(&r_new);
-            let cost_new = if valid { 0.5 * r_new.norm_squared() } else { f64::INFINITY };
+            let cost_new = if valid {
+                0.5 * r_new.norm_squared()
+            } else {
+                f64::INFINITY
+            };
             let actual = cost - cost_new;
-            let rho = if predicted > 0.0 { actual / predicted } else { -1.0 };
+            let rho = if predicted > 0.0 {
+                actual / predicted
+            } else {
+                -1.0
+            };
             if rho > 1e-4 {
                 x = x_new;
                 let converged = actual <= options.ftol * cost && predicted <= options.ftol * cost;
@@ -256,7 +287,10 @@ fn update_scale(scale: &mut DVector<f64>, jac: &DMatrix<f64>) {
     }
 }
 
-fn scaled_svd(jac: &DMatrix<f64>, scale: &DVector<f64>) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>, LsqError> {
+fn scaled_svd(
+    jac: &DMatrix<f64>,
+    scale: &DVector<f64>,
+) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>, LsqError> {
     let mut scaled = jac.clone();
     for (mut col, d) in scaled.column_iter_mut().zip(scale.iter()) {
         col /= *d;
@@ -265,7 +299,9 @@ fn scaled_svd(jac: &DMatrix<f64>, scale: &DVector<f64>) -> Result<nalgebra::SVD<
         return Err(LsqError::NonFiniteJacobian);
     }
     // A thin SVD of an m×n matrix with m ≥ n gives U m×n, enough for Uᵀr.
-    scaled.try_svd(true, true, f64::EPSILON, SVD_MAX_SWEEPS).ok_or(LsqError::NonFiniteJacobian)
+    scaled
+        .try_svd(true, true, f64::EPSILON, SVD_MAX_SWEEPS)
+        .ok_or(LsqError::NonFiniteJacobian)
 }
 
 /// A problem given by a closure, for tests and small fits.
@@ -283,7 +319,12 @@ where
     fn residual_count(&self) -> usize {
         self.residuals
     }
-    fn evaluate(&self, x: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) -> bool {
+    fn evaluate(
+        &self,
+        x: &DVector<f64>,
+        r: &mut DVector<f64>,
+        jac: Option<&mut DMatrix<f64>>,
+    ) -> bool {
         (self.f)(x, r, jac)
     }
 }
@@ -308,15 +349,34 @@ mod tests {
                 true
             },
         };
-        let report = levenberg_marquardt(&problem, DVector::from_vec(vec![-1.2, 1.0]), &LmOptions::default()).unwrap();
-        assert!((report.x[0] - 1.0).abs() < 1e-10 && (report.x[1] - 1.0).abs() < 1e-10, "{:?}", report.x);
+        let report = levenberg_marquardt(
+            &problem,
+            DVector::from_vec(vec![-1.2, 1.0]),
+            &LmOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            (report.x[0] - 1.0).abs() < 1e-10 && (report.x[1] - 1.0).abs() < 1e-10,
+            "{:?}",
+            report.x
+        );
         assert!(report.cost < 1e-20);
     }
 
     #[test]
     fn underdetermined_problem_is_an_error() {
-        let problem = FnProblem { residuals: 1, f: |_: &DVector<f64>, _: &mut DVector<f64>, _: Option<&mut DMatrix<f64>>| true };
-        let err = levenberg_marquardt(&problem, DVector::zeros(2), &LmOptions::default()).unwrap_err();
-        assert_eq!(err, LsqError::Underdetermined { residuals: 1, params: 2 });
+        let problem = FnProblem {
+            residuals: 1,
+            f: |_: &DVector<f64>, _: &mut DVector<f64>, _: Option<&mut DMatrix<f64>>| true,
+        };
+        let err =
+            levenberg_marquardt(&problem, DVector::zeros(2), &LmOptions::default()).unwrap_err();
+        assert_eq!(
+            err,
+            LsqError::Underdetermined {
+                residuals: 1,
+                params: 2
+            }
+        );
     }
 }

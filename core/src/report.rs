@@ -15,11 +15,18 @@ pub struct AtomicFile {
 impl AtomicFile {
     /// Starts writing `target` through a temporary file next to it.
     pub fn create(target: &Path) -> std::io::Result<Self> {
-        let mut name = target.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+        let mut name = target
+            .file_name()
+            .map(|n| n.to_os_string())
+            .unwrap_or_default();
         name.push(format!(".tmp{}", std::process::id()));
         let temp = target.with_file_name(name);
         let writer = Some(BufWriter::new(File::create(&temp)?));
-        Ok(Self { target: target.to_path_buf(), temp, writer })
+        Ok(Self {
+            target: target.to_path_buf(),
+            temp,
+            writer,
+        })
     }
 
     /// Flushes, syncs and renames the temporary file onto the target.

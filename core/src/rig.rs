@@ -61,7 +61,10 @@ impl From<&Pose> for PoseJson {
     fn from(p: &Pose) -> Self {
         let m = p.rotation.matrix();
         let r = [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]);
-        Self { r, t: [p.translation.x, p.translation.y, p.translation.z] }
+        Self {
+            r,
+            t: [p.translation.x, p.translation.y, p.translation.z],
+        }
     }
 }
 
@@ -103,12 +106,22 @@ pub struct RigCamera {
 impl RigCamera {
     /// The interior orientation.
     pub fn intrinsics(&self) -> Intrinsics {
-        Intrinsics { fx: self.fx, fy: self.fy, cx: self.cx, cy: self.cy, skew: self.skew, dist: self.dist }
+        Intrinsics {
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            skew: self.skew,
+            dist: self.dist,
+        }
     }
 
     /// The camera with its pose, when the pose is known.
     pub fn camera(&self) -> Option<Camera> {
-        self.pose.as_ref().map(|p| Camera { intrinsics: self.intrinsics(), pose: p.into() })
+        self.pose.as_ref().map(|p| Camera {
+            intrinsics: self.intrinsics(),
+            pose: p.into(),
+        })
     }
 }
 
@@ -157,7 +170,12 @@ impl Rig {
             line: e.line(),
             column: e.column(),
             // serde_json appends " at line L column C", which the variant already says.
-            message: e.to_string().split(" at line ").next().unwrap_or_default().to_string(),
+            message: e
+                .to_string()
+                .split(" at line ")
+                .next()
+                .unwrap_or_default()
+                .to_string(),
         })?;
         rig.validate(path)?;
         Ok(rig)
@@ -166,14 +184,20 @@ impl Rig {
     /// Reads and checks a `rig.json` file.
     pub fn read(path: &Path) -> Result<Self, RigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: name.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+            path: name.clone(),
+            source,
+        })?;
         Self::from_json(&text, &name)
     }
 
     /// Writes the rig as pretty JSON.
     pub fn write(&self, path: &Path) -> Result<(), RigError> {
         let text = serde_json::to_string_pretty(self).expect("rig serialises");
-        crate::report::write_atomic(path, text.as_bytes()).map_err(|source| RigError::Io { path: path.display().to_string(), source })
+        crate::report::write_atomic(path, text.as_bytes()).map_err(|source| RigError::Io {
+            path: path.display().to_string(),
+            source,
+        })
     }
 
     /// Index of the camera with this name.
@@ -183,15 +207,23 @@ impl Rig {
 
     /// Checks counts, names and parameter values.
     pub fn validate(&self, path: &str) -> Result<(), RigError> {
-        let invalid = |what: String| RigError::Invalid { path: path.into(), what };
+        let invalid = |what: String| RigError::Invalid {
+            path: path.into(),
+            what,
+        };
         if !(self.fps > 0.0 && self.fps.is_finite()) {
-            return Err(invalid(format!("fps must be a positive number, found {}", self.fps)));
+            return Err(invalid(format!(
+                "fps must be a positive number, found {}",
+                self.fps
+            )));
         }
         if self.cameras.is_empty() {
             return Err(invalid("the rig has no cameras".into()));
         }
         for (k, c) in self.cameras.iter().enumerate() {
-            c.intrinsics().validate().map_err(|e| invalid(format!("camera {k} ({}): {e}", c.name)))?;
+            c.intrinsics()
+                .validate()
+                .map_err(|e| invalid(format!("camera {k} ({}): {e}", c.name)))?;
             if self.cameras[..k].iter().any(|o| o.name == c.name) {
                 return Err(invalid(format!("camera name {:?} appears twice", c.name)));
             }

@@ -23,7 +23,11 @@ use crate::rig::{Grid, PoseJson, Rig, RigCamera};
 use crate::tracks::{MarkerObservation, Tracks2d, Trajectories};
 
 /// Dimensionless eigenvalues knL of the clamped-free beam, modes 1–3.
-pub const CANTILEVER_KL: [f64; 3] = [1.875_104_068_711_961, 4.694_091_132_974_175, 7.854_757_438_237_613];
+pub const CANTILEVER_KL: [f64; 3] = [
+    1.875_104_068_711_961,
+    4.694_091_132_974_175,
+    7.854_757_438_237_613,
+];
 /// Node of mode 2 as a fraction of the length.
 pub const MODE2_NODE_FRACTION: f64 = 0.783_4;
 /// Marker pitch along the beam (mm).
@@ -71,14 +75,24 @@ pub struct Beam {
 
 impl Default for Beam {
     fn default() -> Self {
-        Self { length_mm: 210.0, width_mm: 30.0, thickness_mm: 2.0, youngs_modulus_pa: 210e9, density_kg_m3: 7850.0 }
+        Self {
+            length_mm: 210.0,
+            width_mm: 30.0,
+            thickness_mm: 2.0,
+            youngs_modulus_pa: 210e9,
+            density_kg_m3: 7850.0,
+        }
     }
 }
 
 impl Beam {
     /// Natural frequency of mode n (1-based) in Hz.
     pub fn natural_frequency_hz(&self, mode: usize) -> f64 {
-        let (l, b, h) = (self.length_mm * 1e-3, self.width_mm * 1e-3, self.thickness_mm * 1e-3);
+        let (l, b, h) = (
+            self.length_mm * 1e-3,
+            self.width_mm * 1e-3,
+            self.thickness_mm * 1e-3,
+        );
         let ei = self.youngs_modulus_pa * b * h.powi(3) / 12.0;
         let rho_a = self.density_kg_m3 * b * h;
         let kl = CANTILEVER_KL[mode - 1];
@@ -191,10 +205,28 @@ pub struct SyntheticRecording {
 /// Per-camera parameters of the synthetic rig, cycled when there are more than four.
 const CAMERA_TABLE: [(f64, f64, f64, f64, [f64; 5]); 4] = [
     // (focal px, Δcx px, Δcy px, height mm, distortion)
-    (1180.0, 11.0, -7.0, -25.0, [-0.21, 0.06, 0.0004, -0.0003, 0.0]),
-    (1260.0, -8.0, 10.0, 15.0, [-0.25, 0.09, -0.0002, 0.0005, 0.0]),
+    (
+        1180.0,
+        11.0,
+        -7.0,
+        -25.0,
+        [-0.21, 0.06, 0.0004, -0.0003, 0.0],
+    ),
+    (
+        1260.0,
+        -8.0,
+        10.0,
+        15.0,
+        [-0.25, 0.09, -0.0002, 0.0005, 0.0],
+    ),
     (1330.0, 6.0, 4.0, -10.0, [-0.28, 0.11, 0.0003, 0.0002, 0.0]),
-    (1390.0, -13.0, -9.0, 30.0, [-0.30, 0.14, -0.0005, -0.0004, 0.0]),
+    (
+        1390.0,
+        -13.0,
+        -9.0,
+        30.0,
+        [-0.30, 0.14, -0.0005, -0.0004, 0.0],
+    ),
 ];
 
 /// Builds the rig, the truth and the noisy tracks.
@@ -204,12 +236,18 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
         return bad("frames", "must be at least 1".into());
     }
     if opts.cameras < 2 {
-        return bad("cameras", format!("need at least 2, found {}", opts.cameras));
+        return bad(
+            "cameras",
+            format!("need at least 2, found {}", opts.cameras),
+        );
     }
     if !(1..=10).contains(&opts.rows) {
         return bad("rows", format!("must be 1..=10, found {}", opts.rows));
     }
-    for (name, v) in [("drop_fraction", opts.drop_fraction), ("outlier_fraction", opts.outlier_fraction)] {
+    for (name, v) in [
+        ("drop_fraction", opts.drop_fraction),
+        ("outlier_fraction", opts.outlier_fraction),
+    ] {
         if !(0.0..1.0).contains(&v) {
             return bad(name, format!("must be in [0, 1), found {v}"));
         }
@@ -222,7 +260,13 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
     let frequency_hz = beam.natural_frequency_hz(mode);
     let (cols, rows) = (3usize, opts.rows);
     let x0 = MODE2_NODE_FRACTION * beam.length_mm - NODAL_ROW as f64 * ROW_PITCH_MM;
-    let stream = |k: u64| ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k));
+    let stream = |k: u64| {
+        ChaCha8Rng::seed_from_u64(
+            opts.seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(k),
+        )
+    };
 
     // Nominal grid and the true rest positions (placement error, bowed face).
     let mut placement = stream(0);
@@ -241,15 +285,26 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
             rest.push(Vector3::new(x, y, z));
         }
     }
-    let grid = Grid { rows, cols, nominal_mm: nominal, marker_diameter_mm: Some(5.0) };
+    let grid = Grid {
+        rows,
+        cols,
+        nominal_mm: nominal,
+        marker_diameter_mm: Some(5.0),
+    };
 
     // Cameras on an arc in the X–Z plane around the grid centre.
-    let target = Vector3::new((rows - 1) as f64 * ROW_PITCH_MM / 2.0, (cols - 1) as f64 * COL_PITCH_MM / 2.0, 0.0);
+    let target = Vector3::new(
+        (rows - 1) as f64 * ROW_PITCH_MM / 2.0,
+        (cols - 1) as f64 * COL_PITCH_MM / 2.0,
+        0.0,
+    );
     let mut cameras = Vec::new();
     for k in 0..opts.cameras {
         let (f, dcx, dcy, height, dist) = CAMERA_TABLE[k % CAMERA_TABLE.len()];
-        let az = (-ARC_SPAN_DEG / 2.0 + ARC_SPAN_DEG * k as f64 / (opts.cameras - 1) as f64).to_radians();
-        let centre = target + Vector3::new(ARC_RADIUS_MM * az.sin(), height, ARC_RADIUS_MM * az.cos());
+        let az = (-ARC_SPAN_DEG / 2.0 + ARC_SPAN_DEG * k as f64 / (opts.cameras - 1) as f64)
+            .to_radians();
+        let centre =
+            target + Vector3::new(ARC_RADIUS_MM * az.sin(), height, ARC_RADIUS_MM * az.cos());
         let pose = Pose::look_at(centre, target, Vector3::new(0.0, 1.0, 0.0));
         cameras.push(RigCamera {
             name: format!("cam{}", k + 1),
@@ -283,10 +338,17 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
     }
 
     // Observations.
-    let cams: Vec<Camera> = true_rig.cameras.iter().map(|c| c.camera().expect("true rig has poses")).collect();
+    let cams: Vec<Camera> = true_rig
+        .cameras
+        .iter()
+        .map(|c| c.camera().expect("true rig has poses"))
+        .collect();
     let (mut noise_rng, mut drop_rng, mut outlier_rng) = (stream(1), stream(2), stream(3));
     let noise = Normal::new(0.0, opts.noise_px).expect("finite noise");
-    let mut tracks = Tracks2d { t_s, observations: Vec::new() };
+    let mut tracks = Tracks2d {
+        t_s,
+        observations: Vec::new(),
+    };
     let mut is_outlier = Vec::new();
     for f in 0..opts.frames {
         for (k, (cam, rc)) in cams.iter().zip(&true_rig.cameras).enumerate() {
@@ -297,7 +359,10 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
                 let angle = outlier_rng.random::<f64>() * std::f64::consts::TAU;
                 let Some(p) = truth.get(f, j) else { continue };
                 let Ok(px) = cam.project(&p) else { continue };
-                let inside = px.x >= 0.0 && px.y >= 0.0 && px.x <= (rc.width - 1) as f64 && px.y <= (rc.height - 1) as f64;
+                let inside = px.x >= 0.0
+                    && px.y >= 0.0
+                    && px.x <= (rc.width - 1) as f64
+                    && px.y <= (rc.height - 1) as f64;
                 if dropped || !inside {
                     continue;
                 }
@@ -305,12 +370,24 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
                 if outlier {
                     pixel += Vector2::new(angle.cos(), angle.sin()) * opts.outlier_px;
                 }
-                tracks.observations.push(MarkerObservation { frame: f as u32, camera: k as u16, marker: j as u32, pixel });
+                tracks.observations.push(MarkerObservation {
+                    frame: f as u32,
+                    camera: k as u16,
+                    marker: j as u32,
+                    pixel,
+                });
                 is_outlier.push(outlier);
             }
         }
     }
-    Ok(SyntheticRecording { rig, true_rig, truth, tracks, is_outlier, frequency_hz })
+    Ok(SyntheticRecording {
+        rig,
+        true_rig,
+        truth,
+        tracks,
+        is_outlier,
+        frequency_hz,
+    })
 }
 
 /// The true cameras of a rig whose poses are known.
@@ -344,24 +421,45 @@ mod tests {
         assert!(phi0.abs() < 1e-12 && dphi0.abs() < 1e-12);
         let (node, _) = beam.mode_shape(2, MODE2_NODE_FRACTION * beam.length_mm);
         let (tip, _) = beam.mode_shape(2, beam.length_mm);
-        assert!((node / tip).abs() < 1e-3, "mode 2 at the node: {node}, tip {tip}");
+        assert!(
+            (node / tip).abs() < 1e-3,
+            "mode 2 at the node: {node}, tip {tip}"
+        );
     }
 
     #[test]
     fn same_seed_same_tracks_and_outliers_leave_noise_alone() {
-        let opts = SynthOptions { frames: 20, ..Default::default() };
+        let opts = SynthOptions {
+            frames: 20,
+            ..Default::default()
+        };
         let a = synthesize(&opts).unwrap();
         let b = synthesize(&opts).unwrap();
         assert_eq!(a.tracks, b.tracks);
-        let c = synthesize(&SynthOptions { outlier_fraction: 0.01, ..opts }).unwrap();
+        let c = synthesize(&SynthOptions {
+            outlier_fraction: 0.01,
+            ..opts
+        })
+        .unwrap();
         assert_eq!(a.tracks.observations.len(), c.tracks.observations.len());
-        let differing = a.tracks.observations.iter().zip(&c.tracks.observations).filter(|(x, y)| x != y).count();
+        let differing = a
+            .tracks
+            .observations
+            .iter()
+            .zip(&c.tracks.observations)
+            .filter(|(x, y)| x != y)
+            .count();
         assert_eq!(differing, c.is_outlier.iter().filter(|&&o| o).count());
     }
 
     #[test]
     fn every_marker_is_seen_by_every_camera_at_rest() {
-        let rec = synthesize(&SynthOptions { frames: 1, drop_fraction: 0.0, ..Default::default() }).unwrap();
+        let rec = synthesize(&SynthOptions {
+            frames: 1,
+            drop_fraction: 0.0,
+            ..Default::default()
+        })
+        .unwrap();
         assert_eq!(rec.tracks.observations.len(), 4 * 30);
     }
 }

@@ -96,24 +96,38 @@ impl Tracks2d {
                 Err(e) => return Err(csv_error(&name, e)),
             }
             let line = record.position().map_or(0, |p| p.line());
-            let field = |i: usize, field: &'static str| FieldReader { path: &name, line, field, text: record.get(i).unwrap_or("") };
+            let field = |i: usize, field: &'static str| FieldReader {
+                path: &name,
+                line,
+                field,
+                text: record.get(i).unwrap_or(""),
+            };
             let frame: u32 = field(0, "frame").parse()?;
             let t_s: f64 = field(1, "t_s").parse_finite()?;
             let camera_name = record.get(2).unwrap_or("");
-            let camera = rig.camera_index(camera_name).ok_or_else(|| TracksError::Field {
-                path: name.clone(),
-                line,
-                field: "camera",
-                what: format!("camera {camera_name:?} is not in the rig"),
-            })?;
+            let camera = rig
+                .camera_index(camera_name)
+                .ok_or_else(|| TracksError::Field {
+                    path: name.clone(),
+                    line,
+                    field: "camera",
+                    what: format!("camera {camera_name:?} is not in the rig"),
+                })?;
             let marker: u32 = field(3, "marker").parse()?;
             if marker as usize >= markers {
-                return Err(field(3, "marker").error(format!("marker {marker} is beyond the grid's {markers} markers")));
+                return Err(field(3, "marker").error(format!(
+                    "marker {marker} is beyond the grid's {markers} markers"
+                )));
             }
             let u: f64 = field(4, "u_px").parse_finite()?;
             let v: f64 = field(5, "v_px").parse_finite()?;
             tracks.set_time(frame as usize, t_s);
-            tracks.observations.push(MarkerObservation { frame, camera: camera as u16, marker, pixel: Vector2::new(u, v) });
+            tracks.observations.push(MarkerObservation {
+                frame,
+                camera: camera as u16,
+                marker,
+                pixel: Vector2::new(u, v),
+            });
         }
         Ok(tracks)
     }
@@ -128,13 +142,21 @@ impl Tracks2d {
 
     /// Writes `tracks2d.csv` atomically.
     pub fn write(&self, path: &Path, rig: &Rig) -> Result<(), TracksError> {
-        let io = |source| TracksError::Io { path: path.display().to_string(), source };
+        let io = |source| TracksError::Io {
+            path: path.display().to_string(),
+            source,
+        };
         let mut file = AtomicFile::create(path).map_err(io)?;
         writeln!(file, "{}", TRACKS2D_HEADER.join(",")).map_err(io)?;
         for o in &self.observations {
             let t = self.t_s.get(o.frame as usize).copied().unwrap_or(f64::NAN);
             let cam = &rig.cameras[o.camera as usize].name;
-            writeln!(file, "{},{},{},{},{:.6},{:.6}", o.frame, t, cam, o.marker, o.pixel.x, o.pixel.y).map_err(io)?;
+            writeln!(
+                file,
+                "{},{},{},{},{:.6},{:.6}",
+                o.frame, t, cam, o.marker, o.pixel.x, o.pixel.y
+            )
+            .map_err(io)?;
         }
         file.commit().map_err(io)
     }
@@ -155,7 +177,11 @@ impl Trajectories {
     /// Empty trajectories for `frames` × `markers`.
     pub fn new(t_s: Vec<f64>, markers: usize) -> Self {
         let n = t_s.len() * markers;
-        Self { markers, t_s, positions: vec![None; n] }
+        Self {
+            markers,
+            t_s,
+            positions: vec![None; n],
+        }
     }
 
     /// Number of frames.
@@ -165,7 +191,10 @@ impl Trajectories {
 
     /// Position of a marker in a frame.
     pub fn get(&self, frame: usize, marker: usize) -> Option<Vector3<f64>> {
-        self.positions.get(frame * self.markers + marker).copied().flatten()
+        self.positions
+            .get(frame * self.markers + marker)
+            .copied()
+            .flatten()
     }
 
     /// Sets the position of a marker in a frame.
@@ -175,13 +204,21 @@ impl Trajectories {
 
     /// Writes `frame,t_s,marker,x_mm,y_mm,z_mm` atomically, skipping missing positions.
     pub fn write(&self, path: &Path) -> Result<(), TracksError> {
-        let io = |source| TracksError::Io { path: path.display().to_string(), source };
+        let io = |source| TracksError::Io {
+            path: path.display().to_string(),
+            source,
+        };
         let mut file = AtomicFile::create(path).map_err(io)?;
         writeln!(file, "{}", TRAJECTORY_HEADER.join(",")).map_err(io)?;
         for f in 0..self.frames() {
             for j in 0..self.markers {
                 if let Some(p) = self.get(f, j) {
-                    writeln!(file, "{f},{},{j},{:.6},{:.6},{:.6}", self.t_s[f], p.x, p.y, p.z).map_err(io)?;
+                    writeln!(
+                        file,
+                        "{f},{},{j},{:.6},{:.6},{:.6}",
+                        self.t_s[f], p.x, p.y, p.z
+                    )
+                    .map_err(io)?;
                 }
             }
         }
@@ -202,14 +239,25 @@ impl Trajectories {
                 Err(e) => return Err(csv_error(&name, e)),
             }
             let line = record.position().map_or(0, |p| p.line());
-            let field = |i: usize, field: &'static str| FieldReader { path: &name, line, field, text: record.get(i).unwrap_or("") };
+            let field = |i: usize, field: &'static str| FieldReader {
+                path: &name,
+                line,
+                field,
+                text: record.get(i).unwrap_or(""),
+            };
             let frame: usize = field(0, "frame").parse()?;
             let t: f64 = field(1, "t_s").parse_finite()?;
             let marker: usize = field(2, "marker").parse()?;
             if marker >= markers {
-                return Err(field(2, "marker").error(format!("marker {marker} is beyond the grid's {markers} markers")));
+                return Err(field(2, "marker").error(format!(
+                    "marker {marker} is beyond the grid's {markers} markers"
+                )));
             }
-            let p = Vector3::new(field(3, "x_mm").parse_finite()?, field(4, "y_mm").parse_finite()?, field(5, "z_mm").parse_finite()?);
+            let p = Vector3::new(
+                field(3, "x_mm").parse_finite()?,
+                field(4, "y_mm").parse_finite()?,
+                field(5, "z_mm").parse_finite()?,
+            );
             if frame >= t_s.len() {
                 t_s.resize(frame + 1, f64::NAN);
             }
@@ -226,18 +274,37 @@ impl Trajectories {
 
 fn open_csv(path: &Path, header: &[&str]) -> Result<csv::Reader<std::fs::File>, TracksError> {
     let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|source| TracksError::Io { path: name.clone(), source })?;
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(file);
-    let found: Vec<String> = reader.headers().map_err(|e| csv_error(&name, e))?.iter().map(str::to_string).collect();
+    let file = std::fs::File::open(path).map_err(|source| TracksError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(file);
+    let found: Vec<String> = reader
+        .headers()
+        .map_err(|e| csv_error(&name, e))?
+        .iter()
+        .map(str::to_string)
+        .collect();
     if found.iter().map(String::as_str).ne(header.iter().copied()) {
-        return Err(TracksError::Header { path: name, found, expected: header.iter().map(|s| s.to_string()).collect() });
+        return Err(TracksError::Header {
+            path: name,
+            found,
+            expected: header.iter().map(|s| s.to_string()).collect(),
+        });
     }
     Ok(reader)
 }
 
 fn csv_error(path: &str, e: csv::Error) -> TracksError {
     let line = e.position().map_or(0, |p| p.line());
-    TracksError::Field { path: path.into(), line, field: "record", what: e.to_string() }
+    TracksError::Field {
+        path: path.into(),
+        line,
+        field: "record",
+        what: e.to_string(),
+    }
 }
 
 /// One field of one CSV line, parsed with an error that names the place.
@@ -250,15 +317,30 @@ struct FieldReader<'a> {
 
 impl FieldReader<'_> {
     fn error(&self, what: String) -> TracksError {
-        TracksError::Field { path: self.path.into(), line: self.line, field: self.field, what }
+        TracksError::Field {
+            path: self.path.into(),
+            line: self.line,
+            field: self.field,
+            what,
+        }
     }
 
     fn parse<T: std::str::FromStr>(&self) -> Result<T, TracksError> {
-        self.text.parse().map_err(|_| self.error(format!("expected a number of type {}, found {:?}", std::any::type_name::<T>(), self.text)))
+        self.text.parse().map_err(|_| {
+            self.error(format!(
+                "expected a number of type {}, found {:?}",
+                std::any::type_name::<T>(),
+                self.text
+            ))
+        })
     }
 
     fn parse_finite(&self) -> Result<f64, TracksError> {
         let v: f64 = self.parse()?;
-        if v.is_finite() { Ok(v) } else { Err(self.error(format!("expected a finite number, found {:?}", self.text))) }
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.error(format!("expected a finite number, found {:?}", self.text)))
+        }
     }
 }

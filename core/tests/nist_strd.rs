@@ -4,6 +4,8 @@
 //!
 //! Model derivatives come from forward-mode dual numbers, so each model is written once.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::ops::{Add, Div, Mul, Neg, Sub};
 use std::path::PathBuf;
 
@@ -28,7 +30,10 @@ struct Dual {
 
 impl Dual {
     fn constant(v: f64) -> Self {
-        Self { v, d: [0.0; MAX_PARAMS] }
+        Self {
+            v,
+            d: [0.0; MAX_PARAMS],
+        }
     }
     fn variable(v: f64, k: usize) -> Self {
         let mut d = [0.0; MAX_PARAMS];
@@ -60,7 +65,10 @@ impl Dual {
         for k in 0..MAX_PARAMS {
             d[k] = (x.v * self.d[k] - self.v * x.d[k]) / r2;
         }
-        Dual { v: self.v.atan2(x.v), d }
+        Dual {
+            v: self.v.atan2(x.v),
+            d,
+        }
     }
     /// self^p for a dual exponent: exp(p·ln(self)).
     fn pow(self, p: Dual) -> Self {
@@ -165,7 +173,9 @@ fn model(name: &str) -> Model {
         "Misra1a" | "BoxBOD" => |x, b| b[0] * (1.0 - (-(b[1] * x[0])).exp()),
         "Chwirut1" | "Chwirut2" => |x, b| (-(b[0] * x[0])).exp() / (b[1] + b[2] * x[0]),
         "Lanczos1" | "Lanczos2" | "Lanczos3" => |x, b| {
-            b[0] * (-(b[1] * x[0])).exp() + b[2] * (-(b[3] * x[0])).exp() + b[4] * (-(b[5] * x[0])).exp()
+            b[0] * (-(b[1] * x[0])).exp()
+                + b[2] * (-(b[3] * x[0])).exp()
+                + b[4] * (-(b[5] * x[0])).exp()
         },
         "Gauss1" | "Gauss2" | "Gauss3" => |x, b| {
             let g = |a: Dual, c: Dual, w: Dual| {
@@ -191,13 +201,18 @@ fn model(name: &str) -> Model {
         "Misra1d" => |x, b| b[0] * b[1] * x[0] / (1.0 + b[1] * x[0]),
         // NIST's certified b1 takes arctan on the branch of atan2(b3, x − b4): x − b4 < 0
         // throughout the data, so the principal branch gives the same fit with b1 − 1.
-        "Roszman1" => |x, b| b[0] - b[1] * x[0] - b[2].atan2(Dual::constant(x[0]) - b[3]) * (1.0 / PI),
+        "Roszman1" => {
+            |x, b| b[0] - b[1] * x[0] - b[2].atan2(Dual::constant(x[0]) - b[3]) * (1.0 / PI)
+        }
         "ENSO" => |x, b| {
             let x = x[0];
             let w = 2.0 * PI * x;
-            b[0] + b[1] * (w / 12.0).cos_c() + b[2] * (w / 12.0).sin_c()
-                + b[4] * (w / b[3]).cos() + b[5] * (w / b[3]).sin()
-                + b[7] * (w / b[6]).cos() + b[8] * (w / b[6]).sin()
+            b[0] + b[1] * (w / 12.0).cos_c()
+                + b[2] * (w / 12.0).sin_c()
+                + b[4] * (w / b[3]).cos()
+                + b[5] * (w / b[3]).sin()
+                + b[7] * (w / b[6]).cos()
+                + b[8] * (w / b[6]).sin()
         },
         "MGH09" => |x, b| {
             let x = x[0];
@@ -246,14 +261,20 @@ fn parse(path: &PathBuf) -> Dataset {
     let difficulty = lines
         .iter()
         .find(|l| l.contains("Level of Difficulty"))
-        .map(|l| l.trim().split_whitespace().next().unwrap().to_string())
+        .map(|l| l.split_whitespace().next().unwrap().to_string())
         .unwrap();
     let mut starts = [Vec::new(), Vec::new()];
     let mut certified = Vec::new();
     for l in &lines {
         let t = l.trim_start();
         if t.starts_with('b') && t.contains('=') && !t.contains('*') {
-            let nums: Vec<f64> = t.split('=').nth(1).unwrap().split_whitespace().map(|v| v.parse().unwrap()).collect();
+            let nums: Vec<f64> = t
+                .split('=')
+                .nth(1)
+                .unwrap()
+                .split_whitespace()
+                .map(|v| v.parse().unwrap())
+                .collect();
             starts[0].push(nums[0]);
             starts[1].push(nums[1]);
             certified.push(nums[2]);
@@ -278,7 +299,14 @@ fn parse(path: &PathBuf) -> Dataset {
         .filter(|l| !l.trim().is_empty())
         .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
         .collect();
-    Dataset { name, difficulty, starts, certified, certified_rss, data }
+    Dataset {
+        name,
+        difficulty,
+        starts,
+        certified,
+        certified_rss,
+        data,
+    }
 }
 
 struct Regression<'a> {
@@ -290,10 +318,23 @@ impl LeastSquares for Regression<'_> {
     fn residual_count(&self) -> usize {
         self.set.data.len()
     }
-    fn evaluate(&self, x: &DVector<f64>, r: &mut DVector<f64>, mut jac: Option<&mut DMatrix<f64>>) -> bool {
-        let b: Vec<Dual> = x.iter().enumerate().map(|(k, &v)| Dual::variable(v, k)).collect();
+    fn evaluate(
+        &self,
+        x: &DVector<f64>,
+        r: &mut DVector<f64>,
+        mut jac: Option<&mut DMatrix<f64>>,
+    ) -> bool {
+        let b: Vec<Dual> = x
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| Dual::variable(v, k))
+            .collect();
         for (i, row) in self.set.data.iter().enumerate() {
-            let y = if self.set.name == "Nelson" { row[0].ln() } else { row[0] };
+            let y = if self.set.name == "Nelson" {
+                row[0].ln()
+            } else {
+                row[0]
+            };
             let f = (self.model)(&row[1..], &b);
             r[i] = f.v - y;
             if let Some(j) = jac.as_deref_mut() {
@@ -328,13 +369,23 @@ fn solve_all() -> Vec<Outcome> {
         .filter(|p| p.extension().is_some_and(|e| e == "dat"))
         .collect();
     paths.sort();
-    let options = LmOptions { max_iterations: 5000, ..LmOptions::default() };
+    let options = LmOptions {
+        max_iterations: 5000,
+        ..LmOptions::default()
+    };
     let mut outcomes = Vec::new();
     for path in &paths {
         let set = parse(path);
-        let problem = Regression { set: &set, model: model(&set.name) };
+        let problem = Regression {
+            set: &set,
+            model: model(&set.name),
+        };
         for (s, start) in set.starts.iter().enumerate() {
-            let digits = match levenberg_marquardt(&problem, DVector::from_vec(start.clone()), &options) {
+            let digits = match levenberg_marquardt(
+                &problem,
+                DVector::from_vec(start.clone()),
+                &options,
+            ) {
                 Ok(report) => {
                     let rss_digits = significant_digits(2.0 * report.cost, set.certified_rss);
                     let param_digits = report
@@ -354,7 +405,11 @@ fn solve_all() -> Vec<Outcome> {
                         report.termination
                     );
                     if param_digits < MIN_SIGNIFICANT_DIGITS {
-                        println!("    found {:?}\n    certified {:?}", report.x.as_slice(), set.certified);
+                        println!(
+                            "    found {:?}\n    certified {:?}",
+                            report.x.as_slice(),
+                            set.certified
+                        );
                     }
                     param_digits
                 }
@@ -363,7 +418,12 @@ fn solve_all() -> Vec<Outcome> {
                     0.0
                 }
             };
-            outcomes.push(Outcome { name: set.name.clone(), difficulty: set.difficulty.clone(), start: s + 1, digits });
+            outcomes.push(Outcome {
+                name: set.name.clone(),
+                difficulty: set.difficulty.clone(),
+                start: s + 1,
+                digits,
+            });
         }
     }
     outcomes
@@ -378,10 +438,22 @@ fn certified_parameters_to_six_digits_from_both_starts() {
         .filter(|o| o.digits < MIN_SIGNIFICANT_DIGITS)
         .filter(|o| {
             let known = KNOWN_FAILURES.contains(&(o.name.as_str(), o.start));
-            assert!(!known || o.difficulty == "Higher", "only higher-difficulty problems may be listed");
+            assert!(
+                !known || o.difficulty == "Higher",
+                "only higher-difficulty problems may be listed"
+            );
             !known
         })
-        .map(|o| format!("{} ({}) start {}: {:.1} digits", o.name, o.difficulty, o.start, o.digits))
+        .map(|o| {
+            format!(
+                "{} ({}) start {}: {:.1} digits",
+                o.name, o.difficulty, o.start, o.digits
+            )
+        })
         .collect();
-    assert!(failures.is_empty(), "below {MIN_SIGNIFICANT_DIGITS} significant digits:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "below {MIN_SIGNIFICANT_DIGITS} significant digits:\n{}",
+        failures.join("\n")
+    );
 }

@@ -50,9 +50,15 @@ fn check(opts: SynthOptions, recon: ReconstructOptions) -> Outcome {
     // Expected RMS of ‖r‖ for Gaussian noise σ: σ·√(2·redundancy).
     let expected = opts.noise_px * (2.0 * s.redundancy).sqrt();
     let rms = s.reprojection_rms_px.full_ba;
-    assert!((rms / expected - 1.0).abs() <= MAX_RMS_DEVIATION, "final RMS {rms:.4} px, noise predicts {expected:.4} px");
+    assert!(
+        (rms / expected - 1.0).abs() <= MAX_RMS_DEVIATION,
+        "final RMS {rms:.4} px, noise predicts {expected:.4} px"
+    );
     let st = s.reprojection_rms_px;
-    assert!(st.resection > st.partial_ba && st.partial_ba > st.full_ba, "stage RMS must decrease: {st:?}");
+    assert!(
+        st.resection > st.partial_ba && st.partial_ba > st.full_ba,
+        "stage RMS must decrease: {st:?}"
+    );
     for axis in 0..3 {
         let actual = floor.iter().map(|e| e[axis]).sum::<f64>() / markers as f64;
         let predicted = s.median_sigma_mm.given_cameras[axis];
@@ -64,7 +70,10 @@ fn check(opts: SynthOptions, recon: ReconstructOptions) -> Outcome {
         assert!(s.median_sigma_mm.absolute[axis] > predicted);
     }
     println!("worst ratio to floor {worst_ratio:.3}, worst displacement RMS {worst_rms_mm:.5} mm");
-    Outcome { worst_ratio, worst_rms_mm }
+    Outcome {
+        worst_ratio,
+        worst_rms_mm,
+    }
 }
 
 #[test]
@@ -74,30 +83,62 @@ fn mode1_four_cameras_reach_the_noise_floor() {
 
 #[test]
 fn mode1_with_gross_outliers_and_robust_loss_reaches_the_noise_floor() {
-    let opts = SynthOptions { outlier_fraction: 0.01, outlier_px: 50.0, ..SynthOptions::default() };
+    let opts = SynthOptions {
+        outlier_fraction: 0.01,
+        outlier_px: 50.0,
+        ..SynthOptions::default()
+    };
     let rec = synthesize(&opts).unwrap();
     let outliers = rec.is_outlier.iter().filter(|&&o| o).count();
-    assert!(outliers > 1000, "the preset should inject ~1 % outliers, found {outliers}");
-    let out = check(opts, ReconstructOptions { loss: RobustLoss::Cauchy, ..Default::default() });
+    assert!(
+        outliers > 1000,
+        "the preset should inject ~1 % outliers, found {outliers}"
+    );
+    let out = check(
+        opts,
+        ReconstructOptions {
+            loss: RobustLoss::Cauchy,
+            ..Default::default()
+        },
+    );
     assert!(out.worst_ratio <= MAX_FLOOR_RATIO && out.worst_rms_mm <= MAX_DISP_RMS_MM);
 }
 
 #[test]
 fn mode2_with_the_nodal_row_reaches_the_noise_floor() {
-    let opts = SynthOptions { preset: Preset::BeamMode2, ..SynthOptions::default() };
+    let opts = SynthOptions {
+        preset: Preset::BeamMode2,
+        ..SynthOptions::default()
+    };
     let rec = synthesize(&opts).unwrap();
     // The nodal row barely moves: its Z amplitude is below 1 % of the tip's.
     let z_range = |j: usize| {
-        let zs: Vec<f64> = (0..rec.truth.frames()).filter_map(|f| rec.truth.get(f, j)).map(|p| p.z).collect();
+        let zs: Vec<f64> = (0..rec.truth.frames())
+            .filter_map(|f| rec.truth.get(f, j))
+            .map(|p| p.z)
+            .collect();
         zs.iter().cloned().fold(f64::MIN, f64::max) - zs.iter().cloned().fold(f64::MAX, f64::min)
     };
     let tip = z_range(rec.rig.grid.markers() - 1);
-    assert!(z_range(NODAL_ROW * 3 + 1) < 0.01 * tip, "nodal row moves {} mm vs tip {tip} mm", z_range(NODAL_ROW * 3 + 1));
+    assert!(
+        z_range(NODAL_ROW * 3 + 1) < 0.01 * tip,
+        "nodal row moves {} mm vs tip {tip} mm",
+        z_range(NODAL_ROW * 3 + 1)
+    );
     check(opts, ReconstructOptions::default());
 }
 
 #[test]
 fn mean_reference_works_without_a_rest_frame() {
-    let opts = SynthOptions { frames: 400, ..SynthOptions::default() };
-    check(opts, ReconstructOptions { reference: Reference::Mean, ..Default::default() });
+    let opts = SynthOptions {
+        frames: 400,
+        ..SynthOptions::default()
+    };
+    check(
+        opts,
+        ReconstructOptions {
+            reference: Reference::Mean,
+            ..Default::default()
+        },
+    );
 }

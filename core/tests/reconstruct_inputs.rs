@@ -7,31 +7,61 @@ use oscilens_core::progress::{CancelFlag, Progress};
 use oscilens_core::synth::{SynthOptions, synthesize};
 
 fn small() -> oscilens_core::synth::SyntheticRecording {
-    synthesize(&SynthOptions { frames: 50, ..SynthOptions::default() }).unwrap()
+    synthesize(&SynthOptions {
+        frames: 50,
+        ..SynthOptions::default()
+    })
+    .unwrap()
 }
 
 #[test]
 fn a_camera_that_sees_nothing_is_named_in_the_error() {
     let mut rec = small();
     rec.tracks.observations.retain(|o| o.camera != 2);
-    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
-    assert!(matches!(&err, PipelineError::Resection { camera, observed: 0, .. } if camera == "cam3"), "{err}");
+    let err = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&err, PipelineError::Resection { camera, observed: 0, .. } if camera == "cam3"),
+        "{err}"
+    );
 }
 
 #[test]
 fn collinear_reference_markers_are_a_typed_error() {
     let mut rec = small();
     // Camera 1 sees only the first column of markers in the rest frame: a line.
-    rec.tracks.observations.retain(|o| o.camera != 0 || o.frame != 0 || o.marker % 3 == 0);
-    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
-    assert!(matches!(&err, PipelineError::Resection { camera, .. } if camera == "cam1"), "{err}");
+    rec.tracks
+        .observations
+        .retain(|o| o.camera != 0 || o.frame != 0 || o.marker % 3 == 0);
+    let err = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&err, PipelineError::Resection { camera, .. } if camera == "cam1"),
+        "{err}"
+    );
 }
 
 #[test]
 fn empty_tracks_are_an_error() {
     let mut rec = small();
     rec.tracks.observations.clear();
-    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &oscilens_core::progress::Silent).unwrap_err();
+    let err = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap_err();
     assert!(matches!(err, PipelineError::NoObservations), "{err}");
 }
 
@@ -53,9 +83,24 @@ impl Progress for CancelAtFullBa {
 fn cancelling_stops_the_reconstruction() {
     let rec = small();
     let progress = CancelAtFullBa(AtomicBool::new(false));
-    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &progress).unwrap_err();
-    assert!(err.to_string().contains("bundle adjustment") && format!("{:?}", err).contains("Cancelled"), "{err:?}");
+    let err = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &progress,
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("bundle adjustment") && format!("{:?}", err).contains("Cancelled"),
+        "{err:?}"
+    );
     let flag = AtomicBool::new(true);
-    let err = reconstruct(&rec.rig, &rec.tracks, &ReconstructOptions::default(), &CancelFlag(&flag)).unwrap_err();
+    let err = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &CancelFlag(&flag),
+    )
+    .unwrap_err();
     assert!(format!("{err:?}").contains("Cancelled"), "{err:?}");
 }

@@ -39,7 +39,9 @@ const MAX_DIAGONAL: f64 = 1e32;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BundleError {
     /// An observation names a camera or point that does not exist.
-    #[error("observation {index} refers to camera {camera} / point {point}, but there are {cameras} cameras and {points} points")]
+    #[error(
+        "observation {index} refers to camera {camera} / point {point}, but there are {cameras} cameras and {points} points"
+    )]
     BadIndex {
         /// Index of the observation.
         index: usize,
@@ -77,7 +79,12 @@ pub trait BundleModel<const C: usize>: Sync {
     fn prepare(&self, camera: usize, params: &SVector<f64, C>) -> Self::Prepared;
     /// Projects a point; with `jacobians`, also d(pixel)/d(camera perturbation) and
     /// d(pixel)/d(point). `None` where the model is undefined (point behind the camera).
-    fn project(&self, prepared: &Self::Prepared, point: &Vector3<f64>, jacobians: bool) -> Option<ModelProjection<C>>;
+    fn project(
+        &self,
+        prepared: &Self::Prepared,
+        point: &Vector3<f64>,
+        jacobians: bool,
+    ) -> Option<ModelProjection<C>>;
     /// Applies a perturbation (in the parametrisation of the Jacobian) to a camera block.
     fn retract(&self, params: &SVector<f64, C>, delta: &SVector<f64, C>) -> SVector<f64, C>;
 }
@@ -300,7 +307,10 @@ impl PointIndex {
             order[*slot] = i as u32;
             *slot += 1;
         }
-        Self { start: count, order }
+        Self {
+            start: count,
+            order,
+        }
     }
 
     fn of(&self, point: usize) -> &[u32] {
@@ -309,11 +319,15 @@ impl PointIndex {
 }
 
 /// Where each camera's unknowns start in the reduced system (None = fixed).
-fn camera_offsets<const C: usize>(problem: &BundleProblem<C>, mode: BundleMode) -> (Vec<Option<usize>>, usize) {
+fn camera_offsets<const C: usize>(
+    problem: &BundleProblem<C>,
+    mode: BundleMode,
+) -> (Vec<Option<usize>>, usize) {
     let mut next = 0;
     let offsets = (0..problem.cameras.len())
         .map(|k| {
-            let fixed = mode == BundleMode::PointsOnly || problem.fixed_cameras.get(k).copied().unwrap_or(false);
+            let fixed = mode == BundleMode::PointsOnly
+                || problem.fixed_cameras.get(k).copied().unwrap_or(false);
             (!fixed).then(|| {
                 let o = next;
                 next += C;
@@ -352,8 +366,14 @@ impl<const C: usize> BlockSystem<C> {
     fn merge(mut self, other: Self) -> Self {
         self.s.iter_mut().zip(&other.s).for_each(|(a, b)| *a += b);
         self.b.iter_mut().zip(&other.b).for_each(|(a, b)| *a += b);
-        self.u_diag.iter_mut().zip(&other.u_diag).for_each(|(a, b)| *a += b);
-        self.grad.iter_mut().zip(&other.grad).for_each(|(a, b)| *a += b);
+        self.u_diag
+            .iter_mut()
+            .zip(&other.u_diag)
+            .for_each(|(a, b)| *a += b);
+        self.grad
+            .iter_mut()
+            .zip(&other.grad)
+            .for_each(|(a, b)| *a += b);
         self.point_grad_max = self.point_grad_max.max(other.point_grad_max);
         self.valid &= other.valid;
         self
@@ -394,7 +414,11 @@ fn total_cost<const C: usize, M: BundleModel<C>>(
         .map(|chunk| {
             let mut sum = 0.0;
             for o in chunk {
-                let p = model.project(&prepared[o.camera as usize], &points[o.point as usize], false)?;
+                let p = model.project(
+                    &prepared[o.camera as usize],
+                    &points[o.point as usize],
+                    false,
+                )?;
                 sum += loss.evaluate((p.pixel - o.pixel).norm_squared()).0;
             }
             Some(sum)
@@ -405,7 +429,9 @@ fn total_cost<const C: usize, M: BundleModel<C>>(
         .zip(points)
         .filter_map(|(p, x)| p.map(|(c, w)| w * (x - c).norm_squared()))
         .sum();
-    obs_cost.map(|c| 0.5 * (c + prior_cost)).filter(|c| c.is_finite())
+    obs_cost
+        .map(|c| 0.5 * (c + prior_cost))
+        .filter(|c| c.is_finite())
 }
 
 /// Runs Levenberg–Marquardt on `problem`, updating its cameras and points in place.
@@ -422,7 +448,13 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
     }
     for (index, o) in problem.observations.iter().enumerate() {
         if o.camera as usize >= n_cams || o.point as usize >= n_points {
-            return Err(BundleError::BadIndex { index, camera: o.camera as usize, point: o.point as usize, cameras: n_cams, points: n_points });
+            return Err(BundleError::BadIndex {
+                index,
+                camera: o.camera as usize,
+                point: o.point as usize,
+                cameras: n_cams,
+                points: n_points,
+            });
         }
     }
     let mut prior_of: Vec<Option<(Vector3<f64>, f64)>> = vec![None; n_points];
@@ -435,10 +467,24 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
     let (offsets, n_red) = camera_offsets(problem, options.mode);
     let points_free = options.mode != BundleMode::Partial;
 
-    let prepare = |cams: &[SVector<f64, C>]| -> Vec<M::Prepared> { cams.iter().enumerate().map(|(k, c)| model.prepare(k, c)).collect() };
+    let prepare = |cams: &[SVector<f64, C>]| -> Vec<M::Prepared> {
+        cams.iter()
+            .enumerate()
+            .map(|(k, c)| model.prepare(k, c))
+            .collect()
+    };
     let mut prepared = prepare(&problem.cameras);
-    let mut cost = total_cost(model, &prepared, &problem.points, &problem.observations, &prior_of, options.loss)
-        .ok_or_else(|| BundleError::InvalidStart { what: "a point projects behind a camera or a value is not finite".into() })?;
+    let mut cost = total_cost(
+        model,
+        &prepared,
+        &problem.points,
+        &problem.observations,
+        &prior_of,
+        options.loss,
+    )
+    .ok_or_else(|| BundleError::InvalidStart {
+        what: "a point projects behind a camera or a value is not finite".into(),
+    })?;
     let initial_cost = cost;
     let mut lambda = options.initial_damping;
     let mut nu = 2.0;
@@ -452,11 +498,26 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             break BundleTermination::MaxIterations;
         }
         iterations += 1;
-        progress.update("bundle adjustment", iterations as f64 / options.max_iterations as f64);
+        progress.update(
+            "bundle adjustment",
+            iterations as f64 / options.max_iterations as f64,
+        );
 
-        let ctx = Context { model, problem, prepared: &prepared, index: &index, offsets: &offsets, prior_of: &prior_of, options, points_free, n_red };
+        let ctx = Context {
+            model,
+            problem,
+            prepared: &prepared,
+            index: &index,
+            offsets: &offsets,
+            prior_of: &prior_of,
+            options,
+            points_free,
+            n_red,
+        };
         let Some(system) = ctx.reduced_system(lambda) else {
-            return Err(BundleError::InvalidStart { what: "the model cannot be linearised".into() });
+            return Err(BundleError::InvalidStart {
+                what: "the model cannot be linearised".into(),
+            });
         };
         let (delta_c, grad_max) = match solve_reduced(system, n_red) {
             Some(sol) => sol,
@@ -478,7 +539,10 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             .iter()
             .zip(&offsets)
             .map(|(c, off)| match off {
-                Some(o) => model.retract(c, &SVector::<f64, C>::from_iterator(delta_c.delta.rows(*o, C).iter().copied())),
+                Some(o) => model.retract(
+                    c,
+                    &SVector::<f64, C>::from_iterator(delta_c.delta.rows(*o, C).iter().copied()),
+                ),
                 None => *c,
             })
             .collect();
@@ -486,8 +550,16 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
         let back = ctx.step_points_and_cost(lambda, &delta_c.delta, &new_prepared, &mut new_points);
         let predicted = delta_c.predicted + back.predicted;
         let step_norm2 = delta_c.delta.norm_squared() + back.step_norm2;
-        let param_norm2 = problem.cameras.iter().map(|c| c.norm_squared()).sum::<f64>()
-            + if points_free { problem.points.iter().map(|p| p.norm_squared()).sum::<f64>() } else { 0.0 };
+        let param_norm2 = problem
+            .cameras
+            .iter()
+            .map(|c| c.norm_squared())
+            .sum::<f64>()
+            + if points_free {
+                problem.points.iter().map(|p| p.norm_squared()).sum::<f64>()
+            } else {
+                0.0
+            };
         let new_cost = back.cost;
         let tol = options.parameter_tolerance;
         match new_cost {
@@ -522,7 +594,8 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
         }
     };
 
-    let (rms_px, camera_rms_px, camera_observations) = residual_statistics(model, &prepared, problem);
+    let (rms_px, camera_rms_px, camera_observations) =
+        residual_statistics(model, &prepared, problem);
     let mut report = BundleReport {
         initial_cost,
         final_cost: cost,
@@ -536,12 +609,30 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
         point_covariances: None,
     };
     if options.covariance {
-        let ctx = Context { model, problem, prepared: &prepared, index: &index, offsets: &offsets, prior_of: &prior_of, options, points_free, n_red };
+        let ctx = Context {
+            model,
+            problem,
+            prepared: &prepared,
+            index: &index,
+            offsets: &offsets,
+            prior_of: &prior_of,
+            options,
+            points_free,
+            n_red,
+        };
         let n_params = n_red + if points_free { 3 * n_points } else { 0 };
         let (m, n, sum_sq) = match options.gauge_dof {
             // Gauge priors are constraints, not data: only the observations count.
-            Some(gauge) => (2 * problem.observations.len(), n_params.saturating_sub(gauge), 2.0 * report_obs_cost(model, &prepared, problem, options.loss)),
-            None => (2 * problem.observations.len() + 3 * problem.priors.len(), n_params, 2.0 * cost),
+            Some(gauge) => (
+                2 * problem.observations.len(),
+                n_params.saturating_sub(gauge),
+                2.0 * report_obs_cost(model, &prepared, problem, options.loss),
+            ),
+            None => (
+                2 * problem.observations.len() + 3 * problem.priors.len(),
+                n_params,
+                2.0 * cost,
+            ),
         };
         if m > n {
             let factor = sum_sq / (m - n) as f64;
@@ -556,9 +647,22 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
 }
 
 /// `½Σρ(‖r‖²)` over the observations alone (no prior terms).
-fn report_obs_cost<const C: usize, M: BundleModel<C>>(model: &M, prepared: &[M::Prepared], problem: &BundleProblem<C>, loss: Loss) -> f64 {
+fn report_obs_cost<const C: usize, M: BundleModel<C>>(
+    model: &M,
+    prepared: &[M::Prepared],
+    problem: &BundleProblem<C>,
+    loss: Loss,
+) -> f64 {
     let no_priors = vec![None; problem.points.len()];
-    total_cost(model, prepared, &problem.points, &problem.observations, &no_priors, loss).unwrap_or(f64::NAN)
+    total_cost(
+        model,
+        prepared,
+        &problem.points,
+        &problem.observations,
+        &no_priors,
+        loss,
+    )
+    .unwrap_or(f64::NAN)
 }
 
 /// RMS of ‖r‖ overall and per camera.
@@ -571,14 +675,28 @@ fn residual_statistics<const C: usize, M: BundleModel<C>>(
     let mut sum = vec![0.0; k];
     let mut count = vec![0usize; k];
     for o in &problem.observations {
-        if let Some(p) = model.project(&prepared[o.camera as usize], &problem.points[o.point as usize], false) {
+        if let Some(p) = model.project(
+            &prepared[o.camera as usize],
+            &problem.points[o.point as usize],
+            false,
+        ) {
             sum[o.camera as usize] += (p.pixel - o.pixel).norm_squared();
             count[o.camera as usize] += 1;
         }
     }
     let total: f64 = sum.iter().sum();
     let n: usize = count.iter().sum();
-    let per_cam = sum.iter().zip(&count).map(|(s, &c)| if c > 0 { (s / c as f64).sqrt() } else { f64::NAN }).collect();
+    let per_cam = sum
+        .iter()
+        .zip(&count)
+        .map(|(s, &c)| {
+            if c > 0 {
+                (s / c as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
     ((total / n.max(1) as f64).sqrt(), per_cam, count)
 }
 
@@ -590,7 +708,13 @@ struct ReducedSolution {
 /// Solves the damped reduced system; returns the camera step, the camera part of the
 /// predicted reduction and the largest scaled gradient entry of the whole problem.
 fn solve_reduced(system: ReducedSystem, n_red: usize) -> Option<(ReducedSolution, f64)> {
-    let ReducedSystem { s, b, grad, damping, point_grad_max } = system;
+    let ReducedSystem {
+        s,
+        b,
+        grad,
+        damping,
+        point_grad_max,
+    } = system;
     let cam_grad_max = grad
         .iter()
         .zip(damping.iter())
@@ -598,14 +722,26 @@ fn solve_reduced(system: ReducedSystem, n_red: usize) -> Option<(ReducedSolution
         .fold(0.0_f64, f64::max);
     let grad_max = cam_grad_max.max(point_grad_max);
     if n_red == 0 {
-        return Some((ReducedSolution { delta: DVector::zeros(0), predicted: 0.0 }, grad_max));
+        return Some((
+            ReducedSolution {
+                delta: DVector::zeros(0),
+                predicted: 0.0,
+            },
+            grad_max,
+        ));
     }
     let delta = s.cholesky()?.solve(&b);
     if delta.iter().any(|v| !v.is_finite()) {
         return None;
     }
     // L(0) − L(δ) = ½ δᵀ(λDδ − g) for the camera unknowns.
-    let predicted = 0.5 * delta.iter().zip(grad.iter()).zip(damping.iter()).map(|((d, g), dd)| d * (dd * d - g)).sum::<f64>();
+    let predicted = 0.5
+        * delta
+            .iter()
+            .zip(grad.iter())
+            .zip(damping.iter())
+            .map(|((d, g), dd)| d * (dd * d - g))
+            .sum::<f64>();
     Some((ReducedSolution { delta, predicted }, grad_max))
 }
 
@@ -639,14 +775,20 @@ fn damped(v: &Matrix3<f64>, lambda: f64) -> Matrix3<f64> {
 
 impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
     /// Linearises the observations of point `j` into `scratch`; returns V_j and g_j.
-    fn linearise_point(&self, j: usize, scratch: &mut Vec<Linearised<C>>) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    fn linearise_point(
+        &self,
+        j: usize,
+        scratch: &mut Vec<Linearised<C>>,
+    ) -> Option<(Matrix3<f64>, Vector3<f64>)> {
         scratch.clear();
         let point = self.problem.points[j];
         let mut v = Matrix3::zeros();
         let mut g = Vector3::zeros();
         for &oi in self.index.of(j) {
             let o = &self.problem.observations[oi as usize];
-            let proj = self.model.project(&self.prepared[o.camera as usize], &point, true)?;
+            let proj = self
+                .model
+                .project(&self.prepared[o.camera as usize], &point, true)?;
             let r = proj.pixel - o.pixel;
             let (_, w) = self.options.loss.evaluate(r.norm_squared());
             if self.points_free {
@@ -654,13 +796,19 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 g += proj.d_point.transpose() * r * w;
             }
             let w_cp = proj.d_camera.transpose() * proj.d_point * w;
-            scratch.push(Linearised { block: self.offsets[o.camera as usize].map(|o| o / C), jc: proj.d_camera, w_cp, r, w });
+            scratch.push(Linearised {
+                block: self.offsets[o.camera as usize].map(|o| o / C),
+                jc: proj.d_camera,
+                w_cp,
+                r,
+                w,
+            });
         }
-        if let Some((c, wp)) = self.prior_of[j] {
-            if self.points_free {
-                v += Matrix3::identity() * wp;
-                g += (point - c) * wp;
-            }
+        if let Some((c, wp)) = self.prior_of[j]
+            && self.points_free
+        {
+            v += Matrix3::identity() * wp;
+            g += (point - c) * wp;
         }
         Some((v, g))
     }
@@ -706,7 +854,8 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 let block = &acc.s[a * free + c];
                 s.view_mut((a * C, c * C), (C, C)).copy_from(block);
                 if c != a {
-                    s.view_mut((c * C, a * C), (C, C)).copy_from(&block.transpose());
+                    s.view_mut((c * C, a * C), (C, C))
+                        .copy_from(&block.transpose());
                 }
             }
             for i in 0..C {
@@ -717,12 +866,26 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 b[a * C + i] = acc.b[a][i] - acc.grad[a][i];
             }
         }
-        Some(ReducedSystem { s, b, grad, damping, point_grad_max: acc.point_grad_max })
+        Some(ReducedSystem {
+            s,
+            b,
+            grad,
+            damping,
+            point_grad_max: acc.point_grad_max,
+        })
     }
 
     /// Adds point j's observations to the reduced system; false where undefined.
-    fn accumulate_point(&self, j: usize, lambda: f64, scratch: &mut Vec<Linearised<C>>, acc: &mut BlockSystem<C>) -> bool {
-        let Some((v, g)) = self.linearise_point(j, scratch) else { return false };
+    fn accumulate_point(
+        &self,
+        j: usize,
+        lambda: f64,
+        scratch: &mut Vec<Linearised<C>>,
+        acc: &mut BlockSystem<C>,
+    ) -> bool {
+        let Some((v, g)) = self.linearise_point(j, scratch) else {
+            return false;
+        };
         if self.is_unconstrained(j, scratch) {
             return true;
         }
@@ -737,9 +900,13 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
             return true;
         }
         for i in 0..3 {
-            acc.point_grad_max = acc.point_grad_max.max(g[i].abs() / v[(i, i)].clamp(MIN_DIAGONAL, MAX_DIAGONAL).sqrt());
+            acc.point_grad_max = acc
+                .point_grad_max
+                .max(g[i].abs() / v[(i, i)].clamp(MIN_DIAGONAL, MAX_DIAGONAL).sqrt());
         }
-        let Some(v_inv) = damped(&v, lambda).try_inverse() else { return false };
+        let Some(v_inv) = damped(&v, lambda).try_inverse() else {
+            return false;
+        };
         for la in scratch.iter() {
             let Some(a) = la.block else { continue };
             let wa_vinv = la.w_cp * v_inv;
@@ -776,17 +943,23 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 for (i, slot) in out.iter_mut().enumerate() {
                     let j = chunk * POINTS_PER_CHUNK + i;
                     let point = if self.points_free {
-                        let Some((v, g)) = self.linearise_point(j, &mut scratch) else { return (0.0, 0.0, None) };
+                        let Some((v, g)) = self.linearise_point(j, &mut scratch) else {
+                            return (0.0, 0.0, None);
+                        };
                         if self.is_unconstrained(j, &scratch) {
                             *slot = self.problem.points[j];
                             continue;
                         }
                         let vd = damped(&v, lambda);
-                        let Some(v_inv) = vd.try_inverse() else { return (0.0, 0.0, None) };
+                        let Some(v_inv) = vd.try_inverse() else {
+                            return (0.0, 0.0, None);
+                        };
                         let mut rhs = g;
                         for l in &scratch {
                             let Some(a) = l.block else { continue };
-                            let dc = SVector::<f64, C>::from_iterator(delta_c.rows(a * C, C).iter().copied());
+                            let dc = SVector::<f64, C>::from_iterator(
+                                delta_c.rows(a * C, C).iter().copied(),
+                            );
                             rhs += l.w_cp.transpose() * dc;
                         }
                         let dp = -(v_inv * rhs);
@@ -800,7 +973,10 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                     *slot = point;
                     for &oi in self.index.of(j) {
                         let o = &self.problem.observations[oi as usize];
-                        let Some(p) = self.model.project(&new_prepared[o.camera as usize], &point, false) else {
+                        let Some(p) =
+                            self.model
+                                .project(&new_prepared[o.camera as usize], &point, false)
+                        else {
                             return (0.0, 0.0, None);
                         };
                         cost += loss.evaluate((p.pixel - o.pixel).norm_squared()).0;
@@ -811,8 +987,15 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 }
                 (predicted, step2, Some(cost))
             })
-            .reduce(|| (0.0, 0.0, Some(0.0)), |a, b| (a.0 + b.0, a.1 + b.1, a.2.zip(b.2).map(|(x, y)| x + y)));
-        StepOutcome { predicted, step_norm2, cost: cost.map(|c| 0.5 * c).filter(|c| c.is_finite()) }
+            .reduce(
+                || (0.0, 0.0, Some(0.0)),
+                |a, b| (a.0 + b.0, a.1 + b.1, a.2.zip(b.2).map(|(x, y)| x + y)),
+            );
+        StepOutcome {
+            predicted,
+            step_norm2,
+            cost: cost.map(|c| 0.5 * c).filter(|c| c.is_finite()),
+        }
     }
 
     /// Per-point covariances at the solution (no damping); see [`PointCovariance`].
@@ -826,7 +1009,9 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
             .into_par_iter()
             .map_init(Vec::new, |scratch, j| {
                 let (v, _) = self.linearise_point(j, scratch)?;
-                let v_inv = v.try_inverse().filter(|m| m.iter().all(|x| x.is_finite()))?;
+                let v_inv = v
+                    .try_inverse()
+                    .filter(|m| m.iter().all(|x| x.is_finite()))?;
                 let mut cov = v_inv;
                 if let Some(s_inv) = &s_inv {
                     // Y_k = V⁻¹ W_kjᵀ (3×C), cov += Σ_kl Y_k S⁻¹_kl Y_lᵀ.
@@ -841,7 +1026,10 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                         }
                     }
                 }
-                Some(PointCovariance { full: cov * factor, given_cameras: v_inv * factor })
+                Some(PointCovariance {
+                    full: cov * factor,
+                    given_cameras: v_inv * factor,
+                })
             })
             .collect();
         Some(covariances)
@@ -851,7 +1039,10 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
 /// Robust estimate of the per-coordinate residual standard deviation (px):
 /// 1.4826 × the median absolute residual coordinate.
 pub fn robust_sigma_px(residuals: &[Vector2<f64>]) -> f64 {
-    let mut abs: Vec<f64> = residuals.iter().flat_map(|r| [r.x.abs(), r.y.abs()]).collect();
+    let mut abs: Vec<f64> = residuals
+        .iter()
+        .flat_map(|r| [r.x.abs(), r.y.abs()])
+        .collect();
     if abs.is_empty() {
         return f64::NAN;
     }
@@ -861,14 +1052,26 @@ pub fn robust_sigma_px(residuals: &[Vector2<f64>]) -> f64 {
 }
 
 /// Residual `projected − observed` of every observation (px); NaN where undefined.
-pub fn residuals<const C: usize, M: BundleModel<C>>(model: &M, problem: &BundleProblem<C>) -> Vec<Vector2<f64>> {
-    let prepared: Vec<M::Prepared> = problem.cameras.iter().enumerate().map(|(k, c)| model.prepare(k, c)).collect();
+pub fn residuals<const C: usize, M: BundleModel<C>>(
+    model: &M,
+    problem: &BundleProblem<C>,
+) -> Vec<Vector2<f64>> {
+    let prepared: Vec<M::Prepared> = problem
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(k, c)| model.prepare(k, c))
+        .collect();
     problem
         .observations
         .par_iter()
         .map(|o| {
             model
-                .project(&prepared[o.camera as usize], &problem.points[o.point as usize], false)
+                .project(
+                    &prepared[o.camera as usize],
+                    &problem.points[o.point as usize],
+                    false,
+                )
                 .map_or(Vector2::new(f64::NAN, f64::NAN), |p| p.pixel - o.pixel)
         })
         .collect()

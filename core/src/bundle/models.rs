@@ -44,21 +44,40 @@ impl BundleModel<6> for PoseModel {
     type Prepared = Camera;
 
     fn prepare(&self, camera: usize, params: &SVector<f64, 6>) -> Camera {
-        Camera { intrinsics: self.intrinsics[camera], pose: block_pose(params) }
+        Camera {
+            intrinsics: self.intrinsics[camera],
+            pose: block_pose(params),
+        }
     }
 
-    fn project(&self, camera: &Camera, point: &Vector3<f64>, jacobians: bool) -> Option<ModelProjection<6>> {
+    fn project(
+        &self,
+        camera: &Camera,
+        point: &Vector3<f64>,
+        jacobians: bool,
+    ) -> Option<ModelProjection<6>> {
         if jacobians {
             let p = camera.project_with_jacobians(point).ok()?;
-            Some(ModelProjection { pixel: p.pixel, d_camera: p.d_pose, d_point: p.d_point })
+            Some(ModelProjection {
+                pixel: p.pixel,
+                d_camera: p.d_pose,
+                d_point: p.d_point,
+            })
         } else {
             let pixel = camera.project(point).ok()?;
-            Some(ModelProjection { pixel, d_camera: SMatrix::zeros(), d_point: Matrix2x3::zeros() })
+            Some(ModelProjection {
+                pixel,
+                d_camera: SMatrix::zeros(),
+                d_point: Matrix2x3::zeros(),
+            })
         }
     }
 
     fn retract(&self, params: &SVector<f64, 6>, delta: &SVector<f64, 6>) -> SVector<f64, 6> {
-        let w = rotate_left(params.fixed_rows::<3>(0).into(), delta.fixed_rows::<3>(0).into());
+        let w = rotate_left(
+            params.fixed_rows::<3>(0).into(),
+            delta.fixed_rows::<3>(0).into(),
+        );
         let t = params.fixed_rows::<3>(3) + delta.fixed_rows::<3>(3);
         SVector::<f64, 6>::from_column_slice(&[w.x, w.y, w.z, t.x, t.y, t.z])
     }
@@ -91,7 +110,12 @@ impl BundleModel<9> for BalModel {
         }
     }
 
-    fn project(&self, cam: &BalCamera, point: &Vector3<f64>, jacobians: bool) -> Option<ModelProjection<9>> {
+    fn project(
+        &self,
+        cam: &BalCamera,
+        point: &Vector3<f64>,
+        jacobians: bool,
+    ) -> Option<ModelProjection<9>> {
         let rx = cam.rotation * point;
         let pc = rx + cam.translation;
         if pc.z.abs() < f64::MIN_POSITIVE.sqrt() {
@@ -101,17 +125,26 @@ impl BundleModel<9> for BalModel {
         let r2 = p.norm_squared();
         let d = 1.0 + r2 * (cam.k1 + cam.k2 * r2);
         let pixel = p * (cam.focal * d);
-        let mut out = ModelProjection { pixel, d_camera: SMatrix::zeros(), d_point: Matrix2x3::zeros() };
+        let mut out = ModelProjection {
+            pixel,
+            d_camera: SMatrix::zeros(),
+            d_point: Matrix2x3::zeros(),
+        };
         if !jacobians {
             return Some(out);
         }
         let iz = 1.0 / pc.z;
         let dp_dpc = Matrix2x3::new(-iz, 0.0, pc.x * iz * iz, 0.0, -iz, pc.y * iz * iz);
         let dd_dr2 = cam.k1 + 2.0 * cam.k2 * r2;
-        let dpix_dp = Matrix2::identity() * (cam.focal * d) + p * p.transpose() * (2.0 * cam.focal * dd_dr2);
+        let dpix_dp =
+            Matrix2::identity() * (cam.focal * d) + p * p.transpose() * (2.0 * cam.focal * dd_dr2);
         let dpix_dpc = dpix_dp * dp_dpc;
-        out.d_camera.fixed_view_mut::<2, 3>(0, 0).copy_from(&(dpix_dpc * (-skew(&rx))));
-        out.d_camera.fixed_view_mut::<2, 3>(0, 3).copy_from(&dpix_dpc);
+        out.d_camera
+            .fixed_view_mut::<2, 3>(0, 0)
+            .copy_from(&(dpix_dpc * (-skew(&rx))));
+        out.d_camera
+            .fixed_view_mut::<2, 3>(0, 3)
+            .copy_from(&dpix_dpc);
         out.d_camera.set_column(6, &(p * d));
         out.d_camera.set_column(7, &(p * (cam.focal * r2)));
         out.d_camera.set_column(8, &(p * (cam.focal * r2 * r2)));

@@ -15,17 +15,29 @@ const NOISE_PX: f64 = 0.1;
 
 fn cameras() -> Vec<Camera> {
     let target = Vector3::new(90.0, 10.0, 0.0);
-    [(-45.0_f64, 1200.0), (-15.0, 1260.0), (15.0, 1320.0), (45.0, 1380.0)]
-        .iter()
-        .map(|&(deg, f)| {
-            let a = deg.to_radians();
-            let centre = target + Vector3::new(500.0 * a.sin(), 15.0, 500.0 * a.cos());
-            Camera {
-                intrinsics: Intrinsics { fx: f, fy: f, cx: 330.0, cy: 236.0, skew: 0.0, dist: [-0.25, 0.05, 0.0, 0.0, 0.0] },
-                pose: Pose::look_at(centre, target, Vector3::new(0.0, -1.0, 0.0)),
-            }
-        })
-        .collect()
+    [
+        (-45.0_f64, 1200.0),
+        (-15.0, 1260.0),
+        (15.0, 1320.0),
+        (45.0, 1380.0),
+    ]
+    .iter()
+    .map(|&(deg, f)| {
+        let a = deg.to_radians();
+        let centre = target + Vector3::new(500.0 * a.sin(), 15.0, 500.0 * a.cos());
+        Camera {
+            intrinsics: Intrinsics {
+                fx: f,
+                fy: f,
+                cx: 330.0,
+                cy: 236.0,
+                skew: 0.0,
+                dist: [-0.25, 0.05, 0.0, 0.0, 0.0],
+            },
+            pose: Pose::look_at(centre, target, Vector3::new(0.0, -1.0, 0.0)),
+        }
+    })
+    .collect()
 }
 
 fn points(frames: usize) -> Vec<Vector3<f64>> {
@@ -33,7 +45,11 @@ fn points(frames: usize) -> Vec<Vector3<f64>> {
         .flat_map(|f| {
             (0..30).map(move |j| {
                 let (r, c) = ((j / 3) as f64, (j % 3) as f64);
-                Vector3::new(r * 20.0, c * 10.0, 3.0 * (r / 9.0).powi(2) * (0.3 * f as f64).sin())
+                Vector3::new(
+                    r * 20.0,
+                    c * 10.0,
+                    3.0 * (r / 9.0).powi(2) * (0.3 * f as f64).sin(),
+                )
             })
         })
         .collect()
@@ -45,8 +61,13 @@ fn observe(cams: &[Camera], pts: &[Vector3<f64>], seed: u64) -> Vec<Observation>
     let mut obs = Vec::new();
     for (j, p) in pts.iter().enumerate() {
         for (k, c) in cams.iter().enumerate() {
-            let px = c.project(p).unwrap() + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
-            obs.push(Observation { camera: k as u32, point: j as u32, pixel: px });
+            let px = c.project(p).unwrap()
+                + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+            obs.push(Observation {
+                camera: k as u32,
+                point: j as u32,
+                pixel: px,
+            });
         }
     }
     obs
@@ -55,30 +76,45 @@ fn observe(cams: &[Camera], pts: &[Vector3<f64>], seed: u64) -> Vec<Observation>
 #[test]
 fn bal_jacobians_match_finite_differences() {
     let model = BalModel;
-    let cam = SVector::<f64, 9>::from_column_slice(&[0.1, -0.2, 0.3, 1.0, -2.0, -30.0, 500.0, -0.1, 0.02]);
+    let cam = SVector::<f64, 9>::from_column_slice(&[
+        0.1, -0.2, 0.3, 1.0, -2.0, -30.0, 500.0, -0.1, 0.02,
+    ]);
     let point = Vector3::new(0.5, -1.5, 2.0);
     let prepared = model.prepare(0, &cam);
     let p = model.project(&prepared, &point, true).unwrap();
     for k in 0..9 {
         let mut d = SVector::<f64, 9>::zeros();
         d[k] = FD_STEP;
-        let plus = model.project(&model.prepare(0, &model.retract(&cam, &d)), &point, false).unwrap().pixel;
+        let plus = model
+            .project(&model.prepare(0, &model.retract(&cam, &d)), &point, false)
+            .unwrap()
+            .pixel;
         d[k] = -FD_STEP;
-        let minus = model.project(&model.prepare(0, &model.retract(&cam, &d)), &point, false).unwrap().pixel;
+        let minus = model
+            .project(&model.prepare(0, &model.retract(&cam, &d)), &point, false)
+            .unwrap()
+            .pixel;
         let fd = (plus - minus) / (2.0 * FD_STEP);
         for row in 0..2 {
             let (found, expected) = (p.d_camera[(row, k)], fd[row]);
-            assert!((found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0), "d_camera[{row},{k}]: {found} vs {expected}");
+            assert!(
+                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
+                "d_camera[{row},{k}]: {found} vs {expected}"
+            );
         }
     }
     for k in 0..3 {
         let mut d = Vector3::zeros();
         d[k] = FD_STEP;
-        let fd = (model.project(&prepared, &(point + d), false).unwrap().pixel - model.project(&prepared, &(point - d), false).unwrap().pixel)
+        let fd = (model.project(&prepared, &(point + d), false).unwrap().pixel
+            - model.project(&prepared, &(point - d), false).unwrap().pixel)
             / (2.0 * FD_STEP);
         for row in 0..2 {
             let (found, expected) = (p.d_point[(row, k)], fd[row]);
-            assert!((found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0), "d_point[{row},{k}]: {found} vs {expected}");
+            assert!(
+                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
+                "d_point[{row},{k}]: {found} vs {expected}"
+            );
         }
     }
 }
@@ -87,26 +123,50 @@ fn bal_jacobians_match_finite_differences() {
 fn partial_adjustment_recovers_poses_from_ground_control() {
     let cams = cameras();
     let pts = points(1);
-    let model = PoseModel { intrinsics: cams.iter().map(|c| c.intrinsics).collect() };
+    let model = PoseModel {
+        intrinsics: cams.iter().map(|c| c.intrinsics).collect(),
+    };
     let mut problem = BundleProblem {
-        cameras: cams.iter().map(|c| pose_block(&c.pose.perturbed(&[0.01, -0.02, 0.015, 5.0, -4.0, 8.0]))).collect(),
+        cameras: cams
+            .iter()
+            .map(|c| pose_block(&c.pose.perturbed(&[0.01, -0.02, 0.015, 5.0, -4.0, 8.0])))
+            .collect(),
         points: pts.clone(),
         observations: observe(&cams, &pts, 1),
         priors: vec![],
         fixed_cameras: vec![],
     };
-    let report = solve(&model, &mut problem, &BundleOptions { mode: BundleMode::Partial, ..Default::default() }, &Silent).unwrap();
+    let report = solve(
+        &model,
+        &mut problem,
+        &BundleOptions {
+            mode: BundleMode::Partial,
+            ..Default::default()
+        },
+        &Silent,
+    )
+    .unwrap();
     assert!(report.final_cost < report.initial_cost);
     // RMS of ‖r‖ at the optimum: σ·√2·√((m − n)/m), m = 60 residuals and n = 6 per camera.
     let expected = NOISE_PX * (2.0 * 54.0 / 60.0_f64).sqrt();
-    assert!((report.rms_px / expected - 1.0).abs() < 0.15, "rms {} vs expected {expected}", report.rms_px);
-    assert_eq!(problem.points, pts, "partial adjustment must not move the points");
+    assert!(
+        (report.rms_px / expected - 1.0).abs() < 0.15,
+        "rms {} vs expected {expected}",
+        report.rms_px
+    );
+    assert_eq!(
+        problem.points, pts,
+        "partial adjustment must not move the points"
+    );
     for (k, c) in cams.iter().enumerate() {
         // A flat target leaves tilt and sideways shift weakly separated: bounds match 0.1 px noise.
         let pose = block_pose(&problem.cameras[k]);
         let centre_err = (pose.centre() - c.pose.centre()).norm();
         let rot_err = rotation_angle_between(&pose.rotation, &c.pose.rotation);
-        assert!(centre_err < 4.0 && rot_err < 0.008, "camera {k}: centre off by {centre_err} mm, rotation by {rot_err} rad");
+        assert!(
+            centre_err < 4.0 && rot_err < 0.008,
+            "camera {k}: centre off by {centre_err} mm, rotation by {rot_err} rad"
+        );
     }
 }
 
@@ -115,24 +175,42 @@ fn full_adjustment_with_gauge_priors_recovers_points_and_covariance_is_honest() 
     let cams = cameras();
     let frames = 40;
     let pts = points(frames);
-    let model = PoseModel { intrinsics: cams.iter().map(|c| c.intrinsics).collect() };
+    let model = PoseModel {
+        intrinsics: cams.iter().map(|c| c.intrinsics).collect(),
+    };
     let observations = observe(&cams, &pts, 2);
     // Gauge: frame 0's points held tightly at their true positions, so that the absolute
     // errors of the other points can be checked against their covariances.
-    let priors = (0..30).map(|j| PointPrior { point: j, position: pts[j as usize], sigma_mm: 1e-4 }).collect();
+    let priors = (0..30)
+        .map(|j| PointPrior {
+            point: j,
+            position: pts[j as usize],
+            sigma_mm: 1e-4,
+        })
+        .collect();
     let start_points: Vec<Vector3<f64>> = pts.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect();
     let mut problem = BundleProblem {
-        cameras: cams.iter().map(|c| pose_block(&c.pose.perturbed(&[0.003, -0.002, 0.004, 1.0, -2.0, 1.5]))).collect(),
+        cameras: cams
+            .iter()
+            .map(|c| pose_block(&c.pose.perturbed(&[0.003, -0.002, 0.004, 1.0, -2.0, 1.5])))
+            .collect(),
         points: start_points,
         observations,
         priors,
         fixed_cameras: vec![],
     };
-    let options = BundleOptions { covariance: true, ..Default::default() };
+    let options = BundleOptions {
+        covariance: true,
+        ..Default::default()
+    };
     let report = solve(&model, &mut problem, &options, &Silent).unwrap();
     // Expected RMS of ‖r‖: σ·√2·√((m − n)/m) with m = 8 per point, n ≈ 3.
     let expected = NOISE_PX * (2.0 * 5.0 / 8.0_f64).sqrt();
-    assert!((report.rms_px / expected - 1.0).abs() < 0.1, "rms {} vs expected {expected}", report.rms_px);
+    assert!(
+        (report.rms_px / expected - 1.0).abs() < 0.1,
+        "rms {} vs expected {expected}",
+        report.rms_px
+    );
     for (k, c) in cams.iter().enumerate() {
         let pose = block_pose(&problem.cameras[k]);
         let rot_err = rotation_angle_between(&pose.rotation, &c.pose.rotation);
@@ -148,22 +226,38 @@ fn full_adjustment_with_gauge_priors_recovers_points_and_covariance_is_honest() 
         z2 += e.dot(&(cov.unwrap().full.try_inverse().unwrap() * e)) / 3.0;
     }
     let mean_z2 = z2 / pts.len() as f64;
-    assert!((0.6..1.4).contains(&mean_z2), "normalised squared error {mean_z2}");
+    assert!(
+        (0.6..1.4).contains(&mean_z2),
+        "normalised squared error {mean_z2}"
+    );
 }
 
 #[test]
 fn cauchy_loss_ignores_gross_outliers() {
     let cams = cameras();
     let pts = points(10);
-    let model = PoseModel { intrinsics: cams.iter().map(|c| c.intrinsics).collect() };
+    let model = PoseModel {
+        intrinsics: cams.iter().map(|c| c.intrinsics).collect(),
+    };
     let clean = observe(&cams, &pts, 3);
     let mut corrupted = clean.clone();
     for o in corrupted.iter_mut().step_by(53) {
         o.pixel += Vector2::new(50.0, -30.0);
     }
     // The reference solution simply leaves the corrupted observations out.
-    let clean: Vec<Observation> = clean.into_iter().enumerate().filter(|(i, _)| i % 53 != 0).map(|(_, o)| o).collect();
-    let priors: Vec<PointPrior> = (0..30).map(|j| PointPrior { point: j, position: pts[j as usize], sigma_mm: 1.0 }).collect();
+    let clean: Vec<Observation> = clean
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % 53 != 0)
+        .map(|(_, o)| o)
+        .collect();
+    let priors: Vec<PointPrior> = (0..30)
+        .map(|j| PointPrior {
+            point: j,
+            position: pts[j as usize],
+            sigma_mm: 1.0,
+        })
+        .collect();
     let run = |observations: Vec<Observation>, loss: Loss| {
         let mut problem = BundleProblem {
             cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(),
@@ -172,24 +266,65 @@ fn cauchy_loss_ignores_gross_outliers() {
             priors: priors.clone(),
             fixed_cameras: vec![],
         };
-        solve(&model, &mut problem, &BundleOptions { loss, ..Default::default() }, &Silent).unwrap();
+        solve(
+            &model,
+            &mut problem,
+            &BundleOptions {
+                loss,
+                ..Default::default()
+            },
+            &Silent,
+        )
+        .unwrap();
         problem.points
     };
     let reference = run(clean, Loss::Squared);
     let robust = run(corrupted.clone(), Loss::Cauchy { scale_px: 0.3 });
     let plain = run(corrupted, Loss::Squared);
-    let worst = |found: &[Vector3<f64>]| found.iter().zip(&reference).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    let worst = |found: &[Vector3<f64>]| {
+        found
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max)
+    };
     // Cauchy down-weights the inliers a little too, so it departs from the clean solution
     // by less than one observation's noise (0.1 px ≈ 0.04 mm), not by zero.
-    assert!(worst(&robust) < 0.03, "Cauchy: worst departure from the clean solution {} mm", worst(&robust));
-    assert!(worst(&plain) > 1.0, "least squares should be pulled by 50 px outliers, worst {} mm", worst(&plain));
+    assert!(
+        worst(&robust) < 0.03,
+        "Cauchy: worst departure from the clean solution {} mm",
+        worst(&robust)
+    );
+    assert!(
+        worst(&plain) > 1.0,
+        "least squares should be pulled by 50 px outliers, worst {} mm",
+        worst(&plain)
+    );
 }
 
 #[test]
 fn bad_indices_and_empty_problems_are_errors() {
-    let model = PoseModel { intrinsics: vec![cameras()[0].intrinsics] };
-    let mut problem = BundleProblem::<6> { cameras: vec![pose_block(&cameras()[0].pose)], points: vec![Vector3::zeros()], observations: vec![], priors: vec![], fixed_cameras: vec![] };
-    assert_eq!(solve(&model, &mut problem, &BundleOptions::default(), &Silent).unwrap_err(), BundleError::Empty);
-    problem.observations.push(Observation { camera: 3, point: 0, pixel: Vector2::zeros() });
-    assert!(matches!(solve(&model, &mut problem, &BundleOptions::default(), &Silent), Err(BundleError::BadIndex { .. })));
+    let model = PoseModel {
+        intrinsics: vec![cameras()[0].intrinsics],
+    };
+    let mut problem = BundleProblem::<6> {
+        cameras: vec![pose_block(&cameras()[0].pose)],
+        points: vec![Vector3::zeros()],
+        observations: vec![],
+        priors: vec![],
+        fixed_cameras: vec![],
+    };
+    assert_eq!(
+        solve(&model, &mut problem, &BundleOptions::default(), &Silent).unwrap_err(),
+        BundleError::Empty
+    );
+    problem.observations.push(Observation {
+        camera: 3,
+        point: 0,
+        pixel: Vector2::zeros(),
+    });
+    assert!(matches!(
+        solve(&model, &mut problem, &BundleOptions::default(), &Silent),
+        Err(BundleError::BadIndex { .. })
+    ));
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::files::{write_reconstruction, write_synthetic};
-use super::{PipelineError, Reconstruction, ReconstructOptions, reconstruct};
+use super::{PipelineError, ReconstructOptions, Reconstruction, reconstruct};
 use crate::evaluate::{displacement_rms, triangulate_all};
 use crate::progress::Progress;
 use crate::report::write_atomic;
@@ -77,14 +77,26 @@ impl DemoOutcome {
 pub fn run_demo(out: Option<&Path>, progress: &dyn Progress) -> Result<DemoOutcome, PipelineError> {
     progress.update("synthesise", 0.0);
     let recording = synthesize(&SynthOptions::default())?;
-    let reconstruction = reconstruct(&recording.rig, &recording.tracks, &ReconstructOptions::default(), progress)?;
+    let reconstruction = reconstruct(
+        &recording.rig,
+        &recording.tracks,
+        &ReconstructOptions::default(),
+        progress,
+    )?;
     let errors = compare_with_truth(&recording, &reconstruction);
-    let outcome = DemoOutcome { recording, reconstruction, errors };
+    let outcome = DemoOutcome {
+        recording,
+        reconstruction,
+        errors,
+    };
     if let Some(dir) = out {
         write_synthetic(&outcome.recording, dir)?;
         write_reconstruction(&outcome.reconstruction, dir)?;
         let path = dir.join("errors.txt");
-        write_atomic(&path, outcome.text().as_bytes()).map_err(|source| PipelineError::Io { path: path.display().to_string(), source })?;
+        write_atomic(&path, outcome.text().as_bytes()).map_err(|source| PipelineError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
     }
     Ok(outcome)
 }

@@ -20,7 +20,10 @@ pub const COVARIANCE_HEADER: &str = "frame,marker,sxx_mm2,syy_mm2,szz_mm2,sxy_mm
 dxx_mm2,dyy_mm2,dzz_mm2,dxy_mm2,dxz_mm2,dyz_mm2";
 
 fn io_error(path: &Path, source: std::io::Error) -> PipelineError {
-    PipelineError::Io { path: path.display().to_string(), source }
+    PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// Creates `dir` (and parents) if needed.

@@ -6,7 +6,8 @@ pub mod files;
 mod reconstruct;
 
 pub use reconstruct::{
-    CameraSummary, Iterations, MedianSigma, Reconstruction, ReconstructOptions, Reference, RobustLoss, StageRms, Summary, reconstruct,
+    CameraSummary, Iterations, MedianSigma, ReconstructOptions, Reconstruction, Reference,
+    RobustLoss, StageRms, Summary, reconstruct,
 };
 
 use crate::bundle::BundleError;

@@ -28,7 +28,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::bundle::models::{PoseModel, block_pose, pose_block};
-use crate::bundle::{self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointCovariance, PointPrior};
+use crate::bundle::{
+    self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointCovariance, PointPrior,
+};
 use crate::camera::{Camera, Pose};
 use crate::geometry::{self, View};
 use crate::progress::{Progress, Staged};
@@ -129,7 +131,13 @@ pub struct ReconstructOptions {
 
 impl Default for ReconstructOptions {
     fn default() -> Self {
-        Self { reference: Reference::Rest(0), loss: RobustLoss::Cauchy, reject_sigmas: 5.0, prior_sigma_mm: 0.5, max_iterations: 100 }
+        Self {
+            reference: Reference::Rest(0),
+            loss: RobustLoss::Cauchy,
+            reject_sigmas: 5.0,
+            prior_sigma_mm: 0.5,
+            max_iterations: 100,
+        }
     }
 }
 
@@ -216,7 +224,11 @@ pub struct MedianSigma {
 impl MedianSigma {
     fn of(covariances: &[Option<PointCovariance>]) -> Self {
         let median_axis = |pick: &dyn Fn(&PointCovariance) -> Matrix3<f64>, axis: usize| {
-            let mut v: Vec<f64> = covariances.iter().flatten().map(|c| pick(c)[(axis, axis)].sqrt()).collect();
+            let mut v: Vec<f64> = covariances
+                .iter()
+                .flatten()
+                .map(|c| pick(c)[(axis, axis)].sqrt())
+                .collect();
             median(&mut v).unwrap_or(f64::NAN)
         };
         Self {
@@ -263,10 +275,15 @@ pub fn reconstruct(
     if tracks.observations.is_empty() {
         return Err(PipelineError::NoObservations);
     }
-    if let Reference::Rest(n) = options.reference {
-        if n >= frames {
-            return Err(PipelineError::Reference { what: format!("reference frame {n} is beyond the last frame {}", frames - 1) });
-        }
+    if let Reference::Rest(n) = options.reference
+        && n >= frames
+    {
+        return Err(PipelineError::Reference {
+            what: format!(
+                "reference frame {n} is beyond the last frame {}",
+                frames - 1
+            ),
+        });
     }
     let intrinsics: Vec<_> = rig.cameras.iter().map(|c| c.intrinsics()).collect();
 
@@ -278,12 +295,18 @@ pub fn reconstruct(
     let mut linear_poses = Vec::new();
     let mut rejected_reference = 0;
     for k in 0..n_cams {
-        let seen: Vec<(usize, Vector2<f64>)> = (0..markers).filter_map(|j| reference[k][j].map(|p| (j, p))).collect();
+        let seen: Vec<(usize, Vector2<f64>)> = (0..markers)
+            .filter_map(|j| reference[k][j].map(|p| (j, p)))
+            .collect();
         let fit = robust_resection(rig, k, &seen)?;
         rejected_reference += seen.len() - fit.inliers.len();
         linear_sq += fit.linear_sq_sum;
         for (j, p) in fit.inliers {
-            ref_obs.push(Observation { camera: k as u32, point: j as u32, pixel: p });
+            ref_obs.push(Observation {
+                camera: k as u32,
+                point: j as u32,
+                pixel: p,
+            });
         }
         linear_poses.push(fit.pose);
     }
@@ -293,7 +316,9 @@ pub fn reconstruct(
     }
 
     // 2. Partial bundle adjustment: exterior only, nominal points fixed.
-    let model = PoseModel { intrinsics: intrinsics.clone() };
+    let model = PoseModel {
+        intrinsics: intrinsics.clone(),
+    };
     let mut partial = BundleProblem {
         cameras: linear_poses.iter().map(pose_block).collect(),
         points: (0..markers).map(|j| rig.grid.nominal(j)).collect(),
@@ -301,10 +326,29 @@ pub fn reconstruct(
         priors: vec![],
         fixed_cameras: vec![],
     };
-    let partial_opts = BundleOptions { mode: BundleMode::Partial, max_iterations: options.max_iterations, ..Default::default() };
-    let partial_report = bundle::solve(&model, &mut partial, &partial_opts, &Staged { inner: progress, stage: "partial bundle adjustment" })?;
-    let partial_cams: Vec<Camera> =
-        partial.cameras.iter().zip(&intrinsics).map(|(b, i)| Camera { intrinsics: *i, pose: block_pose(b) }).collect();
+    let partial_opts = BundleOptions {
+        mode: BundleMode::Partial,
+        max_iterations: options.max_iterations,
+        ..Default::default()
+    };
+    let partial_report = bundle::solve(
+        &model,
+        &mut partial,
+        &partial_opts,
+        &Staged {
+            inner: progress,
+            stage: "partial bundle adjustment",
+        },
+    )?;
+    let partial_cams: Vec<Camera> = partial
+        .cameras
+        .iter()
+        .zip(&intrinsics)
+        .map(|(b, i)| Camera {
+            intrinsics: *i,
+            pose: block_pose(b),
+        })
+        .collect();
 
     // 3. Initial points by triangulation, then the full adjustment.
     progress.update("triangulation", 0.0);
@@ -329,18 +373,28 @@ pub fn reconstruct(
             function_tolerance: ROBUST_STAGE_FUNCTION_TOLERANCE,
             ..Default::default()
         };
-        let staged = Staged { inner: progress, stage: "robust bundle adjustment" };
+        let staged = Staged {
+            inner: progress,
+            stage: "robust bundle adjustment",
+        };
         full_iterations += bundle::solve(&model, &mut problem, &opts, &staged)?.iterations;
         let res = bundle::residuals(&model, &problem);
         let threshold = options.reject_sigmas * pixel_noise_px(&problem, &res, n_cams);
         let before = problem.observations.len();
-        let kept: Vec<Observation> =
-            problem.observations.iter().zip(&res).filter(|(_, r)| r.norm() <= threshold).map(|(o, _)| *o).collect();
+        let kept: Vec<Observation> = problem
+            .observations
+            .iter()
+            .zip(&res)
+            .filter(|(_, r)| r.norm() <= threshold)
+            .map(|(o, _)| *o)
+            .collect();
         rejected = before - kept.len();
         problem.observations = kept;
         // A point left with one view is no longer determined: it drops out.
         let counts = observations_per_point(&problem);
-        problem.observations.retain(|o| counts[o.point as usize] >= 2);
+        problem
+            .observations
+            .retain(|o| counts[o.point as usize] >= 2);
     }
     let sigma_now = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
@@ -351,7 +405,15 @@ pub fn reconstruct(
         gauge_dof: Some(GAUGE_DOF),
         ..Default::default()
     };
-    let full = bundle::solve(&model, &mut problem, &opts, &Staged { inner: progress, stage: "full bundle adjustment" })?;
+    let full = bundle::solve(
+        &model,
+        &mut problem,
+        &opts,
+        &Staged {
+            inner: progress,
+            stage: "full bundle adjustment",
+        },
+    )?;
     full_iterations += full.iterations;
     let final_sigma = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
 
@@ -386,7 +448,11 @@ pub fn reconstruct(
         })
         .collect();
     let summary = Summary {
-        reprojection_rms_px: StageRms { resection: resection_rms, partial_ba: partial_report.rms_px, full_ba: full.rms_px },
+        reprojection_rms_px: StageRms {
+            resection: resection_rms,
+            partial_ba: partial_report.rms_px,
+            full_ba: full.rms_px,
+        },
         cameras,
         frames,
         markers,
@@ -400,15 +466,28 @@ pub fn reconstruct(
         redundancy: redundancy(&problem, n_cams),
         noise_sigma_px: final_sigma,
         median_sigma_mm: MedianSigma::of(&covariances),
-        iterations: Iterations { partial_ba: partial_report.iterations, full_ba: full_iterations },
+        iterations: Iterations {
+            partial_ba: partial_report.iterations,
+            full_ba: full_iterations,
+        },
         seconds: started.elapsed().as_secs_f64(),
     };
-    Ok(Reconstruction { poses, trajectories, covariances, summary })
+    Ok(Reconstruction {
+        poses,
+        trajectories,
+        covariances,
+        summary,
+    })
 }
 
 /// Per camera and marker, the reference pixel: the rest frame's observation or the
 /// per-coordinate median over all frames.
-fn reference_pixels(tracks: &Tracks2d, n_cams: usize, markers: usize, reference: Reference) -> Vec<Vec<Option<Vector2<f64>>>> {
+fn reference_pixels(
+    tracks: &Tracks2d,
+    n_cams: usize,
+    markers: usize,
+    reference: Reference,
+) -> Vec<Vec<Option<Vector2<f64>>>> {
     let mut out = vec![vec![None; markers]; n_cams];
     match reference {
         Reference::Rest(n) => {
@@ -454,18 +533,35 @@ struct ResectionFit {
 /// random minimal samples are scored by their median residual; the best one decides
 /// the inliers (within [`RESECTION_REJECT_SIGMAS`] robust σ, at least
 /// [`RESECTION_REJECT_MIN_PX`]), and the final linear pose is fitted to those.
-fn robust_resection(rig: &Rig, k: usize, seen: &[(usize, Vector2<f64>)]) -> Result<ResectionFit, PipelineError> {
+fn robust_resection(
+    rig: &Rig,
+    k: usize,
+    seen: &[(usize, Vector2<f64>)],
+) -> Result<ResectionFit, PipelineError> {
     let cam = &rig.cameras[k];
     let intr = cam.intrinsics();
     let fit = |set: &[(usize, Vector2<f64>)]| {
         let world: Vec<Vector3<f64>> = set.iter().map(|(j, _)| rig.grid.nominal(*j)).collect();
         let image: Vec<Vector2<f64>> = set.iter().map(|(_, p)| *p).collect();
         geometry::linear_exterior_orientation(&intr, &world, &image)
-            .map(|(pose, _)| Camera { intrinsics: intr, pose })
-            .map_err(|source| PipelineError::Resection { camera: cam.name.clone(), observed: set.len(), source })
+            .map(|(pose, _)| Camera {
+                intrinsics: intr,
+                pose,
+            })
+            .map_err(|source| PipelineError::Resection {
+                camera: cam.name.clone(),
+                observed: set.len(),
+                source,
+            })
     };
     let residuals = |camera: &Camera| -> Vec<f64> {
-        seen.iter().map(|(j, p)| camera.project(&rig.grid.nominal(*j)).map_or(f64::INFINITY, |q| (q - p).norm())).collect()
+        seen.iter()
+            .map(|(j, p)| {
+                camera
+                    .project(&rig.grid.nominal(*j))
+                    .map_or(f64::INFINITY, |q| (q - p).norm())
+            })
+            .collect()
     };
     let median = |r: &[f64]| {
         let mut s = r.to_vec();
@@ -478,8 +574,13 @@ fn robust_resection(rig: &Rig, k: usize, seen: &[(usize, Vector2<f64>)]) -> Resu
         let mut rng = ChaCha8Rng::seed_from_u64(RESECTION_SEED + k as u64);
         for _ in 0..RESECTION_SAMPLES {
             let sample: Vec<(usize, Vector2<f64>)> =
-                rand::seq::index::sample(&mut rng, seen.len(), RESECTION_SAMPLE_SIZE).iter().map(|i| seen[i]).collect();
-            let Ok(candidate) = fit(&sample) else { continue };
+                rand::seq::index::sample(&mut rng, seen.len(), RESECTION_SAMPLE_SIZE)
+                    .iter()
+                    .map(|i| seen[i])
+                    .collect();
+            let Ok(candidate) = fit(&sample) else {
+                continue;
+            };
             let m = median(&residuals(&candidate));
             if m < best_median {
                 best = candidate;
@@ -489,14 +590,26 @@ fn robust_resection(rig: &Rig, k: usize, seen: &[(usize, Vector2<f64>)]) -> Resu
     }
     // Median of ‖r‖ → σ per coordinate (the Rayleigh median is 1.1774 σ).
     let threshold = (RESECTION_REJECT_SIGMAS * best_median / 1.1774).max(RESECTION_REJECT_MIN_PX);
-    let inliers: Vec<(usize, Vector2<f64>)> =
-        seen.iter().zip(residuals(&best)).filter(|(_, r)| *r <= threshold).map(|(o, _)| *o).collect();
+    let inliers: Vec<(usize, Vector2<f64>)> = seen
+        .iter()
+        .zip(residuals(&best))
+        .filter(|(_, r)| *r <= threshold)
+        .map(|(o, _)| *o)
+        .collect();
     let camera = fit(&inliers)?;
     let linear_sq_sum = inliers
         .iter()
-        .map(|(j, p)| camera.project(&rig.grid.nominal(*j)).map_or(f64::INFINITY, |q| (q - p).norm_squared()))
+        .map(|(j, p)| {
+            camera
+                .project(&rig.grid.nominal(*j))
+                .map_or(f64::INFINITY, |q| (q - p).norm_squared())
+        })
         .sum();
-    Ok(ResectionFit { pose: camera.pose, inliers, linear_sq_sum })
+    Ok(ResectionFit {
+        pose: camera.pose,
+        inliers,
+        linear_sq_sum,
+    })
 }
 
 /// Builds the full problem: one point per (frame, marker) seen by ≥ 2 cameras,
@@ -518,7 +631,13 @@ fn initial_full_problem(
             if v.len() < 2 {
                 return None;
             }
-            let mut vs: Vec<View> = v.iter().map(|(k, p)| View { camera: cams[*k as usize], pixel: *p }).collect();
+            let mut vs: Vec<View> = v
+                .iter()
+                .map(|(k, p)| View {
+                    camera: cams[*k as usize],
+                    pixel: *p,
+                })
+                .collect();
             robust_triangulate(&mut vs)
         })
         .collect();
@@ -540,10 +659,23 @@ fn initial_full_problem(
         .iter()
         .filter_map(|o| {
             let p = index[o.frame as usize * markers + o.marker as usize];
-            (p != u32::MAX).then_some(Observation { camera: o.camera as u32, point: p, pixel: o.pixel })
+            (p != u32::MAX).then_some(Observation {
+                camera: o.camera as u32,
+                point: p,
+                pixel: o.pixel,
+            })
         })
         .collect();
-    Ok((BundleProblem { cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(), points, observations, priors: vec![], fixed_cameras: vec![] }, keys))
+    Ok((
+        BundleProblem {
+            cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(),
+            points,
+            observations,
+            priors: vec![],
+            fixed_cameras: vec![],
+        },
+        keys,
+    ))
 }
 
 /// Triangulates; while a view lies far off and more than two remain, drops the view
@@ -555,7 +687,11 @@ fn robust_triangulate(views: &mut Vec<View>) -> Option<Vector3<f64>> {
         let t = geometry::triangulate(views).ok()?;
         let worst_px = views
             .iter()
-            .map(|v| v.camera.project(&t.point).map_or(f64::INFINITY, |q| (q - v.pixel).norm()))
+            .map(|v| {
+                v.camera
+                    .project(&t.point)
+                    .map_or(f64::INFINITY, |q| (q - v.pixel).norm())
+            })
             .fold(0.0, f64::max);
         if worst_px <= OUTLIER_PX || views.len() <= 2 {
             return Some(t.point);
@@ -585,7 +721,13 @@ fn pixel_noise_px(problem: &BundleProblem<6>, residuals: &[Vector2<f64>], n_cams
     bundle::robust_sigma_px(residuals) / redundancy(problem, n_cams).max(f64::EPSILON).sqrt()
 }
 
-fn set_priors(problem: &mut BundleProblem<6>, keys: &[(usize, usize)], rig: &Rig, options: &ReconstructOptions, sigma_px: f64) {
+fn set_priors(
+    problem: &mut BundleProblem<6>,
+    keys: &[(usize, usize)],
+    rig: &Rig,
+    options: &ReconstructOptions,
+    sigma_px: f64,
+) {
     // Priors are weighted against observations of unit weight, i.e. of σ = sigma_px, so
     // that the prior's σ in mm keeps its meaning in the covariances.
     let scale = 1.0 / sigma_px.max(MIN_LOSS_SCALE_PX);
@@ -595,7 +737,11 @@ fn set_priors(problem: &mut BundleProblem<6>, keys: &[(usize, usize)], rig: &Rig
             .iter()
             .enumerate()
             .filter(|(_, (f, _))| *f == n)
-            .map(|(i, (_, j))| PointPrior { point: i as u32, position: rig.grid.nominal(*j), sigma_mm: options.prior_sigma_mm * scale })
+            .map(|(i, (_, j))| PointPrior {
+                point: i as u32,
+                position: rig.grid.nominal(*j),
+                sigma_mm: options.prior_sigma_mm * scale,
+            })
             .collect(),
         Reference::Mean => {
             let mut count = vec![0usize; markers];
@@ -614,6 +760,9 @@ fn set_priors(problem: &mut BundleProblem<6>, keys: &[(usize, usize)], rig: &Rig
 
 fn observations_per_point(problem: &BundleProblem<6>) -> Vec<usize> {
     let mut c = vec![0; problem.points.len()];
-    problem.observations.iter().for_each(|o| c[o.point as usize] += 1);
+    problem
+        .observations
+        .iter()
+        .for_each(|o| c[o.point as usize] += 1);
     c
 }
