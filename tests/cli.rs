@@ -22,9 +22,11 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// A file of the shared test data beside the checkout; OSCILENS_DATA overrides the place.
 fn shared(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
+    std::env::var_os("OSCILENS_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
         .join(path)
 }
 

@@ -362,7 +362,11 @@ struct Outcome {
 }
 
 fn solve_all() -> Vec<Outcome> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/nist_strd");
+    // The shared test data sit beside the checkout; OSCILENS_DATA overrides the place.
+    let data = std::env::var_os("OSCILENS_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
+    let dir = data.join("nist_strd");
     let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|e| e.unwrap().path())

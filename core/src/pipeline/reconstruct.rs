@@ -294,9 +294,11 @@ pub fn reconstruct(
     let mut ref_obs = Vec::new();
     let mut linear_poses = Vec::new();
     let mut rejected_reference = 0;
-    for k in 0..n_cams {
-        let seen: Vec<(usize, Vector2<f64>)> = (0..markers)
-            .filter_map(|j| reference[k][j].map(|p| (j, p)))
+    for (k, by_marker) in reference.iter().enumerate() {
+        let seen: Vec<(usize, Vector2<f64>)> = by_marker
+            .iter()
+            .enumerate()
+            .filter_map(|(j, p)| p.map(|p| (j, p)))
             .collect();
         let fit = robust_resection(rig, k, &seen)?;
         rejected_reference += seen.len() - fit.inliers.len();
