@@ -8,11 +8,11 @@
 
 use std::sync::OnceLock;
 
-use oscilens_core::bundle::models::{PoseModel, pose_block};
-use oscilens_core::bundle::{BundleOptions, BundleProblem, Observation, PointPrior, solve};
+use oscilens_core::bundle::models::PoseModel;
+use oscilens_core::bundle::{BundleOptions, BundleProblem, PointPrior, solve};
 use oscilens_core::camera::Camera;
 use oscilens_core::evaluate::triangulate_all;
-use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
+use oscilens_core::pipeline::{ReconstructOptions, full_problem, reconstruct};
 use oscilens_core::progress::Silent;
 use oscilens_core::synth::{SynthOptions, SyntheticRecording, synthesize, true_cameras};
 
@@ -36,7 +36,7 @@ fn recording() -> &'static SyntheticRecording {
 
 /// The full problem as the pipeline starts it: cameras off by what a partial BA on a
 /// nominal grid leaves (≈ 1 mrad, ≈ 1 mm), points triangulated with those cameras.
-fn full_problem() -> (PoseModel, BundleProblem<6>) {
+fn start_problem() -> (PoseModel, BundleProblem<6>) {
     let rec = recording();
     let markers = rec.rig.grid.markers();
     let cams: Vec<Camera> = true_cameras(&rec.true_rig)
@@ -48,51 +48,27 @@ fn full_problem() -> (PoseModel, BundleProblem<6>) {
         })
         .collect();
     let start = triangulate_all(&rec.tracks, markers, &cams, None);
-    let mut index = vec![u32::MAX; start.positions.len()];
-    let mut points = Vec::new();
-    for (i, p) in start.positions.iter().enumerate() {
-        if let Some(p) = p {
-            index[i] = points.len() as u32;
-            points.push(*p);
-        }
-    }
-    let observations = rec
-        .tracks
-        .observations
+    let (mut problem, keys) =
+        full_problem(&rec.tracks, &start.positions, markers, &cams).expect("points");
+    problem.priors = keys
         .iter()
-        .filter_map(|o| {
-            let p = index[o.frame as usize * markers + o.marker as usize];
-            (p != u32::MAX).then_some(Observation {
-                camera: o.camera as u32,
-                point: p,
-                pixel: o.pixel,
-            })
-        })
-        .collect();
-    let priors = (0..markers)
-        .filter(|&j| index[j] != u32::MAX)
-        .map(|j| PointPrior {
-            point: index[j],
-            position: rec.rig.grid.nominal(j),
+        .enumerate()
+        .filter(|(_, (frame, _))| *frame == 0)
+        .map(|(i, (_, j))| PointPrior {
+            point: i as u32,
+            position: rec.rig.grid.nominal(*j),
             sigma_mm: 10.0,
         })
         .collect();
     let model = PoseModel {
         intrinsics: rec.rig.cameras.iter().map(|c| c.intrinsics()).collect(),
     };
-    let problem = BundleProblem {
-        cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(),
-        points,
-        observations,
-        priors,
-        fixed_cameras: vec![],
-    };
     (model, problem)
 }
 
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn full_ba_27_markers_4_cameras_10000_frames(bencher: divan::Bencher) {
-    let (model, problem) = full_problem();
+    let (model, problem) = start_problem();
     bencher
         .with_inputs(|| problem.clone())
         .bench_local_values(|mut p| {

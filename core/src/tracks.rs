@@ -84,35 +84,16 @@ impl Tracks2d {
 
     /// Reads `tracks2d.csv`, mapping camera names through the rig.
     pub fn read(path: &Path, rig: &Rig) -> Result<Self, TracksError> {
-        let name = path.display().to_string();
-        let mut reader = open_csv(path, &TRACKS2D_HEADER)?;
         let mut tracks = Tracks2d::default();
-        let mut record = csv::StringRecord::new();
         let markers = rig.grid.markers();
-        loop {
-            match reader.read_record(&mut record) {
-                Ok(false) => break,
-                Ok(true) => {}
-                Err(e) => return Err(csv_error(&name, e)),
-            }
-            let line = record.position().map_or(0, |p| p.line());
-            let field = |i: usize, field: &'static str| FieldReader {
-                path: &name,
-                line,
-                field,
-                text: record.get(i).unwrap_or(""),
-            };
+        for_each_row(path, &TRACKS2D_HEADER, |row| {
+            let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: u32 = field(0, "frame").parse()?;
             let t_s: f64 = field(1, "t_s").parse_finite()?;
-            let camera_name = record.get(2).unwrap_or("");
-            let camera = rig
-                .camera_index(camera_name)
-                .ok_or_else(|| TracksError::Field {
-                    path: name.clone(),
-                    line,
-                    field: "camera",
-                    what: format!("camera {camera_name:?} is not in the rig"),
-                })?;
+            let camera_name = field(2, "camera").text;
+            let camera = rig.camera_index(camera_name).ok_or_else(|| {
+                field(2, "camera").error(format!("camera {camera_name:?} is not in the rig"))
+            })?;
             let marker: u32 = field(3, "marker").parse()?;
             if marker as usize >= markers {
                 return Err(field(3, "marker").error(format!(
@@ -128,7 +109,8 @@ impl Tracks2d {
                 marker,
                 pixel: Vector2::new(u, v),
             });
-        }
+            Ok(())
+        })?;
         Ok(tracks)
     }
 
@@ -227,24 +209,10 @@ impl Trajectories {
 
     /// Reads a trajectories or truth CSV with `markers` markers per frame.
     pub fn read(path: &Path, markers: usize) -> Result<Self, TracksError> {
-        let name = path.display().to_string();
-        let mut reader = open_csv(path, &TRAJECTORY_HEADER)?;
         let mut t_s = Vec::new();
         let mut rows = Vec::new();
-        let mut record = csv::StringRecord::new();
-        loop {
-            match reader.read_record(&mut record) {
-                Ok(false) => break,
-                Ok(true) => {}
-                Err(e) => return Err(csv_error(&name, e)),
-            }
-            let line = record.position().map_or(0, |p| p.line());
-            let field = |i: usize, field: &'static str| FieldReader {
-                path: &name,
-                line,
-                field,
-                text: record.get(i).unwrap_or(""),
-            };
+        for_each_row(path, &TRAJECTORY_HEADER, |row| {
+            let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: usize = field(0, "frame").parse()?;
             let t: f64 = field(1, "t_s").parse_finite()?;
             let marker: usize = field(2, "marker").parse()?;
@@ -263,12 +231,55 @@ impl Trajectories {
             }
             t_s[frame] = t;
             rows.push((frame, marker, p));
-        }
+            Ok(())
+        })?;
         let mut out = Trajectories::new(t_s, markers);
         for (f, j, p) in rows {
             out.set(f, j, p);
         }
         Ok(out)
+    }
+}
+
+/// One CSV record with its place, for field errors that name the file and line.
+struct Row<'a> {
+    path: &'a str,
+    line: u64,
+    record: &'a csv::StringRecord,
+}
+
+impl Row<'_> {
+    fn field(&self, i: usize, field: &'static str) -> FieldReader<'_> {
+        FieldReader {
+            path: self.path,
+            line: self.line,
+            field,
+            text: self.record.get(i).unwrap_or(""),
+        }
+    }
+}
+
+/// Streams the records of a CSV file with the given header through `each`.
+fn for_each_row(
+    path: &Path,
+    header: &[&str],
+    mut each: impl FnMut(&Row) -> Result<(), TracksError>,
+) -> Result<(), TracksError> {
+    let name = path.display().to_string();
+    let mut reader = open_csv(path, header)?;
+    let mut record = csv::StringRecord::new();
+    loop {
+        match reader.read_record(&mut record) {
+            Ok(false) => return Ok(()),
+            Ok(true) => {}
+            Err(e) => return Err(csv_error(&name, e)),
+        }
+        let line = record.position().map_or(0, |p| p.line());
+        each(&Row {
+            path: &name,
+            line,
+            record: &record,
+        })?;
     }
 }
 

@@ -457,15 +457,8 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             });
         }
     }
-    let mut prior_of: Vec<Option<(Vector3<f64>, f64)>> = vec![None; n_points];
-    for p in &problem.priors {
-        if let Some(slot) = prior_of.get_mut(p.point as usize) {
-            *slot = Some((p.position, 1.0 / (p.sigma_mm * p.sigma_mm)));
-        }
-    }
-    let index = PointIndex::new(&problem.observations, n_points);
-    let (offsets, n_red) = camera_offsets(problem, options.mode);
-    let points_free = options.mode != BundleMode::Partial;
+    let structure = Structure::new(problem, options.mode);
+    let (n_red, points_free) = (structure.n_red, structure.points_free);
 
     let prepare = |cams: &[SVector<f64, C>]| -> Vec<M::Prepared> {
         cams.iter()
@@ -479,7 +472,7 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
         &prepared,
         &problem.points,
         &problem.observations,
-        &prior_of,
+        &structure.prior_of,
         options.loss,
     )
     .ok_or_else(|| BundleError::InvalidStart {
@@ -507,12 +500,8 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             model,
             problem,
             prepared: &prepared,
-            index: &index,
-            offsets: &offsets,
-            prior_of: &prior_of,
+            structure: &structure,
             options,
-            points_free,
-            n_red,
         };
         let Some(system) = ctx.reduced_system(lambda) else {
             return Err(BundleError::InvalidStart {
@@ -537,7 +526,7 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
         let new_cams: Vec<SVector<f64, C>> = problem
             .cameras
             .iter()
-            .zip(&offsets)
+            .zip(&structure.offsets)
             .map(|(c, off)| match off {
                 Some(o) => model.retract(
                     c,
@@ -613,12 +602,8 @@ pub fn solve<const C: usize, M: BundleModel<C>>(
             model,
             problem,
             prepared: &prepared,
-            index: &index,
-            offsets: &offsets,
-            prior_of: &prior_of,
+            structure: &structure,
             options,
-            points_free,
-            n_red,
         };
         let n_params = n_red + if points_free { 3 * n_points } else { 0 };
         let (m, n, sum_sq) = match options.gauge_dof {
@@ -757,12 +742,38 @@ struct Context<'a, const C: usize, M: BundleModel<C>> {
     model: &'a M,
     problem: &'a BundleProblem<C>,
     prepared: &'a [M::Prepared],
-    index: &'a PointIndex,
-    offsets: &'a [Option<usize>],
-    prior_of: &'a [Option<(Vector3<f64>, f64)>],
+    structure: &'a Structure,
     options: &'a BundleOptions,
+}
+
+/// What stays fixed during a solve: which observations belong to which point, where
+/// each free camera's unknowns sit, the priors' centres and weights.
+struct Structure {
+    index: PointIndex,
+    offsets: Vec<Option<usize>>,
+    prior_of: Vec<Option<(Vector3<f64>, f64)>>,
     points_free: bool,
     n_red: usize,
+}
+
+impl Structure {
+    fn new<const C: usize>(problem: &BundleProblem<C>, mode: BundleMode) -> Self {
+        let n_points = problem.points.len();
+        let mut prior_of = vec![None; n_points];
+        for p in &problem.priors {
+            if let Some(slot) = prior_of.get_mut(p.point as usize) {
+                *slot = Some((p.position, 1.0 / (p.sigma_mm * p.sigma_mm)));
+            }
+        }
+        let (offsets, n_red) = camera_offsets(problem, mode);
+        Self {
+            index: PointIndex::new(&problem.observations, n_points),
+            offsets,
+            prior_of,
+            points_free: mode != BundleMode::Partial,
+            n_red,
+        }
+    }
 }
 
 fn damped(v: &Matrix3<f64>, lambda: f64) -> Matrix3<f64> {
@@ -784,28 +795,28 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
         let point = self.problem.points[j];
         let mut v = Matrix3::zeros();
         let mut g = Vector3::zeros();
-        for &oi in self.index.of(j) {
+        for &oi in self.structure.index.of(j) {
             let o = &self.problem.observations[oi as usize];
             let proj = self
                 .model
                 .project(&self.prepared[o.camera as usize], &point, true)?;
             let r = proj.pixel - o.pixel;
             let (_, w) = self.options.loss.evaluate(r.norm_squared());
-            if self.points_free {
+            if self.structure.points_free {
                 v += proj.d_point.transpose() * proj.d_point * w;
                 g += proj.d_point.transpose() * r * w;
             }
             let w_cp = proj.d_camera.transpose() * proj.d_point * w;
             scratch.push(Linearised {
-                block: self.offsets[o.camera as usize].map(|o| o / C),
+                block: self.structure.offsets[o.camera as usize].map(|o| o / C),
                 jc: proj.d_camera,
                 w_cp,
                 r,
                 w,
             });
         }
-        if let Some((c, wp)) = self.prior_of[j]
-            && self.points_free
+        if let Some((c, wp)) = self.structure.prior_of[j]
+            && self.structure.points_free
         {
             v += Matrix3::identity() * wp;
             g += (point - c) * wp;
@@ -815,13 +826,13 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
 
     /// A point without observations or prior has no unknowns worth solving: it stays.
     fn is_unconstrained(&self, j: usize, scratch: &[Linearised<C>]) -> bool {
-        scratch.is_empty() && self.prior_of[j].is_none()
+        scratch.is_empty() && self.structure.prior_of[j].is_none()
     }
 
     /// Builds the damped reduced camera system `S = U* − W V*⁻¹ Wᵀ`,
     /// `b = −g_c + W V*⁻¹ g_p`, in one parallel pass over the points.
     fn reduced_system(&self, lambda: f64) -> Option<ReducedSystem> {
-        let free = self.n_red / C;
+        let free = self.structure.n_red / C;
         let n_points = self.problem.points.len();
         let chunks: Vec<usize> = (0..n_points.div_ceil(POINTS_PER_CHUNK)).collect();
         let acc = chunks
@@ -844,7 +855,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
         if !acc.valid {
             return None;
         }
-        let n = self.n_red;
+        let n = self.structure.n_red;
         let mut s = DMatrix::zeros(n, n);
         let mut b = DVector::zeros(n);
         let mut grad = DVector::zeros(n);
@@ -896,7 +907,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
             acc.u_diag[a] += u.diagonal();
             acc.grad[a] += l.jc.transpose() * l.r * l.w;
         }
-        if !self.points_free {
+        if !self.structure.points_free {
             return true;
         }
         for i in 0..3 {
@@ -942,7 +953,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                 let (mut predicted, mut step2, mut cost) = (0.0, 0.0, 0.0);
                 for (i, slot) in out.iter_mut().enumerate() {
                     let j = chunk * POINTS_PER_CHUNK + i;
-                    let point = if self.points_free {
+                    let point = if self.structure.points_free {
                         let Some((v, g)) = self.linearise_point(j, &mut scratch) else {
                             return (0.0, 0.0, None);
                         };
@@ -971,7 +982,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                         self.problem.points[j]
                     };
                     *slot = point;
-                    for &oi in self.index.of(j) {
+                    for &oi in self.structure.index.of(j) {
                         let o = &self.problem.observations[oi as usize];
                         let Some(p) =
                             self.model
@@ -981,7 +992,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
                         };
                         cost += loss.evaluate((p.pixel - o.pixel).norm_squared()).0;
                     }
-                    if let Some((c, w)) = self.prior_of[j] {
+                    if let Some((c, w)) = self.structure.prior_of[j] {
                         cost += w * (point - c).norm_squared();
                     }
                 }
@@ -1000,7 +1011,7 @@ impl<const C: usize, M: BundleModel<C>> Context<'_, C, M> {
 
     /// Per-point covariances at the solution (no damping); see [`PointCovariance`].
     fn point_covariances(&self, factor: f64) -> Option<Vec<Option<PointCovariance>>> {
-        let s_inv = if self.n_red > 0 {
+        let s_inv = if self.structure.n_red > 0 {
             Some(self.reduced_system(0.0)?.s.cholesky()?.inverse())
         } else {
             None

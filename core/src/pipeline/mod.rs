@@ -7,7 +7,7 @@ mod reconstruct;
 
 pub use reconstruct::{
     CameraSummary, Iterations, MedianSigma, ReconstructOptions, Reconstruction, Reference,
-    RobustLoss, StageRms, Summary, reconstruct,
+    RobustLoss, StageRms, Summary, full_problem, reconstruct,
 };
 
 use crate::bundle::BundleError;

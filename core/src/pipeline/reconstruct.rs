@@ -643,10 +643,22 @@ fn initial_full_problem(
             robust_triangulate(&mut vs)
         })
         .collect();
-    let mut index = vec![u32::MAX; frames * markers];
+    full_problem(tracks, &triangulated, markers, cams).ok_or(PipelineError::NoObservations)
+}
+
+/// The full adjustment's problem: one point per (frame, marker) with a start position
+/// (`start[frame·markers + marker]`), the observations of those points, the cameras'
+/// pose blocks; also the (frame, marker) of each point. `None` when no point has a start.
+pub fn full_problem(
+    tracks: &Tracks2d,
+    start: &[Option<Vector3<f64>>],
+    markers: usize,
+    cams: &[Camera],
+) -> Option<(BundleProblem<6>, Vec<(usize, usize)>)> {
+    let mut index = vec![u32::MAX; start.len()];
     let mut points = Vec::new();
     let mut keys = Vec::new();
-    for (i, p) in triangulated.iter().enumerate() {
+    for (i, p) in start.iter().enumerate() {
         if let Some(p) = p {
             index[i] = points.len() as u32;
             points.push(*p);
@@ -654,13 +666,13 @@ fn initial_full_problem(
         }
     }
     if points.is_empty() {
-        return Err(PipelineError::NoObservations);
+        return None;
     }
     let observations = tracks
         .observations
         .iter()
         .filter_map(|o| {
-            let p = index[o.frame as usize * markers + o.marker as usize];
+            let p = *index.get(o.frame as usize * markers + o.marker as usize)?;
             (p != u32::MAX).then_some(Observation {
                 camera: o.camera as u32,
                 point: p,
@@ -668,7 +680,7 @@ fn initial_full_problem(
             })
         })
         .collect();
-    Ok((
+    Some((
         BundleProblem {
             cameras: cams.iter().map(|c| pose_block(&c.pose)).collect(),
             points,
