@@ -8,7 +8,10 @@ use nalgebra::{SVector, Vector2, Vector3};
 
 use crate::bundle::{BundleProblem, Observation};
 
-/// Errors of the BAL reader; `source` names the file.
+/// Largest number of entries reserved before they are read.
+const MAX_RESERVE: usize = 1 << 20;
+
+/// Errors of the BAL reader; `file` names the file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BalError {
     /// A token is missing or is not a number.
@@ -91,7 +94,8 @@ pub fn parse(text: &str, source: &str) -> Result<BundleProblem<9>, BalError> {
     let n_cams: usize = tokens.parse("the number of cameras")?;
     let n_points: usize = tokens.parse("the number of points")?;
     let n_obs: usize = tokens.parse("the number of observations")?;
-    let mut observations = Vec::with_capacity(n_obs.min(100_000_000));
+    // Capacities are capped: a corrupt header must not reserve gigabytes up front.
+    let mut observations = Vec::with_capacity(n_obs.min(MAX_RESERVE));
     for _ in 0..n_obs {
         let camera: usize = tokens.parse("a camera index")?;
         let point: usize = tokens.parse("a point index")?;
@@ -113,7 +117,7 @@ pub fn parse(text: &str, source: &str) -> Result<BundleProblem<9>, BalError> {
             pixel: Vector2::new(x, y),
         });
     }
-    let mut cameras = Vec::with_capacity(n_cams);
+    let mut cameras = Vec::with_capacity(n_cams.min(MAX_RESERVE));
     for k in 0..n_cams {
         let mut c = SVector::<f64, 9>::zeros();
         for v in c.iter_mut() {
@@ -121,7 +125,7 @@ pub fn parse(text: &str, source: &str) -> Result<BundleProblem<9>, BalError> {
         }
         cameras.push(c);
     }
-    let mut points = Vec::with_capacity(n_points);
+    let mut points = Vec::with_capacity(n_points.min(MAX_RESERVE));
     for j in 0..n_points {
         let mut p = Vector3::zeros();
         for v in p.iter_mut() {

@@ -244,3 +244,58 @@ impl Rig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{SynthOptions, synthesize};
+
+    fn rig_json() -> String {
+        let rec = synthesize(&SynthOptions {
+            frames: 1,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        serde_json::to_string(&rec.true_rig).unwrap()
+    }
+
+    #[test]
+    fn rig_round_trips_with_poses() {
+        let rec = synthesize(&SynthOptions {
+            frames: 1,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let back = Rig::from_json(&rig_json(), "rig.json").unwrap();
+        for (a, b) in back.cameras.iter().zip(&rec.true_rig.cameras) {
+            let (pa, pb) = (a.camera().unwrap().pose, b.camera().unwrap().pose);
+            assert!((pa.translation - pb.translation).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn inconsistent_rigs_are_rejected_with_the_reason() {
+        let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
+        rig.cameras[1].name = rig.cameras[0].name.clone();
+        let err = rig.validate("r.json").unwrap_err();
+        assert!(err.to_string().contains("appears twice"), "{err}");
+        let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
+        rig.grid.rows = 11;
+        assert!(
+            rig.validate("r.json")
+                .unwrap_err()
+                .to_string()
+                .contains("11×3 = 33 markers but nominal_mm has 30")
+        );
+        let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
+        rig.cameras[2].fx = -5.0;
+        assert!(
+            rig.validate("r.json")
+                .unwrap_err()
+                .to_string()
+                .contains("camera 2 (cam3)")
+        );
+        let err = Rig::from_json("{\"fps\": 100, \"cameras\": []", "short.json").unwrap_err();
+        assert!(err.to_string().starts_with("short.json: line 1"), "{err}");
+    }
+}

@@ -14,6 +14,10 @@ use nalgebra::{Vector2, Vector3};
 use crate::report::AtomicFile;
 use crate::rig::Rig;
 
+/// Largest frame index accepted from a file (10 million frames: 2.8 h at 1000 fps);
+/// beyond it a typo would make the reader allocate without bound.
+pub const MAX_FRAME_INDEX: usize = 10_000_000;
+
 /// Header of `tracks2d.csv`.
 pub const TRACKS2D_HEADER: [&str; 6] = ["frame", "t_s", "camera", "marker", "u_px", "v_px"];
 /// Header of `trajectories.csv` and `truth.csv`.
@@ -89,6 +93,7 @@ impl Tracks2d {
         for_each_row(path, &TRACKS2D_HEADER, |row| {
             let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: u32 = field(0, "frame").parse()?;
+            check_frame(&field(0, "frame"), frame as usize)?;
             let t_s: f64 = field(1, "t_s").parse_finite()?;
             let camera_name = field(2, "camera").text;
             let camera = rig.camera_index(camera_name).ok_or_else(|| {
@@ -214,6 +219,7 @@ impl Trajectories {
         for_each_row(path, &TRAJECTORY_HEADER, |row| {
             let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: usize = field(0, "frame").parse()?;
+            check_frame(&field(0, "frame"), frame)?;
             let t: f64 = field(1, "t_s").parse_finite()?;
             let marker: usize = field(2, "marker").parse()?;
             if marker >= markers {
@@ -308,6 +314,15 @@ fn open_csv(path: &Path, header: &[&str]) -> Result<csv::Reader<std::fs::File>, 
     Ok(reader)
 }
 
+fn check_frame(field: &FieldReader, frame: usize) -> Result<(), TracksError> {
+    if frame > MAX_FRAME_INDEX {
+        return Err(field.error(format!(
+            "frame {frame} is beyond the largest supported frame index {MAX_FRAME_INDEX}"
+        )));
+    }
+    Ok(())
+}
+
 fn csv_error(path: &str, e: csv::Error) -> TracksError {
     let line = e.position().map_or(0, |p| p.line());
     TracksError::Field {
@@ -353,5 +368,75 @@ impl FieldReader<'_> {
         } else {
             Err(self.error(format!("expected a finite number, found {:?}", self.text)))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{SynthOptions, synthesize};
+
+    fn temp(name: &str) -> std::path::PathBuf {
+        std::env::temp_dir().join(format!("oscilens-tracks-{name}-{}", std::process::id()))
+    }
+
+    #[test]
+    fn tracks_and_trajectories_survive_a_round_trip() {
+        let rec = synthesize(&SynthOptions {
+            frames: 3,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let path = temp("tracks.csv");
+        rec.tracks.write(&path, &rec.rig).unwrap();
+        let back = Tracks2d::read(&path, &rec.rig).unwrap();
+        assert_eq!(back.observations.len(), rec.tracks.observations.len());
+        for (a, b) in back.observations.iter().zip(&rec.tracks.observations) {
+            assert_eq!((a.frame, a.camera, a.marker), (b.frame, b.camera, b.marker));
+            assert!((a.pixel - b.pixel).norm() < 1e-6, "written with 6 decimals");
+        }
+        let path = temp("truth.csv");
+        rec.truth.write(&path).unwrap();
+        let back = Trajectories::read(&path, rec.truth.markers).unwrap();
+        for f in 0..3 {
+            for j in 0..rec.truth.markers {
+                assert!((back.get(f, j).unwrap() - rec.truth.get(f, j).unwrap()).norm() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn wrong_header_and_absurd_frame_are_errors() {
+        let rec = synthesize(&SynthOptions {
+            frames: 1,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let path = temp("header.csv");
+        std::fs::write(&path, "frame,time,camera,marker,u,v\n").unwrap();
+        let err = Tracks2d::read(&path, &rec.rig).unwrap_err();
+        assert!(matches!(err, TracksError::Header { .. }), "{err}");
+        std::fs::write(
+            &path,
+            "frame,t_s,camera,marker,u_px,v_px\n4000000000,0,cam1,0,1,1\n",
+        )
+        .unwrap();
+        let err = Tracks2d::read(&path, &rec.rig).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("line 2, field frame: frame 4000000000 is beyond"),
+            "{err}"
+        );
+        std::fs::write(
+            &path,
+            "frame,t_s,camera,marker,u_px,v_px\n0,0,cam1,0,NaN,1\n",
+        )
+        .unwrap();
+        let err = Tracks2d::read(&path, &rec.rig).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("field u_px: expected a finite number"),
+            "{err}"
+        );
     }
 }

@@ -166,6 +166,8 @@ pub struct CameraSummary {
     pub centre_mm: [f64; 3],
     /// RMS reprojection error in the full adjustment (px).
     pub rms_px: f64,
+    /// RMS reprojection error of this camera after each stage (px).
+    pub stage_rms_px: StageRms,
     /// Observations used in the full adjustment.
     pub observations: usize,
 }
@@ -294,6 +296,7 @@ pub fn reconstruct(
     let mut ref_obs = Vec::new();
     let mut linear_poses = Vec::new();
     let mut rejected_reference = 0;
+    let mut resection_rms_per_camera = Vec::new();
     for (k, by_marker) in reference.iter().enumerate() {
         let seen: Vec<(usize, Vector2<f64>)> = by_marker
             .iter()
@@ -303,6 +306,7 @@ pub fn reconstruct(
         let fit = robust_resection(rig, k, &seen)?;
         rejected_reference += seen.len() - fit.inliers.len();
         linear_sq += fit.linear_sq_sum;
+        resection_rms_per_camera.push((fit.linear_sq_sum / fit.inliers.len() as f64).sqrt());
         for (j, p) in fit.inliers {
             ref_obs.push(Observation {
                 camera: k as u32,
@@ -445,6 +449,11 @@ pub fn reconstruct(
                 t: pj.t,
                 centre_mm: [centre.x, centre.y, centre.z],
                 rms_px: full.camera_rms_px[k],
+                stage_rms_px: StageRms {
+                    resection: resection_rms_per_camera[k],
+                    partial_ba: partial_report.camera_rms_px[k],
+                    full_ba: full.camera_rms_px[k],
+                },
                 observations: full.camera_observations[k],
             }
         })
