@@ -40,6 +40,11 @@ pub const NODAL_ROW: usize = 8;
 pub const PLACEMENT_SIGMA_MM: f64 = 0.15;
 /// Peak out-of-plane deviation of the beam face from a plane (mm).
 pub const FACE_BOW_MM: f64 = 0.12;
+/// Twist of the beam face: height difference across the width at the free end (mm).
+/// The nominal grid is the datum, so a twisted face tilts the reconstructed frame about
+/// the beam axis (≈ twist / width / 2) and couples the Z motion into Y; 0.01 mm keeps
+/// that coupling below 0.3 µm per mm of motion.
+pub const FACE_TWIST_MM: f64 = 0.01;
 /// Camera distance from the grid centre (mm).
 pub const ARC_RADIUS_MM: f64 = 500.0;
 /// Angle spanned by the cameras on their arc (degrees): the vergence of the outer pair.
@@ -280,7 +285,7 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
             let y = n.y + placement_noise.sample(&mut placement);
             let xb = (x0 + x) / beam.length_mm;
             let yb = (y - COL_PITCH_MM) / COL_PITCH_MM;
-            let z = FACE_BOW_MM * (xb * xb - 0.4 * xb * yb);
+            let z = FACE_BOW_MM * xb * xb + 0.5 * FACE_TWIST_MM * xb * yb;
             nominal.push([n.x, n.y, n.z]);
             rest.push(Vector3::new(x, y, z));
         }

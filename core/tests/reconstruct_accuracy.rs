@@ -142,3 +142,56 @@ fn mean_reference_works_without_a_rest_frame() {
         },
     );
 }
+
+/// Seed 5 holds a marker seen by four cameras of which two are outliers (frame 625,
+/// marker 11): dropping the worst view greedily kept the outlier pair (25.9 mm error);
+/// the consensus over view pairs keeps the inliers.
+#[test]
+fn huber_loss_with_gross_outliers_also_reaches_the_noise_floor() {
+    let opts = SynthOptions {
+        outlier_fraction: 0.01,
+        seed: 5,
+        ..SynthOptions::default()
+    };
+    check(
+        opts,
+        ReconstructOptions {
+            loss: RobustLoss::Huber,
+            ..Default::default()
+        },
+    );
+}
+
+/// Seed 5 at 300 frames holds an outlier near the epipolar line of an inlier (frame 204,
+/// marker 17): the start triangulation with the partial-BA cameras took the wrong pair,
+/// which the robust loss alone did not undo (17.8 mm) until suspects were triangulated
+/// again with the refined cameras.
+#[test]
+fn outlier_near_an_epipolar_line_does_not_survive_the_cauchy_stage() {
+    let opts = SynthOptions {
+        frames: 300,
+        outlier_fraction: 0.01,
+        seed: 5,
+        ..SynthOptions::default()
+    };
+    let rec = synthesize(&opts).unwrap();
+    let result = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    let (est, truth) = (
+        result.trajectories.get(204, 17),
+        rec.truth.get(204, 17).unwrap(),
+    );
+    // Either reconstructed near the truth (the gauge offset is ≈ 0.1 mm) or left out.
+    if let Some(p) = est {
+        assert!(
+            (p - truth).norm() < 0.5,
+            "frame 204 marker 17 off by {} mm",
+            (p - truth).norm()
+        );
+    }
+}

@@ -44,6 +44,9 @@ use super::PipelineError;
 const RESECTION_REJECT_SIGMAS: f64 = 5.0;
 /// Lower bound of that threshold (px): the nominal grid's own errors reach ~1 px.
 const RESECTION_REJECT_MIN_PX: f64 = 3.0;
+/// Residual beyond which a view is dropped when triangulating the start points with
+/// the partial-BA cameras (px); those cameras carry the nominal grid's errors (~1 px).
+const START_OUTLIER_PX: f64 = 5.0;
 /// Relative cost reduction at which the robust stage stops.
 const ROBUST_STAGE_FUNCTION_TOLERANCE: f64 = 1e-6;
 /// Degrees of freedom of the similarity gauge (rotation, translation, scale).
@@ -386,6 +389,11 @@ pub fn reconstruct(
         full_iterations += bundle::solve(&model, &mut problem, &opts, &staged)?.iterations;
         let res = bundle::residuals(&model, &problem);
         let threshold = options.reject_sigmas * pixel_noise_px(&problem, &res, n_cams);
+        // A point whose start took the wrong pair of views (an outlier that happens to
+        // sit near the epipolar line of an inlier) stays wrong under a robust loss: with
+        // the now accurate cameras, triangulate such points again.
+        retriangulate_suspects(&model, &mut problem, &res, threshold);
+        let res = bundle::residuals(&model, &problem);
         let before = problem.observations.len();
         let kept: Vec<Observation> = problem
             .observations
@@ -402,7 +410,7 @@ pub fn reconstruct(
             .observations
             .retain(|o| counts[o.point as usize] >= 2);
     }
-    let sigma_now = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
+    let sigma_now = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
     let opts = BundleOptions {
         mode: BundleMode::Full,
@@ -649,7 +657,7 @@ fn initial_full_problem(
                     pixel: *p,
                 })
                 .collect();
-            robust_triangulate(&mut vs)
+            robust_triangulate(&mut vs, START_OUTLIER_PX)
         })
         .collect();
     full_problem(tracks, &triangulated, markers, cams).ok_or(PipelineError::NoObservations)
@@ -701,34 +709,58 @@ pub fn full_problem(
     ))
 }
 
-/// Triangulates; while a view lies far off and more than two remain, drops the view
-/// whose removal leaves the best fit (the outlier itself need not have the largest
-/// residual, since it bends the fit towards itself).
-fn robust_triangulate(views: &mut Vec<View>) -> Option<Vector3<f64>> {
-    const OUTLIER_PX: f64 = 5.0;
-    loop {
-        let t = geometry::triangulate(views).ok()?;
-        let worst_px = views
+/// Triangulates from the views that agree: when a view lies beyond `outlier_px`, every
+/// pair of views is triangulated and the pair that the most views agree with (then the
+/// smallest RMS) chooses the inliers, from which the point is triangulated again. A
+/// greedy removal of the worst view fails when two of four views are outliers.
+fn robust_triangulate(views: &mut Vec<View>, outlier_px: f64) -> Option<Vector3<f64>> {
+    let residuals = |p: &Vector3<f64>| -> Vec<f64> {
+        views
             .iter()
             .map(|v| {
                 v.camera
-                    .project(&t.point)
+                    .project(p)
                     .map_or(f64::INFINITY, |q| (q - v.pixel).norm())
             })
-            .fold(0.0, f64::max);
-        if worst_px <= OUTLIER_PX || views.len() <= 2 {
+            .collect()
+    };
+    let all = geometry::triangulate(views).ok();
+    if let Some(t) = all {
+        if residuals(&t.point).iter().all(|&r| r <= outlier_px) || views.len() <= 2 {
             return Some(t.point);
         }
-        let best = (0..views.len())
-            .filter_map(|i| {
-                let mut others = views.clone();
-                others.remove(i);
-                geometry::triangulate(&others).ok().map(|t| (i, t.rms_px))
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1))?
-            .0;
-        views.remove(best);
+    } else if views.len() <= 2 {
+        return None;
     }
+    let mut best: Option<(usize, f64, Vec<bool>)> = None;
+    for a in 0..views.len() {
+        for b in a + 1..views.len() {
+            let Ok(t) = geometry::triangulate(&[views[a], views[b]]) else {
+                continue;
+            };
+            let r = residuals(&t.point);
+            let inlier: Vec<bool> = r.iter().map(|&x| x <= outlier_px).collect();
+            let count = inlier.iter().filter(|&&i| i).count();
+            let sq: f64 = r
+                .iter()
+                .zip(&inlier)
+                .filter(|(_, i)| **i)
+                .map(|(x, _)| x * x)
+                .sum();
+            let rms = (sq / count.max(1) as f64).sqrt();
+            let better = match &best {
+                None => true,
+                Some((c, e, _)) => count > *c || (count == *c && rms < *e),
+            };
+            if count >= 2 && better {
+                best = Some((count, rms, inlier));
+            }
+        }
+    }
+    let (_, _, inlier) = best?;
+    let mut keep = inlier.iter();
+    views.retain(|_| *keep.next().unwrap_or(&false));
+    geometry::triangulate(views).ok().map(|t| t.point)
 }
 
 /// Redundancy (m − n)/m of a full problem; the weak priors only fix the gauge.
@@ -742,6 +774,44 @@ fn redundancy(problem: &BundleProblem<6>, n_cams: usize) -> f64 {
 /// shrinking of least-squares residuals.
 fn pixel_noise_px(problem: &BundleProblem<6>, residuals: &[Vector2<f64>], n_cams: usize) -> f64 {
     bundle::robust_sigma_px(residuals) / redundancy(problem, n_cams).max(f64::EPSILON).sqrt()
+}
+
+/// Triangulates again, from all their views and with the current cameras, the points
+/// with a residual beyond `threshold_px`, dropping views down to a consistent subset.
+fn retriangulate_suspects(
+    model: &PoseModel,
+    problem: &mut BundleProblem<6>,
+    residuals: &[Vector2<f64>],
+    threshold_px: f64,
+) {
+    let cams: Vec<Camera> = problem
+        .cameras
+        .iter()
+        .zip(&model.intrinsics)
+        .map(|(b, i)| Camera {
+            intrinsics: *i,
+            pose: block_pose(b),
+        })
+        .collect();
+    let mut views: Vec<Vec<View>> = vec![Vec::new(); problem.points.len()];
+    let mut suspect = vec![false; problem.points.len()];
+    for (o, r) in problem.observations.iter().zip(residuals) {
+        let j = o.point as usize;
+        views[j].push(View {
+            camera: cams[o.camera as usize],
+            pixel: o.pixel,
+        });
+        suspect[j] |= !(r.norm() <= threshold_px);
+    }
+    let fixed: Vec<(usize, Vector3<f64>)> = views
+        .into_par_iter()
+        .enumerate()
+        .filter(|(j, v)| suspect[*j] && v.len() >= 3)
+        .filter_map(|(j, mut v)| robust_triangulate(&mut v, threshold_px).map(|p| (j, p)))
+        .collect();
+    for (j, p) in fixed {
+        problem.points[j] = p;
+    }
 }
 
 fn set_priors(
