@@ -264,7 +264,7 @@ fn run_bal(a: BalArgs) -> anyhow::Result<()> {
         println!("{j}");
     } else {
         println!(
-            "{}: {} cameras, {} points, {} observations\ninitial cost {:.6e}\nfinal cost   {:.6e}\niterations   {} ({:?})\nseconds      {:.3}",
+            "{}: {} cameras, {} points, {} observations\ninitial cost {:.6e}\nfinal cost   {:.4} (½Σr², px²)\niterations   {} ({:?})\nseconds      {:.3}",
             name,
             problem.cameras.len(),
             problem.points.len(),

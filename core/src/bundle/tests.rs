@@ -1,5 +1,5 @@
 use nalgebra::{SVector, Vector2, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -327,4 +327,119 @@ fn bad_indices_and_empty_problems_are_errors() {
         solve(&model, &mut problem, &BundleOptions::default(), &Silent),
         Err(BundleError::BadIndex { .. })
     ));
+}
+
+#[test]
+fn intrinsics_jacobians_match_finite_differences() {
+    use super::models::{PoseIntrinsicsModel, pose_intrinsics_block};
+    let cam = cameras()[1];
+    let model = PoseIntrinsicsModel { skew: vec![0.4] };
+    let mut c = cam;
+    c.intrinsics.skew = 0.4;
+    c.intrinsics.dist = [-0.25, 0.05, 0.001, -0.002, 0.01];
+    let block = pose_intrinsics_block(&c);
+    let point = Vector3::new(150.0, 5.0, 2.0);
+    let p = model
+        .project(&model.prepare(0, &block), &point, true)
+        .unwrap();
+    for k in 0..15 {
+        let mut d = SVector::<f64, 15>::zeros();
+        d[k] = FD_STEP;
+        let plus = model
+            .project(&model.prepare(0, &model.retract(&block, &d)), &point, false)
+            .unwrap()
+            .pixel;
+        d[k] = -FD_STEP;
+        let minus = model
+            .project(&model.prepare(0, &model.retract(&block, &d)), &point, false)
+            .unwrap()
+            .pixel;
+        let fd = (plus - minus) / (2.0 * FD_STEP);
+        for row in 0..2 {
+            let (found, expected) = (p.d_camera[(row, k)], fd[row]);
+            assert!(
+                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
+                "d_camera[{row},{k}]: {found} vs {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn partial_adjustment_with_intrinsics_recovers_a_perturbed_camera_from_3d_control() {
+    use super::models::{PoseIntrinsicsModel, block_camera, pose_intrinsics_block};
+    // A control volume that fills the images: 400 points in a 240 × 160 × 160 mm box.
+    let cams = cameras();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut volume = |n: usize| -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|_| {
+                let u: [f64; 3] = [rng.random(), rng.random(), rng.random()];
+                Vector3::new(
+                    -30.0 + 240.0 * u[0],
+                    -70.0 + 160.0 * u[1],
+                    -80.0 + 160.0 * u[2],
+                )
+            })
+            .collect()
+    };
+    let pts = volume(400);
+    let test_points = volume(300);
+    let visible = |c: &Camera, p: &Vector3<f64>| {
+        c.project(p)
+            .is_ok_and(|q| (0.0..640.0).contains(&q.x) && (0.0..480.0).contains(&q.y))
+    };
+    let observations: Vec<Observation> = observe(&cams, &pts, 9)
+        .into_iter()
+        .filter(|o| visible(&cams[o.camera as usize], &pts[o.point as usize]))
+        .collect();
+    let start: Vec<SVector<f64, 15>> = cams
+        .iter()
+        .map(|c| {
+            let mut wrong = *c;
+            wrong.intrinsics.fx *= 1.02;
+            wrong.intrinsics.fy *= 0.985;
+            wrong.intrinsics.cx += 6.0;
+            wrong.intrinsics.cy -= 4.0;
+            wrong.intrinsics.dist[0] += 0.03;
+            wrong.pose = wrong
+                .pose
+                .perturbed(&[0.004, -0.003, 0.002, 2.0, -1.5, 3.0]);
+            pose_intrinsics_block(&wrong)
+        })
+        .collect();
+    let model = PoseIntrinsicsModel {
+        skew: vec![0.0; cams.len()],
+    };
+    let mut problem = BundleProblem {
+        cameras: start,
+        points: pts,
+        observations,
+        priors: vec![],
+        fixed_cameras: vec![],
+    };
+    let options = BundleOptions {
+        mode: BundleMode::Partial,
+        ..Default::default()
+    };
+    let report = solve(&model, &mut problem, &options, &Silent).unwrap();
+    assert!(report.rms_px < 1.5 * NOISE_PX, "rms {}", report.rms_px);
+    // The distortion coefficients correlate with each other, so judge the camera by
+    // what it does: project fresh points of the volume like the true camera.
+    for (k, c) in cams.iter().enumerate() {
+        let found = block_camera(&problem.cameras[k], 0.0);
+        let df = (found.intrinsics.fx / c.intrinsics.fx - 1.0).abs();
+        let dc = (found.intrinsics.cx - c.intrinsics.cx)
+            .abs()
+            .max((found.intrinsics.cy - c.intrinsics.cy).abs());
+        let worst_px = test_points
+            .iter()
+            .filter(|p| visible(c, p))
+            .map(|p| (found.project(p).unwrap() - c.project(p).unwrap()).norm())
+            .fold(0.0, f64::max);
+        assert!(
+            df < 0.005 && dc < 3.0 && worst_px < 0.2,
+            "camera {k}: Δf {df}, Δc {dc} px, worst projection {worst_px} px"
+        );
+    }
 }
