@@ -195,3 +195,37 @@ fn outlier_near_an_epipolar_line_does_not_survive_the_cauchy_stage() {
         );
     }
 }
+
+/// Seed 19 holds an outlier 0.010 px from the epipolar line of an inlier (frame 303,
+/// marker 25, cameras 1 and 4), more consistent than the true pair (0.016 px): one frame
+/// cannot decide, the neighbouring frames do.
+#[test]
+fn an_outlier_on_an_epipolar_line_is_settled_by_the_neighbouring_frames() {
+    let opts = SynthOptions {
+        outlier_fraction: 0.01,
+        seed: 19,
+        ..SynthOptions::default()
+    };
+    let rec = synthesize(&opts).unwrap();
+    let result = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    let truth = rec.truth.get(303, 25).unwrap();
+    if let Some(p) = result.trajectories.get(303, 25) {
+        assert!(
+            (p - truth).norm() < 0.5,
+            "frame 303 marker 25 off by {} mm",
+            (p - truth).norm()
+        );
+    }
+    let worst =
+        oscilens_core::pipeline::demo::compare_with_truth(&rec, &result).worst_ratio_to_floor;
+    assert!(
+        worst <= MAX_FLOOR_RATIO,
+        "worst ratio to the noise floor {worst}"
+    );
+}

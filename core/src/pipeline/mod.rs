@@ -4,6 +4,7 @@
 pub mod demo;
 pub mod files;
 mod reconstruct;
+mod robust;
 
 pub use reconstruct::{
     CameraSummary, Iterations, MedianSigma, ReconstructOptions, Reconstruction, Reference,

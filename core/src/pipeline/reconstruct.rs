@@ -9,21 +9,22 @@
 //! position over time (event cameras have no rest frame).
 //!
 //! Robustness (default): outliers in the reference frame are dropped from the
-//! resection; the first full adjustment runs under a Cauchy (or Huber) loss scaled to
-//! the data; observations beyond [`ReconstructOptions::reject_sigmas`] robust σ are
-//! rejected and counted; a final least-squares adjustment on the rest gives the
-//! result and its covariances.
+//! resection; start points come from the views that agree (see `robust`); the first
+//! full adjustment runs under a Cauchy (or Huber) loss scaled to the data; points that
+//! still have a residual beyond [`ReconstructOptions::reject_sigmas`] robust σ are
+//! triangulated again with the refined cameras, then such observations are rejected
+//! and counted; a final least-squares adjustment on the rest gives the result and its
+//! covariances.
 //!
 //! Gauge: weak priors hold the reference points at their nominal positions with
 //! [`ReconstructOptions::prior_sigma_mm`] (mean reference: the prior acts on each
 //! marker's frames with σ·√n, which pins its mean and leaves the motion free).
 
+use std::collections::HashMap;
 use std::str::FromStr;
 use std::time::Instant;
 
 use nalgebra::{Matrix3, Vector2, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -32,18 +33,14 @@ use crate::bundle::{
     self, BundleMode, BundleOptions, BundleProblem, Loss, Observation, PointCovariance, PointPrior,
 };
 use crate::camera::{Camera, Pose};
-use crate::geometry::{self, View};
 use crate::progress::{Progress, Staged};
+
+use super::robust;
 use crate::rig::{PoseJson, Rig};
 use crate::tracks::{Tracks2d, Trajectories};
 
 use super::PipelineError;
 
-/// Reprojection error above which a reference-frame observation is dropped from the
-/// resection, as a multiple of the robust σ of the resection residuals.
-const RESECTION_REJECT_SIGMAS: f64 = 5.0;
-/// Lower bound of that threshold (px): the nominal grid's own errors reach ~1 px.
-const RESECTION_REJECT_MIN_PX: f64 = 3.0;
 /// Residual beyond which a view is dropped when triangulating the start points with
 /// the partial-BA cameras (px); those cameras carry the nominal grid's errors (~1 px).
 const START_OUTLIER_PX: f64 = 5.0;
@@ -51,12 +48,6 @@ const START_OUTLIER_PX: f64 = 5.0;
 const ROBUST_STAGE_FUNCTION_TOLERANCE: f64 = 1e-6;
 /// Degrees of freedom of the similarity gauge (rotation, translation, scale).
 const GAUGE_DOF: usize = 7;
-/// Random minimal samples tried by the robust resection.
-const RESECTION_SAMPLES: usize = 300;
-/// Points per sample: enough for the planar and the general (DLT) method.
-const RESECTION_SAMPLE_SIZE: usize = 6;
-/// Seed of the resection's sampling (plus the camera index).
-const RESECTION_SEED: u64 = 0x05C1_1E25;
 /// Cauchy/Huber scale as a multiple of the robust residual σ.
 const LOSS_SCALE_SIGMAS: f64 = 3.0;
 /// Smallest loss scale (px), so that exact data do not make the loss singular.
@@ -306,7 +297,7 @@ pub fn reconstruct(
             .enumerate()
             .filter_map(|(j, p)| p.map(|p| (j, p)))
             .collect();
-        let fit = robust_resection(rig, k, &seen)?;
+        let fit = robust::robust_resection(rig, k, &seen)?;
         rejected_reference += seen.len() - fit.inliers.len();
         linear_sq += fit.linear_sq_sum;
         resection_rms_per_camera.push((fit.linear_sq_sum / fit.inliers.len() as f64).sqrt());
@@ -392,7 +383,7 @@ pub fn reconstruct(
         // A point whose start took the wrong pair of views (an outlier that happens to
         // sit near the epipolar line of an inlier) stays wrong under a robust loss: with
         // the now accurate cameras, triangulate such points again.
-        retriangulate_suspects(&model, &mut problem, &res, threshold);
+        retriangulate_suspects(&model, &mut problem, &point_keys, &res, threshold);
         let res = bundle::residuals(&model, &problem);
         let before = problem.observations.len();
         let kept: Vec<Observation> = problem
@@ -542,96 +533,7 @@ fn median(values: &mut [f64]) -> Option<f64> {
     Some(*m)
 }
 
-struct ResectionFit {
-    pose: Pose,
-    inliers: Vec<(usize, Vector2<f64>)>,
-    linear_sq_sum: f64,
-}
-
-/// Linear resection made robust by least median of squares: poses fitted to seeded
-/// random minimal samples are scored by their median residual; the best one decides
-/// the inliers (within [`RESECTION_REJECT_SIGMAS`] robust σ, at least
-/// [`RESECTION_REJECT_MIN_PX`]), and the final linear pose is fitted to those.
-fn robust_resection(
-    rig: &Rig,
-    k: usize,
-    seen: &[(usize, Vector2<f64>)],
-) -> Result<ResectionFit, PipelineError> {
-    let cam = &rig.cameras[k];
-    let intr = cam.intrinsics();
-    let fit = |set: &[(usize, Vector2<f64>)]| {
-        let world: Vec<Vector3<f64>> = set.iter().map(|(j, _)| rig.grid.nominal(*j)).collect();
-        let image: Vec<Vector2<f64>> = set.iter().map(|(_, p)| *p).collect();
-        geometry::linear_exterior_orientation(&intr, &world, &image)
-            .map(|(pose, _)| Camera {
-                intrinsics: intr,
-                pose,
-            })
-            .map_err(|source| PipelineError::Resection {
-                camera: cam.name.clone(),
-                observed: set.len(),
-                source,
-            })
-    };
-    let residuals = |camera: &Camera| -> Vec<f64> {
-        seen.iter()
-            .map(|(j, p)| {
-                camera
-                    .project(&rig.grid.nominal(*j))
-                    .map_or(f64::INFINITY, |q| (q - p).norm())
-            })
-            .collect()
-    };
-    let median = |r: &[f64]| {
-        let mut s = r.to_vec();
-        s.sort_by(f64::total_cmp);
-        s[s.len() / 2]
-    };
-    let mut best = fit(seen)?;
-    let mut best_median = median(&residuals(&best));
-    if seen.len() > RESECTION_SAMPLE_SIZE {
-        let mut rng = ChaCha8Rng::seed_from_u64(RESECTION_SEED + k as u64);
-        for _ in 0..RESECTION_SAMPLES {
-            let sample: Vec<(usize, Vector2<f64>)> =
-                rand::seq::index::sample(&mut rng, seen.len(), RESECTION_SAMPLE_SIZE)
-                    .iter()
-                    .map(|i| seen[i])
-                    .collect();
-            let Ok(candidate) = fit(&sample) else {
-                continue;
-            };
-            let m = median(&residuals(&candidate));
-            if m < best_median {
-                best = candidate;
-                best_median = m;
-            }
-        }
-    }
-    // Median of ‖r‖ → σ per coordinate (the Rayleigh median is 1.1774 σ).
-    let threshold = (RESECTION_REJECT_SIGMAS * best_median / 1.1774).max(RESECTION_REJECT_MIN_PX);
-    let inliers: Vec<(usize, Vector2<f64>)> = seen
-        .iter()
-        .zip(residuals(&best))
-        .filter(|(_, r)| *r <= threshold)
-        .map(|(o, _)| *o)
-        .collect();
-    let camera = fit(&inliers)?;
-    let linear_sq_sum = inliers
-        .iter()
-        .map(|(j, p)| {
-            camera
-                .project(&rig.grid.nominal(*j))
-                .map_or(f64::INFINITY, |q| (q - p).norm_squared())
-        })
-        .sum();
-    Ok(ResectionFit {
-        pose: camera.pose,
-        inliers,
-        linear_sq_sum,
-    })
-}
-
-/// Builds the full problem: one point per (frame, marker) seen by ≥ 2 cameras,
+/// Builds the full problem: one point per (frame, marker) seen by ≥ 2 agreeing cameras,
 /// initialised by triangulation with the partial-BA cameras; also returns the
 /// (frame, marker) of each point.
 fn initial_full_problem(
@@ -639,28 +541,23 @@ fn initial_full_problem(
     markers: usize,
     cams: &[Camera],
 ) -> Result<(BundleProblem<6>, Vec<(usize, usize)>), PipelineError> {
-    let frames = tracks.frames();
-    let mut views: Vec<Vec<(u16, Vector2<f64>)>> = vec![Vec::new(); frames * markers];
-    for o in &tracks.observations {
-        views[o.frame as usize * markers + o.marker as usize].push((o.camera, o.pixel));
-    }
-    let triangulated: Vec<Option<Vector3<f64>>> = views
+    let slots = tracks.frames() * markers;
+    let views = robust::views_by_slot(
+        tracks.observations.iter().map(|o| {
+            (
+                o.frame as usize * markers + o.marker as usize,
+                o.camera,
+                o.pixel,
+            )
+        }),
+        slots,
+    );
+    let consensus: Vec<robust::Consensus> = views
         .par_iter()
-        .map(|v| {
-            if v.len() < 2 {
-                return None;
-            }
-            let mut vs: Vec<View> = v
-                .iter()
-                .map(|(k, p)| View {
-                    camera: cams[*k as usize],
-                    pixel: *p,
-                })
-                .collect();
-            robust_triangulate(&mut vs, START_OUTLIER_PX)
-        })
+        .map(|v| robust::consensus_triangulate(v, cams, START_OUTLIER_PX))
         .collect();
-    full_problem(tracks, &triangulated, markers, cams).ok_or(PipelineError::NoObservations)
+    let start = robust::settle_all(consensus, markers);
+    full_problem(tracks, &start, markers, cams).ok_or(PipelineError::NoObservations)
 }
 
 /// The full adjustment's problem: one point per (frame, marker) with a start position
@@ -709,60 +606,6 @@ pub fn full_problem(
     ))
 }
 
-/// Triangulates from the views that agree: when a view lies beyond `outlier_px`, every
-/// pair of views is triangulated and the pair that the most views agree with (then the
-/// smallest RMS) chooses the inliers, from which the point is triangulated again. A
-/// greedy removal of the worst view fails when two of four views are outliers.
-fn robust_triangulate(views: &mut Vec<View>, outlier_px: f64) -> Option<Vector3<f64>> {
-    let residuals = |p: &Vector3<f64>| -> Vec<f64> {
-        views
-            .iter()
-            .map(|v| {
-                v.camera
-                    .project(p)
-                    .map_or(f64::INFINITY, |q| (q - v.pixel).norm())
-            })
-            .collect()
-    };
-    let all = geometry::triangulate(views).ok();
-    if let Some(t) = all {
-        if residuals(&t.point).iter().all(|&r| r <= outlier_px) || views.len() <= 2 {
-            return Some(t.point);
-        }
-    } else if views.len() <= 2 {
-        return None;
-    }
-    let mut best: Option<(usize, f64, Vec<bool>)> = None;
-    for a in 0..views.len() {
-        for b in a + 1..views.len() {
-            let Ok(t) = geometry::triangulate(&[views[a], views[b]]) else {
-                continue;
-            };
-            let r = residuals(&t.point);
-            let inlier: Vec<bool> = r.iter().map(|&x| x <= outlier_px).collect();
-            let count = inlier.iter().filter(|&&i| i).count();
-            let sq: f64 = r
-                .iter()
-                .zip(&inlier)
-                .filter(|(_, i)| **i)
-                .map(|(x, _)| x * x)
-                .sum();
-            let rms = (sq / count.max(1) as f64).sqrt();
-            let better = match &best {
-                None => true,
-                Some((c, e, _)) => count > *c || (count == *c && rms < *e),
-            };
-            if count >= 2 && better {
-                best = Some((count, rms, inlier));
-            }
-        }
-    }
-    let (_, _, inlier) = best?;
-    let mut keep = inlier.iter();
-    views.retain(|_| *keep.next().unwrap_or(&false));
-    geometry::triangulate(views).ok().map(|t| t.point)
-}
-
 /// Redundancy (m − n)/m of a full problem; the weak priors only fix the gauge.
 fn redundancy(problem: &BundleProblem<6>, n_cams: usize) -> f64 {
     let m = 2 * problem.observations.len();
@@ -777,10 +620,11 @@ fn pixel_noise_px(problem: &BundleProblem<6>, residuals: &[Vector2<f64>], n_cams
 }
 
 /// Triangulates again, from all their views and with the current cameras, the points
-/// with a residual beyond `threshold_px`, dropping views down to a consistent subset.
+/// with a residual beyond `threshold_px`; ties are settled by the neighbouring frames.
 fn retriangulate_suspects(
     model: &PoseModel,
     problem: &mut BundleProblem<6>,
+    keys: &[(usize, usize)],
     residuals: &[Vector2<f64>],
     threshold_px: f64,
 ) {
@@ -793,24 +637,45 @@ fn retriangulate_suspects(
             pose: block_pose(b),
         })
         .collect();
-    let mut views: Vec<Vec<View>> = vec![Vec::new(); problem.points.len()];
     let mut suspect = vec![false; problem.points.len()];
     for (o, r) in problem.observations.iter().zip(residuals) {
-        let j = o.point as usize;
-        views[j].push(View {
-            camera: cams[o.camera as usize],
-            pixel: o.pixel,
-        });
-        suspect[j] |= !(r.norm() <= threshold_px);
+        suspect[o.point as usize] |= !(r.norm() <= threshold_px);
     }
-    let fixed: Vec<(usize, Vector3<f64>)> = views
-        .into_par_iter()
-        .enumerate()
-        .filter(|(j, v)| suspect[*j] && v.len() >= 3)
-        .filter_map(|(j, mut v)| robust_triangulate(&mut v, threshold_px).map(|p| (j, p)))
+    // Views are gathered for the suspects only: they are few, the points are many.
+    let suspects: Vec<usize> = (0..problem.points.len()).filter(|&i| suspect[i]).collect();
+    let row: HashMap<usize, usize> = suspects.iter().enumerate().map(|(r, &i)| (i, r)).collect();
+    let views = robust::views_by_slot(
+        problem.observations.iter().filter_map(|o| {
+            row.get(&(o.point as usize))
+                .map(|&r| (r, o.camera as u16, o.pixel))
+        }),
+        suspects.len(),
+    );
+    // Neighbours come from the current points, looked up by (frame, marker).
+    let point_at: HashMap<(usize, usize), usize> =
+        keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+    let neighbour = |(f, j): (usize, usize), df: isize| {
+        let f = f.checked_add_signed(df)?;
+        point_at.get(&(f, j)).map(|&i| problem.points[i])
+    };
+    let settled: Vec<(usize, Option<Vector3<f64>>)> = views
+        .par_iter()
+        .zip(&suspects)
+        .map(|(v, &i)| {
+            if v.len() < 3 {
+                return (i, None);
+            }
+            let c = robust::consensus_triangulate(v, &cams, threshold_px);
+            (
+                i,
+                robust::settle(c, neighbour(keys[i], -1), neighbour(keys[i], 1)),
+            )
+        })
         .collect();
-    for (j, p) in fixed {
-        problem.points[j] = p;
+    for (i, p) in settled {
+        if let Some(p) = p {
+            problem.points[i] = p;
+        }
     }
 }
 
