@@ -76,8 +76,23 @@ fn check(opts: SynthOptions, recon: ReconstructOptions) -> Outcome {
     }
 }
 
+/// Smallest angle between the optical axes of the outermost cameras (degrees).
+const MIN_VERGENCE_DEG: f64 = 70.0;
+
 #[test]
 fn mode1_four_cameras_reach_the_noise_floor() {
+    let rec = synthesize(&SynthOptions::default()).unwrap();
+    let axes: Vec<_> = true_cameras(&rec.true_rig)
+        .unwrap()
+        .iter()
+        .map(|c| c.pose.rotation.inverse() * nalgebra::Vector3::z())
+        .collect();
+    let vergence = axes
+        .iter()
+        .flat_map(|a| axes.iter().map(move |b| a.angle(b)))
+        .fold(0.0, f64::max)
+        .to_degrees();
+    assert!(vergence >= MIN_VERGENCE_DEG, "vergence {vergence:.1}°");
     check(SynthOptions::default(), ReconstructOptions::default());
 }
 
