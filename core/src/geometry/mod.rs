@@ -28,10 +28,10 @@ use crate::camera::CameraError;
 
 /// Relative size of the second-smallest singular value below which a point set counts
 /// as collinear (or a linear system as rank-deficient).
-pub(crate) const DEGENERACY_RATIO: f64 = 1e-9;
+const DEGENERACY_RATIO: f64 = 1e-9;
 /// A point set is treated as coplanar when its plane-fit RMS is below this fraction of
 /// its extent.
-pub(crate) const COPLANAR_RATIO: f64 = 1e-3;
+const COPLANAR_RATIO: f64 = 1e-3;
 
 /// Errors of the geometric solvers.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -68,7 +68,7 @@ pub enum GeometryError {
 }
 
 /// Hartley normalisation of 2-D points: centroid to the origin, mean distance √2.
-pub(crate) fn normalise_2d(points: &[Vector2<f64>]) -> Result<Matrix3<f64>, GeometryError> {
+fn normalise_2d(points: &[Vector2<f64>]) -> Result<Matrix3<f64>, GeometryError> {
     let n = points.len() as f64;
     let centroid = points.iter().sum::<Vector2<f64>>() / n;
     let mean_dist = points.iter().map(|p| (p - centroid).norm()).sum::<f64>() / n;
@@ -91,13 +91,13 @@ pub(crate) fn normalise_2d(points: &[Vector2<f64>]) -> Result<Matrix3<f64>, Geom
     ))
 }
 
-pub(crate) fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
+fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
     let q = h * Vector3::new(p.x, p.y, 1.0);
     Vector2::new(q.x / q.z, q.y / q.z)
 }
 
 /// Checks that 2-D points span a plane (not all on one line).
-pub(crate) fn check_not_collinear_2d(
+fn check_not_collinear_2d(
     points: &[Vector2<f64>],
     what: &'static str,
 ) -> Result<(), GeometryError> {
@@ -118,7 +118,7 @@ pub(crate) fn check_not_collinear_2d(
 
 /// Right singular vector of the smallest singular value of `a` (n columns), with a
 /// check that it is unique.
-pub(crate) fn null_vector(a: DMatrix<f64>, n: usize) -> Result<DVector<f64>, GeometryError> {
+fn null_vector(a: DMatrix<f64>, n: usize) -> Result<DVector<f64>, GeometryError> {
     // Square up through AᵀA only when A has fewer rows than columns.
     let a = if a.nrows() < n {
         let mut padded = DMatrix::zeros(n, n);
@@ -149,7 +149,7 @@ pub(crate) fn null_vector(a: DMatrix<f64>, n: usize) -> Result<DVector<f64>, Geo
 }
 
 /// Nearest rotation matrix (SVD projection onto SO(3)).
-pub(crate) fn nearest_rotation(m: &Matrix3<f64>) -> Result<Matrix3<f64>, GeometryError> {
+fn nearest_rotation(m: &Matrix3<f64>) -> Result<Matrix3<f64>, GeometryError> {
     let svd = m
         .try_svd(true, true, f64::EPSILON, 10_000)
         .ok_or(GeometryError::Degenerate {
@@ -163,7 +163,7 @@ pub(crate) fn nearest_rotation(m: &Matrix3<f64>) -> Result<Matrix3<f64>, Geometr
     Ok(u * d * v_t)
 }
 
-pub(crate) fn largest_eigenvector(m: &Matrix4<f64>) -> Vector4<f64> {
+fn largest_eigenvector(m: &Matrix4<f64>) -> Vector4<f64> {
     let eig = m.symmetric_eigen();
     let k = eig.eigenvalues.imax();
     eig.eigenvectors.column(k).into_owned()
