@@ -5,11 +5,12 @@ pub mod demo;
 pub mod files;
 mod reconstruct;
 mod robust;
+mod summary;
 
 pub use reconstruct::{
-    CameraSummary, Iterations, MedianSigma, ReconstructOptions, Reconstruction, Reference,
-    RobustLoss, StageRms, Summary, full_problem, reconstruct,
+    ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,
 };
+pub use summary::{CameraSummary, Iterations, MedianSigma, StageRms, Summary};
 
 use crate::bundle::BundleError;
 use crate::geometry::GeometryError;
