@@ -73,50 +73,58 @@ fn observe(cams: &[Camera], pts: &[Vector3<f64>], seed: u64) -> Vec<Observation>
     obs
 }
 
-#[test]
-fn bal_jacobians_match_finite_differences() {
-    let model = BalModel;
-    let cam = SVector::<f64, 9>::from_column_slice(&[
-        0.1, -0.2, 0.3, 1.0, -2.0, -30.0, 500.0, -0.1, 0.02,
-    ]);
-    let point = Vector3::new(0.5, -1.5, 2.0);
-    let prepared = model.prepare(0, &cam);
-    let p = model.project(&prepared, &point, true).unwrap();
-    for k in 0..9 {
-        let mut d = SVector::<f64, 9>::zeros();
+/// Checks a model's analytic Jacobians against central differences, the camera part
+/// through the model's own retraction.
+fn assert_jacobians_match<const C: usize, M: BundleModel<C>>(
+    model: &M,
+    block: &SVector<f64, C>,
+    point: &Vector3<f64>,
+) {
+    let pixel = |block: &SVector<f64, C>, point: &Vector3<f64>| {
+        model
+            .project(&model.prepare(0, block), point, false)
+            .unwrap()
+            .pixel
+    };
+    let p = model
+        .project(&model.prepare(0, block), point, true)
+        .unwrap();
+    let check = |found: f64, expected: f64, what: String| {
+        assert!(
+            (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
+            "{what}: {found} vs {expected}"
+        );
+    };
+    for k in 0..C {
+        let mut d = SVector::<f64, C>::zeros();
         d[k] = FD_STEP;
-        let plus = model
-            .project(&model.prepare(0, &model.retract(&cam, &d)), &point, false)
-            .unwrap()
-            .pixel;
+        let plus = pixel(&model.retract(block, &d), point);
         d[k] = -FD_STEP;
-        let minus = model
-            .project(&model.prepare(0, &model.retract(&cam, &d)), &point, false)
-            .unwrap()
-            .pixel;
-        let fd = (plus - minus) / (2.0 * FD_STEP);
+        let fd = (plus - pixel(&model.retract(block, &d), point)) / (2.0 * FD_STEP);
         for row in 0..2 {
-            let (found, expected) = (p.d_camera[(row, k)], fd[row]);
-            assert!(
-                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
-                "d_camera[{row},{k}]: {found} vs {expected}"
+            check(
+                p.d_camera[(row, k)],
+                fd[row],
+                format!("d_camera[{row},{k}]"),
             );
         }
     }
     for k in 0..3 {
         let mut d = Vector3::zeros();
         d[k] = FD_STEP;
-        let fd = (model.project(&prepared, &(point + d), false).unwrap().pixel
-            - model.project(&prepared, &(point - d), false).unwrap().pixel)
-            / (2.0 * FD_STEP);
+        let fd = (pixel(block, &(point + d)) - pixel(block, &(point - d))) / (2.0 * FD_STEP);
         for row in 0..2 {
-            let (found, expected) = (p.d_point[(row, k)], fd[row]);
-            assert!(
-                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
-                "d_point[{row},{k}]: {found} vs {expected}"
-            );
+            check(p.d_point[(row, k)], fd[row], format!("d_point[{row},{k}]"));
         }
     }
+}
+
+#[test]
+fn bal_jacobians_match_finite_differences() {
+    let cam = SVector::<f64, 9>::from_column_slice(&[
+        0.1, -0.2, 0.3, 1.0, -2.0, -30.0, 500.0, -0.1, 0.02,
+    ]);
+    assert_jacobians_match(&BalModel, &cam, &Vector3::new(0.5, -1.5, 2.0));
 }
 
 #[test]
@@ -332,37 +340,15 @@ fn bad_indices_and_empty_problems_are_errors() {
 #[test]
 fn intrinsics_jacobians_match_finite_differences() {
     use super::models::{PoseIntrinsicsModel, pose_intrinsics_block};
-    let cam = cameras()[1];
-    let model = PoseIntrinsicsModel { skew: vec![0.4] };
-    let mut c = cam;
+    let mut c = cameras()[1];
     c.intrinsics.skew = 0.4;
     c.intrinsics.dist = [-0.25, 0.05, 0.001, -0.002, 0.01];
-    let block = pose_intrinsics_block(&c);
-    let point = Vector3::new(150.0, 5.0, 2.0);
-    let p = model
-        .project(&model.prepare(0, &block), &point, true)
-        .unwrap();
-    for k in 0..15 {
-        let mut d = SVector::<f64, 15>::zeros();
-        d[k] = FD_STEP;
-        let plus = model
-            .project(&model.prepare(0, &model.retract(&block, &d)), &point, false)
-            .unwrap()
-            .pixel;
-        d[k] = -FD_STEP;
-        let minus = model
-            .project(&model.prepare(0, &model.retract(&block, &d)), &point, false)
-            .unwrap()
-            .pixel;
-        let fd = (plus - minus) / (2.0 * FD_STEP);
-        for row in 0..2 {
-            let (found, expected) = (p.d_camera[(row, k)], fd[row]);
-            assert!(
-                (found - expected).abs() <= MAX_JAC_REL_ERR * expected.abs().max(1.0),
-                "d_camera[{row},{k}]: {found} vs {expected}"
-            );
-        }
-    }
+    let model = PoseIntrinsicsModel { skew: vec![0.4] };
+    assert_jacobians_match(
+        &model,
+        &pose_intrinsics_block(&c),
+        &Vector3::new(150.0, 5.0, 2.0),
+    );
 }
 
 #[test]
@@ -442,4 +428,17 @@ fn partial_adjustment_with_intrinsics_recovers_a_perturbed_camera_from_3d_contro
             "camera {k}: Δf {df}, Δc {dc} px, worst projection {worst_px} px"
         );
     }
+}
+
+#[test]
+fn pose_model_jacobians_match_its_retraction() {
+    let cam = cameras()[3];
+    let model = PoseModel {
+        intrinsics: vec![cam.intrinsics],
+    };
+    assert_jacobians_match(
+        &model,
+        &pose_block(&cam.pose),
+        &Vector3::new(40.0, 12.0, -3.0),
+    );
 }
