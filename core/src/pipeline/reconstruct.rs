@@ -158,141 +158,39 @@ pub fn reconstruct(
     progress: &dyn Progress,
 ) -> Result<Reconstruction, PipelineError> {
     let started = Instant::now();
-    let n_cams = rig.cameras.len();
-    let markers = rig.grid.markers();
-    let frames = tracks.frames();
+    let (n_cams, markers, frames) = (rig.cameras.len(), rig.grid.markers(), tracks.frames());
     if tracks.observations.is_empty() {
         return Err(PipelineError::NoObservations);
     }
     if let Reference::Rest(n) = options.reference
         && n >= frames
     {
-        return Err(PipelineError::Reference {
-            what: format!(
-                "reference frame {n} is beyond the last frame {}",
-                frames - 1
-            ),
-        });
+        let what = format!(
+            "reference frame {n} is beyond the last frame {}",
+            frames - 1
+        );
+        return Err(PipelineError::Reference { what });
     }
-    let intrinsics: Vec<_> = rig.cameras.iter().map(|c| c.intrinsics()).collect();
+    let model = PoseModel {
+        intrinsics: rig.cameras.iter().map(|c| c.intrinsics()).collect(),
+    };
 
-    // 1. Resection per camera on the reference observations.
     progress.update("resection", 0.0);
-    let reference = reference_pixels(tracks, n_cams, markers, options.reference);
-    let mut linear_sq = 0.0;
-    let mut ref_obs = Vec::new();
-    let mut linear_poses = Vec::new();
-    let mut rejected_reference = 0;
-    let mut resection_rms_per_camera = Vec::new();
-    for (k, by_marker) in reference.iter().enumerate() {
-        let seen: Vec<(usize, Vector2<f64>)> = by_marker
-            .iter()
-            .enumerate()
-            .filter_map(|(j, p)| p.map(|p| (j, p)))
-            .collect();
-        let fit = robust::robust_resection(rig, k, &seen)?;
-        rejected_reference += seen.len() - fit.inliers.len();
-        linear_sq += fit.linear_sq_sum;
-        resection_rms_per_camera.push((fit.linear_sq_sum / fit.inliers.len() as f64).sqrt());
-        for (j, p) in fit.inliers {
-            ref_obs.push(Observation {
-                camera: k as u32,
-                point: j as u32,
-                pixel: p,
-            });
-        }
-        linear_poses.push(fit.pose);
-    }
-    let resection_rms = (linear_sq / ref_obs.len() as f64).sqrt();
+    let resection = resect_cameras(rig, tracks, options.reference)?;
     if progress.cancelled() {
         return Err(PipelineError::Cancelled);
     }
+    let (partial_cams, partial_report) =
+        partial_adjustment(&model, rig, &resection, options, progress)?;
 
-    // 2. Partial bundle adjustment: exterior only, nominal points fixed.
-    let model = PoseModel {
-        intrinsics: intrinsics.clone(),
-    };
-    let mut partial = BundleProblem {
-        cameras: linear_poses.iter().map(pose_block).collect(),
-        points: (0..markers).map(|j| rig.grid.nominal(j)).collect(),
-        observations: ref_obs,
-        priors: vec![],
-        fixed_cameras: vec![],
-    };
-    let partial_opts = BundleOptions {
-        mode: BundleMode::Partial,
-        max_iterations: options.max_iterations,
-        ..Default::default()
-    };
-    let partial_report = bundle::solve(
-        &model,
-        &mut partial,
-        &partial_opts,
-        &Staged {
-            inner: progress,
-            stage: "partial bundle adjustment",
-        },
-    )?;
-    let partial_cams: Vec<Camera> = partial
-        .cameras
-        .iter()
-        .zip(&intrinsics)
-        .map(|(b, i)| Camera {
-            intrinsics: *i,
-            pose: block_pose(b),
-        })
-        .collect();
-
-    // 3. Initial points by triangulation, then the full adjustment.
     progress.update("triangulation", 0.0);
     let (mut problem, point_keys) = initial_full_problem(tracks, markers, &partial_cams)?;
-    let observations_in = tracks.observations.len();
-
-    let initial_sigma = bundle::robust_sigma_px(&bundle::residuals(&model, &problem));
     let mut full_iterations = 0;
     let mut rejected = 0;
     if options.loss != RobustLoss::None {
-        let scale_px = (LOSS_SCALE_SIGMAS * initial_sigma).max(MIN_LOSS_SCALE_PX);
-        let loss = match options.loss {
-            RobustLoss::Huber => Loss::Huber { scale_px },
-            _ => Loss::Cauchy { scale_px },
-        };
-        set_priors(&mut problem, &point_keys, rig, options, initial_sigma);
-        // The final least-squares stage polishes, so the robust stage may stop early.
-        let opts = BundleOptions {
-            mode: BundleMode::Full,
-            loss,
-            max_iterations: options.max_iterations,
-            function_tolerance: ROBUST_STAGE_FUNCTION_TOLERANCE,
-            ..Default::default()
-        };
-        let staged = Staged {
-            inner: progress,
-            stage: "robust bundle adjustment",
-        };
-        full_iterations += bundle::solve(&model, &mut problem, &opts, &staged)?.iterations;
-        let res = bundle::residuals(&model, &problem);
-        let threshold = options.reject_sigmas * pixel_noise_px(&problem, &res, n_cams);
-        // A point whose start took the wrong pair of views (an outlier that happens to
-        // sit near the epipolar line of an inlier) stays wrong under a robust loss: with
-        // the now accurate cameras, triangulate such points again.
-        retriangulate_suspects(&model, &mut problem, &point_keys, &res, threshold);
-        let res = bundle::residuals(&model, &problem);
-        let before = problem.observations.len();
-        let kept: Vec<Observation> = problem
-            .observations
-            .iter()
-            .zip(&res)
-            .filter(|(_, r)| r.norm() <= threshold)
-            .map(|(o, _)| *o)
-            .collect();
-        rejected = before - kept.len();
-        problem.observations = kept;
-        // A point left with one view is no longer determined: it drops out.
-        let counts = observations_per_point(&problem);
-        problem
-            .observations
-            .retain(|o| counts[o.point as usize] >= 2);
+        let robust = robust_adjustment(&model, &mut problem, &point_keys, rig, options, progress)?;
+        full_iterations += robust.iterations;
+        rejected = robust.rejected;
     }
     let sigma_now = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
@@ -303,24 +201,18 @@ pub fn reconstruct(
         gauge_dof: Some(GAUGE_DOF),
         ..Default::default()
     };
-    let full = bundle::solve(
-        &model,
-        &mut problem,
-        &opts,
-        &Staged {
-            inner: progress,
-            stage: "full bundle adjustment",
-        },
-    )?;
+    let staged = Staged {
+        inner: progress,
+        stage: "full bundle adjustment",
+    };
+    let full = bundle::solve(&model, &mut problem, &opts, &staged)?;
     full_iterations += full.iterations;
-    let final_sigma = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
 
-    // 4. Collect.
+    // Collect; a point that lost its second view to rejection is no longer determined.
     let mut trajectories = Trajectories::new(tracks.t_s.clone(), markers);
     let mut covariances = vec![None; frames * markers];
     let counts = observations_per_point(&problem);
     for (i, &(f, j)) in point_keys.iter().enumerate() {
-        // A point that lost its second view to rejection is no longer determined.
         if counts[i] >= 2 {
             trajectories.set(f, j, problem.points[i]);
             covariances[f * markers + j] = full.point_covariances.as_ref().and_then(|c| c[i]);
@@ -342,7 +234,7 @@ pub fn reconstruct(
                 centre_mm: [centre.x, centre.y, centre.z],
                 rms_px: full.camera_rms_px[k],
                 stage_rms_px: StageRms {
-                    resection: resection_rms_per_camera[k],
+                    resection: resection.camera_rms_px[k],
                     partial_ba: partial_report.camera_rms_px[k],
                     full_ba: full.camera_rms_px[k],
                 },
@@ -352,7 +244,7 @@ pub fn reconstruct(
         .collect();
     let summary = Summary {
         reprojection_rms_px: StageRms {
-            resection: resection_rms,
+            resection: resection.rms_px,
             partial_ba: partial_report.rms_px,
             full_ba: full.rms_px,
         },
@@ -361,13 +253,13 @@ pub fn reconstruct(
         markers,
         reference: options.reference.to_string(),
         loss: options.loss,
-        observations: observations_in,
+        observations: tracks.observations.len(),
         observations_used: problem.observations.len(),
         rejected_observations: rejected,
-        rejected_reference_observations: rejected_reference,
+        rejected_reference_observations: resection.rejected,
         points: counts.iter().filter(|&&c| c >= 2).count(),
         redundancy: redundancy(&problem, n_cams),
-        noise_sigma_px: final_sigma,
+        noise_sigma_px: pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams),
         median_sigma_mm: MedianSigma::of(&covariances),
         iterations: Iterations {
             partial_ba: partial_report.iterations,
@@ -380,6 +272,158 @@ pub fn reconstruct(
         trajectories,
         covariances,
         summary,
+    })
+}
+
+/// Stage 1: the linear resections of every camera on the reference observations.
+struct Resection {
+    /// Linear pose per camera.
+    poses: Vec<Pose>,
+    /// The reference observations kept (point index = marker).
+    observations: Vec<Observation>,
+    /// RMS over all cameras (px).
+    rms_px: f64,
+    /// RMS per camera (px).
+    camera_rms_px: Vec<f64>,
+    /// Reference observations left out as outliers.
+    rejected: usize,
+}
+
+fn resect_cameras(
+    rig: &Rig,
+    tracks: &Tracks2d,
+    reference: Reference,
+) -> Result<Resection, PipelineError> {
+    let pixels = reference_pixels(tracks, rig.cameras.len(), rig.grid.markers(), reference);
+    let mut out = Resection {
+        poses: vec![],
+        observations: vec![],
+        rms_px: 0.0,
+        camera_rms_px: vec![],
+        rejected: 0,
+    };
+    let mut sq_sum = 0.0;
+    for (k, by_marker) in pixels.iter().enumerate() {
+        let seen: Vec<(usize, Vector2<f64>)> = by_marker
+            .iter()
+            .enumerate()
+            .filter_map(|(j, p)| p.map(|p| (j, p)))
+            .collect();
+        let fit = robust::robust_resection(rig, k, &seen)?;
+        out.rejected += seen.len() - fit.inliers.len();
+        sq_sum += fit.linear_sq_sum;
+        out.camera_rms_px
+            .push((fit.linear_sq_sum / fit.inliers.len() as f64).sqrt());
+        let camera = k as u32;
+        out.observations
+            .extend(fit.inliers.iter().map(|&(j, pixel)| Observation {
+                camera,
+                point: j as u32,
+                pixel,
+            }));
+        out.poses.push(fit.pose);
+    }
+    out.rms_px = (sq_sum / out.observations.len() as f64).sqrt();
+    Ok(out)
+}
+
+/// Stage 2: exterior orientation only, the nominal grid as fixed ground control.
+fn partial_adjustment(
+    model: &PoseModel,
+    rig: &Rig,
+    resection: &Resection,
+    options: &ReconstructOptions,
+    progress: &dyn Progress,
+) -> Result<(Vec<Camera>, bundle::BundleReport), PipelineError> {
+    let mut partial = BundleProblem {
+        cameras: resection.poses.iter().map(pose_block).collect(),
+        points: (0..rig.grid.markers())
+            .map(|j| rig.grid.nominal(j))
+            .collect(),
+        observations: resection.observations.clone(),
+        priors: vec![],
+        fixed_cameras: vec![],
+    };
+    let opts = BundleOptions {
+        mode: BundleMode::Partial,
+        max_iterations: options.max_iterations,
+        ..Default::default()
+    };
+    let staged = Staged {
+        inner: progress,
+        stage: "partial bundle adjustment",
+    };
+    let report = bundle::solve(model, &mut partial, &opts, &staged)?;
+    let cams = partial
+        .cameras
+        .iter()
+        .zip(&model.intrinsics)
+        .map(|(b, i)| Camera {
+            intrinsics: *i,
+            pose: block_pose(b),
+        })
+        .collect();
+    Ok((cams, report))
+}
+
+/// What the robust stage did.
+struct RobustOutcome {
+    iterations: usize,
+    rejected: usize,
+}
+
+/// Stage 3a: the full adjustment under a robust loss scaled to the data, suspects
+/// triangulated again, then the rejection of the observations that stay beyond
+/// `reject_sigmas` robust σ (and of points left with one view).
+fn robust_adjustment(
+    model: &PoseModel,
+    problem: &mut BundleProblem<6>,
+    keys: &[(usize, usize)],
+    rig: &Rig,
+    options: &ReconstructOptions,
+    progress: &dyn Progress,
+) -> Result<RobustOutcome, PipelineError> {
+    let n_cams = rig.cameras.len();
+    let initial_sigma = bundle::robust_sigma_px(&bundle::residuals(model, problem));
+    let scale_px = (LOSS_SCALE_SIGMAS * initial_sigma).max(MIN_LOSS_SCALE_PX);
+    let loss = match options.loss {
+        RobustLoss::Huber => Loss::Huber { scale_px },
+        _ => Loss::Cauchy { scale_px },
+    };
+    set_priors(problem, keys, rig, options, initial_sigma);
+    // The final least-squares stage polishes, so the robust stage may stop early.
+    let opts = BundleOptions {
+        mode: BundleMode::Full,
+        loss,
+        max_iterations: options.max_iterations,
+        function_tolerance: ROBUST_STAGE_FUNCTION_TOLERANCE,
+        ..Default::default()
+    };
+    let staged = Staged {
+        inner: progress,
+        stage: "robust bundle adjustment",
+    };
+    let iterations = bundle::solve(model, problem, &opts, &staged)?.iterations;
+    let res = bundle::residuals(model, problem);
+    let threshold = options.reject_sigmas * pixel_noise_px(problem, &res, n_cams);
+    // A point whose start took the wrong pair of views (an outlier that happens to sit
+    // near the epipolar line of an inlier) stays wrong under a robust loss: with the now
+    // accurate cameras, triangulate such points again.
+    retriangulate_suspects(model, problem, keys, &res, threshold);
+    let res = bundle::residuals(model, problem);
+    let before = problem.observations.len();
+    let mut residual = res.iter();
+    problem
+        .observations
+        .retain(|_| residual.next().is_some_and(|r| r.norm() <= threshold));
+    let rejected = before - problem.observations.len();
+    let counts = observations_per_point(problem);
+    problem
+        .observations
+        .retain(|o| counts[o.point as usize] >= 2);
+    Ok(RobustOutcome {
+        iterations,
+        rejected,
     })
 }
 
