@@ -229,12 +229,12 @@ impl Rig {
             }
         }
         let g = &self.grid;
-        if g.rows * g.cols != g.nominal_mm.len() {
+        let expected = g.rows.checked_mul(g.cols);
+        if expected != Some(g.nominal_mm.len()) {
             return Err(invalid(format!(
-                "grid is {}×{} = {} markers but nominal_mm has {}",
+                "grid is {}×{} markers but nominal_mm has {}",
                 g.rows,
                 g.cols,
-                g.rows * g.cols,
                 g.nominal_mm.len()
             )));
         }
@@ -285,7 +285,7 @@ mod tests {
             rig.validate("r.json")
                 .unwrap_err()
                 .to_string()
-                .contains("11×3 = 33 markers but nominal_mm has 30")
+                .contains("grid is 11×3 markers but nominal_mm has 30")
         );
         let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
         rig.cameras[2].fx = -5.0;
