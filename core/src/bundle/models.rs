@@ -42,6 +42,20 @@ pub struct PoseModel {
     pub intrinsics: Vec<Intrinsics>,
 }
 
+impl PoseModel {
+    /// The cameras described by pose blocks, with this model's intrinsics.
+    pub fn cameras(&self, blocks: &[SVector<f64, 6>]) -> Vec<Camera> {
+        blocks
+            .iter()
+            .zip(&self.intrinsics)
+            .map(|(b, i)| Camera {
+                intrinsics: *i,
+                pose: block_pose(b),
+            })
+            .collect()
+    }
+}
+
 impl BundleModel<6> for PoseModel {
     type Prepared = Camera;
 

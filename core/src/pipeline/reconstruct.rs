@@ -354,16 +354,7 @@ fn partial_adjustment(
         stage: "partial bundle adjustment",
     };
     let report = bundle::solve(model, &mut partial, &opts, &staged)?;
-    let cams = partial
-        .cameras
-        .iter()
-        .zip(&model.intrinsics)
-        .map(|(b, i)| Camera {
-            intrinsics: *i,
-            pose: block_pose(b),
-        })
-        .collect();
-    Ok((cams, report))
+    Ok((model.cameras(&partial.cameras), report))
 }
 
 /// What the robust stage did.
@@ -556,15 +547,7 @@ fn retriangulate_suspects(
     residuals: &[Vector2<f64>],
     threshold_px: f64,
 ) {
-    let cams: Vec<Camera> = problem
-        .cameras
-        .iter()
-        .zip(&model.intrinsics)
-        .map(|(b, i)| Camera {
-            intrinsics: *i,
-            pose: block_pose(b),
-        })
-        .collect();
+    let cams = model.cameras(&problem.cameras);
     let mut suspect = vec![false; problem.points.len()];
     for (o, r) in problem.observations.iter().zip(residuals) {
         suspect[o.point as usize] |= !(r.norm() <= threshold_px);
