@@ -45,6 +45,9 @@ use super::PipelineError;
 /// Residual beyond which a view is dropped when triangulating the start points with
 /// the partial-BA cameras (px); those cameras carry the nominal grid's errors (~1 px).
 const START_OUTLIER_PX: f64 = 5.0;
+/// Iteration cap of the robust stage: it only has to bring the cameras close (Huber's
+/// linear tail converges slowly, ~70 iterations on the 1 % outlier rig).
+const ROBUST_STAGE_MAX_ITERATIONS: usize = 25;
 /// Relative cost reduction at which the robust stage stops.
 const ROBUST_STAGE_FUNCTION_TOLERANCE: f64 = 1e-6;
 /// Degrees of freedom of the similarity gauge (rotation, translation, scale).
@@ -386,7 +389,7 @@ fn robust_adjustment(
     let opts = BundleOptions {
         mode: BundleMode::Full,
         loss,
-        max_iterations: options.max_iterations,
+        max_iterations: options.max_iterations.min(ROBUST_STAGE_MAX_ITERATIONS),
         function_tolerance: ROBUST_STAGE_FUNCTION_TOLERANCE,
         ..Default::default()
     };
