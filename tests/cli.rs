@@ -262,3 +262,34 @@ fn bad_files_get_errors_that_name_the_place() {
         "{err}"
     );
 }
+
+#[test]
+fn process_runs_a_saved_session_like_the_workbench() {
+    let dir = temp_dir("process");
+    let d = dir.to_str().unwrap();
+    assert!(
+        oscilens(&["synth", "tracks", "--out", d, "--frames", "40"])
+            .status
+            .success()
+    );
+    let session = serde_json::json!({
+        "version": 1,
+        "input": {"kind": "files", "rig": format!("{d}/rig.json"), "tracks": format!("{d}/tracks2d.csv")},
+        "settings": {"reference": "rest:0", "loss": "huber", "prior_sigma_mm": 0.5, "reject_sigmas": 5.0},
+        "results": format!("{d}/results"),
+    });
+    let path = dir.join("session.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&session).unwrap()).unwrap();
+    let out = oscilens(&["process", path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = read_json(&dir.join("results/summary.json"));
+    assert_eq!(
+        s["loss"], "huber",
+        "the session's settings reach the pipeline"
+    );
+    assert_eq!(s["frames"], 40);
+}

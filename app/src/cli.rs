@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 use oscilens_core::bundle::models::BalModel;
 use oscilens_core::bundle::{self, BundleOptions};
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
+use oscilens_core::pipeline::session::{Session, process};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
 use oscilens_core::progress::Progress;
 use oscilens_core::rig::Rig;
@@ -41,6 +42,18 @@ enum Command {
     },
     /// Solve a "Bundle Adjustment in the Large" problem and print its costs.
     Bal(BalArgs),
+    /// Run a session saved by the workbench: the same inputs and settings, results
+    /// written to --out (or the session's results folder).
+    Process(ProcessArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ProcessArgs {
+    /// The session file (JSON).
+    session: PathBuf,
+    /// Output folder; defaults to the session's `results`.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -157,6 +170,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
+        Command::Process(a) => run_process(a),
     }
 }
 
@@ -234,9 +248,34 @@ fn run_reconstruct(a: ReconstructArgs) -> anyhow::Result<()> {
 }
 
 fn run_demo(out: PathBuf) -> anyhow::Result<()> {
-    let outcome = demo::run_demo(Some(&out), &StderrProgress::new())?;
+    let outcome = demo::run_demo(
+        Some(&out),
+        &ReconstructOptions::default(),
+        &StderrProgress::new(),
+    )?;
     print!("{}", outcome.text());
     println!("results in {}", out.display());
+    Ok(())
+}
+
+fn run_process(a: ProcessArgs) -> anyhow::Result<()> {
+    let session = Session::read(&a.session)?;
+    let Some(out) = a.out.or_else(|| session.results.clone()) else {
+        bail!(
+            "{}: the session names no results folder; give --out",
+            a.session.display()
+        );
+    };
+    let processed = process(&session, Some(&out), &StderrProgress::new())?;
+    let s = &processed.reconstruction.summary;
+    println!(
+        "reprojection RMS: resection {:.3} px, partial BA {:.3} px, full BA {:.4} px; {} points; results in {}",
+        s.reprojection_rms_px.resection,
+        s.reprojection_rms_px.partial_ba,
+        s.reprojection_rms_px.full_ba,
+        s.points,
+        out.display()
+    );
     Ok(())
 }
 

@@ -73,16 +73,16 @@ impl DemoOutcome {
     }
 }
 
-/// Runs the demo; with `out`, writes the inputs, the results and `errors.txt` there.
-pub fn run_demo(out: Option<&Path>, progress: &dyn Progress) -> Result<DemoOutcome, PipelineError> {
+/// Runs the demo with the given reconstruction settings; with `out`, writes the inputs,
+/// the results and `errors.txt` there.
+pub fn run_demo(
+    out: Option<&Path>,
+    options: &ReconstructOptions,
+    progress: &dyn Progress,
+) -> Result<DemoOutcome, PipelineError> {
     progress.update("synthesise", 0.0);
     let recording = synthesize(&SynthOptions::default())?;
-    let reconstruction = reconstruct(
-        &recording.rig,
-        &recording.tracks,
-        &ReconstructOptions::default(),
-        progress,
-    )?;
+    let reconstruction = reconstruct(&recording.rig, &recording.tracks, options, progress)?;
     let errors = compare_with_truth(&recording, &reconstruction);
     let outcome = DemoOutcome {
         recording,

@@ -5,6 +5,7 @@ pub mod demo;
 pub mod files;
 mod reconstruct;
 mod robust;
+pub mod session;
 mod summary;
 
 pub use reconstruct::{
@@ -60,6 +61,12 @@ pub enum PipelineError {
         path: String,
         /// Cause.
         source: std::io::Error,
+    },
+    /// A session file or setting is bad.
+    #[error("session: {what}")]
+    Session {
+        /// What is wrong, with the file and place.
+        what: String,
     },
     /// The user cancelled.
     #[error("cancelled")]

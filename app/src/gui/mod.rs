@@ -1,0 +1,691 @@
+//! The Oscilens workbench (eframe on wgpu): menu, session panel, tabs (3D view, Time
+//! histories, Log), the background worker with progress and Cancel, sessions.
+//!
+//! The UI thread never computes: it starts `pipeline::session::process` on the worker
+//! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
+//! tests drive exactly what the window shows.
+
+pub mod scene;
+pub mod time_plot;
+pub mod view3d;
+pub mod worker;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use egui::{Context, Key, KeyboardShortcut, Modifiers};
+use oscilens_core::pipeline::session::{Processed, Session, SessionInput};
+
+use scene::Scene;
+use time_plot::TimePlotPanel;
+use view3d::{View3dCommand, View3dPanel};
+use worker::Worker;
+
+/// How long a notification stays on screen.
+const NOTIFICATION_SECS: u64 = 6;
+/// Most recent sessions remembered.
+const MAX_RECENT: usize = 8;
+
+const SHORTCUT_OPEN_DEMO: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::D);
+const SHORTCUT_OPEN: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::O);
+const SHORTCUT_SAVE: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::S);
+const SHORTCUT_QUIT: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::Q);
+const SHORTCUT_PLAY: KeyboardShortcut = KeyboardShortcut::new(Modifiers::NONE, Key::Space);
+
+/// The central tabs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tab {
+    /// The 3-D view.
+    View3d,
+    /// Time histories.
+    TimeHistories,
+    /// The log.
+    Log,
+}
+
+/// One line of the log.
+#[derive(Debug, Clone)]
+pub struct LogLine {
+    /// Seconds since the application started.
+    pub at_s: f64,
+    /// True for errors.
+    pub error: bool,
+    /// The text.
+    pub text: String,
+}
+
+/// The workbench.
+pub struct OscilensApp {
+    /// The session being edited.
+    pub session: Session,
+    /// Where it was last saved or opened.
+    pub session_path: Option<PathBuf>,
+    /// Recently used session files.
+    pub recent: Vec<PathBuf>,
+    /// The prepared result, once a job finished.
+    pub scene: Option<Scene>,
+    /// The last result as the pipeline returned it (for export).
+    pub result: Option<Box<Processed>>,
+    /// The running job.
+    pub worker: Option<Worker>,
+    /// The log.
+    pub log: Vec<LogLine>,
+    /// The active tab.
+    pub tab: Tab,
+    /// 3-D view state.
+    pub view3d: View3dPanel,
+    /// Time plot state.
+    pub plot: TimePlotPanel,
+    /// Selected markers.
+    pub selected: Vec<usize>,
+    /// Time cursor (s).
+    pub time_s: f64,
+    /// Playing the time cursor.
+    pub playing: bool,
+    /// Playback speed relative to real time.
+    pub playback_speed: f64,
+    started: Instant,
+    notification: Option<(String, Instant)>,
+    show_about: bool,
+    show_shortcuts: bool,
+    offer_demo: bool,
+    last_frame: Instant,
+}
+
+impl OscilensApp {
+    /// A workbench with an empty session; `offer_demo` shows the first-start offer.
+    pub fn new(offer_demo: bool) -> Self {
+        Self {
+            session: Session::default(),
+            session_path: None,
+            recent: Vec::new(),
+            scene: None,
+            result: None,
+            worker: None,
+            log: Vec::new(),
+            tab: Tab::View3d,
+            view3d: View3dPanel::default(),
+            plot: TimePlotPanel::default(),
+            selected: Vec::new(),
+            time_s: 0.0,
+            playing: false,
+            playback_speed: 0.02,
+            started: Instant::now(),
+            notification: None,
+            show_about: false,
+            show_shortcuts: false,
+            offer_demo,
+            last_frame: Instant::now(),
+        }
+    }
+
+    /// Writes a log line (and, for errors, a notification).
+    pub fn log(&mut self, error: bool, text: impl Into<String>) {
+        let text = text.into();
+        if error {
+            self.notification = Some((text.clone(), Instant::now()));
+        }
+        self.log.push(LogLine {
+            at_s: self.started.elapsed().as_secs_f64(),
+            error,
+            text,
+        });
+    }
+
+    /// True while a job runs.
+    pub fn busy(&self) -> bool {
+        self.worker.is_some()
+    }
+
+    /// Builds the synthetic demo rig and reconstructs it on the worker.
+    pub fn open_demo(&mut self, ctx: &Context) {
+        self.session = Session {
+            view: self.session.view.clone(),
+            ..Session::default()
+        };
+        self.session.input = SessionInput::Demo;
+        self.offer_demo = false;
+        self.start_processing(ctx, "Demo: 4-camera mode-1 beam");
+    }
+
+    /// Runs the current session on the worker.
+    pub fn start_processing(&mut self, ctx: &Context, title: &str) {
+        if self.busy() {
+            self.log(true, "a job is already running: cancel it first");
+            return;
+        }
+        let repaint = ctx.clone();
+        self.log(false, format!("started: {title}"));
+        self.worker = Some(Worker::start(title, self.session.clone(), move || {
+            repaint.request_repaint()
+        }));
+    }
+
+    /// Asks the running job to stop.
+    pub fn cancel(&mut self) {
+        if let Some(w) = &self.worker {
+            w.cancel();
+            self.log(false, "cancel requested");
+        }
+    }
+
+    /// Saves the session (with the current view) atomically.
+    pub fn save_session(&mut self, path: &Path) {
+        self.store_view();
+        match self.session.write(path) {
+            Ok(()) => {
+                self.session_path = Some(path.to_path_buf());
+                self.remember(path);
+                self.log(false, format!("saved session {}", path.display()));
+            }
+            Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+        }
+    }
+
+    /// Opens a session: restores the view and reprocesses its inputs.
+    pub fn open_session(&mut self, ctx: &Context, path: &Path) {
+        match Session::read(path) {
+            Ok(session) => {
+                self.session = session;
+                self.session_path = Some(path.to_path_buf());
+                self.remember(path);
+                self.restore_view();
+                self.log(false, format!("opened session {}", path.display()));
+                self.start_processing(ctx, &format!("Session {}", path.display()));
+            }
+            Err(e) => self.log(true, format!("open failed: {}", worker::error_chain(&e))),
+        }
+    }
+
+    fn remember(&mut self, path: &Path) {
+        self.recent.retain(|p| p != path);
+        self.recent.insert(0, path.to_path_buf());
+        self.recent.truncate(MAX_RECENT);
+    }
+
+    fn store_view(&mut self) {
+        let v = &mut self.session.view;
+        v.selected_markers = self.selected.clone();
+        v.time_s = self.time_s;
+        v.magnification = self.view3d.magnification;
+        v.yaw_rad = self.view3d.yaw_rad;
+        v.pitch_rad = self.view3d.pitch_rad;
+        v.distance_mm = self.view3d.distance_mm;
+    }
+
+    fn restore_view(&mut self) {
+        let v = &self.session.view;
+        self.selected = v.selected_markers.clone();
+        self.time_s = v.time_s;
+        self.view3d.magnification = v.magnification;
+        self.view3d.yaw_rad = v.yaw_rad;
+        self.view3d.pitch_rad = v.pitch_rad;
+        self.view3d.distance_mm = v.distance_mm;
+    }
+
+    fn finish_job(&mut self, result: Result<Processed, String>) {
+        match result {
+            Ok(processed) => {
+                let s = &processed.reconstruction.summary;
+                self.log(
+                    false,
+                    format!(
+                        "reconstructed {} markers × {} frames; reprojection RMS {:.3} -> {:.3} -> {:.4} px; {} observations rejected",
+                        s.markers, s.frames, s.reprojection_rms_px.resection, s.reprojection_rms_px.partial_ba,
+                        s.reprojection_rms_px.full_ba, s.rejected_observations
+                    ),
+                );
+                if let Some((_, errors)) = &processed.demo {
+                    let w = errors.worst_displacement_rms_mm;
+                    self.log(
+                        false,
+                        format!(
+                            "against the truth: worst displacement RMS X {:.4} Y {:.4} Z {:.4} mm",
+                            w[0], w[1], w[2]
+                        ),
+                    );
+                }
+                let scene = Scene::new(&processed);
+                self.selected.retain(|&j| j < scene.markers);
+                self.time_s = self.time_s.clamp(0.0, scene.duration_s());
+                self.scene = Some(scene);
+                self.result = Some(Box::new(processed));
+            }
+            Err(e) => self.log(true, format!("job failed: {e}")),
+        }
+    }
+
+    /// One frame of the whole workbench, drawn into the viewport's root `ui`.
+    pub fn ui(&mut self, root: &mut egui::Ui) {
+        let ctx = &root.ctx().clone();
+        let now = Instant::now();
+        let dt = now.duration_since(self.last_frame).as_secs_f64().min(0.1);
+        self.last_frame = now;
+        if let Some(result) = self.worker.as_mut().and_then(|w| w.poll()) {
+            self.worker = None;
+            self.finish_job(result);
+        }
+        if self.busy() {
+            ctx.request_repaint_after(Duration::from_millis(50));
+        }
+        self.shortcuts(ctx);
+        if self.playing
+            && let Some(scene) = &self.scene
+        {
+            let duration = scene.duration_s();
+            self.time_s += dt * self.playback_speed;
+            if self.time_s > duration {
+                self.time_s = 0.0;
+            }
+            ctx.request_repaint();
+        }
+        ctx.set_theme(if self.session.view.dark {
+            egui::Theme::Dark
+        } else {
+            egui::Theme::Light
+        });
+
+        egui::Panel::top("menu").show(root, |ui| self.menu_bar(ui));
+        egui::Panel::bottom("status").show(root, |ui| self.status_bar(ui));
+        egui::Panel::left("session")
+            .default_size(230.0)
+            .show(root, |ui| self.session_panel(ui));
+        egui::CentralPanel::default().show(root, |ui| {
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
+                ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
+                ui.selectable_value(&mut self.tab, Tab::Log, "Log");
+            });
+            ui.separator();
+            if self.tab != Tab::Log {
+                self.time_controls(ui);
+            }
+            match self.tab {
+                Tab::Log => self.log_tab(ui),
+                tab => match self.scene.take() {
+                    Some(scene) => {
+                        let frame = scene.frame_at(self.time_s);
+                        if tab == Tab::View3d {
+                            if let Some(View3dCommand::ToggleMarker(j)) =
+                                self.view3d.ui(ui, &scene, frame, &self.selected)
+                            {
+                                self.toggle_marker(j);
+                            }
+                        } else {
+                            self.plot.ui(ui, &scene, &self.selected, self.time_s);
+                        }
+                        self.scene = Some(scene);
+                    }
+                    None => {
+                        ui.centered_and_justified(|ui| {
+                            ui.label(if self.busy() {
+                                "Working…"
+                            } else {
+                                "No result yet: File > Open demo (Ctrl+D)"
+                            });
+                        });
+                    }
+                },
+            }
+        });
+        self.windows(ctx);
+    }
+
+    /// Selects or deselects a marker.
+    pub fn toggle_marker(&mut self, j: usize) {
+        if let Some(i) = self.selected.iter().position(|&s| s == j) {
+            self.selected.remove(i);
+        } else {
+            self.selected.push(j);
+        }
+    }
+
+    fn shortcuts(&mut self, ctx: &Context) {
+        let pressed = |s: &KeyboardShortcut| ctx.input_mut(|i| i.consume_shortcut(s));
+        if pressed(&SHORTCUT_OPEN_DEMO) {
+            self.open_demo(ctx);
+        }
+        if pressed(&SHORTCUT_OPEN) {
+            self.open_dialog(ctx);
+        }
+        if pressed(&SHORTCUT_SAVE) {
+            self.save_dialog(false);
+        }
+        if pressed(&SHORTCUT_QUIT) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+        if !ctx.egui_wants_keyboard_input() && pressed(&SHORTCUT_PLAY) {
+            self.playing = !self.playing;
+        }
+    }
+
+    fn open_dialog(&mut self, ctx: &Context) {
+        if let Some(path) = rfd::FileDialog::new()
+            .add_filter("Oscilens session", &["json"])
+            .pick_file()
+        {
+            self.open_session(ctx, &path);
+        }
+    }
+
+    fn save_dialog(&mut self, save_as: bool) {
+        let path = match (&self.session_path, save_as) {
+            (Some(p), false) => Some(p.clone()),
+            _ => rfd::FileDialog::new()
+                .add_filter("Oscilens session", &["json"])
+                .set_file_name("session.json")
+                .save_file(),
+        };
+        if let Some(path) = path {
+            self.save_session(&path);
+        }
+    }
+
+    fn export_dialog(&mut self) {
+        let Some(dir) = rfd::FileDialog::new()
+            .set_title("Export results to a folder")
+            .pick_folder()
+        else {
+            return;
+        };
+        self.export_results(&dir);
+    }
+
+    /// Writes the last result (`trajectories.csv`, `covariance.csv`, `summary.json`) into
+    /// `dir`, the files `oscilens reconstruct` writes.
+    pub fn export_results(&mut self, dir: &Path) {
+        let Some(processed) = &self.result else {
+            self.log(true, "nothing to export yet");
+            return;
+        };
+        match oscilens_core::pipeline::files::write_reconstruction(&processed.reconstruction, dir) {
+            Ok(()) => {
+                self.session.results = Some(dir.to_path_buf());
+                self.log(
+                    false,
+                    format!(
+                        "exported trajectories.csv, covariance.csv, summary.json to {}",
+                        dir.display()
+                    ),
+                );
+            }
+            Err(e) => self.log(true, format!("export failed: {}", worker::error_chain(&e))),
+        }
+    }
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("New").clicked() {
+                    *self = Self {
+                        recent: std::mem::take(&mut self.recent),
+                        ..Self::new(false)
+                    };
+                    ui.close();
+                }
+                if ui
+                    .add(
+                        egui::Button::new("Open…")
+                            .shortcut_text(ui.ctx().format_shortcut(&SHORTCUT_OPEN)),
+                    )
+                    .clicked()
+                {
+                    self.open_dialog(ui.ctx());
+                    ui.close();
+                }
+                if ui
+                    .add(
+                        egui::Button::new("Save")
+                            .shortcut_text(ui.ctx().format_shortcut(&SHORTCUT_SAVE)),
+                    )
+                    .clicked()
+                {
+                    self.save_dialog(false);
+                    ui.close();
+                }
+                if ui.button("Save as…").clicked() {
+                    self.save_dialog(true);
+                    ui.close();
+                }
+                if ui
+                    .add(
+                        egui::Button::new("Open demo")
+                            .shortcut_text(ui.ctx().format_shortcut(&SHORTCUT_OPEN_DEMO)),
+                    )
+                    .clicked()
+                {
+                    self.open_demo(ui.ctx());
+                    ui.close();
+                }
+                if ui
+                    .add_enabled(!self.busy(), egui::Button::new("Export…"))
+                    .clicked()
+                {
+                    self.export_dialog();
+                    ui.close();
+                }
+                if !self.recent.is_empty() {
+                    ui.separator();
+                    ui.label("Recent sessions");
+                    for path in self.recent.clone() {
+                        if ui.button(path.display().to_string()).clicked() {
+                            self.open_session(ui.ctx(), &path);
+                            ui.close();
+                        }
+                    }
+                }
+                ui.separator();
+                if ui
+                    .add(
+                        egui::Button::new("Quit")
+                            .shortcut_text(ui.ctx().format_shortcut(&SHORTCUT_QUIT)),
+                    )
+                    .clicked()
+                {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("View", |ui| {
+                ui.checkbox(&mut self.session.view.dark, "Dark theme");
+            });
+            ui.menu_button("Help", |ui| {
+                if ui.button("About").clicked() {
+                    self.show_about = true;
+                    ui.close();
+                }
+                if ui.button("Keyboard shortcuts").clicked() {
+                    self.show_shortcuts = true;
+                    ui.close();
+                }
+            });
+        });
+    }
+
+    fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            let mut cancel = false;
+            if let Some(w) = &self.worker {
+                let s = &w.status;
+                ui.label(format!("{} — {}", s.title, s.stage));
+                ui.add(
+                    egui::ProgressBar::new(s.fraction as f32)
+                        .desired_width(220.0)
+                        .show_percentage(),
+                );
+                ui.label(format!("{:.1} s", s.started.elapsed().as_secs_f64()));
+                cancel = ui.button("Cancel").clicked();
+            } else if let Some(scene) = &self.scene {
+                ui.label(format!(
+                    "Ready — {} markers, {} frames, full BA RMS {:.4} px",
+                    scene.markers,
+                    scene.frames(),
+                    scene.full_rms_px
+                ));
+            } else {
+                ui.label("Ready");
+            }
+            if cancel {
+                self.cancel();
+            }
+            if let Some((text, at)) = &self.notification
+                && at.elapsed().as_secs() < NOTIFICATION_SECS
+            {
+                ui.separator();
+                ui.colored_label(ui.visuals().error_fg_color, text);
+            }
+        });
+    }
+
+    fn session_panel(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Session");
+        let input = match &self.session.input {
+            SessionInput::Demo => "synthetic demo rig".to_string(),
+            SessionInput::Files { rig, tracks } => {
+                format!("{} + {}", rig.display(), tracks.display())
+            }
+        };
+        ui.label(format!("Input: {input}"));
+        if let Some(p) = &self.session_path {
+            ui.label(format!("File: {}", p.display()));
+        }
+        ui.separator();
+        ui.label("Steps");
+        let step = |done: bool, running: bool| {
+            if running {
+                "running"
+            } else if done {
+                "done"
+            } else {
+                "pending"
+            }
+        };
+        let done = self.scene.is_some();
+        for name in ["Resection", "Partial BA", "Full BA"] {
+            ui.label(format!("{name}: {}", step(done, self.busy())));
+        }
+        ui.separator();
+        if let Some(scene) = &self.scene {
+            ui.label(format!("Cameras ({})", scene.cameras.len()));
+            for c in &scene.cameras {
+                ui.label(format!(
+                    "  {} at ({:.0}, {:.0}, {:.0}) mm",
+                    c.name, c.centre.x, c.centre.y, c.centre.z
+                ));
+            }
+            ui.separator();
+            ui.label(format!("Markers ({})", scene.markers));
+            let mut toggle = None;
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                egui::Grid::new("markers").num_columns(2).show(ui, |ui| {
+                    for j in 0..scene.markers {
+                        let on = self.selected.contains(&j);
+                        if ui.selectable_label(on, format!("marker {j}")).clicked() {
+                            toggle = Some(j);
+                        }
+                        ui.label(format!("{:.3} mm", scene.amplitude_mm[j]));
+                        ui.end_row();
+                    }
+                });
+            });
+            if let Some(j) = toggle {
+                self.toggle_marker(j);
+            }
+        } else if self.offer_demo && !self.busy() {
+            ui.label("Welcome to Oscilens.");
+            if ui.button("Open the demo").clicked() {
+                self.open_demo(ui.ctx());
+            }
+        }
+    }
+
+    fn time_controls(&mut self, ui: &mut egui::Ui) {
+        let Some(scene) = &self.scene else { return };
+        let duration = scene.duration_s();
+        let frame = scene.frame_at(self.time_s);
+        let frames = scene.frames();
+        ui.horizontal(|ui| {
+            if ui
+                .button(if self.playing { "Pause" } else { "Play" })
+                .clicked()
+            {
+                self.playing = !self.playing;
+            }
+            ui.label("Time");
+            ui.add(
+                egui::Slider::new(&mut self.time_s, 0.0..=duration)
+                    .suffix(" s")
+                    .max_decimals(4),
+            );
+            ui.label(format!("frame {frame} of {frames}"));
+            ui.label("Speed");
+            ui.add(
+                egui::Slider::new(&mut self.playback_speed, 0.001..=1.0)
+                    .logarithmic(true)
+                    .suffix("× real time"),
+            );
+        });
+    }
+
+    fn log_tab(&mut self, ui: &mut egui::Ui) {
+        egui::ScrollArea::vertical()
+            .stick_to_bottom(true)
+            .show(ui, |ui| {
+                for line in &self.log {
+                    let text = format!("[{:8.2} s] {}", line.at_s, line.text);
+                    if line.error {
+                        ui.colored_label(ui.visuals().error_fg_color, text);
+                    } else {
+                        ui.label(text);
+                    }
+                }
+            });
+    }
+
+    fn windows(&mut self, ctx: &Context) {
+        egui::Window::new("About Oscilens")
+            .open(&mut self.show_about)
+            .show(ctx, |ui| {
+                ui.label(format!("Oscilens {}", env!("CARGO_PKG_VERSION")));
+                ui.label("Non-contact vibration measurement with cameras.");
+            });
+        egui::Window::new("Keyboard shortcuts")
+            .open(&mut self.show_shortcuts)
+            .show(ctx, |ui| {
+                for (s, what) in [
+                    (SHORTCUT_OPEN_DEMO, "Open demo"),
+                    (SHORTCUT_OPEN, "Open session"),
+                    (SHORTCUT_SAVE, "Save session"),
+                    (SHORTCUT_QUIT, "Quit"),
+                    (SHORTCUT_PLAY, "Play / pause"),
+                ] {
+                    ui.label(format!("{:<12} {what}", ctx.format_shortcut(&s)));
+                }
+            });
+    }
+}
+
+impl eframe::App for OscilensApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        OscilensApp::ui(self, ui);
+    }
+}
+
+/// Opens the workbench window with the demo.
+pub fn run() -> eframe::Result {
+    let options = eframe::NativeOptions {
+        renderer: eframe::Renderer::Wgpu,
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_title("Oscilens"),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "Oscilens",
+        options,
+        Box::new(|cc| {
+            let mut app = OscilensApp::new(true);
+            app.open_demo(&cc.egui_ctx);
+            Ok(Box::new(app))
+        }),
+    )
+}

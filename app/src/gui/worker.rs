@@ -1,0 +1,128 @@
+//! The background worker: runs one pipeline job at a time on its own thread and
+//! reports progress, the result or the error over a channel. The UI thread only polls.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::time::Instant;
+
+use oscilens_core::pipeline::session::{Processed, Session, process};
+use oscilens_core::progress::Progress;
+
+/// A message from the worker.
+pub enum WorkerMessage {
+    /// A stage started or advanced.
+    Progress {
+        /// Stage name.
+        stage: String,
+        /// Fraction of the stage done, 0..1.
+        fraction: f64,
+    },
+    /// The job finished.
+    Done(Box<Result<Processed, String>>),
+}
+
+/// Progress of the running job, as the UI shows it.
+#[derive(Debug, Clone)]
+pub struct JobStatus {
+    /// What runs.
+    pub title: String,
+    /// Current stage.
+    pub stage: String,
+    /// Fraction of the stage.
+    pub fraction: f64,
+    /// When the job started.
+    pub started: Instant,
+}
+
+/// Sends progress over the channel and reads the cancel flag.
+struct ChannelProgress {
+    sender: Sender<WorkerMessage>,
+    cancel: Arc<AtomicBool>,
+    repaint: Box<dyn Fn() + Send + Sync>,
+}
+
+impl Progress for ChannelProgress {
+    fn update(&self, stage: &str, fraction: f64) {
+        let _ = self.sender.send(WorkerMessage::Progress {
+            stage: stage.to_string(),
+            fraction,
+        });
+        (self.repaint)();
+    }
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+}
+
+/// One running job.
+pub struct Worker {
+    receiver: Receiver<WorkerMessage>,
+    cancel: Arc<AtomicBool>,
+    /// Its status.
+    pub status: JobStatus,
+}
+
+impl Worker {
+    /// Starts processing `session` on a new thread; `repaint` wakes the UI.
+    pub fn start(
+        title: &str,
+        session: Session,
+        repaint: impl Fn() + Send + Sync + 'static,
+    ) -> Self {
+        let (sender, receiver) = channel();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let progress = ChannelProgress {
+            sender: sender.clone(),
+            cancel: cancel.clone(),
+            repaint: Box::new(repaint),
+        };
+        std::thread::spawn(move || {
+            let result = process(&session, None, &progress).map_err(|e| error_chain(&e));
+            let _ = sender.send(WorkerMessage::Done(Box::new(result)));
+            (progress.repaint)();
+        });
+        let status = JobStatus {
+            title: title.to_string(),
+            stage: "starting".into(),
+            fraction: 0.0,
+            started: Instant::now(),
+        };
+        Self {
+            receiver,
+            cancel,
+            status,
+        }
+    }
+
+    /// Asks the job to stop at its next check.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Drains the channel; returns the result once the job is done.
+    pub fn poll(&mut self) -> Option<Result<Processed, String>> {
+        while let Ok(message) = self.receiver.try_recv() {
+            match message {
+                WorkerMessage::Progress { stage, fraction } => {
+                    self.status.stage = stage;
+                    self.status.fraction = fraction;
+                }
+                WorkerMessage::Done(result) => return Some(*result),
+            }
+        }
+        None
+    }
+}
+
+/// The whole error chain, one cause after another.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}

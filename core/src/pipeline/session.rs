@@ -1,0 +1,258 @@
+//! The session file: everything a user set in the workbench — inputs, settings, the
+//! view and the selection — so that the CLI (`oscilens process`) and a later GUI
+//! session see exactly the same. JSON, versioned, human-readable, written atomically.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{PipelineError, ReconstructOptions, Reference, RobustLoss};
+use crate::report::write_atomic;
+
+/// Version written by this build; older versions are read where they are compatible.
+pub const SESSION_VERSION: u32 = 1;
+
+/// Where the tracks come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SessionInput {
+    /// The built-in synthetic 4-camera mode-1 beam rig.
+    Demo,
+    /// A rig file and a tracks file on disk.
+    Files {
+        /// `rig.json`.
+        rig: PathBuf,
+        /// `tracks2d.csv`.
+        tracks: PathBuf,
+    },
+}
+
+/// Reconstruction settings as stored (strings where the CLI takes strings).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionSettings {
+    /// `rest:N` or `mean`.
+    pub reference: String,
+    /// `cauchy`, `huber` or `none`.
+    pub loss: String,
+    /// Gauge prior σ (mm).
+    pub prior_sigma_mm: f64,
+    /// Rejection threshold (robust σ).
+    pub reject_sigmas: f64,
+}
+
+impl Default for SessionSettings {
+    fn default() -> Self {
+        let d = ReconstructOptions::default();
+        Self {
+            reference: d.reference.to_string(),
+            loss: "cauchy".into(),
+            prior_sigma_mm: d.prior_sigma_mm,
+            reject_sigmas: d.reject_sigmas,
+        }
+    }
+}
+
+impl SessionSettings {
+    /// The options they describe; errors name the setting.
+    pub fn options(&self) -> Result<ReconstructOptions, PipelineError> {
+        let bad = |what: String| PipelineError::Session { what };
+        let reference: Reference = self
+            .reference
+            .parse()
+            .map_err(|e| bad(format!("reference: {e}")))?;
+        let loss: RobustLoss = self.loss.parse().map_err(|e| bad(format!("loss: {e}")))?;
+        if !(self.prior_sigma_mm > 0.0 && self.reject_sigmas > 0.0) {
+            return Err(bad(
+                "prior_sigma_mm and reject_sigmas must be positive".into()
+            ));
+        }
+        Ok(ReconstructOptions {
+            reference,
+            loss,
+            prior_sigma_mm: self.prior_sigma_mm,
+            reject_sigmas: self.reject_sigmas,
+            ..ReconstructOptions::default()
+        })
+    }
+}
+
+/// What the user looks at: restored when the session is opened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewState {
+    /// Selected markers (indices).
+    pub selected_markers: Vec<usize>,
+    /// Time cursor (s).
+    pub time_s: f64,
+    /// Displacement magnification of the 3-D view.
+    pub magnification: f64,
+    /// Orbit yaw (rad).
+    pub yaw_rad: f64,
+    /// Orbit pitch (rad).
+    pub pitch_rad: f64,
+    /// Orbit distance (mm).
+    pub distance_mm: f64,
+    /// Dark theme.
+    pub dark: bool,
+}
+
+impl Default for ViewState {
+    fn default() -> Self {
+        Self {
+            selected_markers: vec![],
+            time_s: 0.0,
+            magnification: 10.0,
+            yaw_rad: 0.5,
+            pitch_rad: 0.6,
+            distance_mm: 1400.0,
+            dark: true,
+        }
+    }
+}
+
+/// A measurement session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    /// File format version.
+    pub version: u32,
+    /// The inputs.
+    pub input: SessionInput,
+    /// Reconstruction settings.
+    #[serde(default)]
+    pub settings: SessionSettings,
+    /// Folder of the results (`trajectories.csv`, `summary.json`, …), once written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub results: Option<PathBuf>,
+    /// The view.
+    #[serde(default)]
+    pub view: ViewState,
+}
+
+impl Default for Session {
+    fn default() -> Self {
+        Self {
+            version: SESSION_VERSION,
+            input: SessionInput::Demo,
+            settings: Default::default(),
+            results: None,
+            view: Default::default(),
+        }
+    }
+}
+
+impl Session {
+    /// Reads a session file.
+    pub fn read(path: &Path) -> Result<Self, PipelineError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let session: Session = serde_json::from_str(&text).map_err(|e| PipelineError::Session {
+            what: format!(
+                "{name}: line {}, column {}: {}",
+                e.line(),
+                e.column(),
+                e.to_string().split(" at line ").next().unwrap_or_default()
+            ),
+        })?;
+        if session.version > SESSION_VERSION {
+            return Err(PipelineError::Session {
+                what: format!(
+                    "{name}: version {} is newer than this build's {SESSION_VERSION}",
+                    session.version
+                ),
+            });
+        }
+        Ok(session)
+    }
+
+    /// Writes the session atomically (temporary file + rename).
+    pub fn write(&self, path: &Path) -> Result<(), PipelineError> {
+        let text = serde_json::to_string_pretty(self).expect("session serialises");
+        write_atomic(path, text.as_bytes()).map_err(|source| PipelineError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+}
+
+/// The result of processing a session.
+#[derive(Debug, Clone)]
+pub struct Processed {
+    /// The rig (intrinsics and nominal grid).
+    pub rig: crate::rig::Rig,
+    /// The reconstruction.
+    pub reconstruction: super::Reconstruction,
+    /// For the demo: the truth and the errors against it.
+    pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
+}
+
+/// Runs a session's reconstruction — the demo or the files it names — and writes the
+/// results to `results` when given. The workbench and `oscilens process` both call this.
+pub fn process(
+    session: &Session,
+    results: Option<&Path>,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Processed, PipelineError> {
+    let options = session.settings.options()?;
+    let processed = match &session.input {
+        SessionInput::Demo => {
+            let outcome = super::demo::run_demo(results, &options, progress)?;
+            Processed {
+                rig: outcome.recording.rig.clone(),
+                reconstruction: outcome.reconstruction,
+                demo: Some((outcome.recording.truth, outcome.errors)),
+            }
+        }
+        SessionInput::Files { rig, tracks } => {
+            let rig = crate::rig::Rig::read(rig)?;
+            let tracks = crate::tracks::Tracks2d::read(tracks, &rig)?;
+            let reconstruction = super::reconstruct(&rig, &tracks, &options, progress)?;
+            if let Some(dir) = results {
+                super::files::write_reconstruction(&reconstruction, dir)?;
+            }
+            Processed {
+                rig,
+                reconstruction,
+                demo: None,
+            }
+        }
+    };
+    Ok(processed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn session_round_trips_and_rejects_bad_settings() {
+        let mut s = Session::default();
+        s.view.selected_markers = vec![3, 29];
+        s.view.time_s = 0.125;
+        s.input = SessionInput::Files {
+            rig: "rig.json".into(),
+            tracks: "tracks2d.csv".into(),
+        };
+        let path =
+            std::env::temp_dir().join(format!("oscilens-session-{}.json", std::process::id()));
+        s.write(&path).unwrap();
+        assert_eq!(Session::read(&path).unwrap(), s);
+        assert!(s.settings.options().is_ok());
+        s.settings.reference = "rest:x".into();
+        assert!(
+            s.settings
+                .options()
+                .unwrap_err()
+                .to_string()
+                .contains("reference")
+        );
+        std::fs::write(&path, "{\"version\": 99, \"input\": {\"kind\": \"demo\"}}").unwrap();
+        assert!(
+            Session::read(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("newer")
+        );
+    }
+}
