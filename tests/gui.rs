@@ -157,3 +157,34 @@ fn snapshots_of_the_main_views() {
     harness.run_steps(3);
     harness.render().unwrap().save(dir.join("log.png")).unwrap();
 }
+
+#[test]
+fn the_3d_view_and_the_plot_export_as_png() {
+    let mut harness = harness();
+    open_demo(&mut harness);
+    let ctx = harness.ctx.clone();
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (tab, name) in [(Tab::View3d, "view.png"), (Tab::TimeHistories, "plot.png")] {
+        harness.state_mut().tab = tab;
+        harness.run_steps(2);
+        harness.state_mut().export_view_png(&ctx, dir.join(name));
+        // The harness renders the frame and fulfils the screenshot request.
+        harness.run_steps(3);
+        let bytes = std::fs::read(dir.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}; log {:?}", harness.state().log));
+        assert_eq!(&bytes[1..4], b"PNG");
+        let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        assert!(
+            width > 800,
+            "{name} is {width} px wide: the central view, not the whole window or nothing"
+        );
+    }
+    assert!(
+        harness
+            .state()
+            .log
+            .iter()
+            .any(|l| l.text.contains("saved") && l.text.contains("plot.png"))
+    );
+}

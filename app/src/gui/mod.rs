@@ -5,12 +5,14 @@
 //! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
 //! tests drive exactly what the window shows.
 
+mod png_export;
 pub mod scene;
 pub mod time_plot;
 pub mod view3d;
 pub mod worker;
 
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use egui::{Context, Key, KeyboardShortcut, Modifiers};
@@ -20,6 +22,9 @@ use scene::Scene;
 use time_plot::TimePlotPanel;
 use view3d::{View3dCommand, View3dPanel};
 use worker::Worker;
+
+/// A finished PNG export: the file and whether it was written.
+type ExportResult = (PathBuf, Result<(), String>);
 
 /// How long a notification stays on screen.
 const NOTIFICATION_SECS: u64 = 6;
@@ -85,6 +90,9 @@ pub struct OscilensApp {
     /// Playback speed relative to real time.
     pub playback_speed: f64,
     started: Instant,
+    /// Where the central view was drawn last frame (points), for PNG export.
+    view_rect: Option<egui::Rect>,
+    exports: (Sender<ExportResult>, Receiver<ExportResult>),
     notification: Option<(String, Instant)>,
     show_about: bool,
     show_shortcuts: bool,
@@ -111,6 +119,8 @@ impl OscilensApp {
             playing: false,
             playback_speed: 0.02,
             started: Instant::now(),
+            view_rect: None,
+            exports: std::sync::mpsc::channel(),
             notification: None,
             show_about: false,
             show_shortcuts: false,
@@ -268,6 +278,15 @@ impl OscilensApp {
         if self.busy() {
             ctx.request_repaint_after(Duration::from_millis(50));
         }
+        while let Ok((path, result)) = self.exports.1.try_recv() {
+            match result {
+                Ok(()) => self.log(false, format!("saved {}", path.display())),
+                Err(e) => self.log(
+                    true,
+                    format!("PNG export to {} failed: {e}", path.display()),
+                ),
+            }
+        }
         self.shortcuts(ctx);
         if self.playing
             && let Some(scene) = &self.scene
@@ -300,6 +319,7 @@ impl OscilensApp {
             if self.tab != Tab::Log {
                 self.time_controls(ui);
             }
+            self.view_rect = Some(ui.available_rect_before_wrap());
             match self.tab {
                 Tab::Log => self.log_tab(ui),
                 tab => match self.scene.take() {
@@ -391,6 +411,40 @@ impl OscilensApp {
         self.export_results(&dir);
     }
 
+    /// Saves the central view (the 3D view or the plot, whichever tab is open) as a PNG
+    /// once the renderer delivers the next frame.
+    pub fn export_view_png(&mut self, ctx: &Context, path: PathBuf) {
+        let Some(rect) = self.view_rect else {
+            self.log(true, "nothing drawn yet to export");
+            return;
+        };
+        let sender = self.exports.0.clone();
+        let pixels_per_point = ctx.pixels_per_point();
+        let repaint = ctx.clone();
+        ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(
+            egui::ScreenshotCallback::new(move |image| {
+                let result = png_export::save_region(&image, rect, pixels_per_point, &path);
+                let _ = sender.send((path, result));
+                repaint.request_repaint();
+            }),
+        ));
+    }
+
+    fn export_png_dialog(&mut self, ctx: &Context) {
+        let name = if self.tab == Tab::TimeHistories {
+            "time_histories.png"
+        } else {
+            "3d_view.png"
+        };
+        if let Some(path) = rfd::FileDialog::new()
+            .add_filter("PNG image", &["png"])
+            .set_file_name(name)
+            .save_file()
+        {
+            self.export_view_png(ctx, path);
+        }
+    }
+
     /// Writes the last result (`trajectories.csv`, `covariance.csv`, `summary.json`) into
     /// `dir`, the files `oscilens reconstruct` writes.
     pub fn export_results(&mut self, dir: &Path) {
@@ -458,10 +512,23 @@ impl OscilensApp {
                     ui.close();
                 }
                 if ui
-                    .add_enabled(!self.busy(), egui::Button::new("Export…"))
+                    .add_enabled(
+                        !self.busy(),
+                        egui::Button::new("Export results (CSV, JSON)…"),
+                    )
                     .clicked()
                 {
                     self.export_dialog();
+                    ui.close();
+                }
+                if ui
+                    .add_enabled(
+                        self.scene.is_some(),
+                        egui::Button::new("Export view as PNG…"),
+                    )
+                    .clicked()
+                {
+                    self.export_png_dialog(ui.ctx());
                     ui.close();
                 }
                 if !self.recent.is_empty() {
