@@ -677,18 +677,18 @@ impl OscilensApp {
             {
                 self.playing = !self.playing;
             }
-            ui.label("Time");
             ui.add(
                 egui::Slider::new(&mut self.time_s, 0.0..=duration)
                     .suffix(" s")
-                    .max_decimals(4),
+                    .max_decimals(4)
+                    .text("time"),
             );
             ui.label(format!("frame {frame} of {frames}"));
-            ui.label("Speed");
             ui.add(
                 egui::Slider::new(&mut self.playback_speed, 0.001..=1.0)
                     .logarithmic(true)
-                    .suffix("× real time"),
+                    .suffix("×")
+                    .text("playback speed"),
             );
         });
     }

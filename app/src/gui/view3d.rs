@@ -139,11 +139,11 @@ impl View3dPanel {
             ui.separator();
             ui.label(format!("Cameras: {}", scene.cameras.len()));
             ui.separator();
-            ui.label("Magnification");
             ui.add(
                 egui::Slider::new(&mut self.magnification, 1.0..=1000.0)
                     .logarithmic(true)
-                    .suffix("×"),
+                    .suffix("×")
+                    .text("magnification"),
             );
             ui.checkbox(&mut self.show_trajectories, "Trajectories");
             if ui.button("Reset view").clicked() {
