@@ -14,17 +14,25 @@ fn small() -> oscilens_core::synth::SyntheticRecording {
     .unwrap()
 }
 
+/// The error a reconstruction of `rec` with default options ends in.
+fn failure(
+    rec: &oscilens_core::synth::SyntheticRecording,
+    progress: &dyn Progress,
+) -> PipelineError {
+    reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        progress,
+    )
+    .unwrap_err()
+}
+
 #[test]
 fn a_camera_that_sees_nothing_is_named_in_the_error() {
     let mut rec = small();
     rec.tracks.observations.retain(|o| o.camera != 2);
-    let err = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &oscilens_core::progress::Silent,
-    )
-    .unwrap_err();
+    let err = failure(&rec, &oscilens_core::progress::Silent);
     assert!(
         matches!(&err, PipelineError::Resection { camera, observed: 0, .. } if camera == "cam3"),
         "{err}"
@@ -38,13 +46,7 @@ fn collinear_reference_markers_are_a_typed_error() {
     rec.tracks
         .observations
         .retain(|o| o.camera != 0 || o.frame != 0 || o.marker % 3 == 0);
-    let err = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &oscilens_core::progress::Silent,
-    )
-    .unwrap_err();
+    let err = failure(&rec, &oscilens_core::progress::Silent);
     assert!(
         matches!(&err, PipelineError::Resection { camera, .. } if camera == "cam1"),
         "{err}"
@@ -55,13 +57,7 @@ fn collinear_reference_markers_are_a_typed_error() {
 fn empty_tracks_are_an_error() {
     let mut rec = small();
     rec.tracks.observations.clear();
-    let err = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &oscilens_core::progress::Silent,
-    )
-    .unwrap_err();
+    let err = failure(&rec, &oscilens_core::progress::Silent);
     assert!(matches!(err, PipelineError::NoObservations), "{err}");
 }
 
@@ -83,24 +79,12 @@ impl Progress for CancelAtFullBa {
 fn cancelling_stops_the_reconstruction() {
     let rec = small();
     let progress = CancelAtFullBa(AtomicBool::new(false));
-    let err = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &progress,
-    )
-    .unwrap_err();
+    let err = failure(&rec, &progress);
     assert!(
         err.to_string().contains("bundle adjustment") && format!("{:?}", err).contains("Cancelled"),
         "{err:?}"
     );
     let flag = AtomicBool::new(true);
-    let err = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &CancelFlag(&flag),
-    )
-    .unwrap_err();
+    let err = failure(&rec, &CancelFlag(&flag));
     assert!(format!("{err:?}").contains("Cancelled"), "{err:?}");
 }
