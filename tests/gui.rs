@@ -7,17 +7,19 @@ use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use oscilens_app::gui::{OscilensApp, Tab};
+use oscilens_app::gui::{OscilensApp, Tab, headless_wgpu_setup};
 
 /// Longest wait for the worker to finish the demo reconstruction.
 const JOB_TIMEOUT: Duration = Duration::from_secs(120);
 const WINDOW: egui::Vec2 = egui::vec2(1280.0, 800.0);
 
+/// The application as eframe runs it (its wgpu device included), rendered through
+/// OpenGL so that the screenshots do not depend on the installed Vulkan drivers.
 fn harness() -> Harness<'static, OscilensApp> {
-    Harness::builder().with_size(WINDOW).wgpu().build_ui_state(
-        |ui, app: &mut OscilensApp| app.ui(ui),
-        OscilensApp::new(true),
-    )
+    Harness::builder()
+        .with_size(WINDOW)
+        .wgpu_setup(headless_wgpu_setup())
+        .build_eframe(|_| OscilensApp::new(true))
 }
 
 /// Steps the UI until the running job has finished.
@@ -70,6 +72,70 @@ fn demo_opens_and_shows_thirty_markers_in_the_view_and_the_plot() {
     harness.state_mut().time_s = 0.25;
     harness.run_steps(2);
     harness.get_by_label("frame 250 of 1000");
+}
+
+/// Clicks the primary button at a screen position (points).
+fn click_at(harness: &mut Harness<'static, OscilensApp>, pos: egui::Pos2) {
+    harness.hover_at(pos);
+    harness.step();
+    for pressed in [true, false] {
+        harness.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+    }
+    harness.run_steps(2);
+}
+
+#[test]
+fn clicking_a_marker_in_the_3d_view_selects_it_where_the_gpu_drew_it() {
+    let mut harness = harness();
+    open_demo(&mut harness);
+    harness.state_mut().time_s = 0.0065;
+    harness.run_steps(2);
+    let app = harness.state();
+    let scene = app.scene.as_ref().unwrap();
+    let rect = app.view3d.rect.expect("the 3D view was drawn");
+    let frame = scene.frame_at(app.time_s);
+    let camera = app.view3d.camera(scene, rect);
+    let j = 14;
+    let (pos, _) = camera
+        .project(&app.view3d.drawn_position(scene, frame, j))
+        .unwrap();
+    assert!(rect.contains(pos));
+
+    // The window shows the marker's colour where the CPU projection puts it, and the
+    // view's background far from everything.
+    let image = harness.render().expect("wgpu renders headless");
+    let ppp = harness.ctx.pixels_per_point();
+    let pixel = |p: egui::Pos2| {
+        let px = image.get_pixel((p.x * ppp) as u32, (p.y * ppp) as u32);
+        [px[0], px[1], px[2]]
+    };
+    let app = harness.state();
+    let scene = app.scene.as_ref().unwrap();
+    let expected = oscilens_app::gui::colour_map::amplitude_colour(
+        scene.amplitude_mm[j] / scene.max_amplitude_mm(),
+    );
+    let got = pixel(pos);
+    for (g, e) in got.iter().zip([expected.r(), expected.g(), expected.b()]) {
+        assert!(
+            g.abs_diff(e) <= 3,
+            "marker {j}: drew {got:?}, expected {expected:?}"
+        );
+    }
+    let background =
+        oscilens_app::gui::view3d::background(&harness.ctx.style_of(egui::Theme::Dark).visuals);
+    let corner = pixel(rect.left_bottom() + egui::vec2(5.0, -5.0));
+    assert_eq!(corner, [background.r(), background.g(), background.b()]);
+
+    click_at(&mut harness, pos);
+    assert_eq!(harness.state().selected, vec![j]);
+    // A click on empty space selects nothing more.
+    click_at(&mut harness, rect.left_bottom() + egui::vec2(5.0, -5.0));
+    assert_eq!(harness.state().selected, vec![j]);
 }
 
 #[test]
@@ -139,6 +205,7 @@ fn snapshots_of_the_main_views() {
     harness.state_mut().time_s = 0.0065;
     harness.state_mut().view3d.magnification = 8.0;
     harness.run_steps(3);
+    harness.remove_cursor();
     let dir = screenshots();
     std::fs::create_dir_all(&dir).unwrap();
     let image = harness.render().expect("wgpu renders headless");

@@ -5,7 +5,10 @@
 //! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
 //! tests drive exactly what the window shows.
 
+pub mod colour_map;
+pub mod orbit;
 mod png_export;
+pub mod render3d;
 pub mod scene;
 pub mod time_plot;
 pub mod view3d;
@@ -81,6 +84,8 @@ pub struct OscilensApp {
     pub view3d: View3dPanel,
     /// Time plot state.
     pub plot: TimePlotPanel,
+    /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
+    pub renderer: Option<render3d::Renderer3d>,
     /// Selected markers.
     pub selected: Vec<usize>,
     /// Time cursor (s).
@@ -97,6 +102,8 @@ pub struct OscilensApp {
     show_about: bool,
     show_shortcuts: bool,
     offer_demo: bool,
+    /// Frame the 3-D view on the next result (a new session, not a reopened one).
+    fit_view: bool,
     last_frame: Instant,
 }
 
@@ -114,6 +121,7 @@ impl OscilensApp {
             tab: Tab::View3d,
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
+            renderer: None,
             selected: Vec::new(),
             time_s: 0.0,
             playing: false,
@@ -125,6 +133,7 @@ impl OscilensApp {
             show_about: false,
             show_shortcuts: false,
             offer_demo,
+            fit_view: true,
             last_frame: Instant::now(),
         }
     }
@@ -155,6 +164,7 @@ impl OscilensApp {
         };
         self.session.input = SessionInput::Demo;
         self.offer_demo = false;
+        self.fit_view = true;
         self.start_processing(ctx, "Demo: 4-camera mode-1 beam");
     }
 
@@ -221,6 +231,7 @@ impl OscilensApp {
         v.yaw_rad = self.view3d.yaw_rad;
         v.pitch_rad = self.view3d.pitch_rad;
         v.distance_mm = self.view3d.distance_mm;
+        v.target_mm = self.view3d.target.map(Into::into);
     }
 
     fn restore_view(&mut self) {
@@ -231,6 +242,8 @@ impl OscilensApp {
         self.view3d.yaw_rad = v.yaw_rad;
         self.view3d.pitch_rad = v.pitch_rad;
         self.view3d.distance_mm = v.distance_mm;
+        self.view3d.target = v.target_mm.map(Into::into);
+        self.fit_view = false;
     }
 
     fn finish_job(&mut self, result: Result<Processed, String>) {
@@ -256,6 +269,9 @@ impl OscilensApp {
                     );
                 }
                 let scene = Scene::new(&processed);
+                if std::mem::take(&mut self.fit_view) {
+                    self.view3d.fit(&scene);
+                }
                 self.selected.retain(|&j| j < scene.markers);
                 self.time_s = self.time_s.clamp(0.0, scene.duration_s());
                 self.scene = Some(scene);
@@ -326,9 +342,13 @@ impl OscilensApp {
                     Some(scene) => {
                         let frame = scene.frame_at(self.time_s);
                         if tab == Tab::View3d {
-                            if let Some(View3dCommand::ToggleMarker(j)) =
-                                self.view3d.ui(ui, &scene, frame, &self.selected)
-                            {
+                            if let Some(View3dCommand::ToggleMarker(j)) = self.view3d.ui(
+                                ui,
+                                &scene,
+                                frame,
+                                &self.selected,
+                                self.renderer.as_mut(),
+                            ) {
                                 self.toggle_marker(j);
                             }
                         } else {
@@ -732,7 +752,12 @@ impl OscilensApp {
 }
 
 impl eframe::App for OscilensApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        if self.renderer.is_none()
+            && let Some(render_state) = frame.wgpu_render_state()
+        {
+            self.renderer = Some(render3d::Renderer3d::new(render_state));
+        }
         OscilensApp::ui(self, ui);
     }
 }
@@ -755,4 +780,14 @@ pub fn run() -> eframe::Result {
             Ok(Box::new(app))
         }),
     )
+}
+
+/// The wgpu setup of the UI tests, the benches and other headless rendering: OpenGL/EGL
+/// (Mesa's llvmpipe where there is no GPU), or the backends `WGPU_BACKEND` names, so
+/// that screenshots do not depend on which Vulkan drivers happen to be installed.
+pub fn headless_wgpu_setup() -> eframe::egui_wgpu::WgpuSetup {
+    let mut setup = eframe::egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+    setup.instance_descriptor.backends =
+        eframe::wgpu::Backends::from_env().unwrap_or(eframe::wgpu::Backends::GL);
+    eframe::egui_wgpu::WgpuSetup::CreateNew(setup)
 }

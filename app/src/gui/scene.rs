@@ -2,6 +2,8 @@
 //! (mm, world frame of the nominal grid), each marker's mean position and displacement
 //! amplitude, the estimated cameras, the frame times.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use nalgebra::{Matrix3, Vector3};
 use oscilens_core::pipeline::session::Processed;
 
@@ -21,8 +23,12 @@ pub struct SceneCamera {
 /// Everything the 3-D view and the plots show.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    /// Distinct for every prepared scene, so the GPU knows when to upload again.
+    pub id: u64,
     /// Markers per frame.
     pub markers: usize,
+    /// Rows and columns of the marker grid (marker j = row·cols + col).
+    pub grid: (usize, usize),
     /// Time of each frame (s).
     pub t_s: Vec<f64>,
     /// Position of marker j in frame f at f·markers + j (mm); None where missing.
@@ -80,8 +86,11 @@ impl Scene {
                 ],
             })
             .collect();
+        static NEXT_ID: AtomicU64 = AtomicU64::new(1);
         Self {
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             markers,
+            grid: (processed.rig.grid.rows, processed.rig.grid.cols),
             t_s: traj.t_s.clone(),
             positions: traj.positions.clone(),
             mean,
@@ -117,11 +126,82 @@ impl Scene {
         (((t_s - first) / dt).round().max(0.0) as usize).min(n.saturating_sub(1))
     }
 
+    /// Largest displacement amplitude of any marker (mm), at least 1e-9.
+    pub fn max_amplitude_mm(&self) -> f64 {
+        self.amplitude_mm.iter().cloned().fold(1e-9, f64::max)
+    }
+
+    /// The centre of the markers' mean positions (mm).
+    pub fn centre(&self) -> Vector3<f64> {
+        if self.mean.is_empty() {
+            return Vector3::zeros();
+        }
+        self.mean.iter().sum::<Vector3<f64>>() / self.mean.len() as f64
+    }
+
+    /// Radius of a sphere about [`Scene::centre`] holding the markers and cameras (mm).
+    pub fn radius_mm(&self) -> f64 {
+        let c = self.centre();
+        self.mean
+            .iter()
+            .chain(self.cameras.iter().map(|cam| &cam.centre))
+            .map(|p| (p - c).norm())
+            .fold(1.0, f64::max)
+    }
+
     /// Duration (s).
     pub fn duration_s(&self) -> f64 {
         match (self.t_s.first(), self.t_s.last()) {
             (Some(a), Some(b)) => b - a,
             _ => 0.0,
         }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// 3 markers in a 1×3 grid, 4 frames at 1 kHz; marker j moves in z by
+    /// 0.01·(j+1)·(-1)^f mm; marker 1 misses frame 2. One camera 500 mm in front.
+    pub(crate) fn small_scene() -> Scene {
+        let markers = 3;
+        let mut positions = Vec::new();
+        for f in 0..4 {
+            for j in 0..markers {
+                let z = 0.01 * (j + 1) as f64 * if f % 2 == 0 { 1.0 } else { -1.0 };
+                positions
+                    .push((!(f == 2 && j == 1)).then(|| Vector3::new(100.0 * j as f64, 0.0, z)));
+            }
+        }
+        let mean = (0..markers)
+            .map(|j| Vector3::new(100.0 * j as f64, 0.0, 0.0))
+            .collect();
+        Scene {
+            id: 0,
+            markers,
+            grid: (1, 3),
+            t_s: vec![0.0, 0.001, 0.002, 0.003],
+            positions,
+            mean,
+            amplitude_mm: vec![0.01, 0.02, 0.03],
+            cameras: vec![SceneCamera {
+                name: "cam0".into(),
+                centre: Vector3::new(100.0, 0.0, 500.0),
+                world_from_cam: Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)),
+                half_fov_tan: [0.4, 0.3],
+            }],
+            full_rms_px: 0.05,
+        }
+    }
+
+    #[test]
+    fn centre_radius_and_frame_lookup() {
+        let scene = small_scene();
+        assert_eq!(scene.centre(), Vector3::new(100.0, 0.0, 0.0));
+        assert!((scene.radius_mm() - 500.0).abs() < 1e-9);
+        assert_eq!(scene.frame_at(0.0021), 2);
+        assert_eq!(scene.frame_at(5.0), 3);
+        assert_eq!(scene.max_amplitude_mm(), 0.03);
     }
 }

@@ -3,23 +3,31 @@
 //! frusta, axes with mm labels; orbit (left drag), pan (right drag), zoom (wheel),
 //! click to select a marker.
 //!
-//! This first version draws with egui's painter (perspective projection, painter's
-//! order); the custom wgpu pipeline with its own depth buffer comes with the workbench
-//! issue's next step. World frame: the nominal grid's, mm.
+//! The geometry is drawn by the wgpu pipeline of [`super::render3d`] with its own depth
+//! buffer; the labels and the colour bar are painted by egui on top, projected by the
+//! same [`OrbitCamera`]. World frame: the nominal grid's, mm.
 
-use egui::{Color32, Pos2, Rect, Sense, Shape, Stroke, Ui, Vec2};
+use egui::{Color32, Pos2, Rect, Sense, Ui, Vec2};
 use nalgebra::Vector3;
 
+use super::colour_map::amplitude_colour;
+use super::orbit::{FOV_Y_RAD, OrbitCamera};
+use super::render3d::geometry::{AXIS_COLOURS, AXIS_MM, FRUSTUM_MM};
+use super::render3d::{Renderer3d, ViewParams};
 use super::scene::Scene;
 
-/// Vertical field of view of the virtual camera (rad).
-const FOV_Y_RAD: f64 = 0.6;
+/// The view's background: a dark grey in the dark theme, so that the dark end of the
+/// colour map stays visible, near-white in the light theme.
+pub fn background(visuals: &egui::Visuals) -> Color32 {
+    if visuals.dark_mode {
+        Color32::from_gray(36)
+    } else {
+        Color32::from_gray(248)
+    }
+}
+
 /// Pixels within which a click selects a marker.
 const PICK_RADIUS_PX: f32 = 12.0;
-/// Length of the drawn axes (mm).
-const AXIS_MM: f64 = 50.0;
-/// Depth of the drawn camera frusta (mm).
-const FRUSTUM_MM: f64 = 60.0;
 
 /// What the view asks the application to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +51,8 @@ pub struct View3dPanel {
     pub magnification: f64,
     /// Draw the trajectories.
     pub show_trajectories: bool,
+    /// Where the view was drawn last frame (points).
+    pub rect: Option<Rect>,
 }
 
 impl Default for View3dPanel {
@@ -54,86 +64,52 @@ impl Default for View3dPanel {
             target: None,
             magnification: 10.0,
             show_trajectories: true,
+            rect: None,
         }
     }
-}
-
-/// A perspective projection of the orbit camera onto a screen rectangle.
-struct Projector {
-    eye: Vector3<f64>,
-    forward: Vector3<f64>,
-    right: Vector3<f64>,
-    up: Vector3<f64>,
-    focal_px: f64,
-    centre: Pos2,
-}
-
-impl Projector {
-    fn new(panel: &View3dPanel, target: Vector3<f64>, rect: Rect) -> Self {
-        let (cy, sy) = (panel.yaw_rad.cos(), panel.yaw_rad.sin());
-        let (cp, sp) = (panel.pitch_rad.cos(), panel.pitch_rad.sin());
-        let eye = target + Vector3::new(sy * cp, sp, cy * cp) * panel.distance_mm;
-        let forward = (target - eye).normalize();
-        let right = forward.cross(&Vector3::y()).normalize();
-        let up = right.cross(&forward);
-        let focal_px = 0.5 * rect.height() as f64 / (FOV_Y_RAD / 2.0).tan();
-        Self {
-            eye,
-            forward,
-            right,
-            up,
-            focal_px,
-            centre: rect.center(),
-        }
-    }
-
-    /// Screen position and depth (mm) of a world point; None behind the eye.
-    fn project(&self, p: &Vector3<f64>) -> Option<(Pos2, f64)> {
-        let d = p - self.eye;
-        let z = d.dot(&self.forward);
-        if z < 1.0 {
-            return None;
-        }
-        let x = self.focal_px * d.dot(&self.right) / z;
-        let y = self.focal_px * d.dot(&self.up) / z;
-        Some((
-            Pos2::new(self.centre.x + x as f32, self.centre.y - y as f32),
-            z,
-        ))
-    }
-}
-
-/// Amplitude colour map from dark blue through green to yellow (viridis-like).
-pub fn amplitude_colour(fraction: f64) -> Color32 {
-    const STOPS: [(f64, [u8; 3]); 5] = [
-        (0.0, [68, 1, 84]),
-        (0.25, [59, 82, 139]),
-        (0.5, [33, 145, 140]),
-        (0.75, [94, 201, 98]),
-        (1.0, [253, 231, 37]),
-    ];
-    let f = fraction.clamp(0.0, 1.0);
-    let i = STOPS
-        .iter()
-        .position(|(s, _)| *s >= f)
-        .unwrap_or(STOPS.len() - 1)
-        .max(1);
-    let ((s0, c0), (s1, c1)) = (STOPS[i - 1], STOPS[i]);
-    let t = if s1 > s0 { (f - s0) / (s1 - s0) } else { 0.0 };
-    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
-    Color32::from_rgb(mix(c0[0], c1[0]), mix(c0[1], c1[1]), mix(c0[2], c1[2]))
 }
 
 impl View3dPanel {
-    /// Draws the view; returns what the user asked for.
+    /// The default orientation, looking at the markers' centre from a distance at which
+    /// they fill most of the view (the cameras may lie outside it: zoom out for them).
+    pub fn fit(&mut self, scene: &Scene) {
+        let defaults = Self::default();
+        let centre = scene.centre();
+        let extent = scene
+            .mean
+            .iter()
+            .map(|m| (m - centre).norm())
+            .fold(10.0, f64::max);
+        self.yaw_rad = defaults.yaw_rad;
+        self.pitch_rad = defaults.pitch_rad;
+        self.target = None;
+        self.distance_mm = 1.5 * extent / (FOV_Y_RAD / 2.0).tan();
+    }
+
+    /// The virtual camera of this view state for a scene and a screen rectangle.
+    pub fn camera(&self, scene: &Scene, rect: Rect) -> OrbitCamera {
+        let target = self.target.unwrap_or_else(|| scene.centre());
+        OrbitCamera::new(self.yaw_rad, self.pitch_rad, self.distance_mm, target, rect)
+    }
+
+    /// Where marker j is drawn at `frame` (mm): its mean plus the magnified displacement.
+    pub fn drawn_position(&self, scene: &Scene, frame: usize, j: usize) -> Vector3<f64> {
+        let mean = scene.mean[j];
+        scene
+            .position(frame, j)
+            .map_or(mean, |p| mean + (p - mean) * self.magnification)
+    }
+
+    /// Draws the view; returns what the user asked for. Without a GPU renderer (a glow
+    /// or headless context) it says so instead of drawing.
     pub fn ui(
         &mut self,
         ui: &mut Ui,
         scene: &Scene,
         frame: usize,
         selected: &[usize],
+        renderer: Option<&mut Renderer3d>,
     ) -> Option<View3dCommand> {
-        let mut command = None;
         ui.horizontal(|ui| {
             ui.label(format!("Markers: {}", scene.markers));
             ui.separator();
@@ -147,30 +123,84 @@ impl View3dPanel {
             );
             ui.checkbox(&mut self.show_trajectories, "Trajectories");
             if ui.button("Reset view").clicked() {
-                *self = Self {
-                    magnification: self.magnification,
-                    show_trajectories: self.show_trajectories,
-                    ..Self::default()
-                };
+                self.fit(scene);
             }
         });
         let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());
         let rect = response.rect;
-        painter.rect_filled(rect, 0.0, ui.visuals().extreme_bg_color);
+        self.rect = Some(rect);
+        self.handle_input(ui, &response, scene);
+        let camera = self.camera(scene, rect);
+        let visuals = ui.visuals();
+        let Some(renderer) = renderer else {
+            painter.rect_filled(rect, 0.0, background(visuals));
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "The 3D view needs the wgpu renderer",
+                egui::FontId::proportional(14.0),
+                visuals.error_fg_color,
+            );
+            return None;
+        };
+        let rendered = renderer.render(
+            scene,
+            &ViewParams {
+                camera: &camera,
+                pixels_per_point: ui.ctx().pixels_per_point(),
+                magnification: self.magnification,
+                frame,
+                selected,
+                show_trajectories: self.show_trajectories,
+                background: background(visuals),
+                line_colour: visuals.weak_text_color(),
+                outline_colour: visuals.text_color().gamma_multiply(0.6),
+                ring_colour: visuals.selection.stroke.color,
+            },
+        );
+        if rendered.coarse {
+            // Draw every frame of the trajectories once the camera rests.
+            ui.ctx().request_repaint();
+        }
+        painter.image(
+            rendered.texture,
+            rect,
+            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+            Color32::WHITE,
+        );
+        self.draw_labels(&painter, &camera, scene, frame, selected, visuals);
+        draw_colour_bar(
+            &painter,
+            rect,
+            scene.max_amplitude_mm(),
+            visuals.text_color(),
+        );
 
+        if response.clicked()
+            && let Some(pos) = response.interact_pointer_pos()
+        {
+            return self
+                .pick(&camera, scene, frame, pos)
+                .map(View3dCommand::ToggleMarker);
+        }
+        None
+    }
+
+    /// Orbit (left drag), pan (right drag), zoom (wheel).
+    fn handle_input(&mut self, ui: &Ui, response: &egui::Response, scene: &Scene) {
         if response.dragged_by(egui::PointerButton::Primary) {
             let d = response.drag_delta();
             self.yaw_rad -= d.x as f64 * 0.01;
             self.pitch_rad = (self.pitch_rad + d.y as f64 * 0.01).clamp(-1.5, 1.5);
         }
-        let centre = scene_centre(scene);
-        let target = self.target.unwrap_or(centre);
         if response.dragged_by(egui::PointerButton::Secondary) {
             let d = response.drag_delta();
-            let proj = Projector::new(self, target, rect);
-            let scale = self.distance_mm / proj.focal_px;
-            self.target =
-                Some(target - proj.right * (d.x as f64 * scale) + proj.up * (d.y as f64 * scale));
+            let camera = self.camera(scene, response.rect);
+            let scale = self.distance_mm / camera.focal_pt;
+            let target = self.target.unwrap_or_else(|| scene.centre());
+            self.target = Some(
+                target - camera.right * (d.x as f64 * scale) + camera.up * (d.y as f64 * scale),
+            );
         }
         if response.hovered() {
             let scroll = ui.input(|i| i.smooth_scroll_delta.y);
@@ -179,147 +209,72 @@ impl View3dPanel {
                     (self.distance_mm * (-scroll as f64 * 0.002).exp()).clamp(50.0, 20_000.0);
             }
         }
-        let proj = Projector::new(self, self.target.unwrap_or(centre), rect);
-        let magnified =
-            |j: usize, p: Vector3<f64>| scene.mean[j] + (p - scene.mean[j]) * self.magnification;
-        let max_amp = scene
-            .amplitude_mm
-            .iter()
-            .cloned()
-            .fold(0.0, f64::max)
-            .max(1e-9);
-        let faint = ui.visuals().weak_text_color();
-
-        self.draw_axes(&painter, &proj, faint);
-        for cam in &scene.cameras {
-            draw_frustum(&painter, &proj, cam, faint);
-        }
-        if self.show_trajectories {
-            for j in 0..scene.markers {
-                let colour = amplitude_colour(scene.amplitude_mm[j] / max_amp).gamma_multiply(0.7);
-                let points: Vec<Pos2> = (0..scene.frames())
-                    .filter_map(|f| scene.position(f, j))
-                    .filter_map(|p| proj.project(&magnified(j, p)).map(|(s, _)| s))
-                    .collect();
-                if points.len() > 1 {
-                    painter.add(Shape::line(points, Stroke::new(1.0, colour)));
-                }
-            }
-        }
-        // Markers at the time cursor, far ones first.
-        let mut drawn: Vec<(usize, Pos2, f64)> = (0..scene.markers)
-            .filter_map(|j| {
-                let p = scene.position(frame, j).unwrap_or(scene.mean[j]);
-                proj.project(&magnified(j, p)).map(|(s, z)| (j, s, z))
-            })
-            .collect();
-        drawn.sort_by(|a, b| b.2.total_cmp(&a.2));
-        for &(j, s, z) in &drawn {
-            let radius = (2.5 * proj.focal_px / z).clamp(3.0, 14.0) as f32;
-            painter.circle_filled(s, radius, amplitude_colour(scene.amplitude_mm[j] / max_amp));
-            if selected.contains(&j) {
-                painter.circle_stroke(
-                    s,
-                    radius + 3.0,
-                    Stroke::new(2.0, ui.visuals().selection.bg_fill),
-                );
-                painter.text(
-                    s + Vec2::new(radius + 4.0, -radius - 4.0),
-                    egui::Align2::LEFT_BOTTOM,
-                    format!("{j}"),
-                    egui::FontId::proportional(13.0),
-                    ui.visuals().text_color(),
-                );
-            }
-        }
-        draw_colour_bar(&painter, rect, max_amp, ui.visuals().text_color());
-
-        if response.clicked()
-            && let Some(pos) = response.interact_pointer_pos()
-        {
-            let nearest = drawn
-                .iter()
-                .map(|&(j, s, _)| (j, s.distance(pos)))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((j, d)) = nearest
-                && d <= PICK_RADIUS_PX
-            {
-                command = Some(View3dCommand::ToggleMarker(j));
-            }
-        }
-        command
     }
 
-    fn draw_axes(&self, painter: &egui::Painter, proj: &Projector, colour: Color32) {
-        let origin = Vector3::zeros();
-        let Some((o, _)) = proj.project(&origin) else {
-            return;
-        };
-        for (axis, name, c) in [
-            (Vector3::x(), "X", Color32::from_rgb(220, 80, 80)),
-            (Vector3::y(), "Y", Color32::from_rgb(80, 200, 80)),
-            (Vector3::z(), "Z", Color32::from_rgb(90, 140, 240)),
-        ] {
-            if let Some((e, _)) = proj.project(&(axis * AXIS_MM)) {
-                painter.line_segment([o, e], Stroke::new(2.0, c));
+    /// The marker drawn nearest a screen position, within the pick radius.
+    pub fn pick(
+        &self,
+        camera: &OrbitCamera,
+        scene: &Scene,
+        frame: usize,
+        pos: Pos2,
+    ) -> Option<usize> {
+        (0..scene.markers)
+            .filter_map(|j| {
+                let (s, _) = camera.project(&self.drawn_position(scene, frame, j))?;
+                Some((j, s.distance(pos)))
+            })
+            .filter(|(_, d)| *d <= PICK_RADIUS_PX)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(j, _)| j)
+    }
+
+    /// Axis names with their length, camera names and the numbers of selected markers.
+    fn draw_labels(
+        &self,
+        painter: &egui::Painter,
+        camera: &OrbitCamera,
+        scene: &Scene,
+        frame: usize,
+        selected: &[usize],
+        visuals: &egui::Visuals,
+    ) {
+        let font = egui::FontId::proportional(12.0);
+        for (axis, (name, colour)) in ["X", "Y", "Z"].iter().zip(AXIS_COLOURS).enumerate() {
+            if let Some((e, _)) = camera.project(&Vector3::ith(axis, AXIS_MM)) {
                 painter.text(
                     e,
                     egui::Align2::LEFT_CENTER,
                     format!(" {name} {AXIS_MM:.0} mm"),
-                    egui::FontId::proportional(12.0),
+                    font.clone(),
                     colour,
                 );
             }
         }
+        for cam in &scene.cameras {
+            let front = cam.centre + cam.world_from_cam.column(2) * (FRUSTUM_MM * 0.5);
+            if let Some((c, _)) = camera.project(&front) {
+                painter.text(
+                    c,
+                    egui::Align2::CENTER_BOTTOM,
+                    &cam.name,
+                    font.clone(),
+                    visuals.weak_text_color(),
+                );
+            }
+        }
+        for &j in selected.iter().filter(|&&j| j < scene.markers) {
+            if let Some((s, _)) = camera.project(&self.drawn_position(scene, frame, j)) {
+                painter.text(
+                    s + Vec2::new(10.0, -10.0),
+                    egui::Align2::LEFT_BOTTOM,
+                    format!("{j}"),
+                    egui::FontId::proportional(13.0),
+                    visuals.text_color(),
+                );
+            }
+        }
     }
-}
-
-fn scene_centre(scene: &Scene) -> Vector3<f64> {
-    if scene.mean.is_empty() {
-        return Vector3::zeros();
-    }
-    scene.mean.iter().sum::<Vector3<f64>>() / scene.mean.len() as f64
-}
-
-fn draw_frustum(
-    painter: &egui::Painter,
-    proj: &Projector,
-    cam: &super::scene::SceneCamera,
-    colour: Color32,
-) {
-    let [tx, ty] = cam.half_fov_tan;
-    let axis = |i: usize| cam.world_from_cam.column(i).into_owned();
-    let corner = |sx: f64, sy: f64| {
-        cam.centre + (axis(0) * (sx * tx) + axis(1) * (sy * ty) + axis(2)) * FRUSTUM_MM
-    };
-    let corners = [
-        corner(-1.0, -1.0),
-        corner(1.0, -1.0),
-        corner(1.0, 1.0),
-        corner(-1.0, 1.0),
-    ];
-    let Some((c, _)) = proj.project(&cam.centre) else {
-        return;
-    };
-    let screen: Vec<Pos2> = corners
-        .iter()
-        .filter_map(|p| proj.project(p).map(|(s, _)| s))
-        .collect();
-    if screen.len() != 4 {
-        return;
-    }
-    let stroke = Stroke::new(1.2, colour);
-    for (i, s) in screen.iter().enumerate() {
-        painter.line_segment([c, *s], stroke);
-        painter.line_segment([*s, screen[(i + 1) % 4]], stroke);
-    }
-    painter.text(
-        c,
-        egui::Align2::CENTER_BOTTOM,
-        &cam.name,
-        egui::FontId::proportional(12.0),
-        colour,
-    );
 }
 
 fn draw_colour_bar(painter: &egui::Painter, rect: Rect, max_amp_mm: f64, text: Color32) {

@@ -91,6 +91,9 @@ pub struct ViewState {
     pub pitch_rad: f64,
     /// Orbit distance (mm).
     pub distance_mm: f64,
+    /// Point the orbit looks at (mm); None = the centre of the markers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_mm: Option<[f64; 3]>,
     /// Dark theme.
     pub dark: bool,
 }
@@ -104,6 +107,7 @@ impl Default for ViewState {
             yaw_rad: 0.5,
             pitch_rad: 0.6,
             distance_mm: 1400.0,
+            target_mm: None,
             dark: true,
         }
     }
