@@ -36,6 +36,31 @@ fn wait_for_worker(harness: &mut Harness<'static, OscilensApp>) {
     harness.run_steps(3);
 }
 
+/// The harness's image as the window shows it: egui_kittest clears to transparent
+/// where the window clears to the panel colour (the panels paint no background), so
+/// the image is composited over that colour, as the window's clear does.
+fn as_the_window_shows(image: image::RgbaImage, dark: bool) -> image::RgbaImage {
+    let theme = if dark {
+        egui::Theme::Dark
+    } else {
+        egui::Theme::Light
+    };
+    let clear = egui::Context::default().style_of(theme).visuals.panel_fill;
+    let mut out = image;
+    for p in out.pixels_mut() {
+        let a = p[3] as u32;
+        for (c, k) in
+            p.0.iter_mut()
+                .take(3)
+                .zip([clear.r(), clear.g(), clear.b()])
+        {
+            *c = (*c as u32 + (255 - a) * k as u32 / 255).min(255) as u8;
+        }
+        p[3] = 255;
+    }
+    out
+}
+
 fn screenshots() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../screenshots")
 }
@@ -208,21 +233,28 @@ fn snapshots_of_the_main_views() {
     harness.remove_cursor();
     let dir = screenshots();
     std::fs::create_dir_all(&dir).unwrap();
-    let image = harness.render().expect("wgpu renders headless");
-    image.save(dir.join("3d_view.png")).unwrap();
+    let save = |harness: &mut Harness<'static, OscilensApp>, name: &str| {
+        let dark = harness.state().session.view.dark;
+        let image = harness.render().expect("wgpu renders headless");
+        as_the_window_shows(image, dark)
+            .save(dir.join(name))
+            .unwrap();
+    };
+    save(&mut harness, "3d_view.png");
 
     harness.state_mut().tab = Tab::TimeHistories;
     harness.state_mut().plot.axes = [true, false, true];
     harness.run_steps(3);
-    harness
-        .render()
-        .unwrap()
-        .save(dir.join("time_histories.png"))
-        .unwrap();
+    save(&mut harness, "time_histories.png");
 
     harness.state_mut().tab = Tab::Log;
     harness.run_steps(3);
-    harness.render().unwrap().save(dir.join("log.png")).unwrap();
+    save(&mut harness, "log.png");
+
+    harness.state_mut().session.view.dark = false;
+    harness.state_mut().tab = Tab::View3d;
+    harness.run_steps(3);
+    save(&mut harness, "3d_view_light.png");
 }
 
 #[test]

@@ -168,10 +168,11 @@ fn main() {
     let mut h = harness(OscilensApp::new(true));
     let ctx = h.ctx.clone();
     h.state_mut().open_demo(&ctx);
-    let mut times = Vec::new();
+    let (mut times, mut ui_times) = (Vec::new(), Vec::new());
     while h.state().busy() {
         let t = Instant::now();
         h.step();
+        ui_times.push(t.elapsed());
         let _ = h.render().expect("render");
         times.push(t.elapsed());
         std::thread::sleep(Duration::from_millis(5));
@@ -179,5 +180,9 @@ fn main() {
     report(
         "whole window while the worker reconstructs (UI + render + read-back)",
         &times,
+    );
+    report(
+        "  of which the UI (egui layout and tessellation)",
+        &ui_times,
     );
 }

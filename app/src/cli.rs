@@ -1,4 +1,4 @@
-//! Subcommands: `synth tracks`, `reconstruct`, `demo`, `bal`.
+//! Subcommands: `synth tracks`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -45,6 +45,12 @@ enum Command {
     /// Run a session saved by the workbench: the same inputs and settings, results
     /// written to --out (or the session's results folder).
     Process(ProcessArgs),
+    /// Open the workbench with a session file (without one: with the demo, as when
+    /// `oscilens` runs with no arguments).
+    Gui {
+        /// The session file (JSON).
+        session: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, clap::Args)]
@@ -171,6 +177,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
         Command::Process(a) => run_process(a),
+        Command::Gui { session } => {
+            if let Some(path) = &session
+                && !path.is_file()
+            {
+                bail!("session file {} not found", path.display());
+            }
+            crate::gui::run(session).context("the workbench could not start")
+        }
     }
 }
 

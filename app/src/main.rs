@@ -11,7 +11,7 @@ use oscilens_app::{cli, gui};
 fn main() -> ExitCode {
     // Without arguments the workbench opens with its demo.
     if std::env::args_os().len() == 1 {
-        return match gui::run() {
+        return match gui::run(None) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: the workbench could not start: {e}");

@@ -6,6 +6,7 @@
 //! tests drive exactly what the window shows.
 
 pub mod colour_map;
+pub mod frame_stats;
 pub mod orbit;
 mod png_export;
 pub mod render3d;
@@ -86,6 +87,8 @@ pub struct OscilensApp {
     pub plot: TimePlotPanel,
     /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
     pub renderer: Option<render3d::Renderer3d>,
+    /// Frame-time log of the real window, when asked for.
+    frame_stats: Option<frame_stats::FrameStats>,
     /// Selected markers.
     pub selected: Vec<usize>,
     /// Time cursor (s).
@@ -122,6 +125,7 @@ impl OscilensApp {
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
             renderer: None,
+            frame_stats: None,
             selected: Vec::new(),
             time_s: 0.0,
             playing: false,
@@ -320,54 +324,66 @@ impl OscilensApp {
             egui::Theme::Light
         });
 
-        egui::Panel::top("menu").show(root, |ui| self.menu_bar(ui));
-        egui::Panel::bottom("status").show(root, |ui| self.status_bar(ui));
+        // No panel paints its background: the window is cleared to the panel colour
+        // ([`eframe::App::clear_color`]), and in a software rasteriser each egui fill
+        // of the whole window costs ~30 ms.
+        let side = egui::Frame::side_top_panel(root.style()).fill(egui::Color32::TRANSPARENT);
+        egui::Panel::top("menu")
+            .frame(side)
+            .show(root, |ui| self.menu_bar(ui));
+        egui::Panel::bottom("status")
+            .frame(side)
+            .show(root, |ui| self.status_bar(ui));
         egui::Panel::left("session")
+            .frame(side)
             .default_size(230.0)
             .show(root, |ui| self.session_panel(ui));
-        egui::CentralPanel::default().show(root, |ui| {
-            ui.horizontal(|ui| {
-                ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
-                ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
-                ui.selectable_value(&mut self.tab, Tab::Log, "Log");
-            });
-            ui.separator();
-            if self.tab != Tab::Log {
-                self.time_controls(ui);
-            }
-            self.view_rect = Some(ui.available_rect_before_wrap());
-            match self.tab {
-                Tab::Log => self.log_tab(ui),
-                tab => match self.scene.take() {
-                    Some(scene) => {
-                        let frame = scene.frame_at(self.time_s);
-                        if tab == Tab::View3d {
-                            if let Some(View3dCommand::ToggleMarker(j)) = self.view3d.ui(
-                                ui,
-                                &scene,
-                                frame,
-                                &self.selected,
-                                self.renderer.as_mut(),
-                            ) {
-                                self.toggle_marker(j);
-                            }
-                        } else {
-                            self.plot.ui(ui, &scene, &self.selected, self.time_s);
-                        }
-                        self.scene = Some(scene);
-                    }
-                    None => {
-                        ui.centered_and_justified(|ui| {
-                            ui.label(if self.busy() {
-                                "Working…"
+        let central = egui::Frame::central_panel(root.style()).fill(egui::Color32::TRANSPARENT);
+        egui::CentralPanel::default()
+            .frame(central)
+            .show(root, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
+                    ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
+                    ui.selectable_value(&mut self.tab, Tab::Log, "Log");
+                });
+                ui.separator();
+                if self.tab != Tab::Log {
+                    self.time_controls(ui);
+                }
+                self.view_rect = Some(ui.available_rect_before_wrap());
+                match self.tab {
+                    Tab::Log => self.log_tab(ui),
+                    tab => match self.scene.take() {
+                        Some(scene) => {
+                            let frame = scene.frame_at(self.time_s);
+                            if tab == Tab::View3d {
+                                if let Some(View3dCommand::ToggleMarker(j)) = self.view3d.ui(
+                                    ui,
+                                    &scene,
+                                    frame,
+                                    &self.selected,
+                                    self.renderer.as_mut(),
+                                ) {
+                                    self.toggle_marker(j);
+                                }
                             } else {
-                                "No result yet: File > Open demo (Ctrl+D)"
+                                self.plot.ui(ui, &scene, &self.selected, self.time_s);
+                            }
+                            self.scene = Some(scene);
+                        }
+                        None => {
+                            ui.centered_and_justified(|ui| {
+                                ui.label(if self.busy() {
+                                    "Working…"
+                                } else {
+                                    "No result yet: File > Open demo (Ctrl+D)"
+                                });
                             });
-                        });
-                    }
-                },
-            }
-        });
+                        }
+                    },
+                }
+            });
         self.windows(ctx);
     }
 
@@ -752,18 +768,32 @@ impl OscilensApp {
 }
 
 impl eframe::App for OscilensApp {
+    /// The panel colour: the panels themselves are transparent.
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         if self.renderer.is_none()
             && let Some(render_state) = frame.wgpu_render_state()
         {
             self.renderer = Some(render3d::Renderer3d::new(render_state));
         }
+        if let Some(stats) = &mut self.frame_stats {
+            let tab = match self.tab {
+                Tab::View3d => "3d",
+                Tab::TimeHistories => "plot",
+                Tab::Log => "log",
+            };
+            stats.frame(self.worker.is_some(), tab);
+            ui.ctx().request_repaint();
+        }
         OscilensApp::ui(self, ui);
     }
 }
 
-/// Opens the workbench window with the demo.
-pub fn run() -> eframe::Result {
+/// Opens the workbench window with a session file, or with the demo.
+pub fn run(session: Option<PathBuf>) -> eframe::Result {
     let options = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
         viewport: egui::ViewportBuilder::default()
@@ -774,9 +804,13 @@ pub fn run() -> eframe::Result {
     eframe::run_native(
         "Oscilens",
         options,
-        Box::new(|cc| {
-            let mut app = OscilensApp::new(true);
-            app.open_demo(&cc.egui_ctx);
+        Box::new(move |cc| {
+            let mut app = OscilensApp::new(session.is_none());
+            app.frame_stats = frame_stats::FrameStats::from_env();
+            match session {
+                Some(path) => app.open_session(&cc.egui_ctx, &path),
+                None => app.open_demo(&cc.egui_ctx),
+            }
             Ok(Box::new(app))
         }),
     )

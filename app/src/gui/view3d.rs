@@ -162,12 +162,7 @@ impl View3dPanel {
             // Draw every frame of the trajectories once the camera rests.
             ui.ctx().request_repaint();
         }
-        painter.image(
-            rendered.texture,
-            rect,
-            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
-            Color32::WHITE,
-        );
+        painter.add(rendered.callback);
         self.draw_labels(&painter, &camera, scene, frame, selected, visuals);
         draw_colour_bar(
             &painter,

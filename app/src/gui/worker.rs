@@ -1,9 +1,14 @@
 //! The background worker: runs one pipeline job at a time on its own thread and
 //! reports progress, the result or the error over a channel. The UI thread only polls.
+//!
+//! The job's parallel work runs on a thread pool of its own whose threads have a lower
+//! scheduling priority than the UI (nice +10 on Linux): it uses every core while the
+//! UI is idle, and yields them while the UI (and a software rasteriser's threads)
+//! draws a frame.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use oscilens_core::pipeline::session::{Processed, Session, process};
@@ -78,7 +83,10 @@ impl Worker {
             repaint: Box::new(repaint),
         };
         std::thread::spawn(move || {
-            let result = process(&session, None, &progress).map_err(|e| error_chain(&e));
+            lower_priority();
+            let result = worker_pool()
+                .install(|| process(&session, None, &progress))
+                .map_err(|e| error_chain(&e));
             let _ = sender.send(WorkerMessage::Done(Box::new(result)));
             (progress.repaint)();
         });
@@ -112,6 +120,42 @@ impl Worker {
             }
         }
         None
+    }
+}
+
+/// Niceness of the worker's threads (0 is the UI's; 19 the lowest).
+const WORKER_NICE: i32 = 10;
+
+/// The worker's thread pool: one thread per core, at [`WORKER_NICE`].
+fn worker_pool() -> &'static rayon::ThreadPool {
+    static POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("oscilens-worker-{i}"))
+            .start_handler(|_| lower_priority())
+            .build()
+            .unwrap_or_else(|_| {
+                // Without a pool of its own the job runs on the calling thread.
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .use_current_thread()
+                    .build()
+                    .expect("a single-thread pool on the current thread")
+            })
+    })
+}
+
+/// Lowers the calling thread's scheduling priority to [`WORKER_NICE`] (Linux; a no-op
+/// elsewhere, and when the system refuses).
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority only reads its arguments; gettid names the calling thread.
+    unsafe {
+        let _ = libc::setpriority(
+            libc::PRIO_PROCESS,
+            libc::gettid() as libc::id_t,
+            WORKER_NICE,
+        );
     }
 }
 

@@ -1,6 +1,8 @@
 //! The 3-D view's wgpu pipeline. egui's render pass has no depth buffer, so the view
-//! renders into its own offscreen colour texture with a depth attachment, and egui
-//! shows that texture as an image.
+//! renders into its own offscreen colour texture with a depth attachment; a paint
+//! callback then copies that texture into egui's render pass at the view's place (an
+//! opaque copy: in a software rasteriser an egui image, which blends, costs several
+//! times more per pixel).
 //!
 //! The trajectories (one vertex per marker and frame: 300,000 for 30 markers × 10,000
 //! frames) are uploaded once per scene and drawn into a cached layer (colour and
@@ -17,9 +19,9 @@ mod buffers;
 pub mod geometry;
 mod target;
 
-use eframe::egui_wgpu::RenderState;
+use eframe::egui_wgpu::{self, RenderState};
 use eframe::wgpu;
-use egui::{Color32, TextureId};
+use egui::Color32;
 
 use super::orbit::OrbitCamera;
 use super::scene::Scene;
@@ -56,10 +58,10 @@ pub struct ViewParams<'a> {
 }
 
 /// What a call of [`Renderer3d::render`] drew.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rendered {
-    /// The egui texture that shows the frame.
-    pub texture: TextureId,
+    /// Copies the frame into egui's render pass: add it to the painter at the view's
+    /// rectangle.
+    pub callback: egui::PaintCallback,
     /// The trajectories were drawn from one block of frames in every k (the camera
     /// moved): render again once it rests to draw every frame.
     pub coarse: bool,
@@ -118,7 +120,8 @@ pub struct Renderer3d {
     markers: Option<wgpu::Buffer>,
     marker_count: u32,
     target: Option<Target>,
-    texture_id: Option<TextureId>,
+    blit_pipeline: wgpu::RenderPipeline,
+    blit_layout: wgpu::BindGroupLayout,
     /// The layer drawn last and whether from every frame.
     layer: Option<(LayerKey, bool)>,
     /// Draw one block of frames in every k while the camera moves (default). Off, every
@@ -282,6 +285,7 @@ impl Renderer3d {
             depth_value: false,
             composite: true,
         });
+        let (blit_pipeline, blit_layout) = blit_pipeline(render_state);
         Self {
             render_state: render_state.clone(),
             layer_pipeline,
@@ -297,15 +301,16 @@ impl Renderer3d {
             markers: None,
             marker_count: 0,
             target: None,
-            texture_id: None,
+            blit_pipeline,
+            blit_layout,
             layer: None,
             coarse_while_moving: true,
         }
     }
 
-    /// Renders one frame of the view into the offscreen texture and returns the egui
-    /// texture that shows it. The work is submitted to the queue before egui's own, so
-    /// the image is complete when egui draws it.
+    /// Renders one frame of the view into the offscreen texture and returns the paint
+    /// callback that shows it. The work is submitted to the queue before egui's own, so
+    /// the image is complete when egui copies it.
     pub fn render(&mut self, scene: &Scene, view: &ViewParams) -> Rendered {
         let rs = self.render_state.clone();
         let (device, queue) = (&rs.device, &rs.queue);
@@ -314,7 +319,7 @@ impl Renderer3d {
             ((rect.width() * view.pixels_per_point).round() as u32).clamp(1, 8192),
             ((rect.height() * view.pixels_per_point).round() as u32).clamp(1, 8192),
         ];
-        let texture = self.ensure_target(size);
+        self.ensure_target(size);
         self.upload_trajectories(scene);
         let overlay = geometry::overlay_lines(scene, view.frame, view.line_colour);
         write_growing(
@@ -414,7 +419,13 @@ impl Renderer3d {
         }
         queue.submit([encoder.finish()]);
         Rendered {
-            texture,
+            callback: egui_wgpu::Callback::new_paint_callback(
+                rect,
+                Blit {
+                    pipeline: self.blit_pipeline.clone(),
+                    bind_group: target.blit_bind_group.clone(),
+                },
+            ),
             coarse: self.layer.as_ref().is_some_and(|(_, all)| !all),
         }
     }
@@ -441,29 +452,17 @@ impl Renderer3d {
         self.layer = None;
     }
 
-    /// Creates the target for `size` (pixels) when it changed; returns its egui texture.
-    fn ensure_target(&mut self, size: [u32; 2]) -> TextureId {
-        let device = &self.render_state.device;
+    /// Creates the target for `size` (pixels) when it changed.
+    fn ensure_target(&mut self, size: [u32; 2]) {
         if self.target.as_ref().map(|t| t.size) != Some(size) {
-            let target = Target::new(device, size, &self.layer_layout);
-            let mut renderer = self.render_state.renderer.write();
-            let filter = wgpu::FilterMode::Linear;
-            match self.texture_id {
-                Some(id) => renderer.update_egui_texture_from_wgpu_texture(
-                    device,
-                    &target.colour_view,
-                    filter,
-                    id,
-                ),
-                None => {
-                    self.texture_id =
-                        Some(renderer.register_native_texture(device, &target.colour_view, filter))
-                }
-            }
-            self.target = Some(target);
+            self.target = Some(Target::new(
+                &self.render_state.device,
+                size,
+                &self.layer_layout,
+                &self.blit_layout,
+            ));
             self.layer = None;
         }
-        self.texture_id.expect("registered above")
     }
 
     /// Reads the last rendered frame back: width, height and RGBA bytes (sRGB-encoded),
@@ -480,12 +479,65 @@ impl Renderer3d {
     }
 }
 
-impl Drop for Renderer3d {
-    fn drop(&mut self) {
-        if let Some(id) = self.texture_id {
-            self.render_state.renderer.write().free_texture(&id);
-        }
+/// Copies the finished frame into egui's render pass.
+struct Blit {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+impl egui_wgpu::CallbackTrait for Blit {
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        render_pass: &mut wgpu::RenderPass<'static>,
+        _resources: &egui_wgpu::CallbackResources,
+    ) {
+        render_pass.set_pipeline(&self.pipeline);
+        render_pass.set_bind_group(0, &self.bind_group, &[]);
+        render_pass.draw(0..3, 0..1);
     }
+}
+
+/// The pipeline of [`Blit`], for egui's render pass (its target format, one sample,
+/// no depth: eframe's defaults and egui_kittest's) and its bind group layout.
+fn blit_pipeline(render_state: &RenderState) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+    let device = &render_state.device;
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("oscilens view3d blit shader"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("blit.wgsl").into()),
+    });
+    let layout = Target::blit_layout(device);
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("oscilens view3d blit layout"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("oscilens view3d blit"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &shader,
+            entry_point: Some("vs_blit"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &shader,
+            entry_point: Some("fs_blit"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: render_state.target_format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    (pipeline, layout)
 }
 
 /// A render pass into `colour` (cleared to the background), `depth_value` (the depth

@@ -161,3 +161,4 @@ fn fs_composite(@builtin(position) position: vec4<f32>) -> CompositeOut {
     out.depth = unpack_depth(textureLoad(layer_depth, texel, 0));
     return out;
 }
+

@@ -1,4 +1,5 @@
-//! The offscreen textures of one view size: the frame (colour shown by egui, depth)
+//! The offscreen textures of one view size: the frame (colour copied into egui's pass,
+//! depth)
 //! and the cached trajectory layer (colour, depth, and the depth again packed into
 //! a colour that the composite pass reads back into each frame).
 
@@ -7,7 +8,7 @@ use std::time::Duration;
 
 use eframe::wgpu;
 
-/// Colour format: sRGB-encoded RGBA8, as egui expects of the textures it shows.
+/// Colour format: sRGB-encoded RGBA8, as egui's own colours.
 pub const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// Depth format.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -20,7 +21,7 @@ const READ_BACK_TIMEOUT: Duration = Duration::from_secs(10);
 pub struct Target {
     /// Width and height (pixels).
     pub size: [u32; 2],
-    /// The frame's colour, shown by egui.
+    /// The frame's colour, copied into egui's render pass.
     pub colour: wgpu::Texture,
     /// View of [`Target::colour`].
     pub colour_view: wgpu::TextureView,
@@ -34,14 +35,18 @@ pub struct Target {
     pub layer_depth_value_view: wgpu::TextureView,
     /// Binds the layer for the composite pass.
     pub layer_bind_group: wgpu::BindGroup,
+    /// Binds the frame's colour for the copy into egui's render pass.
+    pub blit_bind_group: wgpu::BindGroup,
 }
 
 impl Target {
-    /// Creates the textures; `layer_layout` is the composite pass's bind group layout.
+    /// Creates the textures; the layouts are those of [`Target::layer_layout`] and
+    /// [`Target::blit_layout`].
     pub fn new(
         device: &wgpu::Device,
         size: [u32; 2],
         layer_layout: &wgpu::BindGroupLayout,
+        blit_layout: &wgpu::BindGroupLayout,
     ) -> Self {
         let texture = |label, format, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -100,36 +105,41 @@ impl Target {
                 },
             ],
         });
+        let colour_view = colour.create_view(&Default::default());
+        let blit_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("oscilens view3d blit"),
+            layout: blit_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&colour_view),
+            }],
+        });
         Self {
             size,
-            colour_view: colour.create_view(&Default::default()),
+            colour_view,
             colour,
             depth_view,
             layer_colour_view,
             layer_depth_view,
             layer_depth_value_view,
             layer_bind_group,
+            blit_bind_group,
         }
+    }
+
+    /// The bind group layout of the copy into egui's pass: the frame's colour.
+    pub fn blit_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+        device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("oscilens view3d blit layout"),
+            entries: &[texture_entry(0)],
+        })
     }
 
     /// The bind group layout of the composite pass: the layer's colour and depth.
     pub fn layer_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-        let entry = |binding, sample_type| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Texture {
-                sample_type,
-                view_dimension: wgpu::TextureViewDimension::D2,
-                multisampled: false,
-            },
-            count: None,
-        };
         device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("oscilens view3d layer layout"),
-            entries: &[
-                entry(0, wgpu::TextureSampleType::Float { filterable: false }),
-                entry(1, wgpu::TextureSampleType::Float { filterable: false }),
-            ],
+            entries: &[texture_entry(0), texture_entry(1)],
         })
     }
 
@@ -190,5 +200,19 @@ impl Target {
             submission_index: None,
             timeout: Some(READ_BACK_TIMEOUT),
         });
+    }
+}
+
+/// A 2-D float texture read with `textureLoad` by a fragment shader.
+fn texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        count: None,
     }
 }
