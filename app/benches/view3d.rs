@@ -107,10 +107,14 @@ fn pipeline_alone(scene: &Scene, motion: Motion, what: &str) {
             },
         );
         renderer.wait();
+        if i == 0 && matches!(motion, Motion::Play) {
+            // Let the first (coarse) layer settle into the full one.
+            std::thread::sleep(oscilens_app::gui::render3d::SETTLE);
+        }
         // The first frames upload the trajectories and fill the layer.
         if i >= 2 {
             times.push(t.elapsed());
-            coarse += rendered.coarse as usize;
+            coarse += rendered.refine_in.is_some() as usize;
         } else if i == 0 && matches!(motion, Motion::OrbitAllVertices) {
             println!(
                 "adapter: {} ({:?}); first frame, with the upload of 300,000 vertices: {:.1} ms",

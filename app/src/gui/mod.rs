@@ -785,7 +785,8 @@ impl eframe::App for OscilensApp {
                 Tab::TimeHistories => "plot",
                 Tab::Log => "log",
             };
-            stats.frame(self.worker.is_some(), tab);
+            let dragging = ui.input(|i| i.pointer.any_down());
+            stats.frame(self.worker.is_some(), tab, dragging);
             ui.ctx().request_repaint();
         }
         OscilensApp::ui(self, ui);

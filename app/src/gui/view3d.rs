@@ -158,9 +158,9 @@ impl View3dPanel {
                 ring_colour: visuals.selection.stroke.color,
             },
         );
-        if rendered.coarse {
+        if let Some(delay) = rendered.refine_in {
             // Draw every frame of the trajectories once the camera rests.
-            ui.ctx().request_repaint();
+            ui.ctx().request_repaint_after(delay);
         }
         painter.add(rendered.callback);
         self.draw_labels(&painter, &camera, scene, frame, selected, visuals);

@@ -10,7 +10,7 @@
 //! Each frame copies the layer in with its depth, then draws the overlay lines and the
 //! markers at the time cursor, so playing and scrubbing cost little. While the camera
 //! moves the layer is drawn from one block of frames in every k (at most
-//! [`COARSE_VERTICES`] vertices); the first still frame draws every frame again. A
+//! [`COARSE_VERTICES`] vertices); once it has rested for [`SETTLE`], from every frame. A
 //! software rasteriser (llvmpipe) spends about 0.1 µs per segment plus the cost of each
 //! line pixel, too much for 300,000 segments in every frame of an orbit. World frame:
 //! the nominal grid's, mm.
@@ -18,6 +18,8 @@
 mod buffers;
 pub mod geometry;
 mod target;
+
+use std::time::{Duration, Instant};
 
 use eframe::egui_wgpu::{self, RenderState};
 use eframe::wgpu;
@@ -62,10 +64,14 @@ pub struct Rendered {
     /// Copies the frame into egui's render pass: add it to the painter at the view's
     /// rectangle.
     pub callback: egui::PaintCallback,
-    /// The trajectories were drawn from one block of frames in every k (the camera
-    /// moved): render again once it rests to draw every frame.
-    pub coarse: bool,
+    /// The trajectories are drawn from one block of frames in every k (the camera
+    /// moved): render again after this long to draw every frame, if it rests.
+    pub refine_in: Option<Duration>,
 }
+
+/// How long the camera must rest before the trajectories are drawn from every frame
+/// again (a drag pauses for a frame or two between mouse events).
+pub const SETTLE: Duration = Duration::from_millis(250);
 
 /// Uniforms, laid out as `Uniforms` in shader.wgsl.
 #[repr(C)]
@@ -122,8 +128,8 @@ pub struct Renderer3d {
     target: Option<Target>,
     blit_pipeline: wgpu::RenderPipeline,
     blit_layout: wgpu::BindGroupLayout,
-    /// The layer drawn last and whether from every frame.
-    layer: Option<(LayerKey, bool)>,
+    /// The layer drawn last, whether from every frame, and when its key last changed.
+    layer: Option<(LayerKey, bool, Instant)>,
     /// Draw one block of frames in every k while the camera moves (default). Off, every
     /// frame of an orbit redraws all trajectory vertices.
     pub coarse_while_moving: bool,
@@ -363,10 +369,13 @@ impl Renderer3d {
             background: view.background,
             show_trajectories: view.show_trajectories,
         };
-        // Every frame when the layer is coarse and the camera rests, or the camera
-        // cannot move faster than it draws; one block in every k while it moves.
+        // Every frame once a coarse layer's camera has rested for SETTLE, or when the
+        // camera cannot move faster than it draws; one block in every k while it moves.
+        let now = Instant::now();
         let redraw = match &self.layer {
-            Some((k, all)) if *k == key => (!all).then_some(true),
+            Some((k, all, changed)) if *k == key => {
+                (!all && now.duration_since(*changed) >= SETTLE).then_some(true)
+            }
             _ => Some(!self.coarse_while_moving || self.trajectories.stride <= 1),
         };
 
@@ -393,7 +402,11 @@ impl Renderer3d {
                 indices.draw(&mut pass, &self.trajectories.vertices);
             }
             drop(pass);
-            self.layer = Some((key, all));
+            let changed = match &self.layer {
+                Some((k, _, changed)) if *k == key => *changed,
+                _ => now,
+            };
+            self.layer = Some((key, all, changed));
         }
         {
             let mut pass = begin_pass(
@@ -426,7 +439,12 @@ impl Renderer3d {
                     bind_group: target.blit_bind_group.clone(),
                 },
             ),
-            coarse: self.layer.as_ref().is_some_and(|(_, all)| !all),
+            refine_in: match &self.layer {
+                Some((_, false, changed)) => {
+                    Some(SETTLE.saturating_sub(now.duration_since(*changed)))
+                }
+                _ => None,
+            },
         }
     }
 
