@@ -173,10 +173,17 @@ fn session_saves_and_reopens_with_the_same_state() {
     harness.state_mut().view3d.magnification = 50.0;
     let path =
         std::env::temp_dir().join(format!("oscilens-gui-session-{}.json", std::process::id()));
+    let recent_file =
+        std::env::temp_dir().join(format!("oscilens-gui-recent-{}.json", std::process::id()));
+    harness.state_mut().remember_recent_in(recent_file.clone());
     harness.state_mut().save_session(&path);
     assert!(path.is_file());
 
+    // A later run remembers the session among the recent ones.
     let mut reopened = self::harness();
+    reopened.state_mut().remember_recent_in(recent_file.clone());
+    assert_eq!(reopened.state().recent, vec![path.clone()]);
+    std::fs::remove_file(&recent_file).unwrap();
     let ctx = reopened.ctx.clone();
     reopened.state_mut().open_session(&ctx, &path);
     wait_for_worker(&mut reopened);

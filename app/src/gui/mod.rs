@@ -9,6 +9,7 @@ pub mod colour_map;
 pub mod frame_stats;
 pub mod orbit;
 mod png_export;
+pub mod recent;
 pub mod render3d;
 pub mod scene;
 pub mod time_plot;
@@ -71,6 +72,8 @@ pub struct OscilensApp {
     pub session_path: Option<PathBuf>,
     /// Recently used session files.
     pub recent: Vec<PathBuf>,
+    /// Where the recent sessions are remembered across runs (None: not remembered).
+    pub recent_file: Option<PathBuf>,
     /// The prepared result, once a job finished.
     pub scene: Option<Scene>,
     /// The last result as the pipeline returned it (for export).
@@ -117,6 +120,7 @@ impl OscilensApp {
             session: Session::default(),
             session_path: None,
             recent: Vec::new(),
+            recent_file: None,
             scene: None,
             result: None,
             worker: None,
@@ -222,9 +226,35 @@ impl OscilensApp {
     }
 
     fn remember(&mut self, path: &Path) {
-        self.recent.retain(|p| p != path);
-        self.recent.insert(0, path.to_path_buf());
+        let path = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        self.recent.retain(|p| *p != path);
+        self.recent.insert(0, path);
         self.recent.truncate(MAX_RECENT);
+        if let Some(file) = &self.recent_file
+            && let Err(e) = recent::save(file, &self.recent)
+        {
+            self.log(true, format!("recent sessions not remembered: {e}"));
+        }
+    }
+
+    /// Remembers recent sessions in `file` across runs, starting from its list.
+    pub fn remember_recent_in(&mut self, file: PathBuf) {
+        match recent::load(&file) {
+            Ok(list) => self.recent = list,
+            Err(e) => self.log(true, format!("recent sessions: {e}")),
+        }
+        self.recent_file = Some(file);
+    }
+
+    /// A new, empty session; the window's resources and the recent list stay.
+    pub fn new_session(&mut self) {
+        let mut fresh = Self::new(false);
+        fresh.recent = std::mem::take(&mut self.recent);
+        fresh.recent_file = self.recent_file.take();
+        fresh.renderer = self.renderer.take();
+        fresh.frame_stats = self.frame_stats.take();
+        fresh.session.view.dark = self.session.view.dark;
+        *self = fresh;
     }
 
     fn store_view(&mut self) {
@@ -507,10 +537,7 @@ impl OscilensApp {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
                 if ui.button("New").clicked() {
-                    *self = Self {
-                        recent: std::mem::take(&mut self.recent),
-                        ..Self::new(false)
-                    };
+                    self.new_session();
                     ui.close();
                 }
                 if ui
@@ -615,7 +642,13 @@ impl OscilensApp {
                         .desired_width(220.0)
                         .show_percentage(),
                 );
-                ui.label(format!("{:.1} s", s.started.elapsed().as_secs_f64()));
+                let eta = s.stage_eta_s().map_or(String::new(), |eta| {
+                    format!(", about {eta:.0} s left in this stage")
+                });
+                ui.label(format!(
+                    "{:.1} s elapsed{eta}",
+                    s.started.elapsed().as_secs_f64()
+                ));
                 cancel = ui.button("Cancel").clicked();
             } else if let Some(scene) = &self.scene {
                 ui.label(format!(
@@ -808,6 +841,9 @@ pub fn run(session: Option<PathBuf>) -> eframe::Result {
         Box::new(move |cc| {
             let mut app = OscilensApp::new(session.is_none());
             app.frame_stats = frame_stats::FrameStats::from_env();
+            if let Some(file) = recent::default_path() {
+                app.remember_recent_in(file);
+            }
             match session {
                 Some(path) => app.open_session(&cc.egui_ctx, &path),
                 None => app.open_demo(&cc.egui_ctx),

@@ -38,6 +38,21 @@ pub struct JobStatus {
     pub fraction: f64,
     /// When the job started.
     pub started: Instant,
+    /// When the current stage started.
+    pub stage_started: Instant,
+}
+
+impl JobStatus {
+    /// Estimated seconds left in the current stage, from its rate so far; None until
+    /// 2 % of it is done.
+    pub fn stage_eta_s(&self) -> Option<f64> {
+        eta_s(self.stage_started.elapsed().as_secs_f64(), self.fraction)
+    }
+}
+
+/// Seconds left when `fraction` of the work took `elapsed_s`; None below 2 %.
+pub fn eta_s(elapsed_s: f64, fraction: f64) -> Option<f64> {
+    (fraction >= 0.02 && fraction <= 1.0).then(|| elapsed_s * (1.0 - fraction) / fraction)
 }
 
 /// Sends progress over the channel and reads the cancel flag.
@@ -95,6 +110,7 @@ impl Worker {
             stage: "starting".into(),
             fraction: 0.0,
             started: Instant::now(),
+            stage_started: Instant::now(),
         };
         Self {
             receiver,
@@ -113,6 +129,9 @@ impl Worker {
         while let Ok(message) = self.receiver.try_recv() {
             match message {
                 WorkerMessage::Progress { stage, fraction } => {
+                    if stage != self.status.stage {
+                        self.status.stage_started = Instant::now();
+                    }
                     self.status.stage = stage;
                     self.status.fraction = fraction;
                 }
@@ -169,4 +188,17 @@ pub fn error_chain(e: &dyn std::error::Error) -> String {
         source = s.source();
     }
     text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eta_from_the_rate_so_far() {
+        assert_eq!(eta_s(10.0, 0.25), Some(30.0));
+        assert_eq!(eta_s(4.0, 1.0), Some(0.0));
+        assert_eq!(eta_s(1.0, 0.01), None);
+        assert_eq!(eta_s(1.0, f64::NAN), None);
+    }
 }
