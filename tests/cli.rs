@@ -293,3 +293,73 @@ fn process_runs_a_saved_session_like_the_workbench() {
     );
     assert_eq!(s["frames"], 40);
 }
+
+#[test]
+fn synth_frames_writes_png_frames_truth_and_corners() {
+    let dir = temp_dir("frames");
+    let d = dir.to_str().unwrap();
+    let out = oscilens(&[
+        "synth",
+        "frames",
+        "--out",
+        d,
+        "--frames",
+        "3",
+        "--cameras",
+        "2",
+        "--clutter",
+        "4",
+        "--occlude",
+        "5:1:1:0.5",
+        "--bits",
+        "16",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for cam in ["cam1", "cam2"] {
+        for f in 0..3 {
+            let png = std::fs::read(dir.join(cam).join(format!("frame_{f:06}.png"))).unwrap();
+            assert_eq!(&png[1..4], b"PNG");
+            assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 640);
+            assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 480);
+            assert_eq!(png[24], 16, "bit depth");
+        }
+    }
+    let corners = read_json(&dir.join("corners.json"));
+    assert_eq!(corners["markers"], serde_json::json!([0, 2, 29, 27]));
+    let cam1 = corners["cameras"]["cam1"].as_array().unwrap();
+    assert_eq!(cam1.len(), 4);
+    assert!(
+        cam1.iter()
+            .all(|p| (0.0..640.0).contains(&p[0].as_f64().unwrap()))
+    );
+    assert_eq!(
+        header(&dir.join("truth.csv")),
+        "frame,t_s,marker,x_mm,y_mm,z_mm"
+    );
+    assert!(
+        read_json(&dir.join("rig.json"))["cameras"][0]
+            .get("pose")
+            .is_none()
+    );
+
+    for (args, expected) in [
+        (vec!["--bits", "12"], "--bits 12: must be 8 or 16"),
+        (
+            vec!["--occlude", "5:1"],
+            "expected MARKER:FIRST_FRAME:FRAMES",
+        ),
+        (vec!["--occlude", "99:0:1"], "marker 99 of 30"),
+        (vec!["--preset", "plate"], "unknown preset"),
+    ] {
+        let mut all = vec!["synth", "frames", "--out", d, "--frames", "1"];
+        all.extend(args);
+        let out = oscilens(&all);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{err}");
+    }
+}

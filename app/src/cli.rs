@@ -1,4 +1,4 @@
-//! Subcommands: `synth tracks`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
+//! Subcommands: `synth tracks`, `synth frames`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -8,11 +8,14 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use oscilens_core::bundle::models::BalModel;
 use oscilens_core::bundle::{self, BundleOptions};
+use oscilens_core::imgproc::BitDepth;
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
+use oscilens_core::pipeline::frames::write_synthetic_frames;
 use oscilens_core::pipeline::session::{Session, process};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
 use oscilens_core::progress::Progress;
 use oscilens_core::rig::Rig;
+use oscilens_core::synth::render::{Occlusion, RenderOptions};
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
 use oscilens_core::tracks::Tracks2d;
 
@@ -66,6 +69,55 @@ struct ProcessArgs {
 enum SynthCommand {
     /// Writes rig.json, tracks2d.csv and truth.csv of a synthetic beam rig.
     Tracks(SynthTracksArgs),
+    /// Renders the frames every camera of the synthetic rig records: rig.json,
+    /// truth.csv, corners.json and <camera>/frame_NNNNNN.png.
+    Frames(SynthFramesArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SynthFramesArgs {
+    /// Preset: beam-mode1 or beam-mode2.
+    #[arg(long, default_value = "beam-mode1")]
+    preset: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of frames.
+    #[arg(long, default_value_t = 100)]
+    frames: usize,
+    /// Number of cameras.
+    #[arg(long, default_value_t = SynthOptions::default().cameras)]
+    cameras: usize,
+    /// Marker rows along the beam (1–10).
+    #[arg(long, default_value_t = SynthOptions::default().rows)]
+    rows: usize,
+    /// Marker diameter (mm); default the rig's (5 mm).
+    #[arg(long)]
+    marker_diameter_mm: Option<f64>,
+    /// Gaussian noise σ (grey levels of the output depth).
+    #[arg(long, default_value_t = RenderOptions::default().noise)]
+    noise: f64,
+    /// Shot noise: grey levels per photo-electron (0 = none).
+    #[arg(long, default_value_t = 0.0)]
+    shot_gain: f64,
+    /// Gaussian blur σ (px).
+    #[arg(long, default_value_t = 0.0)]
+    blur_px: f64,
+    /// Illumination change from the left to the right edge (fraction).
+    #[arg(long, default_value_t = 0.0)]
+    gradient: f64,
+    /// Spurious bright spots per frame.
+    #[arg(long, default_value_t = 0)]
+    clutter: usize,
+    /// Occlude a marker: MARKER:FIRST_FRAME:FRAMES[:FRACTION of its diameter, 1 = all].
+    #[arg(long)]
+    occlude: Option<String>,
+    /// Bits per sample: 8 or 16.
+    #[arg(long, default_value_t = 8)]
+    bits: u32,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = SynthOptions::default().seed)]
+    seed: u64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -173,6 +225,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth {
             what: SynthCommand::Tracks(a),
         } => synth_tracks(a),
+        Command::Synth {
+            what: SynthCommand::Frames(a),
+        } => synth_frames(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
@@ -188,15 +243,88 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
-    let Some(preset) = Preset::from_name(&a.preset) else {
+fn preset(name: &str) -> anyhow::Result<Preset> {
+    Preset::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
-        bail!(
-            "unknown preset {:?}; the presets are {}",
-            a.preset,
+        anyhow::anyhow!(
+            "unknown preset {name:?}; the presets are {}",
             names.join(", ")
-        );
+        )
+    })
+}
+
+/// `MARKER:FIRST_FRAME:FRAMES[:FRACTION]`.
+fn parse_occlusion(text: &str) -> anyhow::Result<Occlusion> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let bad =
+        || anyhow::anyhow!("--occlude {text:?}: expected MARKER:FIRST_FRAME:FRAMES[:FRACTION]");
+    if !(3..=4).contains(&parts.len()) {
+        return Err(bad());
+    }
+    let int = |s: &str| s.trim().parse::<usize>().map_err(|_| bad());
+    let fraction = match parts.get(3) {
+        Some(f) => f.trim().parse::<f64>().map_err(|_| bad())?,
+        None => 1.0,
     };
+    if !(fraction > 0.0 && fraction <= 1.0) {
+        bail!("--occlude {text:?}: the fraction must be in (0, 1]");
+    }
+    Ok(Occlusion {
+        marker: int(parts[0])?,
+        first_frame: int(parts[1])?,
+        frames: int(parts[2])?,
+        fraction,
+    })
+}
+
+fn synth_frames(a: SynthFramesArgs) -> anyhow::Result<()> {
+    let rec = synthesize(&SynthOptions {
+        preset: preset(&a.preset)?,
+        frames: a.frames,
+        cameras: a.cameras,
+        rows: a.rows,
+        ..SynthOptions::default()
+    })?;
+    let depth = match a.bits {
+        8 => BitDepth::Eight,
+        16 => BitDepth::Sixteen,
+        b => bail!("--bits {b}: must be 8 or 16"),
+    };
+    let occlusion = a.occlude.as_deref().map(parse_occlusion).transpose()?;
+    if let Some(o) = occlusion
+        && o.marker >= rec.rig.grid.markers()
+    {
+        bail!(
+            "--occlude: marker {} of {}",
+            o.marker,
+            rec.rig.grid.markers()
+        );
+    }
+    let options = RenderOptions {
+        marker_diameter_mm: a.marker_diameter_mm,
+        noise: a.noise,
+        shot_gain: a.shot_gain,
+        blur_px: a.blur_px,
+        gradient: a.gradient,
+        clutter: a.clutter,
+        occlusion,
+        depth,
+        seed: a.seed,
+        ..RenderOptions::default()
+    };
+    write_synthetic_frames(&rec, &options, &a.out, &StderrProgress::new())?;
+    println!(
+        "wrote {} frames of {} markers by {} cameras to {}",
+        a.frames,
+        rec.rig.grid.markers(),
+        a.cameras,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
+    let preset = preset(&a.preset)?;
     let opts = SynthOptions {
         preset,
         frames: a.frames,

@@ -12,6 +12,7 @@ pub mod bundle;
 pub mod camera;
 pub mod evaluate;
 pub mod geometry;
+pub mod imgproc;
 pub mod lsq;
 pub mod pipeline;
 pub mod progress;

@@ -3,6 +3,7 @@
 
 pub mod demo;
 pub mod files;
+pub mod frames;
 mod reconstruct;
 mod robust;
 pub mod session;
@@ -54,6 +55,9 @@ pub enum PipelineError {
     /// Synthesis options are bad.
     #[error(transparent)]
     Synth(#[from] SynthError),
+    /// A frame file cannot be read or written.
+    #[error(transparent)]
+    Image(#[from] crate::imgproc::ImageError),
     /// A result could not be written.
     #[error("{path}")]
     Io {

@@ -13,6 +13,8 @@
 //! Every random draw comes from a seeded ChaCha stream per purpose, so adding
 //! outliers does not change the noise or the dropped observations.
 
+pub mod render;
+
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

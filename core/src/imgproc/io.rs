@@ -1,0 +1,173 @@
+//! PNG frames in and out: grey (or colour, converted to grey with Rec. 601 weights),
+//! 8 or 16 bits per sample. Written atomically.
+
+use std::io::{BufReader, Cursor};
+use std::path::{Path, PathBuf};
+
+use super::GrayImage;
+use crate::report::write_atomic;
+
+/// Bits per sample of a frame file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BitDepth {
+    /// 0–255.
+    Eight,
+    /// 0–65535.
+    Sixteen,
+}
+
+impl BitDepth {
+    /// The largest grey level.
+    pub fn max_level(self) -> f32 {
+        match self {
+            BitDepth::Eight => 255.0,
+            BitDepth::Sixteen => 65535.0,
+        }
+    }
+}
+
+/// A frame file that cannot be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The file cannot be opened or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// The file is not a PNG this reader understands.
+    #[error("{path}: not a readable PNG: {what}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// Reads a PNG as grey levels of its own bit depth (palette and < 8-bit images are
+/// expanded to 8 bits; colour is converted to grey, alpha ignored).
+pub fn read_png(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
+    let io = |source| ImageError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let format = |what: String| ImageError::Format {
+        path: path.to_path_buf(),
+        what,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut decoder = png::Decoder::new(BufReader::new(file));
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder.read_info().map_err(|e| format(e.to_string()))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| format("image too large".into()))?;
+    let mut buf = vec![0; size];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format(e.to_string()))?;
+    let (w, h) = (info.width as usize, info.height as usize);
+    let channels = match info.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => return Err(format("palette not expanded".into())),
+    };
+    let depth = match info.bit_depth {
+        png::BitDepth::Sixteen => BitDepth::Sixteen,
+        png::BitDepth::Eight => BitDepth::Eight,
+        other => return Err(format(format!("{other:?}-bit samples after expansion"))),
+    };
+    let bytes_per_sample = if depth == BitDepth::Sixteen { 2 } else { 1 };
+    let sample = |i: usize| -> f32 {
+        if bytes_per_sample == 2 {
+            u16::from_be_bytes([buf[2 * i], buf[2 * i + 1]]) as f32
+        } else {
+            buf[i] as f32
+        }
+    };
+    let row = info.line_size / bytes_per_sample;
+    let image = GrayImage::from_fn(w, h, |x, y| {
+        let i = y * row + x * channels;
+        match channels {
+            1 | 2 => sample(i),
+            _ => 0.299 * sample(i) + 0.587 * sample(i + 1) + 0.114 * sample(i + 2),
+        }
+    });
+    Ok((image, depth))
+}
+
+/// Writes grey levels as a grey PNG of `depth`, rounding and clamping to its range.
+pub fn write_png(path: &Path, image: &GrayImage, depth: BitDepth) -> Result<(), ImageError> {
+    let format = |what: String| ImageError::Format {
+        path: path.to_path_buf(),
+        what,
+    };
+    let max = depth.max_level();
+    let mut samples = Vec::with_capacity(image.data().len() * 2);
+    for &v in image.data() {
+        let level = v.round().clamp(0.0, max);
+        match depth {
+            BitDepth::Eight => samples.push(level as u8),
+            BitDepth::Sixteen => samples.extend((level as u16).to_be_bytes()),
+        }
+    }
+    let mut bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(
+            Cursor::new(&mut bytes),
+            image.width() as u32,
+            image.height() as u32,
+        );
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(match depth {
+            BitDepth::Eight => png::BitDepth::Eight,
+            BitDepth::Sixteen => png::BitDepth::Sixteen,
+        });
+        encoder.set_compression(png::Compression::Fast);
+        let mut writer = encoder.write_header().map_err(|e| format(e.to_string()))?;
+        writer
+            .write_image_data(&samples)
+            .map_err(|e| format(e.to_string()))?;
+    }
+    write_atomic(path, &bytes).map_err(|source| ImageError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_at_8_and_16_bits_and_names_the_file_in_errors() {
+        let dir = std::env::temp_dir().join(format!("oscilens-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let img = GrayImage::from_fn(7, 5, |x, y| (x * 30 + y * 7) as f32 + 0.4);
+        for (depth, scale) in [(BitDepth::Eight, 1.0), (BitDepth::Sixteen, 250.0)] {
+            let scaled = GrayImage::from_fn(7, 5, |x, y| img.get(x, y) * scale);
+            let path = dir.join(format!("{depth:?}.png"));
+            write_png(&path, &scaled, depth).unwrap();
+            let (back, d) = read_png(&path).unwrap();
+            assert_eq!(d, depth);
+            for (a, b) in back.data().iter().zip(scaled.data()) {
+                assert_eq!(*a, b.round().min(depth.max_level()));
+            }
+        }
+        let bad = dir.join("bad.png");
+        std::fs::write(&bad, b"not a png").unwrap();
+        let e = read_png(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.png") && e.contains("not a readable PNG"),
+            "{e}"
+        );
+        let e = read_png(&dir.join("missing.png")).unwrap_err().to_string();
+        assert!(e.contains("missing.png"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,16 @@
+//! Grey images and the operations the trackers need: an owned image and borrowed views
+//! (`image`), bilinear and bicubic sampling (`sample`), PNG reading and writing at 8
+//! and 16 bits (`io`).
+//!
+//! Pixel convention, as everywhere in Oscilens: (0, 0) is the centre of the top-left
+//! pixel, x grows to the right and y downwards; pixel (i, j) covers
+//! [i − ½, i + ½] × [j − ½, j + ½]. Intensities are grey levels of the source bit
+//! depth, stored as f32.
+
+pub mod filter;
+pub mod image;
+pub mod io;
+pub mod sample;
+
+pub use image::{GrayImage, ImageView};
+pub use io::{BitDepth, ImageError, read_png, write_png};
