@@ -19,4 +19,5 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod synth;
+pub mod track;
 pub mod tracks;

@@ -52,7 +52,9 @@ impl JobStatus {
 
 /// Seconds left when `fraction` of the work took `elapsed_s`; None below 2 %.
 pub fn eta_s(elapsed_s: f64, fraction: f64) -> Option<f64> {
-    (0.02..=1.0).contains(&fraction).then(|| elapsed_s * (1.0 - fraction) / fraction)
+    (0.02..=1.0)
+        .contains(&fraction)
+        .then(|| elapsed_s * (1.0 - fraction) / fraction)
 }
 
 /// Sends progress over the channel and reads the cancel flag.

@@ -8,10 +8,12 @@
 //!
 //! Geometry: each marker is a disc of the nominal diameter in the plane through its
 //! true position parallel to the grid plane (world X–Y); the face is the nominal grid's
-//! rectangle plus a margin, at rest. Pixels map to plane points through a per-camera
-//! table of normalised coordinates at the pixel corners (exact undistortion, computed
-//! once) and the plane's homography; inside a pixel the map is interpolated
-//! bilinearly, far below 10⁻⁴ px of error for these lenses.
+//! rectangle plus a margin, deflected with the beam: its height z(x) follows the mean
+//! height of each marker row, interpolated (and extrapolated) linearly along the beam.
+//! Pixels map to plane points through a per-camera table of normalised coordinates at
+//! the pixel corners (exact undistortion, computed once) and the plane's homography (or
+//! the ray's intersection with the deflected face); inside a pixel the map is
+//! interpolated bilinearly, far below 10⁻⁴ px of error for these lenses.
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -201,11 +203,46 @@ fn contains_origin(c: &[Vector2<f64>; 4]) -> bool {
     s.iter().all(|v| *v >= 0.0) || s.iter().all(|v| *v <= 0.0)
 }
 
-/// One camera's fixed part: its corner table and the face layer.
+/// One camera's fixed part: its corner table.
 struct CameraLayer {
     camera: Camera,
     table: CornerTable,
-    face: GrayImage,
+}
+
+/// The deflected beam face: height z(x) interpolated linearly through `profile`
+/// (x, z) points sorted by x.
+struct Face {
+    profile: Vec<(f64, f64)>,
+}
+
+impl Face {
+    fn height(&self, x: f64) -> f64 {
+        let p = &self.profile;
+        if p.len() == 1 {
+            return p[0].1;
+        }
+        let k = p.partition_point(|q| q.0 < x).clamp(1, p.len() - 1);
+        let ((x0, z0), (x1, z1)) = (p[k - 1], p[k]);
+        z0 + (z1 - z0) * (x - x0) / (x1 - x0)
+    }
+
+    /// Where the ray from `origin` along `dir` meets the face surface: its (x, y).
+    fn hit(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<Vector2<f64>> {
+        if dir.z.abs() < 1e-12 {
+            return None;
+        }
+        let mut z = 0.0;
+        let mut point = Vector3::zeros();
+        for _ in 0..4 {
+            let t = (z - origin.z) / dir.z;
+            if !(t > 0.0) {
+                return None;
+            }
+            point = origin + dir * t;
+            z = self.height(point.x);
+        }
+        Some(point.xy())
+    }
 }
 
 /// Renders the frames of a rig with true poses.
@@ -214,6 +251,10 @@ pub struct FrameRenderer {
     radius_mm: f64,
     options: RenderOptions,
     scale: f32,
+    /// Face rectangle (grid x, y, mm).
+    face: (Vector2<f64>, Vector2<f64>),
+    /// Markers per row of the grid (rows along the beam's x).
+    cols: usize,
 }
 
 impl FrameRenderer {
@@ -264,19 +305,15 @@ impl FrameRenderer {
                 .ok_or_else(|| bad("rig", format!("camera {} has no pose", rc.name)))?;
             let (w, h) = (rc.width as usize, rc.height as usize);
             let table = CornerTable::new(&camera, w, h)?;
-            let face = face_layer(&camera, &table, lo, hi, &options, scale)
-                .ok_or_else(|| bad("rig", format!("camera {} sees the face edge-on", rc.name)))?;
-            layers.push(CameraLayer {
-                camera,
-                table,
-                face,
-            });
+            layers.push(CameraLayer { camera, table });
         }
         Ok(Self {
             layers,
             radius_mm: diameter / 2.0,
             options,
             scale,
+            face: (lo, hi),
+            cols: true_rig.grid.cols.max(1),
         })
     }
 
@@ -297,7 +334,7 @@ impl FrameRenderer {
         let layer = &self.layers[camera];
         let o = &self.options;
         let (w, h) = (layer.table.width, layer.table.height);
-        let mut img = layer.face.clone();
+        let mut img = self.face_layer(layer, markers);
         let marker_level = o.levels[2] * self.scale;
         for (j, p) in markers.iter().enumerate() {
             let Some(p) = p else { continue };
@@ -351,6 +388,105 @@ impl FrameRenderer {
         img
     }
 
+    /// The noise-free background and beam face of camera `camera` for the markers at
+    /// `markers` (the face deflects with them), without the markers: grey levels of
+    /// the output depth.
+    pub fn face(&self, camera: usize, markers: &[Option<Vector3<f64>>]) -> GrayImage {
+        self.face_layer(&self.layers[camera], markers)
+    }
+
+    /// The background with the beam face deflected like the markers' rows.
+    fn face_layer(&self, layer: &CameraLayer, markers: &[Option<Vector3<f64>>]) -> GrayImage {
+        let o = &self.options;
+        let (bg, face_level) = (o.levels[0] * self.scale, o.levels[1] * self.scale);
+        let mut profile: Vec<(f64, f64)> = markers
+            .chunks(self.cols)
+            .filter_map(|row| {
+                let seen: Vec<&Vector3<f64>> = row.iter().flatten().collect();
+                (!seen.is_empty()).then(|| {
+                    let n = seen.len() as f64;
+                    (
+                        seen.iter().map(|p| p.x).sum::<f64>() / n,
+                        seen.iter().map(|p| p.z).sum::<f64>() / n,
+                    )
+                })
+            })
+            .collect();
+        let (lo, hi) = self.face;
+        let table = &layer.table;
+        let mut img = GrayImage::filled(table.width, table.height, bg);
+        if profile.is_empty() {
+            return img;
+        }
+        profile.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let face = Face { profile };
+        // Pixel box of the face: its corners at the extreme heights, plus a margin.
+        let (zmin, zmax) = face
+            .profile
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        let (mut bmin, mut bmax) = (Vector2::repeat(f64::MAX), Vector2::repeat(f64::MIN));
+        for (x, y) in [(lo.x, lo.y), (hi.x, lo.y), (hi.x, hi.y), (lo.x, hi.y)] {
+            for z in [zmin - 1.0, zmax + 1.0] {
+                match layer.camera.project(&Vector3::new(x, y, z)) {
+                    Ok(px) => {
+                        bmin = bmin.inf(&px);
+                        bmax = bmax.sup(&px);
+                    }
+                    // The face reaches behind the camera: look at every pixel.
+                    Err(_) => {
+                        bmin = Vector2::repeat(f64::MIN);
+                        bmax = Vector2::repeat(f64::MAX);
+                    }
+                }
+            }
+        }
+        let (w, h) = (table.width as f64, table.height as f64);
+        let x0 = (bmin.x - 3.0).floor().clamp(0.0, w - 1.0) as usize;
+        let x1 = (bmax.x + 3.0).ceil().clamp(0.0, w - 1.0) as usize;
+        let y0 = (bmin.y - 3.0).floor().clamp(0.0, h - 1.0) as usize;
+        let y1 = (bmax.y + 3.0).ceil().clamp(0.0, h - 1.0) as usize;
+        let rt = layer.camera.pose.rotation.inverse();
+        let origin = layer.camera.pose.centre();
+        let hit = |n: Vector2<f64>| face.hit(&origin, &(rt * Vector3::new(n.x, n.y, 1.0)));
+        let inside = |p: Vector2<f64>| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y;
+        let whole = |c: &[Vector2<f64>; 4]| {
+            if c.iter().all(|p| inside(*p)) {
+                Some(1.0)
+            } else if c.iter().all(|p| p.x < lo.x)
+                || c.iter().all(|p| p.x > hi.x)
+                || c.iter().all(|p| p.y < lo.y)
+                || c.iter().all(|p| p.y > hi.y)
+            {
+                Some(0.0)
+            } else {
+                None
+            }
+        };
+        // Surface points at the pixel corners of the box.
+        let stride = x1 - x0 + 2;
+        let mut hits = Vec::with_capacity(stride * (y1 - y0 + 2));
+        for j in y0..=y1 + 1 {
+            for i in x0..=x1 + 1 {
+                hits.push(hit(table.corner(i, j)));
+            }
+        }
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let at = |i: usize, j: usize| hits[(j - y0) * stride + (i - x0)];
+                let corners = [at(x, y), at(x + 1, y), at(x + 1, y + 1), at(x, y + 1)];
+                let a = match corners {
+                    [Some(a), Some(b), Some(c), Some(d)] => {
+                        coverage(&[a, b, c, d], whole, inside, o.supersampling)
+                    }
+                    _ => 0.0,
+                };
+                img.set(x, y, bg * (1.0 - a) + face_level * a);
+            }
+        }
+        img
+    }
+
     fn draw_marker(
         &self,
         layer: &CameraLayer,
@@ -400,50 +536,6 @@ impl FrameRenderer {
             }
         }
     }
-}
-
-/// The background with the beam face (the rectangle lo–hi of the grid plane z = 0).
-fn face_layer(
-    camera: &Camera,
-    table: &CornerTable,
-    lo: Vector2<f64>,
-    hi: Vector2<f64>,
-    o: &RenderOptions,
-    scale: f32,
-) -> Option<GrayImage> {
-    let plane = PlaneMap::xy_plane(camera, &Vector3::zeros())?;
-    let inside = |p: Vector2<f64>| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y;
-    let whole = |c: &[Vector2<f64>; 4]| {
-        if c.iter().all(|p| inside(*p)) {
-            Some(1.0)
-        } else if c.iter().all(|p| p.x < lo.x)
-            || c.iter().all(|p| p.x > hi.x)
-            || c.iter().all(|p| p.y < lo.y)
-            || c.iter().all(|p| p.y > hi.y)
-        {
-            Some(0.0)
-        } else {
-            None
-        }
-    };
-    let (bg, face) = (o.levels[0] * scale, o.levels[1] * scale);
-    // A plane point behind the camera shows as a negative depth: such pixels see sky.
-    let in_front = |n: Vector2<f64>| (plane.inverse * Vector3::new(n.x, n.y, 1.0)).z.signum();
-    let sign = in_front(table.corner(table.width / 2, table.height / 2));
-    Some(GrayImage::from_fn(table.width, table.height, |x, y| {
-        let ns = [
-            table.corner(x, y),
-            table.corner(x + 1, y),
-            table.corner(x + 1, y + 1),
-            table.corner(x, y + 1),
-        ];
-        if ns.iter().any(|n| in_front(*n) != sign) {
-            return bg;
-        }
-        let corners = ns.map(|n| plane.plane_point(n));
-        let a = coverage(&corners, whole, inside, o.supersampling);
-        bg * (1.0 - a) + face * a
-    }))
 }
 
 /// A bright disc of radius r (px) at pixel position c, in image space.

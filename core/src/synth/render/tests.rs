@@ -122,12 +122,11 @@ fn marker_images_have_the_area_and_centroid_of_the_projected_ellipse() {
         ..o
     };
     let r = rig.grid.marker_diameter_mm.unwrap() / 2.0;
-    let none = vec![None; markers.len()];
     let mut worst_eccentricity: f64 = 0.0;
     for (k, rc) in rig.cameras.iter().enumerate() {
         let camera = rc.camera().unwrap();
         let img = renderer.render(k, 0, &markers);
-        let empty = renderer.render(k, 0, &none);
+        let empty = renderer.face(k, &markers);
         for j in [0, 14, 29] {
             let p = markers[j].unwrap();
             let (area, centre) = ellipse(&camera, &p, r);
@@ -178,11 +177,10 @@ fn distorted_markers_centre_on_the_projected_centre() {
     let markers: Vec<_> = (0..rec.truth.markers)
         .map(|j| rec.truth.get(1, j))
         .collect();
-    let none = vec![None; markers.len()];
     for (k, rc) in rec.true_rig.cameras.iter().enumerate() {
         let camera = rc.camera().unwrap();
         let img = renderer.render(k, 1, &markers);
-        let empty = renderer.render(k, 1, &none);
+        let empty = renderer.face(k, &markers);
         for j in [0, 15, 29] {
             let projected = camera.project(&markers[j].unwrap()).unwrap();
             let (_, centre) = moments(&coverage_map(

@@ -1,0 +1,464 @@
+//! The four-corner marker-grid tracker of the multi-camera papers (DESIGN.md, method
+//! 1), step by step: a homography from the nominal grid plane (mm) to the image, from
+//! the four clicked corner markers; the image rectified around every nominal marker at
+//! `px_per_mm`; normalised cross-correlation with a dot template; candidate peaks;
+//! Kuhn–Munkres assignment of candidates to nominal markers with a gate; sub-pixel
+//! refinement by the 1-D parabolas through the peak and its neighbours; the position
+//! mapped back by the homography; the homography re-estimated from the matched markers
+//! for the next frame (unless kept fixed). A marker not found is a missing
+//! observation.
+//!
+//! [`Refinement::Centroid`] replaces the parabola by the background-subtracted
+//! intensity centroid of the marker in the original image (no resampling), corrected
+//! for the perspective eccentricity — the image of a circle's centre is not the centre
+//! of its image ellipse (up to 0.026 px on the synthetic rig) — computed from the
+//! local homography.
+//!
+//! Frames: plane coordinates are the nominal grid's x, y (mm); pixels in the
+//! convention of [`crate::imgproc`] (distorted, as recorded).
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+
+use super::hungarian::assign;
+use crate::geometry::{GeometryError, homography};
+use crate::imgproc::ImageView;
+use crate::imgproc::sample::bilinear;
+use crate::rig::Grid;
+
+/// How a found marker's position is refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refinement {
+    /// The papers' 1-D parabolas through the NCC peak in the rectified image.
+    Parabola,
+    /// Background-subtracted intensity centroid in the original image, corrected for
+    /// the perspective eccentricity (default).
+    Centroid,
+}
+
+/// Settings of the grid tracker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridTrackerOptions {
+    /// Scale of the rectified image (px per mm of the grid plane).
+    pub px_per_mm: f64,
+    /// Half-width of the search window around a predicted marker (mm).
+    pub search_mm: f64,
+    /// Half-width of the search window in the first frame (mm): the four-corner
+    /// homography ignores the lens distortion.
+    pub first_search_mm: f64,
+    /// Largest distance between a candidate and its predicted marker (mm); at least
+    /// the search half-width.
+    pub gate_mm: f64,
+    /// Smallest NCC of a candidate.
+    pub min_ncc: f64,
+    /// Sub-pixel refinement.
+    pub refinement: Refinement,
+    /// Keep the first frame's homography instead of re-estimating it every frame.
+    pub fixed_homography: bool,
+}
+
+impl Default for GridTrackerOptions {
+    fn default() -> Self {
+        Self {
+            px_per_mm: 4.0,
+            search_mm: 1.5,
+            first_search_mm: 3.0,
+            gate_mm: 1.5,
+            min_ncc: 0.6,
+            refinement: Refinement::Centroid,
+            fixed_homography: false,
+        }
+    }
+}
+
+/// What went wrong setting the tracker up.
+#[derive(Debug, thiserror::Error)]
+pub enum GridTrackError {
+    /// The clicked corners do not define a homography.
+    #[error("the four corner clicks do not define a homography of the grid")]
+    Corners(#[source] GeometryError),
+    /// The grid cannot be tracked.
+    #[error("grid: {what}")]
+    Grid {
+        /// Why.
+        what: String,
+    },
+}
+
+/// One candidate peak.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Plane position (mm), parabola-refined.
+    pub plane: Vector2<f64>,
+    /// NCC at the peak.
+    pub ncc: f64,
+    /// Marker whose window it came from.
+    pub window: usize,
+}
+
+/// The result of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameTrack {
+    /// Pixel position of each marker; None when not found.
+    pub pixels: Vec<Option<Vector2<f64>>>,
+    /// NCC of each found marker.
+    pub ncc: Vec<Option<f64>>,
+    /// Every candidate peak (for display: spurious spots are the unassigned ones).
+    pub candidates: Vec<Candidate>,
+}
+
+/// Tracks the markers of one camera through its frames.
+#[derive(Debug, Clone)]
+pub struct GridTracker {
+    options: GridTrackerOptions,
+    nominal: Vec<Vector2<f64>>,
+    radius_mm: f64,
+    /// Plane (mm) → pixel, for the next frame.
+    homography: Matrix3<f64>,
+    template: Template,
+    first: bool,
+    /// Where each marker was found last (px); None when it was not.
+    last: Vec<Option<Vector2<f64>>>,
+}
+
+/// The dot template, zero-mean, with its norm.
+#[derive(Debug, Clone)]
+struct Template {
+    size: usize,
+    values: Vec<f64>,
+    norm: f64,
+}
+
+impl Template {
+    /// A disc of radius `r_px` on a background, anti-aliased by 8 × 8 subsamples.
+    fn disc(r_px: f64) -> Self {
+        let size = 2 * (1.6 * r_px).ceil() as usize + 1;
+        let c = (size / 2) as f64;
+        let mut values = Vec::with_capacity(size * size);
+        for y in 0..size {
+            for x in 0..size {
+                let mut inside = 0;
+                for b in 0..8 {
+                    for a in 0..8 {
+                        let dx = x as f64 - 0.5 + (a as f64 + 0.5) / 8.0 - c;
+                        let dy = y as f64 - 0.5 + (b as f64 + 0.5) / 8.0 - c;
+                        inside += (dx * dx + dy * dy <= r_px * r_px) as usize;
+                    }
+                }
+                values.push(inside as f64 / 64.0);
+            }
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        values.iter_mut().for_each(|v| *v -= mean);
+        let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+        Self { size, values, norm }
+    }
+}
+
+fn apply(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
+    let q = h * Vector3::new(p.x, p.y, 1.0);
+    Vector2::new(q.x / q.z, q.y / q.z)
+}
+
+/// The plane points of the four corner markers, in click order.
+pub fn corner_markers(grid: &Grid) -> [usize; 4] {
+    [
+        0,
+        grid.cols - 1,
+        grid.rows * grid.cols - 1,
+        (grid.rows - 1) * grid.cols,
+    ]
+}
+
+impl GridTracker {
+    /// A tracker for `grid` from the pixel positions of its four corner markers in the
+    /// first frame, in the order of [`corner_markers`].
+    pub fn new(
+        grid: &Grid,
+        corners_px: [Vector2<f64>; 4],
+        options: GridTrackerOptions,
+    ) -> Result<Self, GridTrackError> {
+        let bad = |what: String| GridTrackError::Grid { what };
+        if grid.rows < 2 || grid.cols < 2 {
+            return Err(bad(format!(
+                "{} × {} markers: need at least 2 × 2 for four corners",
+                grid.rows, grid.cols
+            )));
+        }
+        let radius_mm = grid
+            .marker_diameter_mm
+            .ok_or_else(|| bad("the rig gives no marker diameter".into()))?
+            / 2.0;
+        if !(options.px_per_mm > 0.0 && options.search_mm > 0.0 && options.gate_mm > 0.0) {
+            return Err(bad(format!("bad tracker options {options:?}")));
+        }
+        let nominal: Vec<Vector2<f64>> = grid
+            .nominal_mm
+            .iter()
+            .map(|p| Vector2::new(p[0], p[1]))
+            .collect();
+        let plane = corner_markers(grid).map(|j| nominal[j]);
+        let homography = homography(&plane, &corners_px).map_err(GridTrackError::Corners)?;
+        Ok(Self {
+            options,
+            nominal,
+            radius_mm,
+            homography,
+            template: Template::disc(radius_mm * options.px_per_mm),
+            first: true,
+            last: vec![None; grid.markers()],
+        })
+    }
+
+    /// The current plane → pixel homography.
+    pub fn homography(&self) -> &Matrix3<f64> {
+        &self.homography
+    }
+
+    /// Tracks the markers in the next frame.
+    pub fn track(&mut self, frame: &ImageView) -> FrameTrack {
+        if self.first {
+            // The four-corner homography ignores the lens: search wide, re-estimate
+            // the homography from every marker, then search as in any frame.
+            let wide = self.find(frame);
+            self.update_homography(&wide.pixels);
+            self.last = wide.pixels;
+            self.first = false;
+        }
+        let result = self.find(frame);
+        if !self.options.fixed_homography {
+            self.update_homography(&result.pixels);
+        }
+        self.last = result.pixels.clone();
+        result
+    }
+
+    /// Where to look for each marker (plane, mm) and how far (mm): around its last
+    /// position — the bending of the beam is no homography — or, for a marker not seen
+    /// in the last frame, widely around its nominal place.
+    fn predictions(&self) -> Vec<(Vector2<f64>, f64)> {
+        let inverse = self.homography.try_inverse();
+        self.nominal
+            .iter()
+            .zip(&self.last)
+            .map(|(q, last)| match (last, &inverse) {
+                (Some(p), Some(hi)) => (apply(hi, p), self.options.search_mm),
+                _ => (*q, self.options.first_search_mm),
+            })
+            .collect()
+    }
+
+    fn update_homography(&mut self, pixels: &[Option<Vector2<f64>>]) {
+        let (src, dst): (Vec<_>, Vec<_>) = pixels
+            .iter()
+            .zip(&self.nominal)
+            .filter_map(|(p, q)| p.map(|p| (*q, p)))
+            .unzip();
+        if src.len() >= 4
+            && let Ok(h) = homography(&src, &dst)
+        {
+            self.homography = h;
+        }
+    }
+
+    fn find(&self, frame: &ImageView) -> FrameTrack {
+        let o = &self.options;
+        let predictions = self.predictions();
+        let mut candidates = Vec::new();
+        for (j, (q, search_mm)) in predictions.iter().enumerate() {
+            let s = (search_mm * o.px_per_mm).round().max(1.0) as usize;
+            candidates.extend(self.window_candidates(frame, j, q, s));
+        }
+        let unassigned = 1.0 + (1.0 - o.min_ncc);
+        let matches = assign(
+            self.nominal.len(),
+            candidates.len(),
+            |j, c| {
+                let (q, search_mm) = predictions[j];
+                let gate = o.gate_mm.max(search_mm);
+                let d = (candidates[c].plane - q).norm();
+                if d <= gate {
+                    (d / gate).powi(2) + (1.0 - candidates[c].ncc)
+                } else {
+                    f64::INFINITY
+                }
+            },
+            unassigned,
+        );
+        let mut pixels = vec![None; self.nominal.len()];
+        let mut ncc = vec![None; self.nominal.len()];
+        for (j, m) in matches.iter().enumerate() {
+            let Some(c) = m else { continue };
+            let cand = &candidates[*c];
+            let parabola = apply(&self.homography, &cand.plane);
+            pixels[j] = match o.refinement {
+                Refinement::Parabola => Some(parabola),
+                Refinement::Centroid => self.centroid(frame, cand.plane, parabola),
+            };
+            ncc[j] = pixels[j].map(|_| cand.ncc);
+        }
+        FrameTrack {
+            pixels,
+            ncc,
+            candidates,
+        }
+    }
+
+    /// NCC peaks of the rectified window around nominal marker j (search ±s px).
+    fn window_candidates(
+        &self,
+        frame: &ImageView,
+        j: usize,
+        q: &Vector2<f64>,
+        s: usize,
+    ) -> Vec<Candidate> {
+        let o = &self.options;
+        let t = &self.template;
+        let half = t.size / 2;
+        let side = 2 * s + t.size;
+        let offset = (s + half) as f64;
+        let mut patch = Vec::with_capacity(side * side);
+        for b in 0..side {
+            for a in 0..side {
+                let p = q + Vector2::new(a as f64 - offset, b as f64 - offset) / o.px_per_mm;
+                let px = apply(&self.homography, &p);
+                match bilinear(frame, px.x, px.y) {
+                    Some(v) => patch.push(v as f64),
+                    None => return Vec::new(),
+                }
+            }
+        }
+        let n = 2 * s + 1;
+        let count = (t.size * t.size) as f64;
+        let mut map = vec![f64::NEG_INFINITY; n * n];
+        for dy in 0..n {
+            for dx in 0..n {
+                let (mut sum, mut sum2, mut cross) = (0.0, 0.0, 0.0);
+                for y in 0..t.size {
+                    let row = &patch[(dy + y) * side + dx..(dy + y) * side + dx + t.size];
+                    let trow = &t.values[y * t.size..(y + 1) * t.size];
+                    for (v, tv) in row.iter().zip(trow) {
+                        sum += v;
+                        sum2 += v * v;
+                        cross += v * tv;
+                    }
+                }
+                let var = sum2 - sum * sum / count;
+                if var > 1e-9 {
+                    map[dy * n + dx] = cross / (var.sqrt() * t.norm);
+                }
+            }
+        }
+        let mut out = Vec::new();
+        for dy in 1..n - 1 {
+            for dx in 1..n - 1 {
+                let c = map[dy * n + dx];
+                if c < o.min_ncc {
+                    continue;
+                }
+                let neighbours = [
+                    (0, 1),
+                    (2, 1),
+                    (1, 0),
+                    (1, 2),
+                    (0, 0),
+                    (2, 2),
+                    (0, 2),
+                    (2, 0),
+                ];
+                if neighbours
+                    .iter()
+                    .any(|&(a, b)| map[(dy + b - 1) * n + dx + a - 1] > c)
+                {
+                    continue;
+                }
+                let l = map[dy * n + dx - 1];
+                let r = map[dy * n + dx + 1];
+                let u = map[(dy - 1) * n + dx];
+                let d = map[(dy + 1) * n + dx];
+                let sub = |m: f64, c: f64, p: f64| {
+                    let den = m - 2.0 * c + p;
+                    if den < 0.0 {
+                        (0.5 * (m - p) / den).clamp(-0.5, 0.5)
+                    } else {
+                        0.0
+                    }
+                };
+                let (fx, fy) = (
+                    dx as f64 + sub(l, c, r) - s as f64,
+                    dy as f64 + sub(u, c, d) - s as f64,
+                );
+                out.push(Candidate {
+                    plane: q + Vector2::new(fx, fy) / o.px_per_mm,
+                    ncc: c,
+                    window: j,
+                });
+            }
+        }
+        out
+    }
+
+    /// The background-subtracted centroid around `start` (px), corrected for the
+    /// perspective eccentricity of the disc about plane point `plane`.
+    fn centroid(
+        &self,
+        frame: &ImageView,
+        plane: Vector2<f64>,
+        start: Vector2<f64>,
+    ) -> Option<Vector2<f64>> {
+        let h = &self.homography;
+        // Marker radius in pixels from the local scale of the homography.
+        let rim = apply(h, &(plane + Vector2::new(self.radius_mm, 0.0)));
+        let rim2 = apply(h, &(plane + Vector2::new(0.0, self.radius_mm)));
+        let r_px = 0.5 * ((rim - start).norm() + (rim2 - start).norm());
+        let (inner, outer) = (r_px + 1.5, r_px + 3.5);
+        let mut centre = start;
+        for _ in 0..3 {
+            let (x0, x1) = ((centre.x - outer).floor(), (centre.x + outer).ceil());
+            let (y0, y1) = ((centre.y - outer).floor(), (centre.y + outer).ceil());
+            if x0 < 0.0 || y0 < 0.0 || x1 >= frame.width() as f64 || y1 >= frame.height() as f64 {
+                return None;
+            }
+            let mut ring = Vec::new();
+            for y in y0 as usize..=y1 as usize {
+                for x in x0 as usize..=x1 as usize {
+                    let d = (Vector2::new(x as f64, y as f64) - centre).norm();
+                    if d > inner + 0.5 && d <= outer {
+                        ring.push(frame.get(x, y) as f64);
+                    }
+                }
+            }
+            ring.sort_by(f64::total_cmp);
+            let background = *ring.get(ring.len() / 2)?;
+            let (mut sum, mut weight) = (Vector2::zeros(), 0.0);
+            for y in y0 as usize..=y1 as usize {
+                for x in x0 as usize..=x1 as usize {
+                    let p = Vector2::new(x as f64, y as f64);
+                    if (p - centre).norm() <= inner {
+                        let w = (frame.get(x, y) as f64 - background).max(0.0);
+                        sum += p * w;
+                        weight += w;
+                    }
+                }
+            }
+            if !(weight > 0.0) {
+                return None;
+            }
+            centre = sum / weight;
+        }
+        Some(centre - eccentricity(h, plane, self.radius_mm)?)
+    }
+}
+
+/// Centre of the image ellipse of the disc of radius r about plane point q minus the
+/// image of q, under the plane → pixel homography h (px).
+pub fn eccentricity(h: &Matrix3<f64>, q: Vector2<f64>, r: f64) -> Option<Vector2<f64>> {
+    // Move the disc to the plane origin: pixel ~ g·(u, v, 1).
+    let shift = Matrix3::new(1.0, 0.0, q.x, 0.0, 1.0, q.y, 0.0, 0.0, 1.0);
+    let g = h * shift;
+    let gi = g.try_inverse()?;
+    let c = gi.transpose() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -r * r)) * gi;
+    let a = c.fixed_view::<2, 2>(0, 0).into_owned();
+    let b = c.fixed_view::<2, 1>(0, 2).into_owned();
+    let centre = -a.try_inverse()? * b;
+    Some(centre - apply(h, &q))
+}
