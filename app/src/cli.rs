@@ -1,22 +1,27 @@
-//! Subcommands: `synth tracks`, `synth frames`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
+//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use nalgebra::Vector2;
+
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use oscilens_core::bundle::models::BalModel;
 use oscilens_core::bundle::{self, BundleOptions};
+use oscilens_core::frames::{FrameSource, ImageFolder};
 use oscilens_core::imgproc::BitDepth;
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
 use oscilens_core::pipeline::frames::write_synthetic_frames;
 use oscilens_core::pipeline::session::{Session, process};
+use oscilens_core::pipeline::tracking::{merge_camera_tracks, track_grid};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
 use oscilens_core::progress::Progress;
 use oscilens_core::rig::Rig;
 use oscilens_core::synth::render::{Occlusion, RenderOptions};
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+use oscilens_core::track::grid::{GridTrackerOptions, Refinement};
 use oscilens_core::tracks::Tracks2d;
 
 /// Oscilens: non-contact vibration measurement with cameras.
@@ -33,6 +38,11 @@ enum Command {
     Synth {
         #[command(subcommand)]
         what: SynthCommand,
+    },
+    /// Frames → 2-D tracks.
+    Track {
+        #[command(subcommand)]
+        what: TrackCommand,
     },
     /// 2-D tracks → 3-D trajectories: resection, partial BA, full BA.
     Reconstruct(ReconstructArgs),
@@ -72,6 +82,39 @@ enum SynthCommand {
     /// Renders the frames every camera of the synthetic rig records: rig.json,
     /// truth.csv, corners.json and <camera>/frame_NNNNNN.png.
     Frames(SynthFramesArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum TrackCommand {
+    /// Tracks the marker grid of one camera from its four clicked corner markers and
+    /// writes (or merges) that camera's rows of tracks2d.csv.
+    Grid(TrackGridArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct TrackGridArgs {
+    /// The rig (intrinsics and nominal grid).
+    #[arg(long)]
+    rig: PathBuf,
+    /// The camera's name in the rig.
+    #[arg(long)]
+    camera: String,
+    /// Folder of the camera's frames (PNG, 8 or 16 bit).
+    #[arg(long)]
+    frames: PathBuf,
+    /// Pixel positions of markers 0, cols−1, rows·cols−1 and (rows−1)·cols in the
+    /// first frame: "u,v;u,v;u,v;u,v".
+    #[arg(long)]
+    corners: String,
+    /// tracks2d.csv to write; rows of other cameras already in it are kept.
+    #[arg(long)]
+    out: PathBuf,
+    /// Sub-pixel refinement: centroid (default) or parabola (the papers').
+    #[arg(long, default_value = "centroid")]
+    refinement: String,
+    /// Keep the first frame's homography.
+    #[arg(long)]
+    fixed_homography: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -228,6 +271,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth {
             what: SynthCommand::Frames(a),
         } => synth_frames(a),
+        Command::Track {
+            what: TrackCommand::Grid(a),
+        } => track_grid_cmd(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
@@ -318,6 +364,72 @@ fn synth_frames(a: SynthFramesArgs) -> anyhow::Result<()> {
         a.frames,
         rec.rig.grid.markers(),
         a.cameras,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// "u,v;u,v;u,v;u,v" → four pixel positions.
+fn parse_corners(text: &str) -> anyhow::Result<[Vector2<f64>; 4]> {
+    let bad =
+        || anyhow::anyhow!("--corners {text:?}: expected four pixel positions \"u,v;u,v;u,v;u,v\"");
+    let points: Vec<Vector2<f64>> = text
+        .split(';')
+        .map(|p| {
+            let uv: Vec<f64> = p
+                .split(',')
+                .map(|c| c.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| bad())?;
+            match uv[..] {
+                [u, v] if u.is_finite() && v.is_finite() => Ok(Vector2::new(u, v)),
+                _ => Err(bad()),
+            }
+        })
+        .collect::<anyhow::Result<_>>()?;
+    points.try_into().map_err(|_| bad())
+}
+
+fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
+    let rig = Rig::read(&a.rig)?;
+    let camera = rig.camera_index(&a.camera).ok_or_else(|| {
+        let names: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
+        anyhow::anyhow!(
+            "--camera {:?} is not in {} ({})",
+            a.camera,
+            a.rig.display(),
+            names.join(", ")
+        )
+    })?;
+    let corners = parse_corners(&a.corners)?;
+    let refinement = match a.refinement.as_str() {
+        "centroid" => Refinement::Centroid,
+        "parabola" => Refinement::Parabola,
+        other => bail!("--refinement {other:?}: centroid or parabola"),
+    };
+    let options = GridTrackerOptions {
+        refinement,
+        fixed_homography: a.fixed_homography,
+        ..GridTrackerOptions::default()
+    };
+    let mut source = ImageFolder::open(&a.frames)?;
+    let frames = source.frames();
+    let observations = track_grid(
+        &rig,
+        camera,
+        &mut source,
+        corners,
+        options,
+        &StderrProgress::new(),
+    )?;
+    let found = observations.len();
+    merge_camera_tracks(&a.out, &rig, camera, observations, frames)?;
+    let markers = rig.grid.markers();
+    println!(
+        "{}: {found} of {} marker positions found ({:.1} %) in {frames} frames; wrote {}",
+        a.camera,
+        markers * frames,
+        100.0 * found as f64 / (markers * frames).max(1) as f64,
         a.out.display()
     );
     Ok(())

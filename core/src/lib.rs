@@ -11,6 +11,7 @@ pub mod bal;
 pub mod bundle;
 pub mod camera;
 pub mod evaluate;
+pub mod frames;
 pub mod geometry;
 pub mod imgproc;
 pub mod lsq;

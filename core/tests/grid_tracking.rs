@@ -3,9 +3,14 @@
 
 use nalgebra::Vector2;
 use oscilens_core::camera::Camera;
+use oscilens_core::evaluate::displacement_rms;
+use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
+use oscilens_core::progress::Silent;
 use oscilens_core::synth::render::{FrameRenderer, Occlusion, RenderOptions};
-use oscilens_core::synth::{SynthOptions, SyntheticRecording, synthesize};
+use oscilens_core::synth::{Preset, SynthOptions, SyntheticRecording, synthesize};
 use oscilens_core::track::grid::{GridTracker, GridTrackerOptions, Refinement, corner_markers};
+use oscilens_core::tracks::{MarkerObservation, Tracks2d};
+use rayon::prelude::*;
 
 /// Marker diameter giving ≈ 9 px markers on this rig.
 const DIAMETER_MM: f64 = 3.8;
@@ -148,4 +153,99 @@ fn spurious_spots_are_never_taken_for_markers_and_an_occluded_marker_comes_back(
             }
         }
     }
+}
+
+/// Render → track (every camera, in parallel) → reconstruct; the worst displacement
+/// RMS error against the truth per axis (mm) and the worst 2-D error RMS (px).
+fn end_to_end(preset: Preset, frames: usize) -> ([f64; 3], f64) {
+    let mut rec = synthesize(&SynthOptions {
+        preset,
+        frames,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    rec.rig.grid.marker_diameter_mm = Some(DIAMETER_MM);
+    rec.true_rig.grid.marker_diameter_mm = Some(DIAMETER_MM);
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, render).unwrap();
+    let per_camera: Vec<(Vec<MarkerObservation>, f64)> = (0..rec.rig.cameras.len())
+        .into_par_iter()
+        .map(|k| {
+            let cam = rec.true_rig.cameras[k].camera().unwrap();
+            let truth = |f: usize, j: usize| cam.project(&rec.truth.get(f, j).unwrap()).unwrap();
+            let corners = corner_markers(&rec.rig.grid).map(|j| truth(0, j));
+            let mut tracker =
+                GridTracker::new(&rec.rig.grid, corners, GridTrackerOptions::default()).unwrap();
+            let (mut obs, mut sq) = (Vec::new(), 0.0);
+            for f in 0..frames {
+                let markers: Vec<_> = (0..rec.truth.markers)
+                    .map(|j| rec.truth.get(f, j))
+                    .collect();
+                let result = tracker.track(&renderer.render(k, f, &markers).view());
+                for (j, p) in result.pixels.iter().enumerate() {
+                    let p = p.unwrap_or_else(|| panic!("camera {k} frame {f}: marker {j} lost"));
+                    sq += (p - truth(f, j)).norm_squared();
+                    obs.push(MarkerObservation {
+                        frame: f as u32,
+                        camera: k as u16,
+                        marker: j as u32,
+                        pixel: p,
+                    });
+                }
+            }
+            (obs, (sq / (frames * rec.truth.markers) as f64).sqrt())
+        })
+        .collect();
+    let worst_px = per_camera.iter().map(|(_, r)| *r).fold(0.0, f64::max);
+    let tracks = Tracks2d {
+        t_s: rec.tracks.t_s.clone(),
+        observations: per_camera.into_iter().flat_map(|(o, _)| o).collect(),
+    };
+    let result = reconstruct(&rec.rig, &tracks, &ReconstructOptions::default(), &Silent).unwrap();
+    let rms = displacement_rms(&result.trajectories, &rec.truth, None);
+    let worst = [0, 1, 2].map(|a| rms.iter().map(|e| e[a]).fold(0.0, f64::max));
+    println!(
+        "{}: {frames} frames, 2-D RMS worst camera {worst_px:.4} px, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {:.4} px",
+        preset.name(),
+        worst[0],
+        worst[1],
+        worst[2],
+        result.summary.reprojection_rms_px.full_ba
+    );
+    (worst, worst_px)
+}
+
+#[test]
+fn rendered_mode1_rig_end_to_end_within_three_hundredths_of_a_millimetre() {
+    let (worst, px) = end_to_end(Preset::BeamMode1, 200);
+    assert!(px <= 0.015, "2-D RMS {px:.4} px");
+    assert!(
+        worst.iter().all(|e| *e <= 0.03),
+        "displacement RMS {worst:?} mm"
+    );
+}
+
+#[test]
+fn rendered_mode2_rig_end_to_end_within_three_hundredths_of_a_millimetre() {
+    let (worst, px) = end_to_end(Preset::BeamMode2, 200);
+    assert!(px <= 0.015, "2-D RMS {px:.4} px");
+    assert!(
+        worst.iter().all(|e| *e <= 0.03),
+        "displacement RMS {worst:?} mm"
+    );
+}
+
+/// The figure: 1,000 frames (run with `--ignored`; about a minute).
+#[test]
+#[ignore]
+fn rendered_mode1_rig_end_to_end_1000_frames() {
+    let (worst, px) = end_to_end(Preset::BeamMode1, 1000);
+    assert!(px <= 0.015, "2-D RMS {px:.4} px");
+    assert!(
+        worst.iter().all(|e| *e <= 0.03),
+        "displacement RMS {worst:?} mm"
+    );
 }

@@ -8,6 +8,7 @@ mod reconstruct;
 mod robust;
 pub mod session;
 mod summary;
+pub mod tracking;
 
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,
@@ -58,6 +59,12 @@ pub enum PipelineError {
     /// A frame file cannot be read or written.
     #[error(transparent)]
     Image(#[from] crate::imgproc::ImageError),
+    /// A frame source cannot be read.
+    #[error(transparent)]
+    Frames(#[from] crate::frames::FrameError),
+    /// The grid tracker cannot start.
+    #[error(transparent)]
+    GridTrack(#[from] crate::track::grid::GridTrackError),
     /// A result could not be written.
     #[error("{path}")]
     Io {

@@ -1,0 +1,219 @@
+//! Frame sources: one interface for every recording the trackers read, so that image
+//! folders now and video files later plug in the same way. A source reads one frame
+//! at a time; nothing holds a whole recording in memory.
+
+use std::path::{Path, PathBuf};
+
+use crate::imgproc::{GrayImage, ImageError, read_png};
+
+/// A frame source that cannot be opened or read.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The folder cannot be listed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The folder.
+        path: PathBuf,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// No frame files in the folder.
+    #[error("{path}: no .png frames found (TIFF and video files come with the recordings issue)")]
+    Empty {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// A frame file is bad.
+    #[error(transparent)]
+    Image(#[from] ImageError),
+    /// A frame differs in size from the first.
+    #[error("{path}: {found_w}×{found_h} px, but the first frame is {w}×{h} px")]
+    Size {
+        /// The frame file.
+        path: PathBuf,
+        /// Its size.
+        found_w: usize,
+        /// Its size.
+        found_h: usize,
+        /// The first frame's size.
+        w: usize,
+        /// The first frame's size.
+        h: usize,
+    },
+    /// A frame index past the end.
+    #[error("frame {index} of a recording of {frames} frames")]
+    Index {
+        /// The index asked for.
+        index: usize,
+        /// Frames in the source.
+        frames: usize,
+    },
+}
+
+/// Where frames come from.
+pub trait FrameSource: Send {
+    /// Number of frames.
+    fn frames(&self) -> usize;
+    /// Width and height (px).
+    fn size(&self) -> (usize, usize);
+    /// Frame `index` as grey levels.
+    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError>;
+}
+
+/// A folder of PNG frames (8 or 16 bit), in natural order of their names
+/// (`frame_2.png` before `frame_10.png`).
+#[derive(Debug, Clone)]
+pub struct ImageFolder {
+    files: Vec<PathBuf>,
+    size: (usize, usize),
+}
+
+impl ImageFolder {
+    /// Lists the folder and reads the first frame's size.
+    pub fn open(dir: &Path) -> Result<Self, FrameError> {
+        let io = |source| FrameError::Io {
+            path: dir.to_path_buf(),
+            source,
+        };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(io)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+            })
+            .collect();
+        if files.is_empty() {
+            return Err(FrameError::Empty {
+                path: dir.to_path_buf(),
+            });
+        }
+        files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
+        let (first, _) = read_png(&files[0])?;
+        Ok(Self {
+            size: (first.width(), first.height()),
+            files,
+        })
+    }
+}
+
+impl FrameSource for ImageFolder {
+    fn frames(&self) -> usize {
+        self.files.len()
+    }
+
+    fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
+        let path = self.files.get(index).ok_or(FrameError::Index {
+            index,
+            frames: self.files.len(),
+        })?;
+        let (img, _) = read_png(path)?;
+        if (img.width(), img.height()) != self.size {
+            return Err(FrameError::Size {
+                path: path.clone(),
+                found_w: img.width(),
+                found_h: img.height(),
+                w: self.size.0,
+                h: self.size.1,
+            });
+        }
+        Ok(img)
+    }
+}
+
+/// Compares names with runs of digits compared as numbers.
+pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
+    loop {
+        match (a.first(), b.first()) {
+            (None, None) => return std::cmp::Ordering::Equal,
+            (None, _) => return std::cmp::Ordering::Less,
+            (_, None) => return std::cmp::Ordering::Greater,
+            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
+                let run = |s: &[u8]| s.iter().take_while(|c| c.is_ascii_digit()).count();
+                let (na, nb) = (run(a), run(b));
+                let (da, db) = (&a[..na], &b[..nb]);
+                let trim = |d: &[u8]| {
+                    let z = d.iter().take_while(|c| **c == b'0').count();
+                    d[z.min(d.len().saturating_sub(1))..].to_vec()
+                };
+                let (ta, tb) = (trim(da), trim(db));
+                let order = ta.len().cmp(&tb.len()).then(ta.cmp(&tb));
+                if order != std::cmp::Ordering::Equal {
+                    return order;
+                }
+                a = &a[na..];
+                b = &b[nb..];
+            }
+            (Some(x), Some(y)) => {
+                if x != y {
+                    return x.cmp(y);
+                }
+                a = &a[1..];
+                b = &b[1..];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::imgproc::{BitDepth, write_png};
+
+    #[test]
+    fn natural_order() {
+        let mut names = vec!["f10.png", "f2.png", "f1.png", "f02b.png", "g1.png"];
+        names.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(
+            names,
+            vec!["f1.png", "f2.png", "f02b.png", "f10.png", "g1.png"]
+        );
+    }
+
+    #[test]
+    fn folder_reads_frames_in_order_and_reports_bad_ones() {
+        let dir = std::env::temp_dir().join(format!("oscilens-folder-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(matches!(
+            ImageFolder::open(&dir),
+            Err(FrameError::Empty { .. })
+        ));
+        for i in [1, 10, 2] {
+            write_png(
+                &dir.join(format!("frame_{i}.png")),
+                &GrayImage::filled(4, 3, i as f32),
+                BitDepth::Eight,
+            )
+            .unwrap();
+        }
+        std::fs::write(dir.join("notes.txt"), "ignored").unwrap();
+        let mut folder = ImageFolder::open(&dir).unwrap();
+        assert_eq!((folder.frames(), folder.size()), (3, (4, 3)));
+        let levels: Vec<f32> = (0..3).map(|i| folder.read(i).unwrap().get(0, 0)).collect();
+        assert_eq!(levels, vec![1.0, 2.0, 10.0]);
+        assert!(
+            folder
+                .read(3)
+                .unwrap_err()
+                .to_string()
+                .contains("frame 3 of a recording of 3")
+        );
+        write_png(
+            &dir.join("frame_11.png"),
+            &GrayImage::filled(5, 3, 0.0),
+            BitDepth::Eight,
+        )
+        .unwrap();
+        let mut folder = ImageFolder::open(&dir).unwrap();
+        let e = folder.read(3).unwrap_err().to_string();
+        assert!(e.contains("frame_11.png") && e.contains("5×3 px"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

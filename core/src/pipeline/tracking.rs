@@ -1,0 +1,92 @@
+//! The tracking steps: the grid tracker over one camera's frame source, streaming one
+//! frame at a time with progress and cancel, and merging one camera's tracks into
+//! `tracks2d.csv` (rows of the other cameras are kept).
+
+use std::path::Path;
+
+use nalgebra::Vector2;
+
+use super::PipelineError;
+use crate::frames::FrameSource;
+use crate::progress::Progress;
+use crate::rig::Rig;
+use crate::track::grid::{GridTracker, GridTrackerOptions};
+use crate::tracks::{MarkerObservation, Tracks2d};
+
+/// Tracks the marker grid through every frame of `source`, seen by camera `camera` of
+/// the rig, from the pixel positions of its four corner markers in the first frame.
+pub fn track_grid(
+    rig: &Rig,
+    camera: usize,
+    source: &mut dyn FrameSource,
+    corners_px: [Vector2<f64>; 4],
+    options: GridTrackerOptions,
+    progress: &dyn Progress,
+) -> Result<Vec<MarkerObservation>, PipelineError> {
+    let rc = rig
+        .cameras
+        .get(camera)
+        .ok_or_else(|| PipelineError::Session {
+            what: format!("camera {camera} of a rig of {}", rig.cameras.len()),
+        })?;
+    let (w, h) = source.size();
+    if (w, h) != (rc.width as usize, rc.height as usize) {
+        return Err(PipelineError::Session {
+            what: format!(
+                "camera {}: frames are {w}×{h} px, the rig says {}×{} px",
+                rc.name, rc.width, rc.height
+            ),
+        });
+    }
+    let mut tracker = GridTracker::new(&rig.grid, corners_px, options)?;
+    let frames = source.frames();
+    let stage = format!("tracking {}", rc.name);
+    let mut out = Vec::new();
+    for f in 0..frames {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let img = source.read(f)?;
+        let result = tracker.track(&img.view());
+        out.extend(result.pixels.iter().enumerate().filter_map(|(j, p)| {
+            p.map(|pixel| MarkerObservation {
+                frame: f as u32,
+                camera: camera as u16,
+                marker: j as u32,
+                pixel,
+            })
+        }));
+        if f.is_multiple_of(16) || f + 1 == frames {
+            progress.update(&stage, (f + 1) as f64 / frames as f64);
+        }
+    }
+    Ok(out)
+}
+
+/// Writes `path` with `observations` as the tracks of camera `camera`, keeping the
+/// other cameras' rows of an existing file; frame times from the rig's frame rate.
+pub fn merge_camera_tracks(
+    path: &Path,
+    rig: &Rig,
+    camera: usize,
+    observations: Vec<MarkerObservation>,
+    frames: usize,
+) -> Result<Tracks2d, PipelineError> {
+    let mut tracks = if path.exists() {
+        Tracks2d::read(path, rig)?
+    } else {
+        Tracks2d::default()
+    };
+    tracks.observations.retain(|o| o.camera as usize != camera);
+    tracks.observations.extend(observations);
+    tracks
+        .observations
+        .sort_by_key(|o| (o.frame, o.camera, o.marker));
+    for f in 0..frames {
+        if tracks.t_s.get(f).is_none_or(|t| t.is_nan()) {
+            tracks.set_time(f, f as f64 / rig.fps);
+        }
+    }
+    tracks.write(path, rig)?;
+    Ok(tracks)
+}
