@@ -363,3 +363,90 @@ fn synth_frames_writes_png_frames_truth_and_corners() {
         assert!(err.contains(expected), "{err}");
     }
 }
+
+#[test]
+fn track_grid_tracks_rendered_frames_and_merges_cameras() {
+    let dir = temp_dir("track");
+    let d = dir.to_str().unwrap();
+    let out = oscilens(&[
+        "synth",
+        "frames",
+        "--out",
+        d,
+        "--frames",
+        "4",
+        "--cameras",
+        "2",
+        "--marker-diameter-mm",
+        "3.8",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let corners = read_json(&dir.join("corners.json"));
+    let rig = format!("{d}/rig.json");
+    let tracks = format!("{d}/tracks2d.csv");
+    for cam in ["cam1", "cam2"] {
+        let c: Vec<String> = corners["cameras"][cam]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| format!("{},{}", p[0], p[1]))
+            .collect();
+        let frames = format!("{d}/{cam}");
+        let out = oscilens(&[
+            "track",
+            "grid",
+            "--rig",
+            &rig,
+            "--camera",
+            cam,
+            "--frames",
+            &frames,
+            "--corners",
+            &c.join(";"),
+            "--out",
+            &tracks,
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).contains("120 of 120 marker positions found"));
+    }
+    let text = std::fs::read_to_string(&tracks).unwrap();
+    assert_eq!(
+        text.lines().next().unwrap(),
+        "frame,t_s,camera,marker,u_px,v_px"
+    );
+    assert_eq!(text.lines().filter(|l| l.contains(",cam1,")).count(), 120);
+    assert_eq!(text.lines().filter(|l| l.contains(",cam2,")).count(), 120);
+
+    let frames = format!("{d}/cam1");
+    for (args, expected) in [
+        (
+            vec!["--camera", "cam9", "--corners", "1,2;3,4;5,6;7,8"],
+            "\"cam9\" is not in",
+        ),
+        (
+            vec!["--camera", "cam1", "--corners", "1,2;3,4;5,6"],
+            "expected four pixel positions",
+        ),
+        (
+            vec!["--camera", "cam1", "--corners", "1,2;1,2;1,2;1,2"],
+            "do not define a homography",
+        ),
+    ] {
+        let mut all = vec![
+            "track", "grid", "--rig", &rig, "--frames", &frames, "--out", &tracks,
+        ];
+        all.extend(args);
+        let out = oscilens(&all);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{err}");
+    }
+}

@@ -40,10 +40,12 @@ pub enum Refinement {
 pub struct GridTrackerOptions {
     /// Scale of the rectified image (px per mm of the grid plane).
     pub px_per_mm: f64,
-    /// Half-width of the search window around a predicted marker (mm).
+    /// Half-width of the search window around a marker's predicted position (mm; the
+    /// prediction extrapolates its last two positions).
     pub search_mm: f64,
-    /// Half-width of the search window in the first frame (mm): the four-corner
-    /// homography ignores the lens distortion.
+    /// Half-width of the search window in the first frame, and for a marker found
+    /// again (mm): the four-corner homography ignores the lens distortion, and a
+    /// marker's speed is not known yet.
     pub first_search_mm: f64,
     /// Largest distance between a candidate and its predicted marker (mm); at least
     /// the search half-width.
@@ -60,7 +62,7 @@ impl Default for GridTrackerOptions {
     fn default() -> Self {
         Self {
             px_per_mm: 4.0,
-            search_mm: 1.5,
+            search_mm: 1.0,
             first_search_mm: 3.0,
             gate_mm: 1.5,
             min_ncc: 0.6,
@@ -116,22 +118,25 @@ pub struct GridTracker {
     homography: Matrix3<f64>,
     template: Template,
     first: bool,
-    /// Where each marker was found last (px); None when it was not.
+    /// Where each marker was found in the last frame (px); None when it was not.
     last: Vec<Option<Vector2<f64>>>,
+    /// Where it was found the frame before.
+    before: Vec<Option<Vector2<f64>>>,
 }
 
 /// The dot template, zero-mean, with its norm.
 #[derive(Debug, Clone)]
 struct Template {
     size: usize,
-    values: Vec<f64>,
+    values: Vec<f32>,
     norm: f64,
 }
 
 impl Template {
-    /// A disc of radius `r_px` on a background, anti-aliased by 8 × 8 subsamples.
+    /// A disc of radius `r_px` on a ring of background, anti-aliased by 8 × 8
+    /// subsamples.
     fn disc(r_px: f64) -> Self {
-        let size = 2 * (1.6 * r_px).ceil() as usize + 1;
+        let size = 2 * (1.35 * r_px).ceil() as usize + 1;
         let c = (size / 2) as f64;
         let mut values = Vec::with_capacity(size * size);
         for y in 0..size {
@@ -150,6 +155,7 @@ impl Template {
         let mean = values.iter().sum::<f64>() / values.len() as f64;
         values.iter_mut().for_each(|v| *v -= mean);
         let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let values = values.into_iter().map(|v| v as f32).collect();
         Self { size, values, norm }
     }
 }
@@ -206,6 +212,7 @@ impl GridTracker {
             template: Template::disc(radius_mm * options.px_per_mm),
             first: true,
             last: vec![None; grid.markers()],
+            before: vec![None; grid.markers()],
         })
     }
 
@@ -222,26 +229,36 @@ impl GridTracker {
             let wide = self.find(frame);
             self.update_homography(&wide.pixels);
             self.last = wide.pixels;
-            self.first = false;
         }
         let result = self.find(frame);
         if !self.options.fixed_homography {
             self.update_homography(&result.pixels);
         }
-        self.last = result.pixels.clone();
+        let last = std::mem::replace(&mut self.last, result.pixels.clone());
+        // Two positions in the same (first) frame give no velocity.
+        self.before = if self.first {
+            vec![None; last.len()]
+        } else {
+            last
+        };
+        self.first = false;
         result
     }
 
-    /// Where to look for each marker (plane, mm) and how far (mm): around its last
-    /// position — the bending of the beam is no homography — or, for a marker not seen
-    /// in the last frame, widely around its nominal place.
+    /// Where to look for each marker (plane, mm) and how far (mm): where its last two
+    /// positions extrapolate to — the bending of the beam is no homography — or, for a
+    /// marker not seen in the last frame, widely around its nominal place.
     fn predictions(&self) -> Vec<(Vector2<f64>, f64)> {
         let inverse = self.homography.try_inverse();
         self.nominal
             .iter()
-            .zip(&self.last)
-            .map(|(q, last)| match (last, &inverse) {
-                (Some(p), Some(hi)) => (apply(hi, p), self.options.search_mm),
+            .zip(self.last.iter().zip(&self.before))
+            .map(|(q, (last, before))| match (last, &inverse) {
+                (Some(p), Some(hi)) => match before {
+                    Some(b) => (apply(hi, &(2.0 * p - b)), self.options.search_mm),
+                    // No velocity yet: the marker may have moved by its full speed.
+                    None => (apply(hi, p), self.options.first_search_mm),
+                },
                 _ => (*q, self.options.first_search_mm),
             })
             .collect()
@@ -322,30 +339,50 @@ impl GridTracker {
                 let p = q + Vector2::new(a as f64 - offset, b as f64 - offset) / o.px_per_mm;
                 let px = apply(&self.homography, &p);
                 match bilinear(frame, px.x, px.y) {
-                    Some(v) => patch.push(v as f64),
+                    Some(v) => patch.push(v),
                     None => return Vec::new(),
                 }
             }
         }
         let n = 2 * s + 1;
         let count = (t.size * t.size) as f64;
+        // Window sums of v and v² from integral images; the template is zero-mean, so
+        // the cross term needs no window mean.
+        let stride = side + 1;
+        let (mut integral, mut integral2) =
+            (vec![0.0; stride * stride], vec![0.0; stride * stride]);
+        for y in 0..side {
+            let (mut row, mut row2) = (0.0, 0.0);
+            for x in 0..side {
+                let v = patch[y * side + x] as f64;
+                row += v;
+                row2 += v * v;
+                integral[(y + 1) * stride + x + 1] = integral[y * stride + x + 1] + row;
+                integral2[(y + 1) * stride + x + 1] = integral2[y * stride + x + 1] + row2;
+            }
+        }
+        let window = |table: &[f64], x: usize, y: usize| {
+            let k = t.size;
+            table[(y + k) * stride + x + k]
+                - table[y * stride + x + k]
+                - table[(y + k) * stride + x]
+                + table[y * stride + x]
+        };
         let mut map = vec![f64::NEG_INFINITY; n * n];
         for dy in 0..n {
             for dx in 0..n {
-                let (mut sum, mut sum2, mut cross) = (0.0, 0.0, 0.0);
+                let sum = window(&integral, dx, dy);
+                let var = window(&integral2, dx, dy) - sum * sum / count;
+                if var <= 1e-9 {
+                    continue;
+                }
+                let mut cross = 0.0f32;
                 for y in 0..t.size {
                     let row = &patch[(dy + y) * side + dx..(dy + y) * side + dx + t.size];
                     let trow = &t.values[y * t.size..(y + 1) * t.size];
-                    for (v, tv) in row.iter().zip(trow) {
-                        sum += v;
-                        sum2 += v * v;
-                        cross += v * tv;
-                    }
+                    cross += row.iter().zip(trow).map(|(v, tv)| v * tv).sum::<f32>();
                 }
-                let var = sum2 - sum * sum / count;
-                if var > 1e-9 {
-                    map[dy * n + dx] = cross / (var.sqrt() * t.norm);
-                }
+                map[dy * n + dx] = cross as f64 / (var.sqrt() * t.norm);
             }
         }
         let mut out = Vec::new();
