@@ -1,5 +1,7 @@
 //! Trackers that turn frames into 2-D marker tracks: the four-corner marker-grid
-//! tracker (`grid`) with its assignment step (`hungarian`).
+//! tracker (`grid`) with its assignment step (`hungarian`), and the Lucas–Kanade
+//! keypoint tracker for natural features (`keypoint`).
 
 pub mod grid;
 pub mod hungarian;
+pub mod keypoint;
