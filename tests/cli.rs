@@ -450,3 +450,74 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
         assert!(err.contains(expected), "{err}");
     }
 }
+
+#[test]
+fn track_points_writes_points_csv_and_refuses_bad_input() {
+    let dir = temp_dir("points");
+    let d = dir.to_str().unwrap();
+    let out = oscilens(&[
+        "synth",
+        "frames",
+        "--out",
+        d,
+        "--frames",
+        "3",
+        "--cameras",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let corners = read_json(&dir.join("corners.json"));
+    let p: Vec<String> = corners["cameras"]["cam1"].as_array().unwrap()[..2]
+        .iter()
+        .map(|p| format!("{},{}", p[0], p[1]))
+        .collect();
+    let frames = format!("{d}/cam1");
+    let csv = format!("{d}/points.csv");
+    let out = oscilens(&[
+        "track",
+        "points",
+        "--frames",
+        &frames,
+        "--points",
+        &p.join(";"),
+        "--out",
+        &csv,
+        "--fps",
+        "1000",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "frame,t_s,point,u_px,v_px,quality");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "2 points × 3 frames");
+    assert_eq!(rows[2][1], 0.001, "t_s of frame 1 at 1000 fps");
+    assert!(rows.iter().all(|r| r[5] > 0.9), "quality {rows:?}");
+
+    for (args, expected) in [
+        (vec!["--points", "1,2;3"], "expected pixel positions"),
+        (
+            vec!["--points", "2,2"],
+            "point 0 at (2.00, 2.00) px: its ROI leaves the frame",
+        ),
+        (vec!["--points", "100,100", "--roi", "24x24"], "must be odd"),
+        (vec!["--points", "100,100", "--roi", "big"], "expected WxH"),
+    ] {
+        let mut all = vec!["track", "points", "--frames", &frames, "--out", &csv];
+        all.extend(args);
+        let out = oscilens(&all);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{err}");
+    }
+}

@@ -1,4 +1,4 @@
-//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
+//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -15,13 +15,16 @@ use oscilens_core::imgproc::BitDepth;
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
 use oscilens_core::pipeline::frames::write_synthetic_frames;
 use oscilens_core::pipeline::session::{Session, process};
-use oscilens_core::pipeline::tracking::{merge_camera_tracks, track_grid};
+use oscilens_core::pipeline::tracking::{
+    merge_camera_tracks, track_grid, track_points, write_points,
+};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
 use oscilens_core::progress::Progress;
 use oscilens_core::rig::Rig;
 use oscilens_core::synth::render::{Occlusion, RenderOptions};
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
 use oscilens_core::track::grid::{GridTrackerOptions, Refinement};
+use oscilens_core::track::keypoint::KeypointOptions;
 use oscilens_core::tracks::Tracks2d;
 
 /// Oscilens: non-contact vibration measurement with cameras.
@@ -89,6 +92,28 @@ enum TrackCommand {
     /// Tracks the marker grid of one camera from its four clicked corner markers and
     /// writes (or merges) that camera's rows of tracks2d.csv.
     Grid(TrackGridArgs),
+    /// Tracks natural keypoints picked in the first frame (Lucas–Kanade) and writes
+    /// points.csv (frame,t_s,point,u_px,v_px,quality; a lost point has no row).
+    Points(TrackPointsArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct TrackPointsArgs {
+    /// Folder of the frames (PNG, 8 or 16 bit).
+    #[arg(long)]
+    frames: PathBuf,
+    /// Pixel positions of the points in the first frame: "u,v;u,v;…".
+    #[arg(long)]
+    points: String,
+    /// Output CSV.
+    #[arg(long)]
+    out: PathBuf,
+    /// Region of interest around each point (px, odd): WxH.
+    #[arg(long, default_value = "25x25")]
+    roi: String,
+    /// Frame rate for the times (frames/s).
+    #[arg(long, default_value_t = 1.0)]
+    fps: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -274,6 +299,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Track {
             what: TrackCommand::Grid(a),
         } => track_grid_cmd(a),
+        Command::Track {
+            what: TrackCommand::Points(a),
+        } => track_points_cmd(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
@@ -369,12 +397,10 @@ fn synth_frames(a: SynthFramesArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// "u,v;u,v;u,v;u,v" → four pixel positions.
-fn parse_corners(text: &str) -> anyhow::Result<[Vector2<f64>; 4]> {
-    let bad =
-        || anyhow::anyhow!("--corners {text:?}: expected four pixel positions \"u,v;u,v;u,v;u,v\"");
-    let points: Vec<Vector2<f64>> = text
-        .split(';')
+/// "u,v;u,v;…" → pixel positions; `flag` and `expected` name them in the message.
+fn parse_pixels(text: &str, flag: &str, expected: &str) -> anyhow::Result<Vec<Vector2<f64>>> {
+    let bad = || anyhow::anyhow!("{flag} {text:?}: expected {expected}");
+    text.split(';')
         .map(|p| {
             let uv: Vec<f64> = p
                 .split(',')
@@ -386,8 +412,48 @@ fn parse_corners(text: &str) -> anyhow::Result<[Vector2<f64>; 4]> {
                 _ => Err(bad()),
             }
         })
-        .collect::<anyhow::Result<_>>()?;
-    points.try_into().map_err(|_| bad())
+        .collect()
+}
+
+/// "u,v;u,v;u,v;u,v" → four pixel positions.
+fn parse_corners(text: &str) -> anyhow::Result<[Vector2<f64>; 4]> {
+    let expected = "four pixel positions \"u,v;u,v;u,v;u,v\"";
+    let points = parse_pixels(text, "--corners", expected)?;
+    points
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("--corners {text:?}: expected {expected}"))
+}
+
+fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
+    let points = parse_pixels(&a.points, "--points", "pixel positions \"u,v;u,v;…\"")?;
+    let roi = a
+        .roi
+        .split_once('x')
+        .and_then(|(w, h)| {
+            Some((
+                w.trim().parse::<usize>().ok()?,
+                h.trim().parse::<usize>().ok()?,
+            ))
+        })
+        .ok_or_else(|| anyhow::anyhow!("--roi {:?}: expected WxH, e.g. 25x25", a.roi))?;
+    if !(a.fps > 0.0 && a.fps.is_finite()) {
+        bail!("--fps {}: must be positive", a.fps);
+    }
+    let mut source = ImageFolder::open(&a.frames)?;
+    let options = KeypointOptions {
+        roi,
+        ..KeypointOptions::default()
+    };
+    let tracks = track_points(&mut source, &points, options, &StderrProgress::new())?;
+    write_points(&a.out, &tracks, a.fps)?;
+    let lost = tracks.iter().flatten().filter(|t| t.lost).count();
+    println!(
+        "{} points × {} frames tracked, {lost} lost; wrote {}",
+        points.len(),
+        tracks.len(),
+        a.out.display()
+    );
+    Ok(())
 }
 
 fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {

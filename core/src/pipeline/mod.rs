@@ -65,6 +65,9 @@ pub enum PipelineError {
     /// The grid tracker cannot start.
     #[error(transparent)]
     GridTrack(#[from] crate::track::grid::GridTrackError),
+    /// The keypoint tracker cannot start.
+    #[error(transparent)]
+    Keypoint(#[from] crate::track::keypoint::KeypointError),
     /// A result could not be written.
     #[error("{path}")]
     Io {

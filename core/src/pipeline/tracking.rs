@@ -1,7 +1,9 @@
-//! The tracking steps: the grid tracker over one camera's frame source, streaming one
-//! frame at a time with progress and cancel, and merging one camera's tracks into
-//! `tracks2d.csv` (rows of the other cameras are kept).
+//! The tracking steps, streaming one frame at a time with progress and cancel: the
+//! grid tracker over one camera's frame source, merging one camera's tracks into
+//! `tracks2d.csv` (rows of the other cameras are kept); the keypoint tracker and
+//! `points.csv` (`frame,t_s,point,u_px,v_px,quality`; a lost point has no row).
 
+use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Vector2;
@@ -9,8 +11,10 @@ use nalgebra::Vector2;
 use super::PipelineError;
 use crate::frames::FrameSource;
 use crate::progress::Progress;
+use crate::report::AtomicFile;
 use crate::rig::Rig;
 use crate::track::grid::{GridTracker, GridTrackerOptions};
+use crate::track::keypoint::{KeypointOptions, KeypointTracker, PointTrack};
 use crate::tracks::{MarkerObservation, Tracks2d};
 
 /// Tracks the marker grid through every frame of `source`, seen by camera `camera` of
@@ -89,4 +93,65 @@ pub fn merge_camera_tracks(
     }
     tracks.write(path, rig)?;
     Ok(tracks)
+}
+
+/// Header of `points.csv`.
+pub const POINTS_HEADER: &str = "frame,t_s,point,u_px,v_px,quality";
+
+/// Tracks user-picked points (px, in the first frame) through every frame of `source`
+/// against the first frame; per frame and point, the track (lost ones flagged).
+pub fn track_points(
+    source: &mut dyn FrameSource,
+    points: &[Vector2<f64>],
+    options: KeypointOptions,
+    progress: &dyn Progress,
+) -> Result<Vec<Vec<PointTrack>>, PipelineError> {
+    let frames = source.frames();
+    let reference = source.read(0)?;
+    let mut tracker = KeypointTracker::new(&reference.view(), points, options)?;
+    let mut out = Vec::with_capacity(frames);
+    for f in 0..frames {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let img = if f == 0 {
+            reference.clone()
+        } else {
+            source.read(f)?
+        };
+        out.push(tracker.track(&img.view()));
+        if f.is_multiple_of(16) || f + 1 == frames {
+            progress.update("tracking points", (f + 1) as f64 / frames as f64);
+        }
+    }
+    Ok(out)
+}
+
+/// Writes `points.csv` atomically: one row per frame and point that is not lost,
+/// times from `fps`.
+pub fn write_points(
+    path: &Path,
+    tracks: &[Vec<PointTrack>],
+    fps: f64,
+) -> Result<(), PipelineError> {
+    let io = |source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let mut file = AtomicFile::create(path).map_err(io)?;
+    writeln!(file, "{POINTS_HEADER}").map_err(io)?;
+    for (f, frame) in tracks.iter().enumerate() {
+        for (k, t) in frame.iter().enumerate().filter(|(_, t)| !t.lost) {
+            writeln!(
+                file,
+                "{f},{},{k},{:.6},{:.6},{:.5}",
+                f as f64 / fps,
+                t.pixel.x,
+                t.pixel.y,
+                t.quality
+            )
+            .map_err(io)?;
+        }
+    }
+    file.commit().map_err(io)
 }
