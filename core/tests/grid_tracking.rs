@@ -249,3 +249,73 @@ fn rendered_mode1_rig_end_to_end_1000_frames() {
         "displacement RMS {worst:?} mm"
     );
 }
+
+/// The Cramér–Rao bound of a marker's position at the rendered noise (σ = 2 grey
+/// levels), from the derivative of its noise-free image: per axis, σ / √Σ(∂I/∂x)².
+#[test]
+fn the_centroid_comes_within_a_small_factor_of_the_cramer_rao_bound() {
+    let rec = recording(1);
+    let o = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        noise: 0.0,
+        depth: oscilens_core::imgproc::BitDepth::Sixteen,
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, o).unwrap();
+    let sigma = 2.0 * 257.0;
+    let cam: Camera = rec.true_rig.cameras[0].camera().unwrap();
+    let mut bounds = Vec::new();
+    for j in [0, 14, 29] {
+        let p = rec.truth.get(0, j).unwrap();
+        // A shift of the marker by ±δ px in the image, through the world (mm per px
+        // from the projection's Jacobian).
+        let px = cam.project(&p).unwrap();
+        let eps = 1e-3;
+        let dpx_dx = (cam.project(&(p + nalgebra::Vector3::x() * eps)).unwrap() - px) / eps;
+        let dpx_dy = (cam.project(&(p + nalgebra::Vector3::y() * eps)).unwrap() - px) / eps;
+        let jac = nalgebra::Matrix2::from_columns(&[dpx_dx, dpx_dy])
+            .try_inverse()
+            .unwrap();
+        let mut fisher = nalgebra::Matrix2::zeros();
+        let delta = 0.05;
+        let mut derivative = |axis: usize| {
+            let shift = jac.column(axis) * delta;
+            let at = |s: f64| {
+                let mut m: Vec<_> = (0..rec.truth.markers)
+                    .map(|k| rec.truth.get(0, k))
+                    .collect();
+                m[j] = Some(p + nalgebra::Vector3::new(shift.x, shift.y, 0.0) * s);
+                renderer.render(0, 0, &m)
+            };
+            let (plus, minus) = (at(1.0), at(-1.0));
+            plus.data()
+                .iter()
+                .zip(minus.data())
+                .map(|(a, b)| (*a as f64 - *b as f64) / (2.0 * delta))
+                .collect::<Vec<f64>>()
+        };
+        let (gx, gy) = (derivative(0), derivative(1));
+        for (a, b) in gx.iter().zip(&gy) {
+            fisher += nalgebra::Matrix2::new(a * a, a * b, a * b, b * b) / (sigma * sigma);
+        }
+        let cov = fisher.try_inverse().unwrap();
+        bounds.push((cov[(0, 0)] + cov[(1, 1)]).sqrt());
+    }
+    let crb = bounds.iter().sum::<f64>() / bounds.len() as f64;
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        ..RenderOptions::default()
+    };
+    let run = track(&recording(12), 0, render, GridTrackerOptions::default());
+    println!(
+        "Cramér–Rao bound of the 2-D position {crb:.4} px; centroid RMS {:.4} px ({:.2}× the bound)",
+        run.rms(),
+        run.rms() / crb
+    );
+    assert!(run.rms() >= crb, "an estimator cannot beat the bound");
+    assert!(
+        run.rms() <= 4.0 * crb,
+        "centroid RMS {:.4} px, bound {crb:.4} px",
+        run.rms()
+    );
+}
