@@ -22,7 +22,6 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use super::hungarian::assign;
 use crate::geometry::{GeometryError, homography};
 use crate::imgproc::ImageView;
-use crate::imgproc::sample::bilinear;
 use crate::rig::Grid;
 
 /// How a found marker's position is refined.
@@ -128,6 +127,9 @@ pub struct GridTracker {
 #[derive(Debug, Clone)]
 struct Template {
     size: usize,
+    /// Row length of `values`: `size` rounded up to a multiple of 8, zero-padded, so
+    /// that every row's dot product runs in whole SIMD lanes.
+    stride: usize,
     values: Vec<f32>,
     norm: f64,
 }
@@ -155,8 +157,19 @@ impl Template {
         let mean = values.iter().sum::<f64>() / values.len() as f64;
         values.iter_mut().for_each(|v| *v -= mean);
         let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let values = values.into_iter().map(|v| v as f32).collect();
-        Self { size, values, norm }
+        let stride = size.div_ceil(8) * 8;
+        let mut padded = vec![0.0f32; stride * size];
+        for y in 0..size {
+            for x in 0..size {
+                padded[y * stride + x] = values[y * size + x] as f32;
+            }
+        }
+        Self {
+            size,
+            stride,
+            values: padded,
+            norm,
+        }
     }
 }
 
@@ -332,29 +345,29 @@ impl GridTracker {
         let t = &self.template;
         let half = t.size / 2;
         let side = 2 * s + t.size;
+        let width = 2 * s + t.stride;
         let offset = (s + half) as f64;
-        let mut patch = Vec::with_capacity(side * side);
-        for b in 0..side {
-            for a in 0..side {
-                let p = q + Vector2::new(a as f64 - offset, b as f64 - offset) / o.px_per_mm;
-                let px = apply(&self.homography, &p);
-                match bilinear(frame, px.x, px.y) {
-                    Some(v) => patch.push(v),
-                    None => return Vec::new(),
-                }
-            }
-        }
+        let Some(patch) = rectified_patch(
+            frame,
+            &self.homography,
+            q,
+            offset,
+            (width, side),
+            o.px_per_mm,
+        ) else {
+            return Vec::new();
+        };
         let n = 2 * s + 1;
         let count = (t.size * t.size) as f64;
         // Window sums of v and v² from integral images; the template is zero-mean, so
         // the cross term needs no window mean.
-        let stride = side + 1;
-        let (mut integral, mut integral2) =
-            (vec![0.0; stride * stride], vec![0.0; stride * stride]);
+        let stride = width + 1;
+        let cells = stride * (side + 1);
+        let (mut integral, mut integral2) = (vec![0.0; cells], vec![0.0; cells]);
         for y in 0..side {
             let (mut row, mut row2) = (0.0, 0.0);
-            for x in 0..side {
-                let v = patch[y * side + x] as f64;
+            for x in 0..width {
+                let v = patch[y * width + x] as f64;
                 row += v;
                 row2 += v * v;
                 integral[(y + 1) * stride + x + 1] = integral[y * stride + x + 1] + row;
@@ -378,9 +391,10 @@ impl GridTracker {
                 }
                 let mut cross = 0.0f32;
                 for y in 0..t.size {
-                    let row = &patch[(dy + y) * side + dx..(dy + y) * side + dx + t.size];
-                    let trow = &t.values[y * t.size..(y + 1) * t.size];
-                    cross += row.iter().zip(trow).map(|(v, tv)| v * tv).sum::<f32>();
+                    let start = (dy + y) * width + dx;
+                    let row = &patch[start..start + t.stride];
+                    let trow = &t.values[y * t.stride..(y + 1) * t.stride];
+                    cross += dot(row, trow);
                 }
                 map[dy * n + dx] = cross as f64 / (var.sqrt() * t.norm);
             }
@@ -449,30 +463,38 @@ impl GridTracker {
         let r_px = 0.5 * ((rim - start).norm() + (rim2 - start).norm());
         let (inner, outer) = (r_px + 1.5, r_px + 3.5);
         let mut centre = start;
+        let (inner2, ring_lo2, outer2) = (inner * inner, (inner + 0.5).powi(2), outer * outer);
+        let mut ring = Vec::with_capacity(64);
         for _ in 0..3 {
             let (x0, x1) = ((centre.x - outer).floor(), (centre.x + outer).ceil());
             let (y0, y1) = ((centre.y - outer).floor(), (centre.y + outer).ceil());
             if x0 < 0.0 || y0 < 0.0 || x1 >= frame.width() as f64 || y1 >= frame.height() as f64 {
                 return None;
             }
-            let mut ring = Vec::new();
-            for y in y0 as usize..=y1 as usize {
-                for x in x0 as usize..=x1 as usize {
-                    let d = (Vector2::new(x as f64, y as f64) - centre).norm();
-                    if d > inner + 0.5 && d <= outer {
-                        ring.push(frame.get(x, y) as f64);
+            let (x0, x1, y0, y1) = (x0 as usize, x1 as usize, y0 as usize, y1 as usize);
+            ring.clear();
+            for y in y0..=y1 {
+                let dy2 = (y as f64 - centre.y).powi(2);
+                for (x, v) in frame.row(y)[x0..=x1].iter().enumerate() {
+                    let d2 = (x0 as f64 + x as f64 - centre.x).powi(2) + dy2;
+                    if d2 > ring_lo2 && d2 <= outer2 {
+                        ring.push(*v);
                     }
                 }
             }
-            ring.sort_by(f64::total_cmp);
-            let background = *ring.get(ring.len() / 2)?;
+            if ring.is_empty() {
+                return None;
+            }
+            let mid = ring.len() / 2;
+            let background = *ring.select_nth_unstable_by(mid, f32::total_cmp).1 as f64;
             let (mut sum, mut weight) = (Vector2::zeros(), 0.0);
-            for y in y0 as usize..=y1 as usize {
-                for x in x0 as usize..=x1 as usize {
-                    let p = Vector2::new(x as f64, y as f64);
-                    if (p - centre).norm() <= inner {
-                        let w = (frame.get(x, y) as f64 - background).max(0.0);
-                        sum += p * w;
+            for y in y0..=y1 {
+                let dy2 = (y as f64 - centre.y).powi(2);
+                for (x, v) in frame.row(y)[x0..=x1].iter().enumerate() {
+                    let px = x0 as f64 + x as f64;
+                    if (px - centre.x).powi(2) + dy2 <= inner2 {
+                        let w = (*v as f64 - background).max(0.0);
+                        sum += Vector2::new(px, y as f64) * w;
                         weight += w;
                     }
                 }
@@ -484,6 +506,77 @@ impl GridTracker {
         }
         Some(centre - eccentricity(h, plane, self.radius_mm)?)
     }
+}
+
+/// Σ a·b with eight independent partial sums, which the compiler vectorises.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            lanes[k] += x[k] * y[k];
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
+/// The image resampled (bilinear) on a width × height grid of the plane with spacing
+/// 1/px_per_mm mm, whose sample (offset, offset) is plane point q; None when the grid
+/// leaves the image. The homogeneous image coordinates advance linearly along a row.
+fn rectified_patch(
+    frame: &ImageView,
+    h: &Matrix3<f64>,
+    q: &Vector2<f64>,
+    offset: f64,
+    (width, height): (usize, usize),
+    px_per_mm: f64,
+) -> Option<Vec<f32>> {
+    let step = 1.0 / px_per_mm;
+    let origin = q - Vector2::repeat(offset * step);
+    // The grid maps to a convex quadrilateral: its corners inside means all inside.
+    let (far_x, far_y) = ((width - 1) as f64 * step, (height - 1) as f64 * step);
+    for corner in [
+        origin,
+        origin + Vector2::new(far_x, 0.0),
+        origin + Vector2::new(0.0, far_y),
+        origin + Vector2::new(far_x, far_y),
+    ] {
+        let p = apply(h, &corner);
+        if !(p.x >= 0.0
+            && p.y >= 0.0
+            && p.x < (frame.width() - 1) as f64
+            && p.y < (frame.height() - 1) as f64)
+        {
+            return None;
+        }
+    }
+    let dx = h.column(0) * step;
+    let dy = h.column(1) * step;
+    let mut row_start = h * Vector3::new(origin.x, origin.y, 1.0);
+    let mut patch = Vec::with_capacity(width * height);
+    for _ in 0..height {
+        let mut hp = row_start;
+        for _ in 0..width {
+            let (x, y) = (hp.x / hp.z, hp.y / hp.z);
+            let (x0, y0) = (x.floor(), y.floor());
+            let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+            let (x0, y0) = (x0 as usize, y0 as usize);
+            let top = frame.row(y0);
+            let bottom = frame.row(y0 + 1);
+            let t = top[x0] + (top[x0 + 1] - top[x0]) * fx;
+            let b = bottom[x0] + (bottom[x0 + 1] - bottom[x0]) * fx;
+            patch.push(t + (b - t) * fy);
+            hp += dx;
+        }
+        row_start += dy;
+    }
+    Some(patch)
 }
 
 /// Centre of the image ellipse of the disc of radius r about plane point q minus the
