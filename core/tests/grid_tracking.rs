@@ -278,7 +278,7 @@ fn the_centroid_comes_within_a_small_factor_of_the_cramer_rao_bound() {
             .unwrap();
         let mut fisher = nalgebra::Matrix2::zeros();
         let delta = 0.05;
-        let mut derivative = |axis: usize| {
+        let derivative = |axis: usize| {
             let shift = jac.column(axis) * delta;
             let at = |s: f64| {
                 let mut m: Vec<_> = (0..rec.truth.markers)
@@ -317,5 +317,79 @@ fn the_centroid_comes_within_a_small_factor_of_the_cramer_rao_bound() {
         run.rms() <= 4.0 * crb,
         "centroid RMS {:.4} px, bound {crb:.4} px",
         run.rms()
+    );
+}
+
+/// Frames held in memory, for the tests.
+struct MemoryFrames(Vec<oscilens_core::imgproc::GrayImage>);
+
+impl oscilens_core::frames::FrameSource for MemoryFrames {
+    fn frames(&self) -> usize {
+        self.0.len()
+    }
+    fn size(&self) -> (usize, usize) {
+        (self.0[0].width(), self.0[0].height())
+    }
+    fn read(
+        &mut self,
+        index: usize,
+    ) -> Result<oscilens_core::imgproc::GrayImage, oscilens_core::frames::FrameError> {
+        Ok(self.0[index].clone())
+    }
+}
+
+/// Cancels after `after` progress reports.
+struct CancelAfter(std::sync::atomic::AtomicUsize, usize);
+
+impl oscilens_core::progress::Progress for CancelAfter {
+    fn update(&self, _stage: &str, _fraction: f64) {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+    fn cancelled(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed) >= self.1
+    }
+}
+
+#[test]
+fn all_cameras_track_in_parallel_and_can_be_cancelled() {
+    use oscilens_core::pipeline::PipelineError;
+    use oscilens_core::pipeline::tracking::{CameraFrames, track_grid_cameras};
+    let rec = recording(20);
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, render).unwrap();
+    let inputs = || -> Vec<CameraFrames> {
+        (0..rec.rig.cameras.len())
+            .map(|k| {
+                let cam = rec.true_rig.cameras[k].camera().unwrap();
+                let frames = (0..20)
+                    .map(|f| {
+                        let m: Vec<_> = (0..rec.truth.markers)
+                            .map(|j| rec.truth.get(f, j))
+                            .collect();
+                        renderer.render(k, f, &m)
+                    })
+                    .collect();
+                CameraFrames {
+                    camera: k,
+                    source: Box::new(MemoryFrames(frames)),
+                    corners_px: corner_markers(&rec.rig.grid)
+                        .map(|j| cam.project(&rec.truth.get(0, j).unwrap()).unwrap()),
+                }
+            })
+            .collect()
+    };
+    let tracks =
+        track_grid_cameras(&rec.rig, inputs(), GridTrackerOptions::default(), &Silent).unwrap();
+    assert_eq!(tracks.observations.len(), 4 * 20 * rec.truth.markers);
+    assert_eq!(tracks.frames(), 20);
+    assert!((tracks.t_s[19] - 19.0 / rec.rig.fps).abs() < 1e-12);
+    let cancel = CancelAfter(std::sync::atomic::AtomicUsize::new(0), 1);
+    let result = track_grid_cameras(&rec.rig, inputs(), GridTrackerOptions::default(), &cancel);
+    assert!(
+        matches!(result, Err(PipelineError::Cancelled)),
+        "{result:?}"
     );
 }

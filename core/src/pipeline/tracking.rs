@@ -155,3 +155,47 @@ pub fn write_points(
     }
     file.commit().map_err(io)
 }
+
+/// One camera's input to [`track_grid_cameras`].
+pub struct CameraFrames {
+    /// Camera index in the rig.
+    pub camera: usize,
+    /// Its frames.
+    pub source: Box<dyn FrameSource>,
+    /// Its four corner clicks in the first frame (px).
+    pub corners_px: [Vector2<f64>; 4],
+}
+
+/// Tracks every camera's frames in parallel (one camera per core) into one set of
+/// tracks, times from the rig's frame rate; the first error stops the rest.
+pub fn track_grid_cameras(
+    rig: &Rig,
+    cameras: Vec<CameraFrames>,
+    options: GridTrackerOptions,
+    progress: &dyn Progress,
+) -> Result<Tracks2d, PipelineError> {
+    use rayon::prelude::*;
+    let frames = cameras.iter().map(|c| c.source.frames()).max().unwrap_or(0);
+    let per_camera: Vec<Vec<MarkerObservation>> = cameras
+        .into_par_iter()
+        .map(|mut c| {
+            track_grid(
+                rig,
+                c.camera,
+                c.source.as_mut(),
+                c.corners_px,
+                options,
+                progress,
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    let mut tracks = Tracks2d::default();
+    for f in 0..frames {
+        tracks.set_time(f, f as f64 / rig.fps);
+    }
+    tracks.observations = per_camera.into_iter().flatten().collect();
+    tracks
+        .observations
+        .sort_by_key(|o| (o.frame, o.camera, o.marker));
+    Ok(tracks)
+}
