@@ -521,3 +521,60 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
         assert!(err.contains(expected), "{err}");
     }
 }
+
+#[test]
+fn process_tracks_the_frames_of_a_session_then_reconstructs() {
+    let dir = temp_dir("process-frames");
+    let d = dir.to_str().unwrap();
+    let out = oscilens(&[
+        "synth",
+        "frames",
+        "--out",
+        d,
+        "--frames",
+        "6",
+        "--marker-diameter-mm",
+        "3.8",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let corners = read_json(&dir.join("corners.json"));
+    let cameras: Vec<serde_json::Value> = ["cam1", "cam2", "cam3", "cam4"]
+        .iter()
+        .map(|c| serde_json::json!({"camera": c, "frames": format!("{d}/{c}"), "corners_px": corners["cameras"][c]}))
+        .collect();
+    let session = serde_json::json!({
+        "version": 1,
+        "input": {"kind": "frames", "rig": format!("{d}/rig.json"), "cameras": cameras},
+        "results": format!("{d}/results"),
+    });
+    let path = dir.join("session.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&session).unwrap()).unwrap();
+    let out = oscilens(&["process", path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = read_json(&dir.join("results/summary.json"));
+    assert_eq!(s["frames"], 6);
+    let rms = s["reprojection_rms_px"]["full_ba"].as_f64().unwrap();
+    assert!(rms < 0.05, "full BA RMS {rms} px from tracked frames");
+    assert_eq!(
+        header(&dir.join("results/tracks2d.csv")),
+        "frame,t_s,camera,marker,u_px,v_px"
+    );
+
+    let mut bad = session.clone();
+    bad["input"]["cameras"][0]["camera"] = "cam9".into();
+    std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
+    let out = oscilens(&["process", path.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .contains("camera \"cam9\" of the session is not in the rig")
+    );
+}

@@ -679,6 +679,9 @@ impl OscilensApp {
             SessionInput::Files { rig, tracks } => {
                 format!("{} + {}", rig.display(), tracks.display())
             }
+            SessionInput::Frames { rig, cameras } => {
+                format!("{} + frames of {} cameras", rig.display(), cameras.len())
+            }
         };
         ui.label(format!("Input: {input}"));
         if let Some(p) = &self.session_path {
@@ -696,7 +699,9 @@ impl OscilensApp {
             }
         };
         let done = self.scene.is_some();
-        for name in ["Resection", "Partial BA", "Full BA"] {
+        let tracking = matches!(self.session.input, SessionInput::Frames { .. });
+        let steps = ["Grid tracking", "Resection", "Partial BA", "Full BA"];
+        for name in &steps[if tracking { 0 } else { 1 }..] {
             ui.label(format!("{name}: {}", step(done, self.busy())));
         }
         ui.separator();

@@ -25,6 +25,26 @@ pub enum SessionInput {
         /// `tracks2d.csv`.
         tracks: PathBuf,
     },
+    /// A rig file and each camera's frames with the user's four corner clicks: the
+    /// grid tracker makes the tracks, then the reconstruction runs.
+    Frames {
+        /// `rig.json`.
+        rig: PathBuf,
+        /// One entry per tracked camera.
+        cameras: Vec<CameraFramesInput>,
+    },
+}
+
+/// One camera's frames and clicks in a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraFramesInput {
+    /// The camera's name in the rig.
+    pub camera: String,
+    /// Folder of its frames.
+    pub frames: PathBuf,
+    /// Pixel positions of markers 0, cols−1, rows·cols−1, (rows−1)·cols in the first
+    /// frame, as clicked.
+    pub corners_px: [[f64; 2]; 4],
 }
 
 /// Reconstruction settings as stored (strings where the CLI takes strings).
@@ -191,6 +211,25 @@ pub struct Processed {
     pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
 }
 
+/// Reconstructs `tracks` and writes the results to `results` when given.
+fn reconstruct_into(
+    rig: crate::rig::Rig,
+    tracks: &crate::tracks::Tracks2d,
+    options: &super::ReconstructOptions,
+    results: Option<&Path>,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Processed, PipelineError> {
+    let reconstruction = super::reconstruct(&rig, tracks, options, progress)?;
+    if let Some(dir) = results {
+        super::files::write_reconstruction(&reconstruction, dir)?;
+    }
+    Ok(Processed {
+        rig,
+        reconstruction,
+        demo: None,
+    })
+}
+
 /// Runs a session's reconstruction — the demo or the files it names — and writes the
 /// results to `results` when given. The workbench and `oscilens process` both call this.
 pub fn process(
@@ -211,15 +250,30 @@ pub fn process(
         SessionInput::Files { rig, tracks } => {
             let rig = crate::rig::Rig::read(rig)?;
             let tracks = crate::tracks::Tracks2d::read(tracks, &rig)?;
-            let reconstruction = super::reconstruct(&rig, &tracks, &options, progress)?;
+            reconstruct_into(rig, &tracks, &options, results, progress)?
+        }
+        SessionInput::Frames { rig, cameras } => {
+            let rig = crate::rig::Rig::read(rig)?;
+            let mut inputs = Vec::new();
+            for c in cameras {
+                let camera = rig
+                    .camera_index(&c.camera)
+                    .ok_or_else(|| PipelineError::Session {
+                        what: format!("camera {:?} of the session is not in the rig", c.camera),
+                    })?;
+                inputs.push(super::tracking::CameraFrames {
+                    camera,
+                    source: Box::new(crate::frames::ImageFolder::open(&c.frames)?),
+                    corners_px: c.corners_px.map(|[u, v]| nalgebra::Vector2::new(u, v)),
+                });
+            }
+            let tracks =
+                super::tracking::track_grid_cameras(&rig, inputs, Default::default(), progress)?;
             if let Some(dir) = results {
-                super::files::write_reconstruction(&reconstruction, dir)?;
+                super::files::ensure_dir(dir)?;
+                tracks.write(&dir.join("tracks2d.csv"), &rig)?;
             }
-            Processed {
-                rig,
-                reconstruction,
-                demo: None,
-            }
+            reconstruct_into(rig, &tracks, &options, results, progress)?
         }
     };
     Ok(processed)
