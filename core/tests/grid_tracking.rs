@@ -393,3 +393,30 @@ fn all_cameras_track_in_parallel_and_can_be_cancelled() {
         "{result:?}"
     );
 }
+
+#[test]
+fn a_click_near_a_marker_snaps_to_its_centre() {
+    use oscilens_core::track::grid::snap_to_marker;
+    let rec = recording(1);
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, render).unwrap();
+    let markers: Vec<_> = (0..rec.truth.markers)
+        .map(|j| rec.truth.get(0, j))
+        .collect();
+    let img = renderer.render(2, 0, &markers);
+    let cam = rec.true_rig.cameras[2].camera().unwrap();
+    for j in [0, 2, 27, 29] {
+        let truth = cam.project(&markers[j].unwrap()).unwrap();
+        let click = truth + Vector2::new(2.6, -1.8);
+        let snapped = snap_to_marker(&img.view(), click, 5.0, 5.0).unwrap();
+        assert!(
+            (snapped - truth).norm() < 0.15,
+            "marker {j}: {snapped:?} vs {truth:?}"
+        );
+    }
+    // A click on the empty background finds nothing to snap to.
+    assert!(snap_to_marker(&img.view(), Vector2::new(30.0, 30.0), 5.0, 5.0).is_none());
+}

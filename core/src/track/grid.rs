@@ -592,3 +592,69 @@ pub fn eccentricity(h: &Matrix3<f64>, q: Vector2<f64>, r: f64) -> Option<Vector2
     let centre = -a.try_inverse()? * b;
     Some(centre - apply(h, &q))
 }
+
+/// Snaps a click (px) to the centre of the bright marker under it: the brightest pixel
+/// within `search_px`, then the background-subtracted intensity centroid of the blob
+/// around it (window radius `radius_px` + 2). None when nothing stands out from the
+/// background by ten times its noise, or the window leaves the frame.
+pub fn snap_to_marker(
+    frame: &ImageView,
+    click: Vector2<f64>,
+    search_px: f64,
+    radius_px: f64,
+) -> Option<Vector2<f64>> {
+    let (w, h) = (frame.width() as f64, frame.height() as f64);
+    let lo = (click - Vector2::repeat(search_px)).map(|v| v.floor().max(0.0));
+    let hi = (click + Vector2::repeat(search_px)).map(|v| v.ceil());
+    let hi = Vector2::new(hi.x.min(w - 1.0), hi.y.min(h - 1.0));
+    let (mut best, mut at) = (f32::MIN, Vector2::zeros());
+    for y in lo.y as usize..=hi.y as usize {
+        for x in lo.x as usize..=hi.x as usize {
+            let v = frame.get(x, y);
+            if v > best {
+                best = v;
+                at = Vector2::new(x as f64, y as f64);
+            }
+        }
+    }
+    let outer = radius_px + 3.0;
+    let mut centre = at;
+    for _ in 0..3 {
+        let (x0, y0) = ((centre.x - outer).floor(), (centre.y - outer).floor());
+        let (x1, y1) = ((centre.x + outer).ceil(), (centre.y + outer).ceil());
+        if x0 < 0.0 || y0 < 0.0 || x1 >= w || y1 >= h {
+            return None;
+        }
+        let mut values = Vec::new();
+        for y in y0 as usize..=y1 as usize {
+            values.extend_from_slice(&frame.row(y)[x0 as usize..=x1 as usize]);
+        }
+        let max = values.iter().fold(f32::MIN, |a, v| a.max(*v));
+        // The window's median is the background around a marker smaller than half of
+        // it; the median absolute deviation, its noise.
+        let mid = values.len() / 2;
+        let background = *values.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let mut deviations: Vec<f32> = values.iter().map(|v| (v - background).abs()).collect();
+        let sigma = 1.4826 * *deviations.select_nth_unstable_by(mid, f32::total_cmp).1;
+        if !(max - background > (10.0 * sigma).max(1.0)) {
+            return None;
+        }
+        let threshold = background + 0.5 * (max - background);
+        let (mut sum, mut weight) = (Vector2::zeros(), 0.0);
+        for y in y0 as usize..=y1 as usize {
+            for (i, v) in frame.row(y)[x0 as usize..=x1 as usize].iter().enumerate() {
+                let p = Vector2::new(x0 + i as f64, y as f64);
+                if (p - centre).norm() <= radius_px + 2.0 && *v > threshold {
+                    let wgt = (*v - background) as f64;
+                    sum += p * wgt;
+                    weight += wgt;
+                }
+            }
+        }
+        if !(weight > 0.0) {
+            return None;
+        }
+        centre = sum / weight;
+    }
+    Some(centre)
+}
