@@ -294,3 +294,86 @@ fn the_3d_view_and_the_plot_export_as_png() {
             .any(|l| l.text.contains("saved") && l.text.contains("plot.png"))
     );
 }
+
+#[test]
+fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks() {
+    use oscilens_core::pipeline::frames::write_synthetic_frames;
+    use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput};
+    use oscilens_core::progress::Silent;
+    use oscilens_core::synth::render::RenderOptions;
+    use oscilens_core::synth::{SynthOptions, synthesize};
+
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-tracking-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut rec = synthesize(&SynthOptions {
+        frames: 6,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    rec.rig.grid.marker_diameter_mm = Some(3.8);
+    rec.true_rig.grid.marker_diameter_mm = Some(3.8);
+    let corners = write_synthetic_frames(&rec, &RenderOptions::default(), &dir, &Silent).unwrap();
+    // cam1 has no clicks yet (all at the origin); the others have the true corners.
+    let cameras = rec
+        .rig
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(k, c)| CameraFramesInput {
+            camera: c.name.clone(),
+            frames: dir.join(&c.name),
+            corners_px: if k == 0 { [[0.0; 2]; 4] } else { corners.cameras[&c.name] },
+        })
+        .collect();
+    let session = Session {
+        input: SessionInput::Frames {
+            rig: dir.join("rig.json"),
+            cameras,
+        },
+        ..Session::default()
+    };
+    let path = dir.join("session.json");
+    session.write(&path).unwrap();
+
+    let mut harness = harness();
+    let ctx = harness.ctx.clone();
+    harness.state_mut().open_session(&ctx, &path);
+    wait_for_worker(&mut harness);
+    assert!(
+        harness.state().log.iter().any(|l| l.error && l.text.contains("homography")),
+        "cam1's missing clicks fail the job: {:?}",
+        harness.state().log
+    );
+    harness.get_by_label("Tracking").click();
+    harness.run_steps(3);
+    harness.get_by_label("Corner clicks: 0 of 4");
+    let truth = corners.cameras["cam1"];
+    for (i, [u, v]) in truth.iter().enumerate() {
+        // A click 2 px beside the marker snaps to its centre.
+        let at = nalgebra::Vector2::new(u + 2.0, v - 1.5);
+        let pos = harness.state().tracking.screen_from_pixel(at).expect("frame drawn");
+        click_at(&mut harness, pos);
+        harness.get_by_label(&format!("Corner clicks: {} of 4", i + 1));
+    }
+    let SessionInput::Frames { cameras, .. } = &harness.state().session.input else {
+        panic!("frames session");
+    };
+    for (got, want) in cameras[0].corners_px.iter().zip(truth) {
+        let err = ((got[0] - want[0]).powi(2) + (got[1] - want[1]).powi(2)).sqrt();
+        assert!(err < 0.3, "click snapped to {got:?}, marker at {want:?}");
+    }
+    harness.remove_cursor();
+    harness.run_steps(2);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("tracking.png"))
+        .unwrap();
+
+    harness.get_by_label("Track and reconstruct").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let scene = harness.state().scene.as_ref().expect("tracked and reconstructed");
+    assert_eq!((scene.markers, scene.frames()), (30, 6));
+    assert!(scene.full_rms_px < 0.05, "full BA RMS {} px", scene.full_rms_px);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -13,6 +13,7 @@ pub mod recent;
 pub mod render3d;
 pub mod scene;
 pub mod time_plot;
+pub mod tracking;
 pub mod view3d;
 pub mod worker;
 
@@ -25,6 +26,7 @@ use oscilens_core::pipeline::session::{Processed, Session, SessionInput};
 
 use scene::Scene;
 use time_plot::TimePlotPanel;
+use tracking::{TrackingCommand, TrackingPanel};
 use view3d::{View3dCommand, View3dPanel};
 use worker::Worker;
 
@@ -49,6 +51,8 @@ pub enum Tab {
     View3d,
     /// Time histories.
     TimeHistories,
+    /// Grid tracking: corner clicks on the frames.
+    Tracking,
     /// The log.
     Log,
 }
@@ -88,6 +92,8 @@ pub struct OscilensApp {
     pub view3d: View3dPanel,
     /// Time plot state.
     pub plot: TimePlotPanel,
+    /// Tracking tab state.
+    pub tracking: TrackingPanel,
     /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
     pub renderer: Option<render3d::Renderer3d>,
     /// Frame-time log of the real window, when asked for.
@@ -128,6 +134,7 @@ impl OscilensApp {
             tab: Tab::View3d,
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
+            tracking: TrackingPanel::default(),
             renderer: None,
             frame_stats: None,
             selected: Vec::new(),
@@ -375,15 +382,25 @@ impl OscilensApp {
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
                     ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
+                    ui.selectable_value(&mut self.tab, Tab::Tracking, "Tracking");
                     ui.selectable_value(&mut self.tab, Tab::Log, "Log");
                 });
                 ui.separator();
-                if self.tab != Tab::Log {
+                if matches!(self.tab, Tab::View3d | Tab::TimeHistories) {
                     self.time_controls(ui);
                 }
                 self.view_rect = Some(ui.available_rect_before_wrap());
                 match self.tab {
                     Tab::Log => self.log_tab(ui),
+                    Tab::Tracking => {
+                        let busy = self.busy();
+                        if let Some(TrackingCommand::Run) =
+                            self.tracking.ui(ui, &mut self.session.input, busy)
+                        {
+                            self.fit_view = true;
+                            self.start_processing(ctx, "Track and reconstruct");
+                        }
+                    }
                     tab => match self.scene.take() {
                         Some(scene) => {
                             let frame = scene.frame_at(self.time_s);
@@ -821,6 +838,7 @@ impl eframe::App for OscilensApp {
             let tab = match self.tab {
                 Tab::View3d => "3d",
                 Tab::TimeHistories => "plot",
+                Tab::Tracking => "tracking",
                 Tab::Log => "log",
             };
             let dragging = ui.input(|i| i.pointer.any_down());

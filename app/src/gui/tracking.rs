@@ -1,0 +1,199 @@
+//! The Tracking tab (first version): for a session whose input is each camera's
+//! frames, the first frame of the chosen camera with the four corner clicks — each
+//! snapped to the centre of the marker under it — numbered in click order, with Undo.
+//! The clicks go into the session file; "Track and reconstruct" runs the session on
+//! the worker (grid tracker per camera in parallel, then the reconstruction).
+//! Pixel positions follow the core's convention: (0, 0) is the centre of the top-left
+//! pixel.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
+use nalgebra::Vector2;
+use oscilens_core::frames::{FrameSource, ImageFolder};
+use oscilens_core::imgproc::GrayImage;
+use oscilens_core::pipeline::session::{CameraFramesInput, SessionInput};
+use oscilens_core::track::grid::snap_to_marker;
+
+/// How far a click may be from the marker it means (px).
+const SNAP_SEARCH_PX: f64 = 8.0;
+/// Expected marker radius for snapping (px).
+const SNAP_RADIUS_PX: f64 = 6.0;
+
+/// What the tab asks the application to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackingCommand {
+    /// Run the session: track, then reconstruct.
+    Run,
+}
+
+/// A camera's first frame, loaded once.
+struct FirstFrame {
+    image: GrayImage,
+    texture: TextureHandle,
+}
+
+/// State of the Tracking tab.
+#[derive(Default)]
+pub struct TrackingPanel {
+    /// The camera shown (index into the session's cameras).
+    pub camera: usize,
+    /// Clicks of the camera shown so far (px), at most four; complete sets are in
+    /// the session.
+    pub clicks: Vec<Vector2<f64>>,
+    /// Where the frame was drawn last (screen rectangle, and pixels per image pixel).
+    pub placement: Option<(Rect, f32)>,
+    frames: HashMap<PathBuf, Result<FirstFrame, String>>,
+}
+
+impl TrackingPanel {
+    /// The screen position of an image pixel position, where the frame was drawn.
+    pub fn screen_from_pixel(&self, p: Vector2<f64>) -> Option<Pos2> {
+        self.placement.map(|placement| screen_from(placement, p))
+    }
+
+    /// Draws the tab; edits the session's clicks.
+    pub fn ui(
+        &mut self,
+        ui: &mut Ui,
+        input: &mut SessionInput,
+        busy: bool,
+    ) -> Option<TrackingCommand> {
+        let SessionInput::Frames { cameras, .. } = input else {
+            ui.label(
+                "The grid tracker needs a session with frames: `oscilens synth frames` renders \
+                 a rig, and a session file names each camera's frame folder (see the README).",
+            );
+            return None;
+        };
+        if cameras.is_empty() {
+            ui.label("The session names no camera frames.");
+            return None;
+        }
+        self.camera = self.camera.min(cameras.len() - 1);
+        let mut command = None;
+        ui.horizontal(|ui| {
+            for (k, c) in cameras.iter().enumerate() {
+                if ui.selectable_label(self.camera == k, &c.camera).clicked() && self.camera != k {
+                    self.camera = k;
+                    self.clicks.clear();
+                }
+            }
+            ui.separator();
+            ui.label(format!("Corner clicks: {} of 4", self.clicks.len()));
+            if ui
+                .add_enabled(!self.clicks.is_empty(), egui::Button::new("Undo"))
+                .clicked()
+            {
+                self.clicks.pop();
+            }
+            ui.separator();
+            if ui
+                .add_enabled(!busy, egui::Button::new("Track and reconstruct"))
+                .clicked()
+            {
+                command = Some(TrackingCommand::Run);
+            }
+        });
+        ui.label("Click the markers 0, cols-1, rows*cols-1 and (rows-1)*cols in this order; each click snaps to the marker centre.");
+        let cam = &mut cameras[self.camera];
+        let Some(frame) = first_frame(&mut self.frames, ui, cam) else {
+            return command;
+        };
+        let (w, h) = (frame.image.width() as f32, frame.image.height() as f32);
+        let avail = ui.available_size();
+        let scale = (avail.x / w).min(avail.y / h).max(0.1);
+        let (response, painter) = ui.allocate_painter(Vec2::new(w, h) * scale, Sense::click());
+        let rect = response.rect;
+        painter.image(
+            frame.texture.id(),
+            rect,
+            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+            Color32::WHITE,
+        );
+        let placement = (rect, scale);
+        self.placement = Some(placement);
+        if response.clicked()
+            && let Some(pos) = response.interact_pointer_pos()
+        {
+            let p = pixel_from(placement, pos);
+            let snapped =
+                snap_to_marker(&frame.image.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX).unwrap_or(p);
+            if self.clicks.len() == 4 {
+                self.clicks.clear();
+            }
+            self.clicks.push(snapped);
+            if self.clicks.len() == 4 {
+                cam.corners_px = std::array::from_fn(|i| [self.clicks[i].x, self.clicks[i].y]);
+            }
+        }
+        let shown: Vec<Vector2<f64>> = if self.clicks.is_empty() {
+            cam.corners_px
+                .iter()
+                .map(|[u, v]| Vector2::new(*u, *v))
+                .collect()
+        } else {
+            self.clicks.clone()
+        };
+        let accent = ui.visuals().selection.stroke.color;
+        for (i, p) in shown.iter().enumerate() {
+            {
+                let s = screen_from(placement, *p);
+                painter.circle_stroke(s, 8.0, Stroke::new(2.0, accent));
+                painter.text(
+                    s + Vec2::new(10.0, -10.0),
+                    egui::Align2::LEFT_BOTTOM,
+                    format!("{}", i + 1),
+                    egui::FontId::proportional(14.0),
+                    accent,
+                );
+            }
+        }
+        command
+    }
+}
+
+/// The screen position of an image pixel position in a frame drawn at `placement`.
+fn screen_from((rect, scale): (Rect, f32), p: Vector2<f64>) -> Pos2 {
+    rect.min + Vec2::new((p.x as f32 + 0.5) * scale, (p.y as f32 + 0.5) * scale)
+}
+
+/// The image pixel position under a screen position.
+fn pixel_from((rect, scale): (Rect, f32), s: Pos2) -> Vector2<f64> {
+    let d = (s - rect.min) / scale;
+    Vector2::new(d.x as f64 - 0.5, d.y as f64 - 0.5)
+}
+
+/// The first frame of a camera, loaded and uploaded once; errors are shown.
+fn first_frame<'a>(
+    frames: &'a mut HashMap<PathBuf, Result<FirstFrame, String>>,
+    ui: &mut Ui,
+    cam: &CameraFramesInput,
+) -> Option<&'a FirstFrame> {
+    let ctx = ui.ctx().clone();
+    let entry = frames.entry(cam.frames.clone()).or_insert_with(|| {
+        let mut folder = ImageFolder::open(&cam.frames).map_err(|e| e.to_string())?;
+        let image = folder.read(0).map_err(|e| e.to_string())?;
+        let max = image.data().iter().cloned().fold(1.0f32, f32::max);
+        let grey: Vec<u8> = image
+            .data()
+            .iter()
+            .map(|v| (v / max * 255.0).round().clamp(0.0, 255.0) as u8)
+            .collect();
+        let colour = egui::ColorImage::from_gray([image.width(), image.height()], &grey);
+        let texture = ctx.load_texture(
+            format!("first frame {}", cam.frames.display()),
+            colour,
+            egui::TextureOptions::NEAREST,
+        );
+        Ok(FirstFrame { image, texture })
+    });
+    match entry {
+        Ok(f) => Some(f),
+        Err(e) => {
+            ui.colored_label(ui.visuals().error_fg_color, format!("{}: {e}", cam.camera));
+            None
+        }
+    }
+}
