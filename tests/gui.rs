@@ -238,6 +238,7 @@ fn snapshots_of_the_main_views() {
     harness.state_mut().view3d.magnification = 8.0;
     harness.run_steps(3);
     harness.remove_cursor();
+    harness.run_steps(2);
     let dir = screenshots();
     std::fs::create_dir_all(&dir).unwrap();
     let save = |harness: &mut Harness<'static, OscilensApp>, name: &str| {
