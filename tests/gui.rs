@@ -323,7 +323,11 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         .map(|(k, c)| CameraFramesInput {
             camera: c.name.clone(),
             frames: dir.join(&c.name),
-            corners_px: if k == 0 { [[0.0; 2]; 4] } else { corners.cameras[&c.name] },
+            corners_px: if k == 0 {
+                [[0.0; 2]; 4]
+            } else {
+                corners.cameras[&c.name]
+            },
         })
         .collect();
     let session = Session {
@@ -341,18 +345,31 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     harness.state_mut().open_session(&ctx, &path);
     wait_for_worker(&mut harness);
     assert!(
-        harness.state().log.iter().any(|l| l.error && l.text.contains("homography")),
+        harness
+            .state()
+            .log
+            .iter()
+            .any(|l| l.error && l.text.contains("homography")),
         "cam1's missing clicks fail the job: {:?}",
         harness.state().log
     );
     harness.get_by_label("Tracking").click();
     harness.run_steps(3);
     harness.get_by_label("Corner clicks: 0 of 4");
+    // Click on a zoomed and panned view.
+    harness.state_mut().tracking.zoom_log2 = 0.5;
+    harness.state_mut().tracking.pan = egui::vec2(30.0, -20.0);
+    harness.run_steps(2);
+    harness.get_by_label("zoom 1.4×");
     let truth = corners.cameras["cam1"];
     for (i, [u, v]) in truth.iter().enumerate() {
         // A click 2 px beside the marker snaps to its centre.
         let at = nalgebra::Vector2::new(u + 2.0, v - 1.5);
-        let pos = harness.state().tracking.screen_from_pixel(at).expect("frame drawn");
+        let pos = harness
+            .state()
+            .tracking
+            .screen_from_pixel(at)
+            .expect("frame drawn");
         click_at(&mut harness, pos);
         harness.get_by_label(&format!("Corner clicks: {} of 4", i + 1));
     }
@@ -363,8 +380,10 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         let err = ((got[0] - want[0]).powi(2) + (got[1] - want[1]).powi(2)).sqrt();
         assert!(err < 0.3, "click snapped to {got:?}, marker at {want:?}");
     }
+    harness.get_by_label("Fit").click();
     harness.remove_cursor();
     harness.run_steps(2);
+    assert_eq!(harness.state().tracking.zoom_log2, 0.0);
     let image = harness.render().expect("wgpu renders headless");
     as_the_window_shows(image, true)
         .save(screenshots().join("tracking.png"))
@@ -373,8 +392,16 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     harness.get_by_label("Track and reconstruct").click();
     harness.run_steps(2);
     wait_for_worker(&mut harness);
-    let scene = harness.state().scene.as_ref().expect("tracked and reconstructed");
+    let scene = harness
+        .state()
+        .scene
+        .as_ref()
+        .expect("tracked and reconstructed");
     assert_eq!((scene.markers, scene.frames()), (30, 6));
-    assert!(scene.full_rms_px < 0.05, "full BA RMS {} px", scene.full_rms_px);
+    assert!(
+        scene.full_rms_px < 0.05,
+        "full BA RMS {} px",
+        scene.full_rms_px
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -42,8 +42,13 @@ pub struct TrackingPanel {
     /// Clicks of the camera shown so far (px), at most four; complete sets are in
     /// the session.
     pub clicks: Vec<Vector2<f64>>,
-    /// Where the frame was drawn last (screen rectangle, and pixels per image pixel).
+    /// Where the frame was drawn last (screen rectangle of the whole image, and
+    /// points per image pixel).
     pub placement: Option<(Rect, f32)>,
+    /// Zoom as a power of two over the fitted view (0 = the whole frame; 6 = 64×).
+    pub zoom_log2: f32,
+    /// Offset of the image centre from the view centre (points).
+    pub pan: Vec2,
     frames: HashMap<PathBuf, Result<FirstFrame, String>>,
 }
 
@@ -89,6 +94,12 @@ impl TrackingPanel {
                 self.clicks.pop();
             }
             ui.separator();
+            ui.label(format!("zoom {:.1}×", self.zoom_log2.exp2()));
+            if ui.button("Fit").clicked() {
+                self.zoom_log2 = 0.0;
+                self.pan = Vec2::ZERO;
+            }
+            ui.separator();
             if ui
                 .add_enabled(!busy, egui::Button::new("Track and reconstruct"))
                 .clicked()
@@ -96,16 +107,37 @@ impl TrackingPanel {
                 command = Some(TrackingCommand::Run);
             }
         });
-        ui.label("Click the markers 0, cols-1, rows*cols-1 and (rows-1)*cols in this order; each click snaps to the marker centre.");
+        ui.label(
+            "Click the markers 0, cols-1, rows*cols-1 and (rows-1)*cols in this order; each click \
+             snaps to the marker centre. Wheel: zoom, drag: pan.",
+        );
         let cam = &mut cameras[self.camera];
         let Some(frame) = first_frame(&mut self.frames, ui, cam) else {
             return command;
         };
         let (w, h) = (frame.image.width() as f32, frame.image.height() as f32);
-        let avail = ui.available_size();
-        let scale = (avail.x / w).min(avail.y / h).max(0.1);
-        let (response, painter) = ui.allocate_painter(Vec2::new(w, h) * scale, Sense::click());
-        let rect = response.rect;
+        let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());
+        let view = response.rect;
+        let fit = (view.width() / w).min(view.height() / h).max(0.01);
+        // Zoom about the pointer with the wheel, pan by dragging.
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0
+                && let Some(pointer) = response.hover_pos()
+            {
+                let old = fit * self.zoom_log2.exp2();
+                self.zoom_log2 = (self.zoom_log2 + scroll * 0.005).clamp(0.0, 6.0);
+                let new = fit * self.zoom_log2.exp2();
+                let from_centre = pointer - (view.center() + self.pan);
+                self.pan += from_centre - from_centre * (new / old);
+            }
+        }
+        if response.dragged_by(egui::PointerButton::Primary) {
+            self.pan += response.drag_delta();
+        }
+        let scale = fit * self.zoom_log2.exp2();
+        let rect = Rect::from_center_size(view.center() + self.pan, Vec2::new(w, h) * scale);
+        let painter = painter.with_clip_rect(view);
         painter.image(
             frame.texture.id(),
             rect,
