@@ -403,5 +403,11 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         "full BA RMS {} px",
         scene.full_rms_px
     );
+    // Another frame, with the reconstructed markers reprojected into it.
+    harness.state_mut().tab = Tab::Tracking;
+    harness.state_mut().tracking.frame = 3;
+    harness.run_steps(3);
+    harness.get_by_label("reprojected markers: 30");
+    harness.get_by_label("(corner clicks are made on frame 0)");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -394,8 +394,9 @@ impl OscilensApp {
                     Tab::Log => self.log_tab(ui),
                     Tab::Tracking => {
                         let busy = self.busy();
+                        let result = self.result.as_deref();
                         if let Some(TrackingCommand::Run) =
-                            self.tracking.ui(ui, &mut self.session.input, busy)
+                            self.tracking.ui(ui, &mut self.session.input, busy, result)
                         {
                             self.fit_view = true;
                             self.start_processing(ctx, "Track and reconstruct");

@@ -1,6 +1,8 @@
 //! The Tracking tab (first version): for a session whose input is each camera's
-//! frames, the first frame of the chosen camera with the four corner clicks — each
-//! snapped to the centre of the marker under it — numbered in click order, with Undo.
+//! frames, the chosen camera's frames (zoom, pan, frame slider) with the four corner
+//! clicks on frame 0 — each snapped to the centre of the marker under it — numbered in
+//! click order, with Undo, and after a run the reconstructed markers reprojected into
+//! the frame shown.
 //! The clicks go into the session file; "Track and reconstruct" runs the session on
 //! the worker (grid tracker per camera in parallel, then the reconstruction).
 //! Pixel positions follow the core's convention: (0, 0) is the centre of the top-left
@@ -13,7 +15,7 @@ use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
 use nalgebra::Vector2;
 use oscilens_core::frames::{FrameSource, ImageFolder};
 use oscilens_core::imgproc::GrayImage;
-use oscilens_core::pipeline::session::{CameraFramesInput, SessionInput};
+use oscilens_core::pipeline::session::{CameraFramesInput, Processed, SessionInput};
 use oscilens_core::track::grid::snap_to_marker;
 
 /// How far a click may be from the marker it means (px).
@@ -28,11 +30,16 @@ pub enum TrackingCommand {
     Run,
 }
 
-/// A camera's first frame, loaded once.
-struct FirstFrame {
+/// A loaded frame of a camera.
+struct LoadedFrame {
     image: GrayImage,
     texture: TextureHandle,
+    /// Frames in the camera's folder.
+    count: usize,
 }
+
+/// Most frames kept loaded.
+const MAX_LOADED: usize = 8;
 
 /// State of the Tracking tab.
 #[derive(Default)]
@@ -49,7 +56,9 @@ pub struct TrackingPanel {
     pub zoom_log2: f32,
     /// Offset of the image centre from the view centre (points).
     pub pan: Vec2,
-    frames: HashMap<PathBuf, Result<FirstFrame, String>>,
+    /// The frame shown (corner clicks are made on frame 0).
+    pub frame: usize,
+    frames: HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
 }
 
 impl TrackingPanel {
@@ -59,11 +68,14 @@ impl TrackingPanel {
     }
 
     /// Draws the tab; edits the session's clicks.
+    /// Draws the tab; edits the session's clicks. With a `result`, the reconstructed
+    /// markers are drawn reprojected into the frame shown.
     pub fn ui(
         &mut self,
         ui: &mut Ui,
         input: &mut SessionInput,
         busy: bool,
+        result: Option<&Processed>,
     ) -> Option<TrackingCommand> {
         let SessionInput::Frames { cameras, .. } = input else {
             ui.label(
@@ -112,7 +124,25 @@ impl TrackingPanel {
              snaps to the marker centre. Wheel: zoom, drag: pan.",
         );
         let cam = &mut cameras[self.camera];
-        let Some(frame) = first_frame(&mut self.frames, ui, cam) else {
+        if self.frames.len() > MAX_LOADED {
+            self.frames.clear();
+        }
+        let count = load_frame(&mut self.frames, ui, cam, 0).map_or(1, |f| f.count);
+        self.frame = self.frame.min(count - 1);
+        let reprojected = result.and_then(|r| reprojected_markers(r, &cam.camera, self.frame));
+        ui.horizontal(|ui| {
+            ui.add(
+                egui::Slider::new(&mut self.frame, 0..=count - 1).text(format!("frame of {count}")),
+            );
+            if self.frame != 0 {
+                ui.label("(corner clicks are made on frame 0)");
+            }
+            if let Some(r) = &reprojected {
+                ui.label(format!("reprojected markers: {}", r.len()));
+            }
+        });
+        let shown_frame = self.frame;
+        let Some(frame) = load_frame(&mut self.frames, ui, cam, shown_frame) else {
             return command;
         };
         let (w, h) = (frame.image.width() as f32, frame.image.height() as f32);
@@ -147,6 +177,7 @@ impl TrackingPanel {
         let placement = (rect, scale);
         self.placement = Some(placement);
         if response.clicked()
+            && shown_frame == 0
             && let Some(pos) = response.interact_pointer_pos()
         {
             let p = pixel_from(placement, pos);
@@ -169,6 +200,18 @@ impl TrackingPanel {
             self.clicks.clone()
         };
         let accent = ui.visuals().selection.stroke.color;
+        for p in reprojected.iter().flatten() {
+            let s = screen_from(placement, *p);
+            let c = Color32::from_rgb(255, 140, 40);
+            painter.line_segment(
+                [s - Vec2::new(4.0, 0.0), s + Vec2::new(4.0, 0.0)],
+                Stroke::new(1.5, c),
+            );
+            painter.line_segment(
+                [s - Vec2::new(0.0, 4.0), s + Vec2::new(0.0, 4.0)],
+                Stroke::new(1.5, c),
+            );
+        }
         for (i, p) in shown.iter().enumerate() {
             {
                 let s = screen_from(placement, *p);
@@ -197,30 +240,57 @@ fn pixel_from((rect, scale): (Rect, f32), s: Pos2) -> Vector2<f64> {
     Vector2::new(d.x as f64 - 0.5, d.y as f64 - 0.5)
 }
 
-/// The first frame of a camera, loaded and uploaded once; errors are shown.
-fn first_frame<'a>(
-    frames: &'a mut HashMap<PathBuf, Result<FirstFrame, String>>,
+/// Pixel positions of the reconstructed markers of `frame` seen by `camera` (its
+/// estimated pose and the rig's intrinsics); None when the result lacks that camera.
+fn reprojected_markers(
+    result: &Processed,
+    camera: &str,
+    frame: usize,
+) -> Option<Vec<Vector2<f64>>> {
+    let k = result.rig.camera_index(camera)?;
+    let cam = oscilens_core::camera::Camera {
+        intrinsics: result.rig.cameras[k].intrinsics(),
+        pose: *result.reconstruction.poses.get(k)?,
+    };
+    let t = &result.reconstruction.trajectories;
+    (frame < t.frames()).then(|| {
+        (0..t.markers)
+            .filter_map(|j| t.get(frame, j).and_then(|p| cam.project(&p).ok()))
+            .collect()
+    })
+}
+
+/// Frame `index` of a camera, loaded and uploaded once; errors are shown.
+fn load_frame<'a>(
+    frames: &'a mut HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
     ui: &mut Ui,
     cam: &CameraFramesInput,
-) -> Option<&'a FirstFrame> {
+    index: usize,
+) -> Option<&'a LoadedFrame> {
     let ctx = ui.ctx().clone();
-    let entry = frames.entry(cam.frames.clone()).or_insert_with(|| {
-        let mut folder = ImageFolder::open(&cam.frames).map_err(|e| e.to_string())?;
-        let image = folder.read(0).map_err(|e| e.to_string())?;
-        let max = image.data().iter().cloned().fold(1.0f32, f32::max);
-        let grey: Vec<u8> = image
-            .data()
-            .iter()
-            .map(|v| (v / max * 255.0).round().clamp(0.0, 255.0) as u8)
-            .collect();
-        let colour = egui::ColorImage::from_gray([image.width(), image.height()], &grey);
-        let texture = ctx.load_texture(
-            format!("first frame {}", cam.frames.display()),
-            colour,
-            egui::TextureOptions::NEAREST,
-        );
-        Ok(FirstFrame { image, texture })
-    });
+    let entry = frames
+        .entry((cam.frames.clone(), index))
+        .or_insert_with(|| {
+            let mut folder = ImageFolder::open(&cam.frames).map_err(|e| e.to_string())?;
+            let image = folder.read(index).map_err(|e| e.to_string())?;
+            let max = image.data().iter().cloned().fold(1.0f32, f32::max);
+            let grey: Vec<u8> = image
+                .data()
+                .iter()
+                .map(|v| (v / max * 255.0).round().clamp(0.0, 255.0) as u8)
+                .collect();
+            let colour = egui::ColorImage::from_gray([image.width(), image.height()], &grey);
+            let texture = ctx.load_texture(
+                format!("frame {index} of {}", cam.frames.display()),
+                colour,
+                egui::TextureOptions::NEAREST,
+            );
+            Ok(LoadedFrame {
+                image,
+                texture,
+                count: folder.frames(),
+            })
+        });
     match entry {
         Ok(f) => Some(f),
         Err(e) => {
