@@ -30,6 +30,25 @@ fn shared(path: &str) -> PathBuf {
         .join(path)
 }
 
+/// Runs oscilens and asserts it succeeds, showing its stderr otherwise.
+fn succeeds(args: &[&str]) -> Output {
+    let out = oscilens(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs oscilens and asserts it fails with a message containing `expected`.
+fn fails_with(args: &[&str], expected: &str) {
+    let out = oscilens(args);
+    assert!(!out.status.success(), "{args:?} succeeded");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(expected), "{err}");
+}
+
 fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -298,7 +317,7 @@ fn process_runs_a_saved_session_like_the_workbench() {
 fn synth_frames_writes_png_frames_truth_and_corners() {
     let dir = temp_dir("frames");
     let d = dir.to_str().unwrap();
-    let out = oscilens(&[
+    succeeds(&[
         "synth",
         "frames",
         "--out",
@@ -314,11 +333,6 @@ fn synth_frames_writes_png_frames_truth_and_corners() {
         "--bits",
         "16",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for cam in ["cam1", "cam2"] {
         for f in 0..3 {
             let png = std::fs::read(dir.join(cam).join(format!("frame_{f:06}.png"))).unwrap();
@@ -357,10 +371,7 @@ fn synth_frames_writes_png_frames_truth_and_corners() {
     ] {
         let mut all = vec!["synth", "frames", "--out", d, "--frames", "1"];
         all.extend(args);
-        let out = oscilens(&all);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(expected), "{err}");
+        fails_with(&all, expected);
     }
 }
 
@@ -368,7 +379,7 @@ fn synth_frames_writes_png_frames_truth_and_corners() {
 fn track_grid_tracks_rendered_frames_and_merges_cameras() {
     let dir = temp_dir("track");
     let d = dir.to_str().unwrap();
-    let out = oscilens(&[
+    succeeds(&[
         "synth",
         "frames",
         "--out",
@@ -380,11 +391,6 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
         "--marker-diameter-mm",
         "3.8",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let corners = read_json(&dir.join("corners.json"));
     let rig = format!("{d}/rig.json");
     let tracks = format!("{d}/tracks2d.csv");
@@ -396,7 +402,7 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
             .map(|p| format!("{},{}", p[0], p[1]))
             .collect();
         let frames = format!("{d}/{cam}");
-        let out = oscilens(&[
+        let out = succeeds(&[
             "track",
             "grid",
             "--rig",
@@ -410,11 +416,6 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
             "--out",
             &tracks,
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         assert!(String::from_utf8_lossy(&out.stdout).contains("120 of 120 marker positions found"));
     }
     let text = std::fs::read_to_string(&tracks).unwrap();
@@ -444,10 +445,7 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
             "track", "grid", "--rig", &rig, "--frames", &frames, "--out", &tracks,
         ];
         all.extend(args);
-        let out = oscilens(&all);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(expected), "{err}");
+        fails_with(&all, expected);
     }
 }
 
@@ -455,7 +453,7 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
 fn track_points_writes_points_csv_and_refuses_bad_input() {
     let dir = temp_dir("points");
     let d = dir.to_str().unwrap();
-    let out = oscilens(&[
+    succeeds(&[
         "synth",
         "frames",
         "--out",
@@ -465,11 +463,6 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
         "--cameras",
         "2",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let corners = read_json(&dir.join("corners.json"));
     let p: Vec<String> = corners["cameras"]["cam1"].as_array().unwrap()[..2]
         .iter()
@@ -477,7 +470,7 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
         .collect();
     let frames = format!("{d}/cam1");
     let csv = format!("{d}/points.csv");
-    let out = oscilens(&[
+    succeeds(&[
         "track",
         "points",
         "--frames",
@@ -489,11 +482,6 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
         "--fps",
         "1000",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next().unwrap(), "frame,t_s,point,u_px,v_px,quality");
@@ -515,10 +503,7 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
     ] {
         let mut all = vec!["track", "points", "--frames", &frames, "--out", &csv];
         all.extend(args);
-        let out = oscilens(&all);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(expected), "{err}");
+        fails_with(&all, expected);
     }
 }
 
@@ -526,7 +511,7 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
 fn process_tracks_the_frames_of_a_session_then_reconstructs() {
     let dir = temp_dir("process-frames");
     let d = dir.to_str().unwrap();
-    let out = oscilens(&[
+    succeeds(&[
         "synth",
         "frames",
         "--out",
@@ -536,11 +521,6 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
         "--marker-diameter-mm",
         "3.8",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let corners = read_json(&dir.join("corners.json"));
     let cameras: Vec<serde_json::Value> = ["cam1", "cam2", "cam3", "cam4"]
         .iter()
@@ -553,12 +533,7 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
     });
     let path = dir.join("session.json");
     std::fs::write(&path, serde_json::to_string_pretty(&session).unwrap()).unwrap();
-    let out = oscilens(&["process", path.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeds(&["process", path.to_str().unwrap()]);
     let s = read_json(&dir.join("results/summary.json"));
     assert_eq!(s["frames"], 6);
     let rms = s["reprojection_rms_px"]["full_ba"].as_f64().unwrap();
@@ -571,10 +546,8 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
     let mut bad = session.clone();
     bad["input"]["cameras"][0]["camera"] = "cam9".into();
     std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
-    let out = oscilens(&["process", path.to_str().unwrap()]);
-    assert!(!out.status.success());
-    assert!(
-        String::from_utf8_lossy(&out.stderr)
-            .contains("camera \"cam9\" of the session is not in the rig")
+    fails_with(
+        &["process", path.to_str().unwrap()],
+        "camera \"cam9\" of the session is not in the rig",
     );
 }
