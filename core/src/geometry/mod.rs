@@ -91,7 +91,8 @@ fn normalise_2d(points: &[Vector2<f64>]) -> Result<Matrix3<f64>, GeometryError> 
     ))
 }
 
-fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
+/// Maps a 2-D point through a homography.
+pub(crate) fn apply_h(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
     let q = h * Vector3::new(p.x, p.y, 1.0);
     Vector2::new(q.x / q.z, q.y / q.z)
 }

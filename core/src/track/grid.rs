@@ -20,7 +20,7 @@
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use super::hungarian::assign;
-use crate::geometry::{GeometryError, homography};
+use crate::geometry::{GeometryError, apply_h as apply, homography};
 use crate::imgproc::ImageView;
 use crate::rig::Grid;
 
@@ -171,11 +171,6 @@ impl Template {
             norm,
         }
     }
-}
-
-fn apply(h: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
-    let q = h * Vector3::new(p.x, p.y, 1.0);
-    Vector2::new(q.x / q.z, q.y / q.z)
 }
 
 /// The plane points of the four corner markers, in click order.
