@@ -59,6 +59,8 @@ pub struct TrackingPanel {
     /// The frame shown (corner clicks are made on frame 0).
     pub frame: usize,
     frames: HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
+    /// Each camera's folder, listed once.
+    folders: HashMap<PathBuf, Result<ImageFolder, String>>,
 }
 
 impl TrackingPanel {
@@ -127,7 +129,8 @@ impl TrackingPanel {
         if self.frames.len() > MAX_LOADED {
             self.frames.clear();
         }
-        let count = load_frame(&mut self.frames, ui, cam, 0).map_or(1, |f| f.count);
+        let count =
+            load_frame(&mut self.frames, &mut self.folders, ui, cam, 0).map_or(1, |f| f.count);
         self.frame = self.frame.min(count - 1);
         let reprojected = result.and_then(|r| reprojected_markers(r, &cam.camera, self.frame));
         ui.horizontal(|ui| {
@@ -142,7 +145,8 @@ impl TrackingPanel {
             }
         });
         let shown_frame = self.frame;
-        let Some(frame) = load_frame(&mut self.frames, ui, cam, shown_frame) else {
+        let Some(frame) = load_frame(&mut self.frames, &mut self.folders, ui, cam, shown_frame)
+        else {
             return command;
         };
         let (w, h) = (frame.image.width() as f32, frame.image.height() as f32);
@@ -263,6 +267,7 @@ fn reprojected_markers(
 /// Frame `index` of a camera, loaded and uploaded once; errors are shown.
 fn load_frame<'a>(
     frames: &'a mut HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
+    folders: &mut HashMap<PathBuf, Result<ImageFolder, String>>,
     ui: &mut Ui,
     cam: &CameraFramesInput,
     index: usize,
@@ -271,7 +276,11 @@ fn load_frame<'a>(
     let entry = frames
         .entry((cam.frames.clone(), index))
         .or_insert_with(|| {
-            let mut folder = ImageFolder::open(&cam.frames).map_err(|e| e.to_string())?;
+            let folder = folders
+                .entry(cam.frames.clone())
+                .or_insert_with(|| ImageFolder::open(&cam.frames).map_err(|e| e.to_string()))
+                .as_mut()
+                .map_err(|e| e.clone())?;
             let image = folder.read(index).map_err(|e| e.to_string())?;
             let max = image.data().iter().cloned().fold(1.0f32, f32::max);
             let grey: Vec<u8> = image
