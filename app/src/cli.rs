@@ -480,7 +480,7 @@ fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
     };
     let mut source = ImageFolder::open(&a.frames)?;
     let frames = source.frames();
-    let observations = track_grid(
+    let tracked = track_grid(
         &rig,
         camera,
         &mut source,
@@ -488,16 +488,27 @@ fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
         options,
         &StderrProgress::new(),
     )?;
-    let found = observations.len();
-    merge_camera_tracks(&a.out, &rig, camera, observations, frames)?;
+    let found = tracked.observations.len();
+    merge_camera_tracks(&a.out, &rig, camera, tracked.observations, frames)?;
     let markers = rig.grid.markers();
+    let q = &tracked.quality;
     println!(
-        "{}: {found} of {} marker positions found ({:.1} %) in {frames} frames; wrote {}",
+        "{}: {found} of {} marker positions found ({:.1} %) in {frames} frames, mean NCC {:.3}, \
+         {} loss events; wrote {}",
         a.camera,
         markers * frames,
-        100.0 * found as f64 / (markers * frames).max(1) as f64,
+        100.0 * q.overall_found_fraction(),
+        q.overall_mean_ncc(),
+        q.losses(),
         a.out.display()
     );
+    for (j, m) in q.markers.iter().enumerate().filter(|(_, m)| m.losses > 0) {
+        println!(
+            "  marker {j}: found in {:.1} % of frames, {} loss events",
+            100.0 * q.found_fraction(j),
+            m.losses
+        );
+    }
     Ok(())
 }
 

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::imgproc::{GrayImage, ImageError, read_png};
+use crate::imgproc::{GrayImage, ImageError, read_image};
 
 /// A frame source that cannot be opened or read.
 #[derive(Debug, thiserror::Error)]
@@ -18,7 +18,9 @@ pub enum FrameError {
         source: std::io::Error,
     },
     /// No frame files in the folder.
-    #[error("{path}: no .png frames found (TIFF and video files come with the recordings issue)")]
+    #[error(
+        "{path}: no .png, .tif or .tiff frames found (video files come with the recordings issue)"
+    )]
     Empty {
         /// The folder.
         path: PathBuf,
@@ -60,8 +62,8 @@ pub trait FrameSource: Send {
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError>;
 }
 
-/// A folder of PNG frames (8 or 16 bit), in natural order of their names
-/// (`frame_2.png` before `frame_10.png`).
+/// A folder of PNG or TIFF frames (8 or 16 bit), in natural order of their names
+/// (`frame_2.png` before `frame_10.png`); or one image file as a one-frame source.
 #[derive(Debug, Clone)]
 pub struct ImageFolder {
     files: Vec<PathBuf>,
@@ -69,8 +71,15 @@ pub struct ImageFolder {
 }
 
 impl ImageFolder {
-    /// Lists the folder and reads the first frame's size.
+    /// Lists the folder (or takes the one file) and reads the first frame's size.
     pub fn open(dir: &Path) -> Result<Self, FrameError> {
+        if dir.is_file() {
+            let (first, _) = read_image(dir)?;
+            return Ok(Self {
+                size: (first.width(), first.height()),
+                files: vec![dir.to_path_buf()],
+            });
+        }
         let io = |source| FrameError::Io {
             path: dir.to_path_buf(),
             source,
@@ -79,9 +88,11 @@ impl ImageFolder {
             .map_err(io)?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.extension()
-                    .and_then(|e| e.to_str())
-                    .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    ["png", "tif", "tiff"]
+                        .iter()
+                        .any(|k| e.eq_ignore_ascii_case(k))
+                })
             })
             .collect();
         if files.is_empty() {
@@ -90,7 +101,7 @@ impl ImageFolder {
             });
         }
         files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
-        let (first, _) = read_png(&files[0])?;
+        let (first, _) = read_image(&files[0])?;
         Ok(Self {
             size: (first.width(), first.height()),
             files,
@@ -112,7 +123,7 @@ impl FrameSource for ImageFolder {
             index,
             frames: self.files.len(),
         })?;
-        let (img, _) = read_png(path)?;
+        let (img, _) = read_image(path)?;
         if (img.width(), img.height()) != self.size {
             return Err(FrameError::Size {
                 path: path.clone(),
@@ -214,6 +225,28 @@ mod tests {
         let mut folder = ImageFolder::open(&dir).unwrap();
         let e = folder.read(3).unwrap_err().to_string();
         assert!(e.contains("frame_11.png") && e.contains("5×3 px"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn tiff_folders_and_single_files_are_sources() {
+        use tiff::encoder::{TiffEncoder, colortype};
+        let dir = std::env::temp_dir().join(format!("oscilens-tiffs-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for i in [3u16, 20, 7] {
+            let file = std::fs::File::create(dir.join(format!("img{i}.tiff"))).unwrap();
+            TiffEncoder::new(file)
+                .unwrap()
+                .write_image::<colortype::Gray16>(3, 2, &[i * 1000; 6])
+                .unwrap();
+        }
+        let mut folder = ImageFolder::open(&dir).unwrap();
+        let levels: Vec<f32> = (0..3).map(|i| folder.read(i).unwrap().get(2, 1)).collect();
+        assert_eq!(levels, vec![3000.0, 7000.0, 20000.0]);
+        let mut one = ImageFolder::open(&dir.join("img7.tiff")).unwrap();
+        assert_eq!((one.frames(), one.size()), (1, (3, 2)));
+        assert_eq!(one.read(0).unwrap().get(0, 0), 7000.0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -128,14 +128,15 @@ fn both_refinements_find_every_marker_and_the_centroid_is_within_the_budget() {
 
 #[test]
 fn spurious_spots_are_never_taken_for_markers_and_an_occluded_marker_comes_back() {
-    let rec = recording(8);
+    // The case: 20 spots in every frame, one marker hidden for 100 frames.
+    let rec = recording(110);
     let render = RenderOptions {
         marker_diameter_mm: Some(DIAMETER_MM),
         clutter: 20,
         occlusion: Some(Occlusion {
             marker: 13,
-            first_frame: 2,
-            frames: 3,
+            first_frame: 3,
+            frames: 100,
             fraction: 1.0,
         }),
         ..RenderOptions::default()
@@ -143,16 +144,67 @@ fn spurious_spots_are_never_taken_for_markers_and_an_occluded_marker_comes_back(
     let run = track(&rec, 1, render, GridTrackerOptions::default());
     for (f, frame) in run.errors.iter().enumerate() {
         for (j, e) in frame.iter().enumerate() {
-            if j == 13 && (2..5).contains(&f) {
+            if j == 13 && (3..103).contains(&f) {
                 assert!(e.is_none(), "frame {f}: occluded marker reported at {e:?}");
             } else {
-                // A spot taken for a marker would put it pixels away; a spot that
-                // touches a marker only disturbs it (0.13 px once here).
+                // A spot taken for a marker would put it pixels away.
                 let e = e.unwrap_or_else(|| panic!("frame {f}: marker {j} lost"));
-                assert!(e.norm() < 0.5, "frame {f} marker {j}: {e:?} px off");
+                assert!(e.norm() < 0.1, "frame {f} marker {j}: {e:?} px off");
             }
         }
     }
+}
+
+#[test]
+fn a_spot_touching_a_marker_makes_it_missing_not_wrong() {
+    let rec = recording(1);
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, render).unwrap();
+    let cam = rec.true_rig.cameras[0].camera().unwrap();
+    let markers: Vec<_> = (0..rec.truth.markers)
+        .map(|j| rec.truth.get(0, j))
+        .collect();
+    let truth = |j: usize| cam.project(&markers[j].unwrap()).unwrap();
+    let mut img = renderer.render(0, 0, &markers);
+    // A 3 px glare spot on the rim of marker 8 (radius ≈ 4.5 px), right of its centre.
+    let (c, bright) = (
+        truth(8) + Vector2::new(5.5, 0.0),
+        img.get(truth(8).x.round() as usize, truth(8).y.round() as usize),
+    );
+    for y in (c.y - 4.0) as usize..=(c.y + 4.0) as usize {
+        for x in (c.x - 4.0) as usize..=(c.x + 4.0) as usize {
+            if (Vector2::new(x as f64, y as f64) - c).norm() <= 3.0 {
+                img.set(x, y, bright);
+            }
+        }
+    }
+    let corners = corner_markers(&rec.rig.grid).map(truth);
+    let mut tracker =
+        GridTracker::new(&rec.rig.grid, corners, GridTrackerOptions::default()).unwrap();
+    let result = tracker.track(&img.view());
+    assert_eq!(
+        result.pixels[8], None,
+        "the damaged marker is reported missing"
+    );
+    for (j, p) in result.pixels.iter().enumerate().filter(|(j, _)| *j != 8) {
+        let e = (p.unwrap() - truth(j)).norm();
+        assert!(e < 0.05, "marker {j}: {e:.4} px off");
+    }
+    // Without the check it would have been reported wrong, not missing.
+    let mut unchecked = GridTracker::new(
+        &rec.rig.grid,
+        corners,
+        GridTrackerOptions {
+            max_disagreement_px: f64::INFINITY,
+            ..GridTrackerOptions::default()
+        },
+    )
+    .unwrap();
+    let e = (unchecked.track(&img.view()).pixels[8].unwrap() - truth(8)).norm();
+    assert!(e > 0.25, "{e:.4} px");
 }
 
 /// Render → track (every camera, in parallel) → reconstruct; the worst displacement
@@ -381,9 +433,22 @@ fn all_cameras_track_in_parallel_and_can_be_cancelled() {
             })
             .collect()
     };
-    let tracks =
+    let tracking =
         track_grid_cameras(&rec.rig, inputs(), GridTrackerOptions::default(), &Silent).unwrap();
+    let tracks = &tracking.tracks;
     assert_eq!(tracks.observations.len(), 4 * 20 * rec.truth.markers);
+    let names: Vec<&str> = tracking.quality.iter().map(|(n, _)| n.as_str()).collect();
+    let rig_names: Vec<&str> = rec.rig.cameras.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, rig_names);
+    for (name, q) in &tracking.quality {
+        assert_eq!((q.frames, q.losses()), (20, 0), "{name}");
+        assert_eq!(q.overall_found_fraction(), 1.0, "{name}");
+        assert!(
+            q.overall_mean_ncc() > 0.9,
+            "{name}: {}",
+            q.overall_mean_ncc()
+        );
+    }
     assert_eq!(tracks.frames(), 20);
     assert!((tracks.t_s[19] - 19.0 / rec.rig.fps).abs() < 1e-12);
     let cancel = CancelAfter(std::sync::atomic::AtomicUsize::new(0), 1);

@@ -1,5 +1,6 @@
-//! PNG frames in and out: grey (or colour, converted to grey with Rec. 601 weights),
-//! 8 or 16 bits per sample. Written atomically.
+//! Frame files in and out: PNG and TIFF (uncompressed, LZW, Deflate, PackBits), grey
+//! or colour (converted to grey with Rec. 601 weights), 8 or 16 bits per sample. PNG is
+//! written atomically.
 
 use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
@@ -37,9 +38,11 @@ pub enum ImageError {
         /// What the system said.
         source: std::io::Error,
     },
-    /// The file is not a PNG this reader understands.
-    #[error("{path}: not a readable PNG: {what}")]
+    /// The file is not an image this reader understands.
+    #[error("{path}: not a readable {kind}: {what}")]
     Format {
+        /// PNG or TIFF.
+        kind: &'static str,
         /// The file.
         path: PathBuf,
         /// What is wrong.
@@ -55,6 +58,7 @@ pub fn read_png(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
         source,
     };
     let format = |what: String| ImageError::Format {
+        kind: "PNG",
         path: path.to_path_buf(),
         what,
     };
@@ -101,9 +105,81 @@ pub fn read_png(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
     Ok((image, depth))
 }
 
+/// Reads a frame file by its extension: `.png`, or `.tif` / `.tiff`.
+pub fn read_image(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
+    if is_tiff(path) {
+        read_tiff(path)
+    } else {
+        read_png(path)
+    }
+}
+
+/// Whether the file name ends in `.tif` or `.tiff` (any case).
+pub fn is_tiff(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("tif") || e.eq_ignore_ascii_case("tiff"))
+}
+
+/// Reads the first image of a TIFF as grey levels of its own bit depth: grey or
+/// RGB(A), 8 or 16 bits per sample. The decoder's default limits bound every
+/// allocation a header can ask for.
+pub fn read_tiff(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
+    use tiff::ColorType;
+    use tiff::decoder::{Decoder, DecodingResult};
+    let format = |what: String| ImageError::Format {
+        kind: "TIFF",
+        path: path.to_path_buf(),
+        what,
+    };
+    let file = std::fs::File::open(path).map_err(|source| ImageError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut decoder = Decoder::new(BufReader::new(file)).map_err(|e| format(e.to_string()))?;
+    let (w, h) = decoder.dimensions().map_err(|e| format(e.to_string()))?;
+    let (w, h) = (w as usize, h as usize);
+    let channels = match decoder.colortype().map_err(|e| format(e.to_string()))? {
+        ColorType::Gray(8 | 16) => 1,
+        ColorType::GrayA(8 | 16) => 2,
+        ColorType::RGB(8 | 16) => 3,
+        ColorType::RGBA(8 | 16) => 4,
+        other => {
+            return Err(format(format!(
+                "{other:?} samples (grey or RGB at 8 or 16 bits are read)"
+            )));
+        }
+    };
+    let (samples, depth): (Vec<f32>, BitDepth) =
+        match decoder.read_image().map_err(|e| format(e.to_string()))? {
+            DecodingResult::U8(v) => (v.into_iter().map(f32::from).collect(), BitDepth::Eight),
+            DecodingResult::U16(v) => (v.into_iter().map(f32::from).collect(), BitDepth::Sixteen),
+            _ => {
+                return Err(format(
+                    "sample type other than 8- or 16-bit unsigned".into(),
+                ));
+            }
+        };
+    if samples.len() < w * h * channels {
+        return Err(format(format!(
+            "{} samples for {w}×{h} px of {channels} channel(s)",
+            samples.len()
+        )));
+    }
+    let image = GrayImage::from_fn(w, h, |x, y| {
+        let i = (y * w + x) * channels;
+        match channels {
+            1 | 2 => samples[i],
+            _ => 0.299 * samples[i] + 0.587 * samples[i + 1] + 0.114 * samples[i + 2],
+        }
+    });
+    Ok((image, depth))
+}
+
 /// Writes grey levels as a grey PNG of `depth`, rounding and clamping to its range.
 pub fn write_png(path: &Path, image: &GrayImage, depth: BitDepth) -> Result<(), ImageError> {
     let format = |what: String| ImageError::Format {
+        kind: "PNG",
         path: path.to_path_buf(),
         what,
     };
@@ -166,8 +242,53 @@ mod tests {
             e.contains("bad.png") && e.contains("not a readable PNG"),
             "{e}"
         );
+        let e = read_image(&dir.join("bad.tif")).unwrap_err().to_string();
+        assert!(e.contains("bad.tif"), "{e}");
+        std::fs::write(dir.join("bad.tif"), b"II*\0garbage").unwrap();
+        let e = read_image(&dir.join("bad.tif")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.tif") && e.contains("not a readable TIFF"),
+            "{e}"
+        );
         let e = read_png(&dir.join("missing.png")).unwrap_err().to_string();
         assert!(e.contains("missing.png"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn reads_grey_and_rgb_tiffs_at_8_and_16_bits() {
+        use tiff::encoder::{TiffEncoder, colortype};
+        let dir = std::env::temp_dir().join(format!("oscilens-tiff-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, h) = (6u32, 4u32);
+        let level = |i: usize| (i * 37 % 251) as u16;
+        let grey8: Vec<u8> = (0..24).map(|i| level(i) as u8).collect();
+        let grey16: Vec<u16> = (0..24).map(|i| level(i) * 200).collect();
+        let rgb8: Vec<u8> = (0..24).flat_map(|i| [level(i) as u8, 10, 200]).collect();
+        let write = |name: &str, f: &dyn Fn(&mut TiffEncoder<std::fs::File>)| {
+            let path = dir.join(name);
+            let mut e = TiffEncoder::new(std::fs::File::create(&path).unwrap()).unwrap();
+            f(&mut e);
+            path
+        };
+        let p8 = write("g8.tif", &|e| {
+            e.write_image::<colortype::Gray8>(w, h, &grey8).unwrap()
+        });
+        let p16 = write("g16.TIFF", &|e| {
+            e.write_image::<colortype::Gray16>(w, h, &grey16).unwrap()
+        });
+        let prgb = write("rgb.tif", &|e| {
+            e.write_image::<colortype::RGB8>(w, h, &rgb8).unwrap()
+        });
+        let (img, d) = read_image(&p8).unwrap();
+        assert_eq!((img.width(), img.height(), d), (6, 4, BitDepth::Eight));
+        assert_eq!(img.get(5, 3), level(23) as f32);
+        let (img, d) = read_image(&p16).unwrap();
+        assert_eq!(d, BitDepth::Sixteen);
+        assert_eq!(img.get(2, 1), (level(8) * 200) as f32);
+        let (img, _) = read_image(&prgb).unwrap();
+        let expected = 0.299 * level(7) as f32 + 0.587 * 10.0 + 0.114 * 200.0;
+        assert!((img.get(1, 1) - expected).abs() < 1e-3);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -209,6 +209,8 @@ pub struct Processed {
     pub reconstruction: super::Reconstruction,
     /// For the demo: the truth and the errors against it.
     pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
+    /// For frames: the 2-D tracks and their quality per camera.
+    pub tracking: Option<super::tracking::GridTracking>,
 }
 
 /// Reconstructs `tracks` and writes the results to `results` when given.
@@ -227,6 +229,7 @@ fn reconstruct_into(
         rig,
         reconstruction,
         demo: None,
+        tracking: None,
     })
 }
 
@@ -245,6 +248,7 @@ pub fn process(
                 rig: outcome.recording.rig.clone(),
                 reconstruction: outcome.reconstruction,
                 demo: Some((outcome.recording.truth, outcome.errors)),
+                tracking: None,
             }
         }
         SessionInput::Files { rig, tracks } => {
@@ -267,13 +271,23 @@ pub fn process(
                     corners_px: c.corners_px.map(|[u, v]| nalgebra::Vector2::new(u, v)),
                 });
             }
-            let tracks =
+            let tracking =
                 super::tracking::track_grid_cameras(&rig, inputs, Default::default(), progress)?;
             if let Some(dir) = results {
                 super::files::ensure_dir(dir)?;
-                tracks.write(&dir.join("tracks2d.csv"), &rig)?;
+                tracking.tracks.write(&dir.join("tracks2d.csv"), &rig)?;
+                let path = dir.join("tracking_quality.csv");
+                crate::track::quality::write_quality(&path, &tracking.quality).map_err(
+                    |source| PipelineError::Io {
+                        path: path.display().to_string(),
+                        source,
+                    },
+                )?;
             }
-            reconstruct_into(rig, &tracks, &options, results, progress)?
+            let mut processed =
+                reconstruct_into(rig, &tracking.tracks, &options, results, progress)?;
+            processed.tracking = Some(tracking);
+            processed
         }
     };
     Ok(processed)

@@ -15,7 +15,17 @@ use crate::report::AtomicFile;
 use crate::rig::Rig;
 use crate::track::grid::{GridTracker, GridTrackerOptions};
 use crate::track::keypoint::{KeypointOptions, KeypointTracker, PointTrack};
+use crate::track::quality::TrackQuality;
 use crate::tracks::{MarkerObservation, Tracks2d};
+
+/// One camera's grid tracks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraTracks {
+    /// Every marker found in every frame.
+    pub observations: Vec<MarkerObservation>,
+    /// Found fraction, mean NCC and loss events per marker.
+    pub quality: TrackQuality,
+}
 
 /// Tracks the marker grid through every frame of `source`, seen by camera `camera` of
 /// the rig, from the pixel positions of its four corner markers in the first frame.
@@ -26,7 +36,7 @@ pub fn track_grid(
     corners_px: [Vector2<f64>; 4],
     options: GridTrackerOptions,
     progress: &dyn Progress,
-) -> Result<Vec<MarkerObservation>, PipelineError> {
+) -> Result<CameraTracks, PipelineError> {
     let rc = rig
         .cameras
         .get(camera)
@@ -46,12 +56,14 @@ pub fn track_grid(
     let frames = source.frames();
     let stage = format!("tracking {}", rc.name);
     let mut out = Vec::new();
+    let mut quality = TrackQuality::new(rig.grid.markers());
     for f in 0..frames {
         if progress.cancelled() {
             return Err(PipelineError::Cancelled);
         }
         let img = source.read(f)?;
         let result = tracker.track(&img.view());
+        quality.record(result.ncc.iter().copied());
         out.extend(result.pixels.iter().enumerate().filter_map(|(j, p)| {
             p.map(|pixel| MarkerObservation {
                 frame: f as u32,
@@ -64,7 +76,10 @@ pub fn track_grid(
             progress.update(&stage, (f + 1) as f64 / frames as f64);
         }
     }
-    Ok(out)
+    Ok(CameraTracks {
+        observations: out,
+        quality,
+    })
 }
 
 /// Writes `path` with `observations` as the tracks of camera `camera`, keeping the
@@ -166,6 +181,15 @@ pub struct CameraFrames {
     pub corners_px: [Vector2<f64>; 4],
 }
 
+/// Every camera's grid tracks, merged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridTracking {
+    /// The tracks of every camera.
+    pub tracks: Tracks2d,
+    /// Each camera's name and track quality, in the order given.
+    pub quality: Vec<(String, TrackQuality)>,
+}
+
 /// Tracks every camera's frames in parallel (one camera per core) into one set of
 /// tracks, times from the rig's frame rate; the first error stops the rest.
 pub fn track_grid_cameras(
@@ -173,10 +197,18 @@ pub fn track_grid_cameras(
     cameras: Vec<CameraFrames>,
     options: GridTrackerOptions,
     progress: &dyn Progress,
-) -> Result<Tracks2d, PipelineError> {
+) -> Result<GridTracking, PipelineError> {
     use rayon::prelude::*;
     let frames = cameras.iter().map(|c| c.source.frames()).max().unwrap_or(0);
-    let per_camera: Vec<Vec<MarkerObservation>> = cameras
+    let names: Vec<String> = cameras
+        .iter()
+        .map(|c| {
+            rig.cameras
+                .get(c.camera)
+                .map_or(String::new(), |rc| rc.name.clone())
+        })
+        .collect();
+    let per_camera: Vec<CameraTracks> = cameras
         .into_par_iter()
         .map(|mut c| {
             track_grid(
@@ -193,9 +225,13 @@ pub fn track_grid_cameras(
     for f in 0..frames {
         tracks.set_time(f, f as f64 / rig.fps);
     }
-    tracks.observations = per_camera.into_iter().flatten().collect();
+    let mut quality = Vec::with_capacity(per_camera.len());
+    for (name, c) in names.into_iter().zip(per_camera) {
+        tracks.observations.extend(c.observations);
+        quality.push((name, c.quality));
+    }
     tracks
         .observations
         .sort_by_key(|o| (o.frame, o.camera, o.marker));
-    Ok(tracks)
+    Ok(GridTracking { tracks, quality })
 }

@@ -61,7 +61,8 @@ pub struct RenderOptions {
     pub shot_gain: f64,
     /// Output bit depth.
     pub depth: BitDepth,
-    /// Spurious bright spots per frame.
+    /// Spurious bright spots per frame, never touching a marker; every other one
+    /// beside a marker, within reach of a tracker's search window.
     pub clutter: usize,
     /// An occluded marker.
     pub occlusion: Option<Occlusion>,
@@ -317,6 +318,26 @@ impl FrameRenderer {
         })
     }
 
+    /// Image centre and radius (px) of every marker (drawn or not).
+    fn marker_discs(
+        &self,
+        layer: &CameraLayer,
+        markers: &[Option<Vector3<f64>>],
+    ) -> Vec<(Vector2<f64>, f64)> {
+        markers
+            .iter()
+            .flatten()
+            .filter_map(|p| {
+                let c = layer.camera.project(p).ok()?;
+                let rim = layer
+                    .camera
+                    .project(&(p + Vector3::new(self.radius_mm, 0.0, 0.0)))
+                    .ok()?;
+                Some((c, (rim - c).norm()))
+            })
+            .collect()
+    }
+
     /// Number of cameras.
     pub fn cameras(&self) -> usize {
         self.layers.len()
@@ -354,13 +375,14 @@ impl FrameRenderer {
                 .wrapping_mul(0x9E37_79B9_7F4A_7C15)
                 .wrapping_add((camera as u64) << 40 | frame as u64),
         );
-        for _ in 0..o.clutter {
-            let c = Vector2::new(
-                rng.random::<f64>() * w as f64,
-                rng.random::<f64>() * h as f64,
-            );
-            let r = 1.5 + 2.5 * rng.random::<f64>();
-            draw_spot(&mut img, c, r, marker_level, o.supersampling);
+        if o.clutter > 0 {
+            let discs = self.marker_discs(layer, markers);
+            for _ in 0..o.clutter {
+                let r = 1.5 + 2.5 * rng.random::<f64>();
+                if let Some(c) = clutter_position(&mut rng, &discs, r, (w, h)) {
+                    draw_spot(&mut img, c, r, marker_level, o.supersampling);
+                }
+            }
         }
         if o.gradient != 0.0 {
             for y in 0..h {
@@ -561,6 +583,39 @@ fn draw_spot(img: &mut GrayImage, c: Vector2<f64>, r: f64, level: f32, s: usize)
             }
         }
     }
+}
+
+/// Gap between a spurious spot and a marker (px): a spot that touches a marker is a
+/// damaged marker, which [`Occlusion`] models.
+const CLUTTER_GAP_PX: f64 = 2.0;
+
+/// Where a spurious spot of radius `r` goes: every other one beside a random marker,
+/// 2 to 12 px clear of its rim, where a tracker's search windows see it; the rest
+/// anywhere in the image; never touching a marker (redrawn up to 32 times, then
+/// dropped).
+fn clutter_position(
+    rng: &mut ChaCha8Rng,
+    discs: &[(Vector2<f64>, f64)],
+    r: f64,
+    (w, h): (usize, usize),
+) -> Option<Vector2<f64>> {
+    (0..32).find_map(|_| {
+        let c = if !discs.is_empty() && rng.random::<bool>() {
+            let (m, rm) = discs[rng.random_range(0..discs.len())];
+            let d = rm + r + CLUTTER_GAP_PX + 10.0 * rng.random::<f64>();
+            let a = std::f64::consts::TAU * rng.random::<f64>();
+            m + d * Vector2::new(a.cos(), a.sin())
+        } else {
+            Vector2::new(
+                rng.random::<f64>() * w as f64,
+                rng.random::<f64>() * h as f64,
+            )
+        };
+        discs
+            .iter()
+            .all(|(m, rm)| (c - m).norm() >= rm + r + CLUTTER_GAP_PX)
+            .then_some(c)
+    })
 }
 
 #[cfg(test)]

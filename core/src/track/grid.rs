@@ -55,6 +55,10 @@ pub struct GridTrackerOptions {
     pub refinement: Refinement,
     /// Keep the first frame's homography instead of re-estimating it every frame.
     pub fixed_homography: bool,
+    /// With [`Refinement::Centroid`]: the largest distance between the centroid and
+    /// the NCC parabola's position (px). A bright spot touching the marker pulls the
+    /// two apart differently; the marker is then reported missing rather than wrong.
+    pub max_disagreement_px: f64,
 }
 
 impl Default for GridTrackerOptions {
@@ -67,6 +71,7 @@ impl Default for GridTrackerOptions {
             min_ncc: 0.6,
             refinement: Refinement::Centroid,
             fixed_homography: false,
+            max_disagreement_px: 0.25,
         }
     }
 }
@@ -317,7 +322,9 @@ impl GridTracker {
             let parabola = apply(&self.homography, &cand.plane);
             pixels[j] = match o.refinement {
                 Refinement::Parabola => Some(parabola),
-                Refinement::Centroid => self.centroid(frame, cand.plane, parabola),
+                Refinement::Centroid => self
+                    .centroid(frame, cand.plane, parabola)
+                    .filter(|c| (c - parabola).norm() <= o.max_disagreement_px),
             };
             ncc[j] = pixels[j].map(|_| cand.ncc);
         }
