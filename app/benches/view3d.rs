@@ -61,6 +61,7 @@ fn scene_of_10k_frames() -> Scene {
         rig: rec.rig.clone(),
         reconstruction,
         demo: None,
+        tracking: None,
     })
 }
 
