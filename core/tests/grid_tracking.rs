@@ -129,8 +129,17 @@ fn both_refinements_find_every_marker_and_the_centroid_is_within_the_budget() {
 #[test]
 fn spurious_spots_are_never_taken_for_markers_and_an_occluded_marker_comes_back() {
     // The case: 20 spots in every frame, one marker hidden for 100 frames.
+    // (With seed 12, a spot lands on the hidden marker's place in frame 22; without
+    // the brightness check it would be taken for the marker, 3.8 px off.)
     let rec = recording(110);
+    for seed in [1, 12] {
+        check_spots_and_occlusion(&rec, seed);
+    }
+}
+
+fn check_spots_and_occlusion(rec: &SyntheticRecording, seed: u64) {
     let render = RenderOptions {
+        seed,
         marker_diameter_mm: Some(DIAMETER_MM),
         clutter: 20,
         occlusion: Some(Occlusion {
@@ -141,15 +150,27 @@ fn spurious_spots_are_never_taken_for_markers_and_an_occluded_marker_comes_back(
         }),
         ..RenderOptions::default()
     };
-    let run = track(&rec, 1, render, GridTrackerOptions::default());
+    // Search widely where a marker is (re)acquired, so that the spots beside the
+    // markers, and any on the hidden marker's place, become candidates.
+    let wide = GridTrackerOptions {
+        first_search_mm: 6.0,
+        ..GridTrackerOptions::default()
+    };
+    let run = track(rec, 1, render, wide);
     for (f, frame) in run.errors.iter().enumerate() {
         for (j, e) in frame.iter().enumerate() {
             if j == 13 && (3..103).contains(&f) {
-                assert!(e.is_none(), "frame {f}: occluded marker reported at {e:?}");
+                assert!(
+                    e.is_none(),
+                    "seed {seed} frame {f}: hidden marker reported at {e:?}"
+                );
             } else {
                 // A spot taken for a marker would put it pixels away.
-                let e = e.unwrap_or_else(|| panic!("frame {f}: marker {j} lost"));
-                assert!(e.norm() < 0.1, "frame {f} marker {j}: {e:?} px off");
+                let e = e.unwrap_or_else(|| panic!("seed {seed} frame {f}: marker {j} lost"));
+                assert!(
+                    e.norm() < 0.1,
+                    "seed {seed} frame {f} marker {j}: {e:?} px off"
+                );
             }
         }
     }
@@ -198,13 +219,80 @@ fn a_spot_touching_a_marker_makes_it_missing_not_wrong() {
         &rec.rig.grid,
         corners,
         GridTrackerOptions {
-            max_disagreement_px: f64::INFINITY,
+            max_brightness_change: f64::INFINITY,
             ..GridTrackerOptions::default()
         },
     )
     .unwrap();
     let e = (unchecked.track(&img.view()).pixels[8].unwrap() - truth(8)).norm();
     assert!(e > 0.25, "{e:.4} px");
+}
+
+#[test]
+fn the_preview_rectifies_the_frame_and_separates_detections_from_spurious_spots() {
+    use oscilens_core::track::preview::preview_grid;
+    let rec = recording(1);
+    let render = RenderOptions {
+        marker_diameter_mm: Some(DIAMETER_MM),
+        clutter: 60,
+        ..RenderOptions::default()
+    };
+    let renderer = FrameRenderer::new(&rec.true_rig, render).unwrap();
+    let cam = rec.true_rig.cameras[1].camera().unwrap();
+    let markers: Vec<_> = (0..rec.truth.markers)
+        .map(|j| rec.truth.get(0, j))
+        .collect();
+    let truth = |j: usize| cam.project(&markers[j].unwrap()).unwrap();
+    let img = renderer.render(1, 0, &markers);
+    let corners = corner_markers(&rec.rig.grid).map(truth);
+    let wide = GridTrackerOptions {
+        first_search_mm: 6.0,
+        ..GridTrackerOptions::default()
+    };
+    let p = preview_grid(&rec.rig.grid, corners, &img.view(), wide, 10.0).unwrap();
+    let grid = &rec.rig.grid;
+    let (w, h) = (p.rectified.width() as f64, p.rectified.height() as f64);
+    let span = |k: usize| {
+        let v: Vec<f64> = grid.nominal_mm.iter().map(|q| q[k]).collect();
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!((w - ((span(0) + 20.0) * p.px_per_mm).ceil() - 1.0).abs() < 1.0);
+    assert!((h - ((span(1) + 20.0) * p.px_per_mm).ceil() - 1.0).abs() < 1.0);
+    for j in 0..grid.markers() {
+        let d = p.detections_mm[j].unwrap_or_else(|| panic!("marker {j} not detected"));
+        // At rest the markers sit on their nominal places, to the beam's deflection.
+        assert!((d - p.nominal_mm[j]).norm() < 1.0, "marker {j}: {d:?}");
+        assert!((p.pixels[j].unwrap() - truth(j)).norm() < 0.05);
+        // The rectified image shows the marker there: bright against the face.
+        let c = p.rectified_px(d);
+        let centre = p.rectified.get(c.x.round() as usize, c.y.round() as usize);
+        // (the darkest of four places beside it: a spot may lie on one)
+        let face = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+            .iter()
+            .map(|&(a, b)| {
+                let q = p.rectified_px(d + Vector2::new(a, b) * DIAMETER_MM);
+                p.rectified.get(q.x.round() as usize, q.y.round() as usize)
+            })
+            .fold(f32::MAX, f32::min);
+        assert!(centre > face + 150.0, "marker {j}: {centre} vs {face}");
+    }
+    println!("{} spurious candidates rejected", p.rejected_mm.len());
+    assert!(
+        p.rejected_mm.len() >= 3,
+        "spots beside markers are candidates"
+    );
+    for (q, ncc) in &p.rejected_mm {
+        let nearest = p
+            .detections_mm
+            .iter()
+            .flatten()
+            .map(|d| (d - q).norm())
+            .fold(f64::MAX, f64::min);
+        assert!(
+            nearest > DIAMETER_MM / 2.0,
+            "rejected {q:?} (NCC {ncc:.2}) on a marker"
+        );
+    }
 }
 
 /// Render → track (every camera, in parallel) → reconstruct; the worst displacement

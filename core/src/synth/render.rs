@@ -318,7 +318,17 @@ impl FrameRenderer {
         })
     }
 
-    /// Image centre and radius (px) of every marker (drawn or not).
+    /// The fraction of marker `j` occluded in `frame`.
+    fn covered(&self, j: usize, frame: usize) -> f64 {
+        self.options
+            .occlusion
+            .filter(|oc| {
+                oc.marker == j && (oc.first_frame..oc.first_frame + oc.frames).contains(&frame)
+            })
+            .map_or(0.0, |oc| oc.fraction.clamp(0.0, 1.0))
+    }
+
+    /// Image centre and radius (px) of every marker given.
     fn marker_discs(
         &self,
         layer: &CameraLayer,
@@ -359,12 +369,7 @@ impl FrameRenderer {
         let marker_level = o.levels[2] * self.scale;
         for (j, p) in markers.iter().enumerate() {
             let Some(p) = p else { continue };
-            let covered = o
-                .occlusion
-                .filter(|oc| {
-                    oc.marker == j && (oc.first_frame..oc.first_frame + oc.frames).contains(&frame)
-                })
-                .map_or(0.0, |oc| oc.fraction.clamp(0.0, 1.0));
+            let covered = self.covered(j, frame);
             if covered >= 1.0 {
                 continue;
             }
@@ -376,7 +381,14 @@ impl FrameRenderer {
                 .wrapping_add((camera as u64) << 40 | frame as u64),
         );
         if o.clutter > 0 {
-            let discs = self.marker_discs(layer, markers);
+            // A hidden marker's place is free: a spot there is what a tracker must
+            // not take for it.
+            let visible: Vec<Option<Vector3<f64>>> = markers
+                .iter()
+                .enumerate()
+                .map(|(j, p)| p.filter(|_| self.covered(j, frame) < 1.0))
+                .collect();
+            let discs = self.marker_discs(layer, &visible);
             for _ in 0..o.clutter {
                 let r = 1.5 + 2.5 * rng.random::<f64>();
                 if let Some(c) = clutter_position(&mut rng, &discs, r, (w, h)) {
@@ -590,7 +602,7 @@ fn draw_spot(img: &mut GrayImage, c: Vector2<f64>, r: f64, level: f32, s: usize)
 const CLUTTER_GAP_PX: f64 = 2.0;
 
 /// Where a spurious spot of radius `r` goes: every other one beside a random marker,
-/// 2 to 12 px clear of its rim, where a tracker's search windows see it; the rest
+/// 2 to 8 px clear of its rim, where a tracker's wide search windows see it; the rest
 /// anywhere in the image; never touching a marker (redrawn up to 32 times, then
 /// dropped).
 fn clutter_position(
@@ -602,7 +614,7 @@ fn clutter_position(
     (0..32).find_map(|_| {
         let c = if !discs.is_empty() && rng.random::<bool>() {
             let (m, rm) = discs[rng.random_range(0..discs.len())];
-            let d = rm + r + CLUTTER_GAP_PX + 10.0 * rng.random::<f64>();
+            let d = rm + r + CLUTTER_GAP_PX + 6.0 * rng.random::<f64>();
             let a = std::f64::consts::TAU * rng.random::<f64>();
             m + d * Vector2::new(a.cos(), a.sin())
         } else {

@@ -55,10 +55,13 @@ pub struct GridTrackerOptions {
     pub refinement: Refinement,
     /// Keep the first frame's homography instead of re-estimating it every frame.
     pub fixed_homography: bool,
-    /// With [`Refinement::Centroid`]: the largest distance between the centroid and
-    /// the NCC parabola's position (px). A bright spot touching the marker pulls the
-    /// two apart differently; the marker is then reported missing rather than wrong.
-    pub max_disagreement_px: f64,
+    /// With [`Refinement::Centroid`]: the largest relative change of a marker's
+    /// brightness (background-subtracted grey level summed over the marker, per px² of
+    /// its image) from its running mean — or, in its first frame, twice that from the
+    /// median of all markers. A bright spot touching the marker, a spot taken for a
+    /// lost marker or a partial occlusion changes it: the marker is then reported
+    /// missing rather than wrong.
+    pub max_brightness_change: f64,
 }
 
 impl Default for GridTrackerOptions {
@@ -71,7 +74,7 @@ impl Default for GridTrackerOptions {
             min_ncc: 0.6,
             refinement: Refinement::Centroid,
             fixed_homography: false,
-            max_disagreement_px: 0.25,
+            max_brightness_change: 0.15,
         }
     }
 }
@@ -110,6 +113,11 @@ pub struct FrameTrack {
     pub ncc: Vec<Option<f64>>,
     /// Every candidate peak (for display: spurious spots are the unassigned ones).
     pub candidates: Vec<Candidate>,
+    /// The candidate assigned to each marker (index into `candidates`).
+    pub assigned: Vec<Option<usize>>,
+    /// Brightness of each found marker (see
+    /// [`GridTrackerOptions::max_brightness_change`]); None with the parabola.
+    pub brightness: Vec<Option<f64>>,
 }
 
 /// Tracks the markers of one camera through its frames.
@@ -126,6 +134,22 @@ pub struct GridTracker {
     last: Vec<Option<Vector2<f64>>>,
     /// Where it was found the frame before.
     before: Vec<Option<Vector2<f64>>>,
+    /// Where it was last seen on the plane (mm, by that frame's homography), for a
+    /// marker that is lost: it is looked for there again.
+    last_seen: Vec<Option<Vector2<f64>>>,
+    /// Running mean of each marker's brightness.
+    brightness: Vec<Option<f64>>,
+}
+
+/// Where a marker is looked for in a frame.
+#[derive(Debug, Clone, Copy)]
+struct Prediction {
+    /// Plane position (mm).
+    centre: Vector2<f64>,
+    /// Half-width of the search window (mm).
+    search_mm: f64,
+    /// Largest distance of a candidate from `centre` (mm).
+    gate_mm: f64,
 }
 
 /// The dot template, zero-mean, with its norm.
@@ -226,6 +250,8 @@ impl GridTracker {
             first: true,
             last: vec![None; grid.markers()],
             before: vec![None; grid.markers()],
+            last_seen: vec![None; grid.markers()],
+            brightness: vec![None; grid.markers()],
         })
     }
 
@@ -247,6 +273,18 @@ impl GridTracker {
         if !self.options.fixed_homography {
             self.update_homography(&result.pixels);
         }
+        for (mean, b) in self.brightness.iter_mut().zip(&result.brightness) {
+            if let Some(b) = b {
+                *mean = Some(mean.map_or(*b, |m| 0.8 * m + 0.2 * b));
+            }
+        }
+        if let Some(hi) = self.homography.try_inverse() {
+            for (seen, p) in self.last_seen.iter_mut().zip(&result.pixels) {
+                if let Some(p) = p {
+                    *seen = Some(apply(&hi, p));
+                }
+            }
+        }
         let last = std::mem::replace(&mut self.last, result.pixels.clone());
         // Two positions in the same (first) frame give no velocity.
         self.before = if self.first {
@@ -258,21 +296,36 @@ impl GridTracker {
         result
     }
 
-    /// Where to look for each marker (plane, mm) and how far (mm): where its last two
-    /// positions extrapolate to — the bending of the beam is no homography — or, for a
-    /// marker not seen in the last frame, widely around its nominal place.
-    fn predictions(&self) -> Vec<(Vector2<f64>, f64)> {
+    /// Where to look for each marker (plane, mm), how far (search half-width, mm) and
+    /// how far a candidate may be from there (gate, mm): where its last two positions
+    /// extrapolate to — the bending of the beam is no homography; for a marker seen
+    /// once, around that place, by its full speed; for a lost marker, widely around
+    /// where it was last seen, but gated as tightly as a tracked one (a spot beside
+    /// its place is not it); in the first frame widely around its nominal place.
+    fn predictions(&self) -> Vec<Prediction> {
+        let o = &self.options;
         let inverse = self.homography.try_inverse();
+        let tracked = |centre, search_mm: f64| Prediction {
+            centre,
+            search_mm,
+            gate_mm: o.gate_mm.max(search_mm),
+        };
         self.nominal
             .iter()
-            .zip(self.last.iter().zip(&self.before))
-            .map(|(q, (last, before))| match (last, &inverse) {
-                (Some(p), Some(hi)) => match before {
-                    Some(b) => (apply(hi, &(2.0 * p - b)), self.options.search_mm),
-                    // No velocity yet: the marker may have moved by its full speed.
-                    None => (apply(hi, p), self.options.first_search_mm),
+            .enumerate()
+            .map(|(j, q)| match (self.last[j], &inverse) {
+                (Some(p), Some(hi)) => match self.before[j] {
+                    Some(b) => tracked(apply(hi, &(2.0 * p - b)), o.search_mm),
+                    None => tracked(apply(hi, &p), o.first_search_mm),
                 },
-                _ => (*q, self.options.first_search_mm),
+                _ => match self.last_seen[j] {
+                    Some(seen) => Prediction {
+                        centre: seen,
+                        search_mm: o.first_search_mm,
+                        gate_mm: o.gate_mm,
+                    },
+                    None => tracked(*q, o.first_search_mm),
+                },
             })
             .collect()
     }
@@ -294,18 +347,18 @@ impl GridTracker {
         let o = &self.options;
         let predictions = self.predictions();
         let mut candidates = Vec::new();
-        for (j, (q, search_mm)) in predictions.iter().enumerate() {
-            let s = (search_mm * o.px_per_mm).round().max(1.0) as usize;
-            candidates.extend(self.window_candidates(frame, j, q, s));
+        for (j, p) in predictions.iter().enumerate() {
+            let s = (p.search_mm * o.px_per_mm).round().max(1.0) as usize;
+            candidates.extend(self.window_candidates(frame, j, &p.centre, s));
         }
         let unassigned = 1.0 + (1.0 - o.min_ncc);
         let matches = assign(
             self.nominal.len(),
             candidates.len(),
             |j, c| {
-                let (q, search_mm) = predictions[j];
-                let gate = o.gate_mm.max(search_mm);
-                let d = (candidates[c].plane - q).norm();
+                let p = &predictions[j];
+                let gate = p.gate_mm;
+                let d = (candidates[c].plane - p.centre).norm();
                 if d <= gate {
                     (d / gate).powi(2) + (1.0 - candidates[c].ncc)
                 } else {
@@ -314,24 +367,51 @@ impl GridTracker {
             },
             unassigned,
         );
-        let mut pixels = vec![None; self.nominal.len()];
-        let mut ncc = vec![None; self.nominal.len()];
+        let markers = self.nominal.len();
+        let (mut pixels, mut brightness) = (vec![None; markers], vec![None; markers]);
         for (j, m) in matches.iter().enumerate() {
             let Some(c) = m else { continue };
-            let cand = &candidates[*c];
-            let parabola = apply(&self.homography, &cand.plane);
-            pixels[j] = match o.refinement {
-                Refinement::Parabola => Some(parabola),
-                Refinement::Centroid => self
-                    .centroid(frame, cand.plane, parabola)
-                    .filter(|c| (c - parabola).norm() <= o.max_disagreement_px),
-            };
-            ncc[j] = pixels[j].map(|_| cand.ncc);
+            let plane = candidates[*c].plane;
+            let parabola = apply(&self.homography, &plane);
+            match o.refinement {
+                Refinement::Parabola => pixels[j] = Some(parabola),
+                Refinement::Centroid => {
+                    if let Some((p, b)) = self.centroid(frame, plane, parabola) {
+                        pixels[j] = Some(p);
+                        brightness[j] = Some(b);
+                    }
+                }
+            }
         }
+        if o.refinement == Refinement::Centroid {
+            let mut found: Vec<f64> = brightness.iter().flatten().copied().collect();
+            let median = if found.is_empty() {
+                f64::NAN
+            } else {
+                let mid = found.len() / 2;
+                *found.select_nth_unstable_by(mid, f64::total_cmp).1
+            };
+            for j in 0..markers {
+                let Some(b) = brightness[j] else { continue };
+                let (reference, tolerance) = match self.brightness[j] {
+                    Some(mean) => (mean, o.max_brightness_change),
+                    None => (median, 2.0 * o.max_brightness_change),
+                };
+                if !((b / reference - 1.0).abs() <= tolerance) {
+                    pixels[j] = None;
+                    brightness[j] = None;
+                }
+            }
+        }
+        let ncc = (0..markers)
+            .map(|j| pixels[j].and(matches[j].map(|c| candidates[c].ncc)))
+            .collect();
         FrameTrack {
             pixels,
             ncc,
             candidates,
+            assigned: matches,
+            brightness,
         }
     }
 
@@ -451,13 +531,14 @@ impl GridTracker {
     }
 
     /// The background-subtracted centroid around `start` (px), corrected for the
-    /// perspective eccentricity of the disc about plane point `plane`.
+    /// perspective eccentricity of the disc about plane point `plane`, and the
+    /// marker's brightness (grey levels summed over it per px² of its image).
     fn centroid(
         &self,
         frame: &ImageView,
         plane: Vector2<f64>,
         start: Vector2<f64>,
-    ) -> Option<Vector2<f64>> {
+    ) -> Option<(Vector2<f64>, f64)> {
         let h = &self.homography;
         // Marker radius in pixels from the local scale of the homography.
         let rim = apply(h, &(plane + Vector2::new(self.radius_mm, 0.0)));
@@ -465,6 +546,7 @@ impl GridTracker {
         let r_px = 0.5 * ((rim - start).norm() + (rim2 - start).norm());
         let (inner, outer) = (r_px + 1.5, r_px + 3.5);
         let mut centre = start;
+        let mut brightness = 0.0;
         let (inner2, ring_lo2, outer2) = (inner * inner, (inner + 0.5).powi(2), outer * outer);
         let mut ring = Vec::with_capacity(64);
         for _ in 0..3 {
@@ -505,8 +587,9 @@ impl GridTracker {
                 return None;
             }
             centre = sum / weight;
+            brightness = weight / (r_px * r_px);
         }
-        Some(centre - eccentricity(h, plane, self.radius_mm)?)
+        Some((centre - eccentricity(h, plane, self.radius_mm)?, brightness))
     }
 }
 

@@ -1,9 +1,11 @@
 //! Trackers that turn frames into 2-D marker tracks: the four-corner marker-grid
 //! tracker (`grid`) with its assignment step (`hungarian`), and the Lucas–Kanade
 //! keypoint tracker for natural features (`keypoint`); the per-marker track quality
-//! both report (`quality`).
+//! (`quality`); one frame as the grid tracker sees it, rectified, for display
+//! (`preview`).
 
 pub mod grid;
 pub mod hungarian;
 pub mod keypoint;
+pub mod preview;
 pub mod quality;
