@@ -2,8 +2,10 @@
 //! tracker (`grid`) with its assignment step (`hungarian`), and the Lucas–Kanade
 //! keypoint tracker for natural features (`keypoint`); the per-marker track quality
 //! (`quality`); one frame as the grid tracker sees it, rectified, for display
-//! (`preview`).
+//! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
+//! curve (`epipolar`).
 
+pub mod epipolar;
 pub mod grid;
 pub mod hungarian;
 pub mod keypoint;
