@@ -296,25 +296,36 @@ fn the_3d_view_and_the_plot_export_as_png() {
     );
 }
 
-#[test]
-fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks() {
+/// A frames session of the rendered rig in a temporary folder: `frames` frames per
+/// camera with `clutter` spurious spots each; cam1 has no corner clicks (all at the
+/// origin), the others the true corners.
+struct FramesSession {
+    dir: PathBuf,
+    path: PathBuf,
+    corners: oscilens_core::pipeline::frames::Corners,
+}
+
+fn frames_session(name: &str, frames: usize, clutter: usize) -> FramesSession {
     use oscilens_core::pipeline::frames::write_synthetic_frames;
     use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput};
     use oscilens_core::progress::Silent;
     use oscilens_core::synth::render::RenderOptions;
     use oscilens_core::synth::{SynthOptions, synthesize};
 
-    let dir = std::env::temp_dir().join(format!("oscilens-gui-tracking-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let mut rec = synthesize(&SynthOptions {
-        frames: 6,
+        frames,
         ..SynthOptions::default()
     })
     .unwrap();
     rec.rig.grid.marker_diameter_mm = Some(3.8);
     rec.true_rig.grid.marker_diameter_mm = Some(3.8);
-    let corners = write_synthetic_frames(&rec, &RenderOptions::default(), &dir, &Silent).unwrap();
-    // cam1 has no clicks yet (all at the origin); the others have the true corners.
+    let render = RenderOptions {
+        clutter,
+        ..RenderOptions::default()
+    };
+    let corners = write_synthetic_frames(&rec, &render, &dir, &Silent).unwrap();
     let cameras = rec
         .rig
         .cameras
@@ -323,6 +334,7 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         .map(|(k, c)| CameraFramesInput {
             camera: c.name.clone(),
             frames: dir.join(&c.name),
+            points_px: Vec::new(),
             corners_px: if k == 0 {
                 [[0.0; 2]; 4]
             } else {
@@ -339,7 +351,13 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     };
     let path = dir.join("session.json");
     session.write(&path).unwrap();
+    FramesSession { dir, path, corners }
+}
 
+#[test]
+fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks() {
+    use oscilens_core::pipeline::session::SessionInput;
+    let FramesSession { dir, path, corners } = frames_session("tracking", 6, 12);
     let mut harness = harness();
     let ctx = harness.ctx.clone();
     harness.state_mut().open_session(&ctx, &path);
@@ -381,9 +399,26 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         assert!(err < 0.3, "click snapped to {got:?}, marker at {want:?}");
     }
     harness.get_by_label("Fit").click();
-    harness.remove_cursor();
     harness.run_steps(2);
     assert_eq!(harness.state().tracking.zoom_log2, 0.0);
+    // The magnifier follows the pointer over frame 0: hover on the first corner.
+    let [u, v] = truth[0];
+    let on_marker = harness
+        .state()
+        .tracking
+        .screen_from_pixel(nalgebra::Vector2::new(u + 1.0, v))
+        .expect("frame drawn");
+    harness.hover_at(on_marker);
+    harness.run_steps(2);
+    let shown = harness
+        .state()
+        .tracking
+        .magnified
+        .expect("the magnifier is shown");
+    assert!(
+        (shown - nalgebra::Vector2::new(u + 1.0, v)).norm() < 0.5,
+        "{shown:?}"
+    );
     let image = harness.render().expect("wgpu renders headless");
     as_the_window_shows(image, true)
         .save(screenshots().join("tracking.png"))
@@ -408,6 +443,117 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     harness.state_mut().tracking.frame = 3;
     harness.run_steps(3);
     harness.get_by_label("reprojected markers: 30");
-    harness.get_by_label("(corner clicks are made on frame 0)");
+    harness.get_by_label("(clicks are made on frame 0)");
+    // The quality table: every camera found every marker in every frame.
+    harness.get_by_label("Grid track quality");
+    harness.get_by_label("Markers of cam1 (6 frames)");
+    let quality = &harness
+        .state()
+        .result
+        .as_ref()
+        .unwrap()
+        .tracking
+        .as_ref()
+        .unwrap()
+        .quality;
+    assert_eq!(quality.len(), 4);
+    for (name, q) in quality {
+        assert_eq!(q.overall_found_fraction(), 1.0, "{name}");
+    }
+    assert!(harness.query_all_by_label("100.0 %").count() >= 4 + 30);
+    harness.remove_cursor();
+    harness.run_steps(2);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("tracking_tracks.png"))
+        .unwrap();
+    // The rectified view: every marker detected, the spots beside them rejected.
+    harness.get_by_label("Rectified").click();
+    harness.remove_cursor();
+    harness.run_steps(3);
+    harness.get_by_label_contains("30 of 30 markers detected");
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("tracking_rectified.png"))
+        .unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn keypoints_are_picked_proposed_along_the_epipolar_line_and_tracked() {
+    use oscilens_core::pipeline::session::SessionInput;
+    let FramesSession { dir, path, corners } = frames_session("keypoints", 5, 0);
+    let mut harness = harness();
+    let ctx = harness.ctx.clone();
+    harness.state_mut().open_session(&ctx, &path);
+    wait_for_worker(&mut harness);
+    harness.get_by_label("Tracking").click();
+    harness.run_steps(3);
+    // Calibrate the cameras first: cam1 gets its corners, the grid is reconstructed.
+    if let SessionInput::Frames { cameras, .. } = &mut harness.state_mut().session.input {
+        cameras[0].corners_px = corners.cameras["cam1"];
+    }
+    harness.get_by_label("Track and reconstruct").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    assert!(
+        harness.state().result.is_some(),
+        "{:?}",
+        harness.state().log
+    );
+    harness.get_by_label("Keypoints").click();
+    harness.run_steps(2);
+    // Pick three corner markers of cam2 as keypoints (texture a user would pick).
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Button, "cam2")
+        .click();
+    harness.run_steps(2);
+    let picked = corners.cameras["cam2"];
+    for [u, v] in &picked[..3] {
+        let pos = harness
+            .state()
+            .tracking
+            .screen_from_pixel(nalgebra::Vector2::new(*u, *v))
+            .expect("frame drawn");
+        click_at(&mut harness, pos);
+    }
+    harness.get_by_label("Keypoints: 3");
+    // cam3 gets them proposed along the epipolar lines of the rig's calibration.
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Button, "cam3")
+        .click();
+    harness.run_steps(2);
+    harness.get_by_label("Propose from cam2").click();
+    harness.run_steps(2);
+    assert_eq!(
+        harness.state().tracking.proposal_note.as_deref(),
+        Some("3 points proposed from cam2")
+    );
+    harness.get_by_label("3 points proposed from cam2");
+    let SessionInput::Frames { cameras, .. } = &harness.state().session.input else {
+        panic!("frames session");
+    };
+    for (got, want) in cameras[2].points_px.iter().zip(&corners.cameras["cam3"]) {
+        let err = ((got[0] - want[0]).powi(2) + (got[1] - want[1]).powi(2)).sqrt();
+        // The rig's poses are a calibration's, not the truth: a proposal, to a pixel.
+        assert!(err < 1.5, "proposed {got:?}, marker at {want:?}");
+    }
+    harness.get_by_label("Track keypoints").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let tracked = &harness.state().tracking.point_tracks;
+    let names: Vec<&str> = tracked.iter().map(|c| c.camera.as_str()).collect();
+    assert_eq!(names, ["cam2", "cam3"]);
+    for c in tracked {
+        assert_eq!(c.tracks.len(), 5);
+        assert!(c.tracks.iter().flatten().all(|t| !t.lost), "{}", c.camera);
+    }
+    harness.get_by_label("Keypoints of cam3 (5 frames)");
+    harness.remove_cursor();
+    harness.run_steps(2);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("tracking_keypoints.png"))
+        .unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -22,13 +22,17 @@ use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use egui::{Context, Key, KeyboardShortcut, Modifiers};
-use oscilens_core::pipeline::session::{Processed, Session, SessionInput};
+use oscilens_core::pipeline::PipelineError;
+use oscilens_core::pipeline::session::{
+    Processed, Session, SessionInput, process, track_session_points,
+};
+use oscilens_core::progress::Progress;
 
 use scene::Scene;
 use time_plot::TimePlotPanel;
 use tracking::{TrackingCommand, TrackingPanel};
 use view3d::{View3dCommand, View3dPanel};
-use worker::Worker;
+use worker::{JobOutput, Worker};
 
 /// A finished PNG export: the file and whether it was written.
 type ExportResult = (PathBuf, Result<(), String>);
@@ -185,15 +189,33 @@ impl OscilensApp {
 
     /// Runs the current session on the worker.
     pub fn start_processing(&mut self, ctx: &Context, title: &str) {
+        let session = self.session.clone();
+        self.start_job(ctx, title, move |progress| {
+            process(&session, None, progress).map(|p| JobOutput::Processed(Box::new(p)))
+        });
+    }
+
+    /// Tracks the session's picked keypoints on the worker.
+    pub fn start_point_tracking(&mut self, ctx: &Context) {
+        let session = self.session.clone();
+        self.start_job(ctx, "Track keypoints", move |progress| {
+            track_session_points(&session, None, progress).map(JobOutput::Points)
+        });
+    }
+
+    fn start_job(
+        &mut self,
+        ctx: &Context,
+        title: &str,
+        job: impl FnOnce(&dyn Progress) -> Result<JobOutput, PipelineError> + Send + 'static,
+    ) {
         if self.busy() {
             self.log(true, "a job is already running: cancel it first");
             return;
         }
         let repaint = ctx.clone();
         self.log(false, format!("started: {title}"));
-        self.worker = Some(Worker::start(title, self.session.clone(), move || {
-            repaint.request_repaint()
-        }));
+        self.worker = Some(Worker::start(title, job, move || repaint.request_repaint()));
     }
 
     /// Asks the running job to stop.
@@ -287,9 +309,25 @@ impl OscilensApp {
         self.fit_view = false;
     }
 
-    fn finish_job(&mut self, result: Result<Processed, String>) {
+    fn finish_job(&mut self, result: Result<JobOutput, String>) {
         match result {
-            Ok(processed) => {
+            Ok(JobOutput::Points(points)) => {
+                for c in &points {
+                    let lost = c.tracks.iter().flatten().filter(|t| t.lost).count();
+                    let all = c.tracks.iter().map(Vec::len).sum::<usize>();
+                    self.log(
+                        false,
+                        format!(
+                            "{}: {} keypoints × {} frames tracked, {lost} of {all} positions lost",
+                            c.camera,
+                            c.tracks.first().map_or(0, Vec::len),
+                            c.tracks.len()
+                        ),
+                    );
+                }
+                self.tracking.point_tracks = points;
+            }
+            Ok(JobOutput::Processed(processed)) => {
                 let s = &processed.reconstruction.summary;
                 self.log(
                     false,
@@ -316,7 +354,7 @@ impl OscilensApp {
                 self.selected.retain(|&j| j < scene.markers);
                 self.time_s = self.time_s.clamp(0.0, scene.duration_s());
                 self.scene = Some(scene);
-                self.result = Some(Box::new(processed));
+                self.result = Some(processed);
             }
             Err(e) => self.log(true, format!("job failed: {e}")),
         }
@@ -395,11 +433,13 @@ impl OscilensApp {
                     Tab::Tracking => {
                         let busy = self.busy();
                         let result = self.result.as_deref();
-                        if let Some(TrackingCommand::Run) =
-                            self.tracking.ui(ui, &mut self.session.input, busy, result)
-                        {
-                            self.fit_view = true;
-                            self.start_processing(ctx, "Track and reconstruct");
+                        match self.tracking.ui(ui, &mut self.session.input, busy, result) {
+                            Some(TrackingCommand::Run) => {
+                                self.fit_view = true;
+                                self.start_processing(ctx, "Track and reconstruct");
+                            }
+                            Some(TrackingCommand::TrackPoints) => self.start_point_tracking(ctx),
+                            None => {}
                         }
                     }
                     tab => match self.scene.take() {

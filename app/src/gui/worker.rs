@@ -11,8 +11,17 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
-use oscilens_core::pipeline::session::{Processed, Session, process};
+use oscilens_core::pipeline::PipelineError;
+use oscilens_core::pipeline::session::{CameraPoints, Processed};
 use oscilens_core::progress::Progress;
+
+/// What a job produces.
+pub enum JobOutput {
+    /// A processed session: tracks (for frames) and the reconstruction.
+    Processed(Box<Processed>),
+    /// Keypoint tracks of the cameras that have picked points.
+    Points(Vec<CameraPoints>),
+}
 
 /// A message from the worker.
 pub enum WorkerMessage {
@@ -24,7 +33,7 @@ pub enum WorkerMessage {
         fraction: f64,
     },
     /// The job finished.
-    Done(Box<Result<Processed, String>>),
+    Done(Box<Result<JobOutput, String>>),
 }
 
 /// Progress of the running job, as the UI shows it.
@@ -86,10 +95,10 @@ pub struct Worker {
 }
 
 impl Worker {
-    /// Starts processing `session` on a new thread; `repaint` wakes the UI.
+    /// Starts `job` on a new thread; `repaint` wakes the UI.
     pub fn start(
         title: &str,
-        session: Session,
+        job: impl FnOnce(&dyn Progress) -> Result<JobOutput, PipelineError> + Send + 'static,
         repaint: impl Fn() + Send + Sync + 'static,
     ) -> Self {
         let (sender, receiver) = channel();
@@ -102,7 +111,7 @@ impl Worker {
         std::thread::spawn(move || {
             lower_priority();
             let result = worker_pool()
-                .install(|| process(&session, None, &progress))
+                .install(|| job(&progress))
                 .map_err(|e| error_chain(&e));
             let _ = sender.send(WorkerMessage::Done(Box::new(result)));
             (progress.repaint)();
@@ -127,7 +136,7 @@ impl Worker {
     }
 
     /// Drains the channel; returns the result once the job is done.
-    pub fn poll(&mut self) -> Option<Result<Processed, String>> {
+    pub fn poll(&mut self) -> Option<Result<JobOutput, String>> {
         while let Ok(message) = self.receiver.try_recv() {
             match message {
                 WorkerMessage::Progress { stage, fraction } => {

@@ -45,6 +45,67 @@ pub struct CameraFramesInput {
     /// Pixel positions of markers 0, cols−1, rows·cols−1, (rows−1)·cols in the first
     /// frame, as clicked.
     pub corners_px: [[f64; 2]; 4],
+    /// Natural keypoints picked in the first frame (px), for the keypoint tracker.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points_px: Vec<[f64; 2]>,
+}
+
+/// One camera's keypoint tracks, from [`track_session_points`].
+#[derive(Debug, Clone)]
+pub struct CameraPoints {
+    /// The camera's name.
+    pub camera: String,
+    /// Per frame, per picked point (in the order picked).
+    pub tracks: Vec<Vec<crate::track::keypoint::PointTrack>>,
+}
+
+/// Tracks the picked keypoints of every camera of a frames session that has some,
+/// one camera per core, against each camera's first frame; writes
+/// `points_<camera>.csv` to `results` when given (times from the rig's frame rate).
+pub fn track_session_points(
+    session: &Session,
+    results: Option<&Path>,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Vec<CameraPoints>, PipelineError> {
+    use rayon::prelude::*;
+    let SessionInput::Frames { rig, cameras } = &session.input else {
+        return Err(PipelineError::Session {
+            what: "keypoints are tracked in a session of camera frames".into(),
+        });
+    };
+    let rig = crate::rig::Rig::read(rig)?;
+    let picked: Vec<&CameraFramesInput> =
+        cameras.iter().filter(|c| !c.points_px.is_empty()).collect();
+    if picked.is_empty() {
+        return Err(PipelineError::Session {
+            what: "no camera has keypoints picked".into(),
+        });
+    }
+    let out: Vec<CameraPoints> = picked
+        .par_iter()
+        .map(|c| {
+            let mut source = crate::frames::ImageFolder::open(&c.frames)?;
+            let points: Vec<nalgebra::Vector2<f64>> = c
+                .points_px
+                .iter()
+                .map(|[u, v]| nalgebra::Vector2::new(*u, *v))
+                .collect();
+            let tracks =
+                super::tracking::track_points(&mut source, &points, Default::default(), progress)?;
+            Ok(CameraPoints {
+                camera: c.camera.clone(),
+                tracks,
+            })
+        })
+        .collect::<Result<_, PipelineError>>()?;
+    if let Some(dir) = results {
+        super::files::ensure_dir(dir)?;
+        for c in &out {
+            let path = dir.join(format!("points_{}.csv", c.camera));
+            super::tracking::write_points(&path, &c.tracks, rig.fps)?;
+        }
+    }
+    Ok(out)
 }
 
 /// Reconstruction settings as stored (strings where the CLI takes strings).

@@ -34,6 +34,9 @@ pub struct GridPreview {
     pub pixels: Vec<Option<Vector2<f64>>>,
     /// Candidates no marker took — spurious spots (plane, mm) with their NCC.
     pub rejected_mm: Vec<(Vector2<f64>, f64)>,
+    /// Half-width of the search window around each marker in this (first) frame (mm):
+    /// a spot outside every window is never a candidate.
+    pub search_mm: f64,
 }
 
 impl GridPreview {
@@ -103,5 +106,6 @@ pub fn preview_grid(
         detections_mm,
         pixels: track.pixels,
         rejected_mm,
+        search_mm: options.first_search_mm,
     })
 }

@@ -1,0 +1,76 @@
+//! Frames of the session's cameras, read and uploaded on demand: each camera's folder
+//! is listed once, and a few frames are kept as textures.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use egui::{Context, TextureHandle};
+use oscilens_core::frames::{FrameSource, ImageFolder};
+use oscilens_core::imgproc::GrayImage;
+
+/// A loaded frame of a camera.
+pub struct LoadedFrame {
+    /// Its grey levels.
+    pub image: GrayImage,
+    /// The same, on the GPU.
+    pub texture: TextureHandle,
+    /// Frames in the camera's folder.
+    pub count: usize,
+}
+
+/// Most frames kept loaded.
+const MAX_LOADED: usize = 12;
+
+/// Frames read so far, by folder and index; errors are kept to be shown.
+#[derive(Default)]
+pub struct FrameCache {
+    frames: HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
+    folders: HashMap<PathBuf, Result<ImageFolder, String>>,
+}
+
+impl FrameCache {
+    /// Frame `index` of the camera whose frames are in `folder`, read and uploaded
+    /// once.
+    pub fn get(
+        &mut self,
+        ctx: &Context,
+        folder: &Path,
+        index: usize,
+    ) -> &Result<LoadedFrame, String> {
+        let key = (folder.to_path_buf(), index);
+        if self.frames.len() > MAX_LOADED && !self.frames.contains_key(&key) {
+            self.frames.clear();
+        }
+        let folders = &mut self.folders;
+        self.frames.entry(key).or_insert_with(|| {
+            let source = folders
+                .entry(folder.to_path_buf())
+                .or_insert_with(|| ImageFolder::open(folder).map_err(|e| e.to_string()))
+                .as_mut()
+                .map_err(|e| e.clone())?;
+            let image = source.read(index).map_err(|e| e.to_string())?;
+            let texture = grey_texture(
+                ctx,
+                &format!("frame {index} of {}", folder.display()),
+                &image,
+            );
+            Ok(LoadedFrame {
+                image,
+                texture,
+                count: source.frames(),
+            })
+        })
+    }
+}
+
+/// Uploads grey levels as a texture, scaled so that the brightest is white.
+pub fn grey_texture(ctx: &Context, name: &str, image: &GrayImage) -> TextureHandle {
+    let max = image.data().iter().cloned().fold(1.0f32, f32::max);
+    let grey: Vec<u8> = image
+        .data()
+        .iter()
+        .map(|v| (v / max * 255.0).round().clamp(0.0, 255.0) as u8)
+        .collect();
+    let colour = egui::ColorImage::from_gray([image.width(), image.height()], &grey);
+    ctx.load_texture(name, colour, egui::TextureOptions::NEAREST)
+}
