@@ -389,10 +389,15 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
         "--cameras",
         "2",
         "--marker-diameter-mm",
-        "3.8",
+        "4.2",
     ]);
     let corners = read_json(&dir.join("corners.json"));
     let rig = format!("{d}/rig.json");
+    // The rig names the marker size the frames show: the tracker's template.
+    assert_eq!(
+        read_json(&dir.join("rig.json"))["grid"]["marker_diameter_mm"],
+        4.2
+    );
     let tracks = format!("{d}/tracks2d.csv");
     for cam in ["cam1", "cam2"] {
         let c: Vec<String> = corners["cameras"][cam]
@@ -416,7 +421,9 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
             "--out",
             &tracks,
         ]);
-        assert!(String::from_utf8_lossy(&out.stdout).contains("120 of 120 marker positions found"));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("120 of 120 marker positions found"), "{text}");
+        assert!(text.contains("0 loss events"), "{text}");
     }
     let text = std::fs::read_to_string(&tracks).unwrap();
     assert_eq!(

@@ -159,7 +159,7 @@ struct SynthFramesArgs {
     /// Marker rows along the beam (1–10).
     #[arg(long, default_value_t = SynthOptions::default().rows)]
     rows: usize,
-    /// Marker diameter (mm); default the rig's (5 mm).
+    /// Marker diameter (mm); default the rig's (3.8 mm, ≈ 9 px across).
     #[arg(long)]
     marker_diameter_mm: Option<f64>,
     /// Gaussian noise σ (grey levels of the output depth).

@@ -44,8 +44,14 @@ pub fn write_synthetic_frames(
     progress: &dyn Progress,
 ) -> Result<Corners, PipelineError> {
     ensure_dir(dir)?;
-    rec.rig.write(&dir.join("rig.json"))?;
-    rec.true_rig.write(&dir.join("truth_rig.json"))?;
+    // The rig files name the marker size the frames show.
+    let (mut rig, mut true_rig) = (rec.rig.clone(), rec.true_rig.clone());
+    if let Some(d) = options.marker_diameter_mm {
+        rig.grid.marker_diameter_mm = Some(d);
+        true_rig.grid.marker_diameter_mm = Some(d);
+    }
+    rig.write(&dir.join("rig.json"))?;
+    true_rig.write(&dir.join("truth_rig.json"))?;
     rec.truth.write(&dir.join("truth.csv"))?;
     let corners = corners(rec);
     let path = dir.join("corners.json");

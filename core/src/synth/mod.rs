@@ -296,7 +296,8 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
         rows,
         cols,
         nominal_mm: nominal,
-        marker_diameter_mm: Some(5.0),
+        // ≈ 9 px across in the 640 × 480 px cameras, as in the papers' setups.
+        marker_diameter_mm: Some(3.8),
     };
 
     // Cameras on an arc in the X–Z plane around the grid centre.

@@ -15,6 +15,8 @@ fn pinhole_rig() -> (Rig, crate::tracks::Trajectories) {
     .unwrap();
     let mut rig = rec.true_rig.clone();
     rig.cameras.iter_mut().for_each(|c| c.dist = [0.0; 5]);
+    // Larger markers than the rig's 3.8 mm: the renderer's figures below are for 5 mm.
+    rig.grid.marker_diameter_mm = Some(5.0);
     (rig, rec.truth)
 }
 
