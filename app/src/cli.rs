@@ -99,7 +99,7 @@ enum TrackCommand {
 
 #[derive(Debug, clap::Args)]
 struct TrackPointsArgs {
-    /// Folder of the frames (PNG, 8 or 16 bit).
+    /// Folder of the frames (PNG or TIFF, 8 or 16 bit), or one image file.
     #[arg(long)]
     frames: PathBuf,
     /// Pixel positions of the points in the first frame: "u,v;u,v;…".
@@ -124,7 +124,7 @@ struct TrackGridArgs {
     /// The camera's name in the rig.
     #[arg(long)]
     camera: String,
-    /// Folder of the camera's frames (PNG, 8 or 16 bit).
+    /// Folder of the camera's frames (PNG or TIFF, 8 or 16 bit), or one image file.
     #[arg(long)]
     frames: PathBuf,
     /// Pixel positions of markers 0, cols−1, rows·cols−1 and (rows−1)·cols in the
