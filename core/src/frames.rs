@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::imgproc::{GrayImage, ImageError, read_image};
+use crate::imgproc::{GrayImage, IMAGE_EXTENSIONS, ImageError, read_image};
 
 /// A frame source that cannot be opened or read.
 #[derive(Debug, thiserror::Error)]
@@ -19,7 +19,7 @@ pub enum FrameError {
     },
     /// No frame files in the folder.
     #[error(
-        "{path}: no .png, .tif or .tiff frames found (video files come with the recordings issue)"
+        "{path}: no .png, .tif, .jpg or .bmp frames found (video files come with the recordings issue)"
     )]
     Empty {
         /// The folder.
@@ -62,7 +62,7 @@ pub trait FrameSource: Send {
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError>;
 }
 
-/// A folder of PNG or TIFF frames (8 or 16 bit), in natural order of their names
+/// A folder of PNG, TIFF (8 or 16 bit), JPEG or BMP frames, in natural order of their names
 /// (`frame_2.png` before `frame_10.png`); or one image file as a one-frame source.
 #[derive(Debug, Clone)]
 pub struct ImageFolder {
@@ -88,11 +88,9 @@ impl ImageFolder {
             .map_err(io)?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                    ["png", "tif", "tiff"]
-                        .iter()
-                        .any(|k| e.eq_ignore_ascii_case(k))
-                })
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| IMAGE_EXTENSIONS.iter().any(|k| e.eq_ignore_ascii_case(k)))
             })
             .collect();
         if files.is_empty() {

@@ -9,6 +9,7 @@
 
 pub mod bal;
 pub mod bundle;
+pub mod calib;
 pub mod camera;
 pub mod evaluate;
 pub mod frames;

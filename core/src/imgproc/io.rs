@@ -1,6 +1,6 @@
 //! Frame files in and out: PNG and TIFF (uncompressed, LZW, Deflate, PackBits), grey
-//! or colour (converted to grey with Rec. 601 weights), 8 or 16 bits per sample. PNG is
-//! written atomically.
+//! or colour (converted to grey with Rec. 601 weights), 8 or 16 bits per sample; JPEG
+//! and BMP (8 bit, through the `image` crate). PNG is written atomically.
 
 use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
@@ -105,20 +105,53 @@ pub fn read_png(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
     Ok((image, depth))
 }
 
-/// Reads a frame file by its extension: `.png`, or `.tif` / `.tiff`.
+/// Reads a frame file by its extension: `.png`, `.tif` / `.tiff`, `.jpg` / `.jpeg` or
+/// `.bmp`.
 pub fn read_image(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
-    if is_tiff(path) {
-        read_tiff(path)
-    } else {
-        read_png(path)
+    match extension(path).as_deref() {
+        Some("tif" | "tiff") => read_tiff(path),
+        Some("jpg" | "jpeg" | "bmp") => read_8bit(path),
+        _ => read_png(path),
     }
 }
 
-/// Whether the file name ends in `.tif` or `.tiff` (any case).
-pub fn is_tiff(path: &Path) -> bool {
+/// File name extensions [`read_image`] reads (lower case).
+pub const IMAGE_EXTENSIONS: [&str; 6] = ["png", "tif", "tiff", "jpg", "jpeg", "bmp"];
+
+/// The lower-case extension of a file name.
+fn extension(path: &Path) -> Option<String> {
     path.extension()
         .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("tif") || e.eq_ignore_ascii_case("tiff"))
+        .map(|e| e.to_ascii_lowercase())
+}
+
+/// Reads a JPEG or BMP as 8-bit grey levels (colour converted with Rec. 601 weights).
+fn read_8bit(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
+    let format = |what: String| ImageError::Format {
+        kind: "JPEG/BMP",
+        path: path.to_path_buf(),
+        what,
+    };
+    let reader = image::ImageReader::open(path)
+        .map_err(|source| ImageError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .with_guessed_format()
+        .map_err(|e| format(e.to_string()))?;
+    let decoded = reader.decode().map_err(|e| format(e.to_string()))?;
+    let (w, h) = (decoded.width() as usize, decoded.height() as usize);
+    let image = if decoded.color().has_color() {
+        let rgb = decoded.to_rgb8();
+        GrayImage::from_fn(w, h, |x, y| {
+            let p = rgb.get_pixel(x as u32, y as u32).0;
+            0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32
+        })
+    } else {
+        let grey = decoded.to_luma8();
+        GrayImage::from_fn(w, h, |x, y| grey.get_pixel(x as u32, y as u32).0[0] as f32)
+    };
+    Ok((image, BitDepth::Eight))
 }
 
 /// Reads the first image of a TIFF as grey levels of its own bit depth: grey or

@@ -13,4 +13,4 @@ pub mod io;
 pub mod sample;
 
 pub use image::{GrayImage, ImageView};
-pub use io::{BitDepth, ImageError, read_image, read_png, read_tiff, write_png};
+pub use io::{BitDepth, IMAGE_EXTENSIONS, ImageError, read_image, read_png, read_tiff, write_png};

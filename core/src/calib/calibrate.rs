@@ -1,0 +1,523 @@
+//! Single-camera calibration: Zhang's initialisation, then Levenberg–Marquardt over the
+//! intrinsics, the distortion and every view's pose, minimising the reprojection error
+//! of the board corners; the standard deviation of every parameter from the
+//! covariance σ̂²(JᵀJ)⁻¹; warnings for poorly observed or strongly correlated
+//! parameters and for views whose error stands out.
+//!
+//! RMS figures follow OpenCV's `calibrateCamera`: √(Σ‖e‖² / corners).
+//! Frames: board points (mm) in the board's Z = 0 plane; poses map board to camera;
+//! pixels in the convention of [`crate::imgproc`].
+
+use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
+
+use super::zhang::{InitError, initial_intrinsics, pose_from_homography, view_homographies};
+use crate::camera::{Intrinsics, Pose, project_cam};
+use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt};
+
+/// Which distortion coefficients are estimated (OpenCV's order; the others are 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DistortionModel {
+    /// k1, k2.
+    K2,
+    /// k1, k2, p1, p2.
+    K2P2,
+    /// k1, k2, p1, p2, k3 (OpenCV's default).
+    #[default]
+    K3P2,
+}
+
+impl DistortionModel {
+    /// Indices into `[k1, k2, p1, p2, k3]` that are estimated.
+    pub fn coefficients(self) -> &'static [usize] {
+        match self {
+            Self::K2 => &[0, 1],
+            Self::K2P2 => &[0, 1, 2, 3],
+            Self::K3P2 => &[0, 1, 2, 3, 4],
+        }
+    }
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::K2 => "k1k2",
+            Self::K2P2 => "k1k2p1p2",
+            Self::K3P2 => "k1k2p1p2k3",
+        }
+    }
+}
+
+impl std::str::FromStr for DistortionModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::K2, Self::K2P2, Self::K3P2]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("{s:?}: the models are k1k2, k1k2p1p2, k1k2p1p2k3"))
+    }
+}
+
+/// Settings of the calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CalibrationOptions {
+    /// Estimated distortion coefficients.
+    pub model: DistortionModel,
+    /// Keep fy / fx at its initial value (1).
+    pub fix_aspect: bool,
+    /// Keep the principal point at the image centre.
+    pub fix_principal_point: bool,
+}
+
+/// One view of the board: the detected corners and the board points they image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardView {
+    /// Name shown in reports (usually the image file).
+    pub name: String,
+    /// Corner pixels, in the order of the board points.
+    pub image_px: Vec<Vector2<f64>>,
+}
+
+/// What cannot be calibrated.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibError {
+    /// Too few views.
+    #[error("{found} usable views: a calibration needs at least {needed}")]
+    TooFewViews {
+        /// Views needed.
+        needed: usize,
+        /// Views given.
+        found: usize,
+    },
+    /// A view does not match the board.
+    #[error("view {view}: {found} corners, the board has {expected}")]
+    CornerCount {
+        /// The view.
+        view: String,
+        /// Corners in the view.
+        found: usize,
+        /// Corners of the board.
+        expected: usize,
+    },
+    /// The initialisation failed.
+    #[error(transparent)]
+    Init(#[from] InitError),
+    /// The refinement failed.
+    #[error("refinement: {0}")]
+    Refine(#[from] crate::lsq::LsqError),
+}
+
+/// Standard deviations of the intrinsics (px; distortion dimensionless); 0 for a fixed
+/// parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IntrinsicsStd {
+    /// σ of fx.
+    pub fx: f64,
+    /// σ of fy.
+    pub fy: f64,
+    /// σ of cx.
+    pub cx: f64,
+    /// σ of cy.
+    pub cy: f64,
+    /// σ of `[k1, k2, p1, p2, k3]`.
+    pub dist: [f64; 5],
+}
+
+/// The result of a calibration.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// Image size (px).
+    pub width: u32,
+    /// Image size (px).
+    pub height: u32,
+    /// The intrinsics and distortion.
+    pub intrinsics: Intrinsics,
+    /// Their standard deviations.
+    pub std: IntrinsicsStd,
+    /// Each view's board → camera pose.
+    pub poses: Vec<Pose>,
+    /// RMS reprojection error over every corner (px).
+    pub rms_px: f64,
+    /// RMS per view (px).
+    pub view_rms_px: Vec<f64>,
+    /// Reprojected minus detected corner, per view (px).
+    pub residuals: Vec<Vec<Vector2<f64>>>,
+    /// Poorly observed or correlated parameters, in words.
+    pub warnings: Vec<String>,
+    /// Views whose RMS stands out (more than 3 robust σ above the median, and above
+    /// 1.5× the median); the user may drop them.
+    pub outlier_views: Vec<usize>,
+    /// Correlation matrix of the estimated intrinsics, in the order of `parameter_names`.
+    pub correlation: DMatrix<f64>,
+    /// Names of the estimated intrinsic parameters.
+    pub parameter_names: Vec<&'static str>,
+}
+
+/// How the intrinsics are laid out in the parameter vector.
+#[derive(Debug, Clone)]
+struct Layout {
+    options: CalibrationOptions,
+    /// Intrinsics held fixed where not estimated.
+    base: Intrinsics,
+    /// fy / fx when the aspect is fixed.
+    aspect: f64,
+}
+
+impl Layout {
+    fn names(&self) -> Vec<&'static str> {
+        let mut n = vec!["fx"];
+        if !self.options.fix_aspect {
+            n.push("fy");
+        }
+        if !self.options.fix_principal_point {
+            n.extend(["cx", "cy"]);
+        }
+        const DIST: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
+        n.extend(self.options.model.coefficients().iter().map(|&i| DIST[i]));
+        n
+    }
+
+    fn count(&self) -> usize {
+        self.names().len()
+    }
+
+    fn pack(&self, k: &Intrinsics) -> Vec<f64> {
+        let mut x = vec![k.fx];
+        if !self.options.fix_aspect {
+            x.push(k.fy);
+        }
+        if !self.options.fix_principal_point {
+            x.extend([k.cx, k.cy]);
+        }
+        x.extend(self.options.model.coefficients().iter().map(|&i| k.dist[i]));
+        x
+    }
+
+    fn unpack(&self, x: &[f64]) -> Intrinsics {
+        let mut k = self.base;
+        let mut it = x.iter().copied();
+        k.fx = it.next().unwrap_or(k.fx);
+        k.fy = if self.options.fix_aspect {
+            k.fx * self.aspect
+        } else {
+            it.next().unwrap_or(k.fy)
+        };
+        if !self.options.fix_principal_point {
+            k.cx = it.next().unwrap_or(k.cx);
+            k.cy = it.next().unwrap_or(k.cy);
+        }
+        k.dist = [0.0; 5];
+        for &i in self.options.model.coefficients() {
+            k.dist[i] = it.next().unwrap_or(0.0);
+        }
+        k
+    }
+}
+
+/// The least-squares problem: intrinsics, then 6 pose parameters per view (rotation
+/// vector, translation in mm).
+struct Problem<'a> {
+    layout: Layout,
+    board: Vec<Vector3<f64>>,
+    views: &'a [BoardView],
+}
+
+fn pose_from(x: &[f64]) -> Pose {
+    Pose {
+        rotation: Rotation3::from_scaled_axis(Vector3::new(x[0], x[1], x[2])),
+        translation: Vector3::new(x[3], x[4], x[5]),
+    }
+}
+
+impl Problem<'_> {
+    /// Residuals of view `v` (2 per corner) into `out`; false when a point falls
+    /// behind the camera.
+    fn view_residuals(&self, k: &Intrinsics, pose: &Pose, v: usize, out: &mut [f64]) -> bool {
+        for (i, (b, obs)) in self.board.iter().zip(&self.views[v].image_px).enumerate() {
+            let Ok(p) = project_cam(k, &pose.transform(b)) else {
+                return false;
+            };
+            out[2 * i] = p.x - obs.x;
+            out[2 * i + 1] = p.y - obs.y;
+        }
+        true
+    }
+}
+
+impl LeastSquares for Problem<'_> {
+    fn residual_count(&self) -> usize {
+        2 * self.board.len() * self.views.len()
+    }
+
+    fn evaluate(
+        &self,
+        x: &DVector<f64>,
+        r: &mut DVector<f64>,
+        jac: Option<&mut DMatrix<f64>>,
+    ) -> bool {
+        let ni = self.layout.count();
+        let per = 2 * self.board.len();
+        let k = self.layout.unpack(&x.as_slice()[..ni]);
+        let poses: Vec<Pose> = (0..self.views.len())
+            .map(|v| pose_from(&x.as_slice()[ni + 6 * v..ni + 6 * v + 6]))
+            .collect();
+        for (v, pose) in poses.iter().enumerate() {
+            if !self.view_residuals(
+                &k,
+                pose,
+                v,
+                &mut r.as_mut_slice()[v * per..(v + 1) * per],
+            ) {
+                return false;
+            }
+        }
+        let Some(jac) = jac else {
+            return true;
+        };
+        // Central differences: the intrinsics touch every view, a pose only its own.
+        jac.fill(0.0);
+        let mut plus = vec![0.0; per];
+        let mut minus = vec![0.0; per];
+        let step = |value: f64| 1e-6 * value.abs().max(1e-2);
+        for p in 0..ni {
+            let h = step(x[p]);
+            let mut xp = x.as_slice()[..ni].to_vec();
+            let mut xm = xp.clone();
+            xp[p] += h;
+            xm[p] -= h;
+            let (kp, km) = (self.layout.unpack(&xp), self.layout.unpack(&xm));
+            for v in 0..self.views.len() {
+                if !self.view_residuals(&kp, &poses[v], v, &mut plus)
+                    || !self.view_residuals(&km, &poses[v], v, &mut minus)
+                {
+                    return false;
+                }
+                for i in 0..per {
+                    jac[(v * per + i, p)] = (plus[i] - minus[i]) / (2.0 * h);
+                }
+            }
+        }
+        for v in 0..self.views.len() {
+            let base = ni + 6 * v;
+            for q in 0..6 {
+                let h = if q < 3 { 1e-7 } else { step(x[base + q]) };
+                let mut xp: Vec<f64> = x.as_slice()[base..base + 6].to_vec();
+                let mut xm = xp.clone();
+                xp[q] += h;
+                xm[q] -= h;
+                if !self.view_residuals(&k, &pose_from(&xp), v, &mut plus)
+                    || !self.view_residuals(&k, &pose_from(&xm), v, &mut minus)
+                {
+                    return false;
+                }
+                for i in 0..per {
+                    jac[(v * per + i, base + q)] = (plus[i] - minus[i]) / (2.0 * h);
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The board's corner positions (mm) for `cols × rows` inner corners of `square_mm`,
+/// row-major, in the board's Z = 0 plane.
+pub fn board_points(cols: usize, rows: usize, square_mm: f64) -> Vec<Vector2<f64>> {
+    (0..rows)
+        .flat_map(|r| {
+            (0..cols).map(move |c| Vector2::new(c as f64 * square_mm, r as f64 * square_mm))
+        })
+        .collect()
+}
+
+/// Calibrates one camera from views of a planar board whose corners are `board_mm`.
+pub fn calibrate(
+    board_mm: &[Vector2<f64>],
+    views: &[BoardView],
+    (width, height): (u32, u32),
+    options: &CalibrationOptions,
+) -> Result<Calibration, CalibError> {
+    const MIN_VIEWS: usize = 3;
+    if views.len() < MIN_VIEWS {
+        return Err(CalibError::TooFewViews {
+            needed: MIN_VIEWS,
+            found: views.len(),
+        });
+    }
+    for v in views {
+        if v.image_px.len() != board_mm.len() {
+            return Err(CalibError::CornerCount {
+                view: v.name.clone(),
+                found: v.image_px.len(),
+                expected: board_mm.len(),
+            });
+        }
+    }
+    let px: Vec<Vec<Vector2<f64>>> = views.iter().map(|v| v.image_px.clone()).collect();
+    let homographies = view_homographies(board_mm, &px)?;
+    // OpenCV's convention: the image centre is ((w − 1)/2, (h − 1)/2) in pixel-centre
+    // coordinates.
+    let centre = Vector2::new((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
+    let mut k0 = initial_intrinsics(&homographies, centre, options.fix_principal_point)?;
+    if options.fix_aspect {
+        let f = 0.5 * (k0.fx + k0.fy);
+        (k0.fx, k0.fy) = (f, f);
+    }
+    let layout = Layout {
+        options: *options,
+        base: k0,
+        aspect: k0.fy / k0.fx,
+    };
+    let ni = layout.count();
+    let mut x0 = layout.pack(&k0);
+    for h in &homographies {
+        let pose = pose_from_homography(h, &k0);
+        x0.extend(pose.rotation.scaled_axis().iter());
+        x0.extend(pose.translation.iter());
+    }
+    let problem = Problem {
+        layout: layout.clone(),
+        board: board_mm
+            .iter()
+            .map(|p| Vector3::new(p.x, p.y, 0.0))
+            .collect(),
+        views,
+    };
+    let lm = LmOptions {
+        max_iterations: 200,
+        ..LmOptions::default()
+    };
+    let report = levenberg_marquardt(&problem, DVector::from_vec(x0), &lm)?;
+    let x = report.x.as_slice();
+    let intrinsics = layout.unpack(&x[..ni]);
+    let poses: Vec<Pose> = (0..views.len())
+        .map(|v| pose_from(&x[ni + 6 * v..ni + 6 * v + 6]))
+        .collect();
+    let per = 2 * board_mm.len();
+    let residuals: Vec<Vec<Vector2<f64>>> = (0..views.len())
+        .map(|v| {
+            (0..board_mm.len())
+                .map(|i| {
+                    Vector2::new(
+                        report.residuals[v * per + 2 * i],
+                        report.residuals[v * per + 2 * i + 1],
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let rms = |e: &[Vector2<f64>]| {
+        (e.iter().map(|d| d.norm_squared()).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    let view_rms_px: Vec<f64> = residuals.iter().map(|e| rms(e)).collect();
+    let all: Vec<Vector2<f64>> = residuals.iter().flatten().copied().collect();
+    let covariance = report
+        .covariance()
+        .unwrap_or_else(|| DMatrix::zeros(x.len(), x.len()));
+    let names = layout.names();
+    let sd = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .map_or(0.0, |i| covariance[(i, i)].max(0.0).sqrt())
+    };
+    let mut std = IntrinsicsStd {
+        fx: sd("fx"),
+        fy: if options.fix_aspect {
+            sd("fx") * layout.aspect
+        } else {
+            sd("fy")
+        },
+        cx: sd("cx"),
+        cy: sd("cy"),
+        dist: [0.0; 5],
+    };
+    for (i, name) in ["k1", "k2", "p1", "p2", "k3"].iter().enumerate() {
+        std.dist[i] = sd(name);
+    }
+    let correlation = DMatrix::from_fn(ni, ni, |i, j| {
+        let d = (covariance[(i, i)] * covariance[(j, j)]).sqrt();
+        if d > 0.0 { covariance[(i, j)] / d } else { 0.0 }
+    });
+    let warnings = warnings(
+        &names,
+        &layout.pack(&intrinsics),
+        &correlation,
+        &covariance,
+        views.len(),
+    );
+    Ok(Calibration {
+        width,
+        height,
+        intrinsics,
+        std,
+        poses,
+        rms_px: rms(&all),
+        outlier_views: outliers(&view_rms_px),
+        view_rms_px,
+        residuals,
+        warnings,
+        correlation,
+        parameter_names: names,
+    })
+}
+
+/// Correlation above which two parameters are reported as hard to separate.
+const HIGH_CORRELATION: f64 = 0.95;
+
+/// Words for what the data determine poorly.
+fn warnings(
+    names: &[&'static str],
+    values: &[f64],
+    correlation: &DMatrix<f64>,
+    covariance: &DMatrix<f64>,
+    views: usize,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    for (i, name) in names.iter().enumerate() {
+        let sigma = covariance[(i, i)].max(0.0).sqrt();
+        if name.starts_with('k') || name.starts_with('p') {
+            if sigma > values[i].abs() {
+                out.push(format!(
+                    "{name} = {:.4} is not determined by these views (σ {sigma:.4} is larger than the value)",
+                    values[i]
+                ));
+            }
+        } else if sigma > 0.02 * values[i].abs().max(1.0) {
+            out.push(format!("{name} is poorly determined: σ {sigma:.2} px"));
+        }
+    }
+    if names.contains(&"k3") && views < 10 {
+        out.push(format!(
+            "k3 from {views} views: it trades off against k1 and k2; prefer the k1k2p1p2 model or more views"
+        ));
+    }
+    for i in 0..names.len() {
+        for j in i + 1..names.len() {
+            let rho = correlation[(i, j)];
+            // fx and fy always move together: that is no warning.
+            let focal_pair = names[i] == "fx" && names[j] == "fy";
+            if rho.abs() > HIGH_CORRELATION && !focal_pair {
+                out.push(format!(
+                    "{} and {} are strongly correlated (ρ = {rho:.3}): the views do not separate them",
+                    names[i], names[j]
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Views whose RMS is more than 3 robust σ above the median and above 1.5× the median.
+fn outliers(view_rms: &[f64]) -> Vec<usize> {
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let m = median(&mut view_rms.to_vec());
+    let mad = median(&mut view_rms.iter().map(|r| (r - m).abs()).collect());
+    let robust_sigma = 1.4826 * mad;
+    view_rms
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| **r > m + 3.0 * robust_sigma && **r > 1.5 * m)
+        .map(|(i, _)| i)
+        .collect()
+}
