@@ -260,12 +260,7 @@ impl LeastSquares for Problem<'_> {
             .map(|v| pose_from(&x.as_slice()[ni + 6 * v..ni + 6 * v + 6]))
             .collect();
         for (v, pose) in poses.iter().enumerate() {
-            if !self.view_residuals(
-                &k,
-                pose,
-                v,
-                &mut r.as_mut_slice()[v * per..(v + 1) * per],
-            ) {
+            if !self.view_residuals(&k, pose, v, &mut r.as_mut_slice()[v * per..(v + 1) * per]) {
                 return false;
             }
         }

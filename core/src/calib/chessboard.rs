@@ -118,9 +118,13 @@ pub fn detect_chessboard(
     let detect = gaussian_blur(&owned, options.blur_px);
     let fine = gaussian_blur(&owned, options.refine_blur_px);
     let candidates = saddle_candidates(&detect, options);
+    // One least-squares fit per window size, shared by every corner.
+    let fits: Vec<QuadraticFit> = (MIN_FIT_RADIUS..=MAX_FIT_RADIUS)
+        .map(QuadraticFit::new)
+        .collect();
     let saddles: Vec<Saddle> = candidates
         .iter()
-        .filter_map(|&p| refine_saddle(&fine.view(), p, 3))
+        .filter_map(|&p| refine_saddle(&fine.view(), p, &fits[0]))
         .collect();
     let saddles = dedupe(saddles, 2.0);
     let lattice = grow_lattice(&saddles, size, options)?;
@@ -129,10 +133,10 @@ pub fn detect_chessboard(
     // corner (smaller where the first does not converge).
     let near = neighbour_distances(&board);
     for (c, d) in board.corners.iter_mut().zip(near) {
-        let widest = ((0.3 * d).round() as usize).clamp(3, 9);
-        *c = (3..=widest)
+        let widest = ((0.3 * d).round() as usize).clamp(MIN_FIT_RADIUS, MAX_FIT_RADIUS);
+        *c = (MIN_FIT_RADIUS..=widest)
             .rev()
-            .find_map(|r| refine_saddle(&fine.view(), *c, r))?
+            .find_map(|r| refine_saddle(&fine.view(), *c, &fits[r - MIN_FIT_RADIUS]))?
             .p;
     }
     Some(board)
@@ -211,14 +215,22 @@ fn saddle_candidates(img: &GrayImage, options: &ChessboardOptions) -> Vec<Vector
     peaks.into_iter().map(|(_, p)| p).collect()
 }
 
+/// Half-width of the saddle fit's window while detecting, and the smallest (px).
+const MIN_FIT_RADIUS: usize = 3;
+/// Largest half-width of the saddle fit's window (px).
+const MAX_FIT_RADIUS: usize = 9;
+
+/// Most steps of the saddle fit (a real corner converges in 2 to 4).
+const MAX_ITERATIONS: usize = 8;
+
 /// The saddle of the quadratic fitted on a (2r + 1)² window centred on the estimate,
 /// iterated to its fixed point; None when the surface is no saddle or the point runs
 /// away (more than r px) or leaves the image.
-fn refine_saddle(img: &ImageView, start: Vector2<f64>, r: usize) -> Option<Saddle> {
-    let fit = QuadraticFit::new(r);
+fn refine_saddle(img: &ImageView, start: Vector2<f64>, fit: &QuadraticFit) -> Option<Saddle> {
+    let r = fit.radius;
     let mut c = start;
     let mut values = vec![0.0f64; fit.offsets.len()];
-    for _ in 0..20 {
+    for _ in 0..MAX_ITERATIONS {
         for (v, (dx, dy)) in values.iter_mut().zip(&fit.offsets) {
             *v = bilinear(img, c.x + dx, c.y + dy)? as f64;
         }
@@ -264,14 +276,15 @@ fn edge_directions(a: f64, b: f64, c: f64) -> Option<[Vector2<f64>; 2]> {
 /// Least-squares fit of a x² + b xy + c y² + d x + e y + g on a square window, by
 /// a pseudo-inverse computed once per window size.
 struct QuadraticFit {
+    radius: usize,
     offsets: Vec<(f64, f64)>,
     /// Rows: a, b, c, d, e (g is not needed).
     pinv: Vec<[f64; 5]>,
 }
 
 impl QuadraticFit {
-    fn new(r: usize) -> Self {
-        let r = r as i64;
+    fn new(radius: usize) -> Self {
+        let r = radius as i64;
         let offsets: Vec<(f64, f64)> = (-r..=r)
             .flat_map(|y| (-r..=r).map(move |x| (x as f64, y as f64)))
             .collect();
@@ -286,7 +299,11 @@ impl QuadraticFit {
         let pinv = (0..offsets.len())
             .map(|i| std::array::from_fn(|k| pinv[(k, i)]))
             .collect();
-        Self { offsets, pinv }
+        Self {
+            radius,
+            offsets,
+            pinv,
+        }
     }
 
     fn coefficients(&self, values: &[f64]) -> [f64; 5] {

@@ -8,28 +8,43 @@ pub fn gaussian_blur(img: &GrayImage, sigma_px: f64) -> GrayImage {
     if !(sigma_px > 0.0) {
         return img.clone();
     }
-    let radius = (3.0 * sigma_px).ceil() as isize;
-    let mut kernel: Vec<f32> = (-radius..=radius)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma_px * sigma_px)).exp() as f32)
+    let radius = (3.0 * sigma_px).ceil() as usize;
+    let mut kernel: Vec<f32> = (0..=2 * radius)
+        .map(|i| {
+            let d = i as f64 - radius as f64;
+            (-(d * d) / (2.0 * sigma_px * sigma_px)).exp() as f32
+        })
         .collect();
     let sum: f32 = kernel.iter().sum();
     kernel.iter_mut().for_each(|k| *k /= sum);
     let (w, h) = (img.width(), img.height());
-    let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-    let horizontal = GrayImage::from_fn(w, h, |x, y| {
-        kernel
-            .iter()
-            .enumerate()
-            .map(|(k, c)| c * img.get(clamp(x as isize + k as isize - radius, w), y))
-            .sum()
-    });
-    GrayImage::from_fn(w, h, |x, y| {
-        kernel
-            .iter()
-            .enumerate()
-            .map(|(k, c)| c * horizontal.get(x, clamp(y as isize + k as isize - radius, h)))
-            .sum()
-    })
+    // Rows: each padded by its edge pixels, then convolved.
+    let mut horizontal = vec![0.0f32; w * h];
+    let mut padded = vec![0.0f32; w + 2 * radius];
+    for y in 0..h {
+        let row = &img.data()[y * w..(y + 1) * w];
+        padded[..radius].fill(row[0]);
+        padded[radius..radius + w].copy_from_slice(row);
+        padded[radius + w..].fill(row[w - 1]);
+        let out = &mut horizontal[y * w..(y + 1) * w];
+        for (k, c) in kernel.iter().enumerate() {
+            for (o, v) in out.iter_mut().zip(&padded[k..k + w]) {
+                *o += c * v;
+            }
+        }
+    }
+    // Columns: whole rows at a time, rows beyond the edge repeated.
+    let mut out = vec![0.0f32; w * h];
+    for y in 0..h {
+        let target = &mut out[y * w..(y + 1) * w];
+        for (k, c) in kernel.iter().enumerate() {
+            let src = (y + k).saturating_sub(radius).min(h - 1);
+            for (o, v) in target.iter_mut().zip(&horizontal[src * w..(src + 1) * w]) {
+                *o += c * v;
+            }
+        }
+    }
+    GrayImage::from_vec(w, h, out).expect("the blurred image has the input's size")
 }
 
 #[cfg(test)]

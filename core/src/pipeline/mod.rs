@@ -1,6 +1,7 @@
 //! The steps that turn recordings into results, shared by the GUI and the CLI. Each
 //! long step takes a [`crate::progress::Progress`] for progress and cancel.
 
+pub mod calibration;
 pub mod demo;
 pub mod files;
 pub mod frames;
@@ -68,6 +69,26 @@ pub enum PipelineError {
     /// The keypoint tracker cannot start.
     #[error(transparent)]
     Keypoint(#[from] crate::track::keypoint::KeypointError),
+    /// A calibration failed.
+    #[error(transparent)]
+    Calibration(#[from] crate::calib::calibrate::CalibError),
+    /// A camera file cannot be read or written.
+    #[error(transparent)]
+    CameraFile(#[from] crate::calib::files::CameraFileError),
+    /// Images for one calibration differ in size.
+    #[error("{path}: {found_w}×{found_h} px, but the first image is {w}×{h} px")]
+    ImageSize {
+        /// The image.
+        path: String,
+        /// Its size.
+        found_w: usize,
+        /// Its size.
+        found_h: usize,
+        /// The first image's size.
+        w: usize,
+        /// The first image's size.
+        h: usize,
+    },
     /// A result could not be written.
     #[error("{path}")]
     Io {

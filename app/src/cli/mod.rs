@@ -1,4 +1,7 @@
-//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`, `demo`, `bal`, `process`, `gui`.
+//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`,
+//! `demo`, `bal`, `calibrate`, `process`, `gui`.
+
+mod calibrate;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -58,6 +61,9 @@ enum Command {
     },
     /// Solve a "Bundle Adjustment in the Large" problem and print its costs.
     Bal(BalArgs),
+    /// Calibrate one camera from images of a chessboard: intrinsics, distortion and
+    /// their standard deviations, per-view RMS; writes a camera file.
+    Calibrate(calibrate::CalibrateArgs),
     /// Run a session saved by the workbench: the same inputs and settings, results
     /// written to --out (or the session's results folder).
     Process(ProcessArgs),
@@ -260,12 +266,12 @@ struct BalArgs {
 }
 
 /// Prints each new stage to stderr.
-struct StderrProgress {
+pub(crate) struct StderrProgress {
     last: Mutex<String>,
 }
 
 impl StderrProgress {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             last: Mutex::new(String::new()),
         }
@@ -305,6 +311,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Process(a) => run_process(a),
         Command::Gui { session } => {
             if let Some(path) = &session

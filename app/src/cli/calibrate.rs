@@ -1,0 +1,139 @@
+//! `oscilens calibrate`: one camera from images of a chessboard.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use oscilens_core::calib::calibrate::{CalibrationOptions, DistortionModel};
+use oscilens_core::calib::chessboard::BoardSize;
+use oscilens_core::pipeline::calibration::{Board, calibrate_images};
+
+use super::StderrProgress;
+
+#[derive(Debug, clap::Args)]
+pub struct CalibrateArgs {
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6.
+    #[arg(long)]
+    board: String,
+    /// Side of a square (mm).
+    #[arg(long)]
+    square_mm: f64,
+    /// The board images (PNG, TIFF, JPEG, BMP); those without a complete board are
+    /// listed and left out.
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// The camera file to write (JSON, the camera schema of rig.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Distortion model: k1k2, k1k2p1p2 or k1k2p1p2k3.
+    #[arg(long, default_value = "k1k2p1p2k3")]
+    model: String,
+    /// Keep fy = fx.
+    #[arg(long)]
+    fix_aspect: bool,
+    /// Keep the principal point at the image centre.
+    #[arg(long)]
+    fix_principal_point: bool,
+    /// The camera's name in the file.
+    #[arg(long, default_value = "camera")]
+    name: String,
+    /// Print the camera file as one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Parses `chessboard:9x6`.
+pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
+    let Some(size) = text.strip_prefix("chessboard:") else {
+        bail!("--board {text:?}: expected chessboard:COLSxROWS, e.g. chessboard:9x6");
+    };
+    let size: BoardSize = size
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--board: {e}"))?;
+    if !(square_mm > 0.0 && square_mm.is_finite()) {
+        bail!("--square-mm {square_mm}: must be positive");
+    }
+    Ok(Board { size, square_mm })
+}
+
+pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
+    let board = parse_board(&a.board, a.square_mm)?;
+    let model: DistortionModel = a
+        .model
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--model {e}"))?;
+    let options = CalibrationOptions {
+        model,
+        fix_aspect: a.fix_aspect,
+        fix_principal_point: a.fix_principal_point,
+    };
+    let (c, file) = calibrate_images(
+        &a.images,
+        &board,
+        &options,
+        &a.name,
+        Some(&a.out),
+        &StderrProgress::new(),
+    )
+    .context("calibration failed")?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&file)?);
+        return Ok(());
+    }
+    let k = &c.intrinsics;
+    let s = &c.std;
+    let used = file.views.iter().filter(|v| v.rms_px.is_some()).count();
+    println!(
+        "{used} of {} images with a complete {}x{} board; RMS reprojection error {:.4} px",
+        file.views.len(),
+        board.size.cols,
+        board.size.rows,
+        c.rms_px
+    );
+    println!(
+        "fx {:.3} ± {:.3} px   fy {:.3} ± {:.3} px",
+        k.fx, s.fx, k.fy, s.fy
+    );
+    println!(
+        "cx {:.3} ± {:.3} px   cy {:.3} ± {:.3} px",
+        k.cx, s.cx, k.cy, s.cy
+    );
+    let names = ["k1", "k2", "p1", "p2", "k3"];
+    let dist: Vec<String> = names
+        .iter()
+        .zip(k.dist.iter().zip(&s.dist))
+        .filter(|(n, _)| {
+            options
+                .model
+                .coefficients()
+                .iter()
+                .any(|&i| names[i] == **n)
+        })
+        .map(|(n, (v, sd))| format!("{n} {v:.5} ± {sd:.5}"))
+        .collect();
+    println!(
+        "distortion ({}): {}",
+        options.model.name(),
+        dist.join("   ")
+    );
+    println!("per-view RMS (px):");
+    for v in &file.views {
+        match v.rms_px {
+            Some(r) => println!(
+                "  {:.4}  {}{}",
+                r,
+                v.image,
+                if v.outlier {
+                    "   <- stands out: consider dropping it"
+                } else {
+                    ""
+                }
+            ),
+            None => println!("  ------  {}   (no complete board found)", v.image),
+        }
+    }
+    for w in &file.warnings {
+        println!("warning: {w}");
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}

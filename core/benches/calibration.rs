@@ -1,0 +1,68 @@
+//! Chessboard detection on OpenCV's 640×480 stereo sample (one image per iteration,
+//! the 26 images in turn, JPEG decoding excluded) and the whole calibration of the 13
+//! left views from detected corners (Zhang + Levenberg–Marquardt with covariances).
+//!
+//! Run: `cargo bench -p oscilens-core --bench calibration` (the data folder is found as
+//! in the tests: OSCILENS_DATA or ../shared/data).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, board_points, calibrate};
+use oscilens_core::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
+use oscilens_core::imgproc::{GrayImage, read_image};
+
+const VIEWS: [usize; 13] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14];
+
+fn data() -> PathBuf {
+    std::env::var_os("OSCILENS_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
+        .join("opencv_stereo_chessboard")
+}
+
+fn images() -> Vec<GrayImage> {
+    ["left", "right"]
+        .iter()
+        .flat_map(|side| VIEWS.iter().map(move |v| format!("{side}{v:02}.jpg")))
+        .map(|name| read_image(&data().join(name)).expect("sample image").0)
+        .collect()
+}
+
+fn size() -> BoardSize {
+    BoardSize { cols: 9, rows: 6 }
+}
+
+fn main() {
+    divan::main();
+}
+
+#[divan::bench]
+fn detect_one_image(bencher: divan::Bencher) {
+    let images = images();
+    let next = AtomicUsize::new(0);
+    let options = ChessboardOptions::default();
+    bencher.bench(|| {
+        let i = next.fetch_add(1, Ordering::Relaxed) % images.len();
+        detect_chessboard(&images[i].view(), size(), &options).expect("board")
+    });
+}
+
+#[divan::bench]
+fn calibrate_13_left_views(bencher: divan::Bencher) {
+    let options = ChessboardOptions::default();
+    let views: Vec<BoardView> = images()[..13]
+        .iter()
+        .enumerate()
+        .map(|(i, img)| BoardView {
+            name: format!("view {i}"),
+            image_px: detect_chessboard(&img.view(), size(), &options)
+                .expect("board")
+                .corners,
+        })
+        .collect();
+    let board = board_points(9, 6, 25.0);
+    bencher.bench(|| {
+        calibrate(&board, &views, (640, 480), &CalibrationOptions::default()).expect("calibration")
+    });
+}

@@ -1,0 +1,166 @@
+//! The camera file written by a calibration: the camera in the schema of `rig.json`
+//! (so that it can be pasted into a rig, or read as one), plus what the calibration
+//! knows about it — the model, the RMS, every parameter's standard deviation, the
+//! warnings, and each view with its detected corners and RMS. JSON, written
+//! atomically.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::calibrate::Calibration;
+use crate::rig::RigCamera;
+
+/// Standard deviations as written (px; distortion dimensionless).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StdJson {
+    /// σ of fx.
+    pub fx: f64,
+    /// σ of fy.
+    pub fy: f64,
+    /// σ of cx.
+    pub cx: f64,
+    /// σ of cy.
+    pub cy: f64,
+    /// σ of `[k1, k2, p1, p2, k3]`.
+    pub dist: [f64; 5],
+}
+
+/// One view as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewJson {
+    /// The image.
+    pub image: String,
+    /// RMS reprojection error of its corners (px); None when not used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_px: Option<f64>,
+    /// Whether its error stands out (a candidate to drop).
+    #[serde(default)]
+    pub outlier: bool,
+    /// Detected corners (px), row-major; empty when no board was found.
+    #[serde(default)]
+    pub corners_px: Vec<[f64; 2]>,
+}
+
+/// A calibrated camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraFile {
+    /// The camera, as in `rig.json`.
+    #[serde(flatten)]
+    pub camera: RigCamera,
+    /// Distortion model estimated (`k1k2`, `k1k2p1p2`, `k1k2p1p2k3`).
+    pub model: String,
+    /// RMS reprojection error over every corner used (px).
+    pub rms_px: f64,
+    /// Standard deviations of the intrinsics.
+    pub std: StdJson,
+    /// Warnings about poorly observed parameters.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+    /// Every image given, in order.
+    #[serde(default)]
+    pub views: Vec<ViewJson>,
+}
+
+/// A camera file could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraFileError {
+    /// The file system said no.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// The file is not a camera file.
+    #[error("{path}: not a camera file: {what}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+impl CameraFile {
+    /// The file of `calibration` for camera `name`; `views` lists every image given
+    /// with its detected corners (None: no board), in order — the calibration used
+    /// those with corners, in that order.
+    pub fn new(
+        name: &str,
+        calibration: &Calibration,
+        model: &str,
+        views: &[(String, Option<Vec<[f64; 2]>>)],
+    ) -> Self {
+        let k = &calibration.intrinsics;
+        let mut used = 0;
+        let views = views
+            .iter()
+            .map(|(image, corners)| {
+                let (rms_px, outlier) = if corners.is_some() {
+                    used += 1;
+                    (
+                        calibration.view_rms_px.get(used - 1).copied(),
+                        calibration.outlier_views.contains(&(used - 1)),
+                    )
+                } else {
+                    (None, false)
+                };
+                ViewJson {
+                    image: image.clone(),
+                    rms_px,
+                    outlier,
+                    corners_px: corners.clone().unwrap_or_default(),
+                }
+            })
+            .collect();
+        let s = &calibration.std;
+        Self {
+            camera: RigCamera {
+                name: name.to_string(),
+                width: calibration.width,
+                height: calibration.height,
+                fx: k.fx,
+                fy: k.fy,
+                cx: k.cx,
+                cy: k.cy,
+                skew: k.skew,
+                dist: k.dist,
+                pose: None,
+            },
+            model: model.to_string(),
+            rms_px: calibration.rms_px,
+            std: StdJson {
+                fx: s.fx,
+                fy: s.fy,
+                cx: s.cx,
+                cy: s.cy,
+                dist: s.dist,
+            },
+            warnings: calibration.warnings.clone(),
+            views,
+        }
+    }
+
+    /// Writes the file atomically, pretty-printed.
+    pub fn write(&self, path: &Path) -> Result<(), CameraFileError> {
+        let text = serde_json::to_string_pretty(self).expect("a camera file serialises");
+        crate::report::write_atomic(path, text.as_bytes()).map_err(|source| CameraFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    /// Reads a camera file.
+    pub fn read(path: &Path) -> Result<Self, CameraFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CameraFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|e| CameraFileError::Format {
+            path: path.display().to_string(),
+            what: e.to_string(),
+        })
+    }
+}
