@@ -26,8 +26,11 @@ pub struct Board {
     pub square_mm: f64,
 }
 
-/// Every image's detection: its path and its corners (None: no complete board).
-pub type Detections = Vec<(PathBuf, Option<Vec<nalgebra::Vector2<f64>>>)>;
+/// Corners of a board found in an image (px), row-major; None: no complete board.
+pub type Corners = Option<Vec<nalgebra::Vector2<f64>>>;
+
+/// Every image's detection: its path and its corners.
+pub type Detections = Vec<(PathBuf, Corners)>;
 
 /// Reads every image and finds the board in it; checks that all have one size.
 pub fn detect_boards(
@@ -37,7 +40,7 @@ pub fn detect_boards(
 ) -> Result<((u32, u32), Detections), PipelineError> {
     let done = AtomicUsize::new(0);
     let options = ChessboardOptions::default();
-    let found: Vec<(PathBuf, (usize, usize), Option<Vec<nalgebra::Vector2<f64>>>)> = images
+    let found: Vec<(PathBuf, (usize, usize), Corners)> = images
         .par_iter()
         .map(|path| {
             if progress.cancelled() {
