@@ -273,6 +273,138 @@ pub fn levenberg_marquardt<P: LeastSquares>(
     })
 }
 
+/// Minimises `½‖r(x)‖²` from `x0` through the normal equations: each trial step
+/// solves `(JᵀJ + λ·diag(JᵀJ)) δ = −Jᵀr` by Cholesky. For problems with many more
+/// residuals than parameters (m ≫ n) this is far cheaper than the SVD of J that
+/// [`levenberg_marquardt`] uses, and as accurate when JᵀJ is well conditioned (a
+/// calibration with its gauge fixed); the stopping rules are the same, without the
+/// geodesic acceleration.
+pub fn levenberg_marquardt_normal<P: LeastSquares>(
+    problem: &P,
+    x0: DVector<f64>,
+    options: &LmOptions,
+) -> Result<LmReport, LsqError> {
+    let n = x0.len();
+    let m = problem.residual_count();
+    if m < n {
+        return Err(LsqError::Underdetermined {
+            residuals: m,
+            params: n,
+        });
+    }
+    let mut x = x0;
+    let mut r = DVector::zeros(m);
+    let mut jac = DMatrix::zeros(m, n);
+    if !problem.evaluate(&x, &mut r, Some(&mut jac)) || !is_finite(&r) {
+        return Err(LsqError::InvalidStart);
+    }
+    if !jac.iter().all(|v| v.is_finite()) {
+        return Err(LsqError::NonFiniteJacobian);
+    }
+    let mut evaluations = 1;
+    let mut cost = 0.5 * r.norm_squared();
+    let initial_cost = cost;
+    let mut normal = jac.tr_mul(&jac);
+    let mut grad = jac.tr_mul(&r);
+    let mut lambda = options.initial_damping * 1e-2;
+    let mut nu = 2.0;
+    let mut r_new = DVector::zeros(m);
+    let mut iterations = 1;
+    let termination = 'outer: loop {
+        let scale: Vec<f64> = (0..n).map(|i| normal[(i, i)].max(1e-300).sqrt()).collect();
+        let scaled_grad_max = grad
+            .iter()
+            .zip(&scale)
+            .map(|(g, d)| (g / d).abs())
+            .fold(0.0_f64, f64::max);
+        if scaled_grad_max <= options.gtol * cost.max(f64::MIN_POSITIVE).sqrt() {
+            break Termination::GradientConverged;
+        }
+        loop {
+            let mut damped = normal.clone();
+            for i in 0..n {
+                damped[(i, i)] += lambda * scale[i] * scale[i];
+            }
+            let Some(cholesky) = damped.cholesky() else {
+                lambda = (lambda * nu).max(1e-12);
+                nu *= 2.0;
+                if lambda > 1e300 {
+                    break 'outer Termination::StepConverged;
+                }
+                continue;
+            };
+            let step = cholesky.solve(&(-&grad));
+            let step_scaled_norm = step
+                .iter()
+                .zip(&scale)
+                .map(|(s, d)| (s * d).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let x_scaled_norm = x
+                .iter()
+                .zip(&scale)
+                .map(|(v, d)| (v * d).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if step_scaled_norm <= options.xtol * (x_scaled_norm + options.xtol) {
+                break 'outer Termination::StepConverged;
+            }
+            let predicted = cost - 0.5 * (&r + &jac * &step).norm_squared();
+            let x_new = &x + &step;
+            evaluations += 1;
+            let valid = problem.evaluate(&x_new, &mut r_new, None) && is_finite(&r_new);
+            let cost_new = if valid {
+                0.5 * r_new.norm_squared()
+            } else {
+                f64::INFINITY
+            };
+            let actual = cost - cost_new;
+            let rho = if predicted > 0.0 {
+                actual / predicted
+            } else {
+                -1.0
+            };
+            if rho > 1e-4 {
+                x = x_new;
+                let converged = actual <= options.ftol * cost && predicted <= options.ftol * cost;
+                cost = cost_new;
+                lambda *= (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                nu = 2.0;
+                if !problem.evaluate(&x, &mut r, Some(&mut jac))
+                    || !jac.iter().all(|v| v.is_finite())
+                {
+                    return Err(LsqError::NonFiniteJacobian);
+                }
+                normal = jac.tr_mul(&jac);
+                grad = jac.tr_mul(&r);
+                if converged {
+                    break 'outer Termination::CostConverged;
+                }
+                if iterations >= options.max_iterations {
+                    break 'outer Termination::MaxIterations;
+                }
+                iterations += 1;
+                break;
+            }
+            lambda = (lambda * nu).max(1e-12);
+            nu *= 2.0;
+            if !lambda.is_finite() || lambda > 1e300 {
+                break 'outer Termination::StepConverged;
+            }
+        }
+    };
+    Ok(LmReport {
+        x,
+        cost,
+        initial_cost,
+        iterations,
+        evaluations,
+        termination,
+        residuals: r,
+        jacobian: jac,
+    })
+}
+
 fn is_finite(v: &DVector<f64>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
@@ -361,6 +493,37 @@ mod tests {
             report.x
         );
         assert!(report.cost < 1e-20);
+    }
+
+    #[test]
+    fn the_normal_equation_solver_reaches_the_same_minimum() {
+        // Exponential decay fitted to exact data: both solvers find the parameters.
+        let t: Vec<f64> = (0..40).map(|i| i as f64 * 0.25).collect();
+        let problem = FnProblem {
+            residuals: t.len(),
+            f: |x: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>| {
+                for (i, ti) in t.iter().enumerate() {
+                    r[i] = x[0] * (-x[1] * ti).exp() + x[2] - (3.0 * (-0.7 * ti).exp() + 0.5);
+                }
+                if let Some(j) = jac {
+                    for (i, ti) in t.iter().enumerate() {
+                        let e = (-x[1] * ti).exp();
+                        j[(i, 0)] = e;
+                        j[(i, 1)] = -x[0] * ti * e;
+                        j[(i, 2)] = 1.0;
+                    }
+                }
+                true
+            },
+        };
+        let x0 = DVector::from_vec(vec![1.0, 0.1, 0.0]);
+        let normal =
+            levenberg_marquardt_normal(&problem, x0.clone(), &LmOptions::default()).unwrap();
+        let svd = levenberg_marquardt(&problem, x0, &LmOptions::default()).unwrap();
+        for (a, b) in normal.x.iter().zip([3.0, 0.7, 0.5]) {
+            assert!((a - b).abs() < 1e-9, "{:?}", normal.x);
+        }
+        assert!((&normal.x - &svd.x).norm() < 1e-9);
     }
 
     #[test]

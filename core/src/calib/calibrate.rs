@@ -12,7 +12,7 @@ use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
 
 use super::zhang::{InitError, initial_intrinsics, pose_from_homography, view_homographies};
 use crate::camera::{Intrinsics, Pose, project_cam};
-use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt};
+use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt_normal};
 
 /// Which distortion coefficients are estimated (OpenCV's order; the others are 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -375,11 +375,17 @@ pub fn calibrate(
             .collect(),
         views,
     };
+    // Corners are known to ~0.01 px: a relative cost change of 1e-10 is far below
+    // anything that moves a parameter by a fraction of its σ.
     let lm = LmOptions {
+        ftol: 1e-10,
+        xtol: 1e-10,
+        gtol: 1e-10,
         max_iterations: 200,
+        geodesic_acceleration: false,
         ..LmOptions::default()
     };
-    let report = levenberg_marquardt(&problem, DVector::from_vec(x0), &lm)?;
+    let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &lm)?;
     let x = report.x.as_slice();
     let intrinsics = layout.unpack(&x[..ni]);
     let poses: Vec<Pose> = (0..views.len())
