@@ -83,3 +83,75 @@ fn the_right_camera_calibrates_at_least_as_well_as_opencv_sb() {
     let c = calibrated("right");
     assert!(c.rms_px <= 0.24, "RMS {:.4} px", c.rms_px);
 }
+
+#[test]
+fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
+    use oscilens_core::calib::stereo::{StereoOptions, calibrate_stereo};
+    let (left, right) = (calibrated("left"), calibrated("right"));
+    let corners = |side| -> Vec<_> { views(side).into_iter().map(|v| v.image_px).collect() };
+    let (l, r) = (corners("left"), corners("right"));
+    let board = board_points(size().cols, size().rows, 25.0);
+    let s = calibrate_stereo(
+        &board,
+        &l,
+        &r,
+        (left.intrinsics, right.intrinsics),
+        (640, 480),
+        &StereoOptions::default(),
+    )
+    .unwrap();
+    println!(
+        "stereo: RMS {:.4} px, baseline {:.3} ± {:.3} mm, T {:.3?} mm, angle {:.3}° ± {:.3}°",
+        s.rms_px,
+        s.baseline_mm.0,
+        s.baseline_mm.1,
+        s.translation,
+        s.angle_rad.0.to_degrees(),
+        s.angle_rad.1.to_degrees()
+    );
+    assert!(s.rms_px <= 0.27, "RMS {:.4} px", s.rms_px);
+    assert!(
+        (s.baseline_mm.0 - 82.9).abs() <= 0.5,
+        "baseline {:.3} mm",
+        s.baseline_mm.0
+    );
+    // Rectified, the two images of a corner lie on the same row.
+    let rect = &s.rectification;
+    let mut worst: f64 = 0.0;
+    for (lv, rv) in l.iter().zip(&r) {
+        for (a, b) in lv.iter().zip(rv) {
+            let pa = rect
+                .left_px(s.left.normalised_from_pixel(*a).unwrap())
+                .unwrap();
+            let pb = rect
+                .right_px(s.right.normalised_from_pixel(*b).unwrap())
+                .unwrap();
+            worst = worst.max((pa.y - pb.y).abs());
+        }
+    }
+    println!(
+        "rectified: f {:.2} px, c {:.2?}, tx {:.3} mm; worst row difference {worst:.3} px",
+        rect.f_px, rect.c_px, rect.tx_mm
+    );
+    assert!(worst < 1.0, "rows differ by {worst:.3} px");
+    assert!((rect.tx_mm.abs() - s.baseline_mm.0).abs() < 1e-9);
+    // Refining the intrinsics with the pair: the baseline's σ then carries theirs.
+    let joint = calibrate_stereo(
+        &board,
+        &l,
+        &r,
+        (left.intrinsics, right.intrinsics),
+        (640, 480),
+        &StereoOptions {
+            joint: true,
+            ..StereoOptions::default()
+        },
+    )
+    .unwrap();
+    println!(
+        "joint: RMS {:.4} px, baseline {:.3} ± {:.3} mm",
+        joint.rms_px, joint.baseline_mm.0, joint.baseline_mm.1
+    );
+    assert!(joint.rms_px <= s.rms_px + 1e-9);
+    assert!(joint.baseline_mm.1 > s.baseline_mm.1);
+}

@@ -103,6 +103,12 @@ pub enum CalibError {
     /// The refinement failed.
     #[error("refinement: {0}")]
     Refine(#[from] crate::lsq::LsqError),
+    /// The pair cannot be calibrated.
+    #[error("stereo: {what}")]
+    Stereo {
+        /// Why.
+        what: String,
+    },
 }
 
 /// Standard deviations of the intrinsics (px; distortion dimensionless); 0 for a fixed
@@ -151,9 +157,9 @@ pub struct Calibration {
     pub parameter_names: Vec<&'static str>,
 }
 
-/// How the intrinsics are laid out in the parameter vector.
+/// How the intrinsics are laid out in a parameter vector.
 #[derive(Debug, Clone)]
-struct Layout {
+pub(crate) struct Layout {
     options: CalibrationOptions,
     /// Intrinsics held fixed where not estimated.
     base: Intrinsics,
@@ -162,6 +168,16 @@ struct Layout {
 }
 
 impl Layout {
+    /// The layout of `options` around `base` (which holds the fixed values; the
+    /// aspect fy / fx is kept from it when fixed).
+    pub(crate) fn new(options: CalibrationOptions, base: Intrinsics) -> Self {
+        Self {
+            options,
+            base,
+            aspect: base.fy / base.fx,
+        }
+    }
+
     fn names(&self) -> Vec<&'static str> {
         let mut n = vec!["fx"];
         if !self.options.fix_aspect {
@@ -175,11 +191,11 @@ impl Layout {
         n
     }
 
-    fn count(&self) -> usize {
+    pub(crate) fn count(&self) -> usize {
         self.names().len()
     }
 
-    fn pack(&self, k: &Intrinsics) -> Vec<f64> {
+    pub(crate) fn pack(&self, k: &Intrinsics) -> Vec<f64> {
         let mut x = vec![k.fx];
         if !self.options.fix_aspect {
             x.push(k.fy);
@@ -191,7 +207,7 @@ impl Layout {
         x
     }
 
-    fn unpack(&self, x: &[f64]) -> Intrinsics {
+    pub(crate) fn unpack(&self, x: &[f64]) -> Intrinsics {
         let mut k = self.base;
         let mut it = x.iter().copied();
         k.fx = it.next().unwrap_or(k.fx);
@@ -355,11 +371,7 @@ pub fn calibrate(
         let f = 0.5 * (k0.fx + k0.fy);
         (k0.fx, k0.fy) = (f, f);
     }
-    let layout = Layout {
-        options: *options,
-        base: k0,
-        aspect: k0.fy / k0.fx,
-    };
+    let layout = Layout::new(*options, k0);
     let ni = layout.count();
     let mut x0 = layout.pack(&k0);
     for h in &homographies {
