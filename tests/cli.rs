@@ -558,3 +558,136 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
         "camera \"cam9\" of the session is not in the rig",
     );
 }
+
+/// OpenCV's sample images of one camera, as command-line arguments.
+fn sample_images(side: &str) -> Vec<String> {
+    [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
+        .iter()
+        .map(|v| {
+            shared(&format!("opencv_stereo_chessboard/{side}{v:02}.jpg"))
+                .display()
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
+    let dir = temp_dir("calibrate");
+    // A grey image of the same size has no board: listed, left out.
+    let blank = dir.join("blank.png");
+    oscilens_core::imgproc::write_png(
+        &blank,
+        &oscilens_core::imgproc::GrayImage::filled(640, 480, 128.0),
+        oscilens_core::imgproc::BitDepth::Eight,
+    )
+    .unwrap();
+    let out = dir.join("camera.json");
+    let mut args = vec![
+        "calibrate",
+        "--board",
+        "chessboard:9x6",
+        "--square-mm",
+        "25",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let images = sample_images("left");
+    args.extend(images.iter().map(String::as_str));
+    args.push(blank.to_str().unwrap());
+    let text = String::from_utf8_lossy(&succeeds(&args).stdout).to_string();
+    assert!(
+        text.contains("13 of 14 images with a complete 9x6 board"),
+        "{text}"
+    );
+    assert!(
+        text.contains("(no complete board found)") && text.contains("blank.png"),
+        "{text}"
+    );
+    let file = read_json(&out);
+    let rms = file["rms_px"].as_f64().unwrap();
+    assert!(rms <= 0.24, "RMS {rms}");
+    let fx = file["fx"].as_f64().unwrap();
+    assert!((fx / 532.3 - 1.0).abs() <= 0.005, "fx {fx}");
+    assert!(file["std"]["fx"].as_f64().unwrap() > 0.0);
+    let views = file["views"].as_array().unwrap();
+    assert_eq!(views.len(), 14);
+    assert_eq!(views[0]["corners_px"].as_array().unwrap().len(), 54);
+    assert!(views[13]["rms_px"].is_null());
+    // --json prints the same object.
+    args.push("--json");
+    let printed: serde_json::Value = serde_json::from_slice(&succeeds(&args).stdout).unwrap();
+    assert_eq!(printed["rms_px"], file["rms_px"]);
+    fails_with(
+        &[
+            "calibrate",
+            "--board",
+            "circles:4x11",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "a.png",
+        ],
+        "expected chessboard:COLSxROWS",
+    );
+    fails_with(
+        &[
+            "calibrate",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "missing.png",
+        ],
+        "missing.png",
+    );
+}
+
+#[test]
+fn calibrate_stereo_finds_opencvs_baseline() {
+    let dir = temp_dir("calibrate-stereo");
+    let out = dir.join("stereo.json");
+    let (left, right) = (sample_images("left"), sample_images("right"));
+    let mut args = vec![
+        "calibrate-stereo",
+        "--board",
+        "chessboard:9x6",
+        "--square-mm",
+        "25",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        "--left",
+    ];
+    args.extend(left.iter().map(String::as_str));
+    args.push("--right");
+    args.extend(right.iter().map(String::as_str));
+    let printed: serde_json::Value = serde_json::from_slice(&succeeds(&args).stdout).unwrap();
+    let file = read_json(&out);
+    assert_eq!(printed, file);
+    let baseline = file["baseline_mm"].as_f64().unwrap();
+    assert!((baseline - 82.9).abs() <= 0.5, "baseline {baseline} mm");
+    assert!(file["rms_px"].as_f64().unwrap() <= 0.27);
+    assert_eq!(file["pairs"], 13);
+    assert!(file["T"][0].as_f64().unwrap() < -80.0);
+    fails_with(
+        &[
+            "calibrate-stereo",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "--left",
+            &left[0],
+            &left[1],
+            "--right",
+            &right[0],
+        ],
+        "give one right image per left image",
+    );
+}

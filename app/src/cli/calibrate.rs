@@ -137,3 +137,97 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
     println!("wrote {}", a.out.display());
     Ok(())
 }
+
+#[derive(Debug, clap::Args)]
+pub struct CalibrateStereoArgs {
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6.
+    #[arg(long)]
+    board: String,
+    /// Side of a square (mm).
+    #[arg(long)]
+    square_mm: f64,
+    /// The left camera's images.
+    #[arg(long, num_args = 1.., required = true)]
+    left: Vec<PathBuf>,
+    /// The right camera's images, taken with the left ones, in the same order.
+    #[arg(long, num_args = 1.., required = true)]
+    right: Vec<PathBuf>,
+    /// The stereo file to write (JSON: both cameras, R, T, rectification).
+    #[arg(long)]
+    out: PathBuf,
+    /// Distortion model: k1k2, k1k2p1p2 or k1k2p1p2k3.
+    #[arg(long, default_value = "k1k2p1p2k3")]
+    model: String,
+    /// Refine both cameras' intrinsics with the pair (default: fixed, as calibrated
+    /// alone).
+    #[arg(long)]
+    joint: bool,
+    /// Print the stereo file as one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_stereo(a: CalibrateStereoArgs) -> anyhow::Result<()> {
+    use oscilens_core::calib::stereo::StereoOptions;
+    use oscilens_core::pipeline::calibration::calibrate_stereo_images;
+    let board = parse_board(&a.board, a.square_mm)?;
+    let model: DistortionModel = a
+        .model
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--model {e}"))?;
+    let options = StereoOptions {
+        joint: a.joint,
+        intrinsics: CalibrationOptions {
+            model,
+            ..CalibrationOptions::default()
+        },
+    };
+    let (s, file) = calibrate_stereo_images(
+        &a.left,
+        &a.right,
+        &board,
+        &options,
+        Some(&a.out),
+        &StderrProgress::new(),
+    )
+    .context("stereo calibration failed")?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&file)?);
+        return Ok(());
+    }
+    let t = s.translation;
+    let sd = s.translation_std_mm;
+    println!(
+        "{} image pairs with the board in both; intrinsics {}",
+        file.pairs,
+        if a.joint {
+            "refined with the pair"
+        } else {
+            "fixed (each camera calibrated alone)"
+        }
+    );
+    println!(
+        "RMS reprojection error {:.4} px (left {:.4}, right {:.4} px alone)",
+        s.rms_px, file.left.rms_px, file.right.rms_px
+    );
+    println!(
+        "baseline {:.3} ± {:.3} mm",
+        s.baseline_mm.0, s.baseline_mm.1
+    );
+    println!(
+        "T ({:.3} ± {:.3}, {:.3} ± {:.3}, {:.3} ± {:.3}) mm",
+        t.x, sd.x, t.y, sd.y, t.z, sd.z
+    );
+    println!(
+        "rotation {:.4}° ± {:.4}°",
+        s.angle_rad.0.to_degrees(),
+        s.angle_rad.1.to_degrees()
+    );
+    let r = &s.rectification;
+    println!(
+        "rectified: f {:.3} px, principal point ({:.3}, {:.3}) px, tx {:.3} mm",
+        r.f_px, r.c_px.x, r.c_px.y, r.tx_mm
+    );
+    println!("wrote {}", a.out.display());
+    Ok(())
+}

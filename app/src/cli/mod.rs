@@ -1,5 +1,5 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`,
-//! `demo`, `bal`, `calibrate`, `process`, `gui`.
+//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `process`, `gui`.
 
 mod calibrate;
 
@@ -64,6 +64,9 @@ enum Command {
     /// Calibrate one camera from images of a chessboard: intrinsics, distortion and
     /// their standard deviations, per-view RMS; writes a camera file.
     Calibrate(calibrate::CalibrateArgs),
+    /// Calibrate a camera pair from simultaneous chessboard images: each camera, then
+    /// their relative pose (baseline, rotation) and the rectification.
+    CalibrateStereo(calibrate::CalibrateStereoArgs),
     /// Run a session saved by the workbench: the same inputs and settings, results
     /// written to --out (or the session's results folder).
     Process(ProcessArgs),
@@ -312,6 +315,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::CalibrateStereo(a) => calibrate::run_stereo(a),
         Command::Process(a) => run_process(a),
         Command::Gui { session } => {
             if let Some(path) = &session

@@ -62,6 +62,70 @@ pub struct CameraFile {
     pub views: Vec<ViewJson>,
 }
 
+/// The rectification as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RectificationJson {
+    /// Left camera frame → rectified frame, rows.
+    #[serde(rename = "R1")]
+    pub r1: [[f64; 3]; 3],
+    /// Right camera frame → rectified frame, rows.
+    #[serde(rename = "R2")]
+    pub r2: [[f64; 3]; 3],
+    /// Common focal length (px).
+    pub f_px: f64,
+    /// Common principal point (px).
+    pub cx: f64,
+    /// Common principal point (px).
+    pub cy: f64,
+    /// x of T in the rectified frames (mm; P2's fourth column is tx·f).
+    pub tx_mm: f64,
+}
+
+/// A calibrated pair: both cameras and the pose of the right one relative to the left
+/// (`x_r = R·x_l + T`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StereoFile {
+    /// The left camera.
+    pub left: CameraFile,
+    /// The right camera.
+    pub right: CameraFile,
+    /// Rotation right_from_left, rows.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    /// Translation right_from_left (mm).
+    #[serde(rename = "T")]
+    pub t: [f64; 3],
+    /// σ of T (mm).
+    pub t_std_mm: [f64; 3],
+    /// ‖T‖ (mm).
+    pub baseline_mm: f64,
+    /// σ of the baseline (mm).
+    pub baseline_std_mm: f64,
+    /// Relative rotation angle (degrees).
+    pub angle_deg: f64,
+    /// σ of the angle (degrees).
+    pub angle_std_deg: f64,
+    /// RMS reprojection error over both images of every pair (px).
+    pub rms_px: f64,
+    /// Whether the intrinsics were refined with the pair.
+    pub joint: bool,
+    /// Image pairs used.
+    pub pairs: usize,
+    /// The rectification.
+    pub rectification: RectificationJson,
+}
+
+impl StereoFile {
+    /// Writes the file atomically, pretty-printed.
+    pub fn write(&self, path: &Path) -> Result<(), CameraFileError> {
+        let text = serde_json::to_string_pretty(self).expect("a stereo file serialises");
+        crate::report::write_atomic(path, text.as_bytes()).map_err(|source| CameraFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+}
+
 /// A camera file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraFileError {

@@ -13,7 +13,8 @@ use crate::calib::calibrate::{
     BoardView, Calibration, CalibrationOptions, board_points, calibrate,
 };
 use crate::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
-use crate::calib::files::CameraFile;
+use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
+use crate::calib::stereo::{StereoCalibration, StereoOptions, calibrate_stereo, rows};
 use crate::imgproc::read_image;
 use crate::progress::Progress;
 
@@ -96,8 +97,27 @@ pub fn calibrate_detections(
     Ok(calibrate(&points, &views, size, options)?)
 }
 
+/// The camera file of a calibration from `detections`.
+fn camera_file(
+    name: &str,
+    calibration: &Calibration,
+    options: &CalibrationOptions,
+    detections: &Detections,
+) -> CameraFile {
+    let views: Vec<(String, Option<Vec<[f64; 2]>>)> = detections
+        .iter()
+        .map(|(p, c)| {
+            (
+                p.display().to_string(),
+                c.as_ref().map(|c| c.iter().map(|q| [q.x, q.y]).collect()),
+            )
+        })
+        .collect();
+    CameraFile::new(name, calibration, options.model.name(), &views)
+}
+
 /// Detects, calibrates and writes `out` (a camera file named `name`); returns the
-/// calibration and the detections.
+/// calibration and the file.
 pub fn calibrate_images(
     images: &[PathBuf],
     board: &Board,
@@ -110,18 +130,108 @@ pub fn calibrate_images(
     progress.update("calibrating", 0.0);
     let calibration = calibrate_detections(size, &detections, board, &[], options)?;
     progress.update("calibrating", 1.0);
-    let views: Vec<(String, Option<Vec<[f64; 2]>>)> = detections
-        .iter()
-        .map(|(p, c)| {
-            (
-                p.display().to_string(),
-                c.as_ref().map(|c| c.iter().map(|q| [q.x, q.y]).collect()),
-            )
-        })
-        .collect();
-    let file = CameraFile::new(name, &calibration, options.model.name(), &views);
+    let file = camera_file(name, &calibration, options, &detections);
     if let Some(path) = out {
         file.write(path)?;
     }
     Ok((calibration, file))
+}
+
+/// Calibrates a pair from `left[i]` and `right[i]`, images taken at the same time:
+/// each camera alone from all its views, then the pair from the views where both
+/// found the board; writes `out` (a stereo file) when given.
+pub fn calibrate_stereo_images(
+    left: &[PathBuf],
+    right: &[PathBuf],
+    board: &Board,
+    options: &StereoOptions,
+    out: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<(StereoCalibration, StereoFile), PipelineError> {
+    if left.len() != right.len() {
+        return Err(PipelineError::Session {
+            what: format!(
+                "{} left and {} right images: give one right image per left image, in the same order",
+                left.len(),
+                right.len()
+            ),
+        });
+    }
+    let (size_l, det_l) = detect_boards(left, board, progress)?;
+    let (size_r, det_r) = detect_boards(right, board, progress)?;
+    if size_l != size_r {
+        return Err(PipelineError::Session {
+            what: format!(
+                "left images are {}×{} px, right images {}×{} px",
+                size_l.0, size_l.1, size_r.0, size_r.1
+            ),
+        });
+    }
+    progress.update("calibrating each camera", 0.0);
+    let cal_l = calibrate_detections(size_l, &det_l, board, &[], &options.intrinsics)?;
+    let cal_r = calibrate_detections(size_r, &det_r, board, &[], &options.intrinsics)?;
+    let (pl, pr): (Vec<_>, Vec<_>) = det_l
+        .iter()
+        .zip(&det_r)
+        .filter_map(|((_, a), (_, b))| Some((a.clone()?, b.clone()?)))
+        .unzip();
+    progress.update("calibrating the pair", 0.0);
+    let points = board_points(board.size.cols, board.size.rows, board.square_mm);
+    let stereo = calibrate_stereo(
+        &points,
+        &pl,
+        &pr,
+        (cal_l.intrinsics, cal_r.intrinsics),
+        size_l,
+        options,
+    )?;
+    progress.update("calibrating the pair", 1.0);
+    let mut left_file = camera_file("left", &cal_l, &options.intrinsics, &det_l);
+    let mut right_file = camera_file("right", &cal_r, &options.intrinsics, &det_r);
+    if options.joint {
+        for (file, k) in [
+            (&mut left_file, &stereo.left),
+            (&mut right_file, &stereo.right),
+        ] {
+            (
+                file.camera.fx,
+                file.camera.fy,
+                file.camera.cx,
+                file.camera.cy,
+            ) = (k.fx, k.fy, k.cx, k.cy);
+            file.camera.dist = k.dist;
+        }
+    }
+    let t = stereo.translation;
+    let rect = &stereo.rectification;
+    let file = StereoFile {
+        left: left_file,
+        right: right_file,
+        r: rows(&stereo.rotation),
+        t: [t.x, t.y, t.z],
+        t_std_mm: [
+            stereo.translation_std_mm.x,
+            stereo.translation_std_mm.y,
+            stereo.translation_std_mm.z,
+        ],
+        baseline_mm: stereo.baseline_mm.0,
+        baseline_std_mm: stereo.baseline_mm.1,
+        angle_deg: stereo.angle_rad.0.to_degrees(),
+        angle_std_deg: stereo.angle_rad.1.to_degrees(),
+        rms_px: stereo.rms_px,
+        joint: options.joint,
+        pairs: pl.len(),
+        rectification: RectificationJson {
+            r1: rows(&rect.r1),
+            r2: rows(&rect.r2),
+            f_px: rect.f_px,
+            cx: rect.c_px.x,
+            cy: rect.c_px.y,
+            tx_mm: rect.tx_mm,
+        },
+    };
+    if let Some(path) = out {
+        file.write(path)?;
+    }
+    Ok((stereo, file))
 }
