@@ -13,6 +13,7 @@
 //! Every random draw comes from a seeded ChaCha stream per purpose, so adding
 //! outliers does not change the noise or the dropped observations.
 
+pub mod boards;
 pub mod render;
 
 use nalgebra::{Vector2, Vector3};

@@ -90,15 +90,15 @@ impl Default for RenderOptions {
 }
 
 /// Normalised undistorted coordinates at every pixel corner of one camera.
-struct CornerTable {
-    width: usize,
-    height: usize,
+pub(crate) struct CornerTable {
+    pub(crate) width: usize,
+    pub(crate) height: usize,
     /// (width + 1) × (height + 1) corners; corner (i, j) is pixel position (i − ½, j − ½).
     normalised: Vec<Vector2<f64>>,
 }
 
 impl CornerTable {
-    fn new(camera: &Camera, width: usize, height: usize) -> Result<Self, SynthError> {
+    pub(crate) fn new(camera: &Camera, width: usize, height: usize) -> Result<Self, SynthError> {
         let mut normalised = Vec::with_capacity((width + 1) * (height + 1));
         for j in 0..=height {
             for i in 0..=width {
@@ -119,7 +119,7 @@ impl CornerTable {
         })
     }
 
-    fn corner(&self, i: usize, j: usize) -> Vector2<f64> {
+    pub(crate) fn corner(&self, i: usize, j: usize) -> Vector2<f64> {
         self.normalised[j * (self.width + 1) + i]
     }
 }

@@ -1,0 +1,264 @@
+//! Rendered chessboard views with known truth, for testing calibration: a board of
+//! `cols × rows` inner corners (dark square outside corner 0, a white margin, a grey
+//! background) at random poses in front of a known camera, imaged through its lens
+//! distortion. A pixel whose four corners see the same square is uniform; the others
+//! are integrated over `supersampling²` sub-pixels (their rays interpolated between
+//! the pixel's corners), so edges are anti-aliased by their exact area to that
+//! resolution. Then blur, Gaussian noise and 8-bit quantisation.
+//!
+//! Frames: board points (mm) in the board's Z = 0 plane, corner (c, r) at
+//! (c·square, r·square); poses map board to camera; pixels in the convention of
+//! [`crate::imgproc`].
+
+use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::SynthError;
+use super::render::CornerTable;
+use crate::calib::chessboard::BoardSize;
+use crate::camera::{Camera, Intrinsics, Pose};
+use crate::imgproc::GrayImage;
+use crate::imgproc::filter::gaussian_blur;
+
+/// The board printed on the target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoardTarget {
+    /// Inner corners.
+    pub size: BoardSize,
+    /// Side of a square (mm).
+    pub square_mm: f64,
+    /// White margin around the squares (in squares).
+    pub margin_squares: f64,
+}
+
+/// How views are rendered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoardRenderOptions {
+    /// Sub-pixels per side where a pixel straddles an edge.
+    pub supersampling: usize,
+    /// Optical blur (px).
+    pub blur_px: f64,
+    /// Gaussian noise σ (grey levels).
+    pub noise: f64,
+    /// Background, dark square and white grey levels.
+    pub levels: [f32; 3],
+}
+
+impl Default for BoardRenderOptions {
+    fn default() -> Self {
+        Self {
+            supersampling: 8,
+            blur_px: 0.7,
+            noise: 2.0,
+            levels: [100.0, 35.0, 215.0],
+        }
+    }
+}
+
+/// A camera and the views it takes of a board.
+pub struct BoardRenderer {
+    camera: Intrinsics,
+    table: CornerTable,
+    target: BoardTarget,
+    options: BoardRenderOptions,
+}
+
+impl BoardRenderer {
+    /// A renderer for `camera` (intrinsics, `width × height` px).
+    pub fn new(
+        camera: Intrinsics,
+        (width, height): (usize, usize),
+        target: BoardTarget,
+        options: BoardRenderOptions,
+    ) -> Result<Self, SynthError> {
+        let posed = Camera {
+            intrinsics: camera,
+            pose: Pose::identity(),
+        };
+        Ok(Self {
+            camera,
+            table: CornerTable::new(&posed, width, height)?,
+            target,
+            options,
+        })
+    }
+
+    /// The grey level of the board at a board point (mm).
+    fn level(&self, p: Vector2<f64>) -> f32 {
+        let t = &self.target;
+        let (u, v) = (p.x / t.square_mm, p.y / t.square_mm);
+        let (cols, rows) = (t.size.cols as f64, t.size.rows as f64);
+        let [background, dark, white] = self.options.levels;
+        let m = t.margin_squares;
+        if u < -1.0 - m || v < -1.0 - m || u > cols + m || v > rows + m {
+            return background;
+        }
+        if u < -1.0 || v < -1.0 || u > cols || v > rows {
+            return white;
+        }
+        if (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0 {
+            dark
+        } else {
+            white
+        }
+    }
+
+    /// Which uniform region a board point lies in (a square, the margin or outside).
+    fn region(&self, p: Vector2<f64>) -> (i64, i64) {
+        let t = &self.target;
+        let (u, v) = (p.x / t.square_mm, p.y / t.square_mm);
+        let (cols, rows) = (t.size.cols as f64, t.size.rows as f64);
+        let m = t.margin_squares;
+        if u < -1.0 - m || v < -1.0 - m || u > cols + m || v > rows + m {
+            (i64::MIN, 0)
+        } else if u < -1.0 || v < -1.0 || u > cols || v > rows {
+            (i64::MAX, 0)
+        } else {
+            (u.floor() as i64, v.floor() as i64)
+        }
+    }
+
+    /// The view of the board at `pose` (board → camera), with noise drawn from `seed`.
+    pub fn render(&self, pose: &Pose, seed: u64) -> GrayImage {
+        let (w, h) = (self.table.width, self.table.height);
+        let r = pose.rotation.matrix();
+        let homography = Matrix3::from_columns(&[
+            r.column(0).into_owned(),
+            r.column(1).into_owned(),
+            pose.translation,
+        ]);
+        let inverse = homography.try_inverse().unwrap_or_else(Matrix3::identity);
+        let on_board = |n: Vector2<f64>| {
+            let q = inverse * Vector3::new(n.x, n.y, 1.0);
+            if q.z.abs() < 1e-12 {
+                Vector2::new(f64::MAX, f64::MAX)
+            } else {
+                Vector2::new(q.x / q.z, q.y / q.z)
+            }
+        };
+        let s = self.options.supersampling.max(1);
+        let mut img = GrayImage::filled(w, h, 0.0);
+        for y in 0..h {
+            for x in 0..w {
+                let c = [
+                    self.table.corner(x, y),
+                    self.table.corner(x + 1, y),
+                    self.table.corner(x, y + 1),
+                    self.table.corner(x + 1, y + 1),
+                ];
+                let points = c.map(on_board);
+                let region = self.region(points[0]);
+                let value = if points.iter().all(|p| self.region(*p) == region) {
+                    self.level(0.25 * (points[0] + points[1] + points[2] + points[3]))
+                } else {
+                    let mut sum = 0.0;
+                    for b in 0..s {
+                        let fy = (b as f64 + 0.5) / s as f64;
+                        for a in 0..s {
+                            let fx = (a as f64 + 0.5) / s as f64;
+                            let n = c[0] * (1.0 - fx) * (1.0 - fy)
+                                + c[1] * fx * (1.0 - fy)
+                                + c[2] * (1.0 - fx) * fy
+                                + c[3] * fx * fy;
+                            sum += self.level(on_board(n));
+                        }
+                    }
+                    sum / (s * s) as f32
+                };
+                img.set(x, y, value);
+            }
+        }
+        if self.options.blur_px > 0.0 {
+            img = gaussian_blur(&img, self.options.blur_px);
+        }
+        let gauss = Normal::new(0.0, self.options.noise.max(0.0)).expect("a finite σ");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for v in img.data_mut() {
+            *v = ((*v as f64 + gauss.sample(&mut rng)).round() as f32).clamp(0.0, 255.0);
+        }
+        img
+    }
+
+    /// The true pixel positions of the inner corners at `pose`, row-major.
+    pub fn corners(&self, pose: &Pose) -> Vec<Vector2<f64>> {
+        let cam = Camera {
+            intrinsics: self.camera,
+            pose: *pose,
+        };
+        let t = &self.target;
+        (0..t.size.rows)
+            .flat_map(|r| (0..t.size.cols).map(move |c| (c, r)))
+            .filter_map(|(c, r)| {
+                cam.project(&Vector3::new(
+                    c as f64 * t.square_mm,
+                    r as f64 * t.square_mm,
+                    0.0,
+                ))
+                .ok()
+            })
+            .collect()
+    }
+
+    /// `count` random poses at which the whole board, margin included, is in the image
+    /// 10 px clear of its edges: tilted up to `max_tilt_deg` about both board axes,
+    /// turned freely about its normal, filling roughly 40–70 % of the image width.
+    pub fn random_poses(&self, count: usize, max_tilt_deg: f64, rng: &mut ChaCha8Rng) -> Vec<Pose> {
+        let t = &self.target;
+        let (w, h) = (self.table.width as f64, self.table.height as f64);
+        let extent = (t.size.cols as f64 + 1.0 + 2.0 * t.margin_squares) * t.square_mm;
+        let centre = Vector3::new(
+            (t.size.cols as f64 - 1.0) * t.square_mm / 2.0,
+            (t.size.rows as f64 - 1.0) * t.square_mm / 2.0,
+            0.0,
+        );
+        let outline: Vec<Vector3<f64>> = {
+            let m = (1.0 + t.margin_squares) * t.square_mm;
+            let (x1, y1) = (
+                (t.size.cols as f64 - 1.0) * t.square_mm + m,
+                (t.size.rows as f64 - 1.0) * t.square_mm + m,
+            );
+            vec![
+                Vector3::new(-m, -m, 0.0),
+                Vector3::new(x1, -m, 0.0),
+                Vector3::new(x1, y1, 0.0),
+                Vector3::new(-m, y1, 0.0),
+            ]
+        };
+        let mut poses = Vec::with_capacity(count);
+        let mut tries = 0;
+        while poses.len() < count && tries < 1000 * count.max(1) {
+            tries += 1;
+            let tilt = max_tilt_deg.to_radians();
+            let rotation = Rotation3::from_euler_angles(
+                rng.random_range(-tilt..=tilt),
+                rng.random_range(-tilt..=tilt),
+                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            );
+            let fill = rng.random_range(0.4..0.7);
+            let distance = self.camera.fx * extent / (fill * w);
+            let offset = Vector3::new(
+                rng.random_range(-0.15..0.15) * distance,
+                rng.random_range(-0.1..0.1) * distance,
+                distance,
+            );
+            let pose = Pose {
+                rotation,
+                translation: offset - rotation * centre,
+            };
+            let cam = Camera {
+                intrinsics: self.camera,
+                pose,
+            };
+            let inside = outline.iter().all(|p| {
+                cam.project(p)
+                    .is_ok_and(|q| q.x >= 10.0 && q.y >= 10.0 && q.x <= w - 11.0 && q.y <= h - 11.0)
+            });
+            if inside {
+                poses.push(pose);
+            }
+        }
+        poses
+    }
+}

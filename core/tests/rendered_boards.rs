@@ -1,0 +1,274 @@
+//! Calibration on rendered chessboards with known truth: corner accuracy of the
+//! detector, and whether the reported standard deviations are honest.
+
+use nalgebra::Vector2;
+use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, board_points, calibrate};
+use oscilens_core::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
+use oscilens_core::calib::stereo::{StereoOptions, calibrate_stereo};
+use oscilens_core::camera::Intrinsics;
+use oscilens_core::camera::{Camera, Pose};
+use oscilens_core::synth::boards::{BoardRenderOptions, BoardRenderer, BoardTarget};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn camera() -> Intrinsics {
+    Intrinsics {
+        fx: 530.0,
+        fy: 531.0,
+        cx: 322.0,
+        cy: 236.0,
+        skew: 0.0,
+        dist: [-0.25, 0.08, 0.0005, -0.0003, 0.0],
+    }
+}
+
+fn target() -> BoardTarget {
+    BoardTarget {
+        size: BoardSize { cols: 9, rows: 6 },
+        square_mm: 25.0,
+        margin_squares: 0.6,
+    }
+}
+
+#[test]
+fn rendered_corners_are_found_where_they_are() {
+    let renderer = BoardRenderer::new(
+        camera(),
+        (640, 480),
+        target(),
+        BoardRenderOptions::default(),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let poses = renderer.random_poses(8, 40.0, &mut rng);
+    assert_eq!(poses.len(), 8);
+    let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
+    for (i, pose) in poses.iter().enumerate() {
+        let img = renderer.render(pose, i as u64);
+        let truth = renderer.corners(pose);
+        let found = detect_chessboard(&img.view(), target().size, &ChessboardOptions::default())
+            .unwrap_or_else(|| panic!("view {i}: no board"));
+        // Corner 0 is the one beside the dark outer square: the detector's order is
+        // the board's (or the same board turned by 180°).
+        let same = (found.corners[0] - truth[0]).norm() < (found.corners[0] - truth[53]).norm();
+        for (k, p) in found.corners.iter().enumerate() {
+            let t: Vector2<f64> = if same { truth[k] } else { truth[53 - k] };
+            let e = (p - t).norm();
+            sq += e * e;
+            n += 1;
+            worst = worst.max(e);
+        }
+    }
+    let rms = (sq / n as f64).sqrt();
+    println!("rendered corners: RMS {rms:.4} px, worst {worst:.4} px over {n}");
+    assert!(rms < 0.05, "RMS {rms:.4} px");
+}
+
+/// One trial: `views` random views rendered at noise `noise`, detected, calibrated.
+/// Returns (error / σ) of fx, cx and k1, or None when a view had no board.
+fn trial(seed: u64, views: usize, noise: f64) -> Option<[f64; 3]> {
+    let options = BoardRenderOptions {
+        noise,
+        ..BoardRenderOptions::default()
+    };
+    let renderer = BoardRenderer::new(camera(), (640, 480), target(), options).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let poses = renderer.random_poses(views, 40.0, &mut rng);
+    let views: Vec<BoardView> = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let img = renderer.render(p, seed * 1000 + i as u64);
+            let found =
+                detect_chessboard(&img.view(), target().size, &ChessboardOptions::default())?;
+            Some(BoardView {
+                name: format!("view {i}"),
+                image_px: found.corners,
+            })
+        })
+        .collect::<Option<_>>()?;
+    let board = board_points(9, 6, 25.0);
+    let c = calibrate(&board, &views, (640, 480), &CalibrationOptions::default()).ok()?;
+    let truth = camera();
+    Some([
+        (c.intrinsics.fx - truth.fx) / c.std.fx,
+        (c.intrinsics.cx - truth.cx) / c.std.cx,
+        (c.intrinsics.dist[0] - truth.dist[0]) / c.std.dist[0],
+    ])
+}
+
+/// Runs `trials` trials per noise level and checks that fx, cx and k1 lie within 3σ
+/// of the truth in at least 95 % of them.
+fn honest_uncertainty(trials: u64, noises: &[f64]) {
+    use rayon::prelude::*;
+    for &noise in noises {
+        let z: Vec<[f64; 3]> = (0..trials)
+            .into_par_iter()
+            .map(|t| {
+                trial(100 + t, 10, noise).unwrap_or_else(|| panic!("trial {t}: a board was missed"))
+            })
+            .collect();
+        for (k, name) in ["fx", "cx", "k1"].iter().enumerate() {
+            let within = z.iter().filter(|e| e[k].abs() <= 3.0).count();
+            let rms_z = (z.iter().map(|e| e[k] * e[k]).sum::<f64>() / z.len() as f64).sqrt();
+            println!(
+                "noise {noise}: {name} within 3σ in {within} of {trials} trials; RMS of error/σ {rms_z:.2}"
+            );
+            assert!(
+                within as f64 >= 0.95 * trials as f64,
+                "noise {noise}: {name} within 3σ in only {within} of {trials}"
+            );
+        }
+    }
+}
+
+#[test]
+fn reported_standard_deviations_are_honest() {
+    honest_uncertainty(30, &[2.0]);
+}
+
+/// The figure: 100 trials at three noise levels (run with `--ignored`).
+#[test]
+#[ignore]
+fn reported_standard_deviations_are_honest_100_trials() {
+    honest_uncertainty(100, &[0.5, 2.0, 5.0]);
+}
+
+/// The right camera: 80 mm to the right, turned 3° towards the left one.
+fn right_from_left() -> Pose {
+    Pose {
+        rotation: nalgebra::Rotation3::from_euler_angles(0.002, -0.05, 0.004),
+        translation: nalgebra::Vector3::new(-80.0, 1.2, 0.5),
+    }
+}
+
+/// One stereo trial: both cameras calibrated alone, then the pair with the
+/// intrinsics fixed; returns (baseline error) / σ, or None when a board was missed.
+fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
+    let options = BoardRenderOptions {
+        noise,
+        ..BoardRenderOptions::default()
+    };
+    let mut right_camera = camera();
+    right_camera.fx = 528.0;
+    right_camera.cx = 318.0;
+    let left = BoardRenderer::new(camera(), (640, 480), target(), options).unwrap();
+    let right = BoardRenderer::new(right_camera, (640, 480), target(), options).unwrap();
+    let rel = right_from_left();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    // Poses the right camera also sees whole: its true corners inside the image.
+    let poses: Vec<Pose> = left
+        .random_poses(4 * views, 35.0, &mut rng)
+        .into_iter()
+        .filter(|p| {
+            let pr = compose(&rel, p);
+            let cam = Camera {
+                intrinsics: right_camera,
+                pose: pr,
+            };
+            [
+                (-40.0, -40.0),
+                (240.0, -40.0),
+                (240.0, 165.0),
+                (-40.0, 165.0),
+            ]
+            .iter()
+            .all(|&(x, y)| {
+                cam.project(&nalgebra::Vector3::new(x, y, 0.0))
+                    .is_ok_and(|q| q.x > 10.0 && q.y > 10.0 && q.x < 629.0 && q.y < 469.0)
+            })
+        })
+        .take(views)
+        .collect();
+    assert_eq!(
+        poses.len(),
+        views,
+        "seed {seed}: too few poses seen by both"
+    );
+    let detect = |r: &BoardRenderer, pose: &Pose, s: u64| {
+        detect_chessboard(
+            &r.render(pose, s).view(),
+            target().size,
+            &ChessboardOptions::default(),
+        )
+        .map(|b| b.corners)
+    };
+    let mut l = Vec::new();
+    let mut r = Vec::new();
+    for (i, p) in poses.iter().enumerate() {
+        l.push(detect(&left, p, seed * 1000 + i as u64)?);
+        r.push(detect(
+            &right,
+            &compose(&rel, p),
+            seed * 1000 + 500 + i as u64,
+        )?);
+    }
+    let board = board_points(9, 6, 25.0);
+    let as_views = |c: &[Vec<Vector2<f64>>]| -> Vec<BoardView> {
+        c.iter()
+            .enumerate()
+            .map(|(i, v)| BoardView {
+                name: format!("{i}"),
+                image_px: v.clone(),
+            })
+            .collect()
+    };
+    let o = CalibrationOptions::default();
+    let cl = calibrate(&board, &as_views(&l), (640, 480), &o).ok()?;
+    let cr = calibrate(&board, &as_views(&r), (640, 480), &o).ok()?;
+    // Intrinsics refined with the pair: the baseline's σ then includes theirs.
+    let stereo = calibrate_stereo(
+        &board,
+        &l,
+        &r,
+        (cl.intrinsics, cr.intrinsics),
+        (640, 480),
+        &StereoOptions {
+            joint: true,
+            ..StereoOptions::default()
+        },
+    )
+    .ok()?;
+    Some((stereo.baseline_mm.0 - rel.translation.norm()) / stereo.baseline_mm.1)
+}
+
+fn compose(relative: &Pose, left: &Pose) -> Pose {
+    Pose {
+        rotation: relative.rotation * left.rotation,
+        translation: relative.rotation * left.translation + relative.translation,
+    }
+}
+
+fn honest_baseline(trials: u64, noises: &[f64]) {
+    use rayon::prelude::*;
+    for &noise in noises {
+        let z: Vec<f64> = (0..trials)
+            .into_par_iter()
+            .map(|t| {
+                stereo_trial(500 + t, 10, noise)
+                    .unwrap_or_else(|| panic!("trial {t}: a board was missed"))
+            })
+            .collect();
+        let within = z.iter().filter(|e| e.abs() <= 3.0).count();
+        let rms_z = (z.iter().map(|e| e * e).sum::<f64>() / z.len() as f64).sqrt();
+        println!(
+            "noise {noise}: baseline within 3σ in {within} of {trials} trials; RMS of error/σ {rms_z:.2}"
+        );
+        assert!(
+            within as f64 >= 0.95 * trials as f64,
+            "noise {noise}: baseline within 3σ in only {within} of {trials}"
+        );
+    }
+}
+
+#[test]
+fn the_stereo_baselines_standard_deviation_is_honest() {
+    honest_baseline(20, &[2.0]);
+}
+
+/// The figure for the baseline: 100 trials at three noise levels.
+#[test]
+#[ignore]
+fn the_stereo_baselines_standard_deviation_is_honest_100_trials() {
+    honest_baseline(100, &[0.5, 2.0, 5.0]);
+}
