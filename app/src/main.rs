@@ -19,6 +19,13 @@ fn main() -> ExitCode {
             }
         };
     }
+    // A closed pipe (`oscilens calibrate … | head`) ends the program quietly, as it
+    // does other command-line tools, instead of a panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(()) => ExitCode::SUCCESS,

@@ -231,3 +231,84 @@ pub fn run_stereo(a: CalibrateStereoArgs) -> anyhow::Result<()> {
     println!("wrote {}", a.out.display());
     Ok(())
 }
+
+#[derive(Debug, clap::Args)]
+pub struct SynthBoardsArgs {
+    /// Output folder: view_NN.png and truth.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of views.
+    #[arg(long, default_value_t = 15)]
+    views: usize,
+    /// Gaussian noise σ (grey levels).
+    #[arg(long, default_value_t = 2.0)]
+    noise: f64,
+    /// Optical blur σ (px).
+    #[arg(long, default_value_t = 0.7)]
+    blur_px: f64,
+    /// The camera (a camera file or one camera of a rig.json, as JSON); default a
+    /// 640 × 480 camera with barrel distortion.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// The board: chessboard:COLSxROWS inner corners.
+    #[arg(long, default_value = "chessboard:9x6")]
+    board: String,
+    /// Side of a square (mm).
+    #[arg(long, default_value_t = 25.0)]
+    square_mm: f64,
+    /// Seed of the poses and the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+pub fn run_synth_boards(a: SynthBoardsArgs) -> anyhow::Result<()> {
+    use oscilens_core::pipeline::calibration::write_synthetic_boards;
+    use oscilens_core::synth::boards::{
+        BoardRenderOptions, BoardTarget, default_camera, default_target,
+    };
+    let board = parse_board(&a.board, a.square_mm)?;
+    let camera = match &a.camera {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--camera {}", path.display()))?;
+            serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "--camera {}: not a camera (name, width, height, fx, fy, cx, cy, dist)",
+                    path.display()
+                )
+            })?
+        }
+        None => default_camera(),
+    };
+    if !(a.noise >= 0.0 && a.blur_px >= 0.0) {
+        bail!("--noise and --blur-px must not be negative");
+    }
+    let target = BoardTarget {
+        size: board.size,
+        square_mm: board.square_mm,
+        ..default_target()
+    };
+    let options = BoardRenderOptions {
+        noise: a.noise,
+        blur_px: a.blur_px,
+        ..BoardRenderOptions::default()
+    };
+    let truth = write_synthetic_boards(
+        &a.out,
+        &camera,
+        &target,
+        &options,
+        a.views,
+        a.seed,
+        &StderrProgress::new(),
+    )?;
+    println!(
+        "wrote {} views of a {}x{} board ({} mm squares) and truth.json to {}",
+        truth.views.len(),
+        board.size.cols,
+        board.size.rows,
+        board.square_mm,
+        a.out.display()
+    );
+    Ok(())
+}

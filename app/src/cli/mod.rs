@@ -94,6 +94,9 @@ enum SynthCommand {
     /// Renders the frames every camera of the synthetic rig records: rig.json,
     /// truth.csv, corners.json and <camera>/frame_NNNNNN.png.
     Frames(SynthFramesArgs),
+    /// Renders views of a chessboard at random poses seen by a known camera:
+    /// view_NN.png and truth.json (camera, poses, true corners).
+    Boards(calibrate::SynthBoardsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -305,6 +308,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth {
             what: SynthCommand::Frames(a),
         } => synth_frames(a),
+        Command::Synth {
+            what: SynthCommand::Boards(a),
+        } => calibrate::run_synth_boards(a),
         Command::Track {
             what: TrackCommand::Grid(a),
         } => track_grid_cmd(a),

@@ -235,3 +235,97 @@ pub fn calibrate_stereo_images(
     }
     Ok((stereo, file))
 }
+
+/// One rendered view's truth.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct ViewTruth {
+    /// The image file, relative to the folder.
+    pub image: String,
+    /// Board → camera pose.
+    pub pose: crate::rig::PoseJson,
+    /// True pixel positions of the inner corners, row-major (corner 0 beside the dark
+    /// outer square).
+    pub corners_px: Vec<[f64; 2]>,
+}
+
+/// `truth.json` of `synth boards`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct BoardsTruth {
+    /// The camera that took the views.
+    pub camera: crate::rig::RigCamera,
+    /// Inner corners per row.
+    pub cols: usize,
+    /// Inner corners per column.
+    pub rows: usize,
+    /// Side of a square (mm).
+    pub square_mm: f64,
+    /// Every view.
+    pub views: Vec<ViewTruth>,
+}
+
+/// Renders `views` random views of `target` seen by `camera` into `dir`
+/// (`view_NN.png`) with `truth.json`; every draw from `seed`.
+pub fn write_synthetic_boards(
+    dir: &Path,
+    camera: &crate::rig::RigCamera,
+    target: &crate::synth::boards::BoardTarget,
+    options: &crate::synth::boards::BoardRenderOptions,
+    views: usize,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<BoardsTruth, PipelineError> {
+    use rand::SeedableRng;
+    super::files::ensure_dir(dir)?;
+    let renderer = crate::synth::boards::BoardRenderer::new(
+        camera.intrinsics(),
+        (camera.width as usize, camera.height as usize),
+        *target,
+        *options,
+    )?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let poses = renderer.random_poses(views, 40.0, &mut rng);
+    if poses.len() < views {
+        return Err(PipelineError::Session {
+            what: format!(
+                "only {} of {views} random poses show the whole board in a {}×{} px image",
+                poses.len(),
+                camera.width,
+                camera.height
+            ),
+        });
+    }
+    let done = AtomicUsize::new(0);
+    let truth: Vec<ViewTruth> = poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            if progress.cancelled() {
+                return Err(PipelineError::Cancelled);
+            }
+            let image = format!("view_{i:02}.png");
+            let img = renderer.render(pose, seed.wrapping_mul(7919).wrapping_add(i as u64));
+            crate::imgproc::write_png(&dir.join(&image), &img, crate::imgproc::BitDepth::Eight)?;
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress.update("rendering boards", n as f64 / views as f64);
+            Ok(ViewTruth {
+                image,
+                pose: pose.into(),
+                corners_px: renderer.corners(pose).iter().map(|p| [p.x, p.y]).collect(),
+            })
+        })
+        .collect::<Result<_, PipelineError>>()?;
+    let truth = BoardsTruth {
+        camera: camera.clone(),
+        cols: target.size.cols,
+        rows: target.size.rows,
+        square_mm: target.square_mm,
+        views: truth,
+    };
+    let path = dir.join("truth.json");
+    let text = serde_json::to_string_pretty(&truth).expect("the truth serialises");
+    crate::report::write_atomic(&path, text.as_bytes()).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(truth)
+}

@@ -57,6 +57,33 @@ impl Default for BoardRenderOptions {
     }
 }
 
+/// The camera `synth boards` renders with unless told otherwise: 640 × 480 px, a
+/// lens like that of OpenCV's stereo sample (barrel distortion, a slight decentring).
+pub fn default_camera() -> crate::rig::RigCamera {
+    crate::rig::RigCamera {
+        name: "camera".into(),
+        width: 640,
+        height: 480,
+        fx: 530.0,
+        fy: 531.0,
+        cx: 322.0,
+        cy: 236.0,
+        skew: 0.0,
+        dist: [-0.25, 0.08, 0.0005, -0.0003, 0.0],
+        pose: None,
+    }
+}
+
+/// The board `synth boards` renders unless told otherwise: 9 × 6 inner corners of
+/// 25 mm, as OpenCV's sample.
+pub fn default_target() -> BoardTarget {
+    BoardTarget {
+        size: BoardSize { cols: 9, rows: 6 },
+        square_mm: 25.0,
+        margin_squares: 0.6,
+    }
+}
+
 /// A camera and the views it takes of a board.
 pub struct BoardRenderer {
     camera: Intrinsics,
