@@ -691,3 +691,61 @@ fn calibrate_stereo_finds_opencvs_baseline() {
         "give one right image per left image",
     );
 }
+
+#[test]
+fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
+    let dir = temp_dir("synth-boards");
+    let d = dir.to_str().unwrap();
+    succeeds(&[
+        "synth", "boards", "--out", d, "--views", "12", "--seed", "4",
+    ]);
+    let truth = read_json(&dir.join("truth.json"));
+    assert_eq!(truth["views"].as_array().unwrap().len(), 12);
+    let images: Vec<String> = (0..12).map(|i| format!("{d}/view_{i:02}.png")).collect();
+    for out in ["cam.json", "cam.yml", "cam.xml"] {
+        let path = dir.join(out);
+        let mut args = vec![
+            "calibrate",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            path.to_str().unwrap(),
+        ];
+        args.extend(images.iter().map(String::as_str));
+        succeeds(&args);
+    }
+    let cam = read_json(&dir.join("cam.json"));
+    for key in ["fx", "fy", "cx", "cy"] {
+        let (est, sd, t) = (
+            cam[key].as_f64().unwrap(),
+            cam["std"][key].as_f64().unwrap(),
+            truth["camera"][key].as_f64().unwrap(),
+        );
+        assert!(
+            (est - t).abs() <= 4.0 * sd,
+            "{key}: {est} ± {sd}, truth {t}"
+        );
+    }
+    // The OpenCV files hold the same camera, and serve as a camera for rendering.
+    for out in ["cam.yml", "cam.xml"] {
+        let path = dir.join(out);
+        let k = oscilens_core::calib::opencv_files::read_camera(&path, "c").unwrap();
+        assert!((k.fx - cam["fx"].as_f64().unwrap()).abs() < 1e-9, "{out}");
+        succeeds(&[
+            "synth",
+            "boards",
+            "--out",
+            &format!("{d}/again"),
+            "--views",
+            "2",
+            "--camera",
+            path.to_str().unwrap(),
+        ]);
+    }
+    fails_with(
+        &["synth", "boards", "--out", d, "--noise=-1"],
+        "must not be negative",
+    );
+}

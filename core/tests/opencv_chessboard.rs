@@ -155,3 +155,19 @@ fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
     assert!(joint.rms_px <= s.rms_px + 1e-9);
     assert!(joint.baseline_mm.1 > s.baseline_mm.1);
 }
+
+#[test]
+fn opencvs_own_calibration_files_are_read() {
+    use oscilens_core::calib::opencv_files::{Node, intrinsics, read};
+    let path = data().join("left_intrinsics.yml");
+    let s = read(&path).unwrap();
+    assert_eq!(s["image_width"], Node::Number(640.0));
+    let k = intrinsics(&s, "camera_matrix", "distortion_coefficients", &path).unwrap();
+    assert!((k.fx - 535.91573396163199).abs() < 1e-9 && (k.cy - 235.57082909788173).abs() < 1e-9);
+    assert!((k.dist[4] - 0.23839153080878486).abs() < 1e-12);
+    let path = data().join("intrinsics.yml");
+    let s = read(&path).unwrap();
+    let k2 = intrinsics(&s, "M2", "D2", &path).unwrap();
+    assert!((k2.cx - 334.55744527912015).abs() < 1e-9);
+    assert_eq!(k2.dist[2..], [0.0; 3]);
+}

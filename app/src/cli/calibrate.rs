@@ -21,7 +21,8 @@ pub struct CalibrateArgs {
     /// listed and left out.
     #[arg(required = true)]
     images: Vec<PathBuf>,
-    /// The camera file to write (JSON, the camera schema of rig.json).
+    /// The camera file to write: JSON (the camera schema of rig.json), or OpenCV's
+    /// YAML / XML for .yml, .yaml, .xml.
     #[arg(long)]
     out: PathBuf,
     /// Distortion model: k1k2, k1k2p1p2 or k1k2p1p2k3.
@@ -152,7 +153,8 @@ pub struct CalibrateStereoArgs {
     /// The right camera's images, taken with the left ones, in the same order.
     #[arg(long, num_args = 1.., required = true)]
     right: Vec<PathBuf>,
-    /// The stereo file to write (JSON: both cameras, R, T, rectification).
+    /// The stereo file to write: JSON (both cameras, R, T, rectification), or OpenCV's
+    /// YAML / XML (M1, D1, M2, D2, R, T, R1, R2, P1, P2) for .yml, .yaml, .xml.
     #[arg(long)]
     out: PathBuf,
     /// Distortion model: k1k2, k1k2p1p2 or k1k2p1p2k3.
@@ -246,8 +248,8 @@ pub struct SynthBoardsArgs {
     /// Optical blur σ (px).
     #[arg(long, default_value_t = 0.7)]
     blur_px: f64,
-    /// The camera (a camera file or one camera of a rig.json, as JSON); default a
-    /// 640 × 480 camera with barrel distortion.
+    /// The camera: a camera file or one camera of a rig.json (JSON), or an OpenCV
+    /// YAML / XML file; default a 640 × 480 camera with barrel distortion.
     #[arg(long)]
     camera: Option<PathBuf>,
     /// The board: chessboard:COLSxROWS inner corners.
@@ -268,6 +270,9 @@ pub fn run_synth_boards(a: SynthBoardsArgs) -> anyhow::Result<()> {
     };
     let board = parse_board(&a.board, a.square_mm)?;
     let camera = match &a.camera {
+        Some(path) if oscilens_core::calib::opencv_files::is_opencv_path(path) => {
+            oscilens_core::calib::opencv_files::read_camera(path, "camera")?
+        }
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("--camera {}", path.display()))?;

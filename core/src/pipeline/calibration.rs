@@ -14,6 +14,7 @@ use crate::calib::calibrate::{
 };
 use crate::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
 use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
+use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, calibrate_stereo, rows};
 use crate::imgproc::read_image;
 use crate::progress::Progress;
@@ -116,8 +117,8 @@ fn camera_file(
     CameraFile::new(name, calibration, options.model.name(), &views)
 }
 
-/// Detects, calibrates and writes `out` (a camera file named `name`); returns the
-/// calibration and the file.
+/// Detects, calibrates and writes `out` (a camera file named `name`; OpenCV's YAML or
+/// XML for `.yml`, `.yaml`, `.xml`); returns the calibration and the file.
 pub fn calibrate_images(
     images: &[PathBuf],
     board: &Board,
@@ -132,14 +133,19 @@ pub fn calibrate_images(
     progress.update("calibrating", 1.0);
     let file = camera_file(name, &calibration, options, &detections);
     if let Some(path) = out {
-        file.write(path)?;
+        if opencv_files::is_opencv_path(path) {
+            opencv_files::write(path, &opencv_files::camera_storage(&file))?;
+        } else {
+            file.write(path)?;
+        }
     }
     Ok((calibration, file))
 }
 
 /// Calibrates a pair from `left[i]` and `right[i]`, images taken at the same time:
 /// each camera alone from all its views, then the pair from the views where both
-/// found the board; writes `out` (a stereo file) when given.
+/// found the board; writes `out` (a stereo file; OpenCV's YAML or XML for `.yml`,
+/// `.yaml`, `.xml`) when given.
 pub fn calibrate_stereo_images(
     left: &[PathBuf],
     right: &[PathBuf],
@@ -231,7 +237,11 @@ pub fn calibrate_stereo_images(
         },
     };
     if let Some(path) = out {
-        file.write(path)?;
+        if opencv_files::is_opencv_path(path) {
+            opencv_files::write(path, &opencv_files::stereo_storage(&file))?;
+        } else {
+            file.write(path)?;
+        }
     }
     Ok((stereo, file))
 }

@@ -75,6 +75,9 @@ pub enum PipelineError {
     /// A camera file cannot be read or written.
     #[error(transparent)]
     CameraFile(#[from] crate::calib::files::CameraFileError),
+    /// An OpenCV calibration file cannot be read or written.
+    #[error(transparent)]
+    OpenCvFile(#[from] crate::calib::opencv_files::OpenCvFileError),
     /// Images for one calibration differ in size.
     #[error("{path}: {found_w}×{found_h} px, but the first image is {w}×{h} px")]
     ImageSize {
