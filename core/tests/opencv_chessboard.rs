@@ -163,7 +163,7 @@ fn opencvs_own_calibration_files_are_read() {
     let s = read(&path).unwrap();
     assert_eq!(s["image_width"], Node::Number(640.0));
     let k = intrinsics(&s, "camera_matrix", "distortion_coefficients", &path).unwrap();
-    assert!((k.fx - 535.91573396163199).abs() < 1e-9 && (k.cy - 235.57082909788173).abs() < 1e-9);
+    assert!((k.fx - 535.915_733_961_632).abs() < 1e-9 && (k.cy - 235.570_829_097_882).abs() < 1e-9);
     assert!((k.dist[4] - 0.23839153080878486).abs() < 1e-12);
     let path = data().join("intrinsics.yml");
     let s = read(&path).unwrap();

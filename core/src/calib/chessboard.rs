@@ -6,7 +6,7 @@
 //!    gives the saddle response `I_xy² − I_xx·I_yy`, positive only where two edges
 //!    cross; local maxima above a fraction of the strongest are the candidates.
 //! 2. **Sub-pixel saddle.** Around each candidate a quadratic surface is fitted by least
-//!    squares to the (lightly blurred) image sampled on a window centred on the current
+//!    squares to the blurred image sampled on a window centred on the current
 //!    estimate, and the estimate moves to the surface's saddle, until it stops (the
 //!    polynomial fit of the ROCHADE method, Placht et al. 2014). An X-junction is point
 //!    symmetric about its centre, so the fit's odd terms vanish exactly there: the fixed
@@ -64,10 +64,8 @@ impl std::str::FromStr for BoardSize {
 /// Settings of the detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChessboardOptions {
-    /// Blur before the saddle response (px).
+    /// Blur before the saddle response and the sub-pixel fit (px).
     pub blur_px: f64,
-    /// Blur before the sub-pixel fit (px).
-    pub refine_blur_px: f64,
     /// Candidates respond at least this fraction of the strongest.
     pub min_response: f64,
     /// Most candidates kept (strongest first).
@@ -80,7 +78,6 @@ impl Default for ChessboardOptions {
     fn default() -> Self {
         Self {
             blur_px: 1.5,
-            refine_blur_px: 0.7,
             min_response: 0.03,
             max_candidates: 600,
             max_angle_rad: 0.55,
@@ -115,9 +112,10 @@ pub fn detect_chessboard(
     options: &ChessboardOptions,
 ) -> Option<Chessboard> {
     let owned = image.to_image();
-    let detect = gaussian_blur(&owned, options.blur_px);
-    let fine = gaussian_blur(&owned, options.refine_blur_px);
-    let candidates = saddle_candidates(&detect, options);
+    // One blur serves both: the saddle fit is unbiased under any symmetric blur, and
+    // σ = 1.5 px averages the noise best of 0.7, 1.0 and 1.5 px on rendered boards.
+    let fine = gaussian_blur(&owned, options.blur_px);
+    let candidates = saddle_candidates(&fine, options);
     // One least-squares fit per window size, shared by every corner.
     let fits: Vec<QuadraticFit> = (MIN_FIT_RADIUS..=MAX_FIT_RADIUS)
         .map(QuadraticFit::new)
