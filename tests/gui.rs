@@ -557,3 +557,49 @@ fn keypoints_are_picked_proposed_along_the_epipolar_line_and_tracked() {
         .unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
+    let images: Vec<PathBuf> = [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
+        .iter()
+        .map(|v| {
+            std::env::var_os("OSCILENS_DATA")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| {
+                    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+                })
+                .join(format!("opencv_stereo_chessboard/left{v:02}.jpg"))
+        })
+        .collect();
+    let mut harness = harness();
+    harness.get_by_label("Calibration").click();
+    harness.run_steps(2);
+    harness.state_mut().calibration.set_images(images);
+    harness.run_steps(2);
+    harness.get_by_label("13 images");
+    harness.get_by_label("Detect and calibrate").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    harness.get_by_label("13 of 13 images with a complete 9x6 board");
+    let rms = {
+        let run = harness.state().calibration.run.as_ref().expect("a run");
+        run.calibration.as_ref().expect("calibrated").rms_px
+    };
+    assert!(rms <= 0.24, "RMS {rms}");
+    harness.get_by_label_contains("RMS reprojection error");
+    // Leave view 2 out and recalibrate.
+    harness.state_mut().calibration.used[1] = false;
+    harness.get_by_label("Recalibrate").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let run = harness.state().calibration.run.as_ref().unwrap();
+    assert_eq!(run.excluded, vec![1]);
+    assert_eq!(run.calibration.as_ref().unwrap().view_rms_px.len(), 12);
+    harness.state_mut().calibration.selected = 3;
+    harness.remove_cursor();
+    harness.run_steps(3);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("calibration.png"))
+        .unwrap();
+}

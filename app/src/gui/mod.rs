@@ -5,6 +5,7 @@
 //! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
 //! tests drive exactly what the window shows.
 
+pub mod calibration;
 pub mod colour_map;
 pub mod frame_stats;
 pub mod orbit;
@@ -28,6 +29,7 @@ use oscilens_core::pipeline::session::{
 };
 use oscilens_core::progress::Progress;
 
+use calibration::{CalibrationCommand, CalibrationPanel, CalibrationRun};
 use scene::Scene;
 use time_plot::TimePlotPanel;
 use tracking::{TrackingCommand, TrackingPanel};
@@ -57,6 +59,8 @@ pub enum Tab {
     TimeHistories,
     /// Grid tracking: corner clicks on the frames.
     Tracking,
+    /// Camera calibration from chessboard images.
+    Calibration,
     /// The log.
     Log,
 }
@@ -98,6 +102,8 @@ pub struct OscilensApp {
     pub plot: TimePlotPanel,
     /// Tracking tab state.
     pub tracking: TrackingPanel,
+    /// Calibration tab state.
+    pub calibration: CalibrationPanel,
     /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
     pub renderer: Option<render3d::Renderer3d>,
     /// Frame-time log of the real window, when asked for.
@@ -120,6 +126,8 @@ pub struct OscilensApp {
     offer_demo: bool,
     /// Frame the 3-D view on the next result (a new session, not a reopened one).
     fit_view: bool,
+    /// The session rig's camera names, by rig file.
+    rig_names: Option<(PathBuf, Vec<String>)>,
     last_frame: Instant,
 }
 
@@ -139,6 +147,7 @@ impl OscilensApp {
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
             tracking: TrackingPanel::default(),
+            calibration: CalibrationPanel::default(),
             renderer: None,
             frame_stats: None,
             selected: Vec::new(),
@@ -153,6 +162,7 @@ impl OscilensApp {
             show_shortcuts: false,
             offer_demo,
             fit_view: true,
+            rig_names: None,
             last_frame: Instant::now(),
         }
     }
@@ -193,6 +203,96 @@ impl OscilensApp {
         self.start_job(ctx, title, move |progress| {
             process(&session, None, progress).map(|p| JobOutput::Processed(Box::new(p)))
         });
+    }
+
+    /// The rig file of the session, when it names one.
+    fn rig_path(&self) -> Option<PathBuf> {
+        match &self.session.input {
+            SessionInput::Files { rig, .. } | SessionInput::Frames { rig, .. } => Some(rig.clone()),
+            SessionInput::Demo => None,
+        }
+    }
+
+    /// Names of the cameras of the session's rig (read when asked; empty without one).
+    fn rig_camera_names(&mut self) -> Vec<String> {
+        let Some(path) = self.rig_path() else {
+            return Vec::new();
+        };
+        if self.rig_names.as_ref().is_none_or(|(p, _)| *p != path) {
+            let names = oscilens_core::rig::Rig::read(&path)
+                .map(|r| r.cameras.iter().map(|c| c.name.clone()).collect())
+                .unwrap_or_default();
+            self.rig_names = Some((path, names));
+        }
+        self.rig_names
+            .as_ref()
+            .map(|(_, n)| n.clone())
+            .unwrap_or_default()
+    }
+
+    /// Carries out what the Calibration tab asked for.
+    fn calibration_command(&mut self, ctx: &Context, command: CalibrationCommand) {
+        use oscilens_core::pipeline::calibration as pc;
+        let panel = &self.calibration;
+        let (board, options, excluded) = (panel.board(), panel.options(), panel.excluded());
+        match command {
+            CalibrationCommand::DetectAndCalibrate => {
+                let images = panel.images.clone();
+                self.start_job(ctx, "Detect boards and calibrate", move |progress| {
+                    let (size, detections) = pc::detect_boards(&images, &board, progress)?;
+                    let calibration =
+                        pc::calibrate_detections(size, &detections, &board, &excluded, &options)
+                            .map_err(|e| worker::error_chain(&e));
+                    Ok(JobOutput::Calibration(Box::new(CalibrationRun {
+                        size,
+                        detections,
+                        board,
+                        calibration,
+                        excluded,
+                    })))
+                });
+            }
+            CalibrationCommand::Recalibrate => {
+                let Some(run) = &panel.run else { return };
+                let (size, detections) = (run.size, run.detections.clone());
+                self.start_job(ctx, "Recalibrate", move |_| {
+                    let calibration =
+                        pc::calibrate_detections(size, &detections, &board, &excluded, &options)
+                            .map_err(|e| worker::error_chain(&e));
+                    Ok(JobOutput::Calibration(Box::new(CalibrationRun {
+                        size,
+                        detections,
+                        board,
+                        calibration,
+                        excluded,
+                    })))
+                });
+            }
+            CalibrationCommand::Save(path) => {
+                let Some(run) = &panel.run else { return };
+                let Ok(cal) = &run.calibration else { return };
+                match pc::save_camera(&path, "camera", cal, &options, &run.detections) {
+                    Ok(_) => self.log(false, format!("saved {}", path.display())),
+                    Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+                }
+            }
+            CalibrationCommand::Assign(name) => {
+                let (Some(run), Some(rig)) = (&panel.run, self.rig_path()) else {
+                    return;
+                };
+                let Ok(cal) = &run.calibration else { return };
+                match pc::assign_to_rig(&rig, &name, cal) {
+                    Ok(()) => self.log(
+                        false,
+                        format!(
+                            "{}: camera {name} now has the calibrated intrinsics",
+                            rig.display()
+                        ),
+                    ),
+                    Err(e) => self.log(true, format!("assign failed: {}", worker::error_chain(&e))),
+                }
+            }
+        }
     }
 
     /// Tracks the session's picked keypoints on the worker.
@@ -311,6 +411,22 @@ impl OscilensApp {
 
     fn finish_job(&mut self, result: Result<JobOutput, String>) {
         match result {
+            Ok(JobOutput::Calibration(run)) => {
+                match &run.calibration {
+                    Ok(c) => self.log(
+                        false,
+                        format!(
+                            "calibrated from {} views: RMS {:.4} px, fx {:.2} ± {:.2} px",
+                            c.view_rms_px.len(),
+                            c.rms_px,
+                            c.intrinsics.fx,
+                            c.std.fx
+                        ),
+                    ),
+                    Err(e) => self.log(true, format!("calibration failed: {e}")),
+                }
+                self.calibration.run = Some(*run);
+            }
             Ok(JobOutput::Points(points)) => {
                 for c in &points {
                     let lost = c.tracks.iter().flatten().filter(|t| t.lost).count();
@@ -421,6 +537,7 @@ impl OscilensApp {
                     ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
                     ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
                     ui.selectable_value(&mut self.tab, Tab::Tracking, "Tracking");
+                    ui.selectable_value(&mut self.tab, Tab::Calibration, "Calibration");
                     ui.selectable_value(&mut self.tab, Tab::Log, "Log");
                 });
                 ui.separator();
@@ -440,6 +557,13 @@ impl OscilensApp {
                             }
                             Some(TrackingCommand::TrackPoints) => self.start_point_tracking(ctx),
                             None => {}
+                        }
+                    }
+                    Tab::Calibration => {
+                        let busy = self.busy();
+                        let cameras = self.rig_camera_names();
+                        if let Some(c) = self.calibration.ui(ui, busy, &cameras) {
+                            self.calibration_command(ctx, c);
                         }
                     }
                     tab => match self.scene.take() {
@@ -880,6 +1004,7 @@ impl eframe::App for OscilensApp {
                 Tab::View3d => "3d",
                 Tab::TimeHistories => "plot",
                 Tab::Tracking => "tracking",
+                Tab::Calibration => "calibration",
                 Tab::Log => "log",
             };
             let dragging = ui.input(|i| i.pointer.any_down());

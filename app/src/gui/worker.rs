@@ -21,6 +21,8 @@ pub enum JobOutput {
     Processed(Box<Processed>),
     /// Keypoint tracks of the cameras that have picked points.
     Points(Vec<CameraPoints>),
+    /// A detection and calibration of board images.
+    Calibration(Box<super::calibration::CalibrationRun>),
 }
 
 /// A message from the worker.

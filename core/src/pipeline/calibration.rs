@@ -117,6 +117,54 @@ fn camera_file(
     CameraFile::new(name, calibration, options.model.name(), &views)
 }
 
+/// Writes the camera file of a calibration from `detections` (OpenCV's YAML or XML
+/// for `.yml`, `.yaml`, `.xml`, else JSON).
+pub fn save_camera(
+    path: &Path,
+    name: &str,
+    calibration: &Calibration,
+    options: &CalibrationOptions,
+    detections: &Detections,
+) -> Result<CameraFile, PipelineError> {
+    let file = camera_file(name, calibration, options, detections);
+    if opencv_files::is_opencv_path(path) {
+        opencv_files::write(path, &opencv_files::camera_storage(&file))?;
+    } else {
+        file.write(path)?;
+    }
+    Ok(file)
+}
+
+/// Writes a calibration's intrinsics into camera `name` of the rig file `rig`
+/// (atomically; the pose and the other cameras are kept).
+pub fn assign_to_rig(
+    rig: &Path,
+    name: &str,
+    calibration: &Calibration,
+) -> Result<(), PipelineError> {
+    let mut r = crate::rig::Rig::read(rig)?;
+    let k = r.camera_index(name).ok_or_else(|| PipelineError::Session {
+        what: format!("{}: no camera {name:?}", rig.display()),
+    })?;
+    let cam = &mut r.cameras[k];
+    if (cam.width, cam.height) != (calibration.width, calibration.height) {
+        return Err(PipelineError::Session {
+            what: format!(
+                "{}: camera {name} is {}×{} px, the calibration images {}×{} px",
+                rig.display(),
+                cam.width,
+                cam.height,
+                calibration.width,
+                calibration.height
+            ),
+        });
+    }
+    let i = &calibration.intrinsics;
+    (cam.fx, cam.fy, cam.cx, cam.cy, cam.skew, cam.dist) = (i.fx, i.fy, i.cx, i.cy, i.skew, i.dist);
+    r.write(rig)?;
+    Ok(())
+}
+
 /// Detects, calibrates and writes `out` (a camera file named `name`; OpenCV's YAML or
 /// XML for `.yml`, `.yaml`, `.xml`); returns the calibration and the file.
 pub fn calibrate_images(
@@ -131,14 +179,10 @@ pub fn calibrate_images(
     progress.update("calibrating", 0.0);
     let calibration = calibrate_detections(size, &detections, board, &[], options)?;
     progress.update("calibrating", 1.0);
-    let file = camera_file(name, &calibration, options, &detections);
-    if let Some(path) = out {
-        if opencv_files::is_opencv_path(path) {
-            opencv_files::write(path, &opencv_files::camera_storage(&file))?;
-        } else {
-            file.write(path)?;
-        }
-    }
+    let file = match out {
+        Some(path) => save_camera(path, name, &calibration, options, &detections)?,
+        None => camera_file(name, &calibration, options, &detections),
+    };
     Ok((calibration, file))
 }
 

@@ -29,6 +29,7 @@ use oscilens_core::track::epipolar::{EpipolarOptions, match_along_epipolar};
 use oscilens_core::track::grid::snap_to_marker;
 
 use frames::FrameCache;
+pub(crate) use frames::grey_texture;
 use overlay::{Placement, cross, pixel_from, screen_from};
 use rectified::RectifiedView;
 

@@ -1,0 +1,440 @@
+//! The Calibration tab: board images in, a calibrated camera out. The images are
+//! listed with their detection status (and a checkbox to use each); the selected one
+//! is shown with its detected corners (green), the reprojected corners (red crosses)
+//! and the residual vectors magnified (yellow); a bar chart of the per-view RMS —
+//! click a bar to leave that view out and recalibrate; the parameter table with
+//! standard deviations and the warnings; Save writes the camera file (JSON, or
+//! OpenCV's YAML/XML by extension); "Assign to" writes the intrinsics into a camera of
+//! the session's rig.
+//! Detection and calibration run on the worker. Pixels in the core's convention.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
+use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, DistortionModel};
+use oscilens_core::calib::chessboard::BoardSize;
+use oscilens_core::imgproc::read_image;
+use oscilens_core::pipeline::calibration::{Board, Detections};
+
+use super::tracking::grey_texture;
+
+/// What the tab asks the application to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrationCommand {
+    /// Detect the board in every image, then calibrate.
+    DetectAndCalibrate,
+    /// Calibrate again from the detections, leaving out the unchecked views.
+    Recalibrate,
+    /// Write the camera file.
+    Save(PathBuf),
+    /// Write the intrinsics into camera `name` of the session's rig.
+    Assign(String),
+}
+
+/// A finished detection and calibration, as the worker returns it.
+pub struct CalibrationRun {
+    /// Image size (px).
+    pub size: (u32, u32),
+    /// Every image's corners.
+    pub detections: Detections,
+    /// The board.
+    pub board: Board,
+    /// The calibration, or why there is none.
+    pub calibration: Result<Calibration, String>,
+    /// Detections left out (indices).
+    pub excluded: Vec<usize>,
+}
+
+/// State of the Calibration tab.
+pub struct CalibrationPanel {
+    /// The board images.
+    pub images: Vec<PathBuf>,
+    /// Inner corners per row.
+    pub cols: usize,
+    /// Inner corners per column.
+    pub rows: usize,
+    /// Side of a square (mm).
+    pub square_mm: f64,
+    /// Distortion model.
+    pub model: DistortionModel,
+    /// The last run.
+    pub run: Option<CalibrationRun>,
+    /// Which images to use (by index into `images`).
+    pub used: Vec<bool>,
+    /// The image shown.
+    pub selected: usize,
+    /// Magnification of the residual vectors.
+    pub magnification: f32,
+    textures: HashMap<PathBuf, Result<(TextureHandle, (usize, usize)), String>>,
+}
+
+impl Default for CalibrationPanel {
+    fn default() -> Self {
+        Self {
+            images: Vec::new(),
+            cols: 9,
+            rows: 6,
+            square_mm: 25.0,
+            model: DistortionModel::default(),
+            run: None,
+            used: Vec::new(),
+            selected: 0,
+            magnification: 100.0,
+            textures: HashMap::new(),
+        }
+    }
+}
+
+impl CalibrationPanel {
+    /// Replaces the image list.
+    pub fn set_images(&mut self, images: Vec<PathBuf>) {
+        self.used = vec![true; images.len()];
+        self.images = images;
+        self.run = None;
+        self.selected = 0;
+    }
+
+    /// The board as set.
+    pub fn board(&self) -> Board {
+        Board {
+            size: BoardSize {
+                cols: self.cols,
+                rows: self.rows,
+            },
+            square_mm: self.square_mm,
+        }
+    }
+
+    /// The calibration options as set.
+    pub fn options(&self) -> CalibrationOptions {
+        CalibrationOptions {
+            model: self.model,
+            ..CalibrationOptions::default()
+        }
+    }
+
+    /// Indices of the images left out.
+    pub fn excluded(&self) -> Vec<usize> {
+        (0..self.images.len()).filter(|&i| !self.used[i]).collect()
+    }
+
+    /// Draws the tab; `cameras` are the session rig's camera names.
+    pub fn ui(
+        &mut self,
+        ui: &mut Ui,
+        busy: bool,
+        cameras: &[String],
+    ) -> Option<CalibrationCommand> {
+        let mut command = None;
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(!busy, egui::Button::new("Add images..."))
+                .clicked()
+                && let Some(files) = rfd::FileDialog::new()
+                    .add_filter("images", &["png", "jpg", "jpeg", "tif", "tiff", "bmp"])
+                    .pick_files()
+            {
+                let mut all = self.images.clone();
+                all.extend(files);
+                self.set_images(all);
+            }
+            ui.label(format!("{} images", self.images.len()));
+            ui.separator();
+            ui.label("board");
+            ui.add(
+                egui::DragValue::new(&mut self.cols)
+                    .range(2..=40)
+                    .suffix(" cols"),
+            );
+            ui.add(
+                egui::DragValue::new(&mut self.rows)
+                    .range(2..=40)
+                    .suffix(" rows"),
+            );
+            ui.add(
+                egui::DragValue::new(&mut self.square_mm)
+                    .range(0.1..=1000.0)
+                    .speed(0.1)
+                    .suffix(" mm"),
+            );
+            egui::ComboBox::from_id_salt("distortion model")
+                .selected_text(self.model.name())
+                .show_ui(ui, |ui| {
+                    for m in [
+                        DistortionModel::K2,
+                        DistortionModel::K2P2,
+                        DistortionModel::K3P2,
+                    ] {
+                        ui.selectable_value(&mut self.model, m, m.name());
+                    }
+                });
+            ui.separator();
+            if ui
+                .add_enabled(
+                    !busy && !self.images.is_empty(),
+                    egui::Button::new("Detect and calibrate"),
+                )
+                .clicked()
+            {
+                command = Some(CalibrationCommand::DetectAndCalibrate);
+            }
+            let has_run = self.run.is_some();
+            if ui
+                .add_enabled(!busy && has_run, egui::Button::new("Recalibrate"))
+                .clicked()
+            {
+                command = Some(CalibrationCommand::Recalibrate);
+            }
+            let calibrated = self.run.as_ref().is_some_and(|r| r.calibration.is_ok());
+            if ui
+                .add_enabled(calibrated, egui::Button::new("Save camera file..."))
+                .clicked()
+                && let Some(path) = rfd::FileDialog::new()
+                    .add_filter("camera", &["json", "yml", "yaml", "xml"])
+                    .set_file_name("camera.json")
+                    .save_file()
+            {
+                command = Some(CalibrationCommand::Save(path));
+            }
+            for name in cameras {
+                if ui
+                    .add_enabled(calibrated, egui::Button::new(format!("Assign to {name}")))
+                    .clicked()
+                {
+                    command = Some(CalibrationCommand::Assign(name.clone()));
+                }
+            }
+        });
+        if self.images.is_empty() {
+            ui.label("Add images of a chessboard (Add images...), set its inner corners and square size, then Detect and calibrate.");
+            return command;
+        }
+        let full = ui.available_size();
+        ui.horizontal_top(|ui| {
+            ui.allocate_ui_with_layout(
+                Vec2::new(190.0, full.y),
+                egui::Layout::top_down(egui::Align::Min),
+                |ui| {
+                    if let Some(c) = self.list(ui) {
+                        command = Some(c);
+                    }
+                },
+            );
+            let view_w = (full.x - 190.0 - 330.0).max(200.0);
+            ui.allocate_ui_with_layout(
+                Vec2::new(view_w, full.y),
+                egui::Layout::top_down(egui::Align::Min),
+                |ui| self.view(ui),
+            );
+            ui.vertical(|ui| {
+                if let Some(c) = self.results(ui) {
+                    command = Some(c);
+                }
+            });
+        });
+        command
+    }
+
+    /// The image list with detection status and a checkbox per image.
+    fn list(&mut self, ui: &mut Ui) -> Option<CalibrationCommand> {
+        let mut changed = false;
+        egui::ScrollArea::vertical()
+            .id_salt("calibration images")
+            .show(ui, |ui| {
+                for i in 0..self.images.len() {
+                    let name = file_name(&self.images[i]);
+                    let status = self.run.as_ref().map(|r| match &r.detections.get(i) {
+                        Some((_, Some(_))) if r.excluded.contains(&i) => "board, left out",
+                        Some((_, Some(_))) => "board",
+                        _ => "no board",
+                    });
+                    ui.horizontal(|ui| {
+                        if ui.checkbox(&mut self.used[i], "").changed() {
+                            changed = true;
+                        }
+                        let text = match status {
+                            Some(s) => format!("{name} ({s})"),
+                            None => name,
+                        };
+                        if ui.selectable_label(self.selected == i, text).clicked() {
+                            self.selected = i;
+                        }
+                    });
+                }
+            });
+        (changed && self.run.is_some()).then_some(CalibrationCommand::Recalibrate)
+    }
+
+    /// The selected image with corners, reprojections and residuals.
+    fn view(&mut self, ui: &mut Ui) {
+        let Some(path) = self.images.get(self.selected).cloned() else {
+            return;
+        };
+        ui.horizontal(|ui| {
+            ui.label(file_name(&path));
+            ui.add(
+                egui::DragValue::new(&mut self.magnification)
+                    .range(1.0..=1000.0)
+                    .prefix("residuals ")
+                    .suffix("x"),
+            );
+        });
+        let ctx = ui.ctx().clone();
+        let entry = self.textures.entry(path.clone()).or_insert_with(|| {
+            let (img, _) = read_image(&path).map_err(|e| e.to_string())?;
+            let texture = grey_texture(&ctx, &path.display().to_string(), &img);
+            Ok((texture, (img.width(), img.height())))
+        });
+        let (texture, (w, h)) = match entry {
+            Ok(t) => (t.0.clone(), t.1),
+            Err(e) => {
+                ui.colored_label(ui.visuals().error_fg_color, e.clone());
+                return;
+            }
+        };
+        let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::hover());
+        let view = response.rect;
+        let scale = (view.width() / w as f32)
+            .min(view.height() / h as f32)
+            .max(0.01);
+        let rect = Rect::from_min_size(view.min, Vec2::new(w as f32, h as f32) * scale);
+        painter.image(
+            texture.id(),
+            rect,
+            Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+            Color32::WHITE,
+        );
+        let at = |p: nalgebra::Vector2<f64>| {
+            rect.min + Vec2::new((p.x as f32 + 0.5) * scale, (p.y as f32 + 0.5) * scale)
+        };
+        let Some(run) = &self.run else { return };
+        let Some((_, Some(corners))) = run.detections.get(self.selected) else {
+            return;
+        };
+        let green = Stroke::new(1.5, Color32::from_rgb(60, 210, 90));
+        for c in corners {
+            painter.circle_stroke(at(*c), 3.0, green);
+        }
+        let Ok(cal) = &run.calibration else { return };
+        // The calibration's views are the detected, used ones, in order.
+        let k = (0..self.selected)
+            .filter(|&i| run.detections[i].1.is_some() && !run.excluded.contains(&i))
+            .count();
+        if run.excluded.contains(&self.selected) {
+            return;
+        }
+        let Some(residuals) = cal.residuals.get(k) else {
+            return;
+        };
+        let red = Stroke::new(1.2, Color32::from_rgb(240, 70, 60));
+        let yellow = Stroke::new(1.5, Color32::from_rgb(255, 220, 60));
+        for (c, e) in corners.iter().zip(residuals) {
+            let reprojected = c + e;
+            let s = at(reprojected);
+            painter.line_segment([s - Vec2::splat(3.0), s + Vec2::splat(3.0)], red);
+            painter.line_segment([s + Vec2::new(-3.0, 3.0), s + Vec2::new(3.0, -3.0)], red);
+            let m = self.magnification as f64;
+            painter.line_segment([at(*c), at(c + e * m)], yellow);
+        }
+    }
+
+    /// Per-view RMS bars, the parameter table and the warnings.
+    fn results(&mut self, ui: &mut Ui) -> Option<CalibrationCommand> {
+        let Some(run) = &self.run else {
+            ui.label("Not calibrated yet.");
+            return None;
+        };
+        let detected = run.detections.iter().filter(|d| d.1.is_some()).count();
+        ui.label(format!(
+            "{detected} of {} images with a complete {}x{} board",
+            run.detections.len(),
+            run.board.size.cols,
+            run.board.size.rows
+        ));
+        let cal = match &run.calibration {
+            Ok(c) => c,
+            Err(e) => {
+                ui.colored_label(ui.visuals().error_fg_color, e);
+                return None;
+            }
+        };
+        ui.strong(format!("RMS reprojection error {:.4} px", cal.rms_px));
+        // Bars: one per used view; a click leaves it out.
+        let used: Vec<usize> = (0..run.detections.len())
+            .filter(|&i| run.detections[i].1.is_some() && !run.excluded.contains(&i))
+            .collect();
+        let (response, painter) = ui.allocate_painter(Vec2::new(320.0, 110.0), Sense::click());
+        let r = response.rect;
+        let top = cal.view_rms_px.iter().cloned().fold(1e-6, f64::max);
+        let bar_w = r.width() / used.len().max(1) as f32;
+        let mut clicked = None;
+        for (k, (&i, rms)) in used.iter().zip(&cal.view_rms_px).enumerate() {
+            let h = (rms / top) as f32 * (r.height() - 14.0);
+            let bar = Rect::from_min_max(
+                Pos2::new(r.min.x + k as f32 * bar_w + 1.0, r.max.y - 12.0 - h),
+                Pos2::new(r.min.x + (k + 1) as f32 * bar_w - 1.0, r.max.y - 12.0),
+            );
+            let colour = if cal.outlier_views.contains(&k) {
+                ui.visuals().warn_fg_color
+            } else if i == self.selected {
+                ui.visuals().selection.stroke.color
+            } else {
+                Color32::from_rgb(90, 150, 220)
+            };
+            painter.rect_filled(bar, 0.0, colour);
+            if response.clicked()
+                && let Some(p) = response.interact_pointer_pos()
+                && p.x >= bar.min.x
+                && p.x <= bar.max.x
+            {
+                clicked = Some(i);
+            }
+        }
+        painter.text(
+            Pos2::new(r.min.x, r.max.y),
+            egui::Align2::LEFT_BOTTOM,
+            format!("per-view RMS, highest {top:.3} px (click a bar to leave the view out)"),
+            egui::FontId::proportional(11.0),
+            ui.visuals().text_color(),
+        );
+        let k = &cal.intrinsics;
+        let s = &cal.std;
+        egui::Grid::new("calibration parameters")
+            .striped(true)
+            .show(ui, |ui| {
+                ui.label("parameter");
+                ui.label("value");
+                ui.label("σ");
+                ui.end_row();
+                let mut row = |name: &str, v: f64, sd: f64, unit: &str| {
+                    ui.label(name);
+                    ui.label(format!("{v:.5} {unit}"));
+                    ui.label(format!("{sd:.5}"));
+                    ui.end_row();
+                };
+                row("fx", k.fx, s.fx, "px");
+                row("fy", k.fy, s.fy, "px");
+                row("cx", k.cx, s.cx, "px");
+                row("cy", k.cy, s.cy, "px");
+                for (i, name) in ["k1", "k2", "p1", "p2", "k3"].iter().enumerate() {
+                    if self.model.coefficients().contains(&i) {
+                        row(name, k.dist[i], s.dist[i], "");
+                    }
+                }
+            });
+        for w in &cal.warnings {
+            ui.colored_label(ui.visuals().warn_fg_color, w);
+        }
+        let i = clicked?;
+        self.used[i] = false;
+        Some(CalibrationCommand::Recalibrate)
+    }
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
