@@ -46,6 +46,9 @@ pub struct CalibrationRun {
     pub excluded: Vec<usize>,
 }
 
+/// An image on the GPU with its size (px).
+type Uploaded = (TextureHandle, (usize, usize));
+
 /// State of the Calibration tab.
 pub struct CalibrationPanel {
     /// The board images.
@@ -66,7 +69,7 @@ pub struct CalibrationPanel {
     pub selected: usize,
     /// Magnification of the residual vectors.
     pub magnification: f32,
-    textures: HashMap<PathBuf, Result<(TextureHandle, (usize, usize)), String>>,
+    textures: HashMap<PathBuf, Result<Uploaded, String>>,
 }
 
 impl Default for CalibrationPanel {

@@ -236,7 +236,8 @@ struct Problem<'a> {
     views: &'a [BoardView],
 }
 
-fn pose_from(x: &[f64]) -> Pose {
+/// A pose from 6 parameters: rotation vector (rad), translation (mm).
+pub(crate) fn pose_from(x: &[f64]) -> Pose {
     Pose {
         rotation: Rotation3::from_scaled_axis(Vector3::new(x[0], x[1], x[2])),
         translation: Vector3::new(x[3], x[4], x[5]),
@@ -328,6 +329,20 @@ impl LeastSquares for Problem<'_> {
     }
 }
 
+/// Stopping rules of the calibrations' refinements: corners are known to ~0.01 px,
+/// and a relative cost change of 1e-10 is far below anything that moves a parameter
+/// by a fraction of its σ.
+pub(crate) fn refinement() -> LmOptions {
+    LmOptions {
+        ftol: 1e-10,
+        xtol: 1e-10,
+        gtol: 1e-10,
+        max_iterations: 200,
+        geodesic_acceleration: false,
+        ..LmOptions::default()
+    }
+}
+
 /// The board's corner positions (mm) for `cols × rows` inner corners of `square_mm`,
 /// row-major, in the board's Z = 0 plane.
 pub fn board_points(cols: usize, rows: usize, square_mm: f64) -> Vec<Vector2<f64>> {
@@ -387,17 +402,7 @@ pub fn calibrate(
             .collect(),
         views,
     };
-    // Corners are known to ~0.01 px: a relative cost change of 1e-10 is far below
-    // anything that moves a parameter by a fraction of its σ.
-    let lm = LmOptions {
-        ftol: 1e-10,
-        xtol: 1e-10,
-        gtol: 1e-10,
-        max_iterations: 200,
-        geodesic_acceleration: false,
-        ..LmOptions::default()
-    };
-    let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &lm)?;
+    let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &refinement())?;
     let x = report.x.as_slice();
     let intrinsics = layout.unpack(&x[..ni]);
     let poses: Vec<Pose> = (0..views.len())

@@ -12,11 +12,11 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
 
-use super::calibrate::{CalibError, CalibrationOptions, Layout};
+use super::calibrate::{CalibError, CalibrationOptions, Layout, pose_from, refinement};
 use super::zhang::pose_from_homography;
 use crate::camera::{Intrinsics, Pose, project_cam};
 use crate::geometry::{homography, mean_rotation};
-use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt_normal};
+use crate::lsq::{LeastSquares, levenberg_marquardt_normal};
 
 /// Settings of the stereo calibration.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -97,13 +97,6 @@ struct Problem<'a> {
     board: Vec<Vector3<f64>>,
     left: &'a [Vec<Vector2<f64>>],
     right: &'a [Vec<Vector2<f64>>],
-}
-
-fn pose_from(x: &[f64]) -> Pose {
-    Pose {
-        rotation: Rotation3::from_scaled_axis(Vector3::new(x[0], x[1], x[2])),
-        translation: Vector3::new(x[3], x[4], x[5]),
-    }
 }
 
 fn compose(relative: &Pose, left: &Pose) -> Pose {
@@ -330,15 +323,7 @@ pub fn calibrate_stereo(
         left,
         right,
     };
-    let lm = LmOptions {
-        ftol: 1e-10,
-        xtol: 1e-10,
-        gtol: 1e-10,
-        max_iterations: 200,
-        geodesic_acceleration: false,
-        ..LmOptions::default()
-    };
-    let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &lm)?;
+    let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &refinement())?;
     let x = report.x.as_slice();
     let ni = problem.intrinsic_count();
     let (kl, kr) = problem.intrinsics(x);
