@@ -46,6 +46,11 @@ pub struct CalibrationRun {
     pub excluded: Vec<usize>,
 }
 
+/// Width of the image list (points).
+const LIST_WIDTH: f32 = 230.0;
+/// Size of a thumbnail in the list (points).
+const THUMBNAIL: Vec2 = Vec2::new(64.0, 48.0);
+
 /// An image on the GPU with its size (px).
 type Uploaded = (TextureHandle, (usize, usize));
 
@@ -61,6 +66,10 @@ pub struct CalibrationPanel {
     pub square_mm: f64,
     /// Distortion model.
     pub model: DistortionModel,
+    /// Keep fy = fx.
+    pub fix_aspect: bool,
+    /// Keep the principal point at the image centre.
+    pub fix_principal_point: bool,
     /// The last run.
     pub run: Option<CalibrationRun>,
     /// Which images to use (by index into `images`).
@@ -70,6 +79,7 @@ pub struct CalibrationPanel {
     /// Magnification of the residual vectors.
     pub magnification: f32,
     textures: HashMap<PathBuf, Result<Uploaded, String>>,
+    thumbnails: HashMap<PathBuf, Option<TextureHandle>>,
 }
 
 impl Default for CalibrationPanel {
@@ -80,11 +90,14 @@ impl Default for CalibrationPanel {
             rows: 6,
             square_mm: 25.0,
             model: DistortionModel::default(),
+            fix_aspect: false,
+            fix_principal_point: false,
             run: None,
             used: Vec::new(),
             selected: 0,
             magnification: 100.0,
             textures: HashMap::new(),
+            thumbnails: HashMap::new(),
         }
     }
 }
@@ -113,7 +126,8 @@ impl CalibrationPanel {
     pub fn options(&self) -> CalibrationOptions {
         CalibrationOptions {
             model: self.model,
-            ..CalibrationOptions::default()
+            fix_aspect: self.fix_aspect,
+            fix_principal_point: self.fix_principal_point,
         }
     }
 
@@ -161,6 +175,8 @@ impl CalibrationPanel {
                     .speed(0.1)
                     .suffix(" mm"),
             );
+            ui.checkbox(&mut self.fix_aspect, "fy = fx");
+            ui.checkbox(&mut self.fix_principal_point, "fixed centre");
             egui::ComboBox::from_id_salt("distortion model")
                 .selected_text(self.model.name())
                 .show_ui(ui, |ui| {
@@ -172,7 +188,8 @@ impl CalibrationPanel {
                         ui.selectable_value(&mut self.model, m, m.name());
                     }
                 });
-            ui.separator();
+        });
+        ui.horizontal(|ui| {
             if ui
                 .add_enabled(
                     !busy && !self.images.is_empty(),
@@ -216,7 +233,7 @@ impl CalibrationPanel {
         let full = ui.available_size();
         ui.horizontal_top(|ui| {
             ui.allocate_ui_with_layout(
-                Vec2::new(190.0, full.y),
+                Vec2::new(LIST_WIDTH, full.y),
                 egui::Layout::top_down(egui::Align::Min),
                 |ui| {
                     if let Some(c) = self.list(ui) {
@@ -224,7 +241,7 @@ impl CalibrationPanel {
                     }
                 },
             );
-            let view_w = (full.x - 190.0 - 330.0).max(200.0);
+            let view_w = (full.x - LIST_WIDTH - 330.0).max(200.0);
             ui.allocate_ui_with_layout(
                 Vec2::new(view_w, full.y),
                 egui::Layout::top_down(egui::Align::Min),
@@ -252,21 +269,60 @@ impl CalibrationPanel {
                         Some((_, Some(_))) => "board",
                         _ => "no board",
                     });
+                    let thumb = self.thumbnail(ui.ctx(), i);
                     ui.horizontal(|ui| {
                         if ui.checkbox(&mut self.used[i], "").changed() {
                             changed = true;
                         }
-                        let text = match status {
-                            Some(s) => format!("{name} ({s})"),
-                            None => name,
-                        };
-                        if ui.selectable_label(self.selected == i, text).clicked() {
-                            self.selected = i;
+                        if let Some(t) = thumb {
+                            let image = egui::Image::new(&t).fit_to_exact_size(THUMBNAIL);
+                            if ui.add(image.sense(Sense::click())).clicked() {
+                                self.selected = i;
+                            }
                         }
+                        ui.vertical(|ui| {
+                            if ui.selectable_label(self.selected == i, name).clicked() {
+                                self.selected = i;
+                            }
+                            if let Some(s) = status {
+                                ui.small(s);
+                            }
+                        });
                     });
                 }
             });
         (changed && self.run.is_some()).then_some(CalibrationCommand::Recalibrate)
+    }
+
+    /// Image `i` reduced 8 × 8 → 1 for the list, made once; None when unreadable.
+    fn thumbnail(&mut self, ctx: &egui::Context, i: usize) -> Option<TextureHandle> {
+        let path = self.images.get(i)?.clone();
+        self.thumbnails
+            .entry(path.clone())
+            .or_insert_with(|| {
+                let (img, _) = read_image(&path).ok()?;
+                const F: usize = 8;
+                let (w, h) = ((img.width() / F).max(1), (img.height() / F).max(1));
+                let small = oscilens_core::imgproc::GrayImage::from_fn(w, h, |x, y| {
+                    let mut sum = 0.0;
+                    for dy in 0..F {
+                        for dx in 0..F {
+                            let (sx, sy) = (
+                                (x * F + dx).min(img.width() - 1),
+                                (y * F + dy).min(img.height() - 1),
+                            );
+                            sum += img.get(sx, sy);
+                        }
+                    }
+                    sum / (F * F) as f32
+                });
+                Some(grey_texture(
+                    ctx,
+                    &format!("thumbnail {}", path.display()),
+                    &small,
+                ))
+            })
+            .clone()
     }
 
     /// The selected image with corners, reprojections and residuals.

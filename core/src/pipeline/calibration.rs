@@ -383,3 +383,68 @@ pub fn write_synthetic_boards(
     })?;
     Ok(truth)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+    use crate::synth::boards::{BoardRenderOptions, default_camera, default_target};
+
+    #[test]
+    fn a_calibration_goes_into_a_rig_camera_of_the_same_size_only() {
+        let dir = std::env::temp_dir().join(format!("oscilens-assign-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let camera = default_camera();
+        let target = default_target();
+        let truth = write_synthetic_boards(
+            &dir,
+            &camera,
+            &target,
+            &BoardRenderOptions::default(),
+            6,
+            2,
+            &Silent,
+        )
+        .unwrap();
+        let images: Vec<PathBuf> = truth.views.iter().map(|v| dir.join(&v.image)).collect();
+        let board = Board {
+            size: target.size,
+            square_mm: target.square_mm,
+        };
+        let (cal, _) = calibrate_images(
+            &images,
+            &board,
+            &CalibrationOptions::default(),
+            "c",
+            None,
+            &Silent,
+        )
+        .unwrap();
+        let rec = crate::synth::synthesize(&crate::synth::SynthOptions::default()).unwrap();
+        let mut rig = rec.rig.clone();
+        rig.cameras[1].width = 640;
+        rig.cameras[1].height = 480;
+        rig.cameras[2].width = 800;
+        let path = dir.join("rig.json");
+        rig.write(&path).unwrap();
+        let name = rig.cameras[1].name.clone();
+        assign_to_rig(&path, &name, &cal).unwrap();
+        let back = crate::rig::Rig::read(&path).unwrap();
+        // (JSON keeps a value to its last bit or so.)
+        assert!((back.cameras[1].fx - cal.intrinsics.fx).abs() < 1e-9);
+        for (a, b) in back.cameras[1].dist.iter().zip(&cal.intrinsics.dist) {
+            assert!((a - b).abs() < 1e-15);
+        }
+        assert_eq!(
+            back.cameras[0], rig.cameras[0],
+            "the other cameras are kept"
+        );
+        let e = assign_to_rig(&path, &rig.cameras[2].name, &cal)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("800×480 px") && e.contains("640×480 px"), "{e}");
+        let e = assign_to_rig(&path, "nope", &cal).unwrap_err().to_string();
+        assert!(e.contains("no camera \"nope\""), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
