@@ -64,6 +64,105 @@ fn rendered_corners_are_found_where_they_are() {
     assert!(rms < 0.05, "RMS {rms:.4} px");
 }
 
+/// Corner RMS error (px) over 6 random views rendered with `options` through
+/// `camera`, with 180° turns of the labelling allowed (see below).
+fn corner_error(camera: Intrinsics, options: BoardRenderOptions, seed: u64) -> f64 {
+    let renderer = BoardRenderer::new(camera, (640, 480), target(), options).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut sq, mut n) = (0.0, 0);
+    for (i, pose) in renderer.random_poses(6, 40.0, &mut rng).iter().enumerate() {
+        let img = renderer.render(pose, seed + i as u64);
+        let truth = renderer.corners(pose);
+        let found = detect_chessboard(&img.view(), target().size, &ChessboardOptions::default())
+            .unwrap_or_else(|| panic!("view {i} of {options:?}: no board"));
+        let same = (found.corners[0] - truth[0]).norm() < (found.corners[0] - truth[53]).norm();
+        for (k, p) in found.corners.iter().enumerate() {
+            let t = if same { truth[k] } else { truth[53 - k] };
+            sq += (p - t).norm_squared();
+            n += 1;
+        }
+    }
+    (sq / n as f64).sqrt()
+}
+
+#[test]
+fn blurred_unevenly_lit_and_strongly_distorted_boards_are_found_accurately() {
+    let blurred = BoardRenderOptions {
+        blur_px: 2.0,
+        ..BoardRenderOptions::default()
+    };
+    let uneven = BoardRenderOptions {
+        gradient: 0.8,
+        ..BoardRenderOptions::default()
+    };
+    let mut fisheye_like = camera();
+    fisheye_like.dist = [-0.42, 0.18, 0.0, 0.0, -0.03];
+    for (name, e) in [
+        ("blur 2 px", corner_error(camera(), blurred, 11)),
+        (
+            "light 0.6x to 1.4x across",
+            corner_error(camera(), uneven, 12),
+        ),
+        (
+            "k1 = -0.42",
+            corner_error(fisheye_like, BoardRenderOptions::default(), 13),
+        ),
+    ] {
+        println!("{name}: corner RMS {e:.4} px");
+        assert!(e < 0.05, "{name}: {e:.4} px");
+    }
+}
+
+#[test]
+fn an_incomplete_or_larger_board_is_no_board() {
+    let renderer = BoardRenderer::new(
+        camera(),
+        (640, 480),
+        target(),
+        BoardRenderOptions::default(),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let pose = renderer.random_poses(1, 10.0, &mut rng)[0];
+    // Shifted until a column of inner corners leaves the image.
+    let mut shifted = pose;
+    let outside = |p: &Pose| {
+        renderer
+            .corners(p)
+            .iter()
+            .filter(|c| c.x < 0.0 || c.x > 639.0 || c.y < 0.0 || c.y > 479.0)
+            .count()
+    };
+    while outside(&shifted) < 6 {
+        shifted.translation.x += 0.01 * pose.translation.z;
+    }
+    let img = renderer.render(&shifted, 1);
+    assert!(
+        detect_chessboard(&img.view(), target().size, &ChessboardOptions::default()).is_none(),
+        "{} corners outside the image, yet a board",
+        outside(&shifted)
+    );
+    // A 10 × 7 board is not a 9 × 6 one.
+    let larger = BoardTarget {
+        size: BoardSize { cols: 10, rows: 7 },
+        ..target()
+    };
+    let renderer =
+        BoardRenderer::new(camera(), (640, 480), larger, BoardRenderOptions::default()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    for (i, pose) in renderer.random_poses(4, 30.0, &mut rng).iter().enumerate() {
+        let img = renderer.render(pose, i as u64);
+        assert!(
+            detect_chessboard(&img.view(), larger.size, &ChessboardOptions::default()).is_some(),
+            "view {i}: the 10 x 7 board itself is found"
+        );
+        assert!(
+            detect_chessboard(&img.view(), target().size, &ChessboardOptions::default()).is_none(),
+            "view {i}: a 9 x 6 board reported inside a 10 x 7 one"
+        );
+    }
+}
+
 /// One trial: `views` random views rendered at noise `noise`, detected, calibrated.
 /// Returns (error / σ) of fx, cx and k1, or None when a view had no board.
 fn trial(seed: u64, views: usize, noise: f64) -> Option<[f64; 3]> {

@@ -134,8 +134,7 @@ pub fn detect_chessboard(
         let widest = ((0.3 * d).round() as usize).clamp(MIN_FIT_RADIUS, MAX_FIT_RADIUS);
         *c = (MIN_FIT_RADIUS..=widest)
             .rev()
-            .find_map(|r| refine_saddle(&fine.view(), *c, &fits[r - MIN_FIT_RADIUS]))?
-            .p;
+            .find_map(|r| refine_saddle_lit(&fine.view(), *c, &fits[r - MIN_FIT_RADIUS]))?;
     }
     Some(board)
 }
@@ -249,6 +248,51 @@ fn refine_saddle(img: &ImageView, start: Vector2<f64>, fit: &QuadraticFit) -> Op
                 p: c,
                 edges: edge_directions(a, b, cc)?,
             });
+        }
+    }
+    None
+}
+
+/// The final sub-pixel position: the saddle fit with two more terms, x·s and y·s, where
+/// s = ±1 is the sector of the fitted saddle each sample lies in. A brightness that
+/// changes across the window (uneven light) multiplies the pattern by 1 + g·p, whose
+/// odd part g·p·s would otherwise pull the linear terms, and so the saddle, aside;
+/// with it the fixed point stays at the corner. Without a gradient the two terms
+/// vanish and this is [`refine_saddle`]'s fixed point.
+fn refine_saddle_lit(
+    img: &ImageView,
+    start: Vector2<f64>,
+    fit: &QuadraticFit,
+) -> Option<Vector2<f64>> {
+    use nalgebra::{SMatrix, SVector};
+    let r = fit.radius;
+    let mut c = start;
+    let mut values = vec![0.0f64; fit.offsets.len()];
+    for _ in 0..MAX_ITERATIONS {
+        for (v, (dx, dy)) in values.iter_mut().zip(&fit.offsets) {
+            *v = bilinear(img, c.x + dx, c.y + dy)? as f64;
+        }
+        let [a0, b0, c0, _, _] = fit.coefficients(&values);
+        let mut normal = SMatrix::<f64, 8, 8>::zeros();
+        let mut rhs = SVector::<f64, 8>::zeros();
+        for ((x, y), v) in fit.offsets.iter().zip(&values) {
+            let s = (a0 * x * x + b0 * x * y + c0 * y * y).signum();
+            let row = SVector::<f64, 8>::from([x * x, x * y, y * y, *x, *y, 1.0, x * s, y * s]);
+            normal += row * row.transpose();
+            rhs += row * *v;
+        }
+        let k = normal.cholesky()?.solve(&rhs);
+        let hessian = Matrix2::new(2.0 * k[0], k[1], k[1], 2.0 * k[2]);
+        if !(hessian.determinant() < 0.0) {
+            return None;
+        }
+        let step = -hessian.try_inverse()? * Vector2::new(k[3], k[4]);
+        c += step.map(|s| s.clamp(-1.0, 1.0));
+        if (c - start).norm() > r as f64 {
+            return None;
+        }
+        if step.norm() < 1e-3 {
+            return Some(c);
         }
     }
     None

@@ -4,7 +4,8 @@
 //! distortion. A pixel whose four corners see the same square is uniform; the others
 //! are integrated over `supersampling²` sub-pixels (their rays interpolated between
 //! the pixel's corners), so edges are anti-aliased by their exact area to that
-//! resolution. Then blur, Gaussian noise and 8-bit quantisation.
+//! resolution. Then an illumination gradient, blur, Gaussian noise and 8-bit
+//! quantisation.
 //!
 //! Frames: board points (mm) in the board's Z = 0 plane, corner (c, r) at
 //! (c·square, r·square); poses map board to camera; pixels in the convention of
@@ -42,6 +43,8 @@ pub struct BoardRenderOptions {
     pub blur_px: f64,
     /// Gaussian noise σ (grey levels).
     pub noise: f64,
+    /// Illumination change from the left to the right edge, as a fraction.
+    pub gradient: f64,
     /// Background, dark square and white grey levels.
     pub levels: [f32; 3],
 }
@@ -52,6 +55,7 @@ impl Default for BoardRenderOptions {
             supersampling: 8,
             blur_px: 0.7,
             noise: 2.0,
+            gradient: 0.0,
             levels: [100.0, 35.0, 215.0],
         }
     }
@@ -195,6 +199,15 @@ impl BoardRenderer {
                     sum / (s * s) as f32
                 };
                 img.set(x, y, value);
+            }
+        }
+        if self.options.gradient != 0.0 {
+            let g = self.options.gradient;
+            for y in 0..h {
+                for x in 0..w {
+                    let f = 1.0 + g * ((x as f64 + 0.5) / w as f64 - 0.5);
+                    img.set(x, y, img.get(x, y) * f as f32);
+                }
             }
         }
         if self.options.blur_px > 0.0 {
