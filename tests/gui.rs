@@ -560,17 +560,20 @@ fn keypoints_are_picked_proposed_along_the_epipolar_line_and_tracked() {
 
 #[test]
 fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
-    let images: Vec<PathBuf> = [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
-        .iter()
-        .map(|v| {
-            std::env::var_os("OSCILENS_DATA")
-                .map(PathBuf::from)
-                .unwrap_or_else(|| {
-                    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
-                })
-                .join(format!("opencv_stereo_chessboard/left{v:02}.jpg"))
-        })
-        .collect();
+    let sample = |side: &str| -> Vec<PathBuf> {
+        [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
+            .iter()
+            .map(|v| {
+                std::env::var_os("OSCILENS_DATA")
+                    .map(PathBuf::from)
+                    .unwrap_or_else(|| {
+                        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+                    })
+                    .join(format!("opencv_stereo_chessboard/{side}{v:02}.jpg"))
+            })
+            .collect()
+    };
+    let images = sample("left");
     let mut harness = harness();
     harness.get_by_label("Calibration").click();
     harness.run_steps(2);
@@ -601,5 +604,34 @@ fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     let image = harness.render().expect("wgpu renders headless");
     as_the_window_shows(image, true)
         .save(screenshots().join("calibration.png"))
+        .unwrap();
+    // Camera 2 and the pair.
+    harness.get_by_label("Camera 2 (stereo pair)").click();
+    harness.run_steps(2);
+    harness
+        .state_mut()
+        .calibration_right
+        .set_images(sample("right"));
+    harness.run_steps(2);
+    harness.get_by_label("Detect and calibrate").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    harness.get_by_label("Calibrate pair").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let pair = harness.state().pair.as_ref().expect("a pair run");
+    let (stereo, file) = pair.result.as_ref().expect("the pair calibrates");
+    assert_eq!(file.pairs, 12, "view 2 of camera 1 stays out of the pair");
+    assert!(
+        (stereo.baseline_mm.0 - 82.9).abs() <= 0.5,
+        "baseline {}",
+        stereo.baseline_mm.0
+    );
+    harness.get_by_label_contains("pair of 12 views");
+    harness.remove_cursor();
+    harness.run_steps(3);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("calibration_stereo.png"))
         .unwrap();
 }

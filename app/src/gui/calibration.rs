@@ -5,7 +5,8 @@
 //! click a bar to leave that view out and recalibrate; the parameter table with
 //! standard deviations and the warnings; Save writes the camera file (JSON, or
 //! OpenCV's YAML/XML by extension); "Assign to" writes the intrinsics into a camera of
-//! the session's rig.
+//! the session's rig. A second camera's panel makes a stereo pair with the first
+//! (`pair_ui`): its relative pose, baseline and rectification, saved as a stereo file.
 //! Detection and calibration run on the worker. Pixels in the core's convention.
 
 use std::collections::HashMap;
@@ -14,6 +15,8 @@ use std::path::{Path, PathBuf};
 use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
 use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, DistortionModel};
 use oscilens_core::calib::chessboard::BoardSize;
+use oscilens_core::calib::files::StereoFile;
+use oscilens_core::calib::stereo::StereoCalibration;
 use oscilens_core::imgproc::read_image;
 use oscilens_core::pipeline::calibration::{Board, Detections};
 
@@ -496,4 +499,74 @@ fn file_name(path: &Path) -> String {
         || path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     )
+}
+
+/// What the pair row asks the application to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PairCommand {
+    /// Calibrate the pair from both cameras' runs.
+    CalibratePair,
+    /// Write the stereo file.
+    SaveStereo(PathBuf),
+}
+
+/// A finished pair calibration.
+pub struct PairRun {
+    /// The relative pose and its file, or why there is none.
+    pub result: Result<(StereoCalibration, StereoFile), String>,
+}
+
+/// The row above the camera panels: which camera is shown (camera 2 makes a stereo
+/// pair with camera 1, image i of one taken with image i of the other), the pair's
+/// calibration and its figures.
+pub fn pair_ui(
+    ui: &mut Ui,
+    side: &mut usize,
+    cameras: [&CalibrationPanel; 2],
+    pair: Option<&PairRun>,
+    busy: bool,
+) -> Option<PairCommand> {
+    let mut command = None;
+    ui.horizontal(|ui| {
+        ui.selectable_value(side, 0, "Camera 1");
+        ui.selectable_value(side, 1, "Camera 2 (stereo pair)");
+        ui.separator();
+        let ready = cameras
+            .iter()
+            .all(|c| c.run.as_ref().is_some_and(|r| r.calibration.is_ok()));
+        if ui
+            .add_enabled(!busy && ready, egui::Button::new("Calibrate pair"))
+            .clicked()
+        {
+            command = Some(PairCommand::CalibratePair);
+        }
+        match pair.map(|p| &p.result) {
+            Some(Ok((s, file))) => {
+                ui.label(format!(
+                    "pair of {} views: RMS {:.4} px, baseline {:.3} ± {:.3} mm, rotation {:.3}°",
+                    file.pairs,
+                    s.rms_px,
+                    s.baseline_mm.0,
+                    s.baseline_mm.1,
+                    s.angle_rad.0.to_degrees()
+                ));
+                if ui.button("Save stereo file...").clicked()
+                    && let Some(path) = rfd::FileDialog::new()
+                        .add_filter("stereo", &["json", "yml", "yaml", "xml"])
+                        .set_file_name("stereo.json")
+                        .save_file()
+                {
+                    command = Some(PairCommand::SaveStereo(path));
+                }
+            }
+            Some(Err(e)) => {
+                ui.colored_label(ui.visuals().error_fg_color, e);
+            }
+            None if !ready => {
+                ui.label("calibrate both cameras for the pair");
+            }
+            None => {}
+        }
+    });
+    command
 }

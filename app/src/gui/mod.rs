@@ -29,7 +29,9 @@ use oscilens_core::pipeline::session::{
 };
 use oscilens_core::progress::Progress;
 
-use calibration::{CalibrationCommand, CalibrationPanel, CalibrationRun};
+use calibration::{
+    CalibrationCommand, CalibrationPanel, CalibrationRun, PairCommand, PairRun, pair_ui,
+};
 use scene::Scene;
 use time_plot::TimePlotPanel;
 use tracking::{TrackingCommand, TrackingPanel};
@@ -102,8 +104,14 @@ pub struct OscilensApp {
     pub plot: TimePlotPanel,
     /// Tracking tab state.
     pub tracking: TrackingPanel,
-    /// Calibration tab state.
+    /// Calibration tab state: camera 1.
     pub calibration: CalibrationPanel,
+    /// Calibration tab state: camera 2, which makes a stereo pair with camera 1.
+    pub calibration_right: CalibrationPanel,
+    /// Which camera the Calibration tab shows (0 or 1).
+    pub calibration_side: usize,
+    /// The pair's calibration.
+    pub pair: Option<PairRun>,
     /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
     pub renderer: Option<render3d::Renderer3d>,
     /// Frame-time log of the real window, when asked for.
@@ -148,6 +156,9 @@ impl OscilensApp {
             plot: TimePlotPanel::default(),
             tracking: TrackingPanel::default(),
             calibration: CalibrationPanel::default(),
+            calibration_right: CalibrationPanel::default(),
+            calibration_side: 0,
+            pair: None,
             renderer: None,
             frame_stats: None,
             selected: Vec::new(),
@@ -230,10 +241,66 @@ impl OscilensApp {
             .unwrap_or_default()
     }
 
-    /// Carries out what the Calibration tab asked for.
-    fn calibration_command(&mut self, ctx: &Context, command: CalibrationCommand) {
+    /// Carries out what the pair row of the Calibration tab asked for.
+    fn pair_command(&mut self, ctx: &Context, command: PairCommand) {
         use oscilens_core::pipeline::calibration as pc;
-        let panel = &self.calibration;
+        match command {
+            PairCommand::CalibratePair => {
+                let (l, r) = (&self.calibration, &self.calibration_right);
+                let (Some(rl), Some(rr)) = (&l.run, &r.run) else {
+                    return;
+                };
+                let (Ok(cl), Ok(cr)) = (&rl.calibration, &rr.calibration) else {
+                    return;
+                };
+                if rl.size != rr.size {
+                    self.log(true, "the two cameras' images differ in size");
+                    return;
+                }
+                let (cl, cr) = (cl.clone(), cr.clone());
+                let (dl, dr) = (rl.detections.clone(), rr.detections.clone());
+                let (el, er) = (rl.excluded.clone(), rr.excluded.clone());
+                let (size, board) = (rl.size, rl.board);
+                let options = oscilens_core::calib::stereo::StereoOptions {
+                    intrinsics: l.options(),
+                    ..Default::default()
+                };
+                self.start_job(ctx, "Calibrate the pair", move |_| {
+                    let input = pc::PairInput {
+                        size,
+                        board: &board,
+                        detections: (&dl, &dr),
+                        excluded: (&el, &er),
+                        calibrations: (&cl, &cr),
+                    };
+                    let result =
+                        pc::calibrate_pair(&input, &options).map_err(|e| worker::error_chain(&e));
+                    Ok(JobOutput::Pair(Box::new(PairRun { result })))
+                });
+            }
+            PairCommand::SaveStereo(path) => {
+                let Some(PairRun {
+                    result: Ok((_, file)),
+                }) = &self.pair
+                else {
+                    return;
+                };
+                match pc::save_stereo(&path, file) {
+                    Ok(()) => self.log(false, format!("saved {}", path.display())),
+                    Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+                }
+            }
+        }
+    }
+
+    /// Carries out what a camera panel of the Calibration tab asked for.
+    fn calibration_command(&mut self, ctx: &Context, side: usize, command: CalibrationCommand) {
+        use oscilens_core::pipeline::calibration as pc;
+        let panel = if side == 0 {
+            &self.calibration
+        } else {
+            &self.calibration_right
+        };
         let (board, options, excluded) = (panel.board(), panel.options(), panel.excluded());
         match command {
             CalibrationCommand::DetectAndCalibrate => {
@@ -243,13 +310,16 @@ impl OscilensApp {
                     let calibration =
                         pc::calibrate_detections(size, &detections, &board, &excluded, &options)
                             .map_err(|e| worker::error_chain(&e));
-                    Ok(JobOutput::Calibration(Box::new(CalibrationRun {
-                        size,
-                        detections,
-                        board,
-                        calibration,
-                        excluded,
-                    })))
+                    Ok(JobOutput::Calibration(
+                        side,
+                        Box::new(CalibrationRun {
+                            size,
+                            detections,
+                            board,
+                            calibration,
+                            excluded,
+                        }),
+                    ))
                 });
             }
             CalibrationCommand::Recalibrate => {
@@ -259,13 +329,16 @@ impl OscilensApp {
                     let calibration =
                         pc::calibrate_detections(size, &detections, &board, &excluded, &options)
                             .map_err(|e| worker::error_chain(&e));
-                    Ok(JobOutput::Calibration(Box::new(CalibrationRun {
-                        size,
-                        detections,
-                        board,
-                        calibration,
-                        excluded,
-                    })))
+                    Ok(JobOutput::Calibration(
+                        side,
+                        Box::new(CalibrationRun {
+                            size,
+                            detections,
+                            board,
+                            calibration,
+                            excluded,
+                        }),
+                    ))
                 });
             }
             CalibrationCommand::Save(path) => {
@@ -411,7 +484,20 @@ impl OscilensApp {
 
     fn finish_job(&mut self, result: Result<JobOutput, String>) {
         match result {
-            Ok(JobOutput::Calibration(run)) => {
+            Ok(JobOutput::Pair(pair)) => {
+                match &pair.result {
+                    Ok((s, _)) => self.log(
+                        false,
+                        format!(
+                            "pair: RMS {:.4} px, baseline {:.3} ± {:.3} mm",
+                            s.rms_px, s.baseline_mm.0, s.baseline_mm.1
+                        ),
+                    ),
+                    Err(e) => self.log(true, format!("pair calibration failed: {e}")),
+                }
+                self.pair = Some(*pair);
+            }
+            Ok(JobOutput::Calibration(side, run)) => {
                 match &run.calibration {
                     Ok(c) => self.log(
                         false,
@@ -425,7 +511,13 @@ impl OscilensApp {
                     ),
                     Err(e) => self.log(true, format!("calibration failed: {e}")),
                 }
-                self.calibration.run = Some(*run);
+                let panel = if side == 0 {
+                    &mut self.calibration
+                } else {
+                    &mut self.calibration_right
+                };
+                panel.run = Some(*run);
+                self.pair = None;
             }
             Ok(JobOutput::Points(points)) => {
                 for c in &points {
@@ -562,8 +654,25 @@ impl OscilensApp {
                     Tab::Calibration => {
                         let busy = self.busy();
                         let cameras = self.rig_camera_names();
-                        if let Some(c) = self.calibration.ui(ui, busy, &cameras) {
-                            self.calibration_command(ctx, c);
+                        let both = [&self.calibration, &self.calibration_right];
+                        if let Some(c) = pair_ui(
+                            ui,
+                            &mut self.calibration_side,
+                            both,
+                            self.pair.as_ref(),
+                            busy,
+                        ) {
+                            self.pair_command(ctx, c);
+                        }
+                        ui.separator();
+                        let side = self.calibration_side;
+                        let panel = if side == 0 {
+                            &mut self.calibration
+                        } else {
+                            &mut self.calibration_right
+                        };
+                        if let Some(c) = panel.ui(ui, busy, &cameras) {
+                            self.calibration_command(ctx, side, c);
                         }
                     }
                     tab => match self.scene.take() {

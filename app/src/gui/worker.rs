@@ -21,8 +21,10 @@ pub enum JobOutput {
     Processed(Box<Processed>),
     /// Keypoint tracks of the cameras that have picked points.
     Points(Vec<CameraPoints>),
-    /// A detection and calibration of board images.
-    Calibration(Box<super::calibration::CalibrationRun>),
+    /// A detection and calibration of board images, for camera 0 or 1 of the tab.
+    Calibration(usize, Box<super::calibration::CalibrationRun>),
+    /// A pair calibration.
+    Pair(Box<super::calibration::PairRun>),
 }
 
 /// A message from the worker.

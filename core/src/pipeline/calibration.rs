@@ -220,24 +220,72 @@ pub fn calibrate_stereo_images(
     progress.update("calibrating each camera", 0.0);
     let cal_l = calibrate_detections(size_l, &det_l, board, &[], &options.intrinsics)?;
     let cal_r = calibrate_detections(size_r, &det_r, board, &[], &options.intrinsics)?;
+    progress.update("calibrating the pair", 0.0);
+    let pair = PairInput {
+        size: size_l,
+        board,
+        detections: (&det_l, &det_r),
+        excluded: (&[], &[]),
+        calibrations: (&cal_l, &cal_r),
+    };
+    let (stereo, file) = calibrate_pair(&pair, options)?;
+    progress.update("calibrating the pair", 1.0);
+    if let Some(path) = out {
+        save_stereo(path, &file)?;
+    }
+    Ok((stereo, file))
+}
+
+/// Both cameras' detections and calibrations, for [`calibrate_pair`].
+pub struct PairInput<'a> {
+    /// Image size of both cameras (px).
+    pub size: (u32, u32),
+    /// The board.
+    pub board: &'a Board,
+    /// Left and right detections, image `i` of one taken with image `i` of the other.
+    pub detections: (&'a Detections, &'a Detections),
+    /// Images left out of each camera's calibration (and so of the pair).
+    pub excluded: (&'a [usize], &'a [usize]),
+    /// Each camera calibrated alone.
+    pub calibrations: (&'a Calibration, &'a Calibration),
+}
+
+/// The pair from the views where both cameras found the board (and neither was left
+/// out), starting from each camera's calibration; with its stereo file.
+pub fn calibrate_pair(
+    input: &PairInput,
+    options: &StereoOptions,
+) -> Result<(StereoCalibration, StereoFile), PipelineError> {
+    let (det_l, det_r) = input.detections;
+    if det_l.len() != det_r.len() {
+        return Err(PipelineError::Session {
+            what: format!(
+                "{} left and {} right images: give one right image per left image, in the same order",
+                det_l.len(),
+                det_r.len()
+            ),
+        });
+    }
+    let (cal_l, cal_r) = input.calibrations;
     let (pl, pr): (Vec<_>, Vec<_>) = det_l
         .iter()
-        .zip(&det_r)
-        .filter_map(|((_, a), (_, b))| Some((a.clone()?, b.clone()?)))
+        .zip(det_r)
+        .enumerate()
+        .filter(|(i, _)| !input.excluded.0.contains(i) && !input.excluded.1.contains(i))
+        .filter_map(|(_, ((_, a), (_, b)))| Some((a.clone()?, b.clone()?)))
         .unzip();
-    progress.update("calibrating the pair", 0.0);
+    let board = input.board;
     let points = board_points(board.size.cols, board.size.rows, board.square_mm);
     let stereo = calibrate_stereo(
         &points,
         &pl,
         &pr,
         (cal_l.intrinsics, cal_r.intrinsics),
-        size_l,
+        input.size,
         options,
     )?;
-    progress.update("calibrating the pair", 1.0);
-    let mut left_file = camera_file("left", &cal_l, &options.intrinsics, &det_l);
-    let mut right_file = camera_file("right", &cal_r, &options.intrinsics, &det_r);
+    let mut left_file = camera_file("left", cal_l, &options.intrinsics, det_l);
+    let mut right_file = camera_file("right", cal_r, &options.intrinsics, det_r);
     if options.joint {
         for (file, k) in [
             (&mut left_file, &stereo.left),
@@ -280,14 +328,17 @@ pub fn calibrate_stereo_images(
             tx_mm: rect.tx_mm,
         },
     };
-    if let Some(path) = out {
-        if opencv_files::is_opencv_path(path) {
-            opencv_files::write(path, &opencv_files::stereo_storage(&file))?;
-        } else {
-            file.write(path)?;
-        }
-    }
     Ok((stereo, file))
+}
+
+/// Writes a stereo file (OpenCV's YAML or XML for `.yml`, `.yaml`, `.xml`, else JSON).
+pub fn save_stereo(path: &Path, file: &StereoFile) -> Result<(), PipelineError> {
+    if opencv_files::is_opencv_path(path) {
+        opencv_files::write(path, &opencv_files::stereo_storage(file))?;
+    } else {
+        file.write(path)?;
+    }
+    Ok(())
 }
 
 /// One rendered view's truth.
