@@ -79,7 +79,7 @@ impl Default for ChessboardOptions {
         Self {
             blur_px: 1.5,
             min_response: 0.03,
-            max_candidates: 600,
+            max_candidates: 400,
             max_angle_rad: 0.55,
         }
     }
@@ -273,14 +273,38 @@ fn refine_saddle_lit(
             *v = bilinear(img, c.x + dx, c.y + dy)? as f64;
         }
         let [a0, b0, c0, _, _] = fit.coefficients(&values);
+        // The 6 × 6 block of the normal matrix is the window's; only the two new
+        // columns and the right-hand side depend on the samples.
         let mut normal = SMatrix::<f64, 8, 8>::zeros();
+        normal.fixed_view_mut::<6, 6>(0, 0).copy_from(&fit.gram);
         let mut rhs = SVector::<f64, 8>::zeros();
         for ((x, y), v) in fit.offsets.iter().zip(&values) {
-            let s = (a0 * x * x + b0 * x * y + c0 * y * y).signum();
-            let row = SVector::<f64, 8>::from([x * x, x * y, y * y, *x, *y, 1.0, x * s, y * s]);
-            normal += row * row.transpose();
-            rhs += row * *v;
+            let q = a0 * x * x + b0 * x * y + c0 * y * y;
+            let s = if q > 0.0 {
+                1.0
+            } else if q < 0.0 {
+                -1.0
+            } else {
+                0.0
+            };
+            let basis = [x * x, x * y, y * y, *x, *y, 1.0];
+            let (xs, ys) = (x * s, y * s);
+            for k in 0..6 {
+                normal[(k, 6)] += basis[k] * xs;
+                normal[(k, 7)] += basis[k] * ys;
+                rhs[k] += basis[k] * v;
+            }
+            normal[(6, 6)] += xs * xs;
+            normal[(6, 7)] += xs * ys;
+            normal[(7, 7)] += ys * ys;
+            rhs[6] += xs * v;
+            rhs[7] += ys * v;
         }
+        for k in 0..6 {
+            normal[(6, k)] = normal[(k, 6)];
+            normal[(7, k)] = normal[(k, 7)];
+        }
+        normal[(7, 6)] = normal[(6, 7)];
         let k = normal.cholesky()?.solve(&rhs);
         let hessian = Matrix2::new(2.0 * k[0], k[1], k[1], 2.0 * k[2]);
         if !(hessian.determinant() < 0.0) {
@@ -322,6 +346,8 @@ struct QuadraticFit {
     offsets: Vec<(f64, f64)>,
     /// Rows: a, b, c, d, e (g is not needed).
     pinv: Vec<[f64; 5]>,
+    /// DᵀD of the six basis functions x², xy, y², x, y, 1 over the window.
+    gram: nalgebra::SMatrix<f64, 6, 6>,
 }
 
 impl QuadraticFit {
@@ -334,7 +360,9 @@ impl QuadraticFit {
             let (x, y) = offsets[i];
             [x * x, x * y, y * y, x, y, 1.0][k]
         });
-        let pinv = (design.transpose() * &design)
+        let gram_d = design.transpose() * &design;
+        let gram = nalgebra::SMatrix::<f64, 6, 6>::from_fn(|i, j| gram_d[(i, j)]);
+        let pinv = gram_d
             .try_inverse()
             .expect("the quadratic design of a square window is full rank")
             * design.transpose();
@@ -345,6 +373,7 @@ impl QuadraticFit {
             radius,
             offsets,
             pinv,
+            gram,
         }
     }
 
