@@ -522,6 +522,7 @@ pub struct PairRun {
 pub fn pair_ui(
     ui: &mut Ui,
     side: &mut usize,
+    joint: &mut bool,
     cameras: [&CalibrationPanel; 2],
     pair: Option<&PairRun>,
     busy: bool,
@@ -534,6 +535,7 @@ pub fn pair_ui(
         let ready = cameras
             .iter()
             .all(|c| c.run.as_ref().is_some_and(|r| r.calibration.is_ok()));
+        ui.checkbox(joint, "refine intrinsics with the pair");
         if ui
             .add_enabled(!busy && ready, egui::Button::new("Calibrate pair"))
             .clicked()

@@ -112,6 +112,8 @@ pub struct OscilensApp {
     pub calibration_side: usize,
     /// The pair's calibration.
     pub pair: Option<PairRun>,
+    /// Refine both cameras' intrinsics with the pair.
+    pub pair_joint: bool,
     /// The 3-D view's GPU pipeline, once the window's wgpu device is known.
     pub renderer: Option<render3d::Renderer3d>,
     /// Frame-time log of the real window, when asked for.
@@ -159,6 +161,7 @@ impl OscilensApp {
             calibration_right: CalibrationPanel::default(),
             calibration_side: 0,
             pair: None,
+            pair_joint: false,
             renderer: None,
             frame_stats: None,
             selected: Vec::new(),
@@ -263,7 +266,7 @@ impl OscilensApp {
                 let (size, board) = (rl.size, rl.board);
                 let options = oscilens_core::calib::stereo::StereoOptions {
                     intrinsics: l.options(),
-                    ..Default::default()
+                    joint: self.pair_joint,
                 };
                 self.start_job(ctx, "Calibrate the pair", move |_| {
                     let input = pc::PairInput {
@@ -658,6 +661,7 @@ impl OscilensApp {
                         if let Some(c) = pair_ui(
                             ui,
                             &mut self.calibration_side,
+                            &mut self.pair_joint,
                             both,
                             self.pair.as_ref(),
                             busy,
