@@ -542,33 +542,49 @@ pub fn pair_ui(
         {
             command = Some(PairCommand::CalibratePair);
         }
-        match pair.map(|p| &p.result) {
-            Some(Ok((s, file))) => {
-                ui.label(format!(
-                    "pair of {} views: RMS {:.4} px, baseline {:.3} ± {:.3} mm, rotation {:.3}°",
-                    file.pairs,
-                    s.rms_px,
-                    s.baseline_mm.0,
-                    s.baseline_mm.1,
-                    s.angle_rad.0.to_degrees()
-                ));
-                if ui.button("Save stereo file...").clicked()
-                    && let Some(path) = rfd::FileDialog::new()
-                        .add_filter("stereo", &["json", "yml", "yaml", "xml"])
-                        .set_file_name("stereo.json")
-                        .save_file()
-                {
-                    command = Some(PairCommand::SaveStereo(path));
-                }
-            }
-            Some(Err(e)) => {
-                ui.colored_label(ui.visuals().error_fg_color, e);
-            }
-            None if !ready => {
-                ui.label("calibrate both cameras for the pair");
-            }
-            None => {}
+        let calibrated = matches!(pair.map(|p| &p.result), Some(Ok(_)));
+        if ui
+            .add_enabled(calibrated, egui::Button::new("Save stereo file..."))
+            .clicked()
+            && let Some(path) = rfd::FileDialog::new()
+                .add_filter("stereo", &["json", "yml", "yaml", "xml"])
+                .set_file_name("stereo.json")
+                .save_file()
+        {
+            command = Some(PairCommand::SaveStereo(path));
         }
     });
+    // The pair's figures on a line of their own, so that the row never widens the tab.
+    match pair.map(|p| &p.result) {
+        Some(Ok((s, file))) => {
+            let r = &s.rectification;
+            ui.label(format!(
+                "pair of {} views: RMS {:.4} px, baseline {:.3} ± {:.3} mm, rotation {:.3}° ± {:.3}°; \
+                 rectified f {:.2} px, c ({:.2}, {:.2}) px",
+                file.pairs,
+                s.rms_px,
+                s.baseline_mm.0,
+                s.baseline_mm.1,
+                s.angle_rad.0.to_degrees(),
+                s.angle_rad.1.to_degrees(),
+                r.f_px,
+                r.c_px.x,
+                r.c_px.y
+            ));
+        }
+        Some(Err(e)) => {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        None => {
+            let ready = cameras
+                .iter()
+                .all(|c| c.run.as_ref().is_some_and(|r| r.calibration.is_ok()));
+            ui.label(if ready {
+                "both cameras calibrated: Calibrate pair"
+            } else {
+                "calibrate both cameras (image i of camera 2 taken with image i of camera 1) for the pair"
+            });
+        }
+    }
     command
 }
