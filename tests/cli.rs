@@ -749,3 +749,26 @@ fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
         "must not be negative",
     );
 }
+
+#[test]
+fn events_info_reports_the_evt2_sample() {
+    let file = shared("events/prophesee_gen3_640x480.evt2.raw");
+    let out = succeeds(&["events", "info", file.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["events"], 539_481);
+    assert_eq!(s["on"], 367_855);
+    assert_eq!(s["t_first_us"], 1_317_888);
+    assert_eq!(s["t_last_us"], 1_367_888);
+    assert_eq!(
+        (s["x_min"].clone(), s["y_max"].clone()),
+        (60.into(), 475.into())
+    );
+    fails_with(
+        &[
+            "events",
+            "info",
+            shared("events/ncars_sample.dat").to_str().unwrap(),
+        ],
+        "not read yet",
+    );
+}

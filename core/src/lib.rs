@@ -12,6 +12,7 @@ pub mod bundle;
 pub mod calib;
 pub mod camera;
 pub mod evaluate;
+pub mod events;
 pub mod frames;
 pub mod geometry;
 pub mod imgproc;
