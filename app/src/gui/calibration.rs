@@ -57,6 +57,34 @@ const THUMBNAIL: Vec2 = Vec2::new(64.0, 48.0);
 /// An image on the GPU with its size (px).
 type Uploaded = (TextureHandle, (usize, usize));
 
+impl CalibrationRun {
+    /// Calibrates from `detections`, leaving out `excluded` (a failure is kept as its
+    /// message, to be shown).
+    pub fn new(
+        size: (u32, u32),
+        detections: Detections,
+        board: Board,
+        excluded: Vec<usize>,
+        options: &CalibrationOptions,
+    ) -> Self {
+        let calibration = oscilens_core::pipeline::calibration::calibrate_detections(
+            size,
+            &detections,
+            &board,
+            &excluded,
+            options,
+        )
+        .map_err(|e| super::worker::error_chain(&e));
+        Self {
+            size,
+            detections,
+            board,
+            calibration,
+            excluded,
+        }
+    }
+}
+
 /// State of the Calibration tab.
 pub struct CalibrationPanel {
     /// The board images.

@@ -310,38 +310,16 @@ impl OscilensApp {
                 let images = panel.images.clone();
                 self.start_job(ctx, "Detect boards and calibrate", move |progress| {
                     let (size, detections) = pc::detect_boards(&images, &board, progress)?;
-                    let calibration =
-                        pc::calibrate_detections(size, &detections, &board, &excluded, &options)
-                            .map_err(|e| worker::error_chain(&e));
-                    Ok(JobOutput::Calibration(
-                        side,
-                        Box::new(CalibrationRun {
-                            size,
-                            detections,
-                            board,
-                            calibration,
-                            excluded,
-                        }),
-                    ))
+                    let run = CalibrationRun::new(size, detections, board, excluded, &options);
+                    Ok(JobOutput::Calibration(side, Box::new(run)))
                 });
             }
             CalibrationCommand::Recalibrate => {
                 let Some(run) = &panel.run else { return };
                 let (size, detections) = (run.size, run.detections.clone());
                 self.start_job(ctx, "Recalibrate", move |_| {
-                    let calibration =
-                        pc::calibrate_detections(size, &detections, &board, &excluded, &options)
-                            .map_err(|e| worker::error_chain(&e));
-                    Ok(JobOutput::Calibration(
-                        side,
-                        Box::new(CalibrationRun {
-                            size,
-                            detections,
-                            board,
-                            calibration,
-                            excluded,
-                        }),
-                    ))
+                    let run = CalibrationRun::new(size, detections, board, excluded, &options);
+                    Ok(JobOutput::Calibration(side, Box::new(run)))
                 });
             }
             CalibrationCommand::Save(path) => {

@@ -199,13 +199,7 @@ pub fn calibrate_stereo_images(
     progress: &dyn Progress,
 ) -> Result<(StereoCalibration, StereoFile), PipelineError> {
     if left.len() != right.len() {
-        return Err(PipelineError::Session {
-            what: format!(
-                "{} left and {} right images: give one right image per left image, in the same order",
-                left.len(),
-                right.len()
-            ),
-        });
+        return Err(unpaired(left.len(), right.len()));
     }
     let (size_l, det_l) = detect_boards(left, board, progress)?;
     let (size_r, det_r) = detect_boards(right, board, progress)?;
@@ -236,6 +230,15 @@ pub fn calibrate_stereo_images(
     Ok((stereo, file))
 }
 
+/// The error for left and right image lists of different lengths.
+fn unpaired(left: usize, right: usize) -> PipelineError {
+    PipelineError::Session {
+        what: format!(
+            "{left} left and {right} right images: give one right image per left image, in the same order"
+        ),
+    }
+}
+
 /// Both cameras' detections and calibrations, for [`calibrate_pair`].
 pub struct PairInput<'a> {
     /// Image size of both cameras (px).
@@ -258,13 +261,7 @@ pub fn calibrate_pair(
 ) -> Result<(StereoCalibration, StereoFile), PipelineError> {
     let (det_l, det_r) = input.detections;
     if det_l.len() != det_r.len() {
-        return Err(PipelineError::Session {
-            what: format!(
-                "{} left and {} right images: give one right image per left image, in the same order",
-                det_l.len(),
-                det_r.len()
-            ),
-        });
+        return Err(unpaired(det_l.len(), det_r.len()));
     }
     let (cal_l, cal_r) = input.calibrations;
     let (pl, pr): (Vec<_>, Vec<_>) = det_l
