@@ -7,93 +7,35 @@
 //! does. The sensor size comes from a `% geometry WxH` or `% format EVT2;width=…;
 //! height=…` header line when there is one.
 
-use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
+use std::io::BufReader;
+use std::path::Path;
 
+use super::blocks::WordBlocks;
+use super::header::PercentHeader;
 use super::{Event, EventError, EventSource};
-
-/// Words read per chunk.
-const CHUNK_WORDS: usize = 65_536;
 
 /// A streaming EVT 2.0 reader.
 pub struct Evt2Reader {
-    path: PathBuf,
-    reader: BufReader<std::fs::File>,
-    /// Byte offset of the next word.
-    offset: u64,
+    words: WordBlocks,
     time_high: Option<i64>,
     geometry: Option<(u16, u16)>,
     /// Words of reserved types seen.
     pub reserved_words: u64,
     /// CD events dropped because no EVT_TIME_HIGH came before them.
     pub untimed_events: u64,
-    buffer: Vec<u8>,
 }
 
 impl Evt2Reader {
     /// Opens a file and reads its header.
     pub fn open(path: &Path) -> Result<Self, EventError> {
-        let io = |source| EventError::Io {
+        let file = std::fs::File::open(path).map_err(|source| EventError::Io {
             path: path.to_path_buf(),
             source,
-        };
-        let file = std::fs::File::open(path).map_err(io)?;
+        })?;
         let mut reader = BufReader::new(file);
-        let mut offset = 0u64;
-        let mut geometry = None;
-        let mut evt_version = None;
-        loop {
-            let peek = reader.fill_buf().map_err(io)?;
-            if peek.first() != Some(&b'%') {
-                break;
-            }
-            // A header line is short: reading one is bounded whatever the file holds.
-            let mut line = Vec::new();
-            let n = (&mut reader)
-                .take(4097)
-                .read_until(b'\n', &mut line)
-                .map_err(io)?;
-            offset += n as u64;
-            if line.len() > 4096 {
-                return Err(EventError::Format {
-                    path: path.to_path_buf(),
-                    offset,
-                    what: "a header line longer than 4096 bytes".into(),
-                });
-            }
-            let text = String::from_utf8_lossy(&line);
-            let text = text.trim_start_matches('%').trim();
-            if text == "end" {
-                break;
-            }
-            if let Some(g) = text.strip_prefix("geometry") {
-                geometry = parse_geometry(g.trim());
-            }
-            if let Some(f) = text.strip_prefix("format") {
-                let mut fields = f.trim().split(';');
-                evt_version = fields.next().map(|v| v.trim().to_string());
-                let mut w = None;
-                let mut h = None;
-                for kv in fields {
-                    if let Some((k, v)) = kv.split_once('=') {
-                        match k.trim() {
-                            "width" => w = v.trim().parse().ok(),
-                            "height" => h = v.trim().parse().ok(),
-                            _ => {}
-                        }
-                    }
-                }
-                if let (Some(w), Some(h)) = (w, h) {
-                    geometry = Some((w, h));
-                }
-            }
-            if let Some(v) = text.strip_prefix("evt") {
-                evt_version = Some(format!("EVT{}", v.trim()));
-            }
-        }
-        if let Some(v) = &evt_version
-            && !v.replace([' ', '.'], "").eq_ignore_ascii_case("evt20")
-            && !v.eq_ignore_ascii_case("evt2")
+        let header = PercentHeader::read(&mut reader, path)?;
+        if let Some(v) = header.evt_format()
+            && v != "EVT2"
         {
             return Err(EventError::Format {
                 path: path.to_path_buf(),
@@ -102,21 +44,13 @@ impl Evt2Reader {
             });
         }
         Ok(Self {
-            path: path.to_path_buf(),
-            reader,
-            offset,
+            words: WordBlocks::new(path, reader, header.bytes, 4),
             time_high: None,
-            geometry,
+            geometry: header.geometry(),
             reserved_words: 0,
             untimed_events: 0,
-            buffer: vec![0; 4 * CHUNK_WORDS],
         })
     }
-}
-
-fn parse_geometry(text: &str) -> Option<(u16, u16)> {
-    let (w, h) = text.split_once('x')?;
-    Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
 }
 
 impl EventSource for Evt2Reader {
@@ -125,32 +59,8 @@ impl EventSource for Evt2Reader {
     }
 
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
-        // Fill the buffer with whole words; a short read at the end is the end.
-        let mut filled = 0;
-        while filled < self.buffer.len() {
-            let n = self
-                .reader
-                .read(&mut self.buffer[filled..])
-                .map_err(|source| EventError::Io {
-                    path: self.path.clone(),
-                    source,
-                })?;
-            if n == 0 {
-                break;
-            }
-            filled += n;
-        }
-        if filled % 4 != 0 {
-            return Err(EventError::Format {
-                path: self.path.clone(),
-                offset: self.offset + (filled - filled % 4) as u64,
-                what: format!(
-                    "{} trailing bytes: the file ends inside a 32-bit word",
-                    filled % 4
-                ),
-            });
-        }
-        for word in self.buffer[..filled].chunks_exact(4) {
+        let (block, _) = self.words.next()?;
+        for word in block.chunks_exact(4) {
             let w = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);
             match w >> 28 {
                 0 | 1 => {
@@ -170,14 +80,14 @@ impl EventSource for Evt2Reader {
                 _ => self.reserved_words += 1,
             }
         }
-        self.offset += filled as u64;
-        Ok(filled == self.buffer.len())
+        Ok(!block.is_empty())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     fn write(words: &[u32], header: &str) -> PathBuf {
         let path = std::env::temp_dir().join(format!(
@@ -208,7 +118,7 @@ mod tests {
         let mut r = Evt2Reader::open(&path).unwrap();
         assert_eq!(r.geometry(), Some((640, 480)));
         let mut out = Vec::new();
-        assert!(!r.next_chunk(&mut out).unwrap());
+        while r.next_chunk(&mut out).unwrap() {}
         assert_eq!(
             out,
             vec![
@@ -236,7 +146,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("ends inside a 32-bit word") && e.contains("byte"),
+            e.contains("ends inside a word of 4 bytes") && e.contains("byte"),
             "{e}"
         );
         let path3 = write(&[], "% evt 3.0\n");

@@ -1,12 +1,18 @@
 //! Event-camera recordings: the event type, a streaming interface that every reader
 //! implements (events come in chunks; nothing holds a whole recording), and the
-//! summary `oscilens events info` prints. Readers: Prophesee EVT 2.0 (`evt2`).
+//! summary `oscilens events info` prints. Readers: Prophesee EVT 2.0 (`evt2`), EVT 3.0
+//! (`evt3`), DAT (`dat`) and text (`text`, which also writes).
 //!
 //! Units: timestamps in µs (i64), pixel coordinates with (0, 0) the top-left pixel.
 
+mod blocks;
+pub mod dat;
 pub mod evt2;
+pub mod evt3;
+mod header;
+pub mod text;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// One change-detection event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,6 +37,16 @@ pub enum EventError {
         path: PathBuf,
         /// What the system said.
         source: std::io::Error,
+    },
+    /// A line of a text file is not an event.
+    #[error("{path}: line {line}: expected {what}")]
+    Line {
+        /// The file.
+        path: PathBuf,
+        /// One-based line number.
+        line: u64,
+        /// What was expected.
+        what: String,
     },
     /// The bytes are not what the format says.
     #[error("{path}: at byte {offset}: {what}")]
@@ -79,22 +95,58 @@ pub struct EventInfo {
     pub y_max: Option<u16>,
 }
 
-/// Opens an event recording by its kind: Prophesee `.raw` (EVT 2.0). The other
-/// formats of the recordings issue (EVT 3.0, DAT, AEDAT 4, CSV) are named in the error
-/// until their readers land.
-pub fn open(path: &std::path::Path) -> Result<Box<dyn EventSource>, EventError> {
+/// Choices for [`open_with`] that the file itself cannot tell.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenOptions {
+    /// Column order and time unit of text files.
+    pub text: text::TextLayout,
+    /// EVT 3.0: what to do after a TIME_LOW that went backwards.
+    pub time_low: evt3::TimeLowPolicy,
+}
+
+/// Opens an event recording with the default options; see [`open_with`].
+pub fn open(path: &Path) -> Result<Box<dyn EventSource>, EventError> {
+    open_with(path, OpenOptions::default())
+}
+
+/// Opens an event recording by its kind: Prophesee `.raw` (EVT 2.0 or 3.0 as its
+/// header says; a header without a format line is EVT 2.0), Prophesee `.dat`, or text
+/// (`.csv`, `.txt`).
+pub fn open_with(path: &Path, options: OpenOptions) -> Result<Box<dyn EventSource>, EventError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase());
     match ext.as_deref() {
-        Some("raw") => Ok(Box::new(evt2::Evt2Reader::open(path)?)),
+        Some("raw") => {
+            let file = std::fs::File::open(path).map_err(|source| EventError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            let header = header::PercentHeader::read(&mut std::io::BufReader::new(file), path)?;
+            match header.evt_format().as_deref() {
+                None | Some("EVT2") => Ok(Box::new(evt2::Evt2Reader::open(path)?)),
+                Some("EVT3") => Ok(Box::new(evt3::Evt3Reader::open_with(
+                    path,
+                    options.time_low,
+                )?)),
+                Some(other) => Err(EventError::Format {
+                    path: path.to_path_buf(),
+                    offset: 0,
+                    what: format!("EVT 2.0 or EVT 3.0; the header says {other}, which is not read"),
+                }),
+            }
+        }
+        Some("dat") => Ok(Box::new(dat::DatReader::open(path)?)),
+        Some("csv" | "txt") => Ok(Box::new(text::TextReader::open(path, options.text)?)),
         other => Err(EventError::Format {
             path: path.to_path_buf(),
             offset: 0,
             what: format!(
-                "{} files are not read yet: Prophesee EVT 2.0 .raw is (EVT 3.0, DAT, AEDAT 4 and CSV come next)",
-                other.map_or("extension-less".to_string(), |e| format!(".{e}"))
+                "an event recording (.raw, .dat, .csv, .txt), not {}",
+                other.map_or("a file without extension".to_string(), |e| format!(
+                    "a .{e} file"
+                ))
             ),
         }),
     }
