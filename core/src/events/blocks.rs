@@ -36,11 +36,6 @@ impl WordBlocks {
         }
     }
 
-    /// The file being read.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The next block of whole words (empty at the end of the file) and the file offset
     /// of its first byte.
     pub fn next(&mut self) -> Result<(&[u8], u64), EventError> {

@@ -245,7 +245,7 @@ mod tests {
             0x2005,         // ADDR_X before any time: dropped
             0x8000 | 0xFFF, // TIME_HIGH 4095
             0x6000 | 10,    // TIME_LOW 10
-            0x0000 | 7,     // ADDR_Y 7
+            7,              // ADDR_Y 7
             0x2800 | 100,   // ADDR_X 100, ON
             0x3000 | 200,   // VECT_BASE_X 200, OFF
             0x4000 | 0x801, // VECT_12: bits 0 and 11
@@ -253,7 +253,7 @@ mod tests {
             0x6000 | 4,     // TIME_LOW goes back to 4
             0x2000 | 1,     // ADDR_X 1, OFF
             0x8000 | 1,     // TIME_HIGH wraps to 1
-            0x6000 | 0,
+            0x6000,         // TIME_LOW 0
             0x2000 | 2,
             0x9000, // reserved
         ];
