@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use oscilens_core::events::aedat4::{Aedat4Reader, Packet, read_data_table};
 use oscilens_core::events::dat::DatReader;
 use oscilens_core::events::evt2::Evt2Reader;
 use oscilens_core::events::evt3::{Evt3Reader, TimeLowPolicy};
@@ -105,4 +106,72 @@ fn the_ncars_dat_sample_reads_as_documented() {
         (s.x_min, s.x_max, s.y_min, s.y_max),
         (Some(0), Some(77), Some(0), Some(41))
     );
+}
+
+#[test]
+fn the_dvxplorer_aedat4_sample_reads_as_documented_with_every_stream() {
+    let path = data("dvxplorer_320x240.aedat4");
+    let mut reader = Aedat4Reader::open(&path).unwrap();
+    assert_eq!(reader.geometry(), Some((320, 240)));
+    let kinds: Vec<&str> = reader
+        .streams()
+        .iter()
+        .map(|s| s.type_identifier.as_str())
+        .collect();
+    assert_eq!(kinds, ["EVTS", "IMUS", "TRIG"]);
+    let events = read_all(&mut reader);
+    assert_eq!(events.len(), 111_954);
+    assert_eq!(events.iter().filter(|e| e.on).count(), 55_023);
+    assert_eq!(
+        events[0],
+        Event {
+            t_us: 1_605_537_493_718_345,
+            x: 154,
+            y: 204,
+            on: false
+        }
+    );
+    assert!(events.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+    let s = info(open(&path).unwrap().as_mut()).unwrap();
+    assert_eq!(
+        (s.t_first_us, s.t_last_us),
+        (Some(1_605_537_493_718_345), Some(1_605_537_494_308_262))
+    );
+    assert_eq!(
+        (s.x_min, s.x_max, s.y_min, s.y_max),
+        (Some(0), Some(319), Some(0), Some(239))
+    );
+    let imu = s.streams.iter().find(|s| s.kind == "IMUS").unwrap();
+    assert_eq!(imu.elements, 475);
+    // The file's own data table indexes the same packets the reader walked.
+    let table = read_data_table(&path)
+        .unwrap()
+        .expect("the sample has a data table");
+    for stream in &s.streams {
+        let rows: Vec<_> = table
+            .iter()
+            .filter(|r| r[1] == i64::from(stream.id))
+            .collect();
+        assert_eq!(rows.len() as u64, stream.packets, "stream {}", stream.id);
+        assert_eq!(
+            rows.iter().map(|r| r[3] as u64).sum::<u64>(),
+            stream.elements
+        );
+    }
+    // Inertial samples decode with plausible values: gravity is about 1 g.
+    let mut reader = Aedat4Reader::open(&path).unwrap();
+    let mut samples = Vec::new();
+    while let Some((_, packet)) = reader.next_packet().unwrap() {
+        if let Packet::Imu(v) = packet {
+            samples.extend(v);
+        }
+    }
+    assert_eq!(samples.len(), 475);
+    let g = samples[0]
+        .accelerometer_g
+        .iter()
+        .map(|a| a * a)
+        .sum::<f32>()
+        .sqrt();
+    assert!((g - 1.0).abs() < 0.2, "|a| = {g} g");
 }

@@ -1,7 +1,8 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`,
-//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `process`, `gui`.
+//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `process`, `gui`.
 
 mod calibrate;
+mod events;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -64,7 +65,7 @@ enum Command {
     /// Event-camera recordings.
     Events {
         #[command(subcommand)]
-        what: EventsCommand,
+        what: events::EventsCommand,
     },
     /// Calibrate one camera from images of a chessboard: intrinsics, distortion and
     /// their standard deviations, per-view RMS; writes a camera file.
@@ -102,18 +103,6 @@ enum SynthCommand {
     /// Renders views of a chessboard at random poses seen by a known camera:
     /// view_NN.png and truth.json (camera, poses, true corners).
     Boards(calibrate::SynthBoardsArgs),
-}
-
-#[derive(Debug, Subcommand)]
-enum EventsCommand {
-    /// Counts, time range and pixel range of a recording (streams the whole file).
-    Info {
-        /// The recording (Prophesee EVT 2.0 .raw).
-        file: PathBuf,
-        /// Print one JSON object.
-        #[arg(long)]
-        json: bool,
-    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -338,9 +327,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
         Command::Calibrate(a) => calibrate::run(a),
-        Command::Events {
-            what: EventsCommand::Info { file, json },
-        } => events_info(&file, json),
+        Command::Events { what } => events::run(what),
         Command::CalibrateStereo(a) => calibrate::run_stereo(a),
         Command::Process(a) => run_process(a),
         Command::Gui { session } => {
@@ -352,35 +339,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             crate::gui::run(session).context("the workbench could not start")
         }
     }
-}
-
-fn events_info(file: &std::path::Path, json: bool) -> anyhow::Result<()> {
-    let mut source = oscilens_core::events::open(file)?;
-    let s = oscilens_core::events::info(source.as_mut())?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
-        return Ok(());
-    }
-    let range = |a: Option<u16>, b: Option<u16>| match (a, b) {
-        (Some(a), Some(b)) => format!("{a}..{b}"),
-        _ => "-".into(),
-    };
-    println!(
-        "{}: {} events ({} ON, {} OFF), t {} .. {} µs, x {}, y {}, sensor {}",
-        file.display(),
-        s.events,
-        s.on,
-        s.off,
-        s.t_first_us.map_or("-".into(), |t| t.to_string()),
-        s.t_last_us.map_or("-".into(), |t| t.to_string()),
-        range(s.x_min, s.x_max),
-        range(s.y_min, s.y_max),
-        match (s.width, s.height) {
-            (Some(w), Some(h)) => format!("{w}×{h} px"),
-            _ => "size not in the file".into(),
-        }
-    );
-    Ok(())
 }
 
 fn preset(name: &str) -> anyhow::Result<Preset> {

@@ -16,6 +16,8 @@ pub(crate) struct WordBlocks {
     word_bytes: usize,
     /// Byte offset in the file of the next block.
     offset: u64,
+    /// File length (bytes).
+    len: u64,
     buffer: Vec<u8>,
 }
 
@@ -27,12 +29,23 @@ impl WordBlocks {
         offset: u64,
         word_bytes: usize,
     ) -> Self {
+        let len = reader.get_ref().metadata().map_or(0, |m| m.len());
         Self {
+            len,
             path: path.to_path_buf(),
             reader,
             word_bytes,
             offset,
             buffer: vec![0; BLOCK_BYTES / word_bytes * word_bytes],
+        }
+    }
+
+    /// The part of the file read so far, in [0, 1].
+    pub fn fraction_read(&self) -> f64 {
+        if self.len == 0 {
+            1.0
+        } else {
+            (self.offset as f64 / self.len as f64).min(1.0)
         }
     }
 

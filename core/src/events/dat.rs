@@ -103,6 +103,10 @@ impl EventSource for DatReader {
         self.geometry
     }
 
+    fn fraction_read(&self) -> f64 {
+        self.records.fraction_read()
+    }
+
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
         let (block, _) = self.records.next()?;
         let l = self.layout;

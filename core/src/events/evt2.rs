@@ -58,6 +58,10 @@ impl EventSource for Evt2Reader {
         self.geometry
     }
 
+    fn fraction_read(&self) -> f64 {
+        self.words.fraction_read()
+    }
+
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
         let (block, _) = self.words.next()?;
         for word in block.chunks_exact(4) {

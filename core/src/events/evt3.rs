@@ -125,6 +125,10 @@ impl EventSource for Evt3Reader {
         self.geometry
     }
 
+    fn fraction_read(&self) -> f64 {
+        self.words.fraction_read()
+    }
+
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
         let (block, _) = self.words.next()?;
         self.state.decode(block, out);

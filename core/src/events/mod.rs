@@ -1,14 +1,17 @@
 //! Event-camera recordings: the event type, a streaming interface that every reader
 //! implements (events come in chunks; nothing holds a whole recording), and the
 //! summary `oscilens events info` prints. Readers: Prophesee EVT 2.0 (`evt2`), EVT 3.0
-//! (`evt3`), DAT (`dat`) and text (`text`, which also writes).
+//! (`evt3`), DAT (`dat`), AEDAT 4.0 (`aedat4`, which also writes) and text (`text`,
+//! which also writes).
 //!
 //! Units: timestamps in µs (i64), pixel coordinates with (0, 0) the top-left pixel.
 
+pub mod aedat4;
 mod blocks;
 pub mod dat;
 pub mod evt2;
 pub mod evt3;
+mod flatbuf;
 mod header;
 pub mod text;
 
@@ -66,6 +69,32 @@ pub trait EventSource {
     fn geometry(&self) -> Option<(u16, u16)>;
     /// Appends the next chunk of events to `out`; false at the end of the recording.
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError>;
+    /// The file's streams with what has been read of them so far (AEDAT 4 has several;
+    /// the single-stream formats list none).
+    fn streams(&self) -> Vec<StreamSummary> {
+        Vec::new()
+    }
+    /// The part of the file read so far, in [0, 1], for progress bars.
+    fn fraction_read(&self) -> f64;
+}
+
+/// One stream of a multi-stream recording, as far as it has been read.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct StreamSummary {
+    /// The stream's id in the file.
+    pub id: i32,
+    /// Its type (`EVTS` events, `IMUS` inertial samples, `TRIG` triggers, `FRME` frames).
+    pub kind: String,
+    /// Its name in the file.
+    pub name: String,
+    /// Packets read.
+    pub packets: u64,
+    /// Elements (events, samples, triggers, frames) read.
+    pub elements: u64,
+    /// Earliest timestamp (µs).
+    pub t_first_us: Option<i64>,
+    /// Latest timestamp (µs).
+    pub t_last_us: Option<i64>,
 }
 
 /// What `oscilens events info` reports.
@@ -93,6 +122,9 @@ pub struct EventInfo {
     pub y_min: Option<u16>,
     /// Largest row seen.
     pub y_max: Option<u16>,
+    /// Every stream of the file (AEDAT 4 only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub streams: Vec<StreamSummary>,
 }
 
 /// Choices for [`open_with`] that the file itself cannot tell.
@@ -110,8 +142,8 @@ pub fn open(path: &Path) -> Result<Box<dyn EventSource>, EventError> {
 }
 
 /// Opens an event recording by its kind: Prophesee `.raw` (EVT 2.0 or 3.0 as its
-/// header says; a header without a format line is EVT 2.0), Prophesee `.dat`, or text
-/// (`.csv`, `.txt`).
+/// header says; a header without a format line is EVT 2.0), Prophesee `.dat`, iniVation
+/// `.aedat4` (its first event stream), or text (`.csv`, `.txt`).
 pub fn open_with(path: &Path, options: OpenOptions) -> Result<Box<dyn EventSource>, EventError> {
     let ext = path
         .extension()
@@ -138,12 +170,13 @@ pub fn open_with(path: &Path, options: OpenOptions) -> Result<Box<dyn EventSourc
             }
         }
         Some("dat") => Ok(Box::new(dat::DatReader::open(path)?)),
+        Some("aedat4") => Ok(Box::new(aedat4::Aedat4Reader::open(path)?)),
         Some("csv" | "txt") => Ok(Box::new(text::TextReader::open(path, options.text)?)),
         other => Err(EventError::Format {
             path: path.to_path_buf(),
             offset: 0,
             what: format!(
-                "an event recording (.raw, .dat, .csv, .txt), not {}",
+                "an event recording (.aedat4, .raw, .dat, .csv, .txt), not {}",
                 other.map_or("a file without extension".to_string(), |e| format!(
                     "a .{e} file"
                 ))
@@ -167,6 +200,7 @@ pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
         x_max: None,
         y_min: None,
         y_max: None,
+        streams: Vec::new(),
     };
     let mut chunk = Vec::new();
     loop {
@@ -187,6 +221,7 @@ pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
             s.y_max = Some(s.y_max.map_or(e.y, |v| v.max(e.y)));
         }
         if !more {
+            s.streams = source.streams();
             return Ok(s);
         }
     }

@@ -2,7 +2,7 @@
 //! separated by commas, blanks or tabs (the format of the RPG/ETH event datasets and of
 //! most scripts). The columns' order and the time unit are options; a first line that
 //! does not parse as numbers is a header and skipped; `#` starts a comment line.
-//! Polarity may be 1/0, 1/−1, true/false or ON/OFF. The writer writes `t_us,x,y,on`.
+//! Polarity may be 1/0, 1/−1, true/false or ON/OFF. [`TextWriter`] writes `t_us,x,y,on`.
 
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -65,6 +65,9 @@ pub struct TextReader {
     layout: TextLayout,
     line_number: u64,
     line: String,
+    /// Bytes read and the file's length.
+    read: u64,
+    len: u64,
 }
 
 impl TextReader {
@@ -74,8 +77,11 @@ impl TextReader {
             path: path.to_path_buf(),
             source,
         })?;
+        let len = file.metadata().map_or(0, |m| m.len());
         Ok(Self {
             path: path.to_path_buf(),
+            read: 0,
+            len,
             reader: BufReader::new(file),
             layout,
             line_number: 0,
@@ -144,6 +150,14 @@ impl EventSource for TextReader {
         None
     }
 
+    fn fraction_read(&self) -> f64 {
+        if self.len == 0 {
+            1.0
+        } else {
+            (self.read as f64 / self.len as f64).min(1.0)
+        }
+    }
+
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
         for _ in 0..CHUNK_LINES {
             self.line.clear();
@@ -157,6 +171,7 @@ impl EventSource for TextReader {
             if n == 0 {
                 return Ok(false);
             }
+            self.read += n as u64;
             self.line_number += 1;
             let text = self.line.trim();
             if text.is_empty() || text.starts_with('#') {
@@ -178,29 +193,51 @@ impl EventSource for TextReader {
     }
 }
 
-/// Writes events as `t_us,x,y,on` lines with that header.
-pub fn write_text(path: &Path, source: &mut dyn EventSource) -> Result<u64, EventError> {
-    let io = |source| EventError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut w = BufWriter::new(std::fs::File::create(path).map_err(io)?);
-    writeln!(w, "t_us,x,y,on").map_err(io)?;
-    let mut chunk = Vec::new();
-    let mut n = 0;
-    loop {
-        chunk.clear();
-        let more = source.next_chunk(&mut chunk)?;
-        for e in &chunk {
-            writeln!(w, "{},{},{},{}", e.t_us, e.x, e.y, u8::from(e.on)).map_err(io)?;
-        }
-        n += chunk.len() as u64;
-        if !more {
-            break;
-        }
+/// Writes events as `t_us,x,y,on` lines under that header.
+pub struct TextWriter {
+    path: PathBuf,
+    file: BufWriter<std::fs::File>,
+    written: u64,
+}
+
+impl TextWriter {
+    /// Creates the file and writes the header line.
+    pub fn create(path: &Path) -> Result<Self, EventError> {
+        let io = |source| EventError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut file = BufWriter::new(std::fs::File::create(path).map_err(io)?);
+        writeln!(file, "t_us,x,y,on").map_err(io)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            written: 0,
+        })
     }
-    w.flush().map_err(io)?;
-    Ok(n)
+
+    /// Appends events.
+    pub fn write(&mut self, events: &[Event]) -> Result<(), EventError> {
+        for e in events {
+            writeln!(self.file, "{},{},{},{}", e.t_us, e.x, e.y, u8::from(e.on)).map_err(
+                |source| EventError::Io {
+                    path: self.path.clone(),
+                    source,
+                },
+            )?;
+        }
+        self.written += events.len() as u64;
+        Ok(())
+    }
+
+    /// Flushes the file; returns the events written.
+    pub fn finish(mut self) -> Result<u64, EventError> {
+        self.file.flush().map_err(|source| EventError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(self.written)
+    }
 }
 
 #[cfg(test)]
@@ -235,9 +272,10 @@ mod tests {
                 ev(2_000_000, 7, 8, true)
             ]
         );
-        let mut source = TextReader::open(&path, layout).unwrap();
         let out = path.with_extension("csv");
-        assert_eq!(write_text(&out, &mut source).unwrap(), 3);
+        let mut w = TextWriter::create(&out).unwrap();
+        w.write(&read_all(&path, layout).unwrap()).unwrap();
+        assert_eq!(w.finish().unwrap(), 3);
         let back = read_all(&out, TextLayout::default()).unwrap();
         assert_eq!(back, read_all(&path, layout).unwrap());
         std::fs::write(&path, "1,2,3,1\n2,2,70000,0\n").unwrap();

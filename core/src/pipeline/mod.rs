@@ -6,6 +6,7 @@ pub mod demo;
 pub mod files;
 pub mod frames;
 mod reconstruct;
+pub mod recordings;
 mod robust;
 pub mod session;
 mod summary;
@@ -78,6 +79,9 @@ pub enum PipelineError {
     /// An OpenCV calibration file cannot be read or written.
     #[error(transparent)]
     OpenCvFile(#[from] crate::calib::opencv_files::OpenCvFileError),
+    /// An event recording cannot be read or written.
+    #[error(transparent)]
+    Events(#[from] crate::events::EventError),
     /// Images for one calibration differ in size.
     #[error("{path}: {found_w}×{found_h} px, but the first image is {w}×{h} px")]
     ImageSize {

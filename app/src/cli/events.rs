@@ -1,0 +1,160 @@
+//! `oscilens events …`: what a recording holds, and conversion between formats.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+use oscilens_core::events::aedat4::Compression;
+use oscilens_core::events::evt3::TimeLowPolicy;
+use oscilens_core::events::text::{TextLayout, TimeUnit};
+use oscilens_core::events::{self, OpenOptions};
+use oscilens_core::pipeline::recordings::{ConvertOptions, convert_events};
+
+use super::StderrProgress;
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum EventsCommand {
+    /// Counts, time range and pixel range of a recording (streams the whole file);
+    /// for AEDAT 4 every stream with its packets and elements.
+    Info {
+        /// The recording: .aedat4, Prophesee .raw (EVT 2.0/3.0) or .dat, or .csv/.txt.
+        file: PathBuf,
+        #[command(flatten)]
+        input: InputArgs,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Converts a recording to AEDAT 4.0 (.aedat4) or text (.csv: t_us,x,y,on).
+    Convert(ConvertArgs),
+}
+
+/// How to read inputs whose files do not say it.
+#[derive(Debug, Args)]
+pub(crate) struct InputArgs {
+    /// Text input: the zero-based fields of t, x, y and polarity.
+    #[arg(long, value_delimiter = ',', num_args = 4, default_values_t = [0usize, 1, 2, 3])]
+    columns: Vec<usize>,
+    /// Text input: the unit of t (s, ms, us, ns).
+    #[arg(long, default_value = "us")]
+    time_unit: TimeUnit,
+    /// EVT 3.0: keep timestamps as written even where a TIME_LOW goes back (by
+    /// default time never decreases).
+    #[arg(long)]
+    as_written: bool,
+}
+
+impl InputArgs {
+    fn options(&self) -> OpenOptions {
+        OpenOptions {
+            text: TextLayout {
+                columns: [
+                    self.columns[0],
+                    self.columns[1],
+                    self.columns[2],
+                    self.columns[3],
+                ],
+                time_unit: self.time_unit,
+            },
+            time_low: if self.as_written {
+                TimeLowPolicy::AsWritten
+            } else {
+                TimeLowPolicy::Monotonic
+            },
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct ConvertArgs {
+    /// The recording to read.
+    input: PathBuf,
+    /// The file to write: .aedat4, .csv or .txt.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    read: InputArgs,
+    /// AEDAT 4 packet compression: lz4, zstd or none.
+    #[arg(long, default_value = "lz4")]
+    compression: String,
+    /// Sensor size written to AEDAT 4, WxH (px); by default the input's.
+    #[arg(long)]
+    geometry: Option<String>,
+}
+
+pub(crate) fn run(command: EventsCommand) -> anyhow::Result<()> {
+    match command {
+        EventsCommand::Info { file, input, json } => info(&file, &input, json),
+        EventsCommand::Convert(a) => convert(a),
+    }
+}
+
+fn convert(a: ConvertArgs) -> anyhow::Result<()> {
+    let compression = match a.compression.to_ascii_lowercase().as_str() {
+        "lz4" => Compression::Lz4,
+        "zstd" => Compression::Zstd,
+        "none" => Compression::None,
+        other => anyhow::bail!("--compression {other:?}: one of lz4, zstd, none"),
+    };
+    let geometry =
+        match &a.geometry {
+            None => None,
+            Some(g) => {
+                let parsed = g
+                    .split_once(['x', 'X'])
+                    .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
+                Some(parsed.ok_or_else(|| {
+                    anyhow::anyhow!("--geometry {g:?}: expected WxH, e.g. 640x480")
+                })?)
+            }
+        };
+    let options = ConvertOptions {
+        open: a.read.options(),
+        compression,
+        geometry,
+    };
+    let n = convert_events(&a.input, &a.out, options, &StderrProgress::new())?;
+    println!("{}: {n} events written", a.out.display());
+    Ok(())
+}
+
+fn info(file: &std::path::Path, input: &InputArgs, json: bool) -> anyhow::Result<()> {
+    let mut source = events::open_with(file, input.options())?;
+    let s = events::info(source.as_mut())?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(());
+    }
+    let range = |a: Option<u16>, b: Option<u16>| match (a, b) {
+        (Some(a), Some(b)) => format!("{a}..{b}"),
+        _ => "-".into(),
+    };
+    let time = |t: Option<i64>| t.map_or("-".into(), |t| t.to_string());
+    println!(
+        "{}: {} events ({} ON, {} OFF), t {} .. {} µs, x {}, y {}, sensor {}",
+        file.display(),
+        s.events,
+        s.on,
+        s.off,
+        time(s.t_first_us),
+        time(s.t_last_us),
+        range(s.x_min, s.x_max),
+        range(s.y_min, s.y_max),
+        match (s.width, s.height) {
+            (Some(w), Some(h)) => format!("{w}×{h} px"),
+            _ => "size not in the file".into(),
+        }
+    );
+    for st in &s.streams {
+        println!(
+            "  stream {} {} ({}): {} packets, {} elements, t {} .. {} µs",
+            st.id,
+            st.kind,
+            st.name,
+            st.packets,
+            st.elements,
+            time(st.t_first_us),
+            time(st.t_last_us)
+        );
+    }
+    Ok(())
+}

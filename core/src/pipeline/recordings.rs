@@ -1,0 +1,155 @@
+//! Recordings in and out: converting event recordings between formats (any reader to
+//! AEDAT 4.0 or CSV), shared by `oscilens events convert` and the Recordings panel.
+
+use std::path::Path;
+
+use super::PipelineError;
+use crate::events::aedat4::{Aedat4Writer, Compression};
+use crate::events::text::TextWriter;
+use crate::events::{self, Event, EventError, EventSource, OpenOptions};
+use crate::progress::Progress;
+
+/// Choices for [`convert_events`].
+#[derive(Debug, Clone, Copy)]
+pub struct ConvertOptions {
+    /// How the reader interprets the input.
+    pub open: OpenOptions,
+    /// AEDAT 4 packet compression.
+    pub compression: Compression,
+    /// Sensor size written to AEDAT 4 (px); by default the input's, or the smallest
+    /// that holds every event (which takes one more pass over the input).
+    pub geometry: Option<(u16, u16)>,
+}
+
+impl Default for ConvertOptions {
+    fn default() -> Self {
+        Self {
+            open: OpenOptions::default(),
+            compression: Compression::Lz4,
+            geometry: None,
+        }
+    }
+}
+
+/// Where converted events go.
+enum Sink {
+    Aedat4(Aedat4Writer),
+    Text(TextWriter),
+}
+
+impl Sink {
+    fn write(&mut self, events: &[Event]) -> Result<(), EventError> {
+        match self {
+            Self::Aedat4(w) => w.write(events),
+            Self::Text(w) => w.write(events),
+        }
+    }
+
+    fn finish(self) -> Result<u64, EventError> {
+        match self {
+            Self::Aedat4(w) => w.finish(),
+            Self::Text(w) => w.finish(),
+        }
+    }
+}
+
+/// Converts the event recording `input` into `output` (`.aedat4`, or `.csv`/`.txt`
+/// with `t_us,x,y,on` lines); returns the events written.
+pub fn convert_events(
+    input: &Path,
+    output: &Path,
+    options: ConvertOptions,
+    progress: &dyn Progress,
+) -> Result<u64, PipelineError> {
+    let ext = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let mut source = events::open_with(input, options.open)?;
+    let mut sink = match ext.as_deref() {
+        Some("aedat4") => {
+            let (w, h) = match options.geometry.or(source.geometry()) {
+                Some(g) => g,
+                None => {
+                    let s = events::info(source.as_mut())?;
+                    source = events::open_with(input, options.open)?;
+                    (
+                        s.x_max.map_or(1, |x| x.saturating_add(1)),
+                        s.y_max.map_or(1, |y| y.saturating_add(1)),
+                    )
+                }
+            };
+            Sink::Aedat4(Aedat4Writer::create(output, w, h, options.compression)?)
+        }
+        Some("csv" | "txt") => Sink::Text(TextWriter::create(output)?),
+        _ => {
+            return Err(PipelineError::Session {
+                what: format!(
+                    "{}: the output of a conversion is .aedat4, .csv or .txt",
+                    output.display()
+                ),
+            });
+        }
+    };
+    pump(source.as_mut(), progress, "converting events", |chunk| {
+        sink.write(chunk)
+    })?;
+    Ok(sink.finish()?)
+}
+
+/// Streams every chunk of `source` into `each`, reporting progress and stopping when
+/// cancelled.
+pub fn pump(
+    source: &mut dyn EventSource,
+    progress: &dyn Progress,
+    stage: &str,
+    mut each: impl FnMut(&[Event]) -> Result<(), EventError>,
+) -> Result<(), PipelineError> {
+    let mut chunk = Vec::new();
+    loop {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        chunk.clear();
+        let more = source.next_chunk(&mut chunk)?;
+        each(&chunk)?;
+        progress.update(stage, source.fraction_read());
+        if !more {
+            return Ok(());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+
+    #[test]
+    fn a_text_recording_converts_to_aedat4_and_back_unchanged() {
+        let dir = std::env::temp_dir().join(format!("oscilens-convert-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("in.csv");
+        let lines: String = (0..20_000)
+            .map(|i| format!("{},{},{},{}\n", 1000 + i * 3, i % 97, i % 61, i % 2))
+            .collect();
+        std::fs::write(&csv, format!("t,x,y,p\n{lines}")).unwrap();
+        let aedat = dir.join("out.aedat4");
+        let n = convert_events(&csv, &aedat, ConvertOptions::default(), &Silent).unwrap();
+        assert_eq!(n, 20_000);
+        let reader = events::open(&aedat).unwrap();
+        assert_eq!(reader.geometry(), Some((97, 61)));
+        let back = dir.join("back.csv");
+        convert_events(&aedat, &back, ConvertOptions::default(), &Silent).unwrap();
+        let text = std::fs::read_to_string(&back).unwrap();
+        assert_eq!(
+            text.lines().skip(1).collect::<Vec<_>>(),
+            lines.lines().collect::<Vec<_>>()
+        );
+        let e = convert_events(&csv, &dir.join("x.png"), ConvertOptions::default(), &Silent)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.png") && e.contains(".aedat4"), "{e}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
