@@ -180,6 +180,12 @@ pub struct Aedat4Reader {
     summaries: Vec<StreamSummary>,
     /// Decoded packets not handed out yet, in file order.
     queue: std::collections::VecDeque<(i32, Packet)>,
+    /// The compressed bodies of the batch being read, back to back.
+    raw: Vec<u8>,
+    /// Per packet of the batch: stream id, file offset of the body, range in `raw`.
+    spans: Vec<(i32, u64, std::ops::Range<usize>)>,
+    /// Per packet of the batch: a reused buffer and the length decompressed into it.
+    plain: Vec<(Vec<u8>, usize)>,
 }
 
 impl Aedat4Reader {
@@ -257,6 +263,9 @@ impl Aedat4Reader {
             event_stream,
             summaries,
             queue: Default::default(),
+            raw: Vec::new(),
+            spans: Vec::new(),
+            plain: Vec::new(),
         })
     }
 
@@ -287,24 +296,45 @@ impl Aedat4Reader {
 
     /// The next packet of any stream with its stream id; None at the end.
     pub fn next_packet(&mut self) -> Result<Option<(i32, Packet)>, EventError> {
-        if self.queue.is_empty() {
-            self.read_batch()?;
+        if self.queue.is_empty() && self.read_batch()? {
+            for i in 0..self.spans.len() {
+                let (id, at, _) = self.spans[i].clone();
+                let (buf, len) = &self.plain[i];
+                let packet = decode_packet(&buf[..*len]).map_err(|what| self.format(at, what))?;
+                self.summarise(id, packet.elements(), packet.time_range());
+                self.queue.push_back((id, packet));
+            }
         }
         Ok(self.queue.pop_front())
     }
 
-    /// Reads packets up to [`BATCH_BYTES`], decodes them in parallel and queues them.
-    fn read_batch(&mut self) -> Result<(), EventError> {
-        let mut raw: Vec<(i32, u64, Vec<u8>)> = Vec::new();
-        let mut bytes = 0;
-        while bytes < BATCH_BYTES && self.offset < self.end {
-            let format = |offset: u64, what: String| EventError::Format {
-                path: self.path.clone(),
-                offset,
-                what,
-            };
+    fn format(&self, offset: u64, what: String) -> EventError {
+        EventError::Format {
+            path: self.path.clone(),
+            offset,
+            what,
+        }
+    }
+
+    fn summarise(&mut self, id: i32, elements: u64, range: Option<(i64, i64)>) {
+        if let Some(s) = self.summaries.iter_mut().find(|s| s.id == id) {
+            s.packets += 1;
+            s.elements += elements;
+            if let Some((a, b)) = range {
+                s.t_first_us = Some(s.t_first_us.map_or(a, |t| t.min(a)));
+                s.t_last_us = Some(s.t_last_us.map_or(b, |t| t.max(b)));
+            }
+        }
+    }
+
+    /// Reads the packets of the next batch (up to [`BATCH_BYTES`] compressed) and
+    /// decompresses them on all cores into `plain`; false at the end of the packets.
+    fn read_batch(&mut self) -> Result<bool, EventError> {
+        self.raw.clear();
+        self.spans.clear();
+        while self.raw.len() < BATCH_BYTES && self.offset < self.end {
             if self.end - self.offset < 8 {
-                return Err(format(self.offset, "an 8-byte packet header".into()));
+                return Err(self.format(self.offset, "an 8-byte packet header".into()));
             }
             let mut head = [0u8; 8];
             self.file
@@ -317,50 +347,44 @@ impl Aedat4Reader {
             let size = i32::from_le_bytes(head[4..].try_into().unwrap());
             let body_at = self.offset + 8;
             if size < 0 || size as usize > MAX_PACKET || body_at + size as u64 > self.end {
-                return Err(format(
+                let remaining = self.end - body_at;
+                return Err(self.format(
                     self.offset + 4,
                     format!(
-                        "a packet size within the file's {} remaining bytes, not {size}",
-                        self.end - body_at
+                        "a packet size within the file's {remaining} remaining bytes, not {size}"
                     ),
                 ));
             }
-            let mut body = vec![0u8; size as usize];
+            let start = self.raw.len();
+            self.raw.resize(start + size as usize, 0);
             self.file
-                .read_exact(&mut body)
+                .read_exact(&mut self.raw[start..])
                 .map_err(|source| EventError::Io {
                     path: self.path.clone(),
                     source,
                 })?;
             self.offset = body_at + size as u64;
-            bytes += size as usize;
-            raw.push((id, body_at, body));
+            self.spans.push((id, body_at, start..self.raw.len()));
+        }
+        if self.plain.len() < self.spans.len() {
+            self.plain.resize_with(self.spans.len(), Default::default);
         }
         let compression = self.compression;
-        let decoded: Vec<Result<(i32, Packet), (u64, String)>> = raw
-            .into_par_iter()
-            .map(|(id, at, body)| {
-                let plain = decompress(compression, &body).map_err(|w| (at, w))?;
-                decode_packet(&plain).map(|p| (id, p)).map_err(|w| (at, w))
+        let raw = &self.raw;
+        let failed = self
+            .spans
+            .par_iter()
+            .zip(self.plain.par_iter_mut())
+            .map(|((_, at, range), (buf, len))| {
+                *len =
+                    decompress_into(compression, &raw[range.clone()], buf).map_err(|w| (*at, w))?;
+                Ok(())
             })
-            .collect();
-        for d in decoded {
-            let (id, packet) = d.map_err(|(offset, what)| EventError::Format {
-                path: self.path.clone(),
-                offset,
-                what,
-            })?;
-            if let Some(s) = self.summaries.iter_mut().find(|s| s.id == id) {
-                s.packets += 1;
-                s.elements += packet.elements();
-                if let Some((a, b)) = packet.time_range() {
-                    s.t_first_us = Some(s.t_first_us.map_or(a, |t| t.min(a)));
-                    s.t_last_us = Some(s.t_last_us.map_or(b, |t| t.max(b)));
-                }
-            }
-            self.queue.push_back((id, packet));
+            .find_map_first(|r: Result<(), (u64, String)>| r.err());
+        if let Some((at, what)) = failed {
+            return Err(self.format(at, what));
         }
-        Ok(())
+        Ok(!self.spans.is_empty())
     }
 }
 
@@ -374,22 +398,62 @@ impl EventSource for Aedat4Reader {
     }
 
     fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
-        if self.queue.is_empty() {
-            self.read_batch()?;
-        }
-        if self.queue.is_empty() {
-            return Ok(false);
-        }
-        while let Some((id, packet)) = self.queue.pop_front() {
-            if let Packet::Events(events) = packet
-                && Some(id) == self.event_stream
-            {
-                if out.is_empty() {
-                    *out = events;
-                } else {
+        // Packets already queued by `next_packet` come first.
+        if !self.queue.is_empty() {
+            while let Some((id, packet)) = self.queue.pop_front() {
+                if let Packet::Events(events) = packet
+                    && Some(id) == self.event_stream
+                {
                     out.extend_from_slice(&events);
                 }
             }
+            return Ok(true);
+        }
+        if !self.read_batch()? {
+            return Ok(false);
+        }
+        // The selected stream's events are decoded in parallel straight into `out`;
+        // the other packets only count towards their stream's summary.
+        let mut wanted = Vec::new();
+        let mut total = 0;
+        for i in 0..self.spans.len() {
+            let (id, at, _) = self.spans[i].clone();
+            let (buf, len) = &self.plain[i];
+            let buf = &buf[..*len];
+            if Some(id) == self.event_stream && buf.get(8..12) == Some(b"EVTS") {
+                let (first, n) = event_vector(buf).map_err(|w| self.format(at, w))?;
+                wanted.push((i, at, first, n));
+                total += n;
+            } else {
+                let packet = decode_packet(buf).map_err(|what| self.format(at, what))?;
+                self.summarise(id, packet.elements(), packet.time_range());
+            }
+        }
+        // Every slot of the reserved tail is written before the length covers it.
+        let old = out.len();
+        out.reserve(total);
+        let mut slices = Vec::with_capacity(wanted.len());
+        let mut rest = &mut out.spare_capacity_mut()[..total];
+        for &(i, at, first, n) in &wanted {
+            let (head, tail) = rest.split_at_mut(n);
+            slices.push((i, at, first, head));
+            rest = tail;
+        }
+        let plain = &self.plain;
+        let decoded: Vec<Result<TimeRange, (u64, String)>> = slices
+            .into_par_iter()
+            .map(|(i, at, first, into)| {
+                let body = &plain[i].0[4..plain[i].1];
+                decode_events(&body[first..first + 16 * into.len()], into).map_err(|w| (at, w))
+            })
+            .collect();
+        // SAFETY: `decode_events` wrote all `n` slots of each packet's slice (its input
+        // holds exactly 16·n bytes), and the slices tile the first `total` spare slots.
+        unsafe { out.set_len(old + total) };
+        let id = self.event_stream.unwrap_or_default();
+        for (d, &(_, _, _, n)) in decoded.into_iter().zip(&wanted) {
+            let range = d.map_err(|(at, what)| self.format(at, what))?;
+            self.summarise(id, n as u64, range);
         }
         Ok(true)
     }
@@ -407,25 +471,73 @@ impl EventSource for Aedat4Reader {
     }
 }
 
-/// Decompresses one packet body, refusing more than [`MAX_PACKET`] bytes of output.
-fn decompress(compression: Compression, body: &[u8]) -> Result<Vec<u8>, String> {
-    let mut out = Vec::with_capacity(body.len() * 4);
-    let limit = MAX_PACKET as u64 + 1;
-    let result = match compression {
-        Compression::None => return Ok(body.to_vec()),
-        Compression::Lz4 => lz4_flex::frame::FrameDecoder::new(body)
-            .take(limit)
-            .read_to_end(&mut out),
-        Compression::Zstd => zstd::stream::read::Decoder::with_buffer(body)
-            .and_then(|d| d.take(limit).read_to_end(&mut out)),
-    };
-    result.map_err(|e| format!("a {compression:?} packet body that decompresses: {e}"))?;
-    if out.len() > MAX_PACKET {
-        return Err(format!(
-            "a packet of at most {MAX_PACKET} bytes once decompressed"
-        ));
+/// Decompresses one packet body into `buf` (reused between packets); returns the
+/// decompressed length, refusing more than [`MAX_PACKET`] bytes.
+fn decompress_into(
+    compression: Compression,
+    body: &[u8],
+    buf: &mut Vec<u8>,
+) -> Result<usize, String> {
+    let too_big = || format!("a packet of at most {MAX_PACKET} bytes once decompressed");
+    match compression {
+        Compression::None => {
+            buf.clear();
+            buf.extend_from_slice(body);
+            Ok(buf.len())
+        }
+        Compression::Lz4 => super::lz4_frame::decode(body, buf, MAX_PACKET)
+            .map_err(|e| format!("an LZ4 packet body that decompresses: {e}")),
+        Compression::Zstd => {
+            buf.clear();
+            zstd::stream::read::Decoder::with_buffer(body)
+                .and_then(|d| d.take(MAX_PACKET as u64 + 1).read_to_end(buf))
+                .map_err(|e| format!("a zstd packet body that decompresses: {e}"))?;
+            if buf.len() > MAX_PACKET {
+                return Err(too_big());
+            }
+            Ok(buf.len())
+        }
     }
-    Ok(out)
+}
+
+/// The position (in the buffer after its size prefix) and length of an `EVTS` packet's
+/// event vector.
+fn event_vector(buf: &[u8]) -> Result<(usize, usize), String> {
+    let root = flatbuf::root(buf, b"EVTS")?;
+    root.vector(0, 16)
+        .ok_or_else(|| "a well-formed EVTS packet (event vector)".to_string())
+}
+
+/// The first and last timestamp of a packet (µs), None when it is empty.
+type TimeRange = Option<(i64, i64)>;
+
+/// Decodes 16-byte event structs into `into` (as many as it holds); returns their
+/// time range.
+fn decode_events(
+    bytes: &[u8],
+    into: &mut [std::mem::MaybeUninit<Event>],
+) -> Result<TimeRange, String> {
+    assert_eq!(bytes.len(), 16 * into.len(), "one 16-byte struct per slot");
+    let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+    let mut negative = false;
+    for (e, slot) in bytes.chunks_exact(16).zip(into.iter_mut()) {
+        let t_us = i64::from_le_bytes(e[..8].try_into().unwrap());
+        let x = i16::from_le_bytes([e[8], e[9]]);
+        let y = i16::from_le_bytes([e[10], e[11]]);
+        negative |= (x | y) < 0;
+        lo = lo.min(t_us);
+        hi = hi.max(t_us);
+        slot.write(Event {
+            t_us,
+            x: x as u16,
+            y: y as u16,
+            on: e[12] != 0,
+        });
+    }
+    if negative {
+        return Err("non-negative event coordinates".to_string());
+    }
+    Ok((!into.is_empty()).then_some((lo, hi)))
 }
 
 /// Decodes a decompressed packet by its FlatBuffer identifier.
@@ -442,21 +554,13 @@ fn decode_packet(buf: &[u8]) -> Result<Packet, String> {
     match &id {
         b"EVTS" => {
             let (first, n) = root.vector(0, 16).ok_or_else(|| bad("event vector"))?;
-            let body = &buf[4..];
             let mut events = Vec::with_capacity(n);
-            for e in body[first..first + 16 * n].chunks_exact(16) {
-                let x = i16::from_le_bytes([e[8], e[9]]);
-                let y = i16::from_le_bytes([e[10], e[11]]);
-                if x < 0 || y < 0 {
-                    return Err(format!("non-negative event coordinates, found ({x}, {y})"));
-                }
-                events.push(Event {
-                    t_us: i64::from_le_bytes(e[..8].try_into().unwrap()),
-                    x: x as u16,
-                    y: y as u16,
-                    on: e[12] != 0,
-                });
-            }
+            decode_events(
+                &buf[4 + first..4 + first + 16 * n],
+                &mut events.spare_capacity_mut()[..n],
+            )?;
+            // SAFETY: `decode_events` wrote the n slots (its input holds 16·n bytes).
+            unsafe { events.set_len(n) };
             Ok(Packet::Events(events))
         }
         b"IMUS" => {
@@ -491,7 +595,7 @@ fn decode_packet(buf: &[u8]) -> Result<Packet, String> {
             }
             Ok(Packet::Triggers(triggers))
         }
-        b"FRME" => decode_frame(&root, buf).map_err(|w| bad(w)),
+        b"FRME" => decode_frame(&root, buf).map_err(bad),
         _ => Ok(Packet::Other(String::from_utf8_lossy(&id).into_owned())),
     }
 }
@@ -818,7 +922,9 @@ pub fn read_data_table(path: &Path) -> Result<Option<Vec<[i64; 6]>>, EventError>
         offset: reader.end,
         what,
     };
-    let plain = decompress(reader.compression, &body).map_err(format)?;
+    let mut plain = Vec::new();
+    let len = decompress_into(reader.compression, &body, &mut plain).map_err(format)?;
+    plain.truncate(len);
     let root = flatbuf::root(&plain, b"FTAB").map_err(|w| format(format!("a data table: {w}")))?;
     let bad = || format("a well-formed data table".into());
     let (first, n) = root.vector(0, 4).ok_or_else(bad)?;

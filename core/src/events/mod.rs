@@ -13,12 +13,13 @@ pub mod evt2;
 pub mod evt3;
 mod flatbuf;
 mod header;
+mod lz4_frame;
 pub mod text;
 
 use std::path::{Path, PathBuf};
 
 /// One change-detection event.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Event {
     /// Timestamp (µs).
     pub t_us: i64,
