@@ -767,8 +767,92 @@ fn events_info_reports_the_evt2_sample() {
         &[
             "events",
             "info",
-            shared("events/ncars_sample.dat").to_str().unwrap(),
+            shared("pyidi/data_showcase.cih").to_str().unwrap(),
         ],
-        "not read yet",
+        "an event recording (.aedat4, .raw, .dat, .csv, .txt), not a .cih file",
+    );
+}
+
+#[test]
+fn events_convert_writes_aedat4_that_reads_back_with_every_stream_listed() {
+    let dir = temp_dir("events-convert");
+    let out = dir.join("evt3.aedat4");
+    let file = shared("events/prophesee_gen4_1280x720.evt3.raw");
+    succeeds(&[
+        "events",
+        "convert",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--compression",
+        "zstd",
+    ]);
+    let info = succeeds(&["events", "info", out.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(
+        (s["events"].clone(), s["on"].clone()),
+        (219_596.into(), 115_532.into())
+    );
+    assert_eq!(
+        (s["width"].clone(), s["height"].clone()),
+        (1280.into(), 720.into())
+    );
+    assert_eq!(s["streams"][0]["kind"], "EVTS");
+    fails_with(
+        &[
+            "events",
+            "convert",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--compression",
+            "gzip",
+        ],
+        "one of lz4, zstd, none",
+    );
+}
+
+#[test]
+fn video_info_and_export_read_the_photron_showcase() {
+    let file = shared("pyidi/data_showcase.cih");
+    let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (
+            s["frames"].clone(),
+            s["width"].clone(),
+            s["height"].clone(),
+            s["bit_depth"].clone()
+        ),
+        (75.into(), 640.into(), 40.into(), 8.into())
+    );
+    assert_eq!(
+        (s["fps"].as_f64(), s["duration_s"].as_f64()),
+        (Some(150.0), Some(0.5))
+    );
+    let dir = temp_dir("video-export");
+    succeeds(&[
+        "video",
+        "export",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--range",
+        "70..",
+    ]);
+    let written: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert_eq!(written.len(), 5);
+    assert!(dir.join("frame_000074.png").is_file());
+    fails_with(
+        &[
+            "video",
+            "export",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--range",
+            "9..3",
+        ],
+        "expected A..B",
     );
 }

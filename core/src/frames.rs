@@ -1,6 +1,7 @@
-//! Frame sources: one interface for every recording the trackers read, so that image
-//! folders now and video files later plug in the same way. A source reads one frame
-//! at a time; nothing holds a whole recording in memory.
+//! Frame sources: one interface for every recording the trackers read — image folders
+//! here, the video files in [`crate::video`] — with random access to any frame, the
+//! bit depth, the frame rate and each frame's time. A source reads one frame at a
+//! time; nothing holds a whole recording in memory.
 
 use std::path::{Path, PathBuf};
 
@@ -19,7 +20,7 @@ pub enum FrameError {
     },
     /// No frame files in the folder.
     #[error(
-        "{path}: no .png, .tif, .jpg or .bmp frames found (video files come with the recordings issue)"
+        "{path}: no .png, .tif, .jpg or .bmp frames found (video files: .cih/.cihx/.mraw, .cine)"
     )]
     Empty {
         /// The folder.
@@ -42,6 +43,24 @@ pub enum FrameError {
         /// The first frame's size.
         h: usize,
     },
+    /// A video file's bytes are not what its format says.
+    #[error("{path}: at byte {offset}: expected {what}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// Where.
+        offset: u64,
+        /// What was expected.
+        what: String,
+    },
+    /// A header field is missing or out of range.
+    #[error("{path}: {what}")]
+    Header {
+        /// The header file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
     /// A frame index past the end.
     #[error("frame {index} of a recording of {frames} frames")]
     Index {
@@ -58,8 +77,85 @@ pub trait FrameSource: Send {
     fn frames(&self) -> usize;
     /// Width and height (px).
     fn size(&self) -> (usize, usize);
-    /// Frame `index` as grey levels.
+    /// Frame `index` as grey levels (the stored values: 0–255, 0–1023, 0–4095, …).
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError>;
+    /// Bits per stored sample (8, 10, 12, 16).
+    fn bit_depth(&self) -> u8;
+    /// Stored frames per second, when the recording says.
+    fn fps(&self) -> Option<f64> {
+        None
+    }
+    /// Time of frame `index` (s) from the recording's start, when known.
+    fn frame_time_s(&self, index: usize) -> Option<f64> {
+        self.fps().map(|f| index as f64 / f)
+    }
+}
+
+impl<T: FrameSource + ?Sized> FrameSource for Box<T> {
+    fn frames(&self) -> usize {
+        (**self).frames()
+    }
+    fn size(&self) -> (usize, usize) {
+        (**self).size()
+    }
+    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
+        (**self).read(index)
+    }
+    fn bit_depth(&self) -> u8 {
+        (**self).bit_depth()
+    }
+    fn fps(&self) -> Option<f64> {
+        (**self).fps()
+    }
+    fn frame_time_s(&self, index: usize) -> Option<f64> {
+        (**self).frame_time_s(index)
+    }
+}
+
+/// What `oscilens video info` reports.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct VideoInfo {
+    /// Number of frames.
+    pub frames: usize,
+    /// Width (px).
+    pub width: usize,
+    /// Height (px).
+    pub height: usize,
+    /// Bits per stored sample.
+    pub bit_depth: u8,
+    /// Stored frames per second, when known.
+    pub fps: Option<f64>,
+    /// Frames ÷ frame rate (s), when known.
+    pub duration_s: Option<f64>,
+}
+
+/// The summary of a frame source.
+pub fn info(source: &dyn FrameSource) -> VideoInfo {
+    let (width, height) = source.size();
+    VideoInfo {
+        frames: source.frames(),
+        width,
+        height,
+        bit_depth: source.bit_depth(),
+        fps: source.fps(),
+        duration_s: source.fps().map(|f| source.frames() as f64 / f),
+    }
+}
+
+/// Opens a recording of frames by its kind: a folder of images or one image, Photron
+/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`.
+pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("cih" | "cihx" | "mraw") if path.is_file() => {
+            Ok(Box::new(crate::video::photron::PhotronReader::open(path)?))
+        }
+        Some("cine") if path.is_file() => Ok(Box::new(crate::video::cine::CineReader::open(path)?)),
+        _ => Ok(Box::new(ImageFolder::open(path)?)),
+    }
 }
 
 /// A folder of PNG, TIFF (8 or 16 bit), JPEG or BMP frames, in natural order of their names
@@ -68,15 +164,17 @@ pub trait FrameSource: Send {
 pub struct ImageFolder {
     files: Vec<PathBuf>,
     size: (usize, usize),
+    bits: u8,
 }
 
 impl ImageFolder {
     /// Lists the folder (or takes the one file) and reads the first frame's size.
     pub fn open(dir: &Path) -> Result<Self, FrameError> {
         if dir.is_file() {
-            let (first, _) = read_image(dir)?;
+            let (first, depth) = read_image(dir)?;
             return Ok(Self {
                 size: (first.width(), first.height()),
+                bits: depth_bits(depth),
                 files: vec![dir.to_path_buf()],
             });
         }
@@ -99,15 +197,27 @@ impl ImageFolder {
             });
         }
         files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
-        let (first, _) = read_image(&files[0])?;
+        let (first, depth) = read_image(&files[0])?;
         Ok(Self {
             size: (first.width(), first.height()),
+            bits: depth_bits(depth),
             files,
         })
     }
 }
 
+fn depth_bits(depth: crate::imgproc::BitDepth) -> u8 {
+    match depth {
+        crate::imgproc::BitDepth::Eight => 8,
+        crate::imgproc::BitDepth::Sixteen => 16,
+    }
+}
+
 impl FrameSource for ImageFolder {
+    fn bit_depth(&self) -> u8 {
+        self.bits
+    }
+
     fn frames(&self) -> usize {
         self.files.len()
     }

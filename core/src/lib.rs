@@ -24,3 +24,4 @@ pub mod rig;
 pub mod synth;
 pub mod track;
 pub mod tracks;
+pub mod video;

@@ -476,6 +476,9 @@ impl oscilens_core::frames::FrameSource for MemoryFrames {
     ) -> Result<oscilens_core::imgproc::GrayImage, oscilens_core::frames::FrameError> {
         Ok(self.0[index].clone())
     }
+    fn bit_depth(&self) -> u8 {
+        8
+    }
 }
 
 /// Cancels after `after` progress reports.

@@ -1,8 +1,9 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`,
-//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `process`, `gui`.
+//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `process`, `gui`.
 
 mod calibrate;
 mod events;
+mod video;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -14,7 +15,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use oscilens_core::bundle::models::BalModel;
 use oscilens_core::bundle::{self, BundleOptions};
-use oscilens_core::frames::{FrameSource, ImageFolder};
+use oscilens_core::frames::FrameSource;
 use oscilens_core::imgproc::BitDepth;
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
 use oscilens_core::pipeline::frames::write_synthetic_frames;
@@ -62,6 +63,11 @@ enum Command {
     },
     /// Solve a "Bundle Adjustment in the Large" problem and print its costs.
     Bal(BalArgs),
+    /// Frame recordings (image folders, Photron MRAW, Phantom CINE).
+    Video {
+        #[command(subcommand)]
+        what: video::VideoCommand,
+    },
     /// Event-camera recordings.
     Events {
         #[command(subcommand)]
@@ -328,6 +334,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bal(a) => run_bal(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Events { what } => events::run(what),
+        Command::Video { what } => video::run(what),
         Command::CalibrateStereo(a) => calibrate::run_stereo(a),
         Command::Process(a) => run_process(a),
         Command::Gui { session } => {
@@ -463,7 +470,7 @@ fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
     if !(a.fps > 0.0 && a.fps.is_finite()) {
         bail!("--fps {}: must be positive", a.fps);
     }
-    let mut source = ImageFolder::open(&a.frames)?;
+    let mut source = oscilens_core::frames::open(&a.frames)?;
     let options = KeypointOptions {
         roi,
         ..KeypointOptions::default()
@@ -502,7 +509,7 @@ fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
         fixed_homography: a.fixed_homography,
         ..GridTrackerOptions::default()
     };
-    let mut source = ImageFolder::open(&a.frames)?;
+    let mut source = oscilens_core::frames::open(&a.frames)?;
     let frames = source.frames();
     let tracked = track_grid(
         &rig,

@@ -1,5 +1,6 @@
 //! Recordings in and out: converting event recordings between formats (any reader to
-//! AEDAT 4.0 or CSV), shared by `oscilens events convert` and the Recordings panel.
+//! AEDAT 4.0 or CSV) and exporting the frames of any frame source as PNG files, shared
+//! by `oscilens events convert`, `oscilens video export` and the Recordings panel.
 
 use std::path::Path;
 
@@ -7,6 +8,8 @@ use super::PipelineError;
 use crate::events::aedat4::{Aedat4Writer, Compression};
 use crate::events::text::TextWriter;
 use crate::events::{self, Event, EventError, EventSource, OpenOptions};
+use crate::frames::FrameSource;
+use crate::imgproc::{BitDepth, write_png};
 use crate::progress::Progress;
 
 /// Choices for [`convert_events`].
@@ -120,6 +123,33 @@ pub fn pump(
     }
 }
 
+/// Writes frames `range` (clamped to the recording) of `source` into `dir` as
+/// `frame_NNNNNN.png` (numbered by frame index): 8-bit PNG for 8-bit sources, 16-bit
+/// PNG holding the stored values otherwise. Returns the frames written.
+pub fn export_frames(
+    source: &mut dyn FrameSource,
+    dir: &Path,
+    range: std::ops::Range<usize>,
+    progress: &dyn Progress,
+) -> Result<usize, PipelineError> {
+    super::files::ensure_dir(dir)?;
+    let range = range.start.min(source.frames())..range.end.min(source.frames());
+    let depth = if source.bit_depth() <= 8 {
+        BitDepth::Eight
+    } else {
+        BitDepth::Sixteen
+    };
+    for (done, f) in range.clone().enumerate() {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let image = source.read(f)?;
+        write_png(&dir.join(super::frames::frame_file_name(f)), &image, depth)?;
+        progress.update("exporting frames", (done + 1) as f64 / range.len() as f64);
+    }
+    Ok(range.len())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,6 +180,29 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("x.png") && e.contains(".aedat4"), "{e}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn exported_frames_read_back_with_their_values() {
+        let dir = std::env::temp_dir().join(format!("oscilens-export-{}", std::process::id()));
+        let src = dir.join("src");
+        std::fs::create_dir_all(&src).unwrap();
+        for f in 0..4 {
+            let img =
+                crate::imgproc::GrayImage::from_fn(5, 3, |x, y| (1000 * f + 10 * y + x) as f32);
+            write_png(&src.join(format!("f{f}.png")), &img, BitDepth::Sixteen).unwrap();
+        }
+        let mut source = crate::frames::open(&src).unwrap();
+        let out = dir.join("out");
+        assert_eq!(
+            export_frames(source.as_mut(), &out, 1..99, &Silent).unwrap(),
+            3
+        );
+        let back = crate::frames::open(&out).unwrap();
+        assert_eq!((back.frames(), back.bit_depth()), (3, 16));
+        let (img, _) = crate::imgproc::read_image(&out.join("frame_000003.png")).unwrap();
+        assert_eq!(img.get(4, 2), 3024.0);
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

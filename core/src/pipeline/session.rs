@@ -84,7 +84,7 @@ pub fn track_session_points(
     let out: Vec<CameraPoints> = picked
         .par_iter()
         .map(|c| {
-            let mut source = crate::frames::ImageFolder::open(&c.frames)?;
+            let mut source = crate::frames::open(&c.frames)?;
             let points: Vec<nalgebra::Vector2<f64>> = c
                 .points_px
                 .iter()
@@ -328,7 +328,7 @@ pub fn process(
                     })?;
                 inputs.push(super::tracking::CameraFrames {
                     camera,
-                    source: Box::new(crate::frames::ImageFolder::open(&c.frames)?),
+                    source: crate::frames::open(&c.frames)?,
                     corners_px: c.corners_px.map(|[u, v]| nalgebra::Vector2::new(u, v)),
                 });
             }

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use egui::{Context, TextureHandle};
-use oscilens_core::frames::{FrameSource, ImageFolder};
+use oscilens_core::frames::FrameSource;
 use oscilens_core::imgproc::GrayImage;
 
 /// A loaded frame of a camera.
@@ -25,7 +25,7 @@ const MAX_LOADED: usize = 12;
 #[derive(Default)]
 pub struct FrameCache {
     frames: HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
-    folders: HashMap<PathBuf, Result<ImageFolder, String>>,
+    folders: HashMap<PathBuf, Result<Box<dyn FrameSource>, String>>,
 }
 
 impl FrameCache {
@@ -45,7 +45,7 @@ impl FrameCache {
         self.frames.entry(key).or_insert_with(|| {
             let source = folders
                 .entry(folder.to_path_buf())
-                .or_insert_with(|| ImageFolder::open(folder).map_err(|e| e.to_string()))
+                .or_insert_with(|| oscilens_core::frames::open(folder).map_err(|e| e.to_string()))
                 .as_mut()
                 .map_err(|e| e.clone())?;
             let image = source.read(index).map_err(|e| e.to_string())?;
