@@ -61,6 +61,9 @@ pub enum FrameError {
         /// What is wrong.
         what: String,
     },
+    /// An event recording behind the frames cannot be read.
+    #[error(transparent)]
+    Events(#[from] crate::events::EventError),
     /// A frame index past the end.
     #[error("frame {index} of a recording of {frames} frames")]
     Index {

@@ -14,7 +14,9 @@ pub mod evt3;
 mod flatbuf;
 mod header;
 mod lz4_frame;
+pub mod reconstruct;
 pub mod text;
+pub mod to_frames;
 
 use std::path::{Path, PathBuf};
 
@@ -65,7 +67,7 @@ pub enum EventError {
 }
 
 /// A recording read in chunks.
-pub trait EventSource {
+pub trait EventSource: Send {
     /// Sensor size (px) when the file says it.
     fn geometry(&self) -> Option<(u16, u16)>;
     /// Appends the next chunk of events to `out`; false at the end of the recording.
