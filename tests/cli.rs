@@ -813,6 +813,54 @@ fn events_convert_writes_aedat4_that_reads_back_with_every_stream_listed() {
 }
 
 #[test]
+fn events_frames_writes_overlapping_frames_with_their_times() {
+    let dir = temp_dir("events-frames");
+    let file = shared("events/dvxplorer_320x240.aedat4");
+    let args = |extra: &[&str]| {
+        let mut v = vec![
+            "events",
+            "frames",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        v.extend_from_slice(extra);
+        v.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let a = args(&[
+        "--rate-hz",
+        "1600",
+        "--overlap",
+        "0.5",
+        "--method",
+        "accumulate",
+        "--range",
+        "0..4",
+    ]);
+    succeeds(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let times = std::fs::read_to_string(dir.join("times.csv")).unwrap();
+    // 1600 Hz, 50 % overlap: 1.25 ms windows every 625 µs from the first event.
+    let t: Vec<i64> = times
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(
+        t,
+        [
+            1_605_537_493_719_595,
+            1_605_537_493_720_220,
+            1_605_537_493_720_845,
+            1_605_537_493_721_470
+        ]
+    );
+    let (img, _) = oscilens_core::imgproc::read_image(&dir.join("frame_000003.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (320, 240));
+    let bad = args(&["--rate-hz", "1600", "--window-ms", "1", "--overlap", "0.5"]);
+    fails_with(&bad.iter().map(String::as_str).collect::<Vec<_>>(), "agree");
+}
+
+#[test]
 fn video_info_and_export_read_the_photron_showcase() {
     let file = shared("pyidi/data_showcase.cih");
     let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);

@@ -22,7 +22,10 @@ const EVENTS_PER_S: u64 = 35_000_000 / 16;
 fn recording() -> &'static PathBuf {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let path = std::env::temp_dir().join(format!("oscilens-bench-frames-{}.aedat4", std::process::id()));
+        let path = std::env::temp_dir().join(format!(
+            "oscilens-bench-frames-{}.aedat4",
+            std::process::id()
+        ));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(35);
         let mut w = Aedat4Writer::create(&path, 640, 480, Compression::Lz4).unwrap();
         let events: Vec<Event> = (0..EVENTS_PER_S)

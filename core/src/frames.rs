@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::events::to_frames::{EventFrameOptions, EventFrames};
 use crate::imgproc::{GrayImage, IMAGE_EXTENSIONS, ImageError, read_image};
 
 /// A frame source that cannot be opened or read.
@@ -146,8 +147,18 @@ pub fn info(source: &dyn FrameSource) -> VideoInfo {
 }
 
 /// Opens a recording of frames by its kind: a folder of images or one image, Photron
-/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`.
+/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`; an event recording
+/// (`.aedat4`, `.raw`, `.dat`) gives frames made with the default
+/// [`EventFrameOptions`] (see [`open_with`] to choose).
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
+    open_with(path, EventFrameOptions::default())
+}
+
+/// [`open`], with the frames of event recordings made as `events` says.
+pub fn open_with(
+    path: &Path,
+    events: EventFrameOptions,
+) -> Result<Box<dyn FrameSource>, FrameError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -157,6 +168,11 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
             Ok(Box::new(crate::video::photron::PhotronReader::open(path)?))
         }
         Some("cine") if path.is_file() => Ok(Box::new(crate::video::cine::CineReader::open(path)?)),
+        Some("aedat4" | "raw" | "dat") if path.is_file() => Ok(Box::new(EventFrames::open(
+            path,
+            crate::events::OpenOptions::default(),
+            events,
+        )?)),
         _ => Ok(Box::new(ImageFolder::open(path)?)),
     }
 }

@@ -1,13 +1,15 @@
-//! `oscilens events …`: what a recording holds, and conversion between formats.
+//! `oscilens events …`: what a recording holds, conversion between formats, frames.
 
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 use oscilens_core::events::aedat4::Compression;
 use oscilens_core::events::evt3::TimeLowPolicy;
+use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::text::{TextLayout, TimeUnit};
+use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
-use oscilens_core::pipeline::recordings::{ConvertOptions, convert_events};
+use oscilens_core::pipeline::recordings::{ConvertOptions, convert_events, export_event_frames};
 
 use super::StderrProgress;
 
@@ -26,6 +28,50 @@ pub(crate) enum EventsCommand {
     },
     /// Converts a recording to AEDAT 4.0 (.aedat4) or text (.csv: t_us,x,y,on).
     Convert(ConvertArgs),
+    /// Makes frames from a recording and writes them as PNG (frame_NNNNNN.png, grey
+    /// 128 = no change) with times.csv (frame, t_us).
+    Frames(FramesArgs),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct FramesArgs {
+    /// The recording.
+    input: PathBuf,
+    /// The folder to write.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    read: InputArgs,
+    /// Frames per second (fixed rate).
+    #[arg(long, default_value_t = 1000.0)]
+    rate_hz: f64,
+    /// Window of each frame (ms); by default one frame period, or as --overlap says.
+    #[arg(long)]
+    window_ms: Option<f64>,
+    /// Overlap of consecutive windows, 0 to below 1 (e.g. 0.5).
+    #[arg(long)]
+    overlap: Option<f64>,
+    /// Instead of a fixed rate: one frame per this many events.
+    #[arg(long, conflicts_with_all = ["window_ms", "overlap"])]
+    events_per_frame: Option<usize>,
+    /// accumulate, time-surface or high-pass.
+    #[arg(long, default_value = "high-pass")]
+    method: String,
+    /// Time-surface time constant (ms).
+    #[arg(long, default_value_t = 1.0)]
+    tau_ms: f64,
+    /// High-pass cut-off frequency (Hz).
+    #[arg(long, default_value_t = 5.0)]
+    cutoff_hz: f64,
+    /// High-pass log-intensity step per event.
+    #[arg(long, default_value_t = 0.2)]
+    contrast: f64,
+    /// The value shown white (its negative black); by default per method.
+    #[arg(long)]
+    full_scale: Option<f32>,
+    /// Frames A..B only (B excluded).
+    #[arg(long)]
+    range: Option<String>,
 }
 
 /// How to read inputs whose files do not say it.
@@ -85,7 +131,43 @@ pub(crate) fn run(command: EventsCommand) -> anyhow::Result<()> {
     match command {
         EventsCommand::Info { file, input, json } => info(&file, &input, json),
         EventsCommand::Convert(a) => convert(a),
+        EventsCommand::Frames(a) => frames(a),
     }
+}
+
+fn frames(a: FramesArgs) -> anyhow::Result<()> {
+    let timing = match a.events_per_frame {
+        Some(events) => Timing::EventCount { events },
+        None => Timing::fixed(a.rate_hz, a.window_ms, a.overlap)
+            .map_err(|e| anyhow::anyhow!("expected {e}"))?,
+    };
+    let method = match a.method.as_str() {
+        "accumulate" => Method::Accumulate,
+        "time-surface" => Method::TimeSurface {
+            tau_us: a.tau_ms * 1e3,
+        },
+        "high-pass" => Method::HighPass {
+            cutoff_hz: a.cutoff_hz,
+            contrast: a.contrast,
+        },
+        other => anyhow::bail!("--method {other:?}: one of {}", Method::NAMES.join(", ")),
+    };
+    let options = EventFrameOptions {
+        timing,
+        method,
+        full_scale: a.full_scale,
+    };
+    let range = super::video::parse_range(a.range.as_deref())?;
+    let n = export_event_frames(
+        &a.input,
+        a.read.options(),
+        options,
+        &a.out,
+        range,
+        &StderrProgress::new(),
+    )?;
+    println!("wrote {n} frames and times.csv to {}", a.out.display());
+    Ok(())
 }
 
 fn convert(a: ConvertArgs) -> anyhow::Result<()> {

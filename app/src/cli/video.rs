@@ -66,7 +66,7 @@ pub(crate) fn run(command: VideoCommand) -> anyhow::Result<()> {
 }
 
 /// `A..B`, `A..`, `..B` or nothing (every frame).
-fn parse_range(text: Option<&str>) -> anyhow::Result<std::ops::Range<usize>> {
+pub(crate) fn parse_range(text: Option<&str>) -> anyhow::Result<std::ops::Range<usize>> {
     let Some(text) = text else {
         return Ok(0..usize::MAX);
     };

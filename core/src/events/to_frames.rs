@@ -6,7 +6,8 @@
 //!
 //! Frame k of a fixed rate covers [t₀ + k·step, t₀ + k·step + window) with step =
 //! 1/rate and t₀ the first event's time; its time is the window's end (the image
-//! describes the scene up to then). A frame of N events has the time of its last.
+//! describes the scene up to then). A frame of N events has the time of its last
+//! event.
 //! Values are mapped to grey levels 0–255 with 0 at 128 and ±`full_scale` at 255/1.
 
 use std::collections::VecDeque;
@@ -85,6 +86,20 @@ pub struct EventFrameOptions {
     pub full_scale: Option<f32>,
 }
 
+impl Default for EventFrameOptions {
+    /// 1000 frames/s over 1 ms windows (no overlap), Scheerlinck's high-pass filter.
+    fn default() -> Self {
+        Self {
+            timing: Timing::FixedRate {
+                rate_hz: 1000.0,
+                window_us: 1000.0,
+            },
+            method: Method::from_name("high-pass").expect("a method"),
+            full_scale: None,
+        }
+    }
+}
+
 impl EventFrameOptions {
     fn scale(&self) -> f32 {
         self.full_scale.unwrap_or(match self.method {
@@ -115,6 +130,8 @@ pub struct EventFrames {
     dropped: u64,
     exhausted: bool,
     next_index: usize,
+    /// Times of the frames of N events made so far (µs).
+    count_times: Vec<i64>,
     chunk: Vec<Event>,
     image: GrayImage,
 }
@@ -176,19 +193,20 @@ impl EventFrames {
             dropped: 0,
             exhausted: false,
             next_index: 0,
+            count_times: Vec::new(),
             chunk: Vec::new(),
             image: GrayImage::filled(width, height, 0.0),
         })
     }
 
-    /// The time of frame `index` (µs, the recording's clock).
-    pub fn frame_time_us(&self, index: usize) -> i64 {
+    /// The time of frame `index` (µs, the recording's clock); for frames of N events
+    /// known once the frame has been made.
+    pub fn frame_time_us(&self, index: usize) -> Option<i64> {
         match self.options.timing {
             Timing::FixedRate { rate_hz, window_us } => {
-                self.t_first + (window_us + index as f64 * 1e6 / rate_hz).round() as i64
+                Some(self.t_first + (window_us + index as f64 * 1e6 / rate_hz).round() as i64)
             }
-            // Known once the frame is made; before, the nominal share of the range.
-            Timing::EventCount { .. } => self.t_first,
+            Timing::EventCount { .. } => self.count_times.get(index).copied(),
         }
     }
 
@@ -232,7 +250,7 @@ impl EventFrames {
         let k = self.next_index;
         match self.options.timing {
             Timing::FixedRate { rate_hz, window_us } => {
-                let end = self.frame_time_us(k);
+                let end = self.t_first + (window_us + k as f64 * 1e6 / rate_hz).round() as i64;
                 let start = end - window_us.round() as i64;
                 self.fill(|p, _| p.back().is_some_and(|e| e.t_us >= end))?;
                 let events = self.pending.make_contiguous();
@@ -260,9 +278,14 @@ impl EventFrames {
                 let from = (first - self.dropped) as usize;
                 let upto = (from + n).min(self.pending.len());
                 self.integrate(upto);
+                let events = self.pending.make_contiguous();
+                let t = events
+                    .get(upto.saturating_sub(1))
+                    .map_or(self.t_first, |e| e.t_us);
+                if self.count_times.len() == k {
+                    self.count_times.push(t);
+                }
                 if render {
-                    let events = self.pending.make_contiguous();
-                    let t = events[upto.saturating_sub(1)].t_us;
                     self.reconstructor
                         .render(&events[from..upto], t, &mut self.image);
                 }
@@ -297,12 +320,8 @@ impl FrameSource for EventFrames {
     }
 
     fn frame_time_s(&self, index: usize) -> Option<f64> {
-        match self.options.timing {
-            Timing::FixedRate { .. } => {
-                Some((self.frame_time_us(index) - self.t_first) as f64 * 1e-6)
-            }
-            Timing::EventCount { .. } => None,
-        }
+        self.frame_time_us(index)
+            .map(|t| (t - self.t_first) as f64 * 1e-6)
     }
 
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {

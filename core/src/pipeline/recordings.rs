@@ -7,6 +7,7 @@ use std::path::Path;
 use super::PipelineError;
 use crate::events::aedat4::{Aedat4Writer, Compression};
 use crate::events::text::TextWriter;
+use crate::events::to_frames::{EventFrameOptions, EventFrames};
 use crate::events::{self, Event, EventError, EventSource, OpenOptions};
 use crate::frames::FrameSource;
 use crate::imgproc::{BitDepth, write_png};
@@ -148,6 +149,32 @@ pub fn export_frames(
         progress.update("exporting frames", (done + 1) as f64 / range.len() as f64);
     }
     Ok(range.len())
+}
+
+/// Makes frames from the event recording `input` and writes frames `range` into
+/// `dir` as `frame_NNNNNN.png` with `times.csv` (frame, t_us on the recording's clock).
+pub fn export_event_frames(
+    input: &Path,
+    open: OpenOptions,
+    options: EventFrameOptions,
+    dir: &Path,
+    range: std::ops::Range<usize>,
+    progress: &dyn Progress,
+) -> Result<usize, PipelineError> {
+    let mut frames = EventFrames::open(input, open, options)?;
+    let range = range.start.min(frames.frames())..range.end.min(frames.frames());
+    let n = export_frames(&mut frames, dir, range.clone(), progress)?;
+    let mut times = String::from("frame,t_us\n");
+    for k in range {
+        let t = frames.frame_time_us(k).expect("made by the export");
+        times.push_str(&format!("{k},{t}\n"));
+    }
+    let path = dir.join("times.csv");
+    std::fs::write(&path, times).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(n)
 }
 
 #[cfg(test)]
