@@ -861,6 +861,62 @@ fn events_frames_writes_overlapping_frames_with_their_times() {
 }
 
 #[test]
+fn events_sync_finds_a_130_us_shift_of_a_real_recording() {
+    // The DVXplorer stamps events in bursts, so its count histogram is nearly periodic:
+    // 10 µs bins resolve the shift; 20–100 µs bins can lock onto another period.
+    let dir = temp_dir("events-sync");
+    let a = shared("events/dvxplorer_320x240.aedat4");
+    let b = dir.join("shifted.aedat4");
+    succeeds(&[
+        "events",
+        "convert",
+        a.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--shift-us",
+        "130",
+    ]);
+    let out = succeeds(&[
+        "events",
+        "sync",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--bin-us",
+        "10",
+        "--json",
+    ]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let offset = s["offset_us"].as_f64().unwrap();
+    assert!((offset - 130.0).abs() < 20.0, "{s}");
+    assert!(
+        s["peak"].as_f64().unwrap() > 0.9 && s["alpha"].is_number(),
+        "{s}"
+    );
+    // Shifting back by the measured offset puts B on A's clock.
+    let back = dir.join("back.aedat4");
+    let shift = format!("--shift-us={}", -offset.round() as i64);
+    succeeds(&[
+        "events",
+        "convert",
+        b.to_str().unwrap(),
+        "--out",
+        back.to_str().unwrap(),
+        &shift,
+    ]);
+    let out = succeeds(&[
+        "events",
+        "sync",
+        a.to_str().unwrap(),
+        back.to_str().unwrap(),
+        "--bin-us",
+        "10",
+        "--json",
+    ]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(s["offset_us"].as_f64().unwrap().abs() < 20.0, "{s}");
+}
+
+#[test]
 fn video_info_and_export_read_the_photron_showcase() {
     let file = shared("pyidi/data_showcase.cih");
     let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);

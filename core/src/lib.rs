@@ -21,6 +21,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rig;
+pub mod sync;
 pub mod synth;
 pub mod track;
 pub mod tracks;

@@ -9,7 +9,10 @@ use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::text::{TextLayout, TimeUnit};
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
-use oscilens_core::pipeline::recordings::{ConvertOptions, convert_events, export_event_frames};
+use oscilens_core::pipeline::recordings::{
+    ConvertOptions, SyncClock, convert_events, export_event_frames, sync_events,
+};
+use oscilens_core::sync::PeakFit;
 
 use super::StderrProgress;
 
@@ -31,6 +34,10 @@ pub(crate) enum EventsCommand {
     /// Makes frames from a recording and writes them as PNG (frame_NNNNNN.png, grey
     /// 128 = no change) with times.csv (frame, t_us).
     Frames(FramesArgs),
+    /// The clock offset of camera B against A from cross-correlated event-count
+    /// histograms (AR(1) pre-whitened, parabolic peak): B's times minus the offset are
+    /// on A's clock.
+    Sync(SyncArgs),
 }
 
 #[derive(Debug, Args)]
@@ -125,6 +132,35 @@ pub(crate) struct ConvertArgs {
     /// Sensor size written to AEDAT 4, WxH (px); by default the input's.
     #[arg(long)]
     geometry: Option<String>,
+    /// Added to every timestamp (µs); minus a sync offset puts camera B on A's clock.
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    shift_us: i64,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct SyncArgs {
+    /// Camera A's recording.
+    a: PathBuf,
+    /// Camera B's recording.
+    b: PathBuf,
+    #[command(flatten)]
+    read: InputArgs,
+    /// Histogram bin (µs).
+    #[arg(long, default_value_t = 100.0)]
+    bin_us: f64,
+    /// Largest offset looked for (µs).
+    #[arg(long, default_value_t = 10_000.0)]
+    max_lag_us: f64,
+    /// Compare from each recording's first event (for unrelated clocks).
+    #[arg(long)]
+    own_starts: bool,
+    /// Locate the correlation peak with the papers' parabola instead of the triangle
+    /// (exact for binned counts).
+    #[arg(long)]
+    parabola: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 pub(crate) fn run(command: EventsCommand) -> anyhow::Result<()> {
@@ -132,7 +168,41 @@ pub(crate) fn run(command: EventsCommand) -> anyhow::Result<()> {
         EventsCommand::Info { file, input, json } => info(&file, &input, json),
         EventsCommand::Convert(a) => convert(a),
         EventsCommand::Frames(a) => frames(a),
+        EventsCommand::Sync(a) => sync(a),
     }
+}
+
+fn sync(a: SyncArgs) -> anyhow::Result<()> {
+    let fit = if a.parabola {
+        PeakFit::Parabola
+    } else {
+        PeakFit::Triangle
+    };
+    let clock = if a.own_starts {
+        SyncClock::OwnStarts
+    } else {
+        SyncClock::Shared
+    };
+    let r = sync_events(
+        &a.a,
+        &a.b,
+        a.read.options(),
+        a.bin_us,
+        a.max_lag_us,
+        clock,
+        fit,
+        &StderrProgress::new(),
+    )?;
+    if a.json {
+        let v = serde_json::json!({"offset_us": r.offset_us, "alpha": r.alpha, "peak": r.peak});
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "offset {:.1} µs (B lags A), peak correlation {:.3}, α {:.3}, {} bins of {} µs",
+            r.offset_us, r.peak, r.alpha, r.bins, r.bin_us
+        );
+    }
+    Ok(())
 }
 
 fn frames(a: FramesArgs) -> anyhow::Result<()> {
@@ -193,6 +263,7 @@ fn convert(a: ConvertArgs) -> anyhow::Result<()> {
         open: a.read.options(),
         compression,
         geometry,
+        shift_us: a.shift_us,
     };
     let n = convert_events(&a.input, &a.out, options, &StderrProgress::new())?;
     println!("{}: {n} events written", a.out.display());

@@ -100,6 +100,35 @@ pub struct StreamSummary {
     pub t_last_us: Option<i64>,
 }
 
+/// A recording with every timestamp moved by `shift_us` (µs): applies a measured
+/// clock offset (shift by −offset to put camera B on A's clock).
+pub struct Shifted {
+    /// The recording.
+    pub inner: Box<dyn EventSource>,
+    /// Added to every timestamp (µs).
+    pub shift_us: i64,
+}
+
+impl EventSource for Shifted {
+    fn geometry(&self) -> Option<(u16, u16)> {
+        self.inner.geometry()
+    }
+    fn next_chunk(&mut self, out: &mut Vec<Event>) -> Result<bool, EventError> {
+        let start = out.len();
+        let more = self.inner.next_chunk(out)?;
+        out[start..]
+            .iter_mut()
+            .for_each(|e| e.t_us += self.shift_us);
+        Ok(more)
+    }
+    fn streams(&self) -> Vec<StreamSummary> {
+        self.inner.streams()
+    }
+    fn fraction_read(&self) -> f64 {
+        self.inner.fraction_read()
+    }
+}
+
 /// What `oscilens events info` reports.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EventInfo {

@@ -23,6 +23,8 @@ pub struct ConvertOptions {
     /// Sensor size written to AEDAT 4 (px); by default the input's, or the smallest
     /// that holds every event (which takes one more pass over the input).
     pub geometry: Option<(u16, u16)>,
+    /// Added to every timestamp (µs), e.g. minus a measured sync offset.
+    pub shift_us: i64,
 }
 
 impl Default for ConvertOptions {
@@ -31,6 +33,7 @@ impl Default for ConvertOptions {
             open: OpenOptions::default(),
             compression: Compression::Lz4,
             geometry: None,
+            shift_us: 0,
         }
     }
 }
@@ -95,7 +98,11 @@ pub fn convert_events(
             });
         }
     };
-    pump(source.as_mut(), progress, "converting events", |chunk| {
+    let mut source = events::Shifted {
+        inner: source,
+        shift_us: options.shift_us,
+    };
+    pump(&mut source, progress, "converting events", |chunk| {
         sink.write(chunk)
     })?;
     Ok(sink.finish()?)
@@ -175,6 +182,127 @@ pub fn export_event_frames(
         source,
     })?;
     Ok(n)
+}
+
+/// Which clock two event recordings are compared on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SyncClock {
+    /// Both stamp time on one clock (synchronised cameras, or a small unknown offset):
+    /// the histograms cover the span both recorded.
+    #[default]
+    Shared,
+    /// Each recording's first event is its time zero (unrelated clocks).
+    OwnStarts,
+}
+
+/// The sync check of two event cameras.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct EventSync {
+    /// B's lag behind A (µs): B's timestamps minus this are on A's clock.
+    pub offset_us: f64,
+    /// The AR(1) coefficient of the pre-whitening filter.
+    pub alpha: f64,
+    /// Normalised cross-correlation at the peak.
+    pub peak: f64,
+    /// Histogram bin (µs) and bins compared.
+    pub bin_us: f64,
+    /// Bins in each histogram.
+    pub bins: usize,
+    /// The correlation curve: (lag µs, normalised correlation).
+    pub curve: Vec<(f64, f64)>,
+}
+
+/// Counts the events of `path` in bins of `bin_us` from `t0` over `bins` bins.
+fn event_histogram(
+    path: &Path,
+    open: OpenOptions,
+    t0: i64,
+    bin_us: f64,
+    bins: usize,
+    progress: &dyn Progress,
+) -> Result<Vec<f64>, PipelineError> {
+    let mut h = vec![0.0; bins];
+    let mut source = events::open_with(path, open)?;
+    pump(source.as_mut(), progress, "event histogram", |chunk| {
+        for e in chunk {
+            let k = ((e.t_us - t0) as f64 / bin_us).floor();
+            if k >= 0.0 && (k as usize) < bins {
+                h[k as usize] += 1.0;
+            }
+        }
+        Ok(())
+    })?;
+    Ok(h)
+}
+
+/// The offset between event cameras `a` and `b` from their event-count histograms
+/// (bins of `bin_us`), looked for within ±`max_lag_us`, the peak located by `fit`.
+pub fn sync_events(
+    a: &Path,
+    b: &Path,
+    open: OpenOptions,
+    bin_us: f64,
+    max_lag_us: f64,
+    clock: SyncClock,
+    fit: crate::sync::PeakFit,
+    progress: &dyn Progress,
+) -> Result<EventSync, PipelineError> {
+    let bad = |what: String| PipelineError::Session { what };
+    if !(bin_us.is_finite() && bin_us > 0.0 && max_lag_us.is_finite() && max_lag_us >= bin_us) {
+        return Err(bad(format!(
+            "sync: a positive bin and a lag of at least one bin, not {bin_us} µs and {max_lag_us} µs"
+        )));
+    }
+    let span = |path: &Path| -> Result<(i64, i64), PipelineError> {
+        let s = events::info(events::open_with(path, open)?.as_mut())?;
+        match (s.t_first_us, s.t_last_us) {
+            (Some(f), Some(l)) => Ok((f, l)),
+            _ => Err(bad(format!("sync: {} holds no events", path.display()))),
+        }
+    };
+    let (sa, sb) = (span(a)?, span(b)?);
+    let (ta, tb, length) = match clock {
+        SyncClock::Shared => {
+            let (lo, hi) = (sa.0.max(sb.0), sa.1.min(sb.1));
+            if hi <= lo {
+                return Err(bad(format!(
+                    "sync: {} and {} recorded at no common time; compare them from their own starts",
+                    a.display(),
+                    b.display()
+                )));
+            }
+            (lo, lo, hi - lo)
+        }
+        SyncClock::OwnStarts => (sa.0, sb.0, (sa.1 - sa.0).min(sb.1 - sb.0)),
+    };
+    let bins = (length as f64 / bin_us).floor() as usize;
+    let ha = event_histogram(a, open, ta, bin_us, bins, progress)?;
+    let hb = event_histogram(b, open, tb, bin_us, bins, progress)?;
+    let max_lag = (max_lag_us / bin_us).round() as usize;
+    let r = crate::sync::offset(&ha, &hb, bin_us, max_lag, fit)
+        .map_err(|e| bad(format!("sync: {e}")))?;
+    let alpha = r.alpha;
+    let c = crate::sync::cross_correlation(
+        &crate::sync::whiten(&ha, alpha),
+        &crate::sync::whiten(&hb, alpha),
+        max_lag,
+    );
+    let own = match clock {
+        SyncClock::Shared => 0.0,
+        SyncClock::OwnStarts => (tb - ta) as f64,
+    };
+    Ok(EventSync {
+        offset_us: r.offset + own,
+        alpha,
+        peak: r.peak,
+        bin_us,
+        bins,
+        curve: c
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| ((k as f64 - max_lag as f64) * bin_us + own, v))
+            .collect(),
+    })
 }
 
 #[cfg(test)]

@@ -1,0 +1,224 @@
+//! Time offsets between recordings: any two sampled signals (event-count histograms of
+//! two event cameras, the audio of two videos with a hand clap) are pre-whitened by
+//! the first-order filter y(n) = x(n) − α·x(n−1) with α the least-squares AR(1)
+//! coefficient of the (mean-removed) signals, cross-correlated over a range of lags,
+//! and the peak refined between lags (a parabola as in the papers, or a triangle; see
+//! [`PeakFit`]). Also linear
+//! interpolation of tracks to sub-frame times, to apply an offset to frame data.
+//!
+//! Convention: an `offset` of +d means a happening stamped t in A is stamped t + d in
+//! B, so B's times minus d are on A's clock.
+
+/// The result of [`offset`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SyncResult {
+    /// B's lag behind A (in the signals' time unit; see the module's convention).
+    pub offset: f64,
+    /// The AR(1) coefficient used for pre-whitening.
+    pub alpha: f64,
+    /// Normalised cross-correlation at the peak (−1 to 1).
+    pub peak: f64,
+}
+
+/// A sync check that cannot be done.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SyncError {
+    /// Too few samples overlap.
+    #[error("the two signals overlap in {overlap} samples; at least {needed} are needed")]
+    TooShort {
+        /// Samples that overlap at the largest lag.
+        overlap: usize,
+        /// The least accepted.
+        needed: usize,
+    },
+    /// A signal is constant after whitening.
+    #[error("a signal has no variation to correlate")]
+    Flat,
+}
+
+/// The least-squares AR(1) coefficient pooled over `signals` (each mean-removed).
+pub fn ar1_alpha(signals: &[&[f64]]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for s in signals {
+        let mean = s.iter().sum::<f64>() / s.len().max(1) as f64;
+        for w in s.windows(2) {
+            num += (w[1] - mean) * (w[0] - mean);
+            den += (w[0] - mean) * (w[0] - mean);
+        }
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+/// y(n) = x(n) − α·x(n−1) of the mean-removed signal (one sample shorter).
+pub fn whiten(x: &[f64], alpha: f64) -> Vec<f64> {
+    let mean = x.iter().sum::<f64>() / x.len().max(1) as f64;
+    x.windows(2)
+        .map(|w| (w[1] - mean) - alpha * (w[0] - mean))
+        .collect()
+}
+
+/// The normalised cross-correlation of `a` and `b` at each lag in −max_lag..=max_lag
+/// (samples): c(k) = Σ a(n)·b(n+k) / √(Σa² Σb²) over the overlap.
+pub fn cross_correlation(a: &[f64], b: &[f64], max_lag: usize) -> Vec<f64> {
+    let norm = (a.iter().map(|v| v * v).sum::<f64>() * b.iter().map(|v| v * v).sum::<f64>()).sqrt();
+    (-(max_lag as i64)..=max_lag as i64)
+        .map(|k| {
+            let s: f64 = (0..a.len())
+                .filter_map(|n| {
+                    let m = n as i64 + k;
+                    (m >= 0 && (m as usize) < b.len()).then(|| a[n] * b[m as usize])
+                })
+                .sum();
+            if norm > 0.0 { s / norm } else { 0.0 }
+        })
+        .collect()
+}
+
+/// How the correlation peak is located between samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PeakFit {
+    /// A parabola through the peak and its neighbours (the papers' choice): exact for
+    /// smooth peaks, biased towards whole samples (up to ~0.2 sample) for the
+    /// triangular peak of binned, whitened signals.
+    Parabola,
+    /// The triangle one sample wide on each side — the correlation of two binned,
+    /// whitened copies of one signal — through the three: the centroid
+    /// (r − l)/(l + m + r) of the peak and its neighbours (negatives taken as 0).
+    #[default]
+    Triangle,
+}
+
+impl PeakFit {
+    /// The peak's position relative to the middle sample, in (−0.5, 0.5).
+    fn refine(self, l: f64, m: f64, r: f64) -> f64 {
+        match self {
+            Self::Parabola => {
+                let d = l - 2.0 * m + r;
+                if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 }
+            }
+            Self::Triangle => {
+                let (l, r) = (l.max(0.0), r.max(0.0));
+                let total = l + m + r;
+                if total > 0.0 { (r - l) / total } else { 0.0 }
+            }
+        }
+    }
+}
+
+/// The offset of `b` against `a`, both sampled every `dt`, looked for within
+/// ±`max_lag` samples, the peak located by `fit`.
+pub fn offset(
+    a: &[f64],
+    b: &[f64],
+    dt: f64,
+    max_lag: usize,
+    fit: PeakFit,
+) -> Result<SyncResult, SyncError> {
+    let needed = 2 * max_lag.max(8);
+    let overlap = a.len().min(b.len()).saturating_sub(max_lag);
+    if overlap < needed {
+        return Err(SyncError::TooShort { overlap, needed });
+    }
+    let alpha = ar1_alpha(&[a, b]);
+    let (wa, wb) = (whiten(a, alpha), whiten(b, alpha));
+    let c = cross_correlation(&wa, &wb, max_lag);
+    let (best, &peak) = c
+        .iter()
+        .enumerate()
+        .max_by(|x, y| x.1.total_cmp(y.1))
+        .ok_or(SyncError::Flat)?;
+    if peak <= 0.0 {
+        return Err(SyncError::Flat);
+    }
+    let shift = if best > 0 && best + 1 < c.len() {
+        fit.refine(c[best - 1], c[best], c[best + 1])
+    } else {
+        0.0
+    };
+    let lag = best as f64 - max_lag as f64 + shift;
+    Ok(SyncResult {
+        offset: lag * dt,
+        alpha,
+        peak,
+    })
+}
+
+/// Linear interpolation of samples `(times, values)` (times increasing) at `at`;
+/// None outside the sampled span.
+pub fn interpolate(times: &[f64], values: &[f64], at: f64) -> Option<f64> {
+    let i = times.partition_point(|&t| t <= at);
+    if i == 0 {
+        return (times.first() == Some(&at)).then(|| values[0]);
+    }
+    if i == times.len() {
+        return (times.last() == Some(&at)).then(|| values[i - 1]);
+    }
+    let (t0, t1) = (times[i - 1], times[i]);
+    let u = (at - t0) / (t1 - t0);
+    Some(values[i - 1] + u * (values[i] - values[i - 1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn an_offset_of_a_fraction_of_a_sample_is_recovered_from_correlated_noise() {
+        // A smooth random signal (AR(1), α 0.9) seen by both with its own noise; B
+        // sees it 3.3 samples later.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(130);
+        let n = 6000;
+        let mut s = vec![0.0f64; n + 20];
+        let normal = Normal::new(0.0, 1.0).unwrap();
+        for k in 1..s.len() {
+            s[k] = 0.9 * s[k - 1] + normal.sample(&mut rng);
+        }
+        let at = |t: f64| {
+            let i = t.floor() as usize;
+            let u = t - t.floor();
+            s[i] * (1.0 - u) + s[i + 1] * u
+        };
+        let a: Vec<f64> = (0..n)
+            .map(|k| at(k as f64 + 10.0) + 0.3 * rng.random::<f64>())
+            .collect();
+        let b: Vec<f64> = (0..n)
+            .map(|k| at(k as f64 + 10.0 - 3.3) + 0.3 * rng.random::<f64>())
+            .collect();
+        for fit in [PeakFit::Parabola, PeakFit::Triangle] {
+            let r = offset(&a, &b, 100.0, 50, fit).unwrap();
+            assert!((r.offset - 330.0).abs() < 20.0, "{fit:?} {r:?}");
+            assert!((r.alpha - 0.9).abs() < 0.1 && r.peak > 0.5, "{r:?}");
+        }
+        assert!(matches!(
+            offset(&a[..40], &b[..40], 1.0, 50, PeakFit::default()),
+            Err(SyncError::TooShort { .. })
+        ));
+    }
+
+    #[test]
+    fn the_triangle_fit_is_exact_on_a_triangular_peak_where_the_parabola_is_biased() {
+        // A peak of height 1 at +0.3 sample, one sample wide on each side.
+        let tri = |k: f64| (1.0 - (k - 0.3f64).abs()).max(0.0);
+        let (l, m, r) = (tri(-1.0), tri(0.0), tri(1.0));
+        assert!((PeakFit::Triangle.refine(l, m, r) - 0.3).abs() < 1e-12);
+        let p = PeakFit::Parabola.refine(l, m, r);
+        assert!((p - 0.3).abs() > 0.1, "parabola {p}");
+        // A smooth (parabolic) peak: the parabola is exact.
+        let par = |k: f64| 1.0 - 0.2 * (k + 0.2f64).powi(2);
+        assert!((PeakFit::Parabola.refine(par(-1.0), par(0.0), par(1.0)) + 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn interpolation_is_linear_inside_and_none_outside() {
+        let t = [0.0, 1.0, 3.0];
+        let v = [0.0, 10.0, 30.0];
+        assert_eq!(interpolate(&t, &v, 2.0), Some(20.0));
+        assert_eq!(interpolate(&t, &v, 0.0), Some(0.0));
+        assert_eq!(interpolate(&t, &v, 3.0), Some(30.0));
+        assert_eq!(interpolate(&t, &v, 3.5), None);
+        assert_eq!(interpolate(&t, &v, -0.1), None);
+    }
+}
