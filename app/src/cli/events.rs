@@ -10,7 +10,7 @@ use oscilens_core::events::text::{TextLayout, TimeUnit};
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
 use oscilens_core::pipeline::recordings::{
-    ConvertOptions, SyncClock, convert_events, export_event_frames, sync_events,
+    ConvertOptions, SyncClock, SyncOptions, convert_events, export_event_frames, sync_events,
 };
 use oscilens_core::sync::PeakFit;
 
@@ -183,16 +183,14 @@ fn sync(a: SyncArgs) -> anyhow::Result<()> {
     } else {
         SyncClock::Shared
     };
-    let r = sync_events(
-        &a.a,
-        &a.b,
-        a.read.options(),
-        a.bin_us,
-        a.max_lag_us,
+    let options = SyncOptions {
+        open: a.read.options(),
+        bin_us: a.bin_us,
+        max_lag_us: a.max_lag_us,
         clock,
         fit,
-        &StderrProgress::new(),
-    )?;
+    };
+    let r = sync_events(&a.a, &a.b, options, &StderrProgress::new())?;
     if a.json {
         let v = serde_json::json!({"offset_us": r.offset_us, "alpha": r.alpha, "peak": r.peak});
         println!("{}", serde_json::to_string_pretty(&v)?);

@@ -235,18 +235,48 @@ fn event_histogram(
     Ok(h)
 }
 
-/// The offset between event cameras `a` and `b` from their event-count histograms
-/// (bins of `bin_us`), looked for within ±`max_lag_us`, the peak located by `fit`.
+/// How two event cameras are compared.
+#[derive(Debug, Clone, Copy)]
+pub struct SyncOptions {
+    /// How the recordings are read.
+    pub open: OpenOptions,
+    /// Histogram bin (µs).
+    pub bin_us: f64,
+    /// Largest offset looked for (µs).
+    pub max_lag_us: f64,
+    /// Which clock the recordings are compared on.
+    pub clock: SyncClock,
+    /// How the correlation peak is located between bins.
+    pub fit: crate::sync::PeakFit,
+}
+
+impl Default for SyncOptions {
+    /// 100 µs bins, offsets up to ±10 ms, a shared clock, the triangle peak fit.
+    fn default() -> Self {
+        Self {
+            open: OpenOptions::default(),
+            bin_us: 100.0,
+            max_lag_us: 10_000.0,
+            clock: SyncClock::Shared,
+            fit: crate::sync::PeakFit::Triangle,
+        }
+    }
+}
+
+/// The offset between event cameras `a` and `b` from their event-count histograms.
 pub fn sync_events(
     a: &Path,
     b: &Path,
-    open: OpenOptions,
-    bin_us: f64,
-    max_lag_us: f64,
-    clock: SyncClock,
-    fit: crate::sync::PeakFit,
+    options: SyncOptions,
     progress: &dyn Progress,
 ) -> Result<EventSync, PipelineError> {
+    let SyncOptions {
+        open,
+        bin_us,
+        max_lag_us,
+        clock,
+        fit,
+    } = options;
     let bad = |what: String| PipelineError::Session { what };
     if !(bin_us.is_finite() && bin_us > 0.0 && max_lag_us.is_finite() && max_lag_us >= bin_us) {
         return Err(bad(format!(
