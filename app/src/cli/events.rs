@@ -11,8 +11,11 @@ use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
 use oscilens_core::pipeline::recordings::{
     ConvertOptions, SyncClock, SyncOptions, convert_events, export_event_frames, sync_events,
+    write_synthetic_events,
 };
 use oscilens_core::sync::PeakFit;
+use oscilens_core::synth::events::EventSimOptions;
+use oscilens_core::synth::{SynthOptions, synthesize};
 
 use super::StderrProgress;
 
@@ -307,5 +310,92 @@ fn info(file: &std::path::Path, input: &InputArgs, json: bool) -> anyhow::Result
             time(st.t_last_us)
         );
     }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct SynthEventsArgs {
+    /// Preset: beam-mode1 or beam-mode2.
+    #[arg(long, default_value = "beam-mode1")]
+    preset: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Length of the recording (s).
+    #[arg(long, default_value_t = 0.1)]
+    duration_s: f64,
+    /// Renders per second the events are interpolated between.
+    #[arg(long, default_value_t = EventSimOptions::default().internal_rate_hz)]
+    internal_rate_hz: f64,
+    /// Number of cameras.
+    #[arg(long, default_value_t = SynthOptions::default().cameras)]
+    cameras: usize,
+    /// ON and OFF contrast threshold (log intensity).
+    #[arg(long, default_value_t = 0.2)]
+    contrast: f64,
+    /// Per-pixel threshold mismatch (σ as a fraction).
+    #[arg(long, default_value_t = EventSimOptions::default().mismatch)]
+    mismatch: f64,
+    /// Refractory period (µs).
+    #[arg(long, default_value_t = EventSimOptions::default().refractory_us)]
+    refractory_us: f64,
+    /// Background noise events per pixel per second.
+    #[arg(long, default_value_t = EventSimOptions::default().noise_hz)]
+    noise_hz: f64,
+    /// Timestamp jitter σ (µs).
+    #[arg(long, default_value_t = EventSimOptions::default().jitter_us)]
+    jitter_us: f64,
+    /// A camera's clock offset, CAMERA:MICROSECONDS (e.g. cam2:130); repeatable.
+    #[arg(long)]
+    clock_offset: Vec<String>,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+pub(crate) fn run_synth_events(a: SynthEventsArgs) -> anyhow::Result<()> {
+    let preset = super::preset(&a.preset)?;
+    let (_, _, fps) = preset.excitation();
+    let rec = synthesize(&SynthOptions {
+        preset,
+        frames: ((a.duration_s * fps).round() as usize).max(1),
+        cameras: a.cameras,
+        ..SynthOptions::default()
+    })?;
+    let mut offsets = vec![0.0; rec.true_rig.cameras.len()];
+    for spec in &a.clock_offset {
+        let bad = || {
+            anyhow::anyhow!("--clock-offset {spec:?}: expected CAMERA:MICROSECONDS, e.g. cam2:130")
+        };
+        let (name, us) = spec.split_once(':').ok_or_else(bad)?;
+        let k = rec
+            .true_rig
+            .cameras
+            .iter()
+            .position(|c| c.name == name)
+            .ok_or_else(|| anyhow::anyhow!("--clock-offset: no camera {name:?} in the rig"))?;
+        offsets[k] = us.trim().parse().map_err(|_| bad())?;
+    }
+    let options = EventSimOptions {
+        duration_s: a.duration_s,
+        internal_rate_hz: a.internal_rate_hz,
+        contrast: [a.contrast; 2],
+        mismatch: a.mismatch,
+        refractory_us: a.refractory_us,
+        noise_hz: a.noise_hz,
+        jitter_us: a.jitter_us,
+        clock_offsets_us: offsets,
+        seed: a.seed,
+        ..EventSimOptions::default()
+    };
+    let counts = write_synthetic_events(&rec, &options, &a.out, &StderrProgress::new())?;
+    for (c, n) in rec.true_rig.cameras.iter().zip(&counts) {
+        println!("{}: {n} events", c.name);
+    }
+    println!(
+        "wrote {} event cameras to {}",
+        counts.len(),
+        a.out.display()
+    );
     Ok(())
 }

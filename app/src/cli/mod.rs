@@ -109,6 +109,9 @@ enum SynthCommand {
     /// Renders views of a chessboard at random poses seen by a known camera:
     /// view_NN.png and truth.json (camera, poses, true corners).
     Boards(calibrate::SynthBoardsArgs),
+    /// Simulates every camera of the synthetic rig as an event camera (640×480):
+    /// <camera>.aedat4, rig.json, truth.csv and corners.json.
+    Events(events::SynthEventsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -323,6 +326,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth {
             what: SynthCommand::Boards(a),
         } => calibrate::run_synth_boards(a),
+        Command::Synth {
+            what: SynthCommand::Events(a),
+        } => events::run_synth_events(a),
         Command::Track {
             what: TrackCommand::Grid(a),
         } => track_grid_cmd(a),
@@ -348,7 +354,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn preset(name: &str) -> anyhow::Result<Preset> {
+pub(crate) fn preset(name: &str) -> anyhow::Result<Preset> {
     Preset::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
         anyhow::anyhow!(

@@ -43,23 +43,7 @@ pub fn write_synthetic_frames(
     dir: &Path,
     progress: &dyn Progress,
 ) -> Result<Corners, PipelineError> {
-    ensure_dir(dir)?;
-    // The rig files name the marker size the frames show.
-    let (mut rig, mut true_rig) = (rec.rig.clone(), rec.true_rig.clone());
-    if let Some(d) = options.marker_diameter_mm {
-        rig.grid.marker_diameter_mm = Some(d);
-        true_rig.grid.marker_diameter_mm = Some(d);
-    }
-    rig.write(&dir.join("rig.json"))?;
-    true_rig.write(&dir.join("truth_rig.json"))?;
-    rec.truth.write(&dir.join("truth.csv"))?;
-    let corners = corners(rec);
-    let path = dir.join("corners.json");
-    let text = serde_json::to_string_pretty(&corners).expect("corners serialise");
-    write_atomic(&path, text.as_bytes()).map_err(|source| PipelineError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
+    let corners = write_rig_and_truth(rec, options, dir)?;
     for c in &rec.true_rig.cameras {
         ensure_dir(&dir.join(&c.name))?;
     }
@@ -87,6 +71,32 @@ pub fn write_synthetic_frames(
             progress.update("rendering frames", n as f64 / frames as f64);
         }
         Ok(())
+    })?;
+    Ok(corners)
+}
+
+/// Writes rig.json (no poses), truth_rig.json, truth.csv and corners.json of `rec`
+/// into `dir`, the rigs naming the marker size `options` renders.
+pub(crate) fn write_rig_and_truth(
+    rec: &SyntheticRecording,
+    options: &RenderOptions,
+    dir: &Path,
+) -> Result<Corners, PipelineError> {
+    ensure_dir(dir)?;
+    let (mut rig, mut true_rig) = (rec.rig.clone(), rec.true_rig.clone());
+    if let Some(d) = options.marker_diameter_mm {
+        rig.grid.marker_diameter_mm = Some(d);
+        true_rig.grid.marker_diameter_mm = Some(d);
+    }
+    rig.write(&dir.join("rig.json"))?;
+    true_rig.write(&dir.join("truth_rig.json"))?;
+    rec.truth.write(&dir.join("truth.csv"))?;
+    let corners = corners(rec);
+    let path = dir.join("corners.json");
+    let text = serde_json::to_string_pretty(&corners).expect("corners serialise");
+    write_atomic(&path, text.as_bytes()).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
     })?;
     Ok(corners)
 }

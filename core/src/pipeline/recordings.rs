@@ -335,6 +335,69 @@ pub fn sync_events(
     })
 }
 
+/// Simulates every camera of `rec` as an event camera and writes `<camera>.aedat4`
+/// each, with rig.json, truth_rig.json, truth.csv (the truth at the rig's frame
+/// rate) and corners.json (frame 0 = time 0) into `dir`; one camera per core.
+/// Returns the events written per camera.
+pub fn write_synthetic_events(
+    rec: &crate::synth::SyntheticRecording,
+    options: &crate::synth::events::EventSimOptions,
+    dir: &Path,
+    progress: &dyn Progress,
+) -> Result<Vec<u64>, PipelineError> {
+    use rayon::prelude::*;
+    super::frames::write_rig_and_truth(rec, &options.render, dir)?;
+    progress.update("preparing the cameras", 0.0);
+    let renderer = crate::synth::render::FrameRenderer::new(&rec.true_rig, options.render)?;
+    let cameras = rec.true_rig.cameras.len();
+    let done: Vec<std::sync::atomic::AtomicU64> =
+        (0..cameras).map(|_| Default::default()).collect();
+    (0..cameras)
+        .into_par_iter()
+        .map(|k| {
+            let c = &rec.true_rig.cameras[k];
+            let path = dir.join(format!("{}.aedat4", c.name));
+            let mut writer =
+                Aedat4Writer::create(&path, c.width as u16, c.height as u16, Compression::Lz4)?;
+            let mut failed = None;
+            crate::synth::events::simulate_camera(
+                rec,
+                &renderer,
+                k,
+                options,
+                |events, fraction| {
+                    if let Err(e) = writer.write(events) {
+                        failed = Some(PipelineError::from(e));
+                        return false;
+                    }
+                    done[k].store(
+                        (fraction * 1e6) as u64,
+                        std::sync::atomic::Ordering::Relaxed,
+                    );
+                    if k == 0 {
+                        let total: u64 = done
+                            .iter()
+                            .map(|d| d.load(std::sync::atomic::Ordering::Relaxed))
+                            .sum();
+                        progress.update(
+                            "simulating event cameras",
+                            total as f64 / (1e6 * cameras as f64),
+                        );
+                    }
+                    !progress.cancelled()
+                },
+            )?;
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            if progress.cancelled() {
+                return Err(PipelineError::Cancelled);
+            }
+            Ok(writer.finish()?)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

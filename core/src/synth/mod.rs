@@ -14,6 +14,7 @@
 //! outliers does not change the noise or the dropped observations.
 
 pub mod boards;
+pub mod events;
 pub mod render;
 
 use nalgebra::{Vector2, Vector3};
@@ -208,6 +209,39 @@ pub struct SyntheticRecording {
     pub is_outlier: Vec<bool>,
     /// Excitation frequency (Hz).
     pub frequency_hz: f64,
+    /// The markers' motion at any time (the truth samples it at the frame times).
+    pub motion: BeamMotion,
+}
+
+/// The true motion of the markers: each vibrates in the excited bending mode about
+/// its rest position, p(t) = rest + s(t)·(−½·h·φ′(x), 0, φ(x)) with
+/// s(t) = (tip / φ(L))·sin(ωt) (world frame, mm, t in s).
+#[derive(Debug, Clone)]
+pub struct BeamMotion {
+    beam: Beam,
+    mode: usize,
+    /// Rest positions (mm).
+    rest: Vec<Vector3<f64>>,
+    /// The beam coordinate of grid X = 0 (mm).
+    x0: f64,
+    /// Modal amplitude tip / φ(L) (mm).
+    scale_mm: f64,
+    omega: f64,
+}
+
+impl BeamMotion {
+    /// Number of markers.
+    pub fn markers(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// Marker `j`'s position at `t_s` (world, mm).
+    pub fn position(&self, j: usize, t_s: f64) -> Vector3<f64> {
+        let p = self.rest[j];
+        let s = self.scale_mm * (self.omega * t_s).sin();
+        let (phi, dphi) = self.beam.mode_shape(self.mode, self.x0 + p.x);
+        p + Vector3::new(-0.5 * self.beam.thickness_mm * dphi * s, 0.0, phi * s)
+    }
 }
 
 /// Per-camera parameters of the synthetic rig, cycled when there are more than four.
@@ -336,13 +370,17 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
     let t_s: Vec<f64> = (0..opts.frames).map(|f| f as f64 / fps).collect();
     let mut truth = Trajectories::new(t_s.clone(), rest.len());
     let (phi_tip, _) = beam.mode_shape(mode, beam.length_mm);
-    let omega = 2.0 * std::f64::consts::PI * frequency_hz;
+    let motion = BeamMotion {
+        beam,
+        mode,
+        rest: rest.clone(),
+        x0,
+        scale_mm: tip_mm / phi_tip,
+        omega: 2.0 * std::f64::consts::PI * frequency_hz,
+    };
     for (f, &t) in t_s.iter().enumerate() {
-        let s = tip_mm / phi_tip * (omega * t).sin();
-        for (j, p) in rest.iter().enumerate() {
-            let (phi, dphi) = beam.mode_shape(mode, x0 + p.x);
-            let disp = Vector3::new(-0.5 * beam.thickness_mm * dphi * s, 0.0, phi * s);
-            truth.set(f, j, p + disp);
+        for j in 0..rest.len() {
+            truth.set(f, j, motion.position(j, t));
         }
     }
 
@@ -396,6 +434,7 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
         tracks,
         is_outlier,
         frequency_hz,
+        motion,
     })
 }
 
