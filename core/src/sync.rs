@@ -107,20 +107,22 @@ impl PeakFit {
 }
 
 /// The offset of `b` against `a`, both sampled every `dt`, looked for within
-/// ±`max_lag` samples, the peak located by `fit`.
+/// ±`max_lag` samples, the peak located by `fit`; `alpha` fixes the whitening
+/// coefficient (0 = none) instead of fitting it.
 pub fn offset(
     a: &[f64],
     b: &[f64],
     dt: f64,
     max_lag: usize,
     fit: PeakFit,
+    alpha: Option<f64>,
 ) -> Result<SyncResult, SyncError> {
     let needed = 2 * max_lag.max(8);
     let overlap = a.len().min(b.len()).saturating_sub(max_lag);
     if overlap < needed {
         return Err(SyncError::TooShort { overlap, needed });
     }
-    let alpha = ar1_alpha(&[a, b]);
+    let alpha = alpha.unwrap_or_else(|| ar1_alpha(&[a, b]));
     let (wa, wb) = (whiten(a, alpha), whiten(b, alpha));
     let c = cross_correlation(&wa, &wb, max_lag);
     let (best, &peak) = c
@@ -188,12 +190,12 @@ mod tests {
             .map(|k| at(k as f64 + 10.0 - 3.3) + 0.3 * rng.random::<f64>())
             .collect();
         for fit in [PeakFit::Parabola, PeakFit::Triangle] {
-            let r = offset(&a, &b, 100.0, 50, fit).unwrap();
+            let r = offset(&a, &b, 100.0, 50, fit, None).unwrap();
             assert!((r.offset - 330.0).abs() < 20.0, "{fit:?} {r:?}");
             assert!((r.alpha - 0.9).abs() < 0.1 && r.peak > 0.5, "{r:?}");
         }
         assert!(matches!(
-            offset(&a[..40], &b[..40], 1.0, 50, PeakFit::default()),
+            offset(&a[..40], &b[..40], 1.0, 50, PeakFit::default(), None),
             Err(SyncError::TooShort { .. })
         ));
     }

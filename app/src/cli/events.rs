@@ -161,6 +161,9 @@ pub(crate) struct SyncArgs {
     /// (exact for binned counts).
     #[arg(long)]
     parabola: bool,
+    /// A fixed pre-whitening coefficient (0 = none) instead of the fitted AR(1) one.
+    #[arg(long)]
+    alpha: Option<f64>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -192,6 +195,7 @@ fn sync(a: SyncArgs) -> anyhow::Result<()> {
         max_lag_us: a.max_lag_us,
         clock,
         fit,
+        alpha: a.alpha,
     };
     let r = sync_events(&a.a, &a.b, options, &StderrProgress::new())?;
     if a.json {

@@ -248,6 +248,8 @@ pub struct SyncOptions {
     pub clock: SyncClock,
     /// How the correlation peak is located between bins.
     pub fit: crate::sync::PeakFit,
+    /// A fixed whitening coefficient (0 = none); by default fitted (AR(1)).
+    pub alpha: Option<f64>,
 }
 
 impl Default for SyncOptions {
@@ -259,6 +261,7 @@ impl Default for SyncOptions {
             max_lag_us: 10_000.0,
             clock: SyncClock::Shared,
             fit: crate::sync::PeakFit::Triangle,
+            alpha: None,
         }
     }
 }
@@ -276,6 +279,7 @@ pub fn sync_events(
         max_lag_us,
         clock,
         fit,
+        alpha,
     } = options;
     let bad = |what: String| PipelineError::Session { what };
     if !(bin_us.is_finite() && bin_us > 0.0 && max_lag_us.is_finite() && max_lag_us >= bin_us) {
@@ -309,7 +313,7 @@ pub fn sync_events(
     let ha = event_histogram(a, open, ta, bin_us, bins, progress)?;
     let hb = event_histogram(b, open, tb, bin_us, bins, progress)?;
     let max_lag = (max_lag_us / bin_us).round() as usize;
-    let r = crate::sync::offset(&ha, &hb, bin_us, max_lag, fit)
+    let r = crate::sync::offset(&ha, &hb, bin_us, max_lag, fit, alpha)
         .map_err(|e| bad(format!("sync: {e}")))?;
     let alpha = r.alpha;
     let c = crate::sync::cross_correlation(
