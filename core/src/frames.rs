@@ -147,7 +147,8 @@ pub fn info(source: &dyn FrameSource) -> VideoInfo {
 }
 
 /// Opens a recording of frames by its kind: a folder of images or one image, Photron
-/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`; an event recording
+/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`, `.avi` (uncompressed
+/// or MJPEG); an event recording
 /// (`.aedat4`, `.raw`, `.dat`) gives frames made with the default
 /// [`EventFrameOptions`] (see [`open_with`] to choose).
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
@@ -168,6 +169,7 @@ pub fn open_with(
             Ok(Box::new(crate::video::photron::PhotronReader::open(path)?))
         }
         Some("cine") if path.is_file() => Ok(Box::new(crate::video::cine::CineReader::open(path)?)),
+        Some("avi") if path.is_file() => Ok(Box::new(crate::video::avi::AviReader::open(path)?)),
         Some("aedat4" | "raw" | "dat") if path.is_file() => Ok(Box::new(EventFrames::open(
             path,
             crate::events::OpenOptions::default(),

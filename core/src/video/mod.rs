@@ -1,7 +1,9 @@
 //! Video files from high-speed cameras, read one frame at a time through
-//! [`crate::frames::FrameSource`]: Photron CIH/CIHX + MRAW (`photron`) and Phantom CINE
-//! (`cine`). Open any recording with [`crate::frames::open`].
+//! [`crate::frames::FrameSource`]: Photron CIH/CIHX + MRAW (`photron`), Phantom CINE
+//! (`cine`) and AVI (`avi`: uncompressed and MJPEG). Open any recording with
+//! [`crate::frames::open`].
 
+pub mod avi;
 pub mod cine;
 pub mod photron;
 
