@@ -635,3 +635,95 @@ fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
         .save(screenshots().join("calibration_stereo.png"))
         .unwrap();
 }
+
+#[test]
+fn the_recordings_tab_lists_views_and_syncs_recordings() {
+    let shared = |p: &str| {
+        std::env::var_os("OSCILENS_DATA")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
+            .join(p)
+    };
+    let events = shared("events/dvxplorer_320x240.aedat4");
+    // Camera B: the same recording 130 µs late.
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-recordings-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let late = dir.join("dvxplorer_late.aedat4");
+    let options = oscilens_core::pipeline::recordings::ConvertOptions {
+        shift_us: 130,
+        ..Default::default()
+    };
+    oscilens_core::pipeline::recordings::convert_events(
+        &events,
+        &late,
+        options,
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap();
+    let mut harness = harness();
+    harness.get_by_label("Recordings").click();
+    harness.run_steps(2);
+    harness.state_mut().recordings.open([
+        events.clone(),
+        late.clone(),
+        shared("pyidi/data_showcase.cih"),
+    ]);
+    let started = Instant::now();
+    while harness.state().recordings.busy() {
+        assert!(
+            started.elapsed() < JOB_TIMEOUT,
+            "the summaries did not come"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run_steps(2);
+    assert_eq!(
+        harness.get_all_by_label("111954 events (55023 ON)").count(),
+        2
+    );
+    harness.get_by_label("640×40 px");
+    harness.get_by_label("150 frames/s");
+    // The DVXplorer recording at 200 frames/s, 50 % overlap, accumulated.
+    {
+        let state = harness.state_mut();
+        state.recordings.settings.rate_hz = 200.0;
+        state.recordings.settings.overlap = 0.5;
+        state.recordings.frame = 60;
+    }
+    harness.run_steps(3);
+    harness.get_by_label_contains("t = 0.3100 s");
+    harness.state_mut().recordings.sync_pair = (Some(0), Some(1));
+    harness.state_mut().recordings.sync_bin_us = 10.0;
+    harness.run_steps(2);
+    harness.get_by_label("Check sync").click();
+    harness.run_steps(1);
+    let started = Instant::now();
+    while harness.state().recordings.busy() {
+        assert!(
+            started.elapsed() < JOB_TIMEOUT,
+            "the sync check did not finish"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run_steps(3);
+    let offset = match &harness.state().recordings.sync {
+        Some(Ok(r)) => r.offset_us,
+        other => panic!("sync: {:?}", other.as_ref().map(|r| r.as_ref().err())),
+    };
+    assert!((offset - 130.0).abs() < 20.0, "offset {offset} µs");
+    harness.get_by_label_contains("(B lags A)");
+    harness.remove_cursor();
+    harness.run_steps(3);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("recordings.png"))
+        .unwrap();
+    // The Photron recording in the viewer.
+    harness.state_mut().recordings.selected = Some(2);
+    harness.state_mut().recordings.frame = 10;
+    harness.run_steps(3);
+    harness.get_by_label_contains("t = 0.0667 s");
+    std::fs::remove_dir_all(dir).unwrap();
+}

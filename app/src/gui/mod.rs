@@ -11,6 +11,7 @@ pub mod frame_stats;
 pub mod orbit;
 mod png_export;
 pub mod recent;
+pub mod recordings;
 pub mod render3d;
 pub mod scene;
 pub mod time_plot;
@@ -63,6 +64,8 @@ pub enum Tab {
     Tracking,
     /// Camera calibration from chessboard images.
     Calibration,
+    /// Recordings: videos and event streams, their viewer and the sync check.
+    Recordings,
     /// The log.
     Log,
 }
@@ -106,6 +109,8 @@ pub struct OscilensApp {
     pub tracking: TrackingPanel,
     /// Calibration tab state: camera 1.
     pub calibration: CalibrationPanel,
+    /// The Recordings tab.
+    pub recordings: recordings::RecordingsPanel,
     /// Calibration tab state: camera 2, which makes a stereo pair with camera 1.
     pub calibration_right: CalibrationPanel,
     /// Which camera the Calibration tab shows (0 or 1).
@@ -158,6 +163,7 @@ impl OscilensApp {
             plot: TimePlotPanel::default(),
             tracking: TrackingPanel::default(),
             calibration: CalibrationPanel::default(),
+            recordings: Default::default(),
             calibration_right: CalibrationPanel::default(),
             calibration_side: 0,
             pair: None,
@@ -611,6 +617,7 @@ impl OscilensApp {
                     ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
                     ui.selectable_value(&mut self.tab, Tab::Tracking, "Tracking");
                     ui.selectable_value(&mut self.tab, Tab::Calibration, "Calibration");
+                    ui.selectable_value(&mut self.tab, Tab::Recordings, "Recordings");
                     ui.selectable_value(&mut self.tab, Tab::Log, "Log");
                 });
                 ui.separator();
@@ -620,6 +627,7 @@ impl OscilensApp {
                 self.view_rect = Some(ui.available_rect_before_wrap());
                 match self.tab {
                     Tab::Log => self.log_tab(ui),
+                    Tab::Recordings => self.recordings.ui(ui),
                     Tab::Tracking => {
                         let busy = self.busy();
                         let result = self.result.as_deref();
@@ -1096,6 +1104,7 @@ impl eframe::App for OscilensApp {
                 Tab::TimeHistories => "plot",
                 Tab::Tracking => "tracking",
                 Tab::Calibration => "calibration",
+                Tab::Recordings => "recordings",
                 Tab::Log => "log",
             };
             let dragging = ui.input(|i| i.pointer.any_down());

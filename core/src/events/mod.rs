@@ -217,28 +217,38 @@ pub fn open_with(path: &Path, options: OpenOptions) -> Result<Box<dyn EventSourc
     }
 }
 
-/// Streams a whole recording into its summary.
-pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
-    let (width, height) = source.geometry().unzip();
-    let mut s = EventInfo {
-        events: 0,
-        on: 0,
-        off: 0,
-        t_first_us: None,
-        t_last_us: None,
-        width,
-        height,
-        x_min: None,
-        x_max: None,
-        y_min: None,
-        y_max: None,
-        streams: Vec::new(),
-    };
-    let mut chunk = Vec::new();
-    loop {
-        chunk.clear();
-        let more = source.next_chunk(&mut chunk)?;
-        for e in &chunk {
+/// Builds an [`EventInfo`] from chunks of events.
+#[derive(Debug, Clone)]
+pub struct InfoAccumulator {
+    info: EventInfo,
+}
+
+impl InfoAccumulator {
+    /// An empty summary of a sensor of the given size (px).
+    pub fn new(geometry: Option<(u16, u16)>) -> Self {
+        let (width, height) = geometry.unzip();
+        Self {
+            info: EventInfo {
+                events: 0,
+                on: 0,
+                off: 0,
+                t_first_us: None,
+                t_last_us: None,
+                width,
+                height,
+                x_min: None,
+                x_max: None,
+                y_min: None,
+                y_max: None,
+                streams: Vec::new(),
+            },
+        }
+    }
+
+    /// Counts a chunk in.
+    pub fn add(&mut self, chunk: &[Event]) {
+        let s = &mut self.info;
+        for e in chunk {
             s.events += 1;
             if e.on {
                 s.on += 1;
@@ -252,9 +262,25 @@ pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
             s.y_min = Some(s.y_min.map_or(e.y, |v| v.min(e.y)));
             s.y_max = Some(s.y_max.map_or(e.y, |v| v.max(e.y)));
         }
+    }
+
+    /// The summary, with the file's streams.
+    pub fn finish(mut self, streams: Vec<StreamSummary>) -> EventInfo {
+        self.info.streams = streams;
+        self.info
+    }
+}
+
+/// Streams a whole recording into its summary.
+pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
+    let mut summary = InfoAccumulator::new(source.geometry());
+    let mut chunk = Vec::new();
+    loop {
+        chunk.clear();
+        let more = source.next_chunk(&mut chunk)?;
+        summary.add(&chunk);
         if !more {
-            s.streams = source.streams();
-            return Ok(s);
+            return Ok(summary.finish(source.streams()));
         }
     }
 }

@@ -184,6 +184,38 @@ pub fn export_event_frames(
     Ok(n)
 }
 
+/// What the Recordings panel shows of an event recording: its summary and its event
+/// rate (events per `bin_us` from the first event), from one pass.
+pub fn event_summary(
+    path: &Path,
+    open: OpenOptions,
+    bin_us: f64,
+    progress: &dyn Progress,
+) -> Result<(events::EventInfo, Vec<u32>), PipelineError> {
+    let mut source = events::open_with(path, open)?;
+    let mut summary = events::InfoAccumulator::new(source.geometry());
+    let mut rate: Vec<u32> = Vec::new();
+    let mut first = None;
+    // The rate is kept to 10⁷ bins (an hour at 1 ms bins); later events only count.
+    const MAX_BINS: usize = 10_000_000;
+    pump(source.as_mut(), progress, "reading events", |chunk| {
+        summary.add(chunk);
+        for e in chunk {
+            let t0 = *first.get_or_insert(e.t_us);
+            let k = ((e.t_us - t0) as f64 / bin_us).floor();
+            if k >= 0.0 && (k as usize) < MAX_BINS {
+                let k = k as usize;
+                if k >= rate.len() {
+                    rate.resize(k + 1, 0);
+                }
+                rate[k] += 1;
+            }
+        }
+        Ok(())
+    })?;
+    Ok((summary.finish(source.streams()), rate))
+}
+
 /// Which clock two event recordings are compared on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SyncClock {
