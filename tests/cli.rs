@@ -866,26 +866,32 @@ fn events_sync_finds_a_130_us_shift_of_a_real_recording() {
     // 10 µs bins resolve the shift; 20–100 µs bins can lock onto another period.
     let dir = temp_dir("events-sync");
     let a = shared("events/dvxplorer_320x240.aedat4");
+    let convert = |from: &std::path::Path, to: &std::path::Path, shift: i64| {
+        let shift = format!("--shift-us={shift}");
+        succeeds(&[
+            "events",
+            "convert",
+            from.to_str().unwrap(),
+            "--out",
+            to.to_str().unwrap(),
+            &shift,
+        ]);
+    };
+    let sync = |b: &std::path::Path| -> serde_json::Value {
+        let out = succeeds(&[
+            "events",
+            "sync",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--bin-us",
+            "10",
+            "--json",
+        ]);
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
     let b = dir.join("shifted.aedat4");
-    succeeds(&[
-        "events",
-        "convert",
-        a.to_str().unwrap(),
-        "--out",
-        b.to_str().unwrap(),
-        "--shift-us",
-        "130",
-    ]);
-    let out = succeeds(&[
-        "events",
-        "sync",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--bin-us",
-        "10",
-        "--json",
-    ]);
-    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    convert(&a, &b, 130);
+    let s = sync(&b);
     let offset = s["offset_us"].as_f64().unwrap();
     assert!((offset - 130.0).abs() < 20.0, "{s}");
     assert!(
@@ -894,25 +900,8 @@ fn events_sync_finds_a_130_us_shift_of_a_real_recording() {
     );
     // Shifting back by the measured offset puts B on A's clock.
     let back = dir.join("back.aedat4");
-    let shift = format!("--shift-us={}", -offset.round() as i64);
-    succeeds(&[
-        "events",
-        "convert",
-        b.to_str().unwrap(),
-        "--out",
-        back.to_str().unwrap(),
-        &shift,
-    ]);
-    let out = succeeds(&[
-        "events",
-        "sync",
-        a.to_str().unwrap(),
-        back.to_str().unwrap(),
-        "--bin-us",
-        "10",
-        "--json",
-    ]);
-    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    convert(&b, &back, -offset.round() as i64);
+    let s = sync(&back);
     assert!(s["offset_us"].as_f64().unwrap().abs() < 20.0, "{s}");
 }
 

@@ -7,7 +7,6 @@
 //! does. The sensor size comes from a `% geometry WxH` or `% format EVT2;width=…;
 //! height=…` header line when there is one.
 
-use std::io::BufReader;
 use std::path::Path;
 
 use super::blocks::WordBlocks;
@@ -28,21 +27,7 @@ pub struct Evt2Reader {
 impl Evt2Reader {
     /// Opens a file and reads its header.
     pub fn open(path: &Path) -> Result<Self, EventError> {
-        let file = std::fs::File::open(path).map_err(|source| EventError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut reader = BufReader::new(file);
-        let header = PercentHeader::read(&mut reader, path)?;
-        if let Some(v) = header.evt_format()
-            && v != "EVT2"
-        {
-            return Err(EventError::Format {
-                path: path.to_path_buf(),
-                offset: 0,
-                what: format!("the header says {v}, not EVT 2.0"),
-            });
-        }
+        let (reader, header) = PercentHeader::open_expecting(path, "EVT2", "EVT 2.0")?;
         Ok(Self {
             words: WordBlocks::new(path, reader, header.bytes, 4),
             time_high: None,

@@ -20,7 +20,6 @@
 //! [`TimeLowPolicy::AsWritten`] keeps the words' times. The places are counted in
 //! [`Evt3Reader::backward_time_lows`].
 
-use std::io::BufReader;
 use std::path::Path;
 
 use super::blocks::WordBlocks;
@@ -69,21 +68,7 @@ impl Evt3Reader {
 
     /// Opens a file with the given policy for backward TIME_LOW words.
     pub fn open_with(path: &Path, policy: TimeLowPolicy) -> Result<Self, EventError> {
-        let file = std::fs::File::open(path).map_err(|source| EventError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut reader = BufReader::new(file);
-        let header = PercentHeader::read(&mut reader, path)?;
-        if let Some(v) = header.evt_format()
-            && v != "EVT3"
-        {
-            return Err(EventError::Format {
-                path: path.to_path_buf(),
-                offset: 0,
-                what: format!("the header says {v}, not EVT 3.0"),
-            });
-        }
+        let (reader, header) = PercentHeader::open_expecting(path, "EVT3", "EVT 3.0")?;
         Ok(Self {
             words: WordBlocks::new(path, reader, header.bytes, 2),
             geometry: header.geometry(),

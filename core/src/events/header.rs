@@ -57,6 +57,32 @@ impl PercentHeader {
         }
     }
 
+    /// Opens `path` and reads its header, which must name `format` (e.g. `EVT3`) when
+    /// it names one (`name` is how the error says it); returns the reader positioned
+    /// after the header.
+    pub fn open_expecting(
+        path: &Path,
+        format: &str,
+        name: &str,
+    ) -> Result<(BufReader<std::fs::File>, Self), EventError> {
+        let file = std::fs::File::open(path).map_err(|source| EventError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut reader = BufReader::new(file);
+        let header = Self::read(&mut reader, path)?;
+        if let Some(v) = header.evt_format()
+            && v != format
+        {
+            return Err(EventError::Format {
+                path: path.to_path_buf(),
+                offset: 0,
+                what: format!("the header says {v}, not {name}"),
+            });
+        }
+        Ok((reader, header))
+    }
+
     /// The value of the first line `key value…`.
     pub fn value(&self, key: &str) -> Option<&str> {
         self.lines.iter().find_map(|l| {
