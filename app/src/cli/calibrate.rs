@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use oscilens_core::calib::calibrate::{CalibrationOptions, DistortionModel};
 use oscilens_core::calib::chessboard::BoardSize;
-use oscilens_core::pipeline::calibration::{Board, calibrate_images};
+use oscilens_core::pipeline::calibration::{Board, calibrate_images, sample_board_frames};
 
 use super::StderrProgress;
 
@@ -17,10 +17,14 @@ pub struct CalibrateArgs {
     /// Side of a square (mm).
     #[arg(long)]
     square_mm: f64,
-    /// The board images (PNG, TIFF, JPEG, BMP); those without a complete board are
-    /// listed and left out.
+    /// The board images (PNG, TIFF, JPEG, BMP), or videos of a moving board (AVI,
+    /// Photron, CINE, a folder of frames) sampled every --every frames; images without
+    /// a complete board are listed and left out.
     #[arg(required = true)]
     images: Vec<PathBuf>,
+    /// Use every this many frames of a video.
+    #[arg(long, default_value_t = 10)]
+    every: usize,
     /// The camera file to write: JSON (the camera schema of rig.json), or OpenCV's
     /// YAML / XML for .yml, .yaml, .xml.
     #[arg(long)]
@@ -67,8 +71,11 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
         fix_aspect: a.fix_aspect,
         fix_principal_point: a.fix_principal_point,
     };
+    let progress = StderrProgress::new();
+    let cache = std::env::temp_dir().join("oscilens-board-frames");
+    let images = sample_board_frames(&a.images, a.every, &cache, &progress)?;
     let (c, file) = calibrate_images(
-        &a.images,
+        &images,
         &board,
         &options,
         &a.name,

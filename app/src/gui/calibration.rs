@@ -109,6 +109,10 @@ pub struct CalibrationPanel {
     pub selected: usize,
     /// Magnification of the residual vectors.
     pub magnification: f32,
+    /// A video of a moving board gives every this many frames as images.
+    pub video_every: usize,
+    /// Why the last video could not be sampled.
+    pub video_error: Option<String>,
     textures: HashMap<PathBuf, Result<Uploaded, String>>,
     thumbnails: HashMap<PathBuf, Option<TextureHandle>>,
 }
@@ -127,6 +131,8 @@ impl Default for CalibrationPanel {
             used: Vec::new(),
             selected: 0,
             magnification: 100.0,
+            video_every: 10,
+            video_error: None,
             textures: HashMap::new(),
             thumbnails: HashMap::new(),
         }
@@ -140,6 +146,26 @@ impl CalibrationPanel {
         self.images = images;
         self.run = None;
         self.selected = 0;
+    }
+
+    /// Adds every `video_every`-th frame of a video of a moving board (written as PNG
+    /// under the temporary folder) to the images.
+    pub fn add_video(&mut self, video: &std::path::Path) {
+        let cache = std::env::temp_dir().join("oscilens-board-frames");
+        match oscilens_core::pipeline::calibration::sample_board_frames(
+            &[video.to_path_buf()],
+            self.video_every,
+            &cache,
+            &oscilens_core::progress::Silent,
+        ) {
+            Ok(frames) => {
+                let mut all = self.images.clone();
+                all.extend(frames);
+                self.set_images(all);
+                self.video_error = None;
+            }
+            Err(e) => self.video_error = Some(e.to_string()),
+        }
     }
 
     /// The board as set.
@@ -187,6 +213,24 @@ impl CalibrationPanel {
                 all.extend(files);
                 self.set_images(all);
             }
+            if ui
+                .add_enabled(!busy, egui::Button::new("Add video..."))
+                .on_hover_text(
+                    "a video of a moving board (AVI, Photron, CINE): every n-th frame is used",
+                )
+                .clicked()
+                && let Some(file) = rfd::FileDialog::new()
+                    .add_filter("videos", &["avi", "cih", "cihx", "mraw", "cine"])
+                    .pick_file()
+            {
+                self.add_video(&file);
+            }
+            ui.add(
+                egui::DragValue::new(&mut self.video_every)
+                    .range(1..=1000)
+                    .prefix("every ")
+                    .suffix(" frames"),
+            );
             ui.label(format!("{} images", self.images.len()));
             ui.separator();
             ui.label("board");
@@ -220,6 +264,9 @@ impl CalibrationPanel {
                     }
                 });
         });
+        if let Some(e) = &self.video_error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
         ui.horizontal(|ui| {
             if ui
                 .add_enabled(

@@ -74,6 +74,57 @@ pub fn detect_boards(
     Ok(((w as u32, h as u32), detections))
 }
 
+/// Board images from a mixed list: still images (PNG, TIFF, JPEG, BMP) are kept; every
+/// other input is opened as a recording (a video of a moving board: AVI, Photron,
+/// CINE, an image folder) and every `every`-th frame is written as PNG into a folder
+/// of its own under `cache` (`<name>_frames/frame_NNNNNN.png`), in the list's place.
+pub fn sample_board_frames(
+    inputs: &[PathBuf],
+    every: usize,
+    cache: &Path,
+    progress: &dyn Progress,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    let every = every.max(1);
+    let mut out = Vec::new();
+    for input in inputs {
+        let still = input.is_file()
+            && input.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                crate::imgproc::IMAGE_EXTENSIONS
+                    .iter()
+                    .any(|k| e.eq_ignore_ascii_case(k))
+            });
+        if still {
+            out.push(input.clone());
+            continue;
+        }
+        let mut source = crate::frames::open(input)?;
+        let name = input
+            .file_name()
+            .map_or("video".into(), |n| n.to_string_lossy().into_owned());
+        let dir = cache.join(format!("{name}_frames"));
+        super::files::ensure_dir(&dir)?;
+        let depth = if source.bit_depth() <= 8 {
+            crate::imgproc::BitDepth::Eight
+        } else {
+            crate::imgproc::BitDepth::Sixteen
+        };
+        let picked: Vec<usize> = (0..source.frames()).step_by(every).collect();
+        for (done, &f) in picked.iter().enumerate() {
+            if progress.cancelled() {
+                return Err(PipelineError::Cancelled);
+            }
+            let path = dir.join(super::frames::frame_file_name(f));
+            crate::imgproc::write_png(&path, &source.read(f)?, depth)?;
+            out.push(path);
+            progress.update(
+                "sampling board frames",
+                (done + 1) as f64 / picked.len() as f64,
+            );
+        }
+    }
+    Ok(out)
+}
+
 /// Calibrates from the detected views; `excluded` are indices into `detections` left
 /// out by the user.
 pub fn calibrate_detections(
@@ -437,6 +488,73 @@ mod tests {
     use super::*;
     use crate::progress::Silent;
     use crate::synth::boards::{BoardRenderOptions, default_camera, default_target};
+
+    #[test]
+    fn a_video_of_a_moving_board_is_sampled_and_calibrates() {
+        let dir = std::env::temp_dir().join(format!("oscilens-board-video-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let camera = default_camera();
+        let target = default_target();
+        let truth = write_synthetic_boards(
+            &dir,
+            &camera,
+            &target,
+            &BoardRenderOptions::default(),
+            16,
+            3,
+            &Silent,
+        )
+        .unwrap();
+        // The 16 views as the frames of an 8-bit grey AVI (rows bottom-up, padded to 4).
+        let frames: Vec<Vec<u8>> = truth
+            .views
+            .iter()
+            .map(|v| {
+                let (img, _) = read_image(&dir.join(&v.image)).unwrap();
+                let (w, h) = (img.width(), img.height());
+                let stride = w.div_ceil(4) * 4;
+                let mut rows = vec![0u8; stride * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        rows[(h - 1 - y) * stride + x] = img.get(x, y).round() as u8;
+                    }
+                }
+                rows
+            })
+            .collect();
+        let (w, h) = (camera.width as i32, camera.height as i32);
+        let video = dir.join("moving_board.avi");
+        std::fs::write(
+            &video,
+            crate::video::avi::tests::avi(w, h, 8, &[0; 4], &frames),
+        )
+        .unwrap();
+        let cache = dir.join("cache");
+        let images = sample_board_frames(&[video], 2, &cache, &Silent).unwrap();
+        assert_eq!(images.len(), 8);
+        assert!(images[1].ends_with("moving_board.avi_frames/frame_000002.png"));
+        let board = Board {
+            size: target.size,
+            square_mm: target.square_mm,
+        };
+        let (cal, _) = calibrate_images(
+            &images,
+            &board,
+            &CalibrationOptions::default(),
+            "c",
+            None,
+            &Silent,
+        )
+        .unwrap();
+        // The sampled frames are the rendered views: the camera comes back.
+        assert!(
+            (cal.intrinsics.fx - camera.fx).abs() < 0.01 * camera.fx,
+            "fx {}",
+            cal.intrinsics.fx
+        );
+        assert!(cal.rms_px < 0.1, "RMS {}", cal.rms_px);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_calibration_goes_into_a_rig_camera_of_the_same_size_only() {

@@ -350,7 +350,7 @@ impl FrameSource for AviReader {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn chunk(id: &[u8; 4], body: &[u8]) -> Vec<u8> {
