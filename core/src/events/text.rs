@@ -1,7 +1,8 @@
 //! Events as text: one event per line with a timestamp, a column, a row and a polarity,
 //! separated by commas, blanks or tabs (the format of the RPG/ETH event datasets and of
 //! most scripts). The columns' order and the time unit are options; a first line that
-//! does not parse as numbers is a header and skipped; `#` starts a comment line.
+//! does not parse as numbers (after any `#` comment lines) is a header and skipped;
+//! `#` starts a comment line.
 //! Polarity may be 1/0, 1/−1, true/false or ON/OFF. [`TextWriter`] writes `t_us,x,y,on`.
 
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -64,6 +65,8 @@ pub struct TextReader {
     reader: BufReader<std::fs::File>,
     layout: TextLayout,
     line_number: u64,
+    /// Whether a line other than a comment has been read (the first may be a header).
+    seen_data: bool,
     line: String,
     /// Bytes read and the file's length.
     read: u64,
@@ -85,6 +88,7 @@ impl TextReader {
             reader: BufReader::new(file),
             layout,
             line_number: 0,
+            seen_data: false,
             line: String::new(),
         })
     }
@@ -178,8 +182,15 @@ impl EventSource for TextReader {
                 continue;
             }
             match self.parse(text) {
-                Ok(e) => out.push(e),
-                Err(_) if self.line_number == 1 => continue,
+                Ok(e) => {
+                    self.seen_data = true;
+                    out.push(e);
+                }
+                Err(_) if !self.seen_data => {
+                    // The first line that is not a comment may be a header, once.
+                    self.seen_data = true;
+                    continue;
+                }
                 Err(what) => {
                     return Err(EventError::Line {
                         path: self.path.clone(),
@@ -256,7 +267,7 @@ mod tests {
         let path = std::env::temp_dir().join(format!("oscilens-text-{}.txt", std::process::id()));
         std::fs::write(
             &path,
-            "x y p t\n# comment\n3 4 ON 0.0000015\n5 6 -1 1.25\n\n7 8 true 2\n",
+            "# comment first\nx y p t\n# comment\n3 4 ON 0.0000015\n5 6 -1 1.25\n\n7 8 true 2\n",
         )
         .unwrap();
         let layout = TextLayout {

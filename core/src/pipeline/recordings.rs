@@ -468,6 +468,39 @@ mod tests {
     }
 
     #[test]
+    fn simulated_event_cameras_write_readable_files_on_their_own_clocks() {
+        let dir = std::env::temp_dir().join(format!("oscilens-sim-events-{}", std::process::id()));
+        let rec = crate::synth::synthesize(&crate::synth::SynthOptions {
+            frames: 10,
+            cameras: 2,
+            ..Default::default()
+        })
+        .unwrap();
+        let options = crate::synth::events::EventSimOptions {
+            duration_s: 0.01,
+            clock_offsets_us: vec![0.0, 5000.0],
+            ..Default::default()
+        };
+        let counts = write_synthetic_events(&rec, &options, &dir, &Silent).unwrap();
+        assert!(counts.iter().all(|&n| n > 1000), "{counts:?}");
+        for f in ["rig.json", "truth_rig.json", "truth.csv", "corners.json"] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        let mut spans = Vec::new();
+        for (c, &n) in rec.true_rig.cameras.iter().zip(&counts) {
+            let mut source = events::open(&dir.join(format!("{}.aedat4", c.name))).unwrap();
+            assert_eq!(source.geometry(), Some((640, 480)));
+            let s = events::info(source.as_mut()).unwrap();
+            assert_eq!(s.events, n);
+            spans.push((s.t_first_us.unwrap(), s.t_last_us.unwrap()));
+        }
+        // Camera 1 runs on the true clock within the 10 ms; camera 2 5 ms late.
+        assert!(spans[0].0 >= 0 && spans[0].1 <= 10_000, "{spans:?}");
+        assert!(spans[1].0 >= 5_000 && spans[1].1 <= 15_000, "{spans:?}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
     fn exported_frames_read_back_with_their_values() {
         let dir = std::env::temp_dir().join(format!("oscilens-export-{}", std::process::id()));
         let src = dir.join("src");
