@@ -10,7 +10,7 @@
 //! B, so B's times minus d are on A's clock.
 
 /// The result of [`offset`].
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SyncResult {
     /// B's lag behind A (in the signals' time unit; see the module's convention).
     pub offset: f64,
@@ -18,6 +18,9 @@ pub struct SyncResult {
     pub alpha: f64,
     /// Normalised cross-correlation at the peak (−1 to 1).
     pub peak: f64,
+    /// The whitened signals' normalised cross-correlation at lags −max_lag..=max_lag
+    /// (samples).
+    pub correlation: Vec<f64>,
 }
 
 /// A sync check that cannot be done.
@@ -143,6 +146,7 @@ pub fn offset(
         offset: lag * dt,
         alpha,
         peak,
+        correlation: c,
     })
 }
 

@@ -216,17 +216,14 @@ fn frames(a: FramesArgs) -> anyhow::Result<()> {
         None => Timing::fixed(a.rate_hz, a.window_ms, a.overlap)
             .map_err(|e| anyhow::anyhow!("expected {e}"))?,
     };
-    let method = match a.method.as_str() {
-        "accumulate" => Method::Accumulate,
-        "time-surface" => Method::TimeSurface {
-            tau_us: a.tau_ms * 1e3,
-        },
-        "high-pass" => Method::HighPass {
-            cutoff_hz: a.cutoff_hz,
-            contrast: a.contrast,
-        },
-        other => anyhow::bail!("--method {other:?}: one of {}", Method::NAMES.join(", ")),
-    };
+    let method = Method::with_parameters(&a.method, a.tau_ms * 1e3, a.cutoff_hz, a.contrast)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--method {:?}: one of {}",
+                a.method,
+                Method::NAMES.join(", ")
+            )
+        })?;
     let options = EventFrameOptions {
         timing,
         method,

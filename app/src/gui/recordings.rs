@@ -82,16 +82,9 @@ impl Default for EventViewSettings {
 impl EventViewSettings {
     /// The frame options these settings stand for.
     pub fn options(&self) -> EventFrameOptions {
-        let method = match Method::NAMES[self.method.min(2)] {
-            "accumulate" => Method::Accumulate,
-            "time-surface" => Method::TimeSurface {
-                tau_us: self.tau_ms * 1e3,
-            },
-            _ => Method::HighPass {
-                cutoff_hz: self.cutoff_hz,
-                contrast: 0.2,
-            },
-        };
+        let name = Method::NAMES[self.method.min(Method::NAMES.len() - 1)];
+        let method = Method::with_parameters(name, self.tau_ms * 1e3, self.cutoff_hz, 0.2)
+            .expect("a name from Method::NAMES");
         EventFrameOptions {
             timing: Timing::fixed(self.rate_hz, None, Some(self.overlap)).unwrap_or(
                 Timing::FixedRate {

@@ -44,11 +44,11 @@ pub enum Compression {
 }
 
 impl Compression {
-    fn from_header(value: i32) -> Option<(Self, i32)> {
+    fn from_header(value: i32) -> Option<Self> {
         match value {
-            0 => Some((Self::None, 0)),
-            1 | 2 => Some((Self::Lz4, value)),
-            3 | 4 => Some((Self::Zstd, value)),
+            0 => Some(Self::None),
+            1 | 2 => Some(Self::Lz4),
+            3 | 4 => Some(Self::Zstd),
             _ => None,
         }
     }
@@ -226,7 +226,7 @@ impl Aedat4Reader {
             flatbuf::root(&blob, b"IOHE").map_err(|w| format(18, format!("an IOHeader: {w}")))?;
         let bad_header = || format(18, "a well-formed IOHeader table".into());
         let value = header.i32(0, 0).ok_or_else(bad_header)?;
-        let (compression, _) = Compression::from_header(value)
+        let compression = Compression::from_header(value)
             .ok_or_else(|| format(18, format!("a compression code 0 to 4, not {value}")))?;
         let table_at = header.i64(1, -1).ok_or_else(bad_header)?;
         let xml = header.string(2).ok_or_else(bad_header)?;

@@ -60,12 +60,18 @@ impl Method {
 
     /// A method by name with its default parameters (τ 1 ms; cut-off 5 Hz, c 0.2).
     pub fn from_name(name: &str) -> Option<Self> {
+        Self::with_parameters(name, 1000.0, 5.0, 0.2)
+    }
+
+    /// A method by name; each takes the parameters it has: the time surface τ
+    /// (`tau_us`, µs), the high-pass filter its cut-off (Hz) and contrast step.
+    pub fn with_parameters(name: &str, tau_us: f64, cutoff_hz: f64, contrast: f64) -> Option<Self> {
         match name {
             "accumulate" => Some(Self::Accumulate),
-            "time-surface" => Some(Self::TimeSurface { tau_us: 1000.0 }),
+            "time-surface" => Some(Self::TimeSurface { tau_us }),
             "high-pass" => Some(Self::HighPass {
-                cutoff_hz: 5.0,
-                contrast: 0.2,
+                cutoff_hz,
+                contrast,
             }),
             _ => None,
         }

@@ -101,26 +101,14 @@ pub fn sample_board_frames(
         let name = input
             .file_name()
             .map_or("video".into(), |n| n.to_string_lossy().into_owned());
-        let dir = cache.join(format!("{name}_frames"));
-        super::files::ensure_dir(&dir)?;
-        let depth = if source.bit_depth() <= 8 {
-            crate::imgproc::BitDepth::Eight
-        } else {
-            crate::imgproc::BitDepth::Sixteen
-        };
         let picked: Vec<usize> = (0..source.frames()).step_by(every).collect();
-        for (done, &f) in picked.iter().enumerate() {
-            if progress.cancelled() {
-                return Err(PipelineError::Cancelled);
-            }
-            let path = dir.join(super::frames::frame_file_name(f));
-            crate::imgproc::write_png(&path, &source.read(f)?, depth)?;
-            out.push(path);
-            progress.update(
-                "sampling board frames",
-                (done + 1) as f64 / picked.len() as f64,
-            );
-        }
+        out.extend(super::recordings::write_frames(
+            source.as_mut(),
+            &cache.join(format!("{name}_frames")),
+            &picked,
+            "sampling board frames",
+            progress,
+        )?);
     }
     Ok(out)
 }
@@ -489,6 +477,27 @@ mod tests {
     use crate::progress::Silent;
     use crate::synth::boards::{BoardRenderOptions, default_camera, default_target};
 
+    /// Calibrates from images of the rendered `target` with the default options.
+    fn calibrate_rendered(
+        images: &[PathBuf],
+        target: &crate::synth::boards::BoardTarget,
+    ) -> crate::calib::calibrate::Calibration {
+        let board = Board {
+            size: target.size,
+            square_mm: target.square_mm,
+        };
+        calibrate_images(
+            images,
+            &board,
+            &CalibrationOptions::default(),
+            "c",
+            None,
+            &Silent,
+        )
+        .unwrap()
+        .0
+    }
+
     #[test]
     fn a_video_of_a_moving_board_is_sampled_and_calibrates() {
         let dir = std::env::temp_dir().join(format!("oscilens-board-video-{}", std::process::id()));
@@ -533,19 +542,7 @@ mod tests {
         let images = sample_board_frames(&[video], 2, &cache, &Silent).unwrap();
         assert_eq!(images.len(), 8);
         assert!(images[1].ends_with("moving_board.avi_frames/frame_000002.png"));
-        let board = Board {
-            size: target.size,
-            square_mm: target.square_mm,
-        };
-        let (cal, _) = calibrate_images(
-            &images,
-            &board,
-            &CalibrationOptions::default(),
-            "c",
-            None,
-            &Silent,
-        )
-        .unwrap();
+        let cal = calibrate_rendered(&images, &target);
         // The sampled frames are the rendered views: the camera comes back.
         assert!(
             (cal.intrinsics.fx - camera.fx).abs() < 0.01 * camera.fx,
@@ -573,19 +570,7 @@ mod tests {
         )
         .unwrap();
         let images: Vec<PathBuf> = truth.views.iter().map(|v| dir.join(&v.image)).collect();
-        let board = Board {
-            size: target.size,
-            square_mm: target.square_mm,
-        };
-        let (cal, _) = calibrate_images(
-            &images,
-            &board,
-            &CalibrationOptions::default(),
-            "c",
-            None,
-            &Silent,
-        )
-        .unwrap();
+        let cal = calibrate_rendered(&images, &target);
         let rec = crate::synth::synthesize(&crate::synth::SynthOptions::default()).unwrap();
         let mut rig = rec.rig.clone();
         rig.cameras[1].width = 640;

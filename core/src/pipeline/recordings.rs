@@ -140,22 +140,38 @@ pub fn export_frames(
     range: std::ops::Range<usize>,
     progress: &dyn Progress,
 ) -> Result<usize, PipelineError> {
-    super::files::ensure_dir(dir)?;
     let range = range.start.min(source.frames())..range.end.min(source.frames());
+    let frames: Vec<usize> = range.collect();
+    Ok(write_frames(source, dir, &frames, "exporting frames", progress)?.len())
+}
+
+/// Writes `frames` of `source` into `dir` as `frame_NNNNNN.png` (numbered by frame
+/// index; 8-bit PNG for 8-bit sources, 16-bit holding the stored values otherwise),
+/// reporting progress as `stage`; returns the files written.
+pub fn write_frames(
+    source: &mut dyn FrameSource,
+    dir: &Path,
+    frames: &[usize],
+    stage: &str,
+    progress: &dyn Progress,
+) -> Result<Vec<std::path::PathBuf>, PipelineError> {
+    super::files::ensure_dir(dir)?;
     let depth = if source.bit_depth() <= 8 {
         BitDepth::Eight
     } else {
         BitDepth::Sixteen
     };
-    for (done, f) in range.clone().enumerate() {
+    let mut written = Vec::with_capacity(frames.len());
+    for (done, &f) in frames.iter().enumerate() {
         if progress.cancelled() {
             return Err(PipelineError::Cancelled);
         }
-        let image = source.read(f)?;
-        write_png(&dir.join(super::frames::frame_file_name(f)), &image, depth)?;
-        progress.update("exporting frames", (done + 1) as f64 / range.len() as f64);
+        let path = dir.join(super::frames::frame_file_name(f));
+        write_png(&path, &source.read(f)?, depth)?;
+        written.push(path);
+        progress.update(stage, (done + 1) as f64 / frames.len() as f64);
     }
-    Ok(range.len())
+    Ok(written)
 }
 
 /// Makes frames from the event recording `input` and writes frames `range` into
@@ -347,23 +363,18 @@ pub fn sync_events(
     let max_lag = (max_lag_us / bin_us).round() as usize;
     let r = crate::sync::offset(&ha, &hb, bin_us, max_lag, fit, alpha)
         .map_err(|e| bad(format!("sync: {e}")))?;
-    let alpha = r.alpha;
-    let c = crate::sync::cross_correlation(
-        &crate::sync::whiten(&ha, alpha),
-        &crate::sync::whiten(&hb, alpha),
-        max_lag,
-    );
     let own = match clock {
         SyncClock::Shared => 0.0,
         SyncClock::OwnStarts => (tb - ta) as f64,
     };
     Ok(EventSync {
         offset_us: r.offset + own,
-        alpha,
+        alpha: r.alpha,
         peak: r.peak,
         bin_us,
         bins,
-        curve: c
+        curve: r
+            .correlation
             .iter()
             .enumerate()
             .map(|(k, &v)| ((k as f64 - max_lag as f64) * bin_us + own, v))
