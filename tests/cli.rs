@@ -949,3 +949,38 @@ fn video_info_and_export_read_the_photron_showcase() {
         "expected A..B",
     );
 }
+
+#[test]
+fn video_info_and_export_read_an_h264_mp4() {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../core/tests/data/mp4/high_bframes.mp4");
+    let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (&s["frames"], &s["width"], &s["height"], &s["bit_depth"]),
+        (&20.into(), &176.into(), &144.into(), &8.into())
+    );
+    assert_eq!(
+        (s["fps"].as_f64(), s["duration_s"].as_f64()),
+        (Some(25.0), Some(0.8))
+    );
+    let dir = temp_dir("video-export-mp4");
+    succeeds(&[
+        "video",
+        "export",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--range",
+        "10..13",
+    ]);
+    let mut written: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    written.sort();
+    assert_eq!(
+        written,
+        ["frame_000010.png", "frame_000011.png", "frame_000012.png"]
+    );
+}

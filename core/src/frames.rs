@@ -21,7 +21,7 @@ pub enum FrameError {
     },
     /// No frame files in the folder.
     #[error(
-        "{path}: no .png, .tif, .jpg or .bmp frames found (video files: .cih/.cihx/.mraw, .cine)"
+        "{path}: no .png, .tif, .jpg or .bmp frames found (video files: .cih/.cihx/.mraw, .cine, .avi, .mp4)"
     )]
     Empty {
         /// The folder.
@@ -148,7 +148,7 @@ pub fn info(source: &dyn FrameSource) -> VideoInfo {
 
 /// Opens a recording of frames by its kind: a folder of images or one image, Photron
 /// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`, `.avi` (uncompressed
-/// or MJPEG); an event recording
+/// or MJPEG), `.mp4`/`.m4v`/`.mov` (H.264); an event recording
 /// (`.aedat4`, `.raw`, `.dat`) gives frames made with the default
 /// [`EventFrameOptions`] (see [`open_with`] to choose).
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
@@ -170,6 +170,9 @@ pub fn open_with(
         }
         Some("cine") if path.is_file() => Ok(Box::new(crate::video::cine::CineReader::open(path)?)),
         Some("avi") if path.is_file() => Ok(Box::new(crate::video::avi::AviReader::open(path)?)),
+        Some("mp4" | "m4v" | "mov") if path.is_file() => {
+            Ok(Box::new(crate::video::mp4::Mp4Reader::open(path)?))
+        }
         Some("aedat4" | "raw" | "dat") if path.is_file() => Ok(Box::new(EventFrames::open(
             path,
             crate::events::OpenOptions::default(),

@@ -69,3 +69,112 @@ fn the_phantom_cine_decodes_its_packed_10_bit_codes() {
     assert_eq!(all, 964_524_957.0);
     assert!(video.read(235).is_err());
 }
+
+/// The test MP4 files' luma against ffmpeg's decode (core/tests/data/mp4/reference.csv,
+/// made by scripts/mp4_ffmpeg.py): H.264 decoding is exact, so every sum and hash must
+/// match, but for one B-frame where OpenH264 departs from the standard.
+#[test]
+fn h264_mp4_files_decode_exactly_as_ffmpeg_does_in_any_order() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/mp4");
+    let reference = std::fs::read_to_string(dir.join("reference.csv")).unwrap();
+    let mut rows: Vec<(String, usize, f64, u64, String)> = Vec::new();
+    for line in reference.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        rows.push((
+            f[0].into(),
+            f[1].parse().unwrap(),
+            f[2].parse().unwrap(),
+            f[3].parse().unwrap(),
+            f[4].into(),
+        ));
+    }
+    let fnv = |data: &[u8]| {
+        let h = data.iter().fold(0xCBF2_9CE4_8422_2325u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01B3)
+        });
+        format!("{h:016x}")
+    };
+    for (name, frames, size, fps, full) in [
+        ("high_bframes.mp4", 20, (176, 144), 25.0, false),
+        ("baseline_full_range.mp4", 15, (180, 100), 30.0, true),
+    ] {
+        let path = dir.join(name);
+        let mut mp4 = oscilens_core::video::mp4::Mp4Reader::open(&path).unwrap();
+        assert_eq!(
+            (mp4.frames(), mp4.size(), mp4.full_range()),
+            (frames, size, full)
+        );
+        assert!(
+            (mp4.fps().unwrap() - fps).abs() < 1e-9,
+            "{name}: {:?}",
+            mp4.fps()
+        );
+        let expected: Vec<_> = rows.iter().filter(|r| r.0 == name).collect();
+        assert_eq!(expected.len(), frames);
+        // Backwards first (every group decoded for its last frame), then forwards.
+        for i in (0..frames).rev().chain(0..frames) {
+            let (_, _, t, sum, hash) = expected[i];
+            let time = mp4.frame_time_s(i).unwrap();
+            assert!((time - t).abs() < 1e-6, "{name} frame {i}: {time} s");
+            let luma = mp4.read_luma(i).unwrap();
+            if name == "high_bframes.mp4" && i == 2 {
+                // OpenH264 computes one B_L1 macroblock's deblocking strength unlike the
+                // standard (cisco/openh264#3269): 5 pixels by ±1 on one edge.
+                let ffmpeg = std::fs::read(dir.join("high_bframes_frame2.y")).unwrap();
+                let diff: Vec<i16> = luma
+                    .iter()
+                    .zip(&ffmpeg)
+                    .map(|(&a, &b)| i16::from(a) - i16::from(b))
+                    .filter(|d| *d != 0)
+                    .collect();
+                assert!(
+                    diff.len() <= 5 && diff.iter().all(|d| d.abs() == 1),
+                    "{diff:?}"
+                );
+                continue;
+            }
+            let found = luma.iter().map(|&v| u64::from(v)).sum::<u64>();
+            assert_eq!((found, fnv(luma)), (*sum, hash.clone()), "{name} frame {i}");
+        }
+        let grey = mp4.read(3).unwrap();
+        let raw = mp4.read_luma(3).unwrap()[size.0 + 5];
+        let expect = if full {
+            f32::from(raw)
+        } else {
+            ((f32::from(raw) - 16.0) * 255.0 / 219.0).clamp(0.0, 255.0)
+        };
+        assert_eq!(grey.get(5, 1), expect);
+        let via_open = frames::open(&path).unwrap();
+        assert_eq!(info(via_open.as_ref()).frames, frames);
+    }
+}
+
+/// A cut or damaged MP4 gives an error naming the file, never a panic.
+#[test]
+fn a_truncated_or_damaged_mp4_is_an_error() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/mp4");
+    let bytes = std::fs::read(dir.join("high_bframes.mp4")).unwrap();
+    // The sample table (stbl) runs from byte 18,254 to 18,772; 18,600 cuts it.
+    let tmp = std::env::temp_dir().join(format!("oscilens-mp4-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    for (k, cut) in [100, bytes.len() / 2, 18_600].into_iter().enumerate() {
+        let path = tmp.join(format!("cut{k}.mp4"));
+        std::fs::write(&path, &bytes[..cut]).unwrap();
+        let result = oscilens_core::video::mp4::Mp4Reader::open(&path)
+            .and_then(|mut m| (0..m.frames()).try_for_each(|i| m.read(i).map(|_| ())));
+        let err = result
+            .err()
+            .unwrap_or_else(|| panic!("cut at {cut}: no error"));
+        assert!(err.to_string().contains(&*path.to_string_lossy()), "{err}");
+    }
+    let mut damaged = bytes.clone();
+    for b in &mut damaged[bytes.len() / 3..bytes.len() / 3 + 400] {
+        *b ^= 0x5A;
+    }
+    let path = tmp.join("damaged.mp4");
+    std::fs::write(&path, &damaged).unwrap();
+    if let Ok(mut m) = oscilens_core::video::mp4::Mp4Reader::open(&path) {
+        let _ = (0..m.frames()).map(|i| m.read(i).is_ok()).count();
+    }
+    std::fs::remove_dir_all(&tmp).unwrap();
+}

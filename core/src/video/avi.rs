@@ -312,14 +312,9 @@ impl FrameSource for AviReader {
                 if data.len() < need {
                     return Err(bad(format!("{need} bytes of luma, found {}", data.len())));
                 }
-                let limited = !matches!(self.codec, Codec::Grey);
+                let full = matches!(self.codec, Codec::Grey);
                 Ok(GrayImage::from_fn(w, h, |x, y| {
-                    let v = f32::from(data[(y * w + x) * step]);
-                    if limited {
-                        ((v - 16.0) * 255.0 / 219.0).clamp(0.0, 255.0)
-                    } else {
-                        v
-                    }
+                    super::luma_grey(data[(y * w + x) * step], full)
                 }))
             }
             codec => {

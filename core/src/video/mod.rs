@@ -1,10 +1,13 @@
 //! Video files from high-speed cameras, read one frame at a time through
 //! [`crate::frames::FrameSource`]: Photron CIH/CIHX + MRAW (`photron`), Phantom CINE
-//! (`cine`) and AVI (`avi`: uncompressed and MJPEG). Open any recording with
+//! (`cine`), AVI (`avi`: uncompressed and MJPEG) and MP4 with H.264 (`mp4`, its
+//! parameter sets in `h264`). Open any recording with
 //! [`crate::frames::open`].
 
 pub mod avi;
 pub mod cine;
+pub mod h264;
+pub mod mp4;
 pub mod photron;
 
 use std::io::{Read, Seek, SeekFrom};
@@ -27,6 +30,17 @@ pub(crate) fn read_at(
             offset,
             what: format!("{} bytes of {what} ({e})", buf.len()),
         })
+}
+
+/// Grey level (0–255) of an 8-bit luma sample: as stored when `full_range`, else
+/// expanded from the video range 16–235 (BT.601, as ffmpeg and OpenCV do).
+pub(crate) fn luma_grey(y: u8, full_range: bool) -> f32 {
+    let v = f32::from(y);
+    if full_range {
+        v
+    } else {
+        ((v - 16.0) * 255.0 / 219.0).clamp(0.0, 255.0)
+    }
 }
 
 /// Unpacks 12-bit samples stored two in three bytes, most significant bits first.
