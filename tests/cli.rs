@@ -856,6 +856,20 @@ fn events_frames_writes_overlapping_frames_with_their_times() {
     );
     let (img, _) = oscilens_core::imgproc::read_image(&dir.join("frame_000003.png")).unwrap();
     assert_eq!((img.width(), img.height()), (320, 240));
+    // The anchored image: values from 0 (grey 128) up to 1 (255), never below.
+    let anchored = args(&[
+        "--method",
+        "anchored",
+        "--anchor-ms",
+        "20",
+        "--range",
+        "100..101",
+    ]);
+    succeeds(&anchored.iter().map(String::as_str).collect::<Vec<_>>());
+    let (img, _) = oscilens_core::imgproc::read_image(&dir.join("frame_000100.png")).unwrap();
+    let values: Vec<f32> = img.data().to_vec();
+    assert!(values.iter().all(|&v| (128.0..=255.0).contains(&v)));
+    assert!(values.iter().filter(|&&v| v > 200.0).count() > 100);
     let bad = args(&["--rate-hz", "1600", "--window-ms", "1", "--overlap", "0.5"]);
     fails_with(&bad.iter().map(String::as_str).collect::<Vec<_>>(), "agree");
 }

@@ -90,9 +90,50 @@ pub enum PeakFit {
     /// (r − l)/(l + m + r) of the peak and its neighbours (negatives taken as 0).
     #[default]
     Triangle,
+    /// A least-squares parabola through every sample of the peak's top (within 2 % of
+    /// its height above the curve's lowest value): for the broad, noisy peak of
+    /// unwhitened counts (α = 0), such as the event rate of a vibrating structure seen
+    /// by two cameras, whose shared part is its smooth envelope.
+    Broad,
 }
 
 impl PeakFit {
+    /// The peak's position relative to sample `best` of `c`, the curve's maximum.
+    fn locate(self, c: &[f64], best: usize) -> f64 {
+        if best == 0 || best + 1 >= c.len() {
+            return 0.0;
+        }
+        if self != Self::Broad {
+            return self.refine(c[best - 1], c[best], c[best + 1]);
+        }
+        let lowest = c.iter().copied().fold(f64::INFINITY, f64::min);
+        let top = c[best] - 0.02 * (c[best] - lowest);
+        let from = (0..best)
+            .rev()
+            .take_while(|&k| c[k] >= top)
+            .last()
+            .unwrap_or(best - 1);
+        let to = (best + 1..c.len())
+            .take_while(|&k| c[k] >= top)
+            .last()
+            .unwrap_or(best + 1);
+        // y = a + b·k + q·k² by least squares, k relative to `best`.
+        let mut m = nalgebra::Matrix3::zeros();
+        let mut v = nalgebra::Vector3::zeros();
+        for (k, &y) in c.iter().enumerate().take(to + 1).skip(from) {
+            let x = k as f64 - best as f64;
+            let row = nalgebra::Vector3::new(1.0, x, x * x);
+            m += row * row.transpose();
+            v += row * y;
+        }
+        match m.lu().solve(&v) {
+            Some(p) if p[2] < 0.0 => {
+                (-p[1] / (2.0 * p[2])).clamp(from as f64 - best as f64, to as f64 - best as f64)
+            }
+            _ => 0.0,
+        }
+    }
+
     /// The peak's position relative to the middle sample, in (−0.5, 0.5).
     fn refine(self, l: f64, m: f64, r: f64) -> f64 {
         match self {
@@ -100,7 +141,7 @@ impl PeakFit {
                 let d = l - 2.0 * m + r;
                 if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 }
             }
-            Self::Triangle => {
+            Self::Triangle | Self::Broad => {
                 let (l, r) = (l.max(0.0), r.max(0.0));
                 let total = l + m + r;
                 if total > 0.0 { (r - l) / total } else { 0.0 }
@@ -136,11 +177,7 @@ pub fn offset(
     if peak <= 0.0 {
         return Err(SyncError::Flat);
     }
-    let shift = if best > 0 && best + 1 < c.len() {
-        fit.refine(c[best - 1], c[best], c[best + 1])
-    } else {
-        0.0
-    };
+    let shift = fit.locate(&c, best);
     let lag = best as f64 - max_lag as f64 + shift;
     Ok(SyncResult {
         offset: lag * dt,
@@ -215,6 +252,19 @@ mod tests {
         // A smooth (parabolic) peak: the parabola is exact.
         let par = |k: f64| 1.0 - 0.2 * (k + 0.2f64).powi(2);
         assert!((PeakFit::Parabola.refine(par(-1.0), par(0.0), par(1.0)) + 0.2).abs() < 1e-12);
+        // A broad peak with noise on every sample: the least-squares parabola over its
+        // top finds the vertex where three samples cannot.
+        let curve: Vec<f64> = (0..201)
+            .map(|k| {
+                let x = (k as f64 - 100.3) / 40.0;
+                1.0 - x * x + 0.002 * ((k * 7919) % 13) as f64 / 13.0
+            })
+            .collect();
+        let best = (0..201)
+            .max_by(|&a, &b| curve[a].total_cmp(&curve[b]))
+            .unwrap();
+        let at = best as f64 + PeakFit::Broad.locate(&curve, best);
+        assert!((at - 100.3).abs() < 0.3, "broad fit at {at}");
     }
 
     #[test]

@@ -167,6 +167,15 @@ fn a_truncated_or_damaged_mp4_is_an_error() {
             .unwrap_or_else(|| panic!("cut at {cut}: no error"));
         assert!(err.to_string().contains(&*path.to_string_lossy()), "{err}");
     }
+    // Found by the fuzzer: a box inside stbl with a size below its header made
+    // re_mp4 loop forever; the box walk before it names the box.
+    let err = oscilens_core::video::mp4::Mp4Reader::open(&dir.join("fuzz_zero_size_box.mp4"))
+        .err()
+        .expect("an error");
+    assert!(
+        err.to_string().contains("to hold its 8-byte header"),
+        "{err}"
+    );
     let mut damaged = bytes.clone();
     for b in &mut damaged[bytes.len() / 3..bytes.len() / 3 + 400] {
         *b ^= 0x5A;

@@ -64,7 +64,8 @@ pub(crate) struct FramesArgs {
     /// Instead of a fixed rate: one frame per this many events.
     #[arg(long, conflicts_with_all = ["window_ms", "overlap"])]
     events_per_frame: Option<usize>,
-    /// accumulate, time-surface or high-pass.
+    /// accumulate, time-surface, high-pass or anchored (range-anchored counts: whole
+    /// markers, needs --anchor-ms of at least one vibration period).
     #[arg(long, default_value = "high-pass")]
     method: String,
     /// Time-surface time constant (ms).
@@ -76,6 +77,9 @@ pub(crate) struct FramesArgs {
     /// High-pass log-intensity step per event.
     #[arg(long, default_value_t = 0.2)]
     contrast: f64,
+    /// Anchored image: half-length of its window (ms).
+    #[arg(long, default_value_t = 30.0)]
+    anchor_ms: f64,
     /// The value shown white (its negative black); by default per method.
     #[arg(long)]
     full_scale: Option<f32>,
@@ -161,6 +165,10 @@ pub(crate) struct SyncArgs {
     /// (exact for binned counts).
     #[arg(long)]
     parabola: bool,
+    /// Locate a broad correlation peak (of unwhitened counts, --alpha 0) by a
+    /// least-squares parabola over its top.
+    #[arg(long, conflicts_with = "parabola")]
+    broad: bool,
     /// A fixed pre-whitening coefficient (0 = none) instead of the fitted AR(1) one.
     #[arg(long)]
     alpha: Option<f64>,
@@ -181,6 +189,8 @@ pub(crate) fn run(command: EventsCommand) -> anyhow::Result<()> {
 fn sync(a: SyncArgs) -> anyhow::Result<()> {
     let fit = if a.parabola {
         PeakFit::Parabola
+    } else if a.broad {
+        PeakFit::Broad
     } else {
         PeakFit::Triangle
     };
@@ -216,14 +226,20 @@ fn frames(a: FramesArgs) -> anyhow::Result<()> {
         None => Timing::fixed(a.rate_hz, a.window_ms, a.overlap)
             .map_err(|e| anyhow::anyhow!("expected {e}"))?,
     };
-    let method = Method::with_parameters(&a.method, a.tau_ms * 1e3, a.cutoff_hz, a.contrast)
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "--method {:?}: one of {}",
-                a.method,
-                Method::NAMES.join(", ")
-            )
-        })?;
+    let method = Method::with_parameters(
+        &a.method,
+        a.tau_ms * 1e3,
+        a.cutoff_hz,
+        a.contrast,
+        a.anchor_ms,
+    )
+    .ok_or_else(|| {
+        anyhow::anyhow!(
+            "--method {:?}: one of {}",
+            a.method,
+            Method::NAMES.join(", ")
+        )
+    })?;
     let options = EventFrameOptions {
         timing,
         method,

@@ -65,6 +65,8 @@ pub struct EventViewSettings {
     pub tau_ms: f64,
     /// High-pass cut-off (Hz).
     pub cutoff_hz: f64,
+    /// Anchored image: half-length of its window (ms).
+    pub window_ms: f64,
 }
 
 impl Default for EventViewSettings {
@@ -75,6 +77,7 @@ impl Default for EventViewSettings {
             overlap: 0.0,
             tau_ms: 5.0,
             cutoff_hz: 5.0,
+            window_ms: 30.0,
         }
     }
 }
@@ -83,8 +86,9 @@ impl EventViewSettings {
     /// The frame options these settings stand for.
     pub fn options(&self) -> EventFrameOptions {
         let name = Method::NAMES[self.method.min(Method::NAMES.len() - 1)];
-        let method = Method::with_parameters(name, self.tau_ms * 1e3, self.cutoff_hz, 0.2)
-            .expect("a name from Method::NAMES");
+        let method =
+            Method::with_parameters(name, self.tau_ms * 1e3, self.cutoff_hz, 0.2, self.window_ms)
+                .expect("a name from Method::NAMES");
         EventFrameOptions {
             timing: Timing::fixed(self.rate_hz, None, Some(self.overlap)).unwrap_or(
                 Timing::FixedRate {
@@ -100,11 +104,11 @@ impl EventViewSettings {
 
 /// The recording in the viewer opened as frames: its index, the settings it was made
 /// with, and the source (or why it did not open).
-type OpenSource = (usize, [u64; 5], Result<Box<dyn FrameSource>, String>);
+type OpenSource = (usize, [u64; 6], Result<Box<dyn FrameSource>, String>);
 
 /// The frame shown, with what it was made from.
 struct Shown {
-    key: (usize, usize, [u64; 5]),
+    key: (usize, usize, [u64; 6]),
     texture: TextureHandle,
 }
 
@@ -317,7 +321,7 @@ impl RecordingsPanel {
             });
     }
 
-    fn settings_key(&self) -> [u64; 5] {
+    fn settings_key(&self) -> [u64; 6] {
         let s = &self.settings;
         [
             s.method as u64,
@@ -325,6 +329,7 @@ impl RecordingsPanel {
             s.overlap.to_bits(),
             s.tau_ms.to_bits(),
             s.cutoff_hz.to_bits(),
+            s.window_ms.to_bits(),
         ]
     }
 
@@ -371,6 +376,15 @@ impl RecordingsPanel {
                             .prefix("cut-off ")
                             .suffix(" Hz"),
                     );
+                }
+                3 => {
+                    ui.add(
+                        egui::DragValue::new(&mut self.settings.window_ms)
+                            .range(0.1..=1000.0)
+                            .prefix("anchor window ± ")
+                            .suffix(" ms"),
+                    )
+                    .on_hover_text("at least one vibration period");
                 }
                 _ => {
                     ui.label("signed sum of the window's events");

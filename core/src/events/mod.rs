@@ -7,6 +7,7 @@
 //! Units: timestamps in µs (i64), pixel coordinates with (0, 0) the top-left pixel.
 
 pub mod aedat4;
+pub mod anchored;
 mod blocks;
 pub mod dat;
 pub mod evt2;

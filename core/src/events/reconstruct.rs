@@ -13,13 +13,15 @@
 //!   the last ~1/α seconds. It is a true per-pixel reconstruction with no learned
 //!   weights; what it cannot know is the static part of the scene that never made an
 //!   event.
+//! - [`super::anchored::Anchored`]: the range-anchored count image, which reads ahead
+//!   and shows whole markers (their unchanging cores too) for the trackers.
 //!
 //! Decays are kept as one multiply per pixel per frame: each pixel stores its value
 //! scaled by exp(+rate·(t_event − t_ref)), and a frame at time t multiplies by
 //! exp(−rate·(t − t_ref)); t_ref moves forward before the scale could overflow.
 //! Images are in the sensor's pixel frame, (0, 0) the top-left pixel; values are
-//! events (accumulation), polarity × decay (time surface) and log-intensity units of
-//! the contrast threshold c (high-pass).
+//! events (accumulation), polarity × decay (time surface), log-intensity units of
+//! the contrast threshold c (high-pass) and 0–1 (anchored).
 
 use super::Event;
 use crate::imgproc::GrayImage;
@@ -31,6 +33,14 @@ pub trait Reconstructor: Send {
     /// Writes the image at `t_us` into `out` (sized to the sensor); `window` holds the
     /// events of the frame's window [t_us − window, t_us), already integrated.
     fn render(&mut self, window: &[Event], t_us: i64, out: &mut GrayImage);
+    /// How far past a frame's time (µs) the method must see events before rendering it.
+    fn lookahead_us(&self) -> i64 {
+        0
+    }
+    /// Consumes events in time order, each exactly once, ahead of [`Self::integrate`]:
+    /// before `render(…, t, …)` every event before t + [`Self::lookahead_us`] has been
+    /// looked at.
+    fn look_ahead(&mut self, _events: &[Event]) {}
 }
 
 /// The reconstruction methods by name, with their parameters.
@@ -52,21 +62,36 @@ pub enum Method {
         /// Log-intensity step per event.
         contrast: f64,
     },
+    /// The range-anchored count image ([`super::anchored`]) looking `window_ms` both
+    /// ways of each frame.
+    Anchored {
+        /// Half-length of the anchoring window (ms); at least one vibration period.
+        window_ms: f64,
+    },
 }
 
 impl Method {
     /// The names the command line takes.
-    pub const NAMES: [&'static str; 3] = ["accumulate", "time-surface", "high-pass"];
+    pub const NAMES: [&'static str; 4] = ["accumulate", "time-surface", "high-pass", "anchored"];
 
-    /// A method by name with its default parameters (τ 1 ms; cut-off 5 Hz, c 0.2).
+    /// A method by name with its default parameters (τ 1 ms; cut-off 5 Hz, c 0.2;
+    /// anchoring window 30 ms).
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::with_parameters(name, 1000.0, 5.0, 0.2)
+        Self::with_parameters(name, 1000.0, 5.0, 0.2, 30.0)
     }
 
     /// A method by name; each takes the parameters it has: the time surface τ
-    /// (`tau_us`, µs), the high-pass filter its cut-off (Hz) and contrast step.
-    pub fn with_parameters(name: &str, tau_us: f64, cutoff_hz: f64, contrast: f64) -> Option<Self> {
+    /// (`tau_us`, µs), the high-pass filter its cut-off (Hz) and contrast step, the
+    /// anchored image its window (ms).
+    pub fn with_parameters(
+        name: &str,
+        tau_us: f64,
+        cutoff_hz: f64,
+        contrast: f64,
+        window_ms: f64,
+    ) -> Option<Self> {
         match name {
+            "anchored" => Some(Self::Anchored { window_ms }),
             "accumulate" => Some(Self::Accumulate),
             "time-surface" => Some(Self::TimeSurface { tau_us }),
             "high-pass" => Some(Self::HighPass {
@@ -95,9 +120,20 @@ impl Method {
                 ),
                 contrast: contrast as f32,
             }),
+            Self::Anchored { window_ms } => Box::new(super::anchored::Anchored::new(
+                width,
+                height,
+                window_ms.max(0.01) * 1e3,
+                2,
+                ANCHORED_MAX_FILL_PX,
+            )),
         }
     }
 }
+
+/// Largest enclosed group of unchanged pixels the anchored image fills (px): a marker
+/// core of up to ~50 px diameter.
+const ANCHORED_MAX_FILL_PX: usize = 2000;
 
 /// Signed accumulation.
 #[derive(Debug, Clone, Copy, Default)]

@@ -106,6 +106,7 @@ impl EventFrameOptions {
             Method::Accumulate => 3.0,
             Method::TimeSurface { .. } => 1.0,
             Method::HighPass { contrast, .. } => 3.0 * contrast as f32,
+            Method::Anchored { .. } => 1.0,
         })
     }
 }
@@ -125,6 +126,8 @@ pub struct EventFrames {
     /// have been given to the reconstructor.
     pending: VecDeque<Event>,
     integrated: usize,
+    /// How many of the pending events the reconstructor has looked at ahead.
+    looked: usize,
     /// Events read so far (for frames of N events).
     read_total: u64,
     dropped: u64,
@@ -189,6 +192,7 @@ impl EventFrames {
             reconstructor: options.method.build(width, height),
             pending: VecDeque::new(),
             integrated: 0,
+            looked: 0,
             read_total: 0,
             dropped: 0,
             exhausted: false,
@@ -215,6 +219,7 @@ impl EventFrames {
         self.reconstructor = self.options.method.build(self.width, self.height);
         self.pending.clear();
         self.integrated = 0;
+        self.looked = 0;
         self.read_total = 0;
         self.dropped = 0;
         self.exhausted = false;
@@ -245,6 +250,24 @@ impl EventFrames {
         }
     }
 
+    /// Reads ahead to `t_us` + the reconstructor's lookahead and shows it the events
+    /// before that it has not seen.
+    fn look_ahead(&mut self, t_us: i64) -> Result<(), EventError> {
+        let lookahead = self.reconstructor.lookahead_us();
+        if lookahead == 0 {
+            return Ok(());
+        }
+        let until = t_us + lookahead;
+        self.fill(|p, _| p.back().is_some_and(|e| e.t_us >= until))?;
+        let events = self.pending.make_contiguous();
+        let ahead = events.partition_point(|e| e.t_us < until);
+        if ahead > self.looked {
+            self.reconstructor.look_ahead(&events[self.looked..ahead]);
+            self.looked = ahead;
+        }
+        Ok(())
+    }
+
     /// Makes the next frame; renders it when `render`.
     fn advance(&mut self, render: bool) -> Result<(), EventError> {
         let k = self.next_index;
@@ -253,6 +276,7 @@ impl EventFrames {
                 let end = self.t_first + (window_us + k as f64 * 1e6 / rate_hz).round() as i64;
                 let start = end - window_us.round() as i64;
                 self.fill(|p, _| p.back().is_some_and(|e| e.t_us >= end))?;
+                self.look_ahead(end)?;
                 let events = self.pending.make_contiguous();
                 let upto = events.partition_point(|e| e.t_us < end);
                 let from = events.partition_point(|e| e.t_us < start);
@@ -270,6 +294,7 @@ impl EventFrames {
                     .min(self.integrated);
                 self.pending.drain(..drop);
                 self.integrated -= drop;
+                self.looked -= drop.min(self.looked);
                 self.dropped += drop as u64;
             }
             Timing::EventCount { events: n } => {
@@ -285,12 +310,15 @@ impl EventFrames {
                 if self.count_times.len() == k {
                     self.count_times.push(t);
                 }
+                self.look_ahead(t)?;
+                let events = self.pending.make_contiguous();
                 if render {
                     self.reconstructor
                         .render(&events[from..upto], t, &mut self.image);
                 }
                 self.pending.drain(..upto);
                 self.integrated = 0;
+                self.looked -= upto.min(self.looked);
                 self.dropped += upto as u64;
             }
         }

@@ -59,6 +59,76 @@ pub struct Mp4Reader {
     cache: Option<Decoded>,
 }
 
+/// Boxes whose contents are boxes, with the bytes before the first child.
+const CONTAINERS: [(&[u8; 4], u64); 16] = [
+    (b"moov", 0),
+    (b"trak", 0),
+    (b"mdia", 0),
+    (b"minf", 0),
+    (b"stbl", 0),
+    (b"dinf", 0),
+    (b"edts", 0),
+    (b"mvex", 0),
+    (b"moof", 0),
+    (b"traf", 0),
+    (b"udta", 0),
+    (b"meta", 4),
+    (b"stsd", 8),
+    (b"avc1", 78),
+    (b"avc3", 78),
+    (b"hvc1", 78),
+];
+
+/// Walks the box tree in `[start, end)` of the file, checking that every box is at least
+/// its header and inside its parent (re_mp4 loops forever on a box shorter than its
+/// header); Err(offset, what was expected).
+fn check_boxes(
+    file: &mut std::fs::File,
+    start: u64,
+    end: u64,
+    depth: usize,
+) -> Result<(), (u64, String)> {
+    if depth > 16 {
+        return Err((start, "boxes nested at most 16 deep".into()));
+    }
+    let mut at = start;
+    while end.saturating_sub(at) >= 8 {
+        let mut header = [0u8; 16];
+        let n = if end - at >= 16 { 16 } else { 8 };
+        file.seek(SeekFrom::Start(at))
+            .and_then(|_| file.read_exact(&mut header[..n]))
+            .map_err(|e| (at, format!("a box header ({e})")))?;
+        let kind: [u8; 4] = header[4..8].try_into().expect("4 bytes");
+        let (size, header_len) = match u32::from_be_bytes(header[..4].try_into().expect("4 bytes"))
+        {
+            0 if depth == 0 => (end - at, 8),
+            1 if n == 16 => (
+                u64::from_be_bytes(header[8..16].try_into().expect("8 bytes")),
+                16,
+            ),
+            s => (u64::from(s), 8),
+        };
+        let name = String::from_utf8_lossy(&kind).into_owned();
+        if size < header_len || size > end - at {
+            return Err((
+                at,
+                format!(
+                    "box '{name}' of {size} bytes to hold its {header_len}-byte header and fit in its parent ({} bytes left)",
+                    end - at
+                ),
+            ));
+        }
+        if let Some((_, skip)) = CONTAINERS.iter().find(|(k, _)| **k == kind) {
+            let children = at + header_len + skip;
+            if children <= at + size {
+                check_boxes(file, children, at + size, depth + 1)?;
+            }
+        }
+        at += size;
+    }
+    Ok(())
+}
+
 impl Mp4Reader {
     /// Opens a file and reads its first H.264 video track's sample table.
     pub fn open(path: &Path) -> Result<Self, FrameError> {
@@ -71,8 +141,10 @@ impl Mp4Reader {
             offset,
             what,
         };
-        let file = std::fs::File::open(path).map_err(io)?;
+        let mut file = std::fs::File::open(path).map_err(io)?;
         let size = file.metadata().map_err(io)?.len();
+        check_boxes(&mut file, 0, size, 0).map_err(|(offset, what)| bad(offset, what))?;
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
         let mp4 = Mp4::read(std::io::BufReader::new(&file), size)
             .map_err(|e| bad(0, format!("an MP4 file ({e})")))?;
         let track = mp4
