@@ -919,25 +919,27 @@ fn events_sync_finds_a_130_us_shift_of_a_real_recording() {
     assert!(s["offset_us"].as_f64().unwrap().abs() < 20.0, "{s}");
 }
 
-#[test]
-fn video_info_and_export_read_the_photron_showcase() {
-    let file = shared("pyidi/data_showcase.cih");
+/// `video info --json` reports `info` (frames, width, height, bit depth) and
+/// `timing` (fps, duration s); `video export --range` writes exactly `files`.
+fn check_video_info_and_export(
+    file: &std::path::Path,
+    info: [i64; 4],
+    timing: (f64, f64),
+    range: &str,
+    files: &[&str],
+) -> PathBuf {
     let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);
     let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(
-        (
-            s["frames"].clone(),
-            s["width"].clone(),
-            s["height"].clone(),
-            s["bit_depth"].clone()
-        ),
-        (75.into(), 640.into(), 40.into(), 8.into())
-    );
+    let found = ["frames", "width", "height", "bit_depth"].map(|k| s[k].as_i64().unwrap_or(-1));
+    assert_eq!(found, info, "{s}");
     assert_eq!(
         (s["fps"].as_f64(), s["duration_s"].as_f64()),
-        (Some(150.0), Some(0.5))
+        (Some(timing.0), Some(timing.1))
     );
-    let dir = temp_dir("video-export");
+    let dir = temp_dir(&format!(
+        "video-export-{}",
+        file.file_stem().unwrap().to_string_lossy()
+    ));
     succeeds(&[
         "video",
         "export",
@@ -945,11 +947,33 @@ fn video_info_and_export_read_the_photron_showcase() {
         "--out",
         dir.to_str().unwrap(),
         "--range",
-        "70..",
+        range,
     ]);
-    let written: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
-    assert_eq!(written.len(), 5);
-    assert!(dir.join("frame_000074.png").is_file());
+    let mut written: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    written.sort();
+    assert_eq!(written, files);
+    dir
+}
+
+#[test]
+fn video_info_and_export_read_the_photron_showcase() {
+    let file = shared("pyidi/data_showcase.cih");
+    let dir = check_video_info_and_export(
+        &file,
+        [75, 640, 40, 8],
+        (150.0, 0.5),
+        "70..",
+        &[
+            "frame_000070.png",
+            "frame_000071.png",
+            "frame_000072.png",
+            "frame_000073.png",
+            "frame_000074.png",
+        ],
+    );
     fails_with(
         &[
             "video",
@@ -968,33 +992,11 @@ fn video_info_and_export_read_the_photron_showcase() {
 fn video_info_and_export_read_an_h264_mp4() {
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../core/tests/data/mp4/high_bframes.mp4");
-    let out = succeeds(&["video", "info", file.to_str().unwrap(), "--json"]);
-    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(
-        (&s["frames"], &s["width"], &s["height"], &s["bit_depth"]),
-        (&20.into(), &176.into(), &144.into(), &8.into())
-    );
-    assert_eq!(
-        (s["fps"].as_f64(), s["duration_s"].as_f64()),
-        (Some(25.0), Some(0.8))
-    );
-    let dir = temp_dir("video-export-mp4");
-    succeeds(&[
-        "video",
-        "export",
-        file.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--range",
+    check_video_info_and_export(
+        &file,
+        [20, 176, 144, 8],
+        (25.0, 0.8),
         "10..13",
-    ]);
-    let mut written: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .collect();
-    written.sort();
-    assert_eq!(
-        written,
-        ["frame_000010.png", "frame_000011.png", "frame_000012.png"]
+        &["frame_000010.png", "frame_000011.png", "frame_000012.png"],
     );
 }
