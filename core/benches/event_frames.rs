@@ -82,3 +82,9 @@ fn time_surface(bencher: divan::Bencher) {
 fn high_pass(bencher: divan::Bencher) {
     bench(bencher, "high-pass");
 }
+
+/// The range-anchored image (a window of ±30 ms read ahead, several passes per frame).
+#[divan::bench(sample_count = 2, sample_size = 1)]
+fn anchored(bencher: divan::Bencher) {
+    bench(bencher, "anchored");
+}

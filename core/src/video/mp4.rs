@@ -5,6 +5,10 @@
 //! 4:2:0 Baseline, Main and High profiles. Other codecs (HEVC, AV1, …) and
 //! 10-bit or 4:2:2 H.264 are refused with what was found.
 //!
+//! re_mp4 trusts the sample tables (a chunk number beyond the chunk offsets panics in
+//! it): the box tree is checked before it runs, and a panic inside it is caught and
+//! reported as the file's error.
+//!
 //! A frame is decoded with the rest of its group of pictures (from the key frame before
 //! it to the next one, as B-frames need); the decoded luma of up to 256 MiB of that
 //! group, from the asked frame on, is kept, so reading in order decodes every frame
@@ -145,8 +149,19 @@ impl Mp4Reader {
         let size = file.metadata().map_err(io)?.len();
         check_boxes(&mut file, 0, size, 0).map_err(|(offset, what)| bad(offset, what))?;
         file.seek(SeekFrom::Start(0)).map_err(io)?;
-        let mp4 = Mp4::read(std::io::BufReader::new(&file), size)
-            .map_err(|e| bad(0, format!("an MP4 file ({e})")))?;
+        // re_mp4 indexes its sample tables without checking them (a chunk number past
+        // the chunk offsets panics); until it does, or Oscilens reads the tables
+        // itself, a panic there is this file's error.
+        let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            Mp4::read(std::io::BufReader::new(&file), size)
+        }))
+        .map_err(|_| {
+            bad(
+                0,
+                "consistent MP4 sample tables (stsc, stco, stsz, stts)".into(),
+            )
+        })?;
+        let mp4 = parsed.map_err(|e| bad(0, format!("an MP4 file ({e})")))?;
         let track = mp4
             .tracks()
             .values()
