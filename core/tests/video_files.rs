@@ -176,12 +176,12 @@ fn a_truncated_or_damaged_mp4_is_an_error() {
         err.to_string().contains("to hold its 8-byte header"),
         "{err}"
     );
-    // Found by the fuzzer: an stsc chunk number beyond the chunk offsets (re_mp4
-    // indexes out of bounds); an error, not a crash.
+    // Found by the fuzzer: a sample-to-chunk table naming chunks beyond the chunk
+    // offsets (re_mp4's own table builder indexes out of bounds).
     let err = oscilens_core::video::mp4::Mp4Reader::open(&dir.join("fuzz_chunk_index.mp4"))
         .err()
         .expect("an error");
-    assert!(err.to_string().contains("sample tables"), "{err}");
+    assert!(err.to_string().contains("sample table"), "{err}");
     let mut damaged = bytes.clone();
     for b in &mut damaged[bytes.len() / 3..bytes.len() / 3 + 400] {
         *b ^= 0x5A;

@@ -8,6 +8,7 @@ pub mod avi;
 pub mod cine;
 pub mod h264;
 pub mod mp4;
+pub mod mp4_table;
 pub mod photron;
 
 use std::io::{Read, Seek, SeekFrom};

@@ -1,13 +1,10 @@
-//! MP4 / QuickTime files with an H.264 (`avc1`/`avc3`) video track. The container is
-//! parsed by `re_mp4` (boxes only: the sample table gives each frame's offset, size,
+//! MP4 / QuickTime files with an H.264 (`avc1`/`avc3`) video track. The boxes are
+//! checked here, then `re_mp4` parses the `moov` box (boxes only; the sample table,
+//! turned into frames by [`super::mp4_table`], gives each frame's offset, size,
 //! key-frame flag and presentation time; `mdat` is never loaded), and frames are decoded
 //! by Cisco's OpenH264 (the `openh264` crate, built from its bundled source): 8-bit
 //! 4:2:0 Baseline, Main and High profiles. Other codecs (HEVC, AV1, …) and
 //! 10-bit or 4:2:2 H.264 are refused with what was found.
-//!
-//! re_mp4 trusts the sample tables (a chunk number beyond the chunk offsets panics in
-//! it): the box tree is checked before it runs, and a panic inside it is caught and
-//! reported as the file's error.
 //!
 //! A frame is decoded with the rest of its group of pictures (from the key frame before
 //! it to the next one, as B-frames need); the decoded luma of up to 256 MiB of that
@@ -20,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use openh264::decoder::Decoder;
 use openh264::formats::YUVSource;
-use re_mp4::{Mp4, StsdBoxContent, TrackKind};
+use re_mp4::{MoovBox, ReadBox, StsdBoxContent};
 
 use super::h264::{SequenceParameters, length_prefixed_to_annex_b, parse_sps};
 use crate::frames::{FrameError, FrameSource};
@@ -85,12 +82,14 @@ const CONTAINERS: [(&[u8; 4], u64); 16] = [
 
 /// Walks the box tree in `[start, end)` of the file, checking that every box is at least
 /// its header and inside its parent (re_mp4 loops forever on a box shorter than its
-/// header); Err(offset, what was expected).
+/// header), and lists the top-level boxes (kind, offset, size, header length) in `top`;
+/// Err(offset, what was expected).
 fn check_boxes(
     file: &mut std::fs::File,
     start: u64,
     end: u64,
     depth: usize,
+    top: &mut Vec<([u8; 4], u64, u64, u64)>,
 ) -> Result<(), (u64, String)> {
     if depth > 16 {
         return Err((start, "boxes nested at most 16 deep".into()));
@@ -122,10 +121,13 @@ fn check_boxes(
                 ),
             ));
         }
+        if depth == 0 {
+            top.push((kind, at, size, header_len));
+        }
         if let Some((_, skip)) = CONTAINERS.iter().find(|(k, _)| **k == kind) {
             let children = at + header_len + skip;
             if children <= at + size {
-                check_boxes(file, children, at + size, depth + 1)?;
+                check_boxes(file, children, at + size, depth + 1, top)?;
             }
         }
         at += size;
@@ -147,31 +149,36 @@ impl Mp4Reader {
         };
         let mut file = std::fs::File::open(path).map_err(io)?;
         let size = file.metadata().map_err(io)?.len();
-        check_boxes(&mut file, 0, size, 0).map_err(|(offset, what)| bad(offset, what))?;
-        file.seek(SeekFrom::Start(0)).map_err(io)?;
-        // re_mp4 indexes its sample tables without checking them (a chunk number past
-        // the chunk offsets panics); until it does, or Oscilens reads the tables
-        // itself, a panic there is this file's error.
-        let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            Mp4::read(std::io::BufReader::new(&file), size)
-        }))
-        .map_err(|_| {
-            bad(
+        let mut top = Vec::new();
+        check_boxes(&mut file, 0, size, 0, &mut top).map_err(|(offset, what)| bad(offset, what))?;
+        if top.iter().any(|b| &b.0 == b"moof") {
+            return Err(bad(
                 0,
-                "consistent MP4 sample tables (stsc, stco, stsz, stts)".into(),
-            )
-        })?;
-        let mp4 = parsed.map_err(|e| bad(0, format!("an MP4 file ({e})")))?;
-        let track = mp4
-            .tracks()
-            .values()
-            .find(|t| t.kind == Some(TrackKind::Video))
-            .ok_or_else(|| bad(0, "a video track".into()))?;
-        let avc = match &track.trak(&mp4).mdia.minf.stbl.stsd.contents {
+                "an MP4 with its samples in moov (fragmented MP4 with moof boxes is not read; remux it, e.g. ffmpeg -i in.mp4 -c copy out.mp4)".into(),
+            ));
+        }
+        let &(_, moov_at, moov_size, header_len) = top
+            .iter()
+            .find(|b| &b.0 == b"moov")
+            .ok_or_else(|| bad(0, "a moov box (the file's index)".into()))?;
+        if header_len != 8 {
+            return Err(bad(moov_at, "a moov box with a 32-bit size".into()));
+        }
+        let mut reader = std::io::BufReader::new(&file);
+        reader.seek(SeekFrom::Start(moov_at + 8)).map_err(io)?;
+        let moov = MoovBox::read_box(&mut reader, moov_size)
+            .map_err(|e| bad(moov_at, format!("a readable moov box ({e})")))?;
+        let trak = moov
+            .traks
+            .iter()
+            .find(|t| &t.mdia.hdlr.handler_type.value == b"vide")
+            .ok_or_else(|| bad(moov_at, "a video track".into()))?;
+        let stbl = &trak.mdia.minf.stbl;
+        let avc = match &stbl.stsd.contents {
             StsdBoxContent::Avc1(avc) => &avc.avcc.contents,
             other => {
                 return Err(bad(
-                    0,
+                    moov_at,
                     format!(
                         "an H.264 (avc1) video track, found {} (only H.264 is decoded)",
                         other
@@ -205,44 +212,32 @@ impl Mp4Reader {
             parameter_sets.extend_from_slice(&[0, 0, 0, 1]);
             parameter_sets.extend_from_slice(&nal.bytes);
         }
-        let samples: Vec<Sample> = track
-            .samples
+        let table = super::mp4_table::samples(stbl, size)
+            .map_err(|what| bad(moov_at, format!("a consistent sample table: {what}")))?;
+        if table.is_empty() {
+            return Err(bad(moov_at, "at least one frame in the video track".into()));
+        }
+        let samples: Vec<Sample> = table
             .iter()
-            .map(|s| {
-                let size = usize::try_from(s.size).unwrap_or(usize::MAX);
-                Sample {
-                    offset: s.offset,
-                    size,
-                    key: s.is_sync,
-                }
+            .map(|s| Sample {
+                offset: s.offset,
+                size: usize::try_from(s.size).unwrap_or(usize::MAX),
+                key: s.key,
             })
             .collect();
-        if samples.is_empty() {
-            return Err(bad(0, "at least one frame in the video track".into()));
-        }
-        for (i, s) in track.samples.iter().enumerate() {
-            if s.offset.checked_add(s.size).is_none_or(|end| end > size) {
-                return Err(bad(
-                    s.offset,
-                    format!(
-                        "frame {i}'s {} bytes inside the file ({size} bytes)",
-                        s.size
-                    ),
-                ));
-            }
-        }
         let mut decode_index: Vec<usize> = (0..samples.len()).collect();
-        decode_index.sort_by_key(|&d| track.samples[d].composition_timestamp);
+        decode_index.sort_by_key(|&d| table[d].composition_time);
         let mut presentation_index = vec![0; samples.len()];
         for (p, &d) in decode_index.iter().enumerate() {
             presentation_index[d] = p;
         }
-        let timescale = track.timescale.max(1) as f64;
+        let timescale = f64::from(trak.mdia.mdhd.timescale.max(1));
+        let first = table[decode_index[0]].composition_time;
         let times_s = decode_index
             .iter()
-            .map(|&d| track.samples[d].composition_timestamp as f64 / timescale)
+            .map(|&d| (table[d].composition_time - first) as f64 / timescale)
             .collect();
-        let total: u64 = track.samples.iter().map(|s| s.duration).sum();
+        let total: u64 = table.iter().map(|s| s.duration).sum();
         let fps = (total > 0).then(|| samples.len() as f64 * timescale / total as f64);
         Ok(Self {
             path: path.to_path_buf(),
