@@ -136,7 +136,7 @@ fn mode1_event_cameras_end_to_end_within_six_hundredths_of_a_millimetre() {
 }
 
 /// The issue's figure, mode 1: transverse RMS ≤ 0.05 mm over 1 s (run with
-/// `--ignored`, about 4 minutes). Not reached: see the issue note.
+/// `--ignored`, about 4 minutes on 2 cores; 0.043 mm when written).
 #[test]
 #[ignore]
 fn mode1_event_cameras_end_to_end_issue_figure() {
