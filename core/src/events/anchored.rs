@@ -53,10 +53,6 @@ const CORE_REACH_PX: usize = 4;
 struct Levels {
     half: Vec<i32>,
     last: Vec<i8>,
-    /// Time of the last event (µs) and the interval before it (µs; negative when the
-    /// last two events had opposite polarities).
-    last_t: Vec<i64>,
-    interval: Vec<f32>,
 }
 
 impl Levels {
@@ -64,8 +60,6 @@ impl Levels {
         Self {
             half: vec![0; n],
             last: vec![0; n],
-            last_t: vec![i64::MIN; n],
-            interval: vec![-1.0; n],
         }
     }
 
@@ -77,29 +71,49 @@ impl Levels {
         self.last[i] = p;
         v
     }
+}
 
-    /// [`Self::add`] for an event at `t_us`, keeping its timing.
-    fn add_at(&mut self, i: usize, on: bool, t_us: i64) {
-        let same = self.last[i] == if on { 1 } else { -1 };
+/// [`Levels`] with the timing of each pixel's last events, for the level between them.
+struct TimedLevels {
+    levels: Levels,
+    /// Time of the last event (µs).
+    last_t: Vec<i64>,
+    /// The interval before it (µs); negative when the last two events had opposite
+    /// polarities.
+    interval: Vec<f32>,
+}
+
+impl TimedLevels {
+    fn new(n: usize) -> Self {
+        Self {
+            levels: Levels::new(n),
+            last_t: vec![i64::MIN; n],
+            interval: vec![-1.0; n],
+        }
+    }
+
+    /// [`Levels::add`] for an event at `t_us`, keeping its timing.
+    fn add(&mut self, i: usize, on: bool, t_us: i64) {
+        let same = self.levels.last[i] == if on { 1 } else { -1 };
         self.interval[i] = if same && self.last_t[i] != i64::MIN {
             (t_us - self.last_t[i]).max(1) as f32
         } else {
             -1.0
         };
         self.last_t[i] = t_us;
-        self.add(i, on);
+        self.levels.add(i, on);
     }
 
-    /// How far (in half events) the level at `t_us` is beyond [`Self::half`]: a pixel
-    /// in a run of same-polarity events goes on at the run's rate for up to one step;
-    /// otherwise it is half a step past (already counted).
+    /// How far (in half events) the level at `t_us` is beyond [`Levels::half`]: a
+    /// pixel in a run of same-polarity events goes on at the run's rate for up to one
+    /// step; otherwise it is half a step past (already counted).
     fn extrapolation(&self, i: usize, t_us: i64) -> f32 {
         let interval = self.interval[i];
         if interval <= 0.0 {
             return 0.0;
         }
         let f = ((t_us - self.last_t[i]) as f32 / interval).min(1.0);
-        f32::from(self.last[i]) * (2.0 * f - 1.0)
+        f32::from(self.levels.last[i]) * (2.0 * f - 1.0)
     }
 }
 
@@ -119,13 +133,14 @@ pub struct Anchored {
     min_range: i32,
     max_fill_px: usize,
     /// Levels at the frame's time (events given to `integrate`).
-    count: Levels,
+    count: TimedLevels,
     /// Levels at the read-ahead time (events given to `look_ahead`).
     lead: Levels,
     /// Blocks of the read-ahead counts, oldest first.
     blocks: std::collections::VecDeque<Block>,
     // Per-frame scratch.
     low: Vec<i32>,
+    high: Vec<i32>,
     range: Vec<i32>,
     label: Vec<u32>,
     wall: Vec<bool>,
@@ -152,10 +167,11 @@ impl Anchored {
             block_us: window_us / BLOCKS_PER_WINDOW,
             min_range: 2 * min_range.max(1) as i32,
             max_fill_px,
-            count: Levels::new(n),
+            count: TimedLevels::new(n),
             lead: Levels::new(n),
             blocks: std::collections::VecDeque::new(),
             low: vec![0; n],
+            high: vec![0; n],
             range: vec![0; n],
             label: vec![0; n],
             wall: vec![false; n],
@@ -207,8 +223,9 @@ impl Anchored {
         *ranges.select_nth_unstable(k).1
     }
 
-    /// Labels the enclosed, small groups of unchanged pixels and fills them with the
-    /// median of their changing neighbours in `out`.
+    /// Sets the unchanged pixels inside markers to 1 in `out` and the other unchanged
+    /// ones to 0: inside are enclosed small groups with the wall's unchanged pixels
+    /// around them, and pixels with changing ones within reach on both sides.
     fn fill_unchanged(&mut self, out: &mut [f32]) {
         let (w, h) = (self.width, self.height);
         self.label.fill(0);
@@ -336,7 +353,7 @@ impl Reconstructor for Anchored {
     fn integrate(&mut self, events: &[Event]) {
         for e in events {
             if let Some(i) = self.index(e) {
-                self.count.add_at(i, e.on, e.t_us);
+                self.count.add(i, e.on, e.t_us);
             }
         }
     }
@@ -346,8 +363,8 @@ impl Reconstructor for Anchored {
             (t_us - self.window_us).div_euclid(self.block_us),
             (t_us + self.window_us).div_euclid(self.block_us),
         );
-        self.low.clone_from(&self.count.half);
-        let mut high = self.count.half.clone();
+        self.low.clone_from(&self.count.levels.half);
+        self.high.clone_from(&self.count.levels.half);
         for b in self
             .blocks
             .iter()
@@ -356,14 +373,14 @@ impl Reconstructor for Anchored {
             for ((l, h), (bl, bh)) in self
                 .low
                 .iter_mut()
-                .zip(high.iter_mut())
+                .zip(self.high.iter_mut())
                 .zip(b.low.iter().zip(&b.high))
             {
                 *l = (*l).min(*bl);
                 *h = (*h).max(*bh);
             }
         }
-        for ((r, h), l) in self.range.iter_mut().zip(&high).zip(&self.low) {
+        for ((r, h), l) in self.range.iter_mut().zip(&self.high).zip(&self.low) {
             *r = h - l;
         }
         let full = self.full_contrast();
@@ -395,7 +412,7 @@ impl Reconstructor for Anchored {
                     contrast = full;
                 }
                 let c = contrast as f32;
-                let above_low = ((self.count.half[i] - self.low[i]) as f32
+                let above_low = ((self.count.levels.half[i] - self.low[i]) as f32
                     + self.count.extrapolation(i, t_us))
                     / c;
                 let slack = 1.0 - self.range[i] as f32 / c;

@@ -20,19 +20,12 @@ use openh264::formats::YUVSource;
 use re_mp4::{MoovBox, ReadBox, StsdBoxContent};
 
 use super::h264::{SequenceParameters, length_prefixed_to_annex_b, parse_sps};
+use super::mp4_table::SampleEntry;
 use crate::frames::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// Decoded luma kept at most (bytes).
 const CACHE_BYTES: usize = 256 << 20;
-
-/// One coded frame.
-#[derive(Debug, Clone, Copy)]
-struct Sample {
-    offset: u64,
-    size: usize,
-    key: bool,
-}
 
 /// Decoded frames `first..first + luma.len()` (presentation order), w·h bytes each.
 struct Decoded {
@@ -49,7 +42,7 @@ pub struct Mp4Reader {
     parameter_sets: Vec<u8>,
     length_size: usize,
     /// Samples in decoding order.
-    samples: Vec<Sample>,
+    samples: Vec<SampleEntry>,
     /// Presentation index → decoding index.
     decode_index: Vec<usize>,
     /// Decoding index → presentation index.
@@ -212,32 +205,24 @@ impl Mp4Reader {
             parameter_sets.extend_from_slice(&[0, 0, 0, 1]);
             parameter_sets.extend_from_slice(&nal.bytes);
         }
-        let table = super::mp4_table::samples(stbl, size)
+        let samples = super::mp4_table::samples(stbl, size)
             .map_err(|what| bad(moov_at, format!("a consistent sample table: {what}")))?;
-        if table.is_empty() {
+        if samples.is_empty() {
             return Err(bad(moov_at, "at least one frame in the video track".into()));
         }
-        let samples: Vec<Sample> = table
-            .iter()
-            .map(|s| Sample {
-                offset: s.offset,
-                size: usize::try_from(s.size).unwrap_or(usize::MAX),
-                key: s.key,
-            })
-            .collect();
         let mut decode_index: Vec<usize> = (0..samples.len()).collect();
-        decode_index.sort_by_key(|&d| table[d].composition_time);
+        decode_index.sort_by_key(|&d| samples[d].composition_time);
         let mut presentation_index = vec![0; samples.len()];
         for (p, &d) in decode_index.iter().enumerate() {
             presentation_index[d] = p;
         }
         let timescale = f64::from(trak.mdia.mdhd.timescale.max(1));
-        let first = table[decode_index[0]].composition_time;
+        let first = samples[decode_index[0]].composition_time;
         let times_s = decode_index
             .iter()
-            .map(|&d| (table[d].composition_time - first) as f64 / timescale)
+            .map(|&d| (samples[d].composition_time - first) as f64 / timescale)
             .collect();
-        let total: u64 = table.iter().map(|s| s.duration).sum();
+        let total: u64 = samples.iter().map(|s| s.duration).sum();
         let fps = (total > 0).then(|| samples.len() as f64 * timescale / total as f64);
         Ok(Self {
             path: path.to_path_buf(),
@@ -314,14 +299,10 @@ impl Mp4Reader {
         let mut data = Vec::new();
         for k in start..end {
             let s = self.samples[k];
-            data.resize(s.size, 0);
-            self.file
-                .seek(SeekFrom::Start(s.offset))
-                .and_then(|_| self.file.read_exact(&mut data))
-                .map_err(|source| FrameError::Io {
-                    path: self.path.clone(),
-                    source,
-                })?;
+            // Inside the file (checked by the sample table), so it fits in memory's range.
+            data.resize(s.size as usize, 0);
+            let what = format!("frame {}", self.presentation_index[k]);
+            super::read_at(&mut self.file, &self.path, s.offset, &mut data, &what)?;
             packet.clear();
             if k == start {
                 packet.extend_from_slice(&self.parameter_sets);
