@@ -891,20 +891,21 @@ fn events_sync_finds_a_130_us_shift_of_a_real_recording() {
             &shift,
         ]);
     };
-    let sync = |b: &std::path::Path| -> serde_json::Value {
-        let out = succeeds(&[
-            "events",
-            "sync",
-            a.to_str().unwrap(),
-            b.to_str().unwrap(),
-            "--bin-us",
-            "10",
-            "--json",
-        ]);
-        serde_json::from_slice(&out.stdout).unwrap()
+    let sync_by = |b: &std::path::Path, extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["events", "sync", a.to_str().unwrap(), b.to_str().unwrap()];
+        args.extend(extra);
+        args.push("--json");
+        serde_json::from_slice(&succeeds(&args).stdout).unwrap()
     };
+    let sync = |b: &std::path::Path| sync_by(b, &["--bin-us", "10"]);
     let b = dir.join("shifted.aedat4");
     convert(&a, &b, 130);
+    // Brightness reversals are shared too, at 20 µs bins as well.
+    let s = sync_by(&b, &["--bin-us", "20", "--reversals"]);
+    assert!(
+        (s["offset_us"].as_f64().unwrap() - 130.0).abs() < 5.0,
+        "{s}"
+    );
     let s = sync(&b);
     let offset = s["offset_us"].as_f64().unwrap();
     assert!((offset - 130.0).abs() < 20.0, "{s}");

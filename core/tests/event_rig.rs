@@ -11,9 +11,12 @@ use oscilens_core::events::OpenOptions;
 use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::to_frames::{EventFrameOptions, EventFrames, Timing};
 use oscilens_core::frames::FrameSource;
-use oscilens_core::pipeline::recordings::write_synthetic_events;
+use oscilens_core::pipeline::recordings::{
+    EventSync, SyncOptions, SyncSignal, sync_events, write_synthetic_events,
+};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, reconstruct};
 use oscilens_core::progress::Silent;
+use oscilens_core::sync::PeakFit;
 use oscilens_core::synth::events::EventSimOptions;
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
 use oscilens_core::track::grid::{GridTracker, GridTrackerOptions, corner_markers};
@@ -162,63 +165,138 @@ fn mode2_event_cameras_end_to_end_issue_figure() {
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
 }
 
-/// The sync check on two simulated cameras at ±45° (the two-camera rig), camera 2's
-/// clock 130 µs ahead. The AR(1)-whitened histograms share too little (peak 0.08–0.13:
-/// each view's pixels cross thresholds at their own times) and miss by 100–340 µs; the
-/// unwhitened rate (α = 0) shares the vibration's envelope, and a least-squares
-/// parabola over the broad peak finds 106–108 µs at every bin from 5 to 100 µs: the
-/// two views' envelopes differ enough to move it by 22–24 µs. The issue's figure is
-/// 20 µs; this keeps the reached 30.
-#[test]
-fn the_sync_check_finds_a_130_us_offset_between_two_simulated_cameras() {
-    use oscilens_core::pipeline::recordings::{SyncOptions, sync_events};
-    use oscilens_core::sync::PeakFit;
+/// Writes `cameras` simulated event cameras of the mode-1 rig, `duration_s` long, with
+/// the given clock offsets (µs) into a fresh directory.
+fn simulated_event_cameras(
+    name: &str,
+    cameras: usize,
+    duration_s: f64,
+    offsets_us: &[f64],
+) -> PathBuf {
     let rec = synthesize(&SynthOptions {
         preset: Preset::BeamMode1,
         frames: 2,
-        cameras: 2,
+        cameras,
         ..SynthOptions::default()
     })
     .unwrap();
-    let dir = temp_dir("event-sync");
+    let dir = temp_dir(name);
     let sim = EventSimOptions {
-        duration_s: 0.3,
-        clock_offsets_us: vec![0.0, 130.0],
+        duration_s,
+        clock_offsets_us: offsets_us.to_vec(),
         ..EventSimOptions::default()
     };
     write_synthetic_events(&rec, &sim, &dir, &Silent).unwrap();
-    let sync = |alpha: Option<f64>, fit: PeakFit, bin_us: f64| {
-        sync_events(
-            &dir.join("cam1.aedat4"),
-            &dir.join("cam2.aedat4"),
-            SyncOptions {
-                bin_us,
-                alpha,
-                fit,
-                ..SyncOptions::default()
-            },
-            &Silent,
-        )
-        .unwrap()
-    };
+    dir
+}
+
+/// The sync check of camera files `a` and `b` in `dir`.
+fn sync_pair(
+    dir: &std::path::Path,
+    (a, b): (&str, &str),
+    signal: SyncSignal,
+    (alpha, fit, bin_us): (Option<f64>, PeakFit, f64),
+) -> EventSync {
+    sync_events(
+        &dir.join(format!("{a}.aedat4")),
+        &dir.join(format!("{b}.aedat4")),
+        SyncOptions {
+            bin_us,
+            alpha,
+            fit,
+            signal,
+            ..SyncOptions::default()
+        },
+        &Silent,
+    )
+    .unwrap()
+}
+
+/// The sync check on two simulated cameras at ±45° (the two-camera rig), camera 2's
+/// clock 130 µs ahead, within the issue's 20 µs. Counting brightness reversals (the
+/// turning points of the vibration, which both views share) and the papers' whitening
+/// and peak fit: 129.7 µs at 20 µs bins, 134.1 µs at 100 µs bins when written.
+///
+/// The papers' event counts, for comparison: whitened they share too little (peak
+/// 0.08–0.13: each view's pixels cross thresholds at their own times) and miss by
+/// 100–340 µs; unwhitened (α = 0) they share the vibration's envelope, and a
+/// least-squares parabola over the broad peak finds 106–108 µs at every bin from 5 to
+/// 100 µs: each view's events lag the turning points by its own amount.
+#[test]
+fn the_sync_check_finds_a_130_us_offset_between_two_simulated_cameras() {
+    let dir = simulated_event_cameras("event-sync", 2, 0.3, &[0.0, 130.0]);
+    let pair = ("cam1", "cam2");
     for bin_us in [20.0, 100.0] {
-        let s = sync(Some(0.0), PeakFit::Broad, bin_us);
-        println!(
-            "{bin_us} µs bins, α = 0: {:.1} µs (peak {:.3})",
-            s.offset_us, s.peak
+        let s = sync_pair(
+            &dir,
+            pair,
+            SyncSignal::Reversals,
+            (None, PeakFit::Triangle, bin_us),
         );
+        println!(
+            "{bin_us} µs bins, reversals: {:.1} µs (peak {:.3}, α {:.3})",
+            s.offset_us, s.peak, s.alpha
+        );
+        // The triangle fit's bias towards whole bins: up to ~0.1 bin.
+        let within = if bin_us <= 20.0 { 5.0 } else { 10.0 };
         assert!(
-            (s.offset_us - 130.0).abs() <= 30.0,
+            (s.offset_us - 130.0).abs() <= within,
             "{bin_us} µs bins: {} µs",
             s.offset_us
         );
-        assert!(s.peak > 0.9, "{}", s.peak);
+        let counts = sync_pair(
+            &dir,
+            pair,
+            SyncSignal::Events,
+            (Some(0.0), PeakFit::Broad, bin_us),
+        );
+        println!(
+            "{bin_us} µs bins, event counts, α = 0: {:.1} µs (peak {:.3})",
+            counts.offset_us, counts.peak
+        );
+        assert!(
+            (counts.offset_us - 130.0).abs() <= 30.0 && counts.peak > 0.9,
+            "{counts:?}"
+        );
     }
-    let whitened = sync(None, PeakFit::Triangle, 100.0);
+    let whitened = sync_pair(
+        &dir,
+        pair,
+        SyncSignal::Events,
+        (None, PeakFit::Triangle, 100.0),
+    );
     println!(
-        "whitened (α {:.3}): {:.1} µs (peak {:.3})",
+        "event counts whitened (α {:.3}): {:.1} µs (peak {:.3})",
         whitened.alpha, whitened.offset_us, whitened.peak
     );
     assert!(whitened.peak < 0.3, "whitened peak {}", whitened.peak);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every pair of the four-camera rig (views 30–120° apart), clocks 0, +130, −70 and
+/// +250 µs, by reversals at 20 µs bins (run with `--ignored`, about a minute): within
+/// 1.2 µs of the truth when written; event counts miss the same pairs by 40–400 µs.
+#[test]
+#[ignore]
+fn the_sync_check_finds_every_offset_of_the_four_camera_rig() {
+    let offsets = [0.0, 130.0, -70.0, 250.0];
+    let dir = simulated_event_cameras("event-sync-4", 4, 0.3, &offsets);
+    for a in 0..4 {
+        for b in a + 1..4 {
+            let names = (format!("cam{}", a + 1), format!("cam{}", b + 1));
+            let s = sync_pair(
+                &dir,
+                (&names.0, &names.1),
+                SyncSignal::Reversals,
+                (None, PeakFit::Triangle, 20.0),
+            );
+            let truth = offsets[b] - offsets[a];
+            println!(
+                "{} → {}: {:.1} µs (truth {truth} µs)",
+                names.0, names.1, s.offset_us
+            );
+            assert!((s.offset_us - truth).abs() <= 5.0, "{names:?}: {s:?}");
+        }
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

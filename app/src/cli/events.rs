@@ -10,8 +10,8 @@ use oscilens_core::events::text::{TextLayout, TimeUnit};
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
 use oscilens_core::pipeline::recordings::{
-    ConvertOptions, SyncClock, SyncOptions, convert_events, export_event_frames, sync_events,
-    write_synthetic_events,
+    ConvertOptions, SyncClock, SyncOptions, SyncSignal, convert_events, export_event_frames,
+    sync_events, write_synthetic_events,
 };
 use oscilens_core::sync::PeakFit;
 use oscilens_core::synth::events::EventSimOptions;
@@ -172,6 +172,11 @@ pub(crate) struct SyncArgs {
     /// A fixed pre-whitening coefficient (0 = none) instead of the fitted AR(1) one.
     #[arg(long)]
     alpha: Option<f64>,
+    /// Count the pixels' brightness reversals instead of the events: for a vibrating
+    /// structure seen from different sides (its turning points are shared; the event
+    /// rates lag them differently in each view).
+    #[arg(long)]
+    reversals: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -206,6 +211,11 @@ fn sync(a: SyncArgs) -> anyhow::Result<()> {
         clock,
         fit,
         alpha: a.alpha,
+        signal: if a.reversals {
+            SyncSignal::Reversals
+        } else {
+            SyncSignal::Events
+        },
     };
     let r = sync_events(&a.a, &a.b, options, &StderrProgress::new())?;
     if a.json {

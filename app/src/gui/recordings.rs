@@ -14,7 +14,9 @@ use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{EventInfo, OpenOptions};
 use oscilens_core::frames::{self, FrameSource, VideoInfo};
-use oscilens_core::pipeline::recordings::{EventSync, SyncOptions, event_summary, sync_events};
+use oscilens_core::pipeline::recordings::{
+    EventSync, SyncOptions, SyncSignal, event_summary, sync_events,
+};
 use oscilens_core::progress::Silent;
 
 /// Event-rate bin of the rate plot (µs).
@@ -129,6 +131,8 @@ pub struct RecordingsPanel {
     pub sync_pair: (Option<usize>, Option<usize>),
     /// Its histogram bin (µs).
     pub sync_bin_us: f64,
+    /// Count brightness reversals instead of events (for a vibrating structure).
+    pub sync_reversals: bool,
     /// Its result.
     pub sync: Option<Result<EventSync, String>>,
     sync_receiver: Option<Receiver<Result<EventSync, String>>>,
@@ -194,6 +198,11 @@ impl RecordingsPanel {
         let options = SyncOptions {
             bin_us: self.sync_bin_us,
             max_lag_us: (100.0 * self.sync_bin_us).max(10_000.0),
+            signal: if self.sync_reversals {
+                SyncSignal::Reversals
+            } else {
+                SyncSignal::Events
+            },
             ..SyncOptions::default()
         };
         let (tx, rx) = channel();
@@ -502,6 +511,11 @@ impl RecordingsPanel {
                 });
         });
         self.sync_pair = (a, b);
+        ui.checkbox(&mut self.sync_reversals, "count brightness reversals")
+            .on_hover_text(
+                "For a vibrating structure seen from different sides: its turning points are \
+                 shared by every view, while the event rates lag them differently in each.",
+            );
         ui.horizontal(|ui| {
             ui.add(
                 egui::DragValue::new(&mut self.sync_bin_us)
@@ -522,7 +536,14 @@ impl RecordingsPanel {
                 ui.label("correlating...");
             }
             None => {
-                ui.label("Event-count histograms, AR(1) pre-whitened, cross-correlated.");
+                let counted = if self.sync_reversals {
+                    "Brightness-reversal"
+                } else {
+                    "Event-count"
+                };
+                ui.label(format!(
+                    "{counted} histograms, AR(1) pre-whitened, cross-correlated."
+                ));
             }
             Some(Err(e)) => {
                 ui.colored_label(ui.visuals().error_fg_color, e.as_str());

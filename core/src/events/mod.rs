@@ -2,7 +2,8 @@
 //! implements (events come in chunks; nothing holds a whole recording), and the
 //! summary `oscilens events info` prints. Readers: Prophesee EVT 2.0 (`evt2`), EVT 3.0
 //! (`evt3`), DAT (`dat`), AEDAT 4.0 (`aedat4`, which also writes) and text (`text`,
-//! which also writes).
+//! which also writes). Frames from events: `to_frames`, `reconstruct`, `anchored`; the
+//! brightness reversals the sync check can correlate: `reversals`.
 //!
 //! Units: timestamps in µs (i64), pixel coordinates with (0, 0) the top-left pixel.
 
@@ -16,6 +17,7 @@ mod flatbuf;
 mod header;
 mod lz4_frame;
 pub mod reconstruct;
+pub mod reversals;
 pub mod text;
 pub mod to_frames;
 

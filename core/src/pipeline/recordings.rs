@@ -6,6 +6,7 @@ use std::path::Path;
 
 use super::PipelineError;
 use crate::events::aedat4::{Aedat4Writer, Compression};
+use crate::events::reversals::Reversals;
 use crate::events::text::TextWriter;
 use crate::events::to_frames::{EventFrameOptions, EventFrames};
 use crate::events::{self, Event, EventError, EventSource, OpenOptions};
@@ -260,27 +261,52 @@ pub struct EventSync {
     pub curve: Vec<(f64, f64)>,
 }
 
-/// Counts the events of `path` in bins of `bin_us` from `t0` over `bins` bins.
+/// Counts the events (or the brightness reversals) of `path` in bins of `bin_us` from
+/// `t0` over `bins` bins.
 fn event_histogram(
     path: &Path,
     open: OpenOptions,
-    t0: i64,
-    bin_us: f64,
-    bins: usize,
+    signal: SyncSignal,
+    (t0, bin_us, bins): (i64, f64, usize),
     progress: &dyn Progress,
 ) -> Result<Vec<f64>, PipelineError> {
     let mut h = vec![0.0; bins];
+    let mut count = |t_us: f64| {
+        let k = ((t_us - t0 as f64) / bin_us).floor();
+        if k >= 0.0 && (k as usize) < bins {
+            h[k as usize] += 1.0;
+        }
+    };
     let mut source = events::open_with(path, open)?;
+    let (width, height) = source.geometry().unwrap_or((0, 0));
+    let mut reversals = Reversals::new(width, height);
     pump(source.as_mut(), progress, "event histogram", |chunk| {
         for e in chunk {
-            let k = ((e.t_us - t0) as f64 / bin_us).floor();
-            if k >= 0.0 && (k as usize) < bins {
-                h[k as usize] += 1.0;
+            match signal {
+                SyncSignal::Events => count(e.t_us as f64),
+                SyncSignal::Reversals => {
+                    if let Some(t) = reversals.push(e) {
+                        count(t);
+                    }
+                }
             }
         }
         Ok(())
     })?;
     Ok(h)
+}
+
+/// What is counted in the histograms two event cameras are compared by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SyncSignal {
+    /// Every event (the papers' choice): for a shared sharp stimulus, such as a flash,
+    /// whitened by the AR(1) filter.
+    #[default]
+    Events,
+    /// The pixels' brightness reversals (`events::reversals`): for a vibrating
+    /// structure seen from different sides, whose event rates lag its turning points
+    /// differently in each view while the turning points themselves are shared.
+    Reversals,
 }
 
 /// How two event cameras are compared.
@@ -298,6 +324,8 @@ pub struct SyncOptions {
     pub fit: crate::sync::PeakFit,
     /// A fixed whitening coefficient (0 = none); by default fitted (AR(1)).
     pub alpha: Option<f64>,
+    /// What the histograms count.
+    pub signal: SyncSignal,
 }
 
 impl Default for SyncOptions {
@@ -310,6 +338,7 @@ impl Default for SyncOptions {
             clock: SyncClock::Shared,
             fit: crate::sync::PeakFit::Triangle,
             alpha: None,
+            signal: SyncSignal::Events,
         }
     }
 }
@@ -328,6 +357,7 @@ pub fn sync_events(
         clock,
         fit,
         alpha,
+        signal,
     } = options;
     let bad = |what: String| PipelineError::Session { what };
     if !(bin_us.is_finite() && bin_us > 0.0 && max_lag_us.is_finite() && max_lag_us >= bin_us) {
@@ -358,8 +388,8 @@ pub fn sync_events(
         SyncClock::OwnStarts => (sa.0, sb.0, (sa.1 - sa.0).min(sb.1 - sb.0)),
     };
     let bins = (length as f64 / bin_us).floor() as usize;
-    let ha = event_histogram(a, open, ta, bin_us, bins, progress)?;
-    let hb = event_histogram(b, open, tb, bin_us, bins, progress)?;
+    let ha = event_histogram(a, open, signal, (ta, bin_us, bins), progress)?;
+    let hb = event_histogram(b, open, signal, (tb, bin_us, bins), progress)?;
     let max_lag = (max_lag_us / bin_us).round() as usize;
     let r = crate::sync::offset(&ha, &hb, bin_us, max_lag, fit, alpha)
         .map_err(|e| bad(format!("sync: {e}")))?;
