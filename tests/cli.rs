@@ -1001,3 +1001,83 @@ fn video_info_and_export_read_an_h264_mp4() {
         &["frame_000010.png", "frame_000011.png", "frame_000012.png"],
     );
 }
+
+/// `track events` on simulated event cameras of the mode-2 rig: every camera's
+/// markers from its events into tracks2d.csv, which `reconstruct --reference mean`
+/// takes; a missing recording and a corners file of another grid are refused by name.
+#[test]
+fn track_events_tracks_simulated_event_cameras_for_reconstruct() {
+    let dir = temp_dir("track-events");
+    let d = dir.to_str().unwrap();
+    succeeds(&[
+        "synth",
+        "events",
+        "--preset",
+        "beam-mode2",
+        "--out",
+        d,
+        "--duration-s",
+        "0.05",
+    ]);
+    let (rig, corners) = (dir.join("rig.json"), dir.join("corners.json"));
+    let tracks = dir.join("tracks2d.csv");
+    let args = |corners: &Path, dir: &str| {
+        [
+            "track",
+            "events",
+            "--rig",
+            rig.to_str().unwrap(),
+            "--corners",
+            corners.to_str().unwrap(),
+            "--dir",
+            dir,
+            "--rate-hz",
+            "1600",
+            "--out",
+            tracks.to_str().unwrap(),
+        ]
+        .map(String::from)
+    };
+    fn run(a: &[String; 12]) -> Vec<&str> {
+        a.iter().map(String::as_str).collect()
+    }
+    let out = succeeds(&run(&args(&corners, d)));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    // 0.05 s at 1600 Hz, from the latest first event: 79 samples.
+    assert!(text.contains("79 samples at 1600 Hz"), "{text}");
+    let kappa: f64 = text
+        .split("full contrast ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(f64::NAN);
+    assert!((kappa - 9.18).abs() < 0.3, "{text}");
+    assert!(text.contains("cam1: own full contrast"), "{text}");
+    let rows = std::fs::read_to_string(&tracks).unwrap().lines().count();
+    assert!(rows > 79 * 40, "{rows} rows");
+    succeeds(&[
+        "reconstruct",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--tracks",
+        tracks.to_str().unwrap(),
+        "--reference",
+        "mean",
+        "--out",
+        &format!("{d}/rec"),
+    ]);
+    assert!(dir.join("rec/trajectories.csv").exists());
+    fails_with(
+        &run(&args(&corners, "/nonexistent")),
+        "no recording of cam1",
+    );
+    let other = dir.join("other_corners.json");
+    std::fs::write(
+        &other,
+        std::fs::read_to_string(&corners)
+            .unwrap()
+            .replacen("29", "28", 1),
+    )
+    .unwrap();
+    fails_with(&run(&args(&other, d)), "the rig's grid has its corners at");
+}

@@ -6,11 +6,13 @@
 
 use std::path::PathBuf;
 
+use nalgebra::Vector2;
 use oscilens_core::evaluate::displacement_rms;
 use oscilens_core::events::OpenOptions;
 use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::to_frames::{EventFrameOptions, EventFrames, Timing};
 use oscilens_core::frames::FrameSource;
+use oscilens_core::pipeline::event_tracking::{CameraEvents, MomentOptions, track_event_cameras};
 use oscilens_core::pipeline::recordings::{
     EventSync, SyncOptions, SyncSignal, sync_events, write_synthetic_events,
 };
@@ -123,6 +125,104 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
     (worst, worst_px)
 }
 
+/// Simulate → the moment tracker on every camera's events (corners: the true
+/// positions at time 0, as clicked) → reconstruct with each marker's mean as its
+/// reference, sampled at `rate_hz`. The worst displacement RMS error per axis (mm)
+/// and the full contrast found (events).
+fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([f64; 3], f64) {
+    let rec = synthesize(&SynthOptions {
+        preset,
+        frames: 2,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let sim = EventSimOptions {
+        duration_s,
+        ..EventSimOptions::default()
+    };
+    let dir = temp_dir(&format!("event-moments-{}", preset.name()));
+    write_synthetic_events(&rec, &sim, &dir, &Silent).unwrap();
+    let cameras: Vec<CameraEvents> = rec
+        .true_rig
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let cam = c.camera().unwrap();
+            CameraEvents {
+                camera: k,
+                path: dir.join(format!("{}.aedat4", c.name)),
+                corners_px: corner_markers(&rec.rig.grid)
+                    .map(|j| cam.project(&rec.motion.position(j, 0.0)).unwrap()),
+            }
+        })
+        .collect();
+    let options = MomentOptions {
+        rate_hz,
+        ..MomentOptions::default()
+    };
+    let tracked = track_event_cameras(&rec.rig, &cameras, options, &Silent).unwrap();
+    let start_s = tracked.start_us as f64 * 1e-6;
+    let times: Vec<f64> = tracked.tracks.t_s.iter().map(|t| t + start_s).collect();
+    let markers = rec.motion.markers();
+    for (k, (name, own, unseen)) in tracked.per_camera.iter().enumerate() {
+        // 2-D error about each marker's mean (the reference is the mean).
+        let cam = rec.true_rig.cameras[k].camera().unwrap();
+        let mut sq = (0.0, 0usize);
+        for j in (0..markers).filter(|j| !unseen.contains(j)) {
+            let obs: Vec<_> = tracked
+                .tracks
+                .observations
+                .iter()
+                .filter(|o| o.camera as usize == k && o.marker as usize == j)
+                .map(|o| {
+                    let t = times[o.frame as usize];
+                    (o.pixel, cam.project(&rec.motion.position(j, t)).unwrap())
+                })
+                .collect();
+            let n = obs.len() as f64;
+            let mean_found = obs.iter().map(|o| o.0).sum::<Vector2<f64>>() / n;
+            let mean_true = obs.iter().map(|o| o.1).sum::<Vector2<f64>>() / n;
+            for (p, q) in &obs {
+                sq.0 += ((p - mean_found) - (q - mean_true)).norm_squared();
+                sq.1 += 1;
+            }
+        }
+        println!(
+            "{name}: own full contrast {own:?}, {} markers not seen, 2-D RMS about the means {:.4} px",
+            unseen.len(),
+            (sq.0 / sq.1.max(1) as f64).sqrt()
+        );
+    }
+    let options = ReconstructOptions {
+        reference: Reference::Mean,
+        ..ReconstructOptions::default()
+    };
+    let result = reconstruct(&rec.rig, &tracked.tracks, &options, &Silent).unwrap();
+    let mut truth = Trajectories::new(times.clone(), markers);
+    for (f, &t) in times.iter().enumerate() {
+        for j in 0..markers {
+            truth.positions[f * markers + j] = Some(rec.motion.position(j, t));
+        }
+    }
+    let rms = displacement_rms(&result.trajectories, &truth, None);
+    let seen: Vec<&[f64; 3]> = rms.iter().filter(|e| e[2].is_finite()).collect();
+    let worst = [0, 1, 2].map(|a| seen.iter().map(|e| e[a]).fold(0.0, f64::max));
+    println!(
+        "{} by moments: {} samples, full contrast {:.2} events, {} of {markers} markers in 3-D, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {:.4} px",
+        preset.name(),
+        times.len(),
+        tracked.full_contrast,
+        seen.len(),
+        worst[0],
+        worst[1],
+        worst[2],
+        result.summary.reprojection_rms_px.full_ba
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+    (worst, tracked.full_contrast)
+}
+
 /// The reached figure, kept from getting worse: 0.1 s (99 frames at 1000 Hz) of the
 /// mode-1 rig. Rows 0–1 (≤ 0.12 mm, a quarter pixel) make too few events to be seen
 /// and are missing, not wrong.
@@ -151,18 +251,30 @@ fn mode1_event_cameras_end_to_end_issue_figure() {
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
 }
 
-/// The issue's figure, mode 2 (1600 Hz, 50 % overlap, 0.6 mm tip): ≤ 0.05 mm. Not
-/// reached: most markers move less than a pixel, and the two cameras that see the
-/// motion foreshortened find too few markers to be resected.
+/// The issue's figure, mode 2 (0.6 mm tip, sampled at 1600 Hz): transverse RMS ≤
+/// 0.05 mm over 0.1 s, by the moment tracker (Z 0.035 mm when written). The anchored
+/// frames cannot do it: most markers move less than a pixel, and the two cameras that
+/// see the motion foreshortened found 158 and 324 of 4,740 markers and could not be
+/// resected. The full contrast is 9.18 events (ln(226/36)/0.2).
+#[test]
+fn mode2_event_cameras_end_to_end_by_moments() {
+    let (worst, kappa) = event_moments_end_to_end(Preset::BeamMode2, 0.1, 1600.0);
+    assert!((kappa - 9.18).abs() < 0.2, "full contrast {kappa} events");
+    assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
+    assert!(worst[0] <= 0.03 && worst[1] <= 0.02, "{worst:?} mm");
+}
+
+/// The same over 1 s (1,599 samples; run with `--ignored`, about 3 minutes): Z 0.055,
+/// X 0.069 mm when written — over 0.05 mm. The error about the means grows with the
+/// length for a few markers (cam1's marker 12: 0.043 px over 0.1 s, 0.073 px over
+/// 1 s), which the linear drift removal and the balanced weights do not reach; with a
+/// 2 px margin (stricter centring, 15 of 30 markers kept) it is 0.028 mm over 1 s but
+/// 0.050 over 0.1 s. This guards the reached level.
 #[test]
 #[ignore]
-fn mode2_event_cameras_end_to_end_issue_figure() {
-    let (worst, _) = event_end_to_end(
-        Preset::BeamMode2,
-        0.1,
-        Timing::fixed(1600.0, None, Some(0.5)).unwrap(),
-    );
-    assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
+fn mode2_event_cameras_end_to_end_by_moments_over_a_second() {
+    let (worst, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0);
+    assert!(worst[2] <= 0.06, "transverse displacement RMS {worst:?} mm");
 }
 
 /// Writes `cameras` simulated event cameras of the mode-1 rig, `duration_s` long, with

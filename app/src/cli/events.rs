@@ -1,7 +1,9 @@
-//! `oscilens events …`: what a recording holds, conversion between formats, frames.
+//! `oscilens events …`: what a recording holds, conversion between formats, frames,
+//! the sync check; `synth events`; `track events` (the moment tracker).
 
 use std::path::PathBuf;
 
+use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use oscilens_core::events::aedat4::Compression;
 use oscilens_core::events::evt3::TimeLowPolicy;
@@ -9,10 +11,13 @@ use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::text::{TextLayout, TimeUnit};
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{self, OpenOptions};
+use oscilens_core::pipeline::event_tracking::{CameraEvents, MomentOptions, track_event_cameras};
+use oscilens_core::pipeline::frames::Corners;
 use oscilens_core::pipeline::recordings::{
     ConvertOptions, SyncClock, SyncOptions, SyncSignal, convert_events, export_event_frames,
     sync_events, write_synthetic_events,
 };
+use oscilens_core::rig::Rig;
 use oscilens_core::sync::PeakFit;
 use oscilens_core::synth::events::EventSimOptions;
 use oscilens_core::synth::{SynthOptions, synthesize};
@@ -424,5 +429,113 @@ pub(crate) fn run_synth_events(a: SynthEventsArgs) -> anyhow::Result<()> {
         counts.len(),
         a.out.display()
     );
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct TrackEventsArgs {
+    /// The rig (intrinsics and nominal grid, with the marker diameter).
+    #[arg(long)]
+    rig: PathBuf,
+    /// corners.json: per camera, the pixel positions of the four corner markers at
+    /// the recordings' start, in the order of markers 0, cols−1, rows·cols−1,
+    /// (rows−1)·cols (as `synth events` writes it).
+    #[arg(long)]
+    corners: PathBuf,
+    /// Folder with one recording per camera of the corners file: <camera>.aedat4 (or
+    /// .raw, .dat, .csv); the recordings on one clock.
+    #[arg(long)]
+    dir: PathBuf,
+    /// Samples per second.
+    #[arg(long, default_value_t = MomentOptions::default().rate_hz)]
+    rate_hz: f64,
+    /// Window margin around each marker's outline (px): more than its motion.
+    #[arg(long, default_value_t = MomentOptions::default().margin_px)]
+    margin_px: f64,
+    /// The sensors' nominal contrast threshold (log intensity; only for the markers'
+    /// rim correction).
+    #[arg(long, default_value_t = MomentOptions::default().threshold)]
+    threshold: f64,
+    #[command(flatten)]
+    read: InputArgs,
+    /// tracks2d.csv to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// `track events`: the moment tracker over every camera of the corners file.
+pub(crate) fn track_events(a: TrackEventsArgs) -> anyhow::Result<()> {
+    let rig = Rig::read(&a.rig)?;
+    let text = std::fs::read_to_string(&a.corners)
+        .with_context(|| format!("reading {}", a.corners.display()))?;
+    let corners: Corners = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: expected {{\"markers\": [4 indices], \"cameras\": {{name: [[u, v] × 4]}}}}",
+            a.corners.display()
+        )
+    })?;
+    let expected = oscilens_core::track::grid::corner_markers(&rig.grid);
+    if corners.markers != expected {
+        bail!(
+            "{}: corner markers {:?}, but the rig's grid has its corners at {:?}",
+            a.corners.display(),
+            corners.markers,
+            expected
+        );
+    }
+    let mut cameras = Vec::new();
+    for (name, px) in &corners.cameras {
+        let camera = rig.camera_index(name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: camera {name:?} is not in {}",
+                a.corners.display(),
+                a.rig.display()
+            )
+        })?;
+        let path = ["aedat4", "raw", "dat", "csv"]
+            .iter()
+            .map(|ext| a.dir.join(format!("{name}.{ext}")))
+            .find(|p| p.exists())
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no recording of {name} (expected {name}.aedat4, .raw, .dat or .csv)",
+                    a.dir.display()
+                )
+            })?;
+        cameras.push(CameraEvents {
+            camera,
+            path,
+            corners_px: px.map(|[u, v]| nalgebra::Vector2::new(u, v)),
+        });
+    }
+    let options = MomentOptions {
+        rate_hz: a.rate_hz,
+        margin_px: a.margin_px,
+        threshold: a.threshold,
+        open: a.read.options(),
+    };
+    let tracked = track_event_cameras(&rig, &cameras, options, &StderrProgress::new())?;
+    tracked.tracks.write(&a.out, &rig)?;
+    println!(
+        "{} samples at {} Hz from {} µs; full contrast {:.2} events (face to marker); wrote {}",
+        tracked.tracks.t_s.len(),
+        a.rate_hz,
+        tracked.start_us,
+        tracked.full_contrast,
+        a.out.display()
+    );
+    for (name, contrast, unseen) in &tracked.per_camera {
+        let own = contrast.map_or("none".to_string(), |k| format!("{k:.2} events"));
+        println!(
+            "  {name}: own full contrast {own}; {} of {} markers seen{}",
+            rig.grid.markers() - unseen.len(),
+            rig.grid.markers(),
+            if unseen.is_empty() {
+                String::new()
+            } else {
+                format!(" (not: {unseen:?}, too little motion)")
+            }
+        );
+    }
     Ok(())
 }

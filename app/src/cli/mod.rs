@@ -1,4 +1,4 @@
-//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `reconstruct`,
+//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `track events`, `reconstruct`,
 //! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `process`, `gui`.
 
 mod calibrate;
@@ -122,6 +122,9 @@ enum TrackCommand {
     /// Tracks natural keypoints picked in the first frame (Lucas–Kanade) and writes
     /// points.csv (frame,t_s,point,u_px,v_px,quality; a lost point has no row).
     Points(TrackPointsArgs),
+    /// Tracks the marker grid of every event camera straight from its events (the
+    /// moment tracker, for motion under a few pixels) and writes tracks2d.csv.
+    Events(events::TrackEventsArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -335,6 +338,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Track {
             what: TrackCommand::Points(a),
         } => track_points_cmd(a),
+        Command::Track {
+            what: TrackCommand::Events(a),
+        } => events::track_events(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),

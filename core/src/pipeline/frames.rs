@@ -23,7 +23,7 @@ use crate::synth::SyntheticRecording;
 use crate::synth::render::{FrameRenderer, RenderOptions};
 
 /// `corners.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Corners {
     /// The markers, in click order.
     pub markers: [usize; 4],

@@ -3,6 +3,7 @@
 
 pub mod calibration;
 pub mod demo;
+pub mod event_tracking;
 pub mod files;
 pub mod frames;
 mod reconstruct;

@@ -202,6 +202,48 @@ impl Template {
     }
 }
 
+/// A grid as its four corner clicks place it in an image.
+pub(crate) struct PlacedGrid {
+    /// The markers' plane positions (mm).
+    pub(crate) nominal: Vec<Vector2<f64>>,
+    /// Their radius (mm).
+    pub(crate) radius_mm: f64,
+    /// Plane (mm) → image, from the corners.
+    pub(crate) homography: Matrix3<f64>,
+}
+
+/// The grid placed by its four corner clicks (pixels, or any image coordinates).
+pub(crate) fn corner_homography(
+    grid: &Grid,
+    corners_px: [Vector2<f64>; 4],
+) -> Result<PlacedGrid, GridTrackError> {
+    let bad = |what: String| GridTrackError::Grid { what };
+    if grid.rows < 2 || grid.cols < 2 || grid.nominal_mm.len() != grid.rows * grid.cols {
+        return Err(bad(format!(
+            "{} × {} markers with {} positions: need at least 2 × 2, one position each, for four corners",
+            grid.rows,
+            grid.cols,
+            grid.nominal_mm.len()
+        )));
+    }
+    let radius_mm = grid
+        .marker_diameter_mm
+        .ok_or_else(|| bad("the rig gives no marker diameter".into()))?
+        / 2.0;
+    let nominal: Vec<Vector2<f64>> = grid
+        .nominal_mm
+        .iter()
+        .map(|p| Vector2::new(p[0], p[1]))
+        .collect();
+    let plane = corner_markers(grid).map(|j| nominal[j]);
+    let homography = homography(&plane, &corners_px).map_err(GridTrackError::Corners)?;
+    Ok(PlacedGrid {
+        nominal,
+        radius_mm,
+        homography,
+    })
+}
+
 /// The plane points of the four corner markers, in click order.
 pub fn corner_markers(grid: &Grid) -> [usize; 4] {
     [
@@ -220,27 +262,16 @@ impl GridTracker {
         corners_px: [Vector2<f64>; 4],
         options: GridTrackerOptions,
     ) -> Result<Self, GridTrackError> {
-        let bad = |what: String| GridTrackError::Grid { what };
-        if grid.rows < 2 || grid.cols < 2 {
-            return Err(bad(format!(
-                "{} × {} markers: need at least 2 × 2 for four corners",
-                grid.rows, grid.cols
-            )));
-        }
-        let radius_mm = grid
-            .marker_diameter_mm
-            .ok_or_else(|| bad("the rig gives no marker diameter".into()))?
-            / 2.0;
         if !(options.px_per_mm > 0.0 && options.search_mm > 0.0 && options.gate_mm > 0.0) {
-            return Err(bad(format!("bad tracker options {options:?}")));
+            return Err(GridTrackError::Grid {
+                what: format!("bad tracker options {options:?}"),
+            });
         }
-        let nominal: Vec<Vector2<f64>> = grid
-            .nominal_mm
-            .iter()
-            .map(|p| Vector2::new(p[0], p[1]))
-            .collect();
-        let plane = corner_markers(grid).map(|j| nominal[j]);
-        let homography = homography(&plane, &corners_px).map_err(GridTrackError::Corners)?;
+        let PlacedGrid {
+            nominal,
+            radius_mm,
+            homography,
+        } = corner_homography(grid, corners_px)?;
         Ok(Self {
             options,
             nominal,

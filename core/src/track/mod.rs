@@ -3,9 +3,11 @@
 //! keypoint tracker for natural features (`keypoint`); the per-marker track quality
 //! (`quality`); one frame as the grid tracker sees it, rectified, for display
 //! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
-//! curve (`epipolar`).
+//! curve (`epipolar`); sub-pixel marker motion straight from events, by the first
+//! moment of each marker's brightness change (`event_moments`).
 
 pub mod epipolar;
+pub mod event_moments;
 pub mod grid;
 pub mod hungarian;
 pub mod keypoint;
