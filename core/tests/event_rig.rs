@@ -20,7 +20,7 @@ use oscilens_core::pipeline::{ReconstructOptions, Reference, reconstruct};
 use oscilens_core::progress::Silent;
 use oscilens_core::sync::PeakFit;
 use oscilens_core::synth::events::EventSimOptions;
-use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+use oscilens_core::synth::{Preset, SynthOptions, SyntheticRecording, synthesize};
 use oscilens_core::track::grid::{GridTracker, GridTrackerOptions, corner_markers};
 use oscilens_core::tracks::{MarkerObservation, Tracks2d, Trajectories};
 use rayon::prelude::*;
@@ -31,21 +31,73 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// Simulate → frames → track → reconstruct; the worst displacement RMS error per axis
-/// (mm) and the worst camera's 2-D RMS error (px).
-fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3], f64) {
+/// The synthetic rig `preset` with `cameras` cameras, simulated as event cameras for
+/// `duration_s` with the simulator's defaults and the clock offsets `offsets_us`, into
+/// a fresh directory named after `name`.
+fn simulate(
+    preset: Preset,
+    cameras: usize,
+    (duration_s, offsets_us): (f64, &[f64]),
+    name: &str,
+) -> (SyntheticRecording, PathBuf) {
     let rec = synthesize(&SynthOptions {
         preset,
         frames: 2,
+        cameras,
         ..SynthOptions::default()
     })
     .unwrap();
     let sim = EventSimOptions {
         duration_s,
+        clock_offsets_us: offsets_us.to_vec(),
         ..EventSimOptions::default()
     };
-    let dir = temp_dir(&format!("event-rig-{}", preset.name()));
+    let dir = temp_dir(name);
     write_synthetic_events(&rec, &sim, &dir, &Silent).unwrap();
+    (rec, dir)
+}
+
+/// Reconstructs `tracks` (each marker's mean as its reference) and compares them with
+/// the truth at `times` (s, the true clock): the worst marker's displacement RMS error
+/// per axis (mm) over the markers reconstructed, how many those are, and the full
+/// adjustment's reprojection RMS (px).
+fn reconstruct_against_truth(
+    rec: &SyntheticRecording,
+    tracks: &Tracks2d,
+    times: &[f64],
+) -> ([f64; 3], usize, f64) {
+    let options = ReconstructOptions {
+        reference: Reference::Mean,
+        ..ReconstructOptions::default()
+    };
+    let result = reconstruct(&rec.rig, tracks, &options, &Silent).unwrap();
+    let markers = rec.motion.markers();
+    let mut truth = Trajectories::new(times.to_vec(), markers);
+    for (f, &t) in times.iter().enumerate() {
+        for j in 0..markers {
+            truth.positions[f * markers + j] = Some(rec.motion.position(j, t));
+        }
+    }
+    let rms = displacement_rms(&result.trajectories, &truth, None);
+    let seen: Vec<&[f64; 3]> = rms.iter().filter(|e| e[2].is_finite()).collect();
+    let worst = [0, 1, 2].map(|a| seen.iter().map(|e| e[a]).fold(0.0, f64::max));
+    (
+        worst,
+        seen.len(),
+        result.summary.reprojection_rms_px.full_ba,
+    )
+}
+
+/// Simulate → frames → track → reconstruct; the worst displacement RMS error per axis
+/// (mm) and the worst camera's 2-D RMS error (px).
+fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3], f64) {
+    let cameras = SynthOptions::default().cameras;
+    let (rec, dir) = simulate(
+        preset,
+        cameras,
+        (duration_s, &[]),
+        &format!("event-rig-{}", preset.name()),
+    );
     let method = Method::from_name("anchored").unwrap();
     let options = EventFrameOptions {
         timing,
@@ -99,27 +151,14 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
         t_s: times.clone(),
         observations: per_camera.into_iter().flat_map(|(o, _, _)| o).collect(),
     };
-    let options = ReconstructOptions {
-        reference: Reference::Mean,
-        ..ReconstructOptions::default()
-    };
-    let result = reconstruct(&rec.rig, &tracks, &options, &Silent).unwrap();
-    let mut truth = Trajectories::new(times.clone(), markers);
-    for (f, &t) in times.iter().enumerate() {
-        for j in 0..markers {
-            truth.positions[f * markers + j] = Some(rec.motion.position(j, t));
-        }
-    }
-    let rms = displacement_rms(&result.trajectories, &truth, None);
-    let worst = [0, 1, 2].map(|a| rms.iter().map(|e| e[a]).fold(0.0, f64::max));
+    let (worst, _, ba_px) = reconstruct_against_truth(&rec, &tracks, &times);
     println!(
-        "{}: {} frames, 2-D RMS worst camera {worst_px:.4} px, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {:.4} px",
+        "{}: {} frames, 2-D RMS worst camera {worst_px:.4} px, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px",
         preset.name(),
         times.len(),
         worst[0],
         worst[1],
         worst[2],
-        result.summary.reprojection_rms_px.full_ba
     );
     std::fs::remove_dir_all(&dir).unwrap();
     (worst, worst_px)
@@ -130,18 +169,13 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
 /// reference, sampled at `rate_hz`. The worst displacement RMS error per axis (mm)
 /// and the full contrast found (events).
 fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([f64; 3], f64) {
-    let rec = synthesize(&SynthOptions {
+    let cameras = SynthOptions::default().cameras;
+    let (rec, dir) = simulate(
         preset,
-        frames: 2,
-        ..SynthOptions::default()
-    })
-    .unwrap();
-    let sim = EventSimOptions {
-        duration_s,
-        ..EventSimOptions::default()
-    };
-    let dir = temp_dir(&format!("event-moments-{}", preset.name()));
-    write_synthetic_events(&rec, &sim, &dir, &Silent).unwrap();
+        cameras,
+        (duration_s, &[]),
+        &format!("event-moments-{}", preset.name()),
+    );
     let cameras: Vec<CameraEvents> = rec
         .true_rig
         .cameras
@@ -194,30 +228,15 @@ fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([
             (sq.0 / sq.1.max(1) as f64).sqrt()
         );
     }
-    let options = ReconstructOptions {
-        reference: Reference::Mean,
-        ..ReconstructOptions::default()
-    };
-    let result = reconstruct(&rec.rig, &tracked.tracks, &options, &Silent).unwrap();
-    let mut truth = Trajectories::new(times.clone(), markers);
-    for (f, &t) in times.iter().enumerate() {
-        for j in 0..markers {
-            truth.positions[f * markers + j] = Some(rec.motion.position(j, t));
-        }
-    }
-    let rms = displacement_rms(&result.trajectories, &truth, None);
-    let seen: Vec<&[f64; 3]> = rms.iter().filter(|e| e[2].is_finite()).collect();
-    let worst = [0, 1, 2].map(|a| seen.iter().map(|e| e[a]).fold(0.0, f64::max));
+    let (worst, seen, ba_px) = reconstruct_against_truth(&rec, &tracked.tracks, &times);
     println!(
-        "{} by moments: {} samples, full contrast {:.2} events, {} of {markers} markers in 3-D, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {:.4} px",
+        "{} by moments: {} samples, full contrast {:.2} events, {seen} of {markers} markers in 3-D, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px",
         preset.name(),
         times.len(),
         tracked.full_contrast,
-        seen.len(),
         worst[0],
         worst[1],
         worst[2],
-        result.summary.reprojection_rms_px.full_ba
     );
     std::fs::remove_dir_all(&dir).unwrap();
     (worst, tracked.full_contrast)
@@ -285,21 +304,7 @@ fn simulated_event_cameras(
     duration_s: f64,
     offsets_us: &[f64],
 ) -> PathBuf {
-    let rec = synthesize(&SynthOptions {
-        preset: Preset::BeamMode1,
-        frames: 2,
-        cameras,
-        ..SynthOptions::default()
-    })
-    .unwrap();
-    let dir = temp_dir(name);
-    let sim = EventSimOptions {
-        duration_s,
-        clock_offsets_us: offsets_us.to_vec(),
-        ..EventSimOptions::default()
-    };
-    write_synthetic_events(&rec, &sim, &dir, &Silent).unwrap();
-    dir
+    simulate(Preset::BeamMode1, cameras, (duration_s, offsets_us), name).1
 }
 
 /// The sync check of camera files `a` and `b` in `dir`.

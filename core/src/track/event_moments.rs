@@ -436,6 +436,14 @@ pub fn effective_area(outline_px: &[Vector2<f64>], kappa: f64, threshold: f64) -
 mod tests {
     use super::*;
 
+    /// A disc marker of radius `r` px at `c`.
+    fn disc(c: Vector2<f64>, r: f64) -> MomentMarker {
+        MomentMarker {
+            centre_px: c,
+            outline_px: circle(c, r),
+        }
+    }
+
     fn circle(c: Vector2<f64>, r: f64) -> Vec<Vector2<f64>> {
         (0..64)
             .map(|k| {
@@ -447,10 +455,7 @@ mod tests {
 
     #[test]
     fn levels_are_counted_in_half_events() {
-        let marker = MomentMarker {
-            centre_px: Vector2::new(10.0, 10.0),
-            outline_px: circle(Vector2::new(10.0, 10.0), 3.0),
-        };
+        let marker = disc(Vector2::new(10.0, 10.0), 3.0);
         let mut t = MomentTracker::new(&[marker], (21, 21), 2.0).unwrap();
         let e = |x: u16, on: bool| Event {
             t_us: 0,
@@ -509,10 +514,7 @@ mod tests {
             activity[p.y.round() as usize * 40 + p.x.round() as usize] += 1;
         }
         let guess = Vector2::new(21.5, 14.9);
-        let mut markers = vec![MomentMarker {
-            centre_px: guess,
-            outline_px: circle(guess, 4.0),
-        }];
+        let mut markers = vec![disc(guess, 4.0)];
         assert_eq!(
             centre_on_events(&mut markers, &activity, 40, 3.0, 20),
             [true]
@@ -527,10 +529,7 @@ mod tests {
                 < 1e-9
         );
         // Too few events: it stays.
-        let mut markers = vec![MomentMarker {
-            centre_px: guess,
-            outline_px: circle(guess, 4.0),
-        }];
+        let mut markers = vec![disc(guess, 4.0)];
         assert_eq!(
             centre_on_events(&mut markers, &activity, 40, 3.0, 1000),
             [false]
@@ -540,10 +539,7 @@ mod tests {
 
     #[test]
     fn balanced_weights_bring_a_pixel_back_and_ignore_lone_noise() {
-        let marker = MomentMarker {
-            centre_px: Vector2::new(10.0, 10.0),
-            outline_px: circle(Vector2::new(10.0, 10.0), 3.0),
-        };
+        let marker = disc(Vector2::new(10.0, 10.0), 3.0);
         let mut t = MomentTracker::new(&[marker], (21, 21), 2.0).unwrap();
         let (mut on, mut off) = (vec![0u32; 21 * 21], vec![0u32; 21 * 21]);
         // Pixel (13, 10): its OFF threshold is larger, so 3 cycles of 4 ON, 3 OFF.
