@@ -96,7 +96,7 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
         preset,
         cameras,
         (duration_s, &[]),
-        &format!("event-rig-{}", preset.name()),
+        &format!("event-rig-{}-{duration_s}", preset.name()),
     );
     let method = Method::from_name("anchored").unwrap();
     let options = EventFrameOptions {
@@ -174,7 +174,7 @@ fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([
         preset,
         cameras,
         (duration_s, &[]),
-        &format!("event-moments-{}", preset.name()),
+        &format!("event-moments-{}-{duration_s}", preset.name()),
     );
     let cameras: Vec<CameraEvents> = rec
         .true_rig
@@ -283,17 +283,15 @@ fn mode2_event_cameras_end_to_end_by_moments() {
     assert!(worst[0] <= 0.03 && worst[1] <= 0.02, "{worst:?} mm");
 }
 
-/// The same over 1 s (1,599 samples; run with `--ignored`, about 3 minutes): Z 0.055,
-/// X 0.069 mm when written — over 0.05 mm. The error about the means grows with the
-/// length for a few markers (cam1's marker 12: 0.043 px over 0.1 s, 0.073 px over
-/// 1 s), which the linear drift removal and the balanced weights do not reach; with a
-/// 2 px margin (stricter centring, 15 of 30 markers kept) it is 0.028 mm over 1 s but
-/// 0.050 over 0.1 s. This guards the reached level.
+/// The same over 1 s (1,599 samples; run with `--ignored`, about 3 minutes): Z 0.044
+/// mm when written (X 0.059, Y 0.007). Without the 0.1 s moving average after the line
+/// a slow wander of the counts (cam1's marker 12: 0.058 px of its 0.073 px about the
+/// mean, slower than 25 ms) made it 0.055.
 #[test]
 #[ignore]
 fn mode2_event_cameras_end_to_end_by_moments_over_a_second() {
     let (worst, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0);
-    assert!(worst[2] <= 0.06, "transverse displacement RMS {worst:?} mm");
+    assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
 }
 
 /// Writes `cameras` simulated event cameras of the mode-1 rig, `duration_s` long, with

@@ -452,6 +452,11 @@ pub(crate) struct TrackEventsArgs {
     /// Window margin around each marker's outline (px): more than its motion.
     #[arg(long, default_value_t = MomentOptions::default().margin_px)]
     margin_px: f64,
+    /// Moving-average window (s) taken off each track after its straight line, for
+    /// recordings longer than twice it (0 = none): removes what changes slower than
+    /// 1/window.
+    #[arg(long, default_value_t = MomentOptions::default().drift_window_s)]
+    drift_window_s: f64,
     /// The sensors' nominal contrast threshold (log intensity; only for the markers'
     /// rim correction).
     #[arg(long, default_value_t = MomentOptions::default().threshold)]
@@ -511,6 +516,7 @@ pub(crate) fn track_events(a: TrackEventsArgs) -> anyhow::Result<()> {
     let options = MomentOptions {
         rate_hz: a.rate_hz,
         margin_px: a.margin_px,
+        drift_window_s: a.drift_window_s,
         threshold: a.threshold,
         open: a.read.options(),
     };

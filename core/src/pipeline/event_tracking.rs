@@ -41,6 +41,9 @@ pub struct MomentOptions {
     pub rate_hz: f64,
     /// Window margin around each marker's outline (px): more than the motion.
     pub margin_px: f64,
+    /// Window (s) of the moving average taken off each track after its line, when the
+    /// recording is longer than twice it (0 = none): the counts' slow wander.
+    pub drift_window_s: f64,
     /// The sensors' nominal contrast threshold (log intensity), for the rim
     /// correction of the markers' areas only (a 50 % error moves the result ~3 %).
     pub threshold: f64,
@@ -49,11 +52,12 @@ pub struct MomentOptions {
 }
 
 impl Default for MomentOptions {
-    /// 1000 samples/s, a 3 px margin, threshold 0.2.
+    /// 1000 samples/s, a 3 px margin, a 0.1 s drift window, threshold 0.2.
     fn default() -> Self {
         Self {
             rate_hz: 1000.0,
             margin_px: 3.0,
+            drift_window_s: 0.1,
             threshold: 0.2,
             open: OpenOptions::default(),
         }
@@ -95,9 +99,13 @@ pub fn track_event_cameras(
 ) -> Result<MomentTracking, PipelineError> {
     use rayon::prelude::*;
     let bad = |what: String| PipelineError::Session { what };
-    if !(options.rate_hz > 0.0 && options.margin_px >= 0.0 && options.threshold > 0.0) {
+    if !(options.rate_hz > 0.0
+        && options.margin_px >= 0.0
+        && options.drift_window_s >= 0.0
+        && options.threshold > 0.0)
+    {
         return Err(bad(format!(
-            "moment tracking: a positive rate and threshold and a margin ≥ 0, not {options:?}"
+            "moment tracking: a positive rate and threshold, a margin and drift window ≥ 0, not {options:?}"
         )));
     }
     let first_pass = cameras
@@ -139,7 +147,13 @@ pub fn track_event_cameras(
         for (j, marker) in m.markers.iter().enumerate().filter(|&(j, _)| m.seen[j]) {
             let area = effective_area(&marker.outline_px, kappa, options.threshold);
             let moments: Vec<Vector2<f64>> = m.moments.iter().map(|s| s[j]).collect();
-            let track = marker_track(marker.centre_px, &moments, &times_s, kappa * area);
+            let track = marker_track(
+                marker.centre_px,
+                &moments,
+                &times_s,
+                kappa * area,
+                options.drift_window_s,
+            );
             tracks
                 .observations
                 .extend(

@@ -378,11 +378,18 @@ pub fn full_contrast(runs: &[u64]) -> Option<f64> {
 /// many); a vibration about a fixed mean has none, and a slow drift of the structure
 /// itself is removed with it. Over T seconds a vibration at ω loses up to 6·A/(ω·T) of
 /// its amplitude A at the ends (the line through a sine).
+///
+/// Over a recording longer than twice `drift_window_s` (0 = never) what is left
+/// also loses its centred moving average over that window: the slow wander of the
+/// counts (noise events, thresholds drifting in and out of a pixel's swing) that no
+/// line fits. That removes motion slower than 1/window (10 Hz for 0.1 s) and takes
+/// up to 1/(π·f·window) of the amplitude of a vibration at f (1.3 % at 237 Hz).
 pub fn marker_track(
     centre_px: Vector2<f64>,
     moments: &[Vector2<f64>],
     times_s: &[f64],
     scale: f64,
+    drift_window_s: f64,
 ) -> Vec<Vector2<f64>> {
     let n = moments.len().min(times_s.len());
     let mut track: Vec<Vector2<f64>> = moments[..n].iter().map(|s| centre_px + s / scale).collect();
@@ -403,6 +410,19 @@ pub fn marker_track(
     };
     for (p, t) in track.iter_mut().zip(times_s) {
         *p -= (p_mean - centre_px) + slope * (t - t_mean);
+    }
+    let span = times_s[n - 1] - times_s[0];
+    if drift_window_s > 0.0 && span > 2.0 * drift_window_s {
+        let half = (0.5 * drift_window_s * (n - 1) as f64 / span).round() as usize;
+        let mut sums = Vec::with_capacity(n + 1);
+        sums.push(Vector2::zeros());
+        for p in &track {
+            sums.push(sums[sums.len() - 1] + (p - centre_px));
+        }
+        for (k, p) in track.iter_mut().enumerate() {
+            let (lo, hi) = (k.saturating_sub(half), (k + half + 1).min(n));
+            *p -= (sums[hi] - sums[lo]) / (hi - lo) as f64;
+        }
     }
     track
 }
@@ -494,7 +514,7 @@ mod tests {
             .map(|&t| 100.0 * Vector2::new(wave(t), 2.0 * t))
             .collect();
         let centre = Vector2::new(40.0, 30.0);
-        let track = marker_track(centre, &moments, &times, 100.0);
+        let track = marker_track(centre, &moments, &times, 100.0, 0.0);
         for (p, &t) in track.iter().zip(&times) {
             assert!((p.y - 30.0).abs() < 1e-9, "{p}");
             // Ten periods: the sine loses the line through it, at most 6·A/(ω·T)
@@ -535,6 +555,32 @@ mod tests {
             [false]
         );
         assert_eq!(markers[0].centre_px, guess);
+    }
+
+    #[test]
+    fn a_slow_wander_goes_with_the_moving_average() {
+        let times: Vec<f64> = (0..2000).map(|k| k as f64 * 1e-3).collect();
+        let wave = |t: f64| 0.3 * (std::f64::consts::TAU * 200.0 * t).sin();
+        let wander = |t: f64| 0.2 * (std::f64::consts::TAU * 1.3 * t).sin();
+        let moments: Vec<Vector2<f64>> = times
+            .iter()
+            .map(|&t| 100.0 * Vector2::new(wave(t) + wander(t), 0.0))
+            .collect();
+        let centre = Vector2::new(40.0, 30.0);
+        let plain = marker_track(centre, &moments, &times, 100.0, 0.0);
+        let filtered = marker_track(centre, &moments, &times, 100.0, 0.1);
+        let rms = |track: &[Vector2<f64>]| {
+            let sq: f64 = track
+                .iter()
+                .zip(&times)
+                .map(|(p, &t)| (p.x - 40.0 - wave(t)).powi(2))
+                .sum();
+            (sq / times.len() as f64).sqrt()
+        };
+        // A 1.3 Hz wander survives the line (0.2 px, a few % fitted away) but not a
+        // 0.1 s moving average; 200 Hz loses at most 1/(π·200·0.1) = 1.6 %.
+        assert!(rms(&plain) > 0.1, "{}", rms(&plain));
+        assert!(rms(&filtered) < 0.01, "{}", rms(&filtered));
     }
 
     #[test]
