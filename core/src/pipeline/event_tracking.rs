@@ -11,6 +11,7 @@ use nalgebra::Vector2;
 
 use super::PipelineError;
 use super::recordings::pump;
+use super::tracking::rig_camera;
 use crate::events::{self, OpenOptions};
 use crate::progress::Progress;
 use crate::rig::Rig;
@@ -197,15 +198,6 @@ struct Activity {
     span: (i64, i64),
     on: Vec<u32>,
     off: Vec<u32>,
-}
-
-/// The rig's camera `camera`, or the error that names it.
-fn rig_camera(rig: &Rig, camera: usize) -> Result<&crate::rig::RigCamera, PipelineError> {
-    rig.cameras
-        .get(camera)
-        .ok_or_else(|| PipelineError::Session {
-            what: format!("camera {camera} of a rig of {}", rig.cameras.len()),
-        })
 }
 
 /// Reads one camera's events once for their span and their count per pixel.

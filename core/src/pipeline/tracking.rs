@@ -37,12 +37,7 @@ pub fn track_grid(
     options: GridTrackerOptions,
     progress: &dyn Progress,
 ) -> Result<CameraTracks, PipelineError> {
-    let rc = rig
-        .cameras
-        .get(camera)
-        .ok_or_else(|| PipelineError::Session {
-            what: format!("camera {camera} of a rig of {}", rig.cameras.len()),
-        })?;
+    let rc = rig_camera(rig, camera)?;
     let (w, h) = source.size();
     if (w, h) != (rc.width as usize, rc.height as usize) {
         return Err(PipelineError::Session {
@@ -169,6 +164,18 @@ pub fn write_points(
         }
     }
     file.commit().map_err(io)
+}
+
+/// The rig's camera `camera`, or the error that names it.
+pub(super) fn rig_camera(
+    rig: &Rig,
+    camera: usize,
+) -> Result<&crate::rig::RigCamera, PipelineError> {
+    rig.cameras
+        .get(camera)
+        .ok_or_else(|| PipelineError::Session {
+            what: format!("camera {camera} of a rig of {}", rig.cameras.len()),
+        })
 }
 
 /// One camera's input to [`track_grid_cameras`].

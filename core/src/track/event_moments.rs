@@ -218,8 +218,6 @@ pub struct MomentTracker {
     count: Vec<f32>,
     /// Its last event's polarity (+1 ON, −1 OFF, 0 none yet).
     last: Vec<i8>,
-    /// Half its last event's signed weight (the half step towards it).
-    half: Vec<f32>,
     /// The length of each pixel's current run of one polarity, and whether a run
     /// of the other polarity came before it (so that it began at a turn).
     run: Vec<(u16, bool)>,
@@ -266,7 +264,6 @@ impl MomentTracker {
             weights: vec![[1.0, 1.0]; w * h],
             count: vec![0.0; w * h],
             last: vec![0; w * h],
-            half: vec![0.0; w * h],
             run: vec![(0, false); w * h],
             runs: Vec::new(),
             centres: markers.iter().map(|m| m.centre_px).collect(),
@@ -287,12 +284,10 @@ impl MomentTracker {
         }
         let sign = if e.on { 1 } else { -1 };
         let previous = self.last[i];
-        let weight = self.weights[i][usize::from(!e.on)] * f32::from(sign);
-        let old = self.count[i] + self.half[i];
-        self.count[i] += weight;
-        self.half[i] = 0.5 * weight;
+        let old = self.level(i);
+        self.count[i] += self.signed_weight(i, sign);
         self.last[i] = sign;
-        let new = self.count[i] + self.half[i];
+        let new = self.level(i);
         let (length, after_turn) = &mut self.run[i];
         if previous == sign {
             *length = length.saturating_add(1);
@@ -309,6 +304,19 @@ impl MomentTracker {
         }
         let offset = Vector2::new(x as f64, y as f64) - self.centres[j as usize];
         self.sums[j as usize] += offset * f64::from(new - old);
+    }
+
+    /// The weight of an event of polarity `sign` (±1) at pixel `i`, signed.
+    fn signed_weight(&self, i: usize, sign: i8) -> f32 {
+        self.weights[i][usize::from(sign < 0)] * f32::from(sign)
+    }
+
+    /// Pixel `i`'s level ñ: its weighted count plus half its last event's weight.
+    fn level(&self, i: usize) -> f32 {
+        match self.last[i] {
+            0 => self.count[i],
+            sign => self.count[i] + 0.5 * self.signed_weight(i, sign),
+        }
     }
 
     /// Balances each window pixel's ON and OFF events by its totals over the whole
