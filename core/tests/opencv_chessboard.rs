@@ -86,15 +86,28 @@ fn the_right_camera_calibrates_at_least_as_well_as_opencv_sb() {
 
 #[test]
 fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
-    use oscilens_core::calib::stereo::{StereoOptions, calibrate_stereo};
+    use oscilens_core::calib::chessboard::Board;
+    use oscilens_core::calib::stereo::{StereoOptions, StereoPair, calibrate_stereo};
     let (left, right) = (calibrated("left"), calibrated("right"));
     let corners = |side| -> Vec<_> { views(side).into_iter().map(|v| v.image_px).collect() };
     let (l, r) = (corners("left"), corners("right"));
-    let board = board_points(size().cols, size().rows, 25.0);
+    let board = Board {
+        size: size(),
+        square_mm: 25.0,
+    };
+    let pairs: Vec<StereoPair> = l
+        .iter()
+        .zip(&r)
+        .enumerate()
+        .map(|(i, (a, b))| StereoPair {
+            name: format!("pair {i}"),
+            left_px: a.clone(),
+            right_px: b.clone(),
+        })
+        .collect();
     let s = calibrate_stereo(
         &board,
-        &l,
-        &r,
+        &pairs,
         (left.intrinsics, right.intrinsics),
         (640, 480),
         &StereoOptions::default(),
@@ -136,10 +149,10 @@ fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
     assert!(worst < 1.0, "rows differ by {worst:.3} px");
     assert!((rect.tx_mm.abs() - s.baseline_mm.0).abs() < 1e-9);
     // Refining the intrinsics with the pair: the baseline's σ then carries theirs.
+    assert!(s.left_out.is_empty() && s.relabelled.is_empty());
     let joint = calibrate_stereo(
         &board,
-        &l,
-        &r,
+        &pairs,
         (left.intrinsics, right.intrinsics),
         (640, 480),
         &StereoOptions {

@@ -2,9 +2,11 @@
 //! detector, and whether the reported standard deviations are honest.
 
 use nalgebra::Vector2;
-use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, board_points, calibrate};
-use oscilens_core::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
-use oscilens_core::calib::stereo::{StereoOptions, calibrate_stereo};
+use oscilens_core::calib::calibrate::{
+    BoardView, Calibration, CalibrationOptions, board_points, calibrate,
+};
+use oscilens_core::calib::chessboard::{Board, BoardSize, ChessboardOptions, detect_chessboard};
+use oscilens_core::calib::stereo::{StereoOptions, StereoPair, calibrate_stereo};
 use oscilens_core::camera::Intrinsics;
 use oscilens_core::camera::{Camera, Pose};
 use oscilens_core::synth::boards::{BoardRenderOptions, BoardRenderer, BoardTarget};
@@ -241,9 +243,16 @@ fn right_from_left() -> Pose {
     }
 }
 
-/// One stereo trial: both cameras calibrated alone, then the pair with the
-/// intrinsics fixed; returns (baseline error) / σ, or None when a board was missed.
-fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
+/// A rendered stereo set: `views` board poses that both cameras see whole, each
+/// camera's detections (None when a board was missed) and both cameras calibrated
+/// alone.
+struct StereoSet {
+    pairs: Vec<StereoPair>,
+    left: Calibration,
+    right: Calibration,
+}
+
+fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Option<StereoSet> {
     let options = BoardRenderOptions {
         noise,
         ..BoardRenderOptions::default()
@@ -251,10 +260,14 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
     let mut right_camera = camera();
     right_camera.fx = 528.0;
     right_camera.cx = 318.0;
-    let left = BoardRenderer::new(camera(), (640, 480), target(), options).unwrap();
-    let right = BoardRenderer::new(right_camera, (640, 480), target(), options).unwrap();
+    let left = BoardRenderer::new(camera(), (640, 480), target, options).unwrap();
+    let right = BoardRenderer::new(right_camera, (640, 480), target, options).unwrap();
     let rel = right_from_left();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (
+        target.size.cols as f64 * target.square_mm,
+        target.size.rows as f64 * target.square_mm,
+    );
     // Poses the right camera also sees whole: its true corners inside the image.
     let poses: Vec<Pose> = left
         .random_poses(4 * views, 35.0, &mut rng)
@@ -265,62 +278,67 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
                 intrinsics: right_camera,
                 pose: pr,
             };
-            [
-                (-40.0, -40.0),
-                (240.0, -40.0),
-                (240.0, 165.0),
-                (-40.0, 165.0),
-            ]
-            .iter()
-            .all(|&(x, y)| {
-                cam.project(&nalgebra::Vector3::new(x, y, 0.0))
-                    .is_ok_and(|q| q.x > 10.0 && q.y > 10.0 && q.x < 629.0 && q.y < 469.0)
-            })
+            [(-40.0, -40.0), (w + 15.0, -40.0), (w + 15.0, h + 15.0), (-40.0, h + 15.0)]
+                .iter()
+                .all(|&(x, y)| {
+                    cam.project(&nalgebra::Vector3::new(x, y, 0.0))
+                        .is_ok_and(|q| q.x > 10.0 && q.y > 10.0 && q.x < 629.0 && q.y < 469.0)
+                })
         })
         .take(views)
         .collect();
-    assert_eq!(
-        poses.len(),
-        views,
-        "seed {seed}: too few poses seen by both"
-    );
+    assert_eq!(poses.len(), views, "seed {seed}: too few poses seen by both");
     let detect = |r: &BoardRenderer, pose: &Pose, s: u64| {
         detect_chessboard(
             &r.render(pose, s).view(),
-            target().size,
+            target.size,
             &ChessboardOptions::default(),
         )
         .map(|b| b.corners)
     };
-    let mut l = Vec::new();
-    let mut r = Vec::new();
+    let mut pairs = Vec::new();
     for (i, p) in poses.iter().enumerate() {
-        l.push(detect(&left, p, seed * 1000 + i as u64)?);
-        r.push(detect(
-            &right,
-            &compose(&rel, p),
-            seed * 1000 + 500 + i as u64,
-        )?);
+        pairs.push(StereoPair {
+            name: format!("pair {i}"),
+            left_px: detect(&left, p, seed * 1000 + i as u64)?,
+            right_px: detect(&right, &compose(&rel, p), seed * 1000 + 500 + i as u64)?,
+        });
     }
-    let board = board_points(9, 6, 25.0);
-    let as_views = |c: &[Vec<Vector2<f64>>]| -> Vec<BoardView> {
-        c.iter()
-            .enumerate()
-            .map(|(i, v)| BoardView {
-                name: format!("{i}"),
-                image_px: v.clone(),
+    let board = Board {
+        size: target.size,
+        square_mm: target.square_mm,
+    };
+    let as_views = |side: fn(&StereoPair) -> &Vec<Vector2<f64>>| -> Vec<BoardView> {
+        pairs
+            .iter()
+            .map(|p| BoardView {
+                name: p.name.clone(),
+                image_px: side(p).clone(),
             })
             .collect()
     };
     let o = CalibrationOptions::default();
-    let cl = calibrate(&board, &as_views(&l), (640, 480), &o).ok()?;
-    let cr = calibrate(&board, &as_views(&r), (640, 480), &o).ok()?;
+    let cl = calibrate(&board.points_mm(), &as_views(|p| &p.left_px), (640, 480), &o).ok()?;
+    let cr = calibrate(&board.points_mm(), &as_views(|p| &p.right_px), (640, 480), &o).ok()?;
+    Some(StereoSet {
+        pairs,
+        left: cl,
+        right: cr,
+    })
+}
+
+/// One stereo trial: both cameras calibrated alone, then the pair with the
+/// intrinsics refined; returns (baseline error) / σ, or None when a board was missed.
+fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
+    let set = stereo_set(seed, views, noise, target())?;
     // Intrinsics refined with the pair: the baseline's σ then includes theirs.
     let stereo = calibrate_stereo(
-        &board,
-        &l,
-        &r,
-        (cl.intrinsics, cr.intrinsics),
+        &Board {
+            size: target().size,
+            square_mm: 25.0,
+        },
+        &set.pairs,
+        (set.left.intrinsics, set.right.intrinsics),
         (640, 480),
         &StereoOptions {
             joint: true,
@@ -328,7 +346,95 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
         },
     )
     .ok()?;
-    Some((stereo.baseline_mm.0 - rel.translation.norm()) / stereo.baseline_mm.1)
+    Some((stereo.baseline_mm.0 - right_from_left().translation.norm()) / stereo.baseline_mm.1)
+}
+
+/// A 10 × 8 board (all four corner squares alike) looks the same turned by 180°: the
+/// two cameras may label a pair in opposite orders. The pair's calibration turns the
+/// right labelling to match, and the baseline is the truth's (views turned freely
+/// about the board's normal, past 90° in the image).
+#[test]
+fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
+    let symmetric = BoardTarget {
+        size: BoardSize { cols: 10, rows: 8 },
+        square_mm: 20.0,
+        margin_squares: 0.6,
+    };
+    let board = Board {
+        size: symmetric.size,
+        square_mm: symmetric.square_mm,
+    };
+    let mut set = stereo_set(41, 12, 1.0, symmetric).expect("every board found");
+    let truth = right_from_left().translation.norm();
+    // The detector's labelling of a symmetric board follows how its lattice grew; in
+    // these pairs the two cameras see the board turned alike, so turn the right
+    // labelling of three pairs by 180°, as a camera seeing the board otherwise would.
+    let half_turn = symmetric.size.turned(2).unwrap();
+    let turned = [1, 4, 7];
+    for &i in &turned {
+        let px = &set.pairs[i].right_px;
+        set.pairs[i].right_px = half_turn.iter().map(|&k| px[k]).collect();
+    }
+    let stereo = calibrate_stereo(
+        &board,
+        &set.pairs,
+        (set.left.intrinsics, set.right.intrinsics),
+        (640, 480),
+        &StereoOptions::default(),
+    )
+    .unwrap();
+    let error = (stereo.baseline_mm.0 - truth) / truth;
+    println!(
+        "symmetric 10×8 board: {} of {} pairs relabelled, RMS {:.4} px (alone {:.4}, {:.4}), \
+         baseline {:.3} ± {:.3} mm (truth {truth:.3}, error {:.4} %)",
+        stereo.relabelled.len(),
+        set.pairs.len(),
+        stereo.rms_px,
+        stereo.own_rms_px.0,
+        stereo.own_rms_px.1,
+        stereo.baseline_mm.0,
+        stereo.baseline_mm.1,
+        100.0 * error
+    );
+    assert_eq!(stereo.relabelled, turned, "the pairs labelled in opposite orders");
+    assert!(stereo.left_out.is_empty(), "{:?}", stereo.left_out);
+    assert!(error.abs() <= 0.001, "baseline error {:.4} %", 100.0 * error);
+    assert!(stereo.rms_px < 2.0 * stereo.own_rms_px.0.max(stereo.own_rms_px.1));
+    assert!(Board { size: symmetric.size, square_mm: 20.0 }.symmetry_warning().is_some());
+    assert!(Board { size: target().size, square_mm: 25.0 }.symmetry_warning().is_none());
+}
+
+/// Two images that were not taken together (the right image of one pair swapped with
+/// another's) cannot share the pair's relative pose: they are left out by name, and
+/// when most pairs disagree the calibration is refused.
+#[test]
+fn pairs_not_taken_together_are_left_out_or_refused() {
+    let board = Board {
+        size: target().size,
+        square_mm: 25.0,
+    };
+    let set = stereo_set(43, 8, 1.0, target()).expect("every board found");
+    let truth = right_from_left().translation.norm();
+    let intrinsics = (set.left.intrinsics, set.right.intrinsics);
+    let mut swapped = set.pairs.clone();
+    let (a, b) = (swapped[2].right_px.clone(), swapped[5].right_px.clone());
+    (swapped[2].right_px, swapped[5].right_px) = (b, a);
+    let stereo = calibrate_stereo(&board, &swapped, intrinsics, (640, 480), &StereoOptions::default())
+        .unwrap();
+    let out: Vec<usize> = stereo.left_out.iter().map(|l| l.pair).collect();
+    println!("swapped pairs 2 and 5: left out {:?}", stereo.left_out);
+    assert_eq!(out, vec![2, 5]);
+    assert!(stereo.left_out[0].reason.starts_with("pair 2: "));
+    assert!((stereo.baseline_mm.0 - truth).abs() / truth < 0.002);
+    // Every right image one pair on: nothing agrees.
+    let mut shifted = set.pairs.clone();
+    for (i, p) in shifted.iter_mut().enumerate() {
+        p.right_px = set.pairs[(i + 1) % set.pairs.len()].right_px.clone();
+    }
+    let refused = calibrate_stereo(&board, &shifted, intrinsics, (640, 480), &StereoOptions::default());
+    let message = refused.err().expect("refused").to_string();
+    println!("{message}");
+    assert!(message.contains("do not agree"), "{message}");
 }
 
 fn compose(relative: &Pose, left: &Pose) -> Pose {

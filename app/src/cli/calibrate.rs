@@ -17,10 +17,12 @@ pub struct CalibrateArgs {
     /// Side of a square (mm).
     #[arg(long)]
     square_mm: f64,
-    /// The board images (PNG, TIFF, JPEG, BMP), or videos of a moving board (AVI,
-    /// Photron, CINE, a folder of frames) sampled every --every frames; images without
-    /// a complete board are listed and left out.
-    #[arg(required = true)]
+    /// The board images, or videos of a moving board sampled every --every frames;
+    /// images without a complete board are listed and left out.
+    #[arg(required = true, long_help = super::recording_help(
+        "The board images (PNG, TIFF, JPEG, BMP), or videos of a moving board sampled every --every frames \
+         (images without a complete board are listed and left out); a video is any of"
+    ))]
     images: Vec<PathBuf>,
     /// Use every this many frames of a video.
     #[arg(long, default_value_t = 10)]
@@ -237,6 +239,9 @@ pub fn run_stereo(a: CalibrateStereoArgs) -> anyhow::Result<()> {
         "rectified: f {:.3} px, principal point ({:.3}, {:.3}) px, tx {:.3} mm",
         r.f_px, r.c_px.x, r.c_px.y, r.tx_mm
     );
+    for w in &file.warnings {
+        println!("warning: {w}");
+    }
     println!("wrote {}", a.out.display());
     Ok(())
 }

@@ -646,6 +646,9 @@ pub fn pair_ui(
                 r.c_px.x,
                 r.c_px.y
             ));
+            for w in &file.warnings {
+                ui.colored_label(ui.visuals().warn_fg_color, format!("⚠ {w}"));
+            }
         }
         Some(Err(e)) => {
             ui.colored_label(ui.visuals().error_fg_color, e);

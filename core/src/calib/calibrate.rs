@@ -103,6 +103,17 @@ pub enum CalibError {
     /// The refinement failed.
     #[error("refinement: {0}")]
     Refine(#[from] crate::lsq::LsqError),
+    /// The stereo pairs do not agree on one relative pose.
+    #[error(
+        "stereo: the image pairs do not agree on one relative pose (only {used} agree): {}",
+        reasons.join("; ")
+    )]
+    PairsDisagree {
+        /// Pairs that agree.
+        used: usize,
+        /// What was wrong with each pair left out.
+        reasons: Vec<String>,
+    },
     /// The pair cannot be calibrated.
     #[error("stereo: {what}")]
     Stereo {

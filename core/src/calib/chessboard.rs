@@ -44,6 +44,101 @@ impl BoardSize {
     pub fn corners(&self) -> usize {
         self.cols * self.rows
     }
+
+    /// The corner order after the board is turned by `quarter_turns` × 90° in its
+    /// plane: `turned[k]` is the corner that takes label k. Right-handedness is kept;
+    /// odd turns only exist for square boards (None otherwise).
+    pub fn turned(&self, quarter_turns: usize) -> Option<Vec<usize>> {
+        let (cols, rows) = (self.cols, self.rows);
+        if quarter_turns % 2 == 1 && cols != rows {
+            return None;
+        }
+        let n = self.corners();
+        let quarter: Vec<usize> = if quarter_turns % 2 == 1 {
+            // Label (c, r) after a quarter turn is the corner (cols − 1 − r, c) before
+            // it: the new column axis is the old row axis, the new row axis the old
+            // column axis reversed.
+            (0..rows)
+                .flat_map(|r| (0..cols).map(move |c| c * cols + (cols - 1 - r)))
+                .collect()
+        } else {
+            (0..n).collect()
+        };
+        // A half turn reverses the row-major order.
+        let order = if quarter_turns % 4 >= 2 {
+            quarter.iter().rev().copied().collect()
+        } else {
+            quarter
+        };
+        Some(order)
+    }
+
+    /// Whether turning the board by `quarter_turns` × 90° leaves its printed pattern
+    /// as it was, colours included: then the detector's rule (the square outside
+    /// corner 0 is dark) cannot tell the two labellings apart. A half turn maps square
+    /// (i, j) of the (cols + 1) × (rows + 1) squares to (cols − i, rows − j), the same
+    /// colour when cols + rows is even; a quarter turn of an n × n board keeps the
+    /// colours when n is even.
+    fn turn_keeps_colours(&self, quarter_turns: usize) -> bool {
+        match quarter_turns % 4 {
+            0 => true,
+            2 => (self.cols + self.rows) % 2 == 0,
+            _ => self.cols == self.rows && self.cols % 2 == 0,
+        }
+    }
+
+    /// Every labelling of the corners that the printed pattern allows: the identity
+    /// first, then the turned orders (`labellings()[g][k]`, the corner labelled k in
+    /// labelling g). One entry for a board with an odd and an even count of inner
+    /// corners (e.g. 9 × 6); two for even × even, odd × odd or odd square boards
+    /// (a half turn looks the same); four for even square boards.
+    pub fn labellings(&self) -> Vec<Vec<usize>> {
+        (0..4)
+            .filter(|&q| self.turn_keeps_colours(q))
+            .filter_map(|q| self.turned(q))
+            .collect()
+    }
+
+    /// Whether the pattern looks the same after a turn ([`BoardSize::labellings`]).
+    pub fn is_symmetric(&self) -> bool {
+        self.labellings().len() > 1
+    }
+}
+
+/// A calibration target: a chessboard's inner corners and its square size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Board {
+    /// Inner corners.
+    pub size: BoardSize,
+    /// Side of a square (mm).
+    pub square_mm: f64,
+}
+
+impl Board {
+    /// The inner corners on the board plane (mm), row-major, corner 0 at the origin,
+    /// x along the columns.
+    pub fn points_mm(&self) -> Vec<Vector2<f64>> {
+        super::calibrate::board_points(self.size.cols, self.size.rows, self.square_mm)
+    }
+
+    /// The warning of a symmetric board, None for an asymmetric one.
+    pub fn symmetry_warning(&self) -> Option<String> {
+        let BoardSize { cols, rows } = self.size;
+        let turn = if self.size.labellings().len() == 4 {
+            "a quarter or half turn"
+        } else {
+            "a half turn"
+        };
+        self.size.is_symmetric().then(|| {
+            format!(
+                "a {cols}×{rows} board looks the same after {turn}: the corner order (the board's frame) \
+                 of a view is one of several, so the intrinsics hold but the board poses of \
+                 different views or cameras need not agree (a stereo pair is made consistent); \
+                 prefer a board with an odd and an even number of inner corners, e.g. {}×{rows}",
+                cols + 1
+            )
+        })
+    }
 }
 
 impl std::str::FromStr for BoardSize {
@@ -640,7 +735,9 @@ fn order(
     }
     // The square outside corner 0 is dark — as is the first square inside, between
     // corners 0, 1, cols and cols + 1 (the same colour, two squares along the
-    // diagonal); otherwise turn the board by 180°.
+    // diagonal); otherwise turn the board by the first turn that changes that colour
+    // (a half turn, or for an odd square board a quarter turn). A symmetric board has
+    // none: its labelling stays as the lattice grew (see `BoardSize::labellings`).
     let level = |q: Vector2<f64>| bilinear(&img.view(), q.x, q.y);
     let centre = |c: usize, r: usize| {
         0.25 * (grid[idx(c, r)]
@@ -648,8 +745,13 @@ fn order(
             + grid[idx(c, r + 1)]
             + grid[idx(c + 1, r + 1)])
     };
-    if level(centre(0, 0))? > level(centre(1, 0))? {
-        grid.reverse();
+    if level(centre(0, 0))? > level(centre(1, 0))?
+        && let Some(turn) = [2, 1, 3]
+            .into_iter()
+            .filter(|&q| !size.turn_keeps_colours(q))
+            .find_map(|q| size.turned(q))
+    {
+        grid = turn.iter().map(|&k| grid[k]).collect();
     }
     let mut steps: Vec<f64> = (0..rows)
         .flat_map(|r| (1..cols).map(move |c| (c, r)))
@@ -662,4 +764,47 @@ fn order(
         corners: grid,
         spacing_px,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether the corners in labelling `order` are the board turned rigidly in its
+    /// plane about its centre (no mirror): the same distances to corner 0's neighbours.
+    fn is_rotation(size: BoardSize, order: &[usize]) -> bool {
+        let points = Board {
+            size,
+            square_mm: 1.0,
+        }
+        .points_mm();
+        let centre = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
+        let (a, b) = (points[order[0]] - centre, points[0] - centre);
+        // The rotation taking corner 0 to the new corner 0, about the centre.
+        let angle = a.y.atan2(a.x) - b.y.atan2(b.x);
+        let r = nalgebra::Rotation2::new(angle);
+        points
+            .iter()
+            .zip(order)
+            .all(|(p, &k)| (r * (p - centre) + centre - points[k]).norm() < 1e-9)
+    }
+
+    #[test]
+    fn a_board_has_the_labellings_its_colours_allow() {
+        for (cols, rows, count) in [(9, 6, 1), (12, 8, 2), (9, 7, 2), (7, 7, 2), (8, 8, 4), (2, 3, 1)] {
+            let size = BoardSize { cols, rows };
+            let labellings = size.labellings();
+            assert_eq!(labellings.len(), count, "{cols}×{rows}");
+            assert_eq!(labellings[0], (0..cols * rows).collect::<Vec<_>>());
+            for order in &labellings {
+                assert!(is_rotation(size, order), "{cols}×{rows}: {order:?}");
+            }
+        }
+        assert_eq!(BoardSize { cols: 9, rows: 6 }.turned(1), None);
+        let square = BoardSize { cols: 3, rows: 3 };
+        let quarter = square.turned(1).unwrap();
+        assert_eq!(quarter, vec![2, 5, 8, 1, 4, 7, 0, 3, 6]);
+        assert!(is_rotation(square, &quarter));
+        assert!(is_rotation(square, &square.turned(3).unwrap()));
+    }
 }

@@ -111,6 +111,9 @@ pub struct StereoFile {
     pub joint: bool,
     /// Image pairs used.
     pub pairs: usize,
+    /// Pairs relabelled or left out, in words.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// The rectification.
     pub rectification: RectificationJson,
 }

@@ -6,6 +6,24 @@
 //! computes it (each camera turned by half the relative rotation, then both so that
 //! the baseline runs along x; a common virtual focal length and principal point).
 //!
+//! **Corner order of a pair.** Both cameras must label the same physical corner alike.
+//! The detector's rule (the square outside corner 0 is dark) decides that only on a board
+//! that no turn maps onto itself; on a symmetric board ([`labellings`](super::chessboard::BoardSize::labellings): even ×
+//! even, odd × odd, square) each camera picks one of two (or four) labellings. The rule
+//! here: the left camera's labelling of each pair is kept, and of the right camera's
+//! possible labellings the one is taken whose relative pose (right_from_left, from each
+//! camera's pose of the board in that pair) agrees with the relative pose that the most
+//! pairs support; a wrong labelling turns that pose by at least 90° about the board's
+//! normal, so the choice is never close. A pair with no labelling within
+//! [`MAX_PAIR_ANGLE_DEG`] of it (two images not taken together, say) is left out.
+//!
+//! **A fit that cannot be right is not returned.** Each camera's own RMS on a pair's
+//! images (its pose of the board fitted alone, with the same intrinsics) is what the
+//! pair can reach; a pair whose stereo RMS exceeds [`RMS_FACTOR`] × that +
+//! [`RMS_MARGIN_PX`] is left out (the worst first, then the pair refitted), and when more
+//! than half of the pairs are left out the calibration is refused with an error naming
+//! them. What was left out or relabelled is in [`StereoCalibration`].
+//!
 //! RMS follows OpenCV's `stereoCalibrate`: √(Σ over both images of ‖e‖² / (2·corners)).
 //! Frames: board points (mm) in the board's Z = 0 plane; camera frames x right, y down,
 //! z forward.
@@ -13,9 +31,9 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
 
 use super::calibrate::{CalibError, CalibrationOptions, Layout, pose_from, refinement};
-use super::zhang::pose_from_homography;
+use super::chessboard::Board;
 use crate::camera::{Intrinsics, Pose, project_cam};
-use crate::geometry::{homography, mean_rotation};
+use crate::geometry::{exterior_orientation, mean_rotation};
 use crate::lsq::{LeastSquares, levenberg_marquardt_normal};
 
 /// Settings of the stereo calibration.
@@ -82,11 +100,54 @@ pub struct StereoCalibration {
     pub angle_rad: (f64, f64),
     /// RMS reprojection error over both images (px).
     pub rms_px: f64,
-    /// RMS per view pair (px).
+    /// RMS per pair used, in the order of `used` (px).
     pub view_rms_px: Vec<f64>,
+    /// Indices of the pairs the result comes from (into the given pairs).
+    pub used: Vec<usize>,
+    /// Each camera's own RMS over the pairs used, its board poses fitted alone with the
+    /// same intrinsics (px): what the pair is compared with.
+    pub own_rms_px: (f64, f64),
+    /// Pairs used whose right corner order was turned to agree with the left one (a
+    /// symmetric board).
+    pub relabelled: Vec<usize>,
+    /// Pairs left out, with the reason.
+    pub left_out: Vec<LeftOutPair>,
     /// The rectification.
     pub rectification: Rectification,
 }
+
+/// A pair of images that the stereo calibration did not use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeftOutPair {
+    /// Index into the given pairs.
+    pub pair: usize,
+    /// Why, in words (with the pair's name).
+    pub reason: String,
+}
+
+/// One board pose seen by both cameras: the corners in each image, in the detector's
+/// order (px).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoPair {
+    /// Name shown in messages (usually the two image files).
+    pub name: String,
+    /// Left image corners.
+    pub left_px: Vec<Vector2<f64>>,
+    /// Right image corners.
+    pub right_px: Vec<Vector2<f64>>,
+}
+
+/// Largest angle between a pair's relative rotation and the one most pairs support
+/// (degrees). A wrong labelling of a symmetric board is ≥ 90° off; one pair's rotation
+/// from its two single-camera poses is within a degree on real boards.
+pub const MAX_PAIR_ANGLE_DEG: f64 = 10.0;
+
+/// A pair whose stereo RMS exceeds this multiple of the cameras' own RMS on its images
+/// (plus [`RMS_MARGIN_PX`]) cannot belong to the same relative pose.
+pub const RMS_FACTOR: f64 = 3.0;
+
+/// See [`RMS_FACTOR`] (px).
+pub const RMS_MARGIN_PX: f64 = 0.5;
 
 /// The least-squares problem: [left intrinsics, right intrinsics when joint], then
 /// rotation vector and T of right_from_left, then 6 parameters per view (the board →
@@ -230,68 +291,220 @@ impl LeastSquares for Problem<'_> {
     }
 }
 
-/// A view's board → camera pose from its corners with the camera's intrinsics: the
-/// homography of the undistorted rays.
+/// A camera's board pose from its corners (the exterior orientation with fixed
+/// intrinsics) and its RMS (px).
 fn board_pose(
-    board_mm: &[Vector2<f64>],
+    board: &[Vector3<f64>],
     px: &[Vector2<f64>],
     k: &Intrinsics,
-) -> Result<Pose, CalibError> {
-    let rays: Vec<Vector2<f64>> = px
-        .iter()
-        .map(|p| k.normalised_from_pixel(*p))
-        .collect::<Result<_, _>>()
-        .map_err(|e| CalibError::Stereo {
-            what: e.to_string(),
-        })?;
-    let h = homography(board_mm, &rays).map_err(|e| CalibError::Stereo {
-        what: e.to_string(),
+    name: &str,
+) -> Result<(Pose, f64), CalibError> {
+    let eo = exterior_orientation(k, board, px).map_err(|e| CalibError::Stereo {
+        what: format!("{name}: {e}"),
     })?;
-    Ok(pose_from_homography(
-        &h,
-        &Intrinsics::pinhole(1.0, 0.0, 0.0),
-    ))
+    Ok((eo.pose, eo.rms_px))
 }
 
-/// Calibrates the pair from views seen by both cameras (`left[v]` and `right[v]` the
-/// corners of the same board pose, in the board's order), starting from each camera's
-/// intrinsics.
+/// Angle between two rotations (rad).
+fn rotation_distance(a: &Rotation3<f64>, b: &Rotation3<f64>) -> f64 {
+    (a * b.inverse()).angle()
+}
+
+/// One pair seen through each labelling of the right camera: its relative poses.
+struct PairPoses {
+    left: Pose,
+    left_rms: f64,
+    /// Per right labelling: right_from_left and the right camera's own RMS.
+    relative: Vec<(Pose, f64)>,
+}
+
+/// For each pair, the right labelling whose relative rotation is nearest the one most
+/// pairs support, with its distance (rad).
+fn consistent_labellings(poses: &[PairPoses]) -> Vec<(usize, f64)> {
+    let tolerance = MAX_PAIR_ANGLE_DEG.to_radians();
+    let nearest = |w: &PairPoses, target: &Rotation3<f64>| {
+        w.relative
+            .iter()
+            .enumerate()
+            .map(|(g, (rel, _))| (g, rotation_distance(&rel.rotation, target)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, f64::INFINITY))
+    };
+    // Every (pair, labelling) is a candidate for the common rotation: the most pairs
+    // within the tolerance win, then the detector's own labelling, then the closest.
+    let mut best: Option<((usize, bool, f64), Rotation3<f64>)> = None;
+    for p in poses {
+        for (g, (rel, _)) in p.relative.iter().enumerate() {
+            let (mut support, mut spread) = (0, 0.0);
+            for w in poses {
+                let (_, d) = nearest(w, &rel.rotation);
+                if d <= tolerance {
+                    support += 1;
+                    spread += d;
+                }
+            }
+            let key = (support, g == 0, -spread);
+            let better = best.as_ref().is_none_or(|(k, _)| {
+                (key.0, key.1).cmp(&(k.0, k.1)).then(key.2.total_cmp(&k.2)).is_gt()
+            });
+            if better {
+                best = Some((key, rel.rotation));
+            }
+        }
+    }
+    let Some((_, common)) = best else {
+        return Vec::new();
+    };
+    poses.iter().map(|w| nearest(w, &common)).collect()
+}
+
+/// Calibrates the pair from board poses seen by both cameras, starting from each
+/// camera's intrinsics; pairs whose corner order or relative pose disagrees with the
+/// rest are relabelled or left out (see the module doc).
 pub fn calibrate_stereo(
-    board_mm: &[Vector2<f64>],
-    left: &[Vec<Vector2<f64>>],
-    right: &[Vec<Vector2<f64>>],
+    board: &Board,
+    pairs: &[StereoPair],
     intrinsics: (Intrinsics, Intrinsics),
     image_size: (u32, u32),
     options: &StereoOptions,
 ) -> Result<StereoCalibration, CalibError> {
-    if left.len() != right.len() || left.len() < 2 {
+    if pairs.len() < 2 {
         return Err(CalibError::TooFewViews {
             needed: 2,
-            found: left.len().min(right.len()),
+            found: pairs.len(),
         });
     }
-    for (name, views) in [("left", left), ("right", right)] {
-        for v in views {
-            if v.len() != board_mm.len() {
+    let board_mm = board.points_mm();
+    for pair in pairs {
+        for (side, px) in [("left", &pair.left_px), ("right", &pair.right_px)] {
+            if px.len() != board_mm.len() {
                 return Err(CalibError::CornerCount {
-                    view: format!("a {name} view"),
-                    found: v.len(),
+                    view: format!("{} ({side})", pair.name),
+                    found: px.len(),
                     expected: board_mm.len(),
                 });
             }
         }
     }
-    // Start: each view's pose in each camera, the relative pose averaged.
-    let mut left_poses = Vec::with_capacity(left.len());
-    let (mut rotations, mut translations) = (Vec::new(), Vec::new());
-    for (l, r) in left.iter().zip(right) {
-        let pl = board_pose(board_mm, l, &intrinsics.0)?;
-        let pr = board_pose(board_mm, r, &intrinsics.1)?;
-        let rel = pr.rotation * pl.rotation.inverse();
-        translations.push(pr.translation - rel * pl.translation);
-        rotations.push(rel);
-        left_poses.push(pl);
+    let board3: Vec<Vector3<f64>> = board_mm.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect();
+    let labellings = board.size.labellings();
+    let mut poses = Vec::with_capacity(pairs.len());
+    for pair in pairs {
+        let (left, left_rms) = board_pose(&board3, &pair.left_px, &intrinsics.0, &pair.name)?;
+        let mut relative = Vec::with_capacity(labellings.len());
+        for order in &labellings {
+            let px: Vec<Vector2<f64>> = order.iter().map(|&k| pair.right_px[k]).collect();
+            let (right, rms) = board_pose(&board3, &px, &intrinsics.1, &pair.name)?;
+            let rotation = right.rotation * left.rotation.inverse();
+            let rel = Pose {
+                rotation,
+                translation: right.translation - rotation * left.translation,
+            };
+            relative.push((rel, rms));
+        }
+        poses.push(PairPoses {
+            left,
+            left_rms,
+            relative,
+        });
     }
+    let chosen = consistent_labellings(&poses);
+    let mut left_out = Vec::new();
+    let mut used = Vec::new();
+    for (i, &(_, distance)) in chosen.iter().enumerate() {
+        if distance <= MAX_PAIR_ANGLE_DEG.to_radians() {
+            used.push(i);
+        } else {
+            left_out.push(LeftOutPair {
+                pair: i,
+                reason: format!(
+                    "{}: its relative rotation is {:.1}° from the other pairs' (more than {MAX_PAIR_ANGLE_DEG}°) \
+                     whichever corner order is taken: not taken together, or a wrong board",
+                    pairs[i].name,
+                    distance.to_degrees()
+                ),
+            });
+        }
+    }
+    let right_px = |i: usize| -> Vec<Vector2<f64>> {
+        labellings[chosen[i].0]
+            .iter()
+            .map(|&k| pairs[i].right_px[k])
+            .collect()
+    };
+    loop {
+        let refuse = |left_out: &[LeftOutPair]| CalibError::PairsDisagree {
+            used: used.len(),
+            reasons: left_out.iter().map(|l| l.reason.clone()).collect(),
+        };
+        if used.len() < 2 || 2 * left_out.len() > pairs.len() {
+            return Err(refuse(&left_out));
+        }
+        let left: Vec<Vec<Vector2<f64>>> = used.iter().map(|&i| pairs[i].left_px.clone()).collect();
+        let right: Vec<Vec<Vector2<f64>>> = used.iter().map(|&i| right_px(i)).collect();
+        let start: Vec<(Pose, Pose)> = used
+            .iter()
+            .map(|&i| (poses[i].left, poses[i].relative[chosen[i].0].0))
+            .collect();
+        let mut result = fit(&board3, &left, &right, &start, intrinsics, image_size, options)?;
+        // Each camera's own RMS on these images: what the pair can reach.
+        let own: Vec<(f64, f64)> = used
+            .iter()
+            .map(|&i| (poses[i].left_rms, poses[i].relative[chosen[i].0].1))
+            .collect();
+        let worst = result
+            .view_rms_px
+            .iter()
+            .zip(&own)
+            .enumerate()
+            .map(|(k, (rms, (l, r)))| {
+                let own_pair = ((l * l + r * r) / 2.0).sqrt();
+                (k, *rms, own_pair, rms - (RMS_FACTOR * own_pair + RMS_MARGIN_PX))
+            })
+            .max_by(|a, b| a.3.total_cmp(&b.3));
+        if let Some((k, rms, own_pair, excess)) = worst
+            && excess > 0.0
+        {
+            let i = used.remove(k);
+            left_out.push(LeftOutPair {
+                pair: i,
+                reason: format!(
+                    "{}: RMS {rms:.3} px in the pair, {own_pair:.3} px for each camera alone \
+                     (more than {RMS_FACTOR}× + {RMS_MARGIN_PX} px): it does not fit the others' relative pose",
+                    pairs[i].name
+                ),
+            });
+            continue;
+        }
+        let rms_of = |values: Vec<f64>| {
+            (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt()
+        };
+        result.own_rms_px = (
+            rms_of(own.iter().map(|o| o.0).collect()),
+            rms_of(own.iter().map(|o| o.1).collect()),
+        );
+        result.relabelled = used.iter().copied().filter(|&i| chosen[i].0 != 0).collect();
+        result.used = used;
+        left_out.sort_by_key(|l| l.pair);
+        result.left_out = left_out;
+        return Ok(result);
+    }
+}
+
+/// The least-squares fit of the pair over the given (already consistent) corners,
+/// from each view's left pose and relative pose.
+fn fit(
+    board: &[Vector3<f64>],
+    left: &[Vec<Vector2<f64>>],
+    right: &[Vec<Vector2<f64>>],
+    start: &[(Pose, Pose)],
+    intrinsics: (Intrinsics, Intrinsics),
+    image_size: (u32, u32),
+    options: &StereoOptions,
+) -> Result<StereoCalibration, CalibError> {
+    let left_poses: Vec<Pose> = start.iter().map(|s| s.0).collect();
+    let rotations: Vec<Rotation3<f64>> = start.iter().map(|s| s.1.rotation).collect();
+    let translations: Vec<Vector3<f64>> = start.iter().map(|s| s.1.translation).collect();
     let rotation0 = mean_rotation(&rotations, None).map_err(|e| CalibError::Stereo {
         what: e.to_string(),
     })?;
@@ -316,10 +529,7 @@ pub fn calibrate_stereo(
     let problem = Problem {
         layouts,
         fixed: intrinsics,
-        board: board_mm
-            .iter()
-            .map(|p| Vector3::new(p.x, p.y, 0.0))
-            .collect(),
+        board: board.to_vec(),
         left,
         right,
     };
@@ -343,7 +553,7 @@ pub fn calibrate_stereo(
     let angle_std = (w_unit.transpose() * &w_cov * w_unit)[(0, 0)]
         .max(0.0)
         .sqrt();
-    let per = 4 * board_mm.len();
+    let per = 4 * board.len();
     let view_rms_px: Vec<f64> = (0..left.len())
         .map(|v| {
             let e = &report.residuals.as_slice()[v * per..(v + 1) * per];
@@ -366,6 +576,10 @@ pub fn calibrate_stereo(
         angle_rad: (angle, angle_std),
         rms_px,
         view_rms_px,
+        used: (0..left.len()).collect(),
+        own_rms_px: (0.0, 0.0),
+        relabelled: Vec::new(),
+        left_out: Vec::new(),
         rectification,
     })
 }

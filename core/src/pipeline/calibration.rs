@@ -9,24 +9,15 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use super::PipelineError;
-use crate::calib::calibrate::{
-    BoardView, Calibration, CalibrationOptions, board_points, calibrate,
-};
-use crate::calib::chessboard::{BoardSize, ChessboardOptions, detect_chessboard};
+use crate::calib::calibrate::{BoardView, Calibration, CalibrationOptions, calibrate};
+use crate::calib::chessboard::{ChessboardOptions, detect_chessboard};
 use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
 use crate::calib::opencv_files;
-use crate::calib::stereo::{StereoCalibration, StereoOptions, calibrate_stereo, rows};
+use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
 use crate::imgproc::read_image;
 use crate::progress::Progress;
 
-/// A calibration target.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Board {
-    /// Inner corners.
-    pub size: BoardSize,
-    /// Side of a square (mm).
-    pub square_mm: f64,
-}
+pub use crate::calib::chessboard::Board;
 
 /// Corners of a board found in an image (px), row-major; None: no complete board.
 pub type Corners = Option<Vec<nalgebra::Vector2<f64>>>;
@@ -133,8 +124,9 @@ pub fn calibrate_detections(
             })
         })
         .collect();
-    let points = board_points(board.size.cols, board.size.rows, board.square_mm);
-    Ok(calibrate(&points, &views, size, options)?)
+    let mut calibration = calibrate(&board.points_mm(), &views, size, options)?;
+    calibration.warnings.extend(board.symmetry_warning());
+    Ok(calibration)
 }
 
 /// The camera file of a calibration from `detections`.
@@ -303,19 +295,23 @@ pub fn calibrate_pair(
         return Err(unpaired(det_l.len(), det_r.len()));
     }
     let (cal_l, cal_r) = input.calibrations;
-    let (pl, pr): (Vec<_>, Vec<_>) = det_l
+    let pairs: Vec<StereoPair> = det_l
         .iter()
         .zip(det_r)
         .enumerate()
         .filter(|(i, _)| !input.excluded.0.contains(i) && !input.excluded.1.contains(i))
-        .filter_map(|(_, ((_, a), (_, b)))| Some((a.clone()?, b.clone()?)))
-        .unzip();
+        .filter_map(|(_, ((path_l, a), (path_r, b)))| {
+            Some(StereoPair {
+                name: format!("{} + {}", file_name(path_l), file_name(path_r)),
+                left_px: a.clone()?,
+                right_px: b.clone()?,
+            })
+        })
+        .collect();
     let board = input.board;
-    let points = board_points(board.size.cols, board.size.rows, board.square_mm);
     let stereo = calibrate_stereo(
-        &points,
-        &pl,
-        &pr,
+        board,
+        &pairs,
         (cal_l.intrinsics, cal_r.intrinsics),
         input.size,
         options,
@@ -354,7 +350,8 @@ pub fn calibrate_pair(
         angle_std_deg: stereo.angle_rad.1.to_degrees(),
         rms_px: stereo.rms_px,
         joint: options.joint,
-        pairs: pl.len(),
+        pairs: stereo.used.len(),
+        warnings: pair_warnings(board, &stereo, &pairs),
         rectification: RectificationJson {
             r1: rows(&rect.r1),
             r2: rows(&rect.r2),
@@ -365,6 +362,31 @@ pub fn calibrate_pair(
         },
     };
     Ok((stereo, file))
+}
+
+/// The file name of a path, for messages.
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
+
+/// What a stereo file says besides its figures: the board's symmetry, pairs whose right
+/// corner order was turned, pairs left out.
+fn pair_warnings(board: &Board, stereo: &StereoCalibration, pairs: &[StereoPair]) -> Vec<String> {
+    let mut out = Vec::new();
+    if !stereo.relabelled.is_empty() {
+        let names: Vec<&str> = stereo.relabelled.iter().map(|&i| pairs[i].name.as_str()).collect();
+        out.push(format!(
+            "the {}×{} board looks the same turned: the right camera's corner order was turned to match the left one in {} of {} pairs ({})",
+            board.size.cols,
+            board.size.rows,
+            names.len(),
+            stereo.used.len(),
+            names.join(", ")
+        ));
+    }
+    out.extend(stereo.left_out.iter().map(|l| format!("left out {}", l.reason)));
+    out
 }
 
 /// Writes a stereo file (OpenCV's YAML or XML for `.yml`, `.yaml`, `.xml`, else JSON).
