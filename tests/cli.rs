@@ -1081,3 +1081,25 @@ fn track_events_tracks_simulated_event_cameras_for_reconstruct() {
     .unwrap();
     fails_with(&run(&args(&other, d)), "the rig's grid has its corners at");
 }
+
+/// The help of every command that takes a recording lists every kind `frames::open`
+/// reads, from the one list in the core.
+#[test]
+fn the_help_lists_every_kind_of_recording_that_is_read() {
+    use oscilens_core::frames::RECORDING_KINDS;
+    for args in [
+        &["video", "info", "--help"][..],
+        &["video", "export", "--help"],
+        &["track", "grid", "--help"],
+        &["track", "points", "--help"],
+        &["calibrate", "--help"],
+    ] {
+        let out = succeeds(args);
+        // clap wraps long help at the terminal's width: compare without line breaks.
+        let text: String = String::from_utf8_lossy(&out.stdout).split_whitespace().collect::<Vec<_>>().join(" ");
+        for (_, _, words) in RECORDING_KINDS {
+            assert!(text.contains(words), "{args:?} does not list {words:?}:\n{text}");
+        }
+        assert!(text.contains("PNG, TIFF, JPEG, BMP"), "{args:?}: {text}");
+    }
+}

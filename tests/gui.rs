@@ -354,10 +354,18 @@ fn frames_session(name: &str, frames: usize, clutter: usize) -> FramesSession {
     FramesSession { dir, path, corners }
 }
 
+/// The error path: corner clicks on one line define no homography; the job fails with
+/// that reason in the log and the status bar, and the program goes on.
 #[test]
-fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks() {
-    use oscilens_core::pipeline::session::SessionInput;
-    let FramesSession { dir, path, corners } = frames_session("tracking", 6, 12);
+fn corner_clicks_on_one_line_fail_the_job_with_the_reason() {
+    use oscilens_core::pipeline::session::{Session, SessionInput};
+    let FramesSession { path, .. } = frames_session("collinear", 2, 0);
+    let mut session = Session::read(&path).unwrap();
+    let SessionInput::Frames { cameras, .. } = &mut session.input else {
+        panic!("frames session");
+    };
+    cameras[0].corners_px = [[100.0, 100.0], [200.0, 200.0], [300.0, 300.0], [400.0, 400.0]];
+    session.write(&path).unwrap();
     let mut harness = harness();
     let ctx = harness.ctx.clone();
     harness.state_mut().open_session(&ctx, &path);
@@ -367,9 +375,30 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
             .state()
             .log
             .iter()
-            .any(|l| l.error && l.text.contains("homography")),
-        "cam1's missing clicks fail the job: {:?}",
+            .any(|l| l.error && l.text.contains("job failed") && l.text.contains("homography")),
+        "{:?}",
         harness.state().log
+    );
+    // The program goes on: the Tracking tab shows the frames.
+    harness.get_by_label("Tracking").click();
+    harness.run_steps(2);
+    harness.get_by_label("Track and reconstruct");
+}
+
+#[test]
+fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks() {
+    use oscilens_core::pipeline::session::SessionInput;
+    let FramesSession { dir, path, corners } = frames_session("tracking", 6, 12);
+    let mut harness = harness();
+    let ctx = harness.ctx.clone();
+    harness.state_mut().open_session(&ctx, &path);
+    wait_for_worker(&mut harness);
+    // Nothing runs before cam1's corners are clicked: the log says what to do.
+    let log = &harness.state().log;
+    assert!(
+        !log.iter().any(|l| l.error)
+            && log.iter().any(|l| l.text.starts_with("cam1: no corner clicks yet")),
+        "{log:?}"
     );
     harness.get_by_label("Tracking").click();
     harness.run_steps(3);
@@ -457,10 +486,15 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         .unwrap()
         .quality;
     assert_eq!(quality.len(), 4);
+    // Every marker found, or left out where a spot touches it (the clutter).
     for (name, q) in quality {
-        assert_eq!(q.overall_found_fraction(), 1.0, "{name}");
+        let missing = q.frames * q.markers.len() - q.markers.iter().map(|m| m.found).sum::<usize>();
+        assert_eq!(missing, q.spotted(), "{name}");
+        assert!(q.overall_found_fraction() > 0.97, "{name}");
     }
-    assert!(harness.query_all_by_label("100.0 %").count() >= 4 + 30);
+    let complete = quality.iter().filter(|(_, q)| q.overall_found_fraction() == 1.0).count()
+        + quality[0].1.markers.iter().filter(|m| m.found == quality[0].1.frames).count();
+    assert!(harness.query_all_by_label("100.0 %").count() >= complete);
     harness.remove_cursor();
     harness.run_steps(2);
     let image = harness.render().expect("wgpu renders headless");

@@ -90,6 +90,16 @@ fn reconstruct_against_truth(
 
 /// Simulate → frames → track → reconstruct; the worst displacement RMS error per axis
 /// (mm) and the worst camera's 2-D RMS error (px).
+/// The grid tracker's options for frames made from events, as the pipeline sets them
+/// (`FrameSource::made_from_events`): no spot check, a marker's rim there is not an
+/// optical edge.
+fn event_frame_options() -> GridTrackerOptions {
+    GridTrackerOptions {
+        max_spot_shift_px: f64::INFINITY,
+        ..GridTrackerOptions::default()
+    }
+}
+
 fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3], f64) {
     let cameras = SynthOptions::default().cameras;
     let (rec, dir) = simulate(
@@ -120,7 +130,7 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
                 |f: usize, j: usize| cam.project(&rec.motion.position(j, times[f])).unwrap();
             let corners = corner_markers(&rec.rig.grid).map(|j| truth(0, j));
             let mut tracker =
-                GridTracker::new(&rec.rig.grid, corners, GridTrackerOptions::default()).unwrap();
+                GridTracker::new(&rec.rig.grid, corners, event_frame_options()).unwrap();
             let (mut obs, mut sq, mut count) = (Vec::new(), 0.0, 0usize);
             for f in 0..n {
                 let image = frames.read(f).unwrap();

@@ -220,6 +220,7 @@ fn a_spot_touching_a_marker_makes_it_missing_not_wrong() {
         corners,
         GridTrackerOptions {
             max_brightness_change: f64::INFINITY,
+            max_spot_shift_px: f64::INFINITY,
             ..GridTrackerOptions::default()
         },
     )

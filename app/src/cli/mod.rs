@@ -3,11 +3,12 @@
 
 mod calibrate;
 mod events;
+mod progress;
 mod video;
 
-use std::io::Write;
+pub(crate) use progress::StderrProgress;
+
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 use nalgebra::Vector2;
 
@@ -24,7 +25,6 @@ use oscilens_core::pipeline::tracking::{
     merge_camera_tracks, track_grid, track_points, write_points,
 };
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
-use oscilens_core::progress::Progress;
 use oscilens_core::rig::Rig;
 use oscilens_core::synth::render::{Occlusion, RenderOptions};
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
@@ -63,7 +63,8 @@ enum Command {
     },
     /// Solve a "Bundle Adjustment in the Large" problem and print its costs.
     Bal(BalArgs),
-    /// Frame recordings (image folders, Photron MRAW, Phantom CINE).
+    /// Frame recordings: information and export to PNG.
+    #[command(long_about = format!("Frame recordings: information and export to PNG. Read: {}.", oscilens_core::frames::readable_recordings()))]
     Video {
         #[command(subcommand)]
         what: video::VideoCommand,
@@ -127,10 +128,15 @@ enum TrackCommand {
     Events(events::TrackEventsArgs),
 }
 
+/// A help text that lists every kind of recording `frames::open` reads.
+pub(crate) fn recording_help(what: &str) -> String {
+    format!("{what}: {}.", oscilens_core::frames::readable_recordings())
+}
+
 #[derive(Debug, clap::Args)]
 struct TrackPointsArgs {
-    /// Folder of the frames (PNG or TIFF, 8 or 16 bit), or one image file.
-    #[arg(long)]
+    /// The recording of the frames.
+    #[arg(long, long_help = recording_help("The recording of the frames"))]
     frames: PathBuf,
     /// Pixel positions of the points in the first frame: "u,v;u,v;…".
     #[arg(long)]
@@ -154,8 +160,8 @@ struct TrackGridArgs {
     /// The camera's name in the rig.
     #[arg(long)]
     camera: String,
-    /// Folder of the camera's frames (PNG or TIFF, 8 or 16 bit), or one image file.
-    #[arg(long)]
+    /// The recording of the camera's frames.
+    #[arg(long, long_help = recording_help("The recording of the camera's frames"))]
     frames: PathBuf,
     /// Pixel positions of markers 0, cols−1, rows·cols−1 and (rows−1)·cols in the
     /// first frame: "u,v;u,v;u,v;u,v".
@@ -287,34 +293,6 @@ struct BalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-}
-
-/// Prints each new stage to stderr.
-pub(crate) struct StderrProgress {
-    last: Mutex<String>,
-}
-
-impl StderrProgress {
-    pub(crate) fn new() -> Self {
-        Self {
-            last: Mutex::new(String::new()),
-        }
-    }
-}
-
-impl Progress for StderrProgress {
-    fn update(&self, stage: &str, _fraction: f64) {
-        let Ok(mut last) = self.last.lock() else {
-            return;
-        };
-        if *last != stage {
-            let _ = writeln!(std::io::stderr(), "… {stage}");
-            *last = stage.to_string();
-        }
-    }
-    fn cancelled(&self) -> bool {
-        false
-    }
 }
 
 /// Runs a parsed command line.
@@ -537,12 +515,13 @@ fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
     let q = &tracked.quality;
     println!(
         "{}: {found} of {} marker positions found ({:.1} %) in {frames} frames, mean NCC {:.3}, \
-         {} loss events; wrote {}",
+         {} loss events, {} left out for a spot beside the marker; wrote {}",
         a.camera,
         markers * frames,
         100.0 * q.overall_found_fraction(),
         q.overall_mean_ncc(),
         q.losses(),
+        q.spotted(),
         a.out.display()
     );
     for (j, m) in q.markers.iter().enumerate().filter(|(_, m)| m.losses > 0) {

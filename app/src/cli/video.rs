@@ -10,10 +10,10 @@ use super::StderrProgress;
 
 #[derive(Debug, Subcommand)]
 pub(crate) enum VideoCommand {
-    /// Frames, size, bit depth, frame rate and duration of a recording: a folder of
-    /// images, Photron .cih/.cihx/.mraw, Phantom .cine.
+    /// Frames, size, bit depth, frame rate and duration of a recording.
     Info {
         /// The recording.
+        #[arg(long_help = super::recording_help("The recording"))]
         file: PathBuf,
         /// Print one JSON object.
         #[arg(long)]
@@ -22,6 +22,7 @@ pub(crate) enum VideoCommand {
     /// Writes frames as PNG files (frame_NNNNNN.png; 16-bit PNG above 8 bits).
     Export {
         /// The recording.
+        #[arg(long_help = super::recording_help("The recording"))]
         file: PathBuf,
         /// The folder to write.
         #[arg(long)]
@@ -52,6 +53,9 @@ pub(crate) fn run(command: VideoCommand) -> anyhow::Result<()> {
                     i.duration_s
                         .map_or("duration unknown".into(), |d| format!("{d:.4} s")),
                 );
+                if let Some(c) = &i.colour {
+                    println!("  {c}");
+                }
             }
             Ok(())
         }

@@ -408,7 +408,16 @@ impl OscilensApp {
                 self.remember(path);
                 self.restore_view();
                 self.log(false, format!("opened session {}", path.display()));
-                self.start_processing(ctx, &format!("Session {}", path.display()));
+                let unclicked = self.session.input.cameras_without_clicks();
+                if unclicked.is_empty() {
+                    self.start_processing(ctx, &format!("Session {}", path.display()));
+                } else {
+                    let text = format!(
+                        "{}: no corner clicks yet: click the four corner markers on the Tracking tab, then Track and reconstruct",
+                        unclicked.join(", ")
+                    );
+                    self.log(false, text);
+                }
             }
             Err(e) => self.log(true, format!("open failed: {}", worker::error_chain(&e))),
         }

@@ -250,21 +250,29 @@ impl InfoAccumulator {
 
     /// Counts a chunk in.
     pub fn add(&mut self, chunk: &[Event]) {
-        let s = &mut self.info;
+        let (Some(first), Some(last)) = (chunk.first(), chunk.last()) else {
+            return;
+        };
+        // Branch-free passes over the chunk, which the compiler vectorises: this runs
+        // once per event of a whole recording.
+        let on = chunk.iter().map(|e| e.on as u64).sum::<u64>();
+        let (mut x_min, mut x_max, mut y_min, mut y_max) = (u16::MAX, 0, u16::MAX, 0);
         for e in chunk {
-            s.events += 1;
-            if e.on {
-                s.on += 1;
-            } else {
-                s.off += 1;
-            }
-            s.t_first_us.get_or_insert(e.t_us);
-            s.t_last_us = Some(e.t_us);
-            s.x_min = Some(s.x_min.map_or(e.x, |v| v.min(e.x)));
-            s.x_max = Some(s.x_max.map_or(e.x, |v| v.max(e.x)));
-            s.y_min = Some(s.y_min.map_or(e.y, |v| v.min(e.y)));
-            s.y_max = Some(s.y_max.map_or(e.y, |v| v.max(e.y)));
+            x_min = x_min.min(e.x);
+            x_max = x_max.max(e.x);
+            y_min = y_min.min(e.y);
+            y_max = y_max.max(e.y);
         }
+        let s = &mut self.info;
+        s.events += chunk.len() as u64;
+        s.on += on;
+        s.off += chunk.len() as u64 - on;
+        s.t_first_us.get_or_insert(first.t_us);
+        s.t_last_us = Some(last.t_us);
+        s.x_min = Some(s.x_min.map_or(x_min, |v| v.min(x_min)));
+        s.x_max = Some(s.x_max.map_or(x_max, |v| v.max(x_max)));
+        s.y_min = Some(s.y_min.map_or(y_min, |v| v.min(y_min)));
+        s.y_max = Some(s.y_max.map_or(y_max, |v| v.max(y_max)));
     }
 
     /// The summary, with the file's streams.

@@ -328,6 +328,10 @@ impl EventFrames {
 }
 
 impl FrameSource for EventFrames {
+    fn made_from_events(&self) -> bool {
+        true
+    }
+
     fn frames(&self) -> usize {
         self.frames
     }

@@ -3,6 +3,8 @@
 //! bit depth, the frame rate and each frame's time. A source reads one frame at a
 //! time; nothing holds a whole recording in memory.
 
+pub mod ahead;
+
 use std::path::{Path, PathBuf};
 
 use crate::events::to_frames::{EventFrameOptions, EventFrames};
@@ -20,9 +22,7 @@ pub enum FrameError {
         source: std::io::Error,
     },
     /// No frame files in the folder.
-    #[error(
-        "{path}: no .png, .tif, .jpg or .bmp frames found (video files: .cih/.cihx/.mraw, .cine, .avi, .mp4)"
-    )]
+    #[error("{path}: no image frames found; the recordings read are {}", readable_recordings())]
     Empty {
         /// The folder.
         path: PathBuf,
@@ -43,6 +43,12 @@ pub enum FrameError {
         w: usize,
         /// The first frame's size.
         h: usize,
+    },
+    /// A thread reading frames ahead stopped without its frame (a bug).
+    #[error("frame {index}: the thread reading it stopped")]
+    ReaderStopped {
+        /// The frame.
+        index: usize,
     },
     /// A video file's bytes are not what its format says.
     #[error("{path}: at byte {offset}: expected {what}")]
@@ -93,6 +99,21 @@ pub trait FrameSource: Send {
     fn frame_time_s(&self, index: usize) -> Option<f64> {
         self.fps().map(|f| index as f64 / f)
     }
+    /// What the grey levels are when they are not simply a mono sensor's (e.g. a
+    /// colour sensor's raw data reduced to luma), in words.
+    fn colour_note(&self) -> Option<String> {
+        None
+    }
+    /// Whether the frames are made from events rather than taken through a lens: a
+    /// marker's rim in them is not an optical edge, the same all round.
+    fn made_from_events(&self) -> bool {
+        false
+    }
+    /// Another reader of the same recording, for reading ahead on other threads
+    /// ([`ahead`]); None when the source cannot open one (it is then read in place).
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        None
+    }
 }
 
 impl<T: FrameSource + ?Sized> FrameSource for Box<T> {
@@ -114,6 +135,15 @@ impl<T: FrameSource + ?Sized> FrameSource for Box<T> {
     fn frame_time_s(&self, index: usize) -> Option<f64> {
         (**self).frame_time_s(index)
     }
+    fn colour_note(&self) -> Option<String> {
+        (**self).colour_note()
+    }
+    fn made_from_events(&self) -> bool {
+        (**self).made_from_events()
+    }
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        (**self).reopen()
+    }
 }
 
 /// What `oscilens video info` reports.
@@ -131,6 +161,10 @@ pub struct VideoInfo {
     pub fps: Option<f64>,
     /// Frames ÷ frame rate (s), when known.
     pub duration_s: Option<f64>,
+    /// What the grey levels are, when not a mono sensor's (see
+    /// [`FrameSource::colour_note`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub colour: Option<String>,
 }
 
 /// The summary of a frame source.
@@ -143,14 +177,79 @@ pub fn info(source: &dyn FrameSource) -> VideoInfo {
         bit_depth: source.bit_depth(),
         fps: source.fps(),
         duration_s: source.fps().map(|f| source.frames() as f64 / f),
+        colour: source.colour_note(),
     }
 }
 
-/// Opens a recording of frames by its kind: a folder of images or one image, Photron
-/// `.cih`/`.cihx` (or the `.mraw` beside one), Phantom `.cine`, `.avi` (uncompressed
-/// or MJPEG), `.mp4`/`.m4v`/`.mov` (H.264); an event recording
-/// (`.aedat4`, `.raw`, `.dat`) gives frames made with the default
-/// [`EventFrameOptions`] (see [`open_with`] to choose).
+/// The kinds of recording [`open`] reads besides image folders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordingKind {
+    /// Photron FASTCAM.
+    Photron,
+    /// Phantom.
+    Cine,
+    /// RIFF AVI.
+    Avi,
+    /// MP4 / QuickTime with H.264.
+    Mp4,
+    /// An event recording, made into frames.
+    Events,
+}
+
+/// What [`open`] reads, by file extension, with the words the command line's help and
+/// the messages use: the one list the reader is chosen from, so that what is said to
+/// be read and what is read cannot drift apart. Anything else is a folder of images
+/// or one image ([`IMAGE_EXTENSIONS`](crate::imgproc::IMAGE_EXTENSIONS)).
+pub const RECORDING_KINDS: [(RecordingKind, &[&str], &str); 5] = [
+    (
+        RecordingKind::Photron,
+        &["cih", "cihx", "mraw"],
+        "Photron .cih/.cihx/.mraw (8, 12 or 16 bit; Mono or Raw)",
+    ),
+    (RecordingKind::Cine, &["cine"], "Phantom .cine"),
+    (
+        RecordingKind::Avi,
+        &["avi"],
+        ".avi (uncompressed, raw YUV or MJPEG)",
+    ),
+    (RecordingKind::Mp4, &["mp4", "m4v", "mov"], ".mp4/.m4v/.mov (H.264)"),
+    (
+        RecordingKind::Events,
+        &["aedat4", "raw", "dat"],
+        "event recordings .aedat4/.raw/.dat made into frames",
+    ),
+];
+
+/// Every kind of recording [`open`] reads, in words (for help texts and messages).
+pub fn readable_recordings() -> String {
+    let images = crate::imgproc::IMAGE_EXTENSIONS
+        .iter()
+        .filter(|e| !["tif", "jpg"].contains(e))
+        .map(|e| e.to_ascii_uppercase())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut kinds = vec![format!("a folder of images or one image ({images}; 8 or 16 bit)")];
+    kinds.extend(RECORDING_KINDS.iter().map(|(_, _, words)| words.to_string()));
+    kinds.join(", ")
+}
+
+/// The kind of the recording at `path` by its extension, when it is a file of one of
+/// [`RECORDING_KINDS`]; None for a folder or an image.
+pub fn recording_kind(path: &Path) -> Option<RecordingKind> {
+    let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+    if !path.is_file() {
+        return None;
+    }
+    RECORDING_KINDS
+        .iter()
+        .find(|(_, extensions, _)| extensions.contains(&ext.as_str()))
+        .map(|(kind, _, _)| *kind)
+}
+
+/// Opens a recording of frames by its kind ([`readable_recordings`]): a folder of
+/// images or one image, Photron `.cih`/`.cihx` (or the `.mraw` beside one), Phantom
+/// `.cine`, `.avi`, `.mp4`/`.m4v`/`.mov`; an event recording gives frames made with
+/// the default [`EventFrameOptions`] (see [`open_with`] to choose).
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
     open_with(path, EventFrameOptions::default())
 }
@@ -160,26 +259,18 @@ pub fn open_with(
     path: &Path,
     events: EventFrameOptions,
 ) -> Result<Box<dyn FrameSource>, FrameError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    match ext.as_deref() {
-        Some("cih" | "cihx" | "mraw") if path.is_file() => {
-            Ok(Box::new(crate::video::photron::PhotronReader::open(path)?))
-        }
-        Some("cine") if path.is_file() => Ok(Box::new(crate::video::cine::CineReader::open(path)?)),
-        Some("avi") if path.is_file() => Ok(Box::new(crate::video::avi::AviReader::open(path)?)),
-        Some("mp4" | "m4v" | "mov") if path.is_file() => {
-            Ok(Box::new(crate::video::mp4::Mp4Reader::open(path)?))
-        }
-        Some("aedat4" | "raw" | "dat") if path.is_file() => Ok(Box::new(EventFrames::open(
+    Ok(match recording_kind(path) {
+        Some(RecordingKind::Photron) => Box::new(crate::video::photron::PhotronReader::open(path)?),
+        Some(RecordingKind::Cine) => Box::new(crate::video::cine::CineReader::open(path)?),
+        Some(RecordingKind::Avi) => Box::new(crate::video::avi::AviReader::open(path)?),
+        Some(RecordingKind::Mp4) => Box::new(crate::video::mp4::Mp4Reader::open(path)?),
+        Some(RecordingKind::Events) => Box::new(EventFrames::open(
             path,
             crate::events::OpenOptions::default(),
             events,
-        )?)),
-        _ => Ok(Box::new(ImageFolder::open(path)?)),
-    }
+        )?),
+        None => Box::new(ImageFolder::open(path)?),
+    })
 }
 
 /// A folder of PNG, TIFF (8 or 16 bit), JPEG or BMP frames, in natural order of their names
@@ -238,6 +329,10 @@ fn depth_bits(depth: crate::imgproc::BitDepth) -> u8 {
 }
 
 impl FrameSource for ImageFolder {
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        Some(Ok(Box::new(self.clone())))
+    }
+
     fn bit_depth(&self) -> u8 {
         self.bits
     }

@@ -50,6 +50,28 @@ pub struct CameraFramesInput {
     pub points_px: Vec<[f64; 2]>,
 }
 
+impl CameraFramesInput {
+    /// Whether its four corners have been clicked (a session not yet clicked holds
+    /// zeros).
+    pub fn has_corner_clicks(&self) -> bool {
+        self.corners_px.iter().flatten().any(|v| *v != 0.0)
+    }
+}
+
+impl SessionInput {
+    /// The cameras of a frames session whose corners are not clicked yet.
+    pub fn cameras_without_clicks(&self) -> Vec<&str> {
+        match self {
+            Self::Frames { cameras, .. } => cameras
+                .iter()
+                .filter(|c| !c.has_corner_clicks())
+                .map(|c| c.camera.as_str())
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// One camera's keypoint tracks, from [`track_session_points`].
 #[derive(Debug, Clone)]
 pub struct CameraPoints {

@@ -13,7 +13,7 @@ use crate::frames::FrameSource;
 use crate::progress::Progress;
 use crate::report::AtomicFile;
 use crate::rig::Rig;
-use crate::track::grid::{GridTracker, GridTrackerOptions};
+use crate::track::grid::{GridTracker, GridTrackerOptions, Rejection};
 use crate::track::keypoint::{KeypointOptions, KeypointTracker, PointTrack};
 use crate::track::quality::TrackQuality;
 use crate::tracks::{MarkerObservation, Tracks2d};
@@ -25,6 +25,20 @@ pub struct CameraTracks {
     pub observations: Vec<MarkerObservation>,
     /// Found fraction, mean NCC and loss events per marker.
     pub quality: TrackQuality,
+}
+
+/// The tracker's options for frames of `source`: in frames made from events a marker's
+/// rim is not an optical edge the same all round (runs of events, anchored levels), so
+/// the spot check, which compares the rim with itself, is off there.
+fn for_source(options: GridTrackerOptions, source: &dyn FrameSource) -> GridTrackerOptions {
+    if source.made_from_events() {
+        GridTrackerOptions {
+            max_spot_shift_px: f64::INFINITY,
+            ..options
+        }
+    } else {
+        options
+    }
 }
 
 /// Tracks the marker grid through every frame of `source`, seen by camera `camera` of
@@ -47,18 +61,19 @@ pub fn track_grid(
             ),
         });
     }
-    let mut tracker = GridTracker::new(&rig.grid, corners_px, options)?;
+    let mut tracker = GridTracker::new(&rig.grid, corners_px, for_source(options, source))?;
     let frames = source.frames();
     let stage = format!("tracking {}", rc.name);
     let mut out = Vec::new();
     let mut quality = TrackQuality::new(rig.grid.markers());
-    for f in 0..frames {
+    let readers = crate::frames::ahead::default_readers();
+    crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, img| {
         if progress.cancelled() {
             return Err(PipelineError::Cancelled);
         }
-        let img = source.read(f)?;
         let result = tracker.track(&img.view());
         quality.record(result.ncc.iter().copied());
+        quality.record_spotted(result.rejected.iter().map(|r| *r == Some(Rejection::Spot)));
         out.extend(result.pixels.iter().enumerate().filter_map(|(j, p)| {
             p.map(|pixel| MarkerObservation {
                 frame: f as u32,
@@ -70,7 +85,8 @@ pub fn track_grid(
         if f.is_multiple_of(16) || f + 1 == frames {
             progress.update(&stage, (f + 1) as f64 / frames as f64);
         }
-    }
+        Ok(())
+    })?;
     Ok(CameraTracks {
         observations: out,
         quality,

@@ -12,7 +12,22 @@
 //! intensity centroid of the marker in the original image (no resampling), corrected
 //! for the perspective eccentricity — the image of a circle's centre is not the centre
 //! of its image ellipse (up to 0.026 px on the synthetic rig) — computed from the
-//! local homography.
+//! local homography. The window, the background ring and the spot check follow the
+//! marker's image ellipse: pixels are placed by how far beyond its outline they lie.
+//!
+//! A bright spot touching a marker pulls its centroid towards it (a 1 px spot at the
+//! rim of a 6 px marker by ≈ 0.2 px) while changing its brightness by only a few per
+//! cent, too little for the brightness check. So after the centroid, the window's
+//! pixels from half a pixel beyond the outline are compared with the rim's profile, the median of each
+//! quarter-pixel band all round (a sharp rim's pixels differ from it by a few per cent
+//! of the contrast with the edge's direction). A pixel above it by a quarter of the
+//! marker's contrast is a spot's core; and what stands above it by 3 σ of the
+//! background noise pulls the centroid by its weight times its offset over the
+//! marker's weight: pulled by more than `max_spot_shift_px` (0.03 px), or with a spot's
+//! core beside it, the marker is reported missing in that frame (counted in the quality
+//! table) rather than wrong. A spot further out touches only the background ring,
+//! whose median it barely moves. Checked up to a blur of σ = 0.5 px; with a stronger
+//! blur a spot's faint tail reaches the window unseen (σ = 1 px: up to 0.1 px).
 //!
 //! Frames: plane coordinates are the nominal grid's x, y (mm); pixels in the
 //! convention of [`crate::imgproc`] (distorted, as recorded).
@@ -62,6 +77,11 @@ pub struct GridTrackerOptions {
     /// lost marker or a partial occlusion changes it: the marker is then reported
     /// missing rather than wrong.
     pub max_brightness_change: f64,
+    /// With [`Refinement::Centroid`]: the largest pull on a marker's centroid (px) by
+    /// light beside its outline that its rim does not have all round — a bright spot
+    /// touching the marker. A marker pulled further is reported missing for that frame
+    /// rather than wrong. Infinity turns the check off.
+    pub max_spot_shift_px: f64,
 }
 
 impl Default for GridTrackerOptions {
@@ -75,6 +95,7 @@ impl Default for GridTrackerOptions {
             refinement: Refinement::Centroid,
             fixed_homography: false,
             max_brightness_change: 0.15,
+            max_spot_shift_px: 0.03,
         }
     }
 }
@@ -118,6 +139,17 @@ pub struct FrameTrack {
     /// Brightness of each found marker (see
     /// [`GridTrackerOptions::max_brightness_change`]); None with the parabola.
     pub brightness: Vec<Option<f64>>,
+    /// Why a marker whose candidate was assigned is reported missing, if it is.
+    pub rejected: Vec<Option<Rejection>>,
+}
+
+/// Why a marker that was found is reported missing rather than wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    /// A bright spot touches it (see [`GridTrackerOptions::max_spot_shift_px`]).
+    Spot,
+    /// Its brightness changed (see [`GridTrackerOptions::max_brightness_change`]).
+    Brightness,
 }
 
 /// Tracks the markers of one camera through its frames.
@@ -400,18 +432,21 @@ impl GridTracker {
         );
         let markers = self.nominal.len();
         let (mut pixels, mut brightness) = (vec![None; markers], vec![None; markers]);
+        let mut rejected = vec![None; markers];
         for (j, m) in matches.iter().enumerate() {
             let Some(c) = m else { continue };
             let plane = candidates[*c].plane;
             let parabola = apply(&self.homography, &plane);
             match o.refinement {
                 Refinement::Parabola => pixels[j] = Some(parabola),
-                Refinement::Centroid => {
-                    if let Some((p, b)) = self.centroid(frame, plane, parabola) {
-                        pixels[j] = Some(p);
-                        brightness[j] = Some(b);
+                Refinement::Centroid => match self.centroid(frame, plane, parabola) {
+                    Some(fit) if fit.spot => rejected[j] = Some(Rejection::Spot),
+                    Some(fit) => {
+                        pixels[j] = Some(fit.position);
+                        brightness[j] = Some(fit.brightness);
                     }
-                }
+                    None => {}
+                },
             }
         }
         if o.refinement == Refinement::Centroid {
@@ -431,6 +466,7 @@ impl GridTracker {
                 if !((b / reference - 1.0).abs() <= tolerance) {
                     pixels[j] = None;
                     brightness[j] = None;
+                    rejected[j] = Some(Rejection::Brightness);
                 }
             }
         }
@@ -443,6 +479,7 @@ impl GridTracker {
             candidates,
             assigned: matches,
             brightness,
+            rejected,
         }
     }
 
@@ -562,67 +599,216 @@ impl GridTracker {
     }
 
     /// The background-subtracted centroid around `start` (px), corrected for the
-    /// perspective eccentricity of the disc about plane point `plane`, and the
-    /// marker's brightness (grey levels summed over it per px² of its image).
+    /// perspective eccentricity of the disc about plane point `plane`, the marker's
+    /// brightness (grey levels summed over it per px² of its image), and whether a
+    /// bright spot touches it (see [`spot_beside`]). Pixels are placed by how far they
+    /// lie beyond the marker's outline (px; the ellipse of the disc under the
+    /// homography, centred on the current estimate): the centroid sums those within
+    /// [`WINDOW_PX`], the background is the median of those between [`RING_PX`].
     fn centroid(
         &self,
         frame: &ImageView,
         plane: Vector2<f64>,
         start: Vector2<f64>,
-    ) -> Option<(Vector2<f64>, f64)> {
+    ) -> Option<CentroidFit> {
         let h = &self.homography;
-        // Marker radius in pixels from the local scale of the homography.
-        let rim = apply(h, &(plane + Vector2::new(self.radius_mm, 0.0)));
-        let rim2 = apply(h, &(plane + Vector2::new(0.0, self.radius_mm)));
-        let r_px = 0.5 * ((rim - start).norm() + (rim2 - start).norm());
-        let (inner, outer) = (r_px + 1.5, r_px + 3.5);
+        let (ellipse_centre, form) = disc_image(h, plane, self.radius_mm)?;
+        let outline = Outline::new(form)?;
+        let reach = outline.half_extent + Vector2::repeat(RING_PX.1 + 1.0);
         let mut centre = start;
         let mut brightness = 0.0;
-        let (inner2, ring_lo2, outer2) = (inner * inner, (inner + 0.5).powi(2), outer * outer);
-        let mut ring = Vec::with_capacity(64);
+        let (mut background, mut total) = (0.0, 0.0);
+        let mut ring = Vec::with_capacity(128);
         for _ in 0..3 {
-            let (x0, x1) = ((centre.x - outer).floor(), (centre.x + outer).ceil());
-            let (y0, y1) = ((centre.y - outer).floor(), (centre.y + outer).ceil());
+            let (x0, x1) = ((centre.x - reach.x).floor(), (centre.x + reach.x).ceil());
+            let (y0, y1) = ((centre.y - reach.y).floor(), (centre.y + reach.y).ceil());
             if x0 < 0.0 || y0 < 0.0 || x1 >= frame.width() as f64 || y1 >= frame.height() as f64 {
                 return None;
             }
             let (x0, x1, y0, y1) = (x0 as usize, x1 as usize, y0 as usize, y1 as usize);
             ring.clear();
-            for y in y0..=y1 {
-                let dy2 = (y as f64 - centre.y).powi(2);
-                for (x, v) in frame.row(y)[x0..=x1].iter().enumerate() {
-                    let d2 = (x0 as f64 + x as f64 - centre.x).powi(2) + dy2;
-                    if d2 > ring_lo2 && d2 <= outer2 {
-                        ring.push(*v);
-                    }
+            let pixels = || {
+                (y0..=y1).flat_map(move |y| {
+                    frame.row(y)[x0..=x1]
+                        .iter()
+                        .enumerate()
+                        .map(move |(i, v)| (Vector2::new((x0 + i) as f64, y as f64), *v))
+                })
+            };
+            for (p, v) in pixels() {
+                let d = outline.beyond(p - centre);
+                if d > RING_PX.0 && d <= RING_PX.1 {
+                    ring.push(v);
                 }
             }
             if ring.is_empty() {
                 return None;
             }
-            let mid = ring.len() / 2;
-            let background = *ring.select_nth_unstable_by(mid, f32::total_cmp).1 as f64;
+            background = median_f32(&mut ring) as f64;
             let (mut sum, mut weight) = (Vector2::zeros(), 0.0);
-            for y in y0..=y1 {
-                let dy2 = (y as f64 - centre.y).powi(2);
-                for (x, v) in frame.row(y)[x0..=x1].iter().enumerate() {
-                    let px = x0 as f64 + x as f64;
-                    if (px - centre.x).powi(2) + dy2 <= inner2 {
-                        let w = (*v as f64 - background).max(0.0);
-                        sum += Vector2::new(px, y as f64) * w;
-                        weight += w;
-                    }
+            for (p, v) in pixels() {
+                if outline.beyond(p - centre) <= WINDOW_PX {
+                    let w = (v as f64 - background).max(0.0);
+                    sum += p * w;
+                    weight += w;
                 }
             }
             if !(weight > 0.0) {
                 return None;
             }
             centre = sum / weight;
-            brightness = weight / (r_px * r_px);
+            brightness = weight / outline.area_px;
+            total = weight;
         }
-        Some((centre - eccentricity(h, plane, self.radius_mm)?, brightness))
+        let max_shift = self.options.max_spot_shift_px;
+        let spot = max_shift.is_finite()
+            && spot_beside(frame, centre, &outline, (background, total), &ring, max_shift);
+        Some(CentroidFit {
+            position: centre - (ellipse_centre - apply(h, &plane)),
+            brightness,
+            spot,
+        })
     }
 }
+
+/// Pixels up to this far beyond the marker's outline count in its centroid (px): the
+/// blurred and anti-aliased rim is inside.
+const WINDOW_PX: f64 = 1.5;
+
+/// The background ring: pixels between these distances beyond the outline (px).
+const RING_PX: (f64, f64) = (2.0, 3.5);
+
+/// Where a spot's pull on the centroid is measured (px beyond the marker's outline):
+/// from where a sharp rim covers little of a pixel (and the outline, which ignores the
+/// lens, is still close) to the window's edge. A spot further out does not pull.
+const SPOT_ZONE_PX: (f64, f64) = (0.5, WINDOW_PX);
+
+/// Grey levels above the rim's profile by more than this many times the background
+/// noise count as a spot's light.
+const SPOT_NOISE_SIGMAS: f64 = 3.0;
+
+/// A refined marker position.
+#[derive(Debug, Clone, Copy)]
+struct CentroidFit {
+    /// Pixel position, corrected for the eccentricity (px).
+    position: Vector2<f64>,
+    /// Grey levels over the background summed over the marker, per px² of its image.
+    brightness: f64,
+    /// A bright spot touches the marker (it is then not reported).
+    spot: bool,
+}
+
+/// A marker's outline in the image: the ellipse δᵀ·Q·δ = 1 about its centre.
+#[derive(Debug, Clone, Copy)]
+struct Outline {
+    form: nalgebra::Matrix2<f64>,
+    /// Half-width and half-height of the ellipse's bounding box (px).
+    half_extent: Vector2<f64>,
+    /// Its area (px²).
+    area_px: f64,
+}
+
+impl Outline {
+    fn new(form: nalgebra::Matrix2<f64>) -> Option<Self> {
+        let det = form.determinant();
+        let inverse = form.try_inverse()?;
+        if !(det > 0.0 && form[(0, 0)] > 0.0) {
+            return None;
+        }
+        Some(Self {
+            form,
+            half_extent: Vector2::new(inverse[(0, 0)].sqrt(), inverse[(1, 1)].sqrt()),
+            area_px: std::f64::consts::PI / det.sqrt(),
+        })
+    }
+
+    /// How far offset δ from the centre lies beyond the outline along its ray (px;
+    /// negative inside).
+    fn beyond(&self, d: Vector2<f64>) -> f64 {
+        let q = &self.form;
+        let rho2 = q[(0, 0)] * d.x * d.x + 2.0 * q[(0, 1)] * d.x * d.y + q[(1, 1)] * d.y * d.y;
+        if rho2 <= 1e-18 {
+            return f64::NEG_INFINITY;
+        }
+        d.norm() * (1.0 - rho2.sqrt().recip())
+    }
+}
+
+/// The median of `values` (reordered; not empty).
+fn median_f32(values: &mut [f32]) -> f32 {
+    let mid = values.len() / 2;
+    *values.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// Whether a bright spot touches the marker centred at `centre`. In the centroid's
+/// window beyond the rim ([`SPOT_ZONE_PX`]) pixels are grouped by their distance
+/// beyond the outline in quarter-pixel bands; a clean marker's blurred rim is the same
+/// all round, so each band's median is its profile. A spot is there when a pixel
+/// stands above its band's median by [`SPOT_CORE_CONTRAST`] of the marker's contrast
+/// (and 6 σ of the background noise, from `ring`) — the core of a spot at the rim —
+/// or when what stands above the medians by 3 σ pulls the centroid by more than
+/// `max_shift_px`: that light's weight times its offset over the marker's `weight`
+/// (its summed grey levels over the background).
+fn spot_beside(
+    frame: &ImageView,
+    centre: Vector2<f64>,
+    outline: &Outline,
+    (background, weight): (f64, f64),
+    ring: &[f32],
+    max_shift_px: f64,
+) -> bool {
+    const BANDS: usize = 4;
+    let band_px = (SPOT_ZONE_PX.1 - SPOT_ZONE_PX.0) / BANDS as f64;
+    let reach = outline.half_extent + Vector2::repeat(SPOT_ZONE_PX.1 + 1.0);
+    let (x0, x1) = ((centre.x - reach.x).floor().max(0.0) as usize, (centre.x + reach.x).ceil() as usize);
+    let (y0, y1) = ((centre.y - reach.y).floor().max(0.0) as usize, (centre.y + reach.y).ceil() as usize);
+    let mut bands: [Vec<(f32, Vector2<f64>)>; BANDS] = Default::default();
+    let mut interior = Vec::new();
+    for y in y0..=y1.min(frame.height() - 1) {
+        for (i, v) in frame.row(y)[x0..=x1.min(frame.width() - 1)].iter().enumerate() {
+            let offset = Vector2::new((x0 + i) as f64, y as f64) - centre;
+            let d = outline.beyond(offset);
+            if d < -1.5 {
+                interior.push(*v);
+            } else if (SPOT_ZONE_PX.0..SPOT_ZONE_PX.1).contains(&d) {
+                let band = (((d - SPOT_ZONE_PX.0) / band_px) as usize).min(BANDS - 1);
+                bands[band].push((*v, offset));
+            }
+        }
+    }
+    let mut deviations: Vec<f32> = ring.iter().map(|v| (*v as f64 - background).abs() as f32).collect();
+    let noise = 1.4826 * median_f32(&mut deviations) as f64;
+    // The marker's contrast: its interior's median, or for a marker too small to have
+    // an interior, its mean over the outline.
+    let contrast = if interior.is_empty() {
+        weight / outline.area_px
+    } else {
+        median_f32(&mut interior) as f64 - background
+    };
+    let core = (SPOT_CORE_CONTRAST * contrast).max(2.0 * SPOT_NOISE_SIGMAS * noise);
+    let mut pull = Vector2::zeros();
+    for band in &bands {
+        if band.is_empty() {
+            continue;
+        }
+        let level = median_f32(&mut band.iter().map(|(v, _)| *v).collect::<Vec<_>>()) as f64;
+        for (v, offset) in band {
+            let excess = *v as f64 - level;
+            if excess > core {
+                return true;
+            }
+            if excess > SPOT_NOISE_SIGMAS * noise {
+                pull += excess * offset;
+            }
+        }
+    }
+    pull.norm() / weight > max_shift_px
+}
+
+/// A pixel beside a marker's rim brighter than the rim's profile there by this
+/// fraction of the marker's contrast is a spot's core: the blurred tail of a spot
+/// 2 px clear of the rim stays below it, a spot touching the rim does not.
+const SPOT_CORE_CONTRAST: f64 = 0.25;
 
 /// Σ a·b with eight independent partial sums, which the compiler vectorises.
 fn dot(a: &[f32], b: &[f32]) -> f32 {
@@ -698,6 +884,17 @@ fn rectified_patch(
 /// Centre of the image ellipse of the disc of radius r about plane point q minus the
 /// image of q, under the plane → pixel homography h (px).
 pub fn eccentricity(h: &Matrix3<f64>, q: Vector2<f64>, r: f64) -> Option<Vector2<f64>> {
+    Some(disc_image(h, q, r)?.0 - apply(h, &q))
+}
+
+/// The image of the disc of radius r about plane point q under the plane → pixel
+/// homography h: the ellipse's centre e (px) and its form Q, the outline being
+/// (p − e)ᵀ·Q·(p − e) = 1.
+fn disc_image(
+    h: &Matrix3<f64>,
+    q: Vector2<f64>,
+    r: f64,
+) -> Option<(Vector2<f64>, nalgebra::Matrix2<f64>)> {
     // Move the disc to the plane origin: pixel ~ g·(u, v, 1).
     let shift = Matrix3::new(1.0, 0.0, q.x, 0.0, 1.0, q.y, 0.0, 0.0, 1.0);
     let g = h * shift;
@@ -706,7 +903,9 @@ pub fn eccentricity(h: &Matrix3<f64>, q: Vector2<f64>, r: f64) -> Option<Vector2
     let a = c.fixed_view::<2, 2>(0, 0).into_owned();
     let b = c.fixed_view::<2, 1>(0, 2).into_owned();
     let centre = -a.try_inverse()? * b;
-    Some(centre - apply(h, &q))
+    // pᵀAp + 2bᵀp + c₃₃ = (p − e)ᵀA(p − e) − eᵀAe + c₃₃.
+    let k = (centre.transpose() * a * centre)[(0, 0)] - c[(2, 2)];
+    Some((centre, a / k))
 }
 
 /// Snaps a click (px) to the centre of the bright marker under it: the brightest pixel

@@ -1,6 +1,7 @@
 //! Track quality of one camera, accumulated frame by frame as the tracker runs: per
 //! marker (or keypoint) the fraction of frames it was found in, its mean match score
-//! (NCC) and its loss events (found in one frame, not in the next).
+//! (NCC), its loss events (found in one frame, not in the next) and the frames it was
+//! reported missing because a bright spot touched it.
 
 use std::io::Write;
 use std::path::Path;
@@ -16,6 +17,8 @@ pub struct MarkerQuality {
     pub ncc_sum: f64,
     /// Times it was found in a frame and not in the next.
     pub losses: usize,
+    /// Frames it was reported missing in because a bright spot touched it.
+    pub spotted: usize,
     /// Whether it was found in the last frame recorded.
     found_last: bool,
 }
@@ -65,6 +68,19 @@ impl TrackQuality {
         self.frames += 1;
     }
 
+    /// Adds one frame's markers reported missing because a spot touched them (call
+    /// with [`TrackQuality::record`]'s frame).
+    pub fn record_spotted(&mut self, spotted: impl IntoIterator<Item = bool>) {
+        for (m, s) in self.markers.iter_mut().zip(spotted) {
+            m.spotted += s as usize;
+        }
+    }
+
+    /// Positions reported missing because a spot touched the marker.
+    pub fn spotted(&self) -> usize {
+        self.markers.iter().map(|m| m.spotted).sum()
+    }
+
     /// Fraction of frames marker `j` was found in (0 with no frames).
     pub fn found_fraction(&self, j: usize) -> f64 {
         self.markers
@@ -96,7 +112,8 @@ impl TrackQuality {
 }
 
 /// Header of `tracking_quality.csv`.
-pub const QUALITY_HEADER: &str = "camera,marker,frames,found,found_fraction,mean_ncc,loss_events";
+pub const QUALITY_HEADER: &str =
+    "camera,marker,frames,found,found_fraction,mean_ncc,loss_events,missing_for_spot";
 
 /// Writes `tracking_quality.csv` atomically: one row per camera and marker.
 pub fn write_quality(path: &Path, cameras: &[(String, TrackQuality)]) -> std::io::Result<()> {
@@ -106,12 +123,13 @@ pub fn write_quality(path: &Path, cameras: &[(String, TrackQuality)]) -> std::io
         for (j, m) in q.markers.iter().enumerate() {
             writeln!(
                 file,
-                "{name},{j},{},{},{:.5},{:.5},{}",
+                "{name},{j},{},{},{:.5},{:.5},{},{}",
                 q.frames,
                 m.found,
                 q.found_fraction(j),
                 m.mean_ncc(),
-                m.losses
+                m.losses,
+                m.spotted
             )?;
         }
     }
@@ -138,6 +156,9 @@ mod tests {
         assert_eq!(q.overall_found_fraction(), 0.5);
         assert!((q.overall_mean_ncc() - 0.7).abs() < 1e-12);
         assert_eq!(q.losses(), 2);
+        q.record_spotted([false, true]);
+        q.record_spotted([false, true]);
+        assert_eq!((q.markers[0].spotted, q.spotted()), (0, 2));
         assert!(TrackQuality::new(3).overall_mean_ncc().is_nan());
     }
 }

@@ -252,6 +252,10 @@ fn luma(r: u8, g: u8, b: u8) -> f32 {
 }
 
 impl FrameSource for AviReader {
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        Some(Self::open(&self.path).map(|r| Box::new(r) as Box<dyn FrameSource>))
+    }
+
     fn frames(&self) -> usize {
         self.frames.len()
     }

@@ -196,6 +196,10 @@ fn read_frame_rate(file: &mut std::fs::File, path: &Path, setup: u64, end: u64) 
 }
 
 impl FrameSource for CineReader {
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        Some(Self::open(&self.path).map(|r| Box::new(r) as Box<dyn FrameSource>))
+    }
+
     fn frames(&self) -> usize {
         self.offsets.len()
     }

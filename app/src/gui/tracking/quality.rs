@@ -1,6 +1,6 @@
 //! The track-quality tables: per camera and, for the camera shown, per marker — the
-//! fraction of frames found, the mean NCC and the loss events (found in one frame,
-//! not in the next); and for keypoints the lost fraction and mean NCC per point.
+//! fraction of frames found, the mean NCC, the loss events (found in one frame,
+//! not in the next) and the frames left out because a bright spot touched a marker; and for keypoints the lost fraction and mean NCC per point.
 
 use egui::{RichText, Ui};
 use oscilens_core::pipeline::session::CameraPoints;
@@ -19,6 +19,7 @@ pub fn camera_table(ui: &mut Ui, quality: &[(String, TrackQuality)]) {
             ui.label("found");
             ui.label("mean NCC");
             ui.label("losses");
+            ui.label("spot");
             ui.end_row();
             for (name, q) in quality {
                 let warn = q.overall_found_fraction() < WARN_FOUND || q.losses() > 0;
@@ -26,6 +27,8 @@ pub fn camera_table(ui: &mut Ui, quality: &[(String, TrackQuality)]) {
                 ui.label(format!("{:.1} %", 100.0 * q.overall_found_fraction()));
                 ui.label(format!("{:.3}", q.overall_mean_ncc()));
                 ui.label(format!("{}", q.losses()));
+                ui.label(format!("{}", q.spotted()))
+                    .on_hover_text("positions left out: a bright spot touched the marker");
                 ui.end_row();
             }
         });
@@ -48,6 +51,7 @@ pub fn marker_table(ui: &mut Ui, quality: &[(String, TrackQuality)], shown: &str
                     ui.label("found");
                     ui.label("mean NCC");
                     ui.label("losses");
+                    ui.label("spot");
                     ui.end_row();
                     for (j, m) in q.markers.iter().enumerate() {
                         let warn = q.found_fraction(j) < WARN_FOUND || m.losses > 0;
@@ -55,6 +59,7 @@ pub fn marker_table(ui: &mut Ui, quality: &[(String, TrackQuality)], shown: &str
                         ui.label(format!("{:.1} %", 100.0 * q.found_fraction(j)));
                         ui.label(format!("{:.3}", m.mean_ncc()));
                         ui.label(format!("{}", m.losses));
+                        ui.label(format!("{}", m.spotted));
                         ui.end_row();
                     }
                 });
