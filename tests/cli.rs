@@ -1096,9 +1096,15 @@ fn the_help_lists_every_kind_of_recording_that_is_read() {
     ] {
         let out = succeeds(args);
         // clap wraps long help at the terminal's width: compare without line breaks.
-        let text: String = String::from_utf8_lossy(&out.stdout).split_whitespace().collect::<Vec<_>>().join(" ");
+        let text: String = String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ");
         for (_, _, words) in RECORDING_KINDS {
-            assert!(text.contains(words), "{args:?} does not list {words:?}:\n{text}");
+            assert!(
+                text.contains(words),
+                "{args:?} does not list {words:?}:\n{text}"
+            );
         }
         assert!(text.contains("PNG, TIFF, JPEG, BMP"), "{args:?}: {text}");
     }

@@ -364,7 +364,12 @@ fn corner_clicks_on_one_line_fail_the_job_with_the_reason() {
     let SessionInput::Frames { cameras, .. } = &mut session.input else {
         panic!("frames session");
     };
-    cameras[0].corners_px = [[100.0, 100.0], [200.0, 200.0], [300.0, 300.0], [400.0, 400.0]];
+    cameras[0].corners_px = [
+        [100.0, 100.0],
+        [200.0, 200.0],
+        [300.0, 300.0],
+        [400.0, 400.0],
+    ];
     session.write(&path).unwrap();
     let mut harness = harness();
     let ctx = harness.ctx.clone();
@@ -397,7 +402,9 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     let log = &harness.state().log;
     assert!(
         !log.iter().any(|l| l.error)
-            && log.iter().any(|l| l.text.starts_with("cam1: no corner clicks yet")),
+            && log
+                .iter()
+                .any(|l| l.text.starts_with("cam1: no corner clicks yet")),
         "{log:?}"
     );
     harness.get_by_label("Tracking").click();
@@ -492,8 +499,16 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         assert_eq!(missing, q.spotted(), "{name}");
         assert!(q.overall_found_fraction() > 0.97, "{name}");
     }
-    let complete = quality.iter().filter(|(_, q)| q.overall_found_fraction() == 1.0).count()
-        + quality[0].1.markers.iter().filter(|m| m.found == quality[0].1.frames).count();
+    let complete = quality
+        .iter()
+        .filter(|(_, q)| q.overall_found_fraction() == 1.0)
+        .count()
+        + quality[0]
+            .1
+            .markers
+            .iter()
+            .filter(|m| m.found == quality[0].1.frames)
+            .count();
     assert!(harness.query_all_by_label("100.0 %").count() >= complete);
     harness.remove_cursor();
     harness.run_steps(2);

@@ -79,3 +79,24 @@ fn aedat4_20m_dv_processing(bencher: divan::Bencher) {
     }
     bench_file(bencher, &path);
 }
+
+/// The path of `oscilens events info`: open, then the summary of every event.
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn info_20m_dv_processing(bencher: divan::Bencher) {
+    let path = big_aedat4();
+    if !path.is_file() {
+        eprintln!(
+            "{} absent: run scripts/events_bench.py first",
+            path.display()
+        );
+        return;
+    }
+    let summary = |path: &Path| {
+        let mut source = events::open(path).expect("event file");
+        events::info(source.as_mut()).expect("decodes").events
+    };
+    let n = summary(&path);
+    bencher
+        .counter(ItemsCount::new(n))
+        .bench_local(|| summary(&path));
+}

@@ -132,7 +132,9 @@ fn the_dvxplorer_aedat4_sample_reads_as_documented_with_every_stream() {
         }
     );
     assert!(events.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+    // The summary (made from the packets' bytes, without events) counts the same.
     let s = info(open(&path).unwrap().as_mut()).unwrap();
+    assert_eq!((s.events, s.on, s.off), (111_954, 55_023, 111_954 - 55_023));
     assert_eq!(
         (s.t_first_us, s.t_last_us),
         (Some(1_605_537_493_718_345), Some(1_605_537_494_308_262))

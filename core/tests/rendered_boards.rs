@@ -278,16 +278,25 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
                 intrinsics: right_camera,
                 pose: pr,
             };
-            [(-40.0, -40.0), (w + 15.0, -40.0), (w + 15.0, h + 15.0), (-40.0, h + 15.0)]
-                .iter()
-                .all(|&(x, y)| {
-                    cam.project(&nalgebra::Vector3::new(x, y, 0.0))
-                        .is_ok_and(|q| q.x > 10.0 && q.y > 10.0 && q.x < 629.0 && q.y < 469.0)
-                })
+            [
+                (-40.0, -40.0),
+                (w + 15.0, -40.0),
+                (w + 15.0, h + 15.0),
+                (-40.0, h + 15.0),
+            ]
+            .iter()
+            .all(|&(x, y)| {
+                cam.project(&nalgebra::Vector3::new(x, y, 0.0))
+                    .is_ok_and(|q| q.x > 10.0 && q.y > 10.0 && q.x < 629.0 && q.y < 469.0)
+            })
         })
         .take(views)
         .collect();
-    assert_eq!(poses.len(), views, "seed {seed}: too few poses seen by both");
+    assert_eq!(
+        poses.len(),
+        views,
+        "seed {seed}: too few poses seen by both"
+    );
     let detect = |r: &BoardRenderer, pose: &Pose, s: u64| {
         detect_chessboard(
             &r.render(pose, s).view(),
@@ -318,8 +327,20 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
             .collect()
     };
     let o = CalibrationOptions::default();
-    let cl = calibrate(&board.points_mm(), &as_views(|p| &p.left_px), (640, 480), &o).ok()?;
-    let cr = calibrate(&board.points_mm(), &as_views(|p| &p.right_px), (640, 480), &o).ok()?;
+    let cl = calibrate(
+        &board.points_mm(),
+        &as_views(|p| &p.left_px),
+        (640, 480),
+        &o,
+    )
+    .ok()?;
+    let cr = calibrate(
+        &board.points_mm(),
+        &as_views(|p| &p.right_px),
+        (640, 480),
+        &o,
+    )
+    .ok()?;
     Some(StereoSet {
         pairs,
         left: cl,
@@ -396,12 +417,33 @@ fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
         stereo.baseline_mm.1,
         100.0 * error
     );
-    assert_eq!(stereo.relabelled, turned, "the pairs labelled in opposite orders");
+    assert_eq!(
+        stereo.relabelled, turned,
+        "the pairs labelled in opposite orders"
+    );
     assert!(stereo.left_out.is_empty(), "{:?}", stereo.left_out);
-    assert!(error.abs() <= 0.001, "baseline error {:.4} %", 100.0 * error);
+    assert!(
+        error.abs() <= 0.001,
+        "baseline error {:.4} %",
+        100.0 * error
+    );
     assert!(stereo.rms_px < 2.0 * stereo.own_rms_px.0.max(stereo.own_rms_px.1));
-    assert!(Board { size: symmetric.size, square_mm: 20.0 }.symmetry_warning().is_some());
-    assert!(Board { size: target().size, square_mm: 25.0 }.symmetry_warning().is_none());
+    assert!(
+        Board {
+            size: symmetric.size,
+            square_mm: 20.0
+        }
+        .symmetry_warning()
+        .is_some()
+    );
+    assert!(
+        Board {
+            size: target().size,
+            square_mm: 25.0
+        }
+        .symmetry_warning()
+        .is_none()
+    );
 }
 
 /// Two images that were not taken together (the right image of one pair swapped with
@@ -419,8 +461,14 @@ fn pairs_not_taken_together_are_left_out_or_refused() {
     let mut swapped = set.pairs.clone();
     let (a, b) = (swapped[2].right_px.clone(), swapped[5].right_px.clone());
     (swapped[2].right_px, swapped[5].right_px) = (b, a);
-    let stereo = calibrate_stereo(&board, &swapped, intrinsics, (640, 480), &StereoOptions::default())
-        .unwrap();
+    let stereo = calibrate_stereo(
+        &board,
+        &swapped,
+        intrinsics,
+        (640, 480),
+        &StereoOptions::default(),
+    )
+    .unwrap();
     let out: Vec<usize> = stereo.left_out.iter().map(|l| l.pair).collect();
     println!("swapped pairs 2 and 5: left out {:?}", stereo.left_out);
     assert_eq!(out, vec![2, 5]);
@@ -431,7 +479,13 @@ fn pairs_not_taken_together_are_left_out_or_refused() {
     for (i, p) in shifted.iter_mut().enumerate() {
         p.right_px = set.pairs[(i + 1) % set.pairs.len()].right_px.clone();
     }
-    let refused = calibrate_stereo(&board, &shifted, intrinsics, (640, 480), &StereoOptions::default());
+    let refused = calibrate_stereo(
+        &board,
+        &shifted,
+        intrinsics,
+        (640, 480),
+        &StereoOptions::default(),
+    );
     let message = refused.err().expect("refused").to_string();
     println!("{message}");
     assert!(message.contains("do not agree"), "{message}");

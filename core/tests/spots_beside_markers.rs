@@ -6,9 +6,9 @@
 //! reported missing instead.
 
 use nalgebra::{Matrix3, Vector2, Vector3};
+use oscilens_core::imgproc::GrayImage;
 use oscilens_core::rig::Grid;
 use oscilens_core::track::grid::{GridTracker, GridTrackerOptions, Rejection, corner_markers};
-use oscilens_core::imgproc::GrayImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -39,7 +39,13 @@ fn grid() -> Grid {
         rows: ROWS,
         cols: COLS,
         nominal_mm: (0..ROWS * COLS)
-            .map(|j| [(j % COLS) as f64 * SPACING_MM, (j / COLS) as f64 * SPACING_MM, 0.0])
+            .map(|j| {
+                [
+                    (j % COLS) as f64 * SPACING_MM,
+                    (j / COLS) as f64 * SPACING_MM,
+                    0.0,
+                ]
+            })
             .collect(),
         marker_diameter_mm: Some(DIAMETER_MM),
     }
@@ -65,48 +71,34 @@ fn render(centres: &[Vector2<f64>], spots: &[Spot], seed: u64) -> GrayImage {
     let (w, ht) = SIZE;
     let r2 = (DIAMETER_MM / 2.0).powi(2);
     let mut value = vec![BACKGROUND; w * ht];
-    // Each marker over the pixels of its bounding box.
-    for c in centres {
-        let p = apply(&h, *c);
-        let (x0, x1) = ((p.x - 10.0) as usize, (p.x + 10.0) as usize);
-        let (y0, y1) = ((p.y - 10.0) as usize, (p.y + 10.0) as usize);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let mut inside = 0;
-                for b in 0..8 {
-                    for a in 0..8 {
-                        let s = Vector2::new(
-                            x as f64 - 0.5 + (a as f64 + 0.5) / 8.0,
-                            y as f64 - 0.5 + (b as f64 + 0.5) / 8.0,
-                        );
-                        inside += ((apply(&hi, s) - c).norm_squared() <= r2) as usize;
-                    }
+    // A shape of grey level `level` over the pixels of a box, as the brighter of it
+    // and what is there.
+    let mut paint =
+        |centre: Vector2<f64>, reach: f64, level: f64, inside: &dyn Fn(Vector2<f64>) -> bool| {
+            let (x0, x1) = (
+                (centre.x - reach).floor() as usize,
+                (centre.x + reach).ceil() as usize,
+            );
+            let (y0, y1) = (
+                (centre.y - reach).floor() as usize,
+                (centre.y + reach).ceil() as usize,
+            );
+            for y in y0..=y1.min(ht - 1) {
+                for x in x0..=x1.min(w - 1) {
+                    let v = BACKGROUND + (level - BACKGROUND) * coverage(x, y, inside);
+                    value[y * w + x] = value[y * w + x].max(v);
                 }
-                let v = BACKGROUND + (MARKER - BACKGROUND) * inside as f64 / 64.0;
-                value[y * w + x] = value[y * w + x].max(v);
             }
-        }
+        };
+    for c in centres {
+        paint(apply(&h, *c), 10.0, MARKER, &|q| {
+            (apply(&hi, q) - c).norm_squared() <= r2
+        });
     }
     for s in spots {
-        let reach = s.radius + 1.0;
-        let (x0, x1) = ((s.centre.x - reach).floor() as usize, (s.centre.x + reach).ceil() as usize);
-        let (y0, y1) = ((s.centre.y - reach).floor() as usize, (s.centre.y + reach).ceil() as usize);
-        for y in y0..=y1.min(ht - 1) {
-            for x in x0..=x1.min(w - 1) {
-                let mut inside = 0;
-                for b in 0..8 {
-                    for a in 0..8 {
-                        let q = Vector2::new(
-                            x as f64 - 0.5 + (a as f64 + 0.5) / 8.0,
-                            y as f64 - 0.5 + (b as f64 + 0.5) / 8.0,
-                        );
-                        inside += ((q - s.centre).norm() <= s.radius) as usize;
-                    }
-                }
-                let v = BACKGROUND + (s.level - BACKGROUND) * inside as f64 / 64.0;
-                value[y * w + x] = value[y * w + x].max(v);
-            }
-        }
+        paint(s.centre, s.radius + 1.0, s.level, &|q| {
+            (q - s.centre).norm() <= s.radius
+        });
     }
     // Separable Gaussian blur, then noise.
     let radius = (3.0 * BLUR_PX).ceil() as i64;
@@ -137,8 +129,25 @@ fn render(centres: &[Vector2<f64>], spots: &[Spot], seed: u64) -> GrayImage {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let noise = Normal::new(0.0, NOISE).unwrap();
     GrayImage::from_fn(w, ht, |x, y| {
-        (blurred[y * w + x] + noise.sample(&mut rng)).clamp(0.0, 255.0).round() as f32
+        (blurred[y * w + x] + noise.sample(&mut rng))
+            .clamp(0.0, 255.0)
+            .round() as f32
     })
+}
+
+/// The fraction of pixel (x, y) that `inside` covers, by 8 × 8 subsamples.
+fn coverage(x: usize, y: usize, inside: &dyn Fn(Vector2<f64>) -> bool) -> f64 {
+    let mut count = 0;
+    for b in 0..8 {
+        for a in 0..8 {
+            let q = Vector2::new(
+                x as f64 - 0.5 + (a as f64 + 0.5) / 8.0,
+                y as f64 - 0.5 + (b as f64 + 0.5) / 8.0,
+            );
+            count += inside(q) as usize;
+        }
+    }
+    count as f64 / 64.0
 }
 
 /// The marker's image radius along the direction `angle` from the image of its centre
@@ -181,7 +190,11 @@ struct Outcome {
 
 fn run(options: GridTrackerOptions) -> Outcome {
     let grid = grid();
-    let nominal: Vec<Vector2<f64>> = grid.nominal_mm.iter().map(|p| Vector2::new(p[0], p[1])).collect();
+    let nominal: Vec<Vector2<f64>> = grid
+        .nominal_mm
+        .iter()
+        .map(|p| Vector2::new(p[0], p[1]))
+        .collect();
     let h = homography();
     let frames = 1 + DISTANCES_PX.len() * RADII_PX.len() * ANGLES / 4;
     // The grid moves on its plane by up to 0.3 mm (≈ 1.2 px).
@@ -189,7 +202,8 @@ fn run(options: GridTrackerOptions) -> Outcome {
         let t = f as f64;
         Vector2::new(0.3 * (t * 0.7).sin(), 0.2 * (t * 0.45).cos())
     };
-    let corners = corner_markers(&grid).map(|j| apply(&h, nominal[j] + offset(0)) + Vector2::new(0.3, -0.2));
+    let corners =
+        corner_markers(&grid).map(|j| apply(&h, nominal[j] + offset(0)) + Vector2::new(0.3, -0.2));
     let mut tracker = GridTracker::new(&grid, corners, options).unwrap();
     let mut tallies = [Tally::default(); DISTANCES_PX.len()];
     let (mut clean_sq, mut clean_found, mut clean_missing) = (0.0, 0, 0);
@@ -211,7 +225,8 @@ fn run(options: GridTrackerOptions) -> Outcome {
             let d = k % DISTANCES_PX.len();
             let radius = RADII_PX[(k / DISTANCES_PX.len()) % RADII_PX.len()];
             let angle = std::f64::consts::TAU
-                * (((k / (DISTANCES_PX.len() * RADII_PX.len())) % ANGLES) as f64 + 0.13 * (j % 3) as f64)
+                * (((k / (DISTANCES_PX.len() * RADII_PX.len())) % ANGLES) as f64
+                    + 0.13 * (j % 3) as f64)
                 / ANGLES as f64;
             let rim = rim_px(centres[j], angle);
             let along = rim + DISTANCES_PX[d] + radius;
@@ -278,14 +293,33 @@ fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundr
             t.reported, t.worst_px, t.missing
         );
     }
-    println!("reported missing for a spot: {}; worst reported {:.4} px ({})", o.spot_rejections, o.worst.0, o.worst.1);
-    assert!(o.worst.0 <= MAX_ERROR_PX, "{:.4} px off: {}", o.worst.0, o.worst.1);
+    println!(
+        "reported missing for a spot: {}; worst reported {:.4} px ({})",
+        o.spot_rejections, o.worst.0, o.worst.1
+    );
+    assert!(
+        o.worst.0 <= MAX_ERROR_PX,
+        "{:.4} px off: {}",
+        o.worst.0,
+        o.worst.1
+    );
     assert!(o.clean_rms_px < 0.02, "clean RMS {:.4} px", o.clean_rms_px);
-    assert!(o.clean_missing * 20 <= o.clean_found, "{} clean markers missing of {}", o.clean_missing, o.clean_found);
+    assert!(
+        o.clean_missing * 20 <= o.clean_found,
+        "{} clean markers missing of {}",
+        o.clean_missing,
+        o.clean_found
+    );
     // A spot 4 or 8 px out touches nothing the centroid uses: those markers are found.
     for d in [3, 4] {
         let t = o.tallies[d];
-        assert!(t.missing * 10 <= t.reported, "{} px: {} missing, {} found", DISTANCES_PX[d], t.missing, t.reported);
+        assert!(
+            t.missing * 10 <= t.reported,
+            "{} px: {} missing, {} found",
+            DISTANCES_PX[d],
+            t.missing,
+            t.reported
+        );
     }
     assert!(o.spot_rejections > 0);
     // Without the spot check the same frames give positions far off: the test sees
@@ -294,6 +328,9 @@ fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundr
         max_spot_shift_px: f64::INFINITY,
         ..GridTrackerOptions::default()
     });
-    println!("without the spot check: worst {:.4} px ({})", unchecked.worst.0, unchecked.worst.1);
+    println!(
+        "without the spot check: worst {:.4} px ({})",
+        unchecked.worst.0, unchecked.worst.1
+    );
     assert!(unchecked.worst.0 > 0.1, "{:.4} px", unchecked.worst.0);
 }

@@ -52,13 +52,15 @@ impl Progress for StderrProgress {
         let Ok(mut stages) = self.stages.lock() else {
             return;
         };
-        let bar = stages.entry(stage.to_string()).or_insert_with(|| match &self.bars {
-            Some(bars) => Some(Self::bar(bars, stage)),
-            None => {
-                let _ = writeln!(std::io::stderr(), "… {stage}");
-                None
-            }
-        });
+        let bar = stages
+            .entry(stage.to_string())
+            .or_insert_with(|| match &self.bars {
+                Some(bars) => Some(Self::bar(bars, stage)),
+                None => {
+                    let _ = writeln!(std::io::stderr(), "… {stage}");
+                    None
+                }
+            });
         if let Some(bar) = bar {
             bar.set_position((fraction.clamp(0.0, 1.0) * STEPS as f64).round() as u64);
             if fraction >= 1.0 {

@@ -791,7 +791,14 @@ mod tests {
 
     #[test]
     fn a_board_has_the_labellings_its_colours_allow() {
-        for (cols, rows, count) in [(9, 6, 1), (12, 8, 2), (9, 7, 2), (7, 7, 2), (8, 8, 4), (2, 3, 1)] {
+        for (cols, rows, count) in [
+            (9, 6, 1),
+            (12, 8, 2),
+            (9, 7, 2),
+            (7, 7, 2),
+            (8, 8, 4),
+            (2, 3, 1),
+        ] {
             let size = BoardSize { cols, rows };
             let labellings = size.labellings();
             assert_eq!(labellings.len(), count, "{cols}×{rows}");

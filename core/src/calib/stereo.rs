@@ -345,7 +345,10 @@ fn consistent_labellings(poses: &[PairPoses]) -> Vec<(usize, f64)> {
             }
             let key = (support, g == 0, -spread);
             let better = best.as_ref().is_none_or(|(k, _)| {
-                (key.0, key.1).cmp(&(k.0, k.1)).then(key.2.total_cmp(&k.2)).is_gt()
+                (key.0, key.1)
+                    .cmp(&(k.0, k.1))
+                    .then(key.2.total_cmp(&k.2))
+                    .is_gt()
             });
             if better {
                 best = Some((key, rel.rotation));
@@ -386,7 +389,10 @@ pub fn calibrate_stereo(
             }
         }
     }
-    let board3: Vec<Vector3<f64>> = board_mm.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect();
+    let board3: Vec<Vector3<f64>> = board_mm
+        .iter()
+        .map(|p| Vector3::new(p.x, p.y, 0.0))
+        .collect();
     let labellings = board.size.labellings();
     let mut poses = Vec::with_capacity(pairs.len());
     for pair in pairs {
@@ -446,7 +452,9 @@ pub fn calibrate_stereo(
             .iter()
             .map(|&i| (poses[i].left, poses[i].relative[chosen[i].0].0))
             .collect();
-        let mut result = fit(&board3, &left, &right, &start, intrinsics, image_size, options)?;
+        let mut result = fit(
+            &board3, &left, &right, &start, intrinsics, image_size, options,
+        )?;
         // Each camera's own RMS on these images: what the pair can reach.
         let own: Vec<(f64, f64)> = used
             .iter()
@@ -459,7 +467,12 @@ pub fn calibrate_stereo(
             .enumerate()
             .map(|(k, (rms, (l, r)))| {
                 let own_pair = ((l * l + r * r) / 2.0).sqrt();
-                (k, *rms, own_pair, rms - (RMS_FACTOR * own_pair + RMS_MARGIN_PX))
+                (
+                    k,
+                    *rms,
+                    own_pair,
+                    rms - (RMS_FACTOR * own_pair + RMS_MARGIN_PX),
+                )
             })
             .max_by(|a, b| a.3.total_cmp(&b.3));
         if let Some((k, rms, own_pair, excess)) = worst

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::flatbuf::{self, Table};
-use super::{Event, EventError, EventSource, StreamSummary};
+use super::{ChunkSummary, Event, EventError, EventSource, InfoAccumulator, StreamSummary};
 
 /// The first line of every AEDAT 4.0 file.
 const MAGIC: &[u8; 14] = b"#!AER-DAT4.0\r\n";
@@ -327,6 +327,26 @@ impl Aedat4Reader {
         }
     }
 
+    /// The batch's packets of the selected event stream: (index in the batch, file
+    /// offset, offset of its event vector, events); the other packets only count
+    /// towards their stream's summary.
+    fn event_packets(&mut self) -> Result<Vec<(usize, u64, usize, usize)>, EventError> {
+        let mut wanted = Vec::new();
+        for i in 0..self.spans.len() {
+            let (id, at, _) = self.spans[i].clone();
+            let (buf, len) = &self.plain[i];
+            let buf = &buf[..*len];
+            if Some(id) == self.event_stream && buf.get(8..12) == Some(b"EVTS") {
+                let (first, n) = event_vector(buf).map_err(|w| self.format(at, w))?;
+                wanted.push((i, at, first, n));
+            } else {
+                let packet = decode_packet(buf).map_err(|what| self.format(at, what))?;
+                self.summarise(id, packet.elements(), packet.time_range());
+            }
+        }
+        Ok(wanted)
+    }
+
     /// Reads the packets of the next batch (up to [`BATCH_BYTES`] compressed) and
     /// decompresses them on all cores into `plain`; false at the end of the packets.
     fn read_batch(&mut self) -> Result<bool, EventError> {
@@ -412,23 +432,9 @@ impl EventSource for Aedat4Reader {
         if !self.read_batch()? {
             return Ok(false);
         }
-        // The selected stream's events are decoded in parallel straight into `out`;
-        // the other packets only count towards their stream's summary.
-        let mut wanted = Vec::new();
-        let mut total = 0;
-        for i in 0..self.spans.len() {
-            let (id, at, _) = self.spans[i].clone();
-            let (buf, len) = &self.plain[i];
-            let buf = &buf[..*len];
-            if Some(id) == self.event_stream && buf.get(8..12) == Some(b"EVTS") {
-                let (first, n) = event_vector(buf).map_err(|w| self.format(at, w))?;
-                wanted.push((i, at, first, n));
-                total += n;
-            } else {
-                let packet = decode_packet(buf).map_err(|what| self.format(at, what))?;
-                self.summarise(id, packet.elements(), packet.time_range());
-            }
-        }
+        // The selected stream's events are decoded in parallel straight into `out`.
+        let wanted = self.event_packets()?;
+        let total = wanted.iter().map(|w| w.3).sum();
         // Every slot of the reserved tail is written before the length covers it.
         let old = out.len();
         out.reserve(total);
@@ -454,6 +460,42 @@ impl EventSource for Aedat4Reader {
         for (d, &(_, _, _, n)) in decoded.into_iter().zip(&wanted) {
             let range = d.map_err(|(at, what)| self.format(at, what))?;
             self.summarise(id, n as u64, range);
+        }
+        Ok(true)
+    }
+
+    fn summarise_next(
+        &mut self,
+        summary: &mut InfoAccumulator,
+        scratch: &mut Vec<Event>,
+    ) -> Result<bool, EventError> {
+        if !self.queue.is_empty() {
+            scratch.clear();
+            let more = self.next_chunk(scratch)?;
+            summary.add(scratch);
+            return Ok(more);
+        }
+        if !self.read_batch()? {
+            return Ok(false);
+        }
+        // Each packet summarised on its own core straight from its bytes, then counted
+        // in in file order: no events are made.
+        let wanted = self.event_packets()?;
+        let plain = &self.plain;
+        let parts: Vec<Result<Option<ChunkSummary>, (u64, String)>> = wanted
+            .par_iter()
+            .map(|&(i, at, first, n)| {
+                let body = &plain[i].0[4..plain[i].1];
+                summarise_events(&body[first..first + 16 * n]).map_err(|w| (at, w))
+            })
+            .collect();
+        let id = self.event_stream.unwrap_or_default();
+        for (part, &(_, _, _, n)) in parts.into_iter().zip(&wanted) {
+            let part = part.map_err(|(at, what)| self.format(at, what))?;
+            self.summarise(id, n as u64, part.map(|p| p.t_range_us));
+            if let Some(part) = part {
+                summary.add_part(&part);
+            }
         }
         Ok(true)
     }
@@ -538,6 +580,25 @@ fn decode_events(
         return Err("non-negative event coordinates".to_string());
     }
     Ok((!into.is_empty()).then_some((lo, hi)))
+}
+
+/// The summary of 16-byte event structs, as [`decode_events`] would read them.
+fn summarise_events(bytes: &[u8]) -> Result<Option<ChunkSummary>, String> {
+    let (events, _) = bytes.as_chunks::<16>();
+    let part = ChunkSummary::of_fields(events.len(), |i| {
+        let e = &events[i];
+        (
+            i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]),
+            u16::from_le_bytes([e[8], e[9]]),
+            u16::from_le_bytes([e[10], e[11]]),
+            e[12] != 0,
+        )
+    });
+    // A negative i16 coordinate reads as 32768 or more.
+    if part.is_some_and(|p| p.x.1 >= 0x8000 || p.y.1 >= 0x8000) {
+        return Err("non-negative event coordinates".to_string());
+    }
+    Ok(part)
 }
 
 /// Decodes a decompressed packet by its FlatBuffer identifier.

@@ -82,6 +82,20 @@ pub trait EventSource: Send {
     }
     /// The part of the file read so far, in [0, 1], for progress bars.
     fn fraction_read(&self) -> f64;
+    /// Adds the next chunk's events to `summary`; false at the end of the recording.
+    /// The default reads them with [`EventSource::next_chunk`] into `scratch`; a reader
+    /// that can summarise its packets without making [`Event`]s of them overrides it
+    /// (what `oscilens events info` waits for).
+    fn summarise_next(
+        &mut self,
+        summary: &mut InfoAccumulator,
+        scratch: &mut Vec<Event>,
+    ) -> Result<bool, EventError> {
+        scratch.clear();
+        let more = self.next_chunk(scratch)?;
+        summary.add(scratch);
+        Ok(more)
+    }
 }
 
 /// One stream of a multi-stream recording, as far as it has been read.
@@ -250,29 +264,23 @@ impl InfoAccumulator {
 
     /// Counts a chunk in.
     pub fn add(&mut self, chunk: &[Event]) {
-        let (Some(first), Some(last)) = (chunk.first(), chunk.last()) else {
-            return;
-        };
-        // Branch-free passes over the chunk, which the compiler vectorises: this runs
-        // once per event of a whole recording.
-        let on = chunk.iter().map(|e| e.on as u64).sum::<u64>();
-        let (mut x_min, mut x_max, mut y_min, mut y_max) = (u16::MAX, 0, u16::MAX, 0);
-        for e in chunk {
-            x_min = x_min.min(e.x);
-            x_max = x_max.max(e.x);
-            y_min = y_min.min(e.y);
-            y_max = y_max.max(e.y);
+        if let Some(part) = ChunkSummary::of(chunk) {
+            self.add_part(&part);
         }
+    }
+
+    /// Counts in the summary of the events that follow those counted so far.
+    pub fn add_part(&mut self, part: &ChunkSummary) {
         let s = &mut self.info;
-        s.events += chunk.len() as u64;
-        s.on += on;
-        s.off += chunk.len() as u64 - on;
-        s.t_first_us.get_or_insert(first.t_us);
-        s.t_last_us = Some(last.t_us);
-        s.x_min = Some(s.x_min.map_or(x_min, |v| v.min(x_min)));
-        s.x_max = Some(s.x_max.map_or(x_max, |v| v.max(x_max)));
-        s.y_min = Some(s.y_min.map_or(y_min, |v| v.min(y_min)));
-        s.y_max = Some(s.y_max.map_or(y_max, |v| v.max(y_max)));
+        s.events += part.events;
+        s.on += part.on;
+        s.off += part.events - part.on;
+        s.t_first_us.get_or_insert(part.t_first_us);
+        s.t_last_us = Some(part.t_last_us);
+        s.x_min = Some(s.x_min.map_or(part.x.0, |v| v.min(part.x.0)));
+        s.x_max = Some(s.x_max.map_or(part.x.1, |v| v.max(part.x.1)));
+        s.y_min = Some(s.y_min.map_or(part.y.0, |v| v.min(part.y.0)));
+        s.y_max = Some(s.y_max.map_or(part.y.1, |v| v.max(part.y.1)));
     }
 
     /// The summary, with the file's streams.
@@ -282,16 +290,73 @@ impl InfoAccumulator {
     }
 }
 
+/// The summary of a run of consecutive events, to be counted into an
+/// [`InfoAccumulator`] in file order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkSummary {
+    /// Events.
+    pub events: u64,
+    /// ON events.
+    pub on: u64,
+    /// Time of the first and of the last (µs).
+    pub t_first_us: i64,
+    /// See `t_first_us`.
+    pub t_last_us: i64,
+    /// Smallest and largest earliest and latest time (µs), for stream summaries.
+    pub t_range_us: (i64, i64),
+    /// Smallest and largest column.
+    pub x: (u16, u16),
+    /// Smallest and largest row.
+    pub y: (u16, u16),
+}
+
+impl ChunkSummary {
+    /// The summary of `n` events whose fields `at(i)` gives as (t µs, x, y, ON); None
+    /// for none. One pass of plain scalar minima and maxima, which the compiler keeps
+    /// in registers: this runs once per event of a recording.
+    #[inline]
+    pub fn of_fields(n: usize, at: impl Fn(usize) -> (i64, u16, u16, bool)) -> Option<Self> {
+        if n == 0 {
+            return None;
+        }
+        let (t_first_us, ..) = at(0);
+        let (t_last_us, ..) = at(n - 1);
+        let (mut on, mut t_lo, mut t_hi) = (0u64, i64::MAX, i64::MIN);
+        let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (u16::MAX, 0u16, u16::MAX, 0u16);
+        for i in 0..n {
+            let (t, x, y, is_on) = at(i);
+            on += is_on as u64;
+            t_lo = t_lo.min(t);
+            t_hi = t_hi.max(t);
+            x_lo = x_lo.min(x);
+            x_hi = x_hi.max(x);
+            y_lo = y_lo.min(y);
+            y_hi = y_hi.max(y);
+        }
+        Some(Self {
+            events: n as u64,
+            on,
+            t_first_us,
+            t_last_us,
+            t_range_us: (t_lo, t_hi),
+            x: (x_lo, x_hi),
+            y: (y_lo, y_hi),
+        })
+    }
+
+    /// The summary of decoded events.
+    pub fn of(events: &[Event]) -> Option<Self> {
+        Self::of_fields(events.len(), |i| {
+            let e = &events[i];
+            (e.t_us, e.x, e.y, e.on)
+        })
+    }
+}
+
 /// Streams a whole recording into its summary.
 pub fn info(source: &mut dyn EventSource) -> Result<EventInfo, EventError> {
     let mut summary = InfoAccumulator::new(source.geometry());
-    let mut chunk = Vec::new();
-    loop {
-        chunk.clear();
-        let more = source.next_chunk(&mut chunk)?;
-        summary.add(&chunk);
-        if !more {
-            return Ok(summary.finish(source.streams()));
-        }
-    }
+    let mut scratch = Vec::new();
+    while source.summarise_next(&mut summary, &mut scratch)? {}
+    Ok(summary.finish(source.streams()))
 }

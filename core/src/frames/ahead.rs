@@ -166,25 +166,41 @@ mod tests {
     #[test]
     fn frames_read_ahead_come_in_order_and_an_error_stops_them() {
         for readers in [1, 2, 3, 5] {
-            let mut source = Counting { frames: 23, bad: None };
+            let mut source = Counting {
+                frames: 23,
+                bad: None,
+            };
             let mut seen = Vec::new();
             for_each_frame::<FrameError>(&mut source, 3..23, readers, |k, img| {
                 seen.push((k, img.get(0, 0) as usize));
                 Ok(())
             })
             .unwrap();
-            assert_eq!(seen, (3..23).map(|k| (k, k)).collect::<Vec<_>>(), "{readers} readers");
+            assert_eq!(
+                seen,
+                (3..23).map(|k| (k, k)).collect::<Vec<_>>(),
+                "{readers} readers"
+            );
         }
-        let mut bad = Counting { frames: 40, bad: Some(17) };
+        let mut bad = Counting {
+            frames: 40,
+            bad: Some(17),
+        };
         let mut last = 0;
         let e = for_each_frame::<FrameError>(&mut bad, 0..40, 2, |k, _| {
             last = k;
             Ok(())
         });
-        assert!(matches!(e, Err(FrameError::Index { index: 17, .. })), "{e:?}");
+        assert!(
+            matches!(e, Err(FrameError::Index { index: 17, .. })),
+            "{e:?}"
+        );
         assert_eq!(last, 16);
         // Stopping early (the consumer's error) ends the readers.
-        let mut long = Counting { frames: 100_000, bad: None };
+        let mut long = Counting {
+            frames: 100_000,
+            bad: None,
+        };
         let stop = for_each_frame::<FrameError>(&mut long, 0..100_000, 2, |k, _| {
             if k == 10 {
                 Err(FrameError::ReaderStopped { index: k })

@@ -22,7 +22,10 @@ pub enum FrameError {
         source: std::io::Error,
     },
     /// No frame files in the folder.
-    #[error("{path}: no image frames found; the recordings read are {}", readable_recordings())]
+    #[error(
+        "{path}: no image frames found; the recordings read are {}",
+        readable_recordings()
+    )]
     Empty {
         /// The folder.
         path: PathBuf,
@@ -212,7 +215,11 @@ pub const RECORDING_KINDS: [(RecordingKind, &[&str], &str); 5] = [
         &["avi"],
         ".avi (uncompressed, raw YUV or MJPEG)",
     ),
-    (RecordingKind::Mp4, &["mp4", "m4v", "mov"], ".mp4/.m4v/.mov (H.264)"),
+    (
+        RecordingKind::Mp4,
+        &["mp4", "m4v", "mov"],
+        ".mp4/.m4v/.mov (H.264)",
+    ),
     (
         RecordingKind::Events,
         &["aedat4", "raw", "dat"],
@@ -228,8 +235,14 @@ pub fn readable_recordings() -> String {
         .map(|e| e.to_ascii_uppercase())
         .collect::<Vec<_>>()
         .join(", ");
-    let mut kinds = vec![format!("a folder of images or one image ({images}; 8 or 16 bit)")];
-    kinds.extend(RECORDING_KINDS.iter().map(|(_, _, words)| words.to_string()));
+    let mut kinds = vec![format!(
+        "a folder of images or one image ({images}; 8 or 16 bit)"
+    )];
+    kinds.extend(
+        RECORDING_KINDS
+            .iter()
+            .map(|(_, _, words)| words.to_string()),
+    );
     kinds.join(", ")
 }
 

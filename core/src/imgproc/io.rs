@@ -95,6 +95,16 @@ pub fn read_png(path: &Path) -> Result<(GrayImage, BitDepth), ImageError> {
         }
     };
     let row = info.line_size / bytes_per_sample;
+    // Grey at 8 bits, the common case of frame folders: one pass, no per-pixel match.
+    if channels == 1 && bytes_per_sample == 1 {
+        let mut data = Vec::with_capacity(w * h);
+        for line in buf.chunks_exact(row).take(h) {
+            data.extend(line[..w].iter().map(|&b| f32::from(b)));
+        }
+        let image =
+            GrayImage::from_vec(w, h, data).ok_or_else(|| format("short image data".into()))?;
+        return Ok((image, depth));
+    }
     let image = GrayImage::from_fn(w, h, |x, y| {
         let i = y * row + x * channels;
         match channels {

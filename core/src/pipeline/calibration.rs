@@ -366,8 +366,10 @@ pub fn calibrate_pair(
 
 /// The file name of a path, for messages.
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// What a stereo file says besides its figures: the board's symmetry, pairs whose right
@@ -375,7 +377,11 @@ fn file_name(path: &Path) -> String {
 fn pair_warnings(board: &Board, stereo: &StereoCalibration, pairs: &[StereoPair]) -> Vec<String> {
     let mut out = Vec::new();
     if !stereo.relabelled.is_empty() {
-        let names: Vec<&str> = stereo.relabelled.iter().map(|&i| pairs[i].name.as_str()).collect();
+        let names: Vec<&str> = stereo
+            .relabelled
+            .iter()
+            .map(|&i| pairs[i].name.as_str())
+            .collect();
         out.push(format!(
             "the {}×{} board looks the same turned: the right camera's corner order was turned to match the left one in {} of {} pairs ({})",
             board.size.cols,
@@ -385,7 +391,12 @@ fn pair_warnings(board: &Board, stereo: &StereoCalibration, pairs: &[StereoPair]
             names.join(", ")
         ));
     }
-    out.extend(stereo.left_out.iter().map(|l| format!("left out {}", l.reason)));
+    out.extend(
+        stereo
+            .left_out
+            .iter()
+            .map(|l| format!("left out {}", l.reason)),
+    );
     out
 }
 

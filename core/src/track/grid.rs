@@ -617,52 +617,57 @@ impl GridTracker {
         let reach = outline.half_extent + Vector2::repeat(RING_PX.1 + 1.0);
         let mut centre = start;
         let mut brightness = 0.0;
-        let (mut background, mut total) = (0.0, 0.0);
+        let mut spot = false;
+        // The pixels within the ring's outer edge: grey level, offset from the current
+        // centre, distance beyond the outline (each computed once per pass).
+        let mut near: Vec<NearPixel> = Vec::with_capacity(512);
         let mut ring = Vec::with_capacity(128);
-        for _ in 0..3 {
+        for pass in 0..3 {
             let (x0, x1) = ((centre.x - reach.x).floor(), (centre.x + reach.x).ceil());
             let (y0, y1) = ((centre.y - reach.y).floor(), (centre.y + reach.y).ceil());
             if x0 < 0.0 || y0 < 0.0 || x1 >= frame.width() as f64 || y1 >= frame.height() as f64 {
                 return None;
             }
             let (x0, x1, y0, y1) = (x0 as usize, x1 as usize, y0 as usize, y1 as usize);
+            near.clear();
             ring.clear();
-            let pixels = || {
-                (y0..=y1).flat_map(move |y| {
-                    frame.row(y)[x0..=x1]
-                        .iter()
-                        .enumerate()
-                        .map(move |(i, v)| (Vector2::new((x0 + i) as f64, y as f64), *v))
-                })
-            };
-            for (p, v) in pixels() {
-                let d = outline.beyond(p - centre);
-                if d > RING_PX.0 && d <= RING_PX.1 {
-                    ring.push(v);
+            for y in y0..=y1 {
+                for (i, v) in frame.row(y)[x0..=x1].iter().enumerate() {
+                    let offset = Vector2::new((x0 + i) as f64, y as f64) - centre;
+                    let beyond_px = outline.beyond(offset);
+                    if beyond_px <= RING_PX.1 {
+                        near.push(NearPixel {
+                            value: *v,
+                            offset,
+                            beyond_px,
+                        });
+                        if beyond_px > RING_PX.0 {
+                            ring.push(*v);
+                        }
+                    }
                 }
             }
             if ring.is_empty() {
                 return None;
             }
-            background = median_f32(&mut ring) as f64;
+            let background = median_f32(&mut ring) as f64;
             let (mut sum, mut weight) = (Vector2::zeros(), 0.0);
-            for (p, v) in pixels() {
-                if outline.beyond(p - centre) <= WINDOW_PX {
-                    let w = (v as f64 - background).max(0.0);
-                    sum += p * w;
-                    weight += w;
-                }
+            for p in near.iter().filter(|p| p.beyond_px <= WINDOW_PX) {
+                let w = (p.value as f64 - background).max(0.0);
+                sum += p.offset * w;
+                weight += w;
             }
             if !(weight > 0.0) {
                 return None;
             }
-            centre = sum / weight;
+            // The spot check on the last pass, about the centre its pixels were placed by.
+            let max_shift = self.options.max_spot_shift_px;
+            if pass == 2 && max_shift.is_finite() {
+                spot = spot_beside(&near, &outline, (background, weight), &ring, max_shift);
+            }
+            centre += sum / weight;
             brightness = weight / outline.area_px;
-            total = weight;
         }
-        let max_shift = self.options.max_spot_shift_px;
-        let spot = max_shift.is_finite()
-            && spot_beside(frame, centre, &outline, (background, total), &ring, max_shift);
         Some(CentroidFit {
             position: centre - (ellipse_centre - apply(h, &plane)),
             brightness,
@@ -740,18 +745,28 @@ fn median_f32(values: &mut [f32]) -> f32 {
     *values.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
-/// Whether a bright spot touches the marker centred at `centre`. In the centroid's
-/// window beyond the rim ([`SPOT_ZONE_PX`]) pixels are grouped by their distance
-/// beyond the outline in quarter-pixel bands; a clean marker's blurred rim is the same
-/// all round, so each band's median is its profile. A spot is there when a pixel
-/// stands above its band's median by [`SPOT_CORE_CONTRAST`] of the marker's contrast
-/// (and 6 σ of the background noise, from `ring`) — the core of a spot at the rim —
-/// or when what stands above the medians by 3 σ pulls the centroid by more than
-/// `max_shift_px`: that light's weight times its offset over the marker's `weight`
-/// (its summed grey levels over the background).
+/// A pixel near a marker, placed about the marker's current centre.
+#[derive(Debug, Clone, Copy)]
+struct NearPixel {
+    /// Grey level.
+    value: f32,
+    /// Offset from the centre (px).
+    offset: Vector2<f64>,
+    /// Distance beyond the outline along the ray from the centre (px; negative inside).
+    beyond_px: f64,
+}
+
+/// Whether a bright spot touches the marker whose `near` pixels are given. In the
+/// centroid's window beyond the rim ([`SPOT_ZONE_PX`]) pixels are grouped by their
+/// distance beyond the outline in quarter-pixel bands; a clean marker's blurred rim is
+/// the same all round, so each band's median is its profile. A spot is there when a
+/// pixel stands above its band's median by [`SPOT_CORE_CONTRAST`] of the marker's
+/// contrast (and 6 σ of the background noise, from `ring`) — the core of a spot at the
+/// rim — or when what stands above the medians by 3 σ pulls the centroid by more than
+/// `max_shift_px`: that light's weight times its offset over the marker's `weight` (its
+/// summed grey levels over the background).
 fn spot_beside(
-    frame: &ImageView,
-    centre: Vector2<f64>,
+    near: &[NearPixel],
     outline: &Outline,
     (background, weight): (f64, f64),
     ring: &[f32],
@@ -759,24 +774,20 @@ fn spot_beside(
 ) -> bool {
     const BANDS: usize = 4;
     let band_px = (SPOT_ZONE_PX.1 - SPOT_ZONE_PX.0) / BANDS as f64;
-    let reach = outline.half_extent + Vector2::repeat(SPOT_ZONE_PX.1 + 1.0);
-    let (x0, x1) = ((centre.x - reach.x).floor().max(0.0) as usize, (centre.x + reach.x).ceil() as usize);
-    let (y0, y1) = ((centre.y - reach.y).floor().max(0.0) as usize, (centre.y + reach.y).ceil() as usize);
     let mut bands: [Vec<(f32, Vector2<f64>)>; BANDS] = Default::default();
     let mut interior = Vec::new();
-    for y in y0..=y1.min(frame.height() - 1) {
-        for (i, v) in frame.row(y)[x0..=x1.min(frame.width() - 1)].iter().enumerate() {
-            let offset = Vector2::new((x0 + i) as f64, y as f64) - centre;
-            let d = outline.beyond(offset);
-            if d < -1.5 {
-                interior.push(*v);
-            } else if (SPOT_ZONE_PX.0..SPOT_ZONE_PX.1).contains(&d) {
-                let band = (((d - SPOT_ZONE_PX.0) / band_px) as usize).min(BANDS - 1);
-                bands[band].push((*v, offset));
-            }
+    for p in near {
+        if p.beyond_px < -1.5 {
+            interior.push(p.value);
+        } else if (SPOT_ZONE_PX.0..SPOT_ZONE_PX.1).contains(&p.beyond_px) {
+            let band = (((p.beyond_px - SPOT_ZONE_PX.0) / band_px) as usize).min(BANDS - 1);
+            bands[band].push((p.value, p.offset));
         }
     }
-    let mut deviations: Vec<f32> = ring.iter().map(|v| (*v as f64 - background).abs() as f32).collect();
+    let mut deviations: Vec<f32> = ring
+        .iter()
+        .map(|v| (*v as f64 - background).abs() as f32)
+        .collect();
     let noise = 1.4826 * median_f32(&mut deviations) as f64;
     // The marker's contrast: its interior's median, or for a marker too small to have
     // an interior, its mean over the outline.
@@ -866,9 +877,10 @@ fn rectified_patch(
         let mut hp = row_start;
         for _ in 0..width {
             let (x, y) = (hp.x / hp.z, hp.y / hp.z);
-            let (x0, y0) = (x.floor(), y.floor());
-            let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
-            let (x0, y0) = (x0 as usize, y0 as usize);
+            // Inside the image (checked above), so truncation is the floor (and much
+            // cheaper than a call to it).
+            let (x0, y0) = (x as usize, y as usize);
+            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
             let top = frame.row(y0);
             let bottom = frame.row(y0 + 1);
             let t = top[x0] + (top[x0 + 1] - top[x0]) * fx;

@@ -414,7 +414,7 @@ mod tests {
     fn nova_cihx(model: &str, extra: &str) -> String {
         "\u{feff}".to_string()
             + &format!(
-            "<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n<cih>\n\
+                "<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"yes\"?>\n<cih>\n\
              <fileInfo><date>2026/11/03</date></fileInfo>\n\
              <deviceInfo><deviceName>{model}</deviceName></deviceInfo>\n\
              <recordInfo><recordRate>100000</recordRate><shutterSpeed>1/100000</shutterSpeed></recordInfo>\n\
@@ -423,7 +423,7 @@ mod tests {
              <effectiveBit><depth>12</depth><side>Lower</side></effectiveBit>\n\
              <colorInfo><type>Raw</type><bit>12</bit>{extra}</colorInfo></imageDataInfo>\n\
              <imageFileInfo><fileFormat>MRaw</fileFormat></imageFileInfo>\n</cih>\n"
-        )
+            )
     }
 
     /// Two 4 × 2 frames, 12-bit packed; sample k of frame f = 1000f + 37k.
@@ -453,7 +453,10 @@ mod tests {
         )
         .unwrap();
         let mut mono = PhotronReader::open(&dir.join("mono.cihx")).unwrap();
-        assert_eq!((mono.frames(), mono.size(), mono.bit_depth()), (2, (4, 2), 12));
+        assert_eq!(
+            (mono.frames(), mono.size(), mono.bit_depth()),
+            (2, (4, 2), 12)
+        );
         for (f, expected) in values.iter().enumerate() {
             let img = mono.read(f).unwrap();
             assert_eq!(img.data(), expected, "frame {f}");
@@ -463,18 +466,29 @@ mod tests {
         std::fs::write(dir.join("colour.mraw"), &mraw).unwrap();
         std::fs::write(
             dir.join("colour.cihx"),
-            nova_cihx("FASTCAM Nova S16 type 1100K-C-32GB", "<bayerPattern>GRBG</bayerPattern>"),
+            nova_cihx(
+                "FASTCAM Nova S16 type 1100K-C-32GB",
+                "<bayerPattern>GRBG</bayerPattern>",
+            ),
         )
         .unwrap();
         let mut colour = PhotronReader::open(&dir.join("colour.cihx")).unwrap();
         let luma = colour.read(1).unwrap();
         let raw = |x: usize, y: usize| values[1][y * 4 + x];
         // Pixel (1, 0): rows −1 → 1 mirrored; columns 0, 1, 2.
-        let expected = (raw(0, 1) + 2.0 * raw(1, 1) + raw(2, 1)
+        let expected = (raw(0, 1)
+            + 2.0 * raw(1, 1)
+            + raw(2, 1)
             + 2.0 * (raw(0, 0) + 2.0 * raw(1, 0) + raw(2, 0))
-            + raw(0, 1) + 2.0 * raw(1, 1) + raw(2, 1))
+            + raw(0, 1)
+            + 2.0 * raw(1, 1)
+            + raw(2, 1))
             / 16.0;
-        assert!((luma.get(1, 0) - expected).abs() < 1e-3, "{} vs {expected}", luma.get(1, 0));
+        assert!(
+            (luma.get(1, 0) - expected).abs() < 1e-3,
+            "{} vs {expected}",
+            luma.get(1, 0)
+        );
         assert!(colour.colour_note().unwrap().contains("GRBG"));
         // A flat mosaic (R, G, B at their own levels) gives the same luma everywhere.
         let mosaic = GrayImage::from_fn(6, 4, |x, y| match (x % 2, y % 2) {
@@ -483,7 +497,11 @@ mod tests {
             _ => 250.0,
         });
         let flat = luma_from_bayer(&mosaic);
-        assert!(flat.data().iter().all(|v| (v - 250.0).abs() < 1e-3), "{:?}", flat.data());
+        assert!(
+            flat.data().iter().all(|v| (v - 250.0).abs() < 1e-3),
+            "{:?}",
+            flat.data()
+        );
         // Demosaiced colour is refused, by its name and what to do instead.
         std::fs::write(
             dir.join("rgb.cihx"),
@@ -491,8 +509,14 @@ mod tests {
         )
         .unwrap();
         std::fs::write(dir.join("rgb.mraw"), &mraw).unwrap();
-        let e = PhotronReader::open(&dir.join("rgb.cihx")).err().unwrap().to_string();
-        assert!(e.contains("colour type Color") && e.contains("Raw or Mono"), "{e}");
+        let e = PhotronReader::open(&dir.join("rgb.cihx"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("colour type Color") && e.contains("Raw or Mono"),
+            "{e}"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Whole commands, start to exit, beside their peers on the same files in the same run
+# (hyperfine, warm page cache):
+#  1. `oscilens track grid` on 1,000 rendered PNG frames (640×480, 24 markers, one
+#     camera) beside scripts/grid_opencv.py (OpenCV-Python's version of the papers'
+#     tracker, one core); then four cameras at once (four commands side by side).
+#  2. `oscilens events info` on a 20 M-event AEDAT 4 file written by dv-processing
+#     (made by scripts/events_bench.py) beside dv-processing's own read of it.
+#
+#     scripts/command_speed.sh [OSCILENS_BINARY] [PYTHON_WITH_PEERS]
+#
+# Needs hyperfine (apt-get install hyperfine) and a Python with opencv-python-headless,
+# scipy, numpy and dv-processing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin="$(realpath "${1:-target/release/oscilens}")"
+py="${2:-python3}"
+dir=/tmp/oscilens-speed
+if [ ! -f "$dir/corners.json" ]; then
+  "$bin" synth frames --out "$dir" --frames 1000 --cameras 4 --rows 8 > /dev/null
+fi
+corners() {
+  "$py" -c "import json; c = json.load(open('$dir/corners.json'))['cameras']['$1']; print(';'.join(f'{u},{v}' for u, v in c))"
+}
+track() {
+  echo "$bin track grid --rig $dir/rig.json --camera $1 --frames $dir/$1 --corners '$(corners "$1")' --out $dir/tracks_$1.csv"
+}
+four="$(for c in cam1 cam2 cam3 cam4; do printf '%s > /dev/null 2>&1 & ' "$(track $c)"; done) wait"
+hyperfine --warmup 1 --runs 5 \
+  -n "oscilens track grid, 1 camera" "$(track cam1)" \
+  -n "OpenCV-Python tracker, 1 camera" "$py scripts/grid_opencv.py $dir cam1" \
+  -n "oscilens track grid, 4 cameras at once" "$four"
+events=/tmp/oscilens-bench/dv_20M.aedat4
+if [ -f "$events" ]; then
+  hyperfine --warmup 1 --runs 10 \
+    -n "oscilens events info" "$bin events info $events" \
+    -n "dv-processing read" "$py -c \"import dv_processing as dv
+r = dv.io.MonoCameraRecording('$events')
+n = 0
+while (b := r.getNextEventBatch()) is not None: n += b.size()
+print(n)\""
+else
+  echo "no $events: run scripts/events_bench.py first"
+fi
