@@ -1109,3 +1109,46 @@ fn the_help_lists_every_kind_of_recording_that_is_read() {
         assert!(text.contains("PNG, TIFF, JPEG, BMP"), "{args:?}: {text}");
     }
 }
+
+/// Long commands show their stages: a line per stage in a log or a pipe, and on a
+/// terminal (here a pseudo-terminal made by `script`, where it is installed) a bar
+/// with the fraction, the rate and the time left.
+#[test]
+fn long_commands_report_their_stages_as_lines_or_on_a_terminal_as_bars() {
+    let dir = temp_dir("progress");
+    let d = dir.to_str().unwrap();
+    let out = succeeds(&[
+        "synth",
+        "frames",
+        "--out",
+        d,
+        "--frames",
+        "3",
+        "--cameras",
+        "2",
+    ]);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.lines().any(|l| l.starts_with("… ")), "{log}");
+    let has_script = Command::new("script")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_script {
+        eprintln!("no `script` here: the terminal bar is not checked");
+        return;
+    }
+    let command = format!(
+        "{} synth frames --out {d}/tty --frames 3 --cameras 2",
+        env!("CARGO_BIN_EXE_oscilens")
+    );
+    let tty = Command::new("script")
+        .args(["-qec", &command, "/dev/null"])
+        .output()
+        .unwrap();
+    assert!(tty.status.success());
+    let screen = String::from_utf8_lossy(&tty.stdout);
+    assert!(
+        screen.contains("%/s") && screen.contains(" left") && screen.contains("100 %"),
+        "{screen}"
+    );
+}

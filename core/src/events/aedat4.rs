@@ -169,11 +169,8 @@ impl Packet {
 /// A streaming AEDAT 4.0 reader.
 pub struct Aedat4Reader {
     path: PathBuf,
-    file: BufReader<std::fs::File>,
-    /// File offset of the next packet header.
-    offset: u64,
-    /// Where the packets end: the data table, or the end of the file.
-    end: u64,
+    /// Where the packets come from.
+    packets: PacketFile,
     compression: Compression,
     streams: Vec<Aedat4Stream>,
     event_stream: Option<i32>,
@@ -186,6 +183,68 @@ pub struct Aedat4Reader {
     spans: Vec<(i32, u64, std::ops::Range<usize>)>,
     /// Per packet of the batch: a reused buffer and the length decompressed into it.
     plain: Vec<(Vec<u8>, usize)>,
+    /// The next batch's compressed bodies and spans, read while this one decompressed,
+    /// and whether that read succeeded (None: not read yet).
+    raw_next: Vec<u8>,
+    spans_next: Vec<(i32, u64, std::ops::Range<usize>)>,
+    prefetched: Option<Result<(), EventError>>,
+}
+
+/// The packet section of an AEDAT 4 file, read in order.
+struct PacketFile {
+    path: PathBuf,
+    file: BufReader<std::fs::File>,
+    /// File offset of the next packet header.
+    offset: u64,
+    /// Where the packets end: the data table, or the end of the file.
+    end: u64,
+}
+
+impl PacketFile {
+    /// Reads packets (up to [`BATCH_BYTES`] compressed) into `raw`, back to back, with
+    /// their spans; none at the end of the packets.
+    fn read_batch(
+        &mut self,
+        raw: &mut Vec<u8>,
+        spans: &mut Vec<(i32, u64, std::ops::Range<usize>)>,
+    ) -> Result<(), EventError> {
+        let format = |offset: u64, what: String| EventError::Format {
+            path: self.path.clone(),
+            offset,
+            what,
+        };
+        let io = |source| EventError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        raw.clear();
+        spans.clear();
+        while raw.len() < BATCH_BYTES && self.offset < self.end {
+            if self.end - self.offset < 8 {
+                return Err(format(self.offset, "an 8-byte packet header".into()));
+            }
+            let mut head = [0u8; 8];
+            self.file.read_exact(&mut head).map_err(io)?;
+            let id = i32::from_le_bytes(head[..4].try_into().unwrap());
+            let size = i32::from_le_bytes(head[4..].try_into().unwrap());
+            let body_at = self.offset + 8;
+            if size < 0 || size as usize > MAX_PACKET || body_at + size as u64 > self.end {
+                let remaining = self.end - body_at;
+                return Err(format(
+                    self.offset + 4,
+                    format!(
+                        "a packet size within the file's {remaining} remaining bytes, not {size}"
+                    ),
+                ));
+            }
+            let start = raw.len();
+            raw.resize(start + size as usize, 0);
+            self.file.read_exact(&mut raw[start..]).map_err(io)?;
+            self.offset = body_at + size as u64;
+            spans.push((id, body_at, start..raw.len()));
+        }
+        Ok(())
+    }
 }
 
 impl Aedat4Reader {
@@ -255,9 +314,12 @@ impl Aedat4Reader {
             .collect();
         Ok(Self {
             path: path.to_path_buf(),
-            file: BufReader::with_capacity(1 << 20, file),
-            offset: data_start,
-            end,
+            packets: PacketFile {
+                path: path.to_path_buf(),
+                file: BufReader::with_capacity(1 << 20, file),
+                offset: data_start,
+                end,
+            },
             compression,
             streams,
             event_stream,
@@ -266,6 +328,9 @@ impl Aedat4Reader {
             raw: Vec::new(),
             spans: Vec::new(),
             plain: Vec::new(),
+            raw_next: Vec::new(),
+            spans_next: Vec::new(),
+            prefetched: None,
         })
     }
 
@@ -348,63 +413,47 @@ impl Aedat4Reader {
     }
 
     /// Reads the packets of the next batch (up to [`BATCH_BYTES`] compressed) and
-    /// decompresses them on all cores into `plain`; false at the end of the packets.
+    /// decompresses them on all cores into `plain`, reading the batch after it from
+    /// the file meanwhile; false at the end of the packets.
     fn read_batch(&mut self) -> Result<bool, EventError> {
-        self.raw.clear();
-        self.spans.clear();
-        while self.raw.len() < BATCH_BYTES && self.offset < self.end {
-            if self.end - self.offset < 8 {
-                return Err(self.format(self.offset, "an 8-byte packet header".into()));
+        match self.prefetched.take() {
+            Some(read) => {
+                read?;
+                std::mem::swap(&mut self.raw, &mut self.raw_next);
+                std::mem::swap(&mut self.spans, &mut self.spans_next);
             }
-            let mut head = [0u8; 8];
-            self.file
-                .read_exact(&mut head)
-                .map_err(|source| EventError::Io {
-                    path: self.path.clone(),
-                    source,
-                })?;
-            let id = i32::from_le_bytes(head[..4].try_into().unwrap());
-            let size = i32::from_le_bytes(head[4..].try_into().unwrap());
-            let body_at = self.offset + 8;
-            if size < 0 || size as usize > MAX_PACKET || body_at + size as u64 > self.end {
-                let remaining = self.end - body_at;
-                return Err(self.format(
-                    self.offset + 4,
-                    format!(
-                        "a packet size within the file's {remaining} remaining bytes, not {size}"
-                    ),
-                ));
-            }
-            let start = self.raw.len();
-            self.raw.resize(start + size as usize, 0);
-            self.file
-                .read_exact(&mut self.raw[start..])
-                .map_err(|source| EventError::Io {
-                    path: self.path.clone(),
-                    source,
-                })?;
-            self.offset = body_at + size as u64;
-            self.spans.push((id, body_at, start..self.raw.len()));
+            None => self.packets.read_batch(&mut self.raw, &mut self.spans)?,
+        }
+        if self.spans.is_empty() {
+            return Ok(false);
         }
         if self.plain.len() < self.spans.len() {
             self.plain.resize_with(self.spans.len(), Default::default);
         }
         let compression = self.compression;
-        let raw = &self.raw;
-        let failed = self
-            .spans
-            .par_iter()
-            .zip(self.plain.par_iter_mut())
-            .map(|((_, at, range), (buf, len))| {
-                *len =
-                    decompress_into(compression, &raw[range.clone()], buf).map_err(|w| (*at, w))?;
-                Ok(())
-            })
-            .find_map_first(|r: Result<(), (u64, String)>| r.err());
+        let (raw, spans, plain) = (&self.raw, &self.spans, &mut self.plain);
+        let (packets, raw_next, spans_next) =
+            (&mut self.packets, &mut self.raw_next, &mut self.spans_next);
+        let (failed, next) = rayon::join(
+            || {
+                spans
+                    .par_iter()
+                    .zip(plain.par_iter_mut())
+                    .map(|((_, at, range), (buf, len))| {
+                        *len = decompress_into(compression, &raw[range.clone()], buf)
+                            .map_err(|w| (*at, w))?;
+                        Ok(())
+                    })
+                    .find_map_first(|r: Result<(), (u64, String)>| r.err())
+            },
+            || packets.read_batch(raw_next, spans_next),
+        );
+        // A failed read of the next batch is this file's error once that batch is due.
+        self.prefetched = Some(next);
         if let Some((at, what)) = failed {
             return Err(self.format(at, what));
         }
-        Ok(!self.spans.is_empty())
+        Ok(true)
     }
 }
 
@@ -505,10 +554,15 @@ impl EventSource for Aedat4Reader {
     }
 
     fn fraction_read(&self) -> f64 {
-        if self.end == 0 {
+        // What has been handed out: the batch read ahead is not counted.
+        let read = self
+            .packets
+            .offset
+            .saturating_sub(self.raw_next.len() as u64);
+        if self.packets.end == 0 {
             1.0
         } else {
-            (self.offset as f64 / self.end as f64).min(1.0)
+            (read as f64 / self.packets.end as f64).min(1.0)
         }
     }
 }
@@ -969,18 +1023,18 @@ pub fn read_data_table(path: &Path) -> Result<Option<Vec<[i64; 6]>>, EventError>
         source,
     };
     let file_len = std::fs::metadata(path).map_err(io)?.len();
-    if reader.end == file_len {
+    if reader.packets.end == file_len {
         return Ok(None);
     }
-    let mut file = reader.file.into_inner();
-    file.seek(SeekFrom::Start(reader.end)).map_err(io)?;
+    let mut file = reader.packets.file.into_inner();
+    file.seek(SeekFrom::Start(reader.packets.end)).map_err(io)?;
     let mut body = Vec::new();
     file.take(MAX_PACKET as u64)
         .read_to_end(&mut body)
         .map_err(io)?;
     let format = |what: String| EventError::Format {
         path: path.to_path_buf(),
-        offset: reader.end,
+        offset: reader.packets.end,
         what,
     };
     let mut plain = Vec::new();
