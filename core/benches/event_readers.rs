@@ -20,10 +20,19 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn big_aedat4() -> PathBuf {
-    std::env::var_os("OSCILENS_BENCH_AEDAT4")
+/// The 20 M-event file, None (and a line saying how to make it) when it is absent.
+fn big_aedat4() -> Option<PathBuf> {
+    let path = std::env::var_os("OSCILENS_BENCH_AEDAT4")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/tmp/oscilens-bench/dv_20M.aedat4"))
+        .unwrap_or_else(|| PathBuf::from("/tmp/oscilens-bench/dv_20M.aedat4"));
+    if !path.is_file() {
+        eprintln!(
+            "{} absent: run scripts/events_bench.py first",
+            path.display()
+        );
+        return None;
+    }
+    Some(path)
 }
 
 /// Reads every event; returns how many.
@@ -69,28 +78,18 @@ fn aedat4_dvxplorer_sample(bencher: divan::Bencher) {
 
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn aedat4_20m_dv_processing(bencher: divan::Bencher) {
-    let path = big_aedat4();
-    if !path.is_file() {
-        eprintln!(
-            "{} absent: run scripts/events_bench.py first",
-            path.display()
-        );
+    let Some(path) = big_aedat4() else {
         return;
-    }
+    };
     bench_file(bencher, &path);
 }
 
 /// The path of `oscilens events info`: open, then the summary of every event.
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn info_20m_dv_processing(bencher: divan::Bencher) {
-    let path = big_aedat4();
-    if !path.is_file() {
-        eprintln!(
-            "{} absent: run scripts/events_bench.py first",
-            path.display()
-        );
+    let Some(path) = big_aedat4() else {
         return;
-    }
+    };
     let summary = |path: &Path| {
         let mut source = events::open(path).expect("event file");
         events::info(source.as_mut()).expect("decodes").events
