@@ -11,6 +11,7 @@ pub mod bal;
 pub mod bundle;
 pub mod calib;
 pub mod camera;
+pub mod dynamics;
 pub mod evaluate;
 pub mod events;
 pub mod frames;

@@ -1,0 +1,184 @@
+//! The amplitude and phase of a signal at one frequency, by least squares: x(t) ≈
+//! a·cos(2πft) + b·sin(2πft) + c over any record (any number of cycles, uneven times,
+//! missing samples left out), so A = √(a² + b²) and φ = atan2(−b, a) for
+//! x = A·cos(2πft + φ) + c. Noise-free, it recovers A and φ to rounding; its standard
+//! deviations come from the residual (σ̂² = RSS/(n − 3)) through (MᵀM)⁻¹.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{DynamicsError, check_positive, check_samples};
+
+/// A fitted harmonic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Harmonic {
+    /// Frequency fitted at (Hz).
+    pub freq_hz: f64,
+    /// Amplitude A, half the peak-to-peak (the signal's unit).
+    pub amplitude: f64,
+    /// Phase φ of the cosine (rad, in (−π, π]).
+    pub phase_rad: f64,
+    /// The constant c (the signal's unit).
+    pub offset: f64,
+    /// RMS of what the fit leaves (the signal's unit).
+    pub residual_rms: f64,
+    /// σ of the amplitude from the residual (the signal's unit).
+    pub amplitude_std: f64,
+    /// σ of the phase from the residual (rad).
+    pub phase_std_rad: f64,
+}
+
+/// Fits a·cos + b·sin + c at `freq_hz` to samples `x` taken at times `t_s` (s).
+pub fn sine_fit(t_s: &[f64], x: &[f64], freq_hz: f64) -> Result<Harmonic, DynamicsError> {
+    check_positive("the frequency (Hz)", freq_hz)?;
+    if t_s.len() != x.len() {
+        return Err(DynamicsError::Lengths {
+            times: t_s.len(),
+            values: x.len(),
+        });
+    }
+    check_samples(x, 4)?;
+    check_samples(t_s, 4)?;
+    let omega = 2.0 * std::f64::consts::PI * freq_hz;
+    // Times from the record's middle keep the columns well conditioned.
+    let t0 = 0.5 * (t_s[0] + t_s[t_s.len() - 1]);
+    let mut normal = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    let row = |t: f64| {
+        let (s, c) = (omega * (t - t0)).sin_cos();
+        Vector3::new(c, s, 1.0)
+    };
+    for (&t, &v) in t_s.iter().zip(x) {
+        let r = row(t);
+        normal += r * r.transpose();
+        rhs += r * v;
+    }
+    let inverse = normal
+        .try_inverse()
+        .filter(|m| m.iter().all(|v| v.is_finite()))
+        .ok_or(DynamicsError::Singular { freq_hz })?;
+    let p = inverse * rhs;
+    let rss: f64 = t_s
+        .iter()
+        .zip(x)
+        .map(|(&t, &v)| (v - row(t).dot(&p)).powi(2))
+        .sum();
+    let n = x.len() as f64;
+    let sigma2 = rss / (n - 3.0);
+    let (a, b) = (p.x, p.y);
+    let amplitude = a.hypot(b);
+    // The phase at the middle of the record, moved to t = 0.
+    let phase_mid = (-b).atan2(a);
+    let phase = wrap(phase_mid - omega * t0);
+    // Gradients of A and φ by (a, b).
+    let (ga, gp) = if amplitude > 0.0 {
+        (
+            Vector3::new(a / amplitude, b / amplitude, 0.0),
+            Vector3::new(
+                b / (amplitude * amplitude),
+                -a / (amplitude * amplitude),
+                0.0,
+            ),
+        )
+    } else {
+        (Vector3::zeros(), Vector3::zeros())
+    };
+    let var = |g: &Vector3<f64>| (g.transpose() * inverse * g)[(0, 0)].max(0.0) * sigma2;
+    Ok(Harmonic {
+        freq_hz,
+        amplitude,
+        phase_rad: phase,
+        offset: p.z,
+        residual_rms: (rss / n).sqrt(),
+        amplitude_std: var(&ga).sqrt(),
+        phase_std_rad: var(&gp).sqrt(),
+    })
+}
+
+/// An angle in (−π, π].
+fn wrap(a: f64) -> f64 {
+    let tau = 2.0 * std::f64::consts::PI;
+    let r = a.rem_euclid(tau);
+    if r > std::f64::consts::PI { r - tau } else { r }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn record(n: usize, fs: f64, f: f64, a: f64, phase: f64, c: f64) -> (Vec<f64>, Vec<f64>) {
+        let t: Vec<f64> = (0..n).map(|i| 0.25 + i as f64 / fs).collect();
+        let x = t
+            .iter()
+            .map(|t| a * (2.0 * std::f64::consts::PI * f * t + phase).cos() + c)
+            .collect();
+        (t, x)
+    }
+
+    #[test]
+    fn a_sine_is_recovered_exactly_over_whole_and_broken_cycles() {
+        // 37.89 Hz at 1000 Hz: 1000 samples hold 37.89 cycles, not a whole number.
+        for (n, f) in [(1000, 37.89), (1000, 40.0), (333, 112.5)] {
+            let (t, x) = record(n, 1000.0, f, 0.62, -2.1, 0.4);
+            let h = sine_fit(&t, &x, f).unwrap();
+            assert!(
+                (h.amplitude / 0.62 - 1.0).abs() < 1e-9,
+                "{f} Hz: A {}",
+                h.amplitude
+            );
+            assert!(
+                (h.phase_rad + 2.1).abs() < 1e-9,
+                "{f} Hz: φ {}",
+                h.phase_rad
+            );
+            assert!((h.offset - 0.4).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn at_40_db_the_amplitude_is_within_a_tenth_of_a_per_cent_and_its_sigma_is_honest() {
+        // SNR 40 dB: noise power = signal power / 10⁴ → σ = A/√2 · 0.01.
+        let (a, f) = (1.0, 37.89);
+        let sigma = a / 2f64.sqrt() * 0.01;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let noise = Normal::new(0.0, sigma).unwrap();
+        let (mut within, trials) = (0, 200);
+        for _ in 0..trials {
+            let (t, mut x) = record(2000, 1000.0, f, a, 0.7, 0.0);
+            x.iter_mut().for_each(|v| *v += noise.sample(&mut rng));
+            let h = sine_fit(&t, &x, f).unwrap();
+            assert!((h.amplitude - a).abs() < 1e-3 * a, "A {}", h.amplitude);
+            assert!(
+                (h.phase_rad - 0.7).abs().to_degrees() < 0.1,
+                "φ {}",
+                h.phase_rad
+            );
+            within += ((h.amplitude - a).abs() <= 2.0 * h.amplitude_std) as usize;
+        }
+        // Within 2σ in about 95 % of the trials.
+        assert!(
+            within >= trials * 90 / 100,
+            "{within} of {trials} within 2σ"
+        );
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        assert!(matches!(
+            sine_fit(&[0.0; 3], &[1.0; 3], 1.0),
+            Err(DynamicsError::TooShort { .. })
+        ));
+        assert!(matches!(
+            sine_fit(&[0.0, 1.0, 2.0, 3.0], &[1.0; 3], 1.0),
+            Err(DynamicsError::Lengths { .. })
+        ));
+        assert!(sine_fit(&[0.0, 1.0, 2.0, 3.0], &[1.0, f64::NAN, 0.0, 1.0], 1.0).is_err());
+        assert!(sine_fit(&[0.0, 1.0, 2.0, 3.0], &[1.0; 4], -1.0).is_err());
+        // Samples one period apart cannot tell a sine from a constant.
+        assert!(matches!(
+            sine_fit(&[0.0, 1.0, 2.0, 3.0], &[1.0; 4], 1.0),
+            Err(DynamicsError::Singular { .. })
+        ));
+    }
+}

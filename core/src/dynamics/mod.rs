@@ -1,0 +1,84 @@
+//! Vibration results from displacement histories (the "spectra and deflection shapes"
+//! of DESIGN.md). So far: signal conditioning (`signal`: detrending, windows with their
+//! gains), spectra (`spectrum`: the single-sided amplitude spectrum in the signal's
+//! unit, Welch's PSD in unit²/Hz as SciPy computes it, peaks with sub-bin
+//! interpolation) and the amplitude and phase of a signal at one frequency
+//! (`harmonic`: least-squares sine fit with its standard deviations).
+//!
+//! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
+//! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
+//! FFTs by `realfft` (rustfft).
+
+pub mod harmonic;
+pub mod signal;
+pub mod spectrum;
+
+/// What cannot be computed from a signal.
+#[derive(Debug, thiserror::Error)]
+pub enum DynamicsError {
+    /// Too few samples.
+    #[error("{found} samples: this needs at least {needed}")]
+    TooShort {
+        /// Samples needed.
+        needed: usize,
+        /// Samples given.
+        found: usize,
+    },
+    /// A rate or frequency that is not a positive finite number.
+    #[error("{what} must be a positive number, not {value}")]
+    NotPositive {
+        /// Which quantity.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Times and values of different lengths.
+    #[error("{times} times but {values} values")]
+    Lengths {
+        /// Times given.
+        times: usize,
+        /// Values given.
+        values: usize,
+    },
+    /// A sample that is not a finite number.
+    #[error("sample {index} is {value}: a finite number is needed")]
+    NotFinite {
+        /// Where.
+        index: usize,
+        /// What it is.
+        value: f64,
+    },
+    /// The sine fit's equations are singular (the times do not tell a sine from a
+    /// constant at this frequency).
+    #[error("the times do not determine a sine of {freq_hz} Hz")]
+    Singular {
+        /// The frequency.
+        freq_hz: f64,
+    },
+}
+
+/// Checks that `x` has at least `needed` finite samples.
+pub(crate) fn check_samples(x: &[f64], needed: usize) -> Result<(), DynamicsError> {
+    if x.len() < needed {
+        return Err(DynamicsError::TooShort {
+            needed,
+            found: x.len(),
+        });
+    }
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(DynamicsError::NotFinite {
+            index,
+            value: x[index],
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Checks that `value` is a positive finite number.
+pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), DynamicsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(DynamicsError::NotPositive { what, value })
+    }
+}

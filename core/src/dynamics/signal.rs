@@ -1,0 +1,143 @@
+//! Signal conditioning: trends taken off, windows and their gains. Windows are the
+//! periodic ("DFT-even") forms SciPy's `get_window` gives for spectra, so a window of
+//! length N repeats with period N.
+
+/// What is taken off a signal before its spectrum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Detrend {
+    /// Nothing.
+    None,
+    /// Its mean (SciPy's "constant").
+    #[default]
+    Mean,
+    /// Its least-squares straight line in the sample index.
+    Linear,
+}
+
+/// `x` with its trend taken off.
+pub fn detrend(x: &[f64], how: Detrend) -> Vec<f64> {
+    let n = x.len() as f64;
+    match how {
+        Detrend::None => x.to_vec(),
+        Detrend::Mean => {
+            let mean = x.iter().sum::<f64>() / n;
+            x.iter().map(|v| v - mean).collect()
+        }
+        Detrend::Linear => {
+            // Centred index: the slope and the mean are then uncorrelated.
+            let centre = (n - 1.0) / 2.0;
+            let mean = x.iter().sum::<f64>() / n;
+            let (mut sxy, mut sxx) = (0.0, 0.0);
+            for (i, v) in x.iter().enumerate() {
+                let u = i as f64 - centre;
+                sxy += u * (v - mean);
+                sxx += u * u;
+            }
+            let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+            x.iter()
+                .enumerate()
+                .map(|(i, v)| v - mean - slope * (i as f64 - centre))
+                .collect()
+        }
+    }
+}
+
+/// A spectral window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Window {
+    /// Every sample weighted 1.
+    Rectangular,
+    /// Hann: the default for PSDs (SciPy's `welch`).
+    #[default]
+    Hann,
+    /// Flat-top (SciPy's coefficients): a tone's amplitude reads right to 0.12 %
+    /// (0.01 dB) wherever it falls between bins; wide main lobe.
+    FlatTop,
+}
+
+/// SciPy's flat-top coefficients (`scipy.signal.windows.flattop`).
+const FLAT_TOP: [f64; 5] = [
+    0.215_578_95,
+    0.416_631_58,
+    0.277_263_158,
+    0.083_578_947,
+    0.006_947_368,
+];
+
+impl Window {
+    /// The n weights of the periodic window.
+    pub fn coefficients(self, n: usize) -> Vec<f64> {
+        let phase = |k: usize| 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+        (0..n)
+            .map(|k| match self {
+                Self::Rectangular => 1.0,
+                Self::Hann => 0.5 - 0.5 * phase(k).cos(),
+                Self::FlatTop => FLAT_TOP
+                    .iter()
+                    .enumerate()
+                    .map(|(j, a)| {
+                        let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
+                        sign * a * (j as f64 * phase(k)).cos()
+                    })
+                    .sum(),
+            })
+            .collect()
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rectangular => "rect",
+            Self::Hann => "hann",
+            Self::FlatTop => "flattop",
+        }
+    }
+}
+
+impl std::str::FromStr for Window {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::Rectangular, Self::Hann, Self::FlatTop]
+            .into_iter()
+            .find(|w| w.name() == s)
+            .ok_or_else(|| format!("{s:?}: the windows are rect, hann, flattop"))
+    }
+}
+
+/// The coherent gain of window weights: their mean (a tone's amplitude is scaled by it).
+pub fn coherent_gain(w: &[f64]) -> f64 {
+    w.iter().sum::<f64>() / w.len() as f64
+}
+
+/// The noise (power) gain of window weights: the mean of their squares.
+pub fn noise_gain(w: &[f64]) -> f64 {
+    w.iter().map(|v| v * v).sum::<f64>() / w.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_have_their_known_gains_and_trends_come_off() {
+        let n = 1024;
+        let hann = Window::Hann.coefficients(n);
+        assert!((coherent_gain(&hann) - 0.5).abs() < 1e-12);
+        assert!((noise_gain(&hann) - 0.375).abs() < 1e-12);
+        let flat = Window::FlatTop.coefficients(n);
+        assert!((coherent_gain(&flat) - FLAT_TOP[0]).abs() < 1e-12);
+        assert_eq!(coherent_gain(&Window::Rectangular.coefficients(7)), 1.0);
+        // Periodic: w[k] = w[n − k].
+        assert!((hann[1] - hann[n - 1]).abs() < 1e-15 && hann[0] == 0.0);
+        let line: Vec<f64> = (0..50).map(|i| 3.0 + 0.25 * i as f64).collect();
+        assert!(
+            detrend(&line, Detrend::Linear)
+                .iter()
+                .all(|v| v.abs() < 1e-12)
+        );
+        let d = detrend(&line, Detrend::Mean);
+        assert!(d.iter().sum::<f64>().abs() < 1e-10);
+        assert_eq!("flattop".parse::<Window>(), Ok(Window::FlatTop));
+        assert!("hamming".parse::<Window>().is_err());
+    }
+}
