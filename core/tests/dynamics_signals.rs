@@ -46,3 +46,60 @@ fn the_welch_psd_equals_scipys_on_the_stored_case() {
     );
     assert!(worst < 1e-6, "{worst:e}");
 }
+
+/// Butterworth sections equal SciPy's `butter(..., output="sos")` to 1e-10
+/// (core/tests/data/butter, made by scripts/butter_scipy.py).
+#[test]
+fn butterworth_sections_equal_scipys() {
+    use oscilens_core::dynamics::butterworth::{Band, butter};
+    let designs: [(&str, usize, Band, f64); 8] = [
+        ("low4_50_1000", 4, Band::LowPass(50.0), 1000.0),
+        ("low5_120_1000", 5, Band::LowPass(120.0), 1000.0),
+        ("high3_10_1000", 3, Band::HighPass(10.0), 1000.0),
+        ("high6_200_2000", 6, Band::HighPass(200.0), 2000.0),
+        ("band4_30_45_1000", 4, Band::BandPass(30.0, 45.0), 1000.0),
+        ("band3_5_200_1600", 3, Band::BandPass(5.0, 200.0), 1600.0),
+        ("low1_100_1000", 1, Band::LowPass(100.0), 1000.0),
+        (
+            "band2_1500_1700_10000",
+            2,
+            Band::BandPass(1500.0, 1700.0),
+            10000.0,
+        ),
+    ];
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/butter/scipy_sos.csv"),
+    )
+    .unwrap();
+    let rows: Vec<(String, Vec<f64>)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut f = l.split(',');
+            let name = f.next().unwrap().to_string();
+            let _section = f.next();
+            (name, f.map(|v| v.parse().unwrap()).collect())
+        })
+        .collect();
+    let mut worst: f64 = 0.0;
+    for (name, order, band, fs) in designs {
+        let sos = butter(order, band, fs).unwrap();
+        let scipy: Vec<&Vec<f64>> = rows
+            .iter()
+            .filter(|(n, _)| n == name)
+            .map(|(_, r)| r)
+            .collect();
+        assert_eq!(sos.sections.len(), scipy.len(), "{name}: sections");
+        for (i, (mine, theirs)) in sos.sections.iter().zip(scipy).enumerate() {
+            for (j, (a, b)) in mine.iter().zip(theirs.iter()).enumerate() {
+                let e = (a - b).abs();
+                worst = worst.max(e);
+                assert!(
+                    e <= 1e-10 * b.abs().max(1.0),
+                    "{name} section {i} coefficient {j}: {a} vs SciPy {b}"
+                );
+            }
+        }
+    }
+    println!("Butterworth sections against SciPy: worst difference {worst:.2e}");
+}

@@ -2,13 +2,15 @@
 //! of DESIGN.md). So far: signal conditioning (`signal`: detrending, windows with their
 //! gains), spectra (`spectrum`: the single-sided amplitude spectrum in the signal's
 //! unit, Welch's PSD in unit²/Hz as SciPy computes it, peaks with sub-bin
-//! interpolation) and the amplitude and phase of a signal at one frequency
-//! (`harmonic`: least-squares sine fit with its standard deviations).
+//! interpolation), the amplitude and phase of a signal at one frequency (`harmonic`:
+//! least-squares sine fit with its standard deviations) and Butterworth filters
+//! (`butterworth`: SciPy's design as second-order sections, zero-phase filtering).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
 //! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
 //! FFTs by `realfft` (rustfft).
 
+pub mod butterworth;
 pub mod harmonic;
 pub mod signal;
 pub mod spectrum;
