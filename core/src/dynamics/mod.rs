@@ -3,8 +3,10 @@
 //! gains), spectra (`spectrum`: the single-sided amplitude spectrum in the signal's
 //! unit, Welch's PSD in unit²/Hz as SciPy computes it, peaks with sub-bin
 //! interpolation), the amplitude and phase of a signal at one frequency (`harmonic`:
-//! least-squares sine fit with its standard deviations) and Butterworth filters
-//! (`butterworth`: SciPy's design as second-order sections, zero-phase filtering).
+//! least-squares sine fit with its standard deviations), Butterworth filters
+//! (`butterworth`: SciPy's design as second-order sections, zero-phase filtering) and
+//! deflection shapes (`shapes`: harmonics per marker, the excitation frequency, signed
+//! shapes, clamped–free mode fits, MAC).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
 //! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
@@ -12,6 +14,7 @@
 
 pub mod butterworth;
 pub mod harmonic;
+pub mod shapes;
 pub mod signal;
 pub mod spectrum;
 

@@ -26,12 +26,8 @@ use crate::camera::{Camera, Intrinsics, Pose};
 use crate::rig::{Grid, PoseJson, Rig, RigCamera};
 use crate::tracks::{MarkerObservation, Tracks2d, Trajectories};
 
-/// Dimensionless eigenvalues knL of the clamped-free beam, modes 1–3.
-pub const CANTILEVER_KL: [f64; 3] = [
-    1.875_104_068_711_961,
-    4.694_091_132_974_175,
-    7.854_757_438_237_613,
-];
+/// Dimensionless eigenvalues knL of the clamped-free beam (the dynamics' table).
+pub use crate::dynamics::shapes::CANTILEVER_KL;
 /// Node of mode 2 as a fraction of the length.
 pub const MODE2_NODE_FRACTION: f64 = 0.783_4;
 /// Marker pitch along the beam (mm).
@@ -110,13 +106,7 @@ impl Beam {
 
     /// Mode shape φn(x) and its slope dφn/dx (1/mm) at beam coordinate x (mm).
     pub fn mode_shape(&self, mode: usize, x_mm: f64) -> (f64, f64) {
-        let kl = CANTILEVER_KL[mode - 1];
-        let k = kl / self.length_mm;
-        let sigma = (kl.sinh() - kl.sin()) / (kl.cosh() + kl.cos());
-        let kx = k * x_mm;
-        let phi = kx.cosh() - kx.cos() - sigma * (kx.sinh() - kx.sin());
-        let dphi = k * (kx.sinh() + kx.sin() - sigma * (kx.cosh() - kx.cos()));
-        (phi, dphi)
+        crate::dynamics::shapes::cantilever_mode(mode, x_mm, self.length_mm)
     }
 }
 
@@ -233,6 +223,16 @@ impl BeamMotion {
     /// Number of markers.
     pub fn markers(&self) -> usize {
         self.rest.len()
+    }
+
+    /// Marker `j`'s distance from the clamp along the beam at rest (mm).
+    pub fn beam_x_mm(&self, j: usize) -> f64 {
+        self.x0 + self.rest[j].x
+    }
+
+    /// The beam's length (mm).
+    pub fn beam_length_mm(&self) -> f64 {
+        self.beam.length_mm
     }
 
     /// Marker `j`'s position at `t_s` (world, mm).
