@@ -1,0 +1,103 @@
+//! The dynamics on reconstructed trajectories of the synthetic rig (mode 1, the demo,
+//! and mode 2): the excitation frequency, the Z deflection shape against the truth's,
+//! the fitted mode and its MAC, and whether the amplitudes' σ are honest.
+
+use oscilens_core::dynamics::shapes::{
+    excitation_frequency, fit_cantilever_mode, marker_harmonics, signed_shape,
+};
+use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
+use oscilens_core::progress::Silent;
+use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+
+/// Figures of one reconstructed recording.
+struct Figures {
+    freq_error: f64,
+    shape_rms_mm: f64,
+    mode: usize,
+    mac: f64,
+    within_2_sigma: f64,
+}
+
+fn figures(preset: Preset, seed: u64) -> Figures {
+    let rec = synthesize(&SynthOptions {
+        preset,
+        seed,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let recon = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    let traj = &recon.trajectories;
+    let f = excitation_frequency(traj, 1.0, 0.45 * rec.rig.fps).unwrap();
+    let measured = marker_harmonics(traj, f);
+    let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
+    let tip = traj.markers - 2;
+    let shape = signed_shape(&measured, 2, tip);
+    let true_shape = signed_shape(&truth, 2, tip);
+    let (mut sq, mut n, mut within) = (0.0, 0, 0);
+    let (mut xs, mut values) = (Vec::new(), Vec::new());
+    for j in 0..traj.markers {
+        let (Some(s), Some(t), Some(h)) = (shape[j], true_shape[j], measured[j][2]) else {
+            continue;
+        };
+        sq += (s - t).powi(2);
+        n += 1;
+        within += ((h.amplitude - t.abs()).abs() <= 2.0 * h.amplitude_std) as usize;
+        xs.push(rec.motion.beam_x_mm(j));
+        values.push(s);
+    }
+    let fit = fit_cantilever_mode(&xs, &values, rec.motion.beam_length_mm(), 3).unwrap();
+    Figures {
+        freq_error: f / rec.frequency_hz - 1.0,
+        shape_rms_mm: (sq / n as f64).sqrt(),
+        mode: fit.mode,
+        mac: fit.mac,
+        within_2_sigma: within as f64 / n as f64,
+    }
+}
+
+#[test]
+fn reconstructed_mode1_and_mode2_give_their_frequency_shape_and_mode() {
+    for (preset, mode) in [(Preset::BeamMode1, 1), (Preset::BeamMode2, 2)] {
+        let g = figures(preset, SynthOptions::default().seed);
+        println!(
+            "{preset:?}: frequency error {:.5} %, Z shape RMS {:.4} mm from the truth's, mode {} MAC {:.6}, \
+             amplitude within 2σ for {:.0} % of markers",
+            100.0 * g.freq_error,
+            g.shape_rms_mm,
+            g.mode,
+            g.mac,
+            100.0 * g.within_2_sigma
+        );
+        assert!(g.freq_error.abs() < 1e-3, "{preset:?}: {:e}", g.freq_error);
+        assert!(g.shape_rms_mm <= 0.02, "{preset:?}: {} mm", g.shape_rms_mm);
+        assert_eq!(g.mode, mode, "{preset:?}");
+        assert!(g.mac >= 0.999, "{preset:?}: MAC {}", g.mac);
+    }
+}
+
+/// The issue's seed sweep of the amplitude σ: the truth within 2σ for ≥ 90 % of markers.
+/// Not reached yet (issue 15 open): with the σ of the sine fit's residual alone, mode 1
+/// reaches 80 % on average over seeds 100–109 (40 % to 100 %) — the reconstruction's
+/// errors are correlated over the record (poses, scale), which the residual does not
+/// see; the per-point covariances are to be propagated.
+#[test]
+#[ignore]
+fn amplitude_sigmas_are_honest_over_a_seed_sweep() {
+    for preset in [Preset::BeamMode1, Preset::BeamMode2] {
+        let fractions: Vec<f64> = (0..10)
+            .map(|s| figures(preset, 100 + s).within_2_sigma)
+            .collect();
+        let mean = fractions.iter().sum::<f64>() / fractions.len() as f64;
+        println!(
+            "{preset:?}: truth within 2σ for {:.1} % of markers on average ({fractions:.2?})",
+            100.0 * mean
+        );
+        assert!(mean >= 0.9, "{preset:?}: {mean}");
+    }
+}
