@@ -57,11 +57,13 @@ pub fn sine_fit(t_s: &[f64], x: &[f64], freq_hz: f64) -> Result<Harmonic, Dynami
         .filter(|m| m.iter().all(|v| v.is_finite()))
         .ok_or(DynamicsError::Singular { freq_hz })?;
     let p = inverse * rhs;
-    let rss: f64 = t_s
-        .iter()
-        .zip(x)
-        .map(|(&t, &v)| (v - row(t).dot(&p)).powi(2))
-        .sum();
+    // RSS = xᵀx − pᵀMᵀx at the solution (one pass over the samples, no second set of
+    // sines), about the mean so that the difference keeps its digits.
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let centred_rhs = rhs - normal.column(2) * mean;
+    let xx: f64 = x.iter().map(|v| (v - mean).powi(2)).sum();
+    let centred = Vector3::new(p.x, p.y, p.z - mean);
+    let rss = (xx - centred.dot(&centred_rhs)).max(0.0);
     let n = x.len() as f64;
     let sigma2 = rss / (n - 3.0);
     let (a, b) = (p.x, p.y);

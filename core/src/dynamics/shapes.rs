@@ -47,7 +47,9 @@ fn samples(traj: &Trajectories, j: usize, axis: usize) -> (Vec<f64>, Vec<f64>) {
 /// Every marker's harmonic at `freq_hz` per axis (None where a marker has too few
 /// frames or the fit is singular).
 pub fn marker_harmonics(traj: &Trajectories, freq_hz: f64) -> Vec<[Option<Harmonic>; 3]> {
+    use rayon::prelude::*;
     (0..traj.markers)
+        .into_par_iter()
         .map(|j| {
             std::array::from_fn(|axis| {
                 let (t, x) = samples(traj, j, axis);
@@ -76,6 +78,7 @@ pub fn excitation_frequency(
     let fs = (n - 1) as f64 / (traj.t_s[n - 1] - traj.t_s[0]);
     super::check_positive("the frame rate (Hz)", fs)?;
     let mut total: Option<super::spectrum::Spectrum> = None;
+    let mut series = Vec::new();
     for j in 0..traj.markers {
         for axis in 0..3 {
             let (t, x) = samples(traj, j, axis);
@@ -89,8 +92,9 @@ pub fn excitation_frequency(
                     .iter_mut()
                     .zip(&s.values)
                     .for_each(|(a, b)| *a += b),
-                None => total = Some(s),
+                None => total = Some(s.clone()),
             }
+            series.push((s, t, x));
         }
     }
     let total = total.ok_or(DynamicsError::TooShort {
@@ -101,11 +105,14 @@ pub fn excitation_frequency(
         needed: 3,
         found: total.values.len(),
     })?;
+    // The refinement follows the series that carry the peak most: a few are as good as
+    // all, at a fraction of the cost.
+    series.sort_by(|a, b| b.0.values[rough.bin].total_cmp(&a.0.values[rough.bin]));
+    series.truncate(REFINING_SERIES);
     let power = |f: f64| -> f64 {
-        marker_harmonics(traj, f)
+        series
             .iter()
-            .flatten()
-            .flatten()
+            .filter_map(|(_, t, x)| sine_fit(t, x, f).ok())
             .map(|h| h.amplitude * h.amplitude)
             .sum()
     };
@@ -114,7 +121,7 @@ pub fn excitation_frequency(
     let golden = 0.5 * (5f64.sqrt() - 1.0);
     let (mut c, mut d) = (b - golden * (b - a), a + golden * (b - a));
     let (mut fc, mut fd) = (power(c), power(d));
-    for _ in 0..40 {
+    for _ in 0..GOLDEN_STEPS {
         if fc > fd {
             b = d;
             (d, fd) = (c, fc);
@@ -129,6 +136,14 @@ pub fn excitation_frequency(
     }
     Ok(0.5 * (a + b))
 }
+
+/// Series (marker and axis) the excitation frequency is refined on: those with the
+/// most of the peak.
+const REFINING_SERIES: usize = 3;
+
+/// Golden-section steps refining the frequency within half a bin: the bracket shrinks
+/// to 0.618²⁴ ≈ 1e-5 of it.
+const GOLDEN_STEPS: usize = 24;
 
 /// The operating deflection shape along one axis: each marker's amplitude, signed by
 /// whether it moves with (+) or against (−) marker `reference` (its phase within 90° of

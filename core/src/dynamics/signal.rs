@@ -84,6 +84,27 @@ impl Window {
             .collect()
     }
 
+    /// [`Window::coefficients`], kept per thread for the last few lengths: spectra of
+    /// many series of one length compute their window once.
+    pub fn cached(self, n: usize) -> std::rc::Rc<[f64]> {
+        thread_local! {
+            static CACHE: std::cell::RefCell<Vec<(Window, usize, std::rc::Rc<[f64]>)>> =
+                const { std::cell::RefCell::new(Vec::new()) };
+        }
+        CACHE.with(|cache| {
+            let mut cache = cache.borrow_mut();
+            if let Some((_, _, w)) = cache.iter().find(|(k, m, _)| *k == self && *m == n) {
+                return w.clone();
+            }
+            let w: std::rc::Rc<[f64]> = self.coefficients(n).into();
+            if cache.len() >= 8 {
+                cache.remove(0);
+            }
+            cache.push((self, n, w.clone()));
+            w
+        })
+    }
+
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
         match self {

@@ -21,10 +21,15 @@ pub struct Spectrum {
     pub values: Vec<f64>,
 }
 
+thread_local! {
+    /// One planner per thread: it keeps the plans of the lengths already seen.
+    static PLANNER: std::cell::RefCell<RealFftPlanner<f64>> =
+        std::cell::RefCell::new(RealFftPlanner::new());
+}
+
 /// The magnitudes² of the real FFT of `x` (N/2 + 1 bins).
 fn power_bins(x: &[f64]) -> Vec<f64> {
-    let mut planner = RealFftPlanner::<f64>::new();
-    let fft = planner.plan_fft_forward(x.len());
+    let fft = PLANNER.with(|p| p.borrow_mut().plan_fft_forward(x.len()));
     let mut input = x.to_vec();
     let mut output = fft.make_output_vec();
     fft.process(&mut input, &mut output)
@@ -54,11 +59,11 @@ pub fn amplitude_spectrum(
     check_samples(x, 2)?;
     check_positive("the sample rate (Hz)", fs_hz)?;
     let n = x.len();
-    let w = window.coefficients(n);
-    let scale = n as f64 * coherent_gain(&w);
+    let w = window.cached(n);
+    let scale = n as f64 * coherent_gain(&w[..]);
     let xw: Vec<f64> = detrend(x, trend)
         .iter()
-        .zip(&w)
+        .zip(w.iter())
         .map(|(v, w)| v * w)
         .collect();
     let values = power_bins(&xw)
@@ -86,7 +91,7 @@ pub fn welch(x: &[f64], fs_hz: f64, segment: Option<usize>) -> Result<Spectrum, 
     check_positive("the sample rate (Hz)", fs_hz)?;
     let length = segment.unwrap_or_else(|| default_segment(x.len()));
     check_samples(x, length.max(8))?;
-    let w = Window::Hann.coefficients(length);
+    let w = Window::Hann.cached(length);
     let scale = fs_hz * w.iter().map(|v| v * v).sum::<f64>();
     let step = length - length / 2;
     let mut sum = vec![0.0; length / 2 + 1];
@@ -94,7 +99,7 @@ pub fn welch(x: &[f64], fs_hz: f64, segment: Option<usize>) -> Result<Spectrum, 
     let mut start = 0;
     while start + length <= x.len() {
         let seg = detrend(&x[start..start + length], Detrend::Mean);
-        let xw: Vec<f64> = seg.iter().zip(&w).map(|(v, w)| v * w).collect();
+        let xw: Vec<f64> = seg.iter().zip(w.iter()).map(|(v, w)| v * w).collect();
         for (s, p) in sum.iter_mut().zip(power_bins(&xw)) {
             *s += p;
         }
