@@ -101,3 +101,90 @@ fn amplitude_sigmas_are_honest_over_a_seed_sweep() {
         assert!(mean >= 0.9, "{preset:?}: {mean}");
     }
 }
+
+/// A simulated laser vibrometer at the tip (Z, 2,500 samples/s, its clock 3.37 ms
+/// ahead, its own noise): the alignment finds the offset within a tenth of a camera
+/// frame, and the RMSE reported against it equals the camera's RMSE against the truth
+/// within 5 %.
+#[test]
+fn a_simulated_vibrometer_is_aligned_and_gives_the_cameras_true_error() {
+    use oscilens_core::dynamics::compare::compare;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let rec = synthesize(&SynthOptions::default()).unwrap();
+    let recon = reconstruct(
+        &rec.rig,
+        &rec.tracks,
+        &ReconstructOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    let traj = &recon.trajectories;
+    let tip = traj.markers - 2;
+    let (camera_t, camera_z): (Vec<f64>, Vec<f64>) = (0..traj.frames())
+        .filter_map(|f| traj.get(f, tip).map(|p| (traj.t_s[f], p.z)))
+        .unzip();
+    let offset_s = 3.37e-3;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+    let noise = Normal::new(0.0, 0.002).unwrap();
+    let (ref_t, ref_z): (Vec<f64>, Vec<f64>) = (0..)
+        .map(|k| -0.02 + k as f64 / 2500.0)
+        .take_while(|&tau| tau < camera_t[camera_t.len() - 1] + 0.02)
+        .map(|tau| {
+            (
+                tau,
+                rec.motion.position(tip, tau - offset_s).z + 5.0 + noise.sample(&mut rng),
+            )
+        })
+        .unzip();
+    let c = compare(
+        (&camera_t, &camera_z),
+        (&ref_t, &ref_z),
+        0.010,
+        Some(rec.frequency_hz),
+    )
+    .unwrap();
+    // The camera against the truth at its own times, means off.
+    let truth: Vec<f64> = camera_t
+        .iter()
+        .map(|&t| rec.motion.position(tip, t).z)
+        .collect();
+    let (mc, mt) = (
+        camera_z.iter().sum::<f64>() / camera_z.len() as f64,
+        truth.iter().sum::<f64>() / truth.len() as f64,
+    );
+    let true_rmse = (camera_z
+        .iter()
+        .zip(&truth)
+        .map(|(c, t)| ((c - mc) - (t - mt)).powi(2))
+        .sum::<f64>()
+        / camera_z.len() as f64)
+        .sqrt();
+    let (cam_h, ref_h) = c.harmonics.unwrap();
+    println!(
+        "vibrometer: offset {:.4} ms (truth 3.3700), RMSE {:.4} mm (against the truth {:.4}), NRMSE {:.4} %, \
+         max {:.4} mm; amplitude {:.4} / {:.4} mm, phase difference {:.3}°",
+        1e3 * c.offset_s,
+        c.rmse,
+        true_rmse,
+        100.0 * c.nrmse,
+        c.max_error,
+        cam_h.amplitude,
+        ref_h.amplitude,
+        (cam_h.phase_rad - ref_h.phase_rad).to_degrees()
+    );
+    assert!(
+        (c.offset_s - offset_s).abs() < 0.1e-3,
+        "offset {} s",
+        c.offset_s
+    );
+    assert!(
+        (c.rmse / true_rmse - 1.0).abs() < 0.05,
+        "RMSE {} vs {}",
+        c.rmse,
+        true_rmse
+    );
+    // A search wider than half the period finds rival peaks: an error, not a pick.
+    let wide = compare((&camera_t, &camera_z), (&ref_t, &ref_z), 0.040, None);
+    assert!(wide.is_err_and(|e| e.to_string().contains("ambiguous")));
+}

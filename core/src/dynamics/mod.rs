@@ -6,13 +6,15 @@
 //! least-squares sine fit with its standard deviations), Butterworth filters
 //! (`butterworth`: SciPy's design as second-order sections, zero-phase filtering) and
 //! deflection shapes (`shapes`: harmonics per marker, the excitation frequency, signed
-//! shapes, clamped–free mode fits, MAC).
+//! shapes, clamped–free mode fits, MAC) and the comparison with a reference sensor
+//! (`compare`: alignment, RMSE, NRMSE).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
 //! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
 //! FFTs by `realfft` (rustfft).
 
 pub mod butterworth;
+pub mod compare;
 pub mod harmonic;
 pub mod shapes;
 pub mod signal;
