@@ -7,7 +7,8 @@ use oscilens_core::dynamics::shapes::{
 };
 use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
 use oscilens_core::progress::Silent;
-use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+use oscilens_core::synth::{Preset, SynthOptions, SyntheticRecording, synthesize};
+use oscilens_core::tracks::Trajectories;
 
 /// Figures of one reconstructed recording.
 struct Figures {
@@ -18,7 +19,8 @@ struct Figures {
     within_2_sigma: f64,
 }
 
-fn figures(preset: Preset, seed: u64) -> Figures {
+/// A synthetic recording and its reconstructed trajectories.
+fn reconstructed(preset: Preset, seed: u64) -> (SyntheticRecording, Trajectories) {
     let rec = synthesize(&SynthOptions {
         preset,
         seed,
@@ -32,7 +34,12 @@ fn figures(preset: Preset, seed: u64) -> Figures {
         &Silent,
     )
     .unwrap();
-    let traj = &recon.trajectories;
+    (rec, recon.trajectories)
+}
+
+fn figures(preset: Preset, seed: u64) -> Figures {
+    let (rec, traj) = reconstructed(preset, seed);
+    let traj = &traj;
     let f = excitation_frequency(traj, 1.0, 0.45 * rec.rig.fps).unwrap();
     let measured = marker_harmonics(traj, f);
     let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
@@ -111,15 +118,8 @@ fn a_simulated_vibrometer_is_aligned_and_gives_the_cameras_true_error() {
     use oscilens_core::dynamics::compare::compare;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
-    let rec = synthesize(&SynthOptions::default()).unwrap();
-    let recon = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &Silent,
-    )
-    .unwrap();
-    let traj = &recon.trajectories;
+    let (rec, traj) = reconstructed(Preset::BeamMode1, SynthOptions::default().seed);
+    let traj = &traj;
     let tip = traj.markers - 2;
     let (camera_t, camera_z): (Vec<f64>, Vec<f64>) = (0..traj.frames())
         .filter_map(|f| traj.get(f, tip).map(|p| (traj.t_s[f], p.z)))

@@ -80,10 +80,6 @@ struct Aligned {
 }
 
 impl Aligned {
-    fn new(pairs: Vec<(f64, f64, f64)>) -> Self {
-        Self { pairs }
-    }
-
     /// Camera − reference, each about its own mean.
     fn errors(&self) -> Vec<f64> {
         let n = self.pairs.len().max(1) as f64;
@@ -167,26 +163,13 @@ pub fn compare(
             .zip(camera_x)
             .filter_map(|(&t, &x)| interpolate(reference_t, reference_x, t + d).map(|r| (t, x, r)))
             .collect();
-        Aligned::new(pairs)
+        Aligned { pairs }
     };
-    let (mut lo, mut hi) = (sync.offset - dt, sync.offset + dt);
-    let golden = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c1, mut c2) = (hi - golden * (hi - lo), lo + golden * (hi - lo));
-    let (mut e1, mut e2) = (aligned(c1).rmse(), aligned(c2).rmse());
-    for _ in 0..REFINE_STEPS {
-        if e1 < e2 {
-            hi = c2;
-            (c2, e2) = (c1, e1);
-            c1 = hi - golden * (hi - lo);
-            e1 = aligned(c1).rmse();
-        } else {
-            lo = c1;
-            (c1, e1) = (c2, e2);
-            c2 = lo + golden * (hi - lo);
-            e2 = aligned(c2).rmse();
-        }
-    }
-    let offset_s = 0.5 * (lo + hi);
+    let offset_s = super::golden_max(
+        |d| -aligned(d).rmse(),
+        (sync.offset - dt, sync.offset + dt),
+        REFINE_STEPS,
+    );
     let best_pair = aligned(offset_s);
     let pairs = &best_pair.pairs;
     let errors = best_pair.errors();

@@ -64,6 +64,32 @@ pub enum DynamicsError {
     },
 }
 
+/// The x in [lo, hi] where the unimodal `f` is largest, by `steps` golden-section steps
+/// (the bracket shrinks to 0.618^steps of its width).
+pub(crate) fn golden_max(
+    f: impl Fn(f64) -> f64,
+    (mut lo, mut hi): (f64, f64),
+    steps: usize,
+) -> f64 {
+    let golden = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (hi - golden * (hi - lo), lo + golden * (hi - lo));
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..steps {
+        if fc > fd {
+            hi = d;
+            (d, fd) = (c, fc);
+            c = hi - golden * (hi - lo);
+            fc = f(c);
+        } else {
+            lo = c;
+            (c, fc) = (d, fd);
+            d = lo + golden * (hi - lo);
+            fd = f(d);
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Checks that `x` has at least `needed` finite samples.
 pub(crate) fn check_samples(x: &[f64], needed: usize) -> Result<(), DynamicsError> {
     if x.len() < needed {

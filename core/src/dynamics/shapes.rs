@@ -117,24 +117,11 @@ pub fn excitation_frequency(
             .sum()
     };
     let half_bin = 0.5 * fs / n as f64;
-    let (mut a, mut b) = (rough.freq_hz - half_bin, rough.freq_hz + half_bin);
-    let golden = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - golden * (b - a), a + golden * (b - a));
-    let (mut fc, mut fd) = (power(c), power(d));
-    for _ in 0..GOLDEN_STEPS {
-        if fc > fd {
-            b = d;
-            (d, fd) = (c, fc);
-            c = b - golden * (b - a);
-            fc = power(c);
-        } else {
-            a = c;
-            (c, fc) = (d, fd);
-            d = a + golden * (b - a);
-            fd = power(d);
-        }
-    }
-    Ok(0.5 * (a + b))
+    Ok(super::golden_max(
+        power,
+        (rough.freq_hz - half_bin, rough.freq_hz + half_bin),
+        GOLDEN_STEPS,
+    ))
 }
 
 /// Series (marker and axis) the excitation frequency is refined on: those with the

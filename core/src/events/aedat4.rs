@@ -519,10 +519,7 @@ impl EventSource for Aedat4Reader {
         scratch: &mut Vec<Event>,
     ) -> Result<bool, EventError> {
         if !self.queue.is_empty() {
-            scratch.clear();
-            let more = self.next_chunk(scratch)?;
-            summary.add(scratch);
-            return Ok(more);
+            return super::summarise_by_events(self, summary, scratch);
         }
         if !self.read_batch()? {
             return Ok(false);

@@ -91,11 +91,20 @@ pub trait EventSource: Send {
         summary: &mut InfoAccumulator,
         scratch: &mut Vec<Event>,
     ) -> Result<bool, EventError> {
-        scratch.clear();
-        let more = self.next_chunk(scratch)?;
-        summary.add(scratch);
-        Ok(more)
+        summarise_by_events(self, summary, scratch)
     }
+}
+
+/// [`EventSource::summarise_next`] by decoding the next chunk's events into `scratch`.
+pub(crate) fn summarise_by_events<S: EventSource + ?Sized>(
+    source: &mut S,
+    summary: &mut InfoAccumulator,
+    scratch: &mut Vec<Event>,
+) -> Result<bool, EventError> {
+    scratch.clear();
+    let more = source.next_chunk(scratch)?;
+    summary.add(scratch);
+    Ok(more)
 }
 
 /// One stream of a multi-stream recording, as far as it has been read.
