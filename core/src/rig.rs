@@ -137,6 +137,27 @@ pub struct Grid {
     /// Marker diameter (mm).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub marker_diameter_mm: Option<f64>,
+    /// The clamped-free beam the grid sits on, when it is one (for the mode fits of
+    /// `dynamics`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam: Option<BeamSpan>,
+}
+
+/// Where a clamped-free beam lies in the grid's frame: along world +X from its clamp at
+/// x = `clamp_x_mm` to its free end `length_mm` further on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BeamSpan {
+    /// World x of the clamp (mm).
+    pub clamp_x_mm: f64,
+    /// Free length (mm).
+    pub length_mm: f64,
+}
+
+impl BeamSpan {
+    /// Distance from the clamp along the beam of a point at world x (mm).
+    pub fn along_mm(&self, x_mm: f64) -> f64 {
+        x_mm - self.clamp_x_mm
+    }
 }
 
 impl Grid {
@@ -240,6 +261,14 @@ impl Rig {
         }
         if g.nominal_mm.iter().flatten().any(|v| !v.is_finite()) {
             return Err(invalid("a nominal marker coordinate is not finite".into()));
+        }
+        if let Some(b) = g.beam
+            && !(b.clamp_x_mm.is_finite() && b.length_mm.is_finite() && b.length_mm > 0.0)
+        {
+            return Err(invalid(format!(
+                "the beam needs a finite clamp_x_mm and a positive length_mm, found {} and {}",
+                b.clamp_x_mm, b.length_mm
+            )));
         }
         Ok(())
     }

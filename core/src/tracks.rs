@@ -20,6 +20,8 @@ pub const MAX_FRAME_INDEX: usize = 10_000_000;
 
 /// Header of `tracks2d.csv`.
 pub const TRACKS2D_HEADER: [&str; 6] = ["frame", "t_s", "camera", "marker", "u_px", "v_px"];
+/// Header of `points.csv` (the keypoint tracks of one camera).
+pub const POINTS_HEADER: [&str; 6] = ["frame", "t_s", "point", "u_px", "v_px", "quality"];
 /// Header of `trajectories.csv` and `truth.csv`.
 pub const TRAJECTORY_HEADER: [&str; 6] = ["frame", "t_s", "marker", "x_mm", "y_mm", "z_mm"];
 
@@ -245,6 +247,49 @@ impl Trajectories {
         }
         Ok(out)
     }
+}
+
+/// Reads `points.csv` as 2-D histories: point k's (u, v) in px as marker k's x and y
+/// (z = 0); a lost point (no row) is missing.
+pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
+    let mut t_s = Vec::new();
+    let mut rows = Vec::new();
+    let mut points = 0;
+    for_each_row(path, &POINTS_HEADER, |row| {
+        let field = |i: usize, name: &'static str| row.field(i, name);
+        let frame: usize = field(0, "frame").parse()?;
+        check_frame(&field(0, "frame"), frame)?;
+        let t: f64 = field(1, "t_s").parse_finite()?;
+        let point: usize = field(2, "point").parse()?;
+        if point > 100_000 {
+            return Err(field(2, "point").error(format!("point {point} is beyond 100000")));
+        }
+        let p = Vector3::new(
+            field(3, "u_px").parse_finite()?,
+            field(4, "v_px").parse_finite()?,
+            0.0,
+        );
+        if frame >= t_s.len() {
+            t_s.resize(frame + 1, f64::NAN);
+        }
+        t_s[frame] = t;
+        points = points.max(point + 1);
+        rows.push((frame, point, p));
+        Ok(())
+    })?;
+    if let Some(f) = t_s.iter().position(|t| t.is_nan()) {
+        return Err(TracksError::Field {
+            path: path.display().to_string(),
+            line: 0,
+            field: "frame",
+            what: format!("frame {f} has no row: no point was tracked there, so its time is unknown"),
+        });
+    }
+    let mut out = Trajectories::new(t_s, points);
+    for (f, j, p) in rows {
+        out.set(f, j, p);
+    }
+    Ok(out)
 }
 
 /// One CSV record with its place, for field errors that name the file and line.

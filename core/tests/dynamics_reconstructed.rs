@@ -5,9 +5,10 @@
 use oscilens_core::dynamics::shapes::{
     excitation_frequency, fit_cantilever_mode, marker_harmonics, signed_shape,
 };
-use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
+use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+use oscilens_core::pipeline::{ReconstructOptions, Reconstruction, reconstruct};
 use oscilens_core::progress::Silent;
-use oscilens_core::synth::{Preset, SynthOptions, SyntheticRecording, synthesize};
+use oscilens_core::synth::{PLACEMENT_SIGMA_MM, Preset, SynthOptions, SyntheticRecording, synthesize};
 use oscilens_core::tracks::Trajectories;
 
 /// Figures of one reconstructed recording.
@@ -16,45 +17,47 @@ struct Figures {
     shape_rms_mm: f64,
     mode: usize,
     mac: f64,
-    within_2_sigma: f64,
 }
 
 /// A synthetic recording and its reconstructed trajectories.
 fn reconstructed(preset: Preset, seed: u64) -> (SyntheticRecording, Trajectories) {
+    let (rec, recon) = reconstruction(preset, seed, ReconstructOptions::default());
+    (rec, recon.trajectories)
+}
+
+/// A synthetic recording and its reconstruction with `options`.
+fn reconstruction(
+    preset: Preset,
+    seed: u64,
+    options: ReconstructOptions,
+) -> (SyntheticRecording, Reconstruction) {
     let rec = synthesize(&SynthOptions {
         preset,
         seed,
         ..SynthOptions::default()
     })
     .unwrap();
-    let recon = reconstruct(
-        &rec.rig,
-        &rec.tracks,
-        &ReconstructOptions::default(),
-        &Silent,
-    )
-    .unwrap();
-    (rec, recon.trajectories)
+    let recon = reconstruct(&rec.rig, &rec.tracks, &options, &Silent).unwrap();
+    (rec, recon)
 }
 
 fn figures(preset: Preset, seed: u64) -> Figures {
-    let (rec, traj) = reconstructed(preset, seed);
-    let traj = &traj;
+    let (rec, recon) = reconstruction(preset, seed, ReconstructOptions::default());
+    let traj = &recon.trajectories;
     let f = excitation_frequency(traj, 1.0, 0.45 * rec.rig.fps).unwrap();
     let measured = marker_harmonics(traj, f);
     let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
     let tip = traj.markers - 2;
     let shape = signed_shape(&measured, 2, tip);
     let true_shape = signed_shape(&truth, 2, tip);
-    let (mut sq, mut n, mut within) = (0.0, 0, 0);
+    let (mut sq, mut n) = (0.0, 0);
     let (mut xs, mut values) = (Vec::new(), Vec::new());
     for j in 0..traj.markers {
-        let (Some(s), Some(t), Some(h)) = (shape[j], true_shape[j], measured[j][2]) else {
+        let (Some(s), Some(t)) = (shape[j], true_shape[j]) else {
             continue;
         };
         sq += (s - t).powi(2);
         n += 1;
-        within += ((h.amplitude - t.abs()).abs() <= 2.0 * h.amplitude_std) as usize;
         xs.push(rec.motion.beam_x_mm(j));
         values.push(s);
     }
@@ -64,7 +67,6 @@ fn figures(preset: Preset, seed: u64) -> Figures {
         shape_rms_mm: (sq / n as f64).sqrt(),
         mode: fit.mode,
         mac: fit.mac,
-        within_2_sigma: within as f64 / n as f64,
     }
 }
 
@@ -73,13 +75,11 @@ fn reconstructed_mode1_and_mode2_give_their_frequency_shape_and_mode() {
     for (preset, mode) in [(Preset::BeamMode1, 1), (Preset::BeamMode2, 2)] {
         let g = figures(preset, SynthOptions::default().seed);
         println!(
-            "{preset:?}: frequency error {:.5} %, Z shape RMS {:.4} mm from the truth's, mode {} MAC {:.6}, \
-             amplitude within 2σ for {:.0} % of markers",
+            "{preset:?}: frequency error {:.5} %, Z shape RMS {:.4} mm from the truth's, mode {} MAC {:.6}",
             100.0 * g.freq_error,
             g.shape_rms_mm,
             g.mode,
-            g.mac,
-            100.0 * g.within_2_sigma
+            g.mac
         );
         assert!(g.freq_error.abs() < 1e-3, "{preset:?}: {:e}", g.freq_error);
         assert!(g.shape_rms_mm <= 0.02, "{preset:?}: {} mm", g.shape_rms_mm);
@@ -88,25 +88,67 @@ fn reconstructed_mode1_and_mode2_give_their_frequency_shape_and_mode() {
     }
 }
 
+/// The share of markers whose true Z amplitude lies within 2σ of the measured one,
+/// σ from the analysis (the noise's and the datum's), the grid's placement error told
+/// to the reconstruction as its prior σ (the truth of this rig).
+fn within_two_sigma(preset: Preset, seed: u64) -> (f64, f64) {
+    let options = ReconstructOptions {
+        prior_sigma_mm: PLACEMENT_SIGMA_MM,
+        ..ReconstructOptions::default()
+    };
+    let (rec, recon) = reconstruction(preset, seed, options);
+    let settings = DynamicsSettings {
+        freq_hz: None,
+        ..DynamicsSettings::default()
+    };
+    let result = analyse(
+        &Histories::from_reconstruction(&recon),
+        &settings,
+        rec.rig.grid.beam,
+    )
+    .unwrap();
+    let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
+    let (mut within, mut within_noise_only) = (0, 0);
+    for j in 0..recon.trajectories.markers {
+        let h = result.harmonic(j, 2).unwrap();
+        let error = (h.harmonic.amplitude - truth[j][2].unwrap().amplitude).abs();
+        within += (error <= 2.0 * h.amp_std()) as usize;
+        within_noise_only += (error <= 2.0 * h.amp_std_noise) as usize;
+    }
+    let n = recon.trajectories.markers as f64;
+    (within as f64 / n, within_noise_only as f64 / n)
+}
+
 /// The issue's seed sweep of the amplitude σ: the truth within 2σ for ≥ 90 % of markers.
-/// Not reached yet (issue 15 open): with the σ of the sine fit's residual alone, mode 1
-/// reaches 80 % on average over seeds 100–109 (40 % to 100 %) — the reconstruction's
-/// errors are correlated over the record (poses, scale), which the residual does not
-/// see; the per-point covariances are to be propagated.
 #[test]
 #[ignore]
 fn amplitude_sigmas_are_honest_over_a_seed_sweep() {
     for preset in [Preset::BeamMode1, Preset::BeamMode2] {
-        let fractions: Vec<f64> = (0..10)
-            .map(|s| figures(preset, 100 + s).within_2_sigma)
-            .collect();
-        let mean = fractions.iter().sum::<f64>() / fractions.len() as f64;
+        let (fractions, noise_only): (Vec<f64>, Vec<f64>) =
+            (0..10).map(|s| within_two_sigma(preset, 100 + s)).unzip();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         println!(
-            "{preset:?}: truth within 2σ for {:.1} % of markers on average ({fractions:.2?})",
-            100.0 * mean
+            "{preset:?}: truth within 2σ for {:.1} % of markers on average ({fractions:.2?}); \
+             with the noise's σ alone {:.1} %",
+            100.0 * mean(&fractions),
+            100.0 * mean(&noise_only)
         );
-        assert!(mean >= 0.9, "{preset:?}: {mean}");
+        assert!(mean(&fractions) >= 0.9, "{preset:?}: {}", mean(&fractions));
     }
+}
+
+/// One seed of the sweep, in the default run: the datum's σ is what makes the error
+/// bars honest.
+#[test]
+fn amplitude_sigmas_with_the_datum_cover_the_truth() {
+    let (with_datum, noise_only) = within_two_sigma(Preset::BeamMode1, 101);
+    println!(
+        "seed 101: truth within 2σ for {:.0} % of markers ({:.0} % with the noise's σ alone)",
+        100.0 * with_datum,
+        100.0 * noise_only
+    );
+    assert!(with_datum >= 0.9, "{with_datum}");
+    assert!(noise_only < with_datum, "{noise_only}");
 }
 
 /// A simulated laser vibrometer at the tip (Z, 2,500 samples/s, its clock 3.37 ms

@@ -48,6 +48,7 @@ fn grid() -> Grid {
             })
             .collect(),
         marker_diameter_mm: Some(DIAMETER_MM),
+        beam: None,
     }
 }
 

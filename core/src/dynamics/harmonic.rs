@@ -1,4 +1,5 @@
-//! The amplitude and phase of a signal at one frequency, by least squares: x(t) ≈
+//! The amplitude and phase of a signal at one frequency. By default by least squares
+//! ([`sine_fit`]), the other estimates ([`AmplitudeMethod`]) on request. The fit: x(t) ≈
 //! a·cos(2πft) + b·sin(2πft) + c over any record (any number of cycles, uneven times,
 //! missing samples left out), so A = √(a² + b²) and φ = atan2(−b, a) for
 //! x = A·cos(2πft + φ) + c. Noise-free, it recovers A and φ to rounding; its standard
@@ -96,6 +97,112 @@ pub fn sine_fit(t_s: &[f64], x: &[f64], freq_hz: f64) -> Result<Harmonic, Dynami
     })
 }
 
+/// How a harmonic's amplitude and phase are estimated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AmplitudeMethod {
+    /// The least-squares sine fit: any record length, gaps allowed.
+    #[default]
+    SineFit,
+    /// The DFT at the frequency over the largest whole number of cycles from the
+    /// record's start (uniform samples; exact when a cycle holds a whole number of
+    /// samples, within leakage of order 1/N otherwise); σ and offset from the fit.
+    WholeCycles,
+    /// The papers' estimate: the peak-to-peak of each whole cycle, averaged, halved; σ
+    /// from the cycles' spread; the phase from the fit. Noise raises it (a peak-to-peak
+    /// picks the noise's extremes).
+    PeakToPeak,
+}
+
+impl AmplitudeMethod {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SineFit => "sine-fit",
+            Self::WholeCycles => "whole-cycles",
+            Self::PeakToPeak => "peak-to-peak",
+        }
+    }
+}
+
+impl std::str::FromStr for AmplitudeMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::SineFit, Self::WholeCycles, Self::PeakToPeak]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("{s:?}: the amplitude methods are sine-fit, whole-cycles, peak-to-peak"))
+    }
+}
+
+/// The harmonic at `freq_hz` of samples `x` at times `t_s` (s) by `method`.
+pub fn estimate(
+    t_s: &[f64],
+    x: &[f64],
+    freq_hz: f64,
+    method: AmplitudeMethod,
+) -> Result<Harmonic, DynamicsError> {
+    let fit = sine_fit(t_s, x, freq_hz)?;
+    let period = 1.0 / freq_hz;
+    let cycles = ((t_s[t_s.len() - 1] - t_s[0]) / period + 1e-9).floor() as usize;
+    if method == AmplitudeMethod::SineFit {
+        return Ok(fit);
+    }
+    if cycles < 1 {
+        return Err(DynamicsError::TooShort {
+            needed: (period / (t_s[1] - t_s[0]).abs()).ceil() as usize + 1,
+            found: t_s.len(),
+        });
+    }
+    let cycle_of = |t: f64| ((t - t_s[0]) / period + 1e-9).floor() as usize;
+    match method {
+        AmplitudeMethod::SineFit => Ok(fit),
+        AmplitudeMethod::WholeCycles => {
+            let omega = 2.0 * std::f64::consts::PI * freq_hz;
+            let (mut re, mut im, mut n) = (0.0, 0.0, 0usize);
+            let mean = x.iter().sum::<f64>() / x.len() as f64;
+            for (&t, &v) in t_s.iter().zip(x).filter(|(t, _)| cycle_of(**t) < cycles) {
+                let (s, c) = (omega * t).sin_cos();
+                re += (v - mean) * c;
+                im -= (v - mean) * s;
+                n += 1;
+            }
+            let (re, im) = (2.0 * re / n as f64, 2.0 * im / n as f64);
+            Ok(Harmonic {
+                amplitude: re.hypot(im),
+                phase_rad: im.atan2(re),
+                ..fit
+            })
+        }
+        AmplitudeMethod::PeakToPeak => {
+            let mut range = vec![(f64::INFINITY, f64::NEG_INFINITY); cycles];
+            for (&t, &v) in t_s.iter().zip(x) {
+                if let Some(r) = range.get_mut(cycle_of(t)) {
+                    *r = (r.0.min(v), r.1.max(v));
+                }
+            }
+            let halves: Vec<f64> = range
+                .iter()
+                .filter(|r| r.1 >= r.0)
+                .map(|r| 0.5 * (r.1 - r.0))
+                .collect();
+            let k = halves.len() as f64;
+            let amplitude = halves.iter().sum::<f64>() / k;
+            let spread = if k > 1.0 {
+                (halves.iter().map(|h| (h - amplitude).powi(2)).sum::<f64>() / (k - 1.0) / k)
+                    .sqrt()
+            } else {
+                fit.amplitude_std
+            };
+            Ok(Harmonic {
+                amplitude,
+                amplitude_std: spread,
+                ..fit
+            })
+        }
+    }
+}
+
 /// An angle in (−π, π].
 fn wrap(a: f64) -> f64 {
     let tau = 2.0 * std::f64::consts::PI;
@@ -163,6 +270,24 @@ mod tests {
             within >= trials * 90 / 100,
             "{within} of {trials} within 2σ"
         );
+    }
+
+    #[test]
+    fn the_other_estimates_agree_with_the_fit_on_a_clean_sine() {
+        // 40 Hz at 1000 Hz: 25 samples per cycle, 40 whole cycles.
+        let (t, x) = record(1000, 1000.0, 40.0, 0.62, -2.1, 0.4);
+        let dft = estimate(&t, &x, 40.0, AmplitudeMethod::WholeCycles).unwrap();
+        assert!((dft.amplitude / 0.62 - 1.0).abs() < 1e-9, "{}", dft.amplitude);
+        assert!((dft.phase_rad + 2.1).abs() < 1e-9, "{}", dft.phase_rad);
+        // 37.89 Hz: cycles of 26.39 samples, the DFT leaks a little.
+        let (t, x) = record(1000, 1000.0, 37.89, 0.62, -2.1, 0.4);
+        let dft = estimate(&t, &x, 37.89, AmplitudeMethod::WholeCycles).unwrap();
+        assert!((dft.amplitude / 0.62 - 1.0).abs() < 1e-2, "{}", dft.amplitude);
+        // A cycle's peak-to-peak sampled 26 times per cycle misses the crest by at
+        // most 1 − cos(π/26) = 0.7 %.
+        let p2p = estimate(&t, &x, 37.89, AmplitudeMethod::PeakToPeak).unwrap();
+        assert!(p2p.amplitude <= 0.62 && p2p.amplitude > 0.62 * 0.992, "{}", p2p.amplitude);
+        assert!("peak-to-peak".parse::<AmplitudeMethod>().unwrap() == AmplitudeMethod::PeakToPeak);
     }
 
     #[test]

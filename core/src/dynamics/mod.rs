@@ -7,18 +7,24 @@
 //! (`butterworth`: SciPy's design as second-order sections, zero-phase filtering) and
 //! deflection shapes (`shapes`: harmonics per marker, the excitation frequency, signed
 //! shapes, clamped–free mode fits, MAC) and the comparison with a reference sensor
-//! (`compare`: alignment, RMSE, NRMSE).
+//! (`compare`: alignment, RMSE, NRMSE) against a reference file (`reference`); error
+//! bars from the per-frame covariances and the datum (`uncertainty`); and the whole
+//! run over a measurement (`analysis`).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
 //! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
 //! FFTs by `realfft` (rustfft).
 
+pub mod analysis;
 pub mod butterworth;
 pub mod compare;
+pub mod files;
 pub mod harmonic;
+pub mod reference;
 pub mod shapes;
 pub mod signal;
 pub mod spectrum;
+pub mod uncertainty;
 
 /// What cannot be computed from a signal.
 #[derive(Debug, thiserror::Error)]

@@ -3,7 +3,8 @@
 //! length N repeats with period N.
 
 /// What is taken off a signal before its spectrum.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Detrend {
     /// Nothing.
     None,
@@ -12,6 +13,27 @@ pub enum Detrend {
     Mean,
     /// Its least-squares straight line in the sample index.
     Linear,
+}
+
+impl Detrend {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Mean => "mean",
+            Self::Linear => "linear",
+        }
+    }
+}
+
+impl std::str::FromStr for Detrend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::None, Self::Mean, Self::Linear]
+            .into_iter()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| format!("{s:?}: the detrendings are none, mean, linear"))
+    }
 }
 
 /// `x` with its trend taken off.
@@ -43,15 +65,18 @@ pub fn detrend(x: &[f64], how: Detrend) -> Vec<f64> {
 }
 
 /// A spectral window.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Window {
     /// Every sample weighted 1.
+    #[serde(rename = "rect")]
     Rectangular,
     /// Hann: the default for PSDs (SciPy's `welch`).
     #[default]
+    #[serde(rename = "hann")]
     Hann,
     /// Flat-top (SciPy's coefficients): a tone's amplitude reads right to 0.12 %
     /// (0.01 dB) wherever it falls between bins; wide main lobe.
+    #[serde(rename = "flattop")]
     FlatTop,
 }
 

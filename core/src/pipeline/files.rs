@@ -31,6 +31,76 @@ pub fn ensure_dir(dir: &Path) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))
 }
 
+/// Reads the variances given the cameras (`dxx_mm2, dyy_mm2, dzz_mm2`) of
+/// `covariance.csv`, per position (frame·markers + marker), for `frames` × `markers`.
+pub fn read_variances(
+    path: &Path,
+    frames: usize,
+    markers: usize,
+) -> Result<Vec<Option<[f64; 3]>>, PipelineError> {
+    let name = path.display().to_string();
+    let invalid = |what: String| PipelineError::Invalid {
+        path: name.clone(),
+        what,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h.trim() == COVARIANCE_HEADER => {}
+        other => {
+            return Err(invalid(format!(
+                "the header is {:?}, expected {COVARIANCE_HEADER:?}",
+                other.map_or("", |l| l.1)
+            )));
+        }
+    }
+    let mut out = vec![None; frames * markers];
+    for (i, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = || invalid(format!("line {}: expected 14 numbers, found {line:?}", i + 1));
+        if fields.len() != 14 {
+            return Err(bad());
+        }
+        let (Ok(f), Ok(j)) = (fields[0].parse::<usize>(), fields[1].parse::<usize>()) else {
+            return Err(bad());
+        };
+        if f >= frames || j >= markers {
+            return Err(invalid(format!(
+                "line {}: frame {f}, marker {j} is beyond the trajectories' {frames} frames × {markers} markers",
+                i + 1
+            )));
+        }
+        let mut v = [0.0; 3];
+        for (a, field) in fields[8..11].iter().enumerate() {
+            v[a] = field
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(bad)?;
+        }
+        out[f * markers + j] = Some(v);
+    }
+    Ok(out)
+}
+
+/// The datum's uncertainty that `summary.json` records (`datum`); None when it has
+/// none.
+pub fn read_datum(path: &Path) -> Result<Option<super::DatumUncertainty>, PipelineError> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let invalid = |what: String| PipelineError::Invalid {
+        path: path.display().to_string(),
+        what,
+    };
+    let root: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| invalid(format!("not JSON: {e}")))?;
+    match root.get("datum") {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(d) => serde_json::from_value(d.clone())
+            .map(Some)
+            .map_err(|e| invalid(format!("datum: {e}"))),
+    }
+}
+
 /// Writes a synthetic recording into `dir`.
 pub fn write_synthetic(rec: &SyntheticRecording, dir: &Path) -> Result<(), PipelineError> {
     ensure_dir(dir)?;

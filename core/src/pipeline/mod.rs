@@ -16,7 +16,7 @@ pub mod tracking;
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,
 };
-pub use summary::{CameraSummary, Iterations, MedianSigma, StageRms, Summary};
+pub use summary::{CameraSummary, DatumUncertainty, Iterations, MedianSigma, StageRms, Summary};
 
 use crate::bundle::BundleError;
 use crate::geometry::GeometryError;
@@ -104,6 +104,14 @@ pub enum PipelineError {
         path: String,
         /// Cause.
         source: std::io::Error,
+    },
+    /// An input file holds something it should not.
+    #[error("{path}: {what}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong, and where.
+        what: String,
     },
     /// A session file or setting is bad.
     #[error("session: {what}")]

@@ -264,6 +264,7 @@ pub fn reconstruct(
         redundancy: redundancy(&problem, n_cams),
         noise_sigma_px: pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams),
         median_sigma_mm: MedianSigma::of(&covariances),
+        datum: datum_uncertainty(&problem, options),
         iterations: Iterations {
             partial_ba: partial_report.iterations,
             full_ba: full_iterations,
@@ -628,6 +629,20 @@ fn set_priors(
                 .collect()
         }
     };
+}
+
+/// The datum's uncertainty from the markers the gauge priors hold (each marker once).
+fn datum_uncertainty(
+    problem: &BundleProblem<6>,
+    options: &ReconstructOptions,
+) -> Option<super::DatumUncertainty> {
+    let mut nominal: Vec<Vector3<f64>> = Vec::new();
+    for prior in &problem.priors {
+        if !nominal.contains(&prior.position) {
+            nominal.push(prior.position);
+        }
+    }
+    super::DatumUncertainty::of(&nominal, options.prior_sigma_mm)
 }
 
 fn observations_per_point(problem: &BundleProblem<6>) -> Vec<usize> {

@@ -121,8 +121,7 @@ pub fn merge_camera_tracks(
     Ok(tracks)
 }
 
-/// Header of `points.csv`.
-pub const POINTS_HEADER: &str = "frame,t_s,point,u_px,v_px,quality";
+pub use crate::tracks::POINTS_HEADER;
 
 /// Tracks user-picked points (px, in the first frame) through every frame of `source`
 /// against the first frame; per frame and point, the track (lost ones flagged).
@@ -165,7 +164,7 @@ pub fn write_points(
         source,
     };
     let mut file = AtomicFile::create(path).map_err(io)?;
-    writeln!(file, "{POINTS_HEADER}").map_err(io)?;
+    writeln!(file, "{}", POINTS_HEADER.join(",")).map_err(io)?;
     for (f, frame) in tracks.iter().enumerate() {
         for (k, t) in frame.iter().enumerate().filter(|(_, t)| !t.lost) {
             writeln!(

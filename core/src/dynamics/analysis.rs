@@ -1,0 +1,666 @@
+//! The dynamics of a whole measurement, as the CLI, the session runner and the Results
+//! tabs run them: the histories (3-D trajectories in mm or 2-D image tracks in px)
+//! filtered if asked, every marker and axis's amplitude spectrum and PSD, the
+//! excitation frequency (given, or the strongest common peak), every marker's harmonic
+//! there with its error bars (the fit's residual or the per-frame covariance, whichever
+//! is larger, and the datum's rotation and scale), the deflection shapes signed by
+//! phase, the clamped-free mode fits where the beam is known, and the comparison with
+//! a reference sensor.
+//!
+//! A series (marker and axis) with missing frames keeps them missing in its harmonic;
+//! its spectrum fills gaps of up to [`MAX_GAP_FRACTION`] of the record by straight
+//! lines, and one with more is left out of the spectra by name.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::butterworth::{Band, butter};
+use super::compare::{CompareError, Comparison, compare};
+use super::harmonic::{AmplitudeMethod, Harmonic, estimate};
+use super::reference::{ReferenceError, ReferenceHistory, read_reference};
+use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode};
+use super::signal::{Detrend, Window};
+use super::spectrum::{Spectrum, amplitude_spectrum, welch};
+use super::uncertainty::{datum_std, propagated_std};
+use super::DynamicsError;
+use crate::pipeline::DatumUncertainty;
+use crate::rig::BeamSpan;
+use crate::tracks::Trajectories;
+
+/// Largest fraction of a series' frames that may be missing for its spectrum (the gaps
+/// are bridged by straight lines).
+pub const MAX_GAP_FRACTION: f64 = 0.05;
+
+/// Displacement histories to analyse.
+#[derive(Debug, Clone)]
+pub struct Histories {
+    /// Positions per frame and marker: world X, Y, Z (mm), or u, v (px) with z = 0.
+    pub traj: Trajectories,
+    /// "mm" or "px".
+    pub unit: &'static str,
+    /// 3 (x, y, z) or 2 (u, v).
+    pub axes: usize,
+    /// Per position (frame·markers + marker), the variance of each axis from the pixel
+    /// noise (the reconstruction's covariance given the cameras, unit²), where known.
+    pub variances: Option<Vec<Option<[f64; 3]>>>,
+    /// The datum's uncertainty, where the reconstruction gave it.
+    pub datum: Option<DatumUncertainty>,
+}
+
+impl Histories {
+    /// 3-D trajectories (mm), without error bars beyond the fits' own.
+    pub fn trajectories(traj: Trajectories) -> Self {
+        Self {
+            traj,
+            unit: "mm",
+            axes: 3,
+            variances: None,
+            datum: None,
+        }
+    }
+
+    /// A reconstruction's trajectories with their per-frame covariances (given the
+    /// cameras) and the datum's uncertainty.
+    pub fn from_reconstruction(recon: &crate::pipeline::Reconstruction) -> Self {
+        Self {
+            traj: recon.trajectories.clone(),
+            unit: "mm",
+            axes: 3,
+            variances: Some(
+                recon
+                    .covariances
+                    .iter()
+                    .map(|c| c.map(|c| [0, 1, 2].map(|a| c.given_cameras[(a, a)])))
+                    .collect(),
+            ),
+            datum: recon.summary.datum,
+        }
+    }
+
+    /// The name of axis `a` in file columns ("x", "y", "z" or "u", "v").
+    pub fn axis_name(&self, a: usize) -> &'static str {
+        if self.axes == 2 {
+            ["u", "v", "w"][a]
+        } else {
+            ["x", "y", "z"][a]
+        }
+    }
+
+    /// The axis named `name`.
+    pub fn axis_index(&self, name: &str) -> Option<usize> {
+        (0..self.axes).find(|&a| self.axis_name(a) == name)
+    }
+}
+
+/// A band-pass (or low- or high-pass) Butterworth filter applied forward and backward.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BandPass {
+    /// Lower edge (Hz); 0 for a low-pass.
+    pub lo_hz: f64,
+    /// Upper edge (Hz); at or past the Nyquist frequency for a high-pass.
+    pub hi_hz: f64,
+    /// Filter order.
+    pub order: usize,
+}
+
+/// The reference sensor to compare with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceSensor {
+    /// Its CSV file (`t_s,<name>_<unit>`).
+    pub file: std::path::PathBuf,
+    /// The marker it measured.
+    pub marker: usize,
+    /// The axis it measured ("x", "y", "z"; "u", "v" for image tracks).
+    pub axis: String,
+    /// The largest clock offset looked for (s); default 0.4 of the vibration's period.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_offset_s: Option<f64>,
+}
+
+/// Every setting of the dynamics (the session file stores them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DynamicsSettings {
+    /// The excitation frequency (Hz); found from the spectra when absent.
+    pub freq_hz: Option<f64>,
+    /// Where the excitation frequency is looked for (Hz); default 1 Hz to 0.45 of the
+    /// frame rate.
+    pub search_hz: Option<[f64; 2]>,
+    /// Window of the amplitude spectra.
+    pub window: Window,
+    /// Trend taken off before the spectra.
+    pub detrend: Detrend,
+    /// A zero-phase Butterworth filter applied to the histories first.
+    pub bandpass: Option<BandPass>,
+    /// How the harmonics are estimated.
+    pub amplitude: AmplitudeMethod,
+    /// Clamped-free modes tried in the mode fit (1–5).
+    pub modes: usize,
+    /// The marker whose phase signs the shapes; default the largest moving one.
+    pub phase_marker: Option<usize>,
+    /// The beam the markers sit on, in the histories' unit along their first axis;
+    /// default the rig's.
+    pub beam: Option<BeamSpan>,
+    /// The reference sensor to compare with.
+    pub reference: Option<ReferenceSensor>,
+}
+
+impl Default for DynamicsSettings {
+    fn default() -> Self {
+        Self {
+            freq_hz: None,
+            search_hz: None,
+            window: Window::FlatTop,
+            detrend: Detrend::Mean,
+            bandpass: None,
+            amplitude: AmplitudeMethod::SineFit,
+            modes: 3,
+            phase_marker: None,
+            beam: None,
+            reference: None,
+        }
+    }
+}
+
+/// One marker's harmonic along one axis with its error bars (the histories' unit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesHarmonic {
+    /// Marker index.
+    pub marker: usize,
+    /// Axis index.
+    pub axis: usize,
+    /// The harmonic (amplitude, phase, the fit's own σ).
+    pub harmonic: Harmonic,
+    /// σ of the amplitude from the noise: the larger of the fit residual's and the
+    /// per-frame covariance's.
+    pub amp_std_noise: f64,
+    /// σ of the amplitude from the datum's rotation and scale.
+    pub amp_std_datum: f64,
+    /// The deflection shape's value: the amplitude signed by the phase against the
+    /// phase marker's on the same axis.
+    pub signed_amp: f64,
+}
+
+impl SeriesHarmonic {
+    /// The amplitude's total σ.
+    pub fn amp_std(&self) -> f64 {
+        self.amp_std_noise.hypot(self.amp_std_datum)
+    }
+}
+
+/// A mode fitted to one axis's shape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisMode {
+    /// Axis index.
+    pub axis: usize,
+    /// The fit.
+    pub fit: ModeFit,
+}
+
+/// The comparison with the reference sensor.
+#[derive(Debug, Clone)]
+pub struct ReferenceResult {
+    /// The settings it was made with.
+    pub sensor: ReferenceSensor,
+    /// Axis index.
+    pub axis: usize,
+    /// The figures.
+    pub comparison: Comparison,
+    /// The camera's samples compared: times (s), camera and aligned reference, means
+    /// off (the histories' unit).
+    pub overlay: Vec<[f64; 3]>,
+}
+
+/// Everything the dynamics found.
+#[derive(Debug, Clone)]
+pub struct DynamicsResult {
+    /// The settings used (the frequency filled in when it was found).
+    pub settings: DynamicsSettings,
+    /// "mm" or "px".
+    pub unit: &'static str,
+    /// Axes analysed.
+    pub axes: usize,
+    /// Axis names.
+    pub axis_names: Vec<&'static str>,
+    /// Frame rate (Hz).
+    pub fs_hz: f64,
+    /// Excitation frequency (Hz).
+    pub freq_hz: f64,
+    /// Whether it was found from the spectra (else given).
+    pub freq_estimated: bool,
+    /// Marker, axis and amplitude spectrum (the unit) of every series with one.
+    pub spectra: Vec<(usize, usize, Spectrum)>,
+    /// Marker, axis and Welch PSD (unit²/Hz), same series.
+    pub psd: Vec<(usize, usize, Spectrum)>,
+    /// Harmonics of every series that has one.
+    pub harmonics: Vec<SeriesHarmonic>,
+    /// Each marker's mean position (the unit); None for one never seen.
+    pub rest: Vec<Option<Vector3<f64>>>,
+    /// The marker the shapes are signed against.
+    pub phase_marker: usize,
+    /// The beam used for the mode fits, if any.
+    pub beam: Option<BeamSpan>,
+    /// Mode fits per axis.
+    pub modes: Vec<AxisMode>,
+    /// The comparison with the reference sensor.
+    pub reference: Option<ReferenceResult>,
+    /// The histories after the filter (the input when there is none).
+    pub filtered: Trajectories,
+    /// What was left out, and why.
+    pub left_out: Vec<String>,
+}
+
+impl DynamicsResult {
+    /// The axis whose shape moves most (by the summed squared amplitudes).
+    pub fn main_axis(&self) -> usize {
+        let energy = |a: usize| {
+            self.harmonics
+                .iter()
+                .filter(|h| h.axis == a)
+                .map(|h| h.harmonic.amplitude.powi(2))
+                .sum::<f64>()
+        };
+        (0..self.axes)
+            .max_by(|a, b| energy(*a).total_cmp(&energy(*b)))
+            .unwrap_or(0)
+    }
+
+    /// The harmonic of a marker and axis.
+    pub fn harmonic(&self, marker: usize, axis: usize) -> Option<&SeriesHarmonic> {
+        self.harmonics
+            .iter()
+            .find(|h| h.marker == marker && h.axis == axis)
+    }
+}
+
+/// Why the dynamics cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    /// A signal step failed.
+    #[error(transparent)]
+    Signal(#[from] DynamicsError),
+    /// The frame times are not a constant rate.
+    #[error(
+        "frame {frame} is at {t_s} s, {off_ms:.3} ms off a constant rate of {fs_hz:.4} frames/s; spectra need evenly spaced frames"
+    )]
+    UnevenTimes {
+        /// Where.
+        frame: usize,
+        /// Its time (s).
+        t_s: f64,
+        /// How far off (ms).
+        off_ms: f64,
+        /// The mean rate (frames/s).
+        fs_hz: f64,
+    },
+    /// A setting is out of range.
+    #[error("{0}")]
+    Setting(String),
+    /// The reference file.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
+    /// The comparison.
+    #[error("comparing with {file}: {source}")]
+    Compare {
+        /// The reference file.
+        file: String,
+        /// Cause.
+        source: CompareError,
+    },
+}
+
+/// Runs the dynamics of `histories` with `settings`; `rig_beam` is the rig's beam
+/// (used when the settings name none).
+pub fn analyse(
+    histories: &Histories,
+    settings: &DynamicsSettings,
+    rig_beam: Option<BeamSpan>,
+) -> Result<DynamicsResult, AnalysisError> {
+    let traj = &histories.traj;
+    let n = traj.frames();
+    if n < 16 {
+        return Err(DynamicsError::TooShort { needed: 16, found: n }.into());
+    }
+    let fs = frame_rate(&traj.t_s)?;
+    let mut left_out = Vec::new();
+    let filtered = match settings.bandpass {
+        Some(bp) => filter(traj, bp, fs, histories.axes, &mut left_out)?,
+        None => traj.clone(),
+    };
+    let nyquist_search = 0.45 * fs;
+    let [lo, hi] = settings
+        .search_hz
+        .or(settings.bandpass.map(|b| [b.lo_hz.max(1e-3), b.hi_hz.min(nyquist_search)]))
+        .unwrap_or([1.0f64.min(0.1 * fs), nyquist_search]);
+    let (freq_hz, freq_estimated) = match settings.freq_hz {
+        Some(f) => {
+            if !(f > 0.0 && f < 0.5 * fs) {
+                return Err(AnalysisError::Setting(format!(
+                    "the excitation frequency {f} Hz is not between 0 and the Nyquist frequency {:.3} Hz",
+                    0.5 * fs
+                )));
+            }
+            (f, false)
+        }
+        None => (excitation_frequency(&filtered, lo, hi)?, true),
+    };
+
+    // Spectra and PSDs of every series that is (nearly) complete.
+    let segment = super::spectrum::default_segment(n);
+    let mut spectra = Vec::new();
+    let mut psd = Vec::new();
+    for j in 0..traj.markers {
+        for a in 0..histories.axes {
+            let Some(x) = filled_series(&filtered, j, a) else {
+                left_out.push(format!(
+                    "marker {j} {}: more than {:.0} % of the frames missing, no spectrum",
+                    histories.axis_name(a),
+                    100.0 * MAX_GAP_FRACTION
+                ));
+                continue;
+            };
+            spectra.push((j, a, amplitude_spectrum(&x, fs, settings.window, settings.detrend)?));
+            psd.push((j, a, welch(&x, fs, Some(segment))?));
+        }
+    }
+
+    // Harmonics with their error bars.
+    let rest: Vec<Option<Vector3<f64>>> = (0..traj.markers)
+        .map(|j| {
+            let seen: Vec<Vector3<f64>> = (0..n).filter_map(|f| filtered.get(f, j)).collect();
+            (!seen.is_empty()).then(|| seen.iter().sum::<Vector3<f64>>() / seen.len() as f64)
+        })
+        .collect();
+    let mut harmonics = Vec::new();
+    for j in 0..traj.markers {
+        let per_axis: [Option<(Harmonic, f64)>; 3] = std::array::from_fn(|a| {
+            if a >= histories.axes {
+                return None;
+            }
+            let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = (0..n)
+                .filter_map(|f| {
+                    let p = filtered.get(f, j)?;
+                    let v = histories
+                        .variances
+                        .as_ref()
+                        .and_then(|v| v[f * traj.markers + j])
+                        .map_or(f64::NAN, |v| v[a]);
+                    Some((traj.t_s[f], p[a], v))
+                })
+                .fold((vec![], vec![], vec![]), |mut acc, (t, x, v)| {
+                    acc.0.push(t);
+                    acc.1.push(x);
+                    acc.2.push(v);
+                    acc
+                });
+            let h = estimate(&t, &x, freq_hz, settings.amplitude).ok()?;
+            let from_covariance = if var.iter().all(|v| v.is_finite()) {
+                propagated_std(&t, &var, &h).map_or(0.0, |s| s.0)
+            } else {
+                0.0
+            };
+            Some((h, h.amplitude_std.max(from_covariance)))
+        });
+        let datum = histories
+            .datum
+            .filter(|_| histories.unit == "mm")
+            .map(|d| datum_std(&per_axis.map(|p| p.map(|p| p.0)), &d))
+            .unwrap_or([0.0; 3]);
+        for (a, p) in per_axis.iter().enumerate() {
+            if let Some((h, noise)) = p {
+                harmonics.push(SeriesHarmonic {
+                    marker: j,
+                    axis: a,
+                    harmonic: *h,
+                    amp_std_noise: *noise,
+                    amp_std_datum: datum[a],
+                    signed_amp: h.amplitude,
+                });
+            } else if a < histories.axes {
+                left_out.push(format!(
+                    "marker {j} {}: too few frames for a harmonic at {freq_hz:.4} Hz",
+                    histories.axis_name(a)
+                ));
+            }
+        }
+    }
+    if harmonics.is_empty() {
+        return Err(AnalysisError::Setting(
+            "no marker has enough frames for a harmonic".into(),
+        ));
+    }
+
+    // Shapes signed by phase against the phase marker, axis by axis.
+    let phase_marker = match settings.phase_marker {
+        Some(m) if m < traj.markers => m,
+        Some(m) => {
+            return Err(AnalysisError::Setting(format!(
+                "phase marker {m} is beyond the {} markers",
+                traj.markers
+            )));
+        }
+        None => harmonics
+            .iter()
+            .max_by(|a, b| a.harmonic.amplitude.total_cmp(&b.harmonic.amplitude))
+            .map_or(0, |h| h.marker),
+    };
+    let reference_phase: Vec<Option<f64>> = (0..3)
+        .map(|a| {
+            harmonics
+                .iter()
+                .find(|h| h.marker == phase_marker && h.axis == a)
+                .map(|h| h.harmonic.phase_rad)
+        })
+        .collect();
+    for h in &mut harmonics {
+        if let Some(p0) = reference_phase[h.axis]
+            && (h.harmonic.phase_rad - p0).cos() < 0.0
+        {
+            h.signed_amp = -h.harmonic.amplitude;
+        }
+    }
+
+    // Mode fits where the beam is known.
+    let beam = settings.beam.or(rig_beam);
+    let mut modes = Vec::new();
+    match beam {
+        Some(b) => {
+            for a in 0..histories.axes {
+                let (x, s): (Vec<f64>, Vec<f64>) = harmonics
+                    .iter()
+                    .filter(|h| h.axis == a)
+                    .filter_map(|h| Some((b.along_mm(rest[h.marker]?.x), h.signed_amp)))
+                    .unzip();
+                if let Some(fit) = fit_cantilever_mode(&x, &s, b.length_mm, settings.modes) {
+                    modes.push(AxisMode { axis: a, fit });
+                }
+            }
+        }
+        None => left_out.push(
+            "mode fits: the beam is not known (give the rig's grid a beam, or --beam CLAMP_X:LENGTH)"
+                .into(),
+        ),
+    }
+
+    let reference = match &settings.reference {
+        Some(sensor) => Some(compare_reference(histories, &filtered, sensor, freq_hz)?),
+        None => None,
+    };
+    let mut settings = settings.clone();
+    settings.freq_hz = Some(freq_hz);
+    Ok(DynamicsResult {
+        settings,
+        unit: histories.unit,
+        axes: histories.axes,
+        axis_names: (0..histories.axes).map(|a| histories.axis_name(a)).collect(),
+        fs_hz: fs,
+        freq_hz,
+        freq_estimated,
+        spectra,
+        psd,
+        harmonics,
+        rest,
+        phase_marker,
+        beam,
+        modes,
+        reference,
+        filtered,
+        left_out,
+    })
+}
+
+/// The mean frame rate (Hz), checking that every frame is within a tenth of a frame
+/// of the constant-rate grid.
+fn frame_rate(t_s: &[f64]) -> Result<f64, AnalysisError> {
+    let n = t_s.len();
+    let dt = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
+    let fs = 1.0 / dt;
+    super::check_positive("the frame rate (Hz)", fs)?;
+    for (f, &t) in t_s.iter().enumerate() {
+        let off = t - (t_s[0] + f as f64 * dt);
+        if !(off.abs() <= 0.1 * dt) {
+            return Err(AnalysisError::UnevenTimes {
+                frame: f,
+                t_s: t,
+                off_ms: 1e3 * off,
+                fs_hz: fs,
+            });
+        }
+    }
+    Ok(fs)
+}
+
+/// Marker `j`'s axis `a` over every frame, gaps bridged by straight lines (ends held);
+/// None when more than [`MAX_GAP_FRACTION`] of the frames are missing.
+fn filled_series(traj: &Trajectories, j: usize, a: usize) -> Option<Vec<f64>> {
+    let n = traj.frames();
+    let known: Vec<(usize, f64)> = (0..n)
+        .filter_map(|f| traj.get(f, j).map(|p| (f, p[a])))
+        .collect();
+    if known.len() < 2 || ((n - known.len()) as f64) > MAX_GAP_FRACTION * n as f64 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut k = 0;
+    for f in 0..n {
+        while k + 1 < known.len() && known[k + 1].0 <= f {
+            k += 1;
+        }
+        let (f0, v0) = known[k];
+        let v = if f <= f0 || k + 1 == known.len() {
+            if f < f0 { known[0].1 } else { v0 }
+        } else {
+            let (f1, v1) = known[k + 1];
+            v0 + (v1 - v0) * (f - f0) as f64 / (f1 - f0) as f64
+        };
+        out.push(v);
+    }
+    Some(out)
+}
+
+/// The histories through the band-pass, forward and backward; a series with gaps is
+/// filtered with them bridged and keeps them missing.
+fn filter(
+    traj: &Trajectories,
+    bp: BandPass,
+    fs: f64,
+    axes: usize,
+    left_out: &mut Vec<String>,
+) -> Result<Trajectories, AnalysisError> {
+    let nyquist = 0.5 * fs;
+    let band = match (bp.lo_hz > 0.0, bp.hi_hz < nyquist) {
+        (true, true) => Band::BandPass(bp.lo_hz, bp.hi_hz),
+        (true, false) => Band::HighPass(bp.lo_hz),
+        (false, true) => Band::LowPass(bp.hi_hz),
+        (false, false) => {
+            return Err(AnalysisError::Setting(format!(
+                "the band {}–{} Hz lets everything through at {fs:.3} frames/s",
+                bp.lo_hz, bp.hi_hz
+            )));
+        }
+    };
+    let sos = butter(bp.order, band, fs)?;
+    let mut out = Trajectories::new(traj.t_s.clone(), traj.markers);
+    for j in 0..traj.markers {
+        let columns: Vec<Option<Vec<f64>>> = (0..3)
+            .map(|a| {
+                if a >= axes {
+                    return None;
+                }
+                filled_series(traj, j, a).and_then(|x| sos.filtfilt(&x).ok())
+            })
+            .collect();
+        if columns[..axes].iter().any(Option::is_none) {
+            left_out.push(format!(
+                "marker {j}: more than {:.0} % of the frames missing, not filtered and left out",
+                100.0 * MAX_GAP_FRACTION
+            ));
+            continue;
+        }
+        for f in 0..traj.frames() {
+            if traj.get(f, j).is_some() {
+                let v = |a: usize| columns[a].as_ref().map_or(0.0, |c| c[f]);
+                out.set(f, j, Vector3::new(v(0), v(1), v(2)));
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn compare_reference(
+    histories: &Histories,
+    filtered: &Trajectories,
+    sensor: &ReferenceSensor,
+    freq_hz: f64,
+) -> Result<ReferenceResult, AnalysisError> {
+    let file = sensor.file.display().to_string();
+    let axis = histories.axis_index(&sensor.axis).ok_or_else(|| {
+        AnalysisError::Setting(format!(
+            "reference axis {:?}: the histories' axes are {}",
+            sensor.axis,
+            (0..histories.axes)
+                .map(|a| histories.axis_name(a))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    })?;
+    if sensor.marker >= filtered.markers {
+        return Err(AnalysisError::Setting(format!(
+            "reference marker {} is beyond the {} markers",
+            sensor.marker, filtered.markers
+        )));
+    }
+    let ReferenceHistory { t_s, values, unit, column } = read_reference(&sensor.file)?;
+    if unit != histories.unit {
+        return Err(AnalysisError::Setting(format!(
+            "{file}: its column {column} is in {unit}, the histories in {}",
+            histories.unit
+        )));
+    }
+    let (cam_t, cam_x): (Vec<f64>, Vec<f64>) = (0..filtered.frames())
+        .filter_map(|f| filtered.get(f, sensor.marker).map(|p| (filtered.t_s[f], p[axis])))
+        .unzip();
+    let max_offset = sensor.max_offset_s.unwrap_or(0.4 / freq_hz);
+    let comparison = compare((&cam_t, &cam_x), (&t_s, &values), max_offset, Some(freq_hz))
+        .map_err(|source| AnalysisError::Compare {
+            file: file.clone(),
+            source,
+        })?;
+    let pairs: Vec<(f64, f64, f64)> = cam_t
+        .iter()
+        .zip(&cam_x)
+        .filter_map(|(&t, &x)| {
+            crate::sync::interpolate(&t_s, &values, t + comparison.offset_s).map(|r| (t, x, r))
+        })
+        .collect();
+    let k = pairs.len().max(1) as f64;
+    let (mc, mr) = pairs
+        .iter()
+        .fold((0.0, 0.0), |acc, p| (acc.0 + p.1 / k, acc.1 + p.2 / k));
+    Ok(ReferenceResult {
+        sensor: sensor.clone(),
+        axis,
+        comparison,
+        overlay: pairs.iter().map(|p| [p.0, p.1 - mc, p.2 - mr]).collect(),
+    })
+}

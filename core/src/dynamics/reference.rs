@@ -1,0 +1,150 @@
+//! A reference sensor's time history (a laser vibrometer's displacement, say) from a
+//! CSV file: a header `t_s,<name>_<unit>` — the unit one of m, mm, um (or µm), nm, px
+//! — then one row per sample, times increasing, at any rate and start. Lengths are
+//! converted to mm.
+
+use std::path::Path;
+
+/// A reference time history.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceHistory {
+    /// Sample times on the reference's clock (s), increasing.
+    pub t_s: Vec<f64>,
+    /// Values in `unit`.
+    pub values: Vec<f64>,
+    /// "mm" for lengths (converted), "px" for pixels.
+    pub unit: &'static str,
+    /// The value column's name as the file gives it.
+    pub column: String,
+}
+
+/// What is wrong with a reference file.
+#[derive(Debug, thiserror::Error)]
+pub enum ReferenceError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The header is not `t_s,<name>_<unit>`.
+    #[error(
+        "{path}: the header is {found:?}; expected t_s,<name>_<unit> with the unit one of m, mm, um, µm, nm, px (e.g. t_s,z_mm)"
+    )]
+    Header {
+        /// The file.
+        path: String,
+        /// What it holds.
+        found: String,
+    },
+    /// A row cannot be read.
+    #[error("{path}: line {line}: {what}")]
+    Row {
+        /// The file.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// Reads a reference time history.
+pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let header = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
+    let bad_header = || ReferenceError::Header {
+        path: name.clone(),
+        found: header.to_string(),
+    };
+    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    let [time, column] = columns[..] else {
+        return Err(bad_header());
+    };
+    if time != "t_s" {
+        return Err(bad_header());
+    }
+    let suffix = column.rsplit('_').next().unwrap_or("");
+    let (unit, scale) = match suffix {
+        "m" => ("mm", 1e3),
+        "mm" => ("mm", 1.0),
+        "um" | "µm" => ("mm", 1e-3),
+        "nm" => ("mm", 1e-6),
+        "px" => ("px", 1.0),
+        _ => return Err(bad_header()),
+    };
+    if !column.contains('_') {
+        return Err(bad_header());
+    }
+    let (mut t_s, mut values) = (Vec::new(), Vec::new());
+    for (i, line) in lines {
+        let row = |what: String| ReferenceError::Row {
+            path: name.clone(),
+            line: i + 1,
+            what,
+        };
+        let mut fields = line.split(',').map(str::trim);
+        let (Some(t), Some(v), None) = (fields.next(), fields.next(), fields.next()) else {
+            return Err(row(format!("expected two fields, found {line:?}")));
+        };
+        let number = |s: &str, what: &str| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| row(format!("{what} {s:?} is not a finite number")))
+        };
+        let t = number(t, "time")?;
+        if t_s.last().is_some_and(|&last| t <= last) {
+            return Err(row(format!(
+                "time {t} s does not increase (the row before is at {} s)",
+                t_s[t_s.len() - 1]
+            )));
+        }
+        t_s.push(t);
+        values.push(number(v, "value")? * scale);
+    }
+    if t_s.len() < 16 {
+        return Err(ReferenceError::Row {
+            path: name,
+            line: text.lines().count(),
+            what: format!("{} samples; a comparison needs at least 16", t_s.len()),
+        });
+    }
+    Ok(ReferenceHistory {
+        t_s,
+        values,
+        unit,
+        column: column.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(name: &str, text: &str) -> std::path::PathBuf {
+        let p = std::env::temp_dir().join(format!("oscilens-ref-{name}-{}", std::process::id()));
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn micrometres_are_read_as_millimetres_and_bad_files_say_why() {
+        let rows: String = (0..20).map(|k| format!("{},{}\n", k as f64 * 1e-3, k * 10)).collect();
+        let r = read_reference(&file("um", &format!("t_s,tip_um\n{rows}"))).unwrap();
+        assert_eq!((r.unit, r.values[3]), ("mm", 0.03));
+        let e = read_reference(&file("unit", &format!("t_s,tip_inch\n{rows}"))).unwrap_err();
+        assert!(e.to_string().contains("t_s,<name>_<unit>"), "{e}");
+        let e = read_reference(&file("order", "t_s,z_mm\n0,1\n0,2\n")).unwrap_err();
+        assert!(e.to_string().contains("line 3") && e.to_string().contains("increase"), "{e}");
+        let e = read_reference(&file("short", "t_s,z_mm\n0,1\n1,2\n")).unwrap_err();
+        assert!(e.to_string().contains("at least 16"), "{e}");
+    }
+}
