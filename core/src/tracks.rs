@@ -216,17 +216,29 @@ impl Trajectories {
 
     /// Reads a trajectories or truth CSV with `markers` markers per frame.
     pub fn read(path: &Path, markers: usize) -> Result<Self, TracksError> {
+        Self::read_rows(path, Some(markers))
+    }
+
+    /// Reads a trajectories CSV with as many markers as its largest marker index says.
+    pub fn read_all(path: &Path) -> Result<Self, TracksError> {
+        Self::read_rows(path, None)
+    }
+
+    fn read_rows(path: &Path, markers: Option<usize>) -> Result<Self, TracksError> {
         let mut t_s = Vec::new();
         let mut rows = Vec::new();
+        let mut seen = 0;
         for_each_row(path, &TRAJECTORY_HEADER, |row| {
             let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: usize = field(0, "frame").parse()?;
             check_frame(&field(0, "frame"), frame)?;
             let t: f64 = field(1, "t_s").parse_finite()?;
             let marker: usize = field(2, "marker").parse()?;
-            if marker >= markers {
+            let limit = markers.unwrap_or(MAX_MARKERS);
+            if marker >= limit {
+                let whose = if markers.is_some() { "the grid's" } else { "the supported" };
                 return Err(field(2, "marker").error(format!(
-                    "marker {marker} is beyond the grid's {markers} markers"
+                    "marker {marker} is beyond {whose} {limit} markers"
                 )));
             }
             let p = Vector3::new(
@@ -238,16 +250,21 @@ impl Trajectories {
                 t_s.resize(frame + 1, f64::NAN);
             }
             t_s[frame] = t;
+            seen = seen.max(marker + 1);
             rows.push((frame, marker, p));
             Ok(())
         })?;
-        let mut out = Trajectories::new(t_s, markers);
+        let mut out = Trajectories::new(t_s, markers.unwrap_or(seen));
         for (f, j, p) in rows {
             out.set(f, j, p);
         }
         Ok(out)
     }
 }
+
+/// Largest number of markers (or points) read from a file that does not say how many
+/// it holds.
+pub const MAX_MARKERS: usize = 100_000;
 
 /// Reads `points.csv` as 2-D histories: point k's (u, v) in px as marker k's x and y
 /// (z = 0); a lost point (no row) is missing.
@@ -261,8 +278,10 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
         check_frame(&field(0, "frame"), frame)?;
         let t: f64 = field(1, "t_s").parse_finite()?;
         let point: usize = field(2, "point").parse()?;
-        if point > 100_000 {
-            return Err(field(2, "point").error(format!("point {point} is beyond 100000")));
+        if point >= MAX_MARKERS {
+            return Err(field(2, "point").error(format!(
+                "point {point} is beyond the supported {MAX_MARKERS} points"
+            )));
         }
         let p = Vector3::new(
             field(3, "u_px").parse_finite()?,

@@ -1,7 +1,8 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `track events`, `reconstruct`,
-//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `process`, `gui`.
+//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `dynamics`, `process`, `gui`.
 
 mod calibrate;
+mod dynamics;
 mod events;
 mod progress;
 mod video;
@@ -80,6 +81,10 @@ enum Command {
     /// Calibrate a camera pair from simultaneous chessboard images: each camera, then
     /// their relative pose (baseline, rotation) and the rectification.
     CalibrateStereo(calibrate::CalibrateStereoArgs),
+    /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
+    /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
+    /// mode fits, the comparison with a reference sensor, figures and UFF.
+    Dynamics(dynamics::DynamicsArgs),
     /// Run a session saved by the workbench: the same inputs and settings, results
     /// written to --out (or the session's results folder).
     Process(ProcessArgs),
@@ -327,6 +332,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Video { what } => video::run(what),
         Command::CalibrateStereo(a) => calibrate::run_stereo(a),
         Command::Process(a) => run_process(a),
+        Command::Dynamics(a) => dynamics::run(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()
@@ -604,6 +610,7 @@ fn run_demo(out: PathBuf) -> anyhow::Result<()> {
     let outcome = demo::run_demo(
         Some(&out),
         &ReconstructOptions::default(),
+        &Default::default(),
         &StderrProgress::new(),
     )?;
     print!("{}", outcome.text());
@@ -622,13 +629,14 @@ fn run_process(a: ProcessArgs) -> anyhow::Result<()> {
     let processed = process(&session, Some(&out), &StderrProgress::new())?;
     let s = &processed.reconstruction.summary;
     println!(
-        "reprojection RMS: resection {:.3} px, partial BA {:.3} px, full BA {:.4} px; {} points; results in {}",
+        "reprojection RMS: resection {:.3} px, partial BA {:.3} px, full BA {:.4} px; {} points",
         s.reprojection_rms_px.resection,
         s.reprojection_rms_px.partial_ba,
         s.reprojection_rms_px.full_ba,
         s.points,
-        out.display()
     );
+    print!("{}", dynamics::report_text(&processed.dynamics.result));
+    println!("results in {}", out.display());
     Ok(())
 }
 

@@ -323,10 +323,12 @@ pub fn analyse(
     }
     let fs = frame_rate(&traj.t_s)?;
     let mut left_out = Vec::new();
-    let filtered = match settings.bandpass {
+    let (filtered, edge) = match settings.bandpass {
         Some(bp) => filter(traj, bp, fs, histories.axes, &mut left_out)?,
-        None => traj.clone(),
+        None => (traj.clone(), 0),
     };
+    // The harmonics leave out the filter's start-up at both ends.
+    let kept = edge..n - edge;
     let nyquist_search = 0.45 * fs;
     let [lo, hi] = settings
         .search_hz
@@ -377,7 +379,8 @@ pub fn analyse(
             if a >= histories.axes {
                 return None;
             }
-            let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = (0..n)
+            let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = kept
+                .clone()
                 .filter_map(|f| {
                     let p = filtered.get(f, j)?;
                     let v = histories
@@ -534,39 +537,55 @@ fn frame_rate(t_s: &[f64]) -> Result<f64, AnalysisError> {
 /// None when more than [`MAX_GAP_FRACTION`] of the frames are missing.
 fn filled_series(traj: &Trajectories, j: usize, a: usize) -> Option<Vec<f64>> {
     let n = traj.frames();
-    let known: Vec<(usize, f64)> = (0..n)
-        .filter_map(|f| traj.get(f, j).map(|p| (f, p[a])))
+    let values: Vec<f64> = (0..n)
+        .map(|f| traj.get(f, j).map_or(f64::NAN, |p| p[a]))
         .collect();
-    if known.len() < 2 || ((n - known.len()) as f64) > MAX_GAP_FRACTION * n as f64 {
+    let missing = values.iter().filter(|v| v.is_nan()).count();
+    if n - missing < 2 || missing as f64 > MAX_GAP_FRACTION * n as f64 {
         return None;
     }
-    let mut out = Vec::with_capacity(n);
-    let mut k = 0;
-    for f in 0..n {
-        while k + 1 < known.len() && known[k + 1].0 <= f {
-            k += 1;
-        }
-        let (f0, v0) = known[k];
-        let v = if f <= f0 || k + 1 == known.len() {
-            if f < f0 { known[0].1 } else { v0 }
-        } else {
-            let (f1, v1) = known[k + 1];
-            v0 + (v1 - v0) * (f - f0) as f64 / (f1 - f0) as f64
-        };
-        out.push(v);
-    }
-    Some(out)
+    Some(bridge_gaps(&values))
 }
 
-/// The histories through the band-pass, forward and backward; a series with gaps is
-/// filtered with them bridged and keeps them missing.
+/// NaN gaps replaced by straight lines between their neighbours (ends held); all
+/// zeros when nothing is known.
+pub(super) fn bridge_gaps(values: &[f64]) -> Vec<f64> {
+    let known: Vec<usize> = (0..values.len()).filter(|&i| values[i].is_finite()).collect();
+    let Some((&first, &last)) = known.first().zip(known.last()) else {
+        return vec![0.0; values.len()];
+    };
+    let mut out = values.to_vec();
+    let mut k = 0;
+    for (i, v) in out.iter_mut().enumerate() {
+        if v.is_finite() {
+            continue;
+        }
+        *v = if i < first {
+            values[first]
+        } else if i > last {
+            values[last]
+        } else {
+            while known[k + 1] < i {
+                k += 1;
+            }
+            let (a, b) = (known[k], known[k + 1]);
+            values[a] + (values[b] - values[a]) * (i - a) as f64 / (b - a) as f64
+        };
+    }
+    out
+}
+
+/// The histories through the band-pass, forward and backward, and the frames at each
+/// end its start-up reaches (the impulse response's decay to 1e-3, which forward and
+/// backward filtering carries into both ends); a series with gaps is filtered with
+/// them bridged and keeps them missing.
 fn filter(
     traj: &Trajectories,
     bp: BandPass,
     fs: f64,
     axes: usize,
     left_out: &mut Vec<String>,
-) -> Result<Trajectories, AnalysisError> {
+) -> Result<(Trajectories, usize), AnalysisError> {
     let nyquist = 0.5 * fs;
     let band = match (bp.lo_hz > 0.0, bp.hi_hz < nyquist) {
         (true, true) => Band::BandPass(bp.lo_hz, bp.hi_hz),
@@ -580,6 +599,24 @@ fn filter(
         }
     };
     let sos = butter(bp.order, band, fs)?;
+    let n = traj.frames();
+    let edge = sos.settling_samples(FILTER_SETTLED, n);
+    if 4 * edge > n {
+        return Err(AnalysisError::Setting(format!(
+            "the {}-order filter {}–{} Hz takes {edge} frames ({:.3} s) to settle at each end of a record of {n}: \
+             widen the band or record longer",
+            bp.order,
+            bp.lo_hz,
+            bp.hi_hz,
+            edge as f64 / fs
+        )));
+    }
+    if edge > 0 {
+        left_out.push(format!(
+            "harmonics: the first and last {edge} frames ({:.3} s), where the filter settles",
+            edge as f64 / fs
+        ));
+    }
     let mut out = Trajectories::new(traj.t_s.clone(), traj.markers);
     for j in 0..traj.markers {
         let columns: Vec<Option<Vec<f64>>> = (0..3)
@@ -604,8 +641,11 @@ fn filter(
             }
         }
     }
-    Ok(out)
+    Ok((out, edge))
 }
+
+/// The impulse response's share of its peak below which a filter counts as settled.
+const FILTER_SETTLED: f64 = 1e-3;
 
 fn compare_reference(
     histories: &Histories,

@@ -324,6 +324,22 @@ impl Sos {
         Ok(ext[pad..pad + n].to_vec())
     }
 
+    /// Samples after which the impulse response stays below `tolerance` of its peak
+    /// (looked for up to `limit` samples; `limit` when it has not settled by then): how
+    /// far a filtered record's ends carry the filter's start-up.
+    pub fn settling_samples(&self, tolerance: f64, limit: usize) -> usize {
+        let mut h = vec![0.0; limit];
+        if let Some(first) = h.first_mut() {
+            *first = 1.0;
+        }
+        let mut state = vec![[0.0; 2]; self.sections.len()];
+        self.run(&mut h, &mut state);
+        let peak = h.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        h.iter()
+            .rposition(|v| v.abs() > tolerance * peak)
+            .map_or(0, |i| (i + 1).min(limit))
+    }
+
     /// The magnitude of the filter's response at `f_hz` for sample rate `fs_hz`.
     pub fn gain_at(&self, f_hz: f64, fs_hz: f64) -> f64 {
         let w = C::from_polar(1.0, -2.0 * std::f64::consts::PI * f_hz / fs_hz);

@@ -246,3 +246,32 @@ fn merge_summary(path: &Path, dynamics: Value) -> Result<(), PipelineError> {
     let text = serde_json::to_string_pretty(&root).expect("JSON serialises");
     write_atomic(path, text.as_bytes()).map_err(|e| io_error(path, e))
 }
+
+/// Writes the whole dynamics report into `dir`: the CSV files and the summary, the
+/// figures (PNG) and `report.uff`; returns the figures drawn.
+pub fn write_report(
+    result: &DynamicsResult,
+    inputs: &[(&str, &Path)],
+    dir: &Path,
+) -> Result<Vec<super::figures::Figure>, PipelineError> {
+    write_dynamics(result, inputs, dir)?;
+    let figures = super::figures::write_figures(result, dir)?;
+    super::uff::write_uff(result, dir)?;
+    Ok(figures)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sha256_of_abc_is_the_standards_example() {
+        let path = std::env::temp_dir().join(format!("oscilens-sha-{}", std::process::id()));
+        std::fs::write(&path, b"abc").unwrap();
+        // FIPS 180-2, appendix B.1.
+        assert_eq!(
+            sha256_file(&path).unwrap(),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+}

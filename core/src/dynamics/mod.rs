@@ -18,12 +18,14 @@
 pub mod analysis;
 pub mod butterworth;
 pub mod compare;
+pub mod figures;
 pub mod files;
 pub mod harmonic;
 pub mod reference;
 pub mod shapes;
 pub mod signal;
 pub mod spectrum;
+pub mod uff;
 pub mod uncertainty;
 
 /// What cannot be computed from a signal.

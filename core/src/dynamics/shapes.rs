@@ -61,8 +61,8 @@ pub fn marker_harmonics(traj: &Trajectories, freq_hz: f64) -> Vec<[Option<Harmon
 
 /// The excitation frequency: the strongest peak (Hz) of the markers' amplitude
 /// spectra summed (Hann, mean off; markers with a missing frame left out) between
-/// `lo_hz` and `hi_hz`, refined to where the markers' summed squared sine-fit
-/// amplitudes are largest (golden section within half a bin).
+/// `lo_hz` and `hi_hz`, refined to where the sine fits of the series that carry the
+/// peak most leave the least residual (golden section within half a bin).
 pub fn excitation_frequency(
     traj: &Trajectories,
     lo_hz: f64,
@@ -109,16 +109,18 @@ pub fn excitation_frequency(
     // all, at a fraction of the cost.
     series.sort_by(|a, b| b.0.values[rough.bin].total_cmp(&a.0.values[rough.bin]));
     series.truncate(REFINING_SERIES);
-    let power = |f: f64| -> f64 {
-        series
+    // The least-squares frequency: where the fits leave least (a fitted amplitude can
+    // peak beside the true frequency on a finite record; the residual cannot).
+    let explained = |f: f64| -> f64 {
+        -series
             .iter()
             .filter_map(|(_, t, x)| sine_fit(t, x, f).ok())
-            .map(|h| h.amplitude * h.amplitude)
-            .sum()
+            .map(|h| h.residual_rms * h.residual_rms)
+            .sum::<f64>()
     };
     let half_bin = 0.5 * fs / n as f64;
     Ok(super::golden_max(
-        power,
+        explained,
         (rough.freq_hz - half_bin, rough.freq_hz + half_bin),
         GOLDEN_STEPS,
     ))

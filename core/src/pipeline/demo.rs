@@ -5,7 +5,9 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::dynamics::run_dynamics;
 use super::files::{write_reconstruction, write_synthetic};
+use crate::dynamics::analysis::DynamicsSettings;
 use super::{PipelineError, ReconstructOptions, Reconstruction, reconstruct};
 use crate::evaluate::{displacement_rms, triangulate_all};
 use crate::progress::Progress;
@@ -36,6 +38,8 @@ pub struct DemoOutcome {
     pub reconstruction: Reconstruction,
     /// Errors against the truth.
     pub errors: DemoErrors,
+    /// The dynamics of the reconstruction and its report's figures.
+    pub dynamics: super::dynamics::DynamicsOutcome,
 }
 
 impl DemoOutcome {
@@ -52,7 +56,8 @@ impl DemoOutcome {
              noise floor, mean over markers (mm):            {}\n\
              displacement RMS error, worst marker (mm):      {}\n\
              worst ratio to the noise floor: {:.3}; worst camera centre error: {:.3} mm\n\
-             solve time: {:.2} s\n",
+             solve time: {:.2} s\n\
+             {}",
             s.cameras.len(),
             s.markers,
             s.frames,
@@ -69,29 +74,67 @@ impl DemoOutcome {
             e.worst_ratio_to_floor,
             e.worst_camera_centre_error_mm,
             s.seconds,
+            self.dynamics_text(),
         )
+    }
+
+    /// The dynamics' lines: the frequency, the shape's mode fit and its MAC against
+    /// the true shape.
+    fn dynamics_text(&self) -> String {
+        let r = &self.dynamics.result;
+        let f_true = self.recording.frequency_hz;
+        let mut text = format!(
+            "excitation frequency: {:.4} Hz (truth {:.4} Hz, error {:+.4} %)\n",
+            r.freq_hz,
+            f_true,
+            100.0 * (r.freq_hz / f_true - 1.0)
+        );
+        if let Some(m) = r.modes.iter().find(|m| m.axis == 2) {
+            text += &format!(
+                "Z deflection shape: mode {} fitted, MAC {:.6}, tip amplitude {:.4} mm\n",
+                m.fit.mode,
+                m.fit.mac,
+                r.harmonics
+                    .iter()
+                    .filter(|h| h.axis == 2)
+                    .map(|h| h.harmonic.amplitude)
+                    .fold(0.0, f64::max)
+            );
+        }
+        text
     }
 }
 
-/// Runs the demo with the given reconstruction settings; with `out`, writes the inputs,
-/// the results and `errors.txt` there.
+/// Runs the demo with the given reconstruction and dynamics settings; with `out`,
+/// writes the inputs, the results, the dynamics' report and `errors.txt` there.
 pub fn run_demo(
     out: Option<&Path>,
     options: &ReconstructOptions,
+    dynamics: &DynamicsSettings,
     progress: &dyn Progress,
 ) -> Result<DemoOutcome, PipelineError> {
     progress.update("synthesise", 0.0);
     let recording = synthesize(&SynthOptions::default())?;
     let reconstruction = reconstruct(&recording.rig, &recording.tracks, options, progress)?;
     let errors = compare_with_truth(&recording, &reconstruction);
+    if let Some(dir) = out {
+        write_synthetic(&recording, dir)?;
+        write_reconstruction(&reconstruction, dir)?;
+    }
+    progress.update("dynamics", 0.0);
+    let inputs = out.map(|d| [d.join("rig.json"), d.join("tracks2d.csv")]);
+    let named: Vec<(&str, &Path)> = inputs
+        .as_ref()
+        .map(|[rig, tracks]| vec![("rig", rig.as_path()), ("tracks", tracks.as_path())])
+        .unwrap_or_default();
+    let dynamics = run_dynamics(&reconstruction, &recording.rig, dynamics, out, &named)?;
     let outcome = DemoOutcome {
         recording,
         reconstruction,
         errors,
+        dynamics,
     };
     if let Some(dir) = out {
-        write_synthetic(&outcome.recording, dir)?;
-        write_reconstruction(&outcome.reconstruction, dir)?;
         let path = dir.join("errors.txt");
         write_atomic(&path, outcome.text().as_bytes()).map_err(|source| PipelineError::Io {
             path: path.display().to_string(),

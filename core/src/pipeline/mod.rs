@@ -3,6 +3,7 @@
 
 pub mod calibration;
 pub mod demo;
+pub mod dynamics;
 pub mod event_tracking;
 pub mod files;
 pub mod frames;
@@ -16,6 +17,7 @@ pub mod tracking;
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,
 };
+pub use summary::median as median_of;
 pub use summary::{CameraSummary, DatumUncertainty, Iterations, MedianSigma, StageRms, Summary};
 
 use crate::bundle::BundleError;
@@ -119,6 +121,9 @@ pub enum PipelineError {
         /// What is wrong, with the file and place.
         what: String,
     },
+    /// The dynamics cannot run on the result.
+    #[error("dynamics")]
+    Dynamics(#[from] crate::dynamics::analysis::AnalysisError),
     /// The user cancelled.
     #[error("cancelled")]
     Cancelled,

@@ -226,6 +226,9 @@ pub struct Session {
     /// Reconstruction settings.
     #[serde(default)]
     pub settings: SessionSettings,
+    /// Settings of the dynamics (frequency, window, filter, reference sensor).
+    #[serde(default)]
+    pub dynamics: crate::dynamics::analysis::DynamicsSettings,
     /// Folder of the results (`trajectories.csv`, `summary.json`, …), once written.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub results: Option<PathBuf>,
@@ -240,6 +243,7 @@ impl Default for Session {
             version: SESSION_VERSION,
             input: SessionInput::Demo,
             settings: Default::default(),
+            dynamics: Default::default(),
             results: None,
             view: Default::default(),
         }
@@ -294,25 +298,32 @@ pub struct Processed {
     pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
     /// For frames: the 2-D tracks and their quality per camera.
     pub tracking: Option<super::tracking::GridTracking>,
+    /// The dynamics of the trajectories and the report's figures.
+    pub dynamics: super::dynamics::DynamicsOutcome,
 }
 
 /// Reconstructs `tracks` and writes the results to `results` when given.
 fn reconstruct_into(
     rig: crate::rig::Rig,
     tracks: &crate::tracks::Tracks2d,
-    options: &super::ReconstructOptions,
+    (options, dynamics): (&super::ReconstructOptions, &crate::dynamics::analysis::DynamicsSettings),
     results: Option<&Path>,
+    inputs: &[(&str, &Path)],
     progress: &dyn crate::progress::Progress,
 ) -> Result<Processed, PipelineError> {
     let reconstruction = super::reconstruct(&rig, tracks, options, progress)?;
     if let Some(dir) = results {
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
+    progress.update("dynamics", 0.0);
+    let dynamics =
+        super::dynamics::run_dynamics(&reconstruction, &rig, dynamics, results, inputs)?;
     Ok(Processed {
         rig,
         reconstruction,
         demo: None,
         tracking: None,
+        dynamics,
     })
 }
 
@@ -326,21 +337,24 @@ pub fn process(
     let options = session.settings.options()?;
     let processed = match &session.input {
         SessionInput::Demo => {
-            let outcome = super::demo::run_demo(results, &options, progress)?;
+            let outcome = super::demo::run_demo(results, &options, &session.dynamics, progress)?;
             Processed {
                 rig: outcome.recording.rig.clone(),
                 reconstruction: outcome.reconstruction,
                 demo: Some((outcome.recording.truth, outcome.errors)),
                 tracking: None,
+                dynamics: outcome.dynamics,
             }
         }
-        SessionInput::Files { rig, tracks } => {
-            let rig = crate::rig::Rig::read(rig)?;
-            let tracks = crate::tracks::Tracks2d::read(tracks, &rig)?;
-            reconstruct_into(rig, &tracks, &options, results, progress)?
+        SessionInput::Files { rig: rig_path, tracks: tracks_path } => {
+            let rig = crate::rig::Rig::read(rig_path)?;
+            let tracks = crate::tracks::Tracks2d::read(tracks_path, &rig)?;
+            let inputs = [("rig", rig_path.as_path()), ("tracks", tracks_path.as_path())];
+            let settings = (&options, &session.dynamics);
+            reconstruct_into(rig, &tracks, settings, results, &inputs, progress)?
         }
-        SessionInput::Frames { rig, cameras } => {
-            let rig = crate::rig::Rig::read(rig)?;
+        SessionInput::Frames { rig: rig_path, cameras } => {
+            let rig = crate::rig::Rig::read(rig_path)?;
             let mut inputs = Vec::new();
             for c in cameras {
                 let camera = rig
@@ -367,8 +381,16 @@ pub fn process(
                     },
                 )?;
             }
+            // The recordings are named in the session; the tracks made from them and the
+            // rig are the hashed inputs of the report.
+            let tracks_path = results.map(|d| d.join("tracks2d.csv"));
+            let mut inputs = vec![("rig", rig_path.as_path())];
+            if let Some(p) = &tracks_path {
+                inputs.push(("tracks", p.as_path()));
+            }
+            let settings = (&options, &session.dynamics);
             let mut processed =
-                reconstruct_into(rig, &tracking.tracks, &options, results, progress)?;
+                reconstruct_into(rig, &tracking.tracks, settings, results, &inputs, progress)?;
             processed.tracking = Some(tracking);
             processed
         }

@@ -177,7 +177,7 @@ pub struct Iterations {
 }
 
 /// Median of a list (the upper middle element for an even count); `None` when empty.
-pub(super) fn median(values: &mut [f64]) -> Option<f64> {
+pub fn median(values: &mut [f64]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }
