@@ -691,9 +691,12 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
     });
     let path = dir.join("session.json");
     std::fs::write(&path, serde_json::to_string_pretty(&session).unwrap()).unwrap();
-    succeeds(&["process", path.to_str().unwrap()]);
+    let out = succeeds(&["process", path.to_str().unwrap()]);
     let s = read_json(&dir.join("results/summary.json"));
     assert_eq!(s["frames"], 6);
+    // Six frames hold no vibration to analyse: said, not made up.
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no dynamics report: dynamics: 6 samples"));
+    assert!(s["dynamics"]["not_run"].as_str().unwrap().contains("at least 16"));
     let rms = s["reprojection_rms_px"]["full_ba"].as_f64().unwrap();
     assert!(rms < 0.05, "full BA RMS {rms} px from tracked frames");
     assert_eq!(

@@ -776,3 +776,128 @@ fn the_recordings_tab_lists_views_and_syncs_recordings() {
     harness.get_by_label_contains("t = 0.0667 s");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Decodes a PNG file to its RGB pixels and size.
+fn png_rgb(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    pixels.truncate(info.buffer_size());
+    (info.width, info.height, pixels)
+}
+
+#[test]
+fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
+    let mut harness = harness();
+    open_demo(&mut harness);
+    let dir = screenshots();
+    let save = |harness: &mut Harness<'static, OscilensApp>, name: &str| {
+        harness.remove_cursor();
+        harness.run_steps(2);
+        let dark = harness.state().session.view.dark;
+        let image = harness.render().expect("wgpu renders headless");
+        as_the_window_shows(image, dark).save(dir.join(name)).unwrap();
+    };
+    let dynamics = |harness: &Harness<'static, OscilensApp>| {
+        harness.state().result.as_ref().unwrap().dynamics.clone().unwrap()
+    };
+    let found = dynamics(&harness).result.freq_hz;
+    assert!((found / 37.8919 - 1.0).abs() < 1e-3, "{found} Hz");
+
+    // Spectra: the frequency found, the tip's spectrum; a click sets the frequency
+    // and runs the dynamics there; "Find it" goes back.
+    harness.get_by_label("Spectra").click();
+    harness.run_steps(3);
+    harness.get_by_label(&format!("Excitation {found:.4} Hz (found)"));
+    save(&mut harness, "spectra.png");
+    let plot = harness.state().view_rect().unwrap();
+    click_at(&mut harness, plot.center() + egui::vec2(0.0, 40.0));
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let set = harness.state().session.dynamics.freq_hz.expect("the click set a frequency");
+    assert!(set > 50.0 && set < 500.0, "{set} Hz");
+    assert_eq!(dynamics(&harness).result.freq_hz, set);
+    harness.get_by_label_contains("Hz (set)");
+    harness.get_by_label("Find it").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    assert_eq!(harness.state().session.dynamics.freq_hz, None);
+    assert_eq!(dynamics(&harness).result.freq_hz, found);
+
+    // Shapes: mode 1 fitted with its MAC.
+    harness.get_by_label("Shapes").click();
+    harness.run_steps(3);
+    let mac = dynamics(&harness).result.modes.iter().find(|m| m.axis == 2).unwrap().fit.mac;
+    assert!(mac >= 0.999, "MAC {mac}");
+    harness.get_by_label_contains("fitted: mode 1 × ");
+    harness.get_by_label_contains(&format!("MAC {mac:.6}"));
+    save(&mut harness, "shapes.png");
+
+    // Comparison: a vibrometer at the tip, 3 ms ahead, from the demo's truth.
+    let temp = std::env::temp_dir().join(format!("oscilens-gui-results-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&temp);
+    std::fs::create_dir_all(&temp).unwrap();
+    let vibrometer = temp.join("vibrometer.csv");
+    {
+        let (truth, _) = harness.state().result.as_ref().unwrap().demo.clone().unwrap();
+        let mut rows = String::from("t_s,tip_mm\n");
+        for f in 0..truth.frames() {
+            let z = truth.get(f, 28).unwrap().z;
+            rows += &format!("{:.7},{z:.6}\n", truth.t_s[f] + 0.003);
+        }
+        std::fs::write(&vibrometer, rows).unwrap();
+    }
+    harness.get_by_label("Comparison").click();
+    harness.run_steps(2);
+    harness.state_mut().results.reference_file = Some(vibrometer.clone());
+    harness.state_mut().results.reference_marker = 28;
+    harness.state_mut().results.reference_axis = 2;
+    harness.run_steps(2);
+    harness.get_by_label("Compare").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let comparison = dynamics(&harness).result.reference.clone().expect("compared");
+    assert!((comparison.comparison.offset_s - 0.003).abs() < 1e-4);
+    harness.get_by_label(&format!("{:.4} ms", 1e3 * comparison.comparison.offset_s));
+    save(&mut harness, "comparison.png");
+
+    // The 3-D view in the deflection shape.
+    harness.get_by_label("3D view").click();
+    harness.state_mut().show_shape = true;
+    harness.state_mut().view3d.magnification = 8.0;
+    harness.state_mut().time_s = 0.006;
+    harness.run_steps(3);
+    save(&mut harness, "3d_shape.png");
+
+    // The session saved by the workbench, run by `oscilens process`: the same figures.
+    let session = temp.join("session.json");
+    harness.state_mut().save_session(&session);
+    let out = temp.join("results");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
+        .args(["process", session.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let figures = dynamics(&harness).figures;
+    assert_eq!(
+        figures.iter().map(|f| f.name).collect::<Vec<_>>(),
+        ["time_history.png", "spectrum.png", "shape.png", "comparison.png"]
+    );
+    for f in &figures {
+        let (w, h, pixels) = png_rgb(&out.join(f.name));
+        assert_eq!((w, h), oscilens_core::dynamics::figures::FIGURE_SIZE);
+        let differing = pixels.iter().zip(&f.rgb).filter(|(a, b)| a != b).count();
+        assert_eq!(differing, 0, "{}: {differing} bytes differ from the tab's result", f.name);
+    }
+
+    // File > Export report writes the same files from the workbench.
+    let report = temp.join("report");
+    let ctx = harness.ctx.clone();
+    harness.state_mut().export_report(&ctx, report.clone());
+    wait_for_worker(&mut harness);
+    for name in ["shapes.csv", "spectra.csv", "report.uff", "comparison.png", "trajectories.csv"] {
+        assert!(report.join(name).is_file(), "{name}: {:?}", harness.state().log);
+    }
+    assert_eq!(harness.state().report_dir.as_deref(), Some(report.as_path()));
+}

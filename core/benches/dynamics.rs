@@ -1,6 +1,7 @@
 //! The dynamics of 30 markers × 3 axes × 10,000 frames (the synthetic rig's truth,
 //! mode 1): every amplitude spectrum and Welch PSD, the excitation frequency, every
-//! marker's harmonic and the Z shape's mode fit, per iteration.
+//! marker's harmonic and the Z shape's mode fit, per iteration; the whole analysis
+//! (`dynamics::analysis::analyse`) and the report's figures of the same series.
 //!
 //! Run: `cargo bench -p oscilens-core --bench dynamics`.
 
@@ -49,5 +50,50 @@ fn spectra_psd_harmonics_and_shapes(bencher: divan::Bencher) {
             .collect();
         let fit = fit_cantilever_mode(&x, &shape, rec.motion.beam_length_mm(), 3).unwrap();
         total + fit.mac
+    });
+}
+
+/// The whole analysis as `oscilens dynamics` runs it on the same 30 × 3 × 10,000
+/// series: the above plus the error bars, the signed shapes and every axis's mode fit.
+#[divan::bench(sample_count = 10)]
+fn whole_analysis(bencher: divan::Bencher) {
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    let rec = synthesize(&SynthOptions {
+        frames: 10_000,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let histories = Histories::trajectories(rec.truth.clone());
+    let settings = DynamicsSettings::default();
+    bencher.bench_local(|| {
+        analyse(&histories, &settings, rec.rig.grid.beam)
+            .unwrap()
+            .freq_hz
+    });
+}
+
+/// The report's figures (time history, spectrum, shape; drawn and PNG-encoded) of the
+/// 10,000-frame analysis.
+#[divan::bench(sample_count = 10)]
+fn report_figures(bencher: divan::Bencher) {
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    use oscilens_core::dynamics::figures::draw_figures;
+    let rec = synthesize(&SynthOptions {
+        frames: 10_000,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let result = analyse(
+        &Histories::trajectories(rec.truth.clone()),
+        &DynamicsSettings::default(),
+        rec.rig.grid.beam,
+    )
+    .unwrap();
+    bencher.bench_local(|| {
+        draw_figures(&result)
+            .unwrap()
+            .iter()
+            .map(|f| f.png().len())
+            .sum::<usize>()
     });
 }

@@ -16,7 +16,7 @@ use oscilens_core::pipeline::event_tracking::{CameraEvents, MomentOptions, track
 use oscilens_core::pipeline::recordings::{
     EventSync, SyncOptions, SyncSignal, sync_events, write_synthetic_events,
 };
-use oscilens_core::pipeline::{ReconstructOptions, Reference, reconstruct};
+use oscilens_core::pipeline::{ReconstructOptions, Reconstruction, Reference, reconstruct};
 use oscilens_core::progress::Silent;
 use oscilens_core::sync::PeakFit;
 use oscilens_core::synth::events::EventSimOptions;
@@ -57,6 +57,94 @@ fn simulate(
     (rec, dir)
 }
 
+/// The deflection shape of a reconstruction against the true one, as the
+/// four-event-camera paper (003) reports it.
+struct ShapeFigures {
+    /// Excitation frequency found (Hz) and the truth's.
+    freq_hz: (f64, f64),
+    /// The mode fitted to the Z shape and its MAC against the clamped-free mode.
+    mode: (usize, f64),
+    /// MAC of the measured Z shape against the true one at the same markers.
+    mac_truth: f64,
+    /// E_RMS,w of the paper: RMS over the markers of the difference of the Z
+    /// amplitudes (mean peak-to-peak per cycle, halved), camera against truth (mm).
+    e_rms_p2p_mm: f64,
+    /// The same with the sine fit's amplitudes (mm).
+    e_rms_fit_mm: f64,
+    /// The largest true Z amplitude (mm).
+    tip_mm: f64,
+    /// Markers in the shape.
+    markers: usize,
+}
+
+/// The dynamics of `recon` (frames at `times` on the true clock) against the truth's.
+fn shape_against_truth(
+    rec: &SyntheticRecording,
+    recon: &Reconstruction,
+    times: &[f64],
+) -> ShapeFigures {
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    use oscilens_core::dynamics::harmonic::{AmplitudeMethod, estimate};
+    use oscilens_core::dynamics::shapes::mac;
+    let result = analyse(
+        &Histories::from_reconstruction(recon),
+        &DynamicsSettings::default(),
+        rec.rig.grid.beam,
+    )
+    .unwrap();
+    let fit = result.modes.iter().find(|m| m.axis == 2).unwrap().fit;
+    let (mut measured, mut true_signed) = (Vec::new(), Vec::new());
+    let (mut sq_p2p, mut sq_fit, mut tip) = (0.0, 0.0, 0.0f64);
+    for h in result.harmonics.iter().filter(|h| h.axis == 2) {
+        let j = h.marker;
+        let (t, z): (Vec<f64>, Vec<f64>) = (0..recon.trajectories.frames())
+            .filter_map(|f| recon.trajectories.get(f, j).map(|p| (recon.trajectories.t_s[f], p.z)))
+            .unzip();
+        let true_z: Vec<f64> = (0..recon.trajectories.frames())
+            .filter(|&f| recon.trajectories.get(f, j).is_some())
+            .map(|f| rec.motion.position(j, times[f]).z)
+            .collect();
+        let p2p = |x: &[f64]| estimate(&t, x, result.freq_hz, AmplitudeMethod::PeakToPeak).unwrap();
+        let fitted = |x: &[f64]| estimate(&t, x, result.freq_hz, AmplitudeMethod::SineFit).unwrap();
+        sq_p2p += (p2p(&z).amplitude - p2p(&true_z).amplitude).powi(2);
+        let true_fit = fitted(&true_z);
+        sq_fit += (h.harmonic.amplitude - true_fit.amplitude).powi(2);
+        tip = tip.max(true_fit.amplitude);
+        measured.push(h.signed_amp);
+        let (phi, _) = rec.motion.mode_shape_at(j);
+        true_signed.push(phi);
+    }
+    let n = measured.len() as f64;
+    ShapeFigures {
+        freq_hz: (result.freq_hz, rec.frequency_hz),
+        mode: (fit.mode, fit.mac),
+        mac_truth: mac(&measured, &true_signed),
+        e_rms_p2p_mm: (sq_p2p / n).sqrt(),
+        e_rms_fit_mm: (sq_fit / n).sqrt(),
+        tip_mm: tip,
+        markers: measured.len(),
+    }
+}
+
+impl std::fmt::Display for ShapeFigures {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.3} Hz (truth {:.3}), {} markers, mode {} MAC {:.6} (against the true shape {:.6}), \
+             E_RMS,w {:.4} mm by peak-to-peak ({:.4} mm by the sine fit), tip {:.3} mm",
+            self.freq_hz.0,
+            self.freq_hz.1,
+            self.markers,
+            self.mode.0,
+            self.mode.1,
+            self.mac_truth,
+            self.e_rms_p2p_mm,
+            self.e_rms_fit_mm,
+            self.tip_mm
+        )
+    }
+}
+
 /// Reconstructs `tracks` (each marker's mean as its reference) and compares them with
 /// the truth at `times` (s, the true clock): the worst marker's displacement RMS error
 /// per axis (mm) over the markers reconstructed, how many those are, and the full
@@ -66,6 +154,16 @@ fn reconstruct_against_truth(
     tracks: &Tracks2d,
     times: &[f64],
 ) -> ([f64; 3], usize, f64) {
+    let (figures, _) = reconstruct_with_shape(rec, tracks, times);
+    figures
+}
+
+/// [`reconstruct_against_truth`] and the deflection shape against the truth's.
+fn reconstruct_with_shape(
+    rec: &SyntheticRecording,
+    tracks: &Tracks2d,
+    times: &[f64],
+) -> (([f64; 3], usize, f64), ShapeFigures) {
     let options = ReconstructOptions {
         reference: Reference::Mean,
         ..ReconstructOptions::default()
@@ -81,10 +179,14 @@ fn reconstruct_against_truth(
     let rms = displacement_rms(&result.trajectories, &truth, None);
     let seen: Vec<&[f64; 3]> = rms.iter().filter(|e| e[2].is_finite()).collect();
     let worst = [0, 1, 2].map(|a| seen.iter().map(|e| e[a]).fold(0.0, f64::max));
+    let shape = shape_against_truth(rec, &result, times);
     (
-        worst,
-        seen.len(),
-        result.summary.reprojection_rms_px.full_ba,
+        (
+            worst,
+            seen.len(),
+            result.summary.reprojection_rms_px.full_ba,
+        ),
+        shape,
     )
 }
 
@@ -100,7 +202,11 @@ fn event_frame_options() -> GridTrackerOptions {
     }
 }
 
-fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3], f64) {
+fn event_end_to_end(
+    preset: Preset,
+    duration_s: f64,
+    timing: Timing,
+) -> ([f64; 3], f64, ShapeFigures) {
     let cameras = SynthOptions::default().cameras;
     let (rec, dir) = simulate(
         preset,
@@ -161,9 +267,9 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
         t_s: times.clone(),
         observations: per_camera.into_iter().flat_map(|(o, _, _)| o).collect(),
     };
-    let (worst, _, ba_px) = reconstruct_against_truth(&rec, &tracks, &times);
+    let ((worst, _, ba_px), shape) = reconstruct_with_shape(&rec, &tracks, &times);
     println!(
-        "{}: {} frames, 2-D RMS worst camera {worst_px:.4} px, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px",
+        "{}: {} frames, 2-D RMS worst camera {worst_px:.4} px, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px\n  shape: {shape}",
         preset.name(),
         times.len(),
         worst[0],
@@ -171,14 +277,18 @@ fn event_end_to_end(preset: Preset, duration_s: f64, timing: Timing) -> ([f64; 3
         worst[2],
     );
     std::fs::remove_dir_all(&dir).unwrap();
-    (worst, worst_px)
+    (worst, worst_px, shape)
 }
 
 /// Simulate → the moment tracker on every camera's events (corners: the true
 /// positions at time 0, as clicked) → reconstruct with each marker's mean as its
 /// reference, sampled at `rate_hz`. The worst displacement RMS error per axis (mm)
 /// and the full contrast found (events).
-fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([f64; 3], f64) {
+fn event_moments_end_to_end(
+    preset: Preset,
+    duration_s: f64,
+    rate_hz: f64,
+) -> ([f64; 3], f64, ShapeFigures) {
     let cameras = SynthOptions::default().cameras;
     let (rec, dir) = simulate(
         preset,
@@ -238,9 +348,9 @@ fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([
             (sq.0 / sq.1.max(1) as f64).sqrt()
         );
     }
-    let (worst, seen, ba_px) = reconstruct_against_truth(&rec, &tracked.tracks, &times);
+    let ((worst, seen, ba_px), shape) = reconstruct_with_shape(&rec, &tracked.tracks, &times);
     println!(
-        "{} by moments: {} samples, full contrast {:.2} events, {seen} of {markers} markers in 3-D, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px",
+        "{} by moments: {} samples, full contrast {:.2} events, {seen} of {markers} markers in 3-D, displacement RMS worst marker X {:.4} Y {:.4} Z {:.4} mm; full BA RMS {ba_px:.4} px\n  shape: {shape}",
         preset.name(),
         times.len(),
         tracked.full_contrast,
@@ -249,7 +359,19 @@ fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([
         worst[2],
     );
     std::fs::remove_dir_all(&dir).unwrap();
-    (worst, tracked.full_contrast)
+    (worst, tracked.full_contrast, shape)
+}
+
+/// The replica of the four-event-camera paper's deflection shapes (003: E_RMS,w
+/// 0.17 mm for mode 1 with a 5 mm tip, 0.09 mm for mode 2 with a 0.6 mm tip, against a
+/// laser vibrometer): the frequency, the mode fitted, MAC against the true shape at
+/// least `min_mac` (reached when written: mode 1 0.999885 over 0.1 s, mode 2 0.998928
+/// over 0.1 s by moments, its markers moving under a third of a pixel).
+fn check_shape(s: &ShapeFigures, mode: usize, min_mac: f64) {
+    assert!((s.freq_hz.0 / s.freq_hz.1 - 1.0).abs() < 1e-3, "{s}");
+    assert_eq!(s.mode.0, mode, "{s}");
+    assert!(s.mac_truth >= min_mac, "{s}");
+    assert!(s.e_rms_p2p_mm < 0.1 * s.tip_mm, "{s}");
 }
 
 /// The reached figure, kept from getting worse: 0.1 s (99 frames at 1000 Hz) of the
@@ -257,12 +379,13 @@ fn event_moments_end_to_end(preset: Preset, duration_s: f64, rate_hz: f64) -> ([
 /// and are missing, not wrong.
 #[test]
 fn mode1_event_cameras_end_to_end_within_six_hundredths_of_a_millimetre() {
-    let (worst, px) = event_end_to_end(
+    let (worst, px, shape) = event_end_to_end(
         Preset::BeamMode1,
         0.1,
         Timing::fixed(1000.0, None, Some(0.0)).unwrap(),
     );
     assert!(px <= 0.16, "2-D RMS {px:.4} px");
+    check_shape(&shape, 1, 0.9998);
     assert!(worst[2] <= 0.06, "transverse displacement RMS {worst:?} mm");
     assert!(worst[0] <= 0.03 && worst[1] <= 0.02, "{worst:?} mm");
 }
@@ -272,7 +395,7 @@ fn mode1_event_cameras_end_to_end_within_six_hundredths_of_a_millimetre() {
 #[test]
 #[ignore]
 fn mode1_event_cameras_end_to_end_issue_figure() {
-    let (worst, _) = event_end_to_end(
+    let (worst, _, _) = event_end_to_end(
         Preset::BeamMode1,
         1.0,
         Timing::fixed(1000.0, None, Some(0.0)).unwrap(),
@@ -287,8 +410,9 @@ fn mode1_event_cameras_end_to_end_issue_figure() {
 /// resected. The full contrast is 9.18 events (ln(226/36)/0.2).
 #[test]
 fn mode2_event_cameras_end_to_end_by_moments() {
-    let (worst, kappa) = event_moments_end_to_end(Preset::BeamMode2, 0.1, 1600.0);
+    let (worst, kappa, shape) = event_moments_end_to_end(Preset::BeamMode2, 0.1, 1600.0);
     assert!((kappa - 9.18).abs() < 0.2, "full contrast {kappa} events");
+    check_shape(&shape, 2, 0.998);
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
     assert!(worst[0] <= 0.03 && worst[1] <= 0.02, "{worst:?} mm");
 }
@@ -300,7 +424,7 @@ fn mode2_event_cameras_end_to_end_by_moments() {
 #[test]
 #[ignore]
 fn mode2_event_cameras_end_to_end_by_moments_over_a_second() {
-    let (worst, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0);
+    let (worst, _, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0);
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
 }
 

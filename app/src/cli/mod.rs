@@ -635,7 +635,12 @@ fn run_process(a: ProcessArgs) -> anyhow::Result<()> {
         s.reprojection_rms_px.full_ba,
         s.points,
     );
-    print!("{}", dynamics::report_text(&processed.dynamics.result));
+    match &processed.dynamics {
+        Ok(d) => print!("{}", dynamics::report_text(&d.result)),
+        Err(e) => eprintln!(
+            "warning: no dynamics report: {e} (the reconstruction's files are written; summary.json says why)"
+        ),
+    }
     println!("results in {}", out.display());
     Ok(())
 }

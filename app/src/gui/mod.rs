@@ -1,5 +1,6 @@
 //! The Oscilens workbench (eframe on wgpu): menu, session panel, tabs (3D view, Time
-//! histories, Log), the background worker with progress and Cancel, sessions.
+//! histories, Spectra, Shapes, Comparison, Tracking, Calibration, Recordings, Log), the
+//! background worker with progress and Cancel, sessions, the report export.
 //!
 //! The UI thread never computes: it starts `pipeline::session::process` on the worker
 //! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
@@ -13,6 +14,7 @@ mod png_export;
 pub mod recent;
 pub mod recordings;
 pub mod render3d;
+pub mod results;
 pub mod scene;
 pub mod time_plot;
 pub mod tracking;
@@ -60,6 +62,12 @@ pub enum Tab {
     View3d,
     /// Time histories.
     TimeHistories,
+    /// Amplitude spectra and PSDs.
+    Spectra,
+    /// Operating deflection shapes and mode fits.
+    Shapes,
+    /// Comparison with a reference sensor.
+    Comparison,
     /// Grid tracking: corner clicks on the frames.
     Tracking,
     /// Camera calibration from chessboard images.
@@ -105,6 +113,14 @@ pub struct OscilensApp {
     pub view3d: View3dPanel,
     /// Time plot state.
     pub plot: TimePlotPanel,
+    /// The Results tabs' state.
+    pub results: results::ResultsPanel,
+    /// The 3-D view shows the operating deflection shape instead of the measured motion.
+    pub show_shape: bool,
+    /// The grid moving in its deflection shape (from the last dynamics).
+    pub shape_scene: Option<Scene>,
+    /// Where the last report was written.
+    pub report_dir: Option<PathBuf>,
     /// Tracking tab state.
     pub tracking: TrackingPanel,
     /// Calibration tab state: camera 1.
@@ -161,6 +177,10 @@ impl OscilensApp {
             tab: Tab::View3d,
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
+            results: Default::default(),
+            show_shape: false,
+            shape_scene: None,
+            report_dir: None,
             tracking: TrackingPanel::default(),
             calibration: CalibrationPanel::default(),
             recordings: Default::default(),
@@ -198,6 +218,11 @@ impl OscilensApp {
             error,
             text,
         });
+    }
+
+    /// Where the central view (below the tab bar) was drawn last frame (points).
+    pub fn view_rect(&self) -> Option<egui::Rect> {
+        self.view_rect
     }
 
     /// True while a job runs.
@@ -515,6 +540,18 @@ impl OscilensApp {
                 panel.run = Some(*run);
                 self.pair = None;
             }
+            Ok(JobOutput::Dynamics(outcome)) => {
+                self.log_dynamics(&outcome);
+                if let Some(processed) = &mut self.result {
+                    processed.dynamics = Ok(*outcome);
+                }
+                self.refresh_shape_scene();
+            }
+            Ok(JobOutput::Report(dir)) => {
+                self.log(false, format!("report written to {}", dir.display()));
+                self.session.results = Some(dir.clone());
+                self.report_dir = Some(dir);
+            }
             Ok(JobOutput::Points(points)) => {
                 for c in &points {
                     let lost = c.tracks.iter().flatten().filter(|t| t.lost).count();
@@ -551,6 +588,10 @@ impl OscilensApp {
                         ),
                     );
                 }
+                match &processed.dynamics {
+                    Ok(d) => self.log_dynamics(d),
+                    Err(e) => self.log(true, format!("dynamics: {e}")),
+                }
                 let scene = Scene::new(&processed);
                 if std::mem::take(&mut self.fit_view) {
                     self.view3d.fit(&scene);
@@ -559,8 +600,162 @@ impl OscilensApp {
                 self.time_s = self.time_s.clamp(0.0, scene.duration_s());
                 self.scene = Some(scene);
                 self.result = Some(processed);
+                self.refresh_shape_scene();
             }
             Err(e) => self.log(true, format!("job failed: {e}")),
+        }
+    }
+
+    fn log_dynamics(&mut self, outcome: &oscilens_core::pipeline::dynamics::DynamicsOutcome) {
+        let r = &outcome.result;
+        let main = r.main_axis();
+        let mode = r.modes.iter().find(|m| m.axis == main).map_or(String::new(), |m| {
+            format!("; shape {}: mode {}, MAC {:.6}", r.axis_names[main], m.fit.mode, m.fit.mac)
+        });
+        let comparison = r.reference.as_ref().map_or(String::new(), |c| {
+            format!(
+                "; against the reference: RMSE {:.5} {}, NRMSE {:.3} %",
+                c.comparison.rmse,
+                r.unit,
+                100.0 * c.comparison.nrmse
+            )
+        });
+        self.log(
+            false,
+            format!("dynamics: excitation {:.4} Hz{mode}{comparison}", r.freq_hz),
+        );
+    }
+
+    /// Rebuilds the deflection-shape animation from the last dynamics.
+    fn refresh_shape_scene(&mut self) {
+        self.shape_scene = match (&self.scene, &self.result) {
+            (Some(scene), Some(p)) => match &p.dynamics {
+                Ok(d) if d.result.unit == "mm" => Some(scene.deflection_shape(&d.result)),
+                _ => None,
+            },
+            _ => None,
+        };
+    }
+
+    /// Runs the dynamics again with the session's settings on the worker.
+    pub fn start_dynamics(&mut self, ctx: &Context) {
+        let Some(processed) = &self.result else {
+            self.log(true, "no reconstruction to analyse yet");
+            return;
+        };
+        let (recon, rig) = (processed.reconstruction.clone(), processed.rig.clone());
+        let settings = self.session.dynamics.clone();
+        self.start_job(ctx, "Dynamics", move |progress| {
+            progress.update("dynamics", 0.0);
+            oscilens_core::pipeline::dynamics::run_dynamics(&recon, &rig, &settings, None, &[])
+                .map(|o| JobOutput::Dynamics(Box::new(o)))
+        });
+    }
+
+    /// Writes the whole report — the reconstruction's files, the dynamics' CSV files,
+    /// figures, UFF and summary — into `dir` on the worker.
+    pub fn export_report(&mut self, ctx: &Context, dir: PathBuf) {
+        let Some(processed) = &self.result else {
+            self.log(true, "nothing to report yet");
+            return;
+        };
+        let recon = processed.reconstruction.clone();
+        let result = match &processed.dynamics {
+            Ok(d) => d.result.clone(),
+            Err(e) => {
+                let text = format!("no dynamics to report: {e}");
+                self.log(true, text);
+                return;
+            }
+        };
+        let inputs: Vec<PathBuf> = match &self.session.input {
+            SessionInput::Files { rig, tracks } => vec![rig.clone(), tracks.clone()],
+            SessionInput::Frames { rig, .. } => vec![rig.clone()],
+            SessionInput::Demo => Vec::new(),
+        };
+        self.start_job(ctx, "Export report", move |progress| {
+            progress.update("reconstruction files", 0.0);
+            oscilens_core::pipeline::files::write_reconstruction(&recon, &dir)?;
+            progress.update("dynamics report", 0.3);
+            let roles = ["rig", "tracks"];
+            let named: Vec<(&str, &Path)> =
+                roles.iter().copied().zip(inputs.iter().map(PathBuf::as_path)).collect();
+            oscilens_core::dynamics::files::write_report(&result, &named, &dir)?;
+            progress.update("dynamics report", 1.0);
+            Ok(JobOutput::Report(dir))
+        });
+    }
+
+    fn results_tab(&mut self, ui: &mut egui::Ui) {
+        let busy = self.busy();
+        let Some(processed) = self.result.take() else {
+            ui.centered_and_justified(|ui| {
+                ui.label(if busy {
+                    "Working…"
+                } else {
+                    "No result yet: File > Open demo (Ctrl+D)"
+                });
+            });
+            return;
+        };
+        let grid = (processed.rig.grid.rows, processed.rig.grid.cols);
+        let outcome = match &processed.dynamics {
+            Ok(d) => d,
+            Err(e) => {
+                ui.colored_label(ui.visuals().error_fg_color, format!("No dynamics: {e}"));
+                if ui.add_enabled(!busy, egui::Button::new("Find the frequency again")).clicked() {
+                    self.session.dynamics.freq_hz = None;
+                    self.result = Some(processed);
+                    self.start_dynamics(ui.ctx());
+                    return;
+                }
+                self.result = Some(processed);
+                return;
+            }
+        };
+        let command = match self.tab {
+            Tab::Spectra => self.results.spectra_ui(ui, outcome, busy),
+            Tab::Shapes => {
+                self.results.shapes_ui(ui, outcome, grid);
+                None
+            }
+            _ => self.results.comparison_ui(ui, outcome, busy),
+        };
+        self.result = Some(processed);
+        match command {
+            Some(results::ResultsCommand::SetFrequency(f)) => {
+                self.session.dynamics.freq_hz = f;
+                self.start_dynamics(ui.ctx());
+            }
+            Some(results::ResultsCommand::SetReference(r)) => {
+                self.session.dynamics.reference = r;
+                self.start_dynamics(ui.ctx());
+            }
+            None => {}
+        }
+    }
+
+    fn report_dialog(&mut self, ctx: &Context) {
+        if let Some(dir) = rfd::FileDialog::new()
+            .set_title("Export the report to a folder")
+            .pick_folder()
+        {
+            self.export_report(ctx, dir);
+        }
+    }
+
+    /// Opens the last report's folder in the system's file manager.
+    fn open_report_folder(&mut self) {
+        let Some(dir) = self.report_dir.clone() else { return };
+        let opener = if cfg!(target_os = "macos") {
+            "open"
+        } else if cfg!(windows) {
+            "explorer"
+        } else {
+            "xdg-open"
+        };
+        if let Err(e) = std::process::Command::new(opener).arg(&dir).spawn() {
+            self.log(true, format!("cannot open {}: {opener}: {e}", dir.display()));
         }
     }
 
@@ -624,6 +819,9 @@ impl OscilensApp {
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
                     ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
+                    ui.selectable_value(&mut self.tab, Tab::Spectra, "Spectra");
+                    ui.selectable_value(&mut self.tab, Tab::Shapes, "Shapes");
+                    ui.selectable_value(&mut self.tab, Tab::Comparison, "Comparison");
                     ui.selectable_value(&mut self.tab, Tab::Tracking, "Tracking");
                     ui.selectable_value(&mut self.tab, Tab::Calibration, "Calibration");
                     ui.selectable_value(&mut self.tab, Tab::Recordings, "Recordings");
@@ -636,6 +834,7 @@ impl OscilensApp {
                 self.view_rect = Some(ui.available_rect_before_wrap());
                 match self.tab {
                     Tab::Log => self.log_tab(ui),
+                    Tab::Spectra | Tab::Shapes | Tab::Comparison => self.results_tab(ui),
                     Tab::Recordings => self.recordings.ui(ui),
                     Tab::Tracking => {
                         let busy = self.busy();
@@ -678,9 +877,14 @@ impl OscilensApp {
                         Some(scene) => {
                             let frame = scene.frame_at(self.time_s);
                             if tab == Tab::View3d {
+                                let shape = self.shape_scene.as_ref().filter(|_| self.show_shape);
+                                let (shown, frame) = match shape {
+                                    Some(s) => (s, s.frame_at(self.time_s % s.duration_s().max(1e-9))),
+                                    None => (&scene, frame),
+                                };
                                 if let Some(View3dCommand::ToggleMarker(j)) = self.view3d.ui(
                                     ui,
-                                    &scene,
+                                    shown,
                                     frame,
                                     &self.selected,
                                     self.renderer.as_mut(),
@@ -876,6 +1080,20 @@ impl OscilensApp {
                 }
                 if ui
                     .add_enabled(
+                        !self.busy() && self.result.is_some(),
+                        egui::Button::new("Export report…"),
+                    )
+                    .clicked()
+                {
+                    self.report_dialog(ui.ctx());
+                    ui.close();
+                }
+                if self.report_dir.is_some() && ui.button("Open the report folder").clicked() {
+                    self.open_report_folder();
+                    ui.close();
+                }
+                if ui
+                    .add_enabled(
                         self.scene.is_some(),
                         egui::Button::new("Export view as PNG…"),
                     )
@@ -1048,6 +1266,11 @@ impl OscilensApp {
                     .text("time"),
             );
             ui.label(format!("frame {frame} of {frames}"));
+            let freq = self.result.as_ref().and_then(|p| p.dynamics.as_ref().ok());
+            if let (Some(d), true) = (freq, self.shape_scene.is_some() && self.tab == Tab::View3d) {
+                let label = format!("deflection shape at {:.3} Hz", d.result.freq_hz);
+                ui.checkbox(&mut self.show_shape, label);
+            }
             ui.add(
                 egui::Slider::new(&mut self.playback_speed, 0.001..=1.0)
                     .logarithmic(true)
@@ -1111,6 +1334,9 @@ impl eframe::App for OscilensApp {
             let tab = match self.tab {
                 Tab::View3d => "3d",
                 Tab::TimeHistories => "plot",
+                Tab::Spectra => "spectra",
+                Tab::Shapes => "shapes",
+                Tab::Comparison => "comparison",
                 Tab::Tracking => "tracking",
                 Tab::Calibration => "calibration",
                 Tab::Recordings => "recordings",

@@ -5,7 +5,11 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::{Matrix3, Vector3};
+use oscilens_core::dynamics::analysis::DynamicsResult;
 use oscilens_core::pipeline::session::Processed;
+
+/// Frames of one period of the deflection-shape animation.
+pub const SHAPE_FRAMES: usize = 48;
 
 /// One estimated camera, for drawing.
 #[derive(Debug, Clone)]
@@ -97,6 +101,42 @@ impl Scene {
             amplitude_mm,
             cameras,
             full_rms_px: processed.reconstruction.summary.reprojection_rms_px.full_ba,
+        }
+    }
+
+    /// The grid moving in its operating deflection shape at the dynamics' frequency:
+    /// one period in [`SHAPE_FRAMES`] frames, each marker at its mean plus
+    /// Σ_axis A·cos(2πft + φ) of its harmonics (mm).
+    pub fn deflection_shape(&self, result: &DynamicsResult) -> Self {
+        let period = 1.0 / result.freq_hz;
+        let t_s: Vec<f64> = (0..SHAPE_FRAMES)
+            .map(|k| k as f64 * period / SHAPE_FRAMES as f64)
+            .collect();
+        let mut positions = Vec::with_capacity(SHAPE_FRAMES * self.markers);
+        let mut amplitude_mm = vec![0.0_f64; self.markers];
+        for &t in &t_s {
+            for (j, amplitude) in amplitude_mm.iter_mut().enumerate() {
+                let mut d = Vector3::zeros();
+                let mut seen = false;
+                for a in 0..result.axes.min(3) {
+                    if let Some(h) = result.harmonic(j, a) {
+                        let h = h.harmonic;
+                        d[a] = h.amplitude
+                            * (2.0 * std::f64::consts::PI * h.freq_hz * t + h.phase_rad).cos();
+                        seen = true;
+                    }
+                }
+                *amplitude = amplitude.max(d.norm());
+                positions.push(seen.then(|| self.mean[j] + d));
+            }
+        }
+        static NEXT: AtomicU64 = AtomicU64::new(1 << 40);
+        Self {
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
+            t_s,
+            positions,
+            amplitude_mm,
+            ..self.clone()
         }
     }
 

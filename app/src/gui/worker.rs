@@ -6,6 +6,7 @@
 //! UI is idle, and yields them while the UI (and a software rasteriser's threads)
 //! draws a frame.
 
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, OnceLock};
@@ -25,6 +26,10 @@ pub enum JobOutput {
     Calibration(usize, Box<super::calibration::CalibrationRun>),
     /// A pair calibration.
     Pair(Box<super::calibration::PairRun>),
+    /// The dynamics run again with new settings.
+    Dynamics(Box<oscilens_core::pipeline::dynamics::DynamicsOutcome>),
+    /// A report written into this folder.
+    Report(PathBuf),
 }
 
 /// A message from the worker.
@@ -193,17 +198,7 @@ fn lower_priority() {
     }
 }
 
-/// The whole error chain, one cause after another.
-pub fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        text.push_str(": ");
-        text.push_str(&s.to_string());
-        source = s.source();
-    }
-    text
-}
+pub use oscilens_core::pipeline::error_chain;
 
 #[cfg(test)]
 mod tests {

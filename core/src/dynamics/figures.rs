@@ -16,7 +16,6 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::analysis::DynamicsResult;
-use super::spectrum::Spectrum;
 use crate::pipeline::PipelineError;
 
 /// Size of every figure (px).
@@ -217,21 +216,6 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, PipelineError> {
     })
 }
 
-/// The largest local maxima of a spectrum (frequency, value) that stand ten times
-/// above its median (the noise floor), past the 0 Hz bin.
-fn spectrum_peaks(s: &Spectrum, count: usize) -> Vec<(f64, f64)> {
-    let v = &s.values;
-    let mut sorted = v.clone();
-    let median = crate::pipeline::median_of(&mut sorted).unwrap_or(0.0);
-    let mut peaks: Vec<(f64, f64)> = (2..v.len().saturating_sub(1))
-        .filter(|&k| v[k] > v[k - 1] && v[k] >= v[k + 1] && v[k] > 10.0 * median)
-        .map(|k| (s.freq_hz[k], v[k]))
-        .collect();
-    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
-    peaks.truncate(count);
-    peaks
-}
-
 fn spectrum(result: &DynamicsResult) -> Result<Figure, PipelineError> {
     let axis = result.main_axis();
     let name = result.axis_names[axis];
@@ -284,7 +268,7 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, PipelineError> {
             vec![(freq, floor), (freq, top * 3.0)],
             PALETTE[1].mix(0.6).stroke_width(1),
         )))?;
-        for (f, v) in spectrum_peaks(s, 3) {
+        for (f, v) in super::spectrum::largest_peaks(s, 3) {
             chart.draw_series(std::iter::once(Text::new(
                 format!("{f:.2} Hz, {v:.3e} {u}"),
                 (f, v * 1.3),

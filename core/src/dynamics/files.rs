@@ -229,6 +229,14 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
     })
 }
 
+/// Records in `dir`'s `summary.json` why the dynamics did not run (`dynamics.not_run`).
+pub fn write_not_run(dir: &Path, why: &str) -> Result<(), PipelineError> {
+    merge_summary(
+        &dir.join("summary.json"),
+        json!({"not_run": why, "software": format!("oscilens {}", env!("CARGO_PKG_VERSION"))}),
+    )
+}
+
 /// Sets `summary.json`'s `dynamics` to `dynamics`, keeping what else it holds.
 fn merge_summary(path: &Path, dynamics: Value) -> Result<(), PipelineError> {
     let mut root = match std::fs::read_to_string(path) {

@@ -37,6 +37,22 @@ fn power_bins(x: &[f64]) -> Vec<f64> {
     output.iter().map(|c| c.norm_sqr()).collect()
 }
 
+/// The `count` largest local maxima of a spectrum (frequency, value), past the 0 Hz
+/// bin, that stand ten times above its median (the noise floor), largest first: the
+/// peaks the figures and the Spectra tab label.
+pub fn largest_peaks(s: &Spectrum, count: usize) -> Vec<(f64, f64)> {
+    let v = &s.values;
+    let mut sorted = v.clone();
+    let median = crate::pipeline::median_of(&mut sorted).unwrap_or(0.0);
+    let mut peaks: Vec<(f64, f64)> = (2..v.len().saturating_sub(1))
+        .filter(|&k| v[k] > v[k - 1] && v[k] >= v[k + 1] && v[k] > 10.0 * median)
+        .map(|k| (s.freq_hz[k], v[k]))
+        .collect();
+    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+    peaks.truncate(count);
+    peaks
+}
+
 /// Bin frequencies of an n-point transform at rate fs.
 fn bin_frequencies(n: usize, fs: f64) -> Vec<f64> {
     (0..=n / 2).map(|k| k as f64 * fs / n as f64).collect()

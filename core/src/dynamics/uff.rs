@@ -7,7 +7,10 @@
 //!
 //! Written from the dataset descriptions of the SDRL UFF reference (records 1–12 of
 //! dataset 58, 4I10,1P3E13.5 of dataset 15); `scripts/uff_pyuff.py` reads the file
-//! back with pyuff.
+//! back with pyuff. The format limits two things: node coordinates and the abscissa's
+//! start and step have six significant digits (E13.5), so a rate such as 999.7 Hz
+//! drifts by up to 5e-6 of a sample per sample (0.05 sample over 10,000); the CSV files
+//! keep every digit.
 
 use std::fmt::Write as _;
 use std::path::Path;

@@ -128,3 +128,15 @@ pub enum PipelineError {
     #[error("cancelled")]
     Cancelled,
 }
+
+/// An error and its sources, joined by ": " — the whole reason in one line.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}

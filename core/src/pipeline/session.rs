@@ -298,8 +298,9 @@ pub struct Processed {
     pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
     /// For frames: the 2-D tracks and their quality per camera.
     pub tracking: Option<super::tracking::GridTracking>,
-    /// The dynamics of the trajectories and the report's figures.
-    pub dynamics: super::dynamics::DynamicsOutcome,
+    /// The dynamics of the trajectories and the report's figures, or why they could
+    /// not be made (the reconstruction stands either way).
+    pub dynamics: Result<super::dynamics::DynamicsOutcome, String>,
 }
 
 /// Reconstructs `tracks` and writes the results to `results` when given.
@@ -316,8 +317,11 @@ fn reconstruct_into(
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
     progress.update("dynamics", 0.0);
-    let dynamics =
-        super::dynamics::run_dynamics(&reconstruction, &rig, dynamics, results, inputs)?;
+    let dynamics = super::dynamics::run_dynamics(&reconstruction, &rig, dynamics, results, inputs)
+        .map_err(|e| super::error_chain(&e));
+    if let (Err(why), Some(dir)) = (&dynamics, results) {
+        crate::dynamics::files::write_not_run(dir, why)?;
+    }
     Ok(Processed {
         rig,
         reconstruction,
@@ -343,7 +347,7 @@ pub fn process(
                 reconstruction: outcome.reconstruction,
                 demo: Some((outcome.recording.truth, outcome.errors)),
                 tracking: None,
-                dynamics: outcome.dynamics,
+                dynamics: Ok(outcome.dynamics),
             }
         }
         SessionInput::Files { rig: rig_path, tracks: tracks_path } => {

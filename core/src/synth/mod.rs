@@ -230,6 +230,11 @@ impl BeamMotion {
         self.x0 + self.rest[j].x
     }
 
+    /// The mode shape φ and its slope at marker `j` (the true shape's value there).
+    pub fn mode_shape_at(&self, j: usize) -> (f64, f64) {
+        self.beam.mode_shape(self.mode, self.beam_x_mm(j))
+    }
+
     /// The beam's length (mm).
     pub fn beam_length_mm(&self) -> f64 {
         self.beam.length_mm
