@@ -6,6 +6,9 @@
 #     tracker, one core); then four cameras at once (four commands side by side).
 #  2. `oscilens events info` on a 20 M-event AEDAT 4 file written by dv-processing
 #     (made by scripts/events_bench.py) beside dv-processing's own read of it.
+#  3. `oscilens dynamics` on 30 markers × 10,000 frames (the synthetic rig's truth.csv)
+#     beside scripts/dynamics_scipy.py (the same analysis in NumPy/SciPy), and the
+#     difference of their amplitudes, phases and frequency.
 #
 #     scripts/command_speed.sh [OSCILENS_BINARY] [PYTHON_WITH_PEERS]
 #
@@ -42,3 +45,11 @@ print(n)\""
 else
   echo "no $events: run scripts/events_bench.py first"
 fi
+traj=/tmp/oscilens-speed-dynamics
+if [ ! -f "$traj/truth.csv" ]; then
+  "$bin" synth tracks --out "$traj" --frames 10000 > /dev/null
+fi
+hyperfine --warmup 1 --runs 5 \
+  -n "oscilens dynamics, 30 markers x 10,000 frames" "$bin dynamics --trajectories $traj/truth.csv --rig $traj/rig.json --out $traj/oscilens" \
+  -n "NumPy/SciPy script, the same analysis" "$py scripts/dynamics_scipy.py $traj/truth.csv $traj/scipy"
+"$py" scripts/dynamics_scipy.py --compare "$traj/oscilens" "$traj/scipy"

@@ -73,7 +73,10 @@ fn demo_writes_results_and_reports_errors_at_the_noise_floor() {
     );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("worst ratio to the noise floor"), "{text}");
-    assert!(text.contains("truth 37.8919 Hz") && text.contains("mode 1 fitted"), "{text}");
+    assert!(
+        text.contains("truth 37.8919 Hz") && text.contains("mode 1 fitted"),
+        "{text}"
+    );
     for f in [
         "rig.json",
         "tracks2d.csv",
@@ -118,7 +121,10 @@ fn demo_writes_results_and_reports_errors_at_the_noise_floor() {
     assert_eq!(s["cameras"].as_array().unwrap().len(), 4);
     assert!(s["cameras"][0]["R"].is_array() && s["cameras"][0]["rms_px"].is_f64());
     let d = &s["dynamics"];
-    assert!((d["freq_hz"].as_f64().unwrap() / 37.8919 - 1.0).abs() < 1e-3, "{d}");
+    assert!(
+        (d["freq_hz"].as_f64().unwrap() / 37.8919 - 1.0).abs() < 1e-3,
+        "{d}"
+    );
     assert_eq!(d["modes"][2]["mode"], 1);
     assert!(d["modes"][2]["mac"].as_f64().unwrap() >= 0.999);
     assert_eq!(d["inputs"]["tracks"]["sha256"].as_str().unwrap().len(), 64);
@@ -180,7 +186,10 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
     let s = read_json(&Path::new(&report).join("summary.json"));
     let c = &s["dynamics"]["comparison"];
     // The offset within a tenth of a frame (1 ms).
-    assert!((c["offset_s"].as_f64().unwrap() - 0.0042).abs() < 1e-4, "{c}");
+    assert!(
+        (c["offset_s"].as_f64().unwrap() - 0.0042).abs() < 1e-4,
+        "{c}"
+    );
     assert!(c["rmse_mm"].as_f64().unwrap() < 0.05, "{c}");
     assert!(s["dynamics"]["inputs"]["reference"]["sha256"].is_string());
     assert_eq!(
@@ -192,29 +201,61 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
     }
     // The error bars came from covariance.csv and summary.json beside the trajectories.
     let shapes = std::fs::read_to_string(Path::new(&report).join("shapes.csv")).unwrap();
-    let tip = shapes.lines().find(|l| l.starts_with("28,") && l.contains(",z,")).unwrap();
+    let tip = shapes
+        .lines()
+        .find(|l| l.starts_with("28,") && l.contains(",z,"))
+        .unwrap();
     let datum_std: f64 = tip.rsplit(',').next().unwrap().parse().unwrap();
     assert!(datum_std > 0.0, "{tip}");
 
     // Refused: a reference in pixels for millimetres, a band that is not one, a
     // frequency past Nyquist, a marker the file does not have.
     let px = dir.join("px.csv");
-    std::fs::write(&px, std::fs::read_to_string(&vib).unwrap().replace("tip_um", "tip_px")).unwrap();
-    let base = ["dynamics", "--trajectories", &trajectories, "--out", &report];
+    std::fs::write(
+        &px,
+        std::fs::read_to_string(&vib)
+            .unwrap()
+            .replace("tip_um", "tip_px"),
+    )
+    .unwrap();
+    let base = [
+        "dynamics",
+        "--trajectories",
+        &trajectories,
+        "--out",
+        &report,
+    ];
     let with = |extra: &[&str]| -> Vec<String> {
         base.iter().chain(extra).map(|s| s.to_string()).collect()
     };
     let run = |args: Vec<String>, expected: &str| {
-        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), expected)
+        fails_with(
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+            expected,
+        )
     };
     run(
-        with(&["--reference", px.to_str().unwrap(), "--reference-marker", "28", "--reference-axis", "z"]),
+        with(&[
+            "--reference",
+            px.to_str().unwrap(),
+            "--reference-marker",
+            "28",
+            "--reference-axis",
+            "z",
+        ]),
         "in px, the histories in mm",
     );
     run(with(&["--bandpass", "40"]), "expected two numbers");
     run(with(&["--freq-hz", "800"]), "Nyquist");
     run(
-        with(&["--reference", vib.to_str().unwrap(), "--reference-marker", "99", "--reference-axis", "z"]),
+        with(&[
+            "--reference",
+            vib.to_str().unwrap(),
+            "--reference-marker",
+            "99",
+            "--reference-axis",
+            "z",
+        ]),
         "beyond the 30 markers",
     );
     run(
@@ -250,14 +291,20 @@ fn dynamics_reads_the_points_of_track_points_in_pixels() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("12.5000 Hz (found)"), "{text}");
     assert!(text.contains("the beam is not known"), "{text}");
-    assert_eq!(header(&report.join("spectra.csv")), "marker,axis,freq_hz,amp_px");
+    assert_eq!(
+        header(&report.join("spectra.csv")),
+        "marker,axis,freq_hz,amp_px"
+    );
     let shapes = std::fs::read_to_string(report.join("shapes.csv")).unwrap();
     let amp = |prefix: &str| -> f64 {
         let line = shapes.lines().find(|l| l.starts_with(prefix)).unwrap();
         line.split(',').nth(8).unwrap().parse().unwrap()
     };
     // Signed against point 0, the largest: point 1 moves against it.
-    assert!((amp("0,") - 1.5).abs() < 1e-4 && (amp("1,") + 0.75).abs() < 1e-4, "{shapes}");
+    assert!(
+        (amp("0,") - 1.5).abs() < 1e-4 && (amp("1,") + 0.75).abs() < 1e-4,
+        "{shapes}"
+    );
 }
 
 #[test]
@@ -695,8 +742,15 @@ fn process_tracks_the_frames_of_a_session_then_reconstructs() {
     let s = read_json(&dir.join("results/summary.json"));
     assert_eq!(s["frames"], 6);
     // Six frames hold no vibration to analyse: said, not made up.
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no dynamics report: dynamics: 6 samples"));
-    assert!(s["dynamics"]["not_run"].as_str().unwrap().contains("at least 16"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("no dynamics report: dynamics: 6 samples")
+    );
+    assert!(
+        s["dynamics"]["not_run"]
+            .as_str()
+            .unwrap()
+            .contains("at least 16")
+    );
     let rms = s["reprojection_rms_px"]["full_ba"].as_f64().unwrap();
     assert!(rms < 0.05, "full BA RMS {rms} px from tracked frames");
     assert_eq!(

@@ -797,10 +797,19 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
         harness.run_steps(2);
         let dark = harness.state().session.view.dark;
         let image = harness.render().expect("wgpu renders headless");
-        as_the_window_shows(image, dark).save(dir.join(name)).unwrap();
+        as_the_window_shows(image, dark)
+            .save(dir.join(name))
+            .unwrap();
     };
     let dynamics = |harness: &Harness<'static, OscilensApp>| {
-        harness.state().result.as_ref().unwrap().dynamics.clone().unwrap()
+        harness
+            .state()
+            .result
+            .as_ref()
+            .unwrap()
+            .dynamics
+            .clone()
+            .unwrap()
     };
     let found = dynamics(&harness).result.freq_hz;
     assert!((found / 37.8919 - 1.0).abs() < 1e-3, "{found} Hz");
@@ -815,7 +824,12 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     click_at(&mut harness, plot.center() + egui::vec2(0.0, 40.0));
     harness.run_steps(2);
     wait_for_worker(&mut harness);
-    let set = harness.state().session.dynamics.freq_hz.expect("the click set a frequency");
+    let set = harness
+        .state()
+        .session
+        .dynamics
+        .freq_hz
+        .expect("the click set a frequency");
     assert!(set > 50.0 && set < 500.0, "{set} Hz");
     assert_eq!(dynamics(&harness).result.freq_hz, set);
     harness.get_by_label_contains("Hz (set)");
@@ -828,7 +842,14 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     // Shapes: mode 1 fitted with its MAC.
     harness.get_by_label("Shapes").click();
     harness.run_steps(3);
-    let mac = dynamics(&harness).result.modes.iter().find(|m| m.axis == 2).unwrap().fit.mac;
+    let mac = dynamics(&harness)
+        .result
+        .modes
+        .iter()
+        .find(|m| m.axis == 2)
+        .unwrap()
+        .fit
+        .mac;
     assert!(mac >= 0.999, "MAC {mac}");
     harness.get_by_label_contains("fitted: mode 1 × ");
     harness.get_by_label_contains(&format!("MAC {mac:.6}"));
@@ -840,7 +861,14 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     std::fs::create_dir_all(&temp).unwrap();
     let vibrometer = temp.join("vibrometer.csv");
     {
-        let (truth, _) = harness.state().result.as_ref().unwrap().demo.clone().unwrap();
+        let (truth, _) = harness
+            .state()
+            .result
+            .as_ref()
+            .unwrap()
+            .demo
+            .clone()
+            .unwrap();
         let mut rows = String::from("t_s,tip_mm\n");
         for f in 0..truth.frames() {
             let z = truth.get(f, 28).unwrap().z;
@@ -857,7 +885,11 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     harness.get_by_label("Compare").click();
     harness.run_steps(2);
     wait_for_worker(&mut harness);
-    let comparison = dynamics(&harness).result.reference.clone().expect("compared");
+    let comparison = dynamics(&harness)
+        .result
+        .reference
+        .clone()
+        .expect("compared");
     assert!((comparison.comparison.offset_s - 0.003).abs() < 1e-4);
     harness.get_by_label(&format!("{:.4} ms", 1e3 * comparison.comparison.offset_s));
     save(&mut harness, "comparison.png");
@@ -875,20 +907,38 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     harness.state_mut().save_session(&session);
     let out = temp.join("results");
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
-        .args(["process", session.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "process",
+            session.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let figures = dynamics(&harness).figures;
     assert_eq!(
         figures.iter().map(|f| f.name).collect::<Vec<_>>(),
-        ["time_history.png", "spectrum.png", "shape.png", "comparison.png"]
+        [
+            "time_history.png",
+            "spectrum.png",
+            "shape.png",
+            "comparison.png"
+        ]
     );
     for f in &figures {
         let (w, h, pixels) = png_rgb(&out.join(f.name));
         assert_eq!((w, h), oscilens_core::dynamics::figures::FIGURE_SIZE);
         let differing = pixels.iter().zip(&f.rgb).filter(|(a, b)| a != b).count();
-        assert_eq!(differing, 0, "{}: {differing} bytes differ from the tab's result", f.name);
+        assert_eq!(
+            differing, 0,
+            "{}: {differing} bytes differ from the tab's result",
+            f.name
+        );
     }
 
     // File > Export report writes the same files from the workbench.
@@ -896,8 +946,21 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     let ctx = harness.ctx.clone();
     harness.state_mut().export_report(&ctx, report.clone());
     wait_for_worker(&mut harness);
-    for name in ["shapes.csv", "spectra.csv", "report.uff", "comparison.png", "trajectories.csv"] {
-        assert!(report.join(name).is_file(), "{name}: {:?}", harness.state().log);
+    for name in [
+        "shapes.csv",
+        "spectra.csv",
+        "report.uff",
+        "comparison.png",
+        "trajectories.csv",
+    ] {
+        assert!(
+            report.join(name).is_file(),
+            "{name}: {:?}",
+            harness.state().log
+        );
     }
-    assert_eq!(harness.state().report_dir.as_deref(), Some(report.as_path()));
+    assert_eq!(
+        harness.state().report_dir.as_deref(),
+        Some(report.as_path())
+    );
 }

@@ -236,10 +236,13 @@ impl Trajectories {
             let marker: usize = field(2, "marker").parse()?;
             let limit = markers.unwrap_or(MAX_MARKERS);
             if marker >= limit {
-                let whose = if markers.is_some() { "the grid's" } else { "the supported" };
-                return Err(field(2, "marker").error(format!(
-                    "marker {marker} is beyond {whose} {limit} markers"
-                )));
+                let whose = if markers.is_some() {
+                    "the grid's"
+                } else {
+                    "the supported"
+                };
+                return Err(field(2, "marker")
+                    .error(format!("marker {marker} is beyond {whose} {limit} markers")));
             }
             let p = Vector3::new(
                 field(3, "x_mm").parse_finite()?,
@@ -301,7 +304,9 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
             path: path.display().to_string(),
             line: 0,
             field: "frame",
-            what: format!("frame {f} has no row: no point was tracked there, so its time is unknown"),
+            what: format!(
+                "frame {f} has no row: no point was tracked there, so its time is unknown"
+            ),
         });
     }
     let mut out = Trajectories::new(t_s, points);

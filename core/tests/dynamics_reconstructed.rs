@@ -2,13 +2,15 @@
 //! and mode 2): the excitation frequency, the Z deflection shape against the truth's,
 //! the fitted mode and its MAC, and whether the amplitudes' σ are honest.
 
+use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
 use oscilens_core::dynamics::shapes::{
     excitation_frequency, fit_cantilever_mode, marker_harmonics, signed_shape,
 };
-use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
 use oscilens_core::pipeline::{ReconstructOptions, Reconstruction, reconstruct};
 use oscilens_core::progress::Silent;
-use oscilens_core::synth::{PLACEMENT_SIGMA_MM, Preset, SynthOptions, SyntheticRecording, synthesize};
+use oscilens_core::synth::{
+    PLACEMENT_SIGMA_MM, Preset, SynthOptions, SyntheticRecording, synthesize,
+};
 use oscilens_core::tracks::Trajectories;
 
 /// Figures of one reconstructed recording.
@@ -89,11 +91,12 @@ fn reconstructed_mode1_and_mode2_give_their_frequency_shape_and_mode() {
 }
 
 /// The share of markers whose true Z amplitude lies within 2σ of the measured one,
-/// σ from the analysis (the noise's and the datum's), the grid's placement error told
-/// to the reconstruction as its prior σ (the truth of this rig).
-fn within_two_sigma(preset: Preset, seed: u64) -> (f64, f64) {
+/// σ from the analysis (the noise's and the datum's), and with the noise's σ alone;
+/// `prior_sigma_mm` is the grid's placement σ told to the reconstruction
+/// (`PLACEMENT_SIGMA_MM` is the truth of this rig).
+fn within_two_sigma(preset: Preset, seed: u64, prior_sigma_mm: f64) -> (f64, f64) {
     let options = ReconstructOptions {
-        prior_sigma_mm: PLACEMENT_SIGMA_MM,
+        prior_sigma_mm,
         ..ReconstructOptions::default()
     };
     let (rec, recon) = reconstruction(preset, seed, options);
@@ -109,9 +112,9 @@ fn within_two_sigma(preset: Preset, seed: u64) -> (f64, f64) {
     .unwrap();
     let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
     let (mut within, mut within_noise_only) = (0, 0);
-    for j in 0..recon.trajectories.markers {
+    for (j, truth) in truth.iter().enumerate() {
         let h = result.harmonic(j, 2).unwrap();
-        let error = (h.harmonic.amplitude - truth[j][2].unwrap().amplitude).abs();
+        let error = (h.harmonic.amplitude - truth[2].unwrap().amplitude).abs();
         within += (error <= 2.0 * h.amp_std()) as usize;
         within_noise_only += (error <= 2.0 * h.amp_std_noise) as usize;
     }
@@ -124,14 +127,20 @@ fn within_two_sigma(preset: Preset, seed: u64) -> (f64, f64) {
 #[ignore]
 fn amplitude_sigmas_are_honest_over_a_seed_sweep() {
     for preset in [Preset::BeamMode1, Preset::BeamMode2] {
-        let (fractions, noise_only): (Vec<f64>, Vec<f64>) =
-            (0..10).map(|s| within_two_sigma(preset, 100 + s)).unzip();
+        let (fractions, noise_only): (Vec<f64>, Vec<f64>) = (0..10)
+            .map(|s| within_two_sigma(preset, 100 + s, PLACEMENT_SIGMA_MM))
+            .unzip();
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let default_prior = ReconstructOptions::default().prior_sigma_mm;
+        let (stated, _): (Vec<f64>, Vec<f64>) = (0..10)
+            .map(|s| within_two_sigma(preset, 100 + s, default_prior))
+            .unzip();
         println!(
             "{preset:?}: truth within 2σ for {:.1} % of markers on average ({fractions:.2?}); \
-             with the noise's σ alone {:.1} %",
+             with the noise's σ alone {:.1} %; with the default prior σ {default_prior} mm {:.1} %",
             100.0 * mean(&fractions),
-            100.0 * mean(&noise_only)
+            100.0 * mean(&noise_only),
+            100.0 * mean(&stated)
         );
         assert!(mean(&fractions) >= 0.9, "{preset:?}: {}", mean(&fractions));
     }
@@ -141,7 +150,7 @@ fn amplitude_sigmas_are_honest_over_a_seed_sweep() {
 /// bars honest.
 #[test]
 fn amplitude_sigmas_with_the_datum_cover_the_truth() {
-    let (with_datum, noise_only) = within_two_sigma(Preset::BeamMode1, 101);
+    let (with_datum, noise_only) = within_two_sigma(Preset::BeamMode1, 101, PLACEMENT_SIGMA_MM);
     println!(
         "seed 101: truth within 2σ for {:.0} % of markers ({:.0} % with the noise's σ alone)",
         100.0 * with_datum,

@@ -36,7 +36,12 @@ fn parse_uff(text: &str) -> (Vec<(usize, [f64; 3])>, Vec<Function>) {
     let mut i = 0;
     let field = |line: &str, from: usize, to: usize| line[from..to].trim().to_string();
     while i < lines.len() {
-        assert_eq!(lines[i], "    -1", "line {}: a dataset starts with -1", i + 1);
+        assert_eq!(
+            lines[i],
+            "    -1",
+            "line {}: a dataset starts with -1",
+            i + 1
+        );
         let kind: u32 = lines[i + 1].trim().parse().unwrap();
         i += 2;
         match kind {
@@ -57,7 +62,10 @@ fn parse_uff(text: &str) -> (Vec<(usize, [f64; 3])>, Vec<Function>) {
                 let mut k = i + 11;
                 while values.len() < count {
                     let l = lines[k];
-                    values.extend((0..l.len() / 20).map(|c| field(l, 20 * c, 20 * c + 20).parse::<f64>().unwrap()));
+                    values.extend(
+                        (0..l.len() / 20)
+                            .map(|c| field(l, 20 * c, 20 * c + 20).parse::<f64>().unwrap()),
+                    );
                     k += 1;
                 }
                 functions.push(Function {
@@ -72,7 +80,12 @@ fn parse_uff(text: &str) -> (Vec<(usize, [f64; 3])>, Vec<Function>) {
             }
             other => panic!("unexpected dataset {other}"),
         }
-        assert_eq!(lines[i], "    -1", "line {}: the dataset ends with -1", i + 1);
+        assert_eq!(
+            lines[i],
+            "    -1",
+            "line {}: the dataset ends with -1",
+            i + 1
+        );
         i += 1;
     }
     (nodes, functions)
@@ -112,7 +125,10 @@ fn the_report_reads_back_as_written() {
     assert!(header.starts_with("marker,x_mm,y_mm,axis,freq_hz,amp_mm,phase_deg,amp_std_mm"));
     assert_eq!(rows.len(), 90);
     for row in &rows {
-        let (j, axis) = (row[0].parse::<usize>().unwrap(), "xyz".find(&row[3]).unwrap());
+        let (j, axis) = (
+            row[0].parse::<usize>().unwrap(),
+            "xyz".find(&row[3]).unwrap(),
+        );
         let h = result.harmonic(j, axis).unwrap();
         let amp: f64 = row[5].parse().unwrap();
         assert!((amp / h.harmonic.amplitude - 1.0).abs() < 1e-6, "{row:?}");
@@ -124,8 +140,14 @@ fn the_report_reads_back_as_written() {
     let z = rows.iter().find(|r| r[0] == "z").unwrap();
     assert_eq!(z[2], "1");
     assert!(z[4].parse::<f64>().unwrap() > 0.999999);
-    assert_eq!(csv_rows(&dir.join("spectra.csv")).0, "marker,axis,freq_hz,amp_mm");
-    assert_eq!(csv_rows(&dir.join("psd.csv")).0, "marker,axis,freq_hz,psd_mm2_per_hz");
+    assert_eq!(
+        csv_rows(&dir.join("spectra.csv")).0,
+        "marker,axis,freq_hz,amp_mm"
+    );
+    assert_eq!(
+        csv_rows(&dir.join("psd.csv")).0,
+        "marker,axis,freq_hz,psd_mm2_per_hz"
+    );
 
     // The UFF file: a node per marker at its mean position, a history and a spectrum
     // per marker and axis with the result's values.
@@ -134,7 +156,10 @@ fn the_report_reads_back_as_written() {
     for (label, xyz) in &nodes {
         let rest = result.rest[label - 1].unwrap();
         for a in 0..3 {
-            assert!((xyz[a] - rest[a]).abs() <= 1e-5 * rest[a].abs().max(1.0), "node {label}");
+            assert!(
+                (xyz[a] - rest[a]).abs() <= 1e-5 * rest[a].abs().max(1.0),
+                "node {label}"
+            );
         }
     }
     assert_eq!(functions.len(), 180);
@@ -169,21 +194,30 @@ fn the_report_reads_back_as_written() {
     let d = &summary["dynamics"];
     assert!((d["freq_hz"].as_f64().unwrap() / rec.frequency_hz - 1.0).abs() < 1e-3);
     assert_eq!(d["settings"]["window"], "flattop");
-    assert_eq!(d["inputs"]["histories"]["sha256"], sha256_file(&truth_path).unwrap());
+    assert_eq!(
+        d["inputs"]["histories"]["sha256"],
+        sha256_file(&truth_path).unwrap()
+    );
     assert!(d["software"].as_str().unwrap().starts_with("oscilens "));
     assert_eq!(d["modes"][2]["mode"], 1);
 
     // The figures: PNGs of the stated size, the same pixels as the result drew.
     assert_eq!(figures.len(), 3);
     for f in &figures {
-        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(dir.join(f.name)).unwrap()));
+        let decoder = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join(f.name)).unwrap(),
+        ));
         let mut reader = decoder.read_info().unwrap();
         let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
         let info = reader.next_frame(&mut pixels).unwrap();
         assert_eq!((info.width, info.height), FIGURE_SIZE, "{}", f.name);
         assert_eq!(&pixels[..info.buffer_size()], &f.rgb[..], "{}", f.name);
         // Not a blank page: the plot's lines and text darken a share of the pixels.
-        let dark = f.rgb.chunks(3).filter(|p| p.iter().all(|&c| c < 128)).count();
+        let dark = f
+            .rgb
+            .chunks(3)
+            .filter(|p| p.iter().all(|&c| c < 128))
+            .count();
         assert!(dark > 2_000, "{}: {dark} dark pixels", f.name);
     }
 }
@@ -197,9 +231,16 @@ fn inputs_that_cannot_give_a_result_are_refused_with_the_reason() {
     .unwrap();
     let mut uneven = rec.truth.clone();
     uneven.t_s[50] += 0.4e-3;
-    let e = analyse(&Histories::trajectories(uneven), &DynamicsSettings::default(), None)
-        .unwrap_err();
-    assert!(matches!(e, AnalysisError::UnevenTimes { frame: 50, .. }), "{e}");
+    let e = analyse(
+        &Histories::trajectories(uneven),
+        &DynamicsSettings::default(),
+        None,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, AnalysisError::UnevenTimes { frame: 50, .. }),
+        "{e}"
+    );
 
     let histories = Histories::trajectories(rec.truth.clone());
     let above_nyquist = DynamicsSettings {
@@ -211,7 +252,9 @@ fn inputs_that_cannot_give_a_result_are_refused_with_the_reason() {
 
     let dir = temp_dir("refused");
     let reference = dir.join("vibrometer.csv");
-    let rows: String = (0..100).map(|k| format!("{},{}\n", k as f64 * 1e-3, k % 7)).collect();
+    let rows: String = (0..100)
+        .map(|k| format!("{},{}\n", k as f64 * 1e-3, k % 7))
+        .collect();
     std::fs::write(&reference, format!("t_s,tip_px\n{rows}")).unwrap();
     let wrong_unit = DynamicsSettings {
         reference: Some(ReferenceSensor {
@@ -266,14 +309,22 @@ fn a_band_pass_keeps_the_mode_and_takes_off_a_drift() {
         }),
         ..at_truth.clone()
     };
-    let result = analyse(&Histories::trajectories(drifting), &settings, rec.rig.grid.beam).unwrap();
+    let result = analyse(
+        &Histories::trajectories(drifting),
+        &settings,
+        rec.rig.grid.beam,
+    )
+    .unwrap();
     let truth = analyse(
         &Histories::trajectories(rec.truth.clone()),
         &at_truth,
         rec.rig.grid.beam,
     )
     .unwrap();
-    let (a, b) = (result.harmonic(28, 2).unwrap(), truth.harmonic(28, 2).unwrap());
+    let (a, b) = (
+        result.harmonic(28, 2).unwrap(),
+        truth.harmonic(28, 2).unwrap(),
+    );
     println!(
         "band-passed tip: {:.5} mm against {:.5} mm unfiltered without the drift",
         a.harmonic.amplitude, b.harmonic.amplitude

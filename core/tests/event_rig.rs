@@ -98,7 +98,12 @@ fn shape_against_truth(
     for h in result.harmonics.iter().filter(|h| h.axis == 2) {
         let j = h.marker;
         let (t, z): (Vec<f64>, Vec<f64>) = (0..recon.trajectories.frames())
-            .filter_map(|f| recon.trajectories.get(f, j).map(|p| (recon.trajectories.t_s[f], p.z)))
+            .filter_map(|f| {
+                recon
+                    .trajectories
+                    .get(f, j)
+                    .map(|p| (recon.trajectories.t_s[f], p.z))
+            })
             .unzip();
         let true_z: Vec<f64> = (0..recon.trajectories.frames())
             .filter(|&f| recon.trajectories.get(f, j).is_some())
@@ -148,17 +153,7 @@ impl std::fmt::Display for ShapeFigures {
 /// Reconstructs `tracks` (each marker's mean as its reference) and compares them with
 /// the truth at `times` (s, the true clock): the worst marker's displacement RMS error
 /// per axis (mm) over the markers reconstructed, how many those are, and the full
-/// adjustment's reprojection RMS (px).
-fn reconstruct_against_truth(
-    rec: &SyntheticRecording,
-    tracks: &Tracks2d,
-    times: &[f64],
-) -> ([f64; 3], usize, f64) {
-    let (figures, _) = reconstruct_with_shape(rec, tracks, times);
-    figures
-}
-
-/// [`reconstruct_against_truth`] and the deflection shape against the truth's.
+/// adjustment's reprojection RMS (px); and the deflection shape against the truth's.
 fn reconstruct_with_shape(
     rec: &SyntheticRecording,
     tracks: &Tracks2d,

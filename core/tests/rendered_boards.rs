@@ -486,7 +486,7 @@ fn pairs_not_taken_together_are_left_out_or_refused() {
         (640, 480),
         &StereoOptions::default(),
     );
-    let message = refused.err().expect("refused").to_string();
+    let message = refused.expect_err("refused").to_string();
     println!("{message}");
     assert!(message.contains("do not agree"), "{message}");
 }

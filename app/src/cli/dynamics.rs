@@ -127,8 +127,16 @@ impl DynamicsArgs {
         Ok(DynamicsSettings {
             freq_hz: self.freq_hz,
             search_hz: None,
-            window: self.window.parse().map_err(anyhow::Error::msg).context("--window")?,
-            detrend: self.detrend.parse().map_err(anyhow::Error::msg).context("--detrend")?,
+            window: self
+                .window
+                .parse()
+                .map_err(anyhow::Error::msg)
+                .context("--window")?,
+            detrend: self
+                .detrend
+                .parse()
+                .map_err(anyhow::Error::msg)
+                .context("--detrend")?,
             bandpass,
             amplitude: self
                 .amplitude
@@ -158,7 +166,10 @@ fn histories(a: &DynamicsArgs, rig: Option<&Rig>) -> anyhow::Result<(Histories, 
             points.clone(),
         ));
     }
-    let path = a.trajectories.clone().expect("clap requires one of the two");
+    let path = a
+        .trajectories
+        .clone()
+        .expect("clap requires one of the two");
     let traj = match rig {
         Some(rig) => Trajectories::read(&path, rig.grid.markers())?,
         None => Trajectories::read_all(&path)?,
@@ -191,7 +202,11 @@ pub(crate) fn run(a: DynamicsArgs) -> anyhow::Result<()> {
     let settings = a.settings()?;
     let rig = a.rig.as_deref().map(Rig::read).transpose()?;
     let (histories, input) = histories(&a, rig.as_ref())?;
-    let result = analyse(&histories, &settings, rig.as_ref().and_then(|r| r.grid.beam))?;
+    let result = analyse(
+        &histories,
+        &settings,
+        rig.as_ref().and_then(|r| r.grid.beam),
+    )?;
     let mut inputs: Vec<(&str, &Path)> = vec![("histories", input.as_path())];
     if let Some(rig) = &a.rig {
         inputs.push(("rig", rig.as_path()));
@@ -211,7 +226,11 @@ pub(crate) fn report_text(result: &DynamicsResult) -> String {
     let mut out = format!(
         "excitation frequency {:.4} Hz ({}), {} series at {:.3} frames/s\n",
         result.freq_hz,
-        if result.freq_estimated { "found" } else { "given" },
+        if result.freq_estimated {
+            "found"
+        } else {
+            "given"
+        },
         result.harmonics.len(),
         result.fs_hz
     );

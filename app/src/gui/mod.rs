@@ -609,9 +609,16 @@ impl OscilensApp {
     fn log_dynamics(&mut self, outcome: &oscilens_core::pipeline::dynamics::DynamicsOutcome) {
         let r = &outcome.result;
         let main = r.main_axis();
-        let mode = r.modes.iter().find(|m| m.axis == main).map_or(String::new(), |m| {
-            format!("; shape {}: mode {}, MAC {:.6}", r.axis_names[main], m.fit.mode, m.fit.mac)
-        });
+        let mode = r
+            .modes
+            .iter()
+            .find(|m| m.axis == main)
+            .map_or(String::new(), |m| {
+                format!(
+                    "; shape {}: mode {}, MAC {:.6}",
+                    r.axis_names[main], m.fit.mode, m.fit.mac
+                )
+            });
         let comparison = r.reference.as_ref().map_or(String::new(), |c| {
             format!(
                 "; against the reference: RMSE {:.5} {}, NRMSE {:.3} %",
@@ -678,8 +685,11 @@ impl OscilensApp {
             oscilens_core::pipeline::files::write_reconstruction(&recon, &dir)?;
             progress.update("dynamics report", 0.3);
             let roles = ["rig", "tracks"];
-            let named: Vec<(&str, &Path)> =
-                roles.iter().copied().zip(inputs.iter().map(PathBuf::as_path)).collect();
+            let named: Vec<(&str, &Path)> = roles
+                .iter()
+                .copied()
+                .zip(inputs.iter().map(PathBuf::as_path))
+                .collect();
             oscilens_core::dynamics::files::write_report(&result, &named, &dir)?;
             progress.update("dynamics report", 1.0);
             Ok(JobOutput::Report(dir))
@@ -703,7 +713,10 @@ impl OscilensApp {
             Ok(d) => d,
             Err(e) => {
                 ui.colored_label(ui.visuals().error_fg_color, format!("No dynamics: {e}"));
-                if ui.add_enabled(!busy, egui::Button::new("Find the frequency again")).clicked() {
+                if ui
+                    .add_enabled(!busy, egui::Button::new("Find the frequency again"))
+                    .clicked()
+                {
                     self.session.dynamics.freq_hz = None;
                     self.result = Some(processed);
                     self.start_dynamics(ui.ctx());
@@ -746,7 +759,9 @@ impl OscilensApp {
 
     /// Opens the last report's folder in the system's file manager.
     fn open_report_folder(&mut self) {
-        let Some(dir) = self.report_dir.clone() else { return };
+        let Some(dir) = self.report_dir.clone() else {
+            return;
+        };
         let opener = if cfg!(target_os = "macos") {
             "open"
         } else if cfg!(windows) {
@@ -755,7 +770,10 @@ impl OscilensApp {
             "xdg-open"
         };
         if let Err(e) = std::process::Command::new(opener).arg(&dir).spawn() {
-            self.log(true, format!("cannot open {}: {opener}: {e}", dir.display()));
+            self.log(
+                true,
+                format!("cannot open {}: {opener}: {e}", dir.display()),
+            );
         }
     }
 
@@ -879,7 +897,9 @@ impl OscilensApp {
                             if tab == Tab::View3d {
                                 let shape = self.shape_scene.as_ref().filter(|_| self.show_shape);
                                 let (shown, frame) = match shape {
-                                    Some(s) => (s, s.frame_at(self.time_s % s.duration_s().max(1e-9))),
+                                    Some(s) => {
+                                        (s, s.frame_at(self.time_s % s.duration_s().max(1e-9)))
+                                    }
                                     None => (&scene, frame),
                                 };
                                 if let Some(View3dCommand::ToggleMarker(j)) = self.view3d.ui(

@@ -9,7 +9,9 @@
 use std::path::PathBuf;
 
 use egui::Ui;
-use egui_plot::{Corner, CoordinatesFormatter, Legend, Line, Plot, PlotPoints, Points, Text, VLine};
+use egui_plot::{
+    CoordinatesFormatter, Corner, Legend, Line, Plot, PlotPoints, Points, Text, VLine,
+};
 use oscilens_core::dynamics::analysis::{DynamicsResult, ReferenceSensor};
 use oscilens_core::dynamics::shapes::cantilever_mode;
 use oscilens_core::dynamics::spectrum::largest_peaks;
@@ -132,7 +134,13 @@ impl ResultsPanel {
             SpectrumKind::Psd => (true, format!("PSD ({u}²/Hz), log₁₀")),
         };
         let floor = s.values.iter().skip(1).cloned().fold(0.0, f64::max) * 1e-9;
-        let y = move |v: f64| if log { v.max(floor.max(1e-300)).log10() } else { v };
+        let y = move |v: f64| {
+            if log {
+                v.max(floor.max(1e-300)).log10()
+            } else {
+                v
+            }
+        };
         let value_unit = if self.spectrum_kind == SpectrumKind::Psd {
             format!("{u}²/Hz")
         } else {
@@ -198,7 +206,10 @@ impl ResultsPanel {
         let fit = |a: usize| r.modes.iter().find(|m| m.axis == a).map(|m| m.fit);
         ui.horizontal(|ui| {
             axis_combo(ui, "shape axis", r, &mut axis);
-            ui.label(format!("at {:.4} Hz, signed against marker {}", r.freq_hz, r.phase_marker));
+            ui.label(format!(
+                "at {:.4} Hz, signed against marker {}",
+                r.freq_hz, r.phase_marker
+            ));
             ui.separator();
             match fit(axis) {
                 Some(m) => ui.label(format!(
@@ -237,8 +248,11 @@ impl ResultsPanel {
                         })
                         .collect();
                     plot_ui.points(
-                        Points::new(format!("line {col} (markers {col}, {}, …)", col + cols), line)
-                            .radius(3.0),
+                        Points::new(
+                            format!("line {col} (markers {col}, {}, …)", col + cols),
+                            line,
+                        )
+                        .radius(3.0),
                     );
                 }
                 for j in 0..r.rest.len() {
@@ -295,7 +309,12 @@ impl ResultsPanel {
                 Some(p) => ui.label(p.display().to_string()),
                 None => ui.label("no reference file"),
             };
-            marker_combo(ui, "reference marker", r.rest.len(), &mut self.reference_marker);
+            marker_combo(
+                ui,
+                "reference marker",
+                r.rest.len(),
+                &mut self.reference_marker,
+            );
             axis_combo(ui, "reference axis", r, &mut self.reference_axis);
             if ui
                 .add_enabled(
@@ -304,19 +323,16 @@ impl ResultsPanel {
                 )
                 .clicked()
             {
-                command = Some(ResultsCommand::SetReference(self.reference_file.clone().map(
-                    |file| ReferenceSensor {
+                command = Some(ResultsCommand::SetReference(
+                    self.reference_file.clone().map(|file| ReferenceSensor {
                         file,
                         marker: self.reference_marker,
                         axis: r.axis_names[self.reference_axis].to_string(),
                         max_offset_s: None,
-                    },
-                )));
+                    }),
+                ));
             }
-            if r.reference.is_some()
-                && ui
-                    .add_enabled(!busy, egui::Button::new("Clear"))
-                    .clicked()
+            if r.reference.is_some() && ui.add_enabled(!busy, egui::Button::new("Clear")).clicked()
             {
                 command = Some(ResultsCommand::SetReference(None));
             }
@@ -329,30 +345,35 @@ impl ResultsPanel {
             return command;
         };
         let c = &reference.comparison;
-        egui::Grid::new("comparison figures").num_columns(2).show(ui, |ui| {
-            let mut row = |name: &str, value: String| {
-                ui.label(name);
-                ui.label(value);
-                ui.end_row();
-            };
-            row("marker, axis", format!("{} {}", reference.sensor.marker, reference.sensor.axis));
-            row("clock offset", format!("{:.4} ms", 1e3 * c.offset_s));
-            row("correlation", format!("{:.5}", c.correlation));
-            row("samples compared", c.samples.to_string());
-            row("RMSE", format!("{:.5} {u}", c.rmse));
-            row("NRMSE", format!("{:.3} %", 100.0 * c.nrmse));
-            row("largest error", format!("{:.5} {u}", c.max_error));
-            if let Some((cam, rf)) = c.harmonics {
+        egui::Grid::new("comparison figures")
+            .num_columns(2)
+            .show(ui, |ui| {
+                let mut row = |name: &str, value: String| {
+                    ui.label(name);
+                    ui.label(value);
+                    ui.end_row();
+                };
                 row(
-                    "amplitude camera / reference",
-                    format!("{:.5} / {:.5} {u}", cam.amplitude, rf.amplitude),
+                    "marker, axis",
+                    format!("{} {}", reference.sensor.marker, reference.sensor.axis),
                 );
-                row(
-                    "phase difference",
-                    format!("{:.3}°", (cam.phase_rad - rf.phase_rad).to_degrees()),
-                );
-            }
-        });
+                row("clock offset", format!("{:.4} ms", 1e3 * c.offset_s));
+                row("correlation", format!("{:.5}", c.correlation));
+                row("samples compared", c.samples.to_string());
+                row("RMSE", format!("{:.5} {u}", c.rmse));
+                row("NRMSE", format!("{:.3} %", 100.0 * c.nrmse));
+                row("largest error", format!("{:.5} {u}", c.max_error));
+                if let Some((cam, rf)) = c.harmonics {
+                    row(
+                        "amplitude camera / reference",
+                        format!("{:.5} / {:.5} {u}", cam.amplitude, rf.amplitude),
+                    );
+                    row(
+                        "phase difference",
+                        format!("{:.3}°", (cam.phase_rad - rf.phase_rad).to_degrees()),
+                    );
+                }
+            });
         let height = ui.available_height();
         let overlay = |k: usize| -> Vec<[f64; 2]> {
             reference.overlay.iter().map(|p| [p[0], p[k]]).collect()
@@ -371,8 +392,11 @@ impl ResultsPanel {
             .x_axis_label("time (s)")
             .y_axis_label(format!("error ({u})"))
             .show(ui, |plot_ui| {
-                let error: Vec<[f64; 2]> =
-                    reference.overlay.iter().map(|p| [p[0], p[1] - p[2]]).collect();
+                let error: Vec<[f64; 2]> = reference
+                    .overlay
+                    .iter()
+                    .map(|p| [p[0], p[1] - p[2]])
+                    .collect();
                 plot_ui.line(Line::new("camera − reference", error));
             });
         command

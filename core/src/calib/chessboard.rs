@@ -82,8 +82,8 @@ impl BoardSize {
     fn turn_keeps_colours(&self, quarter_turns: usize) -> bool {
         match quarter_turns % 4 {
             0 => true,
-            2 => (self.cols + self.rows) % 2 == 0,
-            _ => self.cols == self.rows && self.cols % 2 == 0,
+            2 => (self.cols + self.rows).is_multiple_of(2),
+            _ => self.cols == self.rows && self.cols.is_multiple_of(2),
         }
     }
 

@@ -14,6 +14,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use super::DynamicsError;
 use super::butterworth::{Band, butter};
 use super::compare::{CompareError, Comparison, compare};
 use super::harmonic::{AmplitudeMethod, Harmonic, estimate};
@@ -22,7 +23,6 @@ use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode};
 use super::signal::{Detrend, Window};
 use super::spectrum::{Spectrum, amplitude_spectrum, welch};
 use super::uncertainty::{datum_std, propagated_std};
-use super::DynamicsError;
 use crate::pipeline::DatumUncertainty;
 use crate::rig::BeamSpan;
 use crate::tracks::Trajectories;
@@ -319,7 +319,11 @@ pub fn analyse(
     let traj = &histories.traj;
     let n = traj.frames();
     if n < 16 {
-        return Err(DynamicsError::TooShort { needed: 16, found: n }.into());
+        return Err(DynamicsError::TooShort {
+            needed: 16,
+            found: n,
+        }
+        .into());
     }
     let fs = frame_rate(&traj.t_s)?;
     let mut left_out = Vec::new();
@@ -332,7 +336,9 @@ pub fn analyse(
     let nyquist_search = 0.45 * fs;
     let [lo, hi] = settings
         .search_hz
-        .or(settings.bandpass.map(|b| [b.lo_hz.max(1e-3), b.hi_hz.min(nyquist_search)]))
+        .or(settings
+            .bandpass
+            .map(|b| [b.lo_hz.max(1e-3), b.hi_hz.min(nyquist_search)]))
         .unwrap_or([1.0f64.min(0.1 * fs), nyquist_search]);
     let (freq_hz, freq_estimated) = match settings.freq_hz {
         Some(f) => {
@@ -347,22 +353,39 @@ pub fn analyse(
         None => (excitation_frequency(&filtered, lo, hi)?, true),
     };
 
-    // Spectra and PSDs of every series that is (nearly) complete.
+    // Spectra and PSDs of every series that is (nearly) complete, series in parallel
+    // (collected in marker and axis order).
+    use rayon::prelude::*;
     let segment = super::spectrum::default_segment(n);
+    let series: Vec<(usize, usize)> = (0..traj.markers)
+        .flat_map(|j| (0..histories.axes).map(move |a| (j, a)))
+        .collect();
+    type SeriesSpectra = Option<(Spectrum, Spectrum)>;
+    let computed: Vec<Result<SeriesSpectra, DynamicsError>> = series
+        .par_iter()
+        .map(|&(j, a)| {
+            let Some(x) = filled_series(&filtered, j, a) else {
+                return Ok(None);
+            };
+            Ok(Some((
+                amplitude_spectrum(&x, fs, settings.window, settings.detrend)?,
+                welch(&x, fs, Some(segment))?,
+            )))
+        })
+        .collect();
     let mut spectra = Vec::new();
     let mut psd = Vec::new();
-    for j in 0..traj.markers {
-        for a in 0..histories.axes {
-            let Some(x) = filled_series(&filtered, j, a) else {
-                left_out.push(format!(
-                    "marker {j} {}: more than {:.0} % of the frames missing, no spectrum",
-                    histories.axis_name(a),
-                    100.0 * MAX_GAP_FRACTION
-                ));
-                continue;
-            };
-            spectra.push((j, a, amplitude_spectrum(&x, fs, settings.window, settings.detrend)?));
-            psd.push((j, a, welch(&x, fs, Some(segment))?));
+    for (&(j, a), c) in series.iter().zip(computed) {
+        match c? {
+            Some((s, p)) => {
+                spectra.push((j, a, s));
+                psd.push((j, a, p));
+            }
+            None => left_out.push(format!(
+                "marker {j} {}: more than {:.0} % of the frames missing, no spectrum",
+                histories.axis_name(a),
+                100.0 * MAX_GAP_FRACTION
+            )),
         }
     }
 
@@ -373,37 +396,42 @@ pub fn analyse(
             (!seen.is_empty()).then(|| seen.iter().sum::<Vector3<f64>>() / seen.len() as f64)
         })
         .collect();
+    let fitted: Vec<[Option<(Harmonic, f64)>; 3]> = (0..traj.markers)
+        .into_par_iter()
+        .map(|j| {
+            std::array::from_fn(|a| {
+                if a >= histories.axes {
+                    return None;
+                }
+                let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = kept
+                    .clone()
+                    .filter_map(|f| {
+                        let p = filtered.get(f, j)?;
+                        let v = histories
+                            .variances
+                            .as_ref()
+                            .and_then(|v| v[f * traj.markers + j])
+                            .map_or(f64::NAN, |v| v[a]);
+                        Some((traj.t_s[f], p[a], v))
+                    })
+                    .fold((vec![], vec![], vec![]), |mut acc, (t, x, v)| {
+                        acc.0.push(t);
+                        acc.1.push(x);
+                        acc.2.push(v);
+                        acc
+                    });
+                let h = estimate(&t, &x, freq_hz, settings.amplitude).ok()?;
+                let from_covariance = if var.iter().all(|v| v.is_finite()) {
+                    propagated_std(&t, &var, &h).map_or(0.0, |s| s.0)
+                } else {
+                    0.0
+                };
+                Some((h, h.amplitude_std.max(from_covariance)))
+            })
+        })
+        .collect();
     let mut harmonics = Vec::new();
-    for j in 0..traj.markers {
-        let per_axis: [Option<(Harmonic, f64)>; 3] = std::array::from_fn(|a| {
-            if a >= histories.axes {
-                return None;
-            }
-            let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = kept
-                .clone()
-                .filter_map(|f| {
-                    let p = filtered.get(f, j)?;
-                    let v = histories
-                        .variances
-                        .as_ref()
-                        .and_then(|v| v[f * traj.markers + j])
-                        .map_or(f64::NAN, |v| v[a]);
-                    Some((traj.t_s[f], p[a], v))
-                })
-                .fold((vec![], vec![], vec![]), |mut acc, (t, x, v)| {
-                    acc.0.push(t);
-                    acc.1.push(x);
-                    acc.2.push(v);
-                    acc
-                });
-            let h = estimate(&t, &x, freq_hz, settings.amplitude).ok()?;
-            let from_covariance = if var.iter().all(|v| v.is_finite()) {
-                propagated_std(&t, &var, &h).map_or(0.0, |s| s.0)
-            } else {
-                0.0
-            };
-            Some((h, h.amplitude_std.max(from_covariance)))
-        });
+    for (j, per_axis) in fitted.iter().enumerate() {
         let datum = histories
             .datum
             .filter(|_| histories.unit == "mm")
@@ -495,7 +523,9 @@ pub fn analyse(
         settings,
         unit: histories.unit,
         axes: histories.axes,
-        axis_names: (0..histories.axes).map(|a| histories.axis_name(a)).collect(),
+        axis_names: (0..histories.axes)
+            .map(|a| histories.axis_name(a))
+            .collect(),
         fs_hz: fs,
         freq_hz,
         freq_estimated,
@@ -550,7 +580,9 @@ fn filled_series(traj: &Trajectories, j: usize, a: usize) -> Option<Vec<f64>> {
 /// NaN gaps replaced by straight lines between their neighbours (ends held); all
 /// zeros when nothing is known.
 pub(super) fn bridge_gaps(values: &[f64]) -> Vec<f64> {
-    let known: Vec<usize> = (0..values.len()).filter(|&i| values[i].is_finite()).collect();
+    let known: Vec<usize> = (0..values.len())
+        .filter(|&i| values[i].is_finite())
+        .collect();
     let Some((&first, &last)) = known.first().zip(known.last()) else {
         return vec![0.0; values.len()];
     };
@@ -670,7 +702,12 @@ fn compare_reference(
             sensor.marker, filtered.markers
         )));
     }
-    let ReferenceHistory { t_s, values, unit, column } = read_reference(&sensor.file)?;
+    let ReferenceHistory {
+        t_s,
+        values,
+        unit,
+        column,
+    } = read_reference(&sensor.file)?;
     if unit != histories.unit {
         return Err(AnalysisError::Setting(format!(
             "{file}: its column {column} is in {unit}, the histories in {}",
@@ -678,7 +715,11 @@ fn compare_reference(
         )));
     }
     let (cam_t, cam_x): (Vec<f64>, Vec<f64>) = (0..filtered.frames())
-        .filter_map(|f| filtered.get(f, sensor.marker).map(|p| (filtered.t_s[f], p[axis])))
+        .filter_map(|f| {
+            filtered
+                .get(f, sensor.marker)
+                .map(|p| (filtered.t_s[f], p[axis]))
+        })
         .unzip();
     let max_offset = sensor.max_offset_s.unwrap_or(0.4 / freq_hz);
     let comparison = compare((&cam_t, &cam_x), (&t_s, &values), max_offset, Some(freq_hz))

@@ -63,7 +63,11 @@ type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 /// Draws `draw` into a new figure.
-fn figure(name: &'static str, title: String, draw: impl FnOnce(&Area) -> DrawResult) -> Result<Figure, PipelineError> {
+fn figure(
+    name: &'static str,
+    title: String,
+    draw: impl FnOnce(&Area) -> DrawResult,
+) -> Result<Figure, PipelineError> {
     register_font();
     let (w, h) = FIGURE_SIZE;
     let mut rgb = vec![255u8; (w * h * 3) as usize];
@@ -96,21 +100,37 @@ const PALETTE: [RGBColor; 6] = [
 fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = if hi > lo { 0.05 * (hi - lo) } else { lo.abs().max(1e-9) * 0.1 };
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        lo.abs().max(1e-9) * 0.1
+    };
     (lo - pad, hi + pad)
+}
+
+/// The series' legend, framed, on a light ground, in `size` px type.
+fn legend<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    size: u32,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, size))
+        .draw()?;
+    Ok(())
 }
 
 /// Every figure of a result.
 pub fn draw_figures(result: &DynamicsResult) -> Result<Vec<Figure>, PipelineError> {
-    let mut out = vec![
-        time_history(result)?,
-        spectrum(result)?,
-        shape(result)?,
-    ];
+    let mut out = vec![time_history(result)?, spectrum(result)?, shape(result)?];
     if result.reference.is_some() {
         out.push(comparison(result)?);
     }
@@ -202,16 +222,14 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, PipelineError> {
         for (k, (j, points)) in series.iter().enumerate() {
             let colour = PALETTE[k % PALETTE.len()];
             chart
-                .draw_series(LineSeries::new(points.iter().copied(), colour.stroke_width(1)))?
+                .draw_series(LineSeries::new(
+                    points.iter().copied(),
+                    colour.stroke_width(1),
+                ))?
                 .label(format!("marker {j}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .draw()?;
+        legend(&mut chart, 15)?;
         Ok(())
     })
 }
@@ -241,7 +259,13 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, PipelineError> {
             root.draw(&Text::new(title.clone(), (40, 40), (FONT, 22)))?;
             return Ok(());
         };
-        let top = s.values.iter().skip(1).cloned().fold(0.0, f64::max).max(1e-12);
+        let top = s
+            .values
+            .iter()
+            .skip(1)
+            .cloned()
+            .fold(0.0, f64::max)
+            .max(1e-12);
         let floor = top * 1e-6;
         let f_max = *s.freq_hz.last().unwrap_or(&1.0);
         let mut chart = ChartBuilder::on(root)
@@ -342,7 +366,10 @@ fn shape(result: &DynamicsResult) -> Result<Figure, PipelineError> {
             .draw()?;
         if let Some(m) = fit.filter(|_| !curve.is_empty()) {
             chart
-                .draw_series(LineSeries::new(curve.iter().copied(), PALETTE[1].stroke_width(2)))?
+                .draw_series(LineSeries::new(
+                    curve.iter().copied(),
+                    PALETTE[1].stroke_width(2),
+                ))?
                 .label(format!("mode {} × {:.4} {u}", m.fit.mode, m.fit.scale))
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[1]));
         }
@@ -357,12 +384,7 @@ fn shape(result: &DynamicsResult) -> Result<Figure, PipelineError> {
             )?
             .label("measured (bars: 2σ)")
             .legend(|(x, y)| Circle::new((x + 10, y), 4, PALETTE[0].filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .draw()?;
+        legend(&mut chart, 15)?;
         Ok(())
     })
 }
@@ -375,7 +397,10 @@ fn comparison(result: &DynamicsResult) -> Result<Figure, PipelineError> {
         "Marker {} {} against {}: RMSE {:.4} {u}, NRMSE {:.3} %, offset {:.3} ms",
         r.sensor.marker,
         r.sensor.axis,
-        r.sensor.file.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+        r.sensor
+            .file
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
         c.rmse,
         100.0 * c.nrmse,
         1e3 * c.offset_s
@@ -404,11 +429,7 @@ fn comparison(result: &DynamicsResult) -> Result<Figure, PipelineError> {
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         }
-        top.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()?;
+        legend(&mut top, 14)?;
         let mut bottom = ChartBuilder::on(&lower)
             .margin(12)
             .x_label_area_size(40)

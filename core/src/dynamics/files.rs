@@ -162,7 +162,10 @@ pub fn write_dynamics(
             json!({"file": path.display().to_string(), "sha256": sha256_file(path)?}),
         );
     }
-    merge_summary(&dir.join("summary.json"), summary(result, Value::Object(hashes)))
+    merge_summary(
+        &dir.join("summary.json"),
+        summary(result, Value::Object(hashes)),
+    )
 }
 
 /// The `dynamics` object of `summary.json`.
@@ -244,8 +247,12 @@ fn merge_summary(path: &Path, dynamics: Value) -> Result<(), PipelineError> {
             .ok()
             .filter(Value::is_object)
             .ok_or_else(|| {
-                let what = "is not a JSON object; it is left as it is, move it away to write the report";
-                io_error(path, std::io::Error::new(std::io::ErrorKind::InvalidData, what))
+                let what =
+                    "is not a JSON object; it is left as it is, move it away to write the report";
+                io_error(
+                    path,
+                    std::io::Error::new(std::io::ErrorKind::InvalidData, what),
+                )
             })?,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => json!({}),
         Err(e) => return Err(io_error(path, e)),

@@ -131,7 +131,9 @@ impl std::str::FromStr for AmplitudeMethod {
         [Self::SineFit, Self::WholeCycles, Self::PeakToPeak]
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("{s:?}: the amplitude methods are sine-fit, whole-cycles, peak-to-peak"))
+            .ok_or_else(|| {
+                format!("{s:?}: the amplitude methods are sine-fit, whole-cycles, peak-to-peak")
+            })
     }
 }
 
@@ -189,8 +191,7 @@ pub fn estimate(
             let k = halves.len() as f64;
             let amplitude = halves.iter().sum::<f64>() / k;
             let spread = if k > 1.0 {
-                (halves.iter().map(|h| (h - amplitude).powi(2)).sum::<f64>() / (k - 1.0) / k)
-                    .sqrt()
+                (halves.iter().map(|h| (h - amplitude).powi(2)).sum::<f64>() / (k - 1.0) / k).sqrt()
             } else {
                 fit.amplitude_std
             };
@@ -277,16 +278,28 @@ mod tests {
         // 40 Hz at 1000 Hz: 25 samples per cycle, 40 whole cycles.
         let (t, x) = record(1000, 1000.0, 40.0, 0.62, -2.1, 0.4);
         let dft = estimate(&t, &x, 40.0, AmplitudeMethod::WholeCycles).unwrap();
-        assert!((dft.amplitude / 0.62 - 1.0).abs() < 1e-9, "{}", dft.amplitude);
+        assert!(
+            (dft.amplitude / 0.62 - 1.0).abs() < 1e-9,
+            "{}",
+            dft.amplitude
+        );
         assert!((dft.phase_rad + 2.1).abs() < 1e-9, "{}", dft.phase_rad);
         // 37.89 Hz: cycles of 26.39 samples, the DFT leaks a little.
         let (t, x) = record(1000, 1000.0, 37.89, 0.62, -2.1, 0.4);
         let dft = estimate(&t, &x, 37.89, AmplitudeMethod::WholeCycles).unwrap();
-        assert!((dft.amplitude / 0.62 - 1.0).abs() < 1e-2, "{}", dft.amplitude);
+        assert!(
+            (dft.amplitude / 0.62 - 1.0).abs() < 1e-2,
+            "{}",
+            dft.amplitude
+        );
         // A cycle's peak-to-peak sampled 26 times per cycle misses the crest by at
         // most 1 − cos(π/26) = 0.7 %.
         let p2p = estimate(&t, &x, 37.89, AmplitudeMethod::PeakToPeak).unwrap();
-        assert!(p2p.amplitude <= 0.62 && p2p.amplitude > 0.62 * 0.992, "{}", p2p.amplitude);
+        assert!(
+            p2p.amplitude <= 0.62 && p2p.amplitude > 0.62 * 0.992,
+            "{}",
+            p2p.amplitude
+        );
         assert!("peak-to-peak".parse::<AmplitudeMethod>().unwrap() == AmplitudeMethod::PeakToPeak);
     }
 

@@ -58,7 +58,10 @@ pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
         path: name.clone(),
         source,
     })?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let header = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
     let bad_header = || ReferenceError::Header {
         path: name.clone(),
@@ -137,13 +140,18 @@ mod tests {
 
     #[test]
     fn micrometres_are_read_as_millimetres_and_bad_files_say_why() {
-        let rows: String = (0..20).map(|k| format!("{},{}\n", k as f64 * 1e-3, k * 10)).collect();
+        let rows: String = (0..20)
+            .map(|k| format!("{},{}\n", k as f64 * 1e-3, k * 10))
+            .collect();
         let r = read_reference(&file("um", &format!("t_s,tip_um\n{rows}"))).unwrap();
         assert_eq!((r.unit, r.values[3]), ("mm", 0.03));
         let e = read_reference(&file("unit", &format!("t_s,tip_inch\n{rows}"))).unwrap_err();
         assert!(e.to_string().contains("t_s,<name>_<unit>"), "{e}");
         let e = read_reference(&file("order", "t_s,z_mm\n0,1\n0,2\n")).unwrap_err();
-        assert!(e.to_string().contains("line 3") && e.to_string().contains("increase"), "{e}");
+        assert!(
+            e.to_string().contains("line 3") && e.to_string().contains("increase"),
+            "{e}"
+        );
         let e = read_reference(&file("short", "t_s,z_mm\n0,1\n1,2\n")).unwrap_err();
         assert!(e.to_string().contains("at least 16"), "{e}");
     }

@@ -64,6 +64,9 @@ pub fn detrend(x: &[f64], how: Detrend) -> Vec<f64> {
     }
 }
 
+/// A window's weights kept for reuse: which window, its length, the weights.
+type CachedWindow = (Window, usize, std::rc::Rc<[f64]>);
+
 /// A spectral window.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Window {
@@ -113,7 +116,7 @@ impl Window {
     /// many series of one length compute their window once.
     pub fn cached(self, n: usize) -> std::rc::Rc<[f64]> {
         thread_local! {
-            static CACHE: std::cell::RefCell<Vec<(Window, usize, std::rc::Rc<[f64]>)>> =
+            static CACHE: std::cell::RefCell<Vec<CachedWindow>> =
                 const { std::cell::RefCell::new(Vec::new()) };
         }
         CACHE.with(|cache| {

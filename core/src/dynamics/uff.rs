@@ -63,7 +63,11 @@ fn write_58(out: &mut String, f: &Function) {
         fortran_e(step, 13, 5),
         fortran_e(0.0, 13, 5)
     );
-    let _ = writeln!(out, "{:>10}{:>5}{:>5}{:>5} {:<20} {:<20}", spec, 0, 0, 0, label, units);
+    let _ = writeln!(
+        out,
+        "{:>10}{:>5}{:>5}{:>5} {:<20} {:<20}",
+        spec, 0, 0, 0, label, units
+    );
     let length_exponent = if f.unit == "mm" { 1 } else { 0 };
     let _ = writeln!(
         out,
@@ -71,7 +75,11 @@ fn write_58(out: &mut String, f: &Function) {
         8, length_exponent, 0, 0, "displacement", f.unit
     );
     for _ in 0..2 {
-        let _ = writeln!(out, "{:>10}{:>5}{:>5}{:>5} {:<20} {:<20}", 0, 0, 0, 0, "NONE", "NONE");
+        let _ = writeln!(
+            out,
+            "{:>10}{:>5}{:>5}{:>5} {:<20} {:<20}",
+            0, 0, 0, 0, "NONE", "NONE"
+        );
     }
     for chunk in f.values.chunks(4) {
         for v in chunk {

@@ -95,8 +95,16 @@ mod tests {
             .collect();
         let h = sine_fit(&t, &x, 37.0).unwrap();
         let (sa, sp) = propagated_std(&t, &vec![sigma * sigma; t.len()], &h).unwrap();
-        assert!((sa / h.amplitude_std - 1.0).abs() < 0.2, "{sa} vs {}", h.amplitude_std);
-        assert!((sp / h.phase_std_rad - 1.0).abs() < 0.2, "{sp} vs {}", h.phase_std_rad);
+        assert!(
+            (sa / h.amplitude_std - 1.0).abs() < 0.2,
+            "{sa} vs {}",
+            h.amplitude_std
+        );
+        assert!(
+            (sp / h.phase_std_rad - 1.0).abs() < 0.2,
+            "{sp} vs {}",
+            h.phase_std_rad
+        );
     }
 
     #[test]

@@ -7,8 +7,8 @@ use serde::Serialize;
 
 use super::dynamics::run_dynamics;
 use super::files::{write_reconstruction, write_synthetic};
-use crate::dynamics::analysis::DynamicsSettings;
 use super::{PipelineError, ReconstructOptions, Reconstruction, reconstruct};
+use crate::dynamics::analysis::DynamicsSettings;
 use crate::evaluate::{displacement_rms, triangulate_all};
 use crate::progress::Progress;
 use crate::report::write_atomic;

@@ -57,7 +57,12 @@ pub fn read_variances(
     let mut out = vec![None; frames * markers];
     for (i, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let bad = || invalid(format!("line {}: expected 14 numbers, found {line:?}", i + 1));
+        let bad = || {
+            invalid(format!(
+                "line {}: expected 14 numbers, found {line:?}",
+                i + 1
+            ))
+        };
         if fields.len() != 14 {
             return Err(bad());
         }

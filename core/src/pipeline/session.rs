@@ -307,7 +307,10 @@ pub struct Processed {
 fn reconstruct_into(
     rig: crate::rig::Rig,
     tracks: &crate::tracks::Tracks2d,
-    (options, dynamics): (&super::ReconstructOptions, &crate::dynamics::analysis::DynamicsSettings),
+    (options, dynamics): (
+        &super::ReconstructOptions,
+        &crate::dynamics::analysis::DynamicsSettings,
+    ),
     results: Option<&Path>,
     inputs: &[(&str, &Path)],
     progress: &dyn crate::progress::Progress,
@@ -350,14 +353,23 @@ pub fn process(
                 dynamics: Ok(outcome.dynamics),
             }
         }
-        SessionInput::Files { rig: rig_path, tracks: tracks_path } => {
+        SessionInput::Files {
+            rig: rig_path,
+            tracks: tracks_path,
+        } => {
             let rig = crate::rig::Rig::read(rig_path)?;
             let tracks = crate::tracks::Tracks2d::read(tracks_path, &rig)?;
-            let inputs = [("rig", rig_path.as_path()), ("tracks", tracks_path.as_path())];
+            let inputs = [
+                ("rig", rig_path.as_path()),
+                ("tracks", tracks_path.as_path()),
+            ];
             let settings = (&options, &session.dynamics);
             reconstruct_into(rig, &tracks, settings, results, &inputs, progress)?
         }
-        SessionInput::Frames { rig: rig_path, cameras } => {
+        SessionInput::Frames {
+            rig: rig_path,
+            cameras,
+        } => {
             let rig = crate::rig::Rig::read(rig_path)?;
             let mut inputs = Vec::new();
             for c in cameras {
