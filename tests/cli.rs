@@ -199,6 +199,48 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
     for f in ["comparison.png", "shape.png", "report.uff"] {
         assert!(Path::new(&report).join(f).is_file(), "{f}");
     }
+    // The other form of reference: a table of amplitudes per marker, here the truth's.
+    let table = dir.join("amplitudes.csv");
+    {
+        let truth = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+        let z: Vec<(usize, f64)> = truth
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .map(|f| (f[2].parse().unwrap(), f[5].parse().unwrap()))
+            .collect();
+        let mut rows = String::from("marker,axis,amp_um\n");
+        for j in [10, 19, 28] {
+            let v: Vec<f64> = z.iter().filter(|p| p.0 == j).map(|p| p.1).collect();
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::MAX, f64::MIN), |m, x| (m.0.min(*x), m.1.max(*x)));
+            rows += &format!("{j},z,{:.3}\n", 500.0 * (hi - lo));
+        }
+        std::fs::write(&table, rows).unwrap();
+    }
+    let out = succeeds(&[
+        "dynamics",
+        "--trajectories",
+        &trajectories,
+        "--out",
+        &report,
+        "--reference-amplitudes",
+        table.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("3 markers, RMS difference"), "{text}");
+    let s = read_json(&Path::new(&report).join("summary.json"));
+    let rms = s["dynamics"]["amplitude_comparison"]["rms_difference_mm"]
+        .as_f64()
+        .unwrap();
+    // The truth's half peak-to-peak of sampled cycles is within 1 % of the amplitude.
+    assert!(rms < 0.02, "{rms} mm");
+    assert_eq!(
+        header(&Path::new(&report).join("amplitude_comparison.csv")),
+        "marker,axis,camera_amp_mm,camera_amp_std_mm,reference_amp_mm,difference_mm"
+    );
+
     // The error bars came from covariance.csv and summary.json beside the trajectories.
     let shapes = std::fs::read_to_string(Path::new(&report).join("shapes.csv")).unwrap();
     let tip = shapes

@@ -66,6 +66,10 @@ pub(crate) struct DynamicsArgs {
     /// The largest clock offset looked for (ms); default 0.4 of the vibration's period.
     #[arg(long)]
     max_offset_ms: Option<f64>,
+    /// A table of reference amplitudes per marker (CSV marker,axis,amp_<unit>), e.g. a
+    /// scanning vibrometer's.
+    #[arg(long)]
+    reference_amplitudes: Option<PathBuf>,
 }
 
 /// Parses `A:B` into two finite numbers.
@@ -147,6 +151,7 @@ impl DynamicsArgs {
             phase_marker: self.phase_marker,
             beam,
             reference,
+            reference_amplitudes: self.reference_amplitudes.clone(),
         })
     }
 }
@@ -214,6 +219,9 @@ pub(crate) fn run(a: DynamicsArgs) -> anyhow::Result<()> {
     if let Some(r) = &a.reference {
         inputs.push(("reference", r.as_path()));
     }
+    if let Some(r) = &a.reference_amplitudes {
+        inputs.push(("reference_amplitudes", r.as_path()));
+    }
     write_report(&result, &inputs, &a.out)?;
     print!("{}", report_text(&result));
     println!("report in {}", a.out.display());
@@ -263,6 +271,15 @@ pub(crate) fn report_text(result: &DynamicsResult) -> String {
             c.rmse,
             100.0 * c.nrmse,
             c.max_error
+        );
+    }
+    if let Some(t) = &result.amplitude_reference {
+        out += &format!(
+            "against the amplitudes of {}: {} markers, RMS difference {:.5} {u}, largest {:.5} {u}\n",
+            t.file.display(),
+            t.rows.len(),
+            t.rms_difference,
+            t.max_difference
         );
     }
     if !result.left_out.is_empty() {

@@ -337,6 +337,15 @@ impl ResultsPanel {
                 command = Some(ResultsCommand::SetReference(None));
             }
         });
+        if let Some(t) = &r.amplitude_reference {
+            ui.label(format!(
+                "Against the amplitudes of {}: {} markers, RMS difference {:.5} {u}, largest {:.5} {u}",
+                t.file.display(),
+                t.rows.len(),
+                t.rms_difference,
+                t.max_difference
+            ));
+        }
         let Some(reference) = &r.reference else {
             ui.label(
                 "Load a reference sensor's history (CSV: t_s,<name>_<unit>, unit m, mm, um, nm or px), \

@@ -18,7 +18,9 @@ use super::DynamicsError;
 use super::butterworth::{Band, butter};
 use super::compare::{CompareError, Comparison, compare};
 use super::harmonic::{AmplitudeMethod, Harmonic, estimate};
-use super::reference::{ReferenceError, ReferenceHistory, read_reference};
+use super::reference::{
+    ReferenceError, ReferenceHistory, read_reference, read_reference_amplitudes,
+};
 use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode};
 use super::signal::{Detrend, Window};
 use super::spectrum::{Spectrum, amplitude_spectrum, welch};
@@ -143,6 +145,8 @@ pub struct DynamicsSettings {
     pub beam: Option<BeamSpan>,
     /// The reference sensor to compare with.
     pub reference: Option<ReferenceSensor>,
+    /// A table of reference amplitudes per marker (`marker,axis,amp_<unit>`).
+    pub reference_amplitudes: Option<std::path::PathBuf>,
 }
 
 impl Default for DynamicsSettings {
@@ -158,6 +162,7 @@ impl Default for DynamicsSettings {
             phase_marker: None,
             beam: None,
             reference: None,
+            reference_amplitudes: None,
         }
     }
 }
@@ -211,6 +216,32 @@ pub struct ReferenceResult {
     pub overlay: Vec<[f64; 3]>,
 }
 
+/// One marker and axis of a reference amplitude table against the camera's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AmplitudeRow {
+    /// Marker index.
+    pub marker: usize,
+    /// Axis index.
+    pub axis: usize,
+    /// The camera's amplitude and its σ (the unit).
+    pub camera: (f64, f64),
+    /// The reference's amplitude (the unit).
+    pub reference: f64,
+}
+
+/// The camera's amplitudes against a reference table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AmplitudeComparison {
+    /// The table's file.
+    pub file: std::path::PathBuf,
+    /// Every row the camera has a harmonic for.
+    pub rows: Vec<AmplitudeRow>,
+    /// RMS of camera − reference over the rows (the paper's E_RMS; the unit).
+    pub rms_difference: f64,
+    /// Largest |camera − reference| (the unit).
+    pub max_difference: f64,
+}
+
 /// Everything the dynamics found.
 #[derive(Debug, Clone)]
 pub struct DynamicsResult {
@@ -244,6 +275,8 @@ pub struct DynamicsResult {
     pub modes: Vec<AxisMode>,
     /// The comparison with the reference sensor.
     pub reference: Option<ReferenceResult>,
+    /// The comparison with a reference amplitude table.
+    pub amplitude_reference: Option<AmplitudeComparison>,
     /// The histories after the filter (the input when there is none).
     pub filtered: Trajectories,
     /// What was left out, and why.
@@ -517,6 +550,10 @@ pub fn analyse(
         Some(sensor) => Some(compare_reference(histories, &filtered, sensor, freq_hz)?),
         None => None,
     };
+    let amplitude_reference = match &settings.reference_amplitudes {
+        Some(file) => Some(compare_amplitudes(histories, &harmonics, file)?),
+        None => None,
+    };
     let mut settings = settings.clone();
     settings.freq_hz = Some(freq_hz);
     Ok(DynamicsResult {
@@ -537,6 +574,7 @@ pub fn analyse(
         beam,
         modes,
         reference,
+        amplitude_reference,
         filtered,
         left_out,
     })
@@ -678,6 +716,61 @@ fn filter(
 
 /// The impulse response's share of its peak below which a filter counts as settled.
 const FILTER_SETTLED: f64 = 1e-3;
+
+/// The camera's amplitudes against the table in `file`; a row naming a marker or axis
+/// the histories do not have is an error, one the camera has no harmonic for is left
+/// out of the figures.
+fn compare_amplitudes(
+    histories: &Histories,
+    harmonics: &[SeriesHarmonic],
+    file: &std::path::Path,
+) -> Result<AmplitudeComparison, AnalysisError> {
+    let table = read_reference_amplitudes(file)?;
+    let name = file.display().to_string();
+    if table.unit != histories.unit {
+        return Err(AnalysisError::Setting(format!(
+            "{name}: its amplitudes are in {}, the histories in {}",
+            table.unit, histories.unit
+        )));
+    }
+    let mut rows = Vec::new();
+    for (marker, axis_name, reference) in &table.rows {
+        let axis = histories.axis_index(axis_name).ok_or_else(|| {
+            AnalysisError::Setting(format!(
+                "{name}: axis {axis_name:?} is not one of the histories'"
+            ))
+        })?;
+        if *marker >= histories.traj.markers {
+            return Err(AnalysisError::Setting(format!(
+                "{name}: marker {marker} is beyond the {} markers",
+                histories.traj.markers
+            )));
+        }
+        if let Some(h) = harmonics
+            .iter()
+            .find(|h| h.marker == *marker && h.axis == axis)
+        {
+            rows.push(AmplitudeRow {
+                marker: *marker,
+                axis,
+                camera: (h.harmonic.amplitude, h.amp_std()),
+                reference: *reference,
+            });
+        }
+    }
+    if rows.is_empty() {
+        return Err(AnalysisError::Setting(format!(
+            "{name}: none of its markers has a harmonic in the histories"
+        )));
+    }
+    let d: Vec<f64> = rows.iter().map(|r| r.camera.0 - r.reference).collect();
+    Ok(AmplitudeComparison {
+        file: file.to_path_buf(),
+        rms_difference: (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt(),
+        max_difference: d.iter().fold(0.0, |m, v| m.max(v.abs())),
+        rows,
+    })
+}
 
 fn compare_reference(
     histories: &Histories,

@@ -8,6 +8,8 @@
 //! - `modes.csv`: `axis,freq_hz,mode,scale_<unit>,mac,residual_<unit>`;
 //! - `comparison.csv` (with a reference): `t_s,camera_<unit>,reference_<unit>,
 //!   error_<unit>` on the camera's times, means off, the reference aligned;
+//! - `amplitude_comparison.csv` (with a reference table): `marker,axis,camera_amp_<unit>,
+//!   camera_amp_std_<unit>,reference_amp_<unit>,difference_<unit>`;
 //! - `filtered.csv`: the histories after the filter, as `trajectories.csv`;
 //! - `summary.json` gains `dynamics`: the frequency, the largest amplitudes, the mode
 //!   fits, the comparison's figures, every setting, the inputs' SHA-256 and the
@@ -154,6 +156,29 @@ pub fn write_dynamics(
             },
         )?;
     }
+    if let Some(t) = &result.amplitude_reference {
+        write_csv(
+            &dir.join("amplitude_comparison.csv"),
+            &format!(
+                "marker,axis,camera_amp_{u},camera_amp_std_{u},reference_amp_{u},difference_{u}"
+            ),
+            |f| {
+                for r in &t.rows {
+                    writeln!(
+                        f,
+                        "{},{},{:.6e},{:.3e},{:.6e},{:.6e}",
+                        r.marker,
+                        axis(r.axis),
+                        r.camera.0,
+                        r.camera.1,
+                        r.reference,
+                        r.camera.0 - r.reference
+                    )?;
+                }
+                Ok(())
+            },
+        )?;
+    }
     result.filtered.write(&dir.join("filtered.csv"))?;
     let mut hashes = serde_json::Map::new();
     for (role, path) in inputs {
@@ -215,6 +240,14 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
             "phase_difference_deg": c.harmonics.map(|h| (h.0.phase_rad - h.1.phase_rad).to_degrees()),
         })
     });
+    let amplitude_comparison = result.amplitude_reference.as_ref().map(|t| {
+        json!({
+            "file": t.file.display().to_string(),
+            "rows": t.rows.len(),
+            format!("rms_difference_{u}"): t.rms_difference,
+            format!("max_difference_{u}"): t.max_difference,
+        })
+    });
     json!({
         "unit": u,
         "frame_rate_hz": result.fs_hz,
@@ -225,6 +258,7 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
         "modes": modes,
         "beam": result.beam,
         "comparison": comparison,
+        "amplitude_comparison": amplitude_comparison,
         "left_out": result.left_out,
         "settings": result.settings,
         "inputs": inputs,

@@ -1,7 +1,8 @@
 //! A reference sensor's time history (a laser vibrometer's displacement, say) from a
 //! CSV file: a header `t_s,<name>_<unit>` — the unit one of m, mm, um (or µm), nm, px
 //! — then one row per sample, times increasing, at any rate and start. Lengths are
-//! converted to mm.
+//! converted to mm. The other form is a table of amplitudes per marker, as a scanning
+//! vibrometer gives them: `marker,axis,amp_<unit>` (amp half the peak-to-peak).
 
 use std::path::Path;
 
@@ -51,6 +52,84 @@ pub enum ReferenceError {
     },
 }
 
+/// The unit of a column named `<name>_<unit>`: ("mm" or "px", factor to it).
+fn column_unit(column: &str) -> Option<(&'static str, f64)> {
+    if !column.contains('_') {
+        return None;
+    }
+    match column.rsplit('_').next().unwrap_or("") {
+        "m" => Some(("mm", 1e3)),
+        "mm" => Some(("mm", 1.0)),
+        "um" | "µm" => Some(("mm", 1e-3)),
+        "nm" => Some(("mm", 1e-6)),
+        "px" => Some(("px", 1.0)),
+        _ => None,
+    }
+}
+
+/// A reference table of amplitudes per marker and axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceAmplitudes {
+    /// (marker, axis name, amplitude in `unit`), in the file's order.
+    pub rows: Vec<(usize, String, f64)>,
+    /// "mm" for lengths (converted), "px" for pixels.
+    pub unit: &'static str,
+}
+
+/// Reads a reference table `marker,axis,amp_<unit>`.
+pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, ReferenceError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let header = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
+    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    let unit = match columns[..] {
+        ["marker", "axis", amp] if amp.starts_with("amp_") => column_unit(amp),
+        _ => None,
+    };
+    let Some((unit, scale)) = unit else {
+        return Err(ReferenceError::Header {
+            path: name,
+            found: format!("{header} (a table needs marker,axis,amp_<unit>)"),
+        });
+    };
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let row = |what: String| ReferenceError::Row {
+            path: name.clone(),
+            line: i + 1,
+            what,
+        };
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let [marker, axis, amp] = f[..] else {
+            return Err(row(format!("expected three fields, found {line:?}")));
+        };
+        let marker: usize = marker
+            .parse()
+            .map_err(|_| row(format!("marker {marker:?} is not a marker index")))?;
+        let amp: f64 = amp
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| row(format!("amplitude {amp:?} is not a number ≥ 0")))?;
+        rows.push((marker, axis.to_string(), amp * scale));
+    }
+    if rows.is_empty() {
+        return Err(ReferenceError::Row {
+            path: name,
+            line: 1,
+            what: "the table has no rows".into(),
+        });
+    }
+    Ok(ReferenceAmplitudes { rows, unit })
+}
+
 /// Reads a reference time history.
 pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
     let name = path.display().to_string();
@@ -74,18 +153,9 @@ pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
     if time != "t_s" {
         return Err(bad_header());
     }
-    let suffix = column.rsplit('_').next().unwrap_or("");
-    let (unit, scale) = match suffix {
-        "m" => ("mm", 1e3),
-        "mm" => ("mm", 1.0),
-        "um" | "µm" => ("mm", 1e-3),
-        "nm" => ("mm", 1e-6),
-        "px" => ("px", 1.0),
-        _ => return Err(bad_header()),
-    };
-    if !column.contains('_') {
+    let Some((unit, scale)) = column_unit(column) else {
         return Err(bad_header());
-    }
+    };
     let (mut t_s, mut values) = (Vec::new(), Vec::new());
     for (i, line) in lines {
         let row = |what: String| ReferenceError::Row {
@@ -154,5 +224,17 @@ mod tests {
         );
         let e = read_reference(&file("short", "t_s,z_mm\n0,1\n1,2\n")).unwrap_err();
         assert!(e.to_string().contains("at least 16"), "{e}");
+        let t =
+            read_reference_amplitudes(&file("table", "marker,axis,amp_um\n28,z,4160\n")).unwrap();
+        assert_eq!(
+            (t.unit, t.rows[0].clone()),
+            ("mm", (28, "z".to_string(), 4.16))
+        );
+        let e = read_reference_amplitudes(&file("table-bad", "marker,axis,amp_um\n28,z,-1\n"))
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("line 2") && e.to_string().contains("≥ 0"),
+            "{e}"
+        );
     }
 }
