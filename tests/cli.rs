@@ -307,6 +307,65 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
 }
 
 #[test]
+fn triangulate_makes_3d_from_the_tracks_of_cameras_with_known_poses() {
+    let dir = temp_dir("triangulate");
+    let d = dir.to_str().unwrap();
+    succeeds(&["synth", "tracks", "--out", d, "--frames", "50"]);
+    let out = dir.join("tri");
+    let text = succeeds(&[
+        "triangulate",
+        "--rig",
+        &format!("{d}/truth_rig.json"),
+        "--tracks",
+        &format!("{d}/tracks2d.csv"),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .stdout;
+    let text = String::from_utf8_lossy(&text);
+    assert!(text.contains("of 30 markers × 50 frames"), "{text}");
+    let s = read_json(&out.join("summary.json"));
+    let sigma = s["noise_sigma_px"].as_f64().unwrap();
+    assert!((sigma / 0.05 - 1.0).abs() < 0.15, "{sigma} px");
+    assert_eq!(
+        header(&out.join("trajectories.csv")),
+        "frame,t_s,marker,x_mm,y_mm,z_mm"
+    );
+    assert!(header(&out.join("covariance.csv")).starts_with("frame,marker,sxx_mm2"));
+    // The rig without poses cannot triangulate; one camera's points neither.
+    fails_with(
+        &[
+            "triangulate",
+            "--rig",
+            &format!("{d}/rig.json"),
+            "--tracks",
+            &format!("{d}/tracks2d.csv"),
+            "--out",
+            d,
+        ],
+        "two or more cameras with known poses",
+    );
+    let points = dir.join("points.csv");
+    std::fs::write(
+        &points,
+        "frame,t_s,point,u_px,v_px,quality\n0,0,0,1,2,0.9\n",
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "triangulate",
+            "--rig",
+            &format!("{d}/truth_rig.json"),
+            "--points",
+            &format!("cam1={}", points.display()),
+            "--out",
+            d,
+        ],
+        "two or more cameras' points",
+    );
+}
+
+#[test]
 fn dynamics_reads_the_points_of_track_points_in_pixels() {
     let dir = temp_dir("dynamics-points");
     // Two keypoints at 100 frames/s: point 0 moves 1.5 px along u at 12.5 Hz, point 1
@@ -923,6 +982,88 @@ fn calibrate_stereo_finds_opencvs_baseline() {
     assert!(file["rms_px"].as_f64().unwrap() <= 0.27);
     assert_eq!(file["pairs"], 13);
     assert!(file["T"][0].as_f64().unwrap() < -80.0);
+
+    // The pair as a rig: the left camera's frame is the world, the right camera at T.
+    let rig = dir.join("rig.json");
+    let side = |name: &str, file: &Path, side: &str| format!("{name}={}:{side}", file.display());
+    let text = succeeds(&[
+        "rig",
+        "--camera",
+        &side("left", &out, "left"),
+        "--camera",
+        &side("right", &out, "right"),
+        "--keypoints",
+        "--fps",
+        "30",
+        "--out",
+        rig.to_str().unwrap(),
+    ])
+    .stdout;
+    let text = String::from_utf8_lossy(&text);
+    assert!(
+        text.contains("2 cameras (2 with poses: left, right), no grid"),
+        "{text}"
+    );
+    let r = read_json(&rig);
+    assert_eq!(r["cameras"][1]["pose"]["t"], file["T"]);
+    assert_eq!(r["cameras"][1]["pose"]["R"], file["R"]);
+    assert_eq!(
+        r["cameras"][0]["pose"]["t"],
+        serde_json::json!([0.0, 0.0, 0.0])
+    );
+    assert_eq!(r["cameras"][0]["fx"], file["left"]["fx"]);
+    // The same pair in OpenCV's YAML gives the same rig.
+    let yml = dir.join("stereo.yml");
+    let stereo: oscilens_core::calib::files::StereoFile =
+        serde_json::from_value(file.clone()).unwrap();
+    oscilens_core::calib::opencv_files::write(
+        &yml,
+        &oscilens_core::calib::opencv_files::stereo_storage(&stereo),
+    )
+    .unwrap();
+    let rig_yml = dir.join("rig_yml.json");
+    succeeds(&[
+        "rig",
+        "--camera",
+        &side("left", &yml, "left"),
+        "--camera",
+        &side("right", &yml, "right"),
+        "--grid",
+        "6x9",
+        "--spacing-mm",
+        "25",
+        "--marker-mm",
+        "5",
+        "--fps",
+        "30",
+        "--out",
+        rig_yml.to_str().unwrap(),
+    ]);
+    let ry = read_json(&rig_yml);
+    for k in 0..3 {
+        let (a, b) = (
+            ry["cameras"][1]["pose"]["t"][k].as_f64().unwrap(),
+            r["cameras"][1]["pose"]["t"][k].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-9, "T[{k}] {a} vs {b}");
+    }
+    assert_eq!(
+        ry["grid"]["nominal_mm"][10],
+        serde_json::json!([25.0, 25.0, 0.0])
+    );
+    fails_with(
+        &[
+            "rig",
+            "--camera",
+            &format!("left={}", out.display()),
+            "--keypoints",
+            "--fps",
+            "30",
+            "--out",
+            rig.to_str().unwrap(),
+        ],
+        "a stereo file: name the camera left=FILE:left or :right",
+    );
     fails_with(
         &[
             "calibrate-stereo",

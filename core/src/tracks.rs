@@ -91,7 +91,11 @@ impl Tracks2d {
     /// Reads `tracks2d.csv`, mapping camera names through the rig.
     pub fn read(path: &Path, rig: &Rig) -> Result<Self, TracksError> {
         let mut tracks = Tracks2d::default();
-        let markers = rig.grid.markers();
+        // A rig without a grid (keypoints) takes any marker index.
+        let markers = match rig.grid.markers() {
+            0 => MAX_MARKERS,
+            n => n,
+        };
         for_each_row(path, &TRACKS2D_HEADER, |row| {
             let field = |i: usize, name: &'static str| row.field(i, name);
             let frame: u32 = field(0, "frame").parse()?;

@@ -1,10 +1,11 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `track events`, `reconstruct`,
-//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `dynamics`, `process`, `gui`.
+//! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `rig`, `triangulate`, `dynamics`, `process`, `gui`.
 
 mod calibrate;
 mod dynamics;
 mod events;
 mod progress;
+mod rig;
 mod video;
 
 pub(crate) use progress::StderrProgress;
@@ -81,6 +82,12 @@ enum Command {
     /// Calibrate a camera pair from simultaneous chessboard images: each camera, then
     /// their relative pose (baseline, rotation) and the rectification.
     CalibrateStereo(calibrate::CalibrateStereoArgs),
+    /// Build rig.json from camera and stereo files (ours or OpenCV's) and a marker grid
+    /// (or none, for keypoints); a stereo file's relative pose gives the cameras' poses.
+    Rig(rig::RigArgs),
+    /// 2-D tracks (tracks2d.csv, or each camera's points.csv) of cameras with known
+    /// poses → 3-D trajectories, covariances and summary, by N-view triangulation.
+    Triangulate(rig::TriangulateArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -333,6 +340,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::CalibrateStereo(a) => calibrate::run_stereo(a),
         Command::Process(a) => run_process(a),
         Command::Dynamics(a) => dynamics::run(a),
+        Command::Rig(a) => rig::run_rig(a),
+        Command::Triangulate(a) => rig::run_triangulate(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

@@ -462,7 +462,60 @@ pub fn read_camera(path: &Path, name: &str) -> Result<crate::rig::RigCamera, Ope
     } else {
         ("M1", "D1")
     };
-    let intr = intrinsics(&s, k, d, path)?;
+    camera_of(&s, (k, d), path, name)
+}
+
+/// Whether an OpenCV file holds a calibrated pair (`M2`, `R`, `T`).
+pub fn is_stereo(storage: &Storage) -> bool {
+    ["M2", "R", "T"].iter().all(|k| storage.contains_key(*k))
+}
+
+/// Camera `right` (else left) of an OpenCV stereo file and its pose with the left
+/// camera's frame as the world: identity for the left, `R`, `T` (right_from_left, mm)
+/// for the right.
+pub fn read_stereo_camera(
+    path: &Path,
+    name: &str,
+    right: bool,
+) -> Result<(crate::rig::RigCamera, crate::rig::PoseJson), OpenCvFileError> {
+    let s = read(path)?;
+    let keys = if right { ("M2", "D2") } else { ("M1", "D1") };
+    let camera = camera_of(&s, keys, path, name)?;
+    let matrix = |key: &str, rows: usize, cols: usize| match s.get(key) {
+        Some(Node::Matrix {
+            rows: r,
+            cols: c,
+            data,
+        }) if *r == rows && *c == cols => Ok(data.clone()),
+        _ => Err(OpenCvFileError::Missing {
+            path: path.display().to_string(),
+            what: format!("no {rows}×{cols} matrix {key}"),
+        }),
+    };
+    let pose = if right {
+        let (r, t) = (matrix("R", 3, 3)?, matrix("T", 3, 1)?);
+        crate::rig::PoseJson {
+            r: std::array::from_fn(|i| std::array::from_fn(|j| r[3 * i + j])),
+            t: [t[0], t[1], t[2]],
+        }
+    } else {
+        crate::rig::PoseJson {
+            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            t: [0.0; 3],
+        }
+    };
+    Ok((camera, pose))
+}
+
+/// The camera of intrinsics `(k, d)` of a storage, its size from `image_width` /
+/// `image_height`.
+fn camera_of(
+    s: &Storage,
+    (k, d): (&str, &str),
+    path: &Path,
+    name: &str,
+) -> Result<crate::rig::RigCamera, OpenCvFileError> {
+    let intr = intrinsics(s, k, d, path)?;
     let size = |key: &str| match s.get(key) {
         Some(Node::Number(v)) if *v >= 1.0 => Ok(*v as u32),
         _ => Err(OpenCvFileError::Missing {

@@ -303,10 +303,20 @@ pub fn write_report(
     inputs: &[(&str, &Path)],
     dir: &Path,
 ) -> Result<Vec<super::figures::Figure>, PipelineError> {
-    write_dynamics(result, inputs, dir)?;
-    let figures = super::figures::write_figures(result, dir)?;
-    super::uff::write_uff(result, dir)?;
-    Ok(figures)
+    crate::pipeline::files::ensure_dir(dir)?;
+    // The three kinds of file are independent: written side by side.
+    let ((files, figures), uff) = rayon::join(
+        || {
+            rayon::join(
+                || write_dynamics(result, inputs, dir),
+                || super::figures::write_figures(result, dir),
+            )
+        },
+        || super::uff::write_uff(result, dir),
+    );
+    files?;
+    uff?;
+    figures
 }
 
 #[cfg(test)]

@@ -20,15 +20,26 @@ use crate::pipeline::PipelineError;
 
 /// A number in Fortran's `Ew.d` form, e.g. `1.23450E+02` right-aligned in `width`.
 fn fortran_e(v: f64, width: usize, decimals: usize) -> String {
-    let text = if v == 0.0 || !v.is_finite() {
-        format!("{:.*}E+00", decimals, 0.0)
-    } else {
-        let s = format!("{:.*e}", decimals, v);
-        let (mantissa, exponent) = s.split_once('e').expect("exponent form");
-        let e: i32 = exponent.parse().expect("integer exponent");
-        format!("{mantissa}E{}{:02}", if e < 0 { '-' } else { '+' }, e.abs())
-    };
-    format!("{text:>width$}")
+    let mut out = String::new();
+    push_fortran_e(&mut out, v, width, decimals);
+    out
+}
+
+/// Appends `v` in Fortran's `Ew.d` form to `out`, right-aligned in `width`: Rust's
+/// `1.5e2` written once into `out`, then its exponent rewritten as `E+02` in place.
+fn push_fortran_e(out: &mut String, v: f64, width: usize, decimals: usize) {
+    let start = out.len();
+    let v = if v.is_finite() { v } else { 0.0 };
+    let _ = write!(out, "{:.*e}", decimals, v);
+    let e_at = start + out[start..].find('e').expect("exponent form");
+    let exponent: i32 = out[e_at + 1..].parse().expect("integer exponent");
+    out.truncate(e_at);
+    let sign = if exponent < 0 { '-' } else { '+' };
+    let _ = write!(out, "E{sign}{:02}", exponent.abs());
+    let len = out.len() - start;
+    if len < width {
+        out.insert_str(start, &" ".repeat(width - len));
+    }
 }
 
 /// One dataset 58: `abscissa` is (spec data type, start, step, label, units).
@@ -83,7 +94,7 @@ fn write_58(out: &mut String, f: &Function) {
     }
     for chunk in f.values.chunks(4) {
         for v in chunk {
-            out.push_str(&fortran_e(*v, 20, 12));
+            push_fortran_e(out, *v, 20, 12);
         }
         out.push('\n');
     }
@@ -112,42 +123,51 @@ pub fn uff_text(result: &DynamicsResult) -> String {
     let _ = writeln!(out, "    -1");
     let traj = &result.filtered;
     let dt = 1.0 / result.fs_hz;
-    for (j, a, spectrum) in &result.spectra {
-        let name = result.axis_names[*a];
-        // The history about its mean; the spectra hold only complete series, so every
-        // frame is there (gaps bridged the way the spectrum bridged them).
-        let values: Vec<f64> = (0..traj.frames())
-            .map(|f| traj.get(f, *j).map_or(f64::NAN, |p| p[*a]))
-            .collect();
-        let values = super::analysis::bridge_gaps(&values);
-        let mean = values.iter().sum::<f64>() / values.len() as f64;
-        let centred: Vec<f64> = values.iter().map(|v| v - mean).collect();
-        write_58(
-            &mut out,
-            &Function {
-                id: format!("marker {j} {name} displacement"),
-                func_type: 1,
-                node: j + 1,
-                direction: a + 1,
-                abscissa: (17, traj.t_s[0], dt, "time", "s"),
-                unit: result.unit,
-                values: &centred,
-            },
-        );
-        let step = spectrum.freq_hz.get(1).copied().unwrap_or(0.0);
-        write_58(
-            &mut out,
-            &Function {
-                id: format!("marker {j} {name} amplitude spectrum"),
-                func_type: 12,
-                node: j + 1,
-                direction: a + 1,
-                abscissa: (18, 0.0, step, "frequency", "Hz"),
-                unit: result.unit,
-                values: &spectrum.values,
-            },
-        );
-    }
+    // Each marker and axis's two datasets are made in parallel, then joined in order.
+    use rayon::prelude::*;
+    let blocks: Vec<String> = result
+        .spectra
+        .par_iter()
+        .map(|(j, a, spectrum)| {
+            let mut block = String::new();
+            let name = result.axis_names[*a];
+            // The history about its mean; the spectra hold only complete series, so every
+            // frame is there (gaps bridged the way the spectrum bridged them).
+            let values: Vec<f64> = (0..traj.frames())
+                .map(|f| traj.get(f, *j).map_or(f64::NAN, |p| p[*a]))
+                .collect();
+            let values = super::analysis::bridge_gaps(&values);
+            let mean = values.iter().sum::<f64>() / values.len() as f64;
+            let centred: Vec<f64> = values.iter().map(|v| v - mean).collect();
+            write_58(
+                &mut block,
+                &Function {
+                    id: format!("marker {j} {name} displacement"),
+                    func_type: 1,
+                    node: j + 1,
+                    direction: a + 1,
+                    abscissa: (17, traj.t_s[0], dt, "time", "s"),
+                    unit: result.unit,
+                    values: &centred,
+                },
+            );
+            let step = spectrum.freq_hz.get(1).copied().unwrap_or(0.0);
+            write_58(
+                &mut block,
+                &Function {
+                    id: format!("marker {j} {name} amplitude spectrum"),
+                    func_type: 12,
+                    node: j + 1,
+                    direction: a + 1,
+                    abscissa: (18, 0.0, step, "frequency", "Hz"),
+                    unit: result.unit,
+                    values: &spectrum.values,
+                },
+            );
+            block
+        })
+        .collect();
+    blocks.iter().for_each(|b| out.push_str(b));
     out
 }
 

@@ -116,16 +116,17 @@ pub fn write_synthetic(rec: &SyntheticRecording, dir: &Path) -> Result<(), Pipel
     Ok(())
 }
 
-/// Writes a reconstruction into `dir`.
-pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), PipelineError> {
-    ensure_dir(dir)?;
-    recon.trajectories.write(&dir.join("trajectories.csv"))?;
-    let cov_path = dir.join("covariance.csv");
-    let io = |e| io_error(&cov_path, e);
-    let mut file = AtomicFile::create(&cov_path).map_err(io)?;
+/// Writes `covariance.csv`: a row per position with a covariance, indexed frame·markers +
+/// marker.
+pub fn write_covariances(
+    path: &Path,
+    covariances: &[Option<crate::bundle::PointCovariance>],
+    markers: usize,
+) -> Result<(), PipelineError> {
+    let io = |e| io_error(path, e);
+    let mut file = AtomicFile::create(path).map_err(io)?;
     writeln!(file, "{COVARIANCE_HEADER}").map_err(io)?;
-    let markers = recon.trajectories.markers;
-    for (i, c) in recon.covariances.iter().enumerate() {
+    for (i, c) in covariances.iter().enumerate() {
         if let Some(c) = c {
             write!(file, "{},{}", i / markers, i % markers).map_err(io)?;
             for m in [&c.full, &c.given_cameras] {
@@ -136,7 +137,18 @@ pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), Pi
             writeln!(file).map_err(io)?;
         }
     }
-    file.commit().map_err(io)?;
+    file.commit().map_err(io)
+}
+
+/// Writes a reconstruction into `dir`.
+pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), PipelineError> {
+    ensure_dir(dir)?;
+    recon.trajectories.write(&dir.join("trajectories.csv"))?;
+    write_covariances(
+        &dir.join("covariance.csv"),
+        &recon.covariances,
+        recon.trajectories.markers,
+    )?;
     let summary_path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&recon.summary).expect("summary serialises");
     write_atomic(&summary_path, text.as_bytes()).map_err(|e| io_error(&summary_path, e))

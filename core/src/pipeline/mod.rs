@@ -9,10 +9,12 @@ pub mod files;
 pub mod frames;
 mod reconstruct;
 pub mod recordings;
+pub mod rig_files;
 mod robust;
 pub mod session;
 mod summary;
 pub mod tracking;
+pub mod triangulate;
 
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,

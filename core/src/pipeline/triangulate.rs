@@ -1,0 +1,333 @@
+//! 2-D tracks of cameras whose poses are known (a stereo file through `oscilens rig`,
+//! or a grid reconstruction) → 3-D, frame by frame, by the N-view triangulation of
+//! `geometry` (`oscilens triangulate`): no grid, no bundle adjustment, any tracker's
+//! tracks (markers, keypoints, a single target).
+//!
+//! A point seen by fewer than two cameras in a frame is missing there. The pixel noise
+//! σ is estimated from the points' own residuals (robustly: the median of the
+//! per-point χ² per degree of freedom); a point whose residual stands out by more than
+//! `reject_sigmas` σ is left out and counted. Each point's covariance is
+//! σ²·(JᵀJ)⁻¹ of its projections with the cameras held fixed: the cameras' own
+//! uncertainty (the calibration's) is not in it, so `covariance.csv`'s full and
+//! given-the-cameras columns are equal.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+use serde::Serialize;
+
+use super::PipelineError;
+use crate::bundle::PointCovariance;
+use crate::camera::Camera;
+use crate::geometry::{View, triangulate};
+use crate::progress::Progress;
+use crate::rig::Rig;
+use crate::tracks::{MarkerObservation, Tracks2d, Trajectories, read_points};
+
+/// Settings of the triangulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriangulateOptions {
+    /// A point whose residual exceeds this many σ is left out.
+    pub reject_sigmas: f64,
+}
+
+impl Default for TriangulateOptions {
+    fn default() -> Self {
+        Self { reject_sigmas: 5.0 }
+    }
+}
+
+/// One camera in the summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TriangulatedCamera {
+    /// Its name.
+    pub name: String,
+    /// RMS reprojection error of its observations of the points kept (px).
+    pub rms_px: f64,
+    /// Its observations in the points kept.
+    pub observations: usize,
+}
+
+/// What `summary.json` holds for a triangulation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TriangulationSummary {
+    /// Per camera.
+    pub cameras: Vec<TriangulatedCamera>,
+    /// Frames.
+    pub frames: usize,
+    /// Markers (or points) per frame.
+    pub markers: usize,
+    /// 3-D points made.
+    pub points: usize,
+    /// Points left out for a residual beyond `reject_sigmas` σ.
+    pub rejected_points: usize,
+    /// Marker × frame seen by one camera only (missing).
+    pub single_view: usize,
+    /// Pixel noise σ per coordinate estimated from the residuals (px).
+    pub noise_sigma_px: f64,
+    /// RMS reprojection error over every observation kept (px).
+    pub reprojection_rms_px: f64,
+    /// Median σ of the positions per axis X, Y, Z (mm).
+    pub median_sigma_mm: [f64; 3],
+}
+
+/// The result of [`triangulate_tracks`].
+#[derive(Debug, Clone)]
+pub struct Triangulation {
+    /// Positions (mm, the rig's world frame).
+    pub trajectories: Trajectories,
+    /// Their covariances (mm²), indexed as the trajectories.
+    pub covariances: Vec<Option<PointCovariance>>,
+    /// The figures.
+    pub summary: TriangulationSummary,
+}
+
+/// One triangulated point before the rejection: where, its views' residuals (px).
+struct Candidate {
+    index: usize,
+    point: Vector3<f64>,
+    residuals: Vec<(usize, Vector2<f64>)>,
+    jtj: Matrix3<f64>,
+}
+
+/// The Gauss–Newton normal matrix JᵀJ (px²/mm²) of a point's projections, by central
+/// differences.
+fn normal_matrix(
+    views: &[(usize, Camera, Vector2<f64>)],
+    p: &Vector3<f64>,
+) -> Option<Matrix3<f64>> {
+    let h = 1e-3 * p.norm().max(1.0);
+    let mut jtj = Matrix3::zeros();
+    for (_, camera, _) in views {
+        let mut j = nalgebra::Matrix2x3::zeros();
+        for a in 0..3 {
+            let mut d = Vector3::zeros();
+            d[a] = h;
+            let plus = camera.project(&(p + d)).ok()?;
+            let minus = camera.project(&(p - d)).ok()?;
+            j.set_column(a, &((plus - minus) / (2.0 * h)));
+        }
+        jtj += j.transpose() * j;
+    }
+    Some(jtj)
+}
+
+/// Triangulates every marker of every frame of `tracks` seen by two or more cameras
+/// with poses; `markers` per frame.
+pub fn triangulate_tracks(
+    rig: &Rig,
+    tracks: &Tracks2d,
+    markers: usize,
+    options: TriangulateOptions,
+    progress: &dyn Progress,
+) -> Result<Triangulation, PipelineError> {
+    // Cameras without a pose take no part.
+    let cameras: Vec<Option<Camera>> = rig.cameras.iter().map(|c| c.camera()).collect();
+    let posed = cameras.iter().flatten().count();
+    if posed < 2 {
+        return Err(PipelineError::Session {
+            what: format!(
+                "triangulation needs two or more cameras with known poses; the rig has {posed} (a stereo file through `oscilens rig`, or a grid reconstruction, gives them)"
+            ),
+        });
+    }
+    let frames = tracks.frames();
+    let mut by_point: Vec<Vec<(usize, Vector2<f64>)>> = vec![Vec::new(); frames * markers];
+    for o in &tracks.observations {
+        let (f, j, k) = (o.frame as usize, o.marker as usize, o.camera as usize);
+        if j < markers && cameras.get(k).is_some_and(Option::is_some) {
+            by_point[f * markers + j].push((k, o.pixel));
+        }
+    }
+    progress.update("triangulation", 0.0);
+    use rayon::prelude::*;
+    let single_view = by_point.iter().filter(|v| v.len() == 1).count();
+    let candidates: Vec<Candidate> = by_point
+        .par_iter()
+        .enumerate()
+        .filter(|(_, v)| v.len() >= 2)
+        .filter_map(|(index, v)| {
+            let views: Vec<(usize, Camera, Vector2<f64>)> = v
+                .iter()
+                .filter_map(|(k, px)| Some((*k, cameras[*k]?, *px)))
+                .collect();
+            let input: Vec<View> = views
+                .iter()
+                .map(|(_, camera, pixel)| View {
+                    camera: *camera,
+                    pixel: *pixel,
+                })
+                .collect();
+            let t = triangulate(&input).ok()?;
+            let residuals = views
+                .iter()
+                .map(|(k, camera, px)| Some((*k, camera.project(&t.point).ok()? - px)))
+                .collect::<Option<Vec<_>>>()?;
+            Some(Candidate {
+                index,
+                point: t.point,
+                jtj: normal_matrix(&views, &t.point)?,
+                residuals,
+            })
+        })
+        .collect();
+    if progress.cancelled() {
+        return Err(PipelineError::Cancelled);
+    }
+    if candidates.is_empty() {
+        return Err(PipelineError::NoObservations);
+    }
+    // χ² per degree of freedom of each point (2n − 3 of them, in px²).
+    let chi = |c: &Candidate| {
+        let rss: f64 = c.residuals.iter().map(|r| r.1.norm_squared()).sum();
+        rss / (2 * c.residuals.len() - 3) as f64
+    };
+    let mut per_dof: Vec<f64> = candidates.iter().map(chi).collect();
+    // The median of χ²₁ is 0.455: the robust σ² of a coordinate.
+    let robust = super::median_of(&mut per_dof).unwrap_or(0.0) / 0.455;
+    let limit = options.reject_sigmas.powi(2) * robust;
+    let (kept, rejected): (Vec<&Candidate>, Vec<&Candidate>) =
+        candidates.iter().partition(|c| chi(c) <= limit.max(1e-18));
+    let (rss, dof) = kept.iter().fold((0.0, 0usize), |(s, d), c| {
+        let r: f64 = c.residuals.iter().map(|r| r.1.norm_squared()).sum();
+        (s + r, d + 2 * c.residuals.len() - 3)
+    });
+    let sigma2 = rss / dof.max(1) as f64;
+    let mut trajectories = Trajectories::new(tracks.t_s.clone(), markers);
+    let mut covariances = vec![None; frames * markers];
+    let mut per_camera = vec![(0.0, 0usize); rig.cameras.len()];
+    let mut total = (0.0, 0usize);
+    for c in &kept {
+        trajectories.set(c.index / markers, c.index % markers, c.point);
+        if let Some(inv) = c.jtj.try_inverse() {
+            let cov = inv * sigma2;
+            covariances[c.index] = Some(PointCovariance {
+                full: cov,
+                given_cameras: cov,
+            });
+        }
+        for (k, r) in &c.residuals {
+            per_camera[*k].0 += r.norm_squared();
+            per_camera[*k].1 += 1;
+            total.0 += r.norm_squared();
+            total.1 += 1;
+        }
+    }
+    let median_axis = |a: usize| {
+        let mut v: Vec<f64> = covariances
+            .iter()
+            .flatten()
+            .map(|c: &PointCovariance| c.full[(a, a)].sqrt())
+            .collect();
+        super::median_of(&mut v).unwrap_or(f64::NAN)
+    };
+    let rms = |(s, n): (f64, usize)| {
+        if n > 0 {
+            (s / n as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
+    let summary = TriangulationSummary {
+        cameras: rig
+            .cameras
+            .iter()
+            .zip(&per_camera)
+            .map(|(c, &acc)| TriangulatedCamera {
+                name: c.name.clone(),
+                rms_px: rms(acc),
+                observations: acc.1,
+            })
+            .collect(),
+        frames,
+        markers,
+        points: kept.len(),
+        rejected_points: rejected.len(),
+        single_view,
+        noise_sigma_px: sigma2.sqrt(),
+        reprojection_rms_px: rms(total),
+        median_sigma_mm: [0, 1, 2].map(median_axis),
+    };
+    progress.update("triangulation", 1.0);
+    Ok(Triangulation {
+        trajectories,
+        covariances,
+        summary,
+    })
+}
+
+/// The 2-D tracks of `points.csv` files, one per camera (camera name, file), as one
+/// set of tracks (point k = marker k); their frames must be the same instants.
+pub fn tracks_from_points(
+    rig: &Rig,
+    files: &[(String, PathBuf)],
+) -> Result<(Tracks2d, usize), PipelineError> {
+    let mut tracks = Tracks2d::default();
+    let mut markers = 0;
+    let mut first: Option<(&Path, Vec<f64>)> = None;
+    for (name, path) in files {
+        let camera = rig
+            .camera_index(name)
+            .ok_or_else(|| PipelineError::Session {
+                what: format!("{}: camera {name:?} is not in the rig", path.display()),
+            })?;
+        let points = read_points(path)?;
+        match &first {
+            None => first = Some((path, points.t_s.clone())),
+            Some((first_path, t)) => {
+                let n = t.len().min(points.t_s.len());
+                if let Some(f) = (0..n).find(|&f| (t[f] - points.t_s[f]).abs() > 1e-6) {
+                    return Err(PipelineError::Invalid {
+                        path: path.display().to_string(),
+                        what: format!(
+                            "frame {f} is at {} s but at {} s in {}: triangulation needs the cameras' frames at the same instants",
+                            points.t_s[f],
+                            t[f],
+                            first_path.display()
+                        ),
+                    });
+                }
+            }
+        }
+        markers = markers.max(points.markers);
+        for f in 0..points.frames() {
+            tracks.set_time(f, points.t_s[f]);
+            for j in 0..points.markers {
+                if let Some(p) = points.get(f, j) {
+                    tracks.observations.push(MarkerObservation {
+                        frame: f as u32,
+                        camera: camera as u16,
+                        marker: j as u32,
+                        pixel: Vector2::new(p.x, p.y),
+                    });
+                }
+            }
+        }
+    }
+    if files.len() < 2 {
+        return Err(PipelineError::Session {
+            what: format!(
+                "{} points file given: triangulation needs two or more cameras' points",
+                files.len()
+            ),
+        });
+    }
+    Ok((tracks, markers))
+}
+
+/// Writes `trajectories.csv`, `covariance.csv` and `summary.json` into `dir`.
+pub fn write_triangulation(t: &Triangulation, dir: &Path) -> Result<(), PipelineError> {
+    super::files::ensure_dir(dir)?;
+    t.trajectories.write(&dir.join("trajectories.csv"))?;
+    super::files::write_covariances(
+        &dir.join("covariance.csv"),
+        &t.covariances,
+        t.trajectories.markers,
+    )?;
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&t.summary).expect("summary serialises");
+    crate::report::write_atomic(&path, text.as_bytes()).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
