@@ -307,6 +307,54 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
 }
 
 #[test]
+fn reconstruct_applies_a_frame_cameras_clock_offset() {
+    let dir = temp_dir("clock-offset");
+    let d = dir.to_str().unwrap();
+    succeeds(&[
+        "synth",
+        "tracks",
+        "--out",
+        d,
+        "--frames",
+        "100",
+        "--late-camera",
+        "cam2:400",
+    ]);
+    let out = format!("{d}/rec");
+    let args = |extra: &[&str]| -> Vec<String> {
+        [
+            "reconstruct",
+            "--rig",
+            &format!("{d}/rig.json"),
+            "--tracks",
+            &format!("{d}/tracks2d.csv"),
+            "--out",
+            &out,
+        ]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let run = |a: Vec<String>| succeeds(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    run(args(&["--clock-offset", "cam2:400"]));
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert!(
+        (s["clock_offsets_s"]["cam2"].as_f64().unwrap() - 4e-4).abs() < 1e-12,
+        "{s}"
+    );
+    let bad = args(&["--clock-offset", "cam9:400"]);
+    fails_with(
+        &bad.iter().map(String::as_str).collect::<Vec<_>>(),
+        "no such camera",
+    );
+    fails_with(
+        &["synth", "tracks", "--out", d, "--late-camera", "2:400"],
+        "expected camK:MICROSECONDS",
+    );
+}
+
+#[test]
 fn triangulate_makes_3d_from_the_tracks_of_cameras_with_known_poses() {
     let dir = temp_dir("triangulate");
     let d = dir.to_str().unwrap();

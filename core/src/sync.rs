@@ -4,10 +4,90 @@
 //! coefficient of the (mean-removed) signals, cross-correlated over a range of lags,
 //! and the peak refined between lags (a parabola as in the papers, or a triangle; see
 //! [`PeakFit`]). Also linear
-//! interpolation of tracks to sub-frame times, to apply an offset to frame data.
+//! interpolation of tracks to sub-frame times, to apply an offset to frame data, and
+//! [`align_tracks`]: frame cameras with known clock offsets brought onto the reference
+//! camera's times (cubic interpolation of each camera's own tracks).
 //!
 //! Convention: an `offset` of +d means a happening stamped t in A is stamped t + d in
 //! B, so B's times minus d are on A's clock.
+
+/// The tracks with every camera's observations moved onto the reference clock: camera
+/// k's frame f was exposed at t_f + `offsets_s[k]` (s; a missing entry is 0), so its
+/// position at t_f is interpolated from its own frames at the fractional frame
+/// f − offset/Δt — cubic (Lagrange through four consecutive frames: the two on each
+/// side, else three after or three before it beside a gap, else — at a record's ends,
+/// less than a frame beyond them — the four nearest, extrapolated), linear between the
+/// two around it where only they are, else the observation is missing. Cameras without an offset are kept as they are.
+pub fn align_tracks(
+    tracks: &crate::tracks::Tracks2d,
+    offsets_s: &[f64],
+) -> crate::tracks::Tracks2d {
+    use crate::tracks::{MarkerObservation, Tracks2d};
+    use std::collections::BTreeMap;
+    let n = tracks.frames();
+    let dt = if n > 1 {
+        (tracks.t_s[n - 1] - tracks.t_s[0]) / (n - 1) as f64
+    } else {
+        1.0
+    };
+    let offset = |k: usize| offsets_s.get(k).copied().unwrap_or(0.0);
+    let mut out = Tracks2d {
+        t_s: tracks.t_s.clone(),
+        observations: Vec::with_capacity(tracks.observations.len()),
+    };
+    // Each shifted camera's tracks, per marker, by frame.
+    let mut series: BTreeMap<(u16, u32), Vec<Option<nalgebra::Vector2<f64>>>> = BTreeMap::new();
+    for o in &tracks.observations {
+        if offset(o.camera as usize) == 0.0 {
+            out.observations.push(*o);
+        } else {
+            series
+                .entry((o.camera, o.marker))
+                .or_insert_with(|| vec![None; n])[o.frame as usize] = Some(o.pixel);
+        }
+    }
+    for ((camera, marker), values) in &series {
+        let shift = offset(*camera as usize) / dt;
+        let at = |i: i64| -> Option<nalgebra::Vector2<f64>> {
+            usize::try_from(i)
+                .ok()
+                .and_then(|i| values.get(i).copied().flatten())
+        };
+        for f in 0..n {
+            let x = f as f64 - shift;
+            let i0 = x.floor() as i64;
+            let u = x - i0 as f64;
+            // Lagrange through frames first..first+3, evaluated at x.
+            let cubic = |first: i64| -> Option<nalgebra::Vector2<f64>> {
+                let mut p = nalgebra::Vector2::zeros();
+                for k in first..first + 4 {
+                    let w: f64 = (first..first + 4)
+                        .filter(|&m| m != k)
+                        .map(|m| (x - m as f64) / (k - m) as f64)
+                        .product();
+                    p += at(k)? * w;
+                }
+                Some(p)
+            };
+            let linear = || Some(at(i0)? * (1.0 - u) + at(i0 + 1)? * u);
+            let found = cubic(i0 - 1)
+                .or_else(|| cubic(i0))
+                .or_else(|| cubic(i0 - 2))
+                .or_else(|| cubic(i0 + 1))
+                .or_else(|| cubic(i0 - 3))
+                .or_else(linear);
+            if let Some(pixel) = found {
+                out.observations.push(MarkerObservation {
+                    frame: f as u32,
+                    camera: *camera,
+                    marker: *marker,
+                    pixel,
+                });
+            }
+        }
+    }
+    out
+}
 
 /// The result of [`offset`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -272,6 +352,33 @@ mod tests {
         let t = [0.0, 1.0, 3.0];
         let v = [0.0, 10.0, 30.0];
         assert_eq!(interpolate(&t, &v, 2.0), Some(20.0));
+        // A cubic's samples shifted by 0.4 frame come back exactly.
+        let cubic = |x: f64| 0.2 * x * x * x - x * x + 3.0 * x + 7.0;
+        let mut tracks = crate::tracks::Tracks2d::default();
+        for f in 0..10 {
+            tracks.set_time(f, f as f64 * 0.001);
+            tracks.observations.push(crate::tracks::MarkerObservation {
+                frame: f as u32,
+                camera: 1,
+                marker: 0,
+                pixel: nalgebra::Vector2::new(cubic(f as f64 + 0.4), 0.0),
+            });
+        }
+        let aligned = align_tracks(&tracks, &[0.0, 0.0004]);
+        for o in &aligned.observations {
+            let want = cubic(o.frame as f64);
+            assert!(
+                (o.pixel.x - want).abs() < 1e-9,
+                "frame {}: {} vs {want}",
+                o.frame,
+                o.pixel.x
+            );
+        }
+        // Frame 0 lies 0.4 frame before the camera's first frame: extrapolated.
+        assert_eq!(aligned.observations.len(), 10);
+        // Two frames beyond the record: missing, not made up.
+        let far = align_tracks(&tracks, &[0.0, 0.0021]);
+        assert_eq!(far.observations.len(), 8);
         assert_eq!(interpolate(&t, &v, 0.0), Some(0.0));
         assert_eq!(interpolate(&t, &v, 3.0), Some(30.0));
         assert_eq!(interpolate(&t, &v, 3.5), None);

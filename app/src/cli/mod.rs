@@ -268,6 +268,10 @@ struct SynthTracksArgs {
     /// Seed of every random draw.
     #[arg(long, default_value_t = SynthOptions::default().seed)]
     seed: u64,
+    /// One camera exposed late, CAM:US (e.g. cam2:400): its frame f shows the
+    /// markers US µs after t_f (what `reconstruct --clock-offset` corrects).
+    #[arg(long)]
+    late_camera: Option<String>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -290,6 +294,11 @@ struct ReconstructArgs {
     /// Uncertainty of the nominal grid coordinates (mm), used as the gauge prior.
     #[arg(long, default_value_t = ReconstructOptions::default().prior_sigma_mm)]
     prior_sigma_mm: f64,
+    /// A frame camera's clock offset, NAME:US (its frame f was exposed US µs after
+    /// t_f on the reference clock): its tracks are interpolated onto the reference
+    /// times first. Repeat per camera.
+    #[arg(long = "clock-offset")]
+    clock_offsets: Vec<String>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -561,6 +570,18 @@ fn synth_tracks(a: SynthTracksArgs) -> anyhow::Result<()> {
         outlier_fraction: a.outliers,
         outlier_px: a.outlier_px,
         seed: a.seed,
+        late_camera: match &a.late_camera {
+            Some(text) => {
+                let parsed = text.split_once(':').and_then(|(cam, us)| {
+                    let k: usize = cam.strip_prefix("cam")?.parse().ok()?;
+                    Some((k.checked_sub(1)?, us.trim().parse::<f64>().ok()? * 1e-6))
+                });
+                Some(parsed.with_context(|| {
+                    format!("--late-camera {text}: expected camK:MICROSECONDS, e.g. cam2:400")
+                })?)
+            }
+            None => None,
+        },
     };
     let rec = synthesize(&opts)?;
     write_synthetic(&rec, &a.out)?;
@@ -592,15 +613,28 @@ fn run_reconstruct(a: ReconstructArgs) -> anyhow::Result<()> {
             a.prior_sigma_mm
         );
     }
+    let mut offsets_us = std::collections::BTreeMap::new();
+    for text in &a.clock_offsets {
+        let parsed = text
+            .rsplit_once(':')
+            .and_then(|(name, us)| Some((name.to_string(), us.trim().parse::<f64>().ok()?)));
+        let Some((name, us)) = parsed else {
+            bail!("--clock-offset {text}: expected NAME:MICROSECONDS, e.g. cam2:400");
+        };
+        offsets_us.insert(name, us);
+    }
     let rig = Rig::read(&a.rig)?;
     let tracks = Tracks2d::read(&a.tracks, &rig)?;
+    let (tracks, applied) =
+        oscilens_core::pipeline::apply_clock_offsets(&rig, &tracks, &offsets_us)?;
     let options = ReconstructOptions {
         reference,
         loss,
         prior_sigma_mm: a.prior_sigma_mm,
         ..Default::default()
     };
-    let recon = reconstruct(&rig, &tracks, &options, &StderrProgress::new())?;
+    let mut recon = reconstruct(&rig, &tracks, &options, &StderrProgress::new())?;
+    recon.summary.clock_offsets_s = applied;
     write_reconstruction(&recon, &a.out)?;
     let s = &recon.summary;
     println!(

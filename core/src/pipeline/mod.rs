@@ -142,3 +142,41 @@ pub fn error_chain(e: &dyn std::error::Error) -> String {
     }
     text
 }
+
+/// `tracks` with the frame cameras' clock offsets applied (µs by camera name: its frame
+/// f was exposed at t_f + offset on the reference clock; see `sync::align_tracks`), and
+/// the offsets in s by name for the summary. A name not in the rig is an error.
+pub fn apply_clock_offsets(
+    rig: &crate::rig::Rig,
+    tracks: &crate::tracks::Tracks2d,
+    offsets_us: &std::collections::BTreeMap<String, f64>,
+) -> Result<
+    (
+        crate::tracks::Tracks2d,
+        std::collections::BTreeMap<String, f64>,
+    ),
+    PipelineError,
+> {
+    let mut by_index = vec![0.0; rig.cameras.len()];
+    let mut applied = std::collections::BTreeMap::new();
+    for (name, &us) in offsets_us {
+        let k = rig
+            .camera_index(name)
+            .ok_or_else(|| PipelineError::Session {
+                what: format!("clock offset of camera {name:?}: the rig has no such camera"),
+            })?;
+        if !us.is_finite() {
+            return Err(PipelineError::Session {
+                what: format!("clock offset of camera {name}: {us} µs is not a number"),
+            });
+        }
+        by_index[k] = us * 1e-6;
+        if us != 0.0 {
+            applied.insert(name.clone(), us * 1e-6);
+        }
+    }
+    if applied.is_empty() {
+        return Ok((tracks.clone(), applied));
+    }
+    Ok((crate::sync::align_tracks(tracks, &by_index), applied))
+}

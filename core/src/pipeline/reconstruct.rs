@@ -265,6 +265,7 @@ pub fn reconstruct(
         noise_sigma_px: pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams),
         median_sigma_mm: MedianSigma::of(&covariances),
         datum: datum_uncertainty(&problem, options),
+        clock_offsets_s: Default::default(),
         iterations: Iterations {
             partial_ba: partial_report.iterations,
             full_ba: full_iterations,

@@ -141,6 +141,10 @@ pub struct SessionSettings {
     pub prior_sigma_mm: f64,
     /// Rejection threshold (robust σ).
     pub reject_sigmas: f64,
+    /// Frame cameras' clock offsets (µs by camera name; frame f of that camera was
+    /// exposed at t_f + offset on the reference clock), applied before reconstructing.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub clock_offsets_us: std::collections::BTreeMap<String, f64>,
 }
 
 impl Default for SessionSettings {
@@ -151,6 +155,7 @@ impl Default for SessionSettings {
             loss: "cauchy".into(),
             prior_sigma_mm: d.prior_sigma_mm,
             reject_sigmas: d.reject_sigmas,
+            clock_offsets_us: Default::default(),
         }
     }
 }
@@ -307,15 +312,18 @@ pub struct Processed {
 fn reconstruct_into(
     rig: crate::rig::Rig,
     tracks: &crate::tracks::Tracks2d,
-    (options, dynamics): (
+    (options, dynamics, clock_offsets_us): (
         &super::ReconstructOptions,
         &crate::dynamics::analysis::DynamicsSettings,
+        &std::collections::BTreeMap<String, f64>,
     ),
     results: Option<&Path>,
     inputs: &[(&str, &Path)],
     progress: &dyn crate::progress::Progress,
 ) -> Result<Processed, PipelineError> {
-    let reconstruction = super::reconstruct(&rig, tracks, options, progress)?;
+    let (tracks, offsets) = super::apply_clock_offsets(&rig, tracks, clock_offsets_us)?;
+    let mut reconstruction = super::reconstruct(&rig, &tracks, options, progress)?;
+    reconstruction.summary.clock_offsets_s = offsets;
     if let Some(dir) = results {
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
@@ -363,7 +371,8 @@ pub fn process(
                 ("rig", rig_path.as_path()),
                 ("tracks", tracks_path.as_path()),
             ];
-            let settings = (&options, &session.dynamics);
+            let offsets = &session.settings.clock_offsets_us;
+            let settings = (&options, &session.dynamics, offsets);
             reconstruct_into(rig, &tracks, settings, results, &inputs, progress)?
         }
         SessionInput::Frames {
@@ -404,7 +413,8 @@ pub fn process(
             if let Some(p) = &tracks_path {
                 inputs.push(("tracks", p.as_path()));
             }
-            let settings = (&options, &session.dynamics);
+            let offsets = &session.settings.clock_offsets_us;
+            let settings = (&options, &session.dynamics, offsets);
             let mut processed =
                 reconstruct_into(rig, &tracking.tracks, settings, results, &inputs, progress)?;
             processed.tracking = Some(tracking);

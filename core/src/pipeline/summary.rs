@@ -73,6 +73,10 @@ pub struct Summary {
     pub noise_sigma_px: f64,
     /// Median standard deviations of the reconstructed positions (mm).
     pub median_sigma_mm: MedianSigma,
+    /// Clock offsets applied to frame cameras before the reconstruction (s, by camera
+    /// name: its frame f was exposed at t_f + offset on the reference clock).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub clock_offsets_s: std::collections::BTreeMap<String, f64>,
     /// How uncertain the frame the nominal grid defines is; `None` when the markers
     /// the gauge rests on do not determine a rotation (all on one line).
     pub datum: Option<DatumUncertainty>,

@@ -166,6 +166,9 @@ pub struct SynthOptions {
     pub outlier_px: f64,
     /// Seed of every random draw.
     pub seed: u64,
+    /// One camera whose frames are exposed later than the others': (camera index,
+    /// delay in s). Its frame f shows the markers at t_f + delay.
+    pub late_camera: Option<(usize, f64)>,
 }
 
 impl Default for SynthOptions {
@@ -180,6 +183,7 @@ impl Default for SynthOptions {
             outlier_fraction: 0.0,
             outlier_px: 50.0,
             seed: 1,
+            late_camera: None,
         }
     }
 }
@@ -290,6 +294,14 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
     }
     if !(1..=10).contains(&opts.rows) {
         return bad("rows", format!("must be 1..=10, found {}", opts.rows));
+    }
+    if let Some((k, delay)) = opts.late_camera
+        && (k >= opts.cameras || !delay.is_finite())
+    {
+        return bad(
+            "late_camera",
+            format!("camera {k} of {} cameras, delay {delay} s", opts.cameras),
+        );
     }
     for (name, v) in [
         ("drop_fraction", opts.drop_fraction),
@@ -406,6 +418,7 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
         observations: Vec::new(),
     };
     let mut is_outlier = Vec::new();
+    let t_f = |f: usize| f as f64 / fps;
     for f in 0..opts.frames {
         for (k, (cam, rc)) in cams.iter().zip(&true_rig.cameras).enumerate() {
             for j in 0..rest.len() {
@@ -413,7 +426,13 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
                 let dropped = drop_rng.random::<f64>() < opts.drop_fraction;
                 let outlier = outlier_rng.random::<f64>() < opts.outlier_fraction;
                 let angle = outlier_rng.random::<f64>() * std::f64::consts::TAU;
-                let Some(p) = truth.get(f, j) else { continue };
+                let p = match opts.late_camera {
+                    Some((late, delay_s)) if late == k => motion.position(j, t_f(f) + delay_s),
+                    _ => match truth.get(f, j) {
+                        Some(p) => p,
+                        None => continue,
+                    },
+                };
                 let Ok(px) = cam.project(&p) else { continue };
                 let inside = px.x >= 0.0
                     && px.y >= 0.0
