@@ -1232,6 +1232,14 @@ impl OscilensApp {
         for name in &steps[if tracking { 0 } else { 1 }..] {
             ui.label(format!("{name}: {}", step(done, self.busy())));
         }
+        match self.result.as_ref().map(|p| &p.dynamics) {
+            Some(Ok(d)) => ui.label(format!("Dynamics: done, {:.4} Hz", d.result.freq_hz)),
+            Some(Err(_)) => ui.colored_label(
+                ui.visuals().error_fg_color,
+                "Dynamics: failed (see the Log)",
+            ),
+            None => ui.label(format!("Dynamics: {}", step(false, self.busy()))),
+        };
         ui.separator();
         if let Some(scene) = &self.scene {
             ui.label(format!("Cameras ({})", scene.cameras.len()));
