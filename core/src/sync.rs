@@ -15,20 +15,25 @@
 /// k's frame f was exposed at t_f + `offsets_s[k]` (s; a missing entry is 0), so its
 /// position at t_f is interpolated from its own frames at the fractional frame
 /// f − offset/Δt — cubic (Lagrange through four consecutive frames: the two on each
-/// side, else three after or three before it beside a gap, else — at a record's ends,
-/// less than a frame beyond them — the four nearest, extrapolated), linear between the
-/// two around it where only they are, else the observation is missing. Cameras without an offset are kept as they are.
+/// side, else three after or three before it beside a gap, else — at the camera's
+/// first or last frame, less than a frame beyond it — the four nearest, extrapolated),
+/// linear between the two around it where only they are, else the observation is
+/// missing. Cameras without an offset are kept as they are. Δt comes from the frames
+/// with a time; without two of them there is no rate to shift by (`SyncError::NoRate`).
 pub fn align_tracks(
     tracks: &crate::tracks::Tracks2d,
     offsets_s: &[f64],
-) -> crate::tracks::Tracks2d {
+) -> Result<crate::tracks::Tracks2d, SyncError> {
     use crate::tracks::{MarkerObservation, Tracks2d};
     use std::collections::BTreeMap;
     let n = tracks.frames();
-    let dt = if n > 1 {
-        (tracks.t_s[n - 1] - tracks.t_s[0]) / (n - 1) as f64
-    } else {
-        1.0
+    let timed: Vec<(usize, f64)> = (0..n)
+        .filter(|&f| tracks.t_s[f].is_finite())
+        .map(|f| (f, tracks.t_s[f]))
+        .collect();
+    let dt = match (timed.first(), timed.last()) {
+        (Some(&(f0, t0)), Some(&(f1, t1))) if f1 > f0 && t1 > t0 => (t1 - t0) / (f1 - f0) as f64,
+        _ => return Err(SyncError::NoRate),
     };
     let offset = |k: usize| offsets_s.get(k).copied().unwrap_or(0.0);
     let mut out = Tracks2d {
@@ -48,6 +53,8 @@ pub fn align_tracks(
     }
     for ((camera, marker), values) in &series {
         let shift = offset(*camera as usize) / dt;
+        let first = values.iter().position(Option::is_some).unwrap_or(0) as i64;
+        let last = values.iter().rposition(Option::is_some).unwrap_or(0) as i64;
         let at = |i: i64| -> Option<nalgebra::Vector2<f64>> {
             usize::try_from(i)
                 .ok()
@@ -70,11 +77,14 @@ pub fn align_tracks(
                 Some(p)
             };
             let linear = || Some(at(i0)? * (1.0 - u) + at(i0 + 1)? * u);
+            // Extrapolation only beyond the camera's first or last frame, not into a gap.
+            let before = || (i0 < first).then(|| cubic(i0 + 1)).flatten();
+            let after = || (i0 >= last).then(|| cubic(i0 - 3)).flatten();
             let found = cubic(i0 - 1)
                 .or_else(|| cubic(i0))
                 .or_else(|| cubic(i0 - 2))
-                .or_else(|| cubic(i0 + 1))
-                .or_else(|| cubic(i0 - 3))
+                .or_else(before)
+                .or_else(after)
                 .or_else(linear);
             if let Some(pixel) = found {
                 out.observations.push(MarkerObservation {
@@ -86,7 +96,7 @@ pub fn align_tracks(
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// The result of [`offset`].
@@ -117,6 +127,9 @@ pub enum SyncError {
     /// A signal is constant after whitening.
     #[error("a signal has no variation to correlate")]
     Flat,
+    /// The tracks' frames have no two times to take the frame interval from.
+    #[error("the tracks have fewer than two frames with a time: no frame interval to shift by")]
+    NoRate,
 }
 
 /// The least-squares AR(1) coefficient pooled over `signals` (each mean-removed).
@@ -364,7 +377,7 @@ mod tests {
                 pixel: nalgebra::Vector2::new(cubic(f as f64 + 0.4), 0.0),
             });
         }
-        let aligned = align_tracks(&tracks, &[0.0, 0.0004]);
+        let aligned = align_tracks(&tracks, &[0.0, 0.0004]).unwrap();
         for o in &aligned.observations {
             let want = cubic(o.frame as f64);
             assert!(
@@ -377,7 +390,7 @@ mod tests {
         // Frame 0 lies 0.4 frame before the camera's first frame: extrapolated.
         assert_eq!(aligned.observations.len(), 10);
         // Two frames beyond the record: missing, not made up.
-        let far = align_tracks(&tracks, &[0.0, 0.0021]);
+        let far = align_tracks(&tracks, &[0.0, 0.0021]).unwrap();
         assert_eq!(far.observations.len(), 8);
         assert_eq!(interpolate(&t, &v, 0.0), Some(0.0));
         assert_eq!(interpolate(&t, &v, 3.0), Some(30.0));

@@ -261,7 +261,9 @@ impl Trajectories {
             rows.push((frame, marker, p));
             Ok(())
         })?;
-        let mut out = Trajectories::new(t_s, markers.unwrap_or(seen));
+        let markers = markers.unwrap_or(seen);
+        check_positions(path, t_s.len(), markers)?;
+        let mut out = Trajectories::new(t_s, markers);
         for (f, j, p) in rows {
             out.set(f, j, p);
         }
@@ -272,6 +274,25 @@ impl Trajectories {
 /// Largest number of markers (or points) read from a file that does not say how many
 /// it holds.
 pub const MAX_MARKERS: usize = 100_000;
+
+/// Most positions (frames × markers) held at once: 2²⁷, 4 GiB of trajectories; a
+/// file asking for more is refused rather than exhausting the memory.
+pub const MAX_POSITIONS: usize = 1 << 27;
+
+/// Refuses `frames` × `markers` beyond [`MAX_POSITIONS`], naming the file.
+pub fn check_positions(path: &Path, frames: usize, markers: usize) -> Result<(), TracksError> {
+    if frames.saturating_mul(markers) > MAX_POSITIONS {
+        return Err(TracksError::Field {
+            path: path.display().to_string(),
+            line: 0,
+            field: "frame",
+            what: format!(
+                "{frames} frames × {markers} markers is more than the {MAX_POSITIONS} positions held at once"
+            ),
+        });
+    }
+    Ok(())
+}
 
 /// Reads `points.csv` as 2-D histories: point k's (u, v) in px as marker k's x and y
 /// (z = 0); a lost point (no row) is missing.
@@ -303,6 +324,7 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
         rows.push((frame, point, p));
         Ok(())
     })?;
+    check_positions(path, t_s.len(), points)?;
     if let Some(f) = t_s.iter().position(|t| t.is_nan()) {
         return Err(TracksError::Field {
             path: path.display().to_string(),
@@ -451,6 +473,18 @@ mod tests {
 
     fn temp(name: &str) -> std::path::PathBuf {
         std::env::temp_dir().join(format!("oscilens-tracks-{name}-{}", std::process::id()))
+    }
+
+    #[test]
+    fn a_tiny_file_cannot_ask_for_more_positions_than_are_held() {
+        let path = temp("huge-points.csv");
+        std::fs::write(
+            &path,
+            "frame,t_s,point,u_px,v_px,quality\n0,0,0,1,1,1\n9999999,9999.999,99999,1,1,1\n",
+        )
+        .unwrap();
+        let e = read_points(&path).unwrap_err().to_string();
+        assert!(e.contains("positions held at once"), "{e}");
     }
 
     #[test]

@@ -332,8 +332,76 @@ fn a_band_pass_keeps_the_mode_and_takes_off_a_drift() {
     // Zero-phase, 4th order, 37.9 Hz well inside 20–60 Hz: the gain there is 1 to 0.1 %.
     assert!((a.harmonic.amplitude / b.harmonic.amplitude - 1.0).abs() < 1e-3);
     assert!((a.harmonic.phase_rad - b.harmonic.phase_rad).abs() < 1e-3);
+    // The markers stay where they are (the band-pass takes the mean off the motion,
+    // not off their positions), so the mode fit still places them along the beam.
+    // (Z carries the drift's mean, 0.5 mm/s × 1.5 s.)
+    let (rest, true_rest) = (result.rest[28].unwrap(), truth.rest[28].unwrap());
+    assert!((rest.x - true_rest.x).abs() < 1e-9 && (rest.y - true_rest.y).abs() < 1e-9);
+    assert!(
+        (rest.z - true_rest.z - 0.75).abs() < 1e-3,
+        "{rest:?} vs {true_rest:?}"
+    );
+    let z = result.modes.iter().find(|m| m.axis == 2).unwrap().fit;
+    assert!(z.mode == 1 && z.mac > 0.9999, "{z:?}");
     // The drift is gone from the filtered histories' ends.
     let last = result.filtered.frames() - 1;
     let z_end = result.filtered.get(last, 0).unwrap().z;
     assert!(z_end.abs() < 0.01, "{z_end}");
+}
+
+/// Real tracks lose frames: one missing frame in every series still finds the
+/// frequency, and a reference compared with a marker that has gaps is aligned right.
+#[test]
+fn gaps_in_every_series_neither_hide_the_frequency_nor_shift_the_alignment() {
+    let rec = synthesize(&SynthOptions {
+        frames: 1000,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let mut gappy = rec.truth.clone();
+    for j in 0..gappy.markers {
+        for f in [100 + 7 * j, 500 + 3 * j] {
+            gappy.positions[f * gappy.markers + j] = None;
+        }
+    }
+    let dir = temp_dir("gaps");
+    let reference = dir.join("vibrometer.csv");
+    let offset_s = 0.0021;
+    let rows: String = (0..2400)
+        .map(|k| {
+            let tau = -0.1 + k as f64 / 2000.0;
+            format!(
+                "{tau:.7},{:.7}\n",
+                1e3 * rec.motion.position(28, tau - offset_s).z
+            )
+        })
+        .collect();
+    std::fs::write(&reference, format!("t_s,tip_um\n{rows}")).unwrap();
+    let settings = DynamicsSettings {
+        reference: Some(ReferenceSensor {
+            file: reference,
+            marker: 28,
+            axis: "z".into(),
+            max_offset_s: None,
+        }),
+        ..DynamicsSettings::default()
+    };
+    let result = analyse(
+        &Histories::trajectories(gappy),
+        &settings,
+        rec.rig.grid.beam,
+    )
+    .unwrap();
+    assert!(
+        (result.freq_hz / rec.frequency_hz - 1.0).abs() < 1e-4,
+        "{} Hz",
+        result.freq_hz
+    );
+    let c = result.reference.unwrap().comparison;
+    println!(
+        "offset {:.4} ms (truth 2.1), RMSE {:.2e} mm",
+        1e3 * c.offset_s,
+        c.rmse
+    );
+    assert!((c.offset_s - offset_s).abs() < 1e-5, "{} s", c.offset_s);
 }

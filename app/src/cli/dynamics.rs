@@ -175,9 +175,10 @@ fn histories(a: &DynamicsArgs, rig: Option<&Rig>) -> anyhow::Result<(Histories, 
         .trajectories
         .clone()
         .expect("clap requires one of the two");
-    let traj = match rig {
-        Some(rig) => Trajectories::read(&path, rig.grid.markers())?,
-        None => Trajectories::read_all(&path)?,
+    // A rig without a grid (keypoints) does not say how many points there are.
+    let traj = match rig.map(|r| r.grid.markers()) {
+        Some(markers) if markers > 0 => Trajectories::read(&path, markers)?,
+        _ => Trajectories::read_all(&path)?,
     };
     let beside = |name: &str| -> Option<PathBuf> {
         let p = path.parent().unwrap_or(Path::new(".")).join(name);

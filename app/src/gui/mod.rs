@@ -121,6 +121,9 @@ pub struct OscilensApp {
     pub shape_scene: Option<Scene>,
     /// Where the last report was written.
     pub report_dir: Option<PathBuf>,
+    /// The dynamics settings before a rerun that changed them: restored if it fails,
+    /// so that the session never holds settings the shown result was not made with.
+    dynamics_before: Option<oscilens_core::dynamics::analysis::DynamicsSettings>,
     /// Tracking tab state.
     pub tracking: TrackingPanel,
     /// Calibration tab state: camera 1.
@@ -181,6 +184,7 @@ impl OscilensApp {
             show_shape: false,
             shape_scene: None,
             report_dir: None,
+            dynamics_before: None,
             tracking: TrackingPanel::default(),
             calibration: CalibrationPanel::default(),
             recordings: Default::default(),
@@ -541,6 +545,7 @@ impl OscilensApp {
                 self.pair = None;
             }
             Ok(JobOutput::Dynamics(outcome)) => {
+                self.dynamics_before = None;
                 self.log_dynamics(&outcome);
                 if let Some(processed) = &mut self.result {
                     processed.dynamics = Ok(*outcome);
@@ -602,7 +607,16 @@ impl OscilensApp {
                 self.result = Some(processed);
                 self.refresh_shape_scene();
             }
-            Err(e) => self.log(true, format!("job failed: {e}")),
+            Err(e) => {
+                self.log(true, format!("job failed: {e}"));
+                if let Some(previous) = self.dynamics_before.take() {
+                    self.session.dynamics = previous;
+                    self.log(
+                        false,
+                        "the dynamics settings are back to those of the result shown",
+                    );
+                }
+            }
         }
     }
 
@@ -735,17 +749,14 @@ impl OscilensApp {
             _ => self.results.comparison_ui(ui, outcome, busy),
         };
         self.result = Some(processed);
+        let previous = self.session.dynamics.clone();
         match command {
-            Some(results::ResultsCommand::SetFrequency(f)) => {
-                self.session.dynamics.freq_hz = f;
-                self.start_dynamics(ui.ctx());
-            }
-            Some(results::ResultsCommand::SetReference(r)) => {
-                self.session.dynamics.reference = r;
-                self.start_dynamics(ui.ctx());
-            }
-            None => {}
+            Some(results::ResultsCommand::SetFrequency(f)) => self.session.dynamics.freq_hz = f,
+            Some(results::ResultsCommand::SetReference(r)) => self.session.dynamics.reference = r,
+            None => return,
         }
+        self.dynamics_before = Some(previous);
+        self.start_dynamics(ui.ctx());
     }
 
     fn report_dialog(&mut self, ctx: &Context) {

@@ -379,7 +379,11 @@ impl ResultsPanel {
                     );
                     row(
                         "phase difference",
-                        format!("{:.3}°", (cam.phase_rad - rf.phase_rad).to_degrees()),
+                        format!(
+                            "{:.3}°",
+                            oscilens_core::dynamics::harmonic::wrap(cam.phase_rad - rf.phase_rad)
+                                .to_degrees()
+                        ),
                     );
                 }
             });

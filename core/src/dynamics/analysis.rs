@@ -425,7 +425,8 @@ pub fn analyse(
     // Harmonics with their error bars.
     let rest: Vec<Option<Vector3<f64>>> = (0..traj.markers)
         .map(|j| {
-            let seen: Vec<Vector3<f64>> = (0..n).filter_map(|f| filtered.get(f, j)).collect();
+            // From the histories as measured: a band-pass takes the mean position off.
+            let seen: Vec<Vector3<f64>> = (0..n).filter_map(|f| traj.get(f, j)).collect();
             (!seen.is_empty()).then(|| seen.iter().sum::<Vector3<f64>>() / seen.len() as f64)
         })
         .collect();
@@ -523,9 +524,18 @@ pub fn analyse(
             h.signed_amp = -h.harmonic.amplitude;
         }
     }
+    for a in (0..histories.axes).filter(|&a| reference_phase[a].is_none()) {
+        left_out.push(format!(
+            "shape {}: the phase marker {phase_marker} has no harmonic on this axis, so its shape is not signed (amplitudes only)",
+            histories.axis_name(a)
+        ));
+    }
 
     // Mode fits where the beam is known.
-    let beam = settings.beam.or(rig_beam);
+    // The rig's beam is in mm: it places markers of 3-D histories only.
+    let beam = settings
+        .beam
+        .or(rig_beam.filter(|_| histories.unit == "mm"));
     let mut modes = Vec::new();
     match beam {
         Some(b) => {
@@ -547,7 +557,13 @@ pub fn analyse(
     }
 
     let reference = match &settings.reference {
-        Some(sensor) => Some(compare_reference(histories, &filtered, sensor, freq_hz)?),
+        Some(sensor) => Some(compare_reference(
+            histories,
+            (&filtered, edge),
+            settings.bandpass,
+            sensor,
+            freq_hz,
+        )?),
         None => None,
     };
     let amplitude_reference = match &settings.reference_amplitudes {
@@ -772,9 +788,13 @@ fn compare_amplitudes(
     })
 }
 
+/// The comparison of the filtered camera series (its `edge` settling frames at each
+/// end left out, gaps bridged) with the reference, which is put through the same
+/// band-pass at its own rate when there is one.
 fn compare_reference(
     histories: &Histories,
-    filtered: &Trajectories,
+    (filtered, edge): (&Trajectories, usize),
+    bandpass: Option<BandPass>,
     sensor: &ReferenceSensor,
     freq_hz: f64,
 ) -> Result<ReferenceResult, AnalysisError> {
@@ -807,13 +827,39 @@ fn compare_reference(
             histories.unit
         )));
     }
-    let (cam_t, cam_x): (Vec<f64>, Vec<f64>) = (0..filtered.frames())
-        .filter_map(|f| {
-            filtered
-                .get(f, sensor.marker)
-                .map(|p| (filtered.t_s[f], p[axis]))
-        })
-        .unzip();
+    // Evenly spaced camera samples, as the alignment needs: gaps bridged.
+    let n = filtered.frames();
+    let bridged = filled_series(filtered, sensor.marker, axis).ok_or_else(|| {
+        AnalysisError::Setting(format!(
+            "reference marker {} {}: more than {:.0} % of its frames missing to compare",
+            sensor.marker,
+            sensor.axis,
+            100.0 * MAX_GAP_FRACTION
+        ))
+    })?;
+    let cam_t = filtered.t_s[edge..n - edge].to_vec();
+    let cam_x = bridged[edge..n - edge].to_vec();
+    let (t_s, values) = match bandpass {
+        Some(bp) => {
+            let fs = frame_rate(&t_s).map_err(|e| {
+                AnalysisError::Setting(format!(
+                    "{file}: the reference must be filtered like the camera and needs evenly spaced samples: {e}"
+                ))
+            })?;
+            let mut ignored = Vec::new();
+            let mut one = Trajectories::new(t_s.clone(), 1);
+            for (f, v) in values.iter().enumerate() {
+                one.set(f, 0, Vector3::new(*v, 0.0, 0.0));
+            }
+            let (out, ref_edge) = filter(&one, bp, fs, 1, &mut ignored)?;
+            let m = t_s.len();
+            let v: Vec<f64> = (ref_edge..m - ref_edge)
+                .map(|f| out.get(f, 0).map_or(f64::NAN, |p| p.x))
+                .collect();
+            (t_s[ref_edge..m - ref_edge].to_vec(), v)
+        }
+        None => (t_s, values),
+    };
     let max_offset = sensor.max_offset_s.unwrap_or(0.4 / freq_hz);
     let comparison = compare((&cam_t, &cam_x), (&t_s, &values), max_offset, Some(freq_hz))
         .map_err(|source| AnalysisError::Compare {

@@ -124,11 +124,13 @@ pub fn compare(
         .zip(camera_x)
         .filter_map(|(&t, &x)| interpolate(reference_t, reference_x, t).map(|r| (t, x, r)))
         .collect();
-    let max_lag = (max_offset_s / dt).ceil() as usize;
-    if covered.len() < 4 * max_lag.max(8) {
+    // Lags beyond the record are no lags: bounded before any arithmetic on them.
+    let max_lag = (max_offset_s / dt).ceil().min(covered.len() as f64) as usize;
+    let needed = 4 * max_lag.max(8);
+    if covered.len() < needed {
         return Err(CompareError::Overlap {
             overlap: covered.len(),
-            needed: 4 * max_lag.max(8),
+            needed,
         });
     }
     let a: Vec<f64> = covered.iter().map(|c| c.1).collect();

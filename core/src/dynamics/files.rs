@@ -237,7 +237,7 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
             format!("max_error_{u}"): c.max_error,
             format!("camera_amp_{u}"): c.harmonics.map(|h| h.0.amplitude),
             format!("reference_amp_{u}"): c.harmonics.map(|h| h.1.amplitude),
-            "phase_difference_deg": c.harmonics.map(|h| (h.0.phase_rad - h.1.phase_rad).to_degrees()),
+            "phase_difference_deg": c.harmonics.map(|h| super::harmonic::wrap(h.0.phase_rad - h.1.phase_rad).to_degrees()),
         })
     });
     let amplitude_comparison = result.amplitude_reference.as_ref().map(|t| {

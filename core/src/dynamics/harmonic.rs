@@ -145,11 +145,22 @@ pub fn estimate(
     method: AmplitudeMethod,
 ) -> Result<Harmonic, DynamicsError> {
     let fit = sine_fit(t_s, x, freq_hz)?;
-    let period = 1.0 / freq_hz;
-    let cycles = ((t_s[t_s.len() - 1] - t_s[0]) / period + 1e-9).floor() as usize;
     if method == AmplitudeMethod::SineFit {
         return Ok(fit);
     }
+    // Both other estimates count samples per cycle: they need them evenly spaced.
+    let dt = (t_s[t_s.len() - 1] - t_s[0]) / (t_s.len() - 1) as f64;
+    if t_s
+        .windows(2)
+        .any(|w| !(w[1] - w[0] <= 1.5 * dt && w[1] > w[0]))
+    {
+        return Err(DynamicsError::Gaps {
+            method: method.name(),
+        });
+    }
+    let period = 1.0 / freq_hz;
+    // n samples span n·Δt: the whole cycles in them.
+    let cycles = ((t_s[t_s.len() - 1] - t_s[0] + dt) / period + 1e-9).floor() as usize;
     if cycles < 1 {
         return Err(DynamicsError::TooShort {
             needed: (period / (t_s[1] - t_s[0]).abs()).ceil() as usize + 1,
@@ -205,7 +216,7 @@ pub fn estimate(
 }
 
 /// An angle in (−π, π].
-fn wrap(a: f64) -> f64 {
+pub fn wrap(a: f64) -> f64 {
     let tau = 2.0 * std::f64::consts::PI;
     let r = a.rem_euclid(tau);
     if r > std::f64::consts::PI { r - tau } else { r }
@@ -275,7 +286,7 @@ mod tests {
 
     #[test]
     fn the_other_estimates_agree_with_the_fit_on_a_clean_sine() {
-        // 40 Hz at 1000 Hz: 25 samples per cycle, 40 whole cycles.
+        // 40 Hz at 1000 Hz: 25 samples per cycle, 1000 samples hold 40 whole cycles.
         let (t, x) = record(1000, 1000.0, 40.0, 0.62, -2.1, 0.4);
         let dft = estimate(&t, &x, 40.0, AmplitudeMethod::WholeCycles).unwrap();
         assert!(
@@ -301,6 +312,15 @@ mod tests {
             p2p.amplitude
         );
         assert!("peak-to-peak".parse::<AmplitudeMethod>().unwrap() == AmplitudeMethod::PeakToPeak);
+        // A gap would bias both: refused, the sine fit still answers.
+        let (mut t, mut x) = record(1000, 1000.0, 40.0, 0.62, -2.1, 0.4);
+        t.remove(500);
+        x.remove(500);
+        assert!(matches!(
+            estimate(&t, &x, 40.0, AmplitudeMethod::WholeCycles),
+            Err(DynamicsError::Gaps { .. })
+        ));
+        assert!(estimate(&t, &x, 40.0, AmplitudeMethod::SineFit).is_ok());
     }
 
     #[test]

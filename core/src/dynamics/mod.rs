@@ -63,6 +63,18 @@ pub enum DynamicsError {
         /// What it is.
         value: f64,
     },
+    /// No series has enough of its frames for a spectrum.
+    #[error("no marker has a series with at most {:.0} % of its frames missing: give the excitation frequency", 100.0 * fraction)]
+    NoCompleteSeries {
+        /// The largest missing fraction a spectrum accepts.
+        fraction: f64,
+    },
+    /// An estimate that needs evenly spaced samples without gaps got others.
+    #[error("{method} needs evenly spaced samples without gaps; use the sine fit")]
+    Gaps {
+        /// The estimate.
+        method: &'static str,
+    },
     /// The sine fit's equations are singular (the times do not tell a sine from a
     /// constant at this frequency).
     #[error("the times do not determine a sine of {freq_hz} Hz")]

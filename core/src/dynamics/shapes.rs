@@ -60,7 +60,8 @@ pub fn marker_harmonics(traj: &Trajectories, freq_hz: f64) -> Vec<[Option<Harmon
 }
 
 /// The excitation frequency: the strongest peak (Hz) of the markers' amplitude
-/// spectra summed (Hann, mean off; markers with a missing frame left out) between
+/// spectra summed (Hann, trend off; gaps up to 5 % of a series bridged, series with
+/// more left out) between
 /// `lo_hz` and `hi_hz`, refined to where the sine fits of the series that carry the
 /// peak most leave the least residual (golden section within half a bin).
 pub fn excitation_frequency(
@@ -82,10 +83,21 @@ pub fn excitation_frequency(
     for j in 0..traj.markers {
         for axis in 0..3 {
             let (t, x) = samples(traj, j, axis);
-            if t.len() != n {
+            // The spectrum needs every frame: gaps of a few frames are bridged (as the
+            // analysis's spectra bridge them); the fits below use the samples there are.
+            let missing = n - t.len();
+            if t.len() < 2 || missing as f64 > super::analysis::MAX_GAP_FRACTION * n as f64 {
                 continue;
             }
-            let s = amplitude_spectrum(&x, fs, Window::Hann, Detrend::Linear)?;
+            let full: Vec<f64> = if missing == 0 {
+                x.clone()
+            } else {
+                let v: Vec<f64> = (0..n)
+                    .map(|f| traj.get(f, j).map_or(f64::NAN, |p| p[axis]))
+                    .collect();
+                super::analysis::bridge_gaps(&v)
+            };
+            let s = amplitude_spectrum(&full, fs, Window::Hann, Detrend::Linear)?;
             match &mut total {
                 Some(sum) => sum
                     .values
@@ -97,9 +109,8 @@ pub fn excitation_frequency(
             series.push((s, t, x));
         }
     }
-    let total = total.ok_or(DynamicsError::TooShort {
-        needed: n,
-        found: 0,
+    let total = total.ok_or(DynamicsError::NoCompleteSeries {
+        fraction: super::analysis::MAX_GAP_FRACTION,
     })?;
     let rough = peak(&total, lo_hz, hi_hz).ok_or(DynamicsError::TooShort {
         needed: 3,

@@ -38,8 +38,9 @@ pub struct DemoOutcome {
     pub reconstruction: Reconstruction,
     /// Errors against the truth.
     pub errors: DemoErrors,
-    /// The dynamics of the reconstruction and its report's figures.
-    pub dynamics: super::dynamics::DynamicsOutcome,
+    /// The dynamics of the reconstruction and its report's figures, or why they could
+    /// not be made (the reconstruction stands either way).
+    pub dynamics: Result<super::dynamics::DynamicsOutcome, String>,
 }
 
 impl DemoOutcome {
@@ -81,7 +82,10 @@ impl DemoOutcome {
     /// The dynamics' lines: the frequency, the shape's mode fit and its MAC against
     /// the true shape.
     fn dynamics_text(&self) -> String {
-        let r = &self.dynamics.result;
+        let r = match &self.dynamics {
+            Ok(d) => &d.result,
+            Err(why) => return format!("no dynamics: {why}\n"),
+        };
         let f_true = self.recording.frequency_hz;
         let mut text = format!(
             "excitation frequency: {:.4} Hz (truth {:.4} Hz, error {:+.4} %)\n",
@@ -127,7 +131,11 @@ pub fn run_demo(
         .as_ref()
         .map(|[rig, tracks]| vec![("rig", rig.as_path()), ("tracks", tracks.as_path())])
         .unwrap_or_default();
-    let dynamics = run_dynamics(&reconstruction, &recording.rig, dynamics, out, &named)?;
+    let dynamics = run_dynamics(&reconstruction, &recording.rig, dynamics, out, &named)
+        .map_err(|e| super::error_chain(&e));
+    if let (Err(why), Some(dir)) = (&dynamics, out) {
+        crate::dynamics::files::write_not_run(dir, why)?;
+    }
     let outcome = DemoOutcome {
         recording,
         reconstruction,

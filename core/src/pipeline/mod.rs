@@ -178,5 +178,9 @@ pub fn apply_clock_offsets(
     if applied.is_empty() {
         return Ok((tracks.clone(), applied));
     }
-    Ok((crate::sync::align_tracks(tracks, &by_index), applied))
+    let aligned =
+        crate::sync::align_tracks(tracks, &by_index).map_err(|e| PipelineError::Session {
+            what: format!("clock offsets: {e}"),
+        })?;
+    Ok((aligned, applied))
 }

@@ -358,7 +358,7 @@ pub fn process(
                 reconstruction: outcome.reconstruction,
                 demo: Some((outcome.recording.truth, outcome.errors)),
                 tracking: None,
-                dynamics: Ok(outcome.dynamics),
+                dynamics: outcome.dynamics,
             }
         }
         SessionInput::Files {

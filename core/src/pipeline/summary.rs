@@ -118,8 +118,9 @@ impl MedianSigma {
 /// whole reconstruction by a small rotation ω (rad, about world X, Y, Z) and scale it
 /// by 1 + s. Those errors are the same in every frame: they do not average out of an
 /// amplitude as the pixel noise does. The covariance is that of the least-squares
-/// similarity fit of the nominal positions, (Σ KᵢᵀKᵢ)⁻¹·σ², Kᵢ = [−[rᵢ]×, rᵢ] with rᵢ
-/// a marker's offset from their centroid.
+/// similarity fit of the nominal positions, (Σ KᵢᵀKᵢ)⁻¹·σ², Kᵢ = [[rᵢ]×, rᵢ] with rᵢ
+/// a marker's offset from their centroid (the sign of the rotation block does not
+/// change the covariance: Σ [rᵢ]×ᵀrᵢ = 0).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DatumUncertainty {
     /// σ of each nominal coordinate (mm).

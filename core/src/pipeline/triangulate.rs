@@ -3,10 +3,12 @@
 //! `geometry` (`oscilens triangulate`): no grid, no bundle adjustment, any tracker's
 //! tracks (markers, keypoints, a single target).
 //!
-//! A point seen by fewer than two cameras in a frame is missing there. The pixel noise
-//! σ is estimated from the points' own residuals (robustly: the median of the
-//! per-point χ² per degree of freedom); a point whose residual stands out by more than
-//! `reject_sigmas` σ is left out and counted. Each point's covariance is
+//! A point seen by fewer than two cameras in a frame is missing there. A point whose
+//! residual stands out by more than `reject_sigmas` σ of a robust noise estimate (the
+//! median of the per-point χ² per degree of freedom, each divided by the median of
+//! its χ² distribution) is left out and counted; the σ reported and used for the
+//! covariances is then that of the points kept (their residuals' sum of squares over
+//! their degrees of freedom). Each point's covariance is
 //! σ²·(JᵀJ)⁻¹ of its projections with the cameras held fixed: the cameras' own
 //! uncertainty (the calibration's) is not in it, so `covariance.csv`'s full and
 //! given-the-cameras columns are equal.
@@ -132,6 +134,14 @@ pub fn triangulate_tracks(
         });
     }
     let frames = tracks.frames();
+    if frames.saturating_mul(markers) > crate::tracks::MAX_POSITIONS {
+        return Err(PipelineError::Session {
+            what: format!(
+                "{frames} frames × {markers} markers is more than the {} positions held at once",
+                crate::tracks::MAX_POSITIONS
+            ),
+        });
+    }
     let mut by_point: Vec<Vec<(usize, Vector2<f64>)>> = vec![Vec::new(); frames * markers];
     for o in &tracks.observations {
         let (f, j, k) = (o.frame as usize, o.marker as usize, o.camera as usize);
@@ -182,9 +192,19 @@ pub fn triangulate_tracks(
         let rss: f64 = c.residuals.iter().map(|r| r.1.norm_squared()).sum();
         rss / (2 * c.residuals.len() - 3) as f64
     };
-    let mut per_dof: Vec<f64> = candidates.iter().map(chi).collect();
-    // The median of χ²₁ is 0.455: the robust σ² of a coordinate.
-    let robust = super::median_of(&mut per_dof).unwrap_or(0.0) / 0.455;
+    // χ²_d/d over its own median: 0.455 for d = 1, Wilson–Hilferty's (1 − 2/9d)³ above.
+    let median_per_dof = |d: usize| {
+        if d == 1 {
+            0.455
+        } else {
+            (1.0 - 2.0 / (9.0 * d as f64)).powi(3)
+        }
+    };
+    let mut per_dof: Vec<f64> = candidates
+        .iter()
+        .map(|c| chi(c) / median_per_dof(2 * c.residuals.len() - 3))
+        .collect();
+    let robust = super::median_of(&mut per_dof).unwrap_or(0.0);
     let limit = options.reject_sigmas.powi(2) * robust;
     let (kept, rejected): (Vec<&Candidate>, Vec<&Candidate>) =
         candidates.iter().partition(|c| chi(c) <= limit.max(1e-18));
