@@ -2,7 +2,8 @@
 //! or OpenCV's YAML/XML) or from one side of a stereo file (ours, or OpenCV's: `M1`,
 //! `D1`, `M2`, `D2`, `R`, `T`); a stereo file's relative pose becomes the two cameras'
 //! poses with the left camera's frame as the world frame (x_right = R·x_left + T), so a
-//! calibrated pair triangulates without a grid. The target is a marker grid (marker 0 at
+//! calibrated pair triangulates without a grid. T is taken in mm: an OpenCV file holds
+//! it in whatever unit its board's squares were given in, which the file does not say. The target is a marker grid (marker 0 at
 //! the origin, S mm between columns along X, SY mm between rows along Y, in the Z = 0
 //! plane) or natural keypoints (a rig without a grid).
 
