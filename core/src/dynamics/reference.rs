@@ -76,13 +76,19 @@ pub struct ReferenceAmplitudes {
     pub unit: &'static str,
 }
 
-/// Reads a reference table `marker,axis,amp_<unit>`.
-pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, ReferenceError> {
+/// The file's name (for messages) and text.
+fn read_text(path: &Path) -> Result<(String, String), ReferenceError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
         path: name.clone(),
         source,
     })?;
+    Ok((name, text))
+}
+
+/// Reads a reference table `marker,axis,amp_<unit>`.
+pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, ReferenceError> {
+    let (name, text) = read_text(path)?;
     let mut lines = text
         .lines()
         .enumerate()
@@ -132,11 +138,7 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
 
 /// Reads a reference time history.
 pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
-        path: name.clone(),
-        source,
-    })?;
+    let (name, text) = read_text(path)?;
     let mut lines = text
         .lines()
         .enumerate()
