@@ -21,7 +21,7 @@ use super::harmonic::{AmplitudeMethod, Harmonic, estimate};
 use super::reference::{
     ReferenceError, ReferenceHistory, read_reference, read_reference_amplitudes,
 };
-use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode};
+use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode, signed_shape};
 use super::signal::{Detrend, Window};
 use super::spectrum::{Spectrum, amplitude_spectrum, welch};
 use super::uncertainty::{datum_std, propagated_std};
@@ -509,22 +509,17 @@ pub fn analyse(
             .max_by(|a, b| a.harmonic.amplitude.total_cmp(&b.harmonic.amplitude))
             .map_or(0, |h| h.marker),
     };
-    let reference_phase: Vec<Option<f64>> = (0..3)
-        .map(|a| {
-            harmonics
-                .iter()
-                .find(|h| h.marker == phase_marker && h.axis == a)
-                .map(|h| h.harmonic.phase_rad)
-        })
+    let by_marker: Vec<[Option<Harmonic>; 3]> = fitted
+        .iter()
+        .map(|axes| axes.map(|p| p.map(|(h, _)| h)))
+        .collect();
+    let shapes: Vec<Vec<Option<f64>>> = (0..3)
+        .map(|a| signed_shape(&by_marker, a, phase_marker))
         .collect();
     for h in &mut harmonics {
-        if let Some(p0) = reference_phase[h.axis]
-            && (h.harmonic.phase_rad - p0).cos() < 0.0
-        {
-            h.signed_amp = -h.harmonic.amplitude;
-        }
+        h.signed_amp = shapes[h.axis][h.marker].unwrap_or(h.harmonic.amplitude);
     }
-    for a in (0..histories.axes).filter(|&a| reference_phase[a].is_none()) {
+    for a in (0..histories.axes).filter(|&a| by_marker[phase_marker][a].is_none()) {
         left_out.push(format!(
             "shape {}: the phase marker {phase_marker} has no harmonic on this axis, so its shape is not signed (amplitudes only)",
             histories.axis_name(a)

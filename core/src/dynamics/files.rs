@@ -21,6 +21,7 @@ use std::path::Path;
 use serde_json::{Value, json};
 
 use super::analysis::DynamicsResult;
+use super::spectrum::Spectrum;
 use crate::pipeline::PipelineError;
 use crate::report::{AtomicFile, write_atomic};
 
@@ -74,30 +75,22 @@ pub fn write_dynamics(
     crate::pipeline::files::ensure_dir(dir)?;
     let u = result.unit;
     let axis = |a: usize| result.axis_names[a];
-    write_csv(
-        &dir.join("spectra.csv"),
-        &format!("marker,axis,freq_hz,amp_{u}"),
-        |f| {
-            for (j, a, s) in &result.spectra {
-                for (fr, v) in s.freq_hz.iter().zip(&s.values) {
-                    writeln!(f, "{j},{},{fr:.6},{v:.6e}", axis(*a))?;
+    let spectra = |name: &str, column: String, list: &[(usize, usize, Spectrum)]| {
+        write_csv(
+            &dir.join(name),
+            &format!("marker,axis,freq_hz,{column}"),
+            |f| {
+                for (j, a, s) in list {
+                    for (fr, v) in s.freq_hz.iter().zip(&s.values) {
+                        writeln!(f, "{j},{},{fr:.6},{v:.6e}", axis(*a))?;
+                    }
                 }
-            }
-            Ok(())
-        },
-    )?;
-    write_csv(
-        &dir.join("psd.csv"),
-        &format!("marker,axis,freq_hz,psd_{u}2_per_hz"),
-        |f| {
-            for (j, a, s) in &result.psd {
-                for (fr, v) in s.freq_hz.iter().zip(&s.values) {
-                    writeln!(f, "{j},{},{fr:.6},{v:.6e}", axis(*a))?;
-                }
-            }
-            Ok(())
-        },
-    )?;
+                Ok(())
+            },
+        )
+    };
+    spectra("spectra.csv", format!("amp_{u}"), &result.spectra)?;
+    spectra("psd.csv", format!("psd_{u}2_per_hz"), &result.psd)?;
     write_csv(
         &dir.join("shapes.csv"),
         &format!(

@@ -86,13 +86,17 @@ fn read_text(path: &Path) -> Result<(String, String), ReferenceError> {
     Ok((name, text))
 }
 
+/// The non-blank lines of a file's text with their 0-based line index.
+fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+}
+
 /// Reads a reference table `marker,axis,amp_<unit>`.
 pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, ReferenceError> {
     let (name, text) = read_text(path)?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = numbered_lines(&text);
     let header = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
     let columns: Vec<&str> = header.split(',').map(str::trim).collect();
     let unit = match columns[..] {
@@ -139,10 +143,7 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
 /// Reads a reference time history.
 pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
     let (name, text) = read_text(path)?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = numbered_lines(&text);
     let header = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
     let bad_header = || ReferenceError::Header {
         path: name.clone(),
