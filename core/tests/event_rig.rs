@@ -303,6 +303,7 @@ fn event_moments_end_to_end(
                 path: dir.join(format!("{}.aedat4", c.name)),
                 corners_px: corner_markers(&rec.rig.grid)
                     .map(|j| cam.project(&rec.motion.position(j, 0.0)).unwrap()),
+                shift_us: 0,
             }
         })
         .collect();

@@ -511,6 +511,7 @@ pub(crate) fn track_events(a: TrackEventsArgs) -> anyhow::Result<()> {
             camera,
             path,
             corners_px: px.map(|[u, v]| nalgebra::Vector2::new(u, v)),
+            shift_us: 0,
         });
     }
     let options = MomentOptions {

@@ -256,10 +256,7 @@ impl OscilensApp {
 
     /// The rig file of the session, when it names one.
     fn rig_path(&self) -> Option<PathBuf> {
-        match &self.session.input {
-            SessionInput::Files { rig, .. } | SessionInput::Frames { rig, .. } => Some(rig.clone()),
-            SessionInput::Demo => None,
-        }
+        self.session.input.rig().map(Path::to_path_buf)
     }
 
     /// Names of the cameras of the session's rig (read when asked; empty without one).
@@ -691,8 +688,7 @@ impl OscilensApp {
         };
         let inputs: Vec<PathBuf> = match &self.session.input {
             SessionInput::Files { rig, tracks } => vec![rig.clone(), tracks.clone()],
-            SessionInput::Frames { rig, .. } => vec![rig.clone()],
-            SessionInput::Demo => Vec::new(),
+            input => input.rig().map(Path::to_path_buf).into_iter().collect(),
         };
         self.start_job(ctx, "Export report", move |progress| {
             progress.update("reconstruction files", 0.0);
@@ -1220,6 +1216,12 @@ impl OscilensApp {
             }
             SessionInput::Frames { rig, cameras } => {
                 format!("{} + frames of {} cameras", rig.display(), cameras.len())
+            }
+            SessionInput::Events { rig, cameras, .. } => {
+                format!("{} + events of {} cameras", rig.display(), cameras.len())
+            }
+            SessionInput::Keypoints { rig, cameras } => {
+                format!("{} + keypoints of {} cameras", rig.display(), cameras.len())
             }
         };
         ui.label(format!("Input: {input}"));

@@ -12,7 +12,7 @@ use nalgebra::Vector2;
 use super::PipelineError;
 use super::recordings::pump;
 use super::tracking::rig_camera;
-use crate::events::{self, OpenOptions};
+use crate::events::{self, EventSource, OpenOptions};
 use crate::progress::Progress;
 use crate::rig::Rig;
 use crate::track::event_moments::{
@@ -33,6 +33,9 @@ pub struct CameraEvents {
     pub path: PathBuf,
     /// Its four corner markers' pixel positions at the recording's start (px).
     pub corners_px: [Vector2<f64>; 4],
+    /// Added to each of its timestamps to put it on the reference clock (µs): the
+    /// sync check's offset of this camera, negated.
+    pub shift_us: i64,
 }
 
 /// How the moment tracker samples and scales.
@@ -193,6 +196,14 @@ pub fn track_event_cameras(
     })
 }
 
+/// One camera's recording on the reference clock.
+fn shifted(c: &CameraEvents, open: OpenOptions) -> Result<events::Shifted, PipelineError> {
+    Ok(events::Shifted {
+        inner: events::open_with(&c.path, open)?,
+        shift_us: c.shift_us,
+    })
+}
+
 /// One camera's first pass: its time span (µs) and its ON and OFF events per pixel.
 struct Activity {
     span: (i64, i64),
@@ -209,7 +220,7 @@ fn activity(
 ) -> Result<Activity, PipelineError> {
     let rc = rig_camera(rig, c.camera)?;
     let (w, h) = (rc.width as usize, rc.height as usize);
-    let mut source = events::open_with(&c.path, open)?;
+    let mut source = shifted(c, open)?;
     if let Some((sw, sh)) = source.geometry()
         && (sw as usize, sh as usize) != (w, h)
     {
@@ -224,7 +235,7 @@ fn activity(
     let (mut on, mut off) = (vec![0u32; w * h], vec![0u32; w * h]);
     let mut span: Option<(i64, i64)> = None;
     let stage = format!("activity of {}", rc.name);
-    pump(source.as_mut(), progress, &stage, |chunk| {
+    pump(&mut source, progress, &stage, |chunk| {
         for e in chunk {
             let (x, y) = (e.x as usize, e.y as usize);
             if x < w && y < h {
@@ -256,7 +267,6 @@ fn camera_moments(
 ) -> Result<CameraMoments, PipelineError> {
     let rc = rig_camera(rig, c.camera)?;
     let mut markers = markers_from_corners(&rig.grid, &rc.intrinsics(), c.corners_px)?;
-    let predicted: Vec<Vector2<f64>> = markers.iter().map(|m| m.centre_px).collect();
     let counts: Vec<u32> = activity
         .on
         .iter()
@@ -270,14 +280,6 @@ fn camera_moments(
         options.margin_px,
         MIN_CENTRING_EVENTS,
     );
-    if std::env::var("DBG").is_ok() {
-        for (j, m) in markers.iter().enumerate() {
-            eprintln!(
-                "DBG {} {j} pred {:.2} {:.2} centred {:.2} {:.2} seen {}",
-                rc.name, predicted[j].x, predicted[j].y, m.centre_px.x, m.centre_px.y, seen[j]
-            );
-        }
-    }
     let mut tracker = MomentTracker::new(
         &markers,
         (rc.width as u16, rc.height as u16),
@@ -287,10 +289,10 @@ fn camera_moments(
         what: format!("{}: {e}", rc.name),
     })?;
     tracker.balance(&activity.on, &activity.off);
-    let mut source = events::open_with(&c.path, options.open)?;
+    let mut source = shifted(c, options.open)?;
     let mut moments = Vec::with_capacity(times_s.len());
     let stage = format!("moments of {}", rc.name);
-    pump(source.as_mut(), progress, &stage, |chunk| {
+    pump(&mut source, progress, &stage, |chunk| {
         for e in chunk {
             let t = (e.t_us - start_us) as f64 * 1e-6;
             while moments.len() < times_s.len() && t > times_s[moments.len()] {

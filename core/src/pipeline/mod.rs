@@ -4,9 +4,11 @@
 pub mod calibration;
 pub mod demo;
 pub mod dynamics;
+pub mod event_session;
 pub mod event_tracking;
 pub mod files;
 pub mod frames;
+pub mod keypoint_session;
 mod reconstruct;
 pub mod recordings;
 pub mod rig_files;

@@ -10,7 +10,8 @@ use super::{PipelineError, ReconstructOptions, Reference, RobustLoss};
 use crate::report::write_atomic;
 
 /// Version written by this build; older versions are read where they are compatible.
-pub const SESSION_VERSION: u32 = 1;
+/// Version 2 added the `events` and `keypoints` inputs; a version-1 file reads as it is.
+pub const SESSION_VERSION: u32 = 2;
 
 /// Where the tracks come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,6 +34,78 @@ pub enum SessionInput {
         /// One entry per tracked camera.
         cameras: Vec<CameraFramesInput>,
     },
+    /// A rig file and each event camera's recording with the corner clicks made on its
+    /// preview frame: the chosen tracker makes the tracks, then the reconstruction runs.
+    Events {
+        /// `rig.json`.
+        rig: PathBuf,
+        /// One entry per event camera.
+        cameras: Vec<CameraEventsInput>,
+        /// How the tracks are made from the events.
+        #[serde(default)]
+        tracker: EventTracker,
+    },
+    /// A rig file whose cameras have known poses and the natural keypoints picked in
+    /// each camera's first frame (the same points, in the same order, in every camera):
+    /// tracked in 2-D, then triangulated per frame (no grid needed).
+    Keypoints {
+        /// `rig.json`, with a pose for every camera of the session.
+        rig: PathBuf,
+        /// Two or more cameras.
+        cameras: Vec<CameraFramesInput>,
+    },
+}
+
+/// One event camera's recording and clicks in a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraEventsInput {
+    /// The camera's name in the rig.
+    pub camera: String,
+    /// Its event recording (`.aedat4`, `.raw`, `.dat`, `.csv`).
+    pub recording: PathBuf,
+    /// Pixel positions of markers 0, cols−1, rows·cols−1, (rows−1)·cols at the
+    /// recording's start, clicked on its preview frame.
+    pub corners_px: [[f64; 2]; 4],
+    /// The sync check's offset of this camera (µs): its timestamps minus this are on
+    /// the reference clock (the first camera's, or one shared by all).
+    #[serde(default)]
+    pub lag_us: f64,
+}
+
+/// How an event session's tracks are made.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum EventTracker {
+    /// The moment tracker, straight from the events: motion under a few pixels.
+    Moments {
+        /// Samples per second.
+        rate_hz: f64,
+        /// Window margin around each marker's outline (px): more than the motion.
+        margin_px: f64,
+        /// Moving-average window (s) taken off each track after its line (0 = none).
+        drift_window_s: f64,
+        /// The sensors' nominal contrast threshold (log intensity).
+        threshold: f64,
+    },
+    /// Frames made from the events (anchored by default) and the grid tracker: large
+    /// motion. The frames must come at a fixed rate.
+    Frames {
+        /// How the frames are made.
+        frames: crate::events::to_frames::EventFrameOptions,
+    },
+}
+
+impl Default for EventTracker {
+    /// The moment tracker with its defaults.
+    fn default() -> Self {
+        let d = super::event_tracking::MomentOptions::default();
+        Self::Moments {
+            rate_hz: d.rate_hz,
+            margin_px: d.margin_px,
+            drift_window_s: d.drift_window_s,
+            threshold: d.threshold,
+        }
+    }
 }
 
 /// One camera's frames and clicks in a session.
@@ -59,7 +132,7 @@ impl CameraFramesInput {
 }
 
 impl SessionInput {
-    /// The cameras of a frames session whose corners are not clicked yet.
+    /// The cameras of a frames or events session whose corners are not clicked yet.
     pub fn cameras_without_clicks(&self) -> Vec<&str> {
         match self {
             Self::Frames { cameras, .. } => cameras
@@ -67,7 +140,23 @@ impl SessionInput {
                 .filter(|c| !c.has_corner_clicks())
                 .map(|c| c.camera.as_str())
                 .collect(),
+            Self::Events { cameras, .. } => cameras
+                .iter()
+                .filter(|c| c.corners_px.iter().flatten().all(|v| *v == 0.0))
+                .map(|c| c.camera.as_str())
+                .collect(),
             _ => Vec::new(),
+        }
+    }
+
+    /// The rig file the input names (none for the demo).
+    pub fn rig(&self) -> Option<&Path> {
+        match self {
+            Self::Demo => None,
+            Self::Files { rig, .. }
+            | Self::Frames { rig, .. }
+            | Self::Events { rig, .. }
+            | Self::Keypoints { rig, .. } => Some(rig),
         }
     }
 }
@@ -81,16 +170,17 @@ pub struct CameraPoints {
     pub tracks: Vec<Vec<crate::track::keypoint::PointTrack>>,
 }
 
-/// Tracks the picked keypoints of every camera of a frames session that has some,
-/// one camera per core, against each camera's first frame; writes
+/// Tracks the picked keypoints of every camera of a frames or keypoints session that
+/// has some, one camera per core, against each camera's first frame; writes
 /// `points_<camera>.csv` to `results` when given (times from the rig's frame rate).
 pub fn track_session_points(
     session: &Session,
     results: Option<&Path>,
     progress: &dyn crate::progress::Progress,
 ) -> Result<Vec<CameraPoints>, PipelineError> {
-    use rayon::prelude::*;
-    let SessionInput::Frames { rig, cameras } = &session.input else {
+    let (SessionInput::Frames { rig, cameras } | SessionInput::Keypoints { rig, cameras }) =
+        &session.input
+    else {
         return Err(PipelineError::Session {
             what: "keypoints are tracked in a session of camera frames".into(),
         });
@@ -103,7 +193,35 @@ pub fn track_session_points(
             what: "no camera has keypoints picked".into(),
         });
     }
-    let out: Vec<CameraPoints> = picked
+    let out = track_camera_points(&picked, session.settings.keypoints.options(), progress)?;
+    if let Some(dir) = results {
+        write_camera_points(&out, dir, rig.fps)?;
+    }
+    Ok(out)
+}
+
+/// Writes `points_<camera>.csv` of every camera into `dir` (frame f at f/`fps` s).
+pub(super) fn write_camera_points(
+    points: &[CameraPoints],
+    dir: &Path,
+    fps: f64,
+) -> Result<(), PipelineError> {
+    super::files::ensure_dir(dir)?;
+    for c in points {
+        let path = dir.join(format!("points_{}.csv", c.camera));
+        super::tracking::write_points(&path, &c.tracks, fps)?;
+    }
+    Ok(())
+}
+
+/// Tracks each camera's picked points through its frames, one camera per core.
+pub(super) fn track_camera_points(
+    cameras: &[&CameraFramesInput],
+    options: crate::track::keypoint::KeypointOptions,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Vec<CameraPoints>, PipelineError> {
+    use rayon::prelude::*;
+    cameras
         .par_iter()
         .map(|c| {
             let mut source = crate::frames::open(&c.frames)?;
@@ -112,22 +230,13 @@ pub fn track_session_points(
                 .iter()
                 .map(|[u, v]| nalgebra::Vector2::new(*u, *v))
                 .collect();
-            let tracks =
-                super::tracking::track_points(&mut source, &points, Default::default(), progress)?;
+            let tracks = super::tracking::track_points(&mut source, &points, options, progress)?;
             Ok(CameraPoints {
                 camera: c.camera.clone(),
                 tracks,
             })
         })
-        .collect::<Result<_, PipelineError>>()?;
-    if let Some(dir) = results {
-        super::files::ensure_dir(dir)?;
-        for c in &out {
-            let path = dir.join(format!("points_{}.csv", c.camera));
-            super::tracking::write_points(&path, &c.tracks, rig.fps)?;
-        }
-    }
-    Ok(out)
+        .collect()
 }
 
 /// Reconstruction settings as stored (strings where the CLI takes strings).
@@ -145,6 +254,41 @@ pub struct SessionSettings {
     /// exposed at t_f + offset on the reference clock), applied before reconstructing.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub clock_offsets_us: std::collections::BTreeMap<String, f64>,
+    /// How picked keypoints are tracked.
+    #[serde(default)]
+    pub keypoints: KeypointSettings,
+}
+
+/// The keypoint tracker's settings in a session.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KeypointSettings {
+    /// Side of the square window around each point (px, odd): the feature, not the
+    /// background beyond an edge (a static background in it pulls the track).
+    pub window_px: usize,
+    /// σ of the Gaussian smoothing before tracking (px; 0 = none).
+    pub smoothing_px: f64,
+}
+
+impl Default for KeypointSettings {
+    /// A 15 px window (a marker or a corner with little beyond it), 1 px smoothing
+    /// (against the interpolation's bias on sharp edges).
+    fn default() -> Self {
+        Self {
+            window_px: 15,
+            smoothing_px: 1.0,
+        }
+    }
+}
+
+impl KeypointSettings {
+    /// The tracker's options.
+    pub fn options(&self) -> crate::track::keypoint::KeypointOptions {
+        crate::track::keypoint::KeypointOptions {
+            roi: (self.window_px, self.window_px),
+            smoothing_px: self.smoothing_px,
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for SessionSettings {
@@ -156,6 +300,7 @@ impl Default for SessionSettings {
             prior_sigma_mm: d.prior_sigma_mm,
             reject_sigmas: d.reject_sigmas,
             clock_offsets_us: Default::default(),
+            keypoints: Default::default(),
         }
     }
 }
@@ -303,9 +448,37 @@ pub struct Processed {
     pub demo: Option<(crate::tracks::Trajectories, super::demo::DemoErrors)>,
     /// For frames: the 2-D tracks and their quality per camera.
     pub tracking: Option<super::tracking::GridTracking>,
+    /// For keypoints: each camera's 2-D point tracks.
+    pub points: Vec<CameraPoints>,
+    /// For keypoints: the triangulation's figures (`summary.json`).
+    pub triangulation: Option<super::triangulate::TriangulationSummary>,
     /// The dynamics of the trajectories and the report's figures, or why they could
     /// not be made (the reconstruction stands either way).
     pub dynamics: Result<super::dynamics::DynamicsOutcome, String>,
+}
+
+/// Writes `tracks2d.csv` (and the grid tracker's `tracking_quality.csv`) into
+/// `results` when given; the tracks file's path.
+fn write_tracks(
+    results: Option<&Path>,
+    rig: &crate::rig::Rig,
+    tracks: &crate::tracks::Tracks2d,
+    grid: Option<&super::tracking::GridTracking>,
+) -> Result<Option<PathBuf>, PipelineError> {
+    let Some(dir) = results else { return Ok(None) };
+    super::files::ensure_dir(dir)?;
+    let path = dir.join("tracks2d.csv");
+    tracks.write(&path, rig)?;
+    if let Some(grid) = grid {
+        let quality = dir.join("tracking_quality.csv");
+        crate::track::quality::write_quality(&quality, &grid.quality).map_err(|source| {
+            PipelineError::Io {
+                path: quality.display().to_string(),
+                source,
+            }
+        })?;
+    }
+    Ok(Some(path))
 }
 
 /// Reconstructs `tracks` and writes the results to `results` when given.
@@ -338,6 +511,8 @@ fn reconstruct_into(
         reconstruction,
         demo: None,
         tracking: None,
+        points: Vec::new(),
+        triangulation: None,
         dynamics,
     })
 }
@@ -358,6 +533,8 @@ pub fn process(
                 reconstruction: outcome.reconstruction,
                 demo: Some((outcome.recording.truth, outcome.errors)),
                 tracking: None,
+                points: Vec::new(),
+                triangulation: None,
                 dynamics: outcome.dynamics,
             }
         }
@@ -395,20 +572,9 @@ pub fn process(
             }
             let tracking =
                 super::tracking::track_grid_cameras(&rig, inputs, Default::default(), progress)?;
-            if let Some(dir) = results {
-                super::files::ensure_dir(dir)?;
-                tracking.tracks.write(&dir.join("tracks2d.csv"), &rig)?;
-                let path = dir.join("tracking_quality.csv");
-                crate::track::quality::write_quality(&path, &tracking.quality).map_err(
-                    |source| PipelineError::Io {
-                        path: path.display().to_string(),
-                        source,
-                    },
-                )?;
-            }
+            let tracks_path = write_tracks(results, &rig, &tracking.tracks, Some(&tracking))?;
             // The recordings are named in the session; the tracks made from them and the
             // rig are the hashed inputs of the report.
-            let tracks_path = results.map(|d| d.join("tracks2d.csv"));
             let mut inputs = vec![("rig", rig_path.as_path())];
             if let Some(p) = &tracks_path {
                 inputs.push(("tracks", p.as_path()));
@@ -419,6 +585,95 @@ pub fn process(
                 reconstruct_into(rig, &tracking.tracks, settings, results, &inputs, progress)?;
             processed.tracking = Some(tracking);
             processed
+        }
+        SessionInput::Events {
+            rig: rig_path,
+            cameras,
+            tracker,
+        } => {
+            let rig = crate::rig::Rig::read(rig_path)?;
+            let tracked =
+                super::event_session::track_session_events(&rig, cameras, *tracker, progress)?;
+            let tracks_path = write_tracks(
+                results,
+                &tracked.rig,
+                &tracked.tracks,
+                tracked.grid.as_ref(),
+            )?;
+            let mut inputs = vec![("rig", rig_path.as_path())];
+            if let Some(p) = &tracks_path {
+                inputs.push(("tracks", p.as_path()));
+            }
+            // The lags are applied to the events; no frame-camera offsets here.
+            let settings = (&options, &session.dynamics, &Default::default());
+            let mut processed = reconstruct_into(
+                tracked.rig,
+                &tracked.tracks,
+                settings,
+                results,
+                &inputs,
+                progress,
+            )?;
+            processed.tracking = tracked.grid;
+            processed
+        }
+        SessionInput::Keypoints {
+            rig: rig_path,
+            cameras,
+        } => {
+            let rig = crate::rig::Rig::read(rig_path)?;
+            let triangulate = super::triangulate::TriangulateOptions {
+                reject_sigmas: options.reject_sigmas,
+            };
+            let k = super::keypoint_session::triangulate_session_keypoints(
+                &rig,
+                cameras,
+                &session.settings,
+                triangulate,
+                progress,
+            )?;
+            let mut reconstruction = k.triangulation.as_reconstruction(&k.rig)?;
+            reconstruction.summary.clock_offsets_s = k.clock_offsets_s.clone();
+            let mut inputs = vec![("rig", rig_path.as_path())];
+            if let Some(dir) = results {
+                write_camera_points(&k.points, dir, k.rig.fps)?;
+                super::triangulate::write_triangulation(&k.triangulation, dir)?;
+            }
+            let points_paths: Vec<(String, std::path::PathBuf)> = results
+                .map(|dir| {
+                    k.points
+                        .iter()
+                        .map(|c| {
+                            (
+                                c.camera.clone(),
+                                dir.join(format!("points_{}.csv", c.camera)),
+                            )
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            inputs.extend(points_paths.iter().map(|(_, p)| ("points", p.as_path())));
+            progress.update("dynamics", 0.0);
+            let dynamics = super::dynamics::run_dynamics(
+                &reconstruction,
+                &k.rig,
+                &session.dynamics,
+                results,
+                &inputs,
+            )
+            .map_err(|e| super::error_chain(&e));
+            if let (Err(why), Some(dir)) = (&dynamics, results) {
+                crate::dynamics::files::write_not_run(dir, why)?;
+            }
+            Processed {
+                rig: k.rig,
+                reconstruction,
+                demo: None,
+                tracking: None,
+                points: k.points,
+                triangulation: Some(k.triangulation.summary),
+                dynamics,
+            }
         }
     };
     Ok(processed)
@@ -457,5 +712,74 @@ mod tests {
                 .to_string()
                 .contains("newer")
         );
+    }
+
+    #[test]
+    fn a_version_1_session_file_still_opens() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sessions/v1_frames.json");
+        let s = Session::read(&path).unwrap();
+        assert_eq!(s.version, 1);
+        let SessionInput::Frames { rig, cameras } = &s.input else {
+            panic!("a frames session: {:?}", s.input);
+        };
+        assert_eq!(rig, Path::new("rig.json"));
+        assert_eq!(cameras[0].corners_px[2], [528.75, 400.5]);
+        assert_eq!(cameras[1].points_px, [[320.5, 240.25]]);
+        assert_eq!(s.input.cameras_without_clicks(), ["cam2"]);
+        // What version 1 did not have takes its default.
+        assert_eq!(s.settings.keypoints, KeypointSettings::default());
+        assert!(s.settings.clock_offsets_us.is_empty());
+        assert_eq!(s.view.selected_markers, [3]);
+    }
+
+    #[test]
+    fn event_and_keypoint_sessions_round_trip() {
+        let path =
+            std::env::temp_dir().join(format!("oscilens-session-v2-{}.json", std::process::id()));
+        for input in [
+            SessionInput::Events {
+                rig: "rig.json".into(),
+                cameras: vec![CameraEventsInput {
+                    camera: "cam2".into(),
+                    recording: "cam2.aedat4".into(),
+                    corners_px: [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]],
+                    lag_us: 129.7,
+                }],
+                tracker: EventTracker::Frames {
+                    frames: Default::default(),
+                },
+            },
+            SessionInput::Keypoints {
+                rig: "stereo_rig.json".into(),
+                cameras: vec![CameraFramesInput {
+                    camera: "left".into(),
+                    frames: "left.avi".into(),
+                    corners_px: [[0.0; 2]; 4],
+                    points_px: vec![[10.0, 20.0]],
+                }],
+            },
+        ] {
+            let s = Session {
+                input,
+                ..Session::default()
+            };
+            s.write(&path).unwrap();
+            assert_eq!(Session::read(&path).unwrap(), s);
+        }
+        // An events session without a tracker takes the moment tracker.
+        std::fs::write(
+            &path,
+            r#"{"version": 2, "input": {"kind": "events", "rig": "r.json", "cameras": []}}"#,
+        )
+        .unwrap();
+        let s = Session::read(&path).unwrap();
+        assert!(matches!(
+            s.input,
+            SessionInput::Events {
+                tracker: EventTracker::Moments { .. },
+                ..
+            }
+        ));
+        std::fs::remove_file(&path).unwrap();
     }
 }

@@ -233,14 +233,6 @@ pub fn triangulate_tracks(
             total.1 += 1;
         }
     }
-    let median_axis = |a: usize| {
-        let mut v: Vec<f64> = covariances
-            .iter()
-            .flatten()
-            .map(|c: &PointCovariance| c.full[(a, a)].sqrt())
-            .collect();
-        super::median_of(&mut v).unwrap_or(f64::NAN)
-    };
     let rms = |(s, n): (f64, usize)| {
         if n > 0 {
             (s / n as f64).sqrt()
@@ -266,7 +258,7 @@ pub fn triangulate_tracks(
         single_view,
         noise_sigma_px: sigma2.sqrt(),
         reprojection_rms_px: rms(total),
-        median_sigma_mm: [0, 1, 2].map(median_axis),
+        median_sigma_mm: super::MedianSigma::of(&covariances).absolute,
     };
     progress.update("triangulation", 1.0);
     Ok(Triangulation {
@@ -350,4 +342,83 @@ pub fn write_triangulation(t: &Triangulation, dir: &Path) -> Result<(), Pipeline
         path: path.display().to_string(),
         source,
     })
+}
+
+impl Triangulation {
+    /// The triangulation in the shape of a reconstruction, for what draws and analyses
+    /// one (the workbench's views, the dynamics): the rig's poses as the cameras, the
+    /// triangulation's reprojection RMS as every stage's (there is no adjustment), no
+    /// datum (the poses are given, not estimated from a grid). Every camera of `rig`
+    /// must have a pose.
+    pub fn as_reconstruction(&self, rig: &Rig) -> Result<super::Reconstruction, PipelineError> {
+        let poses = rig
+            .cameras
+            .iter()
+            .map(|c| {
+                c.camera()
+                    .map(|camera| camera.pose)
+                    .ok_or_else(|| PipelineError::Session {
+                        what: format!("camera {} has no pose in the rig", c.name),
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let s = &self.summary;
+        let stage = |rms: f64| super::StageRms {
+            resection: rms,
+            partial_ba: rms,
+            full_ba: rms,
+        };
+        let cameras = s
+            .cameras
+            .iter()
+            .zip(&poses)
+            .map(|(c, pose)| {
+                let r = pose.rotation.matrix();
+                let centre = pose.centre();
+                super::CameraSummary {
+                    name: c.name.clone(),
+                    r: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
+                    t: [pose.translation.x, pose.translation.y, pose.translation.z],
+                    centre_mm: [centre.x, centre.y, centre.z],
+                    rms_px: c.rms_px,
+                    stage_rms_px: stage(c.rms_px),
+                    observations: c.observations,
+                }
+            })
+            .collect();
+        let observations: usize = s.cameras.iter().map(|c| c.observations).sum();
+        let summary = super::Summary {
+            reprojection_rms_px: stage(s.reprojection_rms_px),
+            cameras,
+            frames: s.frames,
+            markers: s.markers,
+            reference: "none (triangulated from known poses)".into(),
+            loss: super::RobustLoss::None,
+            observations,
+            observations_used: observations,
+            rejected_observations: 0,
+            rejected_reference_observations: 0,
+            points: s.points,
+            redundancy: if observations > 0 {
+                (2 * observations).saturating_sub(3 * s.points) as f64 / (2 * observations) as f64
+            } else {
+                0.0
+            },
+            noise_sigma_px: s.noise_sigma_px,
+            median_sigma_mm: super::MedianSigma::of(&self.covariances),
+            clock_offsets_s: Default::default(),
+            datum: None,
+            iterations: super::Iterations {
+                partial_ba: 0,
+                full_ba: 0,
+            },
+            seconds: 0.0,
+        };
+        Ok(super::Reconstruction {
+            poses,
+            trajectories: self.trajectories.clone(),
+            covariances: self.covariances.clone(),
+            summary,
+        })
+    }
 }

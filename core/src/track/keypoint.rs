@@ -54,6 +54,10 @@ pub struct KeypointOptions {
     pub max_fb_error_px: f64,
     /// Smallest quality (NCC) before a point is lost.
     pub min_quality: f64,
+    /// σ (px) of a Gaussian applied to the reference and every frame before tracking
+    /// (0 = none): on sharp edges (a printed marker, no optical blur) it takes out
+    /// most of the interpolation's sub-pixel bias.
+    pub smoothing_px: f64,
 }
 
 impl Default for KeypointOptions {
@@ -67,6 +71,7 @@ impl Default for KeypointOptions {
             resample: Resample::Reference,
             max_fb_error_px: 0.1,
             min_quality: 0.8,
+            smoothing_px: 0.0,
         }
     }
 }
@@ -255,6 +260,15 @@ fn ncc(a: &[f64], b: &[f64]) -> f64 {
     }
 }
 
+/// `img` blurred by a Gaussian of σ `sigma_px` (a copy when 0).
+fn smooth(img: &ImageView, sigma_px: f64) -> GrayImage {
+    if sigma_px > 0.0 {
+        gaussian_blur(&img.to_image(), sigma_px)
+    } else {
+        img.to_image()
+    }
+}
+
 /// A Gaussian pyramid: level 0 the image, each next one blurred (σ = 1) and halved.
 fn pyramid(img: &ImageView, levels: usize) -> Vec<GrayImage> {
     let mut out = vec![img.to_image()];
@@ -315,6 +329,13 @@ impl KeypointTracker {
                 ),
             });
         }
+        if !(options.smoothing_px >= 0.0 && options.smoothing_px.is_finite()) {
+            return Err(KeypointError::Options {
+                what: format!("smoothing σ {} px must be ≥ 0", options.smoothing_px),
+            });
+        }
+        let smoothed = smooth(reference, options.smoothing_px);
+        let reference = &smoothed.view();
         let offsets = roi_offsets(options.roi);
         let pyr = pyramid(reference, options.levels);
         let mut tracked = Vec::new();
@@ -351,6 +372,8 @@ impl KeypointTracker {
     /// Tracks every point into `frame`, starting from its last translation.
     pub fn track(&mut self, frame: &ImageView) -> Vec<PointTrack> {
         let o = self.options;
+        let smoothed = smooth(frame, o.smoothing_px);
+        let frame = &smoothed.view();
         let max_level = self
             .points
             .iter()
