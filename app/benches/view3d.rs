@@ -62,6 +62,8 @@ fn scene_of_10k_frames() -> Scene {
         reconstruction,
         demo: None,
         tracking: None,
+        points: Vec::new(),
+        triangulation: None,
         // The view's frame time does not depend on the dynamics.
         dynamics: Err("not analysed for the bench".into()),
     })
