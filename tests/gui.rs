@@ -964,3 +964,344 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
         Some(report.as_path())
     );
 }
+
+/// A file dropped on the window.
+#[derive(Debug)]
+struct DroppedPath(PathBuf);
+
+impl egui::DroppedFile for DroppedPath {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn drop_files(harness: &mut Harness<'static, OscilensApp>, paths: &[PathBuf]) {
+    for p in paths {
+        harness
+            .input_mut()
+            .dropped_files
+            .push(std::sync::Arc::new(DroppedPath(p.clone())));
+    }
+    harness.run_steps(2);
+}
+
+/// Clicks a button of the flow, scrolled into view first.
+fn flow_click(harness: &mut Harness<'static, OscilensApp>, label: &str) {
+    harness.get_by_label(label).scroll_to_me();
+    harness.run_steps(3);
+    harness.get_by_label(label).click();
+    harness.run_steps(2);
+}
+
+/// Steps until the flow has read every recording.
+fn wait_for_flow(harness: &mut Harness<'static, OscilensApp>) {
+    let started = Instant::now();
+    while harness
+        .state()
+        .measurement
+        .as_ref()
+        .is_some_and(|f| f.busy())
+    {
+        assert!(started.elapsed() < JOB_TIMEOUT, "the flow did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run_steps(3);
+}
+
+/// What a lab brings: the rendered rig's four cameras as AVI videos, one camera's
+/// chessboard images, the other three cameras' camera files.
+struct LabFiles {
+    rec: oscilens_core::synth::SyntheticRecording,
+    videos: Vec<PathBuf>,
+    boards: Vec<PathBuf>,
+    camera_files: Vec<PathBuf>,
+    corners: oscilens_core::pipeline::frames::Corners,
+}
+
+fn lab_files(dir: &std::path::Path, frames: usize) -> LabFiles {
+    use oscilens_core::calib::files::{CameraFile, StdJson};
+    use oscilens_core::frames::FrameSource;
+    use oscilens_core::pipeline::calibration::write_synthetic_boards;
+    use oscilens_core::pipeline::frames::write_synthetic_frames;
+    use oscilens_core::progress::Silent;
+    use oscilens_core::synth::boards::{BoardRenderOptions, default_target};
+    use oscilens_core::synth::render::RenderOptions;
+    use oscilens_core::synth::{SynthOptions, synthesize};
+    use oscilens_core::video::avi_writer::AviWriter;
+
+    let mut rec = synthesize(&SynthOptions {
+        frames,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    rec.rig.grid.marker_diameter_mm = Some(3.8);
+    rec.true_rig.grid.marker_diameter_mm = Some(3.8);
+    let render = dir.join("render");
+    let corners =
+        write_synthetic_frames(&rec, &RenderOptions::default(), &render, &Silent).unwrap();
+    let mut videos = Vec::new();
+    for c in &rec.rig.cameras {
+        let mut source = oscilens_core::frames::open(&render.join(&c.name)).unwrap();
+        let path = dir.join(format!("{}.avi", c.name));
+        let mut avi = AviWriter::create(&path, source.size(), rec.rig.fps).unwrap();
+        for f in 0..source.frames() {
+            avi.write(&source.read(f).unwrap()).unwrap();
+        }
+        avi.finish().unwrap();
+        videos.push(path);
+    }
+    std::fs::remove_dir_all(&render).unwrap();
+    let mut cam1 = rec.true_rig.cameras[0].clone();
+    cam1.pose = None;
+    let truth = write_synthetic_boards(
+        &dir.join("boards"),
+        &cam1,
+        &default_target(),
+        &BoardRenderOptions::default(),
+        12,
+        5,
+        &Silent,
+    )
+    .unwrap();
+    let boards = truth
+        .views
+        .iter()
+        .map(|v| dir.join("boards").join(&v.image))
+        .collect();
+    let camera_files = rec.true_rig.cameras[1..]
+        .iter()
+        .map(|c| {
+            let path = dir.join(format!("{}_intrinsics.json", c.name));
+            let file = CameraFile {
+                camera: oscilens_core::rig::RigCamera {
+                    pose: None,
+                    ..c.clone()
+                },
+                model: "k1k2p1p2k3".into(),
+                rms_px: 0.1,
+                std: StdJson {
+                    fx: 0.1,
+                    fy: 0.1,
+                    cx: 0.1,
+                    cy: 0.1,
+                    dist: [1e-4; 5],
+                },
+                warnings: Vec::new(),
+                views: Vec::new(),
+            };
+            file.write(&path).unwrap();
+            path
+        })
+        .collect();
+    LabFiles {
+        rec,
+        videos,
+        boards,
+        camera_files,
+        corners,
+    }
+}
+
+/// Issue 16: File > New measurement through to 3-D trajectories, from the lab's videos,
+/// board images and camera files, with the corner clicks made on the frames; errors
+/// shown on their step; the session file it leaves runs under `oscilens process` to the
+/// same result.
+#[test]
+fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
+    use oscilens_core::evaluate::displacement_rms;
+    use oscilens_core::pipeline::session::{Session, SessionInput};
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-flow-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let lab = lab_files(&dir, 6);
+    let folder = dir.join("measurement");
+    // A wider window: the flow's panel beside the whole frame.
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1600.0, 900.0))
+        .wgpu_setup(headless_wgpu_setup())
+        .build_eframe(|_| OscilensApp::new(false));
+    // File > New measurement… (the folder dialog's answer).
+    harness.state_mut().new_measurement(folder.clone());
+    harness.run_steps(2);
+    harness.get_by_label("1. Cameras and recordings");
+    // A recording that does not open: a clear message on step 1.
+    let broken = dir.join("broken.avi");
+    std::fs::write(&broken, b"RIFF\x04\x00\x00\x00AVI ").unwrap();
+    drop_files(&mut harness, std::slice::from_ref(&broken));
+    wait_for_flow(&mut harness);
+    harness.get_by_label_contains("cam1: the recording does not open");
+    harness.get_by_label("Remove").click();
+    harness.run_steps(2);
+    // The four videos, dropped on the window.
+    drop_files(&mut harness, &lab.videos);
+    wait_for_flow(&mut harness);
+    assert_eq!(
+        harness
+            .query_all_by_label_contains("frames, 640×480 px, 8 bit, 6 frames")
+            .count(),
+        4
+    );
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_recordings.png"))
+        .unwrap();
+    // Step 2: cam1 from the Calibration tab's boards, the others from camera files.
+    harness.get_by_label_contains("cam1: no intrinsics");
+    harness.get_by_label("Calibration").click();
+    harness.run_steps(2);
+    harness
+        .state_mut()
+        .calibration
+        .set_images(lab.boards.clone());
+    harness.run_steps(2);
+    harness.get_by_label("Detect and calibrate").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    harness
+        .query_all_by_label("From the Calibration tab")
+        .next()
+        .expect("cam1's button")
+        .click();
+    harness.run_steps(2);
+    // Intrinsics of the wrong image size: a message that names the camera.
+    let wrong = dir.join("wrong_size.json");
+    let mut file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&lab.camera_files[0]).unwrap()).unwrap();
+    file["width"] = 1280.into();
+    std::fs::write(&wrong, file.to_string()).unwrap();
+    let mut files = vec![wrong];
+    files.extend_from_slice(&lab.camera_files[1..]);
+    drop_files(&mut harness, &files);
+    wait_for_flow(&mut harness);
+    harness.get_by_label_contains("cam2: the intrinsics are for 1280×480 px images");
+    harness.state_mut().session.plan.as_mut().unwrap().cameras[1].calibration = None;
+    harness.run_steps(2);
+    drop_files(&mut harness, &lab.camera_files[..1]);
+    wait_for_flow(&mut harness);
+    // Step 3: the default target is the rig's 10 × 3 grid; the drawing numbers the
+    // corners in click order.
+    harness.get_by_label("Click order: 1 = marker 0, 2 = marker 2, 3 = marker 29, 4 = marker 27");
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_target.png"))
+        .unwrap();
+    // Step 4: the clicks, on the Tracking tab; a run before them says what is missing.
+    flow_click(&mut harness, "Run: track and reconstruct");
+    harness.run_steps(2);
+    harness.get_by_label_contains("cam1: the four corners are not clicked yet");
+    harness
+        .get_by_label("Click on the frames (Tracking tab)")
+        .click();
+    harness.run_steps(3);
+    let names: Vec<String> = lab.rec.rig.cameras.iter().map(|c| c.name.clone()).collect();
+    for name in &names {
+        // The Tracking tab's camera button (the flow's panel names the cameras too).
+        let k = names.iter().position(|n| n == name).unwrap();
+        if k > 0 {
+            harness
+                .query_all_by_label(name.as_str())
+                .find(|n| {
+                    use egui_kittest::kittest::NodeT;
+                    n.accesskit_node().role() != egui::accesskit::Role::Label
+                })
+                .expect("the camera's button")
+                .click();
+        }
+        harness.run_steps(3);
+        assert_eq!(harness.state().tracking.camera, k, "{name} shown");
+        for [u, v] in lab.corners.cameras[name] {
+            let pos = harness
+                .state()
+                .tracking
+                .screen_from_pixel(nalgebra::Vector2::new(u, v))
+                .expect("frame drawn");
+            click_at(&mut harness, pos);
+        }
+    }
+    assert!(
+        harness
+            .state()
+            .session
+            .input
+            .cameras_without_clicks()
+            .is_empty()
+    );
+    // Step 5 (frame cameras on one clock: no offset) and 6: run.
+    flow_click(&mut harness, "Run: track and reconstruct");
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    let result = harness
+        .state()
+        .result
+        .as_deref()
+        .cloned()
+        .expect("reconstructed");
+    assert_eq!(result.reconstruction.trajectories.markers, 30);
+    // The flow's grid has X along a row (the truth's Y) and Y between rows (the
+    // truth's X): the same grid seen from the other side, so Z is the truth's −Z.
+    let mut turned = result.reconstruction.trajectories.clone();
+    for p in turned.positions.iter_mut().flatten() {
+        *p = nalgebra::Vector3::new(p.y, p.x, -p.z);
+    }
+    let rms = |t: &oscilens_core::tracks::Trajectories| {
+        let e = displacement_rms(t, &lab.rec.truth, None);
+        let n = e.len() as f64;
+        [0, 1, 2].map(|a| (e.iter().map(|x| x[a] * x[a]).sum::<f64>() / n).sqrt())
+    };
+    let flow = rms(&turned);
+    let tracks = &result.tracking.as_ref().expect("grid tracks").tracks;
+    let direct = oscilens_core::pipeline::reconstruct(
+        &lab.rec.rig,
+        tracks,
+        &Default::default(),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap();
+    let reference = rms(&direct.trajectories);
+    println!(
+        "displacement RMS per axis (mm): flow {flow:.4?}, reconstruct on the same tracks {reference:.4?}"
+    );
+    let norm = |e: [f64; 3]| e.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!(
+        norm(flow) <= 1.5 * norm(reference),
+        "{flow:?} vs {reference:?}"
+    );
+    harness.state_mut().tab = Tab::View3d;
+    harness.remove_cursor();
+    harness.run_steps(3);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_result.png"))
+        .unwrap();
+    // The session file the flow wrote as it went, under `oscilens process`.
+    let session_path = folder.join("session.json");
+    let session = Session::read(&session_path).unwrap();
+    assert!(matches!(session.input, SessionInput::Frames { .. }) && session.plan.is_some());
+    let out = dir.join("processed");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
+        .args([
+            "process",
+            session_path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let written =
+        oscilens_core::tracks::Trajectories::read_all(&out.join("trajectories.csv")).unwrap();
+    let shown = &result.reconstruction.trajectories;
+    for (a, b) in written.positions.iter().zip(&shown.positions) {
+        let (a, b) = (a.expect("written"), b.expect("shown"));
+        assert!((a - b).norm() < 1e-5, "{a:?} vs {b:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -9,6 +9,7 @@
 pub mod calibration;
 pub mod colour_map;
 pub mod frame_stats;
+pub mod measurement;
 pub mod orbit;
 mod png_export;
 pub mod recent;
@@ -130,6 +131,8 @@ pub struct OscilensApp {
     pub calibration: CalibrationPanel,
     /// The Recordings tab.
     pub recordings: recordings::RecordingsPanel,
+    /// The new-measurement flow, while one is open.
+    pub measurement: Option<measurement::MeasurementPanel>,
     /// Calibration tab state: camera 2, which makes a stereo pair with camera 1.
     pub calibration_right: CalibrationPanel,
     /// Which camera the Calibration tab shows (0 or 1).
@@ -188,6 +191,7 @@ impl OscilensApp {
             tracking: TrackingPanel::default(),
             calibration: CalibrationPanel::default(),
             recordings: Default::default(),
+            measurement: None,
             calibration_right: CalibrationPanel::default(),
             calibration_side: 0,
             pair: None,
@@ -429,6 +433,10 @@ impl OscilensApp {
     pub fn open_session(&mut self, ctx: &Context, path: &Path) {
         match Session::read(path) {
             Ok(session) => {
+                self.measurement = session.plan.as_ref().map(|_| {
+                    let folder = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+                    measurement::MeasurementPanel::new(folder)
+                });
                 self.session = session;
                 self.session_path = Some(path.to_path_buf());
                 self.remember(path);
@@ -479,6 +487,96 @@ impl OscilensApp {
         fresh.frame_stats = self.frame_stats.take();
         fresh.session.view.dark = self.session.view.dark;
         *self = fresh;
+    }
+
+    /// Starts the new-measurement flow, writing into `folder`.
+    pub fn new_measurement(&mut self, folder: PathBuf) {
+        self.new_session();
+        self.session.plan = Some(Default::default());
+        self.session_path = Some(folder.join("session.json"));
+        self.measurement = Some(measurement::MeasurementPanel::new(folder));
+        self.log(
+            false,
+            "new measurement: add the cameras and their recordings",
+        );
+    }
+
+    /// Carries out what the flow asked for.
+    fn flow_command(&mut self, ctx: &Context, command: measurement::FlowCommand) {
+        use measurement::FlowCommand;
+        match command {
+            FlowCommand::OpenTracking => self.tab = Tab::Tracking,
+            FlowCommand::UseCalibrationTab(k) => self.use_calibration_tab(k),
+            FlowCommand::SyncEvents => {
+                let recordings = measurement::event_recordings(&self.session.input);
+                if let Some(flow) = &mut self.measurement {
+                    flow.run_error = None;
+                    flow.sync = Some(measurement::start_sync(recordings));
+                }
+            }
+            FlowCommand::Run => {
+                let clicks_ok = self
+                    .measurement
+                    .as_mut()
+                    .is_some_and(|f| f.check_clicks(&self.session));
+                let keypoints = matches!(self.session.input, SessionInput::Keypoints { .. });
+                if clicks_ok || keypoints {
+                    if let Some(flow) = &mut self.measurement {
+                        flow.run_error = None;
+                    }
+                    self.fit_view = true;
+                    self.start_processing(ctx, "New measurement: track and reconstruct");
+                }
+            }
+        }
+    }
+
+    /// Saves the Calibration tab's result as camera `k`'s camera file of the flow.
+    fn use_calibration_tab(&mut self, k: usize) {
+        let (Some(flow), Some(plan)) = (&self.measurement, &mut self.session.plan) else {
+            return;
+        };
+        let Some(camera) = plan.cameras.get_mut(k) else {
+            return;
+        };
+        let panel = &self.calibration;
+        let saved = match panel.run.as_ref().map(|r| (r, &r.calibration)) {
+            Some((run, Ok(cal))) => {
+                let path = measurement::camera_file_path(&flow.folder, &camera.name);
+                oscilens_core::pipeline::files::ensure_dir(&flow.folder)
+                    .and_then(|()| {
+                        oscilens_core::pipeline::calibration::save_camera(
+                            &path,
+                            &camera.name,
+                            cal,
+                            &panel.options(),
+                            &run.detections,
+                        )
+                    })
+                    .map(|_| path)
+                    .map_err(|e| e.to_string())
+            }
+            Some((_, Err(e))) => Err(format!("the Calibration tab's calibration failed: {e}")),
+            None => Err(
+                "the Calibration tab has no calibration yet: add board images and calibrate".into(),
+            ),
+        };
+        match saved {
+            Ok(path) => {
+                let text = format!(
+                    "{}: intrinsics from the Calibration tab, saved to {}",
+                    camera.name,
+                    path.display()
+                );
+                camera.calibration =
+                    Some(oscilens_core::pipeline::measurement::CalibrationSource::Camera { path });
+                self.log(false, text);
+            }
+            Err(e) => {
+                let text = format!("{}: {e}", camera.name);
+                self.log(true, text);
+            }
+        }
     }
 
     fn store_view(&mut self) {
@@ -606,6 +704,9 @@ impl OscilensApp {
             }
             Err(e) => {
                 self.log(true, format!("job failed: {e}"));
+                if let Some(flow) = &mut self.measurement {
+                    flow.run_error = Some(e.clone());
+                }
                 if let Some(previous) = self.dynamics_before.take() {
                     self.session.dynamics = previous;
                     self.log(
@@ -807,6 +908,23 @@ impl OscilensApp {
             }
         }
         self.shortcuts(ctx);
+        if self.tab != Tab::Recordings
+            && let (Some(_), Some(plan)) = (&self.measurement, &mut self.session.plan)
+        {
+            let dropped: Vec<PathBuf> = ctx.input(|i| {
+                i.raw
+                    .dropped_files
+                    .iter()
+                    .map(|f| f.path().to_path_buf())
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .collect()
+            });
+            let errors: Vec<String> = dropped
+                .into_iter()
+                .filter_map(|path| measurement::drop_file(plan, path).err())
+                .collect();
+            errors.into_iter().for_each(|e| self.log(true, e));
+        }
         if self.playing
             && let Some(scene) = &self.scene
         {
@@ -1061,6 +1179,15 @@ impl OscilensApp {
                     self.new_session();
                     ui.close();
                 }
+                if ui.button("New measurement…").clicked() {
+                    if let Some(folder) = rfd::FileDialog::new()
+                        .set_title("Folder of the new measurement")
+                        .pick_folder()
+                    {
+                        self.new_measurement(folder);
+                    }
+                    ui.close();
+                }
                 if ui
                     .add(
                         egui::Button::new("Open…")
@@ -1208,6 +1335,21 @@ impl OscilensApp {
     }
 
     fn session_panel(&mut self, ui: &mut egui::Ui) {
+        if let Some(flow) = &mut self.measurement {
+            let busy = self.worker.is_some();
+            let command = flow.ui(ui, &mut self.session, busy);
+            if let Some(e) = flow.autosave(&self.session) {
+                self.log(true, format!("the measurement's session file: {e}"));
+            }
+            if let Some(c) = command {
+                self.flow_command(ui.ctx(), c);
+            }
+            if self.scene.is_some() {
+                ui.separator();
+                ui.label("Result: see the 3D view and the time histories.");
+            }
+            return;
+        }
         ui.heading("Session");
         let input = match &self.session.input {
             SessionInput::Demo => "synthetic demo rig".to_string(),

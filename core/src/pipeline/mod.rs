@@ -9,6 +9,7 @@ pub mod event_tracking;
 pub mod files;
 pub mod frames;
 pub mod keypoint_session;
+pub mod measurement;
 mod reconstruct;
 pub mod recordings;
 pub mod rig_files;

@@ -15,7 +15,8 @@ use crate::calib::opencv_files;
 use crate::rig::{Grid, PoseJson, Rig, RigCamera};
 
 /// Which camera of a stereo file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Side {
     /// The left (first) camera: the world frame.
     Left,

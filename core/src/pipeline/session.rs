@@ -385,6 +385,10 @@ pub struct Session {
     /// The view.
     #[serde(default)]
     pub view: ViewState,
+    /// The new-measurement flow's plan, while and after it is made (the workbench
+    /// reopens the flow with it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan: Option<super::measurement::MeasurementPlan>,
 }
 
 impl Default for Session {
@@ -396,6 +400,7 @@ impl Default for Session {
             dynamics: Default::default(),
             results: None,
             view: Default::default(),
+            plan: None,
         }
     }
 }

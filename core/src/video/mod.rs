@@ -5,6 +5,7 @@
 //! [`crate::frames::open`].
 
 pub mod avi;
+pub mod avi_writer;
 pub mod cine;
 pub mod h264;
 pub mod mp4;

@@ -148,19 +148,54 @@ impl TrackingPanel {
         busy: bool,
         result: Option<&Processed>,
     ) -> Option<TrackingCommand> {
-        let SessionInput::Frames { rig, cameras } = input else {
-            ui.label(
-                "The grid tracker needs a session with frames: `oscilens synth frames` renders \
-                 a rig, and a session file names each camera's frame folder (see the README).",
-            );
-            return None;
-        };
+        match input {
+            SessionInput::Frames { rig, cameras } | SessionInput::Keypoints { rig, cameras } => {
+                let rig = rig.clone();
+                self.cameras_ui(ui, &rig, cameras, busy, result)
+            }
+            SessionInput::Events { rig, cameras, .. } => {
+                // The clicks are made on each recording's first frame made from events.
+                let rig = rig.clone();
+                let mut proxy: Vec<CameraFramesInput> = cameras
+                    .iter()
+                    .map(|c| CameraFramesInput {
+                        camera: c.camera.clone(),
+                        frames: c.recording.clone(),
+                        corners_px: c.corners_px,
+                        points_px: Vec::new(),
+                    })
+                    .collect();
+                let command = self.cameras_ui(ui, &rig, &mut proxy, busy, result);
+                for (c, p) in cameras.iter_mut().zip(proxy) {
+                    c.corners_px = p.corners_px;
+                }
+                command
+            }
+            _ => {
+                ui.label(
+                    "The grid tracker needs a session with frames: File > New measurement… \
+                     makes one from the recordings, or a session file names each camera's \
+                     frames (see the README).",
+                );
+                None
+            }
+        }
+    }
+
+    fn cameras_ui(
+        &mut self,
+        ui: &mut Ui,
+        rig: &std::path::Path,
+        cameras: &mut [CameraFramesInput],
+        busy: bool,
+        result: Option<&Processed>,
+    ) -> Option<TrackingCommand> {
         if cameras.is_empty() {
             ui.label("The session names no camera frames.");
             return None;
         }
         if self.rig.as_ref().is_none_or(|(p, _)| p != rig) {
-            self.rig = Some((rig.clone(), Rig::read(rig).map_err(|e| e.to_string())));
+            self.rig = Some((rig.to_path_buf(), Rig::read(rig).map_err(|e| e.to_string())));
         }
         self.camera = self.camera.min(cameras.len() - 1);
         let command = self.toolbar(ui, cameras, busy, result);
