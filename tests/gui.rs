@@ -906,20 +906,7 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     let session = temp.join("session.json");
     harness.state_mut().save_session(&session);
     let out = temp.join("results");
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
-        .args([
-            "process",
-            session.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    oscilens_process(&session, &out);
     let figures = dynamics(&harness).figures;
     assert_eq!(
         figures.iter().map(|f| f.name).collect::<Vec<_>>(),
@@ -962,6 +949,24 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
     assert_eq!(
         harness.state().report_dir.as_deref(),
         Some(report.as_path())
+    );
+}
+
+/// `oscilens process SESSION --out OUT`, which must succeed.
+fn oscilens_process(session: &std::path::Path, out: &std::path::Path) {
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
+        .args([
+            "process",
+            session.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
     );
 }
 
@@ -1282,20 +1287,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     let session = Session::read(&session_path).unwrap();
     assert!(matches!(session.input, SessionInput::Frames { .. }) && session.plan.is_some());
     let out = dir.join("processed");
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_oscilens"))
-        .args([
-            "process",
-            session_path.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    oscilens_process(&session_path, &out);
     let written =
         oscilens_core::tracks::Trajectories::read_all(&out.join("trajectories.csv")).unwrap();
     let shown = &result.reconstruction.trajectories;

@@ -82,37 +82,35 @@ impl MeasurementPanel {
         let mut changed = false;
         self.probes.truncate(plan.cameras.len());
         for (k, c) in plan.cameras.iter().enumerate() {
-            let Some(path) = &c.recording else { continue };
-            if self.probes.get(k).is_some_and(|p| &p.path == path) {
+            // A camera without a recording holds an empty probe (no path, no thread).
+            let path = c.recording.clone().unwrap_or_default();
+            if self.probes.get(k).is_some_and(|p| p.path == path) {
                 continue;
             }
-            let (tx, rx) = channel();
-            let p = path.clone();
-            std::thread::spawn(move || {
-                let _ = tx.send(RecordingInfo::read(&p, &Silent).map_err(|e| {
-                    format!(
-                        "{}: {}",
-                        p.display(),
-                        oscilens_core::pipeline::error_chain(&e)
-                    )
-                }));
-            });
             changed = true;
+            let receiver = c.recording.as_ref().map(|p| {
+                let (tx, rx) = channel();
+                let p = p.clone();
+                std::thread::spawn(move || {
+                    let _ = tx.send(RecordingInfo::read(&p, &Silent).map_err(|e| {
+                        format!(
+                            "{}: {}",
+                            p.display(),
+                            oscilens_core::pipeline::error_chain(&e)
+                        )
+                    }));
+                });
+                rx
+            });
             let probe = Probe {
-                path: path.clone(),
+                path,
                 info: None,
-                receiver: Some(rx),
+                receiver,
             };
+            // The cameras are visited in order after the truncation: k ≤ len.
             if k < self.probes.len() {
                 self.probes[k] = probe;
             } else {
-                while self.probes.len() < k {
-                    self.probes.push(Probe {
-                        path: PathBuf::new(),
-                        info: None,
-                        receiver: None,
-                    });
-                }
                 self.probes.push(probe);
             }
         }

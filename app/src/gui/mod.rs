@@ -911,15 +911,7 @@ impl OscilensApp {
         if self.tab != Tab::Recordings
             && let (Some(_), Some(plan)) = (&self.measurement, &mut self.session.plan)
         {
-            let dropped: Vec<PathBuf> = ctx.input(|i| {
-                i.raw
-                    .dropped_files
-                    .iter()
-                    .map(|f| f.path().to_path_buf())
-                    .filter(|p| !p.as_os_str().is_empty())
-                    .collect()
-            });
-            let errors: Vec<String> = dropped
+            let errors: Vec<String> = recordings::dropped_paths(ctx)
                 .into_iter()
                 .filter_map(|path| measurement::drop_file(plan, path).err())
                 .collect();

@@ -220,14 +220,7 @@ impl RecordingsPanel {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(50));
         }
-        let dropped: Vec<PathBuf> = ui.ctx().input(|i| {
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .filter(|p| !p.as_os_str().is_empty())
-                .collect()
-        });
+        let dropped = dropped_paths(ui.ctx());
         if !dropped.is_empty() {
             self.open(dropped);
         }
@@ -566,6 +559,18 @@ impl RecordingsPanel {
             }
         }
     }
+}
+
+/// The paths of the files dropped on the window this frame.
+pub(super) fn dropped_paths(ctx: &egui::Context) -> Vec<PathBuf> {
+    ctx.input(|i| {
+        i.raw
+            .dropped_files
+            .iter()
+            .map(|f| f.path().to_path_buf())
+            .filter(|p| !p.as_os_str().is_empty())
+            .collect()
+    })
 }
 
 fn read_summary(path: &Path) -> Result<Summary, String> {

@@ -200,18 +200,22 @@ pub fn track_session_points(
     Ok(out)
 }
 
-/// Writes `points_<camera>.csv` of every camera into `dir` (frame f at f/`fps` s).
+/// Writes `points_<camera>.csv` of every camera into `dir` (frame f at f/`fps` s);
+/// the files' paths.
 pub(super) fn write_camera_points(
     points: &[CameraPoints],
     dir: &Path,
     fps: f64,
-) -> Result<(), PipelineError> {
+) -> Result<Vec<PathBuf>, PipelineError> {
     super::files::ensure_dir(dir)?;
-    for c in points {
-        let path = dir.join(format!("points_{}.csv", c.camera));
-        super::tracking::write_points(&path, &c.tracks, fps)?;
-    }
-    Ok(())
+    points
+        .iter()
+        .map(|c| {
+            let path = dir.join(format!("points_{}.csv", c.camera));
+            super::tracking::write_points(&path, &c.tracks, fps)?;
+            Ok(path)
+        })
+        .collect()
 }
 
 /// Tracks each camera's picked points through its frames, one camera per core.
@@ -486,6 +490,25 @@ fn write_tracks(
     Ok(Some(path))
 }
 
+/// The dynamics of a reconstruction, written to `results` when given; why they could
+/// not be made is the inner error (and `results`' note), the reconstruction standing.
+fn dynamics_into(
+    reconstruction: &super::Reconstruction,
+    rig: &crate::rig::Rig,
+    settings: &crate::dynamics::analysis::DynamicsSettings,
+    results: Option<&Path>,
+    inputs: &[(&str, &Path)],
+    progress: &dyn crate::progress::Progress,
+) -> Result<Result<super::dynamics::DynamicsOutcome, String>, PipelineError> {
+    progress.update("dynamics", 0.0);
+    let dynamics = super::dynamics::run_dynamics(reconstruction, rig, settings, results, inputs)
+        .map_err(|e| super::error_chain(&e));
+    if let (Err(why), Some(dir)) = (&dynamics, results) {
+        crate::dynamics::files::write_not_run(dir, why)?;
+    }
+    Ok(dynamics)
+}
+
 /// Reconstructs `tracks` and writes the results to `results` when given.
 fn reconstruct_into(
     rig: crate::rig::Rig,
@@ -505,12 +528,7 @@ fn reconstruct_into(
     if let Some(dir) = results {
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
-    progress.update("dynamics", 0.0);
-    let dynamics = super::dynamics::run_dynamics(&reconstruction, &rig, dynamics, results, inputs)
-        .map_err(|e| super::error_chain(&e));
-    if let (Err(why), Some(dir)) = (&dynamics, results) {
-        crate::dynamics::files::write_not_run(dir, why)?;
-    }
+    let dynamics = dynamics_into(&reconstruction, &rig, dynamics, results, inputs, progress)?;
     Ok(Processed {
         rig,
         reconstruction,
@@ -640,36 +658,22 @@ pub fn process(
             let mut reconstruction = k.triangulation.as_reconstruction(&k.rig)?;
             reconstruction.summary.clock_offsets_s = k.clock_offsets_s.clone();
             let mut inputs = vec![("rig", rig_path.as_path())];
-            if let Some(dir) = results {
-                write_camera_points(&k.points, dir, k.rig.fps)?;
-                super::triangulate::write_triangulation(&k.triangulation, dir)?;
-            }
-            let points_paths: Vec<(String, std::path::PathBuf)> = results
-                .map(|dir| {
-                    k.points
-                        .iter()
-                        .map(|c| {
-                            (
-                                c.camera.clone(),
-                                dir.join(format!("points_{}.csv", c.camera)),
-                            )
-                        })
-                        .collect()
-                })
-                .unwrap_or_default();
-            inputs.extend(points_paths.iter().map(|(_, p)| ("points", p.as_path())));
-            progress.update("dynamics", 0.0);
-            let dynamics = super::dynamics::run_dynamics(
+            let points_paths = match results {
+                Some(dir) => {
+                    super::triangulate::write_triangulation(&k.triangulation, dir)?;
+                    write_camera_points(&k.points, dir, k.rig.fps)?
+                }
+                None => Vec::new(),
+            };
+            inputs.extend(points_paths.iter().map(|p| ("points", p.as_path())));
+            let dynamics = dynamics_into(
                 &reconstruction,
                 &k.rig,
                 &session.dynamics,
                 results,
                 &inputs,
-            )
-            .map_err(|e| super::error_chain(&e));
-            if let (Err(why), Some(dir)) = (&dynamics, results) {
-                crate::dynamics::files::write_not_run(dir, why)?;
-            }
+                progress,
+            )?;
             Processed {
                 rig: k.rig,
                 reconstruction,
