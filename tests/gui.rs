@@ -1028,7 +1028,6 @@ struct LabFiles {
 }
 
 fn lab_files(dir: &std::path::Path, frames: usize) -> LabFiles {
-    use oscilens_core::calib::files::{CameraFile, StdJson};
     use oscilens_core::frames::FrameSource;
     use oscilens_core::pipeline::calibration::write_synthetic_boards;
     use oscilens_core::pipeline::frames::write_synthetic_frames;
@@ -1077,7 +1076,20 @@ fn lab_files(dir: &std::path::Path, frames: usize) -> LabFiles {
         .iter()
         .map(|v| dir.join("boards").join(&v.image))
         .collect();
-    let camera_files = rec.true_rig.cameras[1..]
+    let camera_files = camera_files(dir, &rec.true_rig.cameras[1..]);
+    LabFiles {
+        rec,
+        videos,
+        boards,
+        camera_files,
+        corners,
+    }
+}
+
+/// The intrinsics of `cameras` as camera files `<name>_intrinsics.json` in `dir`.
+fn camera_files(dir: &std::path::Path, cameras: &[oscilens_core::rig::RigCamera]) -> Vec<PathBuf> {
+    use oscilens_core::calib::files::{CameraFile, StdJson};
+    cameras
         .iter()
         .map(|c| {
             let path = dir.join(format!("{}_intrinsics.json", c.name));
@@ -1101,14 +1113,63 @@ fn lab_files(dir: &std::path::Path, frames: usize) -> LabFiles {
             file.write(&path).unwrap();
             path
         })
-        .collect();
-    LabFiles {
-        rec,
-        videos,
-        boards,
-        camera_files,
-        corners,
+        .collect()
+}
+
+/// Clicks each camera's four corners (screen positions of the pixels `corners(k)`)
+/// on the Tracking tab, camera by camera.
+fn click_corners(
+    harness: &mut Harness<'static, OscilensApp>,
+    names: &[String],
+    corners: impl Fn(usize) -> [[f64; 2]; 4],
+) {
+    for (k, name) in names.iter().enumerate() {
+        // The Tracking tab's camera button (the flow's panel names the cameras too).
+        if k > 0 {
+            harness
+                .query_all_by_label(name.as_str())
+                .find(|n| {
+                    use egui_kittest::kittest::NodeT;
+                    n.accesskit_node().role() != egui::accesskit::Role::Label
+                })
+                .expect("the camera's button")
+                .click();
+        }
+        harness.run_steps(3);
+        assert_eq!(harness.state().tracking.camera, k, "{name} shown");
+        for [u, v] in corners(k) {
+            let pos = harness
+                .state()
+                .tracking
+                .screen_from_pixel(nalgebra::Vector2::new(u, v))
+                .expect("frame drawn");
+            click_at(harness, pos);
+        }
     }
+}
+
+/// A 1600 × 900 window (the flow's panel beside the whole frame) with File > New
+/// measurement… answered by `folder`.
+fn flow_harness(folder: &std::path::Path) -> Harness<'static, OscilensApp> {
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1600.0, 900.0))
+        .wgpu_setup(headless_wgpu_setup())
+        .build_eframe(|_| OscilensApp::new(false));
+    harness.state_mut().new_measurement(folder.to_path_buf());
+    harness.run_steps(2);
+    harness.get_by_label("1. Cameras and recordings");
+    harness
+}
+
+/// The flow's world frame against the synthetic rig's: X along a row is the truth's
+/// Y, Y between rows the truth's X — the same grid seen from the other side, so Z is
+/// the truth's −Z.
+fn as_the_truth(t: &oscilens_core::tracks::Trajectories) -> oscilens_core::tracks::Trajectories {
+    let mut turned = t.clone();
+    for p in turned.positions.iter_mut().flatten() {
+        *p = nalgebra::Vector3::new(p.y, p.x, -p.z);
+    }
+    turned
 }
 
 /// Issue 16: File > New measurement through to 3-D trajectories, from the lab's videos,
@@ -1124,15 +1185,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     std::fs::create_dir_all(&dir).unwrap();
     let lab = lab_files(&dir, 6);
     let folder = dir.join("measurement");
-    // A wider window: the flow's panel beside the whole frame.
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1600.0, 900.0))
-        .wgpu_setup(headless_wgpu_setup())
-        .build_eframe(|_| OscilensApp::new(false));
-    // File > New measurement… (the folder dialog's answer).
-    harness.state_mut().new_measurement(folder.clone());
-    harness.run_steps(2);
-    harness.get_by_label("1. Cameras and recordings");
+    let mut harness = flow_harness(&folder);
     // A recording that does not open: a clear message on step 1.
     let broken = dir.join("broken.avi");
     std::fs::write(&broken, b"RIFF\x04\x00\x00\x00AVI ").unwrap();
@@ -1187,6 +1240,10 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     harness.run_steps(2);
     drop_files(&mut harness, &lab.camera_files[..1]);
     wait_for_flow(&mut harness);
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_calibration.png"))
+        .unwrap();
     // Step 3: the default target is the rig's 10 × 3 grid; the drawing numbers the
     // corners in click order.
     harness.get_by_label("Click order: 1 = marker 0, 2 = marker 2, 3 = marker 29, 4 = marker 27");
@@ -1198,35 +1255,21 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     flow_click(&mut harness, "Run: track and reconstruct");
     harness.run_steps(2);
     harness.get_by_label_contains("cam1: the four corners are not clicked yet");
-    harness
-        .get_by_label("Click on the frames (Tracking tab)")
-        .click();
+    flow_click(&mut harness, "Click on the frames (Tracking tab)");
     harness.run_steps(3);
     let names: Vec<String> = lab.rec.rig.cameras.iter().map(|c| c.name.clone()).collect();
-    for name in &names {
-        // The Tracking tab's camera button (the flow's panel names the cameras too).
-        let k = names.iter().position(|n| n == name).unwrap();
-        if k > 0 {
-            harness
-                .query_all_by_label(name.as_str())
-                .find(|n| {
-                    use egui_kittest::kittest::NodeT;
-                    n.accesskit_node().role() != egui::accesskit::Role::Label
-                })
-                .expect("the camera's button")
-                .click();
-        }
-        harness.run_steps(3);
-        assert_eq!(harness.state().tracking.camera, k, "{name} shown");
-        for [u, v] in lab.corners.cameras[name] {
-            let pos = harness
-                .state()
-                .tracking
-                .screen_from_pixel(nalgebra::Vector2::new(u, v))
-                .expect("frame drawn");
-            click_at(&mut harness, pos);
-        }
-    }
+    click_corners(&mut harness, &names, |k| lab.corners.cameras[&names[k]]);
+    harness.run_steps(2);
+    assert!(
+        harness
+            .query_by_label_contains("the four corners are not clicked yet")
+            .is_none(),
+        "the clicks' message stays after they are made"
+    );
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_clicks.png"))
+        .unwrap();
     assert!(
         harness
             .state()
@@ -1246,12 +1289,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
         .cloned()
         .expect("reconstructed");
     assert_eq!(result.reconstruction.trajectories.markers, 30);
-    // The flow's grid has X along a row (the truth's Y) and Y between rows (the
-    // truth's X): the same grid seen from the other side, so Z is the truth's −Z.
-    let mut turned = result.reconstruction.trajectories.clone();
-    for p in turned.positions.iter_mut().flatten() {
-        *p = nalgebra::Vector3::new(p.y, p.x, -p.z);
-    }
+    let turned = as_the_truth(&result.reconstruction.trajectories);
     let rms = |t: &oscilens_core::tracks::Trajectories| {
         let e = displacement_rms(t, &lab.rec.truth, None);
         let n = e.len() as f64;
@@ -1295,5 +1333,149 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
         let (a, b) = (a.expect("written"), b.expect("shown"));
         assert!((a - b).norm() < 1e-5, "{a:?} vs {b:?}");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Issue 16, event cameras: four simulated event cameras of the mode-2 rig (0.1 s,
+/// their clocks 0, +130, −70 and +250 µs apart) and their camera files dropped on the
+/// flow; the corners clicked on each recording's first frame made from events; the
+/// lags found by the sync button (the steady 237 Hz vibration repeats its correlation
+/// every half period: the lags nearest zero, with the note that says so); the moment
+/// tracker at 1600 samples/s. Transverse displacement RMS within 0.05 mm of the truth
+/// for every marker seen, as `track events` reaches.
+#[test]
+fn a_new_measurement_with_event_cameras_finds_the_lags_and_tracks_by_moments() {
+    use oscilens_core::evaluate::displacement_rms;
+    use oscilens_core::pipeline::recordings::write_synthetic_events;
+    use oscilens_core::pipeline::session::{EventTracker, Session, SessionInput};
+    use oscilens_core::synth::events::EventSimOptions;
+    use oscilens_core::synth::{Preset, SynthOptions, synthesize};
+    use oscilens_core::track::grid::corner_markers;
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-events-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let offsets = [0.0, 130.0, -70.0, 250.0];
+    let rec = synthesize(&SynthOptions {
+        preset: Preset::BeamMode2,
+        frames: 2,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    let sim = EventSimOptions {
+        duration_s: 0.1,
+        clock_offsets_us: offsets.to_vec(),
+        ..EventSimOptions::default()
+    };
+    let simulated = dir.join("simulated");
+    std::fs::create_dir_all(&simulated).unwrap();
+    write_synthetic_events(&rec, &sim, &simulated, &oscilens_core::progress::Silent).unwrap();
+    let names: Vec<String> = rec.rig.cameras.iter().map(|c| c.name.clone()).collect();
+    let recordings: Vec<PathBuf> = names
+        .iter()
+        .map(|n| simulated.join(format!("{n}.aedat4")))
+        .collect();
+    let files = camera_files(&dir, &rec.true_rig.cameras);
+    let folder = dir.join("measurement");
+    let mut harness = flow_harness(&folder);
+    drop_files(&mut harness, &recordings);
+    wait_for_flow(&mut harness);
+    assert_eq!(
+        harness
+            .query_all_by_label_contains("events, 640×480 px")
+            .count(),
+        4
+    );
+    drop_files(&mut harness, &files);
+    wait_for_flow(&mut harness);
+    harness.get_by_label("Event tracker:");
+    harness.state_mut().session.plan.as_mut().unwrap().tracker = match EventTracker::default() {
+        EventTracker::Moments {
+            margin_px,
+            drift_window_s,
+            threshold,
+            ..
+        } => EventTracker::Moments {
+            rate_hz: 1600.0,
+            margin_px,
+            drift_window_s,
+            threshold,
+        },
+        other => other,
+    };
+    harness.run_steps(2);
+    // The corners, clicked where the markers are at each camera's time 0 within half a
+    // pixel (a person zoomed in: frames made from events are not snapped on).
+    flow_click(&mut harness, "Click on the frames (Tracking tab)");
+    harness.run_steps(3);
+    harness.get_by_label_contains("Frame made from events: clicks are not snapped");
+    let misses = [[0.4, -0.3], [-0.5, 0.2], [0.3, 0.5], [-0.2, -0.4]];
+    click_corners(&mut harness, &names, |k| {
+        let cam = rec.true_rig.cameras[k].camera().unwrap();
+        let t = -offsets[k] * 1e-6;
+        let mut i = 0;
+        corner_markers(&rec.rig.grid).map(|j| {
+            let p = cam.project(&rec.motion.position(j, t)).unwrap();
+            let [du, dv] = misses[(i + k) % 4];
+            i += 1;
+            [p.x + du, p.y + dv]
+        })
+    });
+    // Step 5: the sync button.
+    flow_click(&mut harness, "Find the lags (sync check)");
+    wait_for_flow(&mut harness);
+    let SessionInput::Events { cameras, .. } = &harness.state().session.input else {
+        panic!("an event session");
+    };
+    let lags: Vec<f64> = cameras.iter().map(|c| c.lag_us).collect();
+    println!("lags by the sync button (µs): {lags:.1?}, truth {offsets:?}");
+    for (lag, truth) in lags.iter().zip(offsets) {
+        assert!((lag - truth).abs() <= 5.0, "{lags:?}");
+    }
+    harness.get_by_label_contains("cam2: the correlation repeats every");
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join("measurement_sync.png"))
+        .unwrap();
+    // Step 6: run.
+    flow_click(&mut harness, "Run: track and reconstruct");
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    if let Some(e) = &harness.state().measurement.as_ref().unwrap().run_error {
+        panic!("the run failed: {e}");
+    }
+    let result = harness
+        .state()
+        .result
+        .as_deref()
+        .cloned()
+        .expect("reconstructed");
+    let found = as_the_truth(&result.reconstruction.trajectories);
+    let markers = rec.motion.markers();
+    let mut truth = oscilens_core::tracks::Trajectories::new(found.t_s.clone(), markers);
+    for (f, &t) in found.t_s.iter().enumerate() {
+        for j in 0..markers {
+            truth.positions[f * markers + j] = Some(rec.motion.position(j, t));
+        }
+    }
+    let errors = displacement_rms(&found, &truth, None);
+    let seen: Vec<&[f64; 3]> = errors.iter().filter(|e| e[2].is_finite()).collect();
+    let worst = [0, 1, 2].map(|a| seen.iter().map(|e| e[a]).fold(0.0, f64::max));
+    println!(
+        "{} of {markers} markers in 3-D, {} samples; displacement RMS worst marker (mm): {worst:.4?}",
+        seen.len(),
+        found.frames()
+    );
+    assert!(seen.len() >= 20, "{} markers", seen.len());
+    assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
+    // The session file holds the lags and the tracker.
+    let session = Session::read(&folder.join("session.json")).unwrap();
+    let SessionInput::Events {
+        cameras, tracker, ..
+    } = &session.input
+    else {
+        panic!("an event session file");
+    };
+    assert_eq!(cameras.iter().map(|c| c.lag_us).collect::<Vec<_>>(), lags);
+    assert!(matches!(tracker, EventTracker::Moments { rate_hz, .. } if *rate_hz == 1600.0));
+    assert_eq!(session.settings.reference, "mean");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -111,6 +111,78 @@ pub struct SyncResult {
     /// The whitened signals' normalised cross-correlation at lags −max_lag..=max_lag
     /// (samples).
     pub correlation: Vec<f64>,
+    /// The other peaks as high as [`RIVAL_FRACTION`] of the highest, each apart from it
+    /// by a dip below that: (offset, height), highest first. A steady vibration's
+    /// correlation repeats every (half) period, and then any of them may be the offset.
+    pub rivals: Vec<(f64, f64)>,
+    /// The rivals' even spacing ([`repeat_period`]): the offset is known only up to
+    /// whole multiples of it.
+    pub period: Option<f64>,
+}
+
+/// How high another correlation peak must be, as a fraction of the highest, to make
+/// the offset ambiguous.
+pub const RIVAL_FRACTION: f64 = 0.8;
+
+/// The spacing of a correlation's repeating peaks: the rivals' distances from the
+/// highest peak at `offset` fitted as whole multiples n·P (least squares, n from the
+/// nearest rival), each within a tenth of P of its multiple; None without rivals or
+/// when they do not repeat evenly.
+pub fn repeat_period(offset: f64, rivals: &[(f64, f64)]) -> Option<f64> {
+    let first = rivals
+        .iter()
+        .map(|r| (r.0 - offset).abs())
+        .fold(f64::INFINITY, f64::min);
+    if !(first.is_finite() && first > 0.0) {
+        return None;
+    }
+    let steps: Vec<(f64, f64)> = rivals
+        .iter()
+        .map(|r| {
+            let d = r.0 - offset;
+            ((d / first).round(), d)
+        })
+        .collect();
+    let (num, den) = steps
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (n, d)| (a + n * d, b + n * n));
+    let period = num / den;
+    steps
+        .iter()
+        .all(|(n, d)| *n != 0.0 && (d - n * period).abs() <= 0.1 * period)
+        .then_some(period)
+}
+
+/// `offset` moved by whole `period`s to the one nearest zero (unchanged without a
+/// period): the choice when the clocks are known to be within half a period.
+pub fn nearest_zero(offset: f64, period: Option<f64>) -> f64 {
+    match period {
+        Some(p) if p > 0.0 => offset - (offset / p).round() * p,
+        _ => offset,
+    }
+}
+
+/// The highest sample of every run of `c` at or above `fraction` of `c[best]` except
+/// the run holding `best`.
+fn rival_peaks(c: &[f64], best: usize, fraction: f64) -> Vec<usize> {
+    let level = fraction * c[best];
+    let mut rivals = Vec::new();
+    let mut k = 0;
+    while k < c.len() {
+        if c[k] < level {
+            k += 1;
+            continue;
+        }
+        let start = k;
+        while k < c.len() && c[k] >= level {
+            k += 1;
+        }
+        if !(start..k).contains(&best) {
+            let top = (start..k).max_by(|&a, &b| c[a].total_cmp(&c[b]));
+            rivals.extend(top);
+        }
+    }
+    rivals
 }
 
 /// A sync check that cannot be done.
@@ -270,12 +342,18 @@ pub fn offset(
     if peak <= 0.0 {
         return Err(SyncError::Flat);
     }
-    let shift = fit.locate(&c, best);
-    let lag = best as f64 - max_lag as f64 + shift;
+    let at = |k: usize| (k as f64 - max_lag as f64 + fit.locate(&c, k)) * dt;
+    let mut rivals: Vec<(f64, f64)> = rival_peaks(&c, best, RIVAL_FRACTION)
+        .into_iter()
+        .map(|k| (at(k), c[k]))
+        .collect();
+    rivals.sort_by(|a, b| b.1.total_cmp(&a.1));
     Ok(SyncResult {
-        offset: lag * dt,
+        offset: at(best),
         alpha,
         peak,
+        period: repeat_period(at(best), &rivals),
+        rivals,
         correlation: c,
     })
 }
@@ -327,11 +405,37 @@ mod tests {
             let r = offset(&a, &b, 100.0, 50, fit, None).unwrap();
             assert!((r.offset - 330.0).abs() < 20.0, "{fit:?} {r:?}");
             assert!((r.alpha - 0.9).abs() < 0.1 && r.peak > 0.5, "{r:?}");
+            assert!(r.rivals.is_empty() && r.period.is_none(), "{r:?}");
         }
         assert!(matches!(
             offset(&a[..40], &b[..40], 1.0, 50, PeakFit::default(), None),
             Err(SyncError::TooShort { .. })
         ));
+    }
+
+    #[test]
+    fn a_steady_vibration_repeats_its_correlation_and_the_lag_is_known_up_to_its_period() {
+        // A sine of period 40 samples with noise; B sees it 7.25 samples later. Every
+        // peak 40 samples apart is as high: the period is found and the lag nearest
+        // zero is the true one.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(237);
+        let wave = |t: f64| (std::f64::consts::TAU * t / 40.0).sin();
+        let a: Vec<f64> = (0..2000)
+            .map(|k| wave(k as f64) + 0.1 * rng.random::<f64>())
+            .collect();
+        let b: Vec<f64> = (0..2000)
+            .map(|k| wave(k as f64 - 7.25) + 0.1 * rng.random::<f64>())
+            .collect();
+        let r = offset(&a, &b, 10.0, 150, PeakFit::Parabola, Some(0.0)).unwrap();
+        assert!(r.rivals.len() >= 4, "{r:?}");
+        let period = r.period.expect("a period");
+        assert!((period - 400.0).abs() < 4.0, "{period}");
+        let lag = nearest_zero(r.offset, r.period);
+        assert!((lag - 72.5).abs() < 5.0, "{lag} from {}", r.offset);
+        // Rivals that do not repeat evenly have no period.
+        assert_eq!(repeat_period(0.0, &[(100.0, 0.9), (250.0, 0.9)]), None);
+        assert_eq!(repeat_period(0.0, &[]), None);
+        assert_eq!(nearest_zero(-1973.0, Some(2103.9)), -1973.0 + 2103.9);
     }
 
     #[test]

@@ -275,22 +275,56 @@ fn event_end_to_end(
     (worst, worst_px, shape)
 }
 
-/// Simulate → the moment tracker on every camera's events (corners: the true
-/// positions at time 0, as clicked) → reconstruct with each marker's mean as its
-/// reference, sampled at `rate_hz`. The worst displacement RMS error per axis (mm)
-/// and the full contrast found (events).
+/// Simulate with the cameras' clock `offsets_us` (the first camera's 0: the true
+/// clock is the reference) → each camera's lag behind the first by the sync check of
+/// brightness reversals (20 µs bins, as the workbench's sync button) → the moment
+/// tracker on every camera's events shifted by its lag (corners: the true positions at
+/// time 0, as clicked) → reconstruct with each marker's mean as its reference, sampled
+/// at `rate_hz`. The worst displacement RMS error per axis (mm), the full contrast
+/// found (events) and the shape.
 fn event_moments_end_to_end(
     preset: Preset,
     duration_s: f64,
     rate_hz: f64,
+    offsets_us: &[f64],
 ) -> ([f64; 3], f64, ShapeFigures) {
     let cameras = SynthOptions::default().cameras;
     let (rec, dir) = simulate(
         preset,
         cameras,
-        (duration_s, &[]),
+        (duration_s, offsets_us),
         &format!("event-moments-{}-{duration_s}", preset.name()),
     );
+    let path = |k: usize| dir.join(format!("{}.aedat4", rec.true_rig.cameras[k].name));
+    let lags: Vec<f64> = (0..cameras)
+        .map(|k| {
+            if k == 0 {
+                return 0.0;
+            }
+            let s = sync_events(
+                &path(0),
+                &path(k),
+                SyncOptions {
+                    bin_us: 20.0,
+                    signal: SyncSignal::Reversals,
+                    ..SyncOptions::default()
+                },
+                &Silent,
+            )
+            .unwrap();
+            let truth = offsets_us.get(k).copied().unwrap_or(0.0);
+            println!(
+                "{}: lag {:.1} µs by the sync check (truth {truth} µs, peak {:.3}), repeating every {:.1?} µs, rivals {:.1?}",
+                rec.true_rig.cameras[k].name, s.offset_us, s.peak, s.period_us, s.rivals_us
+            );
+            let lag = s.nearest_zero_us();
+            assert!(
+                (lag - truth).abs() <= 5.0,
+                "camera {k}: {lag} µs, truth {truth}",
+            );
+            lag
+        })
+        .collect();
     let cameras: Vec<CameraEvents> = rec
         .true_rig
         .cameras
@@ -300,10 +334,10 @@ fn event_moments_end_to_end(
             let cam = c.camera().unwrap();
             CameraEvents {
                 camera: k,
-                path: dir.join(format!("{}.aedat4", c.name)),
+                path: path(k),
                 corners_px: corner_markers(&rec.rig.grid)
                     .map(|j| cam.project(&rec.motion.position(j, 0.0)).unwrap()),
-                shift_us: 0,
+                shift_us: -lags[k].round() as i64,
             }
         })
         .collect();
@@ -400,13 +434,18 @@ fn mode1_event_cameras_end_to_end_issue_figure() {
 }
 
 /// The issue's figure, mode 2 (0.6 mm tip, sampled at 1600 Hz): transverse RMS ≤
-/// 0.05 mm over 0.1 s, by the moment tracker (Z 0.035 mm when written). The anchored
+/// 0.05 mm over 0.1 s, by the moment tracker (Z 0.027 mm, X 0.012 mm when written;
+/// Z 0.035 before the markers were centred a second time from where the first ones
+/// place the grid), the cameras' clocks 0, +130, −70 and +250 µs apart and put
+/// together by the lags the sync check finds (nearest zero: the steady vibration's
+/// correlation repeats every 2.1 ms). The anchored
 /// frames cannot do it: most markers move less than a pixel, and the two cameras that
 /// see the motion foreshortened found 158 and 324 of 4,740 markers and could not be
 /// resected. The full contrast is 9.18 events (ln(226/36)/0.2).
 #[test]
 fn mode2_event_cameras_end_to_end_by_moments() {
-    let (worst, kappa, shape) = event_moments_end_to_end(Preset::BeamMode2, 0.1, 1600.0);
+    let (worst, kappa, shape) =
+        event_moments_end_to_end(Preset::BeamMode2, 0.1, 1600.0, &[0.0, 130.0, -70.0, 250.0]);
     assert!((kappa - 9.18).abs() < 0.2, "full contrast {kappa} events");
     check_shape(&shape, 2, 0.998);
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
@@ -420,7 +459,7 @@ fn mode2_event_cameras_end_to_end_by_moments() {
 #[test]
 #[ignore]
 fn mode2_event_cameras_end_to_end_by_moments_over_a_second() {
-    let (worst, _, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0);
+    let (worst, _, _) = event_moments_end_to_end(Preset::BeamMode2, 1.0, 1600.0, &[]);
     assert!(worst[2] <= 0.05, "transverse displacement RMS {worst:?} mm");
 }
 

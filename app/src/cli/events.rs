@@ -224,13 +224,22 @@ fn sync(a: SyncArgs) -> anyhow::Result<()> {
     };
     let r = sync_events(&a.a, &a.b, options, &StderrProgress::new())?;
     if a.json {
-        let v = serde_json::json!({"offset_us": r.offset_us, "alpha": r.alpha, "peak": r.peak});
+        let v = serde_json::json!({
+            "offset_us": r.offset_us,
+            "alpha": r.alpha,
+            "peak": r.peak,
+            "period_us": r.period_us,
+            "nearest_zero_us": r.nearest_zero_us(),
+        });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!(
             "offset {:.1} µs (B lags A), peak correlation {:.3}, α {:.3}, {} bins of {} µs",
             r.offset_us, r.peak, r.alpha, r.bins, r.bin_us
         );
+    }
+    if let Some(note) = r.ambiguity() {
+        eprintln!("warning: {note}");
     }
     Ok(())
 }

@@ -30,6 +30,10 @@ pub enum FlowCommand {
     Run,
 }
 
+/// The sync check's answer: per camera its lag (µs) and, where the correlation
+/// repeats, what the user must know about it; or why it failed.
+pub type SyncAnswer = Result<Vec<(f64, Option<String>)>, String>;
+
 /// One camera's recording summary, read on a thread.
 struct Probe {
     path: PathBuf,
@@ -52,8 +56,11 @@ pub struct MeasurementPanel {
     saved: Option<Session>,
     /// The plan as last checked.
     checked_plan: Option<MeasurementPlan>,
-    /// The sync check running on a thread: each camera's lag (µs).
-    pub sync: Option<Receiver<Result<Vec<f64>, String>>>,
+    /// The sync check running on a thread: each camera's lag (µs) and what the user
+    /// must know about it.
+    pub sync: Option<Receiver<SyncAnswer>>,
+    /// The last sync check's notes, one per camera whose lag is ambiguous.
+    pub sync_notes: Vec<String>,
 }
 
 impl MeasurementPanel {
@@ -68,6 +75,7 @@ impl MeasurementPanel {
             saved: None,
             checked_plan: None,
             sync: None,
+            sync_notes: Vec::new(),
         }
     }
 
@@ -131,6 +139,13 @@ impl MeasurementPanel {
         self.sync.is_some() || self.probes.iter().any(|p| p.receiver.is_some())
     }
 
+    /// True when the recordings read so far are event recordings.
+    fn events(&self) -> bool {
+        self.probes
+            .iter()
+            .any(|p| matches!(&p.info, Some(Ok(i)) if i.is_events()))
+    }
+
     /// The summaries of every camera's recording, once all are read and opened.
     fn infos(&self, plan: &MeasurementPlan) -> Option<Vec<RecordingInfo>> {
         if self.probes.len() != plan.cameras.len() {
@@ -176,7 +191,12 @@ impl MeasurementPanel {
                     step: Step::Calibration,
                     what: e.to_string(),
                 })?;
+            let was_events = matches!(session.input, SessionInput::Events { .. });
             session.input = plan.input(&path, &infos, &session.input);
+            if !was_events && matches!(session.input, SessionInput::Events { .. }) {
+                // No rest frame for event cameras: each marker's mean is its reference.
+                session.settings.reference = oscilens_core::pipeline::Reference::Mean.to_string();
+            }
             Ok(rig)
         });
         self.checked = Some(checked);
@@ -246,8 +266,14 @@ impl MeasurementPanel {
             self.sync = None;
             match result {
                 Ok(lags) => {
+                    self.sync_notes.clear();
                     if let SessionInput::Events { cameras, .. } = &mut session.input {
-                        cameras.iter_mut().zip(lags).for_each(|(c, l)| c.lag_us = l);
+                        for (c, (lag, note)) in cameras.iter_mut().zip(lags) {
+                            c.lag_us = lag;
+                            if let Some(n) = note {
+                                self.sync_notes.push(format!("{}: {n}", c.camera));
+                            }
+                        }
                     }
                     self.run_error = None;
                 }
@@ -281,7 +307,14 @@ impl MeasurementPanel {
             }
             step_header(ui, "3. Target", error_on(&checked, Step::Target));
             target_ui(ui, plan);
+            if self.events() {
+                event_tracker_ui(ui, plan);
+            }
             let ready = matches!(checked, Some(Ok(_)));
+            if self.clicks_error.is_some() {
+                // Checked again as the clicks are made: the message goes once they fit.
+                self.check_clicks(session);
+            }
             step_header(ui, "4. Clicks", self.clicks_error.clone());
             let without = session.input.cameras_without_clicks();
             if !ready {
@@ -305,6 +338,9 @@ impl MeasurementPanel {
             step_header(ui, "5. Sync", None);
             if ready && sync_ui(ui, session, self.sync.is_some()) {
                 command = Some(FlowCommand::SyncEvents);
+            }
+            for note in &self.sync_notes {
+                ui.colored_label(ui.visuals().warn_fg_color, note);
             }
             step_header(ui, "6. Run", self.run_error.clone());
             if ui
@@ -592,16 +628,80 @@ fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
     }
 }
 
+/// How the event cameras' tracks are made: the moment tracker or frames made from the
+/// events and the grid tracker, each at its sample rate.
+fn event_tracker_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
+    use oscilens_core::events::reconstruct::Method;
+    use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
+    use oscilens_core::pipeline::session::EventTracker;
+    let mut moments = matches!(plan.tracker, EventTracker::Moments { .. });
+    let rate = match &plan.tracker {
+        EventTracker::Moments { rate_hz, .. } => *rate_hz,
+        EventTracker::Frames { frames } => match frames.timing {
+            Timing::FixedRate { rate_hz, .. } => rate_hz,
+            Timing::EventCount { .. } => 1000.0,
+        },
+    };
+    let mut new_rate = rate;
+    ui.horizontal(|ui| {
+        ui.label("Event tracker:");
+        ui.radio_value(&mut moments, true, "moments (motion under a few pixels)")
+            .on_hover_text("Each marker's centre from its events, sampled at the rate");
+        ui.radio_value(&mut moments, false, "frames + grid tracker (large motion)")
+            .on_hover_text(
+                "Anchored frames made from the events at the rate, then the grid tracker",
+            );
+    });
+    ui.horizontal(|ui| {
+        ui.label("Samples per second");
+        ui.add(
+            egui::DragValue::new(&mut new_rate)
+                .range(1.0..=1e6)
+                .suffix(" Hz"),
+        );
+    });
+    if moments == matches!(plan.tracker, EventTracker::Moments { .. }) && new_rate == rate {
+        return;
+    }
+    let Ok(timing) = Timing::fixed(new_rate, None, Some(0.0)) else {
+        return;
+    };
+    let method = Method::Anchored {
+        window_ms: oscilens_core::events::reconstruct::DEFAULT_ANCHOR_MS,
+    };
+    match (&mut plan.tracker, moments) {
+        (EventTracker::Moments { rate_hz, .. }, true) => *rate_hz = new_rate,
+        (EventTracker::Frames { frames }, false) => frames.timing = timing,
+        (_, true) => {
+            let mut tracker = EventTracker::default();
+            if let EventTracker::Moments { rate_hz, .. } = &mut tracker {
+                *rate_hz = new_rate;
+            }
+            plan.tracker = tracker;
+        }
+        (_, false) => {
+            plan.tracker = EventTracker::Frames {
+                frames: EventFrameOptions {
+                    timing,
+                    method,
+                    full_scale: None,
+                },
+            }
+        }
+    }
+}
+
 /// The grid with its marker numbers; the four corners in click order (1–4).
 fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
-    let width = ui.available_width().min(260.0);
-    let step = (width / cols.max(1) as f32)
-        .min(160.0 / rows.max(1) as f32)
-        .clamp(6.0, 40.0);
-    let size = egui::vec2(step * cols as f32, step * rows as f32);
+    // Wider steps along a row than between rows: a label ("27 (4)") is wider than tall.
+    let width = ui.available_width().min(360.0);
+    let step_x = (width / cols.max(1) as f32).clamp(6.0, 60.0);
+    let step_y = (260.0 / rows.max(1) as f32).clamp(6.0, 40.0);
+    let step = step_x.min(step_y);
+    let size = egui::vec2(step_x * cols as f32, step_y * rows as f32);
     let (rect, _) = ui.allocate_exact_size(size + egui::vec2(8.0, 8.0), egui::Sense::hover());
     let painter = ui.painter_at(rect);
-    let origin = rect.min + egui::vec2(4.0 + step / 2.0, 4.0 + step / 2.0);
+    let origin = rect.min + egui::vec2(4.0 + step_x / 2.0, 4.0 + step_y / 2.0);
     let corners = oscilens_core::track::grid::corner_markers(&oscilens_core::rig::Grid {
         rows,
         cols,
@@ -615,7 +715,7 @@ fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
     ));
     let text = ui.visuals().text_color();
     for j in 0..rows * cols {
-        let at = origin + egui::vec2((j % cols) as f32 * step, (j / cols) as f32 * step);
+        let at = origin + egui::vec2((j % cols) as f32 * step_x, (j / cols) as f32 * step_y);
         let click = corners.iter().position(|&c| c == j);
         let colour = if click.is_some() {
             Color32::from_rgb(255, 160, 40)
@@ -682,8 +782,11 @@ fn sync_ui(ui: &mut Ui, session: &mut Session, running: bool) -> bool {
 }
 
 /// Each event camera's lag behind the first (µs) by the sync check of brightness
-/// reversals; run on a thread.
-pub fn start_sync(recordings: Vec<PathBuf>) -> Receiver<Result<Vec<f64>, String>> {
+/// reversals, run on a thread; where the correlation repeats (a steady vibration) the
+/// lag nearest zero, with the note that says so.
+pub fn start_sync(
+    recordings: Vec<PathBuf>,
+) -> Receiver<SyncAnswer> {
     use oscilens_core::pipeline::recordings::{SyncOptions, SyncSignal, sync_events};
     let (tx, rx) = channel();
     std::thread::spawn(move || {
@@ -692,10 +795,10 @@ pub fn start_sync(recordings: Vec<PathBuf>) -> Receiver<Result<Vec<f64>, String>
             signal: SyncSignal::Reversals,
             ..SyncOptions::default()
         };
-        let result = std::iter::once(Ok(0.0))
+        let result = std::iter::once(Ok((0.0, None)))
             .chain(recordings[1..].iter().map(|b| {
                 sync_events(&recordings[0], b, options, &Silent)
-                    .map(|s| s.offset_us)
+                    .map(|s| (s.nearest_zero_us(), s.ambiguity()))
                     .map_err(|e| format!("{}: {e}", b.display()))
             }))
             .collect();

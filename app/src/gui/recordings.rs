@@ -547,6 +547,9 @@ impl RecordingsPanel {
                     "peak correlation {:.3}, α {:.3}, {} bins of {} µs",
                     r.peak, r.alpha, r.bins, r.bin_us
                 ));
+                if let Some(note) = r.ambiguity() {
+                    ui.colored_label(ui.visuals().warn_fg_color, note);
+                }
                 let points: PlotPoints = r.curve.iter().map(|&(lag, c)| [lag, c]).collect();
                 Plot::new("sync curve")
                     .height(180.0)

@@ -70,6 +70,9 @@ pub enum Method {
     },
 }
 
+/// The anchored image's default half-window (ms).
+pub const DEFAULT_ANCHOR_MS: f64 = 30.0;
+
 impl Method {
     /// The names the command line takes.
     pub const NAMES: [&'static str; 4] = ["accumulate", "time-surface", "high-pass", "anchored"];
@@ -77,7 +80,7 @@ impl Method {
     /// A method by name with its default parameters (τ 1 ms; cut-off 5 Hz, c 0.2;
     /// anchoring window 30 ms).
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::with_parameters(name, 1000.0, 5.0, 0.2, 30.0)
+        Self::with_parameters(name, 1000.0, 5.0, 0.2, DEFAULT_ANCHOR_MS)
     }
 
     /// A method by name; each takes the parameters it has: the time surface τ

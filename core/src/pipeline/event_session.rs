@@ -22,7 +22,8 @@ use crate::tracks::Tracks2d;
 pub struct EventSessionTracks {
     /// The rig, its frame rate the tracks' sample rate.
     pub rig: Rig,
-    /// Every camera's tracks on the reference clock, from the shared start.
+    /// Every camera's tracks, their times on the reference clock (s; the first
+    /// camera's clock with its lag): sample k at `tracks.t_s[k]`.
     pub tracks: Tracks2d,
     /// The grid tracker's quality per camera (frames made from events).
     pub grid: Option<GridTracking>,
@@ -92,7 +93,9 @@ pub fn track_session_events(
                 threshold,
                 open: OpenOptions::default(),
             };
-            let tracked = track_event_cameras(rig, &inputs, options, progress)?;
+            let mut tracked = track_event_cameras(rig, &inputs, options, progress)?;
+            let start_s = tracked.start_us as f64 * 1e-6;
+            tracked.tracks.t_s.iter_mut().for_each(|t| *t += start_s);
             let mut rig = rig.clone();
             rig.fps = rate_hz;
             Ok(EventSessionTracks {
@@ -140,7 +143,9 @@ pub fn track_session_events(
                 .zip(&starts_us)
                 .map(|(c, s)| (c.camera.clone(), s - starts_us[0]))
                 .collect();
-            let (tracks, _) = super::apply_clock_offsets(&rig, &grid.tracks, &offsets)?;
+            let (mut tracks, _) = super::apply_clock_offsets(&rig, &grid.tracks, &offsets)?;
+            let start_s = starts_us[0] * 1e-6;
+            tracks.t_s.iter_mut().for_each(|t| *t += start_s);
             Ok(EventSessionTracks {
                 rig,
                 tracks,

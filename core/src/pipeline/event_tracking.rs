@@ -17,7 +17,7 @@ use crate::progress::Progress;
 use crate::rig::Rig;
 use crate::track::event_moments::{
     MomentMarker, MomentTracker, centre_on_events, effective_area, full_contrast, marker_track,
-    markers_from_corners,
+    markers_from_corners, markers_refitted,
 };
 
 /// Events a marker's window needs before it is centred on them.
@@ -273,13 +273,31 @@ fn camera_moments(
         .zip(&activity.off)
         .map(|(a, b)| a.saturating_add(*b))
         .collect();
-    let seen = centre_on_events(
-        &mut markers,
-        &counts,
-        rc.width as usize,
-        options.margin_px,
-        MIN_CENTRING_EVENTS,
-    );
+    let centre = |markers: &mut [MomentMarker], margin_px: f64| {
+        centre_on_events(
+            markers,
+            &counts,
+            rc.width as usize,
+            margin_px,
+            MIN_CENTRING_EVENTS,
+        )
+    };
+    let mut seen = centre(&mut markers, options.margin_px);
+    // The clicks place the grid to a pixel or so: the markers centred in windows twice
+    // as wide place it again, and every marker is centred from there.
+    let mut wide = markers_from_corners(&rig.grid, &rc.intrinsics(), c.corners_px)?;
+    let wide_seen = centre(&mut wide, 2.0 * options.margin_px);
+    if let Some(mut refitted) = markers_refitted(
+        &rig.grid,
+        &rc.intrinsics(),
+        c.corners_px,
+        (&wide, &wide_seen),
+    )? {
+        let seen_again = centre(&mut refitted, options.margin_px);
+        if seen_again.iter().filter(|s| **s).count() >= seen.iter().filter(|s| **s).count() {
+            (markers, seen) = (refitted, seen_again);
+        }
+    }
     let mut tracker = MomentTracker::new(
         &markers,
         (rc.width as u16, rc.height as u16),

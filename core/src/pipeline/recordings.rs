@@ -259,6 +259,31 @@ pub struct EventSync {
     pub bins: usize,
     /// The correlation curve: (lag µs, normalised correlation).
     pub curve: Vec<(f64, f64)>,
+    /// Other peaks nearly as high (lag µs, correlation), highest first: the offset is
+    /// ambiguous (a steady vibration repeats every half period) unless the clocks are
+    /// known to be closer than their spacing (see [`EventSync::nearest_zero_us`]).
+    pub rivals_us: Vec<(f64, f64)>,
+    /// The rivals' even spacing (µs): the lag is known only up to its multiples.
+    pub period_us: Option<f64>,
+}
+
+impl EventSync {
+    /// The lag moved by whole periods to the one nearest zero (µs): the lag when the
+    /// clocks are known to be within half a period.
+    pub fn nearest_zero_us(&self) -> f64 {
+        crate::sync::nearest_zero(self.offset_us, self.period_us)
+    }
+
+    /// What a user must know when the correlation repeats; None when it does not.
+    pub fn ambiguity(&self) -> Option<String> {
+        let period = self.period_us?;
+        Some(format!(
+            "the correlation repeats every {period:.1} µs (a steady vibration): the lag is known only up to whole multiples of it; nearest zero {:.1} µs (right when the clocks are within ±{:.0} µs), highest peak {:.1} µs. Sync on a transient (a tap, a flash) when the clocks may be further apart.",
+            self.nearest_zero_us(),
+            period / 2.0,
+            self.offset_us
+        ))
+    }
 }
 
 /// Counts the events (or the brightness reversals) of `path` in bins of `bin_us` from
@@ -398,6 +423,8 @@ pub fn sync_events(
         SyncClock::OwnStarts => (tb - ta) as f64,
     };
     Ok(EventSync {
+        rivals_us: r.rivals.iter().map(|&(o, h)| (o + own, h)).collect(),
+        period_us: r.period,
         offset_us: r.offset + own,
         alpha: r.alpha,
         peak: r.peak,

@@ -95,6 +95,28 @@ pub enum EventTracker {
     },
 }
 
+impl EventTracker {
+    /// The frames the corners are clicked on: the tracker's own, or for the moment
+    /// tracker range-anchored frames at its rate (whole markers, where the events'
+    /// edges would move a snapped click off their centres).
+    pub fn preview_frames(&self) -> crate::events::to_frames::EventFrameOptions {
+        use crate::events::to_frames::{EventFrameOptions, Timing};
+        match self {
+            Self::Frames { frames } => *frames,
+            Self::Moments { rate_hz, .. } => EventFrameOptions {
+                timing: Timing::fixed(*rate_hz, None, None).unwrap_or(Timing::FixedRate {
+                    rate_hz: 1000.0,
+                    window_us: 1000.0,
+                }),
+                method: crate::events::reconstruct::Method::Anchored {
+                    window_ms: crate::events::reconstruct::DEFAULT_ANCHOR_MS,
+                },
+                full_scale: None,
+            },
+        }
+    }
+}
+
 impl Default for EventTracker {
     /// The moment tracker with its defaults.
     fn default() -> Self {

@@ -119,6 +119,21 @@ pub fn markers_from_corners(
     intrinsics: &Intrinsics,
     corners_px: [Vector2<f64>; 4],
 ) -> Result<Vec<MomentMarker>, GridTrackError> {
+    let placed = placement(grid, intrinsics, corners_px)?;
+    Ok(place_markers(
+        intrinsics,
+        &placed.nominal,
+        placed.radius_mm,
+        &placed.homography,
+    ))
+}
+
+/// The grid placed on the normalised image plane by its four corners' pixels.
+fn placement(
+    grid: &Grid,
+    intrinsics: &Intrinsics,
+    corners_px: [Vector2<f64>; 4],
+) -> Result<crate::track::grid::PlacedGrid, GridTrackError> {
     let mut corners = [Vector2::zeros(); 4];
     for (n, p) in corners.iter_mut().zip(corners_px) {
         *n = intrinsics
@@ -127,26 +142,74 @@ pub fn markers_from_corners(
                 what: format!("corner ({:.1}, {:.1}) px: {e}", p.x, p.y),
             })?;
     }
-    let placed = corner_homography(grid, corners)?;
-    let (plane, radius, h) = (placed.nominal, placed.radius_mm, placed.homography);
+    corner_homography(grid, corners)
+}
+
+/// Each marker's centre and circle on the plane (`plane` mm, radius `radius_mm`)
+/// through the plane → normalised image homography `h`, then distorted.
+fn place_markers(
+    intrinsics: &Intrinsics,
+    plane: &[Vector2<f64>],
+    radius: f64,
+    h: &nalgebra::Matrix3<f64>,
+) -> Vec<MomentMarker> {
     let map = |p: Vector2<f64>| {
         let q = h * Vector3::new(p.x, p.y, 1.0);
         intrinsics.pixel_from_normalised(Vector2::new(q.x / q.z, q.y / q.z))
     };
-    Ok((0..grid.markers())
-        .map(|j| {
-            let c = plane[j];
-            MomentMarker {
-                centre_px: map(c),
-                outline_px: (0..OUTLINE_POINTS)
-                    .map(|k| {
-                        let a = k as f64 * std::f64::consts::TAU / OUTLINE_POINTS as f64;
-                        map(c + radius * Vector2::new(a.cos(), a.sin()))
-                    })
-                    .collect(),
-            }
+    plane
+        .iter()
+        .map(|&c| MomentMarker {
+            centre_px: map(c),
+            outline_px: (0..OUTLINE_POINTS)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / OUTLINE_POINTS as f64;
+                    map(c + radius * Vector2::new(a.cos(), a.sin()))
+                })
+                .collect(),
         })
-        .collect())
+        .collect()
+}
+
+/// Fewest centred markers to refit the placement on.
+pub const MIN_REFIT_MARKERS: usize = 6;
+
+/// The markers placed again by the homography fitted to the `centred` ones' centres
+/// (at least [`MIN_REFIT_MARKERS`]; None with fewer): the four corner clicks' errors —
+/// a person's half pixel, more at the far side of the grid — no longer carry into
+/// where the others are looked for.
+pub fn markers_refitted(
+    grid: &Grid,
+    intrinsics: &Intrinsics,
+    corners_px: [Vector2<f64>; 4],
+    (markers, centred): (&[MomentMarker], &[bool]),
+) -> Result<Option<Vec<MomentMarker>>, GridTrackError> {
+    let picked: Vec<usize> = (0..markers.len()).filter(|&j| centred[j]).collect();
+    if picked.len() < MIN_REFIT_MARKERS {
+        return Ok(None);
+    }
+    let placed = placement(grid, intrinsics, corners_px)?;
+    let mut image = Vec::with_capacity(picked.len());
+    for &j in &picked {
+        let p = markers[j].centre_px;
+        image.push(
+            intrinsics
+                .normalised_from_pixel(p)
+                .map_err(|e| GridTrackError::Grid {
+                    what: format!("marker {j} at ({:.1}, {:.1}) px: {e}", p.x, p.y),
+                })?,
+        );
+    }
+    let plane: Vec<Vector2<f64>> = picked.iter().map(|&j| placed.nominal[j]).collect();
+    let Ok(h) = crate::geometry::homography(&plane, &image) else {
+        return Ok(None);
+    };
+    Ok(Some(place_markers(
+        intrinsics,
+        &placed.nominal,
+        placed.radius_mm,
+        &h,
+    )))
 }
 
 /// Moves each marker (centre and outline) to the centroid of the events counted at

@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use egui::{Context, TextureHandle};
+use oscilens_core::events::to_frames::EventFrameOptions;
 use oscilens_core::frames::FrameSource;
 use oscilens_core::imgproc::GrayImage;
 
@@ -16,6 +17,8 @@ pub struct LoadedFrame {
     pub texture: TextureHandle,
     /// Frames in the camera's folder.
     pub count: usize,
+    /// Made from events: no optical image to snap a click on.
+    pub made_from_events: bool,
 }
 
 /// Most frames kept loaded.
@@ -26,9 +29,21 @@ const MAX_LOADED: usize = 12;
 pub struct FrameCache {
     frames: HashMap<(PathBuf, usize), Result<LoadedFrame, String>>,
     folders: HashMap<PathBuf, Result<Box<dyn FrameSource>, String>>,
+    /// How frames are made from event recordings.
+    events: EventFrameOptions,
 }
 
 impl FrameCache {
+    /// Makes the frames of event recordings as `events` says from now on (what was
+    /// read the other way is forgotten).
+    pub fn set_event_frames(&mut self, events: EventFrameOptions) {
+        if self.events != events {
+            self.events = events;
+            self.frames.clear();
+            self.folders.clear();
+        }
+    }
+
     /// Frame `index` of the camera whose frames are in `folder`, read and uploaded
     /// once.
     pub fn get(
@@ -45,7 +60,9 @@ impl FrameCache {
         self.frames.entry(key).or_insert_with(|| {
             let source = folders
                 .entry(folder.to_path_buf())
-                .or_insert_with(|| oscilens_core::frames::open(folder).map_err(|e| e.to_string()))
+                .or_insert_with(|| {
+                    oscilens_core::frames::open_with(folder, self.events).map_err(|e| e.to_string())
+                })
                 .as_mut()
                 .map_err(|e| e.clone())?;
             let image = source.read(index).map_err(|e| e.to_string())?;
@@ -58,6 +75,7 @@ impl FrameCache {
                 image,
                 texture,
                 count: source.frames(),
+                made_from_events: source.made_from_events(),
             })
         })
     }

@@ -153,8 +153,13 @@ impl TrackingPanel {
                 let rig = rig.clone();
                 self.cameras_ui(ui, &rig, cameras, busy, result)
             }
-            SessionInput::Events { rig, cameras, .. } => {
+            SessionInput::Events {
+                rig,
+                cameras,
+                tracker,
+            } => {
                 // The clicks are made on each recording's first frame made from events.
+                self.frames.set_event_frames(tracker.preview_frames());
                 let rig = rig.clone();
                 let mut proxy: Vec<CameraFramesInput> = cameras
                     .iter()
@@ -356,7 +361,8 @@ impl TrackingPanel {
         ui.label(match self.pick {
             Pick::Corners => {
                 "Click the markers 0, cols-1, rows*cols-1 and (rows-1)*cols in this order; each \
-                 click snaps to the marker centre. Wheel: zoom, drag: pan."
+                 click snaps to the marker centre (not on frames made from events). Wheel: zoom, \
+                 drag: pan."
             }
             Pick::Keypoints => {
                 "Click textured points to track; a point in another camera is proposed along its \
@@ -494,6 +500,12 @@ impl TrackingPanel {
                 return;
             }
         };
+        if frame.made_from_events && self.pick == Pick::Corners {
+            ui.label(
+                "Frame made from events: clicks are not snapped (the edges beside a marker would \
+                 pull them, and a still marker does not show); zoom in and click each centre.",
+            );
+        }
         let (w, h) = (frame.image.width() as f32, frame.image.height() as f32);
         let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());
         let view = response.rect;
@@ -528,9 +540,14 @@ impl TrackingPanel {
             let p = pixel_from(placement, pos);
             match self.pick {
                 Pick::Corners => {
-                    let snapped =
+                    // Frames made from events show the moving edges beside a marker
+                    // (and nothing of a still one): a snap there goes astray.
+                    let snapped = if frame.made_from_events {
+                        p
+                    } else {
                         snap_to_marker(&frame.image.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
-                            .unwrap_or(p);
+                            .unwrap_or(p)
+                    };
                     if self.clicks.len() == 4 {
                         self.clicks.clear();
                     }
