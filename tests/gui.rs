@@ -1203,6 +1203,14 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
             .count(),
         4
     );
+    // Each recording's first frame, under its summary.
+    harness
+        .query_all_by_label_contains("frames, 640×480 px, 8 bit, 6 frames")
+        .next()
+        .unwrap()
+        .click();
+    harness.run_steps(3);
+    harness.get_by_label("cam1: first frame");
     let image = harness.render().expect("wgpu renders headless");
     as_the_window_shows(image, true)
         .save(screenshots().join("measurement_recordings.png"))
@@ -1255,6 +1263,19 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     flow_click(&mut harness, "Run: track and reconstruct");
     harness.run_steps(2);
     harness.get_by_label_contains("cam1: the four corners are not clicked yet");
+    // Corners on one line: the clicks do not fit the grid, said on step 4.
+    if let SessionInput::Frames { cameras, .. } = &mut harness.state_mut().session.input {
+        for c in cameras.iter_mut() {
+            c.corners_px = [
+                [100.0, 200.0],
+                [200.0, 200.0],
+                [300.0, 200.0],
+                [400.0, 200.0],
+            ];
+        }
+    }
+    flow_click(&mut harness, "Run: track and reconstruct");
+    harness.get_by_label_contains("cam1: the clicks do not fit the 10×3 grid");
     flow_click(&mut harness, "Click on the frames (Tracking tab)");
     harness.run_steps(3);
     let names: Vec<String> = lab.rec.rig.cameras.iter().map(|c| c.name.clone()).collect();

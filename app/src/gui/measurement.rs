@@ -34,11 +34,20 @@ pub enum FlowCommand {
 /// repeats, what the user must know about it; or why it failed.
 pub type SyncAnswer = Result<Vec<(f64, Option<String>)>, String>;
 
+/// A recording's summary and its first frame (events: made as the tracker makes
+/// them), read on a thread.
+type ProbeAnswer = (
+    Result<RecordingInfo, String>,
+    Option<oscilens_core::imgproc::GrayImage>,
+);
+
 /// One camera's recording summary, read on a thread.
 struct Probe {
     path: PathBuf,
     info: Option<Result<RecordingInfo, String>>,
-    receiver: Option<Receiver<Result<RecordingInfo, String>>>,
+    first_frame: Option<oscilens_core::imgproc::GrayImage>,
+    texture: Option<egui::TextureHandle>,
+    receiver: Option<Receiver<ProbeAnswer>>,
 }
 
 /// The flow's state beside the plan.
@@ -96,23 +105,32 @@ impl MeasurementPanel {
                 continue;
             }
             changed = true;
+            let events = plan.tracker.preview_frames();
             let receiver = c.recording.as_ref().map(|p| {
                 let (tx, rx) = channel();
                 let p = p.clone();
                 std::thread::spawn(move || {
-                    let _ = tx.send(RecordingInfo::read(&p, &Silent).map_err(|e| {
+                    let info = RecordingInfo::read(&p, &Silent).map_err(|e| {
                         format!(
                             "{}: {}",
                             p.display(),
                             oscilens_core::pipeline::error_chain(&e)
                         )
-                    }));
+                    });
+                    let first = info.is_ok().then(|| {
+                        oscilens_core::frames::open_with(&p, events)
+                            .ok()
+                            .and_then(|mut s| s.read(0).ok())
+                    });
+                    let _ = tx.send((info, first.flatten()));
                 });
                 rx
             });
             let probe = Probe {
                 path,
                 info: None,
+                first_frame: None,
+                texture: None,
                 receiver,
             };
             // The cameras are visited in order after the truncation: k ≤ len.
@@ -124,9 +142,10 @@ impl MeasurementPanel {
         }
         for p in &mut self.probes {
             if let Some(rx) = &p.receiver
-                && let Ok(info) = rx.try_recv()
+                && let Ok((info, first)) = rx.try_recv()
             {
                 p.info = Some(info);
+                p.first_frame = first;
                 p.receiver = None;
                 changed = true;
             }
@@ -394,17 +413,43 @@ impl MeasurementPanel {
                     remove = Some(k);
                 }
             });
-            match self.probes.get(k).and_then(|p| p.info.as_ref()) {
-                Some(Ok(info)) => {
-                    ui.label(format!("  {}", info.describe()));
+            match self
+                .probes
+                .get_mut(k)
+                .map(|p| (&p.info, &p.first_frame, &mut p.texture))
+            {
+                Some((Some(Ok(info)), first, texture)) => {
+                    let text = format!("  {}", info.describe());
+                    match first {
+                        Some(image) => {
+                            let texture = texture.get_or_insert_with(|| {
+                                super::tracking::frames::grey_texture(
+                                    ui.ctx(),
+                                    &format!("first frame of {}", c.name),
+                                    image,
+                                )
+                            });
+                            egui::CollapsingHeader::new(text)
+                                .id_salt(("first frame", k))
+                                .show(ui, |ui| {
+                                    let size = texture.size_vec2();
+                                    let scale = (240.0 / size.x).min(1.0);
+                                    ui.image((texture.id(), size * scale))
+                                        .on_hover_text(format!("{}: first frame", c.name));
+                                });
+                        }
+                        None => {
+                            ui.label(text);
+                        }
+                    }
                 }
-                Some(Err(e)) => {
+                Some((Some(Err(e)), ..)) => {
                     ui.colored_label(ui.visuals().error_fg_color, format!("  {e}"));
                 }
-                None if c.recording.is_some() => {
+                _ if c.recording.is_some() => {
                     ui.label("  reading…");
                 }
-                None => {}
+                _ => {}
             }
         }
         if let Some(k) = remove {
@@ -784,9 +829,7 @@ fn sync_ui(ui: &mut Ui, session: &mut Session, running: bool) -> bool {
 /// Each event camera's lag behind the first (µs) by the sync check of brightness
 /// reversals, run on a thread; where the correlation repeats (a steady vibration) the
 /// lag nearest zero, with the note that says so.
-pub fn start_sync(
-    recordings: Vec<PathBuf>,
-) -> Receiver<SyncAnswer> {
+pub fn start_sync(recordings: Vec<PathBuf>) -> Receiver<SyncAnswer> {
     use oscilens_core::pipeline::recordings::{SyncOptions, SyncSignal, sync_events};
     let (tx, rx) = channel();
     std::thread::spawn(move || {

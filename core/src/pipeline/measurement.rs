@@ -480,3 +480,75 @@ pub fn write_rig(rig: &Rig, folder: &Path) -> Result<PathBuf, PipelineError> {
     rig.write(&path)?;
     Ok(path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames_info() -> RecordingInfo {
+        RecordingInfo::Frames(crate::frames::VideoInfo {
+            frames: 10,
+            width: 640,
+            height: 480,
+            bit_depth: 8,
+            fps: Some(1000.0),
+            duration_s: Some(0.01),
+            colour: None,
+        })
+    }
+
+    fn plan(cameras: usize, target: PlannedTarget) -> MeasurementPlan {
+        MeasurementPlan {
+            cameras: (1..=cameras)
+                .map(|k| PlannedCamera {
+                    name: format!("cam{k}"),
+                    recording: Some(PathBuf::from(format!("cam{k}.avi"))),
+                    calibration: Some(CalibrationSource::Camera {
+                        path: PathBuf::from(format!("cam{k}_camera.json")),
+                    }),
+                })
+                .collect(),
+            target,
+            ..MeasurementPlan::default()
+        }
+    }
+
+    #[test]
+    fn each_step_says_what_is_wrong_with_it() {
+        let one = plan(1, PlannedTarget::Keypoints);
+        let e = one.rig(&[frames_info()]).unwrap_err();
+        assert_eq!(e.step, Step::Target, "{e:?}");
+        assert!(
+            e.what.contains("two or more cameras") && e.what.contains("cam1"),
+            "{e:?}"
+        );
+        let crowded = plan(
+            2,
+            PlannedTarget::Grid {
+                rows: 10,
+                cols: 3,
+                spacing_mm: 10.0,
+                spacing_y_mm: 20.0,
+                marker_mm: 12.0,
+            },
+        );
+        let e = crowded.rig(&[frames_info(), frames_info()]).unwrap_err();
+        assert_eq!(e.step, Step::Target, "{e:?}");
+        assert!(e.what.contains("do not fit"), "{e:?}");
+        let mut uncalibrated = plan(2, MeasurementPlan::default().target);
+        uncalibrated.cameras[1].calibration = None;
+        let e = uncalibrated
+            .rig(&[frames_info(), frames_info()])
+            .unwrap_err();
+        assert_eq!(e.step, Step::Calibration, "{e:?}");
+        assert!(e.what.starts_with("cam2: no intrinsics"), "{e:?}");
+        let e = plan(2, MeasurementPlan::default().target)
+            .rig(&[frames_info()])
+            .unwrap_err();
+        assert_eq!(e.step, Step::Recordings, "{e:?}");
+        let mut same = plan(2, MeasurementPlan::default().target);
+        same.cameras[1].name = "cam1".into();
+        let e = same.rig(&[frames_info(), frames_info()]).unwrap_err();
+        assert!(e.what.contains("two cameras are named \"cam1\""), "{e:?}");
+    }
+}

@@ -14,7 +14,7 @@
 //! Pixel positions follow the core's convention: (0, 0) is the centre of the top-left
 //! pixel.
 
-mod frames;
+pub(super) mod frames;
 mod overlay;
 mod quality;
 mod rectified;
