@@ -1082,12 +1082,15 @@ fn calibrate_stereo_finds_opencvs_baseline() {
         "25",
         "--marker-mm",
         "5",
+        "--dark-markers",
         "--fps",
         "30",
         "--out",
         rig_yml.to_str().unwrap(),
     ]);
     let ry = read_json(&rig_yml);
+    assert_eq!(ry["grid"]["dark_markers"], true);
+    assert!(r["grid"].get("dark_markers").is_none(), "bright by default");
     for k in 0..3 {
         let (a, b) = (
             ry["cameras"][1]["pose"]["t"][k].as_f64().unwrap(),

@@ -1255,6 +1255,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     // Step 3: the default target is the rig's 10 × 3 grid; the drawing numbers the
     // corners in click order.
     harness.get_by_label("Click order: 1 = marker 0, 2 = marker 2, 3 = marker 29, 4 = marker 27");
+    harness.get_by_label("Dark markers on a light face");
     let image = harness.render().expect("wgpu renders headless");
     as_the_window_shows(image, true)
         .save(screenshots().join("measurement_target.png"))

@@ -141,6 +141,10 @@ pub struct Grid {
     /// `dynamics`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam: Option<BeamSpan>,
+    /// Markers darker than the face (dark on white): the grid tracker sees the frames
+    /// turned over ([`crate::frames::invert`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub dark_markers: bool,
 }
 
 /// Where a clamped-free beam lies in the grid's frame: along world +X from its clamp at

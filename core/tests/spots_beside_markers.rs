@@ -49,6 +49,7 @@ fn grid() -> Grid {
             .collect(),
         marker_diameter_mm: Some(DIAMETER_MM),
         beam: None,
+        dark_markers: false,
     }
 }
 

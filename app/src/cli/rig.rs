@@ -34,6 +34,9 @@ pub(crate) struct RigArgs {
     /// Marker diameter (mm).
     #[arg(long, requires = "grid")]
     marker_mm: Option<f64>,
+    /// Dark markers on a light face (the grid tracker sees the frames turned over).
+    #[arg(long, requires = "grid")]
+    dark_markers: bool,
     /// A rig without a grid, for natural keypoints.
     #[arg(long)]
     keypoints: bool,
@@ -75,6 +78,7 @@ fn target(a: &RigArgs) -> anyhow::Result<Target> {
         cols,
         spacing_mm,
         marker_mm,
+        dark_markers: a.dark_markers,
     })
 }
 

@@ -632,6 +632,7 @@ fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
         spacing_mm,
         spacing_y_mm,
         marker_mm,
+        dark_markers,
     } = &mut plan.target
     {
         egui::Grid::new("grid target")
@@ -666,7 +667,10 @@ fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
                 );
                 ui.end_row();
             });
-        ui.label("White markers on a dark face.");
+        ui.horizontal(|ui| {
+            ui.radio_value(dark_markers, false, "White markers on a dark face");
+            ui.radio_value(dark_markers, true, "Dark markers on a light face");
+        });
         grid_drawing(ui, *rows, *cols);
     } else {
         ui.label("Keypoints: two or more cameras with known poses (a stereo file).");
@@ -753,6 +757,7 @@ fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
         nominal_mm: vec![[0.0; 3]; rows * cols],
         marker_diameter_mm: None,
         beam: None,
+        dark_markers: false,
     });
     ui.label(format!(
         "Click order: 1 = marker {}, 2 = marker {}, 3 = marker {}, 4 = marker {}",

@@ -149,6 +149,13 @@ impl<T: FrameSource + ?Sized> FrameSource for Box<T> {
     }
 }
 
+/// Turns `image` over in place: full scale (2^`bit_depth` − 1) minus each value, so
+/// that dark markers on a light face are bright markers on a dark one.
+pub fn invert(image: &mut GrayImage, bit_depth: u8) {
+    let full = ((1u64 << bit_depth.clamp(1, 32)) - 1) as f32;
+    image.data_mut().iter_mut().for_each(|v| *v = full - *v);
+}
+
 /// What `oscilens video info` reports.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct VideoInfo {

@@ -74,7 +74,7 @@ pub struct PlannedCamera {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum PlannedTarget {
-    /// A grid of bright markers: `rows` × `cols`, `spacing_mm` along a row (between
+    /// A grid of markers (bright on a dark face, or dark on a light one): `rows` × `cols`, `spacing_mm` along a row (between
     /// columns), `spacing_y_mm` between rows, markers `marker_mm` across; marker 0 at
     /// the origin, marker j at column j mod cols, row j div cols.
     Grid {
@@ -88,6 +88,9 @@ pub enum PlannedTarget {
         spacing_y_mm: f64,
         /// Marker diameter (mm).
         marker_mm: f64,
+        /// Dark markers on a light face.
+        #[serde(default)]
+        dark_markers: bool,
     },
     /// Natural keypoints picked in each camera (cameras with known poses).
     Keypoints,
@@ -118,6 +121,7 @@ impl Default for MeasurementPlan {
                 spacing_mm: 10.0,
                 spacing_y_mm: 20.0,
                 marker_mm: 3.8,
+                dark_markers: false,
             },
             fps: None,
             tracker: EventTracker::default(),
@@ -299,7 +303,14 @@ impl MeasurementPlan {
                 spacing_mm,
                 spacing_y_mm,
                 marker_mm,
+                dark_markers,
             } => {
+                if dark_markers && events > 0 {
+                    return Err(at(
+                        Step::Target,
+                        "dark markers with event cameras: not supported yet (the moment tracker and the frames made from events take bright markers)".into(),
+                    ));
+                }
                 if rows * cols < 4 || rows < 2 || cols < 2 {
                     return Err(at(
                         Step::Target,
@@ -325,6 +336,7 @@ impl MeasurementPlan {
                     cols,
                     spacing_mm: (spacing_mm, spacing_y_mm),
                     marker_mm,
+                    dark_markers,
                 }
             }
             PlannedTarget::Keypoints => {
@@ -530,6 +542,7 @@ mod tests {
                 spacing_mm: 10.0,
                 spacing_y_mm: 20.0,
                 marker_mm: 12.0,
+                dark_markers: false,
             },
         );
         let e = crowded.rig(&[frames_info(), frames_info()]).unwrap_err();

@@ -70,6 +70,8 @@ pub enum Target {
         spacing_mm: (f64, f64),
         /// Marker diameter (mm).
         marker_mm: f64,
+        /// Markers darker than the face.
+        dark_markers: bool,
     },
     /// Natural keypoints: no grid.
     Keypoints,
@@ -196,6 +198,7 @@ pub fn build_rig(cameras: &[CameraSource], target: Target, fps: f64) -> Result<R
             cols,
             spacing_mm: (s, sy),
             marker_mm,
+            dark_markers,
         } => {
             if rows == 0 || cols == 0 || rows * cols < 4 {
                 return Err(PipelineError::Session {
@@ -221,6 +224,7 @@ pub fn build_rig(cameras: &[CameraSource], target: Target, fps: f64) -> Result<R
                     .collect(),
                 marker_diameter_mm: Some(marker_mm),
                 beam: None,
+                dark_markers,
             }
         }
         Target::Keypoints => Grid {
@@ -229,6 +233,7 @@ pub fn build_rig(cameras: &[CameraSource], target: Target, fps: f64) -> Result<R
             nominal_mm: Vec::new(),
             marker_diameter_mm: None,
             beam: None,
+            dark_markers: false,
         },
     };
     let rig = Rig {

@@ -67,9 +67,13 @@ pub fn track_grid(
     let mut out = Vec::new();
     let mut quality = TrackQuality::new(rig.grid.markers());
     let readers = crate::frames::ahead::default_readers();
-    crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, img| {
+    let dark = rig.grid.dark_markers.then(|| source.bit_depth());
+    crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, mut img| {
         if progress.cancelled() {
             return Err(PipelineError::Cancelled);
+        }
+        if let Some(depth) = dark {
+            crate::frames::invert(&mut img, depth);
         }
         let result = tracker.track(&img.view());
         quality.record(result.ncc.iter().copied());
@@ -87,6 +91,27 @@ pub fn track_grid(
         }
         Ok(())
     })?;
+    if out.is_empty() && frames > 0 {
+        let (seen, other, flag) = if rig.grid.dark_markers {
+            (
+                "dark markers on a light face",
+                "bright on a dark face",
+                "false",
+            )
+        } else {
+            (
+                "bright markers on a dark face",
+                "dark on a light face",
+                "true",
+            )
+        };
+        return Err(PipelineError::Session {
+            what: format!(
+                "camera {}: the grid tracker found no marker in any of the {frames} frames near the clicked corners; the rig says {seen}: if they are {other}, set \"dark_markers\": {flag} in the rig's grid (oscilens rig --dark-markers; the workbench's target step), or check the corner clicks",
+                rc.name
+            ),
+        });
+    }
     Ok(CameraTracks {
         observations: out,
         quality,

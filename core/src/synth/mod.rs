@@ -354,6 +354,7 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
             clamp_x_mm: -x0,
             length_mm: beam.length_mm,
         }),
+        dark_markers: false,
     };
 
     // Cameras on an arc in the X–Z plane around the grid centre.

@@ -19,6 +19,8 @@ pub struct LoadedFrame {
     pub count: usize,
     /// Made from events: no optical image to snap a click on.
     pub made_from_events: bool,
+    /// Bits per stored sample.
+    pub bit_depth: u8,
 }
 
 /// Most frames kept loaded.
@@ -76,6 +78,7 @@ impl FrameCache {
                 texture,
                 count: source.frames(),
                 made_from_events: source.made_from_events(),
+                bit_depth: source.bit_depth(),
             })
         })
     }

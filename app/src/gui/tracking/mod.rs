@@ -493,6 +493,7 @@ impl TrackingPanel {
     ) {
         let ctx = ui.ctx().clone();
         let shown_frame = self.frame;
+        let dark_markers = matches!(&self.rig, Some((_, Ok(r))) if r.grid.dark_markers);
         let frame = match self.frames.get(&ctx, &cam.frames, shown_frame) {
             Ok(f) => f,
             Err(e) => {
@@ -544,6 +545,11 @@ impl TrackingPanel {
                     // (and nothing of a still one): a snap there goes astray.
                     let snapped = if frame.made_from_events {
                         p
+                    } else if dark_markers {
+                        let mut turned = frame.image.clone();
+                        oscilens_core::frames::invert(&mut turned, frame.bit_depth);
+                        snap_to_marker(&turned.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
+                            .unwrap_or(p)
                     } else {
                         snap_to_marker(&frame.image.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
                             .unwrap_or(p)
