@@ -1594,3 +1594,100 @@ fn long_commands_report_their_stages_as_lines_or_on_a_terminal_as_bars() {
         "{screen}"
     );
 }
+
+/// `oscilens rigid`: a body of eight markers turned and moved by a known amount in
+/// every frame, one marker knocked 10 mm off in frame 3; the motion comes back in
+/// sixdof.csv with that marker left out, and bad arguments are refused.
+#[test]
+fn rigid_writes_the_six_dof_of_a_known_motion() {
+    use nalgebra::Vector3;
+    use oscilens_core::dynamics::rigid::{SIXDOF_HEADER, rotation_from_euler};
+    let dir = temp_dir("rigid");
+    let body: Vec<Vector3<f64>> = (0..8)
+        .map(|k| {
+            let k = k as f64;
+            Vector3::new(300.0 * (k * 1.3).cos(), 200.0 * (k * 0.7).sin(), 40.0 * k)
+        })
+        .collect();
+    let centroid = body.iter().sum::<Vector3<f64>>() / 8.0;
+    let pose = |f: usize| {
+        let f = f as f64;
+        (
+            [0.002 * f, -0.001 * f, 0.003 * f],
+            Vector3::new(0.5 * f, -0.25 * f, 0.1 * f),
+        )
+    };
+    let mut t =
+        oscilens_core::tracks::Trajectories::new((0..6).map(|f| f as f64 / 60.0).collect(), 8);
+    for f in 0..6 {
+        let (angles, shift) = pose(f);
+        let r = rotation_from_euler(angles);
+        for (j, p) in body.iter().enumerate() {
+            let mut x = r * (p - centroid) + centroid + shift;
+            if f == 3 && j == 6 {
+                x.z += 10.0;
+            }
+            t.positions[f * 8 + j] = Some(x);
+        }
+    }
+    let trajectories = dir.join("trajectories.csv");
+    t.write(&trajectories).unwrap();
+    let out = dir.join("sixdof.csv");
+    let args = |markers: &str, reference: &str| {
+        vec![
+            "rigid".to_string(),
+            "--trajectories".into(),
+            trajectories.display().to_string(),
+            "--markers".into(),
+            markers.into(),
+            "--reference".into(),
+            reference.into(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
+    let run = |a: &[String]| succeeds(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let printed = String::from_utf8_lossy(&run(&args("0-7", "first")).stdout).to_string();
+    assert!(
+        printed.contains("6 of 6 frames posed from 8 markers (reference: frame 0)"),
+        "{printed}"
+    );
+    assert!(printed.contains("1 marker-frames left out"), "{printed}");
+    assert!(printed.contains("σ from the fits' residuals"), "{printed}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(SIXDOF_HEADER));
+    for (f, line) in lines.enumerate() {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (angles, shift) = pose(f);
+        for a in 0..3 {
+            assert!((v[2 + a] - shift[a]).abs() < 1e-5, "frame {f}: {line}");
+            assert!(
+                (v[5 + a] - angles[a].to_degrees()).abs() < 1e-6,
+                "frame {f}: {line}"
+            );
+        }
+        assert!(v[8] < 1e-5, "frame {f}: fit RMS {}", v[8]);
+    }
+    let a = args("0,1", "first");
+    fails_with(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        "three or more distinct markers",
+    );
+    let a = args("0-3,9", "first");
+    fails_with(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        "marker 9 is not in the trajectories",
+    );
+    let a = args("5-2", "first");
+    fails_with(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        "runs backwards",
+    );
+    let a = args("0-7", "last");
+    fails_with(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        "first, mean or frame:N",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

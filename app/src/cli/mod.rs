@@ -6,6 +6,7 @@ mod dynamics;
 mod events;
 mod progress;
 mod rig;
+mod rigid;
 mod video;
 
 pub(crate) use progress::StderrProgress;
@@ -88,6 +89,10 @@ enum Command {
     /// 2-D tracks (tracks2d.csv, or each camera's points.csv) of cameras with known
     /// poses → 3-D trajectories, covariances and summary, by N-view triangulation.
     Triangulate(rig::TriangulateArgs),
+    /// The 6-DOF motion of a rigid body from its markers' trajectories: translation
+    /// (mm) and ω, φ, κ (degrees, R = Rz(κ)·Ry(φ)·Rx(ω)) from a reference pose, the
+    /// fit's residual per frame and σ of the six → sixdof.csv.
+    Rigid(rigid::RigidArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -351,6 +356,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dynamics(a) => dynamics::run(a),
         Command::Rig(a) => rig::run_rig(a),
         Command::Triangulate(a) => rig::run_triangulate(a),
+        Command::Rigid(a) => rigid::run(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

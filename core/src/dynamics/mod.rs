@@ -8,8 +8,9 @@
 //! deflection shapes (`shapes`: harmonics per marker, the excitation frequency, signed
 //! shapes, clamped–free mode fits, MAC) and the comparison with a reference sensor
 //! (`compare`: alignment, RMSE, NRMSE) against a reference file (`reference`); error
-//! bars from the per-frame covariances and the datum (`uncertainty`); and the whole
-//! run over a measurement (`analysis`).
+//! bars from the per-frame covariances and the datum (`uncertainty`); the 6-DOF motion
+//! of a rigid body from its tracked points (`rigid`); and the whole run over a
+//! measurement (`analysis`).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
 //! rad inside the code; a phase is that of a cosine, x(t) = A·cos(2πft + φ) + c.
@@ -22,6 +23,7 @@ pub mod figures;
 pub mod files;
 pub mod harmonic;
 pub mod reference;
+pub mod rigid;
 pub mod shapes;
 pub mod signal;
 pub mod spectrum;

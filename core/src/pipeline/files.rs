@@ -38,6 +38,24 @@ pub fn read_variances(
     frames: usize,
     markers: usize,
 ) -> Result<Vec<Option<[f64; 3]>>, PipelineError> {
+    Ok(read_covariances(path, frames, markers)?
+        .into_iter()
+        .map(|c| {
+            c.map(|c| {
+                let d = c.given_cameras;
+                [d[(0, 0)], d[(1, 1)], d[(2, 2)]]
+            })
+        })
+        .collect())
+}
+
+/// Reads `covariance.csv`: per position (frame·markers + marker), for `frames` ×
+/// `markers`, the full covariance and the one given the cameras (mm²).
+pub fn read_covariances(
+    path: &Path,
+    frames: usize,
+    markers: usize,
+) -> Result<Vec<Option<crate::bundle::PointCovariance>>, PipelineError> {
     let name = path.display().to_string();
     let invalid = |what: String| PipelineError::Invalid {
         path: name.clone(),
@@ -75,15 +93,28 @@ pub fn read_variances(
                 i + 1
             )));
         }
-        let mut v = [0.0; 3];
-        for (a, field) in fields[8..11].iter().enumerate() {
+        let mut v = [0.0; 12];
+        for (a, field) in fields[2..].iter().enumerate() {
             v[a] = field
                 .parse::<f64>()
                 .ok()
-                .filter(|x| x.is_finite() && *x >= 0.0)
+                .filter(|x| x.is_finite())
                 .ok_or_else(bad)?;
         }
-        out[f * markers + j] = Some(v);
+        // xx, yy, zz, xy, xz, yz.
+        let matrix = |m: &[f64]| {
+            nalgebra::Matrix3::new(m[0], m[3], m[4], m[3], m[1], m[5], m[4], m[5], m[2])
+        };
+        if v[..3].iter().chain(&v[6..9]).any(|x| *x < 0.0) {
+            return Err(invalid(format!(
+                "line {}: a negative variance in {line:?}",
+                i + 1
+            )));
+        }
+        out[f * markers + j] = Some(crate::bundle::PointCovariance {
+            full: matrix(&v[..6]),
+            given_cameras: matrix(&v[6..]),
+        });
     }
     Ok(out)
 }

@@ -1,0 +1,214 @@
+//! Replica of the close-range photogrammetry paper's rigid-body experiment (002): two
+//! 1920 × 1080 cameras about 3.3 m and 2.8 m from a rigid structure with 16 targets,
+//! which moves sinusoidally along three directions and rotates about three axes;
+//! 30 frames/s, 1,000 frames; the targets' tracks with 0.1 px noise and 2 % drops.
+//! Triangulated per frame with the cameras' known poses, then the 6-DOF motion by
+//! absolute orientation against the first frame, compared with the truth.
+
+use nalgebra::{Rotation3, Vector2, Vector3};
+use oscilens_core::camera::Pose;
+use oscilens_core::dynamics::rigid::{
+    RigidOptions, RigidReference, euler_angles, rigid_motion, rotation_from_euler,
+};
+use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
+use oscilens_core::progress::Silent;
+use oscilens_core::rig::{Grid, Rig, RigCamera};
+use oscilens_core::tracks::{MarkerObservation, Tracks2d};
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+
+const FPS: f64 = 30.0;
+const FRAMES: usize = 1000;
+
+/// The 16 targets on the structure (mm, world frame: X right, Y up, Z towards the
+/// cameras' side): a 4 × 4 layout over 0.9 m × 0.6 m, on two depths 150 mm apart.
+fn targets() -> Vec<Vector3<f64>> {
+    (0..16)
+        .map(|k| {
+            let (i, j) = ((k % 4) as f64, (k / 4) as f64);
+            let depth = if (k % 4 + k / 4) % 2 == 0 { 0.0 } else { 150.0 };
+            Vector3::new(-450.0 + 300.0 * i, -300.0 + 200.0 * j, depth)
+        })
+        .collect()
+}
+
+/// The structure's motion at `t` (s): translation (mm) and ω, φ, κ (rad), zero at t = 0.
+fn motion(t: f64) -> (Vector3<f64>, [f64; 3]) {
+    let s = |amp: f64, hz: f64| amp * (std::f64::consts::TAU * hz * t).sin();
+    (
+        Vector3::new(s(20.0, 0.4), s(15.0, 0.65), s(10.0, 0.9)),
+        [
+            s(1.0f64.to_radians(), 0.5),
+            s(0.6f64.to_radians(), 0.75),
+            s(0.8f64.to_radians(), 0.3),
+        ],
+    )
+}
+
+/// A camera at `centre` (mm) looking at the origin, image y down along world −Y.
+fn camera(name: &str, centre: Vector3<f64>) -> RigCamera {
+    let z = (-centre).normalize();
+    let down = -Vector3::y();
+    let y = (down - z * down.dot(&z)).normalize();
+    let x = y.cross(&z);
+    let rotation = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
+        x.transpose(),
+        y.transpose(),
+        z.transpose(),
+    ]));
+    let pose = Pose {
+        rotation,
+        translation: -(rotation * centre),
+    };
+    RigCamera {
+        name: name.into(),
+        width: 1920,
+        height: 1080,
+        // A 12 mm lens on 3.45 µm pixels.
+        fx: 3478.0,
+        fy: 3478.0,
+        cx: 959.5,
+        cy: 539.5,
+        skew: 0.0,
+        dist: [0.0; 5],
+        pose: Some((&pose).into()),
+    }
+}
+
+#[test]
+fn six_dof_of_a_rigid_structure_from_a_stereo_pair_matches_the_truth() {
+    let body = targets();
+    let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
+    // 3.3 m and 2.8 m away, 35° to either side.
+    let at = |distance: f64, degrees: f64| {
+        let a = degrees.to_radians();
+        Vector3::new(distance * a.sin(), 300.0, distance * a.cos())
+    };
+    let rig = Rig {
+        fps: FPS,
+        cameras: vec![
+            camera("left", at(3300.0, -35.0)),
+            camera("right", at(2800.0, 35.0)),
+        ],
+        grid: Grid {
+            rows: 0,
+            cols: 0,
+            nominal_mm: Vec::new(),
+            marker_diameter_mm: None,
+            beam: None,
+            dark_markers: false,
+        },
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let noise = Normal::new(0.0, 0.1).unwrap();
+    let mut tracks = Tracks2d::default();
+    for f in 0..FRAMES {
+        let t = f as f64 / FPS;
+        tracks.set_time(f, t);
+        let (shift, angles) = motion(t);
+        let r = rotation_from_euler(angles);
+        for (j, p) in body.iter().enumerate() {
+            let x = r * (p - centroid) + centroid + shift;
+            for (k, c) in rig.cameras.iter().enumerate() {
+                if rng.random::<f64>() < 0.02 {
+                    continue;
+                }
+                let pixel = c.camera().unwrap().project(&x).unwrap();
+                assert!(pixel.x > 0.0 && pixel.x < 1919.0 && pixel.y > 0.0 && pixel.y < 1079.0);
+                tracks.observations.push(MarkerObservation {
+                    frame: f as u32,
+                    camera: k as u16,
+                    marker: j as u32,
+                    pixel: pixel + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)),
+                });
+            }
+        }
+    }
+    let triangulated = triangulate_tracks(
+        &rig,
+        &tracks,
+        body.len(),
+        TriangulateOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    let covariances: Vec<_> = triangulated
+        .covariances
+        .iter()
+        .map(|c| c.map(|c| c.full))
+        .collect();
+    let markers: Vec<usize> = (0..body.len()).collect();
+    let options = RigidOptions {
+        reference: RigidReference::First,
+        ..RigidOptions::default()
+    };
+    let sixdof = rigid_motion(
+        &triangulated.trajectories,
+        Some(&covariances),
+        &markers,
+        options,
+    )
+    .unwrap();
+    // Errors per parameter against the truth, and how often the truth is within 3σ.
+    let (mut sq, mut within, mut n) = ([0.0f64; 6], [0usize; 6], 0usize);
+    // The truth relative to the reference frame r: T(t) − T(r), R(t)·R(r)ᵀ.
+    let r = sixdof.reference_frame.expect("a reference frame");
+    let (shift_r, angles_r) = motion(r as f64 / FPS);
+    let rotation_r = rotation_from_euler(angles_r);
+    for pose in sixdof.poses.iter().flatten().filter(|p| p.frame != r) {
+        let (shift, angles) = motion(pose.t_s);
+        let shift = shift - shift_r;
+        let angles = euler_angles(&(rotation_from_euler(angles) * rotation_r.inverse()));
+        let truth = [
+            shift.x,
+            shift.y,
+            shift.z,
+            angles[0].to_degrees(),
+            angles[1].to_degrees(),
+            angles[2].to_degrees(),
+        ];
+        let found = [
+            pose.translation_mm.x,
+            pose.translation_mm.y,
+            pose.translation_mm.z,
+            pose.angles_deg[0],
+            pose.angles_deg[1],
+            pose.angles_deg[2],
+        ];
+        for a in 0..6 {
+            let e = found[a] - truth[a];
+            sq[a] += e * e;
+            within[a] += usize::from(e.abs() <= 3.0 * pose.sigma[a]);
+        }
+        n += 1;
+    }
+    let rms = sq.map(|s| (s / n as f64).sqrt());
+    let rejected: usize = sixdof
+        .poses
+        .iter()
+        .flatten()
+        .map(|p| p.rejected.len())
+        .sum();
+    let median_fit = {
+        let mut f: Vec<f64> = sixdof
+            .poses
+            .iter()
+            .flatten()
+            .map(|p| p.fit_rms_mm)
+            .collect();
+        f.sort_by(f64::total_cmp);
+        f[f.len() / 2]
+    };
+    println!(
+        "fit RMS median {median_fit:.4} mm, {rejected} marker-frames left out by the 5σ test, reference frame {r}"
+    );
+    let share = within.map(|w| w as f64 / n as f64);
+    println!(
+        "stereo pair, {n} frames: RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?} of the frames; triangulation noise {:.3} px",
+        rms[0], rms[1], rms[2], rms[3], rms[4], rms[5], triangulated.summary.noise_sigma_px
+    );
+    assert_eq!(n, FRAMES - 1);
+    assert!(rms[..3].iter().all(|&e| e <= 0.05), "translation {rms:?}");
+    assert!(rms[3..].iter().all(|&e| e <= 0.01), "rotation {rms:?}");
+    assert!(share.iter().all(|&s| s >= 0.95), "within 3σ: {share:?}");
+}
