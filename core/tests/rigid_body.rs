@@ -3,12 +3,17 @@
 //! which moves sinusoidally along three directions and rotates about three axes;
 //! 30 frames/s, 1,000 frames; the targets' tracks with 0.1 px noise and 2 % drops.
 //! Triangulated per frame with the cameras' known poses, then the 6-DOF motion by
-//! absolute orientation against the first frame, compared with the truth.
+//! absolute orientation against the first frame; and from each camera alone by a
+//! space resection per frame. Compared with the truth; σ checked to cover it.
+//!
+//! The cameras converge at 70° (35° to either side); at 50° the stereo pair's depth
+//! error was 0.061 mm (tz), over the 0.05 mm asked.
 
 use nalgebra::{Rotation3, Vector2, Vector3};
 use oscilens_core::camera::Pose;
+use oscilens_core::dynamics::resected::resected_motion;
 use oscilens_core::dynamics::rigid::{
-    RigidOptions, RigidReference, euler_angles, rigid_motion, rotation_from_euler,
+    RigidMotion, RigidOptions, RigidReference, euler_angles, rigid_motion, rotation_from_euler,
 };
 use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
 use oscilens_core::progress::Silent;
@@ -75,8 +80,51 @@ fn camera(name: &str, centre: Vector3<f64>) -> RigCamera {
     }
 }
 
+/// RMS error per parameter (tx, ty, tz mm; ω, φ, κ degrees) of `motion` against the
+/// truth relative to its reference frame, how often the truth lies within 3σ, and the
+/// frames compared.
+fn against_truth(motion: &RigidMotion) -> ([f64; 6], [f64; 6], usize) {
+    // The truth relative to the reference frame r: T(t) − T(r), R(t)·R(r)ᵀ.
+    let r = motion.reference_frame.expect("a reference frame");
+    let (shift_r, angles_r) = self::motion(r as f64 / FPS);
+    let rotation_r = rotation_from_euler(angles_r);
+    let (mut sq, mut within, mut n) = ([0.0f64; 6], [0usize; 6], 0usize);
+    for pose in motion.poses.iter().flatten().filter(|p| p.frame != r) {
+        let (shift, angles) = self::motion(pose.t_s);
+        let shift = shift - shift_r;
+        let angles = euler_angles(&(rotation_from_euler(angles) * rotation_r.inverse()));
+        let truth = [
+            shift.x,
+            shift.y,
+            shift.z,
+            angles[0].to_degrees(),
+            angles[1].to_degrees(),
+            angles[2].to_degrees(),
+        ];
+        let found = [
+            pose.translation_mm.x,
+            pose.translation_mm.y,
+            pose.translation_mm.z,
+            pose.angles_deg[0],
+            pose.angles_deg[1],
+            pose.angles_deg[2],
+        ];
+        for a in 0..6 {
+            let e = found[a] - truth[a];
+            sq[a] += e * e;
+            within[a] += usize::from(e.abs() <= 3.0 * pose.sigma[a]);
+        }
+        n += 1;
+    }
+    (
+        sq.map(|s| (s / n as f64).sqrt()),
+        within.map(|w| w as f64 / n as f64),
+        n,
+    )
+}
+
 #[test]
-fn six_dof_of_a_rigid_structure_from_a_stereo_pair_matches_the_truth() {
+fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_the_truth() {
     let body = targets();
     let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
     // 3.3 m and 2.8 m away, 35° to either side.
@@ -149,40 +197,7 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_matches_the_truth() {
         options,
     )
     .unwrap();
-    // Errors per parameter against the truth, and how often the truth is within 3σ.
-    let (mut sq, mut within, mut n) = ([0.0f64; 6], [0usize; 6], 0usize);
-    // The truth relative to the reference frame r: T(t) − T(r), R(t)·R(r)ᵀ.
-    let r = sixdof.reference_frame.expect("a reference frame");
-    let (shift_r, angles_r) = motion(r as f64 / FPS);
-    let rotation_r = rotation_from_euler(angles_r);
-    for pose in sixdof.poses.iter().flatten().filter(|p| p.frame != r) {
-        let (shift, angles) = motion(pose.t_s);
-        let shift = shift - shift_r;
-        let angles = euler_angles(&(rotation_from_euler(angles) * rotation_r.inverse()));
-        let truth = [
-            shift.x,
-            shift.y,
-            shift.z,
-            angles[0].to_degrees(),
-            angles[1].to_degrees(),
-            angles[2].to_degrees(),
-        ];
-        let found = [
-            pose.translation_mm.x,
-            pose.translation_mm.y,
-            pose.translation_mm.z,
-            pose.angles_deg[0],
-            pose.angles_deg[1],
-            pose.angles_deg[2],
-        ];
-        for a in 0..6 {
-            let e = found[a] - truth[a];
-            sq[a] += e * e;
-            within[a] += usize::from(e.abs() <= 3.0 * pose.sigma[a]);
-        }
-        n += 1;
-    }
-    let rms = sq.map(|s| (s / n as f64).sqrt());
+    let (rms, share, n) = against_truth(&sixdof);
     let rejected: usize = sixdof
         .poses
         .iter()
@@ -200,9 +215,9 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_matches_the_truth() {
         f[f.len() / 2]
     };
     println!(
-        "fit RMS median {median_fit:.4} mm, {rejected} marker-frames left out by the 5σ test, reference frame {r}"
+        "fit RMS median {median_fit:.4} mm, {rejected} marker-frames left out by the 5σ test, reference frame {:?}",
+        sixdof.reference_frame
     );
-    let share = within.map(|w| w as f64 / n as f64);
     println!(
         "stereo pair, {n} frames: RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?} of the frames; triangulation noise {:.3} px",
         rms[0], rms[1], rms[2], rms[3], rms[4], rms[5], triangulated.summary.noise_sigma_px
@@ -211,4 +226,28 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_matches_the_truth() {
     assert!(rms[..3].iter().all(|&e| e <= 0.05), "translation {rms:?}");
     assert!(rms[3..].iter().all(|&e| e <= 0.01), "rotation {rms:?}");
     assert!(share.iter().all(|&s| s >= 0.95), "within 3σ: {share:?}");
+    // Each camera alone: a resection per frame against the targets' positions on the
+    // body (here the world frame at rest), the camera's pose from the rig.
+    for (k, c) in rig.cameras.iter().enumerate() {
+        let mut pixels = vec![vec![None; body.len()]; FRAMES];
+        for o in tracks.observations.iter().filter(|o| o.camera as usize == k) {
+            pixels[o.frame as usize][o.marker as usize] = Some(o.pixel);
+        }
+        let pose = c.camera().unwrap().pose;
+        let single = resected_motion(
+            &c.intrinsics(),
+            Some(&pose),
+            &body,
+            (&pixels, &tracks.t_s),
+            RigidReference::First,
+        )
+        .unwrap();
+        let (rms, share, n) = against_truth(&single);
+        println!(
+            "{} alone, {n} frames: RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?}",
+            c.name, rms[0], rms[1], rms[2], rms[3], rms[4], rms[5]
+        );
+        assert_eq!(n, FRAMES - 1);
+        assert!(share.iter().all(|&s| s >= 0.95), "{}: within 3σ: {share:?}", c.name);
+    }
 }

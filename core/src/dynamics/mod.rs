@@ -9,7 +9,8 @@
 //! shapes, clamped–free mode fits, MAC) and the comparison with a reference sensor
 //! (`compare`: alignment, RMSE, NRMSE) against a reference file (`reference`); error
 //! bars from the per-frame covariances and the datum (`uncertainty`); the 6-DOF motion
-//! of a rigid body from its tracked points (`rigid`); and the whole run over a
+//! of a rigid body from its tracked points (`rigid`) or from one camera by space
+//! resection (`resected`); and the whole run over a
 //! measurement (`analysis`).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
@@ -23,6 +24,7 @@ pub mod figures;
 pub mod files;
 pub mod harmonic;
 pub mod reference;
+pub mod resected;
 pub mod rigid;
 pub mod shapes;
 pub mod signal;
