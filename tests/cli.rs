@@ -1691,3 +1691,145 @@ fn rigid_writes_the_six_dof_of_a_known_motion() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `oscilens resect`: one posed camera 2 m from a body of eight targets that turns and
+/// moves by a known amount; the motion comes back in the world frame, and a camera not
+/// in the rig, five targets, or a targets file with another header are refused.
+#[test]
+fn resect_writes_the_six_dof_seen_by_one_camera() {
+    use nalgebra::Vector3;
+    use oscilens_core::camera::Pose;
+    use oscilens_core::dynamics::rigid::rotation_from_euler;
+    use oscilens_core::rig::{Grid, Rig, RigCamera};
+    use oscilens_core::tracks::{MarkerObservation, Tracks2d};
+    let dir = temp_dir("resect");
+    // The camera at (0, 0, 2000) looking down −Z (x right, y down): cam_from_world.
+    let pose = Pose {
+        rotation: nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+            1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
+        )),
+        translation: Vector3::new(0.0, 0.0, 2000.0),
+    };
+    let rig = Rig {
+        fps: 50.0,
+        cameras: vec![RigCamera {
+            name: "solo".into(),
+            width: 1280,
+            height: 960,
+            fx: 2000.0,
+            fy: 2000.0,
+            cx: 639.5,
+            cy: 479.5,
+            skew: 0.0,
+            dist: [0.0; 5],
+            pose: Some((&pose).into()),
+        }],
+        grid: Grid {
+            rows: 0,
+            cols: 0,
+            nominal_mm: Vec::new(),
+            marker_diameter_mm: None,
+            beam: None,
+            dark_markers: false,
+        },
+    };
+    let rig_path = dir.join("rig.json");
+    rig.write(&rig_path).unwrap();
+    let body: Vec<Vector3<f64>> = (0..8)
+        .map(|k| {
+            let k = k as f64;
+            Vector3::new(
+                200.0 * (k * 1.1).cos(),
+                150.0 * (k * 0.9).sin(),
+                80.0 * (k % 2.0),
+            )
+        })
+        .collect();
+    let targets = dir.join("targets.csv");
+    let mut text = String::from("marker,x_mm,y_mm,z_mm\n");
+    for (j, b) in body.iter().enumerate() {
+        text += &format!("{},{},{},{}\n", 10 + j, b.x, b.y, b.z);
+    }
+    std::fs::write(&targets, &text).unwrap();
+    let centroid = body.iter().sum::<Vector3<f64>>() / 8.0;
+    let motion = |f: usize| {
+        let f = f as f64;
+        (
+            [0.001 * f, 0.002 * f, -0.0015 * f],
+            Vector3::new(1.5 * f, -0.5 * f, 2.0 * f),
+        )
+    };
+    let camera = rig.cameras[0].camera().unwrap();
+    let mut tracks = Tracks2d::default();
+    for f in 0..5 {
+        tracks.set_time(f, f as f64 / 50.0);
+        let (angles, shift) = motion(f);
+        let r = rotation_from_euler(angles);
+        for (j, b) in body.iter().enumerate() {
+            let x = r * (b - centroid) + centroid + shift;
+            tracks.observations.push(MarkerObservation {
+                frame: f as u32,
+                camera: 0,
+                marker: (10 + j) as u32,
+                pixel: camera.project(&x).unwrap(),
+            });
+        }
+    }
+    let tracks_path = dir.join("tracks2d.csv");
+    tracks.write(&tracks_path, &rig).unwrap();
+    let out = dir.join("sixdof.csv");
+    let args = |camera: &str, targets: &Path| {
+        vec![
+            "resect".to_string(),
+            "--rig".into(),
+            rig_path.display().to_string(),
+            "--camera".into(),
+            camera.into(),
+            "--tracks".into(),
+            tracks_path.display().to_string(),
+            "--targets".into(),
+            targets.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
+    let run = |a: Vec<String>| succeeds(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let printed = String::from_utf8_lossy(&run(args("solo", &targets)).stdout).to_string();
+    assert!(printed.contains("5 of 5 frames resected from 8 targets (world frame from the rig's pose; reference frame 0)"), "{printed}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    for (f, line) in text.lines().skip(1).enumerate() {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (angles, shift) = motion(f);
+        for a in 0..3 {
+            // The pixels through tracks2d.csv's six decimals.
+            assert!((v[2 + a] - shift[a]).abs() < 1e-3, "frame {f}: {line}");
+            assert!(
+                (v[5 + a] - angles[a].to_degrees()).abs() < 1e-4,
+                "frame {f}: {line}"
+            );
+        }
+    }
+    let fail = |a: Vec<String>, expected: &str| {
+        fails_with(&a.iter().map(String::as_str).collect::<Vec<_>>(), expected)
+    };
+    fail(args("other", &targets), "--camera \"other\" is not in");
+    let five = dir.join("five.csv");
+    std::fs::write(
+        &five,
+        text_lines(&std::fs::read_to_string(&targets).unwrap(), 6),
+    )
+    .unwrap();
+    fail(
+        args("solo", &five),
+        "needs 6 or more targets, not all in one plane; found 5",
+    );
+    let wrong = dir.join("wrong.csv");
+    std::fs::write(&wrong, "id,x,y,z\n1,0,0,0\n").unwrap();
+    fail(args("solo", &wrong), "expected \"marker,x_mm,y_mm,z_mm\"");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The first `n` lines of `text`.
+fn text_lines(text: &str, n: usize) -> String {
+    text.lines().take(n).map(|l| format!("{l}\n")).collect()
+}

@@ -230,7 +230,11 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
     // body (here the world frame at rest), the camera's pose from the rig.
     for (k, c) in rig.cameras.iter().enumerate() {
         let mut pixels = vec![vec![None; body.len()]; FRAMES];
-        for o in tracks.observations.iter().filter(|o| o.camera as usize == k) {
+        for o in tracks
+            .observations
+            .iter()
+            .filter(|o| o.camera as usize == k)
+        {
             pixels[o.frame as usize][o.marker as usize] = Some(o.pixel);
         }
         let pose = c.camera().unwrap().pose;
@@ -248,6 +252,10 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
             c.name, rms[0], rms[1], rms[2], rms[3], rms[4], rms[5]
         );
         assert_eq!(n, FRAMES - 1);
-        assert!(share.iter().all(|&s| s >= 0.95), "{}: within 3σ: {share:?}", c.name);
+        assert!(
+            share.iter().all(|&s| s >= 0.95),
+            "{}: within 3σ: {share:?}",
+            c.name
+        );
     }
 }

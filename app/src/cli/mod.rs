@@ -93,6 +93,9 @@ enum Command {
     /// (mm) and ω, φ, κ (degrees, R = Rz(κ)·Ry(φ)·Rx(ω)) from a reference pose, the
     /// fit's residual per frame and σ of the six → sixdof.csv.
     Rigid(rigid::RigidArgs),
+    /// The 6-DOF motion of a rigid body from one camera: per frame a space resection
+    /// against targets with known positions on the body → sixdof.csv.
+    Resect(rigid::ResectArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -357,6 +360,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rig(a) => rig::run_rig(a),
         Command::Triangulate(a) => rig::run_triangulate(a),
         Command::Rigid(a) => rigid::run(a),
+        Command::Resect(a) => rigid::run_resect(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

@@ -1,12 +1,17 @@
 //! `oscilens rigid`: the 6-DOF motion of a rigid body from its markers' 3-D
-//! trajectories (`core::dynamics::rigid`).
+//! trajectories (`core::dynamics::rigid`); `oscilens resect`: the same from one camera's
+//! tracks of targets with known positions on the body (`core::dynamics::resected`).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use oscilens_core::dynamics::rigid::{RigidOptions, RigidReference, rigid_motion, write_sixdof};
-use oscilens_core::pipeline::files::read_covariances;
-use oscilens_core::tracks::Trajectories;
+use oscilens_core::dynamics::resected::{FramePixels, resected_motion};
+use oscilens_core::dynamics::rigid::{
+    RigidMotion, RigidOptions, RigidReference, rigid_motion, write_sixdof,
+};
+use oscilens_core::pipeline::files::{read_covariances, read_targets};
+use oscilens_core::rig::Rig;
+use oscilens_core::tracks::{Tracks2d, Trajectories};
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct RigidArgs {
@@ -30,6 +35,107 @@ pub(crate) struct RigidArgs {
     /// sixdof.csv to write.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct ResectArgs {
+    /// rig.json with the camera (its pose places the motion in the world; without one
+    /// the camera's frame is the world).
+    #[arg(long)]
+    rig: PathBuf,
+    /// The camera.
+    #[arg(long)]
+    camera: String,
+    /// tracks2d.csv with the camera's tracks of the targets.
+    #[arg(long)]
+    tracks: PathBuf,
+    /// targets.csv: marker,x_mm,y_mm,z_mm — the targets on the body, in its own frame
+    /// (six or more, not all in one plane).
+    #[arg(long)]
+    targets: PathBuf,
+    /// The frame the motion is measured from: first or frame:N.
+    #[arg(long, default_value = "first")]
+    reference: String,
+    /// sixdof.csv to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub(crate) fn run_resect(a: ResectArgs) -> anyhow::Result<()> {
+    let rig = Rig::read(&a.rig)?;
+    let k = rig.camera_index(&a.camera).ok_or_else(|| {
+        let names: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
+        anyhow::anyhow!(
+            "--camera {:?} is not in {} ({})",
+            a.camera,
+            a.rig.display(),
+            names.join(", ")
+        )
+    })?;
+    let reference: RigidReference = a
+        .reference
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--reference {e}"))?;
+    let targets = read_targets(&a.targets)?;
+    let tracks = Tracks2d::read(&a.tracks, &rig)?;
+    let mut pixels: Vec<FramePixels> = vec![vec![None; targets.len()]; tracks.frames()];
+    for o in tracks
+        .observations
+        .iter()
+        .filter(|o| o.camera as usize == k)
+    {
+        if let Some(i) = targets.iter().position(|(m, _)| *m == o.marker as usize) {
+            pixels[o.frame as usize][i] = Some(o.pixel);
+        }
+    }
+    let camera = &rig.cameras[k];
+    let pose = camera.pose.as_ref().map(oscilens_core::camera::Pose::from);
+    let body: Vec<_> = targets.iter().map(|(_, p)| *p).collect();
+    let mut motion = resected_motion(
+        &camera.intrinsics(),
+        pose.as_ref(),
+        &body,
+        (&pixels, &tracks.t_s),
+        reference,
+    )
+    .with_context(|| format!("{} with {}", a.tracks.display(), a.targets.display()))?;
+    motion.markers = targets.iter().map(|(m, _)| *m).collect();
+    write_sixdof(&a.out, &motion).with_context(|| a.out.display().to_string())?;
+    let poses: Vec<_> = motion.poses.iter().flatten().collect();
+    let median = |i: usize| {
+        let mut v: Vec<f64> = poses.iter().map(|p| p.sigma[i]).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    println!(
+        "{} of {} frames resected from {} targets ({}; reference frame {}); median σ tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; wrote {}",
+        poses.len(),
+        tracks.frames(),
+        targets.len(),
+        if pose.is_some() {
+            "world frame from the rig's pose"
+        } else {
+            "in the camera's frame: the rig gives it no pose"
+        },
+        motion.reference_frame.unwrap_or(0),
+        median(0),
+        median(1),
+        median(2),
+        median(3),
+        median(4),
+        median(5),
+        a.out.display()
+    );
+    warn_missing(&motion, tracks.frames(), "six of the targets");
+    Ok(())
+}
+
+/// Warns of the frames without a pose.
+fn warn_missing(motion: &RigidMotion, frames: usize, what: &str) {
+    let missing = frames - motion.poses.iter().flatten().count();
+    if missing > 0 {
+        eprintln!("warning: {missing} frames show fewer than {what} and have no pose");
+    }
 }
 
 /// Markers from "0,1,4-15".

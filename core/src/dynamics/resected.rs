@@ -35,6 +35,9 @@ struct BodyPose {
     depth_mm: f64,
 }
 
+/// One frame's pixel of each target (px; None where not seen).
+pub type FramePixels = Vec<Option<Vector2<f64>>>;
+
 /// Fewest targets a frame's resection takes (the DLT of non-coplanar points).
 pub const MIN_TARGETS: usize = 6;
 
@@ -45,12 +48,15 @@ pub fn resected_motion(
     intrinsics: &Intrinsics,
     camera_pose: Option<&Pose>,
     body_mm: &[Vector3<f64>],
-    (pixels, times_s): (&[Vec<Option<Vector2<f64>>>], &[f64]),
+    (pixels, times_s): (&[FramePixels], &[f64]),
     reference: RigidReference,
 ) -> Result<RigidMotion, RigidError> {
     let markers: Vec<usize> = (0..body_mm.len()).collect();
     if body_mm.len() < MIN_TARGETS {
-        return Err(RigidError::TooFewMarkers(markers));
+        return Err(RigidError::TooFewTargets {
+            found: body_mm.len(),
+            needed: MIN_TARGETS,
+        });
     }
     let world = camera_pose.map_or_else(Pose::default, |p| *p);
     let poses: Vec<Option<BodyPose>> = pixels
@@ -285,7 +291,7 @@ mod tests {
                 let f = f as f64;
                 let r =
                     super::super::rigid::rotation_from_euler([0.002 * f, 0.001 * f, -0.003 * f]);
-                let shift = Vector3::new(2.0 * f, -1.0 * f, 3.0 * f);
+                let shift = Vector3::new(2.0 * f, -f, 3.0 * f);
                 let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
                 let camera = Camera {
                     intrinsics,
@@ -312,7 +318,7 @@ mod tests {
         for f in 0..4 {
             let p = motion.poses[f].as_ref().unwrap();
             let ff = f as f64;
-            let expected = Vector3::new(2.0 * ff, -1.0 * ff, 3.0 * ff);
+            let expected = Vector3::new(2.0 * ff, -ff, 3.0 * ff);
             assert!((p.translation_mm - expected).norm() < 1e-6, "{f}: {p:?}");
             let angles = [0.002 * ff, 0.001 * ff, -0.003 * ff];
             for (a, b) in angles.iter().zip(p.angles_deg) {
@@ -328,7 +334,7 @@ mod tests {
                 (&frames, &times),
                 RigidReference::First
             ),
-            Err(RigidError::TooFewMarkers(_))
+            Err(RigidError::TooFewTargets { found: 5, .. })
         ));
         assert!(matches!(
             resected_motion(

@@ -113,6 +113,16 @@ pub enum RigidError {
     /// Fewer than three markers chosen, or one chosen twice.
     #[error("a rigid body needs three or more distinct markers, not {0:?}")]
     TooFewMarkers(Vec<usize>),
+    /// Fewer targets than one camera's resection takes.
+    #[error(
+        "one camera's resection needs {needed} or more targets, not all in one plane; found {found}"
+    )]
+    TooFewTargets {
+        /// Targets given.
+        found: usize,
+        /// Targets needed.
+        needed: usize,
+    },
     /// A chosen marker is not in the trajectories.
     #[error("marker {marker} is not in the trajectories ({markers} markers)")]
     NoSuchMarker {

@@ -119,6 +119,59 @@ pub fn read_covariances(
     Ok(out)
 }
 
+/// Header of `targets.csv`: targets' positions on a rigid body, in its own frame.
+pub const TARGETS_HEADER: &str = "marker,x_mm,y_mm,z_mm";
+
+/// Reads `targets.csv` (`marker,x_mm,y_mm,z_mm`): each target's marker number and its
+/// position on the body (mm), in the file's order; a marker twice is an error.
+pub fn read_targets(path: &Path) -> Result<Vec<(usize, nalgebra::Vector3<f64>)>, PipelineError> {
+    let invalid = |what: String| PipelineError::Invalid {
+        path: path.display().to_string(),
+        what,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h.trim() == TARGETS_HEADER => {}
+        other => {
+            return Err(invalid(format!(
+                "the header is {:?}, expected {TARGETS_HEADER:?}",
+                other.map_or("", |l| l.1)
+            )));
+        }
+    }
+    let mut out: Vec<(usize, nalgebra::Vector3<f64>)> = Vec::new();
+    for (i, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = || {
+            invalid(format!(
+                "line {}: expected a marker number and three coordinates in mm, found {line:?}",
+                i + 1
+            ))
+        };
+        if fields.len() != 4 {
+            return Err(bad());
+        }
+        let marker = fields[0].parse::<usize>().map_err(|_| bad())?;
+        let mut v = [0.0; 3];
+        for (a, f) in fields[1..].iter().enumerate() {
+            v[a] = f
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(bad)?;
+        }
+        if out.iter().any(|(m, _)| *m == marker) {
+            return Err(invalid(format!(
+                "line {}: marker {marker} is given twice",
+                i + 1
+            )));
+        }
+        out.push((marker, nalgebra::Vector3::from(v)));
+    }
+    Ok(out)
+}
+
 /// The datum's uncertainty that `summary.json` records (`datum`); None when it has
 /// none.
 pub fn read_datum(path: &Path) -> Result<Option<super::DatumUncertainty>, PipelineError> {
