@@ -10,7 +10,7 @@
 //! (`compare`: alignment, RMSE, NRMSE) against a reference file (`reference`); error
 //! bars from the per-frame covariances and the datum (`uncertainty`); the 6-DOF motion
 //! of a rigid body from its tracked points (`rigid`) or from one camera by space
-//! resection (`resected`); and the whole run over a
+//! resection (`resected`); a moving platform's two stereo pairs (`platform`); and the whole run over a
 //! measurement (`analysis`).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
@@ -23,6 +23,7 @@ pub mod compare;
 pub mod figures;
 pub mod files;
 pub mod harmonic;
+pub mod platform;
 pub mod reference;
 pub mod resected;
 pub mod rigid;

@@ -1,0 +1,336 @@
+//! A moving platform with two stereo pairs (the dual-stereo paper, 004): one pair (REF)
+//! watches stationary reference points, the other (ROI) the structure; the platform's
+//! own motion is taken out by expressing the ROI pair's points in a global frame fixed
+//! by the reference points, frame by frame.
+//!
+//! - Pair-to-pair calibration ([`pair_transform`]): a target both pairs see parts of
+//!   (two perpendicular boards, or any points of known layout) gives, per frame, each
+//!   pair's pose of the target by absolute orientation (Horn/Kabsch); ROI → REF is
+//!   T_REF ∘ T_ROI⁻¹, averaged over the frames (quaternion mean, mean translation),
+//!   with the fits' residual and the spread over the frames as σ.
+//! - The global frame of a frame ([`GlobalFrame::from_reference`]): the least-squares
+//!   plane through the reference points, the centroids of two groups of them projected
+//!   onto it (C and D), u = CD/|CD|, w the plane's normal (turned towards the REF pair),
+//!   v = w × u, origin C. The paper writes v = u × w, which makes the axes
+//!   left-handed; here they are right-handed, v the paper's −v.
+//! - [`compensate`]: each ROI point X → global: Fᵀ·(A·X + a − C) with F = [u v w];
+//!   the platform's own 6-DOF (the REF pair's origin and axes in the global frame) is
+//!   an output.
+//! - [`dominant_direction`]: the direction of largest motion of a displacement history
+//!   (first right singular vector of the centred history).
+//!
+//! Units: mm; angles in degrees in the outputs.
+
+use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3};
+
+use crate::geometry::{absolute_orientation, fit_plane, mean_rotation, rotation_angle_between};
+use crate::tracks::Trajectories;
+
+/// Why a platform step cannot be done.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlatformError {
+    /// Too few points for a step.
+    #[error("{what}: {found} points, at least {needed} needed")]
+    TooFewPoints {
+        /// The step.
+        what: &'static str,
+        /// Points given.
+        found: usize,
+        /// Points needed.
+        needed: usize,
+    },
+    /// A geometric step failed (collinear points, coincident centroids, …).
+    #[error("{0}")]
+    Geometry(String),
+}
+
+/// The ROI pair's frame into the REF pair's: X_REF = R·X_ROI + t.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairTransform {
+    /// R.
+    pub rotation: Rotation3<f64>,
+    /// t (mm).
+    pub translation: Vector3<f64>,
+    /// RMS residual of the target fits over every frame and point (mm).
+    pub residual_mm: f64,
+    /// σ of the rotation (degrees, the frames' spread about the mean over √n).
+    pub sigma_rotation_deg: f64,
+    /// σ of the translation per axis (mm, the frames' spread over √n).
+    pub sigma_translation_mm: Vector3<f64>,
+    /// Frames averaged.
+    pub frames: usize,
+}
+
+/// One frame of the pair-to-pair calibration: the target's points each pair measured,
+/// as (position on the target, position in the pair's frame), mm.
+#[derive(Debug, Clone, Default)]
+pub struct PairCalibrationFrame {
+    /// Points the REF pair measured.
+    pub reference: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Points the ROI pair measured.
+    pub roi: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The target → pair transform of one pair's points, and its residuals.
+fn target_pose(
+    points: &[(Vector3<f64>, Vector3<f64>)],
+    what: &'static str,
+) -> Result<(Rotation3<f64>, Vector3<f64>, Vec<f64>), PlatformError> {
+    if points.len() < 3 {
+        return Err(PlatformError::TooFewPoints {
+            what,
+            found: points.len(),
+            needed: 3,
+        });
+    }
+    let (src, dst): (Vec<_>, Vec<_>) = points.iter().copied().unzip();
+    let s = absolute_orientation(&src, &dst, false)
+        .map_err(|e| PlatformError::Geometry(format!("{what}: {e}")))?;
+    let residuals = src
+        .iter()
+        .zip(&dst)
+        .map(|(a, b)| (b - (s.rotation * a + s.translation)).norm())
+        .collect();
+    Ok((s.rotation, s.translation, residuals))
+}
+
+/// The ROI → REF transform averaged over the calibration `frames`.
+pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, PlatformError> {
+    if frames.is_empty() {
+        return Err(PlatformError::TooFewPoints {
+            what: "pair-to-pair calibration frames",
+            found: 0,
+            needed: 1,
+        });
+    }
+    let (mut rotations, mut translations, mut squares) = (Vec::new(), Vec::new(), Vec::new());
+    for f in frames {
+        let (rr, tr, er) = target_pose(&f.reference, "the REF pair's target points")?;
+        let (ro, to, eo) = target_pose(&f.roi, "the ROI pair's target points")?;
+        // X_REF = R_ref·Y + t_ref, X_ROI = R_roi·Y + t_roi for a target point Y.
+        let rotation = rr * ro.inverse();
+        rotations.push(rotation);
+        translations.push(tr - rotation * to);
+        squares.extend(er.iter().chain(&eo).map(|e| e * e));
+    }
+    let rotation = mean_rotation(&rotations, None)
+        .map_err(|e| PlatformError::Geometry(format!("pair-to-pair rotation: {e}")))?;
+    let n = frames.len() as f64;
+    let translation = translations.iter().sum::<Vector3<f64>>() / n;
+    let spread = |values: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = values.collect();
+        if v.len() < 2 {
+            return f64::NAN;
+        }
+        (v.iter().map(|x| x * x).sum::<f64>() / (v.len() - 1) as f64).sqrt() / n.sqrt()
+    };
+    let sigma_rotation = spread(
+        &mut rotations
+            .iter()
+            .map(|r| rotation_angle_between(r, &rotation).to_degrees()),
+    );
+    let sigma_translation =
+        Vector3::from_fn(|a, _| spread(&mut translations.iter().map(|t| t[a] - translation[a])));
+    Ok(PairTransform {
+        rotation,
+        translation,
+        residual_mm: (squares.iter().sum::<f64>() / squares.len().max(1) as f64).sqrt(),
+        sigma_rotation_deg: sigma_rotation,
+        sigma_translation_mm: sigma_translation,
+        frames: frames.len(),
+    })
+}
+
+/// The global frame in the REF pair's frame: origin C and axes F = [u v w].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlobalFrame {
+    /// C (mm, REF pair's frame).
+    pub origin: Vector3<f64>,
+    /// Columns u, v, w.
+    pub axes: Matrix3<f64>,
+    /// RMS distance of the reference points from their plane (mm).
+    pub plane_rms_mm: f64,
+}
+
+impl GlobalFrame {
+    /// The frame from the reference points (REF pair's frame, mm) and the two groups
+    /// (indices into `points`) whose centroids give C and D.
+    pub fn from_reference(
+        points: &[Vector3<f64>],
+        (first, second): (&[usize], &[usize]),
+    ) -> Result<Self, PlatformError> {
+        if points.len() < 3 {
+            return Err(PlatformError::TooFewPoints {
+                what: "reference points",
+                found: points.len(),
+                needed: 3,
+            });
+        }
+        let plane = fit_plane(points).map_err(|e| PlatformError::Geometry(e.to_string()))?;
+        // The normal towards the REF pair (its origin): the same side in every frame.
+        let mut w = plane.normal;
+        if w.dot(&(Vector3::zeros() - plane.centroid)) < 0.0 {
+            w = -w;
+        }
+        let project = |group: &[usize]| -> Result<Vector3<f64>, PlatformError> {
+            let chosen: Vec<Vector3<f64>> = group
+                .iter()
+                .map(|&k| {
+                    points.get(k).copied().ok_or_else(|| {
+                        PlatformError::Geometry(format!(
+                            "reference point {k} of a group is not among the {}",
+                            points.len()
+                        ))
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            if chosen.is_empty() {
+                return Err(PlatformError::Geometry(
+                    "an empty group of reference points".into(),
+                ));
+            }
+            let c = chosen.iter().sum::<Vector3<f64>>() / chosen.len() as f64;
+            Ok(c - w * w.dot(&(c - plane.centroid)))
+        };
+        let (c, d) = (project(first)?, project(second)?);
+        let cd = d - c;
+        if cd.norm() < 1e-9 * (1.0 + c.norm()) {
+            return Err(PlatformError::Geometry(
+                "the two groups of reference points have one centroid: no direction u".into(),
+            ));
+        }
+        let u = cd.normalize();
+        let v = w.cross(&u);
+        Ok(Self {
+            origin: c,
+            axes: Matrix3::from_columns(&[u, v, w]),
+            plane_rms_mm: plane.rms_mm,
+        })
+    }
+
+    /// A point of the REF pair's frame in global coordinates.
+    pub fn to_global(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.axes.transpose() * (p - self.origin)
+    }
+}
+
+/// The platform's pose in one frame: the REF pair's origin in global coordinates (mm)
+/// and the rotation from its axes to the global ones as ω, φ, κ (degrees).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatformPose {
+    /// The REF pair's origin (mm, global).
+    pub position_mm: Vector3<f64>,
+    /// ω, φ, κ of R_global←REF = Rz(κ)·Ry(φ)·Rx(ω) (degrees).
+    pub angles_deg: [f64; 3],
+    /// RMS distance of the reference points from their plane (mm).
+    pub plane_rms_mm: f64,
+}
+
+/// What [`compensate`] gives.
+#[derive(Debug, Clone)]
+pub struct Compensated {
+    /// The ROI points in the global frame (mm).
+    pub trajectories: Trajectories,
+    /// The platform per frame (None where the reference points do not give a frame).
+    pub platform: Vec<Option<PlatformPose>>,
+}
+
+/// The ROI pair's `roi` trajectories (its frame) in the global frame fixed by the
+/// `reference` trajectories (REF pair's frame) of each frame, through `pair`.
+pub fn compensate(
+    roi: &Trajectories,
+    reference: &Trajectories,
+    pair: &PairTransform,
+    groups: (&[usize], &[usize]),
+) -> Result<Compensated, PlatformError> {
+    let frames = roi.frames().min(reference.frames());
+    let mut out = Trajectories::new(roi.t_s[..frames].to_vec(), roi.markers);
+    let mut platform = Vec::with_capacity(frames);
+    for f in 0..frames {
+        let points: Option<Vec<Vector3<f64>>> = (0..reference.markers)
+            .map(|j| reference.get(f, j))
+            .collect();
+        let Some(global) = points.and_then(|p| GlobalFrame::from_reference(&p, groups).ok()) else {
+            platform.push(None);
+            continue;
+        };
+        let to_global = global.axes.transpose();
+        let rotation = Rotation3::from_matrix_unchecked(to_global);
+        platform.push(Some(PlatformPose {
+            position_mm: global.to_global(&Vector3::zeros()),
+            angles_deg: super::rigid::euler_angles(&rotation).map(f64::to_degrees),
+            plane_rms_mm: global.plane_rms_mm,
+        }));
+        for j in 0..roi.markers {
+            if let Some(p) = roi.get(f, j) {
+                let in_reference = pair.rotation * p + pair.translation;
+                out.positions[f * roi.markers + j] = Some(global.to_global(&in_reference));
+            }
+        }
+    }
+    Ok(Compensated {
+        trajectories: out,
+        platform,
+    })
+}
+
+/// The unit direction along which `displacements` (mm, one per frame) move most: the
+/// first right singular vector of the centred history; None with fewer than two.
+pub fn dominant_direction(displacements: &[Vector3<f64>]) -> Option<Vector3<f64>> {
+    if displacements.len() < 2 {
+        return None;
+    }
+    let mean = displacements.iter().sum::<Vector3<f64>>() / displacements.len() as f64;
+    let m = DMatrix::from_fn(displacements.len(), 3, |i, a| displacements[i][a] - mean[a]);
+    let svd = m.svd(false, true);
+    let v_t = svd.v_t?;
+    let (k, _) = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))?;
+    Some(Vector3::new(v_t[(k, 0)], v_t[(k, 1)], v_t[(k, 2)]).normalize())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_global_frame_is_right_handed_with_w_towards_the_pair() {
+        // Reference points on a plane 1.5 m below the pair (REF frame: z forward, down).
+        let points: Vec<Vector3<f64>> = [
+            (-300.0, -100.0),
+            (-150.0, 120.0),
+            (0.0, -50.0),
+            (150.0, 110.0),
+            (300.0, -90.0),
+        ]
+        .iter()
+        .map(|&(x, y)| Vector3::new(x, y, 1500.0))
+        .collect();
+        let g = GlobalFrame::from_reference(&points, (&[0, 1, 2], &[2, 3, 4])).unwrap();
+        let (u, v, w) = (
+            g.axes.column(0).into_owned(),
+            g.axes.column(1).into_owned(),
+            g.axes.column(2).into_owned(),
+        );
+        assert!((u.cross(&v) - w).norm() < 1e-12);
+        assert!((w - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12, "{w}");
+        assert!(u.x > 0.99, "{u}");
+        assert!(g.plane_rms_mm < 1e-9);
+        // The origin is C: group 1's centroid.
+        assert!(g.to_global(&Vector3::new(-150.0, -10.0, 1500.0)).norm() < 1e-9);
+        assert!(matches!(
+            GlobalFrame::from_reference(&points, (&[0, 1], &[0, 1])),
+            Err(PlatformError::Geometry(_))
+        ));
+        let d = dominant_direction(
+            &(0..50)
+                .map(|k| Vector3::new(3.0, -4.0, 0.0) * (k as f64 * 0.3).sin() / 5.0)
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        assert!((d.abs() - Vector3::new(0.6, 0.8, 0.0)).norm() < 1e-9, "{d}");
+    }
+}
