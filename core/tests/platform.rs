@@ -10,7 +10,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 use oscilens_core::camera::{Camera, Intrinsics, Pose};
-use oscilens_core::dynamics::platform::{PairCalibrationFrame, compensate, pair_transform};
+use oscilens_core::dynamics::platform::{Groups, PairCalibrationFrame, compensate, pair_transform};
 use oscilens_core::dynamics::rigid::rotation_from_euler;
 use oscilens_core::geometry::{View, triangulate};
 use oscilens_core::tracks::Trajectories;
@@ -191,7 +191,7 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
         1500.0,
     );
     // Reference points on the ground.
-    let (reference, groups): (Vec<Vector3<f64>>, (&[usize], &[usize])) = if layout == Layout::Grid {
+    let (reference, groups): (Vec<Vector3<f64>>, Groups) = if layout == Layout::Grid {
         (
             (0..9)
                 .map(|k| {

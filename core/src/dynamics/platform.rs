@@ -71,11 +71,21 @@ pub struct PairCalibrationFrame {
     pub roi: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
+/// Two groups of reference points (indices): their centroids give C and D.
+pub type Groups<'a> = (&'a [usize], &'a [usize]);
+
+/// A target → pair transform X_pair = R·Y + t and its residuals (mm).
+struct TargetFit {
+    rotation: Rotation3<f64>,
+    translation: Vector3<f64>,
+    residuals: Vec<f64>,
+}
+
 /// The target → pair transform of one pair's points, and its residuals.
 fn target_pose(
     points: &[(Vector3<f64>, Vector3<f64>)],
     what: &'static str,
-) -> Result<(Rotation3<f64>, Vector3<f64>, Vec<f64>), PlatformError> {
+) -> Result<TargetFit, PlatformError> {
     if points.len() < 3 {
         return Err(PlatformError::TooFewPoints {
             what,
@@ -91,7 +101,11 @@ fn target_pose(
         .zip(&dst)
         .map(|(a, b)| (b - (s.rotation * a + s.translation)).norm())
         .collect();
-    Ok((s.rotation, s.translation, residuals))
+    Ok(TargetFit {
+        rotation: s.rotation,
+        translation: s.translation,
+        residuals,
+    })
 }
 
 /// The ROI → REF transform averaged over the calibration `frames`.
@@ -105,13 +119,13 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
     }
     let (mut rotations, mut translations, mut squares) = (Vec::new(), Vec::new(), Vec::new());
     for f in frames {
-        let (rr, tr, er) = target_pose(&f.reference, "the REF pair's target points")?;
-        let (ro, to, eo) = target_pose(&f.roi, "the ROI pair's target points")?;
+        let r = target_pose(&f.reference, "the REF pair's target points")?;
+        let o = target_pose(&f.roi, "the ROI pair's target points")?;
         // X_REF = R_ref·Y + t_ref, X_ROI = R_roi·Y + t_roi for a target point Y.
-        let rotation = rr * ro.inverse();
+        let rotation = r.rotation * o.rotation.inverse();
         rotations.push(rotation);
-        translations.push(tr - rotation * to);
-        squares.extend(er.iter().chain(&eo).map(|e| e * e));
+        translations.push(r.translation - rotation * o.translation);
+        squares.extend(r.residuals.iter().chain(&o.residuals).map(|e| e * e));
     }
     let rotation = mean_rotation(&rotations, None)
         .map_err(|e| PlatformError::Geometry(format!("pair-to-pair rotation: {e}")))?;
@@ -157,7 +171,7 @@ impl GlobalFrame {
     /// (indices into `points`) whose centroids give C and D.
     pub fn from_reference(
         points: &[Vector3<f64>],
-        (first, second): (&[usize], &[usize]),
+        (first, second): Groups,
     ) -> Result<Self, PlatformError> {
         if points.len() < 3 {
             return Err(PlatformError::TooFewPoints {
@@ -241,7 +255,7 @@ pub fn compensate(
     roi: &Trajectories,
     reference: &Trajectories,
     pair: &PairTransform,
-    groups: (&[usize], &[usize]),
+    groups: Groups,
 ) -> Result<Compensated, PlatformError> {
     let frames = roi.frames().min(reference.frames());
     let mut out = Trajectories::new(roi.t_s[..frames].to_vec(), roi.markers);
