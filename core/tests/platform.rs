@@ -1,17 +1,22 @@
-//! Replica (a) of the dual-stereo paper's validation (004): a platform carrying two
+//! Replicas of the dual-stereo paper's validation (004). (a): a platform carrying two
 //! stereo pairs with 800 mm baselines (each turned in to meet at its scene) moves by
-//! ±50 mm and ±15° while its REF pair watches five reference points on the ground
-//! 1.2 m below and its ROI pair stationary points on a wall 1.5 m away. After the pair-to-pair calibration (a target of ground and wall
-//! points, 20 frames of the platform moved by hand) and the compensation, the
-//! stationary points must stay put.
+//! ±50 mm and ±15° while its REF pair watches reference points on the ground 1.2 m
+//! below and its ROI pair stationary points on a wall 1.5 m away; after the
+//! pair-to-pair calibration (a target of ground and wall points, 20 frames of the
+//! platform moved by hand) and the compensation, the stationary points must stay put.
+//! (b): a structure 5 m away moving at two frequencies while the platform drifts.
 //!
 //! Pixels: projections of the true points with Gaussian noise (seeded) — the
 //! trackers' noise on rendered targets is 0.02–0.05 px.
 
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 use oscilens_core::camera::{Camera, Intrinsics, Pose};
-use oscilens_core::dynamics::platform::{Groups, PairCalibrationFrame, compensate, pair_transform};
+use oscilens_core::dynamics::platform::{
+    Groups, PairCalibrationFrame, PairTransform, compensate, dominant_direction, pair_transform,
+};
 use oscilens_core::dynamics::rigid::rotation_from_euler;
+use oscilens_core::dynamics::signal::{Detrend, Window};
+use oscilens_core::dynamics::spectrum::{amplitude_spectrum, peak};
 use oscilens_core::geometry::{View, triangulate};
 use oscilens_core::tracks::Trajectories;
 use rand::SeedableRng;
@@ -136,7 +141,7 @@ impl Pair {
 }
 
 /// The platform's pose at `t` (s) about its rest at (0, 0, 1200) mm: ±50 mm along
-/// each axis, ±15° of yaw, ±8° of pitch and roll.
+/// each axis, ±15° of yaw, ±5° of pitch and roll.
 fn platform_at(t: f64) -> (Rotation3<f64>, Vector3<f64>) {
     let s = |amp: f64, hz: f64, phase: f64| amp * (std::f64::consts::TAU * hz * t + phase).sin();
     let angles = [
@@ -152,6 +157,105 @@ fn platform_at(t: f64) -> (Rotation3<f64>, Vector3<f64>) {
             1200.0 + s(50.0, 0.35, 1.9),
         ),
     )
+}
+
+/// A pair, its cameras' intrinsics and the calibration target's points it sees.
+type Seeing<'a> = (&'a Pair, Intrinsics, &'a [Vector3<f64>]);
+
+/// The pair-to-pair calibration from 20 frames of the platform moved by hand: each
+/// pair measures its part of the target (world coordinates = the target's).
+fn calibrate(reference: Seeing, roi: Seeing, noise: &mut dyn FnMut() -> f64) -> PairTransform {
+    let frames: Vec<PairCalibrationFrame> = (0..20)
+        .map(|f| {
+            let pose = platform_at(3.7 * f as f64);
+            let mut seen = |(pair, intrinsics, points): Seeing| {
+                pair.measure(intrinsics, &pose, points, noise)
+                    .into_iter()
+                    .zip(points)
+                    .filter_map(|(m, p)| m.map(|m| (*p, m)))
+                    .collect::<Vec<_>>()
+            };
+            PairCalibrationFrame {
+                reference: seen(reference),
+                roi: seen(roi),
+            }
+        })
+        .collect();
+    let pair = pair_transform(&frames).unwrap();
+    // The truth: X_REF = R_ref·(R_roiᵀ·X_ROI + m_roi − m_ref).
+    let (r, o) = (reference.0, roi.0);
+    let true_rotation = r.left.rotation * o.left.rotation.inverse();
+    let true_translation = r.left.rotation * (o.left.centre - r.left.centre);
+    let rotation_error =
+        oscilens_core::geometry::rotation_angle_between(&pair.rotation, &true_rotation)
+            .to_degrees();
+    let translation_error = pair.translation - true_translation;
+    println!(
+        "pair-to-pair: rotation off by {rotation_error:.5}° (σ {:.5}°), translation off by {:.3?} mm (σ {:.3?}), fit residual {:.3} mm over {} frames",
+        pair.sigma_rotation_deg,
+        translation_error.as_slice(),
+        pair.sigma_translation_mm.as_slice(),
+        pair.residual_mm,
+        pair.frames
+    );
+    assert!(
+        rotation_error <= 3.0 * pair.sigma_rotation_deg.max(1e-4),
+        "{rotation_error}°"
+    );
+    pair
+}
+
+/// The platform's rotation and position in the world (mm).
+type PlatformPose = (Rotation3<f64>, Vector3<f64>);
+
+/// Gaussian pixel noise of σ `sigma_px`, seeded.
+fn noise_source(seed: u64, sigma_px: f64) -> impl FnMut() -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, sigma_px).unwrap();
+    move || normal.sample(&mut rng)
+}
+
+/// `cols` × 3 points: column c, row r at `origin` + c·`along` + r·`across` (mm).
+fn points_grid(
+    cols: usize,
+    origin: Vector3<f64>,
+    (along, across): (Vector3<f64>, Vector3<f64>),
+) -> Vec<Vector3<f64>> {
+    (0..3 * cols)
+        .map(|k| origin + (k % cols) as f64 * along + (k / cols) as f64 * across)
+        .collect()
+}
+
+/// The calibration target's ground part: 4 × 3 points, 200 mm by 300 mm apart.
+fn calibration_ground() -> Vec<Vector3<f64>> {
+    points_grid(
+        4,
+        Vector3::new(-300.0, -300.0, 0.0),
+        (Vector3::new(200.0, 0.0, 0.0), Vector3::new(0.0, 300.0, 0.0)),
+    )
+}
+
+/// Both pairs' measurements over `times` with the platform at `platform(t)`: the REF
+/// pair's of `reference`, the ROI pair's of `scene(t)`.
+fn record(
+    (reference_pair, wide, reference): Seeing,
+    (roi_pair, zoom): (&Pair, Intrinsics),
+    platform: &dyn Fn(f64) -> PlatformPose,
+    scene: &dyn Fn(f64) -> Vec<Vector3<f64>>,
+    times: &[f64],
+    noise: &mut dyn FnMut() -> f64,
+) -> (Trajectories, Trajectories) {
+    let points = scene(0.0).len();
+    let mut refs = Trajectories::new(times.to_vec(), reference.len());
+    let mut roi = Trajectories::new(times.to_vec(), points);
+    for (f, &t) in times.iter().enumerate() {
+        let pose = platform(t);
+        let r = reference_pair.measure(wide, &pose, reference, noise);
+        refs.positions[f * reference.len()..(f + 1) * reference.len()].copy_from_slice(&r);
+        let s = roi_pair.measure(zoom, &pose, &scene(t), noise);
+        roi.positions[f * points..(f + 1) * points].copy_from_slice(&s);
+    }
+    (refs, roi)
 }
 
 /// How the reference points lie on the ground.
@@ -193,15 +297,11 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
     // Reference points on the ground.
     let (reference, groups): (Vec<Vector3<f64>>, Groups) = if layout == Layout::Grid {
         (
-            (0..9)
-                .map(|k| {
-                    Vector3::new(
-                        -450.0 + 450.0 * (k % 3) as f64,
-                        -250.0 + 250.0 * (k / 3) as f64,
-                        0.0,
-                    )
-                })
-                .collect(),
+            points_grid(
+                3,
+                Vector3::new(-450.0, -250.0, 0.0),
+                (Vector3::new(450.0, 0.0, 0.0), Vector3::new(0.0, 250.0, 0.0)),
+            ),
             (&[0, 3, 6], &[2, 5, 8]),
         )
     } else {
@@ -224,86 +324,33 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
         .iter()
         .map(|&(x, z)| Vector3::new(x, 1600.0, z))
         .collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-    let normal = Normal::new(0.0, noise_px).unwrap();
-    let mut noise = move || normal.sample(&mut rng);
-
+    let mut noise = noise_source(4, noise_px);
     // Pair-to-pair calibration: a target of ground points (REF) and wall points (ROI),
     // in the world frame, 20 frames with the platform moved by hand.
-    let ground: Vec<Vector3<f64>> = (0..12)
-        .map(|k| {
-            Vector3::new(
-                -300.0 + 200.0 * (k % 4) as f64,
-                -300.0 + 300.0 * (k / 4) as f64,
-                0.0,
-            )
-        })
-        .collect();
-    let wall: Vec<Vector3<f64>> = (0..12)
-        .map(|k| {
-            Vector3::new(
-                -300.0 + 200.0 * (k % 4) as f64,
-                1600.0,
-                1000.0 + 200.0 * (k / 4) as f64,
-            )
-        })
-        .collect();
-    let calibration: Vec<PairCalibrationFrame> = (0..20)
-        .map(|f| {
-            let pose = platform_at(3.7 * f as f64);
-            let pairs = |pair: &Pair, points: &[Vector3<f64>], noise: &mut dyn FnMut() -> f64| {
-                pair.measure(intrinsics, &pose, points, noise)
-                    .into_iter()
-                    .zip(points)
-                    .filter_map(|(m, p)| m.map(|m| (*p, m)))
-                    .collect::<Vec<_>>()
-            };
-            PairCalibrationFrame {
-                reference: pairs(&reference_pair, &ground, &mut noise),
-                roi: pairs(&roi_pair, &wall, &mut noise),
-            }
-        })
-        .collect();
-    let pair = pair_transform(&calibration).unwrap();
-    // The truth: X_REF = R_ref·(R_roiᵀ·X_ROI + m_roi − m_ref).
-    let true_rotation = reference_pair.left.rotation * roi_pair.left.rotation.inverse();
-    let true_translation =
-        reference_pair.left.rotation * (roi_pair.left.centre - reference_pair.left.centre);
-    let rotation_error =
-        oscilens_core::geometry::rotation_angle_between(&pair.rotation, &true_rotation)
-            .to_degrees();
-    let translation_error = pair.translation - true_translation;
-    println!(
-        "pair-to-pair: rotation off by {rotation_error:.5}° (σ {:.5}°), translation off by {:.3?} mm (σ {:.3?}), fit residual {:.3} mm over {} frames",
-        pair.sigma_rotation_deg,
-        translation_error,
-        pair.sigma_translation_mm,
-        pair.residual_mm,
-        pair.frames
+    let wall = points_grid(
+        4,
+        Vector3::new(-300.0, 1600.0, 1000.0),
+        (Vector3::new(200.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 200.0)),
     );
-    assert!(
-        rotation_error <= 3.0 * pair.sigma_rotation_deg.max(1e-4),
-        "{rotation_error}°"
+    let pair = calibrate(
+        (&reference_pair, intrinsics, &calibration_ground()),
+        (&roi_pair, intrinsics, &wall),
+        &mut noise,
     );
-
     // The measurement: 10 s at 60 frames/s.
     let frames = 600;
     let times: Vec<f64> = (0..frames).map(|f| f as f64 / FPS).collect();
-    let mut roi = Trajectories::new(times.clone(), stationary.len());
-    let mut refs = Trajectories::new(times.clone(), reference.len());
-    let mut uncompensated = Trajectories::new(times, stationary.len());
-    for f in 0..frames {
-        let pose = platform_at(f as f64 / FPS);
-        let r = reference_pair.measure(intrinsics, &pose, &reference, &mut noise);
-        let s = roi_pair.measure(intrinsics, &pose, &stationary, &mut noise);
-        for (j, p) in r.into_iter().enumerate() {
-            refs.positions[f * reference.len() + j] = p;
-        }
-        for (j, p) in s.into_iter().enumerate() {
-            roi.positions[f * stationary.len() + j] = p;
-            uncompensated.positions[f * stationary.len() + j] =
-                p.map(|p| pair.rotation * p + pair.translation);
-        }
+    let (refs, roi) = record(
+        (&reference_pair, intrinsics, &reference),
+        (&roi_pair, intrinsics),
+        &platform_at,
+        &|_| stationary.clone(),
+        &times,
+        &mut noise,
+    );
+    let mut uncompensated = roi.clone();
+    for p in uncompensated.positions.iter_mut().flatten() {
+        *p = pair.rotation * *p + pair.translation;
     }
     let compensated = compensate(&roi, &refs, &pair, groups).unwrap();
     // Each stationary point's RMS about its mean, per axis.
@@ -350,4 +397,183 @@ fn stationary_points_stay_put_while_the_platform_moves() {
     assert!(grid.iter().all(|&e| e <= 0.35), "{grid:?} mm");
     let fine = replica_a(0.015, Layout::Grid);
     assert!(fine.iter().all(|&e| e <= 0.1), "{fine:?} mm");
+}
+
+/// The platform's drift for replica (b) at `t` (s) about its rest at (0, 0, 1200) mm:
+/// ±250 mm towards and away from the structure (y), ±150 mm across (x), ±100 mm in
+/// height, ±5° about each axis, slowly.
+fn drifting_at(t: f64) -> (Rotation3<f64>, Vector3<f64>) {
+    let s = |amp: f64, hz: f64, phase: f64| amp * (std::f64::consts::TAU * hz * t + phase).sin();
+    let five = 5f64.to_radians();
+    (
+        rotation_from_euler([
+            s(five, 0.061, 0.3),
+            s(five, 0.047, 1.4),
+            s(five, 0.053, 2.2),
+        ]),
+        Vector3::new(
+            s(150.0, 0.07, 0.9),
+            s(250.0, 0.05, 0.0),
+            1200.0 + s(100.0, 0.043, 2.5),
+        ),
+    )
+}
+
+/// The structure's displacement at `t` (s): 30 mm at 1.3 Hz along x, 10 and 20 mm at
+/// 2.7 Hz along y (depth) and z.
+fn structure_at(t: f64) -> Vector3<f64> {
+    let w = std::f64::consts::TAU;
+    Vector3::new(
+        30.0 * (w * 1.3 * t).sin(),
+        10.0 * (w * 2.7 * t).sin(),
+        20.0 * (w * 2.7 * t + 0.5).sin(),
+    )
+}
+
+/// Replica (b) of the dual-stereo paper (004): a structure 5 m from the ROI pair
+/// (f 3000 px) moving 10–50 mm at 1.3 and 2.7 Hz while the platform drifts ±250 mm and
+/// ±5°, 20 s at 60 frames/s, 0.05 px of noise, the reference points a 3 × 3 grid on the
+/// ground. The motion in the global frame against the truth (RMS per axis of the
+/// displacement about its mean), with the compensation and without it (the first
+/// frame's global frame kept for all), and the two frequencies. When written: 0.79 /
+/// 0.35 / 0.58 mm along u (towards the structure: the ROI pair's depth), v, w with,
+/// 200 / 219 / 377 mm without; 1.3001 and 2.7001 Hz (paper: 2.54 / 5.77 / 6.40 mm,
+/// 5.86 / 5.67 % off in frequency). With the REF pair's long side across the
+/// structure instead (reference points spread 500 mm towards it) w was 1.28 mm: the
+/// frame's tilt about the baseline is carried 5 m.
+#[test]
+fn a_structures_motion_is_recovered_while_the_platform_drifts() {
+    let wide = Intrinsics {
+        fx: 1100.0,
+        fy: 1100.0,
+        cx: 959.5,
+        cy: 539.5,
+        skew: 0.0,
+        dist: [0.0; 5],
+    };
+    let zoom = Intrinsics {
+        fx: 3000.0,
+        fy: 3000.0,
+        ..wide
+    };
+    // The REF pair's long image side along y: the reference points spread most
+    // towards the structure, where the frame's tilt is carried 5 m.
+    let reference_pair = Pair::new(
+        Vector3::new(0.0, 0.0, -50.0),
+        -Vector3::z(),
+        -Vector3::x(),
+        1150.0,
+    );
+    let roi_pair = Pair::new(
+        Vector3::new(0.0, 100.0, 0.0),
+        Vector3::y(),
+        -Vector3::z(),
+        5000.0,
+    );
+    let reference = points_grid(
+        3,
+        Vector3::new(-250.0, -450.0, 0.0),
+        (Vector3::new(250.0, 0.0, 0.0), Vector3::new(0.0, 450.0, 0.0)),
+    );
+    let groups: Groups = (&[0, 1, 2], &[6, 7, 8]);
+    let structure: Vec<Vector3<f64>> = [
+        (-300.0, 1300.0),
+        (300.0, 1100.0),
+        (0.0, 1200.0),
+        (150.0, 1400.0),
+    ]
+    .iter()
+    .map(|&(x, z)| Vector3::new(x, 5100.0, z))
+    .collect();
+    let mut noise = noise_source(44, 0.05);
+    // The calibration target: the ground points and a wall 3 m ahead.
+    let wall = points_grid(
+        4,
+        Vector3::new(-450.0, 3100.0, 900.0),
+        (Vector3::new(300.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 300.0)),
+    );
+    let pair = calibrate(
+        (&reference_pair, wide, &calibration_ground()),
+        (&roi_pair, zoom, &wall),
+        &mut noise,
+    );
+    let frames = 1200;
+    let times: Vec<f64> = (0..frames).map(|f| f as f64 / FPS).collect();
+    let scene =
+        |t: f64| -> Vec<Vector3<f64>> { structure.iter().map(|p| p + structure_at(t)).collect() };
+    let (refs, roi) = record(
+        (&reference_pair, wide, &reference),
+        (&roi_pair, zoom),
+        &drifting_at,
+        &scene,
+        &times,
+        &mut noise,
+    );
+    let compensated = compensate(&roi, &refs, &pair, groups).unwrap();
+    // Without compensation: the first frame's global frame for every frame.
+    let mut first_only = refs.clone();
+    for f in 1..frames {
+        for j in 0..reference.len() {
+            first_only.positions[f * reference.len() + j] = refs.get(0, j);
+        }
+    }
+    let uncompensated = compensate(&roi, &first_only, &pair, groups).unwrap();
+    // The global frame in the world: C and D from the groups, w up, v = w × u.
+    let centroid =
+        |g: &[usize]| g.iter().map(|&k| reference[k]).sum::<Vector3<f64>>() / g.len() as f64;
+    let c = centroid(groups.0);
+    let u = (centroid(groups.1) - c).normalize();
+    let w = Vector3::z();
+    let axes = Matrix3::from_columns(&[u, w.cross(&u), w]);
+    let truth_global = |t: f64| axes.transpose() * structure_at(t);
+    let errors = |t: &Trajectories| {
+        let mut worst = [0.0f64; 3];
+        for j in 0..structure.len() {
+            let seen: Vec<(f64, Vector3<f64>)> = (0..t.frames())
+                .filter_map(|f| t.get(f, j).map(|p| (t.t_s[f], p)))
+                .collect();
+            assert_eq!(seen.len(), frames, "structure point {j} in every frame");
+            let n = seen.len() as f64;
+            let mean = seen.iter().map(|s| s.1).sum::<Vector3<f64>>() / n;
+            let mean_truth = seen.iter().map(|s| truth_global(s.0)).sum::<Vector3<f64>>() / n;
+            for a in 0..3 {
+                let sq: f64 = seen
+                    .iter()
+                    .map(|(t, p)| {
+                        ((p[a] - mean[a]) - (truth_global(*t)[a] - mean_truth[a])).powi(2)
+                    })
+                    .sum();
+                worst[a] = worst[a].max((sq / n).sqrt());
+            }
+        }
+        worst
+    };
+    let with = errors(&compensated.trajectories);
+    let without = errors(&uncompensated.trajectories);
+    println!(
+        "structure 5 m away, platform drifting ±250 mm, ±5°: worst point's RMS error per axis (u, v, w) with compensation {with:.3?} mm, without {without:.1?} mm"
+    );
+    // The frequencies: point 2's displacement along its dominant direction (the
+    // 30 mm at 1.3 Hz) and along w (the 20 mm at 2.7 Hz).
+    let displacements: Vec<Vector3<f64>> = (0..frames)
+        .map(|f| compensated.trajectories.get(f, 2).unwrap())
+        .collect();
+    let dominant = dominant_direction(&displacements).unwrap();
+    let along = |d: Vector3<f64>| -> Vec<f64> { displacements.iter().map(|p| p.dot(&d)).collect() };
+    let spectrum =
+        |x: Vec<f64>| amplitude_spectrum(&x, FPS, Window::Hann, Detrend::Linear).unwrap();
+    let f1 = peak(&spectrum(along(dominant)), 0.5, 2.0).unwrap().freq_hz;
+    let f2 = peak(&spectrum(along(Vector3::z())), 2.0, 4.0)
+        .unwrap()
+        .freq_hz;
+    println!(
+        "frequencies {f1:.4} Hz (truth 1.3, {:.2} %) and {f2:.4} Hz (truth 2.7, {:.2} %); dominant direction {:.3?} (truth {:.3?})",
+        100.0 * (f1 / 1.3 - 1.0),
+        100.0 * (f2 / 2.7 - 1.0),
+        dominant.as_slice(),
+        (axes.transpose() * Vector3::x()).as_slice()
+    );
+    assert!(with.iter().all(|&e| e <= 1.0), "{with:?} mm");
+    assert!(without.iter().any(|&e| e > 10.0), "{without:?} mm");
+    assert!((f1 / 1.3 - 1.0).abs() < 0.01 && (f2 / 2.7 - 1.0).abs() < 0.01);
 }

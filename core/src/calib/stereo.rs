@@ -75,6 +75,35 @@ impl Rectification {
         self.project(&self.r2, n)
     }
 
+    /// A point from its rectified pixels in both images, by disparity as the
+    /// dual-stereo paper (004) computes it: with d = u_l − u_r and B = |tx|,
+    /// x = B·(u_l − cx)/d, y = B·(v − cy)/d, z = B·f/d in the rectified left frame (v the
+    /// mean of both rows), turned back into the left camera's frame (its optical centre
+    /// the origin); and the vertical disparity v_l − v_r (px). N-view triangulation
+    /// (`geometry::triangulate`) weighs both images' rows and columns by least squares
+    /// and gives the same point when the rows agree; by disparity the rows' difference
+    /// (calibration error, noise) is dropped and the depth rests on the columns alone.
+    /// None at or beyond infinity (d ≤ 0).
+    pub fn disparity_point(
+        &self,
+        left: Vector2<f64>,
+        right: Vector2<f64>,
+    ) -> Option<(Vector3<f64>, f64)> {
+        // tx < 0 when the right camera is to the right: then u_l > u_r in front.
+        let d = (left.x - right.x) * -self.tx_mm.signum();
+        if !(d > 0.0 && self.tx_mm != 0.0) {
+            return None;
+        }
+        let b = self.tx_mm.abs();
+        let v = 0.5 * (left.y + right.y);
+        let rectified = Vector3::new(
+            b * (left.x - self.c_px.x) / d,
+            b * (v - self.c_px.y) / d,
+            b * self.f_px / d,
+        );
+        Some((self.r1.inverse() * rectified, left.y - right.y))
+    }
+
     fn project(&self, r: &Rotation3<f64>, n: Vector2<f64>) -> Option<Vector2<f64>> {
         let p = r * Vector3::new(n.x, n.y, 1.0);
         (p.z > 1e-12).then(|| self.c_px + self.f_px * Vector2::new(p.x / p.z, p.y / p.z))
@@ -646,4 +675,43 @@ pub fn rectify(
 pub fn rows(r: &Rotation3<f64>) -> [[f64; 3]; 3] {
     let m: &Matrix3<f64> = r.matrix();
     std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disparity_gives_the_point_in_the_left_cameras_frame() {
+        let k = Intrinsics {
+            fx: 1200.0,
+            fy: 1190.0,
+            cx: 640.0,
+            cy: 360.0,
+            skew: 0.0,
+            dist: [0.0; 5],
+        };
+        // The right camera 120 mm to the right, turned in by 2° and tilted by 0.5°.
+        let rotation = Rotation3::from_euler_angles(0.5f64.to_radians(), -2f64.to_radians(), 0.0);
+        let relative = Pose {
+            rotation,
+            translation: -(rotation * Vector3::new(120.0, 0.0, 0.0)),
+        };
+        let r = rectify(&k, &k, &relative, (1280, 720));
+        for p in [
+            Vector3::new(50.0, -30.0, 1500.0),
+            Vector3::new(-200.0, 90.0, 800.0),
+        ] {
+            let q = relative.transform(&p);
+            let left = r.left_px(Vector2::new(p.x / p.z, p.y / p.z)).unwrap();
+            let right = r.right_px(Vector2::new(q.x / q.z, q.y / q.z)).unwrap();
+            let (found, vertical) = r.disparity_point(left, right).unwrap();
+            assert!((found - p).norm() < 1e-6, "{found} vs {p}");
+            assert!(vertical.abs() < 1e-9, "vertical disparity {vertical} px");
+        }
+        assert!(
+            r.disparity_point(Vector2::new(100.0, 50.0), Vector2::new(100.0, 50.0))
+                .is_none()
+        );
+    }
 }
