@@ -1833,3 +1833,168 @@ fn resect_writes_the_six_dof_seen_by_one_camera() {
 fn text_lines(text: &str, n: usize) -> String {
     text.lines().take(n).map(|l| format!("{l}\n")).collect()
 }
+
+/// `oscilens platform`: exact measurements of a platform moving over five reference
+/// points on the ground while its ROI pair watches three stationary wall points; the
+/// pair-to-pair calibration from a target of ground and wall points; the wall points
+/// come out still in the global frame, and a second run from the written pair.json
+/// gives the same; bad groups are refused.
+#[test]
+fn platform_holds_stationary_points_still_while_the_platform_moves() {
+    use nalgebra::{Rotation3, Vector3};
+    use oscilens_core::dynamics::rigid::rotation_from_euler;
+    use oscilens_core::tracks::Trajectories;
+    let dir = temp_dir("platform");
+    // Mounts: camera ← platform rotations and centres (REF looks down, ROI ahead).
+    let down = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
+    ));
+    let ahead = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+        1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0,
+    ));
+    let mounts = [
+        (down, Vector3::new(-400.0, 0.0, 0.0)),
+        (ahead, Vector3::new(-400.0, 100.0, 0.0)),
+    ];
+    let platform = |f: usize| {
+        let f = f as f64;
+        (
+            rotation_from_euler([
+                0.02 * (f * 0.7).sin(),
+                0.03 * (f * 0.5).cos(),
+                0.1 * (f * 0.3).sin(),
+            ]),
+            Vector3::new(
+                40.0 * (f * 0.4).sin(),
+                30.0 * (f * 0.9).cos(),
+                1200.0 + 20.0 * f.sin(),
+            ),
+        )
+    };
+    let in_pair = |k: usize, f: usize, x: &Vector3<f64>| {
+        let (rp, cp) = platform(f);
+        let (rm, m) = mounts[k];
+        rm * (rp.inverse() * (x - cp) - m)
+    };
+    let write =
+        |name: &str, k: usize, frames: std::ops::Range<usize>, points: &[Option<Vector3<f64>>]| {
+            let n = frames.len();
+            let mut t = Trajectories::new((0..n).map(|f| f as f64 / 60.0).collect(), points.len());
+            for (i, f) in frames.enumerate() {
+                for (j, p) in points.iter().enumerate() {
+                    t.positions[i * points.len() + j] = p.map(|p| in_pair(k, f, &p));
+                }
+            }
+            let path = dir.join(name);
+            t.write(&path).unwrap();
+            path
+        };
+    let reference: Vec<Option<Vector3<f64>>> = [
+        (-450.0, -100.0),
+        (-300.0, 120.0),
+        (0.0, 0.0),
+        (300.0, -120.0),
+        (450.0, 100.0),
+    ]
+    .iter()
+    .map(|&(x, y)| Some(Vector3::new(x, y, 0.0)))
+    .collect();
+    let stationary: Vec<Option<Vector3<f64>>> = [(-150.0, 1250.0), (150.0, 1150.0), (0.0, 1200.0)]
+        .iter()
+        .map(|&(x, z)| Some(Vector3::new(x, 1600.0, z)))
+        .collect();
+    let target: Vec<Vector3<f64>> = (0..12)
+        .map(|k| {
+            let (i, j) = ((k % 3) as f64, ((k / 3) % 2) as f64);
+            if k < 6 {
+                Vector3::new(-200.0 + 200.0 * i, -150.0 + 300.0 * j, 0.0)
+            } else {
+                Vector3::new(-200.0 + 200.0 * i, 1600.0, 1000.0 + 300.0 * j)
+            }
+        })
+        .collect();
+    let mut text = String::from("marker,x_mm,y_mm,z_mm\n");
+    for (m, p) in target.iter().enumerate() {
+        text += &format!("{m},{},{},{}\n", p.x, p.y, p.z);
+    }
+    std::fs::write(dir.join("target.csv"), text).unwrap();
+    let seen_by = |k: usize| -> Vec<Option<Vector3<f64>>> {
+        target
+            .iter()
+            .enumerate()
+            .map(|(m, p)| ((m < 6) == (k == 0)).then_some(*p))
+            .collect()
+    };
+    let calibration_reference = write("calibration_ref.csv", 0, 100..105, &seen_by(0));
+    let calibration_roi = write("calibration_roi.csv", 1, 100..105, &seen_by(1));
+    let reference_path = write("reference.csv", 0, 0..40, &reference);
+    let roi_path = write("roi.csv", 1, 0..40, &stationary);
+    let out = dir.join("out");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let printed = succeeds(&[
+        "platform",
+        "--roi",
+        &s(&roi_path),
+        "--reference",
+        &s(&reference_path),
+        "--target",
+        &s(&dir.join("target.csv")),
+        "--calibration-reference",
+        &s(&calibration_reference),
+        "--calibration-roi",
+        &s(&calibration_roi),
+        "--out",
+        &s(&out),
+    ]);
+    let printed = String::from_utf8_lossy(&printed.stdout).to_string();
+    assert!(printed.contains("40 of 40 frames compensated (global frame from 5 reference points, groups [0, 1, 2] / [2, 3, 4])"), "{printed}");
+    let still = |path: &std::path::Path| {
+        let t = Trajectories::read_all(path).unwrap();
+        for j in 0..3 {
+            let first = t.get(0, j).unwrap();
+            for f in 1..t.frames() {
+                let d = (t.get(f, j).unwrap() - first).norm();
+                assert!(d < 1e-3, "point {j} frame {f}: moved {d} mm");
+            }
+        }
+        t
+    };
+    let compensated = still(&out.join("trajectories.csv"));
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(summary["frames_with_a_global_frame"], 40);
+    let before = summary["markers"][0]["uncompensated_rms_about_mean_mm"][0]
+        .as_f64()
+        .unwrap();
+    assert!(before > 10.0, "{before} mm of apparent motion");
+    assert_eq!(
+        header(&out.join("platform_sixdof.csv")),
+        oscilens_core::dynamics::platform::PLATFORM_HEADER
+    );
+    // Again from the pair.json the first run wrote: the same points.
+    let again = dir.join("again");
+    let from_pair = |extra: &[&str]| -> Vec<String> {
+        let mut args = vec![
+            "platform".to_string(),
+            "--roi".into(),
+            s(&roi_path),
+            "--reference".into(),
+            s(&reference_path),
+            "--pair".into(),
+            s(&out.join("pair.json")),
+            "--out".into(),
+            s(&again),
+        ];
+        args.extend(extra.iter().map(|e| e.to_string()));
+        args
+    };
+    let args = from_pair(&[]);
+    succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let second = still(&again.join("trajectories.csv"));
+    assert_eq!(second.positions, compensated.positions);
+    let args = from_pair(&["--groups", "0,1/2,9"]);
+    fails_with(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        "reference point 9 is not among the 5",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

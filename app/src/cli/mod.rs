@@ -4,6 +4,7 @@
 mod calibrate;
 mod dynamics;
 mod events;
+mod platform;
 mod progress;
 mod rig;
 mod rigid;
@@ -96,6 +97,10 @@ enum Command {
     /// The 6-DOF motion of a rigid body from one camera: per frame a space resection
     /// against targets with known positions on the body → sixdof.csv.
     Resect(rigid::ResectArgs),
+    /// A moving platform with two stereo pairs: the ROI pair's trajectories in the
+    /// global frame fixed by the REF pair's reference points, frame by frame, with the
+    /// platform's own 6-DOF; the pair-to-pair calibration from a shared target.
+    Platform(platform::PlatformArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -361,6 +366,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Triangulate(a) => rig::run_triangulate(a),
         Command::Rigid(a) => rigid::run(a),
         Command::Resect(a) => rigid::run_resect(a),
+        Command::Platform(a) => platform::run(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

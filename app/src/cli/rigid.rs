@@ -139,7 +139,7 @@ fn warn_missing(motion: &RigidMotion, frames: usize, what: &str) {
 }
 
 /// Markers from "0,1,4-15".
-fn parse_markers(text: &str) -> anyhow::Result<Vec<usize>> {
+pub(crate) fn parse_markers(text: &str) -> anyhow::Result<Vec<usize>> {
     let mut out = Vec::new();
     for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let number = |s: &str| {

@@ -45,7 +45,8 @@ pub enum PlatformError {
 }
 
 /// The ROI pair's frame into the REF pair's: X_REF = R·X_ROI + t.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(into = "PairFile", try_from = "PairFile")]
 pub struct PairTransform {
     /// R.
     pub rotation: Rotation3<f64>,
@@ -59,6 +60,49 @@ pub struct PairTransform {
     pub sigma_translation_mm: Vector3<f64>,
     /// Frames averaged.
     pub frames: usize,
+}
+
+/// `pair.json`: a [`PairTransform`] with its rotation by rows.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct PairFile {
+    #[serde(rename = "R")]
+    r: [[f64; 3]; 3],
+    t_mm: [f64; 3],
+    residual_mm: f64,
+    sigma_rotation_deg: f64,
+    sigma_translation_mm: [f64; 3],
+    frames: usize,
+}
+
+impl From<PairTransform> for PairFile {
+    fn from(p: PairTransform) -> Self {
+        Self {
+            r: crate::calib::stereo::rows(&p.rotation),
+            t_mm: p.translation.into(),
+            residual_mm: p.residual_mm,
+            sigma_rotation_deg: p.sigma_rotation_deg,
+            sigma_translation_mm: p.sigma_translation_mm.into(),
+            frames: p.frames,
+        }
+    }
+}
+
+impl TryFrom<PairFile> for PairTransform {
+    type Error = String;
+    fn try_from(f: PairFile) -> Result<Self, String> {
+        let m = Matrix3::from_fn(|i, j| f.r[i][j]);
+        if !((m.transpose() * m - Matrix3::identity()).norm() < 1e-6 && m.determinant() > 0.0) {
+            return Err("\"R\" is not a rotation (orthonormal rows, determinant +1)".into());
+        }
+        Ok(Self {
+            rotation: Rotation3::from_matrix_unchecked(m),
+            translation: f.t_mm.into(),
+            residual_mm: f.residual_mm,
+            sigma_rotation_deg: f.sigma_rotation_deg,
+            sigma_translation_mm: f.sigma_translation_mm.into(),
+            frames: f.frames,
+        })
+    }
 }
 
 /// One frame of the pair-to-pair calibration: the target's points each pair measured,
@@ -106,6 +150,30 @@ fn target_pose(
         translation: s.translation,
         residuals,
     })
+}
+
+/// The calibration frames from each pair's trajectories of the target's points
+/// (markers as in `target`: marker number, position on the target, mm): a frame takes
+/// part where each pair sees three or more of them.
+pub fn calibration_frames(
+    target: &[(usize, Vector3<f64>)],
+    reference: &Trajectories,
+    roi: &Trajectories,
+) -> Vec<PairCalibrationFrame> {
+    let seen = |t: &Trajectories, f: usize| -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        target
+            .iter()
+            .filter(|(m, _)| *m < t.markers)
+            .filter_map(|(m, p)| t.get(f, *m).map(|q| (*p, q)))
+            .collect()
+    };
+    (0..reference.frames().min(roi.frames()))
+        .map(|f| PairCalibrationFrame {
+            reference: seen(reference, f),
+            roi: seen(roi, f),
+        })
+        .filter(|c| c.reference.len() >= 3 && c.roi.len() >= 3)
+        .collect()
 }
 
 /// The ROI → REF transform averaged over the calibration `frames`.
@@ -288,6 +356,32 @@ pub fn compensate(
     })
 }
 
+/// Header of `platform_sixdof.csv`.
+pub const PLATFORM_HEADER: &str =
+    "frame,t_s,x_mm,y_mm,z_mm,omega_deg,phi_deg,kappa_deg,plane_rms_mm";
+
+/// Writes `platform_sixdof.csv`: the REF pair's origin (mm) and axes (ω, φ, κ) in the
+/// global frame per frame; a frame without a global frame has no row.
+pub fn write_platform(path: &std::path::Path, c: &Compensated) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::from(PLATFORM_HEADER);
+    text.push('\n');
+    for (f, p) in c.platform.iter().enumerate() {
+        let Some(p) = p else { continue };
+        let [o, ph, k] = p.angles_deg;
+        let _ = writeln!(
+            text,
+            "{f},{:.6},{:.6},{:.6},{:.6},{o:.8},{ph:.8},{k:.8},{:.6}",
+            c.trajectories.t_s[f],
+            p.position_mm.x,
+            p.position_mm.y,
+            p.position_mm.z,
+            p.plane_rms_mm
+        );
+    }
+    crate::report::write_atomic(path, text.as_bytes())
+}
+
 /// The unit direction along which `displacements` (mm, one per frame) move most: the
 /// first right singular vector of the centred history; None with fewer than two.
 pub fn dominant_direction(displacements: &[Vector3<f64>]) -> Option<Vector3<f64>> {
@@ -346,5 +440,18 @@ mod tests {
         )
         .unwrap();
         assert!((d.abs() - Vector3::new(0.6, 0.8, 0.0)).norm() < 1e-9, "{d}");
+        // pair.json: its rotation must be one.
+        let file = |r: &str| {
+            format!(
+                r#"{{"R": {r}, "t_mm": [1, 2, 3], "residual_mm": 0.1, "sigma_rotation_deg": 0.01, "sigma_translation_mm": [0.1, 0.1, 0.1], "frames": 20}}"#
+            )
+        };
+        let p: PairTransform = serde_json::from_str(&file("[[0,-1,0],[1,0,0],[0,0,1]]")).unwrap();
+        assert_eq!(p.translation, Vector3::new(1.0, 2.0, 3.0));
+        let back: PairTransform =
+            serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+        assert_eq!(back, p);
+        let e = serde_json::from_str::<PairTransform>(&file("[[2,0,0],[0,1,0],[0,0,1]]"));
+        assert!(e.unwrap_err().to_string().contains("is not a rotation"));
     }
 }
