@@ -61,6 +61,14 @@ fn as_the_window_shows(image: image::RgbaImage, dark: bool) -> image::RgbaImage 
     out
 }
 
+/// The window as it shows now (dark theme), written to `screenshots/NAME`.
+fn save_screenshot(harness: &mut Harness<'static, OscilensApp>, name: &str) {
+    let image = harness.render().expect("wgpu renders headless");
+    as_the_window_shows(image, true)
+        .save(screenshots().join(name))
+        .unwrap();
+}
+
 fn screenshots() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../screenshots")
 }
@@ -455,10 +463,7 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
         (shown - nalgebra::Vector2::new(u + 1.0, v)).norm() < 0.5,
         "{shown:?}"
     );
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("tracking.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "tracking.png");
 
     harness.get_by_label("Track and reconstruct").click();
     harness.run_steps(2);
@@ -512,19 +517,13 @@ fn corner_clicks_on_the_tracking_tab_snap_to_the_markers_and_the_session_tracks(
     assert!(harness.query_all_by_label("100.0 %").count() >= complete);
     harness.remove_cursor();
     harness.run_steps(2);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("tracking_tracks.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "tracking_tracks.png");
     // The rectified view: every marker detected, the spots beside them rejected.
     harness.get_by_label("Rectified").click();
     harness.remove_cursor();
     harness.run_steps(3);
     harness.get_by_label_contains("30 of 30 markers detected");
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("tracking_rectified.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "tracking_rectified.png");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -600,10 +599,7 @@ fn keypoints_are_picked_proposed_along_the_epipolar_line_and_tracked() {
     harness.get_by_label("Keypoints of cam3 (5 frames)");
     harness.remove_cursor();
     harness.run_steps(2);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("tracking_keypoints.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "tracking_keypoints.png");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -650,10 +646,7 @@ fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     harness.state_mut().calibration.selected = 3;
     harness.remove_cursor();
     harness.run_steps(3);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("calibration.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "calibration.png");
     // Camera 2 and the pair.
     harness.get_by_label("Camera 2 (stereo pair)").click();
     harness.run_steps(2);
@@ -679,10 +672,7 @@ fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     harness.get_by_label_contains("pair of 12 views");
     harness.remove_cursor();
     harness.run_steps(3);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("calibration_stereo.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "calibration_stereo.png");
 }
 
 #[test]
@@ -765,10 +755,7 @@ fn the_recordings_tab_lists_views_and_syncs_recordings() {
     harness.get_by_label_contains("(B lags A)");
     harness.remove_cursor();
     harness.run_steps(3);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("recordings.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "recordings.png");
     // The Photron recording in the viewer.
     harness.state_mut().recordings.selected = Some(2);
     harness.state_mut().recordings.frame = 10;
@@ -1211,10 +1198,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
         .click();
     harness.run_steps(3);
     harness.get_by_label("cam1: first frame");
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_recordings.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_recordings.png");
     // Step 2: cam1 from the Calibration tab's boards, the others from camera files.
     harness.get_by_label_contains("cam1: no intrinsics");
     harness.get_by_label("Calibration").click();
@@ -1248,18 +1232,12 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     harness.run_steps(2);
     drop_files(&mut harness, &lab.camera_files[..1]);
     wait_for_flow(&mut harness);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_calibration.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_calibration.png");
     // Step 3: the default target is the rig's 10 × 3 grid; the drawing numbers the
     // corners in click order.
     harness.get_by_label("Click order: 1 = marker 0, 2 = marker 2, 3 = marker 29, 4 = marker 27");
     harness.get_by_label("Dark markers on a light face");
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_target.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_target.png");
     // Step 4: the clicks, on the Tracking tab; a run before them says what is missing.
     flow_click(&mut harness, "Run: track and reconstruct");
     harness.run_steps(2);
@@ -1288,10 +1266,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
             .is_none(),
         "the clicks' message stays after they are made"
     );
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_clicks.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_clicks.png");
     assert!(
         harness
             .state()
@@ -1338,10 +1313,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
     harness.state_mut().tab = Tab::View3d;
     harness.remove_cursor();
     harness.run_steps(3);
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_result.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_result.png");
     // The session file the flow wrote as it went, under `oscilens process`.
     let session_path = folder.join("session.json");
     let session = Session::read(&session_path).unwrap();
@@ -1453,10 +1425,7 @@ fn a_new_measurement_with_event_cameras_finds_the_lags_and_tracks_by_moments() {
         assert!((lag - truth).abs() <= 5.0, "{lags:?}");
     }
     harness.get_by_label_contains("cam2: the correlation repeats every");
-    let image = harness.render().expect("wgpu renders headless");
-    as_the_window_shows(image, true)
-        .save(screenshots().join("measurement_sync.png"))
-        .unwrap();
+    save_screenshot(&mut harness, "measurement_sync.png");
     // Step 6: run.
     flow_click(&mut harness, "Run: track and reconstruct");
     harness.run_steps(2);

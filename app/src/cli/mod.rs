@@ -517,17 +517,26 @@ fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
-    let rig = Rig::read(&a.rig)?;
-    let camera = rig.camera_index(&a.camera).ok_or_else(|| {
+/// The index of `--camera NAME` in the rig read from `rig_path`; an error listing the
+/// rig's cameras otherwise.
+pub(crate) fn camera_in(
+    rig: &Rig,
+    rig_path: &std::path::Path,
+    name: &str,
+) -> anyhow::Result<usize> {
+    rig.camera_index(name).ok_or_else(|| {
         let names: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
         anyhow::anyhow!(
-            "--camera {:?} is not in {} ({})",
-            a.camera,
-            a.rig.display(),
+            "--camera {name:?} is not in {} ({})",
+            rig_path.display(),
             names.join(", ")
         )
-    })?;
+    })
+}
+
+fn track_grid_cmd(a: TrackGridArgs) -> anyhow::Result<()> {
+    let rig = Rig::read(&a.rig)?;
+    let camera = camera_in(&rig, &a.rig, &a.camera)?;
     let corners = parse_corners(&a.corners)?;
     let refinement = match a.refinement.as_str() {
         "centroid" => Refinement::Centroid,

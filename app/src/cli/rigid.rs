@@ -63,15 +63,7 @@ pub(crate) struct ResectArgs {
 
 pub(crate) fn run_resect(a: ResectArgs) -> anyhow::Result<()> {
     let rig = Rig::read(&a.rig)?;
-    let k = rig.camera_index(&a.camera).ok_or_else(|| {
-        let names: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
-        anyhow::anyhow!(
-            "--camera {:?} is not in {} ({})",
-            a.camera,
-            a.rig.display(),
-            names.join(", ")
-        )
-    })?;
+    let k = super::camera_in(&rig, &a.rig, &a.camera)?;
     let reference: RigidReference = a
         .reference
         .parse()

@@ -21,11 +21,9 @@ use super::rigid::{RigidError, RigidMotion, RigidPose, RigidReference, euler_ang
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::geometry::exterior_orientation;
 
-/// One frame's resection: the body's pose in the world (X_w = A·B + a), its
-/// covariance (left rotation perturbation, then translation) and its reprojection RMS.
+/// One frame's resection: the camera-from-body pose, its covariance (left rotation
+/// perturbation, then translation) and its reprojection RMS.
 struct BodyPose {
-    rotation: Rotation3<f64>,
-    translation: Vector3<f64>,
     /// Of the camera-from-body pose's (δω, δt).
     covariance: Matrix6<f64>,
     /// The camera-from-body pose.
@@ -61,7 +59,7 @@ pub fn resected_motion(
     let world = camera_pose.map_or_else(Pose::default, |p| *p);
     let poses: Vec<Option<BodyPose>> = pixels
         .iter()
-        .map(|seen| resect(intrinsics, &world, body_mm, seen))
+        .map(|seen| resect(intrinsics, body_mm, seen))
         .collect();
     let r = match reference {
         RigidReference::First => poses.iter().position(Option::is_some).ok_or_else(|| {
@@ -87,7 +85,8 @@ pub fn resected_motion(
     let place = |rot: &Rotation3<f64>, t: &Vector3<f64>| -> Vec<Vector3<f64>> {
         body_mm.iter().map(|b| rot * b + t).collect()
     };
-    let reference_mm = place(&reference_pose.rotation, &reference_pose.translation);
+    let (a_r, v_r) = body_in_world(&world, &reference_pose.camera_from_body);
+    let reference_mm = place(&a_r, &v_r);
     let centroid = reference_mm.iter().sum::<Vector3<f64>>() / reference_mm.len() as f64;
     let out = poses
         .iter()
@@ -217,7 +216,6 @@ fn relative_sigma(
 /// [`MIN_TARGETS`] targets seen or a resection that fails.
 fn resect(
     intrinsics: &Intrinsics,
-    world: &Pose,
     body_mm: &[Vector3<f64>],
     seen: &[Option<Vector2<f64>>],
 ) -> Option<BodyPose> {
@@ -245,11 +243,8 @@ fn resect(
     // σ̂² per coordinate from the residuals: 2n observations, 6 unknowns.
     let dof = (2 * points.len() - 6).max(1) as f64;
     let covariance = jtj.try_inverse()? * (sq / dof);
-    let (rotation, translation) = body_in_world(world, &eo.pose);
     let depth_mm = points.iter().map(|b| eo.pose.transform(b).z).sum::<f64>() / points.len() as f64;
     Some(BodyPose {
-        rotation,
-        translation,
         covariance,
         camera_from_body: eo.pose,
         rms_px: eo.rms_px,

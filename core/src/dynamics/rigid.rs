@@ -181,7 +181,7 @@ pub fn rigid_motion(
     };
     let all_seen = |f: usize| seen(f).iter().all(Option::is_some);
     let mut reference_frame = None;
-    let (mut reference, mut reference_cov): (Vec<Vector3<f64>>, Vec<Option<Matrix3<f64>>>) =
+    let (mut reference, reference_cov): (Vec<Vector3<f64>>, Vec<Option<Matrix3<f64>>>) =
         match options.reference {
             RigidReference::First | RigidReference::Frame(_) => {
                 let f = match options.reference {
@@ -219,6 +219,8 @@ pub fn rigid_motion(
                         markers[k]
                     )));
                 }
+                // The mean of n frames: its uncertainty is the frames' own over n,
+                // taken as negligible here beside one frame's.
                 (
                     sum.iter().map(|(s, n)| s / *n as f64).collect(),
                     vec![None; markers.len()],
@@ -226,13 +228,14 @@ pub fn rigid_motion(
             }
         };
     let fit = |reference: &[Vector3<f64>], reference_cov: &[Option<Matrix3<f64>>]| {
+        let reference = ReferencePoints::new(reference, reference_cov);
         (0..frames)
             .map(|f| {
                 fit_frame(
                     f,
                     trajectories.t_s[f],
                     &seen(f),
-                    (reference, reference_cov),
+                    &reference,
                     &|k| cov(f, k),
                     options.reject_sigmas,
                 )
@@ -256,10 +259,6 @@ pub fn rigid_motion(
             reference = sum.iter().map(|(s, n)| s / (*n).max(1) as f64).collect();
             fitted = fit(&reference, &reference_cov);
         }
-        // The mean of n frames: its uncertainty is the frames' own over n, taken as
-        // negligible here beside one frame's.
-        reference_cov = vec![None; markers.len()];
-        fitted = fit(&reference, &reference_cov);
     }
     let centroid = reference.iter().sum::<Vector3<f64>>() / reference.len() as f64;
     Ok(RigidMotion {
@@ -282,28 +281,33 @@ struct ReferencePoints<'a> {
     centroid: Vector3<f64>,
 }
 
+impl<'a> ReferencePoints<'a> {
+    fn new(points: &'a [Vector3<f64>], covariances: &'a [Option<Matrix3<f64>>]) -> Self {
+        Self {
+            points,
+            covariances,
+            centroid: points.iter().sum::<Vector3<f64>>() / points.len() as f64,
+        }
+    }
+}
+
 /// One frame's fit: the pose, and Horn's R and t (dst = R·src + t) for the mean pose.
 fn fit_frame(
     frame: usize,
     t_s: f64,
     points: &[Option<Vector3<f64>>],
-    (reference, reference_cov): (&[Vector3<f64>], &[Option<Matrix3<f64>>]),
+    reference: &ReferencePoints,
     cov: &dyn Fn(usize) -> Option<Matrix3<f64>>,
     reject_sigmas: Option<f64>,
 ) -> Option<(RigidPose, Rotation3<f64>, Vector3<f64>)> {
     let mut used: Vec<usize> = (0..points.len()).filter(|&k| points[k].is_some()).collect();
     let mut rejected = Vec::new();
-    let centroid = reference.iter().sum::<Vector3<f64>>() / reference.len() as f64;
-    let reference_points = ReferencePoints {
-        points: reference,
-        covariances: reference_cov,
-        centroid,
-    };
+    let centroid = reference.centroid;
     loop {
         if used.len() < 3 {
             return None;
         }
-        let src: Vec<Vector3<f64>> = used.iter().map(|&k| reference[k]).collect();
+        let src: Vec<Vector3<f64>> = used.iter().map(|&k| reference.points[k]).collect();
         let dst: Vec<Vector3<f64>> = used.iter().map(|&k| points[k].expect("used")).collect();
         let s = absolute_orientation(&src, &dst, false).ok()?;
         let residuals: Vec<f64> = src
@@ -323,13 +327,7 @@ fn fit_frame(
         // dst = R·src + t = R·(src − c) + c + T.
         let translation = s.translation - centroid + s.rotation * centroid;
         let angles = euler_angles(&s.rotation);
-        let sigma = parameter_sigma(
-            &used,
-            &reference_points,
-            (&s.rotation, angles),
-            cov,
-            &residuals,
-        );
+        let sigma = parameter_sigma(&used, reference, (&s.rotation, angles), cov, &residuals);
         rejected.sort_unstable();
         let pose = RigidPose {
             frame,

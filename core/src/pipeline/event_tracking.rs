@@ -282,10 +282,10 @@ fn camera_moments(
             MIN_CENTRING_EVENTS,
         )
     };
-    let mut seen = centre(&mut markers, options.margin_px);
     // The clicks place the grid to a pixel or so: the markers centred in windows twice
     // as wide place it again, and every marker is centred from there.
-    let mut wide = markers_from_corners(&rig.grid, &rc.intrinsics(), c.corners_px)?;
+    let mut wide = markers.clone();
+    let mut seen = centre(&mut markers, options.margin_px);
     let wide_seen = centre(&mut wide, 2.0 * options.margin_px);
     if let Some(mut refitted) = markers_refitted(
         &rig.grid,

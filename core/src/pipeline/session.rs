@@ -104,10 +104,8 @@ impl EventTracker {
         match self {
             Self::Frames { frames } => *frames,
             Self::Moments { rate_hz, .. } => EventFrameOptions {
-                timing: Timing::fixed(*rate_hz, None, None).unwrap_or(Timing::FixedRate {
-                    rate_hz: 1000.0,
-                    window_us: 1000.0,
-                }),
+                timing: Timing::fixed(*rate_hz, None, None)
+                    .unwrap_or(EventFrameOptions::default().timing),
                 method: crate::events::reconstruct::Method::Anchored {
                     window_ms: crate::events::reconstruct::DEFAULT_ANCHOR_MS,
                 },

@@ -545,13 +545,15 @@ impl TrackingPanel {
                     // (and nothing of a still one): a snap there goes astray.
                     let snapped = if frame.made_from_events {
                         p
-                    } else if dark_markers {
-                        let mut turned = frame.image.clone();
-                        oscilens_core::frames::invert(&mut turned, frame.bit_depth);
-                        snap_to_marker(&turned.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
-                            .unwrap_or(p)
                     } else {
-                        snap_to_marker(&frame.image.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
+                        // Dark markers are snapped on the frame turned over.
+                        let turned = dark_markers.then(|| {
+                            let mut t = frame.image.clone();
+                            oscilens_core::frames::invert(&mut t, frame.bit_depth);
+                            t
+                        });
+                        let image = turned.as_ref().unwrap_or(&frame.image);
+                        snap_to_marker(&image.view(), p, SNAP_SEARCH_PX, SNAP_RADIUS_PX)
                             .unwrap_or(p)
                     };
                     if self.clicks.len() == 4 {
