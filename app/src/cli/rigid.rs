@@ -126,7 +126,36 @@ pub(crate) fn run_resect(a: ResectArgs) -> anyhow::Result<()> {
 fn warn_missing(motion: &RigidMotion, frames: usize, what: &str) {
     let missing = frames - motion.poses.iter().flatten().count();
     if missing > 0 {
-        eprintln!("warning: {missing} frames show fewer than {what} and have no pose");
+        eprintln!("warning: {missing} frames have fewer than {what} and no pose");
+    }
+}
+
+/// Warns of the frames whose fit residual stands out (5× the median): what they `do`
+/// badly and what it `means`.
+fn warn_odd_fits(motion: &RigidMotion, what: &str, means: &str) {
+    let mut fits: Vec<f64> = motion
+        .poses
+        .iter()
+        .flatten()
+        .map(|p| p.fit_rms_mm)
+        .collect();
+    fits.sort_by(f64::total_cmp);
+    let Some(&median) = fits.get(fits.len() / 2) else {
+        return;
+    };
+    let odd: Vec<usize> = motion
+        .poses
+        .iter()
+        .flatten()
+        .filter(|p| p.fit_rms_mm > 5.0 * median)
+        .map(|p| p.frame)
+        .collect();
+    if !odd.is_empty() {
+        eprintln!(
+            "warning: {} frames {what} more than 5× worse than the median ({median:.4} mm), first {:?}: {means}",
+            odd.len(),
+            &odd[..odd.len().min(10)]
+        );
     }
 }
 
@@ -207,24 +236,15 @@ pub(crate) fn run(a: RigidArgs) -> anyhow::Result<()> {
         },
         a.out.display()
     );
-    // A body that is not rigid, or a bad point, stands out in its frame's fit.
-    let odd: Vec<usize> = poses
-        .iter()
-        .filter(|p| p.fit_rms_mm > 5.0 * median)
-        .map(|p| p.frame)
-        .collect();
-    if !odd.is_empty() {
-        eprintln!(
-            "warning: {} frames fit the rigid body more than 5× worse than the median ({median:.4} mm), first {:?}: motion that is not rigid, or a marker tracked wrongly",
-            odd.len(),
-            &odd[..odd.len().min(10)]
-        );
-    }
-    let missing = trajectories.frames() - poses.len();
-    if missing > 0 {
-        eprintln!(
-            "warning: {missing} frames have fewer than three of the body's markers and no pose"
-        );
-    }
+    warn_odd_fits(
+        &motion,
+        "fit the rigid body",
+        "motion that is not rigid, or a marker tracked wrongly",
+    );
+    warn_missing(
+        &motion,
+        trajectories.frames(),
+        "three of the body's markers",
+    );
     Ok(())
 }
