@@ -1826,6 +1826,22 @@ fn resect_writes_the_six_dof_seen_by_one_camera() {
     let wrong = dir.join("wrong.csv");
     std::fs::write(&wrong, "id,x,y,z\n1,0,0,0\n").unwrap();
     fail(args("solo", &wrong), "expected \"marker,x_mm,y_mm,z_mm\"");
+    // A target tracked 15 px off in frame 3: that frame's resection is named.
+    let mut bad = tracks.clone();
+    bad.observations
+        .iter_mut()
+        .filter(|o| o.frame == 3 && o.marker == 12)
+        .for_each(|o| o.pixel.x += 15.0);
+    let bad_path = dir.join("bad_tracks2d.csv");
+    bad.write(&bad_path, &rig).unwrap();
+    let mut a = args("solo", &targets);
+    a[6] = bad_path.display().to_string();
+    let warned = String::from_utf8_lossy(&run(a).stderr).to_string();
+    assert!(
+        warned.contains("1 frames reproject more than 5× worse than the median")
+            && warned.contains("first [3]"),
+        "{warned}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -118,6 +118,11 @@ pub(crate) fn run_resect(a: ResectArgs) -> anyhow::Result<()> {
         median(5),
         a.out.display()
     );
+    warn_odd_fits(
+        &motion,
+        "reproject",
+        "a target tracked wrongly there, or the body not rigid",
+    );
     warn_missing(&motion, tracks.frames(), "six of the targets");
     Ok(())
 }
