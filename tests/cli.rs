@@ -1919,6 +1919,13 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
         .iter()
         .map(|&(x, z)| Some(Vector3::new(x, 1600.0, z)))
         .collect();
+    // A fourth wall point vibrating 2 mm at 4.5 Hz along (0.6, 0, 0.8).
+    let vibrating = |f: usize| {
+        Vector3::new(100.0, 1600.0, 1300.0)
+            + Vector3::new(0.6, 0.0, 0.8)
+                * 2.0
+                * (std::f64::consts::TAU * 4.5 * f as f64 / 60.0).sin()
+    };
     let target: Vec<Vector3<f64>> = (0..12)
         .map(|k| {
             let (i, j) = ((k % 3) as f64, ((k / 3) % 2) as f64);
@@ -1943,8 +1950,20 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
     };
     let calibration_reference = write("calibration_ref.csv", 0, 100..105, &seen_by(0));
     let calibration_roi = write("calibration_roi.csv", 1, 100..105, &seen_by(1));
-    let reference_path = write("reference.csv", 0, 0..40, &reference);
-    let roi_path = write("roi.csv", 1, 0..40, &stationary);
+    let frames = 600;
+    let reference_path = write("reference.csv", 0, 0..frames, &reference);
+    let roi_path = {
+        let mut t = Trajectories::new((0..frames).map(|f| f as f64 / 60.0).collect(), 4);
+        for f in 0..frames {
+            for (j, p) in stationary.iter().enumerate() {
+                t.set(f, j, in_pair(1, f, &p.unwrap()));
+            }
+            t.set(f, 3, in_pair(1, f, &vibrating(f)));
+        }
+        let path = dir.join("roi.csv");
+        t.write(&path).unwrap();
+        path
+    };
     let out = dir.join("out");
     let s = |p: &std::path::Path| p.display().to_string();
     let printed = succeeds(&[
@@ -1959,14 +1978,17 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
         &s(&calibration_reference),
         "--calibration-roi",
         &s(&calibration_roi),
+        "--bandpass",
+        "1:20",
         "--out",
         &s(&out),
     ]);
     let printed = String::from_utf8_lossy(&printed.stdout).to_string();
-    assert!(printed.contains("40 of 40 frames compensated (global frame from 5 reference points, groups [0, 1, 2] / [2, 3, 4])"), "{printed}");
+    assert!(printed.contains("600 of 600 frames compensated (global frame from 5 reference points, groups [0, 1, 2] / [2, 3, 4])"), "{printed}");
+    assert!(printed.contains("point 3: 1.41"), "{printed}");
     let still = |path: &std::path::Path| {
         let t = Trajectories::read_all(path).unwrap();
-        for j in 0..3 {
+        for j in 0..stationary.len() {
             let first = t.get(0, j).unwrap();
             for f in 1..t.frames() {
                 let d = (t.get(f, j).unwrap() - first).norm();
@@ -1977,7 +1999,28 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
     };
     let compensated = still(&out.join("trajectories.csv"));
     let summary = read_json(&out.join("summary.json"));
-    assert_eq!(summary["frames_with_a_global_frame"], 40);
+    assert_eq!(summary["frames_with_a_global_frame"], 600);
+    // The vibrating point: its direction, amplitude and frequency in the band.
+    let vib = &summary["markers"][3];
+    let direction: Vec<f64> = (0..3)
+        .map(|a| vib["dominant_direction"][a].as_f64().unwrap())
+        .collect();
+    // Global axes: u along the groups' centroids (1.5° off the wall's x), w up.
+    let (x, y, z) = (direction[0].abs(), direction[1].abs(), direction[2].abs());
+    assert!((x / z - 0.75).abs() < 1e-3 && y < 0.02, "{direction:?}");
+    let peak = &vib["peaks"][0];
+    assert!(
+        (peak["freq_hz"].as_f64().unwrap() - 4.5).abs() < 0.01,
+        "{peak}"
+    );
+    // Hann's amplitude between bins, refined: within 5 %.
+    assert!(
+        (peak["amplitude_mm"].as_f64().unwrap() - 2.0).abs() < 0.1,
+        "{peak}"
+    );
+    assert_eq!(summary["bandpass"]["order"], 3);
+    assert!(summary["settling_frames"].as_u64().unwrap() > 0);
+    assert!(header(&out.join("psd.csv")).starts_with("freq_hz,marker0_mm2_per_hz"));
     let before = summary["markers"][0]["uncompensated_rms_about_mean_mm"][0]
         .as_f64()
         .unwrap();
@@ -2003,10 +2046,16 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
         args.extend(extra.iter().map(|e| e.to_string()));
         args
     };
-    let args = from_pair(&[]);
+    let args = from_pair(&["--no-bandpass"]);
     succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>());
     let second = still(&again.join("trajectories.csv"));
     assert_eq!(second.positions, compensated.positions);
+    // The paper's 0.1 Hz band needs 44 s at 60 frames/s; this record is 10 s.
+    let args = from_pair(&[]);
+    fails_with(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        "to settle at each end of a record of 600: widen the band or record longer",
+    );
     let args = from_pair(&["--groups", "0,1/2,9"]);
     fails_with(
         &args.iter().map(String::as_str).collect::<Vec<_>>(),

@@ -11,8 +11,10 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 use oscilens_core::camera::{Camera, Intrinsics, Pose};
+use oscilens_core::dynamics::band_motion::{BandAnalysis, PAPER_BAND, band_motion};
+use oscilens_core::dynamics::butterworth::{Band, butter};
 use oscilens_core::dynamics::platform::{
-    Groups, PairCalibrationFrame, PairTransform, compensate, dominant_direction, pair_transform,
+    Groups, PairCalibrationFrame, PairTransform, compensate, pair_transform,
 };
 use oscilens_core::dynamics::rigid::rotation_from_euler;
 use oscilens_core::dynamics::signal::{Detrend, Window};
@@ -219,9 +221,18 @@ fn noise_source(seed: u64, sigma_px: f64) -> impl FnMut() -> f64 {
 fn points_grid(
     cols: usize,
     origin: Vector3<f64>,
+    steps: (Vector3<f64>, Vector3<f64>),
+) -> Vec<Vector3<f64>> {
+    points_lattice((cols, 3), origin, steps)
+}
+
+/// `cols` × `rows` points: column c, row r at `origin` + c·`along` + r·`across` (mm).
+fn points_lattice(
+    (cols, rows): (usize, usize),
+    origin: Vector3<f64>,
     (along, across): (Vector3<f64>, Vector3<f64>),
 ) -> Vec<Vector3<f64>> {
-    (0..3 * cols)
+    (0..rows * cols)
         .map(|k| origin + (k % cols) as f64 * along + (k / cols) as f64 * across)
         .collect()
 }
@@ -264,14 +275,16 @@ enum Layout {
     /// Five points, groups Q1–Q3 and Q3–Q5, as in the paper's figure 2.6: 900 mm along
     /// the baseline, 240 mm across it.
     Paper,
-    /// A 3 × 3 grid, 900 × 500 mm; groups: the first and the last column.
+    /// A 3 × 3 grid, 800 × 500 mm; groups: the first and the last column.
     Grid,
+    /// A 5 × 5 grid over the same 800 × 500 mm; groups: the first and the last column.
+    Dense,
 }
 
 /// Replica (a) with pixel noise `noise_px` (σ per coordinate) and the reference points
 /// laid out as `layout`: the worst stationary point's RMS about its mean per axis after
-/// compensation (mm).
-fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
+/// compensation (mm), as it is and through the paper's band-pass.
+fn replica_a(noise_px: f64, layout: Layout) -> ([f64; 3], [f64; 3]) {
     let intrinsics = Intrinsics {
         fx: 1100.0,
         fy: 1100.0,
@@ -282,10 +295,27 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
     };
     // World: Z up, the ground at z = 0, a wall at y = 1600 mm. The REF pair looks down
     // at the ground 1.2 m below, the ROI pair ahead at the wall 1.5 m away.
+    // With the dense layout the ROI pair has a 2000 px lens (its depth noise at the
+    // wall is 0.10 mm per frame at 0.05 px, 0.18 mm with the 1100 px one).
+    let roi_intrinsics = if layout == Layout::Dense {
+        Intrinsics {
+            fx: 2000.0,
+            fy: 2000.0,
+            ..intrinsics
+        }
+    } else {
+        intrinsics
+    };
+    // With the dense layout the REF pair's long image side (and its baseline) runs
+    // towards the wall, the direction whose tilt the lever arm to the wall carries.
     let reference_pair = Pair::new(
         Vector3::new(0.0, 0.0, -50.0),
         -Vector3::z(),
-        -Vector3::y(),
+        if layout == Layout::Dense {
+            -Vector3::x()
+        } else {
+            -Vector3::y()
+        },
         1150.0,
     );
     let roi_pair = Pair::new(
@@ -295,17 +325,24 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
         1500.0,
     );
     // Reference points on the ground.
-    let (reference, groups): (Vec<Vector3<f64>>, Groups) = if layout == Layout::Grid {
-        (
+    let (reference, groups): (Vec<Vector3<f64>>, Groups) = match layout {
+        Layout::Grid => (
             points_grid(
                 3,
-                Vector3::new(-450.0, -250.0, 0.0),
-                (Vector3::new(450.0, 0.0, 0.0), Vector3::new(0.0, 250.0, 0.0)),
+                Vector3::new(-400.0, -250.0, 0.0),
+                (Vector3::new(400.0, 0.0, 0.0), Vector3::new(0.0, 250.0, 0.0)),
             ),
             (&[0, 3, 6], &[2, 5, 8]),
-        )
-    } else {
-        (
+        ),
+        Layout::Dense => (
+            points_lattice(
+                (5, 5),
+                Vector3::new(-250.0, -400.0, 0.0),
+                (Vector3::new(125.0, 0.0, 0.0), Vector3::new(0.0, 200.0, 0.0)),
+            ),
+            (&[0, 1, 2, 3, 4], &[20, 21, 22, 23, 24]),
+        ),
+        Layout::Paper => (
             [
                 (-450.0, -100.0),
                 (-300.0, 120.0),
@@ -317,7 +354,7 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
             .map(|&(x, y)| Vector3::new(x, y, 0.0))
             .collect(),
             (&[0, 1, 2], &[2, 3, 4]),
-        )
+        ),
     };
     // The stationary points on the wall.
     let stationary: Vec<Vector3<f64>> = [(-150.0, 1250.0), (150.0, 1150.0), (0.0, 1200.0)]
@@ -334,15 +371,16 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
     );
     let pair = calibrate(
         (&reference_pair, intrinsics, &calibration_ground()),
-        (&roi_pair, intrinsics, &wall),
+        (&roi_pair, roi_intrinsics, &wall),
         &mut noise,
     );
-    // The measurement: 10 s at 60 frames/s.
-    let frames = 600;
+    // The measurement: 60 s at 60 frames/s (the band-pass settles over 11 s at each
+    // end).
+    let frames = 3600;
     let times: Vec<f64> = (0..frames).map(|f| f as f64 / FPS).collect();
     let (refs, roi) = record(
         (&reference_pair, intrinsics, &reference),
-        (&roi_pair, intrinsics),
+        (&roi_pair, roi_intrinsics),
         &platform_at,
         &|_| stationary.clone(),
         &times,
@@ -365,37 +403,62 @@ fn replica_a(noise_px: f64, layout: Layout) -> [f64; 3] {
     let posed = compensated.platform.iter().flatten().count();
     println!("platform posed in {posed} of {frames} frames");
     assert_eq!(posed, frames);
+    let banded = band_motion(&compensated.trajectories, Some(PAPER_BAND)).unwrap();
     let mut worst = [0.0f64; 3];
+    let mut worst_banded = [0.0f64; 3];
     for j in 0..stationary.len() {
         let (after, n) = spread(&compensated.trajectories, j);
         let (before, _) = spread(&uncompensated, j);
+        let band = banded
+            .motions
+            .iter()
+            .find(|m| m.marker == j)
+            .unwrap()
+            .rms_mm;
         println!(
-            "{layout:?} layout, {noise_px} px: stationary point {j}: RMS about its mean after compensation {:.4?} mm ({n} frames), without {:.1?} mm",
+            "{layout:?} layout, {noise_px} px: stationary point {j}: RMS about its mean after compensation {:.4?} mm ({n} frames), through the band-pass {band:.4?} mm, without compensation {:.1?} mm",
             after.as_slice(),
             before.as_slice()
         );
         assert_eq!(n, frames, "point {j} seen in every frame");
         for a in 0..3 {
             worst[a] = worst[a].max(after[a]);
+            worst_banded[a] = worst_banded[a].max(band[a]);
         }
     }
-    worst
+    (worst, worst_banded)
 }
 
-/// The paper's layout and a tracker's usual noise (0.05 px): 0.24 / 0.71 / 0.90 mm
-/// when written (the paper, on real hardware: 0.61 / 0.89 / 0.63 mm). The error is the
-/// reference frame's orientation noise times the 2 m lever arm to the wall: the
-/// paper's points spread 240 mm across the baseline, and the normal tilts about that
-/// axis four times more than about the other. A 3 × 3 grid of 900 × 500 mm: 0.18 /
-/// 0.32 / 0.31 mm. The 0.1 mm per axis is reached by the grid with 0.015 px of
-/// noise (0.054 / 0.096 / 0.094 mm when written; 0.02 px gives 0.127 mm).
+/// Replica (a), 60 s at 60 frames/s, the worst stationary point per axis (u, v, w),
+/// when written. The paper's layout and a tracker's usual noise (0.05 px): 0.24 / 0.73
+/// / 0.91 mm, 0.13 / 0.41 / 0.51 mm through the paper's band-pass (the paper, on real
+/// hardware: 0.61 / 0.89 / 0.63 mm). The error is the reference frame's orientation
+/// noise times the 2 m lever arm to the wall: the paper's points spread 240 mm across
+/// the baseline, and the normal tilts about that axis four times more than about the
+/// other. A 3 × 3 grid of 800 × 500 mm: 0.19 / 0.32 / 0.32 mm, 0.10 / 0.17 / 0.17 mm
+/// banded. A 5 × 5 grid with the REF pair's long side and its 800 mm spread towards
+/// the wall, and a 2000 px lens on the ROI pair: 0.16 / 0.18 / 0.15 mm, through the
+/// band-pass 0.087 / 0.099 / 0.079 mm — the 0.1 mm per axis, with no margin.
+/// What is left is the ROI pair's own depth noise at the wall (0.10 mm per frame) and
+/// the frame's tilt; per frame, unfiltered, 0.1 mm needs about 0.015 px (the 3 × 3
+/// grid: 0.057 / 0.096 / 0.096 mm).
 #[test]
 fn stationary_points_stay_put_while_the_platform_moves() {
-    let paper = replica_a(0.05, Layout::Paper);
+    let (paper, paper_banded) = replica_a(0.05, Layout::Paper);
     assert!(paper.iter().all(|&e| e <= 1.0), "{paper:?} mm");
-    let grid = replica_a(0.05, Layout::Grid);
+    assert!(
+        paper_banded.iter().all(|&e| e <= 0.6),
+        "{paper_banded:?} mm"
+    );
+    let (grid, _) = replica_a(0.05, Layout::Grid);
     assert!(grid.iter().all(|&e| e <= 0.35), "{grid:?} mm");
-    let fine = replica_a(0.015, Layout::Grid);
+    let (dense, dense_banded) = replica_a(0.05, Layout::Dense);
+    assert!(dense.iter().all(|&e| e <= 0.2), "{dense:?} mm");
+    assert!(
+        dense_banded.iter().all(|&e| e <= 0.1),
+        "{dense_banded:?} mm"
+    );
+    let (fine, _) = replica_a(0.015, Layout::Grid);
     assert!(fine.iter().all(|&e| e <= 0.1), "{fine:?} mm");
 }
 
@@ -432,13 +495,17 @@ fn structure_at(t: f64) -> Vector3<f64> {
 
 /// Replica (b) of the dual-stereo paper (004): a structure 5 m from the ROI pair
 /// (f 3000 px) moving 10–50 mm at 1.3 and 2.7 Hz while the platform drifts ±250 mm and
-/// ±5°, 20 s at 60 frames/s, 0.05 px of noise, the reference points a 3 × 3 grid on the
-/// ground. The motion in the global frame against the truth (RMS per axis of the
-/// displacement about its mean), with the compensation and without it (the first
-/// frame's global frame kept for all), and the two frequencies. When written: 0.79 /
-/// 0.35 / 0.58 mm along u (towards the structure: the ROI pair's depth), v, w with,
-/// 200 / 219 / 377 mm without; 1.3001 and 2.7001 Hz (paper: 2.54 / 5.77 / 6.40 mm,
-/// 5.86 / 5.67 % off in frequency). With the REF pair's long side across the
+/// ±5°, 60 s at 60 frames/s, 0.05 px of noise, the reference points a 3 × 3 grid on the
+/// ground (400 × 800 mm). The motion in the global frame against the truth (RMS per
+/// axis of the displacement about its mean), with the compensation and without it
+/// (the first frame's global frame kept for all), then both through the paper's
+/// band-pass (third order, 0.1–10 Hz, against the truth through the same filter,
+/// the 661 frames at each end where it settles left out), and the two frequencies.
+/// When written: 0.80 / 0.41 / 0.65 mm along u (towards the structure: the ROI pair's
+/// depth), v, w with, 216 / 299 / 344 mm without; after the band-pass 0.43 / 0.23 /
+/// 0.36 mm with, 11.5 / 12.1 / 19.4 mm without (the band takes off most of the slow
+/// drift by itself); 1.3004 and 2.6999 Hz (paper: 2.54 / 5.77 / 6.40 mm, 5.86 /
+/// 5.67 % off in frequency). With the REF pair's long side across the
 /// structure instead (reference points spread 500 mm towards it) w was 1.28 mm: the
 /// frame's tilt about the baseline is carried 5 m.
 #[test]
@@ -472,8 +539,8 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
     );
     let reference = points_grid(
         3,
-        Vector3::new(-250.0, -450.0, 0.0),
-        (Vector3::new(250.0, 0.0, 0.0), Vector3::new(0.0, 450.0, 0.0)),
+        Vector3::new(-200.0, -400.0, 0.0),
+        (Vector3::new(200.0, 0.0, 0.0), Vector3::new(0.0, 400.0, 0.0)),
     );
     let groups: Groups = (&[0, 1, 2], &[6, 7, 8]);
     let structure: Vec<Vector3<f64>> = [
@@ -497,7 +564,7 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
         (&roi_pair, zoom, &wall),
         &mut noise,
     );
-    let frames = 1200;
+    let frames = 3600;
     let times: Vec<f64> = (0..frames).map(|f| f as f64 / FPS).collect();
     let scene =
         |t: f64| -> Vec<Vector3<f64>> { structure.iter().map(|p| p + structure_at(t)).collect() };
@@ -553,27 +620,60 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
     println!(
         "structure 5 m away, platform drifting ±250 mm, ±5°: worst point's RMS error per axis (u, v, w) with compensation {with:.3?} mm, without {without:.1?} mm"
     );
-    // The frequencies: point 2's displacement along its dominant direction (the
-    // 30 mm at 1.3 Hz) and along w (the 20 mm at 2.7 Hz).
-    let displacements: Vec<Vector3<f64>> = (0..frames)
-        .map(|f| compensated.trajectories.get(f, 2).unwrap())
+    // The paper's band-pass (third order, 0.1–10 Hz), then the frequencies: point 2's
+    // largest peak along its dominant direction (the 30 mm at 1.3 Hz) and its
+    // filtered displacement's along w (the 20 mm at 2.7 Hz).
+    let banded = band_motion(&compensated.trajectories, Some(PAPER_BAND)).unwrap();
+    let banded_without = band_motion(&uncompensated.trajectories, Some(PAPER_BAND)).unwrap();
+    // The filtered measurement against the truth through the same filter, over the
+    // frames where it has settled.
+    let sos = butter(3, Band::BandPass(0.1, 10.0), FPS).unwrap();
+    let truth_filtered: Vec<Vec<f64>> = (0..3)
+        .map(|a| {
+            let x: Vec<f64> = times.iter().map(|&t| truth_global(t)[a]).collect();
+            sos.filtfilt(&x).unwrap()
+        })
         .collect();
-    let dominant = dominant_direction(&displacements).unwrap();
-    let along = |d: Vector3<f64>| -> Vec<f64> { displacements.iter().map(|p| p.dot(&d)).collect() };
-    let spectrum =
-        |x: Vec<f64>| amplitude_spectrum(&x, FPS, Window::Hann, Detrend::Linear).unwrap();
-    let f1 = peak(&spectrum(along(dominant)), 0.5, 2.0).unwrap().freq_hz;
-    let f2 = peak(&spectrum(along(Vector3::z())), 2.0, 4.0)
-        .unwrap()
-        .freq_hz;
+    let band_errors = |b: &BandAnalysis| {
+        let kept = b.settling_frames..frames - b.settling_frames;
+        let mut worst = [0.0f64; 3];
+        for j in 0..structure.len() {
+            for (a, truth) in truth_filtered.iter().enumerate() {
+                let sq: f64 = kept
+                    .clone()
+                    .map(|f| (b.filtered.get(f, j).unwrap()[a] - truth[f]).powi(2))
+                    .sum();
+                worst[a] = worst[a].max((sq / kept.len() as f64).sqrt());
+            }
+        }
+        worst
+    };
+    let (band_with, band_without) = (band_errors(&banded), band_errors(&banded_without));
     println!(
-        "frequencies {f1:.4} Hz (truth 1.3, {:.2} %) and {f2:.4} Hz (truth 2.7, {:.2} %); dominant direction {:.3?} (truth {:.3?})",
+        "after the band-pass: worst point's RMS error per axis with compensation {band_with:.3?} mm, without {band_without:.1?} mm"
+    );
+    let m = banded.motions.iter().find(|m| m.marker == 2).unwrap();
+    let f1 = m.peaks[0].freq_hz;
+    let w_axis: Vec<f64> = (banded.settling_frames..frames - banded.settling_frames)
+        .map(|f| banded.filtered.get(f, 2).unwrap().z)
+        .collect();
+    let f2 = peak(
+        &amplitude_spectrum(&w_axis, FPS, Window::Hann, Detrend::Linear).unwrap(),
+        2.0,
+        4.0,
+    )
+    .unwrap()
+    .freq_hz;
+    println!(
+        "band-pass 0.1–10 Hz: {} frames settle at each end; frequencies {f1:.4} Hz (truth 1.3, {:.2} %) and {f2:.4} Hz (truth 2.7, {:.2} %); dominant direction {:.3?} (truth {:.3?})",
+        banded.settling_frames,
         100.0 * (f1 / 1.3 - 1.0),
         100.0 * (f2 / 2.7 - 1.0),
-        dominant.as_slice(),
+        m.direction.as_slice(),
         (axes.transpose() * Vector3::x()).as_slice()
     );
     assert!(with.iter().all(|&e| e <= 1.0), "{with:?} mm");
     assert!(without.iter().any(|&e| e > 10.0), "{without:?} mm");
+    assert!(band_with.iter().all(|&e| e <= 1.0), "{band_with:?} mm");
     assert!((f1 / 1.3 - 1.0).abs() < 0.01 && (f2 / 2.7 - 1.0).abs() < 0.01);
 }

@@ -82,20 +82,23 @@ fn pair(text: &str, what: &str) -> anyhow::Result<(f64, f64)> {
     parsed.with_context(|| format!("{what}: expected two numbers A:B, found {text:?}"))
 }
 
+/// The band-pass of `--bandpass LO:HI` (Hz) and its order.
+pub(crate) fn parse_bandpass(text: &str, order: usize) -> anyhow::Result<BandPass> {
+    let (lo_hz, hi_hz) = pair(text, "--bandpass")?;
+    if !(lo_hz >= 0.0 && hi_hz > lo_hz) {
+        bail!("--bandpass {text}: needs 0 ≤ LO < HI (Hz)");
+    }
+    Ok(BandPass {
+        lo_hz,
+        hi_hz,
+        order,
+    })
+}
+
 impl DynamicsArgs {
     fn settings(&self) -> anyhow::Result<DynamicsSettings> {
         let bandpass = match &self.bandpass {
-            Some(text) => {
-                let (lo_hz, hi_hz) = pair(text, "--bandpass")?;
-                if !(lo_hz >= 0.0 && hi_hz > lo_hz) {
-                    bail!("--bandpass {text}: needs 0 ≤ LO < HI (Hz)");
-                }
-                Some(BandPass {
-                    lo_hz,
-                    hi_hz,
-                    order: self.order,
-                })
-            }
+            Some(text) => Some(parse_bandpass(text, self.order)?),
             None => None,
         };
         let beam = match &self.beam {

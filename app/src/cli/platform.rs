@@ -7,9 +7,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use nalgebra::Vector3;
+use oscilens_core::dynamics::band_motion::{BandAnalysis, band_motion};
 use oscilens_core::dynamics::platform::{
-    PairTransform, calibration_frames, compensate, dominant_direction, pair_transform,
-    write_platform,
+    PairTransform, calibration_frames, compensate, pair_transform, write_platform,
 };
 use oscilens_core::pipeline::files::read_targets;
 use oscilens_core::tracks::Trajectories;
@@ -41,8 +41,20 @@ pub(crate) struct PlatformArgs {
     /// half, sharing the middle point of an odd count: the paper's 1–3 and 3–5).
     #[arg(long)]
     groups: Option<String>,
-    /// The folder to write: trajectories.csv (compensated), platform_sixdof.csv,
-    /// summary.json, and pair.json when calibrated here.
+    /// The zero-phase Butterworth band-pass LO:HI (Hz) of the structure's motion (the
+    /// paper's 0.1–10 Hz by default); its figures leave out the frames where it settles.
+    #[arg(long, default_value = "0.1:10", conflicts_with = "no_bandpass")]
+    bandpass: String,
+    /// Order of the band-pass (the paper's third by default).
+    #[arg(long, default_value_t = 3)]
+    order: usize,
+    /// The structure's figures from the compensated motion as it is (the mean taken off).
+    #[arg(long)]
+    no_bandpass: bool,
+    /// The folder to write: trajectories.csv (compensated), trajectories_banded.csv
+    /// (through the band-pass), psd.csv (each point's PSD along its direction of
+    /// largest motion, mm²/Hz), platform_sixdof.csv, summary.json, and pair.json when
+    /// calibrated here.
     #[arg(long)]
     out: PathBuf,
 }
@@ -68,6 +80,32 @@ fn groups(text: Option<&str>, n: usize) -> anyhow::Result<(Vec<usize>, Vec<usize
         bail!("--groups {text}: each group needs at least one reference point");
     }
     Ok((a, b))
+}
+
+/// Writes psd.csv: `freq_hz` and each point's PSD along its direction of largest
+/// motion (`marker<j>_mm2_per_hz`).
+fn write_psd(path: &std::path::Path, banded: &BandAnalysis) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::from("freq_hz");
+    for m in &banded.motions {
+        let _ = write!(text, ",marker{}_mm2_per_hz", m.marker);
+    }
+    text.push('\n');
+    if let Some(first) = banded.motions.first() {
+        for (k, f) in first.psd.freq_hz.iter().enumerate() {
+            let _ = write!(text, "{f:.6}");
+            for m in &banded.motions {
+                let _ = write!(
+                    text,
+                    ",{:.6e}",
+                    m.psd.values.get(k).copied().unwrap_or(f64::NAN)
+                );
+            }
+            text.push('\n');
+        }
+    }
+    oscilens_core::report::write_atomic(path, text.as_bytes())
+        .with_context(|| path.display().to_string())
 }
 
 /// RMS about the mean per axis of marker `j` (mm).
@@ -133,16 +171,35 @@ pub(crate) fn run(a: PlatformArgs) -> anyhow::Result<()> {
     for p in in_reference.positions.iter_mut().flatten() {
         *p = pair.rotation * *p + pair.translation;
     }
+    let band = if a.no_bandpass {
+        None
+    } else {
+        Some(super::dynamics::parse_bandpass(&a.bandpass, a.order)?)
+    };
+    let banded = band_motion(&compensated.trajectories, band).with_context(|| {
+        format!(
+            "the structure's motion in the band {} (or --no-bandpass)",
+            band.map_or("none".into(), |b| format!("{}–{} Hz", b.lo_hz, b.hi_hz))
+        )
+    })?;
+    banded
+        .filtered
+        .write(&a.out.join("trajectories_banded.csv"))?;
+    write_psd(&a.out.join("psd.csv"), &banded)?;
     let markers: Vec<serde_json::Value> = (0..roi.markers)
         .map(|j| {
-            let displacements: Vec<Vector3<f64>> = (0..compensated.trajectories.frames())
-                .filter_map(|f| compensated.trajectories.get(f, j))
-                .collect();
+            let motion = banded.motions.iter().find(|m| m.marker == j);
             serde_json::json!({
                 "marker": j,
                 "rms_about_mean_mm": spread(&compensated.trajectories, j),
                 "uncompensated_rms_about_mean_mm": spread(&in_reference, j),
-                "dominant_direction": dominant_direction(&displacements).map(|d| [d.x, d.y, d.z]),
+                "band_rms_mm": motion.map(|m| m.rms_mm),
+                "dominant_direction": motion.map(|m| [m.direction.x, m.direction.y, m.direction.z]),
+                "along_rms_mm": motion.map(|m| m.along_rms_mm),
+                "peaks": motion.map(|m| m.peaks.iter().map(|p| serde_json::json!({
+                    "freq_hz": p.freq_hz,
+                    "amplitude_mm": p.value,
+                })).collect::<Vec<_>>()),
             })
         })
         .collect();
@@ -151,6 +208,9 @@ pub(crate) fn run(a: PlatformArgs) -> anyhow::Result<()> {
         "frames": compensated.platform.len(),
         "frames_with_a_global_frame": posed,
         "groups": [first, second],
+        "bandpass": band.map(|b| serde_json::json!({"lo_hz": b.lo_hz, "hi_hz": b.hi_hz, "order": b.order})),
+        "settling_frames": banded.settling_frames,
+        "left_out": banded.left_out,
         "pair": pair,
         "markers": markers,
     });
@@ -166,6 +226,30 @@ pub(crate) fn run(a: PlatformArgs) -> anyhow::Result<()> {
         pair.sigma_rotation_deg,
         a.out.display()
     );
+    for m in &banded.motions {
+        let peaks: Vec<String> = m
+            .peaks
+            .iter()
+            .map(|p| format!("{:.4} Hz ({:.3} mm)", p.freq_hz, p.value))
+            .collect();
+        println!(
+            "point {}: {:.3} mm RMS along ({:.3}, {:.3}, {:.3}){}; peaks {}",
+            m.marker,
+            m.along_rms_mm,
+            m.direction.x,
+            m.direction.y,
+            m.direction.z,
+            band.map_or(String::new(), |b| format!(" in {}–{} Hz", b.lo_hz, b.hi_hz)),
+            if peaks.is_empty() {
+                "none above the noise".into()
+            } else {
+                peaks.join(", ")
+            }
+        );
+    }
+    for l in &banded.left_out {
+        eprintln!("warning: {l}");
+    }
     if posed < compensated.platform.len() {
         eprintln!(
             "warning: {} frames lack a reference point (or the points give no frame) and are left out",

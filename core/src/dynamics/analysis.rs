@@ -593,7 +593,7 @@ pub fn analyse(
 
 /// The mean frame rate (Hz), checking that every frame is within a tenth of a frame
 /// of the constant-rate grid.
-fn frame_rate(t_s: &[f64]) -> Result<f64, AnalysisError> {
+pub fn frame_rate(t_s: &[f64]) -> Result<f64, AnalysisError> {
     let n = t_s.len();
     let dt = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
     let fs = 1.0 / dt;
@@ -656,11 +656,12 @@ pub(super) fn bridge_gaps(values: &[f64]) -> Vec<f64> {
     out
 }
 
-/// The histories through the band-pass, forward and backward, and the frames at each
-/// end its start-up reaches (the impulse response's decay to 1e-3, which forward and
-/// backward filtering carries into both ends); a series with gaps is filtered with
-/// them bridged and keeps them missing.
-fn filter(
+/// The histories (`axes` of them per marker) through the band-pass at `fs` Hz,
+/// forward and backward, and the frames at each end its start-up reaches (the impulse
+/// response's decay to 1e-3, which forward and backward filtering carries into both
+/// ends); a series with gaps is filtered with them bridged and keeps them missing, one
+/// with too many is left out (said in `left_out`).
+pub fn filter(
     traj: &Trajectories,
     bp: BandPass,
     fs: f64,
@@ -684,7 +685,7 @@ fn filter(
     let edge = sos.settling_samples(FILTER_SETTLED, n);
     if 4 * edge > n {
         return Err(AnalysisError::Setting(format!(
-            "the {}-order filter {}–{} Hz takes {edge} frames ({:.3} s) to settle at each end of a record of {n}: \
+            "the order-{} filter {}–{} Hz takes {edge} frames ({:.3} s) or more to settle at each end of a record of {n}: \
              widen the band or record longer",
             bp.order,
             bp.lo_hz,

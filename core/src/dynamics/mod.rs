@@ -10,7 +10,8 @@
 //! (`compare`: alignment, RMSE, NRMSE) against a reference file (`reference`); error
 //! bars from the per-frame covariances and the datum (`uncertainty`); the 6-DOF motion
 //! of a rigid body from its tracked points (`rigid`) or from one camera by space
-//! resection (`resected`); a moving platform's two stereo pairs (`platform`); and the whole run over a
+//! resection (`resected`); a moving platform's two stereo pairs (`platform`) and a point's motion in a band
+//! with its direction and peaks (`band_motion`); and the whole run over a
 //! measurement (`analysis`).
 //!
 //! Units: time in s, frequency in Hz, the signal in its own unit (mm or px), phases in
@@ -18,6 +19,7 @@
 //! FFTs by `realfft` (rustfft).
 
 pub mod analysis;
+pub mod band_motion;
 pub mod butterworth;
 pub mod compare;
 pub mod figures;

@@ -16,12 +16,11 @@
 //! - [`compensate`]: each ROI point X → global: Fᵀ·(A·X + a − C) with F = [u v w];
 //!   the platform's own 6-DOF (the REF pair's origin and axes in the global frame) is
 //!   an output.
-//! - [`dominant_direction`]: the direction of largest motion of a displacement history
-//!   (first right singular vector of the centred history).
+//! - The structure's motion in a band, its direction and peaks: `band_motion`.
 //!
 //! Units: mm; angles in degrees in the outputs.
 
-use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::geometry::{absolute_orientation, fit_plane, mean_rotation, rotation_angle_between};
 use crate::tracks::Trajectories;
@@ -382,24 +381,6 @@ pub fn write_platform(path: &std::path::Path, c: &Compensated) -> std::io::Resul
     crate::report::write_atomic(path, text.as_bytes())
 }
 
-/// The unit direction along which `displacements` (mm, one per frame) move most: the
-/// first right singular vector of the centred history; None with fewer than two.
-pub fn dominant_direction(displacements: &[Vector3<f64>]) -> Option<Vector3<f64>> {
-    if displacements.len() < 2 {
-        return None;
-    }
-    let mean = displacements.iter().sum::<Vector3<f64>>() / displacements.len() as f64;
-    let m = DMatrix::from_fn(displacements.len(), 3, |i, a| displacements[i][a] - mean[a]);
-    let svd = m.svd(false, true);
-    let v_t = svd.v_t?;
-    let (k, _) = svd
-        .singular_values
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))?;
-    Some(Vector3::new(v_t[(k, 0)], v_t[(k, 1)], v_t[(k, 2)]).normalize())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -433,13 +414,6 @@ mod tests {
             GlobalFrame::from_reference(&points, (&[0, 1], &[0, 1])),
             Err(PlatformError::Geometry(_))
         ));
-        let d = dominant_direction(
-            &(0..50)
-                .map(|k| Vector3::new(3.0, -4.0, 0.0) * (k as f64 * 0.3).sin() / 5.0)
-                .collect::<Vec<_>>(),
-        )
-        .unwrap();
-        assert!((d.abs() - Vector3::new(0.6, 0.8, 0.0)).norm() < 1e-9, "{d}");
         // pair.json: its rotation must be one.
         let file = |r: &str| {
             format!(
