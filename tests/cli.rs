@@ -2063,3 +2063,33 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `oscilens audio-sync`: two cameras' files encoded by ffmpeg (scripts/claps_ffmpeg.py:
+/// AAC in MP4 and in MOV, camera B started 7.3 ms after A) give B's clock offset
+/// within 0.1 ms, in text and JSON; a file without sound and a bad argument are refused.
+#[test]
+fn audio_sync_finds_a_cameras_clock_offset_from_its_claps() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../core/tests/data/audio");
+    let a = format!("cam1={}", data.join("cam_a.mp4").display());
+    let b = format!("cam2={}", data.join("cam_b.mov").display());
+    let printed = succeeds(&["audio-sync", &a, &b]);
+    let printed = String::from_utf8_lossy(&printed.stdout).to_string();
+    assert!(
+        printed.contains("cam2: its sound is 7.29") && printed.contains("--clock-offset cam2:729"),
+        "{printed}"
+    );
+    let json = succeeds(&["audio-sync", &a, &b, "--json"]);
+    let json: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    let us = json["cameras"][0]["clock_offset_us"].as_f64().unwrap();
+    assert!((us - 7300.0).abs() < 100.0, "{us} µs");
+    assert_eq!(json["reference"], "cam1");
+    let readme = format!("cam2={}/../README.md", env!("CARGO_MANIFEST_DIR"));
+    fails_with(
+        &["audio-sync", &a, &readme],
+        "not a readable audio container",
+    );
+    fails_with(&["audio-sync", &a, "cam_b.mov"], "expected NAME=FILE");
+    fails_with(&["audio-sync", &a, &a], "camera \"cam1\" is given twice");
+    let missing = format!("cam3={}", data.join("cam_c.mp4").display());
+    fails_with(&["audio-sync", &a, &missing], "cam_c.mp4: No such file");
+}

@@ -7,6 +7,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![warn(missing_docs)]
 
+pub mod audio;
 pub mod bal;
 pub mod bundle;
 pub mod calib;

@@ -264,7 +264,7 @@ pub enum PeakFit {
 
 impl PeakFit {
     /// The peak's position relative to sample `best` of `c`, the curve's maximum.
-    fn locate(self, c: &[f64], best: usize) -> f64 {
+    pub fn locate(self, c: &[f64], best: usize) -> f64 {
         if best == 0 || best + 1 >= c.len() {
             return 0.0;
         }

@@ -10,6 +10,7 @@
 //! trackers' noise on rendered targets is 0.02–0.05 px.
 
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+use oscilens_core::audio::{Audio, clap_offset, read_audio};
 use oscilens_core::camera::{Camera, Intrinsics, Pose};
 use oscilens_core::dynamics::band_motion::{BandAnalysis, PAPER_BAND, band_motion};
 use oscilens_core::dynamics::butterworth::{Band, butter};
@@ -20,7 +21,9 @@ use oscilens_core::dynamics::rigid::rotation_from_euler;
 use oscilens_core::dynamics::signal::{Detrend, Window};
 use oscilens_core::dynamics::spectrum::{amplitude_spectrum, peak};
 use oscilens_core::geometry::{View, triangulate};
-use oscilens_core::tracks::Trajectories;
+use oscilens_core::sync::align_tracks;
+use oscilens_core::synth::claps::{Microphone, clap_audio, write_wav};
+use oscilens_core::tracks::{MarkerObservation, Tracks2d, Trajectories};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
@@ -493,6 +496,133 @@ fn structure_at(t: f64) -> Vector3<f64> {
     )
 }
 
+/// Replica (b)'s set-up: the pairs, their lenses, the reference points and their
+/// groups, the structure's points at rest (world, mm) and the calibrated pair-to-pair
+/// transform.
+struct ReplicaB {
+    reference_pair: Pair,
+    roi_pair: Pair,
+    wide: Intrinsics,
+    zoom: Intrinsics,
+    reference: Vec<Vector3<f64>>,
+    groups: (Vec<usize>, Vec<usize>),
+    structure: Vec<Vector3<f64>>,
+    pair: PairTransform,
+}
+
+impl ReplicaB {
+    /// The set-up, calibrated with pixel noise from `noise`.
+    fn new(noise: &mut dyn FnMut() -> f64) -> Self {
+        let wide = Intrinsics {
+            fx: 1100.0,
+            fy: 1100.0,
+            cx: 959.5,
+            cy: 539.5,
+            skew: 0.0,
+            dist: [0.0; 5],
+        };
+        let zoom = Intrinsics {
+            fx: 3000.0,
+            fy: 3000.0,
+            ..wide
+        };
+        // The REF pair's long image side along y: the reference points spread most
+        // towards the structure, where the frame's tilt is carried 5 m.
+        let reference_pair = Pair::new(
+            Vector3::new(0.0, 0.0, -50.0),
+            -Vector3::z(),
+            -Vector3::x(),
+            1150.0,
+        );
+        let roi_pair = Pair::new(
+            Vector3::new(0.0, 100.0, 0.0),
+            Vector3::y(),
+            -Vector3::z(),
+            5000.0,
+        );
+        let reference = points_grid(
+            3,
+            Vector3::new(-200.0, -400.0, 0.0),
+            (Vector3::new(200.0, 0.0, 0.0), Vector3::new(0.0, 400.0, 0.0)),
+        );
+        let groups: Groups = (&[0, 1, 2], &[6, 7, 8]);
+        let structure: Vec<Vector3<f64>> = [
+            (-300.0, 1300.0),
+            (300.0, 1100.0),
+            (0.0, 1200.0),
+            (150.0, 1400.0),
+        ]
+        .iter()
+        .map(|&(x, z)| Vector3::new(x, 5100.0, z))
+        .collect();
+        // The calibration target: the ground points and a wall 3 m ahead.
+        let wall = points_grid(
+            4,
+            Vector3::new(-450.0, 3100.0, 900.0),
+            (Vector3::new(300.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 300.0)),
+        );
+        let pair = calibrate(
+            (&reference_pair, wide, &calibration_ground()),
+            (&roi_pair, zoom, &wall),
+            noise,
+        );
+        Self {
+            reference_pair,
+            roi_pair,
+            wide,
+            zoom,
+            reference,
+            groups: (groups.0.to_vec(), groups.1.to_vec()),
+            structure,
+            pair,
+        }
+    }
+
+    /// The structure's points at `t` (world, mm).
+    fn scene(&self, t: f64) -> Vec<Vector3<f64>> {
+        self.structure.iter().map(|p| p + structure_at(t)).collect()
+    }
+
+    /// The global frame's axes in the world: C and D from the groups, w up, v = w × u.
+    fn global_axes(&self) -> Matrix3<f64> {
+        let centroid = |g: &[usize]| {
+            g.iter().map(|&k| self.reference[k]).sum::<Vector3<f64>>() / g.len() as f64
+        };
+        let u = (centroid(&self.groups.1) - centroid(&self.groups.0)).normalize();
+        let w = Vector3::z();
+        Matrix3::from_columns(&[u, w.cross(&u), w])
+    }
+
+    /// The worst structure point's RMS error per global axis (mm) of `t` against the
+    /// truth, each about its mean, over the frames it is in, and the fewest frames a
+    /// point is in.
+    fn errors(&self, t: &Trajectories) -> ([f64; 3], usize) {
+        let axes = self.global_axes();
+        let truth_global = |t: f64| axes.transpose() * structure_at(t);
+        let mut worst = [0.0f64; 3];
+        let mut fewest = t.frames();
+        for j in 0..self.structure.len() {
+            let seen: Vec<(f64, Vector3<f64>)> = (0..t.frames())
+                .filter_map(|f| t.get(f, j).map(|p| (t.t_s[f], p)))
+                .collect();
+            fewest = fewest.min(seen.len());
+            let n = seen.len() as f64;
+            let mean = seen.iter().map(|s| s.1).sum::<Vector3<f64>>() / n;
+            let mean_truth = seen.iter().map(|s| truth_global(s.0)).sum::<Vector3<f64>>() / n;
+            for a in 0..3 {
+                let sq: f64 = seen
+                    .iter()
+                    .map(|(t, p)| {
+                        ((p[a] - mean[a]) - (truth_global(*t)[a] - mean_truth[a])).powi(2)
+                    })
+                    .sum();
+                worst[a] = worst[a].max((sq / n).sqrt());
+            }
+        }
+        (worst, fewest)
+    }
+}
+
 /// Replica (b) of the dual-stereo paper (004): a structure 5 m from the ROI pair
 /// (f 3000 px) moving 10–50 mm at 1.3 and 2.7 Hz while the platform drifts ±250 mm and
 /// ±5°, 60 s at 60 frames/s, 0.05 px of noise, the reference points a 3 × 3 grid on the
@@ -510,73 +640,32 @@ fn structure_at(t: f64) -> Vector3<f64> {
 /// frame's tilt about the baseline is carried 5 m.
 #[test]
 fn a_structures_motion_is_recovered_while_the_platform_drifts() {
-    let wide = Intrinsics {
-        fx: 1100.0,
-        fy: 1100.0,
-        cx: 959.5,
-        cy: 539.5,
-        skew: 0.0,
-        dist: [0.0; 5],
-    };
-    let zoom = Intrinsics {
-        fx: 3000.0,
-        fy: 3000.0,
-        ..wide
-    };
-    // The REF pair's long image side along y: the reference points spread most
-    // towards the structure, where the frame's tilt is carried 5 m.
-    let reference_pair = Pair::new(
-        Vector3::new(0.0, 0.0, -50.0),
-        -Vector3::z(),
-        -Vector3::x(),
-        1150.0,
-    );
-    let roi_pair = Pair::new(
-        Vector3::new(0.0, 100.0, 0.0),
-        Vector3::y(),
-        -Vector3::z(),
-        5000.0,
-    );
-    let reference = points_grid(
-        3,
-        Vector3::new(-200.0, -400.0, 0.0),
-        (Vector3::new(200.0, 0.0, 0.0), Vector3::new(0.0, 400.0, 0.0)),
-    );
-    let groups: Groups = (&[0, 1, 2], &[6, 7, 8]);
-    let structure: Vec<Vector3<f64>> = [
-        (-300.0, 1300.0),
-        (300.0, 1100.0),
-        (0.0, 1200.0),
-        (150.0, 1400.0),
-    ]
-    .iter()
-    .map(|&(x, z)| Vector3::new(x, 5100.0, z))
-    .collect();
     let mut noise = noise_source(44, 0.05);
-    // The calibration target: the ground points and a wall 3 m ahead.
-    let wall = points_grid(
-        4,
-        Vector3::new(-450.0, 3100.0, 900.0),
-        (Vector3::new(300.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 300.0)),
-    );
-    let pair = calibrate(
-        (&reference_pair, wide, &calibration_ground()),
-        (&roi_pair, zoom, &wall),
-        &mut noise,
-    );
+    let rig = ReplicaB::new(&mut noise);
+    let ReplicaB {
+        reference_pair,
+        roi_pair,
+        wide,
+        zoom,
+        reference,
+        structure,
+        pair,
+        ..
+    } = &rig;
+    let (wide, zoom) = (*wide, *zoom);
+    let groups: Groups = (&rig.groups.0, &rig.groups.1);
     let frames = 3600;
     let times: Vec<f64> = (0..frames).map(|f| f as f64 / FPS).collect();
-    let scene =
-        |t: f64| -> Vec<Vector3<f64>> { structure.iter().map(|p| p + structure_at(t)).collect() };
+    let scene = |t: f64| rig.scene(t);
     let (refs, roi) = record(
-        (&reference_pair, wide, &reference),
-        (&roi_pair, zoom),
+        (reference_pair, wide, reference),
+        (roi_pair, zoom),
         &drifting_at,
         &scene,
         &times,
         &mut noise,
     );
-    let compensated = compensate(&roi, &refs, &pair, groups).unwrap();
+    let compensated = compensate(&roi, &refs, pair, groups).unwrap();
     // Without compensation: the first frame's global frame for every frame.
     let mut first_only = refs.clone();
     for f in 1..frames {
@@ -584,35 +673,12 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
             first_only.positions[f * reference.len() + j] = refs.get(0, j);
         }
     }
-    let uncompensated = compensate(&roi, &first_only, &pair, groups).unwrap();
-    // The global frame in the world: C and D from the groups, w up, v = w × u.
-    let centroid =
-        |g: &[usize]| g.iter().map(|&k| reference[k]).sum::<Vector3<f64>>() / g.len() as f64;
-    let c = centroid(groups.0);
-    let u = (centroid(groups.1) - c).normalize();
-    let w = Vector3::z();
-    let axes = Matrix3::from_columns(&[u, w.cross(&u), w]);
+    let uncompensated = compensate(&roi, &first_only, pair, groups).unwrap();
+    let axes = rig.global_axes();
     let truth_global = |t: f64| axes.transpose() * structure_at(t);
     let errors = |t: &Trajectories| {
-        let mut worst = [0.0f64; 3];
-        for j in 0..structure.len() {
-            let seen: Vec<(f64, Vector3<f64>)> = (0..t.frames())
-                .filter_map(|f| t.get(f, j).map(|p| (t.t_s[f], p)))
-                .collect();
-            assert_eq!(seen.len(), frames, "structure point {j} in every frame");
-            let n = seen.len() as f64;
-            let mean = seen.iter().map(|s| s.1).sum::<Vector3<f64>>() / n;
-            let mean_truth = seen.iter().map(|s| truth_global(s.0)).sum::<Vector3<f64>>() / n;
-            for a in 0..3 {
-                let sq: f64 = seen
-                    .iter()
-                    .map(|(t, p)| {
-                        ((p[a] - mean[a]) - (truth_global(*t)[a] - mean_truth[a])).powi(2)
-                    })
-                    .sum();
-                worst[a] = worst[a].max((sq / n).sqrt());
-            }
-        }
+        let (worst, fewest) = rig.errors(t);
+        assert_eq!(fewest, frames, "every structure point in every frame");
         worst
     };
     let with = errors(&compensated.trajectories);
@@ -676,4 +742,186 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
     assert!(without.iter().any(|&e| e > 10.0), "{without:?} mm");
     assert!(band_with.iter().all(|&e| e <= 1.0), "{band_with:?} mm");
     assert!((f1 / 1.3 - 1.0).abs() < 0.01 && (f2 / 2.7 - 1.0).abs() < 0.01);
+}
+
+/// A pair's two cameras' pixels over `times` (cameras 0 and 1 of the tracks), camera k
+/// exposing each frame `late_s[k]` after its time, the platform at `platform(t)` and
+/// the points at `scene(t)` then; a point outside an image is not observed.
+fn pair_tracks(
+    (pair, intrinsics): (&Pair, Intrinsics),
+    platform: &dyn Fn(f64) -> PlatformPose,
+    scene: &dyn Fn(f64) -> Vec<Vector3<f64>>,
+    times: &[f64],
+    late_s: [f64; 2],
+    noise: &mut dyn FnMut() -> f64,
+) -> Tracks2d {
+    let mut tracks = Tracks2d {
+        t_s: times.to_vec(),
+        observations: Vec::new(),
+    };
+    for (f, &t) in times.iter().enumerate() {
+        for (k, late) in late_s.iter().enumerate() {
+            let at = t + late;
+            let camera = pair.in_world(intrinsics, &platform(at))[k];
+            for (j, p) in scene(at).iter().enumerate() {
+                let Ok(pixel) = camera.project(p) else {
+                    continue;
+                };
+                if (0.0..=1919.0).contains(&pixel.x) && (0.0..=1079.0).contains(&pixel.y) {
+                    tracks.observations.push(MarkerObservation {
+                        frame: f as u32,
+                        camera: k as u16,
+                        marker: j as u32,
+                        pixel: pixel + Vector2::new(noise(), noise()),
+                    });
+                }
+            }
+        }
+    }
+    tracks
+}
+
+/// The pair's triangulation of `tracks` in its own frame (mm), frame by frame.
+fn triangulate_tracks(
+    (pair, intrinsics): (&Pair, Intrinsics),
+    tracks: &Tracks2d,
+    markers: usize,
+) -> Trajectories {
+    let cameras = pair.in_pair_frame(intrinsics);
+    let mut pixels = vec![[None; 2]; tracks.frames() * markers];
+    for o in &tracks.observations {
+        pixels[o.frame as usize * markers + o.marker as usize][o.camera as usize] = Some(o.pixel);
+    }
+    let mut out = Trajectories::new(tracks.t_s.clone(), markers);
+    for (i, seen) in pixels.iter().enumerate() {
+        if let [Some(l), Some(r)] = seen {
+            let views = [
+                View {
+                    camera: cameras[0],
+                    pixel: *l,
+                },
+                View {
+                    camera: cameras[1],
+                    pixel: *r,
+                },
+            ];
+            out.positions[i] = triangulate(&views).ok().map(|t| t.point);
+        }
+    }
+    out
+}
+
+/// Replica (b) with the ROI pair's right camera 7.3 ms late: every camera's sound
+/// (48 kHz, three claps, each microphone its own response and noise) gives the
+/// offsets; the late camera's tracks are interpolated onto the reference clock
+/// (`sync::align_tracks`), and the structure's motion must come out within 1.2× the
+/// synchronised case. 20 s of the drift at 60 frames/s, 0.05 px. When written: the
+/// offsets within 3.3 µs (7296.8 µs for 7300); worst point's RMS (u, v, w)
+/// synchronised 0.778 / 0.422 / 0.674 mm, late and aligned 0.710 / 0.420 / 0.674 mm,
+/// late and not aligned 8.8 / 1.2 / 1.2 mm (and 6 % of the points refused by the
+/// triangulation).
+#[test]
+fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_aligned() {
+    let mut noise = noise_source(44, 0.05);
+    let rig = ReplicaB::new(&mut noise);
+    let groups: Groups = (&rig.groups.0, &rig.groups.1);
+    let late = [0.0, 0.0, 0.0, 0.0073];
+    // The cameras' sound: each recording started `late` after the reference's.
+    let dir = std::env::temp_dir().join(format!("oscilens-platform-claps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let sound: Vec<Audio> = late
+        .iter()
+        .enumerate()
+        .map(|(k, &start)| {
+            let mic = Microphone {
+                gain: [0.8, 0.5, 0.3, 0.6][k],
+                corner_hz: [6000.0, 3500.0, 9000.0, 4500.0][k],
+                noise: 0.003,
+                seed: 100 + k as u64,
+            };
+            let path = dir.join(format!("cam{k}.wav"));
+            write_wav(
+                &path,
+                48000,
+                &clap_audio(48000.0, 4.0, start, &[0.8, 1.35, 2.1], 7, mic),
+            )
+            .unwrap();
+            read_audio(&path, 3.0).unwrap()
+        })
+        .collect();
+    std::fs::remove_dir_all(&dir).unwrap();
+    // Clock offsets (the camera's frames exposed that much after their stamps).
+    let found: Vec<f64> = std::iter::once(0.0)
+        .chain(
+            sound[1..]
+                .iter()
+                .map(|s| -clap_offset(&sound[0], s, 0.5).unwrap().offset_s),
+        )
+        .collect();
+    for (k, (&f, &truth)) in found.iter().zip(&late).enumerate() {
+        println!(
+            "camera {k}: clock offset from the claps {:.2} µs (truth {:.1})",
+            1e6 * f,
+            1e6 * truth
+        );
+        assert!(
+            (f - truth).abs() < 1e-4,
+            "camera {k}: {f} s, truth {truth} s"
+        );
+    }
+    let times: Vec<f64> = (0..1200).map(|f| f as f64 / FPS).collect();
+    let run = |late: [f64; 4], offsets: [f64; 4]| {
+        let mut noise = noise_source(45, 0.05);
+        let reference = rig.reference.clone();
+        let pairs = [(&rig.reference_pair, rig.wide), (&rig.roi_pair, rig.zoom)];
+        let refs = pair_tracks(
+            pairs[0],
+            &drifting_at,
+            &|_| reference.clone(),
+            &times,
+            [late[0], late[1]],
+            &mut noise,
+        );
+        let roi = pair_tracks(
+            pairs[1],
+            &drifting_at,
+            &|t| rig.scene(t),
+            &times,
+            [late[2], late[3]],
+            &mut noise,
+        );
+        let refs = align_tracks(&refs, &offsets[..2]).unwrap();
+        let roi = align_tracks(&roi, &offsets[2..]).unwrap();
+        let c = compensate(
+            &triangulate_tracks(pairs[1], &roi, rig.structure.len()),
+            &triangulate_tracks(pairs[0], &refs, reference.len()),
+            &rig.pair,
+            groups,
+        )
+        .unwrap();
+        rig.errors(&c.trajectories)
+    };
+    let frames = times.len();
+    let (synchronised, seen) = run([0.0; 4], [0.0; 4]);
+    assert_eq!(seen, frames);
+    let (aligned, seen) = run(late, [found[0], found[1], found[2], found[3]]);
+    assert_eq!(seen, frames);
+    // Not aligned, the late camera's rays miss the other's and some points are refused.
+    let (not_aligned, seen_not_aligned) = run(late, [0.0; 4]);
+    println!(
+        "worst point's RMS error per axis (u, v, w): synchronised {synchronised:.3?} mm, 7.3 ms late and aligned by the claps {aligned:.3?} mm, late and not aligned {not_aligned:.3?} mm (the worst point in {seen_not_aligned} of {frames} frames)"
+    );
+    for a in 0..3 {
+        assert!(
+            aligned[a] <= 1.2 * synchronised[a],
+            "axis {a}: {aligned:?} vs {synchronised:?}"
+        );
+    }
+    assert!(
+        not_aligned
+            .iter()
+            .zip(&synchronised)
+            .any(|(n, s)| *n > 2.0 * s),
+        "{not_aligned:?}"
+    );
 }

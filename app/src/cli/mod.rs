@@ -1,6 +1,7 @@
 //! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `track events`, `reconstruct`,
 //! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `rig`, `triangulate`, `dynamics`, `process`, `gui`.
 
+mod audio;
 mod calibrate;
 mod dynamics;
 mod events;
@@ -101,6 +102,9 @@ enum Command {
     /// global frame fixed by the REF pair's reference points, frame by frame, with the
     /// platform's own 6-DOF; the pair-to-pair calibration from a shared target.
     Platform(platform::PlatformArgs),
+    /// The cameras' clock offsets from hand claps in their sound (MP4/MOV with AAC, or
+    /// WAV), to a fraction of a millisecond, ready for --clock-offset or a session.
+    AudioSync(audio::AudioSyncArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -367,6 +371,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rigid(a) => rigid::run(a),
         Command::Resect(a) => rigid::run_resect(a),
         Command::Platform(a) => platform::run(a),
+        Command::AudioSync(a) => audio::run(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

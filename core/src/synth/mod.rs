@@ -14,6 +14,7 @@
 //! outliers does not change the noise or the dropped observations.
 
 pub mod boards;
+pub mod claps;
 pub mod events;
 pub mod render;
 
