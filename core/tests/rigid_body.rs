@@ -10,14 +10,17 @@
 //! error was 0.061 mm (tz), over the 0.05 mm asked.
 
 use nalgebra::{Rotation3, Vector2, Vector3};
+use oscilens_core::audio::{Audio, clap_offset, read_audio};
 use oscilens_core::camera::Pose;
 use oscilens_core::dynamics::resected::resected_motion;
 use oscilens_core::dynamics::rigid::{
     RigidMotion, RigidOptions, RigidReference, euler_angles, rigid_motion, rotation_from_euler,
 };
+use oscilens_core::pipeline::apply_clock_offsets;
 use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::{Grid, Rig, RigCamera};
+use oscilens_core::synth::claps::{Microphone, clap_audio, write_wav};
 use oscilens_core::tracks::{MarkerObservation, Tracks2d};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
@@ -123,16 +126,13 @@ fn against_truth(motion: &RigidMotion) -> ([f64; 6], [f64; 6], usize) {
     )
 }
 
-#[test]
-fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_the_truth() {
-    let body = targets();
-    let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
-    // 3.3 m and 2.8 m away, 35° to either side.
+/// The two cameras, 3.3 m and 2.8 m away, 35° to either side.
+fn replica_rig() -> Rig {
     let at = |distance: f64, degrees: f64| {
         let a = degrees.to_radians();
         Vector3::new(distance * a.sin(), 300.0, distance * a.cos())
     };
-    let rig = Rig {
+    Rig {
         fps: FPS,
         cameras: vec![
             camera("left", at(3300.0, -35.0)),
@@ -146,18 +146,22 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
             beam: None,
             dark_markers: false,
         },
-    };
+    }
+}
+
+/// The targets' tracks over `FRAMES` frames, camera k exposing frame f at
+/// f/FPS + `late_s[k]`: 0.1 px of noise, 2 % dropped (seeded).
+fn record(rig: &Rig, body: &[Vector3<f64>], late_s: [f64; 2]) -> Tracks2d {
+    let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
     let noise = Normal::new(0.0, 0.1).unwrap();
     let mut tracks = Tracks2d::default();
     for f in 0..FRAMES {
-        let t = f as f64 / FPS;
-        tracks.set_time(f, t);
-        let (shift, angles) = motion(t);
-        let r = rotation_from_euler(angles);
+        tracks.set_time(f, f as f64 / FPS);
         for (j, p) in body.iter().enumerate() {
-            let x = r * (p - centroid) + centroid + shift;
             for (k, c) in rig.cameras.iter().enumerate() {
+                let (shift, angles) = motion(f as f64 / FPS + late_s[k]);
+                let x = rotation_from_euler(angles) * (p - centroid) + centroid + shift;
                 if rng.random::<f64>() < 0.02 {
                     continue;
                 }
@@ -172,6 +176,38 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
             }
         }
     }
+    tracks
+}
+
+/// The stereo pair's 6-DOF of the body from `tracks`: triangulated with the rig's
+/// poses, then the rigid fit against the first frame with the points' covariances.
+fn stereo_motion(rig: &Rig, tracks: &Tracks2d, markers: usize) -> RigidMotion {
+    let triangulated =
+        triangulate_tracks(rig, tracks, markers, TriangulateOptions::default(), &Silent).unwrap();
+    let covariances: Vec<_> = triangulated
+        .covariances
+        .iter()
+        .map(|c| c.map(|c| c.full))
+        .collect();
+    let markers: Vec<usize> = (0..markers).collect();
+    let options = RigidOptions {
+        reference: RigidReference::First,
+        ..RigidOptions::default()
+    };
+    rigid_motion(
+        &triangulated.trajectories,
+        Some(&covariances),
+        &markers,
+        options,
+    )
+    .unwrap()
+}
+
+#[test]
+fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_the_truth() {
+    let body = targets();
+    let rig = replica_rig();
+    let tracks = record(&rig, &body, [0.0, 0.0]);
     let triangulated = triangulate_tracks(
         &rig,
         &tracks,
@@ -258,4 +294,84 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
             c.name
         );
     }
+}
+
+/// The replica with the right camera's clock 7.3 ms late (0.22 frame): both cameras'
+/// sound (48 kHz, three claps, different microphones) gives its offset, which the
+/// session's clock offsets apply (`pipeline::apply_clock_offsets`: the late camera's
+/// tracks interpolated onto the reference clock); the 6-DOF errors must stay within
+/// 1.2× the synchronised case. When written: the offset 7299.9 µs; RMS errors
+/// synchronised tx 0.0202 ty 0.0188 tz 0.0446 mm, ω 0.0069 φ 0.0074 κ 0.0025°;
+/// aligned tx 0.0195 ty 0.0182 tz 0.0422 mm, ω 0.0076 φ 0.0080 κ 0.0023° (at most
+/// 1.10×); not aligned tx 0.166 ty 0.284 tz 0.236 mm, ω 0.024 φ 0.016 κ 0.011°.
+#[test]
+fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
+    let body = targets();
+    let rig = replica_rig();
+    let dir = std::env::temp_dir().join(format!("oscilens-rigid-claps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let late = [0.0, 0.0073];
+    let sound: Vec<Audio> = late
+        .iter()
+        .enumerate()
+        .map(|(k, &start)| {
+            let mic = Microphone {
+                gain: [0.7, 0.4][k],
+                corner_hz: [5000.0, 8000.0][k],
+                noise: 0.004,
+                seed: 200 + k as u64,
+            };
+            let path = dir.join(format!("{}.wav", rig.cameras[k].name));
+            write_wav(
+                &path,
+                48000,
+                &clap_audio(48000.0, 4.0, start, &[0.5, 1.2, 1.6], 11, mic),
+            )
+            .unwrap();
+            read_audio(&path, 3.0).unwrap()
+        })
+        .collect();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let offset_s = -clap_offset(&sound[0], &sound[1], 0.5).unwrap().offset_s;
+    println!(
+        "right camera's clock offset from the claps: {:.2} µs (truth 7300)",
+        1e6 * offset_s
+    );
+    assert!((offset_s - 0.0073).abs() < 1e-4, "{offset_s} s");
+    let errors = |tracks: &Tracks2d| {
+        let (rms, _, n) = against_truth(&stereo_motion(&rig, tracks, body.len()));
+        assert_eq!(n, FRAMES - 1);
+        rms
+    };
+    let synchronised = errors(&record(&rig, &body, [0.0, 0.0]));
+    let late_tracks = record(&rig, &body, late);
+    let offsets_us = std::collections::BTreeMap::from([("right".to_string(), 1e6 * offset_s)]);
+    let (aligned_tracks, applied) = apply_clock_offsets(&rig, &late_tracks, &offsets_us).unwrap();
+    assert_eq!(applied.len(), 1);
+    let aligned = errors(&aligned_tracks);
+    let not_aligned = errors(&late_tracks);
+    let show = |e: [f64; 6]| {
+        format!(
+            "tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°",
+            e[0], e[1], e[2], e[3], e[4], e[5]
+        )
+    };
+    println!(
+        "RMS errors: synchronised {}; 7.3 ms late and aligned {}; late and not aligned {}",
+        show(synchronised),
+        show(aligned),
+        show(not_aligned)
+    );
+    for a in 0..6 {
+        assert!(
+            aligned[a] <= 1.2 * synchronised[a],
+            "parameter {a}: {aligned:?} vs {synchronised:?}"
+        );
+    }
+    assert!(
+        not_aligned
+            .iter()
+            .zip(&synchronised)
+            .any(|(n, s)| *n > 2.0 * s)
+    );
 }
