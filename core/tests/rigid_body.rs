@@ -375,3 +375,118 @@ fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
             .any(|(n, s)| *n > 2.0 * s)
     );
 }
+
+/// The replica from rendered frames through the keypoint tracker, at half size to stay
+/// fast: the two cameras at 960 × 540 (f 1739 px, the same field of view), 12 mm
+/// bright targets on the dark structure, 90 frames (3 s) of the motion rendered with
+/// 2 grey levels of noise, written as PNG; the targets' true pixels in the first frame
+/// picked as keypoints of a keypoints session (the cameras' poses known, as in the
+/// paper), tracked and triangulated by `process`, then the 6-DOF by the rigid fit
+/// with the points' covariances. When written: reprojection RMS 0.0115 px (4 of 1440
+/// points rejected); RMS error tx 0.0051 ty 0.0063 tz 0.0064 mm, ω 0.0032 φ 0.0013
+/// κ 0.0007°, the truth within 3σ in every frame — better than the full-size replica's
+/// 0.1 px tracks, the tracker's noise on these targets being about 0.01 px.
+#[test]
+fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth() {
+    use oscilens_core::imgproc::{BitDepth, write_png};
+    use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput, process};
+    use oscilens_core::synth::render::{FrameRenderer, RenderOptions};
+    use oscilens_core::tracks::Trajectories;
+    use rayon::prelude::*;
+
+    const RENDERED: usize = 90;
+    let body = targets();
+    let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
+    let mut rig = replica_rig();
+    for c in &mut rig.cameras {
+        c.width /= 2;
+        c.height /= 2;
+        c.fx /= 2.0;
+        c.fy /= 2.0;
+        c.cx = (c.cx + 0.5) / 2.0 - 0.5;
+        c.cy = (c.cy + 0.5) / 2.0 - 0.5;
+    }
+    rig.grid = Grid {
+        rows: 4,
+        cols: 4,
+        nominal_mm: body.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        marker_diameter_mm: Some(12.0),
+        beam: None,
+        dark_markers: false,
+    };
+    let mut truth = Trajectories::new((0..RENDERED).map(|f| f as f64 / FPS).collect(), body.len());
+    for f in 0..RENDERED {
+        let (shift, angles) = motion(f as f64 / FPS);
+        let r = rotation_from_euler(angles);
+        for (j, p) in body.iter().enumerate() {
+            truth.set(f, j, r * (p - centroid) + centroid + shift);
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("oscilens-rigid-rendered-{}", std::process::id()));
+    let renderer = FrameRenderer::new(&rig, RenderOptions::default()).unwrap();
+    for (k, c) in rig.cameras.iter().enumerate() {
+        let folder = dir.join(&c.name);
+        std::fs::create_dir_all(&folder).unwrap();
+        (0..RENDERED).into_par_iter().for_each(|f| {
+            let markers: Vec<_> = (0..body.len()).map(|j| truth.get(f, j)).collect();
+            let image = renderer.render(k, f, &markers);
+            write_png(
+                &folder.join(format!("frame_{f:06}.png")),
+                &image,
+                BitDepth::Eight,
+            )
+            .unwrap();
+        });
+    }
+    rig.write(&dir.join("rig.json")).unwrap();
+    let cameras = rig
+        .cameras
+        .iter()
+        .map(|c| {
+            let cam = c.camera().unwrap();
+            CameraFramesInput {
+                camera: c.name.clone(),
+                frames: dir.join(&c.name),
+                corners_px: [[0.0; 2]; 4],
+                points_px: (0..body.len())
+                    .map(|j| cam.project(&truth.get(0, j).unwrap()).unwrap().into())
+                    .collect(),
+            }
+        })
+        .collect();
+    let session = Session {
+        input: SessionInput::Keypoints {
+            rig: dir.join("rig.json"),
+            cameras,
+        },
+        ..Session::default()
+    };
+    let processed = process(&session, Some(&dir.join("results")), &Silent).unwrap();
+    let t = processed.triangulation.as_ref().unwrap();
+    let covariances: Vec<_> = processed
+        .reconstruction
+        .covariances
+        .iter()
+        .map(|c| c.map(|c| c.full))
+        .collect();
+    let markers: Vec<usize> = (0..body.len()).collect();
+    let sixdof = rigid_motion(
+        &processed.reconstruction.trajectories,
+        Some(&covariances),
+        &markers,
+        RigidOptions {
+            reference: RigidReference::First,
+            ..RigidOptions::default()
+        },
+    )
+    .unwrap();
+    let (rms, share, n) = against_truth(&sixdof);
+    println!(
+        "rendered frames ({RENDERED} at 960 × 540) through the keypoint tracker: reprojection RMS {:.4} px, {} points rejected; 6-DOF RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?}",
+        t.reprojection_rms_px, t.rejected_points, rms[0], rms[1], rms[2], rms[3], rms[4], rms[5]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(n, RENDERED - 1);
+    assert!(rms[..3].iter().all(|&e| e <= 0.05), "translation {rms:?}");
+    assert!(rms[3..].iter().all(|&e| e <= 0.01), "rotation {rms:?}");
+}
