@@ -2056,6 +2056,15 @@ fn platform_holds_stationary_points_still_while_the_platform_moves() {
         &args.iter().map(String::as_str).collect::<Vec<_>>(),
         "to settle at each end of a record of 600: widen the band or record longer",
     );
+    // A session that is not a platform's.
+    let demo = dir.join("demo_session.json");
+    oscilens_core::pipeline::session::Session::default()
+        .write(&demo)
+        .unwrap();
+    fails_with(
+        &["platform", "--session", &s(&demo), "--out", &s(&again)],
+        "not a platform session",
+    );
     let args = from_pair(&["--groups", "0,1/2,9"]);
     fails_with(
         &args.iter().map(String::as_str).collect::<Vec<_>>(),

@@ -66,6 +66,8 @@ fn scene_of_10k_frames() -> Scene {
         triangulation: None,
         // The view's frame time does not depend on the dynamics.
         dynamics: Err("not analysed for the bench".into()),
+        rigid: None,
+        platform: None,
     })
 }
 

@@ -381,14 +381,15 @@ fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
 /// bright targets on the dark structure, 90 frames (3 s) of the motion rendered with
 /// 2 grey levels of noise, written as PNG; the targets' true pixels in the first frame
 /// picked as keypoints of a keypoints session (the cameras' poses known, as in the
-/// paper), tracked and triangulated by `process`, then the 6-DOF by the rigid fit
-/// with the points' covariances. When written: reprojection RMS 0.0115 px (4 of 1440
+/// paper) that asks for the rigid body, tracked, triangulated and fitted by `process`
+/// (the 6-DOF by the rigid fit with the points' covariances, `sixdof.csv`). When written: reprojection RMS 0.0115 px (4 of 1440
 /// points rejected); RMS error tx 0.0051 ty 0.0063 tz 0.0064 mm, ω 0.0032 φ 0.0013
 /// κ 0.0007°, the truth within 3σ in every frame — better than the full-size replica's
 /// 0.1 px tracks, the tracker's noise on these targets being about 0.01 px.
 #[test]
 fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth() {
     use oscilens_core::imgproc::{BitDepth, write_png};
+    use oscilens_core::pipeline::rigid_session::RigidSettings;
     use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput, process};
     use oscilens_core::synth::render::{FrameRenderer, RenderOptions};
     use oscilens_core::tracks::Trajectories;
@@ -459,27 +460,21 @@ fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth()
             rig: dir.join("rig.json"),
             cameras,
         },
+        rigid: Some(RigidSettings::default()),
         ..Session::default()
     };
+    // Through the session file, as `oscilens process` reads it.
+    let text = serde_json::to_string(&session).unwrap();
+    assert!(
+        text.contains(r#""rigid":{"markers":[],"reference":"first","reject_sigmas":5.0}"#),
+        "{text}"
+    );
+    let session: Session = serde_json::from_str(&text).unwrap();
     let processed = process(&session, Some(&dir.join("results")), &Silent).unwrap();
     let t = processed.triangulation.as_ref().unwrap();
-    let covariances: Vec<_> = processed
-        .reconstruction
-        .covariances
-        .iter()
-        .map(|c| c.map(|c| c.full))
-        .collect();
-    let markers: Vec<usize> = (0..body.len()).collect();
-    let sixdof = rigid_motion(
-        &processed.reconstruction.trajectories,
-        Some(&covariances),
-        &markers,
-        RigidOptions {
-            reference: RigidReference::First,
-            ..RigidOptions::default()
-        },
-    )
-    .unwrap();
+    let sixdof = processed.rigid.clone().unwrap().unwrap();
+    let written = std::fs::read_to_string(dir.join("results/sixdof.csv")).unwrap();
+    assert_eq!(written.lines().count(), RENDERED + 1);
     let (rms, share, n) = against_truth(&sixdof);
     println!(
         "rendered frames ({RENDERED} at 960 × 540) through the keypoint tracker: reprojection RMS {:.4} px, {} points rejected; 6-DOF RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?}",

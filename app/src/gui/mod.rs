@@ -1357,6 +1357,12 @@ impl OscilensApp {
             SessionInput::Keypoints { rig, cameras } => {
                 format!("{} + keypoints of {} cameras", rig.display(), cameras.len())
             }
+            SessionInput::Platform(p) => format!(
+                "moving platform: REF pair {} ({} reference points), ROI pair {}",
+                p.reference.rig.display(),
+                p.reference.cameras.first().map_or(0, |c| c.points_px.len()),
+                p.roi.rig.display()
+            ),
         };
         ui.label(format!("Input: {input}"));
         if let Some(p) = &self.session_path {

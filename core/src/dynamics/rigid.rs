@@ -23,10 +23,12 @@ use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
 use crate::geometry::absolute_orientation;
 use crate::tracks::Trajectories;
 
-/// Which pose the motion is measured from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which pose the motion is measured from (in files: `first`, `mean` or `frame:N`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum RigidReference {
     /// The first frame where every chosen marker is seen.
+    #[default]
     First,
     /// Frame N (zero-based); every chosen marker must be seen there.
     Frame(usize),
@@ -47,6 +49,29 @@ impl std::str::FromStr for RigidReference {
                 .map(Self::Frame)
                 .ok_or_else(|| format!("{s:?}: first, mean or frame:N")),
         }
+    }
+}
+
+impl TryFrom<String> for RigidReference {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl std::fmt::Display for RigidReference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::First => write!(f, "first"),
+            Self::Mean => write!(f, "mean"),
+            Self::Frame(n) => write!(f, "frame:{n}"),
+        }
+    }
+}
+
+impl From<RigidReference> for String {
+    fn from(r: RigidReference) -> String {
+        r.to_string()
     }
 }
 

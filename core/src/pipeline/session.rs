@@ -54,6 +54,11 @@ pub enum SessionInput {
         /// Two or more cameras.
         cameras: Vec<CameraFramesInput>,
     },
+    /// A moving platform with two stereo pairs (a rig file each): the REF pair's
+    /// reference points and the ROI pair's structure points picked as keypoints, the
+    /// ROI → REF transform from `pair.json`; the structure's motion in the global frame
+    /// the reference points fix.
+    Platform(super::platform_session::PlatformInput),
 }
 
 /// One event camera's recording and clicks in a session.
@@ -169,7 +174,7 @@ impl SessionInput {
         }
     }
 
-    /// The rig file the input names (none for the demo).
+    /// The rig file the input names (none for the demo; a platform's ROI pair's).
     pub fn rig(&self) -> Option<&Path> {
         match self {
             Self::Demo => None,
@@ -177,6 +182,7 @@ impl SessionInput {
             | Self::Frames { rig, .. }
             | Self::Events { rig, .. }
             | Self::Keypoints { rig, .. } => Some(rig),
+            Self::Platform(p) => Some(&p.roi.rig),
         }
     }
 }
@@ -222,7 +228,7 @@ pub fn track_session_points(
 
 /// Writes `points_<camera>.csv` of every camera into `dir` (frame f at f/`fps` s);
 /// the files' paths.
-pub(super) fn write_camera_points(
+pub(crate) fn write_camera_points(
     points: &[CameraPoints],
     dir: &Path,
     fps: f64,
@@ -403,6 +409,9 @@ pub struct Session {
     /// Settings of the dynamics (frequency, window, filter, reference sensor).
     #[serde(default)]
     pub dynamics: crate::dynamics::analysis::DynamicsSettings,
+    /// The rigid body whose 6-DOF motion is wanted (`sixdof.csv`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rigid: Option<super::rigid_session::RigidSettings>,
     /// Folder of the results (`trajectories.csv`, `summary.json`, …), once written.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub results: Option<PathBuf>,
@@ -422,6 +431,7 @@ impl Default for Session {
             input: SessionInput::Demo,
             settings: Default::default(),
             dynamics: Default::default(),
+            rigid: None,
             results: None,
             view: Default::default(),
             plan: None,
@@ -484,6 +494,11 @@ pub struct Processed {
     /// The dynamics of the trajectories and the report's figures, or why they could
     /// not be made (the reconstruction stands either way).
     pub dynamics: Result<super::dynamics::DynamicsOutcome, String>,
+    /// The rigid body's 6-DOF motion when the session asks for it, or why it could not
+    /// be found.
+    pub rigid: Option<Result<crate::dynamics::rigid::RigidMotion, String>>,
+    /// For a platform: the compensation and the structure's motion in the band.
+    pub platform: Option<super::platform_session::PlatformOutcome>,
 }
 
 /// Writes `tracks2d.csv` (and the grid tracker's `tracking_quality.csv`) into
@@ -557,6 +572,8 @@ fn reconstruct_into(
         points: Vec::new(),
         triangulation: None,
         dynamics,
+        rigid: None,
+        platform: None,
     })
 }
 
@@ -579,6 +596,8 @@ pub fn process(
                 points: Vec::new(),
                 triangulation: None,
                 dynamics: outcome.dynamics,
+                rigid: None,
+                platform: None,
             }
         }
         SessionInput::Files {
@@ -702,9 +721,53 @@ pub fn process(
                 points: k.points,
                 triangulation: Some(k.triangulation.summary),
                 dynamics,
+                rigid: None,
+                platform: None,
+            }
+        }
+        SessionInput::Platform(input) => {
+            let band = session.dynamics.bandpass;
+            let run = super::platform_session::run_platform(
+                input,
+                &session.settings,
+                band,
+                results,
+                progress,
+            )?;
+            let inputs = [
+                ("rig", input.roi.rig.as_path()),
+                ("pair", input.pair.as_path()),
+            ];
+            let dynamics = dynamics_into(
+                &run.reconstruction,
+                &run.rig,
+                &session.dynamics,
+                results,
+                &inputs,
+                progress,
+            )?;
+            Processed {
+                rig: run.rig,
+                reconstruction: run.reconstruction,
+                demo: None,
+                tracking: None,
+                points: run.points,
+                triangulation: None,
+                dynamics,
+                rigid: None,
+                platform: Some(run.outcome),
             }
         }
     };
+    let mut processed = processed;
+    if let Some(rigid) = &session.rigid {
+        progress.update("rigid body", 0.0);
+        processed.rigid = Some(super::rigid_session::rigid_into(
+            &processed.reconstruction,
+            rigid,
+            results,
+        )?);
+    }
     Ok(processed)
 }
 
