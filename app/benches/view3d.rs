@@ -68,6 +68,7 @@ fn scene_of_10k_frames() -> Scene {
         dynamics: Err("not analysed for the bench".into()),
         rigid: None,
         platform: None,
+        audio: None,
     })
 }
 

@@ -4,8 +4,13 @@
 //! wall, two of them vibrating; every camera's frames rendered as the platform moves
 //! (the scene drawn in the pair's own frame, so each pair's cameras stay put), the
 //! markers picked as keypoints in the first frames, the ROI → REF transform from
-//! the mounts (pair.json); `process` tracks, triangulates, compensates and writes
-//! the results. The structure's motion in the global frame against the truth.
+//! the mounts (pair.json). The ROI pair's right camera exposes 7.3 ms late; every
+//! camera's sound (claps, 48 kHz) is in the session. `process` finds the offsets,
+//! tracks, aligns, triangulates, compensates and writes the results. The structure's
+//! motion in the global frame against the truth. When written: offsets within 1.3 µs
+//! (7296.9 µs for 7300); worst wall point 0.26 / 0.47 / 0.43 mm per global axis with
+//! compensation (the same frames all on time: 0.22 / 0.39 / 0.42), 63 / 24 / 56 mm
+//! without; the 5 Hz vibration's peak at 4.995 Hz.
 
 use std::path::Path;
 
@@ -14,16 +19,22 @@ use oscilens_core::camera::Pose;
 use oscilens_core::dynamics::platform::PairTransform;
 use oscilens_core::dynamics::rigid::rotation_from_euler;
 use oscilens_core::imgproc::{BitDepth, write_png};
+use oscilens_core::pipeline::audio_sync::{AudioSync, CameraSound};
 use oscilens_core::pipeline::platform_session::{PairInput, PlatformInput};
-use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput, process};
+use oscilens_core::pipeline::session::{
+    CameraFramesInput, Session, SessionInput, SessionSettings, process,
+};
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::{Grid, Rig, RigCamera};
+use oscilens_core::synth::claps::{Microphone, clap_audio, write_wav};
 use oscilens_core::synth::render::{FrameRenderer, RenderOptions};
 use rayon::prelude::*;
 
 const FPS: f64 = 60.0;
 const FRAMES: usize = 120;
 const BASELINE_MM: f64 = 400.0;
+/// The ROI pair's right camera exposes every frame this much late (s).
+const LATE_S: f64 = 0.0073;
 
 /// The platform's rotation and position in the world (mm) at `t` (s): ±20 mm and ±2°.
 fn platform_at(t: f64) -> (Rotation3<f64>, Vector3<f64>) {
@@ -143,6 +154,7 @@ fn render_pair(
     render_from_world_at_rest: (Rotation3<f64>, Vector3<f64>),
     points: &(dyn Fn(f64) -> Vec<Vector3<f64>> + Sync),
     diameter_mm: f64,
+    late_s: [f64; 2],
     dir: &Path,
 ) -> Vec<CameraFramesInput> {
     let (rest_r, rest_t) = render_from_world_at_rest;
@@ -201,7 +213,7 @@ fn render_pair(
         let folder = dir.join(name);
         std::fs::create_dir_all(&folder).unwrap();
         (0..FRAMES).into_par_iter().for_each(|f| {
-            let image = renderer.render(k, f, &in_render(f as f64 / FPS));
+            let image = renderer.render(k, f, &in_render(f as f64 / FPS + late_s[k]));
             write_png(
                 &folder.join(format!("frame_{f:06}.png")),
                 &image,
@@ -210,11 +222,11 @@ fn render_pair(
             .unwrap();
         });
     }
-    let first = in_render(0.0);
     names
         .iter()
         .enumerate()
         .map(|(k, name)| {
+            let first = in_render(late_s[k]);
             let cam = render_rig.cameras[k].camera().unwrap();
             CameraFramesInput {
                 camera: name.to_string(),
@@ -277,6 +289,7 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
         (Rotation3::identity(), Vector3::zeros()),
         &|_| ground.clone(),
         24.0,
+        [0.0, 0.0],
         &dir,
     );
     let roi = render_pair(
@@ -289,6 +302,7 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
                 .collect()
         },
         24.0,
+        [0.0, LATE_S],
         &dir,
     );
     pair_rig(["ref_l", "ref_r"], &reference_mounts)
@@ -310,7 +324,40 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
         frames: 1,
     };
     std::fs::write(dir.join("pair.json"), serde_json::to_string(&pair).unwrap()).unwrap();
+    // Every camera's sound: three claps, the late camera's heard 7.3 ms early.
+    let names = ["ref_l", "ref_r", "roi_l", "roi_r"];
+    let cameras_sound: Vec<CameraSound> = names
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let mic = Microphone {
+                gain: 0.3 + 0.15 * k as f64,
+                corner_hz: [6000.0, 3500.0, 8000.0, 4500.0][k],
+                noise: 0.003,
+                seed: 300 + k as u64,
+            };
+            let start = if *name == "roi_r" { LATE_S } else { 0.0 };
+            let file = dir.join(format!("{name}.wav"));
+            write_wav(
+                &file,
+                48000,
+                &clap_audio(48000.0, 3.0, start, &[0.4, 0.9, 1.7], 5, mic),
+            )
+            .unwrap();
+            CameraSound {
+                camera: name.to_string(),
+                file,
+            }
+        })
+        .collect();
+    let mut settings = SessionSettings::default();
+    settings.audio = Some(AudioSync {
+        cameras: cameras_sound,
+        seconds: 2.5,
+        max_offset_ms: 500.0,
+    });
     let session = Session {
+        settings,
         input: SessionInput::Platform(PlatformInput {
             reference: PairInput {
                 rig: dir.join("ref_rig.json"),
@@ -330,6 +377,24 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
     let session: Session = serde_json::from_str(&text).unwrap();
     let results = dir.join("results");
     let processed = process(&session, Some(&results), &Silent).unwrap();
+    let audio = processed.audio.as_ref().unwrap();
+    for c in &audio.cameras {
+        println!(
+            "{}: clock offset from the claps {:.2} µs, waveform match {:.2}",
+            c.camera, c.clock_offset_us, c.waveform_match
+        );
+        let truth = if c.camera == "roi_r" {
+            1e6 * LATE_S
+        } else {
+            0.0
+        };
+        assert!(
+            (c.clock_offset_us - truth).abs() < 100.0,
+            "{}: {} µs",
+            c.camera,
+            c.clock_offset_us
+        );
+    }
     let platform = processed.platform.as_ref().unwrap();
     let c = &platform.compensated;
     assert_eq!(c.platform.iter().flatten().count(), FRAMES);

@@ -1,6 +1,7 @@
 //! The steps that turn recordings into results, shared by the GUI and the CLI. Each
 //! long step takes a [`crate::progress::Progress`] for progress and cancel.
 
+pub mod audio_sync;
 pub mod calibration;
 pub mod demo;
 pub mod dynamics;

@@ -267,8 +267,12 @@ pub fn run_platform(
     for (name, p) in [("REF", &input.reference), ("ROI", &input.roi)] {
         progress.update(&format!("{name} pair"), 0.0);
         let rig = crate::rig::Rig::read(&p.rig)?;
+        // The clock offsets of this pair's cameras (all on the first camera's clock).
+        let mut own = settings.clone();
+        own.clock_offsets_us
+            .retain(|camera, _| p.cameras.iter().any(|c| &c.camera == camera));
         let k = super::keypoint_session::triangulate_session_keypoints(
-            &rig, &p.cameras, settings, options, progress,
+            &rig, &p.cameras, &own, options, progress,
         )
         .map_err(|e| PipelineError::Session {
             what: format!(

@@ -287,6 +287,10 @@ pub struct SessionSettings {
     /// How picked keypoints are tracked.
     #[serde(default)]
     pub keypoints: KeypointSettings,
+    /// The cameras synchronised by their sound (claps at the start): the offsets found
+    /// replace those of `clock_offsets_us` for the cameras named.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub audio: Option<super::audio_sync::AudioSync>,
 }
 
 /// The keypoint tracker's settings in a session.
@@ -331,6 +335,7 @@ impl Default for SessionSettings {
             reject_sigmas: d.reject_sigmas,
             clock_offsets_us: Default::default(),
             keypoints: Default::default(),
+            audio: None,
         }
     }
 }
@@ -499,6 +504,8 @@ pub struct Processed {
     pub rigid: Option<Result<crate::dynamics::rigid::RigidMotion, String>>,
     /// For a platform: the compensation and the structure's motion in the band.
     pub platform: Option<super::platform_session::PlatformOutcome>,
+    /// The audio synchronisation, when the session asks for it.
+    pub audio: Option<super::audio_sync::AudioOutcome>,
 }
 
 /// Writes `tracks2d.csv` (and the grid tracker's `tracking_quality.csv`) into
@@ -574,12 +581,40 @@ fn reconstruct_into(
         dynamics,
         rigid: None,
         platform: None,
+        audio: None,
     })
 }
 
 /// Runs a session's reconstruction — the demo or the files it names — and writes the
 /// results to `results` when given. The workbench and `oscilens process` both call this.
 pub fn process(
+    session: &Session,
+    results: Option<&Path>,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Processed, PipelineError> {
+    let Some(sync) = &session.settings.audio else {
+        return process_synchronised(session, results, progress);
+    };
+    if matches!(
+        session.input,
+        SessionInput::Events { .. } | SessionInput::Demo
+    ) {
+        return Err(PipelineError::Session {
+            what: "audio sync is for frame cameras; event cameras are synchronised by their events (the sync check)".into(),
+        });
+    }
+    progress.update("audio sync", 0.0);
+    let audio = super::audio_sync::audio_offsets(sync)?;
+    let mut synchronised = session.clone();
+    synchronised.settings.clock_offsets_us =
+        super::audio_sync::merged_offsets(&session.settings.clock_offsets_us, &audio);
+    let mut processed = process_synchronised(&synchronised, results, progress)?;
+    processed.audio = Some(audio);
+    Ok(processed)
+}
+
+/// [`process`] with the clock offsets as they are.
+fn process_synchronised(
     session: &Session,
     results: Option<&Path>,
     progress: &dyn crate::progress::Progress,
@@ -598,6 +633,7 @@ pub fn process(
                 dynamics: outcome.dynamics,
                 rigid: None,
                 platform: None,
+                audio: None,
             }
         }
         SessionInput::Files {
@@ -723,6 +759,7 @@ pub fn process(
                 dynamics,
                 rigid: None,
                 platform: None,
+                audio: None,
             }
         }
         SessionInput::Platform(input) => {
@@ -756,6 +793,7 @@ pub fn process(
                 dynamics,
                 rigid: None,
                 platform: Some(run.outcome),
+                audio: None,
             }
         }
     };
