@@ -350,12 +350,14 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
             }
         })
         .collect();
-    let mut settings = SessionSettings::default();
-    settings.audio = Some(AudioSync {
-        cameras: cameras_sound,
-        seconds: 2.5,
-        max_offset_ms: 500.0,
-    });
+    let settings = SessionSettings {
+        audio: Some(AudioSync {
+            cameras: cameras_sound,
+            seconds: 2.5,
+            max_offset_ms: 500.0,
+        }),
+        ..SessionSettings::default()
+    };
     let session = Session {
         settings,
         input: SessionInput::Platform(PlatformInput {
