@@ -9,79 +9,25 @@
 //! The cameras converge at 70° (35° to either side); at 50° the stereo pair's depth
 //! error was 0.061 mm (tz), over the 0.05 mm asked.
 
-use nalgebra::{Rotation3, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 use oscilens_core::audio::{Audio, clap_offset, read_audio};
-use oscilens_core::camera::Pose;
 use oscilens_core::dynamics::resected::resected_motion;
 use oscilens_core::dynamics::rigid::{
     RigidMotion, RigidOptions, RigidReference, euler_angles, rigid_motion, rotation_from_euler,
 };
 use oscilens_core::pipeline::apply_clock_offsets;
+use oscilens_core::pipeline::scenes::rigid::{
+    FPS, motion, rig as replica_rig_at, targets, write_rigid_scene,
+};
 use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
 use oscilens_core::progress::Silent;
-use oscilens_core::rig::{Grid, Rig, RigCamera};
+use oscilens_core::rig::Rig;
 use oscilens_core::synth::claps::{Microphone, clap_audio, write_wav};
 use oscilens_core::tracks::{MarkerObservation, Tracks2d};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-const FPS: f64 = 30.0;
 const FRAMES: usize = 1000;
-
-/// The 16 targets on the structure (mm, world frame: X right, Y up, Z towards the
-/// cameras' side): a 4 × 4 layout over 0.9 m × 0.6 m, on two depths 150 mm apart.
-fn targets() -> Vec<Vector3<f64>> {
-    (0..16)
-        .map(|k| {
-            let (i, j) = ((k % 4) as f64, (k / 4) as f64);
-            let depth = if (k % 4 + k / 4) % 2 == 0 { 0.0 } else { 150.0 };
-            Vector3::new(-450.0 + 300.0 * i, -300.0 + 200.0 * j, depth)
-        })
-        .collect()
-}
-
-/// The structure's motion at `t` (s): translation (mm) and ω, φ, κ (rad), zero at t = 0.
-fn motion(t: f64) -> (Vector3<f64>, [f64; 3]) {
-    let s = |amp: f64, hz: f64| amp * (std::f64::consts::TAU * hz * t).sin();
-    (
-        Vector3::new(s(20.0, 0.4), s(15.0, 0.65), s(10.0, 0.9)),
-        [
-            s(1.0f64.to_radians(), 0.5),
-            s(0.6f64.to_radians(), 0.75),
-            s(0.8f64.to_radians(), 0.3),
-        ],
-    )
-}
-
-/// A camera at `centre` (mm) looking at the origin, image y down along world −Y.
-fn camera(name: &str, centre: Vector3<f64>) -> RigCamera {
-    let z = (-centre).normalize();
-    let down = -Vector3::y();
-    let y = (down - z * down.dot(&z)).normalize();
-    let x = y.cross(&z);
-    let rotation = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
-        x.transpose(),
-        y.transpose(),
-        z.transpose(),
-    ]));
-    let pose = Pose {
-        rotation,
-        translation: -(rotation * centre),
-    };
-    RigCamera {
-        name: name.into(),
-        width: 1920,
-        height: 1080,
-        // A 12 mm lens on 3.45 µm pixels.
-        fx: 3478.0,
-        fy: 3478.0,
-        cx: 959.5,
-        cy: 539.5,
-        skew: 0.0,
-        dist: [0.0; 5],
-        pose: Some((&pose).into()),
-    }
-}
 
 /// RMS error per parameter (tx, ty, tz mm; ω, φ, κ degrees) of `motion` against the
 /// truth relative to its reference frame, how often the truth lies within 3σ, and the
@@ -124,29 +70,6 @@ fn against_truth(motion: &RigidMotion) -> ([f64; 6], [f64; 6], usize) {
         within.map(|w| w as f64 / n as f64),
         n,
     )
-}
-
-/// The two cameras, 3.3 m and 2.8 m away, 35° to either side.
-fn replica_rig() -> Rig {
-    let at = |distance: f64, degrees: f64| {
-        let a = degrees.to_radians();
-        Vector3::new(distance * a.sin(), 300.0, distance * a.cos())
-    };
-    Rig {
-        fps: FPS,
-        cameras: vec![
-            camera("left", at(3300.0, -35.0)),
-            camera("right", at(2800.0, 35.0)),
-        ],
-        grid: Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
-            dark_markers: false,
-        },
-    }
 }
 
 /// The targets' tracks over `FRAMES` frames, camera k exposing frame f at
@@ -206,7 +129,7 @@ fn stereo_motion(rig: &Rig, tracks: &Tracks2d, markers: usize) -> RigidMotion {
 #[test]
 fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_the_truth() {
     let body = targets();
-    let rig = replica_rig();
+    let rig = replica_rig_at(1.0);
     let tracks = record(&rig, &body, [0.0, 0.0]);
     let triangulated = triangulate_tracks(
         &rig,
@@ -307,7 +230,7 @@ fn six_dof_of_a_rigid_structure_from_a_stereo_pair_and_from_each_camera_matches_
 #[test]
 fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
     let body = targets();
-    let rig = replica_rig();
+    let rig = replica_rig_at(1.0);
     let dir = std::env::temp_dir().join(format!("oscilens-rigid-claps-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let late = [0.0, 0.0073];
@@ -388,81 +311,11 @@ fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
 /// 0.1 px tracks, the tracker's noise on these targets being about 0.01 px.
 #[test]
 fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth() {
-    use oscilens_core::imgproc::{BitDepth, write_png};
-    use oscilens_core::pipeline::rigid_session::RigidSettings;
-    use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput, process};
-    use oscilens_core::synth::render::{FrameRenderer, RenderOptions};
-    use oscilens_core::tracks::Trajectories;
-    use rayon::prelude::*;
+    use oscilens_core::pipeline::session::{Session, process};
 
     const RENDERED: usize = 90;
-    let body = targets();
-    let centroid = body.iter().sum::<Vector3<f64>>() / body.len() as f64;
-    let mut rig = replica_rig();
-    for c in &mut rig.cameras {
-        c.width /= 2;
-        c.height /= 2;
-        c.fx /= 2.0;
-        c.fy /= 2.0;
-        c.cx = (c.cx + 0.5) / 2.0 - 0.5;
-        c.cy = (c.cy + 0.5) / 2.0 - 0.5;
-    }
-    rig.grid = Grid {
-        rows: 4,
-        cols: 4,
-        nominal_mm: body.iter().map(|p| [p.x, p.y, p.z]).collect(),
-        marker_diameter_mm: Some(12.0),
-        beam: None,
-        dark_markers: false,
-    };
-    let mut truth = Trajectories::new((0..RENDERED).map(|f| f as f64 / FPS).collect(), body.len());
-    for f in 0..RENDERED {
-        let (shift, angles) = motion(f as f64 / FPS);
-        let r = rotation_from_euler(angles);
-        for (j, p) in body.iter().enumerate() {
-            truth.set(f, j, r * (p - centroid) + centroid + shift);
-        }
-    }
     let dir = std::env::temp_dir().join(format!("oscilens-rigid-rendered-{}", std::process::id()));
-    let renderer = FrameRenderer::new(&rig, RenderOptions::default()).unwrap();
-    for (k, c) in rig.cameras.iter().enumerate() {
-        let folder = dir.join(&c.name);
-        std::fs::create_dir_all(&folder).unwrap();
-        (0..RENDERED).into_par_iter().for_each(|f| {
-            let markers: Vec<_> = (0..body.len()).map(|j| truth.get(f, j)).collect();
-            let image = renderer.render(k, f, &markers);
-            write_png(
-                &folder.join(format!("frame_{f:06}.png")),
-                &image,
-                BitDepth::Eight,
-            )
-            .unwrap();
-        });
-    }
-    rig.write(&dir.join("rig.json")).unwrap();
-    let cameras = rig
-        .cameras
-        .iter()
-        .map(|c| {
-            let cam = c.camera().unwrap();
-            CameraFramesInput {
-                camera: c.name.clone(),
-                frames: dir.join(&c.name),
-                corners_px: [[0.0; 2]; 4],
-                points_px: (0..body.len())
-                    .map(|j| cam.project(&truth.get(0, j).unwrap()).unwrap().into())
-                    .collect(),
-            }
-        })
-        .collect();
-    let session = Session {
-        input: SessionInput::Keypoints {
-            rig: dir.join("rig.json"),
-            cameras,
-        },
-        rigid: Some(RigidSettings::default()),
-        ..Session::default()
-    };
+    let session = write_rigid_scene(&dir, RENDERED).unwrap();
     // Through the session file, as `oscilens process` reads it.
     let text = serde_json::to_string(&session).unwrap();
     assert!(

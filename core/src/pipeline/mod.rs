@@ -17,6 +17,7 @@ pub mod recordings;
 pub mod rig_files;
 pub mod rigid_session;
 mod robust;
+pub mod scenes;
 pub mod session;
 mod summary;
 pub mod tracking;
