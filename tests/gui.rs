@@ -1470,3 +1470,74 @@ fn a_new_measurement_with_event_cameras_finds_the_lags_and_tracks_by_moments() {
     assert_eq!(session.settings.reference, "mean");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The rigid-body demo (`core::pipeline::scenes::rigid`, 90 rendered frames of two
+/// cameras) from the welcome panel: its recordings written, its keypoint session
+/// tracked, triangulated and fitted on the worker; the Motion tab shows the 6-DOF
+/// with σ bands and the fit's residual (screenshots/motion_rigid_body.png).
+#[test]
+fn the_rigid_body_demo_shows_its_six_dof_with_sigma_bands() {
+    let mut harness = harness();
+    harness.get_by_label("Open the rigid-body demo").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    // The recordings are written; the session runs next.
+    wait_for_worker(&mut harness);
+    let state = harness.state();
+    let rigid = state
+        .result
+        .as_ref()
+        .and_then(|p| p.rigid.clone())
+        .unwrap_or_else(|| Err(format!("no result; log: {:?}", state.log)))
+        .unwrap();
+    assert_eq!(rigid.poses.iter().flatten().count(), 90);
+    assert_eq!(state.tab, Tab::Motion);
+    harness.get_by_label_contains("Rigid body of 16 markers: 90 frames posed, from frame 0");
+    harness.get_by_label("tx ±2σ");
+    harness.get_by_label("rigid fit RMS");
+    save_screenshot(&mut harness, "motion_rigid_body.png");
+}
+
+/// The moving-platform demo (`core::pipeline::scenes::platform`: four cameras' rendered
+/// frames, one camera 7.3 ms late, every camera's claps): the Motion tab shows the
+/// platform's motion beside the wall point's compensated displacement, and the
+/// cameras' sound aligned by the offsets found (screenshots/motion_platform.png).
+#[test]
+fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
+    let mut harness = harness();
+    harness
+        .get_by_label("Open the moving-platform demo")
+        .click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    wait_for_worker(&mut harness);
+    let state = harness.state();
+    let result = state
+        .result
+        .as_ref()
+        .unwrap_or_else(|| panic!("no result; log: {:?}", state.log));
+    let audio = result.audio.as_ref().unwrap();
+    let late = audio.cameras.iter().find(|c| c.camera == "roi_r").unwrap();
+    assert!(
+        (late.clock_offset_us - 7300.0).abs() < 100.0,
+        "{}",
+        late.clock_offset_us
+    );
+    assert_eq!(
+        result
+            .platform
+            .as_ref()
+            .unwrap()
+            .compensated
+            .platform
+            .iter()
+            .flatten()
+            .count(),
+        120
+    );
+    harness.get_by_label_contains("Moving platform: 120 of 120 frames with a global frame");
+    harness.get_by_label_contains("Audio sync on ref_l's clock: ref_r");
+    // The legend names the late camera with its offset and match.
+    harness.get_by_label_contains("roi_r +7296.9 µs, match 0.51");
+    save_screenshot(&mut harness, "motion_platform.png");
+}

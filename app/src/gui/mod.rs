@@ -10,6 +10,7 @@ pub mod calibration;
 pub mod colour_map;
 pub mod frame_stats;
 pub mod measurement;
+pub mod motion;
 pub mod orbit;
 mod png_export;
 pub mod recent;
@@ -69,6 +70,8 @@ pub enum Tab {
     Shapes,
     /// Comparison with a reference sensor.
     Comparison,
+    /// A rigid body's 6-DOF, a moving platform's compensation, the audio sync.
+    Motion,
     /// Grid tracking: corner clicks on the frames.
     Tracking,
     /// Camera calibration from chessboard images.
@@ -77,6 +80,15 @@ pub enum Tab {
     Recordings,
     /// The log.
     Log,
+}
+
+/// The methods' synthetic demos (`core::pipeline::scenes`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SceneDemo {
+    /// Two cameras, a rigid structure with 16 targets moving in 6-DOF.
+    RigidBody,
+    /// Two stereo pairs on a moving platform, a wall with vibrating points.
+    MovingPlatform,
 }
 
 /// One line of the log.
@@ -114,6 +126,8 @@ pub struct OscilensApp {
     pub view3d: View3dPanel,
     /// Time plot state.
     pub plot: TimePlotPanel,
+    /// The Motion tab's state.
+    pub motion: motion::MotionPanel,
     /// The Results tabs' state.
     pub results: results::ResultsPanel,
     /// The 3-D view shows the operating deflection shape instead of the measured motion.
@@ -183,6 +197,7 @@ impl OscilensApp {
             tab: Tab::View3d,
             view3d: View3dPanel::default(),
             plot: TimePlotPanel::default(),
+            motion: Default::default(),
             results: Default::default(),
             show_shape: false,
             shape_scene: None,
@@ -248,6 +263,39 @@ impl OscilensApp {
         self.offer_demo = false;
         self.fit_view = true;
         self.start_processing(ctx, "Demo: 4-camera mode-1 beam");
+    }
+
+    /// Writes a method's synthetic scene (frames, rig files, sound, session.json) into
+    /// a folder of the system's temporary directory on the worker, then opens its
+    /// session: the rigid body of the photogrammetry paper, or the moving platform of
+    /// the dual-stereo paper with one camera 7.3 ms late and every camera's claps.
+    pub fn open_scene_demo(&mut self, ctx: &Context, demo: SceneDemo) {
+        let dir = std::env::temp_dir().join(match demo {
+            SceneDemo::RigidBody => "oscilens-demo-rigid-body",
+            SceneDemo::MovingPlatform => "oscilens-demo-moving-platform",
+        });
+        self.offer_demo = false;
+        self.fit_view = true;
+        self.start_job(ctx, "Writing the demo's recordings", move |progress| {
+            progress.update("rendering the frames", 0.0);
+            let session = match demo {
+                SceneDemo::RigidBody => {
+                    oscilens_core::pipeline::scenes::rigid::write_rigid_scene(&dir, 90)?
+                }
+                SceneDemo::MovingPlatform => {
+                    oscilens_core::pipeline::scenes::platform::write_platform_scene(
+                        &dir,
+                        oscilens_core::pipeline::scenes::platform::PlatformScene {
+                            frames: 120,
+                            late_s: 0.0073,
+                        },
+                    )?
+                }
+            };
+            let path = dir.join("session.json");
+            session.write(&path)?;
+            Ok(JobOutput::Scene(path))
+        });
     }
 
     /// Runs the current session on the worker.
@@ -602,8 +650,57 @@ impl OscilensApp {
         self.fit_view = false;
     }
 
-    fn finish_job(&mut self, result: Result<JobOutput, String>) {
+    /// The log lines of a rigid body, a platform and an audio sync.
+    fn log_motion(&mut self, processed: &Processed) {
+        match &processed.rigid {
+            Some(Ok(m)) => {
+                let poses: Vec<_> = m.poses.iter().flatten().collect();
+                let mut fits: Vec<f64> = poses.iter().map(|p| p.fit_rms_mm).collect();
+                fits.sort_by(f64::total_cmp);
+                let median = fits.get(fits.len() / 2).copied().unwrap_or(f64::NAN);
+                self.log(
+                    false,
+                    format!(
+                        "rigid body: 6-DOF in {} frames from {} markers; median fit RMS {median:.4} mm (Motion tab)",
+                        poses.len(),
+                        m.markers.len()
+                    ),
+                );
+            }
+            Some(Err(e)) => self.log(true, e.clone()),
+            None => {}
+        }
+        if let Some(o) = &processed.platform {
+            let c = &o.compensated;
+            self.log(
+                false,
+                format!(
+                    "moving platform: {} of {} frames compensated (Motion tab)",
+                    c.platform.iter().flatten().count(),
+                    c.platform.len()
+                ),
+            );
+            if let Err(e) = &o.band {
+                self.log(true, e.clone());
+            }
+        }
+        if let Some(a) = &processed.audio {
+            let offsets: Vec<String> = a
+                .cameras
+                .iter()
+                .skip(1)
+                .map(|c| format!("{} {:+.1} µs", c.camera, c.clock_offset_us))
+                .collect();
+            self.log(false, format!("audio sync: {}", offsets.join(", ")));
+        }
+    }
+
+    fn finish_job(&mut self, ctx: &Context, result: Result<JobOutput, String>) {
         match result {
+            Ok(JobOutput::Scene(path)) => {
+                self.open_session(ctx, &path);
+                self.tab = Tab::Motion;
+            }
             Ok(JobOutput::Pair(pair)) => {
                 match &pair.result {
                     Ok((s, _)) => self.log(
@@ -692,6 +789,7 @@ impl OscilensApp {
                     Ok(d) => self.log_dynamics(d),
                     Err(e) => self.log(true, format!("dynamics: {e}")),
                 }
+                self.log_motion(&processed);
                 let scene = Scene::new(&processed);
                 if std::mem::take(&mut self.fit_view) {
                     self.view3d.fit(&scene);
@@ -893,7 +991,7 @@ impl OscilensApp {
         self.last_frame = now;
         if let Some(result) = self.worker.as_mut().and_then(|w| w.poll()) {
             self.worker = None;
-            self.finish_job(result);
+            self.finish_job(ctx, result);
         }
         if self.busy() {
             ctx.request_repaint_after(Duration::from_millis(50));
@@ -957,6 +1055,7 @@ impl OscilensApp {
                     ui.selectable_value(&mut self.tab, Tab::Spectra, "Spectra");
                     ui.selectable_value(&mut self.tab, Tab::Shapes, "Shapes");
                     ui.selectable_value(&mut self.tab, Tab::Comparison, "Comparison");
+                    ui.selectable_value(&mut self.tab, Tab::Motion, "Motion");
                     ui.selectable_value(&mut self.tab, Tab::Tracking, "Tracking");
                     ui.selectable_value(&mut self.tab, Tab::Calibration, "Calibration");
                     ui.selectable_value(&mut self.tab, Tab::Recordings, "Recordings");
@@ -971,6 +1070,7 @@ impl OscilensApp {
                     Tab::Log => self.log_tab(ui),
                     Tab::Spectra | Tab::Shapes | Tab::Comparison => self.results_tab(ui),
                     Tab::Recordings => self.recordings.ui(ui),
+                    Tab::Motion => self.motion.ui(ui, self.result.as_deref()),
                     Tab::Tracking => {
                         let busy = self.busy();
                         let result = self.result.as_deref();
@@ -1171,6 +1271,23 @@ impl OscilensApp {
                     self.new_session();
                     ui.close();
                 }
+                ui.menu_button("Demos", |ui| {
+                    if ui.button("Beam with four cameras").clicked() {
+                        self.open_demo(ui.ctx());
+                        ui.close();
+                    }
+                    if ui.button("Rigid body (stereo pair)").clicked() {
+                        self.open_scene_demo(ui.ctx(), SceneDemo::RigidBody);
+                        ui.close();
+                    }
+                    if ui
+                        .button("Moving platform (two stereo pairs, audio sync)")
+                        .clicked()
+                    {
+                        self.open_scene_demo(ui.ctx(), SceneDemo::MovingPlatform);
+                        ui.close();
+                    }
+                });
                 if ui.button("New measurement…").clicked() {
                     if let Some(folder) = rfd::FileDialog::new()
                         .set_title("Folder of the new measurement")
@@ -1425,6 +1542,12 @@ impl OscilensApp {
             if ui.button("Open the demo").clicked() {
                 self.open_demo(ui.ctx());
             }
+            if ui.button("Open the rigid-body demo").clicked() {
+                self.open_scene_demo(ui.ctx(), SceneDemo::RigidBody);
+            }
+            if ui.button("Open the moving-platform demo").clicked() {
+                self.open_scene_demo(ui.ctx(), SceneDemo::MovingPlatform);
+            }
         }
     }
 
@@ -1518,6 +1641,7 @@ impl eframe::App for OscilensApp {
                 Tab::Spectra => "spectra",
                 Tab::Shapes => "shapes",
                 Tab::Comparison => "comparison",
+                Tab::Motion => "motion",
                 Tab::Tracking => "tracking",
                 Tab::Calibration => "calibration",
                 Tab::Recordings => "recordings",

@@ -30,6 +30,8 @@ pub enum JobOutput {
     Dynamics(Box<oscilens_core::pipeline::dynamics::DynamicsOutcome>),
     /// A report written into this folder.
     Report(PathBuf),
+    /// A demo's recordings written, with the session file to open.
+    Scene(PathBuf),
 }
 
 /// A message from the worker.
