@@ -1541,3 +1541,125 @@ fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
     harness.get_by_label_contains("roi_r +7296.9 µs, match 0.51");
     save_screenshot(&mut harness, "motion_platform.png");
 }
+
+/// The new-measurement flow's moving-platform workflow on the platform scene's
+/// recordings (`core::pipeline::scenes::platform`, four cameras' frame folders with a
+/// WAV beside each, two stereo files, pair.json): the workflow chosen, the recordings
+/// and stereo files dropped, the frame rate and the pair.json entered, audio sync
+/// ticked; the steps check; the points picked (the scene's true pixels, put in as the
+/// Tracking tab's picks would be); Run gives the platform's compensation with the
+/// late camera's offset found by its claps (screenshots/measurement_platform.png).
+#[test]
+fn a_new_measurement_of_a_moving_platform_runs_from_the_flow() {
+    use oscilens_core::pipeline::scenes::platform::{PlatformScene, write_platform_scene};
+    use oscilens_core::pipeline::session::SessionInput;
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-platform-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lab = dir.join("lab");
+    let scene = write_platform_scene(
+        &lab,
+        PlatformScene {
+            frames: 90,
+            late_s: 0.0073,
+        },
+    )
+    .unwrap();
+    let mut harness = flow_harness(&dir.join("measurement"));
+    flow_click(&mut harness, "Moving platform (two stereo pairs)");
+    let recordings: Vec<PathBuf> = ["ref_l", "ref_r", "roi_l", "roi_r"]
+        .iter()
+        .map(|n| lab.join(n))
+        .collect();
+    drop_files(&mut harness, &recordings);
+    wait_for_flow(&mut harness);
+    drop_files(
+        &mut harness,
+        &[lab.join("ref_stereo.json"), lab.join("roi_stereo.json")],
+    );
+    wait_for_flow(&mut harness);
+    harness.get_by_label_contains("the recordings hold no frame rate");
+    {
+        let plan = harness.state_mut().session.plan.as_mut().unwrap();
+        plan.fps = Some(60.0);
+    }
+    harness.run_steps(3);
+    harness.get_by_label_contains("the ROI-to-REF transform: pick the pair.json");
+    if let Some(plan) = harness.state_mut().session.plan.as_mut()
+        && let oscilens_core::pipeline::workflow::Workflow::MovingPlatform { pair } =
+            &mut plan.workflow
+    {
+        *pair = Some(lab.join("pair.json"));
+    }
+    harness.run_steps(3);
+    flow_click(
+        &mut harness,
+        "Synchronise by the cameras' sound (claps at the start)",
+    );
+    harness.run_steps(3);
+    let checked = harness
+        .state()
+        .measurement
+        .as_ref()
+        .unwrap()
+        .checked
+        .clone();
+    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+    assert!(harness.state().session.settings.audio.is_some());
+    save_screenshot(&mut harness, "measurement_platform.png");
+    // The picks, as the Tracking tab makes them (one pair at a time).
+    let SessionInput::Platform(picked) = scene.input else {
+        panic!("a platform scene");
+    };
+    if let SessionInput::Platform(p) = &mut harness.state_mut().session.input {
+        for (to, from) in p
+            .reference
+            .cameras
+            .iter_mut()
+            .zip(&picked.reference.cameras)
+        {
+            to.points_px = from.points_px.clone();
+        }
+        for (to, from) in p.roi.cameras.iter_mut().zip(&picked.roi.cameras) {
+            to.points_px = from.points_px.clone();
+        }
+    }
+    flow_click(&mut harness, "Click on the frames (Tracking tab)");
+    harness.run_steps(3);
+    harness
+        .get_by_label("ROI pair: the structure's points")
+        .click();
+    harness.run_steps(3);
+    flow_click(&mut harness, "Run: track and reconstruct");
+    wait_for_worker(&mut harness);
+    let state = harness.state();
+    let result = state
+        .result
+        .as_ref()
+        .unwrap_or_else(|| panic!("no result; log: {:?}", state.log));
+    let platform = result.platform.as_ref().expect("the platform's outcome");
+    assert_eq!(platform.compensated.platform.iter().flatten().count(), 90);
+    let late = &result.audio.as_ref().unwrap().cameras[3];
+    assert_eq!(late.camera, "cam4");
+    assert!(
+        (late.clock_offset_us - 7300.0).abs() < 100.0,
+        "{}",
+        late.clock_offset_us
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The flow's rigid-body workflow: chosen by its radio button, it asks for the body's
+/// markers and the reference pose, and the plan (stored in the session) says so.
+#[test]
+fn the_flow_offers_the_rigid_body_workflow_with_its_markers() {
+    use oscilens_core::pipeline::workflow::Workflow;
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-rigid-flow-{}", std::process::id()));
+    let mut harness = flow_harness(&dir);
+    flow_click(&mut harness, "Rigid body (6-DOF, two or more cameras)");
+    harness.get_by_label("Markers on the body:");
+    let plan = harness.state().session.plan.clone().unwrap();
+    assert!(matches!(plan.workflow, Workflow::RigidBody { ref markers, .. } if markers.is_empty()));
+    flow_click(&mut harness, "Displacements (3-D trajectories)");
+    assert!(harness.query_by_label("Markers on the body:").is_none());
+    let _ = std::fs::remove_dir_all(&dir);
+}

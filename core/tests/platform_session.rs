@@ -11,10 +11,15 @@
 //! compensation (the same frames all on time: 0.22 / 0.39 / 0.42), 63 / 24 / 56 mm
 //! without; the 5 Hz vibration's peak at 4.995 Hz.
 
+use oscilens_core::pipeline::measurement::{
+    CalibrationSource, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo, Step,
+};
+use oscilens_core::pipeline::rig_files::Side;
 use oscilens_core::pipeline::scenes::platform::{
     FPS, PlatformScene, global_axes, wall, wall_motion, write_platform_scene,
 };
-use oscilens_core::pipeline::session::{Session, process};
+use oscilens_core::pipeline::session::{Session, SessionInput, process};
+use oscilens_core::pipeline::workflow::Workflow;
 use oscilens_core::progress::Silent;
 
 const FRAMES: usize = 120;
@@ -35,6 +40,75 @@ fn a_platform_session_from_rendered_frames_recovers_the_walls_motion() {
     )
     .unwrap();
     let wall = wall();
+    // The flow's plan of the same recordings, as a lab would enter it: four cameras,
+    // each pair's stereo file, keypoints, the pair.json, audio sync (each camera's
+    // WAV beside its frames); applied to the scene's session, whose clicks it keeps.
+    let scene_input = session.input.clone();
+    let side = |file: &str, side: Side| CalibrationSource::Stereo {
+        path: dir.join(file),
+        side,
+    };
+    let plan = MeasurementPlan {
+        cameras: [
+            ("ref_l", side("ref_stereo.json", Side::Left)),
+            ("ref_r", side("ref_stereo.json", Side::Right)),
+            ("roi_l", side("roi_stereo.json", Side::Left)),
+            ("roi_r", side("roi_stereo.json", Side::Right)),
+        ]
+        .into_iter()
+        .map(|(name, calibration)| PlannedCamera {
+            name: name.into(),
+            recording: Some(dir.join(name)),
+            calibration: Some(calibration),
+        })
+        .collect(),
+        target: PlannedTarget::Keypoints,
+        fps: Some(FPS),
+        workflow: Workflow::MovingPlatform {
+            pair: Some(dir.join("pair.json")),
+        },
+        audio_sync: true,
+        ..MeasurementPlan::default()
+    };
+    let infos: Vec<RecordingInfo> = plan
+        .cameras
+        .iter()
+        .map(|c| RecordingInfo::read(c.recording.as_ref().unwrap(), &Silent).unwrap())
+        .collect();
+    let mut session = session;
+    let roi_rig = plan.apply(&infos, &dir.join("flow"), &mut session).unwrap();
+    assert_eq!(roi_rig.cameras.len(), 2);
+    let (SessionInput::Platform(flow), SessionInput::Platform(scene)) =
+        (&session.input, &scene_input)
+    else {
+        panic!("a platform input");
+    };
+    assert_eq!(
+        flow.reference.cameras,
+        scene
+            .reference
+            .cameras
+            .iter()
+            .map(|c| {
+                let mut c = c.clone();
+                c.frames = dir.join(&c.camera);
+                c
+            })
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(flow.roi.rig, dir.join("flow/roi_rig.json"));
+    assert_eq!(
+        session.settings.audio.as_ref().unwrap().cameras[3].file,
+        dir.join("roi_r.wav")
+    );
+    // Without the pair.json the calibration step says so.
+    let mut no_pair = plan.clone();
+    no_pair.workflow = Workflow::MovingPlatform { pair: None };
+    let e = no_pair
+        .apply(&infos, &dir.join("flow"), &mut session.clone())
+        .unwrap_err();
+    assert_eq!(e.step, Step::Calibration, "{e}");
+    assert!(e.what.contains("pair.json"), "{e}");
     let text = serde_json::to_string_pretty(&session).unwrap();
     assert!(text.contains(r#""kind": "platform""#), "{text}");
     let session: Session = serde_json::from_str(&text).unwrap();

@@ -70,6 +70,8 @@ pub struct MeasurementPanel {
     pub sync: Option<Receiver<SyncAnswer>>,
     /// The last sync check's notes, one per camera whose lag is ambiguous.
     pub sync_notes: Vec<String>,
+    /// The rigid body's markers as typed (e.g. "0, 1, 2"; empty: every marker).
+    rigid_markers: String,
 }
 
 impl MeasurementPanel {
@@ -85,6 +87,7 @@ impl MeasurementPanel {
             checked_plan: None,
             sync: None,
             sync_notes: Vec::new(),
+            rigid_markers: String::new(),
         }
     }
 
@@ -204,20 +207,13 @@ impl MeasurementPanel {
             }));
             return;
         };
-        let checked = plan.rig(&infos).and_then(|rig| {
-            let path = oscilens_core::pipeline::measurement::write_rig(&rig, &self.folder)
-                .map_err(|e| StepError {
-                    step: Step::Calibration,
-                    what: e.to_string(),
-                })?;
-            let was_events = matches!(session.input, SessionInput::Events { .. });
-            session.input = plan.input(&path, &infos, &session.input);
-            if !was_events && matches!(session.input, SessionInput::Events { .. }) {
-                // No rest frame for event cameras: each marker's mean is its reference.
-                session.settings.reference = oscilens_core::pipeline::Reference::Mean.to_string();
-            }
-            Ok(rig)
-        });
+        let plan = plan.clone();
+        let was_events = matches!(session.input, SessionInput::Events { .. });
+        let checked = plan.apply(&infos, &self.folder, session);
+        if checked.is_ok() && !was_events && matches!(session.input, SessionInput::Events { .. }) {
+            // No rest frame for event cameras: each marker's mean is its reference.
+            session.settings.reference = oscilens_core::pipeline::Reference::Mean.to_string();
+        }
         self.checked = Some(checked);
     }
 
@@ -314,6 +310,8 @@ impl MeasurementPanel {
         let checked = self.checked.clone();
         egui::ScrollArea::vertical().show(ui, |ui| {
             let plan = session.plan.as_mut().expect("set above");
+            step_header(ui, "What is measured", None);
+            workflow_ui(ui, plan, &mut self.rigid_markers);
             step_header(
                 ui,
                 "1. Cameras and recordings",
@@ -340,6 +338,10 @@ impl MeasurementPanel {
                 ui.label("After steps 1–3.");
             } else if matches!(session.input, SessionInput::Keypoints { .. }) {
                 ui.label("Pick the same keypoints, in the same order, in every camera.");
+            } else if matches!(session.input, SessionInput::Platform(_)) {
+                ui.label(
+                    "Pick the reference points in cameras 1–2 and the structure's points in cameras 3–4, the same order within a pair (the Tracking tab shows one pair at a time).",
+                );
             } else if without.is_empty() {
                 ui.label("done: every camera's four corners clicked");
             } else {
@@ -357,6 +359,17 @@ impl MeasurementPanel {
             step_header(ui, "5. Sync", None);
             if ready && sync_ui(ui, session, self.sync.is_some()) {
                 command = Some(FlowCommand::SyncEvents);
+            }
+            if !self.events()
+                && let Some(plan) = session.plan.as_mut()
+            {
+                ui.checkbox(
+                    &mut plan.audio_sync,
+                    "Synchronise by the cameras' sound (claps at the start)",
+                )
+                .on_hover_text(
+                    "Each camera's MP4/MOV sound, or a WAV file of the recording's name beside it; the offsets found replace those above",
+                );
             }
             for note in &self.sync_notes {
                 ui.colored_label(ui.visuals().warn_fg_color, note);
@@ -613,6 +626,95 @@ fn calibration_ui(ui: &mut Ui, plan: &mut MeasurementPlan) -> Option<usize> {
         });
     }
     from_tab
+}
+
+/// What the measurement gives, and the options of a rigid body or a platform.
+fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut String) {
+    use oscilens_core::dynamics::rigid::RigidReference;
+    use oscilens_core::pipeline::workflow::Workflow;
+    let mut kind = match plan.workflow {
+        Workflow::Trajectories => 0,
+        Workflow::RigidBody { .. } => 1,
+        Workflow::MovingPlatform { .. } => 2,
+    };
+    let before = kind;
+    ui.horizontal_wrapped(|ui| {
+        ui.radio_value(&mut kind, 0, "Displacements (3-D trajectories)");
+        ui.radio_value(&mut kind, 1, "Rigid body (6-DOF, two or more cameras)");
+        ui.radio_value(&mut kind, 2, "Moving platform (two stereo pairs)");
+    });
+    if kind != before {
+        plan.workflow = match kind {
+            1 => Workflow::RigidBody {
+                markers: Vec::new(),
+                reference: RigidReference::First,
+            },
+            2 => {
+                plan.target = oscilens_core::pipeline::measurement::PlannedTarget::Keypoints;
+                Workflow::MovingPlatform { pair: None }
+            }
+            _ => Workflow::Trajectories,
+        };
+        markers_text.clear();
+    }
+    match &mut plan.workflow {
+        Workflow::Trajectories => {}
+        Workflow::RigidBody { markers, reference } => {
+            ui.horizontal(|ui| {
+                ui.label("Markers on the body:");
+                if ui
+                    .add(
+                        egui::TextEdit::singleline(markers_text)
+                            .hint_text("all, or e.g. 0, 1, 2, 5"),
+                    )
+                    .changed()
+                {
+                    let parsed: Result<Vec<usize>, _> = markers_text
+                        .split(',')
+                        .map(str::trim)
+                        .filter(|t| !t.is_empty())
+                        .map(str::parse)
+                        .collect();
+                    if let Ok(m) = parsed {
+                        *markers = m;
+                    }
+                }
+                ui.label("from");
+                egui::ComboBox::from_id_salt("rigid_reference")
+                    .selected_text(reference.to_string())
+                    .show_ui(ui, |ui| {
+                        ui.selectable_value(reference, RigidReference::First, "first");
+                        ui.selectable_value(reference, RigidReference::Mean, "mean");
+                    });
+            });
+            ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv.");
+        }
+        Workflow::MovingPlatform { pair } => {
+            ui.label("Cameras 1–2: the pair that sees the stationary reference points (REF); cameras 3–4: the pair that sees the structure (ROI); each pair calibrated by its stereo file (left, right).");
+            ui.horizontal(|ui| {
+                ui.label("ROI-to-REF transform (pair.json):");
+                let mut text = pair
+                    .as_ref()
+                    .map_or(String::new(), |p| p.display().to_string());
+                if ui
+                    .add(
+                        egui::TextEdit::singleline(&mut text)
+                            .hint_text("from `oscilens platform --target …`"),
+                    )
+                    .changed()
+                {
+                    *pair = (!text.is_empty()).then(|| PathBuf::from(&text));
+                }
+                if ui.button("Browse…").clicked()
+                    && let Some(p) = rfd::FileDialog::new()
+                        .add_filter("pair", &["json"])
+                        .pick_file()
+                {
+                    *pair = Some(p);
+                }
+            });
+        }
+    }
 }
 
 fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {

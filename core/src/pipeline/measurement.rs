@@ -107,6 +107,12 @@ pub struct MeasurementPlan {
     pub fps: Option<f64>,
     /// How event cameras' tracks are made.
     pub tracker: EventTracker,
+    /// What the measurement gives (trajectories, a rigid body, a moving platform).
+    #[serde(default)]
+    pub workflow: super::workflow::Workflow,
+    /// Synchronise the cameras by their sound (claps at the start).
+    #[serde(default)]
+    pub audio_sync: bool,
 }
 
 impl Default for MeasurementPlan {
@@ -125,6 +131,8 @@ impl Default for MeasurementPlan {
             },
             fps: None,
             tracker: EventTracker::default(),
+            workflow: Default::default(),
+            audio_sync: false,
         }
     }
 }

@@ -22,6 +22,7 @@ pub mod session;
 mod summary;
 pub mod tracking;
 pub mod triangulate;
+pub mod workflow;
 
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,

@@ -204,12 +204,20 @@ pub fn track_session_points(
     results: Option<&Path>,
     progress: &dyn crate::progress::Progress,
 ) -> Result<Vec<CameraPoints>, PipelineError> {
-    let (SessionInput::Frames { rig, cameras } | SessionInput::Keypoints { rig, cameras }) =
-        &session.input
-    else {
-        return Err(PipelineError::Session {
-            what: "keypoints are tracked in a session of camera frames".into(),
-        });
+    let platform_cameras;
+    let (rig, cameras) = match &session.input {
+        SessionInput::Frames { rig, cameras } | SessionInput::Keypoints { rig, cameras } => {
+            (rig, cameras)
+        }
+        SessionInput::Platform(p) => {
+            platform_cameras = [p.reference.cameras.clone(), p.roi.cameras.clone()].concat();
+            (&p.roi.rig, &platform_cameras)
+        }
+        _ => {
+            return Err(PipelineError::Session {
+                what: "keypoints are tracked in a session of camera frames".into(),
+            });
+        }
     };
     let rig = crate::rig::Rig::read(rig)?;
     let picked: Vec<&CameraFramesInput> =

@@ -104,6 +104,8 @@ pub struct TrackingPanel {
     pub proposal_note: Option<String>,
     /// The image position the magnifier showed last frame (px), None when hidden.
     pub magnified: Option<Vector2<f64>>,
+    /// A platform session's pair shown: 0 the REF pair, 1 the ROI pair.
+    pub platform_pair: usize,
     frames: FrameCache,
     rectified: RectifiedView,
     rig: Option<(PathBuf, Result<Rig, String>)>,
@@ -125,6 +127,7 @@ impl Default for TrackingPanel {
             point_tracks: Vec::new(),
             proposal_note: None,
             magnified: None,
+            platform_pair: 0,
             frames: FrameCache::default(),
             rectified: RectifiedView::default(),
             rig: None,
@@ -175,6 +178,34 @@ impl TrackingPanel {
                     c.corners_px = p.corners_px;
                 }
                 command
+            }
+            SessionInput::Platform(p) => {
+                let before = self.platform_pair;
+                ui.horizontal(|ui| {
+                    ui.selectable_value(
+                        &mut self.platform_pair,
+                        0,
+                        "REF pair: the stationary reference points",
+                    );
+                    ui.selectable_value(
+                        &mut self.platform_pair,
+                        1,
+                        "ROI pair: the structure's points",
+                    );
+                });
+                if self.platform_pair != before {
+                    self.camera = 0;
+                    self.clicks.clear();
+                }
+                let pair = if self.platform_pair == 0 {
+                    &mut p.reference
+                } else {
+                    &mut p.roi
+                };
+                let rig = pair.rig.clone();
+                // The result's rig is the ROI pair's: its overlay only there.
+                let result = result.filter(|_| self.platform_pair == 1);
+                self.cameras_ui(ui, &rig, &mut pair.cameras, busy, result)
             }
             _ => {
                 ui.label(

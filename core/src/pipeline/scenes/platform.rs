@@ -312,8 +312,70 @@ fn roi_mounts() -> Mounts {
     )
 }
 
+/// Writes a stereo file of a pair's rig (two cameras, the left at the origin): the
+/// true intrinsics and relative pose, σ 0, and a warning that no calibration made it.
+fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
+    use crate::calib::files::{CameraFile, RectificationJson, StdJson, StereoFile};
+    use crate::calib::stereo::{rectify, rows};
+    let [left, right] = [&rig.cameras[0], &rig.cameras[1]];
+    let relative: Pose = right.pose.as_ref().map(Pose::from).unwrap_or_default();
+    let file = |c: &RigCamera| CameraFile {
+        camera: RigCamera {
+            pose: None,
+            ..c.clone()
+        },
+        model: "k1k2".into(),
+        rms_px: 0.0,
+        std: StdJson {
+            fx: 0.0,
+            fy: 0.0,
+            cx: 0.0,
+            cy: 0.0,
+            dist: [0.0; 5],
+        },
+        warnings: Vec::new(),
+        views: Vec::new(),
+    };
+    let rect = rectify(
+        &left.intrinsics(),
+        &right.intrinsics(),
+        &relative,
+        (left.width, left.height),
+    );
+    let t = relative.translation;
+    let stereo = StereoFile {
+        left: file(left),
+        right: file(right),
+        r: rows(&relative.rotation),
+        t: [t.x, t.y, t.z],
+        t_std_mm: [0.0; 3],
+        baseline_mm: t.norm(),
+        baseline_std_mm: 0.0,
+        angle_deg: relative.rotation.angle().to_degrees(),
+        angle_std_deg: 0.0,
+        rms_px: 0.0,
+        joint: false,
+        pairs: 0,
+        warnings: vec![
+            "written by the moving-platform scene from the true mounts, not by a calibration"
+                .into(),
+        ],
+        rectification: RectificationJson {
+            r1: rows(&rect.r1),
+            r2: rows(&rect.r2),
+            f_px: rect.f_px,
+            cx: rect.c_px.x,
+            cy: rect.c_px.y,
+            tx_mm: rect.tx_mm,
+        },
+    };
+    Ok(stereo.write(path)?)
+}
+
 /// Writes the scene into `dir`: each camera's frames (`ref_l`, `ref_r`, `roi_l`,
-/// `roi_r`), each pair's rig (`ref_rig.json`, `roi_rig.json`, its left camera's frame),
+/// `roi_r`), each pair's rig (`ref_rig.json`, `roi_rig.json`, its left camera's frame)
+/// and stereo file (`ref_stereo.json`, `roi_stereo.json`, as a lab's calibration of
+/// the pair would give),
 /// `pair.json` from the mounts and, when a camera is late, every camera's sound; the
 /// session: the markers' true pixels in the first frames as keypoints, the default
 /// groups, audio sync when there is sound.
@@ -347,8 +409,14 @@ pub fn write_platform_scene(dir: &Path, scene: PlatformScene) -> Result<Session,
         ([0.0, scene.late_s], scene.frames),
         dir,
     )?;
-    pair_rig(["ref_l", "ref_r"], &reference_mounts).write(&dir.join("ref_rig.json"))?;
-    pair_rig(["roi_l", "roi_r"], &roi_mounts).write(&dir.join("roi_rig.json"))?;
+    for (names, mounts, name) in [
+        (["ref_l", "ref_r"], &reference_mounts, "ref"),
+        (["roi_l", "roi_r"], &roi_mounts, "roi"),
+    ] {
+        let rig = pair_rig(names, mounts);
+        rig.write(&dir.join(format!("{name}_rig.json")))?;
+        write_stereo_file(&rig, &dir.join(format!("{name}_stereo.json")))?;
+    }
     // pair.json from the mounts: X_REF = R·X_ROI + t.
     let (rr, rt) = reference_mounts.pair_from_platform();
     let (or, ot) = roi_mounts.pair_from_platform();
