@@ -308,10 +308,18 @@ fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
 /// (the 6-DOF by the rigid fit with the points' covariances, `sixdof.csv`). When written: reprojection RMS 0.0115 px (4 of 1440
 /// points rejected); RMS error tx 0.0051 ty 0.0063 tz 0.0064 mm, ω 0.0032 φ 0.0013
 /// κ 0.0007°, the truth within 3σ in every frame — better than the full-size replica's
-/// 0.1 px tracks, the tracker's noise on these targets being about 0.01 px.
+/// 0.1 px tracks, the tracker's noise on these targets being about 0.01 px. Then the
+/// left camera alone through the flow's plan (camera file, keypoints, targets.csv):
+/// a resection session, tx 0.189 ty 0.043 tz 0.269 mm, ω 0.0084 φ 0.0075 κ 0.0032°,
+/// the truth within 3σ in ≥ 97.8 % of the frames (depth, along the camera's axis,
+/// the weak direction).
 #[test]
 fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth() {
-    use oscilens_core::pipeline::session::{Session, process};
+    use oscilens_core::pipeline::measurement::{
+        CalibrationSource, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo,
+    };
+    use oscilens_core::pipeline::session::{Session, SessionInput, process};
+    use oscilens_core::pipeline::workflow::Workflow;
 
     const RENDERED: usize = 90;
     let dir = std::env::temp_dir().join(format!("oscilens-rigid-rendered-{}", std::process::id()));
@@ -333,8 +341,53 @@ fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth()
         "rendered frames ({RENDERED} at 960 × 540) through the keypoint tracker: reprojection RMS {:.4} px, {} points rejected; 6-DOF RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?}",
         t.reprojection_rms_px, t.rejected_points, rms[0], rms[1], rms[2], rms[3], rms[4], rms[5]
     );
-    std::fs::remove_dir_all(&dir).unwrap();
     assert_eq!(n, RENDERED - 1);
     assert!(rms[..3].iter().all(|&e| e <= 0.05), "translation {rms:?}");
     assert!(rms[3..].iter().all(|&e| e <= 0.01), "rotation {rms:?}");
+
+    // The left camera alone, as the new-measurement flow plans it: its camera file,
+    // keypoints, the rigid body with the targets' survey; the plan keeps the picks.
+    let SessionInput::Keypoints { cameras, .. } = &session.input else {
+        panic!("a keypoints session");
+    };
+    let plan = MeasurementPlan {
+        cameras: vec![PlannedCamera {
+            name: "left".into(),
+            recording: Some(dir.join("left")),
+            calibration: Some(CalibrationSource::Camera {
+                path: dir.join("left_camera.json"),
+            }),
+        }],
+        target: PlannedTarget::Keypoints,
+        fps: Some(FPS),
+        workflow: Workflow::RigidBody {
+            markers: Vec::new(),
+            reference: RigidReference::First,
+            targets: Some(dir.join("targets.csv")),
+        },
+        ..MeasurementPlan::default()
+    };
+    let info = RecordingInfo::read(&dir.join("left"), &Silent).unwrap();
+    let mut flow = session.clone();
+    plan.apply(&[info], &dir.join("flow"), &mut flow).unwrap();
+    let SessionInput::Resection(r) = &mut flow.input else {
+        panic!("one camera's rigid body is a resection: {:?}", flow.input);
+    };
+    assert_eq!(r.camera.points_px, cameras[0].points_px);
+    assert_eq!(r.targets, dir.join("targets.csv"));
+    // The flow's rig has no pose (a camera file): the body's motion in the camera's
+    // frame. The scene's rig places the camera: the motion in the world, to compare.
+    r.rig = dir.join("rig.json");
+    let single = process(&flow, Some(&dir.join("single")), &Silent).unwrap();
+    let motion = single.rigid.clone().unwrap().unwrap();
+    let (rms, share, n) = against_truth(&motion);
+    println!(
+        "left camera alone (rendered, resection per frame): RMS error tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; truth within 3σ in {share:.3?}",
+        rms[0], rms[1], rms[2], rms[3], rms[4], rms[5]
+    );
+    assert!(dir.join("single/sixdof.csv").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(n, RENDERED - 1);
+    assert!(share.iter().all(|&s| s >= 0.9), "within 3σ: {share:?}");
+    assert!(rms[..3].iter().all(|&e| e <= 0.3), "translation {rms:?}");
 }

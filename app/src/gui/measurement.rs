@@ -648,6 +648,7 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
             1 => Workflow::RigidBody {
                 markers: Vec::new(),
                 reference: RigidReference::First,
+                targets: None,
             },
             2 => {
                 plan.target = oscilens_core::pipeline::measurement::PlannedTarget::Keypoints;
@@ -659,7 +660,11 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
     }
     match &mut plan.workflow {
         Workflow::Trajectories => {}
-        Workflow::RigidBody { markers, reference } => {
+        Workflow::RigidBody {
+            markers,
+            reference,
+            targets,
+        } => {
             ui.horizontal(|ui| {
                 ui.label("Markers on the body:");
                 if ui
@@ -687,7 +692,26 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
                         ui.selectable_value(reference, RigidReference::Mean, "mean");
                     });
             });
-            ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv.");
+            ui.horizontal(|ui| {
+                ui.label("One camera: the targets on the body (targets.csv):");
+                let mut text = targets
+                    .as_ref()
+                    .map_or(String::new(), |p| p.display().to_string());
+                if ui
+                    .add(egui::TextEdit::singleline(&mut text).hint_text("marker,x_mm,y_mm,z_mm"))
+                    .changed()
+                {
+                    *targets = (!text.is_empty()).then(|| PathBuf::from(&text));
+                }
+                if ui.button("Browse…").clicked()
+                    && let Some(p) = rfd::FileDialog::new()
+                        .add_filter("targets", &["csv"])
+                        .pick_file()
+                {
+                    *targets = Some(p);
+                }
+            });
+            ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv: from two or more cameras by triangulation, from one by a resection per frame against the targets (picked as keypoints in their order).");
         }
         Workflow::MovingPlatform { pair } => {
             ui.label("Cameras 1–2: the pair that sees the stationary reference points (REF); cameras 3–4: the pair that sees the structure (ROI); each pair calibrated by its stereo file (left, right).");

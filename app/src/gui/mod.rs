@@ -1480,6 +1480,12 @@ impl OscilensApp {
                 p.reference.cameras.first().map_or(0, |c| c.points_px.len()),
                 p.roi.rig.display()
             ),
+            SessionInput::Resection(r) => format!(
+                "rigid body seen by {} alone ({} targets of {})",
+                r.camera.camera,
+                r.camera.points_px.len(),
+                r.targets.display()
+            ),
         };
         ui.label(format!("Input: {input}"));
         if let Some(p) = &self.session_path {

@@ -217,6 +217,19 @@ fn at(step: Step, what: String) -> StepError {
 }
 
 impl MeasurementPlan {
+    /// Whether the plan is a rigid body resected from one camera (no triangulation:
+    /// keypoints from one camera, whose pose is optional).
+    fn resects(&self) -> bool {
+        self.cameras.len() == 1
+            && matches!(
+                self.workflow,
+                super::workflow::Workflow::RigidBody {
+                    targets: Some(_),
+                    ..
+                }
+            )
+    }
+
     /// The frame rate of the measurement: the recordings' own (frames/s), or the plan's
     /// where they hold none; event cameras have none.
     fn frame_rate(&self, infos: &[RecordingInfo]) -> Result<f64, StepError> {
@@ -348,7 +361,7 @@ impl MeasurementPlan {
                 }
             }
             PlannedTarget::Keypoints => {
-                if n < 2 {
+                if n < 2 && !self.resects() {
                     return Err(at(
                         Step::Target,
                         format!(
@@ -382,6 +395,7 @@ impl MeasurementPlan {
             }
         }
         if let PlannedTarget::Keypoints = self.target
+            && !self.resects()
             && let Some(rc) = rig.cameras.iter().find(|c| c.pose.is_none())
         {
             return Err(at(

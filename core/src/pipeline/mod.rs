@@ -14,6 +14,7 @@ pub mod measurement;
 pub mod platform_session;
 mod reconstruct;
 pub mod recordings;
+pub mod resection_session;
 pub mod rig_files;
 pub mod rigid_session;
 mod robust;

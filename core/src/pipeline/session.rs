@@ -59,6 +59,9 @@ pub enum SessionInput {
     /// ROI → REF transform from `pair.json`; the structure's motion in the global frame
     /// the reference points fix.
     Platform(super::platform_session::PlatformInput),
+    /// A rigid body seen by one camera: its targets (known positions on the body) picked
+    /// as keypoints, tracked, and the camera resected against them frame by frame.
+    Resection(super::resection_session::ResectionInput),
 }
 
 /// One event camera's recording and clicks in a session.
@@ -183,6 +186,7 @@ impl SessionInput {
             | Self::Events { rig, .. }
             | Self::Keypoints { rig, .. } => Some(rig),
             Self::Platform(p) => Some(&p.roi.rig),
+            Self::Resection(r) => Some(&r.rig),
         }
     }
 }
@@ -212,6 +216,10 @@ pub fn track_session_points(
         SessionInput::Platform(p) => {
             platform_cameras = [p.reference.cameras.clone(), p.roi.cameras.clone()].concat();
             (&p.roi.rig, &platform_cameras)
+        }
+        SessionInput::Resection(r) => {
+            platform_cameras = vec![r.camera.clone()];
+            (&r.rig, &platform_cameras)
         }
         _ => {
             return Err(PipelineError::Session {
@@ -253,7 +261,7 @@ pub(crate) fn write_camera_points(
 }
 
 /// Tracks each camera's picked points through its frames, one camera per core.
-pub(super) fn track_camera_points(
+pub(crate) fn track_camera_points(
     cameras: &[&CameraFramesInput],
     options: crate::track::keypoint::KeypointOptions,
     progress: &dyn crate::progress::Progress,
@@ -803,6 +811,44 @@ fn process_synchronised(
                 platform: Some(run.outcome),
                 audio: None,
             }
+        }
+        SessionInput::Resection(input) => {
+            let reference = session
+                .rigid
+                .as_ref()
+                .map(|r| r.reference)
+                .unwrap_or_default();
+            let run = super::resection_session::run_resection(
+                input,
+                &session.settings,
+                reference,
+                results,
+                progress,
+            )?;
+            let inputs = [
+                ("rig", input.rig.as_path()),
+                ("targets", input.targets.as_path()),
+            ];
+            let dynamics = dynamics_into(
+                &run.reconstruction,
+                &run.rig,
+                &session.dynamics,
+                results,
+                &inputs,
+                progress,
+            )?;
+            return Ok(Processed {
+                rig: run.rig,
+                reconstruction: run.reconstruction,
+                demo: None,
+                tracking: None,
+                points: run.points,
+                triangulation: None,
+                dynamics,
+                rigid: Some(Ok(run.motion)),
+                platform: None,
+                audio: None,
+            });
         }
     };
     let mut processed = processed;

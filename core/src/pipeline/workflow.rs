@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::audio_sync::{AudioSync, CameraSound};
 use super::measurement::{MeasurementPlan, PlannedTarget, RecordingInfo, Step, StepError};
 use super::platform_session::{PairInput, PlatformInput, read_pair};
+use super::resection_session::ResectionInput;
 use super::rigid_session::RigidSettings;
 use super::session::{Session, SessionInput};
 use crate::dynamics::rigid::RigidReference;
@@ -33,6 +34,10 @@ pub enum Workflow {
         /// The pose the motion is measured from.
         #[serde(default)]
         reference: RigidReference,
+        /// With one camera: `targets.csv`, the targets' positions on the body (picked
+        /// as keypoints in its order), for a resection per frame.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        targets: Option<PathBuf>,
     },
     /// A moving platform with two stereo pairs: cameras 1–2 the REF pair (stationary
     /// reference points picked as keypoints), cameras 3–4 the ROI pair (the structure's
@@ -46,6 +51,22 @@ pub enum Workflow {
 
 fn at(step: Step, what: String) -> StepError {
     StepError { step, what }
+}
+
+/// `input` as a keypoints input (its cameras' clicks), for the plan's `input` to keep.
+fn previous_keypoints(input: &SessionInput, rig: &Path) -> SessionInput {
+    let cameras = match input {
+        SessionInput::Resection(r) => vec![r.camera.clone()],
+        SessionInput::Platform(p) => [p.reference.cameras.clone(), p.roi.cameras.clone()].concat(),
+        SessionInput::Frames { cameras, .. } | SessionInput::Keypoints { cameras, .. } => {
+            cameras.clone()
+        }
+        _ => Vec::new(),
+    };
+    SessionInput::Keypoints {
+        rig: rig.to_path_buf(),
+        cameras,
+    }
 }
 
 /// The sound of a camera's recording: the video itself when it is an MP4/MOV, else a
@@ -88,6 +109,24 @@ impl MeasurementPlan {
         let rigid = self.rigid_settings()?;
         session.settings.audio = self.audio(infos)?;
         let rig = match &self.workflow {
+            Workflow::RigidBody {
+                targets: Some(targets),
+                ..
+            } if self.cameras.len() == 1 => {
+                let rig = self.rig(infos)?;
+                let path = write(&rig, "rig.json")?;
+                let SessionInput::Keypoints { cameras, .. } =
+                    self.input(&path, infos, &previous_keypoints(&session.input, &path))
+                else {
+                    unreachable!("a keypoints plan gives a keypoints input");
+                };
+                session.input = SessionInput::Resection(ResectionInput {
+                    rig: path,
+                    camera: cameras.into_iter().next().expect("one camera"),
+                    targets: targets.clone(),
+                });
+                rig
+            }
             Workflow::Trajectories | Workflow::RigidBody { .. } => {
                 let rig = self.rig(infos)?;
                 let path = write(&rig, "rig.json")?;
@@ -104,17 +143,30 @@ impl MeasurementPlan {
 
     /// The rigid body of the plan, checked against its cameras and target.
     fn rigid_settings(&self) -> Result<Option<RigidSettings>, StepError> {
-        let Workflow::RigidBody { markers, reference } = &self.workflow else {
+        let Workflow::RigidBody {
+            markers,
+            reference,
+            targets,
+        } = &self.workflow
+        else {
             return Ok(None);
         };
         if let [only] = &self.cameras[..] {
-            return Err(at(
-                Step::Target,
-                format!(
-                    "a rigid body from one camera ({}) is measured by resection against the targets' known positions (`oscilens resect`); the flow takes two or more cameras",
-                    only.name
-                ),
-            ));
+            if targets.is_none() {
+                return Err(at(
+                    Step::Target,
+                    format!(
+                        "a rigid body seen by one camera ({}) is resected against its targets' known positions: give targets.csv (marker,x_mm,y_mm,z_mm; six or more, not all in one plane) and pick them in its order",
+                        only.name
+                    ),
+                ));
+            }
+            if self.target != PlannedTarget::Keypoints {
+                return Err(at(
+                    Step::Target,
+                    "with one camera the body's targets are picked as keypoints, in the order of targets.csv".into(),
+                ));
+            }
         }
         let mut distinct = markers.clone();
         distinct.sort_unstable();
@@ -204,17 +256,7 @@ impl MeasurementPlan {
             ));
         }
         // The clicks already made, whatever the session was.
-        let previous_cameras = match &session.input {
-            SessionInput::Platform(p) => {
-                let mut all = p.reference.cameras.clone();
-                all.extend(p.roi.cameras.iter().cloned());
-                all
-            }
-            SessionInput::Frames { cameras, .. } | SessionInput::Keypoints { cameras, .. } => {
-                cameras.clone()
-            }
-            _ => Vec::new(),
-        };
+        let previous = previous_keypoints(&session.input, folder);
         let mut pairs = Vec::new();
         for (range, file) in [(0..2, "ref_rig.json"), (2..4, "roi_rig.json")] {
             let half = MeasurementPlan {
@@ -225,10 +267,6 @@ impl MeasurementPlan {
             };
             let rig = half.rig(&infos[range.clone()])?;
             let path = folder_of(file);
-            let previous = SessionInput::Keypoints {
-                rig: path.clone(),
-                cameras: previous_cameras.clone(),
-            };
             let SessionInput::Keypoints { cameras, .. } =
                 half.input(&path, &infos[range], &previous)
             else {
@@ -304,13 +342,14 @@ mod tests {
         let rigid = |markers: Vec<usize>| Workflow::RigidBody {
             markers,
             reference: RigidReference::First,
+            targets: None,
         };
         let e = plan(1, rigid(Vec::new()))
             .apply(&infos(1), &folder, &mut session)
             .unwrap_err();
         assert_eq!(e.step, Step::Target);
         assert!(
-            e.what.contains("oscilens resect") && e.what.contains("cam1"),
+            e.what.contains("give targets.csv") && e.what.contains("cam1"),
             "{e}"
         );
         let e = plan(2, rigid(vec![0, 1]))

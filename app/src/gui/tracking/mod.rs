@@ -207,6 +207,10 @@ impl TrackingPanel {
                 let result = result.filter(|_| self.platform_pair == 1);
                 self.cameras_ui(ui, &rig, &mut pair.cameras, busy, result)
             }
+            SessionInput::Resection(r) => {
+                let rig = r.rig.clone();
+                self.cameras_ui(ui, &rig, std::slice::from_mut(&mut r.camera), busy, result)
+            }
             _ => {
                 ui.label(
                     "The grid tracker needs a session with frames: File > New measurement… \

@@ -113,9 +113,49 @@ pub fn rig(scale: f64) -> Rig {
     }
 }
 
+/// What a lab has beside the recordings: each camera's file (`left_camera.json`,
+/// `right_camera.json`: the true intrinsics, σ 0, a warning that no calibration made
+/// them) and the survey of the targets on the body (`targets.csv`, the body's frame =
+/// the world at t = 0).
+fn write_lab_files(rig: &Rig, dir: &Path) -> Result<(), PipelineError> {
+    use crate::calib::files::{CameraFile, StdJson};
+    for c in &rig.cameras {
+        let file = CameraFile {
+            camera: RigCamera {
+                pose: None,
+                ..c.clone()
+            },
+            model: "k1k2".into(),
+            rms_px: 0.0,
+            std: StdJson {
+                fx: 0.0,
+                fy: 0.0,
+                cx: 0.0,
+                cy: 0.0,
+                dist: [0.0; 5],
+            },
+            warnings: vec![
+                "written by the rigid-body scene from the true camera, not by a calibration".into(),
+            ],
+            views: Vec::new(),
+        };
+        file.write(&dir.join(format!("{}_camera.json", c.name)))?;
+    }
+    let mut text = format!("{}\n", crate::pipeline::files::TARGETS_HEADER);
+    for (j, p) in targets().iter().enumerate() {
+        text += &format!("{j},{},{},{}\n", p.x, p.y, p.z);
+    }
+    let path = dir.join("targets.csv");
+    crate::report::write_atomic(&path, text.as_bytes()).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
 /// Writes `frames` frames of both cameras at half size (960 × 540) into `dir/<camera>`
 /// (12 mm bright targets, 2 grey levels of noise, PNG), `dir/rig.json` (the cameras'
-/// true poses, as the paper's survey gives them) and `dir/truth.csv`; the session:
+/// true poses, as the paper's survey gives them), `dir/truth.csv`, each camera's file
+/// and `dir/targets.csv`; the session:
 /// keypoints at the targets' true pixels in the first frame, the rigid body asked for.
 pub fn write_rigid_scene(dir: &Path, frames: usize) -> Result<Session, PipelineError> {
     let mut rig = rig(0.5);
@@ -152,6 +192,7 @@ pub fn write_rigid_scene(dir: &Path, frames: usize) -> Result<Session, PipelineE
     rig.fps = FPS;
     rig.write(&dir.join("rig.json"))?;
     truth.write(&dir.join("truth.csv"))?;
+    write_lab_files(&rig, dir)?;
     let cameras = rig
         .cameras
         .iter()
