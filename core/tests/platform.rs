@@ -168,9 +168,11 @@ fn platform_at(t: f64) -> (Rotation3<f64>, Vector3<f64>) {
 type Seeing<'a> = (&'a Pair, Intrinsics, &'a [Vector3<f64>]);
 
 /// The pair-to-pair calibration from 20 frames of the platform moved by hand: each
-/// pair measures its part of the target (world coordinates = the target's).
+/// pair measures its part of the target (world coordinates = the target's). In frame
+/// 7 the ROI pair's first target point is tracked 40 mm off (a neighbour taken for
+/// it): that frame's transform disagrees and is left out.
 fn calibrate(reference: Seeing, roi: Seeing, noise: &mut dyn FnMut() -> f64) -> PairTransform {
-    let frames: Vec<PairCalibrationFrame> = (0..20)
+    let mut frames: Vec<PairCalibrationFrame> = (0..20)
         .map(|f| {
             let pose = platform_at(3.7 * f as f64);
             let mut seen = |(pair, intrinsics, points): Seeing| {
@@ -181,12 +183,16 @@ fn calibrate(reference: Seeing, roi: Seeing, noise: &mut dyn FnMut() -> f64) -> 
                     .collect::<Vec<_>>()
             };
             PairCalibrationFrame {
+                frame: f,
                 reference: seen(reference),
                 roi: seen(roi),
             }
         })
         .collect();
+    frames[7].roi[0].1.x += 40.0;
     let pair = pair_transform(&frames).unwrap();
+    assert_eq!(pair.left_out, vec![7], "the frame with the wrong point");
+    assert_eq!(pair.frames, 19);
     // The truth: X_REF = R_ref·(R_roiᵀ·X_ROI + m_roi − m_ref).
     let (r, o) = (reference.0, roi.0);
     let true_rotation = r.left.rotation * o.left.rotation.inverse();

@@ -107,6 +107,13 @@ fn pair_of(a: &PlatformArgs) -> anyhow::Result<PairTransform> {
             frames.len()
         )
     })?;
+    if !pair.left_out.is_empty() {
+        eprintln!(
+            "warning: calibration frames {:?} left out: their ROI → REF transform disagrees with the others' by over {} robust σ (a target point tracked wrongly, or the target moved)",
+            pair.left_out,
+            oscilens_core::dynamics::platform::DISAGREEING_SIGMAS
+        );
+    }
     let path = a.out.join("pair.json");
     std::fs::write(&path, serde_json::to_string_pretty(&pair)?)
         .with_context(|| path.display().to_string())?;

@@ -59,6 +59,9 @@ pub struct PairTransform {
     pub sigma_translation_mm: Vector3<f64>,
     /// Frames averaged.
     pub frames: usize,
+    /// Calibration frames left out: their transform disagreed with the others' (a
+    /// target point tracked wrongly, the target moved between the pairs' exposures).
+    pub left_out: Vec<usize>,
 }
 
 /// `pair.json`: a [`PairTransform`] with its rotation by rows.
@@ -71,6 +74,8 @@ struct PairFile {
     sigma_rotation_deg: f64,
     sigma_translation_mm: [f64; 3],
     frames: usize,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    left_out_frames: Vec<usize>,
 }
 
 impl From<PairTransform> for PairFile {
@@ -82,6 +87,7 @@ impl From<PairTransform> for PairFile {
             sigma_rotation_deg: p.sigma_rotation_deg,
             sigma_translation_mm: p.sigma_translation_mm.into(),
             frames: p.frames,
+            left_out_frames: p.left_out,
         }
     }
 }
@@ -100,6 +106,7 @@ impl TryFrom<PairFile> for PairTransform {
             sigma_rotation_deg: f.sigma_rotation_deg,
             sigma_translation_mm: f.sigma_translation_mm.into(),
             frames: f.frames,
+            left_out: f.left_out_frames,
         })
     }
 }
@@ -108,6 +115,8 @@ impl TryFrom<PairFile> for PairTransform {
 /// as (position on the target, position in the pair's frame), mm.
 #[derive(Debug, Clone, Default)]
 pub struct PairCalibrationFrame {
+    /// Its frame in the recordings.
+    pub frame: usize,
     /// Points the REF pair measured.
     pub reference: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Points the ROI pair measured.
@@ -168,6 +177,7 @@ pub fn calibration_frames(
     };
     (0..reference.frames().min(roi.frames()))
         .map(|f| PairCalibrationFrame {
+            frame: f,
             reference: seen(reference, f),
             roi: seen(roi, f),
         })
@@ -175,7 +185,13 @@ pub fn calibration_frames(
         .collect()
 }
 
-/// The ROI → REF transform averaged over the calibration `frames`.
+/// A calibration frame's transform disagrees with the others' beyond this many robust
+/// σ of their spread (rotation angle or translation distance from the median).
+pub const DISAGREEING_SIGMAS: f64 = 5.0;
+
+/// The ROI → REF transform averaged over the calibration `frames` (quaternion mean,
+/// mean translation); with four or more, a frame whose transform stands out from the
+/// others' (beyond [`DISAGREEING_SIGMAS`] robust σ) is left out and named.
 pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, PlatformError> {
     if frames.is_empty() {
         return Err(PlatformError::TooFewPoints {
@@ -184,20 +200,63 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
             needed: 1,
         });
     }
-    let (mut rotations, mut translations, mut squares) = (Vec::new(), Vec::new(), Vec::new());
+    let mut each = Vec::new();
     for f in frames {
         let r = target_pose(&f.reference, "the REF pair's target points")?;
         let o = target_pose(&f.roi, "the ROI pair's target points")?;
         // X_REF = R_ref·Y + t_ref, X_ROI = R_roi·Y + t_roi for a target point Y.
         let rotation = r.rotation * o.rotation.inverse();
-        rotations.push(rotation);
-        translations.push(r.translation - rotation * o.translation);
-        squares.extend(r.residuals.iter().chain(&o.residuals).map(|e| e * e));
+        let translation = r.translation - rotation * o.translation;
+        let squares: Vec<f64> = r
+            .residuals
+            .iter()
+            .chain(&o.residuals)
+            .map(|e| e * e)
+            .collect();
+        each.push((f.frame, rotation, translation, squares));
     }
-    let rotation = mean_rotation(&rotations, None)
-        .map_err(|e| PlatformError::Geometry(format!("pair-to-pair rotation: {e}")))?;
-    let n = frames.len() as f64;
-    let translation = translations.iter().sum::<Vector3<f64>>() / n;
+    let mean = |kept: &[&(usize, Rotation3<f64>, Vector3<f64>, Vec<f64>)]| {
+        let rotations: Vec<Rotation3<f64>> = kept.iter().map(|k| k.1).collect();
+        let rotation = mean_rotation(&rotations, None)
+            .map_err(|e| PlatformError::Geometry(format!("pair-to-pair rotation: {e}")))?;
+        let translation = kept.iter().map(|k| k.2).sum::<Vector3<f64>>() / kept.len() as f64;
+        Ok::<_, PlatformError>((rotation, translation))
+    };
+    let all: Vec<_> = each.iter().collect();
+    let (rotation0, translation0) = mean(&all)?;
+    let mut left_out = Vec::new();
+    if each.len() >= 4 {
+        let robust = |values: &[f64]| {
+            let mut v = values.to_vec();
+            let median = crate::pipeline::median_of(&mut v).unwrap_or(0.0);
+            let mut dev: Vec<f64> = values.iter().map(|x| (x - median).abs()).collect();
+            (
+                median,
+                1.4826 * crate::pipeline::median_of(&mut dev).unwrap_or(0.0),
+            )
+        };
+        let angles: Vec<f64> = each
+            .iter()
+            .map(|k| rotation_angle_between(&k.1, &rotation0))
+            .collect();
+        let distances: Vec<f64> = each.iter().map(|k| (k.2 - translation0).norm()).collect();
+        let (am, asig) = robust(&angles);
+        let (dm, dsig) = robust(&distances);
+        for (i, k) in each.iter().enumerate() {
+            let off_angle = angles[i] - am > DISAGREEING_SIGMAS * asig.max(1e-9);
+            let off_distance = distances[i] - dm > DISAGREEING_SIGMAS * dsig.max(1e-6);
+            if off_angle || off_distance {
+                left_out.push(k.0);
+            }
+        }
+    }
+    let kept: Vec<_> = each.iter().filter(|k| !left_out.contains(&k.0)).collect();
+    let (rotation, translation) = if left_out.is_empty() {
+        (rotation0, translation0)
+    } else {
+        mean(&kept)?
+    };
+    let n = kept.len() as f64;
     let spread = |values: &mut dyn Iterator<Item = f64>| {
         let v: Vec<f64> = values.collect();
         if v.len() < 2 {
@@ -206,19 +265,21 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
         (v.iter().map(|x| x * x).sum::<f64>() / (v.len() - 1) as f64).sqrt() / n.sqrt()
     };
     let sigma_rotation = spread(
-        &mut rotations
+        &mut kept
             .iter()
-            .map(|r| rotation_angle_between(r, &rotation).to_degrees()),
+            .map(|k| rotation_angle_between(&k.1, &rotation).to_degrees()),
     );
     let sigma_translation =
-        Vector3::from_fn(|a, _| spread(&mut translations.iter().map(|t| t[a] - translation[a])));
+        Vector3::from_fn(|a, _| spread(&mut kept.iter().map(|k| k.2[a] - translation[a])));
+    let squares: Vec<f64> = kept.iter().flat_map(|k| k.3.iter().copied()).collect();
     Ok(PairTransform {
         rotation,
         translation,
         residual_mm: (squares.iter().sum::<f64>() / squares.len().max(1) as f64).sqrt(),
         sigma_rotation_deg: sigma_rotation,
         sigma_translation_mm: sigma_translation,
-        frames: frames.len(),
+        frames: kept.len(),
+        left_out,
     })
 }
 

@@ -428,6 +428,7 @@ pub fn write_platform_scene(dir: &Path, scene: PlatformScene) -> Result<Session,
         sigma_rotation_deg: 0.0,
         sigma_translation_mm: Vector3::zeros(),
         frames: 1,
+        left_out: Vec::new(),
     };
     let io = |path: std::path::PathBuf| {
         move |source| PipelineError::Io {
