@@ -185,6 +185,10 @@ pub fn calibration_frames(
         .collect()
 }
 
+/// One calibration frame's ROI → REF transform: its recording frame, R, t (mm) and its
+/// target fits' squared residuals (mm²).
+type FrameTransform = (usize, Rotation3<f64>, Vector3<f64>, Vec<f64>);
+
 /// A calibration frame's transform disagrees with the others' beyond this many robust
 /// σ of their spread (rotation angle or translation distance from the median).
 pub const DISAGREEING_SIGMAS: f64 = 5.0;
@@ -215,7 +219,7 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
             .collect();
         each.push((f.frame, rotation, translation, squares));
     }
-    let mean = |kept: &[&(usize, Rotation3<f64>, Vector3<f64>, Vec<f64>)]| {
+    let mean = |kept: &[&FrameTransform]| {
         let rotations: Vec<Rotation3<f64>> = kept.iter().map(|k| k.1).collect();
         let rotation = mean_rotation(&rotations, None)
             .map_err(|e| PlatformError::Geometry(format!("pair-to-pair rotation: {e}")))?;
