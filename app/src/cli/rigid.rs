@@ -94,11 +94,7 @@ pub(crate) fn run_resect(a: ResectArgs) -> anyhow::Result<()> {
     motion.markers = targets.iter().map(|(m, _)| *m).collect();
     write_sixdof(&a.out, &motion).with_context(|| a.out.display().to_string())?;
     let poses: Vec<_> = motion.poses.iter().flatten().collect();
-    let median = |i: usize| {
-        let mut v: Vec<f64> = poses.iter().map(|p| p.sigma[i]).collect();
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
+    let median = |i: usize| motion.median_of(|p| p.sigma[i]);
     println!(
         "{} of {} frames resected from {} targets ({}; reference frame {}); median σ tx {:.4} ty {:.4} tz {:.4} mm, ω {:.5} φ {:.5} κ {:.5}°; wrote {}",
         poses.len(),

@@ -654,16 +654,13 @@ impl OscilensApp {
     fn log_motion(&mut self, processed: &Processed) {
         match &processed.rigid {
             Some(Ok(m)) => {
-                let poses: Vec<_> = m.poses.iter().flatten().collect();
-                let mut fits: Vec<f64> = poses.iter().map(|p| p.fit_rms_mm).collect();
-                fits.sort_by(f64::total_cmp);
-                let median = fits.get(fits.len() / 2).copied().unwrap_or(f64::NAN);
                 self.log(
                     false,
                     format!(
-                        "rigid body: 6-DOF in {} frames from {} markers; median fit RMS {median:.4} mm (Motion tab)",
-                        poses.len(),
-                        m.markers.len()
+                        "rigid body: 6-DOF in {} frames from {} markers; median fit RMS {:.4} mm (Motion tab)",
+                        m.poses.iter().flatten().count(),
+                        m.markers.len(),
+                        m.median_of(|p| p.fit_rms_mm)
                     ),
                 );
             }
@@ -685,13 +682,7 @@ impl OscilensApp {
             }
         }
         if let Some(a) = &processed.audio {
-            let offsets: Vec<String> = a
-                .cameras
-                .iter()
-                .skip(1)
-                .map(|c| format!("{} {:+.1} µs", c.camera, c.clock_offset_us))
-                .collect();
-            self.log(false, format!("audio sync: {}", offsets.join(", ")));
+            self.log(false, format!("audio sync: {}", a.describe()));
         }
     }
 

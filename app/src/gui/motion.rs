@@ -109,20 +109,14 @@ impl MotionPanel {
 
     fn rigid_ui(&mut self, ui: &mut Ui, m: &RigidMotion, height: f32) {
         let poses: Vec<_> = m.poses.iter().flatten().collect();
-        let mut fits: Vec<f64> = poses.iter().map(|p| p.fit_rms_mm).collect();
-        fits.sort_by(f64::total_cmp);
         let rejected: usize = poses.iter().map(|p| p.rejected.len()).sum();
-        let median_sigma = |i: usize| {
-            let mut v: Vec<f64> = poses.iter().map(|p| p.sigma[i]).collect();
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-        };
+        let median_sigma = |i: usize| m.median_of(|p| p.sigma[i]);
         ui.label(format!(
             "Rigid body of {} markers: {} frames posed, from frame {}; median fit RMS {:.4} mm, {} marker-frames left out",
             m.markers.len(),
             poses.len(),
             m.reference_frame.map_or("–".into(), |r| r.to_string()),
-            fits.get(fits.len() / 2).copied().unwrap_or(f64::NAN),
+            m.median_of(|p| p.fit_rms_mm),
             rejected
         ));
         ui.label(format!(
@@ -299,16 +293,10 @@ impl MotionPanel {
 
     fn audio_ui(&mut self, ui: &mut Ui, a: &AudioOutcome, height: f32) {
         ui.horizontal(|ui| {
-            let offsets: Vec<String> = a
-                .cameras
-                .iter()
-                .skip(1)
-                .map(|c| format!("{} {:+.1} µs", c.camera, c.clock_offset_us))
-                .collect();
             ui.label(format!(
                 "Audio sync on {}'s clock: {}",
                 a.cameras.first().map_or("", |c| c.camera.as_str()),
-                offsets.join(", ")
+                a.describe()
             ));
             ui.checkbox(&mut self.whole_sound, "whole sound");
         });

@@ -151,6 +151,28 @@ pub enum CameraFileError {
 }
 
 impl CameraFile {
+    /// The file of a camera known exactly rather than calibrated (a synthetic scene's):
+    /// its intrinsics, no pose, σ 0, no views, and `note` as its warning.
+    pub fn known(camera: &RigCamera, note: &str) -> Self {
+        Self {
+            camera: RigCamera {
+                pose: None,
+                ..camera.clone()
+            },
+            model: "k1k2".into(),
+            rms_px: 0.0,
+            std: StdJson {
+                fx: 0.0,
+                fy: 0.0,
+                cx: 0.0,
+                cy: 0.0,
+                dist: [0.0; 5],
+            },
+            warnings: vec![note.into()],
+            views: Vec::new(),
+        }
+    }
+
     /// The file of `calibration` for camera `name`; `views` lists every image given
     /// with its detected corners (None: no board), in order — the calibration used
     /// those with corners, in that order.

@@ -132,6 +132,14 @@ pub struct RigidMotion {
     pub poses: Vec<Option<RigidPose>>,
 }
 
+impl RigidMotion {
+    /// The median of `value` over the frames with a pose (NaN without one).
+    pub fn median_of(&self, value: impl Fn(&RigidPose) -> f64) -> f64 {
+        let mut v: Vec<f64> = self.poses.iter().flatten().map(value).collect();
+        crate::pipeline::median_of(&mut v).unwrap_or(f64::NAN)
+    }
+}
+
 /// Why a rigid motion cannot be found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RigidError {

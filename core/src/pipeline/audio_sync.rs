@@ -67,6 +67,18 @@ pub struct AudioOutcome {
     pub cameras: Vec<CameraAudio>,
 }
 
+impl AudioOutcome {
+    /// The offsets in words: "cam2 +7296.9 µs, cam3 −1.3 µs" (the reference left out).
+    pub fn describe(&self) -> String {
+        self.cameras
+            .iter()
+            .skip(1)
+            .map(|c| format!("{} {:+.1} µs", c.camera, c.clock_offset_us))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// The cameras' clock offsets from their sound.
 pub fn audio_offsets(sync: &AudioSync) -> Result<AudioOutcome, PipelineError> {
     let bad = |what: String| PipelineError::Session {

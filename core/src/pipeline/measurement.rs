@@ -516,10 +516,11 @@ pub fn write_rig(rig: &Rig, folder: &Path) -> Result<PathBuf, PipelineError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn frames_info() -> RecordingInfo {
+    /// A 640 × 480 video's summary, 10 frames at 1000 frames/s.
+    pub(crate) fn frames_info() -> RecordingInfo {
         RecordingInfo::Frames(crate::frames::VideoInfo {
             frames: 10,
             width: 640,
@@ -531,7 +532,9 @@ mod tests {
         })
     }
 
-    fn plan(cameras: usize, target: PlannedTarget) -> MeasurementPlan {
+    /// A plan of `cameras` cameras (camX.avi, camX_camera.json: files that do not exist)
+    /// and `target`.
+    pub(crate) fn plan(cameras: usize, target: PlannedTarget) -> MeasurementPlan {
         MeasurementPlan {
             cameras: (1..=cameras)
                 .map(|k| PlannedCamera {

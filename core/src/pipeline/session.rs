@@ -524,6 +524,29 @@ pub struct Processed {
     pub audio: Option<super::audio_sync::AudioOutcome>,
 }
 
+impl Processed {
+    /// A run's rig, reconstruction, point tracks and dynamics, nothing else yet.
+    fn of(
+        rig: crate::rig::Rig,
+        reconstruction: super::Reconstruction,
+        points: Vec<CameraPoints>,
+        dynamics: Result<super::dynamics::DynamicsOutcome, String>,
+    ) -> Self {
+        Self {
+            rig,
+            reconstruction,
+            demo: None,
+            tracking: None,
+            points,
+            triangulation: None,
+            dynamics,
+            rigid: None,
+            platform: None,
+            audio: None,
+        }
+    }
+}
+
 /// Writes `tracks2d.csv` (and the grid tracker's `tracking_quality.csv`) into
 /// `results` when given; the tracks file's path.
 fn write_tracks(
@@ -587,18 +610,7 @@ fn reconstruct_into(
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
     let dynamics = dynamics_into(&reconstruction, &rig, dynamics, results, inputs, progress)?;
-    Ok(Processed {
-        rig,
-        reconstruction,
-        demo: None,
-        tracking: None,
-        points: Vec::new(),
-        triangulation: None,
-        dynamics,
-        rigid: None,
-        platform: None,
-        audio: None,
-    })
+    Ok(Processed::of(rig, reconstruction, Vec::new(), dynamics))
 }
 
 /// Runs a session's reconstruction — the demo or the files it names — and writes the
@@ -766,16 +778,8 @@ fn process_synchronised(
                 progress,
             )?;
             Processed {
-                rig: k.rig,
-                reconstruction,
-                demo: None,
-                tracking: None,
-                points: k.points,
                 triangulation: Some(k.triangulation.summary),
-                dynamics,
-                rigid: None,
-                platform: None,
-                audio: None,
+                ..Processed::of(k.rig, reconstruction, k.points, dynamics)
             }
         }
         SessionInput::Platform(input) => {
@@ -800,16 +804,8 @@ fn process_synchronised(
                 progress,
             )?;
             Processed {
-                rig: run.rig,
-                reconstruction: run.reconstruction,
-                demo: None,
-                tracking: None,
-                points: run.points,
-                triangulation: None,
-                dynamics,
-                rigid: None,
                 platform: Some(run.outcome),
-                audio: None,
+                ..Processed::of(run.rig, run.reconstruction, run.points, dynamics)
             }
         }
         SessionInput::Resection(input) => {
@@ -838,16 +834,8 @@ fn process_synchronised(
                 progress,
             )?;
             return Ok(Processed {
-                rig: run.rig,
-                reconstruction: run.reconstruction,
-                demo: None,
-                tracking: None,
-                points: run.points,
-                triangulation: None,
-                dynamics,
                 rigid: Some(Ok(run.motion)),
-                platform: None,
-                audio: None,
+                ..Processed::of(run.rig, run.reconstruction, run.points, dynamics)
             });
         }
     };

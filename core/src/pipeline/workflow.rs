@@ -304,33 +304,12 @@ impl MeasurementPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::measurement::{CalibrationSource, PlannedCamera};
-
-    fn frames_info() -> RecordingInfo {
-        RecordingInfo::Frames(crate::frames::VideoInfo {
-            frames: 10,
-            width: 640,
-            height: 480,
-            bit_depth: 8,
-            fps: Some(60.0),
-            duration_s: Some(0.2),
-            colour: None,
-        })
-    }
+    use crate::pipeline::measurement::tests::frames_info;
 
     fn plan(cameras: usize, workflow: Workflow) -> MeasurementPlan {
         MeasurementPlan {
-            cameras: (1..=cameras)
-                .map(|k| PlannedCamera {
-                    name: format!("cam{k}"),
-                    recording: Some(PathBuf::from(format!("no/such/cam{k}.avi"))),
-                    calibration: Some(CalibrationSource::Camera {
-                        path: PathBuf::from(format!("no/such/cam{k}.json")),
-                    }),
-                })
-                .collect(),
             workflow,
-            ..MeasurementPlan::default()
+            ..crate::pipeline::measurement::tests::plan(cameras, MeasurementPlan::default().target)
         }
     }
 

@@ -315,27 +315,11 @@ fn roi_mounts() -> Mounts {
 /// Writes a stereo file of a pair's rig (two cameras, the left at the origin): the
 /// true intrinsics and relative pose, σ 0, and a warning that no calibration made it.
 fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
-    use crate::calib::files::{CameraFile, RectificationJson, StdJson, StereoFile};
+    use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
     use crate::calib::stereo::{rectify, rows};
     let [left, right] = [&rig.cameras[0], &rig.cameras[1]];
     let relative: Pose = right.pose.as_ref().map(Pose::from).unwrap_or_default();
-    let file = |c: &RigCamera| CameraFile {
-        camera: RigCamera {
-            pose: None,
-            ..c.clone()
-        },
-        model: "k1k2".into(),
-        rms_px: 0.0,
-        std: StdJson {
-            fx: 0.0,
-            fy: 0.0,
-            cx: 0.0,
-            cy: 0.0,
-            dist: [0.0; 5],
-        },
-        warnings: Vec::new(),
-        views: Vec::new(),
-    };
+    let note = "written by the moving-platform scene from the true mounts, not by a calibration";
     let rect = rectify(
         &left.intrinsics(),
         &right.intrinsics(),
@@ -344,8 +328,8 @@ fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
     );
     let t = relative.translation;
     let stereo = StereoFile {
-        left: file(left),
-        right: file(right),
+        left: CameraFile::known(left, note),
+        right: CameraFile::known(right, note),
         r: rows(&relative.rotation),
         t: [t.x, t.y, t.z],
         t_std_mm: [0.0; 3],
@@ -356,10 +340,7 @@ fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
         rms_px: 0.0,
         joint: false,
         pairs: 0,
-        warnings: vec![
-            "written by the moving-platform scene from the true mounts, not by a calibration"
-                .into(),
-        ],
+        warnings: vec![note.into()],
         rectification: RectificationJson {
             r1: rows(&rect.r1),
             r2: rows(&rect.r2),

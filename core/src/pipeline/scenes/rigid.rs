@@ -118,27 +118,12 @@ pub fn rig(scale: f64) -> Rig {
 /// them) and the survey of the targets on the body (`targets.csv`, the body's frame =
 /// the world at t = 0).
 fn write_lab_files(rig: &Rig, dir: &Path) -> Result<(), PipelineError> {
-    use crate::calib::files::{CameraFile, StdJson};
+    use crate::calib::files::CameraFile;
     for c in &rig.cameras {
-        let file = CameraFile {
-            camera: RigCamera {
-                pose: None,
-                ..c.clone()
-            },
-            model: "k1k2".into(),
-            rms_px: 0.0,
-            std: StdJson {
-                fx: 0.0,
-                fy: 0.0,
-                cx: 0.0,
-                cy: 0.0,
-                dist: [0.0; 5],
-            },
-            warnings: vec![
-                "written by the rigid-body scene from the true camera, not by a calibration".into(),
-            ],
-            views: Vec::new(),
-        };
+        let file = CameraFile::known(
+            c,
+            "written by the rigid-body scene from the true camera, not by a calibration",
+        );
         file.write(&dir.join(format!("{}_camera.json", c.name)))?;
     }
     let mut text = format!("{}\n", crate::pipeline::files::TARGETS_HEADER);
