@@ -81,6 +81,20 @@ pub struct RectificationJson {
     pub tx_mm: f64,
 }
 
+impl From<&super::stereo::Rectification> for RectificationJson {
+    fn from(r: &super::stereo::Rectification) -> Self {
+        use super::stereo::rows;
+        Self {
+            r1: rows(&r.r1),
+            r2: rows(&r.r2),
+            f_px: r.f_px,
+            cx: r.c_px.x,
+            cy: r.c_px.y,
+            tx_mm: r.tx_mm,
+        }
+    }
+}
+
 /// A calibrated pair: both cameras and the pose of the right one relative to the left
 /// (`x_r = R·x_l + T`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use super::PipelineError;
 use crate::calib::calibrate::{BoardView, Calibration, CalibrationOptions, calibrate};
 use crate::calib::chessboard::{ChessboardOptions, detect_chessboard};
-use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
+use crate::calib::files::{CameraFile, StereoFile};
 use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
 use crate::imgproc::read_image;
@@ -352,14 +352,7 @@ pub fn calibrate_pair(
         joint: options.joint,
         pairs: stereo.used.len(),
         warnings: pair_warnings(board, &stereo, &pairs),
-        rectification: RectificationJson {
-            r1: rows(&rect.r1),
-            r2: rows(&rect.r2),
-            f_px: rect.f_px,
-            cx: rect.c_px.x,
-            cy: rect.c_px.y,
-            tx_mm: rect.tx_mm,
-        },
+        rectification: rect.into(),
     };
     Ok((stereo, file))
 }

@@ -315,7 +315,7 @@ fn roi_mounts() -> Mounts {
 /// Writes a stereo file of a pair's rig (two cameras, the left at the origin): the
 /// true intrinsics and relative pose, σ 0, and a warning that no calibration made it.
 fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
-    use crate::calib::files::{CameraFile, RectificationJson, StereoFile};
+    use crate::calib::files::{CameraFile, StereoFile};
     use crate::calib::stereo::{rectify, rows};
     let [left, right] = [&rig.cameras[0], &rig.cameras[1]];
     let relative: Pose = right.pose.as_ref().map(Pose::from).unwrap_or_default();
@@ -341,14 +341,7 @@ fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
         joint: false,
         pairs: 0,
         warnings: vec![note.into()],
-        rectification: RectificationJson {
-            r1: rows(&rect.r1),
-            r2: rows(&rect.r2),
-            f_px: rect.f_px,
-            cx: rect.c_px.x,
-            cy: rect.c_px.y,
-            tx_mm: rect.tx_mm,
-        },
+        rectification: (&rect).into(),
     };
     Ok(stereo.write(path)?)
 }
