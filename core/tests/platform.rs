@@ -641,7 +641,9 @@ impl ReplicaB {
 /// depth), v, w with, 216 / 299 / 344 mm without; after the band-pass 0.43 / 0.23 /
 /// 0.36 mm with, 11.5 / 12.1 / 19.4 mm without (the band takes off most of the slow
 /// drift by itself); 1.3004 and 2.6999 Hz (paper: 2.54 / 5.77 / 6.40 mm, 5.86 /
-/// 5.67 % off in frequency). With the REF pair's long side across the
+/// 5.67 % off in frequency). Without compensation the band-passed point's peaks are the
+/// drift's 0.0707 Hz first, then 1.3003 and 2.7000 Hz: the frequencies survive the
+/// platform's motion, the amplitudes do not. With the REF pair's long side across the
 /// structure instead (reference points spread 500 mm towards it) w was 1.28 mm: the
 /// frame's tilt about the baseline is carried 5 m.
 #[test]
@@ -743,6 +745,22 @@ fn a_structures_motion_is_recovered_while_the_platform_drifts() {
         100.0 * (f2 / 2.7 - 1.0),
         m.direction.as_slice(),
         (axes.transpose() * Vector3::x()).as_slice()
+    );
+    // Without compensation, the same point's largest peak along its direction.
+    let m_without = banded_without
+        .motions
+        .iter()
+        .find(|m| m.marker == 2)
+        .unwrap();
+    let f1_without = m_without.peaks[0].freq_hz;
+    println!(
+        "without compensation, through the band-pass: peaks {:?} Hz (the largest {f1_without:.4} Hz: the platform's drift), {:.1} mm RMS along its direction",
+        m_without
+            .peaks
+            .iter()
+            .map(|p| (p.freq_hz * 1e4).round() / 1e4)
+            .collect::<Vec<_>>(),
+        m_without.along_rms_mm
     );
     assert!(with.iter().all(|&e| e <= 1.0), "{with:?} mm");
     assert!(without.iter().any(|&e| e > 10.0), "{without:?} mm");
