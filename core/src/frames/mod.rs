@@ -4,6 +4,7 @@
 //! time; nothing holds a whole recording in memory.
 
 pub mod ahead;
+pub mod split;
 
 use std::path::{Path, PathBuf};
 
@@ -274,11 +275,16 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, FrameError> {
     open_with(path, EventFrameOptions::default())
 }
 
-/// [`open`], with the frames of event recordings made as `events` says.
+/// [`open`], with the frames of event recordings made as `events` says. A path with a
+/// view suffix (`stereo.avi#left`, [`split`]) opens as that view of the recording.
 pub fn open_with(
     path: &Path,
     events: EventFrameOptions,
 ) -> Result<Box<dyn FrameSource>, FrameError> {
+    if let Some((base, view)) = split::parse(path) {
+        let inner = open_with(&base, events)?;
+        return Ok(Box::new(split::SplitSource::new(inner, view, path)?));
+    }
     Ok(match recording_kind(path) {
         Some(RecordingKind::Photron) => Box::new(crate::video::photron::PhotronReader::open(path)?),
         Some(RecordingKind::Cine) => Box::new(crate::video::cine::CineReader::open(path)?),

@@ -1,0 +1,200 @@
+//! One view of a stereo camera that records both views in one frame (side by side, as a
+//! 2560 × 720 MJPEG of two 1280 × 720 views, or top and bottom): a recording path with
+//! a view suffix — `stereo.avi#left`, `#right`, `#top`, `#bottom`, optionally with the
+//! split's column or row, `#right@1280` — opens as the frames of that view alone, so a
+//! view is a camera everywhere a recording is (sessions, the CLI, the flow). A path
+//! that exists as it is is never read as a view. Pixels of a view keep their own
+//! origin: (0, 0) is the centre of the view's top-left pixel.
+
+use std::path::{Path, PathBuf};
+
+use super::{FrameError, FrameSource};
+use crate::imgproc::GrayImage;
+
+/// Which view of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum View {
+    /// Columns before the split.
+    Left,
+    /// Columns from the split on.
+    Right,
+    /// Rows before the split.
+    Top,
+    /// Rows from the split on.
+    Bottom,
+}
+
+/// A view and where the frame is split (px; None: at half the width or height).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Split {
+    /// The view.
+    pub view: View,
+    /// The split's column (left/right) or row (top/bottom).
+    pub at: Option<usize>,
+}
+
+impl Split {
+    /// The suffix that names this view of a recording (`#left`, `#right@1280`).
+    pub fn suffix(&self) -> String {
+        let name = match self.view {
+            View::Left => "left",
+            View::Right => "right",
+            View::Top => "top",
+            View::Bottom => "bottom",
+        };
+        match self.at {
+            Some(at) => format!("#{name}@{at}"),
+            None => format!("#{name}"),
+        }
+    }
+
+    /// `path` with this view's suffix.
+    pub fn of(&self, path: &Path) -> PathBuf {
+        let mut text = path.as_os_str().to_os_string();
+        text.push(self.suffix());
+        PathBuf::from(text)
+    }
+
+    /// The view's rectangle (x, y, width, height) in a `width` × `height` frame.
+    fn rect(&self, (width, height): (usize, usize)) -> Option<(usize, usize, usize, usize)> {
+        let across = matches!(self.view, View::Left | View::Right);
+        let extent = if across { width } else { height };
+        let at = self.at.unwrap_or(extent / 2);
+        if at == 0 || at >= extent {
+            return None;
+        }
+        Some(match self.view {
+            View::Left => (0, 0, at, height),
+            View::Right => (at, 0, width - at, height),
+            View::Top => (0, 0, width, at),
+            View::Bottom => (0, at, width, height - at),
+        })
+    }
+}
+
+/// The recording and the view a path with a view suffix names; None for a path
+/// without one, or one that exists as it is.
+pub fn parse(path: &Path) -> Option<(PathBuf, Split)> {
+    if path.exists() {
+        return None;
+    }
+    let text = path.to_str()?;
+    let (base, suffix) = text.rsplit_once('#')?;
+    let (name, at) = match suffix.split_once('@') {
+        Some((n, a)) => (n, Some(a.parse::<usize>().ok()?)),
+        None => (suffix, None),
+    };
+    let view = match name {
+        "left" => View::Left,
+        "right" => View::Right,
+        "top" => View::Top,
+        "bottom" => View::Bottom,
+        _ => return None,
+    };
+    Some((PathBuf::from(base), Split { view, at }))
+}
+
+/// The frames of one view of `inner`.
+pub struct SplitSource {
+    inner: Box<dyn FrameSource>,
+    split: Split,
+    rect: (usize, usize, usize, usize),
+}
+
+impl SplitSource {
+    /// The view `split` of `inner` (from `path`, for messages).
+    pub fn new(inner: Box<dyn FrameSource>, split: Split, path: &Path) -> Result<Self, FrameError> {
+        let size = inner.size();
+        let rect = split.rect(size).ok_or_else(|| FrameError::Header {
+            path: path.to_path_buf(),
+            what: format!(
+                "the view {} does not fit the recording's {}×{} px frames",
+                split.suffix(),
+                size.0,
+                size.1
+            ),
+        })?;
+        Ok(Self { inner, split, rect })
+    }
+}
+
+impl FrameSource for SplitSource {
+    fn frames(&self) -> usize {
+        self.inner.frames()
+    }
+    fn size(&self) -> (usize, usize) {
+        (self.rect.2, self.rect.3)
+    }
+    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
+        let frame = self.inner.read(index)?;
+        let (x0, y0, w, h) = self.rect;
+        Ok(GrayImage::from_fn(w, h, |x, y| frame.get(x0 + x, y0 + y)))
+    }
+    fn bit_depth(&self) -> u8 {
+        self.inner.bit_depth()
+    }
+    fn fps(&self) -> Option<f64> {
+        self.inner.fps()
+    }
+    fn frame_time_s(&self, index: usize) -> Option<f64> {
+        self.inner.frame_time_s(index)
+    }
+    fn colour_note(&self) -> Option<String> {
+        self.inner.colour_note()
+    }
+    fn made_from_events(&self) -> bool {
+        self.inner.made_from_events()
+    }
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        let (split, rect) = (self.split, self.rect);
+        Some(
+            self.inner
+                .reopen()?
+                .map(|inner| Box::new(SplitSource { inner, split, rect }) as Box<dyn FrameSource>),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::imgproc::{BitDepth, write_png};
+
+    #[test]
+    fn a_side_by_side_frame_opens_as_its_two_views() {
+        let dir = std::env::temp_dir().join(format!("oscilens-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Two frames 8 × 3: the left half's values are x + 10·y, the right half's 100 +.
+        for f in 0..2 {
+            let image = GrayImage::from_fn(8, 3, |x, y| {
+                (if x < 4 { 0 } else { 100 } + (x % 4) + 10 * y + 50 * f) as f32
+            });
+            write_png(&dir.join(format!("frame_{f}.png")), &image, BitDepth::Eight).unwrap();
+        }
+        let right = Split {
+            view: View::Right,
+            at: None,
+        }
+        .of(&dir);
+        assert!(right.to_string_lossy().ends_with("#right"));
+        let mut r = super::super::open(&right).unwrap();
+        assert_eq!((r.size(), r.frames()), ((4, 3), 2));
+        let frame = r.read(1).unwrap();
+        assert_eq!(frame.get(0, 0), 150.0);
+        assert_eq!(frame.get(3, 2), 173.0);
+        let mut l = super::super::open(Path::new(&format!("{}#left", dir.display()))).unwrap();
+        assert_eq!(l.read(0).unwrap().get(3, 1), 13.0);
+        // A split column of one's own, and views that do not fit.
+        let mut narrow =
+            super::super::open(Path::new(&format!("{}#left@3", dir.display()))).unwrap();
+        assert_eq!(narrow.size(), (3, 3));
+        assert_eq!(narrow.read(0).unwrap().get(2, 0), 2.0);
+        let e = super::super::open(Path::new(&format!("{}#top@3", dir.display())))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("#top@3") && e.contains("8×3 px"), "{e}");
+        assert!(parse(Path::new(&format!("{}#middle", dir.display()))).is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
