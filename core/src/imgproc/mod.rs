@@ -1,6 +1,7 @@
 //! Grey images and the operations the trackers need: an owned image and borrowed views
 //! (`image`), bilinear and bicubic sampling (`sample`), PNG reading and writing at 8
-//! and 16 bits (`io`).
+//! and 16 bits (`io`), and one marker's extraction from an over-exposed or cluttered
+//! scene (`preprocess`: threshold, morphology, components, centroid).
 //!
 //! Pixel convention, as everywhere in Oscilens: (0, 0) is the centre of the top-left
 //! pixel, x grows to the right and y downwards; pixel (i, j) covers
@@ -10,6 +11,7 @@
 pub mod filter;
 pub mod image;
 pub mod io;
+pub mod preprocess;
 pub mod sample;
 
 pub use image::{GrayImage, ImageView};
