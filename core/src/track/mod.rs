@@ -4,7 +4,8 @@
 //! (`quality`); one frame as the grid tracker sees it, rectified, for display
 //! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
 //! curve (`epipolar`); sub-pixel marker motion straight from events, by the first
-//! moment of each marker's brightness change (`event_moments`).
+//! moment of each marker's brightness change (`event_moments`); one target per view
+//! by template NCC with a reference that does not drift (`target`).
 
 pub mod epipolar;
 pub mod event_moments;
@@ -13,3 +14,4 @@ pub mod hungarian;
 pub mod keypoint;
 pub mod preview;
 pub mod quality;
+pub mod target;

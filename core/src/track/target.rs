@@ -1,0 +1,492 @@
+//! A single-target tracker for the binocular method (000): one marker per view, found
+//! frame by frame by normalised cross-correlation (NCC) of a template, refined between
+//! pixels, with a template policy that does not drift.
+//!
+//! - Search: the template's NCC at every whole-pixel offset within ±`search_px` of the
+//!   last position, at each of the `scales` (the template resampled about its centre:
+//!   a target moving towards or away from the camera); the best (offset, scale).
+//! - Sub-pixel: the least-squares quadratic surface through the 3 × 3 NCC values
+//!   around the best offset, its vertex; then, against the reference, Gauss–Newton on
+//!   the translation with the frame sampled bicubically and its mean and gain matched
+//!   (the quadratic alone locks towards whole pixels by a few hundredths).
+//! - Templates: the reference (cut from the first frame at the user's pixel) gives the
+//!   position whenever it matches (NCC ≥ `anchor_ncc`), so the track never
+//!   accumulates the small errors of successive updates (drift); a recent template
+//!   (the last frame's patch where the reference still matched) bridges frames where
+//!   the appearance changed (glare, blur): the position then comes from it and the
+//!   frame is flagged `anchored: false`. Below `lost_ncc` with both, the target is
+//!   reported lost and the search stays where it was.
+//!
+//! Against a learned tracker such as DaSiamRPN (the paper's choice): that network
+//! finds a target whose appearance changes a lot, at the cost of a GPU-class model
+//! and box regression good to ~1 px; for one high-contrast marker moving sub-pixel
+//! amplitudes, NCC against a fixed reference is as robust, runs at thousands of
+//! frames/s on a CPU and is unbiased to hundredths of a pixel, and its reference
+//! template cannot drift. It fails where the marker's look changes for good (a new
+//! glint that stays): then its NCC drops and the frames say so.
+//!
+//! Pixels: (0, 0) the centre of the top-left pixel.
+
+use nalgebra::{Matrix6, Vector2, Vector6};
+
+use crate::imgproc::sample::{bicubic, bilinear};
+use crate::imgproc::{GrayImage, ImageView};
+
+/// How the target is tracked.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct TargetOptions {
+    /// Side of the template (px, odd).
+    pub template_px: usize,
+    /// How far it is looked for about the last position (px).
+    pub search_px: usize,
+    /// Template scales tried (1 = as cut).
+    pub scales: Vec<f64>,
+    /// The reference anchors the position at this NCC or more.
+    pub anchor_ncc: f64,
+    /// Below this NCC with both templates the target is lost.
+    pub lost_ncc: f64,
+    /// σ of the Gaussian smoothing of every frame before matching (px; 0 = none):
+    /// against interpolation's bias on sharp edges.
+    pub smoothing_px: f64,
+}
+
+impl Default for TargetOptions {
+    /// A 21 px template, ±8 px search, scales 0.97, 1, 1.03, anchored at NCC ≥ 0.9,
+    /// lost below 0.5, 1 px smoothing.
+    fn default() -> Self {
+        Self {
+            template_px: 21,
+            search_px: 8,
+            scales: vec![0.97, 1.0, 1.03],
+            anchor_ncc: 0.9,
+            lost_ncc: 0.5,
+            smoothing_px: 1.0,
+        }
+    }
+}
+
+/// The target in one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetTrack {
+    /// Its centre (px); the last good one when lost.
+    pub pixel: Vector2<f64>,
+    /// The NCC of the template that placed it.
+    pub ncc: f64,
+    /// The template scale that matched best.
+    pub scale: f64,
+    /// Whether the reference template placed it (else the recent one).
+    pub anchored: bool,
+    /// Whether it was lost in this frame.
+    pub lost: bool,
+}
+
+/// Why the tracker cannot start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TargetError {
+    /// The template leaves the frame, or is not odd.
+    #[error(
+        "a {side} px template at ({x:.1}, {y:.1}) px does not fit the {w}×{h} px frame (or its side is even)"
+    )]
+    Template {
+        /// Side.
+        side: usize,
+        /// Where.
+        x: f64,
+        /// Where.
+        y: f64,
+        /// Frame width.
+        w: usize,
+        /// Frame height.
+        h: usize,
+    },
+    /// The template is flat: nothing to correlate.
+    #[error("the template at ({x:.1}, {y:.1}) px is flat: pick the marker itself")]
+    Flat {
+        /// Where.
+        x: f64,
+        /// Where.
+        y: f64,
+    },
+}
+
+/// A template: its values, mean removed, and their norm.
+#[derive(Debug, Clone)]
+struct Template {
+    values: Vec<f64>,
+    norm: f64,
+    side: usize,
+}
+
+impl Template {
+    /// The patch of `side` × `side` centred at `centre`, the frame sampled at
+    /// `scale`× the template's spacing (bilinear); None off the frame or flat.
+    fn cut(frame: &ImageView, centre: Vector2<f64>, side: usize, scale: f64) -> Option<Self> {
+        let half = (side / 2) as f64;
+        let mut values = Vec::with_capacity(side * side);
+        for j in 0..side {
+            for i in 0..side {
+                let x = centre.x + (i as f64 - half) * scale;
+                let y = centre.y + (j as f64 - half) * scale;
+                values.push(bilinear(frame, x, y)? as f64);
+            }
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        values.iter_mut().for_each(|v| *v -= mean);
+        let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+        (norm > 1e-9).then_some(Self { values, norm, side })
+    }
+
+    /// NCC against the frame's whole-pixel patch centred at (`x`, `y`).
+    fn ncc_at(&self, frame: &ImageView, x: i64, y: i64) -> Option<f64> {
+        let half = (self.side / 2) as i64;
+        let (x0, y0) = (x - half, y - half);
+        if x0 < 0 || y0 < 0 {
+            return None;
+        }
+        let patch = frame.window(x0 as usize, y0 as usize, self.side, self.side)?;
+        let n = (self.side * self.side) as f64;
+        let mut sum = 0.0;
+        for j in 0..self.side {
+            for &v in patch.row(j) {
+                sum += v as f64;
+            }
+        }
+        let mean = sum / n;
+        let (mut dot, mut sq) = (0.0, 0.0);
+        for j in 0..self.side {
+            for (i, &v) in patch.row(j).iter().enumerate() {
+                let d = v as f64 - mean;
+                dot += d * self.values[j * self.side + i];
+                sq += d * d;
+            }
+        }
+        (sq > 1e-12).then(|| dot / (sq.sqrt() * self.norm))
+    }
+}
+
+/// `p` refined by Gauss–Newton on the translation: the frame sampled (bicubic) on the
+/// template's grid about `p`, its mean taken off and its gain matched to the
+/// template's, against the template; five steps at most, each under ±1 px; None when
+/// the patch leaves the frame.
+fn refine(view: &ImageView, t: &Template, scale: f64, mut p: Vector2<f64>) -> Option<Vector2<f64>> {
+    let half = (t.side / 2) as f64;
+    let spacing = 1.0 / scale;
+    for _ in 0..5 {
+        let mut values = Vec::with_capacity(t.values.len());
+        let mut gradients = Vec::with_capacity(t.values.len());
+        for j in 0..t.side {
+            for i in 0..t.side {
+                let x = p.x + (i as f64 - half) * spacing;
+                let y = p.y + (j as f64 - half) * spacing;
+                values.push(bicubic(view, x, y)? as f64);
+                let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
+                let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
+                gradients.push(Vector2::new(gx, gy));
+            }
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        let norm = values
+            .iter()
+            .map(|v| (v - mean).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if norm < 1e-9 {
+            return None;
+        }
+        let gain = t.norm / norm;
+        let (mut h, mut b) = (nalgebra::Matrix2::zeros(), Vector2::zeros());
+        for ((v, g), tv) in values.iter().zip(&gradients).zip(&t.values) {
+            let r = (v - mean) * gain - tv;
+            let jg = g * gain;
+            h += jg * jg.transpose();
+            b += jg * r;
+        }
+        let step = h.lu().solve(&(-b))?;
+        if step.norm() > 1.0 {
+            return None;
+        }
+        p += step;
+        if step.norm() < 1e-4 {
+            break;
+        }
+    }
+    Some(p)
+}
+
+/// `frame` smoothed by σ `sigma_px` (a copy as it is for 0).
+fn smooth(frame: &GrayImage, sigma_px: f64) -> GrayImage {
+    if sigma_px > 0.0 {
+        crate::imgproc::filter::gaussian_blur(frame, sigma_px)
+    } else {
+        frame.clone()
+    }
+}
+
+/// The single-target tracker of one view.
+pub struct TargetTracker {
+    options: TargetOptions,
+    /// The reference template at each scale.
+    reference: Vec<(f64, Template)>,
+    /// The reference cut on the first frame's own pixels (no interpolation) about the
+    /// whole pixel nearest the target, and the target's offset from that pixel: what
+    /// the sub-pixel refinement matches.
+    exact: (Template, Vector2<f64>),
+    recent: Option<Template>,
+    last: Vector2<f64>,
+}
+
+/// The vertex of the least-squares quadratic through the 3 × 3 values `c[dy][dx]`
+/// (offsets −1, 0, 1), clamped to ±1; (0, 0) when it is not a maximum.
+fn quadratic_peak(c: &[[f64; 3]; 3]) -> Vector2<f64> {
+    // f = a + b·x + c·y + d·x² + e·x·y + g·y².
+    let mut m = Matrix6::zeros();
+    let mut v = Vector6::zeros();
+    for (j, row) in c.iter().enumerate() {
+        for (i, &f) in row.iter().enumerate() {
+            let (x, y) = (i as f64 - 1.0, j as f64 - 1.0);
+            let r = Vector6::new(1.0, x, y, x * x, x * y, y * y);
+            m += r * r.transpose();
+            v += r * f;
+        }
+    }
+    let Some(p) = m.lu().solve(&v) else {
+        return Vector2::zeros();
+    };
+    let (b, cc, d, e, g) = (p[1], p[2], p[3], p[4], p[5]);
+    // Gradient zero: [2d e; e 2g]·[x y] = −[b c]; a maximum needs it negative definite.
+    let det = 4.0 * d * g - e * e;
+    if !(d < 0.0 && det > 0.0) {
+        return Vector2::zeros();
+    }
+    let x = (-2.0 * g * b + e * cc) / det;
+    let y = (-2.0 * d * cc + e * b) / det;
+    Vector2::new(x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0))
+}
+
+impl TargetTracker {
+    /// Starts on `first` with the target at `at` (px).
+    pub fn new(
+        first: &GrayImage,
+        at: Vector2<f64>,
+        options: TargetOptions,
+    ) -> Result<Self, TargetError> {
+        let side = options.template_px;
+        let misfit = TargetError::Template {
+            side,
+            x: at.x,
+            y: at.y,
+            w: first.width(),
+            h: first.height(),
+        };
+        if side < 3 || side.is_multiple_of(2) {
+            return Err(misfit);
+        }
+        let smoothed = smooth(first, options.smoothing_px);
+        let view = smoothed.view();
+        let mut reference = Vec::new();
+        for &s in &options.scales {
+            match Template::cut(&view, at, side, 1.0 / s) {
+                Some(t) => reference.push((s, t)),
+                None if Template::cut(&view, at, side, 1.0).is_none() => {
+                    let outside = at.x < (side / 2) as f64
+                        || at.y < (side / 2) as f64
+                        || at.x + (side / 2) as f64 > (first.width() - 1) as f64
+                        || at.y + (side / 2) as f64 > (first.height() - 1) as f64;
+                    return Err(if outside {
+                        misfit
+                    } else {
+                        TargetError::Flat { x: at.x, y: at.y }
+                    });
+                }
+                None => {}
+            }
+        }
+        let centre = at.map(f64::round);
+        let Some(exact) = Template::cut(&view, centre, side, 1.0) else {
+            return Err(TargetError::Flat { x: at.x, y: at.y });
+        };
+        if reference.is_empty() {
+            return Err(TargetError::Flat { x: at.x, y: at.y });
+        }
+        Ok(Self {
+            options,
+            recent: None,
+            reference,
+            exact: (exact, at - centre),
+            last: at,
+        })
+    }
+
+    /// The best whole-pixel offset of `template` within the search, its NCC and the
+    /// 3 × 3 NCC values around it.
+    fn search(
+        &self,
+        view: &ImageView,
+        template: &Template,
+    ) -> Option<(Vector2<i64>, f64, [[f64; 3]; 3])> {
+        let r = self.options.search_px as i64;
+        let (cx, cy) = (self.last.x.round() as i64, self.last.y.round() as i64);
+        let mut best: Option<(Vector2<i64>, f64)> = None;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if let Some(c) = template.ncc_at(view, cx + dx, cy + dy)
+                    && best.is_none_or(|b| c > b.1)
+                {
+                    best = Some((Vector2::new(cx + dx, cy + dy), c));
+                }
+            }
+        }
+        let (at, ncc) = best?;
+        let mut around = [[ncc; 3]; 3];
+        for (j, row) in around.iter_mut().enumerate() {
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = template
+                    .ncc_at(view, at.x + i as i64 - 1, at.y + j as i64 - 1)
+                    .unwrap_or(ncc - 1.0);
+            }
+        }
+        Some((at, ncc, around))
+    }
+
+    /// The target in `frame`.
+    pub fn track(&mut self, frame: &GrayImage) -> TargetTrack {
+        let smoothed = smooth(frame, self.options.smoothing_px);
+        let view = smoothed.view();
+        let found = |(at, ncc, around): (Vector2<i64>, f64, [[f64; 3]; 3])| {
+            (
+                Vector2::new(at.x as f64, at.y as f64) + quadratic_peak(&around),
+                ncc,
+            )
+        };
+        // The reference at each scale; the best.
+        let mut best: Option<(Vector2<f64>, f64, f64)> = None;
+        for (s, t) in &self.reference {
+            if let Some(hit) = self.search(&view, t) {
+                let (p, ncc) = found(hit);
+                if best.is_none_or(|b| ncc > b.1) {
+                    best = Some((p, ncc, *s));
+                }
+            }
+        }
+        if let Some((p, ncc, scale)) = best
+            && ncc >= self.options.anchor_ncc
+        {
+            // Refined against the exact reference where the scale has not changed.
+            let (exact, offset) = &self.exact;
+            let p = if scale == 1.0 {
+                refine(&view, exact, 1.0, p - offset).map_or(p, |c| c + offset)
+            } else {
+                p
+            };
+            self.last = p;
+            self.recent = Template::cut(&view, p, self.options.template_px, 1.0);
+            return TargetTrack {
+                pixel: p,
+                ncc,
+                scale,
+                anchored: true,
+                lost: false,
+            };
+        }
+        // The recent template bridges a changed look.
+        let recent = self
+            .recent
+            .as_ref()
+            .and_then(|t| self.search(&view, t))
+            .map(found);
+        let reference = best.map(|(p, n, _)| (p, n));
+        let pick = match (reference, recent) {
+            (Some(a), Some(b)) => Some(if b.1 > a.1 { (b, false) } else { (a, true) }),
+            (Some(a), None) => Some((a, true)),
+            (None, Some(b)) => Some((b, false)),
+            (None, None) => None,
+        };
+        match pick {
+            Some(((p, ncc), anchored)) if ncc >= self.options.lost_ncc => {
+                self.last = p;
+                TargetTrack {
+                    pixel: p,
+                    ncc,
+                    scale: best.map_or(1.0, |b| b.2),
+                    anchored,
+                    lost: false,
+                }
+            }
+            other => TargetTrack {
+                pixel: self.last,
+                ncc: other.map_or(0.0, |((_, n), _)| n),
+                scale: 1.0,
+                anchored: false,
+                lost: true,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// A bright disc of radius 5 px at `c` on a grey background with a dark square
+    /// beside it (texture), 8 × 8 subsamples per pixel, Gaussian noise of `noise`.
+    fn frame(c: Vector2<f64>, noise: f64, rng: &mut rand_chacha::ChaCha8Rng) -> GrayImage {
+        let normal = Normal::new(0.0, noise.max(1e-12)).unwrap();
+        GrayImage::from_fn(96, 72, |x, y| {
+            let mut inside = 0;
+            for sy in 0..8 {
+                for sx in 0..8 {
+                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
+                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
+                    inside += usize::from((px - c.x).powi(2) + (py - c.y).powi(2) <= 25.0);
+                }
+            }
+            let f = inside as f32 / 64.0;
+            80.0 * (1.0 - f) + 220.0 * f + normal.sample(rng) as f32
+        })
+    }
+
+    /// 0.4 px at 5 Hz and 0.1 px at 3 Hz, 240 frames, 1 grey level of noise on a 140
+    /// level contrast: RMS error 0.0086 px when written (0.045 px with the quadratic
+    /// peak alone, 0.025 refined without the smoothing).
+    #[test]
+    fn a_marker_moving_a_fraction_of_a_pixel_is_tracked_without_drift_and_its_loss_said() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+        let at = |f: usize| {
+            let t = f as f64 / 60.0;
+            Vector2::new(
+                48.2 + 0.4 * (std::f64::consts::TAU * 5.0 * t).sin(),
+                35.7 + 0.1 * (std::f64::consts::TAU * 3.0 * t).cos(),
+            )
+        };
+        let first = frame(at(0), 1.0, &mut rng);
+        let mut tracker = TargetTracker::new(&first, at(0), TargetOptions::default()).unwrap();
+        let mut sq = 0.0;
+        let frames = 240;
+        for f in 1..frames {
+            let t = tracker.track(&frame(at(f), 1.0, &mut rng));
+            assert!(!t.lost && t.anchored, "frame {f}: {t:?}");
+            sq += (t.pixel - at(f)).norm_squared();
+        }
+        let rms = (sq / (frames - 1) as f64).sqrt();
+        println!("single target, 0.4 px at 5 Hz, 1 grey level of noise: RMS error {rms:.4} px");
+        assert!(rms < 0.02, "RMS {rms} px");
+        // The marker covered (a flat frame): lost, and found again after.
+        let flat = GrayImage::filled(96, 72, 80.0);
+        let t = tracker.track(&flat);
+        assert!(t.lost, "{t:?}");
+        let t = tracker.track(&frame(at(5), 1.0, &mut rng));
+        assert!(!t.lost && (t.pixel - at(5)).norm() < 0.1, "{t:?}");
+        // A template off the frame, and on a flat spot.
+        assert!(matches!(
+            TargetTracker::new(&first, Vector2::new(3.0, 3.0), TargetOptions::default()),
+            Err(TargetError::Template { .. })
+        ));
+        assert!(matches!(
+            TargetTracker::new(&flat, Vector2::new(48.0, 36.0), TargetOptions::default()),
+            Err(TargetError::Flat { .. })
+        ));
+    }
+}
