@@ -2102,3 +2102,107 @@ fn audio_sync_finds_a_cameras_clock_offset_from_its_claps() {
     let missing = format!("cam3={}", data.join("cam_c.mp4").display());
     fails_with(&["audio-sync", &a, &missing], "cam_c.mp4: No such file");
 }
+
+/// `oscilens track target` on a side-by-side stereo recording (PNG frames 2 × 96 × 72:
+/// a marker in each view, moving 0.4 px at 5 Hz): the views are the cameras left
+/// and right, the target's pixels follow the truth within 0.02 px RMS, marker 0 of
+/// tracks2d.csv; unknown views and splits are refused.
+#[test]
+fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
+    use oscilens_core::imgproc::{BitDepth, GrayImage, write_png};
+    let dir = temp_dir("track-target");
+    let frames = dir.join("stereo");
+    std::fs::create_dir_all(&frames).unwrap();
+    let truth = |f: usize, right: bool| {
+        let t = f as f64 / 60.0;
+        let x = if right { 41.3 } else { 52.6 } + 0.4 * (std::f64::consts::TAU * 5.0 * t).sin();
+        (x, 35.2 + 0.1 * f as f64 / 60.0)
+    };
+    for f in 0..30 {
+        let image = GrayImage::from_fn(192, 72, |x, y| {
+            let (view_x, right) = if x >= 96 { (x - 96, true) } else { (x, false) };
+            let (cx, cy) = truth(f, right);
+            let mut inside = 0;
+            for s in 0..64 {
+                let px = view_x as f64 - 0.5 + ((s % 8) as f64 + 0.5) / 8.0;
+                let py = y as f64 - 0.5 + ((s / 8) as f64 + 0.5) / 8.0;
+                inside += usize::from((px - cx).powi(2) + (py - cy).powi(2) <= 25.0);
+            }
+            70.0 + 150.0 * inside as f32 / 64.0
+        });
+        write_png(
+            &frames.join(format!("frame_{f:03}.png")),
+            &image,
+            BitDepth::Eight,
+        )
+        .unwrap();
+    }
+    let out = dir.join("tracks2d.csv");
+    let s = |p: &Path| p.display().to_string();
+    let (l, r) = (truth(0, false), truth(0, true));
+    let printed = succeeds(&[
+        "track",
+        "target",
+        "--frames",
+        &s(&frames),
+        "--split",
+        "side-by-side",
+        "--at",
+        &format!("left={},{}", l.0, l.1),
+        "--at",
+        &format!("right={},{}", r.0, r.1),
+        "--fps",
+        "60",
+        "--out",
+        &s(&out),
+    ]);
+    let printed = String::from_utf8_lossy(&printed.stdout).to_string();
+    assert!(printed.contains("left: 30 frames, 0 lost"), "{printed}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("frame,t_s,camera,marker,u_px,v_px\n"));
+    let mut sq = 0.0;
+    let mut rows = 0;
+    for line in text.lines().skip(1) {
+        let v: Vec<&str> = line.split(',').collect();
+        let f: usize = v[0].parse().unwrap();
+        let (x, y) = truth(f, v[2] == "right");
+        assert_eq!(v[3], "0");
+        let (u, w): (f64, f64) = (v[4].parse().unwrap(), v[5].parse().unwrap());
+        sq += (u - x).powi(2) + (w - y).powi(2);
+        rows += 1;
+    }
+    assert_eq!(rows, 60);
+    let rms = (sq / rows as f64).sqrt();
+    assert!(rms < 0.02, "{rms} px");
+    fails_with(
+        &[
+            "track",
+            "target",
+            "--frames",
+            &s(&frames),
+            "--split",
+            "side-by-side",
+            "--at",
+            "middle=1,2",
+            "--out",
+            &s(&out),
+        ],
+        "the views are left, right",
+    );
+    fails_with(
+        &[
+            "track",
+            "target",
+            "--frames",
+            &s(&frames),
+            "--split",
+            "diagonal",
+            "--at",
+            "left=1,2",
+            "--out",
+            &s(&out),
+        ],
+        "--split diagonal: side-by-side or top-bottom",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -9,6 +9,7 @@ mod platform;
 mod progress;
 mod rig;
 mod rigid;
+mod target;
 mod video;
 
 pub(crate) use progress::StderrProgress;
@@ -155,6 +156,9 @@ enum TrackCommand {
     /// Tracks the marker grid of every event camera straight from its events (the
     /// moment tracker, for motion under a few pixels) and writes tracks2d.csv.
     Events(events::TrackEventsArgs),
+    /// Tracks one marker per view (the single-target tracker; the views of a
+    /// side-by-side stereo recording with --split) and writes tracks2d.csv (marker 0).
+    Target(target::TrackTargetArgs),
 }
 
 /// A help text that lists every kind of recording `frames::open` reads.
@@ -357,6 +361,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Track {
             what: TrackCommand::Events(a),
         } => events::track_events(a),
+        Command::Track {
+            what: TrackCommand::Target(a),
+        } => target::run(a),
         Command::Reconstruct(a) => run_reconstruct(a),
         Command::Demo { out } => run_demo(out),
         Command::Bal(a) => run_bal(a),
