@@ -1031,6 +1031,50 @@ fn calibrate_stereo_finds_opencvs_baseline() {
     assert_eq!(file["pairs"], 13);
     assert!(file["T"][0].as_f64().unwrap() < -80.0);
 
+    // The same pairs as one side-by-side image each (a stereo camera's frames): the
+    // views `#left` and `#right` calibrate to the same figures.
+    use oscilens_core::imgproc::{BitDepth, GrayImage, read_image, write_png};
+    let sbs = dir.join("side_by_side");
+    std::fs::create_dir_all(&sbs).unwrap();
+    let mut views: (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for (k, (l, r)) in left.iter().zip(&right).enumerate() {
+        let (a, _) = read_image(Path::new(l)).unwrap();
+        let (b, _) = read_image(Path::new(r)).unwrap();
+        let both = GrayImage::from_fn(a.width() + b.width(), a.height(), |x, y| {
+            if x < a.width() {
+                a.get(x, y)
+            } else {
+                b.get(x - a.width(), y)
+            }
+        });
+        let path = sbs.join(format!("pair_{k:02}.png"));
+        write_png(&path, &both, BitDepth::Eight).unwrap();
+        views.0.push(format!("{}#left", path.display()));
+        views.1.push(format!("{}#right", path.display()));
+    }
+    let split_out = dir.join("stereo_sbs.json");
+    let mut args = vec![
+        "calibrate-stereo",
+        "--board",
+        "chessboard:9x6",
+        "--square-mm",
+        "25",
+        "--out",
+        split_out.to_str().unwrap(),
+        "--left",
+    ];
+    args.extend(views.0.iter().map(String::as_str));
+    args.push("--right");
+    args.extend(views.1.iter().map(String::as_str));
+    succeeds(&args);
+    let split_file = read_json(&split_out);
+    let split_baseline = split_file["baseline_mm"].as_f64().unwrap();
+    assert!(
+        (split_baseline - baseline).abs() < 1e-6,
+        "{split_baseline} vs {baseline} mm"
+    );
+    assert_eq!(split_file["pairs"], 13);
+
     // The pair as a rig: the left camera's frame is the world, the right camera at T.
     let rig = dir.join("rig.json");
     let side = |name: &str, file: &Path, side: &str| format!("{name}={}:{side}", file.display());

@@ -39,7 +39,12 @@ pub fn detect_boards(
             if progress.cancelled() {
                 return Err(PipelineError::Cancelled);
             }
-            let (img, _) = read_image(path)?;
+            // One view of a side-by-side image (`pair.png#left`) is read as that view.
+            let img = if crate::frames::split::parse(path).is_some() {
+                crate::frames::open(path)?.read(0)?
+            } else {
+                read_image(path)?.0
+            };
             let corners = detect_chessboard(&img.view(), board.size, &options).map(|b| b.corners);
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress.update("detecting boards", n as f64 / images.len() as f64);
