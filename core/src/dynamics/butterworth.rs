@@ -269,6 +269,30 @@ fn zpk2sos(mut z: Vec<C>, mut p: Vec<C>, k: f64) -> Vec<[f64; 6]> {
 }
 
 impl Sos {
+    /// One sample `x` through every section (causal, direct form II transposed), the
+    /// state `zi` (two values per section) carried: for filtering streams sample by
+    /// sample (each pixel of a video).
+    pub fn step(&self, x: f64, zi: &mut [[f64; 2]]) -> f64 {
+        let mut v = x;
+        for (s, z) in self.sections.iter().zip(zi.iter_mut()) {
+            let [b0, b1, b2, _, a1, a2] = *s;
+            let y = b0 * v + z[0];
+            z[0] = b1 * v - a1 * y + z[1];
+            z[1] = b2 * v - a2 * y;
+            v = y;
+        }
+        v
+    }
+
+    /// The state in which a signal that has stayed at `first` for ever leaves the
+    /// filter (no start-up transient from a step).
+    pub fn initial_state(&self, first: f64) -> Vec<[f64; 2]> {
+        self.steady_state()
+            .into_iter()
+            .map(|z| [z[0] * first, z[1] * first])
+            .collect()
+    }
+
     /// The filter run forward over `x` from state `zi` (per section, two values).
     fn run(&self, x: &mut [f64], zi: &mut [[f64; 2]]) {
         for (s, z) in self.sections.iter().zip(zi.iter_mut()) {

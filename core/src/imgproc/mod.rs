@@ -1,7 +1,8 @@
 //! Grey images and the operations the trackers need: an owned image and borrowed views
 //! (`image`), bilinear and bicubic sampling (`sample`), PNG reading and writing at 8
 //! and 16 bits (`io`), and one marker's extraction from an over-exposed or cluttered
-//! scene (`preprocess`: threshold, morphology, components, centroid).
+//! scene (`preprocess`: threshold, morphology, components, centroid), and linear
+//! Eulerian motion magnification (`magnify`).
 //!
 //! Pixel convention, as everywhere in Oscilens: (0, 0) is the centre of the top-left
 //! pixel, x grows to the right and y downwards; pixel (i, j) covers
@@ -11,6 +12,7 @@
 pub mod filter;
 pub mod image;
 pub mod io;
+pub mod magnify;
 pub mod preprocess;
 pub mod sample;
 
