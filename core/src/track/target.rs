@@ -324,9 +324,10 @@ impl TargetTracker {
         &self,
         view: &ImageView,
         template: &Template,
+        centre: Vector2<f64>,
     ) -> Option<(Vector2<i64>, f64, [[f64; 3]; 3])> {
         let r = self.options.search_px as i64;
-        let (cx, cy) = (self.last.x.round() as i64, self.last.y.round() as i64);
+        let (cx, cy) = (centre.x.round() as i64, centre.y.round() as i64);
         let mut best: Option<(Vector2<i64>, f64)> = None;
         for dy in -r..=r {
             for dx in -r..=r {
@@ -351,7 +352,25 @@ impl TargetTracker {
 
     /// The target in `frame`.
     pub fn track(&mut self, frame: &GrayImage) -> TargetTrack {
-        let smoothed = smooth(frame, self.options.smoothing_px);
+        // Only the region the search can reach is smoothed and searched (frame
+        // coordinates = region coordinates + `origin`).
+        let margin = (self.options.template_px / 2
+            + self.options.search_px
+            + 4
+            + (3.0 * self.options.smoothing_px).ceil() as usize) as i64;
+        let (w, h) = (frame.width() as i64, frame.height() as i64);
+        let (cx, cy) = (self.last.x.round() as i64, self.last.y.round() as i64);
+        let (x0, y0) = ((cx - margin).clamp(0, w - 1), (cy - margin).clamp(0, h - 1));
+        let (x1, y1) = (
+            (cx + margin + 1).clamp(x0 + 1, w),
+            (cy + margin + 1).clamp(y0 + 1, h),
+        );
+        let region = GrayImage::from_fn((x1 - x0) as usize, (y1 - y0) as usize, |x, y| {
+            frame.get(x0 as usize + x, y0 as usize + y)
+        });
+        let origin = Vector2::new(x0 as f64, y0 as f64);
+        let local = self.last - origin;
+        let smoothed = smooth(&region, self.options.smoothing_px);
         let view = smoothed.view();
         let found = |(at, ncc, around): (Vector2<i64>, f64, [[f64; 3]; 3])| {
             (
@@ -362,7 +381,7 @@ impl TargetTracker {
         // The reference at each scale; the best.
         let mut best: Option<(Vector2<f64>, f64, f64)> = None;
         for (s, t) in &self.reference {
-            if let Some(hit) = self.search(&view, t) {
+            if let Some(hit) = self.search(&view, t, local) {
                 let (p, ncc) = found(hit);
                 if best.is_none_or(|b| ncc > b.1) {
                     best = Some((p, ncc, *s));
@@ -379,10 +398,10 @@ impl TargetTracker {
             } else {
                 p
             };
-            self.last = p;
             self.recent = Template::cut(&view, p, self.options.template_px, 1.0);
+            self.last = p + origin;
             return TargetTrack {
-                pixel: p,
+                pixel: p + origin,
                 ncc,
                 scale,
                 anchored: true,
@@ -393,7 +412,7 @@ impl TargetTracker {
         let recent = self
             .recent
             .as_ref()
-            .and_then(|t| self.search(&view, t))
+            .and_then(|t| self.search(&view, t, local))
             .map(found);
         let reference = best.map(|(p, n, _)| (p, n));
         let pick = match (reference, recent) {
@@ -404,9 +423,9 @@ impl TargetTracker {
         };
         match pick {
             Some(((p, ncc), anchored)) if ncc >= self.options.lost_ncc => {
-                self.last = p;
+                self.last = p + origin;
                 TargetTrack {
-                    pixel: p,
+                    pixel: p + origin,
                     ncc,
                     scale: best.map_or(1.0, |b| b.2),
                     anchored,
