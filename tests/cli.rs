@@ -1008,21 +1008,26 @@ fn calibrate_stereo_finds_opencvs_baseline() {
     let dir = temp_dir("calibrate-stereo");
     let out = dir.join("stereo.json");
     let (left, right) = (sample_images("left"), sample_images("right"));
-    let mut args = vec![
-        "calibrate-stereo",
-        "--board",
-        "chessboard:9x6",
-        "--square-mm",
-        "25",
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-        "--left",
-    ];
-    args.extend(left.iter().map(String::as_str));
-    args.push("--right");
-    args.extend(right.iter().map(String::as_str));
-    let printed: serde_json::Value = serde_json::from_slice(&succeeds(&args).stdout).unwrap();
+    // calibrate-stereo of the 9 × 6 board of 25 mm squares into `out`, as JSON.
+    let stereo = |out: &Path, left: &[String], right: &[String]| {
+        let mut args = vec![
+            "calibrate-stereo".to_string(),
+            "--board".into(),
+            "chessboard:9x6".into(),
+            "--square-mm".into(),
+            "25".into(),
+            "--out".into(),
+            out.display().to_string(),
+            "--json".into(),
+            "--left".into(),
+        ];
+        args.extend(left.iter().cloned());
+        args.push("--right".into());
+        args.extend(right.iter().cloned());
+        succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let printed: serde_json::Value =
+        serde_json::from_slice(&stereo(&out, &left, &right).stdout).unwrap();
     let file = read_json(&out);
     assert_eq!(printed, file);
     let baseline = file["baseline_mm"].as_f64().unwrap();
@@ -1053,20 +1058,7 @@ fn calibrate_stereo_finds_opencvs_baseline() {
         views.1.push(format!("{}#right", path.display()));
     }
     let split_out = dir.join("stereo_sbs.json");
-    let mut args = vec![
-        "calibrate-stereo",
-        "--board",
-        "chessboard:9x6",
-        "--square-mm",
-        "25",
-        "--out",
-        split_out.to_str().unwrap(),
-        "--left",
-    ];
-    args.extend(views.0.iter().map(String::as_str));
-    args.push("--right");
-    args.extend(views.1.iter().map(String::as_str));
-    succeeds(&args);
+    stereo(&split_out, &views.0, &views.1);
     let split_file = read_json(&split_out);
     let split_baseline = split_file["baseline_mm"].as_f64().unwrap();
     assert!(
