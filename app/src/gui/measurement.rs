@@ -692,53 +692,53 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
                         ui.selectable_value(reference, RigidReference::Mean, "mean");
                     });
             });
-            ui.horizontal(|ui| {
-                ui.label("One camera: the targets on the body (targets.csv):");
-                let mut text = targets
-                    .as_ref()
-                    .map_or(String::new(), |p| p.display().to_string());
-                if ui
-                    .add(egui::TextEdit::singleline(&mut text).hint_text("marker,x_mm,y_mm,z_mm"))
-                    .changed()
-                {
-                    *targets = (!text.is_empty()).then(|| PathBuf::from(&text));
-                }
-                if ui.button("Browse…").clicked()
-                    && let Some(p) = rfd::FileDialog::new()
-                        .add_filter("targets", &["csv"])
-                        .pick_file()
-                {
-                    *targets = Some(p);
-                }
-            });
+            file_field(
+                ui,
+                "One camera: the targets on the body (targets.csv):",
+                targets,
+                ("marker,x_mm,y_mm,z_mm", "csv"),
+            );
             ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv: from two or more cameras by triangulation, from one by a resection per frame against the targets (picked as keypoints in their order).");
         }
         Workflow::MovingPlatform { pair } => {
             ui.label("Cameras 1–2: the pair that sees the stationary reference points (REF); cameras 3–4: the pair that sees the structure (ROI); each pair calibrated by its stereo file (left, right).");
-            ui.horizontal(|ui| {
-                ui.label("ROI-to-REF transform (pair.json):");
-                let mut text = pair
-                    .as_ref()
-                    .map_or(String::new(), |p| p.display().to_string());
-                if ui
-                    .add(
-                        egui::TextEdit::singleline(&mut text)
-                            .hint_text("from `oscilens platform --target …`"),
-                    )
-                    .changed()
-                {
-                    *pair = (!text.is_empty()).then(|| PathBuf::from(&text));
-                }
-                if ui.button("Browse…").clicked()
-                    && let Some(p) = rfd::FileDialog::new()
-                        .add_filter("pair", &["json"])
-                        .pick_file()
-                {
-                    *pair = Some(p);
-                }
-            });
+            file_field(
+                ui,
+                "ROI-to-REF transform (pair.json):",
+                pair,
+                ("from `oscilens platform --target …`", "json"),
+            );
         }
     }
+}
+
+/// A labelled file path (`hint` in the empty field) with a Browse… button for files
+/// ending in `extension`; empty is None.
+fn file_field(
+    ui: &mut Ui,
+    label: &str,
+    path: &mut Option<PathBuf>,
+    (hint, extension): (&str, &str),
+) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut text = path
+            .as_ref()
+            .map_or(String::new(), |p| p.display().to_string());
+        if ui
+            .add(egui::TextEdit::singleline(&mut text).hint_text(hint))
+            .changed()
+        {
+            *path = (!text.is_empty()).then(|| PathBuf::from(&text));
+        }
+        if ui.button("Browse…").clicked()
+            && let Some(p) = rfd::FileDialog::new()
+                .add_filter(extension, &[extension])
+                .pick_file()
+        {
+            *path = Some(p);
+        }
+    });
 }
 
 fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {

@@ -64,6 +64,16 @@ fn line_with_band(
     plot_ui.line(Line::new(name.to_string(), points).color(colour));
 }
 
+/// A plot against time (s), `size` (width, height) in points, with a legend.
+fn time_plot(id: &str, y_label: impl Into<String>, (width, height): (f32, f32)) -> Plot<'static> {
+    Plot::new(id)
+        .legend(Legend::default())
+        .width(width)
+        .height(height)
+        .x_axis_label("time t (s)")
+        .y_axis_label(y_label.into())
+}
+
 impl MotionPanel {
     /// Draws the tab for `processed`.
     pub fn ui(&mut self, ui: &mut Ui, processed: Option<&Processed>) {
@@ -132,12 +142,7 @@ impl MotionPanel {
         let width = (ui.available_width() - 16.0) / 3.0;
         let sigmas = self.sigmas;
         ui.horizontal(|ui| {
-            let translation = Plot::new("rigid_translation")
-                .legend(Legend::default())
-                .width(width)
-                .height(height)
-                .x_axis_label("time t (s)")
-                .y_axis_label("translation (mm)");
+            let translation = time_plot("rigid_translation", "translation (mm)", (width, height));
             translation.show(ui, |plot_ui| {
                 for (a, name) in ["tx", "ty", "tz"].iter().enumerate() {
                     let samples: Vec<(f64, f64, f64)> = poses
@@ -147,12 +152,7 @@ impl MotionPanel {
                     line_with_band(plot_ui, name, AXIS_COLOURS[a], &samples, sigmas);
                 }
             });
-            let rotation = Plot::new("rigid_rotation")
-                .legend(Legend::default())
-                .width(width)
-                .height(height)
-                .x_axis_label("time t (s)")
-                .y_axis_label("rotation (°)");
+            let rotation = time_plot("rigid_rotation", "rotation (°)", (width, height));
             rotation.show(ui, |plot_ui| {
                 for (a, name) in ["ω", "φ", "κ"].iter().enumerate() {
                     let samples: Vec<(f64, f64, f64)> = poses
@@ -162,12 +162,7 @@ impl MotionPanel {
                     line_with_band(plot_ui, name, AXIS_COLOURS[a], &samples, sigmas);
                 }
             });
-            let fit = Plot::new("rigid_fit")
-                .legend(Legend::default())
-                .width(width)
-                .height(height)
-                .x_axis_label("time t (s)")
-                .y_axis_label("fit residual RMS (mm)");
+            let fit = time_plot("rigid_fit", "fit residual RMS (mm)", (width, height));
             fit.show(ui, |plot_ui| {
                 let points: PlotPoints = poses.iter().map(|p| [p.t_s, p.fit_rms_mm]).collect();
                 plot_ui.line(Line::new("rigid fit RMS", points));
@@ -229,65 +224,62 @@ impl MotionPanel {
             _ => &c.trajectories,
         };
         ui.horizontal(|ui| {
-            Plot::new("platform_motion")
-                .legend(Legend::default())
-                .width(width)
-                .height(height)
-                .x_axis_label("time t (s)")
-                .y_axis_label("platform: REF pair's origin (mm, global)")
-                .show(ui, |plot_ui| {
-                    let first = c.platform.iter().flatten().next().map(|p| p.position_mm);
-                    for (a, name) in ["x", "y", "z"].iter().enumerate() {
-                        let points: PlotPoints = c
-                            .platform
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(f, p)| {
-                                let p = p.as_ref()?;
-                                Some([c.trajectories.t_s[f], p.position_mm[a] - first?[a]])
-                            })
-                            .collect();
-                        plot_ui.line(
-                            Line::new(format!("platform {name}"), points).color(AXIS_COLOURS[a]),
-                        );
-                    }
-                });
-            Plot::new("platform_structure")
-                .legend(Legend::default())
-                .width(width)
-                .height(height)
-                .x_axis_label("time t (s)")
-                .y_axis_label(format!("point {j}: displacement (mm, global)"))
-                .show(ui, |plot_ui| {
-                    let mean = |t: &oscilens_core::tracks::Trajectories| {
-                        let seen: Vec<_> = (0..t.frames()).filter_map(|f| t.get(f, j)).collect();
-                        seen.iter().sum::<nalgebra::Vector3<f64>>() / seen.len().max(1) as f64
-                    };
-                    let (m, m_without) = (mean(shown), mean(&o.uncompensated));
-                    for (a, name) in ["u", "v", "w"].iter().enumerate() {
-                        let points: PlotPoints = (0..shown.frames())
-                            .filter_map(|f| shown.get(f, j).map(|p| [shown.t_s[f], p[a] - m[a]]))
-                            .collect();
-                        plot_ui.line(
-                            Line::new(format!("{name} compensated"), points).color(AXIS_COLOURS[a]),
-                        );
-                    }
-                    // The REF pair's view without the platform's motion taken out.
-                    for (a, name) in ["x", "y", "z"].iter().enumerate() {
-                        let points: PlotPoints = (0..o.uncompensated.frames())
-                            .filter_map(|f| {
-                                o.uncompensated
-                                    .get(f, j)
-                                    .map(|p| [o.uncompensated.t_s[f], p[a] - m_without[a]])
-                            })
-                            .collect();
-                        plot_ui.line(
-                            Line::new(format!("{name} as the moving pair saw it"), points)
-                                .color(AXIS_COLOURS[a].gamma_multiply(0.5))
-                                .style(LineStyle::dashed_loose()),
-                        );
-                    }
-                });
+            time_plot(
+                "platform_motion",
+                "platform: REF pair's origin (mm, global)",
+                (width, height),
+            )
+            .show(ui, |plot_ui| {
+                let first = c.platform.iter().flatten().next().map(|p| p.position_mm);
+                for (a, name) in ["x", "y", "z"].iter().enumerate() {
+                    let points: PlotPoints = c
+                        .platform
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(f, p)| {
+                            let p = p.as_ref()?;
+                            Some([c.trajectories.t_s[f], p.position_mm[a] - first?[a]])
+                        })
+                        .collect();
+                    plot_ui
+                        .line(Line::new(format!("platform {name}"), points).color(AXIS_COLOURS[a]));
+                }
+            });
+            time_plot(
+                "platform_structure",
+                format!("point {j}: displacement (mm, global)"),
+                (width, height),
+            )
+            .show(ui, |plot_ui| {
+                let mean = |t: &oscilens_core::tracks::Trajectories| {
+                    let seen: Vec<_> = (0..t.frames()).filter_map(|f| t.get(f, j)).collect();
+                    seen.iter().sum::<nalgebra::Vector3<f64>>() / seen.len().max(1) as f64
+                };
+                let (m, m_without) = (mean(shown), mean(&o.uncompensated));
+                for (a, name) in ["u", "v", "w"].iter().enumerate() {
+                    let points: PlotPoints = (0..shown.frames())
+                        .filter_map(|f| shown.get(f, j).map(|p| [shown.t_s[f], p[a] - m[a]]))
+                        .collect();
+                    plot_ui.line(
+                        Line::new(format!("{name} compensated"), points).color(AXIS_COLOURS[a]),
+                    );
+                }
+                // The REF pair's view without the platform's motion taken out.
+                for (a, name) in ["x", "y", "z"].iter().enumerate() {
+                    let points: PlotPoints = (0..o.uncompensated.frames())
+                        .filter_map(|f| {
+                            o.uncompensated
+                                .get(f, j)
+                                .map(|p| [o.uncompensated.t_s[f], p[a] - m_without[a]])
+                        })
+                        .collect();
+                    plot_ui.line(
+                        Line::new(format!("{name} as the moving pair saw it"), points)
+                            .color(AXIS_COLOURS[a].gamma_multiply(0.5))
+                            .style(LineStyle::dashed_loose()),
+                    );
+                }
+            });
         });
     }
 

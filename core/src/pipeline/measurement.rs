@@ -507,14 +507,6 @@ pub fn calibrations_in(path: &Path) -> Result<Vec<CalibrationSource>, PipelineEr
     })
 }
 
-/// Writes the plan's rig into `folder/rig.json`; the path.
-pub fn write_rig(rig: &Rig, folder: &Path) -> Result<PathBuf, PipelineError> {
-    super::files::ensure_dir(folder)?;
-    let path = folder.join("rig.json");
-    rig.write(&path)?;
-    Ok(path)
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

@@ -609,8 +609,26 @@ fn reconstruct_into(
     if let Some(dir) = results {
         super::files::write_reconstruction(&reconstruction, dir)?;
     }
-    let dynamics = dynamics_into(&reconstruction, &rig, dynamics, results, inputs, progress)?;
-    Ok(Processed::of(rig, reconstruction, Vec::new(), dynamics))
+    with_dynamics(
+        (rig, reconstruction, Vec::new()),
+        dynamics,
+        results,
+        inputs,
+        progress,
+    )
+}
+
+/// A run's rig, reconstruction and point tracks with their dynamics (written to
+/// `results` when given): the [`Processed`] of every session but the demo.
+fn with_dynamics(
+    (rig, reconstruction, points): (crate::rig::Rig, super::Reconstruction, Vec<CameraPoints>),
+    settings: &crate::dynamics::analysis::DynamicsSettings,
+    results: Option<&Path>,
+    inputs: &[(&str, &Path)],
+    progress: &dyn crate::progress::Progress,
+) -> Result<Processed, PipelineError> {
+    let dynamics = dynamics_into(&reconstruction, &rig, settings, results, inputs, progress)?;
+    Ok(Processed::of(rig, reconstruction, points, dynamics))
 }
 
 /// Runs a session's reconstruction — the demo or the files it names — and writes the
@@ -769,17 +787,15 @@ fn process_synchronised(
                 None => Vec::new(),
             };
             inputs.extend(points_paths.iter().map(|p| ("points", p.as_path())));
-            let dynamics = dynamics_into(
-                &reconstruction,
-                &k.rig,
-                &session.dynamics,
-                results,
-                &inputs,
-                progress,
-            )?;
             Processed {
                 triangulation: Some(k.triangulation.summary),
-                ..Processed::of(k.rig, reconstruction, k.points, dynamics)
+                ..with_dynamics(
+                    (k.rig, reconstruction, k.points),
+                    &session.dynamics,
+                    results,
+                    &inputs,
+                    progress,
+                )?
             }
         }
         SessionInput::Platform(input) => {
@@ -795,17 +811,15 @@ fn process_synchronised(
                 ("rig", input.roi.rig.as_path()),
                 ("pair", input.pair.as_path()),
             ];
-            let dynamics = dynamics_into(
-                &run.reconstruction,
-                &run.rig,
-                &session.dynamics,
-                results,
-                &inputs,
-                progress,
-            )?;
             Processed {
                 platform: Some(run.outcome),
-                ..Processed::of(run.rig, run.reconstruction, run.points, dynamics)
+                ..with_dynamics(
+                    (run.rig, run.reconstruction, run.points),
+                    &session.dynamics,
+                    results,
+                    &inputs,
+                    progress,
+                )?
             }
         }
         SessionInput::Resection(input) => {
@@ -825,17 +839,15 @@ fn process_synchronised(
                 ("rig", input.rig.as_path()),
                 ("targets", input.targets.as_path()),
             ];
-            let dynamics = dynamics_into(
-                &run.reconstruction,
-                &run.rig,
-                &session.dynamics,
-                results,
-                &inputs,
-                progress,
-            )?;
             return Ok(Processed {
                 rigid: Some(Ok(run.motion)),
-                ..Processed::of(run.rig, run.reconstruction, run.points, dynamics)
+                ..with_dynamics(
+                    (run.rig, run.reconstruction, run.points),
+                    &session.dynamics,
+                    results,
+                    &inputs,
+                    progress,
+                )?
             });
         }
     };
