@@ -14,6 +14,7 @@ pub mod image;
 pub mod io;
 pub mod magnify;
 pub mod preprocess;
+pub mod rim_fit;
 pub mod sample;
 
 pub use image::{GrayImage, ImageView};

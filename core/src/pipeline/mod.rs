@@ -2,6 +2,7 @@
 //! long step takes a [`crate::progress::Progress`] for progress and cancel.
 
 pub mod audio_sync;
+pub mod binocular;
 pub mod calibration;
 pub mod demo;
 pub mod dynamics;

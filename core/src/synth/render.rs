@@ -232,7 +232,9 @@ impl Face {
         if dir.z.abs() < 1e-12 {
             return None;
         }
-        let mut z = 0.0;
+        // From the profile's mean height: a camera in the plane z = 0 (the world
+        // frame a camera's own) would meet a first guess of 0 at its centre.
+        let mut z = self.profile.iter().map(|p| p.1).sum::<f64>() / self.profile.len() as f64;
         let mut point = Vector3::zeros();
         for _ in 0..4 {
             let t = (z - origin.z) / dir.z;

@@ -312,40 +312,6 @@ fn roi_mounts() -> Mounts {
     )
 }
 
-/// Writes a stereo file of a pair's rig (two cameras, the left at the origin): the
-/// true intrinsics and relative pose, σ 0, and a warning that no calibration made it.
-fn write_stereo_file(rig: &Rig, path: &Path) -> Result<(), PipelineError> {
-    use crate::calib::files::{CameraFile, StereoFile};
-    use crate::calib::stereo::{rectify, rows};
-    let [left, right] = [&rig.cameras[0], &rig.cameras[1]];
-    let relative: Pose = right.pose.as_ref().map(Pose::from).unwrap_or_default();
-    let note = "written by the moving-platform scene from the true mounts, not by a calibration";
-    let rect = rectify(
-        &left.intrinsics(),
-        &right.intrinsics(),
-        &relative,
-        (left.width, left.height),
-    );
-    let t = relative.translation;
-    let stereo = StereoFile {
-        left: CameraFile::known(left, note),
-        right: CameraFile::known(right, note),
-        r: rows(&relative.rotation),
-        t: [t.x, t.y, t.z],
-        t_std_mm: [0.0; 3],
-        baseline_mm: t.norm(),
-        baseline_std_mm: 0.0,
-        angle_deg: relative.rotation.angle().to_degrees(),
-        angle_std_deg: 0.0,
-        rms_px: 0.0,
-        joint: false,
-        pairs: 0,
-        warnings: vec![note.into()],
-        rectification: (&rect).into(),
-    };
-    Ok(stereo.write(path)?)
-}
-
 /// Writes the scene into `dir`: each camera's frames (`ref_l`, `ref_r`, `roi_l`,
 /// `roi_r`), each pair's rig (`ref_rig.json`, `roi_rig.json`, its left camera's frame)
 /// and stereo file (`ref_stereo.json`, `roi_stereo.json`, as a lab's calibration of
@@ -389,7 +355,11 @@ pub fn write_platform_scene(dir: &Path, scene: PlatformScene) -> Result<Session,
     ] {
         let rig = pair_rig(names, mounts);
         rig.write(&dir.join(format!("{name}_rig.json")))?;
-        write_stereo_file(&rig, &dir.join(format!("{name}_stereo.json")))?;
+        super::write_known_stereo(
+            &rig,
+            &dir.join(format!("{name}_stereo.json")),
+            "written by the moving-platform scene from the true mounts, not by a calibration",
+        )?;
     }
     // pair.json from the mounts: X_REF = R·X_ROI + t.
     let (rr, rt) = reference_mounts.pair_from_platform();

@@ -1,0 +1,400 @@
+//! The binocular method's measurement (000): one marker followed in the two views of
+//! a stereo camera (two files, or the views of one side-by-side recording), each
+//! view's pixels through the optional motion magnification and the single-target
+//! tracker (or, for over-exposed or cluttered scenes, the preprocessing's centroid in
+//! every frame), then triangulated with the stereo calibration: the marker's 3-D
+//! history in the left camera's frame (its optical centre the origin, as in the
+//! paper; mm).
+//!
+//! The click is snapped to the marker's centroid (the preprocessing's, polarity from
+//! the clicked pixel against its surroundings) before the tracker starts: the tracker
+//! gives positions relative to where it started, and the two views must start on the
+//! same physical point — a click 0.3 px off in one view is 0.3 px of disparity, which
+//! at 381 mm with an 18 mm baseline is 2.7 mm of depth.
+//!
+//! Magnification: tracking a magnified region measures 1 + α times the motion inside
+//! the band, so each view's displacement from its first frame is divided by 1 + α
+//! before the triangulation. Motion outside the band (a slow drift, the static
+//! position) is not magnified and is divided as well: magnify a record whose motion
+//! is the band's.
+
+use std::path::Path;
+
+use nalgebra::Vector2;
+
+use super::PipelineError;
+use super::rig_files::{CameraSource, Side, Target, build_rig};
+use super::triangulate::{TriangulateOptions, Triangulation, triangulate_tracks};
+use crate::frames::FrameSource;
+use crate::imgproc::GrayImage;
+use crate::imgproc::magnify::{LinearMagnifier, MagnifyOptions};
+use crate::imgproc::preprocess::{PreprocessOptions, Roi, preprocess};
+use crate::progress::{Progress, Staged};
+use crate::track::target::{TargetOptions, TargetTracker};
+use crate::tracks::{MarkerObservation, Tracks2d};
+
+/// Which magnification.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MagnifyMethod {
+    /// Linear Eulerian (intensity band-passed and amplified): fast.
+    Linear,
+}
+
+/// Magnification of the region around the target before tracking.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Magnification {
+    /// Which method.
+    pub method: MagnifyMethod,
+    /// α: the band's motion comes out 1 + α times larger.
+    pub alpha: f64,
+    /// The temporal band (Hz).
+    pub band_hz: (f64, f64),
+}
+
+/// How the target is followed in each view.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct TargetSettings {
+    /// The tracker; its template side is set from the marker's size (1.7 × its
+    /// diameter, odd, at least 15 px) unless `template_px` is given.
+    pub tracker: TargetOptions,
+    /// The template's side (px), when not from the marker's size.
+    pub template_px: Option<usize>,
+    /// Follow the preprocessing's centroid in every frame instead of the template
+    /// (its region of interest is ignored: the region around the last position is
+    /// used; polarity from the click).
+    pub preprocess: Option<PreprocessOptions>,
+    /// Side of the region about the target that is magnified and preprocessed (px).
+    pub region_px: usize,
+    /// Magnification, when on.
+    pub magnify: Option<Magnification>,
+}
+
+impl Default for TargetSettings {
+    /// The template tracker, no preprocessing, a 96 px region, no magnification.
+    fn default() -> Self {
+        Self {
+            tracker: TargetOptions::default(),
+            template_px: None,
+            preprocess: None,
+            region_px: 96,
+            magnify: None,
+        }
+    }
+}
+
+/// One view's target over the frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewTrack {
+    /// The camera's name.
+    pub name: String,
+    /// The target's centre per frame (px, the view's pixels; None where lost), with
+    /// any magnification divided back out.
+    pub pixels: Vec<Option<Vector2<f64>>>,
+    /// Where the click was snapped to (px).
+    pub start_px: Vector2<f64>,
+    /// Frames where the target was lost.
+    pub lost: usize,
+    /// Frames placed by the recent template (the reference did not match).
+    pub bridged: usize,
+    /// The template's side used (px; 0 with preprocessing).
+    pub template_px: usize,
+}
+
+/// The measurement.
+#[derive(Debug, Clone)]
+pub struct TargetMeasurement {
+    /// The two views (left, right).
+    pub views: [ViewTrack; 2],
+    /// The marker's positions (marker 0; the left camera's frame, mm) and figures.
+    pub triangulation: Triangulation,
+    /// The magnification applied, when on.
+    pub magnification: Option<Magnification>,
+}
+
+fn session_error(what: String) -> PipelineError {
+    PipelineError::Session { what }
+}
+
+/// A square region of `side` px about `centre`, inside a `w` × `h` frame.
+fn region_about(centre: Vector2<f64>, side: usize, (w, h): (usize, usize)) -> Roi {
+    let side_w = side.min(w);
+    let side_h = side.min(h);
+    let x = (centre.x.round() as i64 - (side_w / 2) as i64).clamp(0, (w - side_w) as i64);
+    let y = (centre.y.round() as i64 - (side_h / 2) as i64).clamp(0, (h - side_h) as i64);
+    Roi {
+        x: x as usize,
+        y: y as usize,
+        width: side_w,
+        height: side_h,
+    }
+}
+
+fn crop(frame: &GrayImage, roi: &Roi) -> GrayImage {
+    GrayImage::from_fn(roi.width, roi.height, |x, y| {
+        frame.get(roi.x + x, roi.y + y)
+    })
+}
+
+/// Whether the pixels about `at` are darker than the region's median.
+fn dark_at(frame: &GrayImage, at: Vector2<f64>, roi: &Roi) -> bool {
+    let region = crop(frame, roi);
+    let mut values = region.data().to_vec();
+    values.sort_by(f32::total_cmp);
+    let median = values[values.len() / 2];
+    let (cx, cy) = (at.x.round() as i64, at.y.round() as i64);
+    let (mut sum, mut n) = (0.0, 0);
+    for y in cy - 1..=cy + 1 {
+        for x in cx - 1..=cx + 1 {
+            if x >= 0 && y >= 0 && (x as usize) < frame.width() && (y as usize) < frame.height() {
+                sum += frame.get(x as usize, y as usize);
+                n += 1;
+            }
+        }
+    }
+    n > 0 && sum / (n as f32) < median
+}
+
+/// The marker at the click: its centroid and diameter (px).
+fn snap(
+    frame: &GrayImage,
+    at: Vector2<f64>,
+    settings: &TargetSettings,
+) -> Result<(Vector2<f64>, f64, PreprocessOptions), PipelineError> {
+    let size = (frame.width(), frame.height());
+    let roi = region_about(at, settings.region_px, size);
+    let mut options = settings.preprocess.unwrap_or_default();
+    options.dark = dark_at(frame, at, &roi);
+    options.roi = Some(roi);
+    let run = |options: &PreprocessOptions| {
+        preprocess(frame, options, Some(at))
+            .map_err(|e| session_error(format!("the target at ({:.1}, {:.1}) px: {e}", at.x, at.y)))
+    };
+    let found = run(&options)?;
+    options.rim_ratio = found.rim.and_then(|r| r.ratio);
+    let (Some(centre), Some(label)) = (found.centroid_px, found.marker) else {
+        return Err(session_error(format!(
+            "no marker at ({:.1}, {:.1}) px: nothing stands out of its {}×{} px surroundings; click the marker itself",
+            at.x, at.y, roi.width, roi.height
+        )));
+    };
+    if (centre - at).norm() > settings.region_px as f64 / 4.0 {
+        return Err(session_error(format!(
+            "the marker nearest the click at ({:.1}, {:.1}) px is at ({:.1}, {:.1}) px: click the marker itself",
+            at.x, at.y, centre.x, centre.y
+        )));
+    }
+    let area = found.areas[label as usize - 1] as f64;
+    Ok((centre, 2.0 * (area / std::f64::consts::PI).sqrt(), options))
+}
+
+/// Where a frame's target is found: the template or the preprocessing.
+enum Follower {
+    Template(TargetTracker),
+    Centroid(PreprocessOptions),
+}
+
+/// Follows the target clicked at `at` (px, the first frame) through `source` at
+/// `fps` frames/s.
+pub fn track_view(
+    name: &str,
+    source: &mut dyn FrameSource,
+    at: Vector2<f64>,
+    fps: f64,
+    settings: &TargetSettings,
+    progress: &dyn Progress,
+) -> Result<ViewTrack, PipelineError> {
+    let frames = source.frames();
+    let first = source.read(0)?;
+    let size = (first.width(), first.height());
+    let (start, diameter, centroid_options) = snap(&first, at, settings)?;
+    let template_px = settings
+        .template_px
+        .unwrap_or_else(|| ((1.7 * diameter).round() as usize).max(15) | 1);
+    // The magnified region is fixed (each pixel filtered in time); without
+    // magnification the tracker reads the frame itself.
+    let region = settings
+        .magnify
+        .map(|_| region_about(start, settings.region_px, size));
+    let mut magnifier = match settings.magnify {
+        Some(m) => Some(
+            LinearMagnifier::new(MagnifyOptions {
+                alpha: m.alpha,
+                band_hz: m.band_hz,
+                fps,
+                order: 2,
+                blur_px: 0.0,
+            })
+            .map_err(|e| session_error(format!("{name}: the magnification: {e}")))?,
+        ),
+        None => None,
+    };
+    let origin = region.map_or(Vector2::zeros(), |r| Vector2::new(r.x as f64, r.y as f64));
+    let mut image_of = |frame: GrayImage| -> Result<GrayImage, PipelineError> {
+        match (&mut magnifier, &region) {
+            (Some(m), Some(r)) => m
+                .push(&crop(&frame, r))
+                .map_err(|e| session_error(format!("{name}: the magnification: {e}"))),
+            _ => Ok(frame),
+        }
+    };
+    let first_image = image_of(first)?;
+
+    let mut follower = match settings.preprocess {
+        Some(_) => Follower::Centroid(centroid_options),
+        None => Follower::Template(
+            TargetTracker::new(
+                &first_image,
+                start - origin,
+                TargetOptions {
+                    template_px,
+                    ..settings.tracker.clone()
+                },
+            )
+            .map_err(|e| session_error(format!("{name}: {e}")))?,
+        ),
+    };
+    let gain = 1.0 + settings.magnify.map_or(0.0, |m| m.alpha);
+    let mut track = ViewTrack {
+        name: name.to_string(),
+        pixels: vec![Some(start)],
+        start_px: start,
+        lost: 0,
+        bridged: 0,
+        template_px: if settings.preprocess.is_some() {
+            0
+        } else {
+            template_px
+        },
+    };
+    let mut last = start - origin;
+    for f in 1..frames {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let image = image_of(source.read(f)?)?;
+        let found = match &mut follower {
+            Follower::Template(tracker) => {
+                let t = tracker.track(&image);
+                if !t.lost && !t.anchored {
+                    track.bridged += 1;
+                }
+                (!t.lost).then_some(t.pixel)
+            }
+            Follower::Centroid(options) => {
+                let side = (settings.region_px / 2).max(16);
+                options.roi = Some(region_about(last, side, (image.width(), image.height())));
+                let found = preprocess(&image, options, Some(last)).ok();
+                // The rim's contrast ratio of the last frame that measured it.
+                if let Some(ratio) = found.as_ref().and_then(|p| p.rim).and_then(|r| r.ratio) {
+                    options.rim_ratio = Some(ratio);
+                }
+                found
+                    .and_then(|p| p.centroid_px)
+                    .filter(|c| (c - last).norm() < side as f64 / 4.0)
+            }
+        };
+        match found {
+            Some(p) => {
+                last = p;
+                let moved = p + origin - start;
+                track.pixels.push(Some(start + moved / gain));
+            }
+            None => {
+                track.lost += 1;
+                track.pixels.push(None);
+            }
+        }
+        if f.is_multiple_of(16) || f + 1 == frames {
+            progress.update("tracking the target", (f + 1) as f64 / frames as f64);
+        }
+    }
+    Ok(track)
+}
+
+/// Measures the marker clicked at `left.1` and `right.1` (px, each view's first
+/// frame) in the recordings `left.0` and `right.0` (a view suffix such as
+/// `stereo.avi#left` opens one view of a side-by-side file), with the stereo file
+/// `stereo`; `fps` where the recordings carry no rate.
+pub fn measure_target(
+    left: (&Path, Vector2<f64>),
+    right: (&Path, Vector2<f64>),
+    stereo: &Path,
+    fps: Option<f64>,
+    settings: &TargetSettings,
+    progress: &dyn Progress,
+) -> Result<TargetMeasurement, PipelineError> {
+    let mut views = Vec::new();
+    let mut t_s = Vec::new();
+    let mut rate = None;
+    for (k, (name, (path, at))) in [("left", left), ("right", right)].into_iter().enumerate() {
+        let mut source = crate::frames::open(path)?;
+        let fps = source.fps().or(fps).ok_or_else(|| {
+            session_error(format!(
+                "{}: no frame rate in the recording: give one",
+                path.display()
+            ))
+        })?;
+        rate.get_or_insert(fps);
+        let stage = if k == 0 {
+            "tracking the target (left)"
+        } else {
+            "tracking the target (right)"
+        };
+        let staged = Staged {
+            inner: progress,
+            stage,
+        };
+        let track = track_view(name, source.as_mut(), at, fps, settings, &staged)?;
+        if k == 0 {
+            t_s = (0..track.pixels.len()).map(|f| f as f64 / fps).collect();
+        }
+        views.push(track);
+    }
+    let [l, r]: [ViewTrack; 2] = views.try_into().expect("two views");
+    if l.pixels.len() != r.pixels.len() {
+        return Err(session_error(format!(
+            "the left view has {} frames and the right {}: a stereo camera's views have the same",
+            l.pixels.len(),
+            r.pixels.len()
+        )));
+    }
+    let cameras = [("left", Side::Left), ("right", Side::Right)].map(|(name, side)| CameraSource {
+        name: name.into(),
+        file: stereo.to_path_buf(),
+        side: Some(side),
+    });
+    let rig = build_rig(&cameras, Target::Keypoints, rate.unwrap_or(1.0))?;
+    let mut tracks = Tracks2d {
+        t_s,
+        observations: Vec::new(),
+    };
+    for (camera, view) in [&l, &r].into_iter().enumerate() {
+        for (frame, p) in view.pixels.iter().enumerate() {
+            if let Some(pixel) = p {
+                tracks.observations.push(MarkerObservation {
+                    frame: frame as u32,
+                    camera: camera as u16,
+                    marker: 0,
+                    pixel: *pixel,
+                });
+            }
+        }
+    }
+    let triangulation = triangulate_tracks(
+        &rig,
+        &tracks,
+        1,
+        TriangulateOptions::default(),
+        &Staged {
+            inner: progress,
+            stage: "triangulating",
+        },
+    )?;
+    Ok(TargetMeasurement {
+        views: [l, r],
+        triangulation,
+        magnification: settings.magnify,
+    })
+}
