@@ -2176,7 +2176,7 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
     let out = dir.join("tracks2d.csv");
     let s = |p: &Path| p.display().to_string();
     let (l, r) = (truth(0, false), truth(0, true));
-    let printed = succeeds(&[
+    let base = [
         "track",
         "target",
         "--frames",
@@ -2191,7 +2191,8 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
         "60",
         "--out",
         &s(&out),
-    ]);
+    ];
+    let printed = succeeds(&base);
     let printed = String::from_utf8_lossy(&printed.stdout).to_string();
     assert!(printed.contains("left: 30 frames, 0 lost"), "{printed}");
     let text = std::fs::read_to_string(&out).unwrap();
@@ -2210,6 +2211,26 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
     assert_eq!(rows, 60);
     let rms = (sq / rows as f64).sqrt();
     assert!(rms < 0.02, "{rms} px");
+    // The preprocessing's centroid instead of the template: as close.
+    succeeds(&[&base[..], &["--threshold", "otsu"]].concat());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut sq = 0.0;
+    for line in text.lines().skip(1) {
+        let v: Vec<&str> = line.split(',').collect();
+        let (x, y) = truth(v[0].parse().unwrap(), v[2] == "right");
+        let (u, w): (f64, f64) = (v[4].parse().unwrap(), v[5].parse().unwrap());
+        sq += (u - x).powi(2) + (w - y).powi(2);
+    }
+    let rms = (sq / 60.0).sqrt();
+    assert!(rms < 0.02, "preprocessed: {rms} px");
+    fails_with(
+        &[&base[..], &["--magnify", "4", "--band", "3-8"]].concat(),
+        "--band 3-8: expected LO:HI",
+    );
+    fails_with(
+        &[&base[..], &["--threshold", "bright"]].concat(),
+        "a grey level (e.g. 128) or otsu",
+    );
     fails_with(
         &[
             "track",

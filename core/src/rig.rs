@@ -165,6 +165,18 @@ impl BeamSpan {
 }
 
 impl Grid {
+    /// No grid: natural keypoints or single targets.
+    pub fn none() -> Self {
+        Self {
+            rows: 0,
+            cols: 0,
+            nominal_mm: Vec::new(),
+            marker_diameter_mm: None,
+            beam: None,
+            dark_markers: false,
+        }
+    }
+
     /// Number of markers.
     pub fn markers(&self) -> usize {
         self.nominal_mm.len()

@@ -1,7 +1,10 @@
 //! `oscilens track target`: one marker per view followed by the single-target tracker
 //! (`core::track::target`), written as marker 0 of `tracks2d.csv` for `oscilens
 //! triangulate`; the views of a side-by-side (or top-and-bottom) stereo recording are
-//! the cameras `left` and `right` (`top`, `bottom`).
+//! the cameras `left` and `right` (`top`, `bottom`). The same per-view step as the
+//! binocular measurement (`core::pipeline::binocular::track_view`): the click snapped
+//! to the marker, then the template tracker or the preprocessing's centroid, with the
+//! optional magnification divided back out.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -9,8 +12,10 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use nalgebra::Vector2;
 use oscilens_core::frames::split::{Split, View};
-use oscilens_core::pipeline::tracking::track_target;
-use oscilens_core::track::target::TargetOptions;
+use oscilens_core::imgproc::preprocess::PreprocessOptions;
+use oscilens_core::pipeline::binocular::{
+    Magnification, MagnifyMethod, TargetSettings, track_view,
+};
 
 use super::progress::StderrProgress;
 
@@ -27,15 +32,33 @@ pub(crate) struct TrackTargetArgs {
     /// without --split, the one camera's name.
     #[arg(long = "at", required = true)]
     at: Vec<String>,
-    /// Side of the template (px, odd).
-    #[arg(long, default_value_t = 21)]
-    template_px: usize,
+    /// Side of the template (px, odd; default 1.7 × the marker's diameter).
+    #[arg(long)]
+    template_px: Option<usize>,
     /// How far the target is looked for about its last position (px).
     #[arg(long, default_value_t = 8)]
     search_px: usize,
     /// Frame rate for the times where the recording has none (frames/s).
     #[arg(long)]
     fps: Option<f64>,
+    /// Follow the preprocessing's marker in every frame instead of the template:
+    /// its threshold (grey level, or `otsu`) — for over-exposed or cluttered scenes.
+    #[arg(long)]
+    threshold: Option<String>,
+    /// With --threshold: the centre from a circle fitted to the marker's rim (rays
+    /// whose surroundings clip left out) rather than the weighted centroid.
+    #[arg(long, requires = "threshold")]
+    rim: bool,
+    /// Side of the region about the target that is magnified and preprocessed (px).
+    #[arg(long, default_value_t = 96)]
+    region_px: usize,
+    /// Magnify the region's motion by 1 + ALPHA before tracking (linear Eulerian);
+    /// the tracks are divided back by 1 + ALPHA.
+    #[arg(long, requires = "band")]
+    magnify: Option<f64>,
+    /// The magnification's temporal band, LO:HI (Hz).
+    #[arg(long, requires = "magnify")]
+    band: Option<String>,
     /// tracks2d.csv to write (frame,t_s,camera,marker,u_px,v_px; marker 0).
     #[arg(long)]
     out: PathBuf,
@@ -81,10 +104,53 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
         };
         targets.push((name, path, at));
     }
-    let options = TargetOptions {
+    let preprocess = match a.threshold.as_deref() {
+        None => None,
+        Some(t) => Some(PreprocessOptions {
+            threshold: match t {
+                "otsu" => None,
+                level => Some(
+                    level
+                        .parse::<f32>()
+                        .ok()
+                        .filter(|v| v.is_finite())
+                        .with_context(|| {
+                            format!("--threshold {level}: a grey level (e.g. 128) or otsu")
+                        })?,
+                ),
+            },
+            rim_fit: a.rim,
+            ..PreprocessOptions::default()
+        }),
+    };
+    let magnify = match (a.magnify, a.band.as_deref()) {
+        (Some(alpha), Some(band)) => {
+            let parsed = band
+                .split_once(':')
+                .and_then(|(lo, hi)| Some((lo.trim().parse().ok()?, hi.trim().parse().ok()?)));
+            let Some(band_hz) = parsed else {
+                bail!("--band {band}: expected LO:HI in Hz, e.g. 3:8");
+            };
+            if !(alpha > 0.0 && alpha.is_finite()) {
+                bail!("--magnify {alpha}: α must be positive");
+            }
+            Some(Magnification {
+                method: MagnifyMethod::Linear,
+                alpha,
+                band_hz,
+            })
+        }
+        _ => None,
+    };
+    let settings = TargetSettings {
         template_px: a.template_px,
-        search_px: a.search_px,
-        ..TargetOptions::default()
+        tracker: oscilens_core::track::target::TargetOptions {
+            search_px: a.search_px,
+            ..Default::default()
+        },
+        preprocess,
+        region_px: a.region_px,
+        magnify,
     };
     let mut text = String::from("frame,t_s,camera,marker,u_px,v_px\n");
     for (name, path, at) in &targets {
@@ -95,28 +161,42 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
                 a.frames.display()
             )
         })?;
-        let tracks = track_target(
+        let track = track_view(
+            name,
             source.as_mut(),
             *at,
-            options.clone(),
+            fps,
+            &settings,
             &StderrProgress::new(),
         )
         .with_context(|| format!("{name} ({})", path.display()))?;
-        let lost = tracks.iter().filter(|t| t.lost).count();
-        let bridged = tracks.iter().filter(|t| !t.lost && !t.anchored).count();
-        for (f, t) in tracks.iter().enumerate().filter(|(_, t)| !t.lost) {
-            let _ = writeln!(
-                text,
-                "{f},{:.9},{name},0,{:.6},{:.6}",
-                f as f64 / fps,
-                t.pixel.x,
-                t.pixel.y
+        for (f, p) in track.pixels.iter().enumerate() {
+            if let Some(p) = p {
+                let _ = writeln!(
+                    text,
+                    "{f},{:.9},{name},0,{:.6},{:.6}",
+                    f as f64 / fps,
+                    p.x,
+                    p.y
+                );
+            }
+        }
+        let (lost, bridged) = (track.lost, track.bridged);
+        println!(
+            "{name}: {} frames, {lost} lost, {bridged} placed by the recent template (the reference did not match); the click snapped to ({:.3}, {:.3}) px",
+            track.pixels.len(),
+            track.start_px.x,
+            track.start_px.y
+        );
+        if let Some(m) = magnify {
+            println!(
+                "{name}: magnified ×{:.1} in {}–{} Hz; the tracks are divided back by {:.1}",
+                1.0 + m.alpha,
+                m.band_hz.0,
+                m.band_hz.1,
+                1.0 + m.alpha
             );
         }
-        println!(
-            "{name}: {} frames, {lost} lost, {bridged} placed by the recent template (the reference did not match)",
-            tracks.len()
-        );
         if lost > 0 {
             eprintln!("warning: {name}: the target was lost in {lost} frames (no rows there)");
         }

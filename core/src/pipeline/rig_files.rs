@@ -227,14 +227,7 @@ pub fn build_rig(cameras: &[CameraSource], target: Target, fps: f64) -> Result<R
                 dark_markers,
             }
         }
-        Target::Keypoints => Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
-            dark_markers: false,
-        },
+        Target::Keypoints => Grid::none(),
     };
     let rig = Rig {
         fps,

@@ -177,40 +177,6 @@ pub fn track_points(
     Ok(out)
 }
 
-/// Tracks one target (its pixel `at` in the first frame) through every frame of
-/// `source` with the single-target tracker; per frame its track (lost ones flagged).
-pub fn track_target(
-    source: &mut dyn FrameSource,
-    at: Vector2<f64>,
-    options: crate::track::target::TargetOptions,
-    progress: &dyn Progress,
-) -> Result<Vec<crate::track::target::TargetTrack>, PipelineError> {
-    use crate::track::target::{TargetTrack, TargetTracker};
-    let frames = source.frames();
-    let first = source.read(0)?;
-    let mut tracker =
-        TargetTracker::new(&first, at, options).map_err(|e| PipelineError::Session {
-            what: format!("the target at ({:.1}, {:.1}) px: {e}", at.x, at.y),
-        })?;
-    let mut out = vec![TargetTrack {
-        pixel: at,
-        ncc: 1.0,
-        scale: 1.0,
-        anchored: true,
-        lost: false,
-    }];
-    for f in 1..frames {
-        if progress.cancelled() {
-            return Err(PipelineError::Cancelled);
-        }
-        out.push(tracker.track(&source.read(f)?));
-        if f.is_multiple_of(16) || f + 1 == frames {
-            progress.update("tracking the target", (f + 1) as f64 / frames as f64);
-        }
-    }
-    Ok(out)
-}
-
 /// Writes `points.csv` atomically: one row per frame and point that is not lost,
 /// times from `fps`.
 pub fn write_points(

@@ -145,12 +145,8 @@ pub fn stereo_rig() -> Rig {
             ),
         ],
         grid: Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
             dark_markers: true,
+            ..Grid::none()
         },
     }
 }

@@ -188,14 +188,7 @@ fn pair_rig(names: [&str; 2], m: &Mounts) -> Rig {
             rig_camera(names[0], &poses[0]),
             rig_camera(names[1], &poses[1]),
         ],
-        grid: Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
-            dark_markers: false,
-        },
+        grid: Grid::none(),
     }
 }
 

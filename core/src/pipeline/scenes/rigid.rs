@@ -102,14 +102,7 @@ pub fn rig(scale: f64) -> Rig {
             camera("left", at(3300.0, -35.0), scale),
             camera("right", at(2800.0, 35.0), scale),
         ],
-        grid: Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
-            dark_markers: false,
-        },
+        grid: Grid::none(),
     }
 }
 
