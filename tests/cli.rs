@@ -2261,5 +2261,113 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
         ],
         "--split diagonal: side-by-side or top-bottom",
     );
+    // `oscilens magnify` on the left view: the region beside its magnified copy in
+    // an MJPEG AVI; the magnified marker swings ×(1 + α) as far.
+    let avi = dir.join("magnified.avi");
+    let left = format!("{}#left", s(&frames));
+    let magnify = |method: &str| {
+        succeeds(&[
+            "magnify",
+            &left,
+            "--roi",
+            "20,8,64,56",
+            "--alpha",
+            "4",
+            "--band",
+            "3:8",
+            "--fps",
+            "60",
+            "--method",
+            method,
+            "--beside",
+            "--out",
+            &s(&avi),
+        ])
+    };
+    for method in ["phase", "linear"] {
+        let printed = String::from_utf8_lossy(&magnify(method).stdout).to_string();
+        assert!(printed.contains("30 frames of 128×56 px"), "{printed}");
+        let mut video = oscilens_core::frames::open(&avi).unwrap();
+        assert_eq!((video.frames(), video.size()), (30, (128, 56)));
+        // The marker's centre per frame in each half (preprocessing's centroid).
+        let centre = |image: &oscilens_core::imgproc::GrayImage, half: usize| {
+            let roi = oscilens_core::imgproc::preprocess::Roi {
+                x: half * 64,
+                y: 0,
+                width: 64,
+                height: 56,
+            };
+            let options = oscilens_core::imgproc::preprocess::PreprocessOptions {
+                roi: Some(roi),
+                ..Default::default()
+            };
+            oscilens_core::imgproc::preprocess::preprocess(image, &options, None)
+                .unwrap()
+                .centroid_px
+                .unwrap()
+                .x
+        };
+        let (mut original, mut magnified) = (Vec::new(), Vec::new());
+        for f in 15..30 {
+            let image = video.read(f).unwrap();
+            original.push(centre(&image, 0));
+            magnified.push(centre(&image, 1));
+        }
+        let swing = |v: &[f64]| {
+            v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+        };
+        let (o, m) = (swing(&original), swing(&magnified));
+        assert!(
+            m > 2.5 * o && o > 0.3,
+            "{method}: swing {o:.3} px, magnified {m:.3} px"
+        );
+    }
+    fails_with(
+        &[
+            "magnify",
+            &left,
+            "--roi",
+            "20,8,64",
+            "--alpha",
+            "4",
+            "--band",
+            "3:8",
+            "--out",
+            &s(&avi),
+        ],
+        "expected X,Y,W,H",
+    );
+    fails_with(
+        &[
+            "magnify",
+            &left,
+            "--roi",
+            "60,8,64,56",
+            "--alpha",
+            "4",
+            "--band",
+            "3:8",
+            "--fps",
+            "60",
+            "--out",
+            &s(&avi),
+        ],
+        "does not fit the 96×72 px frames",
+    );
+    fails_with(
+        &[
+            "magnify",
+            &left,
+            "--roi",
+            "20,8,64,56",
+            "--alpha",
+            "4",
+            "--band",
+            "3:8",
+            "--out",
+            &s(&dir.join("m.mp4")),
+        ],
+        "MP4 export is not written yet",
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -11,8 +11,10 @@
 //! largest amplitude error 0.0153 / 0.0182 / 0.0591 mm, the mean Z 381.0566 mm for a
 //! ruler's 381 mm, the 5 Hz peak. Goal: RMSE at most half the paper's.
 //!
-//! In CI: 1.5 s at 0.2 mm, well exposed (plain and magnified) and over-exposed (plain
-//! and preprocessed). The whole replica (10 s, three amplitudes) is ignored:
+//! In CI: 1.5 s at 0.2 mm, well exposed (plain, linear and phase-based
+//! magnification) and over-exposed with a hot spot clipping the marker's rim (the
+//! template over every pixel, and with the clipped pixels masked). The whole replica
+//! adds a broad lamp's over-exposure. The whole replica (10 s, three amplitudes) is ignored:
 //! `cargo test --release -p oscilens-core --test binocular -- --ignored --nocapture`.
 //!
 //! Two RMSE figures per run: against the laser (the paper's, the laser's 2 µm noise
@@ -23,12 +25,12 @@ use oscilens_core::dynamics::compare::compare;
 use oscilens_core::dynamics::reference::read_reference;
 use oscilens_core::dynamics::signal::{Detrend, Window};
 use oscilens_core::dynamics::spectrum::{amplitude_spectrum, peak};
-use oscilens_core::imgproc::preprocess::PreprocessOptions;
 use oscilens_core::pipeline::binocular::{
     Magnification, MagnifyMethod, TargetSettings, measure_target,
 };
 use oscilens_core::pipeline::scenes::binocular::{
-    BinocularFiles, BinocularScene, DISTANCE_MM, FOCAL_PX, FPS, FREQ_HZ, write_binocular_scene,
+    BinocularFiles, BinocularScene, DISTANCE_MM, Exposure, FOCAL_PX, FPS, FREQ_HZ,
+    write_binocular_scene,
 };
 use oscilens_core::progress::Silent;
 
@@ -150,10 +152,10 @@ fn measure(files: &BinocularFiles, settings: &TargetSettings, skip_s: f64) -> Fi
     }
 }
 
-fn magnified(alpha: f64) -> TargetSettings {
+fn magnified(method: MagnifyMethod, alpha: f64) -> TargetSettings {
     TargetSettings {
         magnify: Some(Magnification {
-            method: MagnifyMethod::Linear,
+            method,
             alpha,
             band_hz: (3.0, 8.0),
         }),
@@ -161,12 +163,10 @@ fn magnified(alpha: f64) -> TargetSettings {
     }
 }
 
-fn preprocessed() -> TargetSettings {
+/// The template's fit over every pixel, the clipped ones too.
+fn unmasked() -> TargetSettings {
     TargetSettings {
-        preprocess: Some(PreprocessOptions {
-            rim_fit: true,
-            ..PreprocessOptions::default()
-        }),
+        mask_clipped: false,
         ..TargetSettings::default()
     }
 }
@@ -216,9 +216,21 @@ fn alpha_for(amplitude_mm: f64) -> f64 {
     (1.0 / amplitude_px - 1.0).round().max(1.0)
 }
 
-/// Every figure of one amplitude: well exposed plain and magnified, over-exposed
-/// plain and preprocessed (the rim's circle).
-fn replica(amplitude_mm: f64, seconds: f64) -> [Figures; 4] {
+/// Every figure of one amplitude.
+struct Replica {
+    /// Well exposed: the default (clipped pixels masked: none here).
+    plain: Figures,
+    /// Magnified, linear and phase-based (α for about a pixel of magnified motion).
+    linear: Figures,
+    phase: Figures,
+    /// Over-exposed with a broad lamp, and with a hot spot on the marker's rim: the
+    /// template over every pixel, and with the clipped ones masked.
+    over: Option<[Figures; 2]>,
+    hot_spot: [Figures; 2],
+}
+
+/// The replica at one amplitude; the broad lamp's variant when `broad_lamp`.
+fn replica(amplitude_mm: f64, seconds: f64, broad_lamp: bool) -> Replica {
     let scene = BinocularScene {
         amplitude_mm,
         seconds,
@@ -226,50 +238,66 @@ fn replica(amplitude_mm: f64, seconds: f64) -> [Figures; 4] {
     };
     let name = format!("{amplitude_mm}-{seconds}");
     let files = write(&name, scene);
-    let plain = measure(&files, &TargetSettings::default(), 0.0);
     let alpha = alpha_for(amplitude_mm);
     // The magnifier's band-pass settles in about half a second.
-    let mag = measure(&files, &magnified(alpha), 0.5);
-    let over_name = format!("{name}-over");
-    let over_files = write(
-        &over_name,
-        BinocularScene {
-            overexposed: true,
-            ..scene
-        },
-    );
-    let over = measure(&over_files, &TargetSettings::default(), 0.0);
-    let pre = measure(&over_files, &preprocessed(), 0.0);
+    let plain = measure(&files, &TargetSettings::default(), 0.0);
+    let linear = measure(&files, &magnified(MagnifyMethod::Linear, alpha), 0.5);
+    let phase = measure(&files, &magnified(MagnifyMethod::Phase, alpha), 0.5);
+    std::fs::remove_dir_all(scene_dir(&name)).unwrap();
     print(&format!("{amplitude_mm} mm, plain"), &plain);
-    print(&format!("{amplitude_mm} mm, magnified α {alpha}"), &mag);
-    print(&format!("{amplitude_mm} mm, over-exposed, plain"), &over);
     print(
-        &format!("{amplitude_mm} mm, over-exposed, preprocessed (rim)"),
-        &pre,
+        &format!("{amplitude_mm} mm, linear magnification α {alpha}"),
+        &linear,
     );
-    for n in [name, over_name] {
-        std::fs::remove_dir_all(scene_dir(&n)).unwrap();
+    print(
+        &format!("{amplitude_mm} mm, phase-based magnification α {alpha}"),
+        &phase,
+    );
+    let exposed = |exposure: Exposure, label: &str| {
+        let variant = format!("{name}-{label}");
+        let files = write(&variant, BinocularScene { exposure, ..scene });
+        let every = measure(&files, &unmasked(), 0.0);
+        let masked = measure(&files, &TargetSettings::default(), 0.0);
+        std::fs::remove_dir_all(scene_dir(&variant)).unwrap();
+        print(&format!("{amplitude_mm} mm, {label}, every pixel"), &every);
+        print(
+            &format!("{amplitude_mm} mm, {label}, clipped pixels masked"),
+            &masked,
+        );
+        [every, masked]
+    };
+    let over = broad_lamp.then(|| exposed(Exposure::Over, "over-exposed"));
+    let hot_spot = exposed(Exposure::HotSpot, "hot spot");
+    Replica {
+        plain,
+        linear,
+        phase,
+        over,
+        hot_spot,
     }
-    [plain, mag, over, pre]
 }
 
 /// The checks of one amplitude's figures against the paper's.
-fn check(amplitude_mm: f64, [plain, mag, over, pre]: [Figures; 4]) {
+fn check(amplitude_mm: f64, r: Replica) {
     let &(_, paper_rmse, _, _) = PAPER
         .iter()
         .find(|p| (p.0 - amplitude_mm).abs() < 1e-9)
         .unwrap();
     for (label, f) in [
-        ("plain", &plain),
-        ("magnified", &mag),
-        ("over-exposed", &over),
-    ] {
+        ("plain", &r.plain),
+        ("linear", &r.linear),
+        ("phase", &r.phase),
+        ("hot spot", &r.hot_spot[1]),
+    ]
+    .into_iter()
+    .chain(r.over.as_ref().map(|o| ("over-exposed", &o[1])))
+    {
         check_common(label, f);
     }
-    // The paper's goal, halved, for the plain measurement; for the magnified one where
-    // the magnified motion stays within about a pixel (linear magnification's reach:
-    // at 0.4 mm even ×2 is 1.9 px, and it is held to the paper's own RMSE there).
-    assert!(plain.rmse_mm <= paper_rmse / 2.0, "{plain:?}");
+    // The paper's goal, halved, for the plain measurement; for the magnified ones
+    // where the magnified motion stays within about a pixel (linear magnification's
+    // reach: at 0.4 mm even ×2 is 1.9 px, and it is held to the paper's own RMSE).
+    assert!(r.plain.rmse_mm <= paper_rmse / 2.0, "{:?}", r.plain);
     let amplitude_px = amplitude_mm * FOCAL_PX / DISTANCE_MM;
     let magnified_px = (1.0 + alpha_for(amplitude_mm)) * amplitude_px;
     let goal = if magnified_px <= 1.1 {
@@ -278,23 +306,36 @@ fn check(amplitude_mm: f64, [plain, mag, over, pre]: [Figures; 4]) {
         paper_rmse
     };
     assert!(
-        mag.rmse_mm <= goal,
-        "{mag:?} ({magnified_px:.2} px magnified)"
+        r.linear.rmse_mm <= goal,
+        "{:?} ({magnified_px:.2} px)",
+        r.linear
     );
-    // Over-exposed, the tracker holds within 1.5× of the well-exposed RMSE.
+    assert!(r.phase.rmse_mm <= paper_rmse / 2.0, "{:?}", r.phase);
+    // Over-exposed: with the clipped pixels masked, within 1.5× the well-exposed
+    // RMSE; the hot spot degrades the fit over every pixel (the static light pulls
+    // the track), the mask recovers it.
+    for [every, masked] in r.over.into_iter().chain([r.hot_spot]) {
+        assert!(
+            masked.rmse_mm <= 1.5 * r.plain.rmse_mm,
+            "{masked:?} against {:?}",
+            r.plain
+        );
+        assert_eq!(every.lost, 0, "{every:?}");
+    }
+    let [every, masked] = r.hot_spot;
     assert!(
-        over.rmse_mm <= 1.5 * plain.rmse_mm,
-        "{over:?} against {plain:?}"
+        every.rmse_mm > 1.5 * r.plain.rmse_mm,
+        "the hot spot does not degrade: {every:?}"
     );
-    // The rim's circle follows the marker there too, but noisier than the template
-    // (the 1.5× is not reached by it: see the closing note).
-    assert_eq!(pre.lost, 0, "{pre:?}");
-    assert!(pre.rmse_mm < 0.2 * amplitude_mm, "{pre:?}");
+    assert!(
+        masked.truth_rmse_mm < every.truth_rmse_mm / 1.5,
+        "{masked:?} against {every:?}"
+    );
 }
 
 #[test]
 fn binocular_replica_one_and_a_half_seconds_at_0_2_mm() {
-    check(0.2, replica(0.2, 1.5));
+    check(0.2, replica(0.2, 1.5, false));
 }
 
 /// The whole replica: the paper's three amplitudes, 10 s each.
@@ -302,6 +343,6 @@ fn binocular_replica_one_and_a_half_seconds_at_0_2_mm() {
 #[ignore]
 fn binocular_replica_full() {
     for (amplitude, _, _, _) in PAPER {
-        check(amplitude, replica(amplitude, 10.0));
+        check(amplitude, replica(amplitude, 10.0, true));
     }
 }

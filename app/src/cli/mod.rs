@@ -5,6 +5,7 @@ mod audio;
 mod calibrate;
 mod dynamics;
 mod events;
+mod magnify;
 mod platform;
 mod progress;
 mod rig;
@@ -106,6 +107,9 @@ enum Command {
     /// The cameras' clock offsets from hand claps in their sound (MP4/MOV with AAC, or
     /// WAV), to a fraction of a millisecond, ready for --clock-offset or a session.
     AudioSync(audio::AudioSyncArgs),
+    /// A region of a recording with its motion magnified (phase-based or linear
+    /// Eulerian), as PNG frames or an MJPEG AVI, alone or beside the original.
+    Magnify(magnify::MagnifyArgs),
     /// The vibration report of 3-D trajectories (or 2-D points): spectra, PSDs, the
     /// excitation frequency, amplitudes and phases with error bars, deflection shapes,
     /// mode fits, the comparison with a reference sensor, figures and UFF.
@@ -379,6 +383,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Resect(a) => rigid::run_resect(a),
         Command::Platform(a) => platform::run(a),
         Command::AudioSync(a) => audio::run(a),
+        Command::Magnify(a) => magnify::run(a),
         Command::Gui { session } => {
             if let Some(path) = &session
                 && !path.is_file()

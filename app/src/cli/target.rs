@@ -45,10 +45,10 @@ pub(crate) struct TrackTargetArgs {
     /// its threshold (grey level, or `otsu`) — for over-exposed or cluttered scenes.
     #[arg(long)]
     threshold: Option<String>,
-    /// With --threshold: the centre from a circle fitted to the marker's rim (rays
-    /// whose surroundings clip left out) rather than the weighted centroid.
-    #[arg(long, requires = "threshold")]
-    rim: bool,
+    /// Keep the clipped pixels (at the recording's full scale) in the template's
+    /// sub-pixel fit (they are left out by default).
+    #[arg(long)]
+    keep_clipped: bool,
     /// Side of the region about the target that is magnified and preprocessed (px).
     #[arg(long, default_value_t = 96)]
     region_px: usize,
@@ -59,6 +59,10 @@ pub(crate) struct TrackTargetArgs {
     /// The magnification's temporal band, LO:HI (Hz).
     #[arg(long, requires = "magnify")]
     band: Option<String>,
+    /// The magnification's method: phase (the steerable pyramid's phase; holds for
+    /// large magnified motion) or linear (the intensity; fast, within about a pixel).
+    #[arg(long, default_value = "phase", value_parser = ["phase", "linear"])]
+    magnify_method: String,
     /// tracks2d.csv to write (frame,t_s,camera,marker,u_px,v_px; marker 0).
     #[arg(long)]
     out: PathBuf,
@@ -119,7 +123,6 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
                         })?,
                 ),
             },
-            rim_fit: a.rim,
             ..PreprocessOptions::default()
         }),
     };
@@ -135,7 +138,11 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
                 bail!("--magnify {alpha}: α must be positive");
             }
             Some(Magnification {
-                method: MagnifyMethod::Linear,
+                method: if a.magnify_method == "linear" {
+                    MagnifyMethod::Linear
+                } else {
+                    MagnifyMethod::Phase
+                },
                 alpha,
                 band_hz,
             })
@@ -151,6 +158,7 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
         preprocess,
         region_px: a.region_px,
         magnify,
+        mask_clipped: !a.keep_clipped,
     };
     let mut text = String::from("frame,t_s,camera,marker,u_px,v_px\n");
     for (name, path, at) in &targets {

@@ -125,8 +125,9 @@ impl LinearMagnifier {
     }
 }
 
+/// The magnification test shared by both methods.
 #[cfg(test)]
-mod tests {
+pub(crate) mod test_support {
     use super::*;
     use crate::track::target::{TargetOptions, TargetTracker};
 
@@ -144,27 +145,29 @@ mod tests {
         gaussian_blur(&sharp, 2.0)
     }
 
-    /// When written: tracked 1.033 px, divided back 0.0516 px (3 % over). Amplifying
-    /// the frames smoothed by 2 px instead gave 0.042 px: the smoothed image's motion
-    /// term correlates imperfectly with the frame's own gradient, so the factor falls
-    /// below 1 + α — measure it on the scene (a known vibration) before dividing back.
-    #[test]
-    fn a_twentieth_of_a_pixel_magnified_and_divided_back_is_its_amplitude() {
-        // 0.05 px at 5 Hz, 60 frames/s, α = 19 (×20), band 3–8 Hz.
-        let (fps, amplitude, alpha) = (60.0, 0.05, 19.0);
-        let mut m = LinearMagnifier::new(MagnifyOptions {
+    /// The options of the test: 60 frames/s, 3–8 Hz, ×(1 + `alpha`).
+    pub(crate) fn options(alpha: f64) -> MagnifyOptions {
+        MagnifyOptions {
             alpha,
             band_hz: (3.0, 8.0),
-            fps,
+            fps: 60.0,
             order: 2,
             blur_px: 0.0,
-        })
-        .unwrap();
+        }
+    }
+
+    /// A disc vibrating `amplitude` px at 5 Hz (60 frames/s, 240 frames) through
+    /// `push`, tracked: the amplitude over the last 3 s (the filter settled) and the
+    /// same divided by 1 + `alpha` (px).
+    pub(crate) fn tracked_amplitude(
+        amplitude: f64,
+        alpha: f64,
+        mut push: impl FnMut(&GrayImage) -> GrayImage,
+    ) -> (f64, f64) {
+        let fps = 60.0;
         let truth =
             |f: usize| 32.3 + amplitude * (std::f64::consts::TAU * 5.0 * f as f64 / fps).sin();
-        let frames: Vec<GrayImage> = (0..240)
-            .map(|f| m.push(&frame(truth(f))).unwrap())
-            .collect();
+        let frames: Vec<GrayImage> = (0..240).map(|f| push(&frame(truth(f)))).collect();
         let mut tracker = TargetTracker::new(
             &frames[0],
             nalgebra::Vector2::new(truth(0), 32.0),
@@ -175,14 +178,31 @@ mod tests {
             .iter()
             .map(|f| tracker.track(f).pixel.x)
             .collect();
-        // The amplitude of 5 Hz over the last 3 s (the filter settled), divided back.
         let tail = &xs[xs.len() - 180..];
         let mean = tail.iter().sum::<f64>() / tail.len() as f64;
         let rms = (tail.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
-        let measured = rms * std::f64::consts::SQRT_2 / (1.0 + alpha);
+        let tracked = rms * std::f64::consts::SQRT_2;
+        (tracked, tracked / (1.0 + alpha))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_support::{options, tracked_amplitude};
+    use super::*;
+
+    /// When written: tracked 1.033 px, divided back 0.0516 px (3 % over). Amplifying
+    /// the frames smoothed by 2 px instead gave 0.042 px: the smoothed image's motion
+    /// term correlates imperfectly with the frame's own gradient, so the factor falls
+    /// below 1 + α — measure it on the scene (a known vibration) before dividing back.
+    #[test]
+    fn a_twentieth_of_a_pixel_magnified_and_divided_back_is_its_amplitude() {
+        // 0.05 px at 5 Hz, 60 frames/s, α = 19 (×20), band 3–8 Hz.
+        let (amplitude, alpha) = (0.05, 19.0);
+        let mut m = LinearMagnifier::new(options(alpha)).unwrap();
+        let (tracked, measured) = tracked_amplitude(amplitude, alpha, |f| m.push(f).unwrap());
         println!(
-            "0.05 px at 5 Hz magnified ×20: tracked {:.3} px, divided back {measured:.4} px",
-            rms * std::f64::consts::SQRT_2
+            "0.05 px at 5 Hz magnified ×20: tracked {tracked:.3} px, divided back {measured:.4} px"
         );
         assert!((measured / amplitude - 1.0).abs() < 0.1, "{measured} px");
         assert!(matches!(

@@ -13,8 +13,8 @@ pub mod filter;
 pub mod image;
 pub mod io;
 pub mod magnify;
+pub mod phase_magnify;
 pub mod preprocess;
-pub mod rim_fit;
 pub mod sample;
 
 pub use image::{GrayImage, ImageView};

@@ -46,14 +46,6 @@ pub struct PreprocessOptions {
     pub morphology_px: usize,
     /// Smallest and largest component taken for the marker (pixels).
     pub area_px: (usize, usize),
-    /// The centre from a circle fitted to the marker's rim, the rays whose outside
-    /// clips left out ([`super::rim_fit`]), instead of the weighted centroid: for
-    /// round markers in over-exposed scenes.
-    pub rim_fit: bool,
-    /// The marker's contrast ratio (bright / dark side) for the rim fit, from an
-    /// earlier frame's [`super::rim_fit::RimFit::ratio`] (None: measured on this
-    /// frame's unclipped rays).
-    pub rim_ratio: Option<f32>,
 }
 
 impl Default for PreprocessOptions {
@@ -67,8 +59,6 @@ impl Default for PreprocessOptions {
             dark: false,
             morphology_px: 1,
             area_px: (4, 100_000),
-            rim_fit: false,
-            rim_ratio: None,
         }
     }
 }
@@ -92,11 +82,8 @@ pub struct Preprocessed {
     pub areas: Vec<usize>,
     /// The marker's label, when one was found.
     pub marker: Option<u32>,
-    /// The marker's centroid in frame pixels (the rim's circle's centre with
-    /// `rim_fit`; None when it could not be fitted).
+    /// The marker's centroid in frame pixels.
     pub centroid_px: Option<nalgebra::Vector2<f64>>,
-    /// The rim's circle (frame pixels), with `rim_fit`.
-    pub rim: Option<super::rim_fit::RimFit>,
 }
 
 /// Why no marker came out.
@@ -365,28 +352,6 @@ pub fn preprocess(
             rough
         }
     });
-    let offset = nalgebra::Vector2::new(roi.x as f64, roi.y as f64);
-    let rim = match (options.rim_fit, chosen, centroid_px) {
-        (true, Some(&(label, _)), Some(c)) => {
-            let clip = (0..h)
-                .flat_map(|y| (0..w).map(move |x| (x, y)))
-                .map(|(x, y)| frame.get(roi.x + x, roi.y + y))
-                .fold(f32::MIN, f32::max);
-            let radius = (areas[label as usize - 1] as f64 / std::f64::consts::PI).sqrt();
-            super::rim_fit::fit_rim(&smoothed, c - offset, radius, clip, options.rim_ratio).map(
-                |mut fit| {
-                    fit.centre += offset;
-                    fit
-                },
-            )
-        }
-        _ => None,
-    };
-    let centroid_px = if options.rim_fit {
-        rim.map(|r| r.centre)
-    } else {
-        centroid_px
-    };
     Ok(Preprocessed {
         roi,
         smoothed,
@@ -397,7 +362,6 @@ pub fn preprocess(
         areas,
         marker: chosen.map(|c| c.0),
         centroid_px,
-        rim,
     })
 }
 

@@ -6,6 +6,11 @@
 //! history in the left camera's frame (its optical centre the origin, as in the
 //! paper; mm).
 //!
+//! Over-exposure: the template tracker leaves the clipped pixels (and what the
+//! interpolation reaches from them) out of its sub-pixel fit by default — a lamp's
+//! hot spot that saturates the marker's rim otherwise pulls the track towards the
+//! static light.
+//!
 //! The click is snapped to the marker's centroid (the preprocessing's, polarity from
 //! the clicked pixel against its surroundings) before the tracker starts: the tracker
 //! gives positions relative to where it started, and the two views must start on the
@@ -23,34 +28,16 @@ use std::path::Path;
 use nalgebra::Vector2;
 
 use super::PipelineError;
+use super::magnify::Magnifier;
+pub use super::magnify::{Magnification, MagnifyMethod};
 use super::rig_files::{CameraSource, Side, Target, build_rig};
 use super::triangulate::{TriangulateOptions, Triangulation, triangulate_tracks};
 use crate::frames::FrameSource;
 use crate::imgproc::GrayImage;
-use crate::imgproc::magnify::{LinearMagnifier, MagnifyOptions};
 use crate::imgproc::preprocess::{PreprocessOptions, Roi, preprocess};
 use crate::progress::{Progress, Staged};
 use crate::track::target::{TargetOptions, TargetTracker};
 use crate::tracks::{MarkerObservation, Tracks2d};
-
-/// Which magnification.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MagnifyMethod {
-    /// Linear Eulerian (intensity band-passed and amplified): fast.
-    Linear,
-}
-
-/// Magnification of the region around the target before tracking.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Magnification {
-    /// Which method.
-    pub method: MagnifyMethod,
-    /// α: the band's motion comes out 1 + α times larger.
-    pub alpha: f64,
-    /// The temporal band (Hz).
-    pub band_hz: (f64, f64),
-}
 
 /// How the target is followed in each view.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -69,10 +56,14 @@ pub struct TargetSettings {
     pub region_px: usize,
     /// Magnification, when on.
     pub magnify: Option<Magnification>,
+    /// Leave the pixels at the recording's full scale (clipped) out of the
+    /// template's sub-pixel fit, unless the tracker names its own clipping level.
+    pub mask_clipped: bool,
 }
 
 impl Default for TargetSettings {
-    /// The template tracker, no preprocessing, a 96 px region, no magnification.
+    /// The template tracker with clipped pixels masked, no preprocessing, a 96 px
+    /// region, no magnification.
     fn default() -> Self {
         Self {
             tracker: TargetOptions::default(),
@@ -80,6 +71,7 @@ impl Default for TargetSettings {
             preprocess: None,
             region_px: 96,
             magnify: None,
+            mask_clipped: true,
         }
     }
 }
@@ -172,7 +164,6 @@ fn snap(
             .map_err(|e| session_error(format!("the target at ({:.1}, {:.1}) px: {e}", at.x, at.y)))
     };
     let found = run(&options)?;
-    options.rim_ratio = found.rim.and_then(|r| r.ratio);
     let (Some(centre), Some(label)) = (found.centroid_px, found.marker) else {
         return Err(session_error(format!(
             "no marker at ({:.1}, {:.1}) px: nothing stands out of its {}×{} px surroundings; click the marker itself",
@@ -219,14 +210,8 @@ pub fn track_view(
         .map(|_| region_about(start, settings.region_px, size));
     let mut magnifier = match settings.magnify {
         Some(m) => Some(
-            LinearMagnifier::new(MagnifyOptions {
-                alpha: m.alpha,
-                band_hz: m.band_hz,
-                fps,
-                order: 2,
-                blur_px: 0.0,
-            })
-            .map_err(|e| session_error(format!("{name}: the magnification: {e}")))?,
+            Magnifier::new(m, fps)
+                .map_err(|e| session_error(format!("{name}: the magnification: {e}")))?,
         ),
         None => None,
     };
@@ -249,6 +234,9 @@ pub fn track_view(
                 start - origin,
                 TargetOptions {
                     template_px,
+                    clip_level: settings.tracker.clip_level.or(settings
+                        .mask_clipped
+                        .then(|| ((1u32 << source.bit_depth()) - 1) as f32)),
                     ..settings.tracker.clone()
                 },
             )
@@ -285,12 +273,8 @@ pub fn track_view(
             Follower::Centroid(options) => {
                 let side = (settings.region_px / 2).max(16);
                 options.roi = Some(region_about(last, side, (image.width(), image.height())));
-                let found = preprocess(&image, options, Some(last)).ok();
-                // The rim's contrast ratio of the last frame that measured it.
-                if let Some(ratio) = found.as_ref().and_then(|p| p.rim).and_then(|r| r.ratio) {
-                    options.rim_ratio = Some(ratio);
-                }
-                found
+                preprocess(&image, options, Some(last))
+                    .ok()
                     .and_then(|p| p.centroid_px)
                     .filter(|c| (c - last).norm() < side as f64 / 4.0)
             }

@@ -11,6 +11,7 @@ pub mod event_tracking;
 pub mod files;
 pub mod frames;
 pub mod keypoint_session;
+pub mod magnify;
 pub mod measurement;
 pub mod platform_session;
 mod reconstruct;

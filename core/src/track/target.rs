@@ -49,6 +49,12 @@ pub struct TargetOptions {
     /// σ of the Gaussian smoothing of every frame before matching (px; 0 = none):
     /// against interpolation's bias on sharp edges.
     pub smoothing_px: f64,
+    /// The sensor's clipping level (e.g. 255): the pixels whose smoothed level is at
+    /// it — in the frame or in the reference: a clipped neighbourhood, not a lone
+    /// noisy pixel — and those the interpolation reaches from them are left out of
+    /// the sub-pixel fit (a clipped pixel no longer says where an edge is). None:
+    /// every pixel counts.
+    pub clip_level: Option<f32>,
 }
 
 impl Default for TargetOptions {
@@ -62,6 +68,7 @@ impl Default for TargetOptions {
             anchor_ncc: 0.9,
             lost_ncc: 0.5,
             smoothing_px: 1.0,
+            clip_level: None,
         }
     }
 }
@@ -169,34 +176,56 @@ impl Template {
 /// template's grid about `p`, its mean taken off and its gain matched to the
 /// template's, against the template; five steps at most, each under ±1 px; None when
 /// the patch leaves the frame.
-fn refine(view: &ImageView, t: &Template, scale: f64, mut p: Vector2<f64>) -> Option<Vector2<f64>> {
+fn refine(
+    view: &ImageView,
+    t: &Template,
+    scale: f64,
+    mut p: Vector2<f64>,
+    valid: Option<(&[bool], &Clipped)>,
+) -> Option<Vector2<f64>> {
     let half = (t.side / 2) as f64;
     let spacing = 1.0 / scale;
     for _ in 0..5 {
         let mut values = Vec::with_capacity(t.values.len());
         let mut gradients = Vec::with_capacity(t.values.len());
+        let mut reference = Vec::with_capacity(t.values.len());
         for j in 0..t.side {
             for i in 0..t.side {
                 let x = p.x + (i as f64 - half) * spacing;
                 let y = p.y + (j as f64 - half) * spacing;
+                let k = j * t.side + i;
+                if let Some((template_ok, clipped)) = valid
+                    && (!template_ok[k] || clipped.near(x, y))
+                {
+                    continue;
+                }
                 values.push(bicubic(view, x, y)? as f64);
                 let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
                 let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
                 gradients.push(Vector2::new(gx, gy));
+                reference.push(t.values[k]);
             }
         }
-        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        if values.len() < 8 {
+            return None;
+        }
+        // The reference over the pixels kept, its mean off again.
+        let n = values.len() as f64;
+        let reference_mean = reference.iter().sum::<f64>() / n;
+        reference.iter_mut().for_each(|v| *v -= reference_mean);
+        let reference_norm = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mean = values.iter().sum::<f64>() / n;
         let norm = values
             .iter()
             .map(|v| (v - mean).powi(2))
             .sum::<f64>()
             .sqrt();
-        if norm < 1e-9 {
+        if norm < 1e-9 || reference_norm < 1e-9 {
             return None;
         }
-        let gain = t.norm / norm;
+        let gain = reference_norm / norm;
         let (mut h, mut b) = (nalgebra::Matrix2::zeros(), Vector2::zeros());
-        for ((v, g), tv) in values.iter().zip(&gradients).zip(&t.values) {
+        for ((v, g), tv) in values.iter().zip(&gradients).zip(&reference) {
             let r = (v - mean) * gain - tv;
             let jg = g * gain;
             h += jg * jg.transpose();
@@ -223,6 +252,57 @@ fn smooth(frame: &GrayImage, sigma_px: f64) -> GrayImage {
     }
 }
 
+/// Where a smoothed frame's pixels are at the clipping level, grown by the reach of
+/// the bicubic interpolation (region coordinates).
+struct Clipped {
+    near: Vec<bool>,
+    width: usize,
+    height: usize,
+}
+
+impl Clipped {
+    /// The clipped pixels of `raw` (at or above `level`), grown by `reach` px.
+    fn of(raw: &GrayImage, level: f32, reach: usize) -> Self {
+        let (w, h) = (raw.width(), raw.height());
+        let mut near = vec![false; w * h];
+        let r = reach as i64;
+        for y in 0..h {
+            for x in 0..w {
+                if raw.get(x, y) < level {
+                    continue;
+                }
+                for v in (y as i64 - r).max(0)..=(y as i64 + r).min(h as i64 - 1) {
+                    for u in (x as i64 - r).max(0)..=(x as i64 + r).min(w as i64 - 1) {
+                        near[v as usize * w + u as usize] = true;
+                    }
+                }
+            }
+        }
+        Self {
+            near,
+            width: w,
+            height: h,
+        }
+    }
+
+    /// Whether the sample at (`x`, `y`) is within reach of a clipped pixel (or off
+    /// the region).
+    fn near(&self, x: f64, y: f64) -> bool {
+        let (u, v) = (x.round(), y.round());
+        if u < 0.0 || v < 0.0 || u >= self.width as f64 || v >= self.height as f64 {
+            return true;
+        }
+        self.near[v as usize * self.width + u as usize]
+    }
+}
+
+/// How far a clipped pixel of the smoothed frame reaches into its bicubic samples
+/// (px).
+const CLIP_REACH: usize = 2;
+/// A smoothed pixel within this many grey levels of the clipping level is clipped:
+/// its neighbourhood is (a lone noisy pixel at the level is smoothed away).
+const CLIP_MARGIN: f32 = 2.0;
+
 /// The single-target tracker of one view.
 pub struct TargetTracker {
     options: TargetOptions,
@@ -232,6 +312,8 @@ pub struct TargetTracker {
     /// whole pixel nearest the target, and the target's offset from that pixel: what
     /// the sub-pixel refinement matches.
     exact: (Template, Vector2<f64>),
+    /// With a clipping level: which of the exact reference's pixels are free of it.
+    exact_valid: Option<Vec<bool>>,
     recent: Option<Template>,
     last: Vector2<f64>,
 }
@@ -309,10 +391,22 @@ impl TargetTracker {
         if reference.is_empty() {
             return Err(TargetError::Flat { x: at.x, y: at.y });
         }
+        let exact_valid = options.clip_level.map(|level| {
+            let clipped = Clipped::of(&smoothed, level - CLIP_MARGIN, CLIP_REACH);
+            let half = (side / 2) as f64;
+            (0..side * side)
+                .map(|k| {
+                    let x = centre.x + (k % side) as f64 - half;
+                    let y = centre.y + (k / side) as f64 - half;
+                    !clipped.near(x, y)
+                })
+                .collect()
+        });
         Ok(Self {
             options,
             recent: None,
             reference,
+            exact_valid,
             exact: (exact, at - centre),
             last: at,
         })
@@ -393,8 +487,13 @@ impl TargetTracker {
         {
             // Refined against the exact reference where the scale has not changed.
             let (exact, offset) = &self.exact;
+            let clipped = self
+                .options
+                .clip_level
+                .map(|level| Clipped::of(&smoothed, level - CLIP_MARGIN, CLIP_REACH));
+            let valid = self.exact_valid.as_deref().zip(clipped.as_ref());
             let p = if scale == 1.0 {
-                refine(&view, exact, 1.0, p - offset).map_or(p, |c| c + offset)
+                refine(&view, exact, 1.0, p - offset, valid).map_or(p, |c| c + offset)
             } else {
                 p
             };

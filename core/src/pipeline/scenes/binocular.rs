@@ -9,11 +9,13 @@
 //! turned 0.15° about Y and 0.05° about X, with its own principal point and slight
 //! barrel distortion, as a factory-calibrated pair is.
 //!
-//! The over-exposed variant opens the exposure 1.35× (the white plate reads 250 of 255
-//! and clips with the noise), lights the plate with a lamp whose hot spot — 2.2× the
-//! light at its centre, 14 mm beside and 5 mm above the marker, σ 12 mm, fixed in the
-//! image: the plate moves under it — saturates one side of the marker's surroundings,
-//! and lets the automatic exposure wander by 3 % from frame to frame.
+//! The over-exposed variants open the exposure 1.35× (the white plate reads 250 of 255
+//! and clips with the noise), light the plate with a lamp whose spot — 2.2× the light
+//! at its centre, fixed in the image: the plate moves under it — saturates one side
+//! of the marker's surroundings, and let the automatic exposure wander by 3 % from
+//! frame to frame: `Over`, a broad spot (σ 12 mm, 14 mm beside and 5 mm above the
+//! marker); `HotSpot`, a tight one (σ 4 mm, 8 mm beside and 3 mm above) that clips
+//! the marker's rim on that side.
 
 use std::path::{Path, PathBuf};
 
@@ -53,6 +55,17 @@ pub const LASER_NOISE_MM: f64 = 0.002;
 /// The laser's clock minus the camera's (s).
 pub const LASER_OFFSET_S: f64 = 0.0042;
 
+/// How the scene is exposed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exposure {
+    /// Nothing clips.
+    Normal,
+    /// Over-exposed, a broad lamp's spot beside the marker.
+    Over,
+    /// Over-exposed, a tight lamp's spot clipping the marker's rim.
+    HotSpot,
+}
+
 /// What to record.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BinocularScene {
@@ -60,8 +73,8 @@ pub struct BinocularScene {
     pub amplitude_mm: f64,
     /// The record's length (s).
     pub seconds: f64,
-    /// The over-exposed variant.
-    pub overexposed: bool,
+    /// The exposure.
+    pub exposure: Exposure,
     /// The MJPEG quality (1–100).
     pub jpeg_quality: u8,
     /// Seed of the noise.
@@ -74,7 +87,7 @@ impl Default for BinocularScene {
         Self {
             amplitude_mm: 0.2,
             seconds: 10.0,
-            overexposed: false,
+            exposure: Exposure::Normal,
             jpeg_quality: 90,
             seed: 7,
         }
@@ -158,9 +171,10 @@ const LEVELS: [f32; 3] = [55.0, 185.0, 28.0];
 const OVEREXPOSURE: f64 = 1.35;
 /// The automatic exposure's wander (σ of the factor from frame to frame).
 const EXPOSURE_WANDER: f64 = 0.03;
-/// The lamp's hot spot: its centre on the plate (mm from the marker's rest), σ (mm)
-/// and the extra light at its centre (× the ambient).
+/// The lamp's spot: its centre on the plate (mm from the marker's rest), σ (mm) and
+/// the extra light at its centre (× the ambient); broad and tight.
 const LAMP: ([f64; 2], f64, f64) = ([14.0, -5.0], 12.0, 1.2);
+const HOT_SPOT: ([f64; 2], f64, f64) = ([8.0, -3.0], 4.0, 1.2);
 /// The sensor's read noise (grey levels, σ) and shot noise (grey levels per
 /// photo-electron).
 const READ_NOISE: f64 = 1.2;
@@ -229,10 +243,16 @@ pub fn write_binocular_scene(
         .map(|c| c.camera().expect("posed"))
         .collect();
     let rest = Vector3::from(MARKER_REST);
+    let overexposed = scene.exposure != Exposure::Normal;
+    let spot = if scene.exposure == Exposure::HotSpot {
+        HOT_SPOT
+    } else {
+        LAMP
+    };
     let lamp_px: Vec<(Vector2<f64>, f64, f64)> = cameras
         .iter()
         .filter_map(|cam| {
-            let (at, sigma, gain) = LAMP;
+            let (at, sigma, gain) = spot;
             let p = rest + Vector3::new(at[0], at[1], 0.0);
             let c = cam.project(&p).ok()?;
             Some((c, sigma * FOCAL_PX / DISTANCE_MM, gain))
@@ -268,7 +288,7 @@ pub fn write_binocular_scene(
         let exposures: Vec<f64> = block
             .iter()
             .map(|_| {
-                if scene.overexposed {
+                if overexposed {
                     OVEREXPOSURE * (1.0 + EXPOSURE_WANDER * gauss.sample(&mut wander))
                 } else {
                     1.0
@@ -288,7 +308,7 @@ pub fn write_binocular_scene(
                     );
                     let mut linear = renderer.render(k, f, &marker);
                     linear.data_mut().iter_mut().for_each(|v| *v /= 257.0);
-                    let lamp = scene.overexposed.then_some(*lamp);
+                    let lamp = overexposed.then_some(*lamp);
                     let view = expose(&linear, exposure, lamp, &mut rng);
                     for y in 0..h {
                         for x in 0..w {
