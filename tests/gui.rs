@@ -1542,6 +1542,37 @@ fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
     save_screenshot(&mut harness, "motion_platform.png");
 }
 
+/// The stereo-camera target demo (`core::pipeline::scenes::binocular`: 2 s of a
+/// side-by-side MJPEG AVI, the laser's record): its session tracks the marker in both
+/// views and triangulates it on the worker; the Comparison tab shows the camera's X
+/// beside the laser's (screenshots/comparison_binocular.png).
+#[test]
+fn the_stereo_camera_demo_compares_the_marker_with_the_laser() {
+    let mut harness = harness();
+    harness
+        .get_by_label("Open the stereo-camera target demo")
+        .click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    wait_for_worker(&mut harness);
+    let state = harness.state();
+    let result = state
+        .result
+        .as_ref()
+        .unwrap_or_else(|| panic!("no result; log: {:?}", state.log));
+    let dynamics = result.dynamics.as_ref().unwrap();
+    let reference = dynamics.result.reference.as_ref().unwrap();
+    assert!(
+        reference.comparison.rmse < 0.0077,
+        "{:?}",
+        reference.comparison
+    );
+    assert!((dynamics.result.freq_hz - 5.0).abs() < 0.05);
+    assert_eq!(state.tab, Tab::Comparison);
+    harness.get_by_label_contains("Input: one target seen by a stereo camera");
+    save_screenshot(&mut harness, "comparison_binocular.png");
+}
+
 /// The new-measurement flow's moving-platform workflow on the platform scene's
 /// recordings (`core::pipeline::scenes::platform`, four cameras' frame folders with a
 /// WAV beside each, two stereo files, pair.json): the workflow chosen, the recordings

@@ -346,3 +346,42 @@ fn binocular_replica_full() {
         check(amplitude, replica(amplitude, 10.0, true));
     }
 }
+
+/// The scene as a session, processed as the workbench and `oscilens process` do: the
+/// marker's trajectory and the results layer's comparison with the laser.
+#[test]
+fn the_binocular_session_runs_to_the_laser_comparison() {
+    let files = write(
+        "session",
+        BinocularScene {
+            seconds: 1.0,
+            ..BinocularScene::default()
+        },
+    );
+    let session = files.session(TargetSettings::default());
+    let text = serde_json::to_string(&session).unwrap();
+    let session: oscilens_core::pipeline::session::Session = serde_json::from_str(&text).unwrap();
+    let results = scene_dir("session").join("results");
+    let processed =
+        oscilens_core::pipeline::session::process(&session, Some(&results), &Silent).unwrap();
+    let traj = &processed.reconstruction.trajectories;
+    assert_eq!(traj.frames(), 60);
+    assert!((0..60).all(|f| traj.get(f, 0).is_some()));
+    let dynamics = processed.dynamics.as_ref().unwrap();
+    assert!(
+        (dynamics.result.freq_hz - FREQ_HZ).abs() < 0.05,
+        "{}",
+        dynamics.result.freq_hz
+    );
+    let reference = dynamics.result.reference.as_ref().unwrap();
+    println!("session: laser comparison {:?}", reference.comparison);
+    assert!(
+        reference.comparison.rmse <= PAPER[1].1 / 2.0,
+        "{:?}",
+        reference.comparison
+    );
+    for file in ["trajectories.csv", "summary.json"] {
+        assert!(results.join(file).is_file(), "{file}");
+    }
+    std::fs::remove_dir_all(scene_dir("session")).unwrap();
+}

@@ -89,6 +89,9 @@ pub enum SceneDemo {
     RigidBody,
     /// Two stereo pairs on a moving platform, a wall with vibrating points.
     MovingPlatform,
+    /// A side-by-side stereo camera 381 mm from one marker vibrating 0.2 mm at 5 Hz,
+    /// with a laser's record.
+    Binocular,
 }
 
 /// One line of the log.
@@ -267,12 +270,14 @@ impl OscilensApp {
 
     /// Writes a method's synthetic scene (frames, rig files, sound, session.json) into
     /// a folder of the system's temporary directory on the worker, then opens its
-    /// session: the rigid body of the photogrammetry paper, or the moving platform of
-    /// the dual-stereo paper with one camera 7.3 ms late and every camera's claps.
+    /// session: the rigid body of the photogrammetry paper, the moving platform of
+    /// the dual-stereo paper with one camera 7.3 ms late and every camera's claps, or
+    /// the binocular paper's stereo camera with its laser (2 s).
     pub fn open_scene_demo(&mut self, ctx: &Context, demo: SceneDemo) {
         let dir = std::env::temp_dir().join(match demo {
             SceneDemo::RigidBody => "oscilens-demo-rigid-body",
             SceneDemo::MovingPlatform => "oscilens-demo-moving-platform",
+            SceneDemo::Binocular => "oscilens-demo-binocular",
         });
         self.offer_demo = false;
         self.fit_view = true;
@@ -290,6 +295,16 @@ impl OscilensApp {
                             late_s: 0.0073,
                         },
                     )?
+                }
+                SceneDemo::Binocular => {
+                    use oscilens_core::pipeline::scenes::binocular::{
+                        BinocularScene, write_binocular_scene,
+                    };
+                    let scene = BinocularScene {
+                        seconds: 2.0,
+                        ..BinocularScene::default()
+                    };
+                    write_binocular_scene(&dir, scene, progress)?.session(Default::default())
                 }
             };
             let path = dir.join("session.json");
@@ -690,7 +705,12 @@ impl OscilensApp {
         match result {
             Ok(JobOutput::Scene(path)) => {
                 self.open_session(ctx, &path);
-                self.tab = Tab::Motion;
+                // A stereo camera's target has its laser to compare with.
+                self.tab = if matches!(self.session.input, SessionInput::Target(_)) {
+                    Tab::Comparison
+                } else {
+                    Tab::Motion
+                };
             }
             Ok(JobOutput::Pair(pair)) => {
                 match &pair.result {
@@ -1278,6 +1298,13 @@ impl OscilensApp {
                         self.open_scene_demo(ui.ctx(), SceneDemo::MovingPlatform);
                         ui.close();
                     }
+                    if ui
+                        .button("One target (side-by-side stereo camera, laser)")
+                        .clicked()
+                    {
+                        self.open_scene_demo(ui.ctx(), SceneDemo::Binocular);
+                        ui.close();
+                    }
                 });
                 if ui.button("New measurement…").clicked() {
                     if let Some(folder) = rfd::FileDialog::new()
@@ -1413,10 +1440,23 @@ impl OscilensApp {
                 ));
                 cancel = ui.button("Cancel").clicked();
             } else if let Some(scene) = &self.scene {
+                // The bundle adjustment's RMS where one ran, else the reprojection's.
+                let adjusted = matches!(
+                    self.session.input,
+                    SessionInput::Demo
+                        | SessionInput::Files { .. }
+                        | SessionInput::Frames { .. }
+                        | SessionInput::Events { .. }
+                );
                 ui.label(format!(
-                    "Ready — {} markers, {} frames, full BA RMS {:.4} px",
+                    "Ready — {} markers, {} frames, {} {:.4} px",
                     scene.markers,
                     scene.frames(),
+                    if adjusted {
+                        "full BA RMS"
+                    } else {
+                        "reprojection RMS"
+                    },
                     scene.full_rms_px
                 ));
             } else {
@@ -1477,6 +1517,12 @@ impl OscilensApp {
                 r.camera.points_px.len(),
                 r.targets.display()
             ),
+            SessionInput::Target(t) => format!(
+                "one target seen by a stereo camera ({}; {} and {})",
+                t.stereo.display(),
+                t.left.recording.display(),
+                t.right.recording.display()
+            ),
         };
         ui.label(format!("Input: {input}"));
         if let Some(p) = &self.session_path {
@@ -1494,9 +1540,19 @@ impl OscilensApp {
             }
         };
         let done = self.scene.is_some();
-        let tracking = matches!(self.session.input, SessionInput::Frames { .. });
-        let steps = ["Grid tracking", "Resection", "Partial BA", "Full BA"];
-        for name in &steps[if tracking { 0 } else { 1 }..] {
+        // The steps each kind of session runs.
+        let steps: &[&str] = match self.session.input {
+            SessionInput::Frames { .. } => &["Grid tracking", "Resection", "Partial BA", "Full BA"],
+            SessionInput::Demo | SessionInput::Files { .. } | SessionInput::Events { .. } => {
+                &["Resection", "Partial BA", "Full BA"]
+            }
+            SessionInput::Keypoints { .. } | SessionInput::Platform(_) => {
+                &["Keypoint tracking", "Triangulation"]
+            }
+            SessionInput::Resection(_) => &["Keypoint tracking", "Resection per frame"],
+            SessionInput::Target(_) => &["Target tracking (both views)", "Triangulation"],
+        };
+        for name in steps {
             ui.label(format!("{name}: {}", step(done, self.busy())));
         }
         match self.result.as_ref().map(|p| &p.dynamics) {
@@ -1544,6 +1600,9 @@ impl OscilensApp {
             }
             if ui.button("Open the moving-platform demo").clicked() {
                 self.open_scene_demo(ui.ctx(), SceneDemo::MovingPlatform);
+            }
+            if ui.button("Open the stereo-camera target demo").clicked() {
+                self.open_scene_demo(ui.ctx(), SceneDemo::Binocular);
             }
         }
     }

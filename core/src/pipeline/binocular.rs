@@ -97,6 +97,8 @@ pub struct ViewTrack {
 /// The measurement.
 #[derive(Debug, Clone)]
 pub struct TargetMeasurement {
+    /// The stereo camera as a rig (the left camera's frame the world).
+    pub rig: crate::rig::Rig,
     /// The two views (left, right).
     pub views: [ViewTrack; 2],
     /// The marker's positions (marker 0; the left camera's frame, mm) and figures.
@@ -376,7 +378,13 @@ pub fn measure_target(
             stage: "triangulating",
         },
     )?;
+    if triangulation.summary.points == 0 {
+        return Err(session_error(
+            "no frame gives a 3-D point: the two views' targets do not meet (are the clicks on the same marker, and the stereo file this camera's?)".into(),
+        ));
+    }
     Ok(TargetMeasurement {
+        rig,
         views: [l, r],
         triangulation,
         magnification: settings.magnify,

@@ -23,6 +23,7 @@ mod robust;
 pub mod scenes;
 pub mod session;
 mod summary;
+pub mod target_session;
 pub mod tracking;
 pub mod triangulate;
 pub mod workflow;

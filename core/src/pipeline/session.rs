@@ -62,6 +62,9 @@ pub enum SessionInput {
     /// A rigid body seen by one camera: its targets (known positions on the body) picked
     /// as keypoints, tracked, and the camera resected against them frame by frame.
     Resection(super::resection_session::ResectionInput),
+    /// One marker seen by a stereo camera (the binocular method): its pixel clicked
+    /// in each view's first frame, followed, triangulated with the stereo file.
+    Target(super::target_session::TargetInput),
 }
 
 /// One event camera's recording and clicks in a session.
@@ -177,7 +180,8 @@ impl SessionInput {
         }
     }
 
-    /// The rig file the input names (none for the demo; a platform's ROI pair's).
+    /// The rig file the input names (none for the demo or a stereo camera's target; a
+    /// platform's ROI pair's).
     pub fn rig(&self) -> Option<&Path> {
         match self {
             Self::Demo => None,
@@ -187,6 +191,8 @@ impl SessionInput {
             | Self::Keypoints { rig, .. } => Some(rig),
             Self::Platform(p) => Some(&p.roi.rig),
             Self::Resection(r) => Some(&r.rig),
+            // A stereo file, not a rig file.
+            Self::Target(_) => None,
         }
     }
 }
@@ -821,6 +827,17 @@ fn process_synchronised(
                     progress,
                 )?
             }
+        }
+        SessionInput::Target(input) => {
+            let (m, reconstruction) = super::target_session::run_target(input, results, progress)?;
+            let inputs = [("stereo", input.stereo.as_path())];
+            return with_dynamics(
+                (m.rig, reconstruction, Vec::new()),
+                &session.dynamics,
+                results,
+                &inputs,
+                progress,
+            );
         }
         SessionInput::Resection(input) => {
             let reference = session

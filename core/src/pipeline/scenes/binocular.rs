@@ -109,6 +109,46 @@ pub struct BinocularFiles {
     pub first_px: [Vector2<f64>; 2],
 }
 
+impl BinocularFiles {
+    /// The session measuring the scene: its two views clicked at the marker's true
+    /// centre (rounded to a tenth of a pixel, as a zoomed click is), `settings`, the
+    /// dynamics compared with the laser (marker 0 along X).
+    pub fn session(
+        &self,
+        settings: crate::pipeline::binocular::TargetSettings,
+    ) -> crate::pipeline::session::Session {
+        use crate::pipeline::session::{Session, SessionInput};
+        use crate::pipeline::target_session::{TargetInput, TargetView};
+        let view = |name: &str, k: usize| {
+            let mut path = self.recording.clone().into_os_string();
+            path.push(format!("#{name}"));
+            TargetView {
+                recording: path.into(),
+                at_px: [0, 1].map(|i| (self.first_px[k][i] * 10.0).round() / 10.0),
+            }
+        };
+        Session {
+            input: SessionInput::Target(TargetInput {
+                stereo: self.stereo.clone(),
+                left: view("left", 0),
+                right: view("right", 1),
+                fps: None,
+                settings,
+            }),
+            dynamics: crate::dynamics::analysis::DynamicsSettings {
+                reference: Some(crate::dynamics::analysis::ReferenceSensor {
+                    file: self.laser.clone(),
+                    marker: 0,
+                    axis: "x".into(),
+                    max_offset_s: Some(0.05),
+                }),
+                ..Default::default()
+            },
+            ..Session::default()
+        }
+    }
+}
+
 /// The marker's centre at `t` (s) for an X amplitude of `amplitude_mm`: the
 /// cantilever's tip moves along X, 3 % of it along Y, none along Z.
 pub fn marker_at(t: f64, amplitude_mm: f64) -> Vector3<f64> {
