@@ -1471,18 +1471,24 @@ fn a_new_measurement_with_event_cameras_finds_the_lags_and_tracks_by_moments() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The welcome panel's demo button `label` clicked: its recordings written on the
+/// worker, then its session run.
+fn open_scene_demo(label: &str) -> Harness<'static, OscilensApp> {
+    let mut harness = harness();
+    harness.get_by_label(label).click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    wait_for_worker(&mut harness);
+    harness
+}
+
 /// The rigid-body demo (`core::pipeline::scenes::rigid`, 90 rendered frames of two
 /// cameras) from the welcome panel: its recordings written, its keypoint session
 /// tracked, triangulated and fitted on the worker; the Motion tab shows the 6-DOF
 /// with σ bands and the fit's residual (screenshots/motion_rigid_body.png).
 #[test]
 fn the_rigid_body_demo_shows_its_six_dof_with_sigma_bands() {
-    let mut harness = harness();
-    harness.get_by_label("Open the rigid-body demo").click();
-    harness.run_steps(2);
-    wait_for_worker(&mut harness);
-    // The recordings are written; the session runs next.
-    wait_for_worker(&mut harness);
+    let mut harness = open_scene_demo("Open the rigid-body demo");
     let state = harness.state();
     let rigid = state
         .result
@@ -1504,13 +1510,7 @@ fn the_rigid_body_demo_shows_its_six_dof_with_sigma_bands() {
 /// cameras' sound aligned by the offsets found (screenshots/motion_platform.png).
 #[test]
 fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
-    let mut harness = harness();
-    harness
-        .get_by_label("Open the moving-platform demo")
-        .click();
-    harness.run_steps(2);
-    wait_for_worker(&mut harness);
-    wait_for_worker(&mut harness);
+    let mut harness = open_scene_demo("Open the moving-platform demo");
     let state = harness.state();
     let result = state
         .result
@@ -1548,13 +1548,7 @@ fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
 /// beside the laser's (screenshots/comparison_binocular.png).
 #[test]
 fn the_stereo_camera_demo_compares_the_marker_with_the_laser() {
-    let mut harness = harness();
-    harness
-        .get_by_label("Open the stereo-camera target demo")
-        .click();
-    harness.run_steps(2);
-    wait_for_worker(&mut harness);
-    wait_for_worker(&mut harness);
+    let mut harness = open_scene_demo("Open the stereo-camera target demo");
     let state = harness.state();
     let result = state
         .result

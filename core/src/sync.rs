@@ -373,6 +373,31 @@ pub fn interpolate(times: &[f64], values: &[f64], at: f64) -> Option<f64> {
     Some(values[i - 1] + u * (values[i] - values[i - 1]))
 }
 
+/// Cubic Hermite interpolation of samples `(times, values)` (times increasing) at
+/// `at`, the slopes from the neighbours on either side (Catmull–Rom, for any
+/// spacing); linear in the first and the last interval; None outside the span. A
+/// sampled vibration read between its samples: at 12 samples per period linear
+/// interpolation is off by up to 3.4 % of the amplitude, this by about 0.3 %.
+pub fn interpolate_cubic(times: &[f64], values: &[f64], at: f64) -> Option<f64> {
+    let i = times.partition_point(|&t| t <= at);
+    if i < 2 || i + 1 >= times.len() {
+        return interpolate(times, values, at);
+    }
+    let (t0, t1) = (times[i - 1], times[i]);
+    let (v0, v1) = (values[i - 1], values[i]);
+    let slope = |k: usize| (values[k + 1] - values[k - 1]) / (times[k + 1] - times[k - 1]);
+    let (m0, m1) = (slope(i - 1), slope(i));
+    let h = t1 - t0;
+    let u = (at - t0) / h;
+    let (u2, u3) = (u * u, u * u * u);
+    Some(
+        (2.0 * u3 - 3.0 * u2 + 1.0) * v0
+            + (u3 - 2.0 * u2 + u) * h * m0
+            + (-2.0 * u3 + 3.0 * u2) * v1
+            + (u3 - u2) * h * m1,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -500,5 +525,24 @@ mod tests {
         assert_eq!(interpolate(&t, &v, 3.0), Some(30.0));
         assert_eq!(interpolate(&t, &v, 3.5), None);
         assert_eq!(interpolate(&t, &v, -0.1), None);
+        // A 5 Hz sine sampled at 60 samples/s, read 4.2 ms after each sample.
+        let times: Vec<f64> = (0..120).map(|k| k as f64 / 60.0).collect();
+        let sine = |t: f64| (std::f64::consts::TAU * 5.0 * t).sin();
+        let values: Vec<f64> = times.iter().map(|&t| sine(t)).collect();
+        let worst = |f: &dyn Fn(f64) -> Option<f64>| {
+            (2..110)
+                .map(|k| {
+                    let at = times[k] + 0.0042;
+                    (f(at).unwrap() - sine(at)).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let linear = worst(&|at| interpolate(&times, &values, at));
+        let cubic = worst(&|at| interpolate_cubic(&times, &values, at));
+        assert!(
+            linear > 0.025 && cubic < 0.004,
+            "linear {linear}, cubic {cubic}"
+        );
+        assert_eq!(interpolate_cubic(&times, &values, 5.0), None);
     }
 }

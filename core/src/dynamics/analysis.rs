@@ -866,7 +866,8 @@ fn compare_reference(
         .iter()
         .zip(&cam_x)
         .filter_map(|(&t, &x)| {
-            crate::sync::interpolate(&t_s, &values, t + comparison.offset_s).map(|r| (t, x, r))
+            crate::sync::interpolate_cubic(&t_s, &values, t + comparison.offset_s)
+                .map(|r| (t, x, r))
         })
         .collect();
     let k = pairs.len().max(1) as f64;

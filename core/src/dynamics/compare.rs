@@ -1,6 +1,7 @@
 //! Comparison with a reference sensor (a laser vibrometer's displacement, say) that
 //! sampled the same point at its own rate on its own clock: the reference is resampled
-//! (linearly) onto the camera's times, the clock offset found by cross-correlation
+//! onto the camera's times (cubic Hermite: linear resampling alone errs by up to 3 %
+//! of a vibration sampled 12 times per period), the clock offset found by cross-correlation
 //! (`crate::sync::offset`, parabola) and refined between samples to where the aligned
 //! pair differs least, and the aligned pair
 //! compared after each has its mean taken off: RMSE, NRMSE = RMSE / (max − min) of the
@@ -16,7 +17,7 @@
 
 use super::harmonic::{Harmonic, sine_fit};
 use super::{DynamicsError, check_positive, check_samples};
-use crate::sync::{PeakFit, interpolate, offset};
+use crate::sync::{PeakFit, interpolate_cubic as interpolate, offset};
 
 /// The figures of a comparison (the signals' unit).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -61,6 +61,19 @@ pub enum MagnifyError {
     },
 }
 
+/// The temporal band-pass of `options` (both methods').
+pub(crate) fn band_pass(options: &MagnifyOptions) -> Result<Sos, MagnifyError> {
+    let (lo, hi) = options.band_hz;
+    butter(options.order, Band::BandPass(lo, hi), options.fps).map_err(|source| {
+        MagnifyError::Band {
+            lo,
+            hi,
+            fps: options.fps,
+            source,
+        }
+    })
+}
+
 /// The streaming magnifier.
 pub struct LinearMagnifier {
     options: MagnifyOptions,
@@ -73,18 +86,9 @@ pub struct LinearMagnifier {
 impl LinearMagnifier {
     /// A magnifier with `options`.
     pub fn new(options: MagnifyOptions) -> Result<Self, MagnifyError> {
-        let (lo, hi) = options.band_hz;
-        let sos = butter(options.order, Band::BandPass(lo, hi), options.fps).map_err(|source| {
-            MagnifyError::Band {
-                lo,
-                hi,
-                fps: options.fps,
-                source,
-            }
-        })?;
         Ok(Self {
+            sos: band_pass(&options)?,
             options,
-            sos,
             state: Vec::new(),
             size: None,
         })

@@ -27,7 +27,7 @@ use rustfft::{Fft, FftPlanner};
 use super::GrayImage;
 use super::filter::gaussian_blur;
 use super::magnify::{MagnifyError, MagnifyOptions};
-use crate::dynamics::butterworth::{Band, Sos, butter};
+use crate::dynamics::butterworth::Sos;
 
 /// Orientations per level.
 pub const ORIENTATIONS: usize = 4;
@@ -191,18 +191,9 @@ impl PhaseMagnifier {
     /// A magnifier with `options` (`blur_px` is not used: the phase is smoothed by
     /// amplitude instead).
     pub fn new(options: MagnifyOptions) -> Result<Self, MagnifyError> {
-        let (lo, hi) = options.band_hz;
-        let sos = butter(options.order, Band::BandPass(lo, hi), options.fps).map_err(|source| {
-            MagnifyError::Band {
-                lo,
-                hi,
-                fps: options.fps,
-                source,
-            }
-        })?;
         Ok(Self {
+            sos: super::magnify::band_pass(&options)?,
             options,
-            sos,
             state: None,
         })
     }
