@@ -37,6 +37,7 @@ def main():
     p.add_argument("--truth")
     p.add_argument("--stereo")
     p.add_argument("--out")
+    p.add_argument("--compare", help="an Oscilens tracks2d.csv to score against the same truth")
     a = p.parse_args()
     cap = cv2.VideoCapture(a.avi)
     ok, frame = cap.read()
@@ -90,11 +91,16 @@ def main():
             c = st[name]
             km = np.array([[c["fx"], c.get("skew", 0.0), c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]])
             px, _ = cv2.projectPoints(truth, rvec, tvec, km, np.array(c["dist"], dtype=np.float64))
-            est = np.array(tracks[k])
-            n = min(len(est), len(px))
-            err = est[:n] - px[:n, 0, :]
-            err -= err.mean(axis=0)
-            print(f"{name}: RMS error about the mean {np.sqrt((err ** 2).sum(axis=1).mean()):.4f} px")
+            runs = [("OpenCV", np.array(tracks[k]))]
+            if a.compare:
+                rows = [l.split(",") for l in open(a.compare).read().splitlines()[1:]]
+                runs.append(("Oscilens", np.array([[float(r[4]), float(r[5])] for r in rows if r[2] == name])))
+            for label, est in runs:
+                n = min(len(est), len(px))
+                err = est[:n] - px[:n, 0, :]
+                err -= err.mean(axis=0)
+                rms = np.sqrt((err ** 2).sum(axis=1).mean())
+                print(f"{name} ({label}): RMS error about the mean {rms:.4f} px")
 
 
 if __name__ == "__main__":
