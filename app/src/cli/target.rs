@@ -2,7 +2,8 @@
 //! (`core::track::target`), written as marker 0 of `tracks2d.csv` for `oscilens
 //! triangulate`; the views of a side-by-side (or top-and-bottom) stereo recording are
 //! the cameras `left` and `right` (`top`, `bottom`). The same per-view step as the
-//! binocular measurement (`core::pipeline::binocular::track_view`): the click snapped
+//! binocular measurement (`core::pipeline::binocular::track_views`, the views in
+//! lockstep, each frame decoded once): the click snapped
 //! to the marker, then the template tracker or the preprocessing's centroid, with the
 //! optional magnification divided back out.
 
@@ -14,7 +15,7 @@ use nalgebra::Vector2;
 use oscilens_core::frames::split::{Split, View};
 use oscilens_core::imgproc::preprocess::PreprocessOptions;
 use oscilens_core::pipeline::binocular::{
-    Magnification, MagnifyMethod, TargetSettings, track_view,
+    Magnification, MagnifyMethod, TargetSettings, track_views,
 };
 
 use super::progress::StderrProgress;
@@ -161,23 +162,14 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
         mask_clipped: !a.keep_clipped,
     };
     let mut text = String::from("frame,t_s,camera,marker,u_px,v_px\n");
-    for (name, path, at) in &targets {
-        let mut source = oscilens_core::frames::open(path)?;
-        let fps = source.fps().or(a.fps).with_context(|| {
-            format!(
-                "{}: no frame rate in the recording: give --fps",
-                a.frames.display()
-            )
-        })?;
-        let track = track_view(
-            name,
-            source.as_mut(),
-            *at,
-            fps,
-            &settings,
-            &StderrProgress::new(),
-        )
-        .with_context(|| format!("{name} ({})", path.display()))?;
+    let views: Vec<(&str, &std::path::Path, Vector2<f64>)> = targets
+        .iter()
+        .map(|(name, path, at)| (name.as_str(), path.as_path(), *at))
+        .collect();
+    let (tracks, fps) = track_views(&views, a.fps, &settings, &StderrProgress::new())
+        .with_context(|| a.frames.display().to_string())?;
+    for track in &tracks {
+        let name = &track.name;
         for (f, p) in track.pixels.iter().enumerate() {
             if let Some(p) = p {
                 let _ = writeln!(

@@ -155,10 +155,131 @@ impl FrameSource for SplitSource {
     }
 }
 
+/// One recording read by several views: each frame decoded once for all of them
+/// (the last frame read is kept).
+struct SharedFrames {
+    inner: Box<dyn FrameSource>,
+    last: Option<(usize, GrayImage)>,
+}
+
+/// A handle on [`SharedFrames`].
+struct SharedSource(std::sync::Arc<std::sync::Mutex<SharedFrames>>);
+
+impl SharedSource {
+    fn with<T>(&self, f: impl FnOnce(&mut SharedFrames) -> T) -> T {
+        let mut guard = self
+            .0
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        f(&mut guard)
+    }
+}
+
+impl FrameSource for SharedSource {
+    fn frames(&self) -> usize {
+        self.with(|s| s.inner.frames())
+    }
+    fn size(&self) -> (usize, usize) {
+        self.with(|s| s.inner.size())
+    }
+    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
+        self.with(|s| {
+            if let Some((k, frame)) = &s.last
+                && *k == index
+            {
+                return Ok(frame.clone());
+            }
+            let frame = s.inner.read(index)?;
+            s.last = Some((index, frame.clone()));
+            Ok(frame)
+        })
+    }
+    fn bit_depth(&self) -> u8 {
+        self.with(|s| s.inner.bit_depth())
+    }
+    fn fps(&self) -> Option<f64> {
+        self.with(|s| s.inner.fps())
+    }
+    fn frame_time_s(&self, index: usize) -> Option<f64> {
+        self.with(|s| s.inner.frame_time_s(index))
+    }
+    fn colour_note(&self) -> Option<String> {
+        self.with(|s| s.inner.colour_note())
+    }
+    fn made_from_events(&self) -> bool {
+        self.with(|s| s.inner.made_from_events())
+    }
+    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
+        self.with(|s| s.inner.reopen())
+    }
+}
+
+/// Opens every path as [`super::open`] does, the views of one recording (the same
+/// path before the view suffix) sharing its reader: read in lockstep, each frame is
+/// decoded once for all of them.
+pub fn open_views(paths: &[&Path]) -> Result<Vec<Box<dyn FrameSource>>, FrameError> {
+    let mut shared: Vec<(PathBuf, std::sync::Arc<std::sync::Mutex<SharedFrames>>)> = Vec::new();
+    let mut out: Vec<Box<dyn FrameSource>> = Vec::new();
+    for path in paths {
+        let Some((base, view)) = parse(path) else {
+            out.push(super::open(path)?);
+            continue;
+        };
+        let frames = match shared.iter().find(|(b, _)| *b == base) {
+            Some((_, f)) => f.clone(),
+            None => {
+                let f = std::sync::Arc::new(std::sync::Mutex::new(SharedFrames {
+                    inner: super::open(&base)?,
+                    last: None,
+                }));
+                shared.push((base, f.clone()));
+                f
+            }
+        };
+        out.push(Box::new(SplitSource::new(
+            Box::new(SharedSource(frames)),
+            view,
+            path,
+        )?));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::imgproc::{BitDepth, write_png};
+
+    #[test]
+    fn views_opened_together_share_one_reader() {
+        let dir = std::env::temp_dir().join(format!("oscilens-split-views-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in 0..3 {
+            let image = GrayImage::from_fn(8, 3, |x, y| (x + 10 * y + 50 * f) as f32);
+            write_png(&dir.join(format!("frame_{f}.png")), &image, BitDepth::Eight).unwrap();
+        }
+        let left = Split {
+            view: View::Left,
+            at: None,
+        }
+        .of(&dir);
+        let right = Split {
+            view: View::Right,
+            at: None,
+        }
+        .of(&dir);
+        let mut views = open_views(&[&left, &right]).unwrap();
+        for f in [0, 1, 2, 1] {
+            let l = views[0].read(f).unwrap();
+            let r = views[1].read(f).unwrap();
+            assert_eq!(
+                (l.get(0, 0), r.get(0, 0)),
+                ((50 * f) as f32, (4 + 50 * f) as f32)
+            );
+        }
+        assert_eq!((views[1].frames(), views[1].size()), (3, (4, 3)));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_side_by_side_frame_opens_as_its_two_views() {

@@ -188,92 +188,112 @@ enum Follower {
     Centroid(PreprocessOptions),
 }
 
-/// Follows the target clicked at `at` (px, the first frame) through `source` at
-/// `fps` frames/s.
-pub fn track_view(
-    name: &str,
-    source: &mut dyn FrameSource,
-    at: Vector2<f64>,
-    fps: f64,
-    settings: &TargetSettings,
-    progress: &dyn Progress,
-) -> Result<ViewTrack, PipelineError> {
-    let frames = source.frames();
-    let first = source.read(0)?;
-    let size = (first.width(), first.height());
-    let (start, diameter, centroid_options) = snap(&first, at, settings)?;
-    let template_px = settings
-        .template_px
-        .unwrap_or_else(|| ((1.7 * diameter).round() as usize).max(15) | 1);
-    // The magnified region is fixed (each pixel filtered in time); without
-    // magnification the tracker reads the frame itself.
-    let region = settings
-        .magnify
-        .map(|_| region_about(start, settings.region_px, size));
-    let mut magnifier = match settings.magnify {
-        Some(m) => Some(
-            Magnifier::new(m, fps)
-                .map_err(|e| session_error(format!("{name}: the magnification: {e}")))?,
-        ),
-        None => None,
-    };
-    let origin = region.map_or(Vector2::zeros(), |r| Vector2::new(r.x as f64, r.y as f64));
-    let mut image_of = |frame: GrayImage| -> Result<GrayImage, PipelineError> {
-        match (&mut magnifier, &region) {
+/// One view's target being followed, frame by frame.
+pub struct ViewFollower {
+    name: String,
+    settings: TargetSettings,
+    magnifier: Option<Magnifier>,
+    region: Option<Roi>,
+    origin: Vector2<f64>,
+    follower: Follower,
+    gain: f64,
+    last: Vector2<f64>,
+    track: ViewTrack,
+}
+
+impl ViewFollower {
+    /// Starts on the view's `first` frame (`bit_depth` bits, `fps` frames/s) with
+    /// the click at `at` (px).
+    pub fn new(
+        name: &str,
+        first: GrayImage,
+        bit_depth: u8,
+        at: Vector2<f64>,
+        fps: f64,
+        settings: &TargetSettings,
+    ) -> Result<Self, PipelineError> {
+        let size = (first.width(), first.height());
+        let (start, diameter, centroid_options) = snap(&first, at, settings)?;
+        let template_px = settings
+            .template_px
+            .unwrap_or_else(|| ((1.7 * diameter).round() as usize).max(15) | 1);
+        // The magnified region is fixed (each pixel filtered in time); without
+        // magnification the tracker reads the frame itself.
+        let region = settings
+            .magnify
+            .map(|_| region_about(start, settings.region_px, size));
+        let magnifier = match settings.magnify {
+            Some(m) => Some(
+                Magnifier::new(m, fps)
+                    .map_err(|e| session_error(format!("{name}: the magnification: {e}")))?,
+            ),
+            None => None,
+        };
+        let origin = region.map_or(Vector2::zeros(), |r| Vector2::new(r.x as f64, r.y as f64));
+        let mut this = Self {
+            name: name.to_string(),
+            settings: settings.clone(),
+            magnifier,
+            region,
+            origin,
+            follower: Follower::Centroid(centroid_options),
+            gain: 1.0 + settings.magnify.map_or(0.0, |m| m.alpha),
+            last: start - origin,
+            track: ViewTrack {
+                name: name.to_string(),
+                pixels: vec![Some(start)],
+                start_px: start,
+                lost: 0,
+                bridged: 0,
+                template_px: if settings.preprocess.is_some() {
+                    0
+                } else {
+                    template_px
+                },
+            },
+        };
+        let first_image = this.image_of(first)?;
+        if settings.preprocess.is_none() {
+            let clip_level = settings.tracker.clip_level.or(settings
+                .mask_clipped
+                .then(|| ((1u32 << bit_depth) - 1) as f32));
+            let options = TargetOptions {
+                template_px,
+                clip_level,
+                ..settings.tracker.clone()
+            };
+            this.follower = Follower::Template(
+                TargetTracker::new(&first_image, start - origin, options)
+                    .map_err(|e| session_error(format!("{name}: {e}")))?,
+            );
+        }
+        Ok(this)
+    }
+
+    /// The frame the follower reads: the magnified region, or the frame itself.
+    fn image_of(&mut self, frame: GrayImage) -> Result<GrayImage, PipelineError> {
+        match (&mut self.magnifier, &self.region) {
             (Some(m), Some(r)) => m
                 .push(&crop(&frame, r))
-                .map_err(|e| session_error(format!("{name}: the magnification: {e}"))),
+                .map_err(|e| session_error(format!("{}: the magnification: {e}", self.name))),
             _ => Ok(frame),
         }
-    };
-    let first_image = image_of(first)?;
+    }
 
-    let mut follower = match settings.preprocess {
-        Some(_) => Follower::Centroid(centroid_options),
-        None => Follower::Template(
-            TargetTracker::new(
-                &first_image,
-                start - origin,
-                TargetOptions {
-                    template_px,
-                    clip_level: settings.tracker.clip_level.or(settings
-                        .mask_clipped
-                        .then(|| ((1u32 << source.bit_depth()) - 1) as f32)),
-                    ..settings.tracker.clone()
-                },
-            )
-            .map_err(|e| session_error(format!("{name}: {e}")))?,
-        ),
-    };
-    let gain = 1.0 + settings.magnify.map_or(0.0, |m| m.alpha);
-    let mut track = ViewTrack {
-        name: name.to_string(),
-        pixels: vec![Some(start)],
-        start_px: start,
-        lost: 0,
-        bridged: 0,
-        template_px: if settings.preprocess.is_some() {
-            0
-        } else {
-            template_px
-        },
-    };
-    let mut last = start - origin;
-    for f in 1..frames {
-        if progress.cancelled() {
-            return Err(PipelineError::Cancelled);
-        }
-        let image = image_of(source.read(f)?)?;
-        let found = match &mut follower {
+    /// Follows the target into the next frame.
+    pub fn step(&mut self, frame: GrayImage) -> Result<(), PipelineError> {
+        let image = self.image_of(frame)?;
+        let last = self.last;
+        let found = match &mut self.follower {
             Follower::Template(tracker) => {
                 let t = tracker.track(&image);
                 if !t.lost && !t.anchored {
-                    track.bridged += 1;
+                    self.track.bridged += 1;
                 }
                 (!t.lost).then_some(t.pixel)
             }
             Follower::Centroid(options) => {
-                let side = (settings.region_px / 2).max(16);
+                let side = (self.settings.region_px / 2).max(16);
                 options.roi = Some(region_about(last, side, (image.width(), image.height())));
                 preprocess(&image, options, Some(last))
                     .ok()
@@ -281,22 +301,83 @@ pub fn track_view(
                     .filter(|c| (c - last).norm() < side as f64 / 4.0)
             }
         };
+        let start = self.track.start_px;
         match found {
             Some(p) => {
-                last = p;
-                let moved = p + origin - start;
-                track.pixels.push(Some(start + moved / gain));
+                self.last = p;
+                let moved = p + self.origin - start;
+                self.track.pixels.push(Some(start + moved / self.gain));
             }
             None => {
-                track.lost += 1;
-                track.pixels.push(None);
+                self.track.lost += 1;
+                self.track.pixels.push(None);
             }
+        }
+        Ok(())
+    }
+
+    /// The view's track so far.
+    pub fn finish(self) -> ViewTrack {
+        self.track
+    }
+}
+
+/// Follows the targets clicked at `views[k].2` (px, each view's first frame) in the
+/// recordings `views[k].1` in lockstep, frame by frame: the views of one
+/// side-by-side recording share each frame's decoding. `fps` where the recordings
+/// carry no rate; all views must have as many frames.
+pub fn track_views(
+    views: &[(&str, &Path, Vector2<f64>)],
+    fps: Option<f64>,
+    settings: &TargetSettings,
+    progress: &dyn Progress,
+) -> Result<(Vec<ViewTrack>, f64), PipelineError> {
+    let paths: Vec<&Path> = views.iter().map(|v| v.1).collect();
+    let mut sources = crate::frames::split::open_views(&paths)?;
+    let rate = sources[0].fps().or(fps).ok_or_else(|| {
+        session_error(format!(
+            "{}: no frame rate in the recording: give one",
+            paths[0].display()
+        ))
+    })?;
+    let frames = sources[0].frames();
+    for (source, path) in sources.iter().zip(&paths) {
+        if source.frames() != frames {
+            return Err(session_error(format!(
+                "{} has {} frames and {} {frames}: the views of one camera have the same",
+                path.display(),
+                source.frames(),
+                paths[0].display()
+            )));
+        }
+    }
+    let mut followers = Vec::new();
+    for ((name, _, at), source) in views.iter().zip(sources.iter_mut()) {
+        let first = source.read(0)?;
+        followers.push(ViewFollower::new(
+            name,
+            first,
+            source.bit_depth(),
+            *at,
+            rate,
+            settings,
+        )?);
+    }
+    for f in 1..frames {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        for (follower, source) in followers.iter_mut().zip(sources.iter_mut()) {
+            follower.step(source.read(f)?)?;
         }
         if f.is_multiple_of(16) || f + 1 == frames {
             progress.update("tracking the target", (f + 1) as f64 / frames as f64);
         }
     }
-    Ok(track)
+    Ok((
+        followers.into_iter().map(ViewFollower::finish).collect(),
+        rate,
+    ))
 }
 
 /// Measures the marker clicked at `left.1` and `right.1` (px, each view's first
@@ -311,47 +392,20 @@ pub fn measure_target(
     settings: &TargetSettings,
     progress: &dyn Progress,
 ) -> Result<TargetMeasurement, PipelineError> {
-    let mut views = Vec::new();
-    let mut t_s = Vec::new();
-    let mut rate = None;
-    for (k, (name, (path, at))) in [("left", left), ("right", right)].into_iter().enumerate() {
-        let mut source = crate::frames::open(path)?;
-        let fps = source.fps().or(fps).ok_or_else(|| {
-            session_error(format!(
-                "{}: no frame rate in the recording: give one",
-                path.display()
-            ))
-        })?;
-        rate.get_or_insert(fps);
-        let stage = if k == 0 {
-            "tracking the target (left)"
-        } else {
-            "tracking the target (right)"
-        };
-        let staged = Staged {
-            inner: progress,
-            stage,
-        };
-        let track = track_view(name, source.as_mut(), at, fps, settings, &staged)?;
-        if k == 0 {
-            t_s = (0..track.pixels.len()).map(|f| f as f64 / fps).collect();
-        }
-        views.push(track);
-    }
+    let (views, rate) = track_views(
+        &[("left", left.0, left.1), ("right", right.0, right.1)],
+        fps,
+        settings,
+        progress,
+    )?;
     let [l, r]: [ViewTrack; 2] = views.try_into().expect("two views");
-    if l.pixels.len() != r.pixels.len() {
-        return Err(session_error(format!(
-            "the left view has {} frames and the right {}: a stereo camera's views have the same",
-            l.pixels.len(),
-            r.pixels.len()
-        )));
-    }
+    let t_s: Vec<f64> = (0..l.pixels.len()).map(|f| f as f64 / rate).collect();
     let cameras = [("left", Side::Left), ("right", Side::Right)].map(|(name, side)| CameraSource {
         name: name.into(),
         file: stereo.to_path_buf(),
         side: Some(side),
     });
-    let rig = build_rig(&cameras, Target::Keypoints, rate.unwrap_or(1.0))?;
+    let rig = build_rig(&cameras, Target::Keypoints, rate)?;
     let mut tracks = Tracks2d {
         t_s,
         observations: Vec::new(),
