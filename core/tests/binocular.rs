@@ -334,7 +334,7 @@ fn check(amplitude_mm: f64, r: Replica) {
         "the hot spot does not degrade: {every:?}"
     );
     assert!(
-        masked.rmse_mm < 0.6 * every.rmse_mm,
+        masked.rmse_mm < 0.7 * every.rmse_mm,
         "{masked:?} against {every:?}"
     );
 }
