@@ -1760,14 +1760,7 @@ fn resect_writes_the_six_dof_seen_by_one_camera() {
             dist: [0.0; 5],
             pose: Some((&pose).into()),
         }],
-        grid: Grid {
-            rows: 0,
-            cols: 0,
-            nominal_mm: Vec::new(),
-            marker_diameter_mm: None,
-            beam: None,
-            dark_markers: false,
-        },
+        grid: Grid::none(),
     };
     let rig_path = dir.join("rig.json");
     rig.write(&rig_path).unwrap();

@@ -94,9 +94,22 @@ pub fn parse(path: &Path) -> Option<(PathBuf, Split)> {
     Some((PathBuf::from(base), Split { view, at }))
 }
 
-/// The frames of one view of `inner`.
-pub struct SplitSource {
+/// One recording read by one or more views: each frame decoded once for all of them
+/// (the last frame read is kept).
+struct SharedFrames {
     inner: Box<dyn FrameSource>,
+    last: Option<(usize, GrayImage)>,
+}
+
+type Shared = std::sync::Arc<std::sync::Mutex<SharedFrames>>;
+
+fn shared(inner: Box<dyn FrameSource>) -> Shared {
+    std::sync::Arc::new(std::sync::Mutex::new(SharedFrames { inner, last: None }))
+}
+
+/// The frames of one view of a recording.
+pub struct SplitSource {
+    frames: Shared,
     split: Split,
     rect: (usize, usize, usize, usize),
 }
@@ -104,7 +117,12 @@ pub struct SplitSource {
 impl SplitSource {
     /// The view `split` of `inner` (from `path`, for messages).
     pub fn new(inner: Box<dyn FrameSource>, split: Split, path: &Path) -> Result<Self, FrameError> {
-        let size = inner.size();
+        Self::of_shared(shared(inner), split, path)
+    }
+
+    /// The view `split` of a recording other views may read too.
+    fn of_shared(frames: Shared, split: Split, path: &Path) -> Result<Self, FrameError> {
+        let size = lock(&frames).inner.size();
         let rect = split.rect(size).ok_or_else(|| FrameError::Header {
             path: path.to_path_buf(),
             what: format!(
@@ -114,84 +132,39 @@ impl SplitSource {
                 size.1
             ),
         })?;
-        Ok(Self { inner, split, rect })
+        Ok(Self {
+            frames,
+            split,
+            rect,
+        })
     }
+
+    fn with<T>(&self, f: impl FnOnce(&mut SharedFrames) -> T) -> T {
+        f(&mut lock(&self.frames))
+    }
+}
+
+fn lock(frames: &Shared) -> std::sync::MutexGuard<'_, SharedFrames> {
+    frames
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 impl FrameSource for SplitSource {
     fn frames(&self) -> usize {
-        self.inner.frames()
+        self.with(|s| s.inner.frames())
     }
     fn size(&self) -> (usize, usize) {
         (self.rect.2, self.rect.3)
     }
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
-        let frame = self.inner.read(index)?;
         let (x0, y0, w, h) = self.rect;
-        Ok(GrayImage::from_fn(w, h, |x, y| frame.get(x0 + x, y0 + y)))
-    }
-    fn bit_depth(&self) -> u8 {
-        self.inner.bit_depth()
-    }
-    fn fps(&self) -> Option<f64> {
-        self.inner.fps()
-    }
-    fn frame_time_s(&self, index: usize) -> Option<f64> {
-        self.inner.frame_time_s(index)
-    }
-    fn colour_note(&self) -> Option<String> {
-        self.inner.colour_note()
-    }
-    fn made_from_events(&self) -> bool {
-        self.inner.made_from_events()
-    }
-    fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
-        let (split, rect) = (self.split, self.rect);
-        Some(
-            self.inner
-                .reopen()?
-                .map(|inner| Box::new(SplitSource { inner, split, rect }) as Box<dyn FrameSource>),
-        )
-    }
-}
-
-/// One recording read by several views: each frame decoded once for all of them
-/// (the last frame read is kept).
-struct SharedFrames {
-    inner: Box<dyn FrameSource>,
-    last: Option<(usize, GrayImage)>,
-}
-
-/// A handle on [`SharedFrames`].
-struct SharedSource(std::sync::Arc<std::sync::Mutex<SharedFrames>>);
-
-impl SharedSource {
-    fn with<T>(&self, f: impl FnOnce(&mut SharedFrames) -> T) -> T {
-        let mut guard = self
-            .0
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner());
-        f(&mut guard)
-    }
-}
-
-impl FrameSource for SharedSource {
-    fn frames(&self) -> usize {
-        self.with(|s| s.inner.frames())
-    }
-    fn size(&self) -> (usize, usize) {
-        self.with(|s| s.inner.size())
-    }
-    fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
         self.with(|s| {
-            if let Some((k, frame)) = &s.last
-                && *k == index
-            {
-                return Ok(frame.clone());
+            if s.last.as_ref().is_none_or(|(k, _)| *k != index) {
+                s.last = Some((index, s.inner.read(index)?));
             }
-            let frame = s.inner.read(index)?;
-            s.last = Some((index, frame.clone()));
-            Ok(frame)
+            let frame = &s.last.as_ref().expect("just read").1;
+            Ok(GrayImage::from_fn(w, h, |x, y| frame.get(x0 + x, y0 + y)))
         })
     }
     fn bit_depth(&self) -> u8 {
@@ -210,7 +183,15 @@ impl FrameSource for SharedSource {
         self.with(|s| s.inner.made_from_events())
     }
     fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
-        self.with(|s| s.inner.reopen())
+        let (split, rect) = (self.split, self.rect);
+        let inner = self.with(|s| s.inner.reopen())?;
+        Some(inner.map(|inner| {
+            Box::new(SplitSource {
+                frames: shared(inner),
+                split,
+                rect,
+            }) as Box<dyn FrameSource>
+        }))
     }
 }
 
@@ -218,29 +199,22 @@ impl FrameSource for SharedSource {
 /// path before the view suffix) sharing its reader: read in lockstep, each frame is
 /// decoded once for all of them.
 pub fn open_views(paths: &[&Path]) -> Result<Vec<Box<dyn FrameSource>>, FrameError> {
-    let mut shared: Vec<(PathBuf, std::sync::Arc<std::sync::Mutex<SharedFrames>>)> = Vec::new();
+    let mut opened: Vec<(PathBuf, Shared)> = Vec::new();
     let mut out: Vec<Box<dyn FrameSource>> = Vec::new();
     for path in paths {
         let Some((base, view)) = parse(path) else {
             out.push(super::open(path)?);
             continue;
         };
-        let frames = match shared.iter().find(|(b, _)| *b == base) {
+        let frames = match opened.iter().find(|(b, _)| *b == base) {
             Some((_, f)) => f.clone(),
             None => {
-                let f = std::sync::Arc::new(std::sync::Mutex::new(SharedFrames {
-                    inner: super::open(&base)?,
-                    last: None,
-                }));
-                shared.push((base, f.clone()));
+                let f = shared(super::open(&base)?);
+                opened.push((base, f.clone()));
                 f
             }
         };
-        out.push(Box::new(SplitSource::new(
-            Box::new(SharedSource(frames)),
-            view,
-            path,
-        )?));
+        out.push(Box::new(SplitSource::of_shared(frames, view, path)?));
     }
     Ok(out)
 }
