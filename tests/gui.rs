@@ -1688,3 +1688,141 @@ fn the_flow_offers_the_rigid_body_workflow_with_its_markers() {
     assert!(harness.query_by_label("Markers on the body:").is_none());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The new-measurement flow's single-target workflow on the stereo camera's scene
+/// (`core::pipeline::scenes::binocular`, 1 s of a side-by-side MJPEG AVI and its
+/// stereo file): the workflow chosen, the recording and the stereo file dropped, the
+/// steps check (the views are `stereo.avi#left` / `#right`); the marker picked in each
+/// view 1.5 px off its true centre, the region's preview snapping it back; the
+/// magnification previewed beside the original; Run gives the marker's 3-D history
+/// against the truth (screenshots/measurement_single_target*.png).
+#[test]
+fn a_new_measurement_of_a_single_target_runs_from_the_flow() {
+    use oscilens_core::pipeline::binocular::{Magnification, MagnifyMethod};
+    use oscilens_core::pipeline::scenes::binocular::{BinocularScene, write_binocular_scene};
+    use oscilens_core::pipeline::session::SessionInput;
+    use oscilens_core::pipeline::workflow::Workflow;
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-target-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let scene = BinocularScene {
+        seconds: 1.0,
+        ..BinocularScene::default()
+    };
+    let files =
+        write_binocular_scene(&dir.join("lab"), scene, &oscilens_core::progress::Silent).unwrap();
+    let mut harness = flow_harness(&dir.join("measurement"));
+    flow_click(&mut harness, "Single target (stereo camera)");
+    drop_files(&mut harness, std::slice::from_ref(&files.recording));
+    wait_for_flow(&mut harness);
+    drop_files(&mut harness, std::slice::from_ref(&files.stereo));
+    wait_for_flow(&mut harness);
+    let checked = harness
+        .state()
+        .measurement
+        .as_ref()
+        .unwrap()
+        .checked
+        .clone();
+    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+    harness.get_by_label_contains("to pick: left, right");
+    // The picks, as clicks on the first frames make them (1.5 px off).
+    if let SessionInput::Target(t) = &mut harness.state_mut().session.input {
+        assert!(
+            t.left
+                .recording
+                .to_string_lossy()
+                .ends_with("stereo.avi#left")
+        );
+        assert!(
+            t.right
+                .recording
+                .to_string_lossy()
+                .ends_with("stereo.avi#right")
+        );
+        for (view, truth) in [&mut t.left, &mut t.right].into_iter().zip(files.first_px) {
+            view.at_px = [truth.x + 1.5, truth.y - 1.0];
+        }
+    } else {
+        panic!("{:?}", harness.state().session.input);
+    }
+    wait_for_flow(&mut harness);
+    // Each view's preview: the marker's centroid within 0.1 px of the truth.
+    for (name, truth) in ["left", "right"].into_iter().zip(files.first_px) {
+        let label = {
+            use egui_kittest::kittest::NodeT;
+            harness
+                .get_by_label_contains(&format!("{name}: marker at ("))
+                .accesskit_node()
+                .value()
+                .unwrap_or_default()
+                .to_string()
+        };
+        let numbers: Vec<f64> = label
+            .split(['(', ',', ')'])
+            .filter_map(|t| t.trim().parse().ok())
+            .collect();
+        assert!(numbers.len() >= 2, "{label}");
+        assert!(
+            (numbers[0] - truth.x).abs() < 0.1 && (numbers[1] - truth.y).abs() < 0.1,
+            "{label} against {truth}"
+        );
+    }
+    harness.get_by_label("4. Clicks").scroll_to_me();
+    harness.run_steps(3);
+    save_screenshot(&mut harness, "measurement_single_target.png");
+    // The magnification, previewed beside the original.
+    if let Some(plan) = harness.state_mut().session.plan.as_mut()
+        && let Workflow::SingleTarget { settings, .. } = &mut plan.workflow
+    {
+        settings.magnify = Some(Magnification {
+            method: MagnifyMethod::Linear,
+            alpha: 3.0,
+            band_hz: (3.0, 8.0),
+        });
+    }
+    harness.run_steps(3);
+    flow_click(
+        &mut harness,
+        "Preview the magnification (left view, first 2 s)",
+    );
+    wait_for_flow(&mut harness);
+    harness.get_by_label("magnified ×4.0").scroll_to_me();
+    harness.run_steps(3);
+    save_screenshot(&mut harness, "measurement_single_target_magnified.png");
+    if let Some(plan) = harness.state_mut().session.plan.as_mut()
+        && let Workflow::SingleTarget { settings, .. } = &mut plan.workflow
+    {
+        settings.magnify = None;
+    }
+    harness.run_steps(3);
+    flow_click(&mut harness, "Run: track and reconstruct");
+    wait_for_worker(&mut harness);
+    let state = harness.state();
+    let result = state
+        .result
+        .as_ref()
+        .unwrap_or_else(|| panic!("no result; log: {:?}", state.log));
+    let traj = &result.reconstruction.trajectories;
+    assert_eq!(traj.frames(), 60);
+    let x: Vec<f64> = (0..60).map(|f| traj.get(f, 0).unwrap().x).collect();
+    let truth: Vec<f64> = (0..60).map(|f| files.truth.get(f, 0).unwrap().x).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mx, mt) = (mean(&x), mean(&truth));
+    let rmse = (x
+        .iter()
+        .zip(&truth)
+        .map(|(a, b)| ((a - mx) - (b - mt)).powi(2))
+        .sum::<f64>()
+        / 60.0)
+        .sqrt();
+    assert!(rmse < 0.005, "RMSE against the truth {rmse} mm");
+    // The marker vibrates along X (the view's Z, depth, is the noisiest: an 18 mm
+    // baseline).
+    harness.get_by_label("Time histories").click();
+    harness.run_steps(2);
+    harness.get_by_label("X displacement").click();
+    harness.get_by_label("Z displacement").click();
+    harness.run_steps(3);
+    save_screenshot(&mut harness, "measurement_single_target_result.png");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -14,6 +14,7 @@ use oscilens_core::pipeline::measurement::{
 };
 use oscilens_core::pipeline::rig_files::Side;
 use oscilens_core::pipeline::session::{Session, SessionInput};
+use oscilens_core::pipeline::workflow::Workflow;
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::Rig;
 
@@ -72,6 +73,8 @@ pub struct MeasurementPanel {
     pub sync_notes: Vec<String>,
     /// The rigid body's markers as typed (e.g. "0, 1, 2"; empty: every marker).
     rigid_markers: String,
+    /// A single target's picks in its two views.
+    target_picks: super::target_flow::TargetPicks,
 }
 
 impl MeasurementPanel {
@@ -88,6 +91,7 @@ impl MeasurementPanel {
             sync: None,
             sync_notes: Vec::new(),
             rigid_markers: String::new(),
+            target_picks: Default::default(),
         }
     }
 
@@ -158,7 +162,9 @@ impl MeasurementPanel {
 
     /// True while a recording is read or the sync check runs.
     pub fn busy(&self) -> bool {
-        self.sync.is_some() || self.probes.iter().any(|p| p.receiver.is_some())
+        self.sync.is_some()
+            || self.probes.iter().any(|p| p.receiver.is_some())
+            || self.target_picks.busy()
     }
 
     /// True when the recordings read so far are event recordings.
@@ -323,7 +329,12 @@ impl MeasurementPanel {
                 command = Some(FlowCommand::UseCalibrationTab(k));
             }
             step_header(ui, "3. Target", error_on(&checked, Step::Target));
-            target_ui(ui, plan);
+            match &mut plan.workflow {
+                Workflow::SingleTarget { settings, .. } => {
+                    super::target_flow::settings_ui(ui, settings);
+                }
+                _ => target_ui(ui, plan),
+            }
             if self.events() {
                 event_tracker_ui(ui, plan);
             }
@@ -333,9 +344,17 @@ impl MeasurementPanel {
                 self.check_clicks(session);
             }
             step_header(ui, "4. Clicks", self.clicks_error.clone());
-            let without = session.input.cameras_without_clicks();
+            let without: Vec<String> = session
+                .input
+                .cameras_without_clicks()
+                .into_iter()
+                .map(String::from)
+                .collect();
+            let single_target = matches!(session.input, SessionInput::Target(_));
             if !ready {
                 ui.label("After steps 1–3.");
+            } else if single_target {
+                self.target_picks.ui(ui, &mut session.input);
             } else if matches!(session.input, SessionInput::Keypoints { .. }) {
                 ui.label("Pick the same keypoints, in the same order, in every camera.");
             } else if matches!(session.input, SessionInput::Platform(_)) {
@@ -347,12 +366,13 @@ impl MeasurementPanel {
             } else {
                 ui.label(format!("to click: {}", without.join(", ")));
             }
-            if ui
-                .add_enabled(
-                    ready,
-                    egui::Button::new("Click on the frames (Tracking tab)"),
-                )
-                .clicked()
+            if !single_target
+                && ui
+                    .add_enabled(
+                        ready,
+                        egui::Button::new("Click on the frames (Tracking tab)"),
+                    )
+                    .clicked()
             {
                 command = Some(FlowCommand::OpenTracking);
             }
@@ -361,6 +381,7 @@ impl MeasurementPanel {
                 command = Some(FlowCommand::SyncEvents);
             }
             if !self.events()
+                && !single_target
                 && let Some(plan) = session.plan.as_mut()
             {
                 ui.checkbox(
@@ -375,9 +396,15 @@ impl MeasurementPanel {
                 ui.colored_label(ui.visuals().warn_fg_color, note);
             }
             step_header(ui, "6. Run", self.run_error.clone());
+            // After this frame's picks.
+            let unpicked = session.input.cameras_without_clicks();
+            let picked = !single_target || unpicked.is_empty();
+            if single_target && ready && !picked {
+                ui.label(format!("to pick: {}", unpicked.join(", ")));
+            }
             if ui
                 .add_enabled(
-                    ready && !busy,
+                    ready && picked && !busy,
                     egui::Button::new("Run: track and reconstruct"),
                 )
                 .clicked()
@@ -505,8 +532,8 @@ impl MeasurementPanel {
 }
 
 /// A file dropped on the window: a camera or stereo file calibrates the first cameras
-/// without a calibration (a stereo file two of them, left then right); anything else
-/// is a new camera's recording.
+/// without a calibration (a stereo file two of them, left then right; a single
+/// target's cameras, whatever they had); anything else is a new camera's recording.
 pub fn drop_file(plan: &mut MeasurementPlan, path: PathBuf) -> Result<(), String> {
     let ext = path
         .extension()
@@ -525,6 +552,14 @@ pub fn drop_file(plan: &mut MeasurementPlan, path: PathBuf) -> Result<(), String
     }
     let sources = oscilens_core::pipeline::measurement::calibrations_in(&path)
         .map_err(|e| oscilens_core::pipeline::error_chain(&e))?;
+    // A single target's stereo file calibrates its one side-by-side recording, or
+    // its left and right recordings.
+    if matches!(plan.workflow, Workflow::SingleTarget { .. }) {
+        for (camera, source) in plan.cameras.iter_mut().zip(sources) {
+            camera.calibration = Some(source);
+        }
+        return Ok(());
+    }
     let mut free = plan.cameras.iter_mut().filter(|c| c.calibration.is_none());
     for source in sources {
         let camera = free.next().ok_or_else(|| {
@@ -631,17 +666,18 @@ fn calibration_ui(ui: &mut Ui, plan: &mut MeasurementPlan) -> Option<usize> {
 /// What the measurement gives, and the options of a rigid body or a platform.
 fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut String) {
     use oscilens_core::dynamics::rigid::RigidReference;
-    use oscilens_core::pipeline::workflow::Workflow;
     let mut kind = match plan.workflow {
         Workflow::Trajectories => 0,
         Workflow::RigidBody { .. } => 1,
         Workflow::MovingPlatform { .. } => 2,
+        Workflow::SingleTarget { .. } => 3,
     };
     let before = kind;
     ui.horizontal_wrapped(|ui| {
         ui.radio_value(&mut kind, 0, "Displacements (3-D trajectories)");
         ui.radio_value(&mut kind, 1, "Rigid body (6-DOF, two or more cameras)");
         ui.radio_value(&mut kind, 2, "Moving platform (two stereo pairs)");
+        ui.radio_value(&mut kind, 3, "Single target (stereo camera)");
     });
     if kind != before {
         plan.workflow = match kind {
@@ -654,6 +690,10 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
                 plan.target = oscilens_core::pipeline::measurement::PlannedTarget::Keypoints;
                 Workflow::MovingPlatform { pair: None }
             }
+            3 => Workflow::SingleTarget {
+                layout: Default::default(),
+                settings: Default::default(),
+            },
             _ => Workflow::Trajectories,
         };
         markers_text.clear();
@@ -699,6 +739,17 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
                 ("marker,x_mm,y_mm,z_mm", "csv"),
             );
             ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv: from two or more cameras by triangulation, from one by a resection per frame against the targets (picked as keypoints in their order).");
+        }
+        Workflow::SingleTarget { layout, .. } => {
+            use oscilens_core::frames::split::StereoLayout;
+            ui.label("One marker seen by a stereo camera: one recording holding both views (a side-by-side camera), or its left and right recordings; calibrated by the camera's stereo file. The marker's 3-D history is in the left camera's frame (its optical centre the origin, mm).");
+            if plan.cameras.len() == 1 {
+                ui.horizontal(|ui| {
+                    ui.label("The frames hold the views");
+                    ui.radio_value(layout, StereoLayout::SideBySide, "side by side");
+                    ui.radio_value(layout, StereoLayout::TopBottom, "top and bottom");
+                });
+            }
         }
         Workflow::MovingPlatform { pair } => {
             ui.label("Cameras 1–2: the pair that sees the stationary reference points (REF); cameras 3–4: the pair that sees the structure (ROI); each pair calibrated by its stereo file (left, right).");

@@ -18,6 +18,7 @@ pub mod recordings;
 pub mod render3d;
 pub mod results;
 pub mod scene;
+mod target_flow;
 pub mod time_plot;
 pub mod tracking;
 pub mod view3d;
@@ -806,6 +807,10 @@ impl OscilensApp {
                     self.view3d.fit(&scene);
                 }
                 self.selected.retain(|&j| j < scene.markers);
+                // One marker (a single target): its histories shown without a click.
+                if scene.markers == 1 {
+                    self.selected = vec![0];
+                }
                 self.time_s = self.time_s.clamp(0.0, scene.duration_s());
                 self.scene = Some(scene);
                 self.result = Some(processed);

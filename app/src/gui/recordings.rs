@@ -428,16 +428,11 @@ impl RecordingsPanel {
             match source.read(self.frame) {
                 Ok(img) => {
                     let full = ((1u32 << source.bit_depth()) - 1) as f32;
-                    let grey: Vec<u8> = img
-                        .data()
-                        .iter()
-                        .map(|v| (v / full * 255.0).round().clamp(0.0, 255.0) as u8)
-                        .collect();
-                    let colour = egui::ColorImage::from_gray([img.width(), img.height()], &grey);
-                    let texture = ui.ctx().load_texture(
+                    let texture = super::tracking::frames::grey_texture_to(
+                        ui.ctx(),
                         "recording frame",
-                        colour,
-                        egui::TextureOptions::NEAREST,
+                        &img,
+                        full,
                     );
                     self.shown = Some(Shown { key: want, texture });
                 }

@@ -72,6 +72,37 @@ impl Split {
     }
 }
 
+/// How a stereo camera's frame holds its two views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StereoLayout {
+    /// Left and right halves (2560 × 720 = two 1280 × 720 views).
+    #[default]
+    SideBySide,
+    /// Top and bottom halves.
+    TopBottom,
+}
+
+impl StereoLayout {
+    /// The two views' paths of `recording` (left then right, or top then bottom),
+    /// split at half the frame.
+    pub fn views_of(&self, recording: &Path) -> [PathBuf; 2] {
+        let views = match self {
+            Self::SideBySide => [View::Left, View::Right],
+            Self::TopBottom => [View::Top, View::Bottom],
+        };
+        views.map(|view| Split { view, at: None }.of(recording))
+    }
+
+    /// One view's size (px) in a `width` × `height` frame.
+    pub fn view_size(&self, (width, height): (usize, usize)) -> (usize, usize) {
+        match self {
+            Self::SideBySide => (width / 2, height),
+            Self::TopBottom => (width, height / 2),
+        }
+    }
+}
+
 /// The recording and the view a path with a view suffix names; None for a path
 /// without one, or one that exists as it is.
 pub fn parse(path: &Path) -> Option<(PathBuf, Split)> {

@@ -136,7 +136,7 @@ pub(crate) mod test_support {
     use crate::track::target::{TargetOptions, TargetTracker};
 
     /// A blurred bright disc (σ 2 px) of radius 6 px at `x`, row 32.
-    fn frame(x: f64) -> GrayImage {
+    pub(crate) fn frame(x: f64) -> GrayImage {
         let sharp = GrayImage::from_fn(64, 64, |i, j| {
             let mut inside = 0;
             for s in 0..64 {

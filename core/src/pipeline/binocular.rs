@@ -34,7 +34,7 @@ use super::rig_files::{CameraSource, Side, Target, build_rig};
 use super::triangulate::{TriangulateOptions, Triangulation, triangulate_tracks};
 use crate::frames::FrameSource;
 use crate::imgproc::GrayImage;
-use crate::imgproc::preprocess::{PreprocessOptions, Roi, preprocess};
+use crate::imgproc::preprocess::{PreprocessOptions, Preprocessed, Roi, preprocess};
 use crate::progress::{Progress, Staged};
 use crate::track::target::{TargetOptions, TargetTracker};
 use crate::tracks::{MarkerObservation, Tracks2d};
@@ -150,36 +150,119 @@ fn dark_at(frame: &GrayImage, at: Vector2<f64>, roi: &Roi) -> bool {
     n > 0 && sum / (n as f32) < median
 }
 
-/// The marker at the click: its centroid and diameter (px).
+/// A view's pick as the workbench shows it: the marker found at the click.
+#[derive(Debug, Clone)]
+pub struct TargetPreview {
+    /// The marker's centroid (px), where the tracker starts.
+    pub start_px: Vector2<f64>,
+    /// The marker's diameter (px, from its area).
+    pub diameter_px: f64,
+    /// The template's side the tracker will use (px; 0 with preprocessing).
+    pub template_px: usize,
+    /// The preprocessing of the region about the click, every step.
+    pub region: Preprocessed,
+}
+
+/// The marker at the click `at` (px) in a view's first `frame`, with `settings`;
+/// an error that says what to do where no marker stands out there.
+pub fn preview_target(
+    frame: &GrayImage,
+    at: Vector2<f64>,
+    settings: &TargetSettings,
+) -> Result<TargetPreview, PipelineError> {
+    let (start_px, diameter_px, _, region) = snap(frame, at, settings)?;
+    Ok(TargetPreview {
+        start_px,
+        diameter_px,
+        template_px: if settings.preprocess.is_some() {
+            0
+        } else {
+            template_side(settings, diameter_px)
+        },
+        region,
+    })
+}
+
+/// The marker in the region `roi` of a view's first `frame` (px): the component
+/// nearest the region's centre that stands out of it (dark or bright, from the
+/// centre against the region's median); an error that names the region where none
+/// does, or where the nearest is far from the centre (more than a quarter of the
+/// region's side).
+pub fn find_in_region(
+    frame: &GrayImage,
+    roi: Roi,
+    settings: &TargetSettings,
+) -> Result<Vector2<f64>, PipelineError> {
+    let (w, h) = (frame.width(), frame.height());
+    if roi.width < 8 || roi.height < 8 || roi.x + roi.width > w || roi.y + roi.height > h {
+        return Err(session_error(format!(
+            "the region {},{} {}×{} px does not fit the {w}×{h} px view (at least 8×8)",
+            roi.x, roi.y, roi.width, roi.height
+        )));
+    }
+    let centre = Vector2::new(
+        roi.x as f64 + (roi.width as f64 - 1.0) / 2.0,
+        roi.y as f64 + (roi.height as f64 - 1.0) / 2.0,
+    );
+    snap_in(frame, centre, roi, settings)
+        .map(|(at, ..)| at)
+        .map_err(|_| {
+            session_error(format!(
+                "no marker stands out near the centre of the region {},{} {}×{} px in the first frame: give a region centred on the marker",
+                roi.x, roi.y, roi.width, roi.height
+            ))
+        })
+}
+
+/// The template's side for a marker `diameter` px across.
+fn template_side(settings: &TargetSettings, diameter: f64) -> usize {
+    settings
+        .template_px
+        .unwrap_or_else(|| ((1.7 * diameter).round() as usize).max(15) | 1)
+}
+
+/// The marker at the click: its centroid and diameter (px), the preprocessing's
+/// options that found it, and its every step.
 fn snap(
     frame: &GrayImage,
     at: Vector2<f64>,
     settings: &TargetSettings,
-) -> Result<(Vector2<f64>, f64, PreprocessOptions), PipelineError> {
-    let size = (frame.width(), frame.height());
-    let roi = region_about(at, settings.region_px, size);
+) -> Result<(Vector2<f64>, f64, PreprocessOptions, Preprocessed), PipelineError> {
+    let roi = region_about(at, settings.region_px, (frame.width(), frame.height()));
+    snap_in(frame, at, roi, settings)
+}
+
+/// The marker nearest `at` in the region `roi` of `frame` (as [`snap`]).
+fn snap_in(
+    frame: &GrayImage,
+    at: Vector2<f64>,
+    roi: Roi,
+    settings: &TargetSettings,
+) -> Result<(Vector2<f64>, f64, PreprocessOptions, Preprocessed), PipelineError> {
     let mut options = settings.preprocess.unwrap_or_default();
     options.dark = dark_at(frame, at, &roi);
     options.roi = Some(roi);
-    let run = |options: &PreprocessOptions| {
-        preprocess(frame, options, Some(at))
-            .map_err(|e| session_error(format!("the target at ({:.1}, {:.1}) px: {e}", at.x, at.y)))
-    };
-    let found = run(&options)?;
+    let found = preprocess(frame, &options, Some(at))
+        .map_err(|e| session_error(format!("the target at ({:.1}, {:.1}) px: {e}", at.x, at.y)))?;
     let (Some(centre), Some(label)) = (found.centroid_px, found.marker) else {
         return Err(session_error(format!(
             "no marker at ({:.1}, {:.1}) px: nothing stands out of its {}×{} px surroundings; click the marker itself",
             at.x, at.y, roi.width, roi.height
         )));
     };
-    if (centre - at).norm() > settings.region_px as f64 / 4.0 {
+    if (centre - at).norm() > roi.width.max(roi.height) as f64 / 4.0 {
         return Err(session_error(format!(
             "the marker nearest the click at ({:.1}, {:.1}) px is at ({:.1}, {:.1}) px: click the marker itself",
             at.x, at.y, centre.x, centre.y
         )));
     }
     let area = found.areas[label as usize - 1] as f64;
-    Ok((centre, 2.0 * (area / std::f64::consts::PI).sqrt(), options))
+    Ok((
+        centre,
+        2.0 * (area / std::f64::consts::PI).sqrt(),
+        options,
+        found,
+    ))
 }
 
 /// Where a frame's target is found: the template or the preprocessing.
@@ -213,10 +296,8 @@ impl ViewFollower {
         settings: &TargetSettings,
     ) -> Result<Self, PipelineError> {
         let size = (first.width(), first.height());
-        let (start, diameter, centroid_options) = snap(&first, at, settings)?;
-        let template_px = settings
-            .template_px
-            .unwrap_or_else(|| ((1.7 * diameter).round() as usize).max(15) | 1);
+        let (start, diameter, centroid_options, _) = snap(&first, at, settings)?;
+        let template_px = template_side(settings, diameter);
         // The magnified region is fixed (each pixel filtered in time); without
         // magnification the tracker reads the frame itself.
         let region = settings
@@ -443,4 +524,77 @@ pub fn measure_target(
         triangulation,
         magnification: settings.magnify,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dark disc of radius 8 px centred at (60.3, 44.7) on a plate at 200, 8 × 8
+    /// subsamples per pixel.
+    fn disc() -> GrayImage {
+        GrayImage::from_fn(128, 96, |x, y| {
+            let mut inside = 0;
+            for sy in 0..8 {
+                for sx in 0..8 {
+                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / 8.0 - 60.3;
+                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / 8.0 - 44.7;
+                    inside += usize::from(px * px + py * py <= 64.0);
+                }
+            }
+            200.0 - 170.0 * inside as f32 / 64.0
+        })
+    }
+
+    #[test]
+    fn a_click_beside_the_marker_previews_its_centroid_size_and_template() {
+        let frame = disc();
+        let p =
+            preview_target(&frame, Vector2::new(62.0, 43.0), &TargetSettings::default()).unwrap();
+        assert!(
+            (p.start_px - Vector2::new(60.3, 44.7)).norm() < 0.02,
+            "{}",
+            p.start_px
+        );
+        assert!((p.diameter_px - 16.0).abs() < 0.5, "{}", p.diameter_px);
+        assert_eq!(p.template_px, ((1.7 * p.diameter_px).round() as usize) | 1);
+        assert!(p.region.cleaned.iter().filter(|&&m| m).count() > 150);
+        // With the preprocessing's centroid per frame there is no template.
+        let centroid = TargetSettings {
+            preprocess: Some(PreprocessOptions::default()),
+            ..TargetSettings::default()
+        };
+        assert_eq!(
+            preview_target(&frame, Vector2::new(62.0, 43.0), &centroid)
+                .unwrap()
+                .template_px,
+            0
+        );
+        // A click on the bare plate, far from the marker.
+        let e = preview_target(
+            &frame,
+            Vector2::new(110.0, 80.0),
+            &TargetSettings::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("click the marker itself"), "{e}");
+        // Found in a region about it, not in one of the bare plate.
+        let roi = |x, y| Roi {
+            x,
+            y,
+            width: 40,
+            height: 32,
+        };
+        let found = find_in_region(&frame, roi(44, 30), &TargetSettings::default()).unwrap();
+        assert!((found - Vector2::new(60.3, 44.7)).norm() < 0.02, "{found}");
+        let e = find_in_region(&frame, roi(80, 60), &TargetSettings::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("no marker stands out near the centre of the region 80,60 40×32 px"),
+            "{e}"
+        );
+        assert!(find_in_region(&frame, roi(100, 70), &TargetSettings::default()).is_err());
+    }
 }

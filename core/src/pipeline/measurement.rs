@@ -232,7 +232,7 @@ impl MeasurementPlan {
 
     /// The frame rate of the measurement: the recordings' own (frames/s), or the plan's
     /// where they hold none; event cameras have none.
-    fn frame_rate(&self, infos: &[RecordingInfo]) -> Result<f64, StepError> {
+    pub(super) fn frame_rate(&self, infos: &[RecordingInfo]) -> Result<f64, StepError> {
         let own: Vec<f64> = infos
             .iter()
             .filter_map(|i| match i {

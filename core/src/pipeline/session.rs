@@ -163,7 +163,8 @@ impl CameraFramesInput {
 }
 
 impl SessionInput {
-    /// The cameras of a frames or events session whose corners are not clicked yet.
+    /// The cameras of a frames or events session whose corners are not clicked yet;
+    /// the views of a stereo camera's target where it is not picked yet.
     pub fn cameras_without_clicks(&self) -> Vec<&str> {
         match self {
             Self::Frames { cameras, .. } => cameras
@@ -175,6 +176,11 @@ impl SessionInput {
                 .iter()
                 .filter(|c| c.corners_px.iter().flatten().all(|v| *v == 0.0))
                 .map(|c| c.camera.as_str())
+                .collect(),
+            Self::Target(t) => [("left", &t.left), ("right", &t.right)]
+                .into_iter()
+                .filter(|(_, v)| !v.is_picked())
+                .map(|(name, _)| name)
                 .collect(),
             _ => Vec::new(),
         }

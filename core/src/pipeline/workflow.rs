@@ -2,7 +2,8 @@
 //! turned into the session that measures it: a rigid body's 6-DOF (a stereo pair or
 //! more cameras, a grid or keypoints) or a moving platform (two stereo pairs, the
 //! first the REF pair watching stationary reference points, the second the ROI pair
-//! watching the structure), with the cameras synchronised by their sound if asked.
+//! watching the structure) or a single marker seen by a stereo camera (the binocular
+//! method), with the cameras synchronised by their sound if asked.
 //! The workbench's new-measurement flow calls [`MeasurementPlan::apply`]; every check
 //! names its step and camera.
 
@@ -46,6 +47,17 @@ pub enum Workflow {
         /// `pair.json`: the ROI → REF transform (`oscilens platform --target …`).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         pair: Option<PathBuf>,
+    },
+    /// One marker seen by a stereo camera (the binocular method): one recording whose
+    /// frames hold both views, or the left and right recordings; the camera's stereo
+    /// file; the marker picked in each view's first frame.
+    SingleTarget {
+        /// With one recording: how its frames hold the two views.
+        #[serde(default)]
+        layout: crate::frames::split::StereoLayout,
+        /// How the marker is followed in each view (preprocessing, magnification).
+        #[serde(default)]
+        settings: super::binocular::TargetSettings,
     },
 }
 
@@ -135,6 +147,9 @@ impl MeasurementPlan {
             }
             Workflow::MovingPlatform { pair } => {
                 self.platform((infos, folder), pair.as_deref(), &write, session)?
+            }
+            Workflow::SingleTarget { layout, settings } => {
+                self.single_target(infos, *layout, settings, session)?
             }
         };
         session.rigid = rigid;

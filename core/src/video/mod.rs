@@ -2,7 +2,8 @@
 //! [`crate::frames::FrameSource`]: Photron CIH/CIHX + MRAW (`photron`), Phantom CINE
 //! (`cine`), AVI (`avi`: uncompressed and MJPEG) and MP4 with H.264 (`mp4`, its
 //! parameter sets in `h264`). Open any recording with
-//! [`crate::frames::open`].
+//! [`crate::frames::open`]. Written: AVI (`avi_writer`: grey or MJPEG) and H.264 MP4
+//! (`mp4_writer`, through OpenH264's encoder).
 
 pub mod avi;
 pub mod avi_writer;
@@ -10,6 +11,7 @@ pub mod cine;
 pub mod h264;
 pub mod mp4;
 pub mod mp4_table;
+pub mod mp4_writer;
 pub mod photron;
 
 use std::io::{Read, Seek, SeekFrom};

@@ -84,14 +84,36 @@ impl FrameCache {
     }
 }
 
-/// Uploads grey levels as a texture, scaled so that the brightest is white.
+/// Uploads grey levels as a texture, scaled so that the brightest is white; an image
+/// wider or taller than the GPU's largest texture (2048 px with OpenGL on llvmpipe: a
+/// 2560 × 720 side-by-side frame) is averaged down by the smallest whole factor that
+/// fits — whoever draws it maps pixels by the image's size, not the texture's.
 pub fn grey_texture(ctx: &Context, name: &str, image: &GrayImage) -> TextureHandle {
     let max = image.data().iter().cloned().fold(1.0f32, f32::max);
-    let grey: Vec<u8> = image
-        .data()
-        .iter()
-        .map(|v| (v / max * 255.0).round().clamp(0.0, 255.0) as u8)
+    grey_texture_to(ctx, name, image, max)
+}
+
+/// As [`grey_texture`], `white` the grey level shown white (e.g. the bit depth's
+/// full scale).
+pub fn grey_texture_to(ctx: &Context, name: &str, image: &GrayImage, white: f32) -> TextureHandle {
+    let max = white.max(1e-6);
+    let (w, h) = (image.width(), image.height());
+    let side = ctx.input(|i| i.max_texture_side).max(1);
+    let k = w.max(h).div_ceil(side).max(1);
+    let (tw, th) = (w.div_ceil(k), h.div_ceil(k));
+    let grey: Vec<u8> = (0..tw * th)
+        .map(|i| {
+            let (x0, y0) = ((i % tw) * k, (i / tw) * k);
+            let (mut sum, mut n) = (0.0, 0);
+            for y in y0..(y0 + k).min(h) {
+                for x in x0..(x0 + k).min(w) {
+                    sum += image.get(x, y);
+                    n += 1;
+                }
+            }
+            (sum / n as f32 / max * 255.0).round().clamp(0.0, 255.0) as u8
+        })
         .collect();
-    let colour = egui::ColorImage::from_gray([image.width(), image.height()], &grey);
+    let colour = egui::ColorImage::from_gray([tw, th], &grey);
     ctx.load_texture(name, colour, egui::TextureOptions::NEAREST)
 }
