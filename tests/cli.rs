@@ -2204,6 +2204,41 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
     assert_eq!(rows, 60);
     let rms = (sq / rows as f64).sqrt();
     assert!(rms < 0.02, "{rms} px");
+    // The right view's marker found in a region instead of clicked.
+    let by_region = [
+        "track",
+        "target",
+        "--frames",
+        &s(&frames),
+        "--split",
+        "side-by-side",
+        "--at",
+        &format!("left={},{}", l.0, l.1),
+        "--roi",
+        "right=24,16,40,40",
+        "--fps",
+        "60",
+        "--out",
+        &s(&out),
+    ];
+    let printed = String::from_utf8_lossy(&succeeds(&by_region).stdout).to_string();
+    let line = printed
+        .lines()
+        .find(|l| l.starts_with("right: the marker in the region at ("))
+        .unwrap_or_else(|| panic!("{printed}"));
+    let found: Vec<f64> = line
+        .split(['(', ',', ')'])
+        .filter_map(|t| t.trim().parse().ok())
+        .collect();
+    assert!(
+        (found[0] - r.0).abs() < 0.02 && (found[1] - r.1).abs() < 0.02,
+        "{line} against {r:?}"
+    );
+    assert!(printed.contains("right: 30 frames, 0 lost"), "{printed}");
+    fails_with(
+        &[&by_region[..9], &["right=60,30,30,30", "--out", &s(&out)]].concat(),
+        "no marker stands out near the centre of the region 60,30 30×30 px",
+    );
     // The preprocessing's centroid instead of the template: as close.
     succeeds(&[&base[..], &["--threshold", "otsu"]].concat());
     let text = std::fs::read_to_string(&out).unwrap();
@@ -2255,10 +2290,11 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
         "--split diagonal: side-by-side or top-bottom",
     );
     // `oscilens magnify` on the left view: the region beside its magnified copy in
-    // an MJPEG AVI; the magnified marker swings ×(1 + α) as far.
+    // an MJPEG AVI or an H.264 MP4; the magnified marker swings ×(1 + α) as far.
     let avi = dir.join("magnified.avi");
+    let mp4 = dir.join("magnified.mp4");
     let left = format!("{}#left", s(&frames));
-    let magnify = |method: &str| {
+    let magnify = |method: &str, out: &std::path::Path| {
         succeeds(&[
             "magnify",
             &left,
@@ -2274,13 +2310,13 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
             method,
             "--beside",
             "--out",
-            &s(&avi),
+            &s(out),
         ])
     };
-    for method in ["phase", "linear"] {
-        let printed = String::from_utf8_lossy(&magnify(method).stdout).to_string();
+    for (method, out) in [("phase", &avi), ("linear", &avi), ("linear", &mp4)] {
+        let printed = String::from_utf8_lossy(&magnify(method, out).stdout).to_string();
         assert!(printed.contains("30 frames of 128×56 px"), "{printed}");
-        let mut video = oscilens_core::frames::open(&avi).unwrap();
+        let mut video = oscilens_core::frames::open(out).unwrap();
         assert_eq!((video.frames(), video.size()), (30, (128, 56)));
         // The marker's centre per frame in each half (preprocessing's centroid).
         let centre = |image: &oscilens_core::imgproc::GrayImage, half: usize| {
@@ -2312,7 +2348,8 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
         let (o, m) = (swing(&original), swing(&magnified));
         assert!(
             m > 2.5 * o && o > 0.3,
-            "{method}: swing {o:.3} px, magnified {m:.3} px"
+            "{method} ({}): swing {o:.3} px, magnified {m:.3} px",
+            out.display()
         );
     }
     fails_with(
@@ -2358,9 +2395,9 @@ fn track_target_follows_one_marker_in_each_view_of_a_side_by_side_recording() {
             "--band",
             "3:8",
             "--out",
-            &s(&dir.join("m.mp4")),
+            &s(&dir.join("m.mov")),
         ],
-        "MP4 export is not written yet",
+        "written as PNG frames (a folder), .avi (MJPEG) or .mp4 (H.264)",
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

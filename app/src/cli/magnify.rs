@@ -36,7 +36,7 @@ pub(crate) struct MagnifyArgs {
     /// The original region to the left of the magnified one.
     #[arg(long)]
     beside: bool,
-    /// A folder for PNG frames, or an .avi file (MJPEG).
+    /// A folder for PNG frames, an .avi file (MJPEG) or an .mp4 file (H.264).
     #[arg(long)]
     out: PathBuf,
 }
@@ -70,8 +70,9 @@ pub(crate) fn run(a: MagnifyArgs) -> anyhow::Result<()> {
         .map(str::to_ascii_lowercase);
     let output = match ext.as_deref() {
         Some("avi") => MagnifiedOutput::Avi,
-        Some("mp4" | "mov") => bail!(
-            "--out {}: MP4 export is not written yet; give an .avi file or a folder",
+        Some("mp4") => MagnifiedOutput::Mp4,
+        Some("mov" | "mkv" | "webm") => bail!(
+            "--out {}: written as PNG frames (a folder), .avi (MJPEG) or .mp4 (H.264)",
             a.out.display()
         ),
         _ => MagnifiedOutput::Folder,

@@ -14,8 +14,9 @@ use anyhow::{Context, bail};
 use nalgebra::Vector2;
 use oscilens_core::frames::split::{Split, View};
 use oscilens_core::imgproc::preprocess::PreprocessOptions;
+use oscilens_core::imgproc::preprocess::Roi;
 use oscilens_core::pipeline::binocular::{
-    Magnification, MagnifyMethod, TargetSettings, track_views,
+    Magnification, MagnifyMethod, TargetSettings, find_in_region, track_views,
 };
 
 use super::progress::StderrProgress;
@@ -31,8 +32,13 @@ pub(crate) struct TrackTargetArgs {
     split: Option<String>,
     /// The target's pixel in a camera's first frame, CAM=U,V (each view's own pixels);
     /// without --split, the one camera's name.
-    #[arg(long = "at", required = true)]
+    #[arg(long = "at", required_unless_present = "roi")]
     at: Vec<String>,
+    /// Where the target is in a camera's first frame, CAM=X,Y,W,H (px; the view's
+    /// own pixels): the marker nearest the region's centre, for a camera without
+    /// --at.
+    #[arg(long)]
+    roi: Vec<String>,
     /// Side of the template (px, odd; default 1.7 × the marker's diameter).
     #[arg(long)]
     template_px: Option<usize>,
@@ -80,35 +86,6 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
             .to_vec(),
         Some(other) => bail!("--split {other}: side-by-side or top-bottom"),
     };
-    let mut targets = Vec::new();
-    for text in &a.at {
-        let parsed = text.split_once('=').and_then(|(name, uv)| {
-            let (u, v) = uv.split_once(',')?;
-            Some((
-                name.to_string(),
-                Vector2::new(u.trim().parse().ok()?, v.trim().parse().ok()?),
-            ))
-        });
-        let Some((name, at)) = parsed else {
-            bail!("--at {text}: expected CAM=U,V, e.g. left=640.5,360.2");
-        };
-        let path = if views.is_empty() {
-            if a.at.len() > 1 {
-                bail!("one recording without --split is one camera: give one --at");
-            }
-            a.frames.clone()
-        } else {
-            views
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(_, p)| p.clone())
-                .with_context(|| {
-                    let names: Vec<&str> = views.iter().map(|(n, _)| n.as_str()).collect();
-                    format!("--at {text}: the views are {}", names.join(", "))
-                })?
-        };
-        targets.push((name, path, at));
-    }
     let preprocess = match a.threshold.as_deref() {
         None => None,
         Some(t) => Some(PreprocessOptions {
@@ -161,6 +138,73 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
         magnify,
         mask_clipped: !a.keep_clipped,
     };
+    // Each camera's recording by its name (the views of a split file; without
+    // --split, the one recording under whatever name it is given).
+    let path_of = |name: &str, option: &str, text: &str| -> anyhow::Result<PathBuf> {
+        if views.is_empty() {
+            return Ok(a.frames.clone());
+        }
+        views
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, p)| p.clone())
+            .with_context(|| {
+                let names: Vec<&str> = views.iter().map(|(n, _)| n.as_str()).collect();
+                format!("{option} {text}: the views are {}", names.join(", "))
+            })
+    };
+    let mut targets: Vec<(String, PathBuf, Vector2<f64>)> = Vec::new();
+    for text in &a.at {
+        let parsed = text.split_once('=').and_then(|(name, uv)| {
+            let (u, v) = uv.split_once(',')?;
+            Some((
+                name.to_string(),
+                Vector2::new(u.trim().parse().ok()?, v.trim().parse().ok()?),
+            ))
+        });
+        let Some((name, at)) = parsed else {
+            bail!("--at {text}: expected CAM=U,V, e.g. left=640.5,360.2");
+        };
+        let path = path_of(&name, "--at", text)?;
+        targets.push((name, path, at));
+    }
+    for text in &a.roi {
+        let parsed = text.split_once('=').and_then(|(name, r)| {
+            let v: Vec<usize> = r
+                .split(',')
+                .map(|n| n.trim().parse().ok())
+                .collect::<Option<_>>()?;
+            let [x, y, width, height] = v.try_into().ok()?;
+            Some((
+                name.to_string(),
+                Roi {
+                    x,
+                    y,
+                    width,
+                    height,
+                },
+            ))
+        });
+        let Some((name, roi)) = parsed else {
+            bail!("--roi {text}: expected CAM=X,Y,W,H in pixels, e.g. left=600,320,96,96");
+        };
+        if targets.iter().any(|t| t.0 == name) {
+            continue;
+        }
+        let path = path_of(&name, "--roi", text)?;
+        let first = oscilens_core::frames::open(&path)
+            .and_then(|mut source| source.read(0))
+            .with_context(|| path.display().to_string())?;
+        let at = find_in_region(&first, roi, &settings).with_context(|| format!("--roi {text}"))?;
+        println!(
+            "{name}: the marker in the region at ({:.3}, {:.3}) px",
+            at.x, at.y
+        );
+        targets.push((name, path, at));
+    }
+    if views.is_empty() && targets.len() > 1 {
+        bail!("one recording without --split is one camera: give one --at (or --roi)");
+    }
     let mut text = String::from("frame,t_s,camera,marker,u_px,v_px\n");
     let views: Vec<(&str, &std::path::Path, Vector2<f64>)> = targets
         .iter()
