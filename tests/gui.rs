@@ -1815,6 +1815,7 @@ fn a_new_measurement_of_a_single_target_runs_from_the_flow() {
         .sum::<f64>()
         / 60.0)
         .sqrt();
+    println!("single target from the flow: X RMSE against the truth {rmse:.4} mm");
     assert!(rmse < 0.005, "RMSE against the truth {rmse} mm");
     // The marker vibrates along X (the view's Z, depth, is the noisiest: an 18 mm
     // baseline).

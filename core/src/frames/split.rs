@@ -126,16 +126,46 @@ pub fn parse(path: &Path) -> Option<(PathBuf, Split)> {
 }
 
 /// One recording read by one or more views: each frame decoded once for all of them
-/// (the last frame read is kept).
+/// (the last frame read is kept); with `ahead`, frames read in order come from
+/// threads decoding ahead (the next index they give beside them), any other read
+/// stops them and reads in place.
 struct SharedFrames {
     inner: Box<dyn FrameSource>,
     last: Option<(usize, GrayImage)>,
+    ahead: Option<(super::ahead::ReadAhead, usize)>,
 }
 
 type Shared = std::sync::Arc<std::sync::Mutex<SharedFrames>>;
 
 fn shared(inner: Box<dyn FrameSource>) -> Shared {
-    std::sync::Arc::new(std::sync::Mutex::new(SharedFrames { inner, last: None }))
+    std::sync::Arc::new(std::sync::Mutex::new(SharedFrames {
+        inner,
+        last: None,
+        ahead: None,
+    }))
+}
+
+impl SharedFrames {
+    /// Frame `index`, decoded once.
+    fn frame(&mut self, index: usize) -> Result<&GrayImage, FrameError> {
+        if self.last.as_ref().is_none_or(|(k, _)| *k != index) {
+            let frame = match &mut self.ahead {
+                Some((ahead, next)) if *next == index => {
+                    *next += 1;
+                    match ahead.next_frame() {
+                        Some((_, frame)) => frame?,
+                        None => self.inner.read(index)?,
+                    }
+                }
+                _ => {
+                    self.ahead = None;
+                    self.inner.read(index)?
+                }
+            };
+            self.last = Some((index, frame));
+        }
+        Ok(&self.last.as_ref().expect("just read").1)
+    }
 }
 
 /// The frames of one view of a recording.
@@ -191,10 +221,7 @@ impl FrameSource for SplitSource {
     fn read(&mut self, index: usize) -> Result<GrayImage, FrameError> {
         let (x0, y0, w, h) = self.rect;
         self.with(|s| {
-            if s.last.as_ref().is_none_or(|(k, _)| *k != index) {
-                s.last = Some((index, s.inner.read(index)?));
-            }
-            let frame = &s.last.as_ref().expect("just read").1;
+            let frame = s.frame(index)?;
             Ok(GrayImage::from_fn(w, h, |x, y| frame.get(x0 + x, y0 + y)))
         })
     }
@@ -228,8 +255,13 @@ impl FrameSource for SplitSource {
 
 /// Opens every path as [`super::open`] does, the views of one recording (the same
 /// path before the view suffix) sharing its reader: read in lockstep, each frame is
-/// decoded once for all of them.
-pub fn open_views(paths: &[&Path]) -> Result<Vec<Box<dyn FrameSource>>, FrameError> {
+/// decoded once for all of them. With `readers` above 0, a shared recording read
+/// from frame 0 in order is decoded ahead on that many threads
+/// ([`super::ahead::ReadAhead`]).
+pub fn open_views(
+    paths: &[&Path],
+    readers: usize,
+) -> Result<Vec<Box<dyn FrameSource>>, FrameError> {
     let mut opened: Vec<(PathBuf, Shared)> = Vec::new();
     let mut out: Vec<Box<dyn FrameSource>> = Vec::new();
     for path in paths {
@@ -241,6 +273,12 @@ pub fn open_views(paths: &[&Path]) -> Result<Vec<Box<dyn FrameSource>>, FrameErr
             Some((_, f)) => f.clone(),
             None => {
                 let f = shared(super::open(&base)?);
+                if readers > 0 {
+                    let mut s = lock(&f);
+                    let frames = s.inner.frames();
+                    s.ahead = super::ahead::ReadAhead::start(s.inner.as_ref(), 0..frames, readers)?
+                        .map(|a| (a, 0));
+                }
                 opened.push((base, f.clone()));
                 f
             }
@@ -273,16 +311,20 @@ mod tests {
             at: None,
         }
         .of(&dir);
-        let mut views = open_views(&[&left, &right]).unwrap();
-        for f in [0, 1, 2, 1] {
-            let l = views[0].read(f).unwrap();
-            let r = views[1].read(f).unwrap();
-            assert_eq!(
-                (l.get(0, 0), r.get(0, 0)),
-                ((50 * f) as f32, (4 + 50 * f) as f32)
-            );
+        // In place, and decoded ahead on two threads (the read back to frame 1
+        // stops them and reads in place).
+        for readers in [0, 2] {
+            let mut views = open_views(&[&left, &right], readers).unwrap();
+            for f in [0, 1, 2, 1] {
+                let l = views[0].read(f).unwrap();
+                let r = views[1].read(f).unwrap();
+                assert_eq!(
+                    (l.get(0, 0), r.get(0, 0)),
+                    ((50 * f) as f32, (4 + 50 * f) as f32)
+                );
+            }
+            assert_eq!((views[1].frames(), views[1].size()), (3, (4, 3)));
         }
-        assert_eq!((views[1].frames(), views[1].size()), (3, (4, 3)));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -414,7 +414,9 @@ pub fn track_views(
     progress: &dyn Progress,
 ) -> Result<(Vec<ViewTrack>, f64), PipelineError> {
     let paths: Vec<&Path> = views.iter().map(|v| v.1).collect();
-    let mut sources = crate::frames::split::open_views(&paths)?;
+    // Decoding is most of the work: ahead on every core.
+    let mut sources =
+        crate::frames::split::open_views(&paths, crate::frames::ahead::default_readers())?;
     let rate = sources[0].fps().or(fps).ok_or_else(|| {
         session_error(format!(
             "{}: no frame rate in the recording: give one",

@@ -13,6 +13,11 @@
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
+use zune_core::bytestream::ZCursor;
+use zune_core::colorspace::ColorSpace;
+use zune_core::options::DecoderOptions;
+use zune_jpeg::JpegDecoder;
+
 use super::read_at;
 use crate::frames::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
@@ -240,15 +245,15 @@ impl AviReader {
     }
 }
 
+fn luma(r: u8, g: u8, b: u8) -> f32 {
+    0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b)
+}
+
 /// The first video stream's header and format, as found.
 struct StreamHeader {
     handler: [u8; 4],
     fps: Option<f64>,
     format: Option<Vec<u8>>,
-}
-
-fn luma(r: u8, g: u8, b: u8) -> f32 {
-    0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b)
 }
 
 impl FrameSource for AviReader {
@@ -293,20 +298,21 @@ impl FrameSource for AviReader {
         };
         match &self.codec {
             Codec::Mjpeg => {
-                let img = image::load_from_memory_with_format(&data, image::ImageFormat::Jpeg)
-                    .map_err(|e| bad(format!("a JPEG ({e})")))?
-                    .to_rgb8();
-                if (img.width() as usize, img.height() as usize) != (w, h) {
-                    return Err(bad(format!(
-                        "a {w}×{h} JPEG, found {}×{}",
-                        img.width(),
-                        img.height()
-                    )));
+                // The luma plane alone: no colour conversion, and the decoder skips
+                // the chroma's transforms (a colour frame's grey is its Y).
+                let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::Luma);
+                let mut decoder = JpegDecoder::new_with_options(ZCursor::new(&data[..]), options);
+                let pixels = decoder.decode().map_err(|e| bad(format!("a JPEG ({e})")))?;
+                let (jw, jh) = decoder
+                    .info()
+                    .map_or((0, 0), |i| (i.width as usize, i.height as usize));
+                if (jw, jh) != (w, h) || pixels.len() != w * h {
+                    return Err(bad(format!("a {w}×{h} JPEG, found {jw}×{jh}")));
                 }
-                Ok(GrayImage::from_fn(w, h, |x, y| {
-                    let p = img.get_pixel(x as u32, y as u32).0;
-                    luma(p[0], p[1], p[2])
-                }))
+                Ok(
+                    GrayImage::from_vec(w, h, pixels.into_iter().map(f32::from).collect())
+                        .expect("the size checked above"),
+                )
             }
             Codec::PlanarYuv | Codec::PackedYuv | Codec::Grey => {
                 let (step, need) = match &self.codec {
