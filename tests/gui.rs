@@ -988,6 +988,12 @@ fn flow_click(harness: &mut Harness<'static, OscilensApp>, label: &str) {
     harness.run_steps(2);
 }
 
+/// The flow's steps 1–3 hold.
+fn assert_flow_checked(harness: &Harness<'static, OscilensApp>) {
+    let checked = &harness.state().measurement.as_ref().unwrap().checked;
+    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+}
+
 /// Steps until the flow has read every recording.
 fn wait_for_flow(harness: &mut Harness<'static, OscilensApp>) {
     let started = Instant::now();
@@ -1621,14 +1627,7 @@ fn a_new_measurement_of_a_moving_platform_runs_from_the_flow() {
         "Synchronise by the cameras' sound (claps at the start)",
     );
     harness.run_steps(3);
-    let checked = harness
-        .state()
-        .measurement
-        .as_ref()
-        .unwrap()
-        .checked
-        .clone();
-    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+    assert_flow_checked(&harness);
     assert!(harness.state().session.settings.audio.is_some());
     save_screenshot(&mut harness, "measurement_platform.png");
     // The picks, as the Tracking tab makes them (one pair at a time).
@@ -1716,14 +1715,7 @@ fn a_new_measurement_of_a_single_target_runs_from_the_flow() {
     wait_for_flow(&mut harness);
     drop_files(&mut harness, std::slice::from_ref(&files.stereo));
     wait_for_flow(&mut harness);
-    let checked = harness
-        .state()
-        .measurement
-        .as_ref()
-        .unwrap()
-        .checked
-        .clone();
-    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+    assert_flow_checked(&harness);
     harness.get_by_label_contains("to pick: left, right");
     // The picks, as clicks on the first frames make them (1.5 px off).
     if let SessionInput::Target(t) = &mut harness.state_mut().session.input {

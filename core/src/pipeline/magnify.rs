@@ -99,15 +99,29 @@ pub struct MagnifiedSummary {
     pub fps: f64,
 }
 
-/// Why `roi` does not fit `w` × `h` px frames (or is under 8 × 8 px).
-fn region_fits((w, h): (usize, usize), roi: Roi) -> Result<(), String> {
+/// The frame rate of `source` (or `fps` where it has none), with `roi` checked to fit
+/// its frames (at least 8 × 8 px); errors name `label`.
+fn rate_for(
+    source: &dyn FrameSource,
+    roi: Roi,
+    fps: Option<f64>,
+    label: &str,
+) -> Result<f64, PipelineError> {
+    let invalid = |what: String| PipelineError::Invalid {
+        path: label.to_string(),
+        what,
+    };
+    let (w, h) = source.size();
     if roi.width < 8 || roi.height < 8 || roi.x + roi.width > w || roi.y + roi.height > h {
-        return Err(format!(
+        return Err(invalid(format!(
             "the region {},{} {}×{} px does not fit the {w}×{h} px frames (at least 8×8)",
             roi.x, roi.y, roi.width, roi.height
-        ));
+        )));
     }
-    Ok(())
+    source
+        .fps()
+        .or(fps)
+        .ok_or_else(|| invalid("the recording has no frame rate: give one".into()))
 }
 
 /// `roi` of the frames of `source` (at `fps` where it has no rate; the first `limit`
@@ -125,11 +139,7 @@ fn for_each_magnified(
         path: label.to_string(),
         what,
     };
-    let fps = source
-        .fps()
-        .or(fps)
-        .ok_or_else(|| invalid("the recording has no frame rate: give one".into()))?;
-    region_fits(source.size(), roi).map_err(invalid)?;
+    let fps = rate_for(source, roi, fps, label)?;
     let mut magnifier = Magnifier::new(magnification, fps)
         .map_err(|e| invalid(format!("the magnification: {e}")))?;
     let scale = 255.0 / ((1u32 << source.bit_depth()) - 1) as f32;
@@ -192,15 +202,8 @@ pub fn magnify_recording(
     progress: &dyn Progress,
 ) -> Result<MagnifiedSummary, PipelineError> {
     let label = out.display().to_string();
-    let invalid = |what: String| PipelineError::Invalid {
-        path: label.clone(),
-        what,
-    };
-    let rate = source
-        .fps()
-        .or(fps)
-        .ok_or_else(|| invalid("the recording has no frame rate: give one".into()))?;
-    region_fits(source.size(), roi).map_err(invalid)?;
+    // Checked before the file is made.
+    let rate = rate_for(source, roi, fps, &label)?;
     let size = (roi.width * if beside { 2 } else { 1 }, roi.height);
     let mut writer = match output {
         MagnifiedOutput::Avi => Writer::Avi(AviWriter::create_with(
