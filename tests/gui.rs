@@ -1809,12 +1809,10 @@ fn a_new_measurement_of_a_single_target_runs_from_the_flow() {
         .sqrt();
     println!("single target from the flow: X RMSE against the truth {rmse:.4} mm");
     assert!(rmse < 0.005, "RMSE against the truth {rmse} mm");
-    // The marker vibrates along X (the view's Z, depth, is the noisiest: an 18 mm
+    // The marker vibrates along X, shown first (Z, depth, is the noisiest: an 18 mm
     // baseline).
+    assert_eq!(harness.state().plot.axes, [true, false, false]);
     harness.get_by_label("Time histories").click();
-    harness.run_steps(2);
-    harness.get_by_label("X displacement").click();
-    harness.get_by_label("Z displacement").click();
     harness.run_steps(3);
     save_screenshot(&mut harness, "measurement_single_target_result.png");
     std::fs::remove_dir_all(&dir).unwrap();

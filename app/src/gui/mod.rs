@@ -807,9 +807,15 @@ impl OscilensApp {
                     self.view3d.fit(&scene);
                 }
                 self.selected.retain(|&j| j < scene.markers);
-                // One marker (a single target): its histories shown without a click.
+                // One marker (a single target): its histories shown without a click;
+                // a stereo camera's target moves across its view (X), not in depth.
                 if scene.markers == 1 {
                     self.selected = vec![0];
+                    if self.result.is_none()
+                        && matches!(self.session.input, SessionInput::Target(_))
+                    {
+                        self.plot.axes = [true, false, false];
+                    }
                 }
                 self.time_s = self.time_s.clamp(0.0, scene.duration_s());
                 self.scene = Some(scene);
