@@ -348,11 +348,13 @@ impl TargetPicks {
                 );
                 if c.textures.as_ref().is_none_or(|t| t.0 != c.frame) {
                     let (original, magnified) = &clip[c.frame];
-                    let ctx = ui.ctx();
+                    let texture = |name: &str, image: &GrayImage| {
+                        super::tracking::frames::grey_texture_to(ui.ctx(), name, image, 255.0)
+                    };
                     c.textures = Some((
                         c.frame,
-                        ctx.load_texture("magnify original", grey(original), Default::default()),
-                        ctx.load_texture("magnify magnified", grey(magnified), Default::default()),
+                        texture("magnify original", original),
+                        texture("magnify magnified", magnified),
                     ));
                 }
                 if let Some((_, a, b)) = &c.textures {
@@ -371,16 +373,6 @@ impl TargetPicks {
             }
         }
     }
-}
-
-/// An 8-bit-scale grey image as egui's.
-fn grey(image: &GrayImage) -> ColorImage {
-    let bytes: Vec<u8> = image
-        .data()
-        .iter()
-        .map(|v| v.round().clamp(0.0, 255.0) as u8)
-        .collect();
-    ColorImage::from_gray([image.width(), image.height()], &bytes)
 }
 
 /// The region's smoothed pixels (scaled to their range) with the marker's component
@@ -463,8 +455,8 @@ fn pick_ui(
             view.at_px = [at.x as f64, at.y as f64];
         }
         if view.is_picked() {
-            cross(
-                ui,
+            cross_on(
+                ui.painter(),
                 to_screen(view.at_px),
                 6.0,
                 Color32::from_rgb(255, 150, 30),
@@ -563,10 +555,6 @@ fn pick_ui(
             ui.label(format!("{name}: not picked yet"));
         }
     }
-}
-
-fn cross(ui: &Ui, at: Pos2, r: f32, colour: Color32) {
-    cross_on(ui.painter(), at, r, colour);
 }
 
 fn cross_on(painter: &egui::Painter, at: Pos2, r: f32, colour: Color32) {

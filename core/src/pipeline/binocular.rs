@@ -463,6 +463,17 @@ pub fn track_views(
     ))
 }
 
+/// The stereo camera of the stereo file `stereo` as a rig of two cameras, `left` and
+/// `right` (the left camera's frame the world), at `fps` frames/s.
+pub fn stereo_rig(stereo: &Path, fps: f64) -> Result<crate::rig::Rig, PipelineError> {
+    let cameras = [("left", Side::Left), ("right", Side::Right)].map(|(name, side)| CameraSource {
+        name: name.into(),
+        file: stereo.to_path_buf(),
+        side: Some(side),
+    });
+    build_rig(&cameras, Target::Keypoints, fps)
+}
+
 /// Measures the marker clicked at `left.1` and `right.1` (px, each view's first
 /// frame) in the recordings `left.0` and `right.0` (a view suffix such as
 /// `stereo.avi#left` opens one view of a side-by-side file), with the stereo file
@@ -483,12 +494,7 @@ pub fn measure_target(
     )?;
     let [l, r]: [ViewTrack; 2] = views.try_into().expect("two views");
     let t_s: Vec<f64> = (0..l.pixels.len()).map(|f| f as f64 / rate).collect();
-    let cameras = [("left", Side::Left), ("right", Side::Right)].map(|(name, side)| CameraSource {
-        name: name.into(),
-        file: stereo.to_path_buf(),
-        side: Some(side),
-    });
-    let rig = build_rig(&cameras, Target::Keypoints, rate)?;
+    let rig = stereo_rig(stereo, rate)?;
     let mut tracks = Tracks2d {
         t_s,
         observations: Vec::new(),

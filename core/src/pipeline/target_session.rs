@@ -13,7 +13,6 @@ use serde::{Deserialize, Serialize};
 use super::PipelineError;
 use super::binocular::{TargetMeasurement, TargetSettings, measure_target};
 use super::measurement::{CalibrationSource, MeasurementPlan, RecordingInfo, Step, StepError};
-use super::rig_files::{CameraSource, Side, Target, build_rig};
 use super::session::{Session, SessionInput};
 use crate::frames::split::StereoLayout;
 use crate::rig::Rig;
@@ -150,13 +149,7 @@ impl MeasurementPlan {
                 ),
             ));
         }
-        let cameras =
-            [("left", Side::Left), ("right", Side::Right)].map(|(name, side)| CameraSource {
-                name: name.into(),
-                file: stereo[0].clone(),
-                side: Some(side),
-            });
-        let rig = build_rig(&cameras, Target::Keypoints, fps)
+        let rig = super::binocular::stereo_rig(&stereo[0], fps)
             .map_err(|e| at(Step::Calibration, super::error_chain(&e)))?;
         for ((rc, size), view) in rig.cameras.iter().zip(sizes).zip(&views) {
             if let Some((w, h)) = size
@@ -220,6 +213,7 @@ mod tests {
     use super::*;
     use crate::frames::VideoInfo;
     use crate::pipeline::measurement::PlannedCamera;
+    use crate::pipeline::rig_files::Side;
     use crate::pipeline::workflow::Workflow;
 
     fn frames(width: usize, height: usize, count: usize) -> RecordingInfo {

@@ -213,11 +213,11 @@ impl Mp4Writer {
             (cw, ch),
             (cw, cw / 2, cw / 2),
         );
-        let encoded = self.encoder.encode(&yuv).map_err(|e| FrameError::Format {
-            path: self.path.clone(),
-            offset: 0,
-            what: format!("frame {}: the H.264 encoder: {e}", self.samples.len()),
-        })?;
+        let frame_no = self.samples.len();
+        let encoded = match self.encoder.encode(&yuv) {
+            Ok(encoded) => encoded,
+            Err(e) => return Err(self.format(format!("frame {frame_no}: the H.264 encoder: {e}"))),
+        };
         let key = matches!(encoded.frame_type(), FrameType::IDR | FrameType::I);
         let stream = encoded.to_vec();
         let mut sample = Vec::with_capacity(stream.len() + 16);
