@@ -163,12 +163,16 @@ fn magnified(method: MagnifyMethod, alpha: f64) -> TargetSettings {
     }
 }
 
-/// The template's fit over every pixel, the clipped ones too.
+/// Plain tracking: the template's fit over every pixel, the clipped ones too,
+/// without the light model or the exposure's decoupling.
 fn unmasked() -> TargetSettings {
-    TargetSettings {
+    let mut settings = TargetSettings {
         mask_clipped: false,
+        decouple_exposure: false,
         ..TargetSettings::default()
-    }
+    };
+    settings.tracker.light_order = 0;
+    settings
 }
 
 fn print(label: &str, f: &Figures) {
@@ -259,7 +263,10 @@ fn replica(amplitude_mm: f64, seconds: f64, broad_lamp: bool) -> Replica {
         let every = measure(&files, &unmasked(), 0.0);
         let masked = measure(&files, &TargetSettings::default(), 0.0);
         std::fs::remove_dir_all(scene_dir(&variant)).unwrap();
-        print(&format!("{amplitude_mm} mm, {label}, every pixel"), &every);
+        print(
+            &format!("{amplitude_mm} mm, {label}, plain tracking (every pixel)"),
+            &every,
+        );
         print(
             &format!("{amplitude_mm} mm, {label}, clipped pixels masked"),
             &masked,
@@ -313,12 +320,18 @@ fn check(amplitude_mm: f64, r: Replica) {
     // Phase-based magnification magnifies 8 % short of 1 + α here (see
     // imgproc::phase_magnify's test): held to the paper's own RMSE.
     assert!(r.phase.rmse_mm <= paper_rmse, "{:?}", r.phase);
-    // Over-exposed: with the clipped pixels masked, within the halved goal; the hot
-    // spot degrades the fit over every pixel (the clipped rim and the static light
-    // pull the track) and the mask takes most of it back. (The 1.5× of the
-    // well-exposed RMSE is not reached with the hot spot: see the closing note.)
+    // Over-exposed: with the clipped pixels masked (and the tracker's static-light
+    // model and exposure decoupling, on by default), within 1.5× the well-exposed
+    // RMSE (the goal) and the halved paper's; the hot spot degrades the fit
+    // over every pixel (the clipped rim and the static light pull the track) and
+    // the mask takes most of it back.
     for [every, masked] in r.over.into_iter().chain([r.hot_spot]) {
         assert!(masked.rmse_mm <= paper_rmse / 2.0, "{masked:?}");
+        assert!(
+            masked.rmse_mm <= 1.5 * r.plain.rmse_mm,
+            "{masked:?} against well exposed {:?}",
+            r.plain
+        );
         assert_eq!(every.lost, 0, "{every:?}");
     }
     // Where the rim does not clip, the mask costs nothing.

@@ -56,6 +56,10 @@ pub(crate) struct TrackTargetArgs {
     /// sub-pixel fit (they are left out by default).
     #[arg(long)]
     keep_clipped: bool,
+    /// Keep the track's dependence on the camera's exposure (it is taken out where
+    /// significant: a wandering automatic exposure moves a clipped marker's centre).
+    #[arg(long)]
+    keep_exposure: bool,
     /// Side of the region about the target that is magnified and preprocessed (px).
     #[arg(long, default_value_t = 96)]
     region_px: usize,
@@ -137,6 +141,7 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
         region_px: a.region_px,
         magnify,
         mask_clipped: !a.keep_clipped,
+        decouple_exposure: !a.keep_exposure,
     };
     // Each camera's recording by its name (the views of a split file; without
     // --split, the one recording under whatever name it is given).
@@ -232,6 +237,22 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
             track.start_px.x,
             track.start_px.y
         );
+        if let Some(c) = track.exposure
+            && c.corrected.iter().any(|&c| c)
+        {
+            println!(
+                "{name}: the centre moved with the exposure by ({:+.3}, {:+.3}) px per unit of log exposure ({:.0}σ, {:.0}σ); taken out of {}",
+                c.px_per_log.x,
+                c.px_per_log.y,
+                c.significance.x,
+                c.significance.y,
+                match c.corrected {
+                    [true, true] => "x and y",
+                    [true, false] => "x",
+                    _ => "y",
+                }
+            );
+        }
         if let Some(m) = magnify {
             println!(
                 "{name}: magnified ×{:.1} in {}–{} Hz; the tracks are divided back by {:.1}",

@@ -67,6 +67,11 @@ pub fn settings_ui(ui: &mut Ui, settings: &mut TargetSettings) {
             "Leave clipped (saturated) pixels out of the sub-pixel fit",
         );
     }
+    ui.checkbox(
+        &mut settings.decouple_exposure,
+        "Take the exposure's wander out of the track (where significant)",
+    )
+    .on_hover_text("An automatic exposure that changes from frame to frame moves a clipped marker's centre; its dependence is measured over the record");
     let mut magnify = settings.magnify.is_some();
     ui.checkbox(&mut magnify, "Magnify the motion before tracking");
     match (magnify, &mut settings.magnify) {

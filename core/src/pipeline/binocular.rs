@@ -9,7 +9,10 @@
 //! Over-exposure: the template tracker leaves the clipped pixels (and what the
 //! interpolation reaches from them) out of its sub-pixel fit by default — a lamp's
 //! hot spot that saturates the marker's rim otherwise pulls the track towards the
-//! static light.
+//! static light. What the light left in the rest of the template is the tracker's
+//! static-light model's (`track::target`), applied when the view is finished; an
+//! automatic exposure that wanders moves the centre of a clipped marker, and that
+//! dependence is measured over the record and taken out (`track::exposure`).
 //!
 //! The click is snapped to the marker's centroid (the preprocessing's, polarity from
 //! the clicked pixel against its surroundings) before the tracker starts: the tracker
@@ -36,6 +39,7 @@ use crate::frames::FrameSource;
 use crate::imgproc::GrayImage;
 use crate::imgproc::preprocess::{PreprocessOptions, Preprocessed, Roi, preprocess};
 use crate::progress::{Progress, Staged};
+use crate::track::exposure::{ExposureCoupling, ExposureProbe, decouple_exposure};
 use crate::track::target::{TargetOptions, TargetTracker};
 use crate::tracks::{MarkerObservation, Tracks2d};
 
@@ -59,11 +63,15 @@ pub struct TargetSettings {
     /// Leave the pixels at the recording's full scale (clipped) out of the
     /// template's sub-pixel fit, unless the tracker names its own clipping level.
     pub mask_clipped: bool,
+    /// Take the track's dependence on the camera's exposure out where it is
+    /// significant (`track::exposure`): an automatic exposure that wanders from
+    /// frame to frame moves a clipped marker's centre.
+    pub decouple_exposure: bool,
 }
 
 impl Default for TargetSettings {
     /// The template tracker with clipped pixels masked, no preprocessing, a 96 px
-    /// region, no magnification.
+    /// region, no magnification, the exposure decoupled.
     fn default() -> Self {
         Self {
             tracker: TargetOptions::default(),
@@ -72,6 +80,7 @@ impl Default for TargetSettings {
             region_px: 96,
             magnify: None,
             mask_clipped: true,
+            decouple_exposure: true,
         }
     }
 }
@@ -92,6 +101,9 @@ pub struct ViewTrack {
     pub bridged: usize,
     /// The template's side used (px; 0 with preprocessing).
     pub template_px: usize,
+    /// How the centre depended on the camera's exposure, and whether that was
+    /// taken out (None: not asked, too few frames, or a steady exposure).
+    pub exposure: Option<ExposureCoupling>,
 }
 
 /// The measurement.
@@ -267,7 +279,7 @@ fn snap_in(
 
 /// Where a frame's target is found: the template or the preprocessing.
 enum Follower {
-    Template(TargetTracker),
+    Template(Box<TargetTracker>),
     Centroid(PreprocessOptions),
 }
 
@@ -282,6 +294,9 @@ pub struct ViewFollower {
     gain: f64,
     last: Vector2<f64>,
     track: ViewTrack,
+    /// Each frame's exposure against the first's, read from the whole view.
+    probe: ExposureProbe,
+    log_exposure: Vec<Option<f64>>,
 }
 
 impl ViewFollower {
@@ -297,6 +312,7 @@ impl ViewFollower {
     ) -> Result<Self, PipelineError> {
         let size = (first.width(), first.height());
         let (start, diameter, centroid_options, _) = snap(&first, at, settings)?;
+        let probe = ExposureProbe::new(&first, ((1u32 << bit_depth) - 1) as f32);
         let template_px = template_side(settings, diameter);
         // The magnified region is fixed (each pixel filtered in time); without
         // magnification the tracker reads the frame itself.
@@ -331,7 +347,10 @@ impl ViewFollower {
                 } else {
                     template_px
                 },
+                exposure: None,
             },
+            probe,
+            log_exposure: vec![Some(0.0)],
         };
         let first_image = this.image_of(first)?;
         if settings.preprocess.is_none() {
@@ -343,10 +362,10 @@ impl ViewFollower {
                 clip_level,
                 ..settings.tracker.clone()
             };
-            this.follower = Follower::Template(
+            this.follower = Follower::Template(Box::new(
                 TargetTracker::new(&first_image, start - origin, options)
                     .map_err(|e| session_error(format!("{name}: {e}")))?,
-            );
+            ));
         }
         Ok(this)
     }
@@ -363,6 +382,7 @@ impl ViewFollower {
 
     /// Follows the target into the next frame.
     pub fn step(&mut self, frame: GrayImage) -> Result<(), PipelineError> {
+        self.log_exposure.push(self.probe.log_ratio(&frame));
         let image = self.image_of(frame)?;
         let last = self.last;
         let found = match &mut self.follower {
@@ -397,9 +417,22 @@ impl ViewFollower {
         Ok(())
     }
 
-    /// The view's track so far.
+    /// The view's track so far: with a light model, held to a static light; its
+    /// dependence on the exposure taken out where significant.
     pub fn finish(self) -> ViewTrack {
-        self.track
+        let mut track = self.track;
+        if let Follower::Template(tracker) = &self.follower {
+            for (call, change) in tracker.static_light_corrections() {
+                // Call k of the tracker is frame k + 1.
+                if let Some(Some(p)) = track.pixels.get_mut(call + 1) {
+                    *p += change / self.gain;
+                }
+            }
+        }
+        if self.settings.decouple_exposure {
+            track.exposure = decouple_exposure(&mut track.pixels, &self.log_exposure);
+        }
+        track
     }
 }
 

@@ -5,10 +5,12 @@
 //! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
 //! curve (`epipolar`); sub-pixel marker motion straight from events, by the first
 //! moment of each marker's brightness change (`event_moments`); one target per view
-//! by template NCC with a reference that does not drift (`target`).
+//! by template NCC with a reference that does not drift (`target`); a track taken
+//! apart from the camera's wandering exposure (`exposure`).
 
 pub mod epipolar;
 pub mod event_moments;
+pub mod exposure;
 pub mod grid;
 pub mod hungarian;
 pub mod keypoint;

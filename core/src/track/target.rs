@@ -16,6 +16,16 @@
 //!   the appearance changed (glare, blur): the position then comes from it and the
 //!   frame is flagged `anchored: false`. Below `lost_ncc` with both, the target is
 //!   reported lost and the search stays where it was.
+//! - A static light (a lamp's spot fixed in the image while the marker moves under
+//!   it): the reference carries the light of the first frame, so the plain fit reads
+//!   part of the light's fixed pattern as the marker and the motion short (3 % under
+//!   a hot spot on the rim). Beside it, each frame is fitted with the light's
+//!   variation across the template free; over the record those terms are fitted as
+//!   a linear function of the displacement (what a static light gives to first
+//!   order), and each frame's fit is moved to where its cost is least on that line
+//!   (its normal matrix kept: no second pass over the frames). That track is taken
+//!   where it reads the motion significantly larger than the plain fit (see
+//!   `SCALE_DIFFERENCE`); elsewhere the plain fit, the less noisy, stays.
 //!
 //! Against a learned tracker such as DaSiamRPN (the paper's choice): that network
 //! finds a target whose appearance changes a lot, at the cost of a GPU-class model
@@ -27,7 +37,7 @@
 //!
 //! Pixels: (0, 0) the centre of the top-left pixel.
 
-use nalgebra::{Matrix6, Vector2, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6, Vector2, Vector6};
 
 use crate::imgproc::sample::{bicubic, bilinear};
 use crate::imgproc::{GrayImage, ImageView};
@@ -55,11 +65,17 @@ pub struct TargetOptions {
     /// the sub-pixel fit (a clipped pixel no longer says where an edge is). None:
     /// every pixel counts.
     pub clip_level: Option<f32>,
+    /// The light model beside the plain sub-pixel fit (a gain and an offset): the
+    /// reference times a factor varying across the template as a polynomial of this
+    /// order (0 = none, 1 = linear, 2 = quadratic), held static over the frames by
+    /// [`TargetTracker::static_light_corrections`] — a lamp's light that stays in
+    /// the image while the marker moves under it.
+    pub light_order: u8,
 }
 
 impl Default for TargetOptions {
     /// A 21 px template, ±8 px search, scales 0.97, 1, 1.03, anchored at NCC ≥ 0.9,
-    /// lost below 0.5, 1 px smoothing.
+    /// lost below 0.5, 1 px smoothing, the quadratic light model.
     fn default() -> Self {
         Self {
             template_px: 21,
@@ -69,6 +85,7 @@ impl Default for TargetOptions {
             lost_ncc: 0.5,
             smoothing_px: 1.0,
             clip_level: None,
+            light_order: 2,
         }
     }
 }
@@ -121,6 +138,7 @@ pub enum TargetError {
 #[derive(Debug, Clone)]
 struct Template {
     values: Vec<f64>,
+    mean: f64,
     norm: f64,
     side: usize,
 }
@@ -141,7 +159,12 @@ impl Template {
         let mean = values.iter().sum::<f64>() / values.len() as f64;
         values.iter_mut().for_each(|v| *v -= mean);
         let norm = values.iter().map(|v| v * v).sum::<f64>().sqrt();
-        (norm > 1e-9).then_some(Self { values, norm, side })
+        (norm > 1e-9).then_some(Self {
+            values,
+            mean,
+            norm,
+            side,
+        })
     }
 
     /// NCC against the frame's whole-pixel patch centred at (`x`, `y`).
@@ -243,6 +266,234 @@ fn refine(
     Some(p)
 }
 
+/// `p` refined by Gauss–Newton on the translation with the light modelled: the frame
+/// sampled (bicubic) on the template's grid about `p` against the reference times a
+/// polynomial of `order` in the template's coordinates (px from its centre, over
+/// its half side) plus an offset — a lamp's light that stays in the image while the
+/// marker moves under it multiplies the reference by a factor that varies across it
+/// with the displacement. The light's terms are solved for each step, the step is
+/// the translation's part of the joint Gauss–Newton step; otherwise as [`refine`].
+fn refine_lit(
+    view: &ImageView,
+    t: &Template,
+    order: u8,
+    mut p: Vector2<f64>,
+    valid: Option<(&[bool], &Clipped)>,
+) -> Option<LitFit> {
+    let half = (t.side / 2) as f64;
+    let factors = |u: f64, w: f64| -> Vec<f64> {
+        let mut f = vec![1.0, u, w];
+        if order >= 2 {
+            f.extend([u * u, u * w, w * w]);
+        }
+        f
+    };
+    let light = factors(0.0, 0.0).len();
+    let params = 2 + light + 1;
+    let mut fit = None;
+    for _ in 0..5 {
+        let mut rows: Vec<(f64, Vector2<f64>, Vec<f64>)> = Vec::with_capacity(t.values.len());
+        for j in 0..t.side {
+            for i in 0..t.side {
+                let x = p.x + i as f64 - half;
+                let y = p.y + j as f64 - half;
+                let k = j * t.side + i;
+                if let Some((template_ok, clipped)) = valid
+                    && (!template_ok[k] || clipped.near(x, y))
+                {
+                    continue;
+                }
+                let v = bicubic(view, x, y)? as f64;
+                let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
+                let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
+                let reference = t.values[k] + t.mean;
+                let (u, w) = ((i as f64 - half) / half, (j as f64 - half) / half);
+                let mut basis: Vec<f64> = factors(u, w).iter().map(|f| f * reference).collect();
+                basis.push(1.0);
+                rows.push((v, Vector2::new(gx, gy), basis));
+            }
+        }
+        if rows.len() < 4 * params {
+            return None;
+        }
+        // The light's terms at this `p`.
+        let n = rows.len();
+        let a = DMatrix::from_fn(n, light + 1, |r, c| rows[r].2[c]);
+        let b = DVector::from_fn(n, |r, _| rows[r].0);
+        let light_terms = (a.transpose() * &a).lu().solve(&(a.transpose() * &b))?;
+        let residual = &b - &a * &light_terms;
+        // The joint step; its translation.
+        let jac = DMatrix::from_fn(n, params, |r, c| match c {
+            0 => rows[r].1.x,
+            1 => rows[r].1.y,
+            _ => -rows[r].2[c - 2],
+        });
+        let normal = jac.transpose() * &jac;
+        let joint = normal
+            .clone()
+            .lu()
+            .solve(&(-(jac.transpose() * residual)))?;
+        let step = Vector2::new(joint[0], joint[1]);
+        if step.norm() > 1.0 {
+            return None;
+        }
+        p += step;
+        let mut theta = DVector::zeros(params);
+        theta[0] = p.x;
+        theta[1] = p.y;
+        for c in 0..=light {
+            theta[2 + c] = light_terms[c] + joint[2 + c];
+        }
+        fit = Some(LitFit { p, theta, normal });
+        if step.norm() < 1e-4 {
+            break;
+        }
+    }
+    fit
+}
+
+/// A frame's sub-pixel fit with the light modelled: the translation, every
+/// parameter (translation, the light's terms — the constant first —, the offset)
+/// and the fit's normal matrix JᵀJ in those parameters.
+struct LitFit {
+    p: Vector2<f64>,
+    theta: DVector<f64>,
+    normal: DMatrix<f64>,
+}
+
+/// A tracked frame's [`LitFit`], its displacement from the start (px) and which call
+/// of [`TargetTracker::track`] it was.
+struct LitFrame {
+    call: usize,
+    moved: Vector2<f64>,
+    fit: LitFit,
+    /// The plain fit's position (gain and offset only) less the light-modelled one
+    /// (px).
+    plain_shift: Vector2<f64>,
+}
+
+/// When the light-modelled track is taken over the plain fit: its scale larger (a
+/// static light drags the plain fit towards rest, never away) by this much at
+/// least — on the renderer a hot spot on the rim drags the plain fit by 3 %, and
+/// the light model moves the scale by up to 1.6 % where nothing drags it (a broad
+/// lamp whose plate clips from frame to frame) —, by this many standard errors,
+/// and over a motion of this RMS at least (px, along its main direction): the
+/// light's dependence on the displacement is learnt from the motion itself, and
+/// under half a pixel RMS it is known too poorly (its scale was off by up to 5 %
+/// either way at 0.24 px).
+const SCALE_DIFFERENCE: f64 = 0.02;
+const SCALE_SIGNIFICANT: f64 = 5.0;
+const SCALE_MOTION_RMS_PX: f64 = 0.5;
+
+/// The slope of `y` on `x` (least squares with an intercept) and its value over
+/// its standard error; zeros with fewer than 16 points or no spread.
+fn slope_significance(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let n = x.len().min(y.len());
+    if n < 16 {
+        return (0.0, 0.0);
+    }
+    let mean = |v: &[f64]| v[..n].iter().sum::<f64>() / n as f64;
+    let (mx, my) = (mean(x), mean(y));
+    let sxx: f64 = x[..n].iter().map(|a| (a - mx).powi(2)).sum();
+    if sxx <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let slope = x[..n]
+        .iter()
+        .zip(y)
+        .map(|(a, b)| (a - mx) * (b - my))
+        .sum::<f64>()
+        / sxx;
+    let residual = x[..n]
+        .iter()
+        .zip(y)
+        .map(|(a, b)| ((b - my) - slope * (a - mx)).powi(2))
+        .sum::<f64>()
+        / (n - 2) as f64;
+    let error = (residual / sxx).sqrt();
+    (
+        slope,
+        if error > 0.0 {
+            slope.abs() / error
+        } else {
+            0.0
+        },
+    )
+}
+
+/// The translations of `frames` under the constraint that the light is static: each
+/// frame's light terms (over its constant) are a linear function of the frame's
+/// displacement, fitted over all frames; each fit then moved to where its
+/// quadratic cost is least on that line. Returns each frame's change (px); none
+/// with fewer than 16 frames.
+fn static_light_corrections(frames: &[LitFrame]) -> Vec<(usize, Vector2<f64>)> {
+    if frames.len() < 16 {
+        return Vec::new();
+    }
+    let params = frames[0].fit.theta.len();
+    let light = params - 3;
+    let mut moved: Vec<Vector2<f64>> = frames.iter().map(|f| f.moved).collect();
+    let mut changes = vec![Vector2::zeros(); frames.len()];
+    for _ in 0..2 {
+        // The light's relative terms against the displacement, c = c0 + Γ·d (c0:
+        // what the reference's own noise puts in every frame's terms), the weak
+        // direction of the motion damped.
+        let n = frames.len() as f64;
+        let mean = moved.iter().sum::<Vector2<f64>>() / n;
+        let mut spread = nalgebra::Matrix2::zeros();
+        for d in &moved {
+            spread += (d - mean) * (d - mean).transpose();
+        }
+        spread += nalgebra::Matrix2::identity() * (1e-3 * spread.trace()).max(1e-12);
+        let Some(inverse) = spread.try_inverse() else {
+            return Vec::new();
+        };
+        let mut slope = vec![Vector2::zeros(); light - 1];
+        let mut intercept = vec![0.0; light - 1];
+        for j in 0..light - 1 {
+            let relative = |f: &LitFrame| f.fit.theta[3 + j] / f.fit.theta[2];
+            let c_mean = frames.iter().map(relative).sum::<f64>() / n;
+            let mut cov = Vector2::zeros();
+            for (f, d) in frames.iter().zip(&moved) {
+                cov += (d - mean) * (relative(f) - c_mean);
+            }
+            slope[j] = inverse * cov;
+            intercept[j] = c_mean - slope[j].dot(&mean);
+        }
+        for (k, (f, d)) in frames.iter().zip(moved.iter_mut()).enumerate() {
+            let theta = &f.fit.theta;
+            let a0 = theta[2];
+            // θ − θ̂ = M·δ + e, δ = (translation, constant, offset).
+            let mut m = DMatrix::zeros(params, 4);
+            let mut e = DVector::zeros(params);
+            m[(0, 0)] = 1.0;
+            m[(1, 1)] = 1.0;
+            m[(2, 2)] = 1.0;
+            m[(params - 1, 3)] = 1.0;
+            for j in 0..light - 1 {
+                let on_line = intercept[j] + slope[j].dot(d);
+                m[(3 + j, 0)] = a0 * slope[j].x;
+                m[(3 + j, 1)] = a0 * slope[j].y;
+                m[(3 + j, 2)] = on_line;
+                e[3 + j] = a0 * on_line - theta[3 + j];
+            }
+            let h = &f.fit.normal;
+            let reduced = m.transpose() * h * &m;
+            let Some(delta) = reduced.lu().solve(&(-(m.transpose() * h * &e))) else {
+                continue;
+            };
+            let change = Vector2::new(delta[0], delta[1]);
+            changes[k] = change;
+            *d = f.moved + change;
+        }
+    }
+    frames
+        .iter()
+        .zip(changes)
+        .map(|(f, c)| (f.call, c))
+        .collect()
+}
+
 /// `frame` smoothed by σ `sigma_px` (a copy as it is for 0).
 fn smooth(frame: &GrayImage, sigma_px: f64) -> GrayImage {
     if sigma_px > 0.0 {
@@ -316,6 +567,12 @@ pub struct TargetTracker {
     exact_valid: Option<Vec<bool>>,
     recent: Option<Template>,
     last: Vector2<f64>,
+    /// Where the target started (px).
+    start: Vector2<f64>,
+    /// Calls of `track` so far.
+    calls: usize,
+    /// With a light model: each anchored frame's fit.
+    lit: Vec<LitFrame>,
 }
 
 /// The vertex of the least-squares quadratic through the 3 × 3 values `c[dy][dx]`
@@ -405,6 +662,9 @@ impl TargetTracker {
         Ok(Self {
             options,
             recent: None,
+            start: at,
+            calls: 0,
+            lit: Vec::new(),
             reference,
             exact_valid,
             exact: (exact, at - centre),
@@ -446,6 +706,48 @@ impl TargetTracker {
 
     /// The target in `frame`.
     pub fn track(&mut self, frame: &GrayImage) -> TargetTrack {
+        let track = self.track_one(frame);
+        self.calls += 1;
+        track
+    }
+
+    /// With a light model: the change to each call's position (px; the call's
+    /// index, from 0) that holds the light static over the calls so far — where
+    /// that reads the motion's scale larger than the plain fit (gain and offset
+    /// only, what `track` gives), which a static light drags towards rest, by the
+    /// `SCALE_*` limits; none otherwise (the plain fit is the less noisy).
+    pub fn static_light_corrections(&self) -> Vec<(usize, Vector2<f64>)> {
+        let changes: Vec<(usize, Vector2<f64>)> = static_light_corrections(&self.lit)
+            .into_iter()
+            .zip(&self.lit)
+            .map(|((call, change), f)| (call, change - f.plain_shift))
+            .collect();
+        let moved: Vec<Vector2<f64>> = self.lit.iter().map(|f| f.moved + f.plain_shift).collect();
+        // Along the motion's main direction.
+        let n = moved.len().max(1) as f64;
+        let mean = moved.iter().sum::<Vector2<f64>>() / n;
+        let spread = moved
+            .iter()
+            .map(|m| (m - mean) * (m - mean).transpose())
+            .sum::<nalgebra::Matrix2<f64>>()
+            / n;
+        let eigen = spread.symmetric_eigen();
+        let main = if eigen.eigenvalues[0] >= eigen.eigenvalues[1] {
+            0
+        } else {
+            1
+        };
+        let axis: Vector2<f64> = eigen.eigenvectors.column(main).into();
+        let d: Vec<f64> = moved.iter().map(|m| m.dot(&axis)).collect();
+        let c: Vec<f64> = changes.iter().map(|(_, c)| c.dot(&axis)).collect();
+        let (slope, significance) = slope_significance(&d, &c);
+        let rescales = eigen.eigenvalues[main].sqrt() >= SCALE_MOTION_RMS_PX
+            && slope >= SCALE_DIFFERENCE
+            && significance >= SCALE_SIGNIFICANT;
+        if rescales { changes } else { Vec::new() }
+    }
+
+    fn track_one(&mut self, frame: &GrayImage) -> TargetTrack {
         // Only the region the search can reach is smoothed and searched (frame
         // coordinates = region coordinates + `origin`).
         let margin = (self.options.template_px / 2
@@ -493,7 +795,20 @@ impl TargetTracker {
                 .map(|level| Clipped::of(&smoothed, level - CLIP_MARGIN, CLIP_REACH));
             let valid = self.exact_valid.as_deref().zip(clipped.as_ref());
             let p = if scale == 1.0 {
-                refine(&view, exact, 1.0, p - offset, valid).map_or(p, |c| c + offset)
+                let order = self.options.light_order;
+                let plain = refine(&view, exact, 1.0, p - offset, valid);
+                if let Some(plain) = plain
+                    && order > 0
+                    && let Some(fit) = refine_lit(&view, exact, order, p - offset, valid)
+                {
+                    self.lit.push(LitFrame {
+                        call: self.calls,
+                        moved: fit.p + offset + origin - self.start,
+                        plain_shift: plain - fit.p,
+                        fit,
+                    });
+                }
+                plain.map_or(p, |c| c + offset)
             } else {
                 p
             };
@@ -606,5 +921,92 @@ mod tests {
             TargetTracker::new(&flat, Vector2::new(48.0, 36.0), TargetOptions::default()),
             Err(TargetError::Flat { .. })
         ));
+    }
+
+    /// A dark disc of radius 8 px at `c` (40 grey levels) on a plate (200) under a
+    /// lamp's spot fixed in the image at `lamp` (σ 8 px, 2.2× the light at its
+    /// centre; none with `None`), 4 × 4 subsamples per pixel, 1 grey level of noise;
+    /// nothing clips.
+    fn lit_frame(
+        c: Vector2<f64>,
+        lamp: Option<Vector2<f64>>,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> GrayImage {
+        let normal = Normal::new(0.0, 1.0).unwrap();
+        GrayImage::from_fn(96, 72, |x, y| {
+            let mut inside = 0;
+            for sy in 0..4 {
+                for sx in 0..4 {
+                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / 4.0;
+                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / 4.0;
+                    inside += usize::from((px - c.x).powi(2) + (py - c.y).powi(2) <= 64.0);
+                }
+            }
+            let f = inside as f64 / 16.0;
+            let light = lamp.map_or(1.0, |s| {
+                let d2 = (Vector2::new(x as f64, y as f64) - s).norm_squared();
+                1.0 + 1.2 * (-d2 / 128.0).exp()
+            });
+            ((200.0 * (1.0 - f) + 40.0 * f) * light + normal.sample(rng)) as f32
+        })
+    }
+
+    /// The scale of a track of 1 px at 5 Hz along x under a lamp beside the marker
+    /// (`lamp`: its offset from the marker's rest), plain and with the static-light
+    /// corrections: (plain, corrected, corrections made).
+    fn scales_under(lamp: Option<Vector2<f64>>) -> (f64, f64, usize) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let rest = Vector2::new(48.3, 35.6);
+        let at = |f: usize| {
+            rest + Vector2::new((std::f64::consts::TAU * 5.0 * f as f64 / 60.0).sin(), 0.0)
+        };
+        let lamp = lamp.map(|l| rest + l);
+        let options = TargetOptions {
+            template_px: 27,
+            ..TargetOptions::default()
+        };
+        let mut tracker =
+            TargetTracker::new(&lit_frame(at(0), lamp, &mut rng), at(0), options).unwrap();
+        let mut tracked: Vec<Vector2<f64>> = (1..180)
+            .map(|f| tracker.track(&lit_frame(at(f), lamp, &mut rng)).pixel)
+            .collect();
+        let scale = |tracked: &[Vector2<f64>]| {
+            let (mut sxy, mut sxx) = (0.0, 0.0);
+            for (k, p) in tracked.iter().enumerate() {
+                let truth = at(k + 1).x - rest.x;
+                sxy += truth * (p.x - rest.x);
+                sxx += truth * truth;
+            }
+            sxy / sxx
+        };
+        let plain = scale(&tracked);
+        let corrections = tracker.static_light_corrections();
+        for &(call, change) in &corrections {
+            tracked[call] += change;
+        }
+        (plain, scale(&tracked), corrections.len())
+    }
+
+    #[test]
+    fn a_static_light_beside_the_marker_does_not_shorten_the_motion() {
+        // The spot's centre 3.3 radii from the marker's: 0.9495 and 0.9948 when
+        // written.
+        let (plain, corrected, n) = scales_under(Some(Vector2::new(26.0, -6.0)));
+        println!(
+            "under a lamp: scale plain {plain:.4}, with the static light {corrected:.4} ({n} frames)"
+        );
+        assert!(
+            plain < 0.97,
+            "the lamp does not drag the plain fit: {plain}"
+        );
+        assert!(
+            (corrected - 1.0).abs() < 0.3 * (plain - 1.0).abs(),
+            "{corrected} against {plain}"
+        );
+        assert_eq!(n, 179);
+        // Evenly lit: the plain fit is right, and it stays.
+        let (plain, corrected, n) = scales_under(None);
+        assert!((plain - 1.0).abs() < 0.005, "{plain}");
+        assert_eq!((n, corrected), (0, plain));
     }
 }
