@@ -868,17 +868,23 @@ mod tests {
     fn frame(c: Vector2<f64>, noise: f64, rng: &mut rand_chacha::ChaCha8Rng) -> GrayImage {
         let normal = Normal::new(0.0, noise.max(1e-12)).unwrap();
         GrayImage::from_fn(96, 72, |x, y| {
-            let mut inside = 0;
-            for sy in 0..8 {
-                for sx in 0..8 {
-                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
-                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
-                    inside += usize::from((px - c.x).powi(2) + (py - c.y).powi(2) <= 25.0);
-                }
-            }
-            let f = inside as f32 / 64.0;
+            let f = disc_coverage(x, y, c, 5.0, 8) as f32;
             80.0 * (1.0 - f) + 220.0 * f + normal.sample(rng) as f32
         })
+    }
+
+    /// The fraction of pixel (`x`, `y`) inside the disc of `radius` px at `c`, from
+    /// `sub` × `sub` subsamples.
+    fn disc_coverage(x: usize, y: usize, c: Vector2<f64>, radius: f64, sub: usize) -> f64 {
+        let mut inside = 0;
+        for sy in 0..sub {
+            for sx in 0..sub {
+                let px = x as f64 - 0.5 + (sx as f64 + 0.5) / sub as f64;
+                let py = y as f64 - 0.5 + (sy as f64 + 0.5) / sub as f64;
+                inside += usize::from((px - c.x).powi(2) + (py - c.y).powi(2) <= radius * radius);
+            }
+        }
+        inside as f64 / (sub * sub) as f64
     }
 
     /// 0.4 px at 5 Hz and 0.1 px at 3 Hz, 240 frames, 1 grey level of noise on a 140
@@ -934,15 +940,7 @@ mod tests {
     ) -> GrayImage {
         let normal = Normal::new(0.0, 1.0).unwrap();
         GrayImage::from_fn(96, 72, |x, y| {
-            let mut inside = 0;
-            for sy in 0..4 {
-                for sx in 0..4 {
-                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / 4.0;
-                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / 4.0;
-                    inside += usize::from((px - c.x).powi(2) + (py - c.y).powi(2) <= 64.0);
-                }
-            }
-            let f = inside as f64 / 16.0;
+            let f = disc_coverage(x, y, c, 8.0, 4);
             let light = lamp.map_or(1.0, |s| {
                 let d2 = (Vector2::new(x as f64, y as f64) - s).norm_squared();
                 1.0 + 1.2 * (-d2 / 128.0).exp()
