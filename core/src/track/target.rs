@@ -281,18 +281,20 @@ fn refine_lit(
     valid: Option<(&[bool], &Clipped)>,
 ) -> Option<LitFit> {
     let half = (t.side / 2) as f64;
-    let factors = |u: f64, w: f64| -> Vec<f64> {
-        let mut f = vec![1.0, u, w];
-        if order >= 2 {
-            f.extend([u * u, u * w, w * w]);
-        }
-        f
+    let factors = |u: f64, w: f64| -> ArrayVec6 {
+        let all = [1.0, u, w, u * u, u * w, w * w];
+        let n = if order >= 2 { 6 } else { 3 };
+        ArrayVec6 { values: all, n }
     };
-    let light = factors(0.0, 0.0).len();
+    let light = factors(0.0, 0.0).n;
     let params = 2 + light + 1;
     let mut fit = None;
     for _ in 0..5 {
-        let mut rows: Vec<(f64, Vector2<f64>, Vec<f64>)> = Vec::with_capacity(t.values.len());
+        // The normal equations, accumulated: each row [∇v, −(light basis, 1)].
+        let mut normal = DMatrix::<f64>::zeros(params, params);
+        let mut jtv = DVector::<f64>::zeros(params);
+        let mut row = vec![0.0; params];
+        let mut count = 0;
         for j in 0..t.side {
             for i in 0..t.side {
                 let x = p.x + i as f64 - half;
@@ -308,31 +310,33 @@ fn refine_lit(
                 let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
                 let reference = t.values[k] + t.mean;
                 let (u, w) = ((i as f64 - half) / half, (j as f64 - half) / half);
-                let mut basis: Vec<f64> = factors(u, w).iter().map(|f| f * reference).collect();
-                basis.push(1.0);
-                rows.push((v, Vector2::new(gx, gy), basis));
+                row[0] = gx;
+                row[1] = gy;
+                for (slot, f) in row[2..].iter_mut().zip(factors(u, w)) {
+                    *slot = -f * reference;
+                }
+                row[params - 1] = -1.0;
+                for r in 0..params {
+                    jtv[r] += row[r] * v;
+                    for c in r..params {
+                        normal[(r, c)] += row[r] * row[c];
+                    }
+                }
+                count += 1;
             }
         }
-        if rows.len() < 4 * params {
+        if count < 4 * params {
             return None;
         }
-        // The light's terms at this `p`.
-        let n = rows.len();
-        let a = DMatrix::from_fn(n, light + 1, |r, c| rows[r].2[c]);
-        let b = DVector::from_fn(n, |r, _| rows[r].0);
-        let light_terms = (a.transpose() * &a).lu().solve(&(a.transpose() * &b))?;
-        let residual = &b - &a * &light_terms;
-        // The joint step; its translation.
-        let jac = DMatrix::from_fn(n, params, |r, c| match c {
-            0 => rows[r].1.x,
-            1 => rows[r].1.y,
-            _ => -rows[r].2[c - 2],
-        });
-        let normal = jac.transpose() * &jac;
-        let joint = normal
-            .clone()
+        normal.fill_lower_triangle_with_upper_triangle();
+        // The light's terms at this `p` (least squares of the reference's basis on
+        // the frame), then the joint step against the residual.
+        let light_normal = normal.view((2, 2), (light + 1, light + 1)).clone_owned();
+        let light_terms = light_normal
             .lu()
-            .solve(&(-(jac.transpose() * residual)))?;
+            .solve(&(-jtv.rows(2, light + 1).clone_owned()))?;
+        let gradient = &jtv + normal.columns(2, light + 1) * &light_terms;
+        let joint = normal.clone().lu().solve(&(-gradient))?;
         let step = Vector2::new(joint[0], joint[1]);
         if step.norm() > 1.0 {
             return None;
@@ -350,6 +354,20 @@ fn refine_lit(
         }
     }
     fit
+}
+
+/// Up to six light factors, without allocating.
+struct ArrayVec6 {
+    values: [f64; 6],
+    n: usize,
+}
+
+impl IntoIterator for ArrayVec6 {
+    type Item = f64;
+    type IntoIter = std::iter::Take<std::array::IntoIter<f64, 6>>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.values.into_iter().take(self.n)
+    }
 }
 
 /// A frame's sub-pixel fit with the light modelled: the translation, every
