@@ -195,6 +195,15 @@ impl Template {
     }
 }
 
+/// The frame's bicubic sample at (`x`, `y`) and its gradient (central differences
+/// half a pixel either side); None off the frame.
+fn sample_with_gradient(view: &ImageView, x: f64, y: f64) -> Option<(f64, Vector2<f64>)> {
+    let v = bicubic(view, x, y)? as f64;
+    let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
+    let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
+    Some((v, Vector2::new(gx, gy)))
+}
+
 /// `p` refined by Gauss–Newton on the translation: the frame sampled (bicubic) on the
 /// template's grid about `p`, its mean taken off and its gain matched to the
 /// template's, against the template; five steps at most, each under ±1 px; None when
@@ -222,10 +231,9 @@ fn refine(
                 {
                     continue;
                 }
-                values.push(bicubic(view, x, y)? as f64);
-                let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
-                let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
-                gradients.push(Vector2::new(gx, gy));
+                let (v, g) = sample_with_gradient(view, x, y)?;
+                values.push(v);
+                gradients.push(g);
                 reference.push(t.values[k]);
             }
         }
@@ -305,13 +313,11 @@ fn refine_lit(
                 {
                     continue;
                 }
-                let v = bicubic(view, x, y)? as f64;
-                let gx = (bicubic(view, x + 0.5, y)? - bicubic(view, x - 0.5, y)?) as f64;
-                let gy = (bicubic(view, x, y + 0.5)? - bicubic(view, x, y - 0.5)?) as f64;
+                let (v, g) = sample_with_gradient(view, x, y)?;
                 let reference = t.values[k] + t.mean;
                 let (u, w) = ((i as f64 - half) / half, (j as f64 - half) / half);
-                row[0] = gx;
-                row[1] = gy;
+                row[0] = g.x;
+                row[1] = g.y;
                 for (slot, f) in row[2..].iter_mut().zip(factors(u, w)) {
                     *slot = -f * reference;
                 }
