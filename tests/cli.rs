@@ -838,27 +838,77 @@ fn track_points_writes_points_csv_and_refuses_bad_input() {
     ]);
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "frame,t_s,point,u_px,v_px,quality");
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+    assert_eq!(
+        lines.next().unwrap(),
+        "frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        rows.len(),
+        6,
+        "a row per point and frame: 2 points × 3 frames"
+    );
+    assert_eq!(
+        rows[2][1].parse::<f64>().unwrap(),
+        0.001,
+        "t_s of frame 1 at 1000 fps"
+    );
+    assert!(
+        rows.iter()
+            .all(|r| r[8] == "ok" && r[5].parse::<f64>().unwrap() > 0.9),
+        "{rows:?}"
+    );
+
+    // Times are the recording's: an image folder has none, so they must be given.
+    let mut no_fps = vec!["track", "points", "--frames", &frames, "--out", &csv];
+    no_fps.extend(["--points", p[0].as_str()]);
+    fails_with(&no_fps, "does not say its frame rate");
+
+    // A point whose subset leaves the frame is reported lost, the others go on.
+    let edge = format!("{};2,2", p[0]);
+    succeeds(&[
+        "track", "points", "--frames", &frames, "--points", &edge, "--out", &csv, "--fps", "1000",
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let statuses: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap())
         .collect();
-    assert_eq!(rows.len(), 6, "2 points × 3 frames");
-    assert_eq!(rows[2][1], 0.001, "t_s of frame 1 at 1000 fps");
-    assert!(rows.iter().all(|r| r[5] > 0.9), "quality {rows:?}");
+    assert_eq!(statuses, ["ok", "left_frame"].repeat(3), "{text}");
 
     for (args, expected) in [
         (vec!["--points", "1,2;3"], "expected pixel positions"),
         (
             vec!["--points", "2,2"],
-            "point 0 at (2.00, 2.00) px: its ROI leaves the frame",
+            "no point was tracked in any frame (3 left_frame)",
         ),
         (vec!["--points", "100,100", "--roi", "24x24"], "must be odd"),
         (vec!["--points", "100,100", "--roi", "big"], "expected WxH"),
+        (
+            vec!["--points", "100,100", "--shape", "cubic"],
+            "translation, affine or quadratic",
+        ),
+        (vec!["--grid", "10,10,0,5,1"], "must be positive"),
+        (vec!["--grid", "10,10,5"], "expected X,Y,W,H,STEP"),
+        (
+            vec!["--grid", "10,10,5,5,1", "--points", "1,1"],
+            "cannot be used with",
+        ),
     ] {
-        let mut all = vec!["track", "points", "--frames", &frames, "--out", &csv];
+        let mut all = vec![
+            "track", "points", "--frames", &frames, "--out", &csv, "--fps", "1000",
+        ];
         all.extend(args);
         fails_with(&all, expected);
     }
+    let list = dir.join("list.csv");
+    std::fs::write(&list, "point,u_px,v_px\n0,100,100\n2,50,50\n").unwrap();
+    let mut all = vec![
+        "track", "points", "--frames", &frames, "--out", &csv, "--fps", "1000",
+    ];
+    all.extend(["--points-file", list.to_str().unwrap()]);
+    fails_with(&all, "line 3, field point: expected point 1");
 }
 
 #[test]

@@ -3,6 +3,11 @@
 //! - `tracks2d.csv`: `frame,t_s,camera,marker,u_px,v_px` — camera by name, distorted
 //!   pixels (centre of the top-left pixel at (0, 0)); a missing observation is a
 //!   missing row.
+//! - `points.csv`: `frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status` — one
+//!   row per natural-texture point and frame; `status` is `ok` or why the point is lost
+//!   there (`zncc`, `diverged`, `left_frame`, `no_texture`, `fb_error`), and a lost
+//!   point's u, v (and what was not measured) are empty. The earlier
+//!   `frame,t_s,point,u_px,v_px,quality` (lost points without a row) is still read.
 //! - `truth.csv`, `trajectories.csv`: `frame,t_s,marker,x_mm,y_mm,z_mm` in the world
 //!   frame of the nominal grid.
 
@@ -20,8 +25,100 @@ pub const MAX_FRAME_INDEX: usize = 10_000_000;
 
 /// Header of `tracks2d.csv`.
 pub const TRACKS2D_HEADER: [&str; 6] = ["frame", "t_s", "camera", "marker", "u_px", "v_px"];
-/// Header of `points.csv` (the keypoint tracks of one camera).
-pub const POINTS_HEADER: [&str; 6] = ["frame", "t_s", "point", "u_px", "v_px", "quality"];
+/// Header of `points.csv` (the natural-texture tracks of one camera).
+pub const POINTS_HEADER: [&str; 9] = [
+    "frame",
+    "t_s",
+    "point",
+    "u_px",
+    "v_px",
+    "zncc",
+    "iterations",
+    "sigma_px",
+    "status",
+];
+/// The earlier header of `points.csv`, still read.
+pub const LEGACY_POINTS_HEADER: [&str; 6] = ["frame", "t_s", "point", "u_px", "v_px", "quality"];
+
+/// One point in one frame, as `points.csv` holds it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointRow {
+    /// Position (px); None when lost.
+    pub pixel: Option<Vector2<f64>>,
+    /// ZNCC (or NCC) of the fit.
+    pub zncc: f64,
+    /// Iterations of the fit, when the tracker counts them.
+    pub iterations: Option<u32>,
+    /// 1σ position uncertainty (px), when the tracker estimates it.
+    pub sigma_px: Option<f64>,
+    /// Kept, or why not.
+    pub status: crate::track::subset::SubsetStatus,
+}
+
+/// Writes `points.csv` a frame at a time (atomically: the file appears on
+/// [`PointsWriter::commit`]), so that a long record is never held in memory.
+pub struct PointsWriter {
+    path: String,
+    file: std::io::BufWriter<AtomicFile>,
+}
+
+impl PointsWriter {
+    /// Starts `path` with its header.
+    pub fn create(path: &Path) -> Result<Self, TracksError> {
+        let name = path.display().to_string();
+        let io = |source| TracksError::Io {
+            path: name.clone(),
+            source,
+        };
+        let mut file = std::io::BufWriter::new(AtomicFile::create(path).map_err(io)?);
+        writeln!(file, "{}", POINTS_HEADER.join(",")).map_err(io)?;
+        Ok(Self { path: name, file })
+    }
+
+    /// Appends frame `frame` (at `t_s` s): one row per point, in point order.
+    pub fn frame(&mut self, frame: usize, t_s: f64, rows: &[PointRow]) -> Result<(), TracksError> {
+        let io = |source| TracksError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        for (k, r) in rows.iter().enumerate() {
+            let (u, v) = r.pixel.map_or((String::new(), String::new()), |p| {
+                (format!("{:.6}", p.x), format!("{:.6}", p.y))
+            });
+            let iterations = r.iterations.map_or(String::new(), |i| i.to_string());
+            let sigma = r
+                .sigma_px
+                .filter(|s| s.is_finite())
+                .map_or(String::new(), |s| format!("{s:.6}"));
+            let zncc = if r.zncc.is_finite() {
+                format!("{:.5}", r.zncc)
+            } else {
+                String::new()
+            };
+            writeln!(
+                self.file,
+                "{frame},{t_s},{k},{u},{v},{zncc},{iterations},{sigma},{}",
+                r.status.name()
+            )
+            .map_err(io)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the file.
+    pub fn commit(self) -> Result<(), TracksError> {
+        let path = self.path.clone();
+        let io = |source| TracksError::Io {
+            path: path.clone(),
+            source,
+        };
+        self.file
+            .into_inner()
+            .map_err(|e| io(e.into_error()))?
+            .commit()
+            .map_err(io)
+    }
+}
 /// Header of `trajectories.csv` and `truth.csv`.
 pub const TRAJECTORY_HEADER: [&str; 6] = ["frame", "t_s", "marker", "x_mm", "y_mm", "z_mm"];
 
@@ -295,12 +392,27 @@ pub fn check_positions(path: &Path, frames: usize, markers: usize) -> Result<(),
 }
 
 /// Reads `points.csv` as 2-D histories: point k's (u, v) in px as marker k's x and y
-/// (z = 0); a lost point (no row) is missing.
+/// (z = 0); a lost point (status other than `ok`, or no row in the earlier format) is
+/// missing.
 pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
+    let legacy = match open_csv(path, &POINTS_HEADER) {
+        Ok(_) => false,
+        Err(TracksError::Header { found, .. })
+            if found.iter().map(String::as_str).eq(LEGACY_POINTS_HEADER) =>
+        {
+            true
+        }
+        Err(e) => return Err(e),
+    };
+    let header: &[&str] = if legacy {
+        &LEGACY_POINTS_HEADER
+    } else {
+        &POINTS_HEADER
+    };
     let mut t_s = Vec::new();
     let mut rows = Vec::new();
     let mut points = 0;
-    for_each_row(path, &POINTS_HEADER, |row| {
+    for_each_row(path, header, |row| {
         let field = |i: usize, name: &'static str| row.field(i, name);
         let frame: usize = field(0, "frame").parse()?;
         check_frame(&field(0, "frame"), frame)?;
@@ -311,17 +423,32 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
                 "point {point} is beyond the supported {MAX_MARKERS} points"
             )));
         }
-        let p = Vector3::new(
-            field(3, "u_px").parse_finite()?,
-            field(4, "v_px").parse_finite()?,
-            0.0,
-        );
         if frame >= t_s.len() {
             t_s.resize(frame + 1, f64::NAN);
         }
         t_s[frame] = t;
         points = points.max(point + 1);
-        rows.push((frame, point, p));
+        let ok = legacy
+            || {
+                let status = field(8, "status");
+                match crate::track::subset::SubsetStatus::parse(status.text) {
+                    Some(s) => s == crate::track::subset::SubsetStatus::Ok,
+                    None => {
+                        return Err(status.error(format!(
+                        "expected ok, zncc, diverged, left_frame, no_texture or fb_error, found {:?}",
+                        status.text
+                    )));
+                    }
+                }
+            };
+        if ok {
+            let p = Vector3::new(
+                field(3, "u_px").parse_finite()?,
+                field(4, "v_px").parse_finite()?,
+                0.0,
+            );
+            rows.push((frame, point, p));
+        }
         Ok(())
     })?;
     check_positions(path, t_s.len(), points)?;
@@ -338,6 +465,40 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
     let mut out = Trajectories::new(t_s, points);
     for (f, j, p) in rows {
         out.set(f, j, p);
+    }
+    Ok(out)
+}
+
+/// Header of a list of points to track (`--points-file`): pixel positions in the
+/// first frame.
+pub const POINT_LIST_HEADER: [&str; 3] = ["point", "u_px", "v_px"];
+
+/// Reads a point list (`point,u_px,v_px`): the points numbered 0, 1, 2, … in order,
+/// each once, at finite positions.
+pub fn read_point_list(path: &Path) -> Result<Vec<Vector2<f64>>, TracksError> {
+    let mut out = Vec::new();
+    for_each_row(path, &POINT_LIST_HEADER, |row| {
+        let id = row.field(0, "point");
+        let k: usize = id.parse()?;
+        if k != out.len() {
+            return Err(id.error(format!(
+                "expected point {} (points are numbered 0, 1, 2, … in order, each once), found {k}",
+                out.len()
+            )));
+        }
+        out.push(Vector2::new(
+            row.field(1, "u_px").parse_finite()?,
+            row.field(2, "v_px").parse_finite()?,
+        ));
+        Ok(())
+    })?;
+    if out.is_empty() {
+        return Err(TracksError::Field {
+            path: path.display().to_string(),
+            line: 1,
+            field: "point",
+            what: "no point listed".into(),
+        });
     }
     Ok(out)
 }

@@ -7,6 +7,7 @@ mod dynamics;
 mod events;
 mod magnify;
 mod platform;
+mod points;
 mod progress;
 mod rig;
 mod rigid;
@@ -28,15 +29,12 @@ use oscilens_core::imgproc::BitDepth;
 use oscilens_core::pipeline::files::{write_reconstruction, write_synthetic};
 use oscilens_core::pipeline::frames::write_synthetic_frames;
 use oscilens_core::pipeline::session::{Session, process};
-use oscilens_core::pipeline::tracking::{
-    merge_camera_tracks, track_grid, track_points, write_points,
-};
+use oscilens_core::pipeline::tracking::{merge_camera_tracks, track_grid};
 use oscilens_core::pipeline::{ReconstructOptions, Reference, RobustLoss, demo, reconstruct};
 use oscilens_core::rig::Rig;
 use oscilens_core::synth::render::{Occlusion, RenderOptions};
 use oscilens_core::synth::{Preset, SynthOptions, synthesize};
 use oscilens_core::track::grid::{GridTrackerOptions, Refinement};
-use oscilens_core::track::keypoint::KeypointOptions;
 use oscilens_core::tracks::Tracks2d;
 
 /// Oscilens: non-contact vibration measurement with cameras.
@@ -154,9 +152,10 @@ enum TrackCommand {
     /// Tracks the marker grid of one camera from its four clicked corner markers and
     /// writes (or merges) that camera's rows of tracks2d.csv.
     Grid(TrackGridArgs),
-    /// Tracks natural keypoints picked in the first frame (Lucas–Kanade) and writes
-    /// points.csv (frame,t_s,point,u_px,v_px,quality; a lost point has no row).
-    Points(TrackPointsArgs),
+    /// Tracks natural-texture points of the first frame (picked, listed or a region's
+    /// grid) by subset correlation (IC-GN, affine by default) and writes points.csv
+    /// (a row per point and frame: frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status).
+    Points(points::TrackPointsArgs),
     /// Tracks the marker grid of every event camera straight from its events (the
     /// moment tracker, for motion under a few pixels) and writes tracks2d.csv.
     Events(events::TrackEventsArgs),
@@ -168,25 +167,6 @@ enum TrackCommand {
 /// A help text that lists every kind of recording `frames::open` reads.
 pub(crate) fn recording_help(what: &str) -> String {
     format!("{what}: {}.", oscilens_core::frames::readable_recordings())
-}
-
-#[derive(Debug, clap::Args)]
-struct TrackPointsArgs {
-    /// The recording of the frames.
-    #[arg(long, long_help = recording_help("The recording of the frames"))]
-    frames: PathBuf,
-    /// Pixel positions of the points in the first frame: "u,v;u,v;…".
-    #[arg(long)]
-    points: String,
-    /// Output CSV.
-    #[arg(long)]
-    out: PathBuf,
-    /// Region of interest around each point (px, odd): WxH.
-    #[arg(long, default_value = "25x25")]
-    roi: String,
-    /// Frame rate for the times (frames/s).
-    #[arg(long, default_value_t = 1.0)]
-    fps: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -361,7 +341,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         } => track_grid_cmd(a),
         Command::Track {
             what: TrackCommand::Points(a),
-        } => track_points_cmd(a),
+        } => points::track_points_cmd(a),
         Command::Track {
             what: TrackCommand::Events(a),
         } => events::track_events(a),
@@ -500,38 +480,6 @@ fn parse_corners(text: &str) -> anyhow::Result<[Vector2<f64>; 4]> {
     points
         .try_into()
         .map_err(|_| anyhow::anyhow!("--corners {text:?}: expected {expected}"))
-}
-
-fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
-    let points = parse_pixels(&a.points, "--points", "pixel positions \"u,v;u,v;…\"")?;
-    let roi = a
-        .roi
-        .split_once('x')
-        .and_then(|(w, h)| {
-            Some((
-                w.trim().parse::<usize>().ok()?,
-                h.trim().parse::<usize>().ok()?,
-            ))
-        })
-        .ok_or_else(|| anyhow::anyhow!("--roi {:?}: expected WxH, e.g. 25x25", a.roi))?;
-    if !(a.fps > 0.0 && a.fps.is_finite()) {
-        bail!("--fps {}: must be positive", a.fps);
-    }
-    let mut source = oscilens_core::frames::open(&a.frames)?;
-    let options = KeypointOptions {
-        roi,
-        ..KeypointOptions::default()
-    };
-    let tracks = track_points(&mut source, &points, options, &StderrProgress::new())?;
-    write_points(&a.out, &tracks, a.fps)?;
-    let lost = tracks.iter().flatten().filter(|t| t.lost).count();
-    println!(
-        "{} points × {} frames tracked, {lost} lost; wrote {}",
-        points.len(),
-        tracks.len(),
-        a.out.display()
-    );
-    Ok(())
 }
 
 /// The index of `--camera NAME` in the rig read from `rig_path`; an error listing the

@@ -1,6 +1,7 @@
-//! Separable Gaussian blur (borders: nearest pixel repeated).
+//! Separable Gaussian blur (borders: nearest pixel repeated) and the Gaussian pyramid
+//! built from it.
 
-use super::GrayImage;
+use super::{GrayImage, ImageView};
 
 /// The image blurred by a Gaussian of standard deviation `sigma_px` (kernel ±3σ);
 /// a copy when σ ≤ 0.
@@ -45,6 +46,33 @@ pub fn gaussian_blur(img: &GrayImage, sigma_px: f64) -> GrayImage {
         }
     }
     GrayImage::from_vec(w, h, out).expect("the blurred image has the input's size")
+}
+
+/// A Gaussian pyramid: level 0 the image, each next one blurred (σ = 1) and halved
+/// (2 × 2 means), until a side would fall below 16 px.
+pub fn pyramid(img: &ImageView, levels: usize) -> Vec<GrayImage> {
+    let mut out = vec![img.to_image()];
+    for _ in 1..levels {
+        let prev = out.last().expect("level 0");
+        if prev.width() < 16 || prev.height() < 16 {
+            break;
+        }
+        let blurred = gaussian_blur(prev, 1.0);
+        let (w, h) = (prev.width() / 2, prev.height() / 2);
+        out.push(GrayImage::from_fn(w, h, |x, y| {
+            0.25 * (blurred.get(2 * x, 2 * y)
+                + blurred.get(2 * x + 1, 2 * y)
+                + blurred.get(2 * x, 2 * y + 1)
+                + blurred.get(2 * x + 1, 2 * y + 1))
+        }));
+    }
+    out
+}
+
+/// Position at level l of a level-0 position (pixel centres of 2 × 2 blocks).
+pub fn down(p: nalgebra::Vector2<f64>, level: usize) -> nalgebra::Vector2<f64> {
+    let s = (1u32 << level) as f64;
+    (p + nalgebra::Vector2::repeat(0.5)) / s - nalgebra::Vector2::repeat(0.5)
 }
 
 #[cfg(test)]

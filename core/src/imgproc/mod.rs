@@ -1,5 +1,6 @@
 //! Grey images and the operations the trackers need: an owned image and borrowed views
-//! (`image`), bilinear and bicubic sampling (`sample`), PNG reading and writing at 8
+//! (`image`), bilinear and bicubic sampling (`sample`), cubic B-spline interpolation from
+//! prefiltered coefficients with its gradient (`bspline`), PNG reading and writing at 8
 //! and 16 bits (`io`), and one marker's extraction from an over-exposed or cluttered
 //! scene (`preprocess`: threshold, morphology, components, centroid), and linear
 //! Eulerian motion magnification (`magnify`).
@@ -9,6 +10,7 @@
 //! [i − ½, i + ½] × [j − ½, j + ½]. Intensities are grey levels of the source bit
 //! depth, stored as f32.
 
+pub mod bspline;
 pub mod filter;
 pub mod image;
 pub mod io;

@@ -87,6 +87,9 @@ pub enum PipelineError {
     /// The keypoint tracker cannot start.
     #[error(transparent)]
     Keypoint(#[from] crate::track::keypoint::KeypointError),
+    /// The subset tracker cannot start.
+    #[error(transparent)]
+    Subset(#[from] crate::track::subset::SubsetError),
     /// A calibration failed.
     #[error(transparent)]
     Calibration(#[from] crate::calib::calibrate::CalibError),

@@ -1,9 +1,9 @@
 //! The tracking steps, streaming one frame at a time with progress and cancel: the
 //! grid tracker over one camera's frame source, merging one camera's tracks into
-//! `tracks2d.csv` (rows of the other cameras are kept); the keypoint tracker and
-//! `points.csv` (`frame,t_s,point,u_px,v_px,quality`; a lost point has no row).
+//! `tracks2d.csv` (rows of the other cameras are kept); the keypoint tracker and the
+//! subset (DIC) tracker writing `points.csv` (a row per point and frame with its status,
+//! [`crate::tracks`]); the frame times of a recording.
 
-use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Vector2;
@@ -11,12 +11,12 @@ use nalgebra::Vector2;
 use super::PipelineError;
 use crate::frames::FrameSource;
 use crate::progress::Progress;
-use crate::report::AtomicFile;
 use crate::rig::Rig;
 use crate::track::grid::{GridTracker, GridTrackerOptions, Rejection};
 use crate::track::keypoint::{KeypointOptions, KeypointTracker, PointTrack};
 use crate::track::quality::TrackQuality;
-use crate::tracks::{MarkerObservation, Tracks2d};
+use crate::track::subset::{SubsetOptions, SubsetStatus, SubsetTrack, SubsetTracker};
+use crate::tracks::{MarkerObservation, PointRow, PointsWriter, Tracks2d};
 
 /// One camera's grid tracks.
 #[derive(Debug, Clone, PartialEq)]
@@ -177,33 +177,143 @@ pub fn track_points(
     Ok(out)
 }
 
-/// Writes `points.csv` atomically: one row per frame and point that is not lost,
-/// times from `fps`.
+/// Writes `points.csv` of the keypoint tracker's tracks, times from `fps`.
 pub fn write_points(
     path: &Path,
     tracks: &[Vec<PointTrack>],
     fps: f64,
 ) -> Result<(), PipelineError> {
-    let io = |source| PipelineError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    let mut file = AtomicFile::create(path).map_err(io)?;
-    writeln!(file, "{}", POINTS_HEADER.join(",")).map_err(io)?;
+    let mut out = PointsWriter::create(path)?;
     for (f, frame) in tracks.iter().enumerate() {
-        for (k, t) in frame.iter().enumerate().filter(|(_, t)| !t.lost) {
-            writeln!(
-                file,
-                "{f},{},{k},{:.6},{:.6},{:.5}",
-                f as f64 / fps,
-                t.pixel.x,
-                t.pixel.y,
-                t.quality
-            )
-            .map_err(io)?;
-        }
+        let rows: Vec<PointRow> = frame.iter().map(keypoint_row).collect();
+        out.frame(f, f as f64 / fps, &rows)?;
     }
-    file.commit().map_err(io)
+    Ok(out.commit()?)
+}
+
+/// A keypoint track as a row of `points.csv`.
+fn keypoint_row(t: &PointTrack) -> PointRow {
+    let status = if !t.lost {
+        SubsetStatus::Ok
+    } else if t.fb_error_px.is_finite() && t.quality > 0.0 {
+        SubsetStatus::FbError
+    } else {
+        SubsetStatus::Zncc
+    };
+    PointRow {
+        pixel: (!t.lost).then_some(t.pixel),
+        zncc: t.quality,
+        iterations: None,
+        sigma_px: None,
+        status,
+    }
+}
+
+/// A subset track as a row of `points.csv`.
+pub fn subset_row(t: &SubsetTrack) -> PointRow {
+    PointRow {
+        pixel: t.pixel,
+        zncc: t.zncc,
+        iterations: Some(t.iterations),
+        sigma_px: Some(t.sigma_px),
+        status: t.status,
+    }
+}
+
+/// The time (s) of every frame of `source`: from the recording's own frame times, or
+/// from `fps` (frames/s) when given — with a warning when it disagrees with the
+/// recording's rate by more than 0.1 %. A recording without a rate and no `fps` is an
+/// error: a time axis is never made up.
+pub fn recording_times(
+    source: &dyn FrameSource,
+    fps: Option<f64>,
+    what: &str,
+) -> Result<(Vec<f64>, Option<String>), PipelineError> {
+    let frames = source.frames();
+    match (fps, source.fps()) {
+        (Some(f), _) if !(f > 0.0 && f.is_finite()) => Err(PipelineError::Session {
+            what: format!("{what}: a frame rate of {f} frames/s: it must be positive"),
+        }),
+        (Some(f), own) => {
+            let warning = own.filter(|o| ((o - f) / o).abs() > 1e-3).map(|o| {
+                format!(
+                    "{what}: the recording says {o} frames/s; the times use the {f} frames/s given"
+                )
+            });
+            Ok(((0..frames).map(|i| i as f64 / f).collect(), warning))
+        }
+        (None, Some(_)) => Ok((
+            (0..frames)
+                .map(|i| source.frame_time_s(i).unwrap_or(f64::NAN))
+                .collect(),
+            None,
+        )),
+        (None, None) => Err(PipelineError::Session {
+            what: format!(
+                "{what}: the recording does not say its frame rate (an image folder has none); give it (--fps, frames/s)"
+            ),
+        }),
+    }
+}
+
+/// What [`track_subset_points`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointsSummary {
+    /// Frames tracked.
+    pub frames: usize,
+    /// Points.
+    pub points: usize,
+    /// Per point, the frames where it was kept.
+    pub kept: Vec<usize>,
+    /// Per status, how many (point, frame) rows have it.
+    pub statuses: std::collections::BTreeMap<&'static str, usize>,
+}
+
+/// Tracks `points` (px in the first frame) through every frame of `source` with the
+/// subset tracker and writes `points.csv` to `out` a frame at a time, times from
+/// `times` (s, one per frame).
+pub fn track_subset_points(
+    source: &mut dyn FrameSource,
+    points: &[Vector2<f64>],
+    options: SubsetOptions,
+    times: &[f64],
+    out: &Path,
+    progress: &dyn Progress,
+) -> Result<PointsSummary, PipelineError> {
+    let frames = source.frames();
+    if times.len() != frames {
+        return Err(PipelineError::Session {
+            what: format!("{} frame times for {frames} frames", times.len()),
+        });
+    }
+    let reference = source.read(0)?;
+    let mut tracker = SubsetTracker::new(&reference.view(), points, options)?;
+    let mut writer = PointsWriter::create(out)?;
+    let mut summary = PointsSummary {
+        frames,
+        points: points.len(),
+        kept: vec![0; points.len()],
+        statuses: Default::default(),
+    };
+    let readers = crate::frames::ahead::default_readers();
+    crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, img| {
+        if progress.cancelled() {
+            return Err(PipelineError::Cancelled);
+        }
+        let tracks = tracker.track(&img.view());
+        for (k, t) in tracks.iter().enumerate() {
+            *summary.statuses.entry(t.status.name()).or_default() += 1;
+            if t.status == SubsetStatus::Ok {
+                summary.kept[k] += 1;
+            }
+        }
+        let rows: Vec<PointRow> = tracks.iter().map(subset_row).collect();
+        writer.frame(f, times[f], &rows)?;
+        progress.update("tracking points", (f + 1) as f64 / frames as f64);
+        Ok(())
+    })?;
+    writer.commit()?;
+    Ok(summary)
 }
 
 /// The rig's camera `camera`, or the error that names it.

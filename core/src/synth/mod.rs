@@ -17,6 +17,7 @@ pub mod boards;
 pub mod claps;
 pub mod events;
 pub mod render;
+pub mod speckle;
 
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};

@@ -11,7 +11,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use crate::imgproc::filter::gaussian_blur;
+use crate::imgproc::filter::{down, gaussian_blur, pyramid};
 use crate::imgproc::sample::{bicubic, bilinear};
 use crate::imgproc::{GrayImage, ImageView};
 
@@ -267,32 +267,6 @@ fn smooth(img: &ImageView, sigma_px: f64) -> GrayImage {
     } else {
         img.to_image()
     }
-}
-
-/// A Gaussian pyramid: level 0 the image, each next one blurred (σ = 1) and halved.
-fn pyramid(img: &ImageView, levels: usize) -> Vec<GrayImage> {
-    let mut out = vec![img.to_image()];
-    for _ in 1..levels {
-        let prev = out.last().expect("level 0");
-        if prev.width() < 16 || prev.height() < 16 {
-            break;
-        }
-        let blurred = gaussian_blur(prev, 1.0);
-        let (w, h) = (prev.width() / 2, prev.height() / 2);
-        out.push(GrayImage::from_fn(w, h, |x, y| {
-            0.25 * (blurred.get(2 * x, 2 * y)
-                + blurred.get(2 * x + 1, 2 * y)
-                + blurred.get(2 * x, 2 * y + 1)
-                + blurred.get(2 * x + 1, 2 * y + 1))
-        }));
-    }
-    out
-}
-
-/// Position at level l of a level-0 position (pixel centres of 2 × 2 blocks).
-fn down(p: Vector2<f64>, level: usize) -> Vector2<f64> {
-    let s = (1u32 << level) as f64;
-    (p + Vector2::repeat(0.5)) / s - Vector2::repeat(0.5)
 }
 
 /// One tracked point.

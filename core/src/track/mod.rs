@@ -1,6 +1,8 @@
 //! Trackers that turn frames into 2-D marker tracks: the four-corner marker-grid
 //! tracker (`grid`) with its assignment step (`hungarian`), and the Lucas–Kanade
-//! keypoint tracker for natural features (`keypoint`); the per-marker track quality
+//! keypoint tracker for natural features (`keypoint`); subset correlation (DIC: IC-GN
+//! with affine or quadratic subsets, reliability-guided starts) for natural texture
+//! (`subset`); the per-marker track quality
 //! (`quality`); one frame as the grid tracker sees it, rectified, for display
 //! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
 //! curve (`epipolar`); sub-pixel marker motion straight from events, by the first
@@ -16,4 +18,5 @@ pub mod hungarian;
 pub mod keypoint;
 pub mod preview;
 pub mod quality;
+pub mod subset;
 pub mod target;
