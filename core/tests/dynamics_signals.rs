@@ -103,3 +103,73 @@ fn butterworth_sections_equal_scipys() {
     }
     println!("Butterworth sections against SciPy: worst difference {worst:.2e}");
 }
+
+/// A series left out for its missing frames is left out of every result: the
+/// harmonics, the largest amplitude, the phase reference, the shapes and the files
+/// (shapes.csv, the summary's largest amplitudes, the UFF).
+#[test]
+fn a_left_out_series_appears_in_no_result() {
+    use nalgebra::Vector3;
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    use oscilens_core::tracks::Trajectories;
+    let (fs, n, f0) = (500.0, 1000, 37.0);
+    let t_s: Vec<f64> = (0..n).map(|k| k as f64 / fs).collect();
+    let mut traj = Trajectories::new(t_s.clone(), 6);
+    let tau = 2.0 * std::f64::consts::PI;
+    for (k, t) in t_s.iter().enumerate() {
+        for j in 0..6 {
+            // Marker 4 moves most but misses 8 % of its frames.
+            let amp = if j == 4 { 5.0 } else { 0.5 + 0.1 * j as f64 };
+            if j == 4 && k % 12 == 0 {
+                continue;
+            }
+            let z = amp * (tau * f0 * t + 0.1 * j as f64).sin();
+            traj.set(k, j, Vector3::new(10.0 * j as f64, 0.0, z));
+        }
+    }
+    let result = analyse(
+        &Histories::trajectories(traj),
+        &DynamicsSettings::default(),
+        None,
+    )
+    .unwrap();
+    assert!((result.freq_hz - f0).abs() < 0.05, "{} Hz", result.freq_hz);
+    assert!(
+        result
+            .left_out
+            .iter()
+            .any(|l| l.starts_with("marker 4 z: more than 5 %")),
+        "{:?}",
+        result.left_out
+    );
+    assert!(result.harmonics.iter().all(|h| h.marker != 4), "harmonics");
+    assert!(result.spectra.iter().all(|s| s.0 != 4), "spectra");
+    assert_ne!(result.phase_marker, 4, "phase reference");
+    let largest = result
+        .harmonics
+        .iter()
+        .max_by(|a, b| a.harmonic.amplitude.total_cmp(&b.harmonic.amplitude))
+        .unwrap();
+    assert_eq!(largest.marker, 5, "largest amplitude");
+
+    let dir = std::env::temp_dir().join(format!("oscilens-left-out-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    oscilens_core::dynamics::files::write_dynamics(&result, &[], &dir).unwrap();
+    let shapes = std::fs::read_to_string(dir.join("shapes.csv")).unwrap();
+    assert!(
+        shapes.lines().skip(1).all(|l| !l.starts_with("4,")),
+        "shapes.csv names marker 4:\n{shapes}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let largest = &summary["dynamics"]["largest_amplitudes"];
+    assert!(
+        largest
+            .as_array()
+            .is_some_and(|l| !l.is_empty() && l.iter().all(|h| h["marker"] != 4)),
+        "{summary}"
+    );
+    let uff = oscilens_core::dynamics::uff::uff_text(&result);
+    assert!(uff.contains("marker 5 z displacement") && !uff.contains("marker 4 "));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -9,7 +9,8 @@
 //!
 //! A series (marker and axis) with missing frames keeps them missing in its harmonic;
 //! its spectrum fills gaps of up to [`MAX_GAP_FRACTION`] of the record by straight
-//! lines, and one with more is left out of the spectra by name.
+//! lines, and one with more is left out by name — of the spectra, the harmonics, the
+//! largest amplitude, the phase reference, the shapes and every file made from them.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -408,17 +409,21 @@ pub fn analyse(
         .collect();
     let mut spectra = Vec::new();
     let mut psd = Vec::new();
+    let mut no_spectrum = std::collections::HashSet::new();
     for (&(j, a), c) in series.iter().zip(computed) {
         match c? {
             Some((s, p)) => {
                 spectra.push((j, a, s));
                 psd.push((j, a, p));
             }
-            None => left_out.push(format!(
-                "marker {j} {}: more than {:.0} % of the frames missing, no spectrum",
-                histories.axis_name(a),
-                100.0 * MAX_GAP_FRACTION
-            )),
+            None => {
+                no_spectrum.insert((j, a));
+                left_out.push(format!(
+                    "marker {j} {}: more than {:.0} % of the frames missing, left out",
+                    histories.axis_name(a),
+                    100.0 * MAX_GAP_FRACTION
+                ));
+            }
         }
     }
 
@@ -434,7 +439,7 @@ pub fn analyse(
         .into_par_iter()
         .map(|j| {
             std::array::from_fn(|a| {
-                if a >= histories.axes {
+                if a >= histories.axes || no_spectrum.contains(&(j, a)) {
                     return None;
                 }
                 let (t, x, var): (Vec<f64>, Vec<f64>, Vec<f64>) = kept
@@ -481,7 +486,7 @@ pub fn analyse(
                     amp_std_datum: datum[a],
                     signed_amp: h.amplitude,
                 });
-            } else if a < histories.axes {
+            } else if a < histories.axes && !no_spectrum.contains(&(j, a)) {
                 left_out.push(format!(
                     "marker {j} {}: too few frames for a harmonic at {freq_hz:.4} Hz",
                     histories.axis_name(a)
