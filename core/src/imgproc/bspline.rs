@@ -122,10 +122,11 @@ impl BSplineImage {
     /// The interpolated value at (x, y); the caller has checked [`Self::contains`].
     #[inline(always)]
     pub fn sample_unchecked(&self, x: f64, y: f64) -> f32 {
-        let (xf, yf) = (x.floor(), y.floor());
-        let wx = weights((x - xf) as f32);
-        let wy = weights((y - yf) as f32);
-        let (x0, y0) = (xf as usize - 1, yf as usize - 1);
+        // x, y ≥ 1 here, so truncation is the floor (and needs no libm call).
+        let (xi, yi) = (x as usize, y as usize);
+        let wx = weights((x - xi as f64) as f32);
+        let wy = weights((y - yi as f64) as f32);
+        let (x0, y0) = (xi - 1, yi - 1);
         let mut sum = 0.0f32;
         for (j, wyj) in wy.iter().enumerate() {
             let start = (y0 + j) * self.width + x0;

@@ -123,26 +123,62 @@ fn steepest<const N: usize>(gx: f64, gy: f64, dx: f64, dy: f64) -> SVector<f64, 
     s
 }
 
-/// The inverse of the subset's Gauss–Newton Hessian Σ sᵀs; None when it is singular
-/// (a subset whose texture cannot fix every parameter).
-pub(super) fn inverse_hessian<const N: usize>(
-    level: &RefLevel,
-    t: &Template,
-) -> Option<SMatrix<f64, N, N>> {
-    let mut h = SMatrix::<f64, N, N>::zeros();
-    let (gxv, gyv) = (level.gx.view(), level.gy.view());
-    for j in 0..t.h {
-        let dy = t.dy0 + j as f64;
-        let (rx, ry) = (&gxv.row(t.y0 + j)[t.x0..], &gyv.row(t.y0 + j)[t.x0..]);
-        for i in 0..t.w {
-            let s = steepest::<N>(rx[i] as f64, ry[i] as f64, t.dx0 + i as f64, dy);
-            h += s * s.transpose();
+/// What IC-GN keeps of a reference subset besides its pixels: the inverse of the
+/// Gauss–Newton Hessian H = Σ sᵀs, and the sums Σ s and Σ s·(f − f̄) of the
+/// steepest-descent rows s, which let an iteration make its update in one pass over
+/// the frame (Σ s·e = Σ s·(f − f̄) − gain·(Σ s·g − ḡ·Σ s)).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Solver<const N: usize> {
+    pub hinv: SMatrix<f64, N, N>,
+    pub s_sum: SVector<f64, N>,
+    pub sf_sum: SVector<f64, N>,
+}
+
+impl<const N: usize> Solver<N> {
+    /// Values stored per subset by [`Self::store`].
+    pub const STORED: usize = N * N + 2 * N;
+
+    /// The solver of template `t`; None when H is singular (a subset whose texture
+    /// cannot fix every parameter).
+    pub fn new(level: &RefLevel, t: &Template) -> Option<Self> {
+        let mut h = SMatrix::<f64, N, N>::zeros();
+        let mut s_sum = SVector::<f64, N>::zeros();
+        let mut sf_sum = SVector::<f64, N>::zeros();
+        let (fv, gxv, gyv) = (level.values.view(), level.gx.view(), level.gy.view());
+        for j in 0..t.h {
+            let dy = t.dy0 + j as f64;
+            let y = t.y0 + j;
+            let (rf, rx, ry) = (&fv.row(y)[t.x0..], &gxv.row(y)[t.x0..], &gyv.row(y)[t.x0..]);
+            for i in 0..t.w {
+                let s = steepest::<N>(rx[i] as f64, ry[i] as f64, t.dx0 + i as f64, dy);
+                h += s * s.transpose();
+                s_sum += s;
+                sf_sum += s * (rf[i] as f64 - t.mean);
+            }
+        }
+        let hinv = h.cholesky()?.inverse();
+        hinv.iter().all(|v| v.is_finite()).then_some(Self {
+            hinv,
+            s_sum,
+            sf_sum,
+        })
+    }
+
+    /// Writes the solver into `out` ([`Self::STORED`] values).
+    pub fn store(&self, out: &mut [f64]) {
+        out[..N * N].copy_from_slice(self.hinv.as_slice());
+        out[N * N..N * N + N].copy_from_slice(self.s_sum.as_slice());
+        out[N * N + N..Self::STORED].copy_from_slice(self.sf_sum.as_slice());
+    }
+
+    /// The solver written by [`Self::store`].
+    pub fn load(stored: &[f64]) -> Self {
+        Self {
+            hinv: SMatrix::from_column_slice(&stored[..N * N]),
+            s_sum: SVector::from_column_slice(&stored[N * N..N * N + N]),
+            sf_sum: SVector::from_column_slice(&stored[N * N + N..Self::STORED]),
         }
     }
-    // Scale-free conditioning: a Hessian whose diagonal spans more than 1e14 is singular.
-    let chol = h.cholesky()?;
-    let inv = chol.inverse();
-    inv.iter().all(|v| v.is_finite()).then_some(inv)
 }
 
 /// One subset's fit.
@@ -184,33 +220,27 @@ pub(super) struct Limits {
     pub max_travel_px: f64,
 }
 
-/// IC-GN from `start` on the template `t` of `level` into `target`; `g` is a scratch
-/// buffer (reused so that the inner loop allocates nothing).
+/// IC-GN from `start` on the template `t` of `level` into `target`: one pass over the
+/// frame per iteration, nothing allocated.
 pub(super) fn solve<const N: usize>(
     level: &RefLevel,
     t: &Template,
-    hinv: &SMatrix<f64, N, N>,
+    solver: &Solver<N>,
     target: &BSplineImage,
     start: Warp,
     limits: Limits,
-    g: &mut Vec<f32>,
 ) -> Fit {
-    let n = t.w * t.h;
-    g.clear();
-    g.resize(n, 0.0);
+    let n = (t.w * t.h) as f64;
     let (fv, gxv, gyv) = (level.values.view(), level.gx.view(), level.gy.view());
     let half = 0.5 * t.w.max(t.h) as f64;
     let mut warp = Warp::from_active::<N>(&start.active::<N>());
     let mut zncc = 0.0;
     let mut sigma_px = f64::NAN;
     let (iu, iv) = (0, N / 2);
-    let uv = nalgebra::Matrix2::new(
-        hinv[(iu, iu)],
-        hinv[(iu, iv)],
-        hinv[(iv, iu)],
-        hinv[(iv, iv)],
-    );
-    let largest = uv.symmetric_eigenvalues().max();
+    let h = &solver.hinv;
+    let largest = nalgebra::Matrix2::new(h[(iu, iu)], h[(iu, iv)], h[(iv, iu)], h[(iv, iv)])
+        .symmetric_eigenvalues()
+        .max();
     for iteration in 1..=limits.max_iterations {
         let done = |warp: Warp, zncc: f64, sigma_px: f64, status: SubsetStatus| Fit {
             warp,
@@ -219,32 +249,13 @@ pub(super) fn solve<const N: usize>(
             sigma_px,
             status,
         };
-        // Sample the current frame at the warped subset.
-        let (mut sum, mut sum2) = (0.0f64, 0.0f64);
-        for j in 0..t.h {
-            let dy = t.dy0 + j as f64;
-            let row = &mut g[j * t.w..(j + 1) * t.w];
-            for (i, gi) in row.iter_mut().enumerate() {
-                let dx = t.dx0 + i as f64;
-                let d = warp.displacement_at(dx, dy);
-                let (x, y) = (t.centre.x + dx + d.x, t.centre.y + dy + d.y);
-                if !target.contains(x, y) {
-                    return done(warp, zncc, sigma_px, SubsetStatus::LeftFrame);
-                }
-                let v = target.sample_unchecked(x, y);
-                *gi = v;
-                sum += v as f64;
-                sum2 += (v as f64) * (v as f64);
-            }
-        }
-        let mean = sum / n as f64;
-        let norm = (sum2 - n as f64 * mean * mean).max(0.0).sqrt();
-        if !(norm > 1e-9 * t.norm.max(1.0)) {
-            return done(warp, 0.0, sigma_px, SubsetStatus::NoTexture);
-        }
-        let gain = t.norm / norm;
-        let mut b = SVector::<f64, N>::zeros();
-        let mut znssd = 0.0;
+        // One pass: Σg, Σg², Σ(f − f̄)·g and Σ s·g over the warped subset.
+        let (mut sg, mut sgg, mut sfg) = (0.0f64, 0.0f64, 0.0f64);
+        let mut ssg = SVector::<f64, N>::zeros();
+        let offset = t.mean as f32;
+        let p = &warp.p;
+        // Along a row the first-order shapes move by a constant step.
+        let (step_x, step_y) = (1.0 + p[1], p[7]);
         for j in 0..t.h {
             let dy = t.dy0 + j as f64;
             let y = t.y0 + j;
@@ -253,16 +264,90 @@ pub(super) fn solve<const N: usize>(
                 &gxv.row(y)[t.x0..t.x0 + t.w],
                 &gyv.row(y)[t.x0..t.x0 + t.w],
             );
-            let gr = &g[j * t.w..(j + 1) * t.w];
-            for i in 0..t.w {
-                let e = (rf[i] as f64 - t.mean) - gain * (gr[i] as f64 - mean);
-                znssd += e * e;
-                b += steepest::<N>(rx[i] as f64, ry[i] as f64, t.dx0 + i as f64, dy) * e;
+            let first = warp.displacement_at(t.dx0, dy);
+            let (x0, y0) = (t.centre.x + t.dx0 + first.x, t.centre.y + dy + first.y);
+            let (xl, yl) = if N == 12 {
+                let d = warp.displacement_at(t.dx0 + (t.w - 1) as f64, dy);
+                (
+                    t.centre.x + t.dx0 + (t.w - 1) as f64 + d.x,
+                    t.centre.y + dy + d.y,
+                )
+            } else {
+                (
+                    x0 + (t.w - 1) as f64 * step_x,
+                    y0 + (t.w - 1) as f64 * step_y,
+                )
+            };
+            // The row's ends in the frame: a straight row (or a gentle parabola whose
+            // ends and centre are checked) lies in it when they are.
+            if !(target.contains(x0, y0) && target.contains(xl, yl)) {
+                return done(warp, zncc, sigma_px, SubsetStatus::LeftFrame);
             }
+            let mut row_sg = 0.0f32;
+            let mut row_sgg = 0.0f32;
+            let mut row_sfg = 0.0f32;
+            // The first-order rows of Σ s·g: Σ gx·g, Σ gx·g·Δx, Σ gy·g, Σ gy·g·Δx (the
+            // Δy terms are these times the row's Δy).
+            let (mut ax, mut axx, mut ay, mut ayx) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            for i in 0..t.w {
+                let dx = t.dx0 + i as f64;
+                let (x, y) = if N == 12 {
+                    let d = warp.displacement_at(dx, dy);
+                    let (x, y) = (t.centre.x + dx + d.x, t.centre.y + dy + d.y);
+                    if !target.contains(x, y) {
+                        return done(warp, zncc, sigma_px, SubsetStatus::LeftFrame);
+                    }
+                    (x, y)
+                } else {
+                    (x0 + i as f64 * step_x, y0 + i as f64 * step_y)
+                };
+                // About the reference's mean: no cancellation in Σg² at 16 bits.
+                let g = target.sample_unchecked(x, y) - offset;
+                row_sg += g;
+                row_sgg += g * g;
+                row_sfg += (rf[i] - offset) * g;
+                if N == 12 {
+                    ssg += steepest::<N>(rx[i] as f64, ry[i] as f64, dx, dy) * g as f64;
+                } else {
+                    let (gx, gy, dxf) = (rx[i] * g, ry[i] * g, dx as f32);
+                    ax += gx;
+                    axx += gx * dxf;
+                    ay += gy;
+                    ayx += gy * dxf;
+                }
+            }
+            match N {
+                2 => {
+                    ssg[0] += ax as f64;
+                    ssg[1] += ay as f64;
+                }
+                6 => {
+                    let (ax, ay) = (ax as f64, ay as f64);
+                    ssg[0] += ax;
+                    ssg[1] += axx as f64;
+                    ssg[2] += ax * dy;
+                    ssg[3] += ay;
+                    ssg[4] += ayx as f64;
+                    ssg[5] += ay * dy;
+                }
+                _ => {}
+            }
+            sg += row_sg as f64;
+            sgg += row_sgg as f64;
+            sfg += row_sfg as f64;
         }
-        zncc = 1.0 - 0.5 * znssd / (t.norm * t.norm);
-        sigma_px = (znssd / (n.saturating_sub(N).max(1)) as f64 * largest).sqrt();
-        let step = -(hinv * b);
+        // ḡ about the offset: Σ s·(g − ḡ) and Σ (g − ḡ)² do not depend on it.
+        let mean = sg / n;
+        let norm = (sgg - n * mean * mean).max(0.0).sqrt();
+        if !(norm > 1e-9 * t.norm.max(1.0)) {
+            return done(warp, 0.0, sigma_px, SubsetStatus::NoTexture);
+        }
+        let gain = t.norm / norm;
+        zncc = sfg / (t.norm * norm);
+        let znssd = 2.0 * t.norm * t.norm * (1.0 - zncc).max(0.0);
+        sigma_px = (znssd / (n as usize).saturating_sub(N).max(1) as f64 * largest).sqrt();
+        let b = solver.sf_sum - (ssg - solver.s_sum * mean) * gain;
+        let step = -(solver.hinv * b);
         let Some(next) = warp.compose_inverse(&Warp::from_active::<N>(&step)) else {
             return done(warp, zncc, sigma_px, SubsetStatus::Diverged);
         };

@@ -25,13 +25,13 @@ pub mod icgn;
 mod seed;
 pub mod shape;
 
-use nalgebra::{SMatrix, Vector2};
+use nalgebra::Vector2;
 use rayon::prelude::*;
 
 use crate::imgproc::ImageView;
 use crate::imgproc::bspline::BSplineImage;
 use crate::imgproc::filter::pyramid;
-use icgn::{Fit, Limits, RefLevel, Template};
+use icgn::{Fit, Limits, RefLevel, Solver, Template};
 pub use seed::SeedSearch;
 pub use shape::{Shape, Warp};
 
@@ -156,6 +156,9 @@ pub struct SubsetTrack {
 
 /// Pyramid levels kept for the seeds' search.
 const LEVELS: usize = 6;
+/// Seeds that may fail in a frame, once some point is tracked, before the rest of the
+/// unreached points (beside a hole, off the specimen) are left lost.
+const MAX_FAILED_SEEDS: usize = 8;
 /// Points probed from their last deformation before every point is.
 const PROBES: usize = 16;
 /// Iterations within which a probe must converge for the others to start likewise.
@@ -167,8 +170,9 @@ pub struct SubsetTracker {
     centres: Vec<Vector2<f64>>,
     /// Each point's reference subset, or why it has none.
     templates: Vec<Result<Template, SubsetStatus>>,
-    /// Inverse Hessians, N² values per point (zeros for points without a subset).
-    hessians: Vec<f64>,
+    /// Each point's IC-GN solver ([`icgn::Solver::store`]; zeros for points without a
+    /// subset).
+    solvers: Vec<f64>,
     /// Neighbours within one subset size (compressed rows).
     neighbour_start: Vec<usize>,
     neighbours: Vec<u32>,
@@ -215,17 +219,17 @@ impl SubsetTracker {
             .into_iter()
             .map(RefLevel::new)
             .collect();
-        let n_par = options.shape.parameters();
-        let mut hessians = vec![0.0; points.len() * n_par * n_par];
+        let stored = stored_len(options.shape);
+        let mut solvers = vec![0.0; points.len() * stored];
         let templates: Vec<Result<Template, SubsetStatus>> = points
             .par_iter()
-            .zip(hessians.par_chunks_mut(n_par * n_par))
-            .map(|(p, hinv)| {
+            .zip(solvers.par_chunks_mut(stored))
+            .map(|(p, out)| {
                 let t = Template::new(&levels[0], *p, options.subset, options.min_std)?;
                 let ok = match options.shape {
-                    Shape::Translation => store::<2>(&levels[0], &t, hinv),
-                    Shape::Affine => store::<6>(&levels[0], &t, hinv),
-                    Shape::Quadratic => store::<12>(&levels[0], &t, hinv),
+                    Shape::Translation => store::<2>(&levels[0], &t, out),
+                    Shape::Affine => store::<6>(&levels[0], &t, out),
+                    Shape::Quadratic => store::<12>(&levels[0], &t, out),
                 };
                 if ok {
                     Ok(t)
@@ -243,12 +247,12 @@ impl SubsetTracker {
                 .as_ref()
                 .map_or(0.0, |t| t.norm / ((t.w * t.h) as f64).sqrt())
         };
-        seed_order.sort_by(|a, b| texture(*b).total_cmp(&texture(*a)));
+        seed_order.sort_unstable_by(|a, b| texture(*b).total_cmp(&texture(*a)).then(a.cmp(b)));
         Ok(Self {
             options,
             centres: points.to_vec(),
             templates,
-            hessians,
+            solvers,
             neighbour_start,
             neighbours,
             seed_order,
@@ -310,6 +314,7 @@ impl SubsetTracker {
         // 2 and 3. Propagation from the accepted points; seeds for what it misses.
         let mut frontier: Vec<usize> = (0..n).filter(|&k| accepted[k]).collect();
         let mut seeds_left = self.options.max_seeds;
+        let mut failed_seeds = 0usize;
         let mut pyramid_cache: Option<Vec<BSplineImage>> = None;
         let mut order = self.seed_order.iter().map(|&k| k as usize);
         loop {
@@ -343,6 +348,10 @@ impl SubsetTracker {
                     .collect()
             });
             let predicted = self.predicted(k, &accepted, &fits);
+            if failed_seeds >= MAX_FAILED_SEEDS && accepted.iter().any(|a| *a) && !self.isolated(k)
+            {
+                continue;
+            }
             let Some(start) = seed::seed(
                 &self.levels,
                 targets,
@@ -352,12 +361,15 @@ impl SubsetTracker {
                 self.options.min_std,
                 min,
             ) else {
+                failed_seeds += 1;
                 continue;
             };
-            let fit = self.fit_one(k, &target, start, &mut Vec::new());
+            let fit = self.fit_one(k, &target, start);
             if good(&fit) {
                 accepted[k] = true;
                 frontier.push(k);
+            } else {
+                failed_seeds += 1;
             }
             fits[k] = Some(fit);
         }
@@ -479,14 +491,12 @@ impl SubsetTracker {
     fn fit_all(&self, target: &BSplineImage, starts: &[(usize, Warp)]) -> Vec<(usize, Fit)> {
         starts
             .par_iter()
-            .map_init(Vec::new, |g, &(k, start)| {
-                (k, self.fit_one(k, target, start, g))
-            })
+            .map(|&(k, start)| (k, self.fit_one(k, target, start)))
             .collect()
     }
 
     /// One point's IC-GN fit from `start`.
-    fn fit_one(&self, k: usize, target: &BSplineImage, start: Warp, g: &mut Vec<f32>) -> Fit {
+    fn fit_one(&self, k: usize, target: &BSplineImage, start: Warp) -> Fit {
         let Ok(t) = &self.templates[k] else {
             return Fit::none(start, SubsetStatus::NoTexture);
         };
@@ -496,46 +506,35 @@ impl SubsetTracker {
             tolerance_px: o.tolerance_px,
             max_travel_px: 0.5 * o.subset.0.max(o.subset.1) as f64,
         };
-        let n = o.shape.parameters();
-        let h = &self.hessians[k * n * n..(k + 1) * n * n];
+        let stored = stored_len(o.shape);
+        let h = &self.solvers[k * stored..(k + 1) * stored];
         let level = &self.levels[0];
         match o.shape {
-            Shape::Translation => icgn::solve::<2>(
-                level,
-                t,
-                &SMatrix::from_column_slice(h),
-                target,
-                start,
-                limits,
-                g,
-            ),
-            Shape::Affine => icgn::solve::<6>(
-                level,
-                t,
-                &SMatrix::from_column_slice(h),
-                target,
-                start,
-                limits,
-                g,
-            ),
-            Shape::Quadratic => icgn::solve::<12>(
-                level,
-                t,
-                &SMatrix::from_column_slice(h),
-                target,
-                start,
-                limits,
-                g,
-            ),
+            Shape::Translation => {
+                icgn::solve::<2>(level, t, &Solver::load(h), target, start, limits)
+            }
+            Shape::Affine => icgn::solve::<6>(level, t, &Solver::load(h), target, start, limits),
+            Shape::Quadratic => {
+                icgn::solve::<12>(level, t, &Solver::load(h), target, start, limits)
+            }
         }
     }
 }
 
-/// Stores the inverse Hessian of `t` in `out`; false when it is singular.
+/// Values stored per point for `shape`'s solver.
+fn stored_len(shape: Shape) -> usize {
+    match shape {
+        Shape::Translation => Solver::<2>::STORED,
+        Shape::Affine => Solver::<6>::STORED,
+        Shape::Quadratic => Solver::<12>::STORED,
+    }
+}
+
+/// Stores the solver of `t` in `out`; false when its Hessian is singular.
 fn store<const N: usize>(level: &RefLevel, t: &Template, out: &mut [f64]) -> bool {
-    match icgn::inverse_hessian::<N>(level, t) {
-        Some(h) => {
-            out.copy_from_slice(h.as_slice());
+    match Solver::<N>::new(level, t) {
+        Some(solver) => {
+            solver.store(out);
             true
         }
         None => false,
@@ -568,8 +567,13 @@ fn neighbour_graph(points: &[Vector2<f64>], radius: f64) -> (Vec<usize>, Vec<u32
                 }
             }
         }
-        near.sort_by(|a, b| a.0.total_cmp(&b.0));
-        out.extend(near.iter().take(8).map(|(_, q)| *q));
+        let by_distance = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if near.len() > 8 {
+            near.select_nth_unstable_by(8, by_distance);
+            near.truncate(8);
+        }
+        near.sort_unstable_by(by_distance);
+        out.extend(near.iter().map(|(_, q)| *q));
     }
     start.push(out.len());
     (start, out)

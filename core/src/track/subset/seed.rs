@@ -19,7 +19,9 @@ const TEMPLATE: usize = 21;
 const GOOD_MATCH: f64 = 0.9;
 /// Smallest fraction of the template inside the frame for a shift to be scored.
 const MIN_OVERLAP: f64 = 0.6;
-/// Coarse shifts searched at most each way (level px).
+/// Coarse shifts searched each way at the search level (level px); twice as many at
+/// most where a small image allows no coarser level (the search is then narrower than
+/// asked).
 const COARSE_RADIUS: f64 = 12.0;
 
 /// How widely a seed is searched for.
@@ -34,13 +36,13 @@ pub struct SeedSearch {
 }
 
 /// The level whose shifts cover `radius_px` within [`COARSE_RADIUS`], at most `top`,
-/// and no coarser than one where the template spans a quarter of the image's smaller
-/// side `side_px` (a template the size of the view cannot move in it).
+/// and no coarser than one where the template spans half the image's smaller side
+/// `side_px` (a template the size of the view cannot move in it).
 pub(super) fn search_level(radius_px: f64, top: usize, side_px: usize) -> usize {
     let mut l = 0;
     while l < top
         && radius_px / (1u32 << l) as f64 > COARSE_RADIUS
-        && TEMPLATE * (1usize << (l + 1)) <= side_px / 4
+        && TEMPLATE * (1usize << (l + 1)) <= side_px / 2
     {
         l += 1;
     }
@@ -76,7 +78,7 @@ pub(super) fn seed(
         }
     };
     let scale = (1u32 << level) as f64;
-    let radius = (search.radius_px / scale).ceil().min(4.0 * COARSE_RADIUS) as i64;
+    let radius = (search.radius_px / scale).ceil().min(2.0 * COARSE_RADIUS) as i64;
     let start = coarse_search(
         &refs[level],
         &targets[level],
@@ -91,7 +93,6 @@ pub(super) fn seed(
         max_travel_px: 3.0,
     };
     let mut warp = start;
-    let mut g = Vec::new();
     for l in (0..=level).rev() {
         if l < level {
             warp.p[0] *= 2.0;
@@ -100,8 +101,8 @@ pub(super) fn seed(
         let Ok(t) = Template::new(&refs[l], down(centre, l), (TEMPLATE, TEMPLATE), min_std) else {
             continue;
         };
-        let hinv = icgn::inverse_hessian::<6>(&refs[l], &t)?;
-        let fit = icgn::solve::<6>(&refs[l], &t, &hinv, &targets[l], warp, limits, &mut g);
+        let solver = icgn::Solver::<6>::new(&refs[l], &t)?;
+        let fit = icgn::solve::<6>(&refs[l], &t, &solver, &targets[l], warp, limits);
         match fit.status {
             SubsetStatus::Ok if fit.zncc >= min_zncc => warp = fit.warp,
             // Near the frame's edge a coarse template may not fit: the next level tries.
