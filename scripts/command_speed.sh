@@ -9,6 +9,10 @@
 #  3. `oscilens dynamics` on 30 markers × 10,000 frames (the synthetic rig's truth.csv)
 #     beside scripts/dynamics_scipy.py (the same analysis in NumPy/SciPy), and the
 #     difference of their amplitudes, phases and frequency.
+#  4. `oscilens track points` on 960 points × 200 frames of the open-hole plate moved by a
+#     sub-pixel vibration (scripts/plate_lk.py make), 21 × 21 windows, translation and
+#     affine, beside OpenCV's calcOpticalFlowPyrLK with a forward–backward check (same
+#     window, 3 levels) on the same PNGs; then the 30,000-point grid of the plate pair.
 #
 #     scripts/command_speed.sh [OSCILENS_BINARY] [PYTHON_WITH_PEERS]
 #
@@ -53,3 +57,21 @@ hyperfine --warmup 1 --runs 5 \
   -n "oscilens dynamics, 30 markers x 10,000 frames" "$bin dynamics --trajectories $traj/truth.csv --rig $traj/rig.json --out $traj/oscilens" \
   -n "NumPy/SciPy script, the same analysis" "$py scripts/dynamics_scipy.py $traj/truth.csv $traj/scipy"
 "$py" scripts/dynamics_scipy.py --compare "$traj/oscilens" "$traj/scipy"
+plate=/tmp/plate200
+if [ ! -f "$plate/points.csv" ]; then
+  "$py" scripts/plate_lk.py make ../shared/data/opencorr_2d_dic "$plate"
+fi
+points() {
+  echo "$bin track points --frames $plate --points-file $plate/points.csv --roi 21x21 --shape $1 --fps 1000 --out $plate/oscilens_$1.csv"
+}
+hyperfine --warmup 1 --runs 3 \
+  -n "oscilens track points, 960 points x 200 frames, translation" "$(points translation)" \
+  -n "oscilens track points, 960 points x 200 frames, affine" "$(points affine)" \
+  -n "OpenCV LK + forward-backward, 3 levels" "$py scripts/plate_lk.py track $plate 21 3"
+pair=/tmp/oscilens-plate-pair
+mkdir -p "$pair"
+ln -sf "$(realpath ../shared/data/opencorr_2d_dic/oht_cfrp_0.bmp)" "$pair/"
+ln -sf "$(realpath ../shared/data/opencorr_2d_dic/oht_cfrp_4.bmp)" "$pair/"
+hyperfine --warmup 1 --runs 3 \
+  -n "oscilens track points, the plate's 30,000-point grid" \
+  "$bin track points --frames $pair --grid 30,30,200,600,2 --fps 1 --out $pair/points.csv"

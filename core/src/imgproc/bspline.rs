@@ -24,15 +24,15 @@ pub struct BSplineImage {
 /// The four B-spline weights of the samples at ⌊x⌋ − 1 … ⌊x⌋ + 2, for the fraction t.
 #[inline(always)]
 fn weights(t: f32) -> [f32; 4] {
+    const SIXTH: f32 = 1.0 / 6.0;
     let s = 1.0 - t;
     let t2 = t * t;
     let t3 = t2 * t;
-    [
-        s * s * s / 6.0,
-        (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
-        (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
-        t3 / 6.0,
-    ]
+    // Multiplications by ⅙, not divisions: the compiler may not turn one into the other.
+    let w0 = s * s * s * SIXTH;
+    let w3 = t3 * SIXTH;
+    let w1 = 0.5 * t3 - t2 + 2.0 / 3.0;
+    [w0, w1, 1.0 - w0 - w1 - w3, w3]
 }
 
 /// The derivatives of [`weights`] in t.
@@ -127,13 +127,15 @@ impl BSplineImage {
         let wx = weights((x - xi as f64) as f32);
         let wy = weights((y - yi as f64) as f32);
         let (x0, y0) = (xi - 1, yi - 1);
-        let mut sum = 0.0f32;
-        for (j, wyj) in wy.iter().enumerate() {
-            let start = (y0 + j) * self.width + x0;
-            let r = &self.coefficients[start..start + 4];
-            sum += wyj * (r[0] * wx[0] + r[1] * wx[1] + r[2] * wx[2] + r[3] * wx[3]);
-        }
-        sum
+        let w = self.width;
+        // One slice over the 4 × 4 neighbourhood: one bounds check, not four.
+        let start = y0 * w + x0;
+        let c = &self.coefficients[start..start + 3 * w + 4];
+        let row = |j: usize| {
+            let r: &[f32; 4] = c[j * w..j * w + 4].try_into().expect("4 coefficients");
+            r[0] * wx[0] + r[1] * wx[1] + r[2] * wx[2] + r[3] * wx[3]
+        };
+        wy[0] * row(0) + wy[1] * row(1) + wy[2] * row(2) + wy[3] * row(3)
     }
 
     /// The interpolated value at (x, y), None outside the sampled area.
