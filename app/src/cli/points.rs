@@ -72,7 +72,7 @@ fn parse_grid(text: &str) -> anyhow::Result<Vec<Vector2<f64>>> {
 }
 
 /// "WxH" → the subset's size.
-pub(crate) fn parse_roi(text: &str) -> anyhow::Result<(usize, usize)> {
+fn parse_roi(text: &str) -> anyhow::Result<(usize, usize)> {
     text.split_once('x')
         .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)))
         .ok_or_else(|| anyhow::anyhow!("--roi {text:?}: expected WxH, e.g. 33x33"))

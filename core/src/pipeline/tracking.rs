@@ -210,7 +210,7 @@ fn keypoint_row(t: &PointTrack) -> PointRow {
 }
 
 /// A subset track as a row of `points.csv`.
-pub fn subset_row(t: &SubsetTrack) -> PointRow {
+fn subset_row(t: &SubsetTrack) -> PointRow {
     PointRow {
         pixel: t.pixel,
         zncc: t.zncc,

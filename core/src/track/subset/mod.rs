@@ -154,6 +154,32 @@ pub struct SubsetTrack {
     pub status: SubsetStatus,
 }
 
+impl SubsetTrack {
+    /// A point without a fit, lost for `status`.
+    fn lost(status: SubsetStatus) -> Self {
+        Self {
+            pixel: None,
+            warp: Warp::default(),
+            zncc: 0.0,
+            iterations: 0,
+            sigma_px: f64::NAN,
+            status,
+        }
+    }
+
+    /// The outcome of fit `f`, at `pixel` when kept.
+    fn of_fit(f: &Fit, pixel: Option<Vector2<f64>>, status: SubsetStatus) -> Self {
+        Self {
+            pixel,
+            warp: f.warp,
+            zncc: f.zncc,
+            iterations: f.iterations,
+            sigma_px: f.sigma_px,
+            status,
+        }
+    }
+}
+
 /// Pyramid levels kept for the seeds' search.
 const LEVELS: usize = 6;
 /// Seeds that may fail in a frame, once some point is tracked, before the rest of the
@@ -261,18 +287,6 @@ impl SubsetTracker {
         })
     }
 
-    /// The points (px in the reference).
-    pub fn points(&self) -> &[Vector2<f64>] {
-        &self.centres
-    }
-
-    /// Why point `k` has no reference subset, if it has none.
-    pub fn reference_status(&self, k: usize) -> Option<SubsetStatus> {
-        self.templates
-            .get(k)
-            .and_then(|t| t.as_ref().err().copied())
-    }
-
     /// Fits every point in `frame`.
     pub fn track(&mut self, frame: &ImageView) -> Vec<SubsetTrack> {
         let n = self.centres.len();
@@ -300,7 +314,10 @@ impl SubsetTracker {
             .filter(|(_, f)| good(f) && f.iterations <= QUICK_ITERATIONS)
             .count();
         let warm: Vec<(usize, Warp)> = if !probes.is_empty() && 2 * quick >= probes.len() {
+            let mut probed_point = vec![false; n];
+            probes.iter().for_each(|(k, _)| probed_point[*k] = true);
             (0..n)
+                .filter(|&k| !probed_point[k])
                 .filter_map(|k| Some((k, self.previous[k]?)))
                 .collect()
         } else {
@@ -336,7 +353,9 @@ impl SubsetTracker {
                 break;
             };
             if !self.isolated(k) {
-                if seeds_left == 0 {
+                if seeds_left == 0
+                    || (failed_seeds >= MAX_FAILED_SEEDS && accepted.iter().any(|a| *a))
+                {
                     continue;
                 }
                 seeds_left -= 1;
@@ -348,10 +367,6 @@ impl SubsetTracker {
                     .collect()
             });
             let predicted = self.predicted(k, &accepted, &fits);
-            if failed_seeds >= MAX_FAILED_SEEDS && accepted.iter().any(|a| *a) && !self.isolated(k)
-            {
-                continue;
-            }
             let Some(start) = seed::seed(
                 &self.levels,
                 targets,
@@ -375,50 +390,18 @@ impl SubsetTracker {
         }
 
         (0..n)
-            .map(|k| {
-                let status_of = |f: &Fit| {
-                    if f.status == SubsetStatus::Ok && f.zncc < min {
-                        SubsetStatus::Zncc
-                    } else {
-                        f.status
-                    }
-                };
-                match (&self.templates[k], fits[k]) {
-                    (Err(s), _) => SubsetTrack {
-                        pixel: None,
-                        warp: Warp::default(),
-                        zncc: 0.0,
-                        iterations: 0,
-                        sigma_px: f64::NAN,
-                        status: *s,
-                    },
-                    (Ok(_), Some(f)) if accepted[k] => {
-                        self.previous[k] = Some(f.warp);
-                        SubsetTrack {
-                            pixel: Some(self.centres[k] + f.warp.displacement()),
-                            warp: f.warp,
-                            zncc: f.zncc,
-                            iterations: f.iterations,
-                            sigma_px: f.sigma_px,
-                            status: SubsetStatus::Ok,
-                        }
-                    }
-                    (Ok(_), Some(f)) => SubsetTrack {
-                        pixel: None,
-                        warp: f.warp,
-                        zncc: f.zncc,
-                        iterations: f.iterations,
-                        sigma_px: f.sigma_px,
-                        status: status_of(&f),
-                    },
-                    (Ok(_), None) => SubsetTrack {
-                        pixel: None,
-                        warp: Warp::default(),
-                        zncc: 0.0,
-                        iterations: 0,
-                        sigma_px: f64::NAN,
-                        status: SubsetStatus::Diverged,
-                    },
+            .map(|k| match (&self.templates[k], fits[k]) {
+                (Err(s), _) => SubsetTrack::lost(*s),
+                (Ok(_), None) => SubsetTrack::lost(SubsetStatus::Diverged),
+                (Ok(_), Some(f)) if accepted[k] => {
+                    self.previous[k] = Some(f.warp);
+                    let pixel = self.centres[k] + f.warp.displacement();
+                    SubsetTrack::of_fit(&f, Some(pixel), SubsetStatus::Ok)
+                }
+                (Ok(_), Some(f)) => {
+                    let below = f.status == SubsetStatus::Ok && f.zncc < min;
+                    let status = if below { SubsetStatus::Zncc } else { f.status };
+                    SubsetTrack::of_fit(&f, None, status)
                 }
             })
             .collect()

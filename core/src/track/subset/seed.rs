@@ -38,7 +38,7 @@ pub struct SeedSearch {
 /// The level whose shifts cover `radius_px` within [`COARSE_RADIUS`], at most `top`,
 /// and no coarser than one where the template spans half the image's smaller side
 /// `side_px` (a template the size of the view cannot move in it).
-pub(super) fn search_level(radius_px: f64, top: usize, side_px: usize) -> usize {
+fn search_level(radius_px: f64, top: usize, side_px: usize) -> usize {
     let mut l = 0;
     while l < top
         && radius_px / (1u32 << l) as f64 > COARSE_RADIUS

@@ -111,11 +111,11 @@ impl Warp {
     /// propagation).
     pub fn moved_by(&self, offset: Vector2<f64>) -> Self {
         let (dx, dy) = (offset.x, offset.y);
-        let mut out = self.p;
-        for o in [0, 6] {
-            let p = &self.p;
-            let d = self.displacement_at(dx, dy);
-            out[o] = if o == 0 { d.x } else { d.y };
+        let d = self.displacement_at(dx, dy);
+        let p = &self.p;
+        let mut out = *p;
+        for (o, at) in [(0, d.x), (6, d.y)] {
+            out[o] = at;
             out[o + 1] = p[o + 1] + p[o + 3] * dx + p[o + 4] * dy;
             out[o + 2] = p[o + 2] + p[o + 4] * dx + p[o + 5] * dy;
         }
