@@ -242,12 +242,16 @@ pub fn recording_times(
             });
             Ok(((0..frames).map(|i| i as f64 / f).collect(), warning))
         }
-        (None, Some(_)) => Ok((
-            (0..frames)
-                .map(|i| source.frame_time_s(i).unwrap_or(f64::NAN))
-                .collect(),
-            None,
-        )),
+        (None, Some(_)) => {
+            let times: Option<Vec<f64>> = (0..frames)
+                .map(|i| source.frame_time_s(i).filter(|t| t.is_finite()))
+                .collect();
+            times.map(|t| (t, None)).ok_or_else(|| PipelineError::Session {
+                what: format!(
+                    "{what}: the recording does not give every frame's time; give the frame rate (--fps, frames/s)"
+                ),
+            })
+        }
         (None, None) => Err(PipelineError::Session {
             what: format!(
                 "{what}: the recording does not say its frame rate (an image folder has none); give it (--fps, frames/s)"
