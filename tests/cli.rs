@@ -803,6 +803,99 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
     }
 }
 
+/// The arguments as `&str`.
+fn strs(a: &[String]) -> Vec<&str> {
+    a.iter().map(String::as_str).collect()
+}
+
+/// `trajectories.csv` or `truth.csv` as (frame, marker) → position (mm).
+fn positions(path: &Path) -> std::collections::HashMap<(u32, u32), [f64; 3]> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let v = |i: usize| f[i].parse::<f64>().unwrap();
+            (
+                (f[0].parse().unwrap(), f[2].parse().unwrap()),
+                [v(3), v(4), v(5)],
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn track_points_with_a_rig_finds_the_picks_in_the_other_camera_and_triangulates() {
+    let dir = temp_dir("stereo-points");
+    let d = dir.to_str().unwrap();
+    succeeds(&["synth", "speckle", "--out", d, "--frames", "2"]);
+    let (rig, picks) = (format!("{d}/rig.json"), format!("{d}/picks.csv"));
+    let (left, right) = (format!("left={d}/left"), format!("right={d}/right"));
+    let tracks = format!("{d}/tracks2d.csv");
+    let args = |cams: [&str; 2]| -> Vec<String> {
+        let mut a = vec!["track", "points", "--rig", rig.as_str()];
+        for c in cams {
+            a.extend(["--camera", c]);
+        }
+        a.extend(["--points-file", picks.as_str(), "--out", tracks.as_str()]);
+        a.into_iter().map(String::from).collect()
+    };
+    let out = succeeds(&strs(&args([&left, &right])));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("right: 180 of 180 found"), "{text}");
+    assert_eq!(
+        header(&dir.join("tracks2d.csv")),
+        "frame,t_s,camera,marker,u_px,v_px"
+    );
+    assert_eq!(
+        header(&dir.join("tracks2d_right_points.csv")),
+        "frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status"
+    );
+    let tri = format!("{d}/tri");
+    succeeds(&[
+        "triangulate",
+        "--rig",
+        &rig,
+        "--tracks",
+        &tracks,
+        "--out",
+        &tri,
+    ]);
+    let (got, truth) = (
+        positions(&dir.join("tri/trajectories.csv")),
+        positions(&dir.join("truth.csv")),
+    );
+    assert_eq!(got.len(), truth.len(), "every pick in both frames");
+    let worst = truth
+        .iter()
+        .map(|(k, t)| {
+            let g = got[k];
+            ((g[0] - t[0]).powi(2) + (g[1] - t[1]).powi(2) + (g[2] - t[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst < 0.1, "3-D positions {worst:.4} mm from the truth");
+
+    // What a lab gets wrong: the recordings given to the wrong cameras, a camera the
+    // rig does not have, one camera only.
+    let (left_as_right, right_as_left) = (format!("right={d}/left"), format!("left={d}/right"));
+    fails_with(
+        &strs(&args([&right_as_left, &left_as_right])),
+        "given to the right cameras",
+    );
+    fails_with(&strs(&args([&left, "centre=x"])), "\"centre\" is not in");
+    let mut one = vec![
+        "track",
+        "points",
+        "--rig",
+        rig.as_str(),
+        "--camera",
+        left.as_str(),
+    ];
+    one.extend(["--points-file", picks.as_str(), "--out", tracks.as_str()]);
+    fails_with(&one, "two or more --camera");
+}
+
 #[test]
 fn track_points_writes_points_csv_and_refuses_bad_input() {
     let dir = temp_dir("points");

@@ -5,7 +5,8 @@
 //!   missing row.
 //! - `points.csv`: `frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status` — one
 //!   row per natural-texture point and frame; `status` is `ok` or why the point is lost
-//!   there (`zncc`, `diverged`, `left_frame`, `no_texture`, `fb_error`), and a lost
+//!   there (`zncc`, `diverged`, `left_frame`, `no_texture`, `fb_error`,
+//!   `not_reached`, `epipolar`), and a lost
 //!   point's u, v (and what was not measured) are empty. The earlier
 //!   `frame,t_s,point,u_px,v_px,quality` (lost points without a row) is still read.
 //! - `truth.csv`, `trajectories.csv`: `frame,t_s,marker,x_mm,y_mm,z_mm` in the world
@@ -55,32 +56,64 @@ pub struct PointRow {
     pub status: crate::track::subset::SubsetStatus,
 }
 
-/// Writes `points.csv` a frame at a time (atomically: the file appears on
-/// [`PointsWriter::commit`]), so that a long record is never held in memory.
-pub struct PointsWriter {
+/// A CSV written a line at a time and made to appear whole on [`Self::commit`]
+/// ([`AtomicFile`]), errors naming the file.
+struct StreamedCsv {
     path: String,
     file: std::io::BufWriter<AtomicFile>,
 }
 
+impl StreamedCsv {
+    /// Starts `path` with `header`.
+    fn create(path: &Path, header: &[&str]) -> Result<Self, TracksError> {
+        let name = path.display().to_string();
+        let file = AtomicFile::create(path).map_err(|source| TracksError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let mut out = Self {
+            path: name,
+            file: std::io::BufWriter::new(file),
+        };
+        out.line(format_args!("{}", header.join(",")))?;
+        Ok(out)
+    }
+
+    /// Appends one line.
+    fn line(&mut self, text: std::fmt::Arguments) -> Result<(), TracksError> {
+        writeln!(self.file, "{text}").map_err(|source| TracksError::Io {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Finishes the file.
+    fn commit(self) -> Result<(), TracksError> {
+        let path = self.path;
+        let io = |source| TracksError::Io {
+            path: path.clone(),
+            source,
+        };
+        self.file
+            .into_inner()
+            .map_err(|e| io(e.into_error()))?
+            .commit()
+            .map_err(io)
+    }
+}
+
+/// Writes `points.csv` a frame at a time (atomically: the file appears on
+/// [`PointsWriter::commit`]), so that a long record is never held in memory.
+pub struct PointsWriter(StreamedCsv);
+
 impl PointsWriter {
     /// Starts `path` with its header.
     pub fn create(path: &Path) -> Result<Self, TracksError> {
-        let name = path.display().to_string();
-        let io = |source| TracksError::Io {
-            path: name.clone(),
-            source,
-        };
-        let mut file = std::io::BufWriter::new(AtomicFile::create(path).map_err(io)?);
-        writeln!(file, "{}", POINTS_HEADER.join(",")).map_err(io)?;
-        Ok(Self { path: name, file })
+        StreamedCsv::create(path, &POINTS_HEADER).map(Self)
     }
 
     /// Appends frame `frame` (at `t_s` s): one row per point, in point order.
     pub fn frame(&mut self, frame: usize, t_s: f64, rows: &[PointRow]) -> Result<(), TracksError> {
-        let io = |source| TracksError::Io {
-            path: self.path.clone(),
-            source,
-        };
         for (k, r) in rows.iter().enumerate() {
             let (u, v) = r.pixel.map_or((String::new(), String::new()), |p| {
                 (format!("{:.6}", p.x), format!("{:.6}", p.y))
@@ -95,30 +128,54 @@ impl PointsWriter {
             } else {
                 String::new()
             };
-            writeln!(
-                self.file,
+            self.0.line(format_args!(
                 "{frame},{t_s},{k},{u},{v},{zncc},{iterations},{sigma},{}",
                 r.status.name()
-            )
-            .map_err(io)?;
+            ))?;
         }
         Ok(())
     }
 
     /// Finishes the file.
     pub fn commit(self) -> Result<(), TracksError> {
-        let path = self.path.clone();
-        let io = |source| TracksError::Io {
-            path: path.clone(),
-            source,
-        };
-        self.file
-            .into_inner()
-            .map_err(|e| io(e.into_error()))?
-            .commit()
-            .map_err(io)
+        self.0.commit()
     }
 }
+
+/// Writes `tracks2d.csv` a frame at a time (atomically, on
+/// [`Tracks2dWriter::commit`]): rows in frame, camera, marker order.
+pub struct Tracks2dWriter(StreamedCsv);
+
+impl Tracks2dWriter {
+    /// Starts `path` with its header.
+    pub fn create(path: &Path) -> Result<Self, TracksError> {
+        StreamedCsv::create(path, &TRACKS2D_HEADER).map(Self)
+    }
+
+    /// Appends the observations of camera `camera` (its name) in frame `frame` at
+    /// `t_s` s: (marker, distorted pixel).
+    pub fn observations(
+        &mut self,
+        frame: usize,
+        t_s: f64,
+        camera: &str,
+        seen: impl IntoIterator<Item = (usize, Vector2<f64>)>,
+    ) -> Result<(), TracksError> {
+        for (marker, p) in seen {
+            self.0.line(format_args!(
+                "{frame},{t_s},{camera},{marker},{:.6},{:.6}",
+                p.x, p.y
+            ))?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the file.
+    pub fn commit(self) -> Result<(), TracksError> {
+        self.0.commit()
+    }
+}
+
 /// Header of `trajectories.csv` and `truth.csv`.
 pub const TRAJECTORY_HEADER: [&str; 6] = ["frame", "t_s", "marker", "x_mm", "y_mm", "z_mm"];
 
@@ -232,23 +289,13 @@ impl Tracks2d {
 
     /// Writes `tracks2d.csv` atomically.
     pub fn write(&self, path: &Path, rig: &Rig) -> Result<(), TracksError> {
-        let io = |source| TracksError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let mut file = AtomicFile::create(path).map_err(io)?;
-        writeln!(file, "{}", TRACKS2D_HEADER.join(",")).map_err(io)?;
+        let mut out = Tracks2dWriter::create(path)?;
         for o in &self.observations {
             let t = self.t_s.get(o.frame as usize).copied().unwrap_or(f64::NAN);
             let cam = &rig.cameras[o.camera as usize].name;
-            writeln!(
-                file,
-                "{},{},{},{},{:.6},{:.6}",
-                o.frame, t, cam, o.marker, o.pixel.x, o.pixel.y
-            )
-            .map_err(io)?;
+            out.observations(o.frame as usize, t, cam, [(o.marker as usize, o.pixel)])?;
         }
-        file.commit().map_err(io)
+        out.commit()
     }
 }
 

@@ -1,4 +1,4 @@
-//! Subcommands: `synth tracks`, `synth frames`, `track grid`, `track points`, `track events`, `reconstruct`,
+//! Subcommands: `synth tracks`, `synth frames`, `synth speckle`, `track grid`, `track points`, `track events`, `reconstruct`,
 //! `demo`, `bal`, `calibrate`, `calibrate-stereo`, `events info`, `events convert`, `video info`, `video export`, `rig`, `triangulate`, `dynamics`, `process`, `gui`.
 
 mod audio;
@@ -145,6 +145,10 @@ enum SynthCommand {
     /// Simulates every camera of the synthetic rig as an event camera (640×480):
     /// <camera>.aedat4, rig.json, truth.csv and corners.json.
     Events(events::SynthEventsArgs),
+    /// Renders a speckled plane or cylinder seen by a stereo pair 20° apart, moved by
+    /// 50–90 px and stretched: left/ and right/ frames, rig.json with the poses,
+    /// picks.csv (points in the left camera's first frame) and truth.csv.
+    Speckle(points::SynthSpeckleArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -336,6 +340,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth {
             what: SynthCommand::Events(a),
         } => events::run_synth_events(a),
+        Command::Synth {
+            what: SynthCommand::Speckle(a),
+        } => points::synth_speckle(a),
         Command::Track {
             what: TrackCommand::Grid(a),
         } => track_grid_cmd(a),

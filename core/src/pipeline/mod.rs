@@ -22,6 +22,7 @@ pub mod rigid_session;
 mod robust;
 pub mod scenes;
 pub mod session;
+pub mod stereo_points;
 mod summary;
 pub mod target_session;
 pub mod tracking;

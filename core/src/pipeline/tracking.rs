@@ -210,7 +210,7 @@ fn keypoint_row(t: &PointTrack) -> PointRow {
 }
 
 /// A subset track as a row of `points.csv`.
-fn subset_row(t: &SubsetTrack) -> PointRow {
+pub(super) fn subset_row(t: &SubsetTrack) -> PointRow {
     PointRow {
         pixel: t.pixel,
         zncc: t.zncc,

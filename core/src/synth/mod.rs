@@ -18,6 +18,7 @@ pub mod claps;
 pub mod events;
 pub mod render;
 pub mod speckle;
+pub mod speckle_scene;
 
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};

@@ -145,3 +145,45 @@ fn ncc(a: &[f32], b: &[f32]) -> f64 {
         ab / (aa * bb).sqrt()
     }
 }
+
+/// How far `found` (px in the second image) lies from the epipolar curve of `picked`
+/// (px in the first): the distance to the curve's tangent at the depth the two
+/// triangulate to (px), and that depth (mm along the first camera's axis); None when
+/// they do not triangulate in front of the first camera.
+pub fn epipolar_distance_px(
+    cam_first: &Camera,
+    picked: Vector2<f64>,
+    cam_second: &Camera,
+    found: Vector2<f64>,
+) -> Option<(f64, f64)> {
+    use crate::geometry::{View, triangulate};
+    let views = [
+        View {
+            camera: *cam_first,
+            pixel: picked,
+        },
+        View {
+            camera: *cam_second,
+            pixel: found,
+        },
+    ];
+    let depth = cam_first.pose.transform(&triangulate(&views).ok()?.point).z;
+    if !(depth > 0.0) {
+        return None;
+    }
+    let n = cam_first.intrinsics.normalised_from_pixel(picked).ok()?;
+    let to_world = cam_first.pose.inverse();
+    let on_curve = |z: f64| {
+        cam_second
+            .project(&to_world.transform(&(Vector3::new(n.x, n.y, 1.0) * z)))
+            .ok()
+    };
+    let (c, a, b) = (
+        on_curve(depth)?,
+        on_curve(depth * 0.999)?,
+        on_curve(depth * 1.001)?,
+    );
+    let tangent = (b - a).try_normalize(1e-12)?;
+    let off = found - c;
+    Some(((off.x * tangent.y - off.y * tangent.x).abs(), depth))
+}

@@ -18,5 +18,6 @@ pub mod hungarian;
 pub mod keypoint;
 pub mod preview;
 pub mod quality;
+pub mod stereo_match;
 pub mod subset;
 pub mod target;

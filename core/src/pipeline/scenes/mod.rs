@@ -13,6 +13,7 @@ use crate::rig::Rig;
 pub mod binocular;
 pub mod platform;
 pub mod rigid;
+pub mod speckle_stereo;
 
 /// Writes a stereo file of a pair's rig (two cameras, the left at the origin): the
 /// true intrinsics and relative pose, σ 0, and `note` (that no calibration made it).

@@ -50,11 +50,17 @@ pub enum SubsetStatus {
     NoTexture,
     /// The forward–backward check failed.
     FbError,
+    /// No start reached it: no converged neighbour, and its seed search found
+    /// nothing or was not tried (the frame's seed budget spent).
+    NotReached,
+    /// Found in a second camera off the epipolar curve of the first camera's point
+    /// (a false match, or a rig whose poses do not fit these views).
+    Epipolar,
 }
 
 impl SubsetStatus {
     /// The name written to files: `ok`, `zncc`, `diverged`, `left_frame`,
-    /// `no_texture`, `fb_error`.
+    /// `no_texture`, `fb_error`, `not_reached`, `epipolar`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Ok => "ok",
@@ -63,6 +69,8 @@ impl SubsetStatus {
             Self::LeftFrame => "left_frame",
             Self::NoTexture => "no_texture",
             Self::FbError => "fb_error",
+            Self::NotReached => "not_reached",
+            Self::Epipolar => "epipolar",
         }
     }
 
@@ -75,6 +83,8 @@ impl SubsetStatus {
             Self::LeftFrame,
             Self::NoTexture,
             Self::FbError,
+            Self::NotReached,
+            Self::Epipolar,
         ]
         .into_iter()
         .find(|s| s.name() == text)
@@ -156,7 +166,7 @@ pub struct SubsetTrack {
 
 impl SubsetTrack {
     /// A point without a fit, lost for `status`.
-    fn lost(status: SubsetStatus) -> Self {
+    pub fn lost(status: SubsetStatus) -> Self {
         Self {
             pixel: None,
             warp: Warp::default(),
@@ -291,9 +301,6 @@ impl SubsetTracker {
     pub fn track(&mut self, frame: &ImageView) -> Vec<SubsetTrack> {
         let n = self.centres.len();
         let target = BSplineImage::new(frame);
-        let mut fits: Vec<Option<Fit>> = vec![None; n];
-        let mut accepted = vec![false; n];
-        let mut tries = vec![0u8; n];
         let min = self.options.min_zncc;
         let good = |f: &Fit| f.status == SubsetStatus::Ok && f.zncc >= min;
 
@@ -323,7 +330,48 @@ impl SubsetTracker {
         } else {
             Vec::new()
         };
-        for (k, fit) in probed.into_iter().chain(self.fit_all(&target, &warm)) {
+        let first: Vec<(usize, Fit)> = probed
+            .into_iter()
+            .chain(self.fit_all(&target, &warm))
+            .collect();
+        self.propagate_and_seed(frame, &target, first)
+    }
+
+    /// Fits every point in `frame` from the given starts (a point without one, or
+    /// whose start fails, is reached by propagation or a seed search as in
+    /// [`Self::track`]): a second camera's view from matches along the epipolar curve.
+    pub fn track_from(&mut self, frame: &ImageView, starts: &[Option<Warp>]) -> Vec<SubsetTrack> {
+        let target = BSplineImage::new(frame);
+        let given: Vec<(usize, Warp)> = starts
+            .iter()
+            .enumerate()
+            .take(self.centres.len())
+            .filter_map(|(k, w)| Some((k, (*w)?)))
+            .collect();
+        let first = self.fit_all(&target, &given);
+        self.propagate_and_seed(frame, &target, first)
+    }
+
+    /// Whether point `k` has a neighbour within one subset size to take a start from.
+    pub fn has_neighbours(&self, k: usize) -> bool {
+        k < self.centres.len() && !self.isolated(k)
+    }
+
+    /// From the first fits, propagation to the neighbours and seed searches for what
+    /// it misses; every point's outcome.
+    fn propagate_and_seed(
+        &mut self,
+        frame: &ImageView,
+        target: &BSplineImage,
+        first: Vec<(usize, Fit)>,
+    ) -> Vec<SubsetTrack> {
+        let n = self.centres.len();
+        let min = self.options.min_zncc;
+        let good = |f: &Fit| f.status == SubsetStatus::Ok && f.zncc >= min;
+        let mut fits: Vec<Option<Fit>> = vec![None; n];
+        let mut accepted = vec![false; n];
+        let mut tries = vec![0u8; n];
+        for (k, fit) in first {
             accepted[k] = good(&fit);
             fits[k] = Some(fit);
         }
@@ -338,7 +386,7 @@ impl SubsetTracker {
             while !frontier.is_empty() {
                 let starts = self.neighbour_starts(&frontier, &accepted, &fits, &mut tries);
                 frontier.clear();
-                for (k, fit) in self.fit_all(&target, &starts) {
+                for (k, fit) in self.fit_all(target, &starts) {
                     if good(&fit) {
                         accepted[k] = true;
                         frontier.push(k);
@@ -379,7 +427,7 @@ impl SubsetTracker {
                 failed_seeds += 1;
                 continue;
             };
-            let fit = self.fit_one(k, &target, start);
+            let fit = self.fit_one(k, target, start);
             if good(&fit) {
                 accepted[k] = true;
                 frontier.push(k);
@@ -392,7 +440,7 @@ impl SubsetTracker {
         (0..n)
             .map(|k| match (&self.templates[k], fits[k]) {
                 (Err(s), _) => SubsetTrack::lost(*s),
-                (Ok(_), None) => SubsetTrack::lost(SubsetStatus::Diverged),
+                (Ok(_), None) => SubsetTrack::lost(SubsetStatus::NotReached),
                 (Ok(_), Some(f)) if accepted[k] => {
                     self.previous[k] = Some(f.warp);
                     let pixel = self.centres[k] + f.warp.displacement();
