@@ -603,6 +603,86 @@ fn keypoints_are_picked_proposed_along_the_epipolar_line_and_tracked() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Stereo from one click in the workbench: speckle seen by a calibrated pair, points
+/// picked in the left camera proposed in the right one by the subset match of
+/// `track points --rig`, where the truth puts them.
+#[test]
+fn speckle_points_picked_in_one_camera_are_proposed_in_the_other() {
+    use oscilens_core::pipeline::scenes::speckle_stereo::{SpeckleStereo, SpeckleStereoOptions};
+    use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput};
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-speckle-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let setup = SpeckleStereo::new(SpeckleStereoOptions {
+        frames: 2,
+        ..SpeckleStereoOptions::default()
+    })
+    .unwrap();
+    setup.write(&dir, &oscilens_core::progress::Silent).unwrap();
+    // A 4 × 3 spread of the 15 × 12 grid of picks.
+    let picks: Vec<usize> = [0, 5, 11]
+        .iter()
+        .flat_map(|j| [0, 4, 9, 14].map(|i| 15 * j + i))
+        .collect();
+    let cameras = ["left", "right"]
+        .iter()
+        .map(|name| CameraFramesInput {
+            camera: name.to_string(),
+            frames: dir.join(name),
+            points_px: if *name == "left" {
+                picks
+                    .iter()
+                    .map(|&k| [setup.picks[k].x, setup.picks[k].y])
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            corners_px: [[0.0; 2]; 4],
+        })
+        .collect();
+    let path = dir.join("session.json");
+    Session {
+        input: SessionInput::Frames {
+            rig: dir.join("rig.json"),
+            cameras,
+        },
+        ..Session::default()
+    }
+    .write(&path)
+    .unwrap();
+    let mut harness = harness();
+    let ctx = harness.ctx.clone();
+    harness.state_mut().open_session(&ctx, &path);
+    wait_for_worker(&mut harness);
+    harness.get_by_label("Tracking").click();
+    harness.run_steps(3);
+    harness.get_by_label("Keypoints").click();
+    harness.run_steps(2);
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Button, "right")
+        .click();
+    harness.run_steps(2);
+    harness.get_by_label("Propose from left").click();
+    harness.run_steps(2);
+    let note = format!("{} points proposed from left", picks.len());
+    assert_eq!(
+        harness.state().tracking.proposal_note.as_deref(),
+        Some(note.as_str())
+    );
+    let SessionInput::Frames { cameras, .. } = &harness.state().session.input else {
+        panic!("frames session");
+    };
+    let truth = setup.truth();
+    for (got, &k) in cameras[1].points_px.iter().zip(&picks) {
+        let want = setup.cameras[1].project(&truth.get(0, k).unwrap()).unwrap();
+        let err = ((got[0] - want.x).powi(2) + (got[1] - want.y).powi(2)).sqrt();
+        assert!(err < 0.05, "point {k}: proposed {got:?}, truth {want:?}");
+    }
+    harness.remove_cursor();
+    harness.run_steps(2);
+    save_screenshot(&mut harness, "tracking_stereo_points.png");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     let sample = |side: &str| -> Vec<PathBuf> {

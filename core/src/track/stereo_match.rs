@@ -1,7 +1,8 @@
 //! Points picked in one camera of a calibrated rig found in another camera's view of
 //! the same instant: a search along each point's epipolar curve by patch correlation
 //! ([`super::epipolar`]) gives a start, the subset tracker refines it by IC-GN with the
-//! affine (or second-order) shape, since the views differ by the cameras' angle, and
+//! second-order shape (the affine one where that fails), since the views differ by
+//! the cameras' angle, and
 //! carries it to the neighbours that were not searched (reliability-guided
 //! propagation), so that a region of thousands of points needs the curve searched at
 //! a few hundred only. A match is then checked against the rig: one farther from the
@@ -119,7 +120,26 @@ pub fn match_in_second_view(
             Some(Warp::translation(m.pixel - p))
         })
         .collect();
-    let tracks = tracker.track_from(second, &starts);
+    let mut tracks = tracker.track_from(second, &starts);
+    // Where the second-order fit fails from a start (a subset of little texture, such
+    // as a marker on a plain face, does not fix twelve parameters), the affine one.
+    let retry: Vec<usize> = (0..points.len())
+        .filter(|&k| tracks[k].pixel.is_none() && starts[k].is_some())
+        .collect();
+    if options.match_shape != Shape::Affine && !retry.is_empty() {
+        let affine = SubsetOptions {
+            shape: Shape::Affine,
+            ..options.subset
+        };
+        let at: Vec<Vector2<f64>> = retry.iter().map(|&k| points[k]).collect();
+        let from: Vec<Option<Warp>> = retry.iter().map(|&k| starts[k]).collect();
+        let refits = SubsetTracker::new(first, &at, affine)?.track_from(second, &from);
+        for (&k, t) in retry.iter().zip(refits) {
+            if t.pixel.is_some() {
+                tracks[k] = t;
+            }
+        }
+    }
     Ok(points
         .iter()
         .zip(tracks)

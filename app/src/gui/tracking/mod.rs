@@ -27,6 +27,7 @@ use oscilens_core::pipeline::session::{CameraFramesInput, CameraPoints, Processe
 use oscilens_core::rig::Rig;
 use oscilens_core::track::epipolar::{EpipolarOptions, match_along_epipolar};
 use oscilens_core::track::grid::snap_to_marker;
+use oscilens_core::track::stereo_match::{StereoMatchOptions, match_in_second_view};
 
 use frames::FrameCache;
 pub(crate) use frames::grey_texture;
@@ -410,7 +411,9 @@ impl TrackingPanel {
 
     /// Proposes the keypoints of the camera shown from those of camera `from`, along
     /// the epipolar lines of the calibration — the cameras' poses estimated by the
-    /// last reconstruction, else those of the rig file; all or nothing.
+    /// last reconstruction, else those of the rig file — refined by the subset fit of
+    /// `track points --rig` ([`match_in_second_view`]) where it converges; all or
+    /// nothing.
     fn propose(
         &mut self,
         ctx: &egui::Context,
@@ -441,7 +444,7 @@ impl TrackingPanel {
                 })
         };
         let to = self.camera;
-        let outcome = (|| -> Result<Vec<[f64; 2]>, String> {
+        let outcome = (|| -> Result<(Vec<[f64; 2]>, usize, String), String> {
             let (cam_from, cam_to) = (posed(&cameras[from].camera)?, posed(&cameras[to].camera)?);
             let first = match self.frames.get(ctx, &cameras[from].frames, 0) {
                 Ok(f) => f.image.clone(),
@@ -453,39 +456,76 @@ impl TrackingPanel {
             };
             // Depths around the grid: the distance of the first camera from the rig origin.
             let depth = cam_from.pose.translation.norm().max(1.0);
-            let options = EpipolarOptions {
-                depth_mm: (0.5 * depth, 2.0 * depth),
-                ..EpipolarOptions::default()
+            let defaults = StereoMatchOptions::default();
+            let options = StereoMatchOptions {
+                epipolar: EpipolarOptions {
+                    depth_mm: (0.5 * depth, 2.0 * depth),
+                    ..EpipolarOptions::default()
+                },
+                ..defaults
             };
-            cameras[from]
+            let picked: Vec<Vector2<f64>> = cameras[from]
                 .points_px
                 .iter()
+                .map(|[u, v]| Vector2::new(*u, *v))
+                .collect();
+            // The subset match where it converges; else the patch match along the line.
+            let refined = match_in_second_view(
+                &first.view(),
+                &cam_from,
+                &picked,
+                &second.view(),
+                &cam_to,
+                &options,
+            )
+            .map_err(|e| e.to_string())?;
+            let mut subset_matched = 0;
+            let mut why: std::collections::BTreeMap<&str, usize> = Default::default();
+            let points = picked
+                .iter()
+                .zip(&refined)
                 .enumerate()
-                .map(|(k, [u, v])| {
+                .map(|(k, (p, m))| {
+                    if let Some(q) = m.track.pixel {
+                        subset_matched += 1;
+                        return Ok([q.x, q.y]);
+                    }
+                    *why.entry(m.track.status.name()).or_default() += 1;
                     match_along_epipolar(
                         &first.view(),
                         &cam_from,
-                        Vector2::new(*u, *v),
+                        *p,
                         &second.view(),
                         &cam_to,
-                        options,
+                        options.epipolar,
                     )
                     .map(|m| [m.pixel.x, m.pixel.y])
                     .ok_or_else(|| {
                         format!(
-                            "point {}: no match along the epipolar line (NCC < {})",
+                            "point {}: no match along the epipolar line (subset: {}; patch NCC < {})",
                             k + 1,
-                            options.min_ncc
+                            m.track.status.name(),
+                            options.epipolar.min_ncc
                         )
                     })
                 })
-                .collect()
+                .collect::<Result<Vec<_>, String>>()?;
+            let why: Vec<String> = why.iter().map(|(s, n)| format!("{n} {s}")).collect();
+            Ok((points, subset_matched, why.join(", ")))
         })();
         self.proposal_note = Some(match outcome {
-            Ok(points) => {
+            Ok((points, refined, why)) => {
                 let n = points.len();
                 cameras[to].points_px = points;
-                format!("{n} points proposed from {}", cameras[from].camera)
+                let how = if refined == n {
+                    String::new()
+                } else {
+                    format!(
+                        " ({refined} by the subset fit, {} by patch NCC only: {why})",
+                        n - refined
+                    )
+                };
+                format!("{n} points proposed from {}{how}", cameras[from].camera)
             }
             Err(e) => e,
         });
