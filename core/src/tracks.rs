@@ -114,24 +114,32 @@ impl PointsWriter {
 
     /// Appends frame `frame` (at `t_s` s): one row per point, in point order.
     pub fn frame(&mut self, frame: usize, t_s: f64, rows: &[PointRow]) -> Result<(), TracksError> {
+        use std::fmt::Write as _;
+        // One line built in a reused buffer: a long record writes millions of rows.
+        let mut line = String::with_capacity(96);
         for (k, r) in rows.iter().enumerate() {
-            let (u, v) = r.pixel.map_or((String::new(), String::new()), |p| {
-                (format!("{:.6}", p.x), format!("{:.6}", p.y))
-            });
-            let iterations = r.iterations.map_or(String::new(), |i| i.to_string());
-            let sigma = r
-                .sigma_px
-                .filter(|s| s.is_finite())
-                .map_or(String::new(), |s| format!("{s:.6}"));
-            let zncc = if r.zncc.is_finite() {
-                format!("{:.5}", r.zncc)
+            line.clear();
+            let _ = write!(line, "{frame},{t_s},{k},");
+            if let Some(p) = r.pixel {
+                let _ = write!(line, "{:.6},{:.6}", p.x, p.y);
             } else {
-                String::new()
-            };
-            self.0.line(format_args!(
-                "{frame},{t_s},{k},{u},{v},{zncc},{iterations},{sigma},{}",
-                r.status.name()
-            ))?;
+                line.push(',');
+            }
+            line.push(',');
+            if r.zncc.is_finite() {
+                let _ = write!(line, "{:.5}", r.zncc);
+            }
+            line.push(',');
+            if let Some(i) = r.iterations {
+                let _ = write!(line, "{i}");
+            }
+            line.push(',');
+            if let Some(s) = r.sigma_px.filter(|s| s.is_finite()) {
+                let _ = write!(line, "{s:.6}");
+            }
+            line.push(',');
+            line.push_str(r.status.name());
+            self.0.line(format_args!("{line}"))?;
         }
         Ok(())
     }

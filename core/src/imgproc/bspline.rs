@@ -10,6 +10,9 @@
 
 use super::{GrayImage, ImageView};
 
+/// Samples of a row filtered at a time by [`BSplineImage::sample_row`].
+const ROW_CHUNK: usize = 128;
+
 /// The pole of the cubic B-spline's prefilter, √3 − 2.
 const POLE: f64 = -0.267_949_192_431_122_7;
 
@@ -73,29 +76,99 @@ fn prefilter(line: &mut [f64]) {
     line.iter_mut().for_each(|v| *v *= 6.0);
 }
 
+/// [`prefilter`] of the four rows of `block` (each `w` long), their recursions
+/// interleaved.
+fn prefilter_four(block: &mut [f64], w: usize) {
+    let (r0, rest) = block.split_at_mut(w);
+    let (r1, rest) = rest.split_at_mut(w);
+    let (r2, r3) = rest.split_at_mut(w);
+    let mut rows = [r0, r1, r2, r3];
+    if w < 2 {
+        return;
+    }
+    let z = POLE;
+    let horizon = w.min(30);
+    for r in rows.iter_mut() {
+        let mut zk = z;
+        let mut sum = r[0];
+        for v in &r[1..horizon] {
+            sum += zk * v;
+            zk *= z;
+        }
+        r[0] = sum;
+    }
+    for k in 1..w {
+        for r in rows.iter_mut() {
+            r[k] += z * r[k - 1];
+        }
+    }
+    let end = z / (z * z - 1.0);
+    for r in rows.iter_mut() {
+        r[w - 1] = end * (r[w - 1] + z * r[w - 2]);
+    }
+    for k in (0..w - 1).rev() {
+        for r in rows.iter_mut() {
+            r[k] = z * (r[k + 1] - r[k]);
+        }
+    }
+    for r in rows.iter_mut() {
+        r.iter_mut().for_each(|v| *v *= 6.0);
+    }
+}
+
+/// [`prefilter`] down every column of the row-major `w` × `h` values `c` at once, a
+/// row at a time, so that the passes run along memory.
+fn prefilter_columns(c: &mut [f64], w: usize, h: usize) {
+    if h < 2 {
+        return;
+    }
+    let z = POLE;
+    let horizon = h.min(30);
+    let (first, rest) = c.split_at_mut(w);
+    let mut zk = z;
+    for r in rest.chunks_exact(w).take(horizon - 1) {
+        first.iter_mut().zip(r).for_each(|(a, b)| *a += zk * b);
+        zk *= z;
+    }
+    for y in 1..h {
+        let (above, row) = c[(y - 1) * w..(y + 1) * w].split_at_mut(w);
+        row.iter_mut()
+            .zip(above.iter())
+            .for_each(|(a, b)| *a += z * b);
+    }
+    {
+        let (before, last) = c[(h - 2) * w..h * w].split_at_mut(w);
+        let k = z / (z * z - 1.0);
+        last.iter_mut()
+            .zip(before.iter())
+            .for_each(|(a, b)| *a = k * (*a + z * b));
+    }
+    for y in (0..h - 1).rev() {
+        let (row, below) = c[y * w..(y + 2) * w].split_at_mut(w);
+        row.iter_mut()
+            .zip(below.iter())
+            .for_each(|(a, b)| *a = z * (b - *a));
+    }
+    c.iter_mut().for_each(|v| *v *= 6.0);
+}
+
 impl BSplineImage {
     /// The coefficients of `img`.
     pub fn new(img: &ImageView) -> Self {
+        use rayon::prelude::*;
         let (w, h) = (img.width(), img.height());
-        let mut c = vec![0.0f64; w * h];
-        let mut line = vec![0.0f64; w.max(h)];
-        for y in 0..h {
-            let row = img.row(y);
-            let l = &mut line[..w];
-            l.iter_mut().zip(row).for_each(|(d, s)| *d = *s as f64);
-            prefilter(l);
-            c[y * w..(y + 1) * w].copy_from_slice(l);
-        }
-        for x in 0..w {
-            let l = &mut line[..h];
-            for (y, d) in l.iter_mut().enumerate() {
-                *d = c[y * w + x];
+        let mut c: Vec<f64> = Vec::with_capacity(w * h);
+        (0..h).for_each(|y| c.extend(img.row(y).iter().map(|v| *v as f64)));
+        // Rows in parallel, four at a time: each is a recursion along it, bound by its
+        // latency, so four run side by side.
+        c.par_chunks_mut(4 * w.max(1)).for_each(|block| {
+            if block.len() == 4 * w {
+                prefilter_four(block, w);
+            } else {
+                block.chunks_mut(w.max(1)).for_each(prefilter);
             }
-            prefilter(l);
-            for (y, v) in l.iter().enumerate() {
-                c[y * w + x] = *v;
-            }
-        }
+        });
+        prefilter_columns(&mut c, w, h);
         Self {
             width: w,
             height: h,
@@ -136,6 +209,43 @@ impl BSplineImage {
             r[0] * wx[0] + r[1] * wx[1] + r[2] * wx[2] + r[3] * wx[3]
         };
         wy[0] * row(0) + wy[1] * row(1) + wy[2] * row(2) + wy[3] * row(3)
+    }
+
+    /// The values at (x + i, y) for i = 0 … out.len() − 1: a row shifted by one
+    /// fraction shares its weights, so it is filtered separably (8 multiply–adds a
+    /// sample, not 16 and the weights); the caller has checked [`Self::contains`] at
+    /// both ends.
+    pub fn sample_row(&self, x: f64, y: f64, out: &mut [f32]) {
+        let n = out.len();
+        if n == 0 {
+            return;
+        }
+        let (xi, yi) = (x as usize, y as usize);
+        let wx = weights((x - xi as f64) as f32);
+        let wy = weights((y - yi as f64) as f32);
+        let w = self.width;
+        let start = (yi - 1) * w + xi - 1;
+        let rows: [&[f32]; 4] =
+            std::array::from_fn(|j| &self.coefficients[start + j * w..start + j * w + n + 3]);
+        // Down the columns first, into a short buffer, then along the row.
+        let mut column = [0.0f32; ROW_CHUNK + 3];
+        let mut done = 0;
+        while done < n {
+            let len = (n - done).min(ROW_CHUNK);
+            let col = &mut column[..len + 3];
+            let span = done..done + len + 3;
+            let down = rows[0][span.clone()]
+                .iter()
+                .zip(&rows[1][span.clone()])
+                .zip(rows[2][span.clone()].iter().zip(&rows[3][span]));
+            for (c, ((a, b), (d, e))) in col.iter_mut().zip(down) {
+                *c = wy[0] * a + wy[1] * b + wy[2] * d + wy[3] * e;
+            }
+            for (o, q) in out[done..done + len].iter_mut().zip(col.windows(4)) {
+                *o = wx[0] * q[0] + wx[1] * q[1] + wx[2] * q[2] + wx[3] * q[3];
+            }
+            done += len;
+        }
     }
 
     /// The interpolated value at (x, y), None outside the sampled area.
@@ -216,5 +326,18 @@ mod tests {
         assert!(s.sample(0.5, 10.0).is_none() && s.sample(10.0, 46.0).is_none());
         assert!(s.sample(10.0, 45.5).is_some());
         assert!(s.sample(61.99, 45.99).is_some());
+    }
+
+    #[test]
+    fn a_shifted_row_is_the_samples_along_it() {
+        let img = GrayImage::from_fn(300, 20, |x, y| texture(x as f64, y as f64) as f32);
+        let s = BSplineImage::new(&img.view());
+        // Longer than one chunk, so the chunks' seams are crossed.
+        let mut row = vec![0.0f32; 290];
+        s.sample_row(3.37, 9.81, &mut row);
+        for (i, got) in row.iter().enumerate() {
+            let want = s.sample(3.37 + i as f64, 9.81).unwrap();
+            assert!((got - want).abs() < 1e-3, "sample {i}: {got} vs {want}");
+        }
     }
 }

@@ -241,6 +241,7 @@ pub(super) fn solve<const N: usize>(
     let largest = nalgebra::Matrix2::new(h[(iu, iu)], h[(iu, iv)], h[(iv, iu)], h[(iv, iv)])
         .symmetric_eigenvalues()
         .max();
+    let mut row_buf = [0.0f32; ROW_MAX];
     for iteration in 1..=limits.max_iterations {
         let done = |warp: Warp, zncc: f64, sigma_px: f64, status: SubsetStatus| Fit {
             warp,
@@ -289,6 +290,18 @@ pub(super) fn solve<const N: usize>(
             // The first-order rows of Σ s·g: Σ gx·g, Σ gx·g·Δx, Σ gy·g, Σ gy·g·Δx (the
             // Δy terms are these times the row's Δy).
             let (mut ax, mut axx, mut ay, mut ayx) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            if N == 2 && t.w <= ROW_MAX {
+                let g_row = &mut row_buf[..t.w];
+                target.sample_row(x0, y0, g_row);
+                let g_row = &*g_row;
+                let [sg_, sgg_, sfg_, ax_, ay_] = translation_row_sums(g_row, rf, rx, ry, offset);
+                sg += sg_ as f64;
+                sgg += sgg_ as f64;
+                sfg += sfg_ as f64;
+                ssg[0] += ax_ as f64;
+                ssg[1] += ay_ as f64;
+                continue;
+            }
             for i in 0..t.w {
                 let dx = t.dx0 + i as f64;
                 let (x, y) = if N == 12 {
@@ -366,6 +379,45 @@ pub(super) fn solve<const N: usize>(
         sigma_px,
         status: SubsetStatus::Diverged,
     }
+}
+
+/// Widest subset whose rows the translation fit samples as shifted rows.
+const ROW_MAX: usize = 256;
+
+/// One row of a translation fit: Σg, Σg², Σ(f − o)·g, Σ gx·g, Σ gy·g for the warped
+/// values `g_row` less `offset`, the reference `rf` and its gradients `rx`, `ry`; in
+/// eight lanes, so that the compiler can vectorise what a strict float order forbids.
+fn translation_row_sums(
+    g_row: &[f32],
+    rf: &[f32],
+    rx: &[f32],
+    ry: &[f32],
+    offset: f32,
+) -> [f32; 5] {
+    const L: usize = 8;
+    let mut acc = [[0.0f32; L]; 5];
+    let add = |acc: &mut [[f32; L]; 5], l: usize, g: f32, f: f32, x: f32, y: f32| {
+        let g = g - offset;
+        acc[0][l] += g;
+        acc[1][l] += g * g;
+        acc[2][l] += (f - offset) * g;
+        acc[3][l] += x * g;
+        acc[4][l] += y * g;
+    };
+    let chunks = g_row
+        .chunks_exact(L)
+        .zip(rf.chunks_exact(L))
+        .zip(rx.chunks_exact(L).zip(ry.chunks_exact(L)));
+    for ((g, f), (x, y)) in chunks {
+        for l in 0..L {
+            add(&mut acc, l, g[l], f[l], x[l], y[l]);
+        }
+    }
+    let whole = g_row.len() - g_row.len() % L;
+    for (l, i) in (whole..g_row.len()).enumerate() {
+        add(&mut acc, l, g_row[i], rf[i], rx[i], ry[i]);
+    }
+    acc.map(|a| a.iter().sum())
 }
 
 /// The update's size in px at the subset's edge: translations as they are, gradients

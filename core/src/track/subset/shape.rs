@@ -184,6 +184,10 @@ impl Warp {
     /// The inverse compositional update W(p) ← W(p) ∘ W(Δp)⁻¹; None when W(Δp) cannot
     /// be inverted.
     pub fn compose_inverse(&self, step: &Warp) -> Option<Warp> {
+        let second_order = |w: &Warp| [3, 4, 5, 9, 10, 11].iter().any(|&k| w.p[k] != 0.0);
+        if !second_order(self) && !second_order(step) {
+            return self.compose_inverse_affine(step);
+        }
         let m = self.lifted() * step.lifted().try_inverse()?;
         let mut p = [0.0; 12];
         for (o, row) in [(0usize, 3usize), (6, 4)] {
@@ -194,6 +198,35 @@ impl Warp {
             p[o + 4] = m[(row, 1)];
             p[o + 5] = 2.0 * m[(row, 2)];
         }
+        p.iter().all(|v| v.is_finite()).then_some(Warp { p })
+    }
+}
+
+impl Warp {
+    /// [`Self::compose_inverse`] of first-order warps, on their 3 × 3 matrices.
+    fn compose_inverse_affine(&self, step: &Warp) -> Option<Warp> {
+        let matrix = |w: &Warp| {
+            let p = &w.p;
+            nalgebra::Matrix3::new(
+                1.0 + p[1],
+                p[2],
+                p[0],
+                p[7],
+                1.0 + p[8],
+                p[6],
+                0.0,
+                0.0,
+                1.0,
+            )
+        };
+        let m = matrix(self) * matrix(step).try_inverse()?;
+        let mut p = [0.0; 12];
+        p[0] = m[(0, 2)];
+        p[1] = m[(0, 0)] - 1.0;
+        p[2] = m[(0, 1)];
+        p[6] = m[(1, 2)];
+        p[7] = m[(1, 0)];
+        p[8] = m[(1, 1)] - 1.0;
         p.iter().all(|v| v.is_finite()).then_some(Warp { p })
     }
 }
