@@ -3,14 +3,15 @@
 //! on the bars' edges with 51 × 11 px windows and the translation shape, beside OpenCV's
 //! pyramidal Lucas–Kanade on the same windows (core/tests/data/fastcam_lk, made by
 //! scripts/fastcam_lk.py). The times come from the file; every point is kept in at
-//! least 74 of the 75 frames, the impact frame among them.
+//! least 74 of the 75 frames, the impact frame among them; with OpenCV's criterion
+//! (SSD) the vertical motion is within 0.005 px RMS of OpenCV's.
 
 use std::path::PathBuf;
 
 use nalgebra::Vector2;
 use oscilens_core::frames::FrameSource;
 use oscilens_core::pipeline::tracking::recording_times;
-use oscilens_core::track::subset::{Shape, SubsetOptions, SubsetStatus, SubsetTracker};
+use oscilens_core::track::subset::{Criterion, Shape, SubsetOptions, SubsetStatus, SubsetTracker};
 
 fn data() -> PathBuf {
     std::env::var_os("OSCILENS_DATA")
@@ -32,18 +33,16 @@ fn opencv() -> Vec<Vec<Vector2<f64>>> {
     out
 }
 
-#[test]
-fn the_fastcam_strip_keeps_every_point_through_the_impact() {
+/// Every point through the strip with `criterion`: frames kept per point and the RMS
+/// of the vertical motion against OpenCV's (px).
+fn track(criterion: Criterion) -> ([usize; 10], f64) {
     let mut source = oscilens_core::frames::open(&data().join("data_showcase.cih")).unwrap();
-    let (times, warning) = recording_times(source.as_ref(), None, "strip").unwrap();
-    assert!(warning.is_none());
-    assert_eq!(times.len(), 75);
-    assert!((times[1] - 1.0 / 150.0).abs() < 1e-12 && (times[74] - 74.0 / 150.0).abs() < 1e-12);
     let reference = opencv();
     let points: Vec<Vector2<f64>> = reference[0].clone();
     let options = SubsetOptions {
         subset: (51, 11),
         shape: Shape::Translation,
+        criterion,
         ..SubsetOptions::default()
     };
     let first = source.read(0).unwrap();
@@ -62,9 +61,27 @@ fn the_fastcam_strip_keeps_every_point_through_the_impact() {
             }
         }
     }
-    let rms = (sq / n as f64).sqrt();
-    println!(
-        "kept per point {kept:?} of 75 frames; vertical motion against OpenCV's LK: {rms:.4} px RMS"
-    );
-    assert!(kept.iter().all(|&k| k >= 74), "{kept:?}");
+    (kept, (sq / n as f64).sqrt())
+}
+
+#[test]
+fn the_fastcam_strip_keeps_every_point_through_the_impact() {
+    let source = oscilens_core::frames::open(&data().join("data_showcase.cih")).unwrap();
+    let (times, warning) = recording_times(source.as_ref(), None, "strip").unwrap();
+    assert!(warning.is_none());
+    assert_eq!(times.len(), 75);
+    assert!((times[1] - 1.0 / 150.0).abs() < 1e-12 && (times[74] - 74.0 / 150.0).abs() < 1e-12);
+    for criterion in [Criterion::Zncc, Criterion::Ssd] {
+        let (kept, rms) = track(criterion);
+        println!(
+            "{criterion:?}: kept per point {kept:?} of 75 frames; vertical motion against OpenCV's LK: {rms:.4} px RMS"
+        );
+        assert!(kept.iter().all(|&k| k >= 74), "{criterion:?}: {kept:?}");
+        // With OpenCV's criterion the two agree to what remains of the interpolation
+        // (cubic B-spline here, bilinear there); ZNCC's own figure (0.009 px) is the
+        // criterion's: it ignores the strip's lighting, which SSD follows.
+        if criterion == Criterion::Ssd {
+            assert!(rms <= 0.005, "SSD against OpenCV's LK: {rms:.4} px RMS");
+        }
+    }
 }

@@ -15,7 +15,7 @@ use oscilens_core::pipeline::tracking::{recording_times, track_subset_points};
 use oscilens_core::rig::Rig;
 use oscilens_core::track::epipolar::EpipolarOptions;
 use oscilens_core::track::stereo_match::StereoMatchOptions;
-use oscilens_core::track::subset::{Shape, SubsetOptions};
+use oscilens_core::track::subset::{Criterion, Shape, SubsetOptions};
 use oscilens_core::tracks::read_point_list;
 
 use super::{StderrProgress, parse_pixels, recording_help};
@@ -61,6 +61,10 @@ pub(crate) struct TrackPointsArgs {
     /// Shape function of the subset: translation, affine or quadratic.
     #[arg(long, default_value = "affine")]
     shape: String,
+    /// What a subset's fit minimises: zncc (blind to lighting changes) or ssd (the sum
+    /// of squared differences, as Lucas–Kanade trackers minimise).
+    #[arg(long, default_value = "zncc")]
+    criterion: String,
     /// Smallest ZNCC of a kept point.
     #[arg(long, default_value_t = SubsetOptions::default().min_zncc)]
     min_zncc: f64,
@@ -115,10 +119,13 @@ pub(crate) fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
     };
     let shape = Shape::parse(&a.shape)
         .with_context(|| format!("--shape {:?}: translation, affine or quadratic", a.shape))?;
+    let criterion = Criterion::parse(&a.criterion)
+        .with_context(|| format!("--criterion {:?}: zncc or ssd", a.criterion))?;
     let defaults = SubsetOptions::default();
     let options = SubsetOptions {
         subset: parse_roi(&a.roi)?,
         shape,
+        criterion,
         min_zncc: a.min_zncc,
         search: oscilens_core::track::subset::SeedSearch {
             radius_px: a.search_px,

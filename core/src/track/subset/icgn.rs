@@ -7,8 +7,8 @@
 
 use nalgebra::{SMatrix, SVector, Vector2};
 
-use super::SubsetStatus;
 use super::shape::Warp;
+use super::{Criterion, SubsetStatus};
 use crate::imgproc::GrayImage;
 use crate::imgproc::bspline::BSplineImage;
 
@@ -210,9 +210,11 @@ impl Fit {
     }
 }
 
-/// Iteration limits of [`solve`].
+/// Iteration limits and criterion of [`solve`].
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Limits {
+    /// What the fit minimises.
+    pub criterion: Criterion,
     pub max_iterations: usize,
     /// Convergence: the update's norm, deformation terms scaled by the half-size (px).
     pub tolerance_px: f64,
@@ -355,11 +357,21 @@ pub(super) fn solve<const N: usize>(
         if !(norm > 1e-9 * t.norm.max(1.0)) {
             return done(warp, 0.0, sigma_px, SubsetStatus::NoTexture);
         }
-        let gain = t.norm / norm;
         zncc = sfg / (t.norm * norm);
-        let znssd = 2.0 * t.norm * t.norm * (1.0 - zncc).max(0.0);
-        sigma_px = (znssd / (n as usize).saturating_sub(N).max(1) as f64 * largest).sqrt();
-        let b = solver.sf_sum - (ssg - solver.s_sum * mean) * gain;
+        let dof = (n as usize).saturating_sub(N).max(1) as f64;
+        let b = match limits.criterion {
+            Criterion::Zncc => {
+                let znssd = 2.0 * t.norm * t.norm * (1.0 - zncc).max(0.0);
+                sigma_px = (znssd / dof * largest).sqrt();
+                solver.sf_sum - (ssg - solver.s_sum * mean) * (t.norm / norm)
+            }
+            Criterion::Ssd => {
+                // Σ(g − f)², both about the reference's mean.
+                let ssd = (sgg - 2.0 * sfg + t.norm * t.norm).max(0.0);
+                sigma_px = (ssd / dof * largest).sqrt();
+                solver.sf_sum - ssg
+            }
+        };
         let step = -(solver.hinv * b);
         let Some(next) = warp.compose_inverse(&Warp::from_active::<N>(&step)) else {
             return done(warp, zncc, sigma_px, SubsetStatus::Diverged);

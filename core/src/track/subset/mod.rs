@@ -91,6 +91,28 @@ impl SubsetStatus {
     }
 }
 
+/// What a subset's fit minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Criterion {
+    /// The zero-normalised sum of squared differences (equivalent to ZNCC): blind to
+    /// an offset and a gain of the grey levels, as lighting changes them. The default.
+    Zncc,
+    /// The plain sum of squared differences, as Lucas–Kanade trackers (OpenCV's)
+    /// minimise: a change of lighting moves the fit.
+    Ssd,
+}
+
+impl Criterion {
+    /// Parses `zncc` or `ssd`.
+    pub fn parse(text: &str) -> Option<Self> {
+        match text {
+            "zncc" => Some(Self::Zncc),
+            "ssd" => Some(Self::Ssd),
+            _ => None,
+        }
+    }
+}
+
 /// Settings of the subset tracker.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SubsetOptions {
@@ -98,6 +120,8 @@ pub struct SubsetOptions {
     pub subset: (usize, usize),
     /// Shape function.
     pub shape: Shape,
+    /// What the fit minimises (the ZNCC threshold applies to either).
+    pub criterion: Criterion,
     /// Most IC-GN iterations per fit.
     pub max_iterations: usize,
     /// Convergence: the update at the subset's edge below this (px).
@@ -121,6 +145,7 @@ impl Default for SubsetOptions {
         Self {
             subset: (33, 33),
             shape: Shape::Affine,
+            criterion: Criterion::Zncc,
             max_iterations: 40,
             tolerance_px: 1e-3,
             min_zncc: 0.8,
@@ -533,6 +558,7 @@ impl SubsetTracker {
         };
         let o = &self.options;
         let limits = Limits {
+            criterion: o.criterion,
             max_iterations: o.max_iterations,
             tolerance_px: o.tolerance_px,
             max_travel_px: 0.5 * o.subset.0.max(o.subset.1) as f64,

@@ -88,6 +88,7 @@ pub(super) fn seed(
         search,
     )?;
     let limits = Limits {
+        criterion: super::Criterion::Zncc,
         max_iterations: 40,
         tolerance_px: 1e-3,
         max_travel_px: 3.0,
