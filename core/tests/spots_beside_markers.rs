@@ -1,6 +1,7 @@
 //! The grid tracker on frames from a renderer of this test's own (not
 //! `synth::render`): discs drawn through a plane → image homography with 8 × 8
-//! subsamples per pixel, a slight blur and noise, and bright spots of 1–4 px radius
+//! subsamples per pixel, a blur (σ 0.5 px; 1 px in an ignored test) and noise, and
+//! bright spots of 1–4 px radius
 //! placed 0, 1, 2, 4 and 8 px from a marker's rim at eight angles. Every position the
 //! tracker reports must be within 0.05 px of the truth; a marker a spot spoils is
 //! reported missing instead.
@@ -21,7 +22,6 @@ const SIZE: (usize, usize) = (300, 220);
 const BACKGROUND: f64 = 30.0;
 const MARKER: f64 = 200.0;
 const NOISE: f64 = 1.5;
-const BLUR_PX: f64 = 0.5;
 /// Distances from a marker's rim to a spot's edge (px), radii (px), angles.
 const DISTANCES_PX: [f64; 5] = [0.0, 1.0, 2.0, 4.0, 8.0];
 const RADII_PX: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
@@ -67,7 +67,7 @@ struct Spot {
 }
 
 /// One frame: the markers at plane positions `centres` (mm), the spots, blur, noise.
-fn render(centres: &[Vector2<f64>], spots: &[Spot], seed: u64) -> GrayImage {
+fn render(centres: &[Vector2<f64>], spots: &[Spot], blur_px: f64, seed: u64) -> GrayImage {
     let h = homography();
     let hi = h.try_inverse().unwrap();
     let (w, ht) = SIZE;
@@ -103,9 +103,9 @@ fn render(centres: &[Vector2<f64>], spots: &[Spot], seed: u64) -> GrayImage {
         });
     }
     // Separable Gaussian blur, then noise.
-    let radius = (3.0 * BLUR_PX).ceil() as i64;
+    let radius = (3.0 * blur_px).ceil() as i64;
     let kernel: Vec<f64> = (-radius..=radius)
-        .map(|k| (-(k * k) as f64 / (2.0 * BLUR_PX * BLUR_PX)).exp())
+        .map(|k| (-(k * k) as f64 / (2.0 * blur_px * blur_px)).exp())
         .collect();
     let total: f64 = kernel.iter().sum();
     let blur = |src: &[f64], horizontal: bool| -> Vec<f64> {
@@ -190,7 +190,7 @@ struct Outcome {
     worst: (f64, String),
 }
 
-fn run(options: GridTrackerOptions) -> Outcome {
+fn run(options: GridTrackerOptions, blur_px: f64) -> Outcome {
     let grid = grid();
     let nominal: Vec<Vector2<f64>> = grid
         .nominal_mm
@@ -239,7 +239,7 @@ fn run(options: GridTrackerOptions) -> Outcome {
             });
             distance_of[j] = Some(d);
         }
-        let img = render(&centres, &spots, 100 + f as u64);
+        let img = render(&centres, &spots, blur_px, 100 + f as u64);
         let result = tracker.track(&img.view());
         for (j, c) in centres.iter().enumerate() {
             let truth = apply(&h, *c);
@@ -282,9 +282,10 @@ fn run(options: GridTrackerOptions) -> Outcome {
     }
 }
 
-#[test]
-fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundredths_px() {
-    let o = run(GridTrackerOptions::default());
+/// Every check at `blur_px` of blur.
+fn spots_never_move_a_reported_position(blur_px: f64) {
+    let o = run(GridTrackerOptions::default(), blur_px);
+    println!("blur σ {blur_px} px:");
     println!(
         "without a spot of their own: {} found, RMS {:.4} px, {} missing",
         o.clean_found, o.clean_rms_px, o.clean_missing
@@ -326,13 +327,30 @@ fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundr
     assert!(o.spot_rejections > 0);
     // Without the spot check the same frames give positions far off: the test sees
     // the fault it guards against.
-    let unchecked = run(GridTrackerOptions {
-        max_spot_shift_px: f64::INFINITY,
-        ..GridTrackerOptions::default()
-    });
+    let unchecked = run(
+        GridTrackerOptions {
+            max_spot_shift_px: f64::INFINITY,
+            ..GridTrackerOptions::default()
+        },
+        blur_px,
+    );
     println!(
         "without the spot check: worst {:.4} px ({})",
         unchecked.worst.0, unchecked.worst.1
     );
     assert!(unchecked.worst.0 > 0.1, "{:.4} px", unchecked.worst.0);
+}
+
+#[test]
+fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundredths_px() {
+    spots_never_move_a_reported_position(0.5);
+}
+
+/// The issue's bound reaches σ = 1 px of blur; there a spot touching the rim still
+/// moves a reported position by up to 0.104 px (the open target of issue 27:
+/// `cargo test -p oscilens-core --test spots_beside_markers -- --ignored`).
+#[test]
+#[ignore = "open: 0.104 px at σ = 1 px, the bound is 0.05 px"]
+fn under_a_blur_of_one_pixel_too() {
+    spots_never_move_a_reported_position(1.0);
 }
