@@ -5,7 +5,8 @@
 //! (`subset`); the per-marker track quality
 //! (`quality`); one frame as the grid tracker sees it, rectified, for display
 //! (`preview`); for a calibrated pair, the match of a picked point along the epipolar
-//! curve (`epipolar`); sub-pixel marker motion straight from events, by the first
+//! curve (`epipolar`), and a region of points found in another camera by the subset
+//! fit (`stereo_match`); sub-pixel marker motion straight from events, by the first
 //! moment of each marker's brightness change (`event_moments`); one target per view
 //! by template NCC with a reference that does not drift (`target`); a track taken
 //! apart from the camera's wandering exposure (`exposure`).
