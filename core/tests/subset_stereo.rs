@@ -130,7 +130,7 @@ fn one_click(name: &str, options: SpeckleStereoOptions, matching: StereoMatchOpt
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("tracks2d.csv");
     let summary = track_points_in_cameras(
-        &rig,
+        rig,
         frames
             .iter()
             .enumerate()
@@ -273,6 +273,6 @@ fn recordings_given_to_the_wrong_cameras_are_refused() {
     std::fs::remove_dir_all(&dir).ok();
     // The rig is mirror-symmetric, so near the centre the swapped views still fit
     // it; the right lens's distortion puts most matches off their curves.
-    let e = result.err().expect("swapped views refused");
+    let e = result.expect_err("swapped views refused");
     assert!(e.to_string().contains("given to the right cameras"), "{e}");
 }

@@ -216,7 +216,7 @@ pub fn track_points_in_cameras(
         .iter()
         .map(|s| PointsWriter::create(&s.points_csv))
         .collect::<Result<_, _>>()?;
-    for f in 0..frames {
+    for (f, &t_s) in times.iter().enumerate().take(frames) {
         for c in 0..cameras.len() {
             if progress.cancelled() {
                 return Err(PipelineError::Cancelled);
@@ -239,13 +239,13 @@ pub fn track_points_in_cameras(
             }
             tracks_out.observations(
                 f,
-                times[f],
+                t_s,
                 &summary.name,
                 rows.iter()
                     .enumerate()
                     .filter_map(|(k, r)| Some((k, r.pixel?))),
             )?;
-            points_out[c].frame(f, times[f], &rows)?;
+            points_out[c].frame(f, t_s, &rows)?;
         }
         progress.update("tracking the points", (f + 1) as f64 / frames as f64);
     }
