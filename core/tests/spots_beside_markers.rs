@@ -1,6 +1,6 @@
 //! The grid tracker on frames from a renderer of this test's own (not
 //! `synth::render`): discs drawn through a plane → image homography with 8 × 8
-//! subsamples per pixel, a blur (σ 0.5 px; 1 px in an ignored test) and noise, and
+//! subsamples per pixel, a blur (σ 0.5 px and 1 px) and noise, and
 //! bright spots of 1–4 px radius
 //! placed 0, 1, 2, 4 and 8 px from a marker's rim at eight angles. Every position the
 //! tracker reports must be within 0.05 px of the truth; a marker a spot spoils is
@@ -346,11 +346,8 @@ fn a_spot_beside_a_marker_never_moves_its_reported_position_by_more_than_5_hundr
     spots_never_move_a_reported_position(0.5);
 }
 
-/// The issue's bound reaches σ = 1 px of blur; there a spot touching the rim still
-/// moves a reported position by up to 0.104 px (the open target of issue 27:
-/// `cargo test -p oscilens-core --test spots_beside_markers -- --ignored`).
+/// The same under a blur of σ = 1 px, where a spot's tail reaches under the rim.
 #[test]
-#[ignore = "open: 0.104 px at σ = 1 px, the bound is 0.05 px"]
 fn under_a_blur_of_one_pixel_too() {
     spots_never_move_a_reported_position(1.0);
 }
