@@ -156,3 +156,44 @@ fn large_motion_rotation_and_strain_in_one_jump_and_in_steps() {
         );
     }
 }
+
+/// The forward–backward check passes every good fit of a large jump (each subset fitted
+/// back into the reference lands where it started) and, at a limit no fit meets, loses
+/// them all as `fb_error`.
+#[test]
+fn the_forward_backward_check_keeps_good_fits_and_can_fail() {
+    let pts = points();
+    let field = Field {
+        t: Vector2::new(-40.6, 45.2),
+        angle_deg: 12.0,
+        exx: 0.08,
+        eyy: 0.0,
+        exy: 0.02,
+    };
+    let deformed = frame(Some(field));
+    let reference = frame(None);
+    for (limit, kept_at_least) in [(0.01, pts.len() * 99 / 100), (0.0, 0)] {
+        let options = SubsetOptions {
+            max_fb_error_px: Some(limit),
+            ..SubsetOptions::default()
+        };
+        let mut tracker = SubsetTracker::new(&reference.view(), &pts, options).unwrap();
+        let tracks = tracker.track(&deformed.view());
+        let kept = tracks
+            .iter()
+            .filter(|t| t.status == SubsetStatus::Ok)
+            .count();
+        let fb = tracks
+            .iter()
+            .filter(|t| t.status == SubsetStatus::FbError)
+            .count();
+        println!(
+            "limit {limit} px: {kept} kept, {fb} fb_error of {}",
+            pts.len()
+        );
+        assert!(kept >= kept_at_least, "limit {limit} px: {kept} kept");
+        if limit == 0.0 {
+            assert!(fb * 100 >= 99 * pts.len(), "limit 0: {fb} fb_error");
+        }
+    }
+}

@@ -72,6 +72,15 @@ pub(crate) struct TrackPointsArgs {
     /// start (px).
     #[arg(long, default_value_t = SubsetOptions::default().search.radius_px)]
     search_px: f64,
+    /// Largest rotation from the first frame searched for where nothing nearby gives a
+    /// start (degrees, in steps of 10°).
+    #[arg(long, default_value_t = SubsetOptions::default().search.max_rotation_deg)]
+    rotation_deg: f64,
+    /// The forward–backward check: a point whose subset, fitted back from the frame into
+    /// the first frame, lands further than this from where it started is lost
+    /// (fb_error; px). Off by default.
+    #[arg(long)]
+    fb_px: Option<f64>,
     /// Frame rate for the times (frames/s); by default the recording's own (with
     /// --rig, the first camera's, else the rig's).
     #[arg(long)]
@@ -129,8 +138,10 @@ pub(crate) fn track_points_cmd(a: TrackPointsArgs) -> anyhow::Result<()> {
         min_zncc: a.min_zncc,
         search: oscilens_core::track::subset::SeedSearch {
             radius_px: a.search_px,
+            max_rotation_deg: a.rotation_deg,
             ..defaults.search
         },
+        max_fb_error_px: a.fb_px,
         ..defaults
     };
     if let Some(rig) = &a.rig {

@@ -17,7 +17,8 @@
 //! Every point is accounted for in every frame: converged with its ZNCC and
 //! iterations, or why it was lost ([`SubsetStatus`]). A lost point starts the next
 //! frame from its last good deformation. The reference is the first frame for the
-//! whole record (no drift).
+//! whole record (no drift). An optional forward–backward check fits each kept
+//! point's subset back into the reference (`max_fb_error_px`).
 //!
 //! Positions are pixels in the convention of [`crate::imgproc`].
 
@@ -135,6 +136,11 @@ pub struct SubsetOptions {
     /// Seeds searched per frame at most for points that have neighbours (isolated
     /// points are always searched).
     pub max_seeds: usize,
+    /// The forward–backward check: each kept point's subset in the frame is fitted back
+    /// into the reference, and a point that lands further than this from where it
+    /// started (px) is lost (`fb_error`). None (the default): off — it doubles the
+    /// work, and a fit's ZNCC and σ already say how good it is.
+    pub max_fb_error_px: Option<f64>,
 }
 
 impl Default for SubsetOptions {
@@ -156,6 +162,7 @@ impl Default for SubsetOptions {
                 rotation_step_deg: 10.0,
             },
             max_seeds: 32,
+            max_fb_error_px: None,
         }
     }
 }
@@ -243,6 +250,8 @@ pub struct SubsetTracker {
     levels: Vec<RefLevel>,
     /// The last good deformation of each point.
     previous: Vec<Option<Warp>>,
+    /// The reference interpolated, for the forward–backward check.
+    reference_spline: Option<BSplineImage>,
 }
 
 impl SubsetTracker {
@@ -266,6 +275,11 @@ impl SubsetTracker {
         }
         if !(options.tolerance_px > 0.0 && options.max_iterations > 0) {
             return bad("tolerance must be positive and iterations ≥ 1".into());
+        }
+        if let Some(fb) = options.max_fb_error_px
+            && !(fb >= 0.0 && fb.is_finite())
+        {
+            return bad(format!("forward–backward limit {fb} px"));
         }
         if !(options.search.radius_px >= 0.0 && options.search.radius_px.is_finite()) {
             return bad(format!("search radius {} px", options.search.radius_px));
@@ -317,6 +331,9 @@ impl SubsetTracker {
             neighbour_start,
             neighbours,
             seed_order,
+            reference_spline: options
+                .max_fb_error_px
+                .map(|_| BSplineImage::new(&levels[0].values.view())),
             levels,
             previous: vec![None; points.len()],
         })
@@ -462,10 +479,28 @@ impl SubsetTracker {
             fits[k] = Some(fit);
         }
 
+        let fb_failed: Vec<bool> = match (self.options.max_fb_error_px, &self.reference_spline) {
+            (Some(limit), Some(back)) => {
+                let level = RefLevel::new(frame.to_image());
+                (0..n)
+                    .into_par_iter()
+                    .map(|k| {
+                        accepted[k]
+                            && fits[k].is_some_and(|f| {
+                                !(self.fb_error_px(k, f.warp, &level, back) <= limit)
+                            })
+                    })
+                    .collect()
+            }
+            _ => vec![false; n],
+        };
         (0..n)
             .map(|k| match (&self.templates[k], fits[k]) {
                 (Err(s), _) => SubsetTrack::lost(*s),
                 (Ok(_), None) => SubsetTrack::lost(SubsetStatus::NotReached),
+                (Ok(_), Some(f)) if fb_failed[k] => {
+                    SubsetTrack::of_fit(&f, None, SubsetStatus::FbError)
+                }
                 (Ok(_), Some(f)) if accepted[k] => {
                     self.previous[k] = Some(f.warp);
                     let pixel = self.centres[k] + f.warp.displacement();
@@ -478,6 +513,44 @@ impl SubsetTracker {
                 }
             })
             .collect()
+    }
+
+    /// How far point `k`, found in the frame (`level`) by `warp`, lands from where it
+    /// started when its subset there is fitted back into the reference (`back`; px,
+    /// infinite when that fit fails).
+    fn fb_error_px(&self, k: usize, warp: Warp, level: &RefLevel, back: &BSplineImage) -> f64 {
+        let o = &self.options;
+        let centre = self.centres[k] + warp.displacement();
+        // About the frame's subset centre the way back has the inverse gradients and
+        // the opposite displacement.
+        let (Ok(t), Some(mut start)) = (
+            Template::new(level, centre, o.subset, o.min_std),
+            Warp::default().compose_inverse(&warp),
+        ) else {
+            return f64::INFINITY;
+        };
+        let d = warp.displacement();
+        (start.p[0], start.p[6]) = (-d.x, -d.y);
+        let limits = Limits {
+            criterion: o.criterion,
+            max_iterations: o.max_iterations,
+            tolerance_px: o.tolerance_px,
+            max_travel_px: 0.5 * o.subset.0.max(o.subset.1) as f64,
+        };
+        let fit = match o.shape {
+            Shape::Translation => Solver::<2>::new(level, &t)
+                .map(|s| icgn::solve::<2>(level, &t, &s, back, start, limits)),
+            Shape::Affine => Solver::<6>::new(level, &t)
+                .map(|s| icgn::solve::<6>(level, &t, &s, back, start, limits)),
+            Shape::Quadratic => Solver::<12>::new(level, &t)
+                .map(|s| icgn::solve::<12>(level, &t, &s, back, start, limits)),
+        };
+        match fit {
+            Some(f) if f.status == SubsetStatus::Ok => {
+                (centre + f.warp.displacement() - self.centres[k]).norm()
+            }
+            _ => f64::INFINITY,
+        }
     }
 
     /// Whether point `k` has no neighbour to take a start from.
