@@ -300,24 +300,39 @@ pub fn track_subset_points(
         statuses: Default::default(),
     };
     let readers = crate::frames::ahead::default_readers();
-    crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, img| {
-        if progress.cancelled() {
-            return Err(PipelineError::Cancelled);
-        }
-        let tracks = tracker.track(&img.view());
-        for (k, t) in tracks.iter().enumerate() {
-            *summary.statuses.entry(t.status.name()).or_default() += 1;
-            if t.status == SubsetStatus::Ok {
-                summary.kept[k] += 1;
+    // The rows are written on a thread of their own while the next frame is tracked.
+    let (send, receive) = std::sync::mpsc::sync_channel::<(usize, Vec<PointRow>)>(4);
+    std::thread::scope(|scope| {
+        let written = scope.spawn(move || -> Result<PointsWriter, PipelineError> {
+            for (f, rows) in receive {
+                writer.frame(f, times[f], &rows)?;
             }
-        }
-        let rows: Vec<PointRow> = tracks.iter().map(subset_row).collect();
-        writer.frame(f, times[f], &rows)?;
-        progress.update("tracking points", (f + 1) as f64 / frames as f64);
-        Ok(())
-    })?;
-    writer.commit()?;
-    Ok(summary)
+            Ok(writer)
+        });
+        let tracked = crate::frames::ahead::for_each_frame(source, 0..frames, readers, |f, img| {
+            if progress.cancelled() {
+                return Err(PipelineError::Cancelled);
+            }
+            let tracks = tracker.track(&img.view());
+            for (k, t) in tracks.iter().enumerate() {
+                *summary.statuses.entry(t.status.name()).or_default() += 1;
+                if t.status == SubsetStatus::Ok {
+                    summary.kept[k] += 1;
+                }
+            }
+            let rows: Vec<PointRow> = tracks.iter().map(subset_row).collect();
+            progress.update("tracking points", (f + 1) as f64 / frames as f64);
+            // A closed channel means the writer failed: its error is the one given.
+            send.send((f, rows)).map_err(|_| PipelineError::Session {
+                what: "the points writer stopped".into(),
+            })
+        });
+        drop(send);
+        let writer = written.join().expect("the points writer does not panic")?;
+        tracked?;
+        writer.commit()?;
+        Ok(summary)
+    })
 }
 
 /// The rig's camera `camera`, or the error that names it.
