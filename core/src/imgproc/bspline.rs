@@ -50,44 +50,16 @@ fn weight_slopes(t: f32) -> [f32; 4] {
     ]
 }
 
-/// Prefilters one line in place (mirror boundaries, gain 6).
-fn prefilter(line: &mut [f64]) {
-    let n = line.len();
+/// Prefilters equal-length lines in place (mirror boundaries, gain 6), their
+/// recursions interleaved: each is bound by its latency, so several run side by side.
+fn prefilter_rows(rows: &mut [&mut [f64]]) {
+    let n = rows.first().map_or(0, |r| r.len());
     if n < 2 {
         return;
     }
     let z = POLE;
     // Causal initialisation: the mirrored sum, truncated where z^k is negligible.
     let horizon = n.min(30);
-    let mut zk = z;
-    let mut sum = line[0];
-    for v in &line[1..horizon] {
-        sum += zk * v;
-        zk *= z;
-    }
-    line[0] = sum;
-    for k in 1..n {
-        line[k] += z * line[k - 1];
-    }
-    line[n - 1] = (z / (z * z - 1.0)) * (line[n - 1] + z * line[n - 2]);
-    for k in (0..n - 1).rev() {
-        line[k] = z * (line[k + 1] - line[k]);
-    }
-    line.iter_mut().for_each(|v| *v *= 6.0);
-}
-
-/// [`prefilter`] of the four rows of `block` (each `w` long), their recursions
-/// interleaved.
-fn prefilter_four(block: &mut [f64], w: usize) {
-    let (r0, rest) = block.split_at_mut(w);
-    let (r1, rest) = rest.split_at_mut(w);
-    let (r2, r3) = rest.split_at_mut(w);
-    let mut rows = [r0, r1, r2, r3];
-    if w < 2 {
-        return;
-    }
-    let z = POLE;
-    let horizon = w.min(30);
     for r in rows.iter_mut() {
         let mut zk = z;
         let mut sum = r[0];
@@ -97,16 +69,16 @@ fn prefilter_four(block: &mut [f64], w: usize) {
         }
         r[0] = sum;
     }
-    for k in 1..w {
+    for k in 1..n {
         for r in rows.iter_mut() {
             r[k] += z * r[k - 1];
         }
     }
     let end = z / (z * z - 1.0);
     for r in rows.iter_mut() {
-        r[w - 1] = end * (r[w - 1] + z * r[w - 2]);
+        r[n - 1] = end * (r[n - 1] + z * r[n - 2]);
     }
-    for k in (0..w - 1).rev() {
+    for k in (0..n - 1).rev() {
         for r in rows.iter_mut() {
             r[k] = z * (r[k + 1] - r[k]);
         }
@@ -116,7 +88,7 @@ fn prefilter_four(block: &mut [f64], w: usize) {
     }
 }
 
-/// [`prefilter`] down every column of the row-major `w` × `h` values `c` at once, a
+/// [`prefilter_rows`] down every column of the row-major `w` × `h` values `c` at once, a
 /// row at a time, so that the passes run along memory.
 fn prefilter_columns(c: &mut [f64], w: usize, h: usize) {
     if h < 2 {
@@ -162,11 +134,8 @@ impl BSplineImage {
         // Rows in parallel, four at a time: each is a recursion along it, bound by its
         // latency, so four run side by side.
         c.par_chunks_mut(4 * w.max(1)).for_each(|block| {
-            if block.len() == 4 * w {
-                prefilter_four(block, w);
-            } else {
-                block.chunks_mut(w.max(1)).for_each(prefilter);
-            }
+            let mut rows: Vec<&mut [f64]> = block.chunks_mut(w.max(1)).collect();
+            prefilter_rows(&mut rows);
         });
         prefilter_columns(&mut c, w, h);
         Self {
