@@ -23,6 +23,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rig;
+pub mod stats;
 pub mod sync;
 pub mod synth;
 pub mod track;

@@ -105,7 +105,7 @@ fn within_two_sigma(preset: Preset, seed: u64, prior_sigma_mm: f64) -> (f64, f64
         ..DynamicsSettings::default()
     };
     let result = analyse(
-        &Histories::from_reconstruction(&recon),
+        &oscilens_core::pipeline::dynamics::histories(&recon),
         &settings,
         rec.rig.grid.beam,
     )

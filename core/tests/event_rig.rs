@@ -87,7 +87,7 @@ fn shape_against_truth(
     use oscilens_core::dynamics::harmonic::{AmplitudeMethod, estimate};
     use oscilens_core::dynamics::shapes::mac;
     let result = analyse(
-        &Histories::from_reconstruction(recon),
+        &oscilens_core::pipeline::dynamics::histories(recon),
         &DynamicsSettings::default(),
         rec.rig.grid.beam,
     )

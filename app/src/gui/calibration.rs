@@ -9,6 +9,7 @@
 //! (`pair_ui`): its relative pose, baseline and rectification, saved as a stereo file.
 //! Detection and calibration run on the worker. Pixels in the core's convention.
 
+use oscilens_core::pipeline::error_chain;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -74,7 +75,7 @@ impl CalibrationRun {
             &excluded,
             options,
         )
-        .map_err(|e| super::worker::error_chain(&e));
+        .map_err(|e| error_chain(&e));
         Self {
             size,
             detections,

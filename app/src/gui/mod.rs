@@ -24,6 +24,7 @@ pub mod tracking;
 pub mod view3d;
 pub mod worker;
 
+use oscilens_core::pipeline::error_chain;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
@@ -376,8 +377,7 @@ impl OscilensApp {
                         excluded: (&el, &er),
                         calibrations: (&cl, &cr),
                     };
-                    let result =
-                        pc::calibrate_pair(&input, &options).map_err(|e| worker::error_chain(&e));
+                    let result = pc::calibrate_pair(&input, &options).map_err(|e| error_chain(&e));
                     Ok(JobOutput::Pair(Box::new(PairRun { result })))
                 });
             }
@@ -390,7 +390,7 @@ impl OscilensApp {
                 };
                 match pc::save_stereo(&path, file) {
                     Ok(()) => self.log(false, format!("saved {}", path.display())),
-                    Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+                    Err(e) => self.log(true, format!("save failed: {}", error_chain(&e))),
                 }
             }
         }
@@ -427,7 +427,7 @@ impl OscilensApp {
                 let Ok(cal) = &run.calibration else { return };
                 match pc::save_camera(&path, "camera", cal, &options, &run.detections) {
                     Ok(_) => self.log(false, format!("saved {}", path.display())),
-                    Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+                    Err(e) => self.log(true, format!("save failed: {}", error_chain(&e))),
                 }
             }
             CalibrationCommand::Assign(name) => {
@@ -443,7 +443,7 @@ impl OscilensApp {
                             rig.display()
                         ),
                     ),
-                    Err(e) => self.log(true, format!("assign failed: {}", worker::error_chain(&e))),
+                    Err(e) => self.log(true, format!("assign failed: {}", error_chain(&e))),
                 }
             }
         }
@@ -489,7 +489,7 @@ impl OscilensApp {
                 self.remember(path);
                 self.log(false, format!("saved session {}", path.display()));
             }
-            Err(e) => self.log(true, format!("save failed: {}", worker::error_chain(&e))),
+            Err(e) => self.log(true, format!("save failed: {}", error_chain(&e))),
         }
     }
 
@@ -517,7 +517,7 @@ impl OscilensApp {
                     self.log(false, text);
                 }
             }
-            Err(e) => self.log(true, format!("open failed: {}", worker::error_chain(&e))),
+            Err(e) => self.log(true, format!("open failed: {}", error_chain(&e))),
         }
     }
 
@@ -1282,7 +1282,7 @@ impl OscilensApp {
                     ),
                 );
             }
-            Err(e) => self.log(true, format!("export failed: {}", worker::error_chain(&e))),
+            Err(e) => self.log(true, format!("export failed: {}", error_chain(&e))),
         }
     }
 

@@ -6,6 +6,7 @@
 //! UI is idle, and yields them while the UI (and a software rasteriser's threads)
 //! draws a frame.
 
+use oscilens_core::pipeline::error_chain;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -199,8 +200,6 @@ fn lower_priority() {
         );
     }
 }
-
-pub use oscilens_core::pipeline::error_chain;
 
 #[cfg(test)]
 mod tests {

@@ -19,6 +19,7 @@
 //! by the damping alone. Without priors (as in BAL problems) the damping keeps steps
 //! finite but covariances are not available.
 
+pub mod datum;
 mod loss;
 pub mod models;
 mod normal;

@@ -26,13 +26,11 @@ use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode, signed_s
 use super::signal::{Detrend, Window};
 use super::spectrum::{Spectrum, amplitude_spectrum, welch};
 use super::uncertainty::{datum_std, propagated_std};
-use crate::pipeline::DatumUncertainty;
+use crate::bundle::datum::DatumUncertainty;
 use crate::rig::BeamSpan;
 use crate::tracks::Trajectories;
 
-/// Largest fraction of a series' frames that may be missing for its spectrum (the gaps
-/// are bridged by straight lines).
-pub const MAX_GAP_FRACTION: f64 = 0.05;
+pub use super::signal::{MAX_GAP_FRACTION, bridge_gaps};
 
 /// Displacement histories to analyse.
 #[derive(Debug, Clone)]
@@ -59,24 +57,6 @@ impl Histories {
             axes: 3,
             variances: None,
             datum: None,
-        }
-    }
-
-    /// A reconstruction's trajectories with their per-frame covariances (given the
-    /// cameras) and the datum's uncertainty.
-    pub fn from_reconstruction(recon: &crate::pipeline::Reconstruction) -> Self {
-        Self {
-            traj: recon.trajectories.clone(),
-            unit: "mm",
-            axes: 3,
-            variances: Some(
-                recon
-                    .covariances
-                    .iter()
-                    .map(|c| c.map(|c| [0, 1, 2].map(|a| c.given_cameras[(a, a)])))
-                    .collect(),
-            ),
-            datum: recon.summary.datum,
         }
     }
 
@@ -629,36 +609,6 @@ fn filled_series(traj: &Trajectories, j: usize, a: usize) -> Option<Vec<f64>> {
         return None;
     }
     Some(bridge_gaps(&values))
-}
-
-/// NaN gaps replaced by straight lines between their neighbours (ends held); all
-/// zeros when nothing is known.
-pub(super) fn bridge_gaps(values: &[f64]) -> Vec<f64> {
-    let known: Vec<usize> = (0..values.len())
-        .filter(|&i| values[i].is_finite())
-        .collect();
-    let Some((&first, &last)) = known.first().zip(known.last()) else {
-        return vec![0.0; values.len()];
-    };
-    let mut out = values.to_vec();
-    let mut k = 0;
-    for (i, v) in out.iter_mut().enumerate() {
-        if v.is_finite() {
-            continue;
-        }
-        *v = if i < first {
-            values[first]
-        } else if i > last {
-            values[last]
-        } else {
-            while known[k + 1] < i {
-                k += 1;
-            }
-            let (a, b) = (known[k], known[k + 1]);
-            values[a] + (values[b] - values[a]) * (i - a) as f64 / (b - a) as f64
-        };
-    }
-    out
 }
 
 /// The histories (`axes` of them per marker) through the band-pass at `fs` Hz,

@@ -113,7 +113,7 @@ pub fn band_motion(
                     .map_or(f64::NAN, |p| (p - mean).dot(&direction))
             })
             .collect();
-        let along = super::analysis::bridge_gaps(&along);
+        let along = super::signal::bridge_gaps(&along);
         let spectrum = amplitude_spectrum(&along, fs_hz, Window::Hann, Detrend::Mean)?;
         let df = spectrum.freq_hz[1] - spectrum.freq_hz[0];
         let peaks = largest_peaks(&spectrum, PEAKS)

@@ -15,8 +15,8 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::ReportError;
 use super::analysis::DynamicsResult;
-use crate::pipeline::PipelineError;
 
 /// Size of every figure (px).
 pub const FIGURE_SIZE: (u32, u32) = (960, 600);
@@ -67,7 +67,7 @@ fn figure(
     name: &'static str,
     title: String,
     draw: impl FnOnce(&Area) -> DrawResult,
-) -> Result<Figure, PipelineError> {
+) -> Result<Figure, ReportError> {
     register_font();
     let (w, h) = FIGURE_SIZE;
     let mut rgb = vec![255u8; (w * h * 3) as usize];
@@ -80,8 +80,8 @@ fn figure(
     Ok(Figure { name, title, rgb })
 }
 
-fn drawing(name: &str, e: &dyn std::fmt::Display) -> PipelineError {
-    PipelineError::Invalid {
+fn drawing(name: &str, e: &dyn std::fmt::Display) -> ReportError {
+    ReportError::Invalid {
         path: name.into(),
         what: format!("cannot be drawn: {e}"),
     }
@@ -129,7 +129,7 @@ fn legend<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
 }
 
 /// Every figure of a result.
-pub fn draw_figures(result: &DynamicsResult) -> Result<Vec<Figure>, PipelineError> {
+pub fn draw_figures(result: &DynamicsResult) -> Result<Vec<Figure>, ReportError> {
     let mut out = vec![time_history(result)?, spectrum(result)?, shape(result)?];
     if result.reference.is_some() {
         out.push(comparison(result)?);
@@ -138,11 +138,11 @@ pub fn draw_figures(result: &DynamicsResult) -> Result<Vec<Figure>, PipelineErro
 }
 
 /// Writes every figure of `result` into `dir`.
-pub fn write_figures(result: &DynamicsResult, dir: &Path) -> Result<Vec<Figure>, PipelineError> {
+pub fn write_figures(result: &DynamicsResult, dir: &Path) -> Result<Vec<Figure>, ReportError> {
     let figures = draw_figures(result)?;
     for f in &figures {
         let path = dir.join(f.name);
-        crate::report::write_atomic(&path, &f.png()).map_err(|source| PipelineError::Io {
+        crate::report::write_atomic(&path, &f.png()).map_err(|source| ReportError::Io {
             path: path.display().to_string(),
             source,
         })?;
@@ -182,7 +182,7 @@ fn shown_markers(result: &DynamicsResult) -> Vec<usize> {
 /// Cycles of the excitation the time history shows at most.
 const SHOWN_CYCLES: f64 = 10.0;
 
-fn time_history(result: &DynamicsResult) -> Result<Figure, PipelineError> {
+fn time_history(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let axis = result.main_axis();
     let name = result.axis_names[axis];
     let u = result.unit;
@@ -234,7 +234,7 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, PipelineError> {
     })
 }
 
-fn spectrum(result: &DynamicsResult) -> Result<Figure, PipelineError> {
+fn spectrum(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let axis = result.main_axis();
     let name = result.axis_names[axis];
     let u = result.unit;
@@ -303,7 +303,7 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, PipelineError> {
     })
 }
 
-fn shape(result: &DynamicsResult) -> Result<Figure, PipelineError> {
+fn shape(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let axis = result.main_axis();
     let name = result.axis_names[axis];
     let u = result.unit;
@@ -389,7 +389,7 @@ fn shape(result: &DynamicsResult) -> Result<Figure, PipelineError> {
     })
 }
 
-fn comparison(result: &DynamicsResult) -> Result<Figure, PipelineError> {
+fn comparison(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let r = result.reference.as_ref().expect("called with a reference");
     let u = result.unit;
     let c = &r.comparison;

@@ -20,13 +20,13 @@ use std::path::Path;
 
 use serde_json::{Value, json};
 
+use super::ReportError;
 use super::analysis::DynamicsResult;
 use super::spectrum::Spectrum;
-use crate::pipeline::PipelineError;
 use crate::report::{AtomicFile, write_atomic};
 
-fn io_error(path: &Path, source: std::io::Error) -> PipelineError {
-    PipelineError::Io {
+fn io_error(path: &Path, source: std::io::Error) -> ReportError {
+    ReportError::Io {
         path: path.display().to_string(),
         source,
     }
@@ -37,7 +37,7 @@ fn write_csv(
     path: &Path,
     header: &str,
     rows: impl FnOnce(&mut AtomicFile) -> std::io::Result<()>,
-) -> Result<(), PipelineError> {
+) -> Result<(), ReportError> {
     let io = |e| io_error(path, e);
     let mut file = AtomicFile::create(path).map_err(io)?;
     writeln!(file, "{header}").map_err(io)?;
@@ -46,7 +46,7 @@ fn write_csv(
 }
 
 /// The SHA-256 of a file, in hex.
-pub fn sha256_file(path: &Path) -> Result<String, PipelineError> {
+pub fn sha256_file(path: &Path) -> Result<String, ReportError> {
     use sha2::Digest;
     let mut file = std::fs::File::open(path).map_err(|e| io_error(path, e))?;
     let mut hasher = sha2::Sha256::new();
@@ -71,8 +71,8 @@ pub fn write_dynamics(
     result: &DynamicsResult,
     inputs: &[(&str, &Path)],
     dir: &Path,
-) -> Result<(), PipelineError> {
-    crate::pipeline::files::ensure_dir(dir)?;
+) -> Result<(), ReportError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
     let u = result.unit;
     let axis = |a: usize| result.axis_names[a];
     let spectra = |name: &str, column: String, list: &[(usize, usize, Spectrum)]| {
@@ -260,7 +260,7 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
 }
 
 /// Records in `dir`'s `summary.json` why the dynamics did not run (`dynamics.not_run`).
-pub fn write_not_run(dir: &Path, why: &str) -> Result<(), PipelineError> {
+pub fn write_not_run(dir: &Path, why: &str) -> Result<(), ReportError> {
     merge_summary(
         &dir.join("summary.json"),
         json!({"not_run": why, "software": format!("oscilens {}", env!("CARGO_PKG_VERSION"))}),
@@ -268,7 +268,7 @@ pub fn write_not_run(dir: &Path, why: &str) -> Result<(), PipelineError> {
 }
 
 /// Sets `summary.json`'s `dynamics` to `dynamics`, keeping what else it holds.
-fn merge_summary(path: &Path, dynamics: Value) -> Result<(), PipelineError> {
+fn merge_summary(path: &Path, dynamics: Value) -> Result<(), ReportError> {
     let mut root = match std::fs::read_to_string(path) {
         Ok(text) => serde_json::from_str::<Value>(&text)
             .ok()
@@ -295,8 +295,8 @@ pub fn write_report(
     result: &DynamicsResult,
     inputs: &[(&str, &Path)],
     dir: &Path,
-) -> Result<Vec<super::figures::Figure>, PipelineError> {
-    crate::pipeline::files::ensure_dir(dir)?;
+) -> Result<Vec<super::figures::Figure>, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
     // The three kinds of file are independent: written side by side.
     let ((files, figures), uff) = rayon::join(
         || {

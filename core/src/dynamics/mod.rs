@@ -35,6 +35,30 @@ pub mod spectrum;
 pub mod uff;
 pub mod uncertainty;
 
+/// What stops a dynamics report (CSV, figures, UFF, summary) from being written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file or folder could not be read or written.
+    #[error("{path}")]
+    Io {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A file holds something it should not, or a figure cannot be drawn.
+    #[error("{path}: {what}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong, and where.
+        what: String,
+    },
+    /// A history file could not be written.
+    #[error(transparent)]
+    Tracks(#[from] crate::tracks::TracksError),
+}
+
 /// What cannot be computed from a signal.
 #[derive(Debug, thiserror::Error)]
 pub enum DynamicsError {

@@ -232,11 +232,11 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
     if each.len() >= 4 {
         let robust = |values: &[f64]| {
             let mut v = values.to_vec();
-            let median = crate::pipeline::median_of(&mut v).unwrap_or(0.0);
+            let median = crate::stats::median(&mut v).unwrap_or(0.0);
             let mut dev: Vec<f64> = values.iter().map(|x| (x - median).abs()).collect();
             (
                 median,
-                1.4826 * crate::pipeline::median_of(&mut dev).unwrap_or(0.0),
+                1.4826 * crate::stats::median(&mut dev).unwrap_or(0.0),
             )
         };
         let angles: Vec<f64> = each

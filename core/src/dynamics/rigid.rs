@@ -136,7 +136,7 @@ impl RigidMotion {
     /// The median of `value` over the frames with a pose (NaN without one).
     pub fn median_of(&self, value: impl Fn(&RigidPose) -> f64) -> f64 {
         let mut v: Vec<f64> = self.poses.iter().flatten().map(value).collect();
-        crate::pipeline::median_of(&mut v).unwrap_or(f64::NAN)
+        crate::stats::median(&mut v).unwrap_or(f64::NAN)
     }
 }
 

@@ -86,7 +86,7 @@ pub fn excitation_frequency(
             // The spectrum needs every frame: gaps of a few frames are bridged (as the
             // analysis's spectra bridge them); the fits below use the samples there are.
             let missing = n - t.len();
-            if t.len() < 2 || missing as f64 > super::analysis::MAX_GAP_FRACTION * n as f64 {
+            if t.len() < 2 || missing as f64 > super::signal::MAX_GAP_FRACTION * n as f64 {
                 continue;
             }
             let full: Vec<f64> = if missing == 0 {
@@ -95,7 +95,7 @@ pub fn excitation_frequency(
                 let v: Vec<f64> = (0..n)
                     .map(|f| traj.get(f, j).map_or(f64::NAN, |p| p[axis]))
                     .collect();
-                super::analysis::bridge_gaps(&v)
+                super::signal::bridge_gaps(&v)
             };
             let s = amplitude_spectrum(&full, fs, Window::Hann, Detrend::Linear)?;
             match &mut total {
@@ -110,7 +110,7 @@ pub fn excitation_frequency(
         }
     }
     let total = total.ok_or(DynamicsError::NoCompleteSeries {
-        fraction: super::analysis::MAX_GAP_FRACTION,
+        fraction: super::signal::MAX_GAP_FRACTION,
     })?;
     let rough = peak(&total, lo_hz, hi_hz).ok_or(DynamicsError::TooShort {
         needed: 3,

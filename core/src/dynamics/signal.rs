@@ -163,6 +163,40 @@ pub fn noise_gain(w: &[f64]) -> f64 {
     w.iter().map(|v| v * v).sum::<f64>() / w.len() as f64
 }
 
+/// Largest fraction of a series' frames that may be missing for its spectrum (the gaps
+/// are bridged by straight lines).
+pub const MAX_GAP_FRACTION: f64 = 0.05;
+
+/// NaN gaps replaced by straight lines between their neighbours (ends held); all
+/// zeros when nothing is known.
+pub fn bridge_gaps(values: &[f64]) -> Vec<f64> {
+    let known: Vec<usize> = (0..values.len())
+        .filter(|&i| values[i].is_finite())
+        .collect();
+    let Some((&first, &last)) = known.first().zip(known.last()) else {
+        return vec![0.0; values.len()];
+    };
+    let mut out = values.to_vec();
+    let mut k = 0;
+    for (i, v) in out.iter_mut().enumerate() {
+        if v.is_finite() {
+            continue;
+        }
+        *v = if i < first {
+            values[first]
+        } else if i > last {
+            values[last]
+        } else {
+            while known[k + 1] < i {
+                k += 1;
+            }
+            let (a, b) = (known[k], known[k + 1]);
+            values[a] + (values[b] - values[a]) * (i - a) as f64 / (b - a) as f64
+        };
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

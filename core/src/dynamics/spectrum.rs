@@ -43,7 +43,7 @@ fn power_bins(x: &[f64]) -> Vec<f64> {
 pub fn largest_peaks(s: &Spectrum, count: usize) -> Vec<(f64, f64)> {
     let v = &s.values;
     let mut sorted = v.clone();
-    let median = crate::pipeline::median_of(&mut sorted).unwrap_or(0.0);
+    let median = crate::stats::median(&mut sorted).unwrap_or(0.0);
     let mut peaks: Vec<(f64, f64)> = (2..v.len().saturating_sub(1))
         .filter(|&k| v[k] > v[k - 1] && v[k] >= v[k + 1] && v[k] > 10.0 * median)
         .map(|k| (s.freq_hz[k], v[k]))

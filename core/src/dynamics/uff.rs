@@ -15,8 +15,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::ReportError;
 use super::analysis::DynamicsResult;
-use crate::pipeline::PipelineError;
 
 /// A number in Fortran's `Ew.d` form, e.g. `1.23450E+02` right-aligned in `width`.
 fn fortran_e(v: f64, width: usize, decimals: usize) -> String {
@@ -136,7 +136,7 @@ pub fn uff_text(result: &DynamicsResult) -> String {
             let values: Vec<f64> = (0..traj.frames())
                 .map(|f| traj.get(f, *j).map_or(f64::NAN, |p| p[*a]))
                 .collect();
-            let values = super::analysis::bridge_gaps(&values);
+            let values = super::signal::bridge_gaps(&values);
             let mean = values.iter().sum::<f64>() / values.len() as f64;
             let centred: Vec<f64> = values.iter().map(|v| v - mean).collect();
             write_58(
@@ -172,10 +172,10 @@ pub fn uff_text(result: &DynamicsResult) -> String {
 }
 
 /// Writes `report.uff` into `dir`.
-pub fn write_uff(result: &DynamicsResult, dir: &Path) -> Result<(), PipelineError> {
+pub fn write_uff(result: &DynamicsResult, dir: &Path) -> Result<(), ReportError> {
     let path = dir.join("report.uff");
     crate::report::write_atomic(&path, uff_text(result).as_bytes()).map_err(|source| {
-        PipelineError::Io {
+        ReportError::Io {
             path: path.display().to_string(),
             source,
         }
@@ -193,7 +193,7 @@ mod tests {
         assert_eq!(fortran_e(0.0, 13, 5), "  0.00000E+00");
         assert_eq!(fortran_e(-1.0, 20, 12).len(), 20);
         assert_eq!(
-            super::super::analysis::bridge_gaps(&[f64::NAN, 1.0, f64::NAN, 3.0, f64::NAN]),
+            super::super::signal::bridge_gaps(&[f64::NAN, 1.0, f64::NAN, 3.0, f64::NAN]),
             vec![1.0, 1.0, 2.0, 3.0, 3.0]
         );
     }

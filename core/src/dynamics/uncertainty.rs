@@ -8,7 +8,7 @@
 use nalgebra::{Matrix3, Vector3, Vector4};
 
 use super::harmonic::Harmonic;
-use crate::pipeline::DatumUncertainty;
+use crate::bundle::datum::DatumUncertainty;
 
 /// σ of the amplitude and of the phase (rad) of `h` for samples at `t_s` (s) whose
 /// independent errors have the variances `variances` (the signal's unit²):

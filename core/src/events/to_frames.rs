@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use super::reconstruct::{Method, Reconstructor};
 use super::{Event, EventError, EventSource, OpenOptions, open_with};
-use crate::frames::{FrameError, FrameSource};
+use crate::frames::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// When frames are taken.

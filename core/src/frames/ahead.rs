@@ -14,7 +14,7 @@ use std::ops::Range;
 use std::sync::mpsc::{Receiver, sync_channel};
 use std::thread::JoinHandle;
 
-use super::{FrameError, FrameSource};
+use super::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// Consecutive frames one reader decodes before the next reader's turn.

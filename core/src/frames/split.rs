@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{FrameError, FrameSource};
+use super::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// Which view of a frame.

@@ -29,14 +29,28 @@ pub fn run_dynamics(
     out: Option<&Path>,
     inputs: &[(&str, &Path)],
 ) -> Result<DynamicsOutcome, PipelineError> {
-    let result = analyse(
-        &Histories::from_reconstruction(recon),
-        settings,
-        rig.grid.beam,
-    )?;
+    let result = analyse(&histories(recon), settings, rig.grid.beam)?;
     let figures = match out {
         Some(dir) => write_report(&result, inputs, dir)?,
         None => draw_figures(&result)?,
     };
     Ok(DynamicsOutcome { result, figures })
+}
+
+/// A reconstruction's trajectories (mm) with their per-frame covariances (given the
+/// cameras) and the datum's uncertainty: what `dynamics::analysis` takes in.
+pub fn histories(recon: &Reconstruction) -> Histories {
+    Histories {
+        traj: recon.trajectories.clone(),
+        unit: "mm",
+        axes: 3,
+        variances: Some(
+            recon
+                .covariances
+                .iter()
+                .map(|c| c.map(|c| [0, 1, 2].map(|a| c.given_cameras[(a, a)])))
+                .collect(),
+        ),
+        datum: recon.summary.datum,
+    }
 }

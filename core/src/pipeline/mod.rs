@@ -32,7 +32,6 @@ pub mod workflow;
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,
 };
-pub use summary::median as median_of;
 pub use summary::{CameraSummary, DatumUncertainty, Iterations, MedianSigma, StageRms, Summary};
 
 use crate::bundle::BundleError;
@@ -139,6 +138,9 @@ pub enum PipelineError {
         /// What is wrong, with the file and place.
         what: String,
     },
+    /// A dynamics report could not be written.
+    #[error(transparent)]
+    Report(#[from] crate::dynamics::ReportError),
     /// The dynamics cannot run on the result.
     #[error("dynamics")]
     Dynamics(#[from] crate::dynamics::analysis::AnalysisError),

@@ -36,8 +36,9 @@ use crate::camera::{Camera, Pose};
 use crate::progress::{Progress, Staged};
 
 use super::robust;
-use super::summary::{CameraSummary, Iterations, MedianSigma, StageRms, Summary, median};
+use super::summary::{CameraSummary, Iterations, MedianSigma, StageRms, Summary};
 use crate::rig::{PoseJson, Rig};
+use crate::stats::median;
 use crate::tracks::{Tracks2d, Trajectories};
 
 use super::PipelineError;

@@ -205,7 +205,7 @@ pub fn track_points_in_cameras(
                     .iter()
                     .filter(|s| **s == Err(SubsetStatus::Epipolar))
                     .count(),
-                median_epipolar_px: super::median_of(&mut e).unwrap_or(f64::NAN),
+                median_epipolar_px: crate::stats::median(&mut e).unwrap_or(f64::NAN),
                 kept: vec![0; points.len()],
                 statuses: BTreeMap::new(),
                 points_csv: camera_points_path(out, name),

@@ -204,7 +204,7 @@ pub fn triangulate_tracks(
         .iter()
         .map(|c| chi(c) / median_per_dof(2 * c.residuals.len() - 3))
         .collect();
-    let robust = super::median_of(&mut per_dof).unwrap_or(0.0);
+    let robust = crate::stats::median(&mut per_dof).unwrap_or(0.0);
     let limit = options.reject_sigmas.powi(2) * robust;
     let (kept, rejected): (Vec<&Candidate>, Vec<&Candidate>) =
         candidates.iter().partition(|c| chi(c) <= limit.max(1e-18));

@@ -19,7 +19,7 @@ use zune_core::options::DecoderOptions;
 use zune_jpeg::JpegDecoder;
 
 use super::read_at;
-use crate::frames::{FrameError, FrameSource};
+use crate::frames::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// How frames are stored.

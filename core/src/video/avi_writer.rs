@@ -10,7 +10,7 @@
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use crate::frames::FrameError;
+use crate::frames::source::FrameError;
 use crate::imgproc::GrayImage;
 
 /// Largest size of the frames' data written into one file (bytes).

@@ -16,7 +16,7 @@
 use std::path::{Path, PathBuf};
 
 use super::{read_at, unpack_10, unpack_12};
-use crate::frames::{FrameError, FrameSource};
+use crate::frames::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// How samples are stored.

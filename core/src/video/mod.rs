@@ -17,7 +17,7 @@ pub mod photron;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use crate::frames::FrameError;
+use crate::frames::source::FrameError;
 
 /// Reads `len` bytes at `offset` of an open file, naming the place when it is short.
 pub(crate) fn read_at(

@@ -21,7 +21,7 @@ use re_mp4::{MoovBox, ReadBox, StsdBoxContent};
 
 use super::h264::{SequenceParameters, length_prefixed_to_annex_b, parse_sps};
 use super::mp4_table::SampleEntry;
-use crate::frames::{FrameError, FrameSource};
+use crate::frames::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// Decoded luma kept at most (bytes).

@@ -20,7 +20,7 @@ use openh264::encoder::{
 };
 use openh264::formats::YUVSlices;
 
-use crate::frames::FrameError;
+use crate::frames::source::FrameError;
 use crate::imgproc::GrayImage;
 
 /// An MP4 file being written.

@@ -19,7 +19,7 @@
 use std::path::{Path, PathBuf};
 
 use super::{read_at, unpack_12};
-use crate::frames::{FrameError, FrameSource};
+use crate::frames::source::{FrameError, FrameSource};
 use crate::imgproc::GrayImage;
 
 /// A Photron recording.
