@@ -2,7 +2,7 @@
 //! and mode 2): the excitation frequency, the Z deflection shape against the truth's,
 //! the fitted mode and its MAC, and whether the amplitudes' σ are honest.
 
-use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+use oscilens_core::dynamics::analysis::{DynamicsSettings, analyse};
 use oscilens_core::dynamics::shapes::{
     excitation_frequency, fit_cantilever_mode, marker_harmonics, signed_shape,
 };

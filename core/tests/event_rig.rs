@@ -83,7 +83,7 @@ fn shape_against_truth(
     recon: &Reconstruction,
     times: &[f64],
 ) -> ShapeFigures {
-    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, analyse};
     use oscilens_core::dynamics::harmonic::{AmplitudeMethod, estimate};
     use oscilens_core::dynamics::shapes::mac;
     let result = analyse(

@@ -52,6 +52,7 @@ pub fn open_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::imgproc::GrayImage;
     use crate::imgproc::{BitDepth, write_png};
 
     #[test]
