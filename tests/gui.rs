@@ -1696,8 +1696,7 @@ fn a_new_measurement_of_a_moving_platform_runs_from_the_flow() {
     harness.run_steps(3);
     harness.get_by_label_contains("the ROI-to-REF transform: pick the pair.json");
     if let Some(plan) = harness.state_mut().session.plan.as_mut()
-        && let oscilens_core::pipeline::workflow::Workflow::MovingPlatform { pair } =
-            &mut plan.workflow
+        && let oscilens_core::pipeline::plan::Workflow::MovingPlatform { pair } = &mut plan.workflow
     {
         *pair = Some(lab.join("pair.json"));
     }
@@ -1756,7 +1755,7 @@ fn a_new_measurement_of_a_moving_platform_runs_from_the_flow() {
 /// markers and the reference pose, and the plan (stored in the session) says so.
 #[test]
 fn the_flow_offers_the_rigid_body_workflow_with_its_markers() {
-    use oscilens_core::pipeline::workflow::Workflow;
+    use oscilens_core::pipeline::plan::Workflow;
     let dir = std::env::temp_dir().join(format!("oscilens-gui-rigid-flow-{}", std::process::id()));
     let mut harness = flow_harness(&dir);
     flow_click(&mut harness, "Rigid body (6-DOF, two or more cameras)");
@@ -1778,9 +1777,9 @@ fn the_flow_offers_the_rigid_body_workflow_with_its_markers() {
 #[test]
 fn a_new_measurement_of_a_single_target_runs_from_the_flow() {
     use oscilens_core::pipeline::binocular::{Magnification, MagnifyMethod};
+    use oscilens_core::pipeline::plan::Workflow;
     use oscilens_core::pipeline::scenes::binocular::{BinocularScene, write_binocular_scene};
     use oscilens_core::pipeline::session::SessionInput;
-    use oscilens_core::pipeline::workflow::Workflow;
     let dir = std::env::temp_dir().join(format!("oscilens-gui-target-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let scene = BinocularScene {

@@ -17,7 +17,7 @@ use oscilens_app::gui::orbit::OrbitCamera;
 use oscilens_app::gui::render3d::{Renderer3d, ViewParams};
 use oscilens_app::gui::scene::Scene;
 use oscilens_app::gui::{OscilensApp, Tab, headless_wgpu_setup};
-use oscilens_core::pipeline::session::Processed;
+use oscilens_core::pipeline::session::run::Processed;
 use oscilens_core::pipeline::{ReconstructOptions, reconstruct};
 use oscilens_core::progress::Silent;
 use oscilens_core::synth::{SynthOptions, synthesize};

@@ -382,7 +382,7 @@ fn the_binocular_session_runs_to_the_laser_comparison() {
     let session: oscilens_core::pipeline::session::Session = serde_json::from_str(&text).unwrap();
     let results = scene_dir("session").join("results");
     let processed =
-        oscilens_core::pipeline::session::process(&session, Some(&results), &Silent).unwrap();
+        oscilens_core::pipeline::session::run::process(&session, Some(&results), &Silent).unwrap();
     let traj = &processed.reconstruction.trajectories;
     assert_eq!(traj.frames(), 60);
     assert!((0..60).all(|f| traj.get(f, 0).is_some()));

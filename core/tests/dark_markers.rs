@@ -7,7 +7,8 @@
 use oscilens_core::evaluate::displacement_rms;
 use oscilens_core::frames::FrameSource;
 use oscilens_core::pipeline::frames::write_synthetic_frames;
-use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput, process};
+use oscilens_core::pipeline::session::run::process;
+use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput};
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::Rig;
 use oscilens_core::synth::render::RenderOptions;
@@ -67,7 +68,7 @@ fn dark_markers_on_a_light_face_are_tracked_as_well_as_bright_ones() {
     };
     let bright = process(&session("rig.json", &bright_frames), None, &Silent).unwrap();
     let dark = process(&session("dark_rig.json", &dark_frames), None, &Silent).unwrap();
-    let found = |p: &oscilens_core::pipeline::session::Processed| {
+    let found = |p: &oscilens_core::pipeline::session::run::Processed| {
         p.tracking
             .as_ref()
             .expect("grid tracks")

@@ -11,15 +11,16 @@
 //! compensation (the same frames all on time: 0.22 / 0.39 / 0.42), 63 / 24 / 56 mm
 //! without; the 5 Hz vibration's peak at 4.995 Hz.
 
-use oscilens_core::pipeline::measurement::{
+use oscilens_core::pipeline::plan::Workflow;
+use oscilens_core::pipeline::plan::{
     CalibrationSource, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo, Step,
 };
 use oscilens_core::pipeline::rig_files::Side;
 use oscilens_core::pipeline::scenes::platform::{
     FPS, PlatformScene, global_axes, wall, wall_motion, write_platform_scene,
 };
-use oscilens_core::pipeline::session::{Session, SessionInput, process};
-use oscilens_core::pipeline::workflow::Workflow;
+use oscilens_core::pipeline::session::run::process;
+use oscilens_core::pipeline::session::{Session, SessionInput};
 use oscilens_core::progress::Silent;
 
 const FRAMES: usize = 120;

@@ -315,11 +315,12 @@ fn a_camera_late_by_7_3_ms_is_found_by_its_claps_and_its_tracks_aligned() {
 /// the weak direction).
 #[test]
 fn six_dof_from_rendered_frames_through_the_keypoint_tracker_matches_the_truth() {
-    use oscilens_core::pipeline::measurement::{
+    use oscilens_core::pipeline::plan::Workflow;
+    use oscilens_core::pipeline::plan::{
         CalibrationSource, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo,
     };
-    use oscilens_core::pipeline::session::{Session, SessionInput, process};
-    use oscilens_core::pipeline::workflow::Workflow;
+    use oscilens_core::pipeline::session::run::process;
+    use oscilens_core::pipeline::session::{Session, SessionInput};
 
     const RENDERED: usize = 90;
     let dir = std::env::temp_dir().join(format!("oscilens-rigid-rendered-{}", std::process::id()));

@@ -3,9 +3,8 @@
 
 use nalgebra::Vector2;
 use oscilens_core::pipeline::frames::write_synthetic_frames;
-use oscilens_core::pipeline::session::{
-    CameraFramesInput, Session, SessionInput, track_session_points,
-};
+use oscilens_core::pipeline::session::points::track_session_points;
+use oscilens_core::pipeline::session::{CameraFramesInput, Session, SessionInput};
 use oscilens_core::progress::Silent;
 use oscilens_core::synth::render::RenderOptions;
 use oscilens_core::synth::{SynthOptions, synthesize};

@@ -1,7 +1,7 @@
 //! `oscilens platform`: a moving platform with two stereo pairs — the ROI pair's
 //! trajectories carried into the global frame that the REF pair's stationary
 //! reference points fix, frame by frame, with the platform's own motion and the
-//! structure's motion in a band (`core::pipeline::platform_session`, the same
+//! structure's motion in a band (`core::pipeline::session::platform`, the same
 //! functions a platform session runs); or a platform session file, from its frames.
 
 use std::path::PathBuf;
@@ -10,10 +10,11 @@ use anyhow::{Context, bail};
 use oscilens_core::dynamics::analysis::BandPass;
 use oscilens_core::dynamics::platform::{PairTransform, calibration_frames, pair_transform};
 use oscilens_core::pipeline::files::read_targets;
-use oscilens_core::pipeline::platform_session::{
+use oscilens_core::pipeline::session::platform::{
     PlatformOutcome, platform_outcome, read_pair, write_platform_results,
 };
-use oscilens_core::pipeline::session::{Session, SessionInput, process};
+use oscilens_core::pipeline::session::run::process;
+use oscilens_core::pipeline::session::{Session, SessionInput};
 use oscilens_core::tracks::Trajectories;
 
 #[derive(Debug, clap::Args)]

@@ -2,19 +2,19 @@
 //! calibration, target, clicks, sync, run. Each step shows its state and can be
 //! revisited; the plan lives in the session (`Session::plan`), which is written to the
 //! measurement folder whenever it changes. The checks are the core's
-//! (`pipeline::measurement`); this module draws them and their messages.
+//! (`pipeline::plan`); this module draws them and their messages.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, channel};
 
 use egui::{Color32, RichText, Ui};
-use oscilens_core::pipeline::measurement::{
+use oscilens_core::pipeline::plan::Workflow;
+use oscilens_core::pipeline::plan::{
     CalibrationSource, MAX_CAMERAS, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo,
     Step, StepError,
 };
 use oscilens_core::pipeline::rig_files::Side;
 use oscilens_core::pipeline::session::{Session, SessionInput};
-use oscilens_core::pipeline::workflow::Workflow;
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::Rig;
 
@@ -540,7 +540,7 @@ pub fn drop_file(plan: &mut MeasurementPlan, path: PathBuf) -> Result<(), String
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
-    if !oscilens_core::pipeline::measurement::CALIBRATION_EXTENSIONS.contains(&ext.as_str()) {
+    if !oscilens_core::pipeline::plan::CALIBRATION_EXTENSIONS.contains(&ext.as_str()) {
         if plan.cameras.len() >= MAX_CAMERAS {
             return Err(format!(
                 "{}: a measurement has at most {MAX_CAMERAS} cameras",
@@ -550,7 +550,7 @@ pub fn drop_file(plan: &mut MeasurementPlan, path: PathBuf) -> Result<(), String
         add_camera(plan, Some(path));
         return Ok(());
     }
-    let sources = oscilens_core::pipeline::measurement::calibrations_in(&path)
+    let sources = oscilens_core::pipeline::plan::calibrations_in(&path)
         .map_err(|e| oscilens_core::pipeline::error_chain(&e))?;
     // A single target's stereo file calibrates its one side-by-side recording, or
     // its left and right recordings.
@@ -687,7 +687,7 @@ fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut Strin
                 targets: None,
             },
             2 => {
-                plan.target = oscilens_core::pipeline::measurement::PlannedTarget::Keypoints;
+                plan.target = oscilens_core::pipeline::plan::PlannedTarget::Keypoints;
                 Workflow::MovingPlatform { pair: None }
             }
             3 => Workflow::SingleTarget {

@@ -2,7 +2,7 @@
 //! histories, Spectra, Shapes, Comparison, Tracking, Calibration, Recordings, Log), the
 //! background worker with progress and Cancel, sessions, the report export.
 //!
-//! The UI thread never computes: it starts `pipeline::session::process` on the worker
+//! The UI thread never computes: it starts `pipeline::session::run::process` on the worker
 //! and renders what comes back. `OscilensApp::ui` is the whole frame, so the kittest UI
 //! tests drive exactly what the window shows.
 
@@ -31,9 +31,9 @@ use std::time::{Duration, Instant};
 
 use egui::{Context, Key, KeyboardShortcut, Modifiers};
 use oscilens_core::pipeline::PipelineError;
-use oscilens_core::pipeline::session::{
-    Processed, Session, SessionInput, process, track_session_points,
-};
+use oscilens_core::pipeline::session::points::track_session_points;
+use oscilens_core::pipeline::session::run::{Processed, process};
+use oscilens_core::pipeline::session::{Session, SessionInput};
 use oscilens_core::progress::Progress;
 
 use calibration::{
@@ -633,7 +633,7 @@ impl OscilensApp {
                     path.display()
                 );
                 camera.calibration =
-                    Some(oscilens_core::pipeline::measurement::CalibrationSource::Camera { path });
+                    Some(oscilens_core::pipeline::plan::CalibrationSource::Camera { path });
                 self.log(false, text);
             }
             Err(e) => {

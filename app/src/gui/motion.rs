@@ -9,8 +9,8 @@ use egui::{Color32, Ui};
 use egui_plot::{FilledArea, Legend, Line, LineStyle, Plot, PlotPoints};
 use oscilens_core::dynamics::rigid::RigidMotion;
 use oscilens_core::pipeline::audio_sync::{AudioOutcome, ENVELOPE_BIN_S};
-use oscilens_core::pipeline::platform_session::PlatformOutcome;
-use oscilens_core::pipeline::session::Processed;
+use oscilens_core::pipeline::session::platform::PlatformOutcome;
+use oscilens_core::pipeline::session::run::Processed;
 
 /// One colour per axis (x, y, z or ω, φ, κ).
 const AXIS_COLOURS: [Color32; 3] = [

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::{Matrix3, Vector3};
 use oscilens_core::dynamics::analysis::DynamicsResult;
-use oscilens_core::pipeline::session::Processed;
+use oscilens_core::pipeline::session::run::Processed;
 
 /// Frames of one period of the deflection-shape animation.
 pub const SHAPE_FRAMES: usize = 48;

@@ -16,7 +16,7 @@ use oscilens_core::pipeline::binocular::{
     Magnification, MagnifyMethod, TargetPreview, TargetSettings, preview_target,
 };
 use oscilens_core::pipeline::session::SessionInput;
-use oscilens_core::pipeline::target_session::TargetView;
+use oscilens_core::pipeline::session::target::TargetView;
 use oscilens_core::progress::Silent;
 
 /// Width of a view's first frame on the panel (points).

@@ -14,7 +14,8 @@ use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use oscilens_core::pipeline::PipelineError;
-use oscilens_core::pipeline::session::{CameraPoints, Processed};
+use oscilens_core::pipeline::session::points::CameraPoints;
+use oscilens_core::pipeline::session::run::Processed;
 use oscilens_core::progress::Progress;
 
 /// What a job produces.

@@ -6,28 +6,21 @@ pub mod binocular;
 pub mod calibration;
 pub mod demo;
 pub mod dynamics;
-pub mod event_session;
 pub mod event_tracking;
 pub mod files;
 pub mod frames;
-pub mod keypoint_session;
 pub mod magnify;
-pub mod measurement;
-pub mod platform_session;
+pub mod plan;
 mod reconstruct;
 pub mod recordings;
-pub mod resection_session;
 pub mod rig_files;
-pub mod rigid_session;
 mod robust;
 pub mod scenes;
 pub mod session;
 pub mod stereo_points;
 mod summary;
-pub mod target_session;
 pub mod tracking;
 pub mod triangulate;
-pub mod workflow;
 
 pub use reconstruct::{
     ReconstructOptions, Reconstruction, Reference, RobustLoss, full_problem, reconstruct,

@@ -23,7 +23,9 @@ use std::path::PathBuf;
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, Ui, Vec2};
 use nalgebra::Vector2;
-use oscilens_core::pipeline::session::{CameraFramesInput, CameraPoints, Processed, SessionInput};
+use oscilens_core::pipeline::session::points::CameraPoints;
+use oscilens_core::pipeline::session::run::Processed;
+use oscilens_core::pipeline::session::{CameraFramesInput, SessionInput};
 use oscilens_core::rig::Rig;
 use oscilens_core::track::epipolar::{EpipolarOptions, match_along_epipolar};
 use oscilens_core::track::grid::snap_to_marker;

@@ -4,7 +4,7 @@
 
 use egui::{Color32, Painter, Pos2, Rect, Stroke, Vec2};
 use nalgebra::Vector2;
-use oscilens_core::pipeline::session::Processed;
+use oscilens_core::pipeline::session::run::Processed;
 use oscilens_core::track::keypoint::PointTrack;
 use oscilens_core::tracks::Tracks2d;
 

@@ -3,7 +3,7 @@
 //! not in the next) and the frames left out because a bright spot touched a marker; and for keypoints the lost fraction and mean NCC per point.
 
 use egui::{RichText, Ui};
-use oscilens_core::pipeline::session::CameraPoints;
+use oscilens_core::pipeline::session::points::CameraPoints;
 use oscilens_core::track::quality::TrackQuality;
 
 /// Below this found fraction a row is marked.

@@ -117,8 +117,8 @@ impl BinocularFiles {
         &self,
         settings: crate::pipeline::binocular::TargetSettings,
     ) -> crate::pipeline::session::Session {
+        use crate::pipeline::session::target::{TargetInput, TargetView};
         use crate::pipeline::session::{Session, SessionInput};
-        use crate::pipeline::target_session::{TargetInput, TargetView};
         let view = |name: &str, k: usize| {
             let mut path = self.recording.clone().into_os_string();
             path.push(format!("#{name}"));

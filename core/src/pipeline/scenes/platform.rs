@@ -24,7 +24,7 @@ use crate::pipeline::PipelineError;
 use crate::pipeline::audio_sync::{AudioSync, CameraSound};
 use crate::pipeline::files::ensure_dir;
 use crate::pipeline::frames::frame_file_name;
-use crate::pipeline::platform_session::{PairInput, PlatformInput};
+use crate::pipeline::session::platform::{PairInput, PlatformInput};
 use crate::pipeline::session::{CameraFramesInput, Session, SessionInput, SessionSettings};
 use crate::rig::{Grid, Rig, RigCamera};
 use crate::synth::claps::{Microphone, clap_audio, write_wav};

@@ -13,7 +13,7 @@ use crate::camera::Pose;
 use crate::dynamics::rigid::rotation_from_euler;
 use crate::imgproc::{BitDepth, write_png};
 use crate::pipeline::PipelineError;
-use crate::pipeline::rigid_session::RigidSettings;
+use crate::pipeline::session::rigid::RigidSettings;
 use crate::pipeline::session::{CameraFramesInput, Session, SessionInput};
 use crate::rig::{Grid, Rig, RigCamera};
 use crate::synth::render::{FrameRenderer, RenderOptions};

@@ -1,4 +1,4 @@
-//! Keypoints to 3-D ([`super::session::SessionInput::Keypoints`]): each camera's
+//! Keypoints to 3-D ([`crate::pipeline::session::SessionInput::Keypoints`]): each camera's
 //! picked points tracked through its frames (Lucas–Kanade, `track::keypoint`), the
 //! frame cameras' clock offsets applied, then every point of every frame triangulated
 //! from the cameras that see it (`triangulate`): keypoint k of every camera is marker
@@ -9,9 +9,10 @@ use std::collections::BTreeMap;
 
 use nalgebra::Vector2;
 
-use super::PipelineError;
-use super::session::{CameraFramesInput, CameraPoints, SessionSettings, track_camera_points};
-use super::triangulate::{TriangulateOptions, Triangulation, triangulate_tracks};
+use super::points::{CameraPoints, track_camera_points};
+use super::{CameraFramesInput, SessionSettings};
+use crate::pipeline::PipelineError;
+use crate::pipeline::triangulate::{TriangulateOptions, Triangulation, triangulate_tracks};
 use crate::progress::Progress;
 use crate::rig::Rig;
 use crate::tracks::{MarkerObservation, Tracks2d};
@@ -122,7 +123,7 @@ pub fn triangulate_session_keypoints(
     let points = track_camera_points(&picked, settings.keypoints.options(), progress)?;
     let tracks = tracks_of_points(&points, rig.fps);
     let (tracks, clock_offsets_s) =
-        super::apply_clock_offsets(&rig, &tracks, &settings.clock_offsets_us)?;
+        crate::pipeline::apply_clock_offsets(&rig, &tracks, &settings.clock_offsets_us)?;
     let markers = cameras[0].points_px.len();
     let triangulation = triangulate_tracks(&rig, &tracks, markers, options, progress)?;
     Ok(KeypointTriangulation {

@@ -1,4 +1,4 @@
-//! The tracks of an event session ([`super::session::SessionInput::Events`]): every
+//! The tracks of an event session ([`super::SessionInput::Events`]): every
 //! camera's recording put on the reference clock by its sync lag, then the moment
 //! tracker over all of them, or frames made from each one and the grid tracker with
 //! the frames' start times aligned (`core::sync`).
@@ -7,12 +7,12 @@ use std::collections::BTreeMap;
 
 use nalgebra::Vector2;
 
-use super::PipelineError;
-use super::event_tracking::{CameraEvents, MomentOptions, track_event_cameras};
-use super::session::{CameraEventsInput, EventTracker};
-use super::tracking::{CameraFrames, GridTracking, track_grid_cameras};
+use super::{CameraEventsInput, EventTracker};
 use crate::events::OpenOptions;
 use crate::events::to_frames::{EventFrames, Timing};
+use crate::pipeline::PipelineError;
+use crate::pipeline::event_tracking::{CameraEvents, MomentOptions, track_event_cameras};
+use crate::pipeline::tracking::{CameraFrames, GridTracking, track_grid_cameras};
 use crate::progress::Progress;
 use crate::rig::Rig;
 use crate::tracks::Tracks2d;
@@ -143,7 +143,8 @@ pub fn track_session_events(
                 .zip(&starts_us)
                 .map(|(c, s)| (c.camera.clone(), s - starts_us[0]))
                 .collect();
-            let (mut tracks, _) = super::apply_clock_offsets(&rig, &grid.tracks, &offsets)?;
+            let (mut tracks, _) =
+                crate::pipeline::apply_clock_offsets(&rig, &grid.tracks, &offsets)?;
             let start_s = starts_us[0] * 1e-6;
             tracks.t_s.iter_mut().for_each(|t| *t += start_s);
             Ok(EventSessionTracks {

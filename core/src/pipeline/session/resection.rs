@@ -8,38 +8,25 @@
 //! views and the results layer. They carry no covariance: the resection's σ is that
 //! of the six parameters, in `sixdof.csv`.
 
-use std::path::{Path, PathBuf};
+pub use super::inputs::ResectionInput;
+use std::path::Path;
 
-use serde::{Deserialize, Serialize};
-
-use super::PipelineError;
-use super::session::{CameraFramesInput, CameraPoints, SessionSettings};
-use super::triangulate::{TriangulatedCamera, Triangulation, TriangulationSummary};
+use super::SessionSettings;
+use super::points::CameraPoints;
 use crate::camera::Pose;
 use crate::dynamics::resected::{FramePixels, resected_motion};
 use crate::dynamics::rigid::{RigidMotion, RigidReference, rotation_from_euler, write_sixdof};
+use crate::pipeline::PipelineError;
+use crate::pipeline::triangulate::{TriangulatedCamera, Triangulation, TriangulationSummary};
 use crate::rig::Rig;
 use crate::tracks::Trajectories;
-
-/// One camera and the body's targets.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ResectionInput {
-    /// `rig.json` with the camera (its pose places the body in the world).
-    pub rig: PathBuf,
-    /// The camera's frames and the targets picked in its first frame, in the order of
-    /// `targets`.
-    pub camera: CameraFramesInput,
-    /// `targets.csv` (`marker,x_mm,y_mm,z_mm`): the targets on the body, six or more,
-    /// not all in one plane.
-    pub targets: PathBuf,
-}
 
 /// What a resection session gives.
 pub struct ResectionRun {
     /// The rig of the one camera (given a pose: the rig's, or the identity).
     pub rig: Rig,
     /// The targets carried by the body, as a reconstruction.
-    pub reconstruction: super::Reconstruction,
+    pub reconstruction: crate::pipeline::Reconstruction,
     /// The camera's 2-D point tracks.
     pub points: Vec<CameraPoints>,
     /// The body's motion.
@@ -67,7 +54,7 @@ pub fn run_resection(
             input.rig.display()
         ))
     })?;
-    let targets = super::files::read_targets(&input.targets)?;
+    let targets = crate::pipeline::files::read_targets(&input.targets)?;
     if input.camera.points_px.len() != targets.len() {
         return Err(bad(format!(
             "{}: {} targets picked, {} has {}: pick them in its order",
@@ -84,7 +71,7 @@ pub fn run_resection(
         rig.cameras[0].pose = Some((&Pose::default()).into());
     }
     progress.update("tracking the targets", 0.0);
-    let points = super::session::track_camera_points(
+    let points = super::points::track_camera_points(
         &[&input.camera],
         settings.keypoints.options(),
         progress,
@@ -157,7 +144,7 @@ pub fn run_resection(
     };
     let reconstruction = triangulation.as_reconstruction(&rig)?;
     if let Some(dir) = results {
-        super::files::ensure_dir(dir)?;
+        crate::pipeline::files::ensure_dir(dir)?;
         reconstruction
             .trajectories
             .write(&dir.join("trajectories.csv"))?;
@@ -166,7 +153,7 @@ pub fn run_resection(
             path: path.display().to_string(),
             source,
         })?;
-        super::session::write_camera_points(&points, dir, rig.fps)?;
+        super::points::write_camera_points(&points, dir, rig.fps)?;
     }
     Ok(ResectionRun {
         rig,

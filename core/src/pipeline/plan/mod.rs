@@ -5,14 +5,17 @@
 //! same `rig.json` and session input the CLI reads. Every check names its step and
 //! camera.
 
+mod steps;
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::PipelineError;
-use super::rig_files::{CameraSource, Side, Target, build_rig};
-use super::session::{CameraEventsInput, CameraFramesInput, EventTracker, SessionInput};
-use crate::rig::Rig;
+use crate::dynamics::rigid::RigidReference;
+
+use crate::pipeline::PipelineError;
+use crate::pipeline::rig_files::Side;
+use crate::pipeline::session::inputs::EventTracker;
 
 /// The steps of the flow, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -109,7 +112,7 @@ pub struct MeasurementPlan {
     pub tracker: EventTracker,
     /// What the measurement gives (trajectories, a rigid body, a moving platform).
     #[serde(default)]
-    pub workflow: super::workflow::Workflow,
+    pub workflow: Workflow,
     /// Synchronise the cameras by their sound (claps at the start).
     #[serde(default)]
     pub audio_sync: bool,
@@ -156,7 +159,7 @@ impl RecordingInfo {
         progress: &dyn crate::progress::Progress,
     ) -> Result<Self, PipelineError> {
         if crate::frames::recording_kind(path) == Some(crate::frames::RecordingKind::Events) {
-            let (info, _) = super::recordings::event_summary(
+            let (info, _) = crate::pipeline::recordings::event_summary(
                 path,
                 crate::events::OpenOptions::default(),
                 1000.0,
@@ -216,259 +219,64 @@ fn at(step: Step, what: String) -> StepError {
     StepError { step, what }
 }
 
-impl MeasurementPlan {
-    /// Whether the plan is a rigid body resected from one camera (no triangulation:
-    /// keypoints from one camera, whose pose is optional).
-    fn resects(&self) -> bool {
-        self.cameras.len() == 1
-            && matches!(
-                self.workflow,
-                super::workflow::Workflow::RigidBody {
-                    targets: Some(_),
-                    ..
-                }
-            )
-    }
+/// What the measurement gives.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Workflow {
+    /// The markers' 3-D trajectories, their spectra and shapes.
+    #[default]
+    Trajectories,
+    /// The 6-DOF motion of a rigid body carrying the markers.
+    RigidBody {
+        /// The markers on the body (three or more); empty: every marker.
+        #[serde(default)]
+        markers: Vec<usize>,
+        /// The pose the motion is measured from.
+        #[serde(default)]
+        reference: RigidReference,
+        /// With one camera: `targets.csv`, the targets' positions on the body (picked
+        /// as keypoints in its order), for a resection per frame.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        targets: Option<PathBuf>,
+    },
+    /// A moving platform with two stereo pairs: cameras 1–2 the REF pair (stationary
+    /// reference points picked as keypoints), cameras 3–4 the ROI pair (the structure's
+    /// points), each pair calibrated by its stereo file.
+    MovingPlatform {
+        /// `pair.json`: the ROI → REF transform (`oscilens platform --target …`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pair: Option<PathBuf>,
+    },
+    /// One marker seen by a stereo camera (the binocular method): one recording whose
+    /// frames hold both views, or the left and right recordings; the camera's stereo
+    /// file; the marker picked in each view's first frame.
+    SingleTarget {
+        /// With one recording: how its frames hold the two views.
+        #[serde(default)]
+        layout: crate::frames::split::StereoLayout,
+        /// How the marker is followed in each view (preprocessing, magnification).
+        #[serde(default)]
+        settings: crate::pipeline::binocular::TargetSettings,
+    },
+}
 
-    /// The frame rate of the measurement: the recordings' own (frames/s), or the plan's
-    /// where they hold none; event cameras have none.
-    pub(super) fn frame_rate(&self, infos: &[RecordingInfo]) -> Result<f64, StepError> {
-        let own: Vec<f64> = infos
-            .iter()
-            .filter_map(|i| match i {
-                RecordingInfo::Frames(v) => v.fps,
-                RecordingInfo::Events(_) => None,
-            })
-            .collect();
-        if let Some(&first) = own.first() {
-            if let Some(other) = own.iter().find(|f| (*f / first - 1.0).abs() > 1e-6) {
-                return Err(at(
-                    Step::Recordings,
-                    format!(
-                        "the recordings are at {first} and {other} frames/s: synchronised cameras share a rate"
-                    ),
-                ));
-            }
-            return Ok(first);
-        }
-        match self.fps {
-            Some(f) if f > 0.0 && f.is_finite() => Ok(f),
-            _ if infos.iter().all(RecordingInfo::is_events) => Ok(1000.0),
-            _ => Err(at(
-                Step::Recordings,
-                "the recordings hold no frame rate: enter it".into(),
-            )),
-        }
+/// The sound of a camera's recording: the video itself when it is an MP4/MOV, else a
+/// WAV file of the same name beside it (`cam2.avi` → `cam2.wav`, folder `cam2/` →
+/// `cam2.wav`).
+pub fn sound_of(recording: &Path) -> Option<PathBuf> {
+    let ext = recording
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if matches!(ext.as_deref(), Some("mp4" | "mov" | "m4v")) && recording.is_file() {
+        return Some(recording.to_path_buf());
     }
-
-    /// Checks steps 1–3 against the recordings' summaries (`infos`, one per camera in
-    /// order) and builds the rig.
-    pub fn rig(&self, infos: &[RecordingInfo]) -> Result<Rig, StepError> {
-        let n = self.cameras.len();
-        if n == 0 || n > MAX_CAMERAS {
-            return Err(at(
-                Step::Recordings,
-                format!("1 to {MAX_CAMERAS} cameras, not {n}"),
-            ));
-        }
-        let mut names: Vec<&str> = self.cameras.iter().map(|c| c.name.as_str()).collect();
-        names.sort_unstable();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(at(
-                Step::Recordings,
-                format!("two cameras are named {:?}", w[0]),
-            ));
-        }
-        if let Some(c) = self.cameras.iter().find(|c| c.recording.is_none()) {
-            return Err(at(Step::Recordings, format!("{}: no recording", c.name)));
-        }
-        if infos.len() != n {
-            return Err(at(
-                Step::Recordings,
-                "the recordings are still being read".into(),
-            ));
-        }
-        let events = infos.iter().filter(|i| i.is_events()).count();
-        if events != 0 && events != n {
-            return Err(at(
-                Step::Recordings,
-                "frame cameras and event cameras in one measurement: make frames from the events in the Recordings tab, or measure them apart".into(),
-            ));
-        }
-        let fps = self.frame_rate(infos)?;
-        let mut sources = Vec::new();
-        for c in &self.cameras {
-            let (file, side) = match &c.calibration {
-                None => {
-                    return Err(at(
-                        Step::Calibration,
-                        format!(
-                            "{}: no intrinsics (a camera file, a stereo file, or the Calibration tab's result)",
-                            c.name
-                        ),
-                    ));
-                }
-                Some(CalibrationSource::Camera { path }) => (path.clone(), None),
-                Some(CalibrationSource::Stereo { path, side }) => (path.clone(), Some(*side)),
-            };
-            sources.push(CameraSource {
-                name: c.name.clone(),
-                file,
-                side,
-            });
-        }
-        let target = match self.target {
-            PlannedTarget::Grid {
-                rows,
-                cols,
-                spacing_mm,
-                spacing_y_mm,
-                marker_mm,
-                dark_markers,
-            } => {
-                if dark_markers && events > 0 {
-                    return Err(at(
-                        Step::Target,
-                        "dark markers with event cameras: not supported yet (the moment tracker and the frames made from events take bright markers)".into(),
-                    ));
-                }
-                if rows * cols < 4 || rows < 2 || cols < 2 {
-                    return Err(at(
-                        Step::Target,
-                        format!("a grid of {rows} × {cols}: two rows and two columns at least"),
-                    ));
-                }
-                if !(spacing_mm > 0.0 && spacing_y_mm > 0.0 && marker_mm > 0.0) {
-                    return Err(at(
-                        Step::Target,
-                        "the spacings and the marker diameter are positive millimetres".into(),
-                    ));
-                }
-                if marker_mm >= spacing_mm.min(spacing_y_mm) {
-                    return Err(at(
-                        Step::Target,
-                        format!(
-                            "markers {marker_mm} mm across do not fit {spacing_mm} × {spacing_y_mm} mm apart"
-                        ),
-                    ));
-                }
-                Target::Grid {
-                    rows,
-                    cols,
-                    spacing_mm: (spacing_mm, spacing_y_mm),
-                    marker_mm,
-                    dark_markers,
-                }
-            }
-            PlannedTarget::Keypoints => {
-                if n < 2 && !self.resects() {
-                    return Err(at(
-                        Step::Target,
-                        format!(
-                            "keypoints are triangulated from two or more cameras; this measurement has one ({})",
-                            self.cameras[0].name
-                        ),
-                    ));
-                }
-                if events > 0 {
-                    return Err(at(
-                        Step::Target,
-                        "keypoints are tracked in frames; event cameras track a marker grid".into(),
-                    ));
-                }
-                Target::Keypoints
-            }
-        };
-        let rig = build_rig(&sources, target, fps)
-            .map_err(|e| at(Step::Calibration, super::error_chain(&e)))?;
-        for ((c, info), rc) in self.cameras.iter().zip(infos).zip(&rig.cameras) {
-            if let Some((w, h)) = info.size()
-                && (w, h) != (rc.width as usize, rc.height as usize)
-            {
-                return Err(at(
-                    Step::Calibration,
-                    format!(
-                        "{}: the intrinsics are for {}×{} px images, the recording is {w}×{h} px",
-                        c.name, rc.width, rc.height
-                    ),
-                ));
-            }
-        }
-        if let PlannedTarget::Keypoints = self.target
-            && !self.resects()
-            && let Some(rc) = rig.cameras.iter().find(|c| c.pose.is_none())
-        {
-            return Err(at(
-                Step::Calibration,
-                format!(
-                    "{}: keypoints need every camera's pose: give the pair's stereo file (left and right)",
-                    rc.name
-                ),
-            ));
-        }
-        Ok(rig)
-    }
-
-    /// The session input of the plan with the rig at `rig_path`, keeping the clicks
-    /// (and lags) of `previous` for the cameras it had.
-    pub fn input(
-        &self,
-        rig_path: &Path,
-        infos: &[RecordingInfo],
-        previous: &SessionInput,
-    ) -> SessionInput {
-        let old_frames = |name: &str| match previous {
-            SessionInput::Frames { cameras, .. } | SessionInput::Keypoints { cameras, .. } => {
-                cameras.iter().find(|c| c.camera == name).cloned()
-            }
-            _ => None,
-        };
-        let old_events = |name: &str| match previous {
-            SessionInput::Events { cameras, .. } => {
-                cameras.iter().find(|c| c.camera == name).cloned()
-            }
-            _ => None,
-        };
-        let recording = |c: &PlannedCamera| c.recording.clone().unwrap_or_default();
-        let rig = rig_path.to_path_buf();
-        if infos.iter().any(RecordingInfo::is_events) {
-            let cameras = self
-                .cameras
-                .iter()
-                .map(|c| {
-                    let old = old_events(&c.name).filter(|o| o.recording == recording(c));
-                    CameraEventsInput {
-                        camera: c.name.clone(),
-                        recording: recording(c),
-                        corners_px: old.as_ref().map_or([[0.0; 2]; 4], |o| o.corners_px),
-                        lag_us: old.map_or(0.0, |o| o.lag_us),
-                    }
-                })
-                .collect();
-            return SessionInput::Events {
-                rig,
-                cameras,
-                tracker: self.tracker,
-            };
-        }
-        let cameras = self
-            .cameras
-            .iter()
-            .map(|c| {
-                let old = old_frames(&c.name).filter(|o| o.frames == recording(c));
-                CameraFramesInput {
-                    camera: c.name.clone(),
-                    frames: recording(c),
-                    corners_px: old.as_ref().map_or([[0.0; 2]; 4], |o| o.corners_px),
-                    points_px: old.map(|o| o.points_px).unwrap_or_default(),
-                }
-            })
-            .collect();
-        match self.target {
-            PlannedTarget::Keypoints => SessionInput::Keypoints { rig, cameras },
-            PlannedTarget::Grid { .. } => SessionInput::Frames { rig, cameras },
-        }
-    }
+    let wav = if recording.is_dir() {
+        recording.with_file_name(format!("{}.wav", recording.file_name()?.to_string_lossy()))
+    } else {
+        recording.with_extension("wav")
+    };
+    wav.is_file().then_some(wav)
 }
 
 /// Extensions of camera and stereo files.

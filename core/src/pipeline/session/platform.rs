@@ -11,42 +11,17 @@
 //! (the reference points' noise carried over the lever arm) is not propagated, and
 //! the ROI pair's alone would understate it.
 
+pub use super::inputs::{PairInput, PlatformInput};
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
-use super::PipelineError;
-use super::session::{CameraFramesInput, SessionSettings};
+use super::SessionSettings;
 use crate::dynamics::analysis::BandPass;
 use crate::dynamics::band_motion::{BandAnalysis, band_motion};
 use crate::dynamics::platform::{Compensated, PairTransform, compensate, write_platform};
+use crate::pipeline::PipelineError;
 use crate::tracks::Trajectories;
-
-/// One stereo pair of a platform session: its rig (the two cameras' poses in its own
-/// frame) and its cameras' frames with the keypoints picked in the first frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PairInput {
-    /// `rig.json` of the pair.
-    pub rig: PathBuf,
-    /// Its two cameras (the same points, in the same order, in both).
-    pub cameras: Vec<CameraFramesInput>,
-}
-
-/// What a platform session measures with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlatformInput {
-    /// The REF pair: the stationary reference points (three or more).
-    pub reference: PairInput,
-    /// The ROI pair: the structure's points.
-    pub roi: PairInput,
-    /// `pair.json`: the ROI → REF transform (`oscilens platform`'s calibration).
-    pub pair: PathBuf,
-    /// The two groups of reference points whose centroids give the origin C and the
-    /// direction u; None: the first and the last half (the paper's 1–3 and 3–5).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub groups: Option<(Vec<usize>, Vec<usize>)>,
-}
 
 /// The groups of `n` reference points by default: the first and the last half,
 /// sharing the middle point of an odd count.
@@ -130,7 +105,7 @@ pub fn platform_outcome(
     let band = band_motion(&compensated.trajectories, band).map_err(|e| {
         format!(
             "the structure's motion in the band: {}",
-            super::error_chain(&e)
+            crate::pipeline::error_chain(&e)
         )
     });
     Ok(PlatformOutcome {
@@ -215,7 +190,7 @@ pub fn write_platform_results(
     band: Option<BandPass>,
     dir: &Path,
 ) -> Result<(), PipelineError> {
-    super::files::ensure_dir(dir)?;
+    crate::pipeline::files::ensure_dir(dir)?;
     let io = |path: PathBuf| {
         move |source| PipelineError::Io {
             path: path.display().to_string(),
@@ -243,9 +218,9 @@ pub struct PlatformRun {
     /// The ROI pair's cameras.
     pub rig: crate::rig::Rig,
     /// The compensated trajectories as a reconstruction.
-    pub reconstruction: super::Reconstruction,
+    pub reconstruction: crate::pipeline::Reconstruction,
     /// Each camera's 2-D point tracks (REF pair first).
-    pub points: Vec<super::session::CameraPoints>,
+    pub points: Vec<super::points::CameraPoints>,
     /// The platform's outcome.
     pub outcome: PlatformOutcome,
 }
@@ -259,7 +234,7 @@ pub fn run_platform(
     results: Option<&Path>,
     progress: &dyn crate::progress::Progress,
 ) -> Result<PlatformRun, PipelineError> {
-    let options = super::triangulate::TriangulateOptions {
+    let options = crate::pipeline::triangulate::TriangulateOptions {
         reject_sigmas: settings.options()?.reject_sigmas,
     };
     let pair = read_pair(&input.pair)?;
@@ -271,14 +246,14 @@ pub fn run_platform(
         let mut own = settings.clone();
         own.clock_offsets_us
             .retain(|camera, _| p.cameras.iter().any(|c| &c.camera == camera));
-        let k = super::keypoint_session::triangulate_session_keypoints(
+        let k = super::keypoints::triangulate_session_keypoints(
             &rig, &p.cameras, &own, options, progress,
         )
         .map_err(|e| PipelineError::Session {
             what: format!(
                 "the {name} pair ({}): {}",
                 p.rig.display(),
-                super::error_chain(&e)
+                crate::pipeline::error_chain(&e)
             ),
         })?;
         triangulated.push(k);
@@ -299,8 +274,8 @@ pub fn run_platform(
         write_platform_results(&outcome, band, dir)?;
         for (k, name) in [(&reference, "reference"), (&roi, "roi")] {
             let sub = dir.join(name);
-            super::triangulate::write_triangulation(&k.triangulation, &sub)?;
-            super::session::write_camera_points(&k.points, &sub, k.rig.fps)?;
+            crate::pipeline::triangulate::write_triangulation(&k.triangulation, &sub)?;
+            super::points::write_camera_points(&k.points, &sub, k.rig.fps)?;
         }
     }
     let mut points = reference.points;

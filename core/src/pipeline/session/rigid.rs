@@ -38,10 +38,10 @@ impl Default for RigidSettings {
 /// The body's motion from `reconstruction`, written to `results/sixdof.csv` when
 /// given; why it cannot be found is the inner error (the reconstruction stands).
 pub fn rigid_into(
-    reconstruction: &super::Reconstruction,
+    reconstruction: &crate::pipeline::Reconstruction,
     settings: &RigidSettings,
     results: Option<&Path>,
-) -> Result<Result<RigidMotion, String>, super::PipelineError> {
+) -> Result<Result<RigidMotion, String>, crate::pipeline::PipelineError> {
     let markers: Vec<usize> = if settings.markers.is_empty() {
         (0..reconstruction.trajectories.markers).collect()
     } else {
@@ -67,7 +67,7 @@ pub fn rigid_into(
     };
     if let Some(dir) = results {
         let path = dir.join("sixdof.csv");
-        write_sixdof(&path, &motion).map_err(|source| super::PipelineError::Io {
+        write_sixdof(&path, &motion).map_err(|source| crate::pipeline::PipelineError::Io {
             path: path.display().to_string(),
             source,
         })?;
