@@ -150,10 +150,10 @@ impl OscilensApp {
             FlowCommand::OpenTracking => self.tab = Tab::Tracking,
             FlowCommand::UseCalibrationTab(k) => self.use_calibration_tab(k),
             FlowCommand::SyncEvents => {
-                let recordings = super::measurement::event_recordings(&self.session.input);
+                let recordings = super::measurement::sync::event_recordings(&self.session.input);
                 if let Some(flow) = &mut self.measurement {
                     flow.run_error = None;
-                    flow.sync = Some(super::measurement::start_sync(recordings));
+                    flow.sync = Some(super::measurement::sync::start_sync(recordings));
                 }
             }
             FlowCommand::Run => {
@@ -184,7 +184,8 @@ impl OscilensApp {
         let panel = &self.calibration;
         let saved = match panel.run.as_ref().map(|r| (r, &r.calibration)) {
             Some((run, Ok(cal))) => {
-                let path = super::measurement::camera_file_path(&flow.folder, &camera.name);
+                let path =
+                    super::measurement::calibration::camera_file_path(&flow.folder, &camera.name);
                 oscilens_core::pipeline::files::ensure_dir(&flow.folder)
                     .and_then(|()| {
                         oscilens_core::pipeline::calibration::save_camera(

@@ -286,7 +286,7 @@ impl OscilensApp {
         {
             let errors: Vec<String> = recordings::dropped_paths(ctx)
                 .into_iter()
-                .filter_map(|path| measurement::drop_file(plan, path).err())
+                .filter_map(|path| measurement::recordings::drop_file(plan, path).err())
                 .collect();
             errors.into_iter().for_each(|e| self.log(true, e));
         }

@@ -292,6 +292,7 @@ impl MeasurementPlan {
             Ok(path)
         };
         let rigid = self.rigid_settings()?;
+        let was_events = matches!(session.input, SessionInput::Events { .. });
         session.settings.audio = self.audio(infos)?;
         let rig = match &self.workflow {
             Workflow::RigidBody {
@@ -326,7 +327,52 @@ impl MeasurementPlan {
             }
         };
         session.rigid = rigid;
+        if !was_events && matches!(session.input, SessionInput::Events { .. }) {
+            // No rest frame for event cameras: each marker's mean is its reference.
+            session.settings.reference = crate::pipeline::Reference::Mean.to_string();
+        }
         Ok(rig)
+    }
+
+    /// Checks the corner clicks of a grid measurement against `rig` (a homography from
+    /// each camera's four clicks); the first camera whose clicks are missing or do not
+    /// fit, named.
+    pub fn check_clicks(rig: &Rig, input: &SessionInput) -> Result<(), StepError> {
+        let corners: Vec<(&str, [[f64; 2]; 4])> = match input {
+            SessionInput::Frames { cameras, .. } => cameras
+                .iter()
+                .map(|c| (c.camera.as_str(), c.corners_px))
+                .collect(),
+            SessionInput::Events { cameras, .. } => cameras
+                .iter()
+                .map(|c| (c.camera.as_str(), c.corners_px))
+                .collect(),
+            _ => Vec::new(),
+        };
+        for (name, px) in corners {
+            let px = px.map(|[u, v]| nalgebra::Vector2::new(u, v));
+            if px.iter().all(|p| p.norm() == 0.0) {
+                return Err(at(
+                    Step::Target,
+                    format!("{name}: the four corners are not clicked yet"),
+                ));
+            }
+            if let Err(e) = crate::track::grid::GridTracker::new(&rig.grid, px, Default::default())
+            {
+                return Err(at(
+                    Step::Target,
+                    format!(
+                        "{name}: the clicks do not fit the {}×{} grid ({e}); click markers 0, {}, {}, {} in that order",
+                        rig.grid.rows,
+                        rig.grid.cols,
+                        rig.grid.cols - 1,
+                        rig.grid.rows * rig.grid.cols - 1,
+                        (rig.grid.rows - 1) * rig.grid.cols
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The rigid body of the plan, checked against its cameras and target.

@@ -1,0 +1,322 @@
+//! The new-measurement flow on the session panel: cameras and recordings,
+//! calibration, target, clicks, sync, run. Each step shows its state and can be
+//! revisited; the plan lives in the session (`Session::plan`), which is written to the
+//! measurement folder whenever it changes. The checks are the core's
+//! (`pipeline::plan`); this module draws them and their messages.
+
+pub mod calibration;
+mod clicks;
+pub mod recordings;
+mod run;
+pub mod sync;
+mod target;
+
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, channel};
+
+use egui::{RichText, Ui};
+use oscilens_core::pipeline::plan::Workflow;
+use oscilens_core::pipeline::plan::{MeasurementPlan, RecordingInfo, Step, StepError};
+use oscilens_core::pipeline::session::{Session, SessionInput};
+use oscilens_core::progress::Silent;
+use oscilens_core::rig::Rig;
+
+/// The sync check's answer: per camera its lag (µs) and, where the correlation
+/// repeats, what the user must know about it; or why it failed.
+pub type SyncAnswer = Result<Vec<(f64, Option<String>)>, String>;
+
+/// What the flow asks the workbench to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FlowCommand {
+    /// Show the Tracking tab (the clicks).
+    OpenTracking,
+    /// Save the Calibration tab's result as camera `index`'s camera file.
+    UseCalibrationTab(usize),
+    /// Run the sync check of the event cameras.
+    SyncEvents,
+    /// Track and reconstruct.
+    Run,
+}
+
+/// A recording's summary and its first frame (events: made as the tracker makes
+/// them), read on a thread.
+type ProbeAnswer = (
+    Result<RecordingInfo, String>,
+    Option<oscilens_core::imgproc::GrayImage>,
+);
+
+/// One camera's recording summary, read on a thread.
+struct Probe {
+    path: PathBuf,
+    info: Option<Result<RecordingInfo, String>>,
+    first_frame: Option<oscilens_core::imgproc::GrayImage>,
+    texture: Option<egui::TextureHandle>,
+    receiver: Option<Receiver<ProbeAnswer>>,
+}
+
+/// The flow's state beside the plan.
+pub struct MeasurementPanel {
+    /// Where `rig.json`, `session.json` and saved camera files go.
+    pub folder: PathBuf,
+    probes: Vec<Probe>,
+    /// The rig of the plan once steps 1–3 hold, or where they do not.
+    pub checked: Option<Result<Rig, StepError>>,
+    /// Why the clicks cannot be tracked (checked before a run).
+    pub clicks_error: Option<String>,
+    /// Why the last run or sync failed.
+    pub run_error: Option<String>,
+    /// The session as last written.
+    saved: Option<Session>,
+    /// The plan as last checked.
+    checked_plan: Option<MeasurementPlan>,
+    /// The sync check running on a thread: each camera's lag (µs) and what the user
+    /// must know about it.
+    pub sync: Option<Receiver<SyncAnswer>>,
+    /// The last sync check's notes, one per camera whose lag is ambiguous.
+    pub sync_notes: Vec<String>,
+    /// The rigid body's markers as typed (e.g. "0, 1, 2"; empty: every marker).
+    rigid_markers: String,
+    /// A single target's picks in its two views.
+    target_picks: super::target_flow::TargetPicks,
+}
+
+impl MeasurementPanel {
+    /// A flow writing into `folder`.
+    pub fn new(folder: PathBuf) -> Self {
+        Self {
+            folder,
+            probes: Vec::new(),
+            checked: None,
+            clicks_error: None,
+            run_error: None,
+            saved: None,
+            checked_plan: None,
+            sync: None,
+            sync_notes: Vec::new(),
+            rigid_markers: String::new(),
+            target_picks: Default::default(),
+        }
+    }
+
+    /// The session file of the measurement.
+    pub fn session_path(&self) -> PathBuf {
+        self.folder.join("session.json")
+    }
+
+    /// Each camera's summary, read once per recording path; true when one started or
+    /// finished.
+    fn probe(&mut self, plan: &MeasurementPlan) -> bool {
+        let mut changed = false;
+        self.probes.truncate(plan.cameras.len());
+        for (k, c) in plan.cameras.iter().enumerate() {
+            // A camera without a recording holds an empty probe (no path, no thread).
+            let path = c.recording.clone().unwrap_or_default();
+            if self.probes.get(k).is_some_and(|p| p.path == path) {
+                continue;
+            }
+            changed = true;
+            let events = plan.tracker.preview_frames();
+            let receiver = c.recording.as_ref().map(|p| {
+                let (tx, rx) = channel();
+                let p = p.clone();
+                std::thread::spawn(move || {
+                    let info = RecordingInfo::read(&p, &Silent).map_err(|e| {
+                        format!(
+                            "{}: {}",
+                            p.display(),
+                            oscilens_core::pipeline::error_chain(&e)
+                        )
+                    });
+                    let first = info.is_ok().then(|| {
+                        oscilens_core::frames::open_with(&p, events)
+                            .ok()
+                            .and_then(|mut s| s.read(0).ok())
+                    });
+                    let _ = tx.send((info, first.flatten()));
+                });
+                rx
+            });
+            let probe = Probe {
+                path,
+                info: None,
+                first_frame: None,
+                texture: None,
+                receiver,
+            };
+            // The cameras are visited in order after the truncation: k ≤ len.
+            if k < self.probes.len() {
+                self.probes[k] = probe;
+            } else {
+                self.probes.push(probe);
+            }
+        }
+        for p in &mut self.probes {
+            if let Some(rx) = &p.receiver
+                && let Ok((info, first)) = rx.try_recv()
+            {
+                p.info = Some(info);
+                p.first_frame = first;
+                p.receiver = None;
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// True while a recording is read or the sync check runs.
+    pub fn busy(&self) -> bool {
+        self.sync.is_some()
+            || self.probes.iter().any(|p| p.receiver.is_some())
+            || self.target_picks.busy()
+    }
+
+    /// True when the recordings read so far are event recordings.
+    fn events(&self) -> bool {
+        self.probes
+            .iter()
+            .any(|p| matches!(&p.info, Some(Ok(i)) if i.is_events()))
+    }
+
+    /// The summaries of every camera's recording, once all are read and opened.
+    fn infos(&self, plan: &MeasurementPlan) -> Option<Vec<RecordingInfo>> {
+        if self.probes.len() != plan.cameras.len() {
+            return None;
+        }
+        self.probes
+            .iter()
+            .map(|p| p.info.as_ref()?.as_ref().ok().cloned())
+            .collect()
+    }
+
+    /// Checks steps 1–3; on success writes `rig.json` and sets the session's input
+    /// (keeping the clicks already made).
+    fn check(&mut self, session: &mut Session) {
+        let Some(plan) = &session.plan else { return };
+        if let Some((k, e)) = self.probes.iter().enumerate().find_map(|(k, p)| {
+            p.info
+                .as_ref()
+                .and_then(|i| i.as_ref().err())
+                .map(|e| (k, e))
+        }) {
+            let name = &plan.cameras[k].name;
+            self.checked = Some(Err(StepError {
+                step: Step::Recordings,
+                what: format!("{name}: the recording does not open: {e}"),
+            }));
+            return;
+        }
+        let Some(infos) = self.infos(plan) else {
+            self.checked = Some(Err(StepError {
+                step: Step::Recordings,
+                what: if plan.cameras.iter().any(|c| c.recording.is_none()) {
+                    "every camera needs its recording".into()
+                } else {
+                    "reading the recordings…".into()
+                },
+            }));
+            return;
+        };
+        let plan = plan.clone();
+        self.checked = Some(plan.apply(&infos, &self.folder, session));
+    }
+
+    /// Writes the session file when it changed; the error, if any.
+    pub fn autosave(&mut self, session: &Session) -> Option<String> {
+        if self.saved.as_ref() == Some(session) {
+            return None;
+        }
+        self.saved = Some(session.clone());
+        oscilens_core::pipeline::files::ensure_dir(&self.folder)
+            .and_then(|()| session.write(&self.session_path()))
+            .err()
+            .map(|e| e.to_string())
+    }
+
+    /// Draws the flow; edits the plan and the session; what to do next.
+    pub fn ui(&mut self, ui: &mut Ui, session: &mut Session, busy: bool) -> Option<FlowCommand> {
+        if session.plan.is_none() {
+            session.plan = Some(MeasurementPlan::default());
+        }
+        if let Some(rx) = &self.sync
+            && let Ok(result) = rx.try_recv()
+        {
+            self.sync = None;
+            match result {
+                Ok(lags) => {
+                    self.sync_notes.clear();
+                    if let SessionInput::Events { cameras, .. } = &mut session.input {
+                        for (c, (lag, note)) in cameras.iter_mut().zip(lags) {
+                            c.lag_us = lag;
+                            if let Some(n) = note {
+                                self.sync_notes.push(format!("{}: {n}", c.camera));
+                            }
+                        }
+                    }
+                    self.run_error = None;
+                }
+                Err(e) => self.run_error = Some(format!("sync check: {e}")),
+            }
+        }
+        let probed = self.probe(session.plan.as_ref().expect("set above"));
+        if self.busy() {
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(50));
+        }
+        ui.heading("New measurement");
+        ui.label(format!("Folder: {}", self.folder.display()));
+        let mut command = None;
+        let error_on = |checked: &Option<Result<Rig, StepError>>, step: Step| match checked {
+            Some(Err(e)) if e.step == step => Some(e.what.clone()),
+            _ => None,
+        };
+        let checked = self.checked.clone();
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            let plan = session.plan.as_mut().expect("set above");
+            step_header(ui, "What is measured", None);
+            target::workflow_ui(ui, plan, &mut self.rigid_markers);
+            step_header(
+                ui,
+                "1. Cameras and recordings",
+                error_on(&checked, Step::Recordings),
+            );
+            self.recordings_ui(ui, plan);
+            step_header(ui, "2. Calibration", error_on(&checked, Step::Calibration));
+            if let Some(k) = calibration::calibration_ui(ui, plan) {
+                command = Some(FlowCommand::UseCalibrationTab(k));
+            }
+            step_header(ui, "3. Target", error_on(&checked, Step::Target));
+            match &mut plan.workflow {
+                Workflow::SingleTarget { settings, .. } => {
+                    super::target_flow::settings_ui(ui, settings);
+                }
+                _ => target::target_ui(ui, plan),
+            }
+            if self.events() {
+                target::event_tracker_ui(ui, plan);
+            }
+            let ready = matches!(checked, Some(Ok(_)));
+            if let Some(c) = self.clicks_step(ui, session, ready) {
+                command = Some(c);
+            }
+            if let Some(c) = self.sync_step(ui, session, ready) {
+                command = Some(c);
+            }
+            if let Some(c) = self.run_step(ui, session, ready, busy) {
+                command = Some(c);
+            }
+        });
+        if probed || session.plan != self.checked_plan || self.checked.is_none() {
+            self.checked_plan = session.plan.clone();
+            self.check(session);
+        }
+        command
+    }
+}
+
+pub(super) fn step_header(ui: &mut Ui, title: &str, error: Option<String>) {
+    ui.separator();
+    ui.label(RichText::new(title).strong());
+    if let Some(e) = error {
+        ui.colored_label(ui.visuals().error_fg_color, e);
+    }
+}

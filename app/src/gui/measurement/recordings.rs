@@ -1,0 +1,181 @@
+//! Step 1 of the flow: the cameras and their recordings (typed, browsed or dropped).
+
+use std::path::PathBuf;
+
+use egui::Ui;
+use oscilens_core::pipeline::plan::{
+    MAX_CAMERAS, MeasurementPlan, PlannedCamera, RecordingInfo, Workflow,
+};
+
+use super::MeasurementPanel;
+
+impl MeasurementPanel {
+    pub(super) fn recordings_ui(&mut self, ui: &mut Ui, plan: &mut MeasurementPlan) {
+        let mut remove = None;
+        for (k, c) in plan.cameras.iter_mut().enumerate() {
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut c.name).desired_width(60.0));
+                let mut text = c
+                    .recording
+                    .as_ref()
+                    .map_or(String::new(), |p| p.display().to_string());
+                let edit = ui.add(
+                    egui::TextEdit::singleline(&mut text)
+                        .hint_text("recording: folder, video or events")
+                        .desired_width(220.0),
+                );
+                if edit.changed() {
+                    c.recording = (!text.is_empty()).then(|| PathBuf::from(&text));
+                }
+                edit.on_hover_text(format!("{} recording", c.name));
+                if ui
+                    .button("…")
+                    .on_hover_text("Choose the recording")
+                    .clicked()
+                    && let Some(p) = rfd::FileDialog::new().pick_file()
+                {
+                    c.recording = Some(p);
+                }
+                if ui
+                    .button("Remove")
+                    .on_hover_text("Remove the camera")
+                    .clicked()
+                {
+                    remove = Some(k);
+                }
+            });
+            match self
+                .probes
+                .get_mut(k)
+                .map(|p| (&p.info, &p.first_frame, &mut p.texture))
+            {
+                Some((Some(Ok(info)), first, texture)) => {
+                    let text = format!("  {}", info.describe());
+                    match first {
+                        Some(image) => {
+                            let texture = texture.get_or_insert_with(|| {
+                                super::super::tracking::frames::grey_texture(
+                                    ui.ctx(),
+                                    &format!("first frame of {}", c.name),
+                                    image,
+                                )
+                            });
+                            egui::CollapsingHeader::new(text)
+                                .id_salt(("first frame", k))
+                                .show(ui, |ui| {
+                                    let size = texture.size_vec2();
+                                    let scale = (240.0 / size.x).min(1.0);
+                                    ui.image((texture.id(), size * scale))
+                                        .on_hover_text(format!("{}: first frame", c.name));
+                                });
+                        }
+                        None => {
+                            ui.label(text);
+                        }
+                    }
+                }
+                Some((Some(Err(e)), ..)) => {
+                    ui.colored_label(ui.visuals().error_fg_color, format!("  {e}"));
+                }
+                _ if c.recording.is_some() => {
+                    ui.label("  reading…");
+                }
+                _ => {}
+            }
+        }
+        if let Some(k) = remove {
+            plan.cameras.remove(k);
+            self.probes.clear();
+        }
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(
+                    plan.cameras.len() < MAX_CAMERAS,
+                    egui::Button::new("Add camera"),
+                )
+                .clicked()
+            {
+                add_camera(plan, None);
+            }
+            ui.label("or drop recordings on the window");
+        });
+        let no_rate = self
+            .probes
+            .iter()
+            .any(|p| matches!(&p.info, Some(Ok(RecordingInfo::Frames(v))) if v.fps.is_none()));
+        if no_rate {
+            let mut fps = plan.fps.unwrap_or(0.0);
+            ui.horizontal(|ui| {
+                ui.label("Frame rate (not in the files):");
+                if ui
+                    .add(
+                        egui::DragValue::new(&mut fps)
+                            .range(0.0..=1e7)
+                            .suffix(" frames/s"),
+                    )
+                    .changed()
+                {
+                    plan.fps = (fps > 0.0).then_some(fps);
+                }
+            });
+        }
+    }
+}
+
+/// A file dropped on the window: a camera or stereo file calibrates the first cameras
+/// without a calibration (a stereo file two of them, left then right; a single
+/// target's cameras, whatever they had); anything else is a new camera's recording.
+pub fn drop_file(plan: &mut MeasurementPlan, path: PathBuf) -> Result<(), String> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    if !oscilens_core::pipeline::plan::CALIBRATION_EXTENSIONS.contains(&ext.as_str()) {
+        if plan.cameras.len() >= MAX_CAMERAS {
+            return Err(format!(
+                "{}: a measurement has at most {MAX_CAMERAS} cameras",
+                path.display()
+            ));
+        }
+        add_camera(plan, Some(path));
+        return Ok(());
+    }
+    let sources = oscilens_core::pipeline::plan::calibrations_in(&path)
+        .map_err(|e| oscilens_core::pipeline::error_chain(&e))?;
+    // A single target's stereo file calibrates its one side-by-side recording, or
+    // its left and right recordings.
+    if matches!(plan.workflow, Workflow::SingleTarget { .. }) {
+        for (camera, source) in plan.cameras.iter_mut().zip(sources) {
+            camera.calibration = Some(source);
+        }
+        return Ok(());
+    }
+    let mut free = plan.cameras.iter_mut().filter(|c| c.calibration.is_none());
+    for source in sources {
+        let camera = free.next().ok_or_else(|| {
+            format!(
+                "{}: every camera already has its calibration",
+                path.display()
+            )
+        })?;
+        camera.calibration = Some(source);
+    }
+    Ok(())
+}
+
+/// Adds a camera named after its position (cam1, cam2, …), with `recording`.
+pub fn add_camera(plan: &mut MeasurementPlan, recording: Option<PathBuf>) {
+    if plan.cameras.len() >= MAX_CAMERAS {
+        return;
+    }
+    let name = (1..)
+        .map(|k| format!("cam{k}"))
+        .find(|n| plan.cameras.iter().all(|c| &c.name != n))
+        .expect("a free name");
+    plan.cameras.push(PlannedCamera {
+        name,
+        recording,
+        calibration: None,
+    });
+}

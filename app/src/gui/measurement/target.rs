@@ -1,0 +1,310 @@
+//! Step 3 of the flow and what is measured: the workflow, the marker grid or
+//! keypoints, and the event cameras' tracker.
+
+use std::path::PathBuf;
+
+use egui::{Color32, Ui};
+use oscilens_core::pipeline::plan::{MeasurementPlan, PlannedTarget, Workflow};
+
+/// What the measurement gives, and the options of a rigid body or a platform.
+pub(super) fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut String) {
+    use oscilens_core::dynamics::rigid::RigidReference;
+    let mut kind = match plan.workflow {
+        Workflow::Trajectories => 0,
+        Workflow::RigidBody { .. } => 1,
+        Workflow::MovingPlatform { .. } => 2,
+        Workflow::SingleTarget { .. } => 3,
+    };
+    let before = kind;
+    ui.horizontal_wrapped(|ui| {
+        ui.radio_value(&mut kind, 0, "Displacements (3-D trajectories)");
+        ui.radio_value(&mut kind, 1, "Rigid body (6-DOF, two or more cameras)");
+        ui.radio_value(&mut kind, 2, "Moving platform (two stereo pairs)");
+        ui.radio_value(&mut kind, 3, "Single target (stereo camera)");
+    });
+    if kind != before {
+        plan.workflow = match kind {
+            1 => Workflow::RigidBody {
+                markers: Vec::new(),
+                reference: RigidReference::First,
+                targets: None,
+            },
+            2 => {
+                plan.target = oscilens_core::pipeline::plan::PlannedTarget::Keypoints;
+                Workflow::MovingPlatform { pair: None }
+            }
+            3 => Workflow::SingleTarget {
+                layout: Default::default(),
+                settings: Default::default(),
+            },
+            _ => Workflow::Trajectories,
+        };
+        markers_text.clear();
+    }
+    match &mut plan.workflow {
+        Workflow::Trajectories => {}
+        Workflow::RigidBody {
+            markers,
+            reference,
+            targets,
+        } => {
+            ui.horizontal(|ui| {
+                ui.label("Markers on the body:");
+                if ui
+                    .add(
+                        egui::TextEdit::singleline(markers_text)
+                            .hint_text("all, or e.g. 0, 1, 2, 5"),
+                    )
+                    .changed()
+                {
+                    let parsed: Result<Vec<usize>, _> = markers_text
+                        .split(',')
+                        .map(str::trim)
+                        .filter(|t| !t.is_empty())
+                        .map(str::parse)
+                        .collect();
+                    if let Ok(m) = parsed {
+                        *markers = m;
+                    }
+                }
+                ui.label("from");
+                egui::ComboBox::from_id_salt("rigid_reference")
+                    .selected_text(reference.to_string())
+                    .show_ui(ui, |ui| {
+                        ui.selectable_value(reference, RigidReference::First, "first");
+                        ui.selectable_value(reference, RigidReference::Mean, "mean");
+                    });
+            });
+            file_field(
+                ui,
+                "One camera: the targets on the body (targets.csv):",
+                targets,
+                ("marker,x_mm,y_mm,z_mm", "csv"),
+            );
+            ui.label("The 6-DOF (tx, ty, tz mm; ω, φ, κ °) of the body from its reference pose, with σ, on the Motion tab and in sixdof.csv: from two or more cameras by triangulation, from one by a resection per frame against the targets (picked as keypoints in their order).");
+        }
+        Workflow::SingleTarget { layout, .. } => {
+            use oscilens_core::frames::split::StereoLayout;
+            ui.label("One marker seen by a stereo camera: one recording holding both views (a side-by-side camera), or its left and right recordings; calibrated by the camera's stereo file. The marker's 3-D history is in the left camera's frame (its optical centre the origin, mm).");
+            if plan.cameras.len() == 1 {
+                ui.horizontal(|ui| {
+                    ui.label("The frames hold the views");
+                    ui.radio_value(layout, StereoLayout::SideBySide, "side by side");
+                    ui.radio_value(layout, StereoLayout::TopBottom, "top and bottom");
+                });
+            }
+        }
+        Workflow::MovingPlatform { pair } => {
+            ui.label("Cameras 1–2: the pair that sees the stationary reference points (REF); cameras 3–4: the pair that sees the structure (ROI); each pair calibrated by its stereo file (left, right).");
+            file_field(
+                ui,
+                "ROI-to-REF transform (pair.json):",
+                pair,
+                ("from `oscilens platform --target …`", "json"),
+            );
+        }
+    }
+}
+
+/// A labelled file path (`hint` in the empty field) with a Browse… button for files
+/// ending in `extension`; empty is None.
+pub(super) fn file_field(
+    ui: &mut Ui,
+    label: &str,
+    path: &mut Option<PathBuf>,
+    (hint, extension): (&str, &str),
+) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut text = path
+            .as_ref()
+            .map_or(String::new(), |p| p.display().to_string());
+        if ui
+            .add(egui::TextEdit::singleline(&mut text).hint_text(hint))
+            .changed()
+        {
+            *path = (!text.is_empty()).then(|| PathBuf::from(&text));
+        }
+        if ui.button("Browse…").clicked()
+            && let Some(p) = rfd::FileDialog::new()
+                .add_filter(extension, &[extension])
+                .pick_file()
+        {
+            *path = Some(p);
+        }
+    });
+}
+
+pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
+    let mut grid = matches!(plan.target, PlannedTarget::Grid { .. });
+    ui.horizontal(|ui| {
+        ui.radio_value(&mut grid, true, "Marker grid");
+        ui.radio_value(&mut grid, false, "Natural keypoints");
+    });
+    match (&mut plan.target, grid) {
+        (PlannedTarget::Keypoints, true) => plan.target = MeasurementPlan::default().target,
+        (PlannedTarget::Grid { .. }, false) => plan.target = PlannedTarget::Keypoints,
+        _ => {}
+    }
+    if let PlannedTarget::Grid {
+        rows,
+        cols,
+        spacing_mm,
+        spacing_y_mm,
+        marker_mm,
+        dark_markers,
+    } = &mut plan.target
+    {
+        egui::Grid::new("grid target")
+            .num_columns(2)
+            .show(ui, |ui| {
+                ui.label("Rows × columns");
+                ui.horizontal(|ui| {
+                    ui.add(egui::DragValue::new(rows).range(2..=100));
+                    ui.label("×");
+                    ui.add(egui::DragValue::new(cols).range(2..=100));
+                });
+                ui.end_row();
+                ui.label("Along a row");
+                ui.add(
+                    egui::DragValue::new(spacing_mm)
+                        .range(0.01..=10_000.0)
+                        .suffix(" mm"),
+                );
+                ui.end_row();
+                ui.label("Between rows");
+                ui.add(
+                    egui::DragValue::new(spacing_y_mm)
+                        .range(0.01..=10_000.0)
+                        .suffix(" mm"),
+                );
+                ui.end_row();
+                ui.label("Marker diameter");
+                ui.add(
+                    egui::DragValue::new(marker_mm)
+                        .range(0.01..=1000.0)
+                        .suffix(" mm"),
+                );
+                ui.end_row();
+            });
+        ui.horizontal(|ui| {
+            ui.radio_value(dark_markers, false, "White markers on a dark face");
+            ui.radio_value(dark_markers, true, "Dark markers on a light face");
+        });
+        grid_drawing(ui, *rows, *cols);
+    } else {
+        ui.label("Keypoints: two or more cameras with known poses (a stereo file).");
+    }
+}
+
+/// How the event cameras' tracks are made: the moment tracker or frames made from the
+/// events and the grid tracker, each at its sample rate.
+pub(super) fn event_tracker_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
+    use oscilens_core::events::reconstruct::Method;
+    use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
+    use oscilens_core::pipeline::session::EventTracker;
+    let mut moments = matches!(plan.tracker, EventTracker::Moments { .. });
+    let rate = match &plan.tracker {
+        EventTracker::Moments { rate_hz, .. } => *rate_hz,
+        EventTracker::Frames { frames } => match frames.timing {
+            Timing::FixedRate { rate_hz, .. } => rate_hz,
+            Timing::EventCount { .. } => 1000.0,
+        },
+    };
+    let mut new_rate = rate;
+    ui.horizontal(|ui| {
+        ui.label("Event tracker:");
+        ui.radio_value(&mut moments, true, "moments (motion under a few pixels)")
+            .on_hover_text("Each marker's centre from its events, sampled at the rate");
+        ui.radio_value(&mut moments, false, "frames + grid tracker (large motion)")
+            .on_hover_text(
+                "Anchored frames made from the events at the rate, then the grid tracker",
+            );
+    });
+    ui.horizontal(|ui| {
+        ui.label("Samples per second");
+        ui.add(
+            egui::DragValue::new(&mut new_rate)
+                .range(1.0..=1e6)
+                .suffix(" Hz"),
+        );
+    });
+    if moments == matches!(plan.tracker, EventTracker::Moments { .. }) && new_rate == rate {
+        return;
+    }
+    let Ok(timing) = Timing::fixed(new_rate, None, Some(0.0)) else {
+        return;
+    };
+    let method = Method::Anchored {
+        window_ms: oscilens_core::events::reconstruct::DEFAULT_ANCHOR_MS,
+    };
+    match (&mut plan.tracker, moments) {
+        (EventTracker::Moments { rate_hz, .. }, true) => *rate_hz = new_rate,
+        (EventTracker::Frames { frames }, false) => frames.timing = timing,
+        (_, true) => {
+            let mut tracker = EventTracker::default();
+            if let EventTracker::Moments { rate_hz, .. } = &mut tracker {
+                *rate_hz = new_rate;
+            }
+            plan.tracker = tracker;
+        }
+        (_, false) => {
+            plan.tracker = EventTracker::Frames {
+                frames: EventFrameOptions {
+                    timing,
+                    method,
+                    full_scale: None,
+                },
+            }
+        }
+    }
+}
+
+/// The grid with its marker numbers; the four corners in click order (1–4).
+pub(super) fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
+    // Wider steps along a row than between rows: a label ("27 (4)") is wider than tall.
+    let width = ui.available_width().min(360.0);
+    let step_x = (width / cols.max(1) as f32).clamp(6.0, 60.0);
+    let step_y = (260.0 / rows.max(1) as f32).clamp(6.0, 40.0);
+    let step = step_x.min(step_y);
+    let size = egui::vec2(step_x * cols as f32, step_y * rows as f32);
+    let (rect, _) = ui.allocate_exact_size(size + egui::vec2(8.0, 8.0), egui::Sense::hover());
+    let painter = ui.painter_at(rect);
+    let origin = rect.min + egui::vec2(4.0 + step_x / 2.0, 4.0 + step_y / 2.0);
+    let corners = oscilens_core::track::grid::corner_markers(&oscilens_core::rig::Grid {
+        rows,
+        cols,
+        nominal_mm: vec![[0.0; 3]; rows * cols],
+        marker_diameter_mm: None,
+        beam: None,
+        dark_markers: false,
+    });
+    ui.label(format!(
+        "Click order: 1 = marker {}, 2 = marker {}, 3 = marker {}, 4 = marker {}",
+        corners[0], corners[1], corners[2], corners[3]
+    ));
+    let text = ui.visuals().text_color();
+    for j in 0..rows * cols {
+        let at = origin + egui::vec2((j % cols) as f32 * step_x, (j / cols) as f32 * step_y);
+        let click = corners.iter().position(|&c| c == j);
+        let colour = if click.is_some() {
+            Color32::from_rgb(255, 160, 40)
+        } else {
+            text
+        };
+        painter.circle_filled(at, (step * 0.18).max(2.0), colour);
+        if step >= 14.0 {
+            let label = match click {
+                Some(i) => format!("{j} ({})", i + 1),
+                None => j.to_string(),
+            };
+            painter.text(
+                at + egui::vec2(0.0, step * 0.3),
+                egui::Align2::CENTER_TOP,
+                label,
+                egui::FontId::proportional(9.0),
+                text,
+            );
+        }
+    }
+}
