@@ -3,7 +3,10 @@
 - the file-level import graph of core/src and app/src (test modules and tests.rs files
   left out) has no circle, except at most one pair of sibling files;
 - nothing under core/src other than pipeline/ imports crate::pipeline;
-- no source file is over 1,000 lines outside its tests.
+- no source file is over 1,000 lines outside its tests;
+- the core's top-level modules import only from their own layer and the layers below
+  (LAYERS, the list ARCHITECTURE.md gives), but for the exceptions it names;
+- ARCHITECTURE.md names every folder and top-level file of core/src and app/src.
 
 A file imports another when it names a path (`crate::a::b`, `super::c`, `self::d`, in a
 `use` or inline) that resolves to that file's module. Prints what it finds; exits 1 when
@@ -17,6 +20,16 @@ import sys
 
 ROOTS = {"core": "core/src", "app": "app/src"}
 MAX_LINES = 1000
+# The core's layers from the bottom up (ARCHITECTURE.md, "Layers").
+LAYERS = [
+    ["progress", "report", "stats", "camera", "lsq"],
+    ["geometry", "bundle", "bal", "rig"],
+    ["imgproc", "frames", "video", "events", "tracks", "sync", "audio"],
+    ["track", "calib", "dynamics", "evaluate", "synth"],
+    ["pipeline"],
+]
+# Imports of a higher layer that ARCHITECTURE.md names: (from module, to module).
+LAYER_EXCEPTIONS = {("imgproc", "dynamics"), ("tracks", "track")}
 PATH = re.compile(r"\b(crate|super|self)((?:::[A-Za-z_][A-Za-z0-9_]*)+)")
 
 
@@ -178,6 +191,27 @@ def main():
         print(f"{kind} of {len(c)} files: {', '.join(c)}")
     print(f"{len(texts)} files, {sum(len(e) for e in edges.values())} imports between them, "
           f"{len(sccs)} circles ({sum(len(c) for c in sccs)} files)")
+    layer_of = {m: k for k, ms in enumerate(LAYERS) for m in ms}
+    for a, targets in sorted(edges.items()):
+        if not a.startswith("core/"):
+            continue
+        ma = texts[a][1][:1]
+        for b in sorted(targets):
+            mb = texts[b][1][:1]
+            if not ma or not mb or ma == mb:
+                continue
+            la, lb = layer_of.get(ma[0]), layer_of.get(mb[0])
+            if la is None or lb is None:
+                failures.add(f"{a}: module {ma[0] if la is None else mb[0]} is in no layer of LAYERS")
+            elif lb > la and (ma[0], mb[0]) not in LAYER_EXCEPTIONS:
+                failures.add(f"{a} imports {b}: layer {lb + 1} from layer {la + 1}")
+    architecture = open("ARCHITECTURE.md", encoding="utf-8").read()
+    for root in ROOTS.values():
+        for name in sorted(os.listdir(root)):
+            full = os.path.join(root, name)
+            entry = full + "/" if os.path.isdir(full) else full
+            if f"`{entry}`" not in architecture:
+                failures.add(f"ARCHITECTURE.md does not name `{entry}`")
     for lines, p in sorted(long_files, reverse=True):
         print(f"over {MAX_LINES} lines outside its tests: {p} ({lines})")
     for f in sorted(failures):

@@ -1,7 +1,7 @@
 //! End to end with event cameras on the synthetic rig: the simulator writes one AEDAT 4
 //! file per camera; each is made into frames by the range-anchored reconstruction,
 //! tracked by the grid tracker, and the four cameras' tracks are reconstructed in 3-D
-//! (each marker's mean position as its reference, as DESIGN.md says for event
+//! (each marker's mean position as its reference, as method 2 of ARCHITECTURE.md says for event
 //! cameras) and compared with the true motion at the frames' times.
 
 use std::path::PathBuf;

@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use oscilens_core::dynamics::analysis::{
-    BandPass, DynamicsResult, DynamicsSettings, Histories, ReferenceSensor, analyse,
+    BandPass, DynamicsResult, DynamicsSettings, ReferenceSensor,
 };
-use oscilens_core::dynamics::files::write_report;
-use oscilens_core::pipeline::files::{read_datum, read_variances};
+use oscilens_core::pipeline::dynamics::{
+    analyse_and_report, histories_from_files, histories_of_points,
+};
 use oscilens_core::rig::{BeamSpan, Rig};
-use oscilens_core::tracks::{Trajectories, read_points};
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct DynamicsArgs {
@@ -159,64 +159,18 @@ impl DynamicsArgs {
     }
 }
 
-/// The histories named on the command line, with the error bars found beside them.
-fn histories(a: &DynamicsArgs, rig: Option<&Rig>) -> anyhow::Result<(Histories, PathBuf)> {
-    if let Some(points) = &a.points {
-        let traj = read_points(points)?;
-        return Ok((
-            Histories {
-                traj,
-                unit: "px",
-                axes: 2,
-                variances: None,
-                datum: None,
-            },
-            points.clone(),
-        ));
-    }
-    let path = a
-        .trajectories
-        .clone()
-        .expect("clap requires one of the two");
-    // A rig without a grid (keypoints) does not say how many points there are.
-    let traj = match rig.map(|r| r.grid.markers()) {
-        Some(markers) if markers > 0 => Trajectories::read(&path, markers)?,
-        _ => Trajectories::read_all(&path)?,
-    };
-    let beside = |name: &str| -> Option<PathBuf> {
-        let p = path.parent().unwrap_or(Path::new(".")).join(name);
-        p.is_file().then_some(p)
-    };
-    let variances = match beside("covariance.csv") {
-        Some(p) => Some(read_variances(&p, traj.frames(), traj.markers)?),
-        None => None,
-    };
-    let datum = match beside("summary.json") {
-        Some(p) => read_datum(&p)?,
-        None => None,
-    };
-    Ok((
-        Histories {
-            traj,
-            unit: "mm",
-            axes: 3,
-            variances,
-            datum,
-        },
-        path,
-    ))
-}
-
 pub(crate) fn run(a: DynamicsArgs) -> anyhow::Result<()> {
     let settings = a.settings()?;
     let rig = a.rig.as_deref().map(Rig::read).transpose()?;
-    let (histories, input) = histories(&a, rig.as_ref())?;
-    let result = analyse(
-        &histories,
-        &settings,
-        rig.as_ref().and_then(|r| r.grid.beam),
-    )?;
-    let mut inputs: Vec<(&str, &Path)> = vec![("histories", input.as_path())];
+    let (histories, input) = match (&a.points, &a.trajectories) {
+        (Some(points), _) => (histories_of_points(points)?, points.as_path()),
+        (None, Some(path)) => (
+            histories_from_files(path, rig.as_ref().map(|r| r.grid.markers()))?,
+            path.as_path(),
+        ),
+        (None, None) => unreachable!("clap requires one of the two"),
+    };
+    let mut inputs: Vec<(&str, &Path)> = vec![("histories", input)];
     if let Some(rig) = &a.rig {
         inputs.push(("rig", rig.as_path()));
     }
@@ -226,7 +180,9 @@ pub(crate) fn run(a: DynamicsArgs) -> anyhow::Result<()> {
     if let Some(r) = &a.reference_amplitudes {
         inputs.push(("reference_amplitudes", r.as_path()));
     }
-    write_report(&result, &inputs, &a.out)?;
+    let beam = rig.as_ref().and_then(|r| r.grid.beam);
+    let outcome = analyse_and_report(&histories, &settings, beam, Some(&a.out), &inputs)?;
+    let result = outcome.result;
     print!("{}", report_text(&result));
     println!("report in {}", a.out.display());
     Ok(())

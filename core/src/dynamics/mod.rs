@@ -1,5 +1,5 @@
 //! Vibration results from displacement histories (the "spectra and deflection shapes"
-//! of DESIGN.md). So far: signal conditioning (`signal`: detrending, windows with their
+//! of ARCHITECTURE.md). So far: signal conditioning (`signal`: detrending, windows with their
 //! gains), spectra (`spectrum`: the single-sided amplitude spectrum in the signal's
 //! unit, Welch's PSD in unit²/Hz as SciPy computes it, peaks with sub-bin
 //! interpolation), the amplitude and phase of a signal at one frequency (`harmonic`:

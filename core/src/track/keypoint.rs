@@ -1,4 +1,4 @@
-//! Keypoint tracking for natural features (DESIGN.md, method 5): pyramidal
+//! Keypoint tracking for natural features (ARCHITECTURE.md, method 5): pyramidal
 //! Lucas–Kanade for a translation, in the inverse compositional form (the template's
 //! gradients and Hessian are computed once, in the reference frame), against a fixed
 //! reference so the track does not drift; bicubic (default) or bilinear sampling of

@@ -1,4 +1,4 @@
-//! The four-corner marker-grid tracker of the multi-camera papers (DESIGN.md, method
+//! The four-corner marker-grid tracker of the multi-camera papers (ARCHITECTURE.md, method
 //! 1), step by step: a homography from the nominal grid plane (mm) to the image, from
 //! the four clicked corner markers; the image rectified around every nominal marker at
 //! `px_per_mm`; normalised cross-correlation with a dot template; candidate peaks;
