@@ -1,0 +1,316 @@
+//! `calibrate` and `calibrate stereo` on OpenCV's images and rendered boards.
+
+use std::path::Path;
+
+use crate::common::{fails_with, read_json, shared, succeeds, temp_dir};
+/// OpenCV's sample images of one camera, as command-line arguments.
+fn sample_images(side: &str) -> Vec<String> {
+    [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
+        .iter()
+        .map(|v| {
+            shared(&format!("opencv_stereo_chessboard/{side}{v:02}.jpg"))
+                .display()
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
+    let dir = temp_dir("calibrate");
+    // A grey image of the same size has no board: listed, left out.
+    let blank = dir.join("blank.png");
+    oscilens_core::imgproc::write_png(
+        &blank,
+        &oscilens_core::imgproc::GrayImage::filled(640, 480, 128.0),
+        oscilens_core::imgproc::BitDepth::Eight,
+    )
+    .unwrap();
+    let out = dir.join("camera.json");
+    let mut args = vec![
+        "calibrate",
+        "--board",
+        "chessboard:9x6",
+        "--square-mm",
+        "25",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let images = sample_images("left");
+    args.extend(images.iter().map(String::as_str));
+    args.push(blank.to_str().unwrap());
+    let text = String::from_utf8_lossy(&succeeds(&args).stdout).to_string();
+    assert!(
+        text.contains("13 of 14 images with a complete 9x6 board"),
+        "{text}"
+    );
+    assert!(
+        text.contains("(no complete board found)") && text.contains("blank.png"),
+        "{text}"
+    );
+    let file = read_json(&out);
+    let rms = file["rms_px"].as_f64().unwrap();
+    assert!(rms <= 0.24, "RMS {rms}");
+    let fx = file["fx"].as_f64().unwrap();
+    assert!((fx / 532.3 - 1.0).abs() <= 0.005, "fx {fx}");
+    assert!(file["std"]["fx"].as_f64().unwrap() > 0.0);
+    let views = file["views"].as_array().unwrap();
+    assert_eq!(views.len(), 14);
+    assert_eq!(views[0]["corners_px"].as_array().unwrap().len(), 54);
+    assert!(views[13]["rms_px"].is_null());
+    // --json prints the same object.
+    args.push("--json");
+    let printed: serde_json::Value = serde_json::from_slice(&succeeds(&args).stdout).unwrap();
+    assert_eq!(printed["rms_px"], file["rms_px"]);
+    fails_with(
+        &[
+            "calibrate",
+            "--board",
+            "circles:4x11",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "a.png",
+        ],
+        "expected chessboard:COLSxROWS",
+    );
+    fails_with(
+        &[
+            "calibrate",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "missing.png",
+        ],
+        "missing.png",
+    );
+}
+
+#[test]
+fn calibrate_stereo_finds_opencvs_baseline() {
+    let dir = temp_dir("calibrate-stereo");
+    let out = dir.join("stereo.json");
+    let (left, right) = (sample_images("left"), sample_images("right"));
+    // calibrate-stereo of the 9 × 6 board of 25 mm squares into `out`, as JSON.
+    let stereo = |out: &Path, left: &[String], right: &[String]| {
+        let mut args = vec![
+            "calibrate-stereo".to_string(),
+            "--board".into(),
+            "chessboard:9x6".into(),
+            "--square-mm".into(),
+            "25".into(),
+            "--out".into(),
+            out.display().to_string(),
+            "--json".into(),
+            "--left".into(),
+        ];
+        args.extend(left.iter().cloned());
+        args.push("--right".into());
+        args.extend(right.iter().cloned());
+        succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let printed: serde_json::Value =
+        serde_json::from_slice(&stereo(&out, &left, &right).stdout).unwrap();
+    let file = read_json(&out);
+    assert_eq!(printed, file);
+    let baseline = file["baseline_mm"].as_f64().unwrap();
+    assert!((baseline - 82.9).abs() <= 0.5, "baseline {baseline} mm");
+    assert!(file["rms_px"].as_f64().unwrap() <= 0.27);
+    assert_eq!(file["pairs"], 13);
+    assert!(file["T"][0].as_f64().unwrap() < -80.0);
+
+    // The same pairs as one side-by-side image each (a stereo camera's frames): the
+    // views `#left` and `#right` calibrate to the same figures.
+    use oscilens_core::imgproc::{BitDepth, GrayImage, read_image, write_png};
+    let sbs = dir.join("side_by_side");
+    std::fs::create_dir_all(&sbs).unwrap();
+    let mut views: (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for (k, (l, r)) in left.iter().zip(&right).enumerate() {
+        let (a, _) = read_image(Path::new(l)).unwrap();
+        let (b, _) = read_image(Path::new(r)).unwrap();
+        let both = GrayImage::from_fn(a.width() + b.width(), a.height(), |x, y| {
+            if x < a.width() {
+                a.get(x, y)
+            } else {
+                b.get(x - a.width(), y)
+            }
+        });
+        let path = sbs.join(format!("pair_{k:02}.png"));
+        write_png(&path, &both, BitDepth::Eight).unwrap();
+        views.0.push(format!("{}#left", path.display()));
+        views.1.push(format!("{}#right", path.display()));
+    }
+    let split_out = dir.join("stereo_sbs.json");
+    stereo(&split_out, &views.0, &views.1);
+    let split_file = read_json(&split_out);
+    let split_baseline = split_file["baseline_mm"].as_f64().unwrap();
+    assert!(
+        (split_baseline - baseline).abs() < 1e-6,
+        "{split_baseline} vs {baseline} mm"
+    );
+    assert_eq!(split_file["pairs"], 13);
+
+    // The pair as a rig: the left camera's frame is the world, the right camera at T.
+    let rig = dir.join("rig.json");
+    let side = |name: &str, file: &Path, side: &str| format!("{name}={}:{side}", file.display());
+    let text = succeeds(&[
+        "rig",
+        "--camera",
+        &side("left", &out, "left"),
+        "--camera",
+        &side("right", &out, "right"),
+        "--keypoints",
+        "--fps",
+        "30",
+        "--out",
+        rig.to_str().unwrap(),
+    ])
+    .stdout;
+    let text = String::from_utf8_lossy(&text);
+    assert!(
+        text.contains("2 cameras (2 with poses: left, right), no grid"),
+        "{text}"
+    );
+    let r = read_json(&rig);
+    assert_eq!(r["cameras"][1]["pose"]["t"], file["T"]);
+    assert_eq!(r["cameras"][1]["pose"]["R"], file["R"]);
+    assert_eq!(
+        r["cameras"][0]["pose"]["t"],
+        serde_json::json!([0.0, 0.0, 0.0])
+    );
+    assert_eq!(r["cameras"][0]["fx"], file["left"]["fx"]);
+    // The same pair in OpenCV's YAML gives the same rig.
+    let yml = dir.join("stereo.yml");
+    let stereo: oscilens_core::calib::files::StereoFile =
+        serde_json::from_value(file.clone()).unwrap();
+    oscilens_core::calib::opencv_files::write(
+        &yml,
+        &oscilens_core::calib::opencv_files::stereo_storage(&stereo),
+    )
+    .unwrap();
+    let rig_yml = dir.join("rig_yml.json");
+    succeeds(&[
+        "rig",
+        "--camera",
+        &side("left", &yml, "left"),
+        "--camera",
+        &side("right", &yml, "right"),
+        "--grid",
+        "6x9",
+        "--spacing-mm",
+        "25",
+        "--marker-mm",
+        "5",
+        "--dark-markers",
+        "--fps",
+        "30",
+        "--out",
+        rig_yml.to_str().unwrap(),
+    ]);
+    let ry = read_json(&rig_yml);
+    assert_eq!(ry["grid"]["dark_markers"], true);
+    assert!(r["grid"].get("dark_markers").is_none(), "bright by default");
+    for k in 0..3 {
+        let (a, b) = (
+            ry["cameras"][1]["pose"]["t"][k].as_f64().unwrap(),
+            r["cameras"][1]["pose"]["t"][k].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-9, "T[{k}] {a} vs {b}");
+    }
+    assert_eq!(
+        ry["grid"]["nominal_mm"][10],
+        serde_json::json!([25.0, 25.0, 0.0])
+    );
+    fails_with(
+        &[
+            "rig",
+            "--camera",
+            &format!("left={}", out.display()),
+            "--keypoints",
+            "--fps",
+            "30",
+            "--out",
+            rig.to_str().unwrap(),
+        ],
+        "a stereo file: name the camera left=FILE:left or :right",
+    );
+    fails_with(
+        &[
+            "calibrate-stereo",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            "x.json",
+            "--left",
+            &left[0],
+            &left[1],
+            "--right",
+            &right[0],
+        ],
+        "give one right image per left image",
+    );
+}
+
+#[test]
+fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
+    let dir = temp_dir("synth-boards");
+    let d = dir.to_str().unwrap();
+    succeeds(&[
+        "synth", "boards", "--out", d, "--views", "12", "--seed", "4",
+    ]);
+    let truth = read_json(&dir.join("truth.json"));
+    assert_eq!(truth["views"].as_array().unwrap().len(), 12);
+    let images: Vec<String> = (0..12).map(|i| format!("{d}/view_{i:02}.png")).collect();
+    for out in ["cam.json", "cam.yml", "cam.xml"] {
+        let path = dir.join(out);
+        let mut args = vec![
+            "calibrate",
+            "--board",
+            "chessboard:9x6",
+            "--square-mm",
+            "25",
+            "--out",
+            path.to_str().unwrap(),
+        ];
+        args.extend(images.iter().map(String::as_str));
+        succeeds(&args);
+    }
+    let cam = read_json(&dir.join("cam.json"));
+    for key in ["fx", "fy", "cx", "cy"] {
+        let (est, sd, t) = (
+            cam[key].as_f64().unwrap(),
+            cam["std"][key].as_f64().unwrap(),
+            truth["camera"][key].as_f64().unwrap(),
+        );
+        assert!(
+            (est - t).abs() <= 4.0 * sd,
+            "{key}: {est} ± {sd}, truth {t}"
+        );
+    }
+    // The OpenCV files hold the same camera, and serve as a camera for rendering.
+    for out in ["cam.yml", "cam.xml"] {
+        let path = dir.join(out);
+        let k = oscilens_core::calib::opencv_files::read_camera(&path, "c").unwrap();
+        assert!((k.fx - cam["fx"].as_f64().unwrap()).abs() < 1e-9, "{out}");
+        succeeds(&[
+            "synth",
+            "boards",
+            "--out",
+            &format!("{d}/again"),
+            "--views",
+            "2",
+            "--camera",
+            path.to_str().unwrap(),
+        ]);
+    }
+    fails_with(
+        &["synth", "boards", "--out", d, "--noise=-1"],
+        "must not be negative",
+    );
+}
