@@ -54,6 +54,18 @@ impl OscilensApp {
 
     pub(super) fn finish_job(&mut self, ctx: &Context, result: Result<JobOutput, String>) {
         match result {
+            Ok(JobOutput::Sync(answer)) => {
+                match &answer {
+                    Ok(lags) => self.log(
+                        false,
+                        format!("sync check: {} cameras' lags found", lags.len()),
+                    ),
+                    Err(e) => self.log(true, format!("sync check: {e}")),
+                }
+                if let Some(flow) = &mut self.measurement {
+                    flow.take_sync(answer, &mut self.session);
+                }
+            }
             Ok(JobOutput::Scene(path)) => {
                 self.open_session(ctx, &path);
                 // A stereo camera's target has its laser to compare with.
@@ -175,6 +187,7 @@ impl OscilensApp {
             Err(e) => {
                 self.log(true, format!("job failed: {e}"));
                 if let Some(flow) = &mut self.measurement {
+                    flow.sync_running = false;
                     flow.run_error = Some(e.clone());
                 }
                 if let Some(previous) = self.dynamics_before.take() {

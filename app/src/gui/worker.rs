@@ -34,6 +34,8 @@ pub enum JobOutput {
     Report(PathBuf),
     /// A demo's recordings written, with the session file to open.
     Scene(PathBuf),
+    /// The flow's sync check: each event camera's lag (µs) with its note, or why not.
+    Sync(super::measurement::SyncAnswer),
 }
 
 /// A message from the worker.

@@ -2,7 +2,7 @@
 //! AEDAT 4.0 or CSV) and exporting the frames of any frame source as PNG files, shared
 //! by `oscilens events convert`, `oscilens video export` and the Recordings panel.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::PipelineError;
 use crate::events::aedat4::{Aedat4Writer, Compression};
@@ -12,7 +12,7 @@ use crate::events::to_frames::{EventFrameOptions, EventFrames};
 use crate::events::{self, Event, EventError, EventSource, OpenOptions};
 use crate::frames::FrameSource;
 use crate::imgproc::{BitDepth, write_png};
-use crate::progress::Progress;
+use crate::progress::{Progress, Staged};
 
 /// Choices for [`convert_events`].
 #[derive(Debug, Clone, Copy)]
@@ -366,6 +366,50 @@ impl Default for SyncOptions {
             signal: SyncSignal::Events,
         }
     }
+}
+
+/// Every event camera's lag behind the first (µs) by the sync check of brightness
+/// reversals in 20 µs bins — the first's is 0 — with, where the correlation repeats (a
+/// steady vibration), the lag nearest zero and the note that says so. The new-measurement
+/// flow's sync step; each pair is a stage of `progress`, and a cancel stops it.
+pub fn sync_cameras(
+    recordings: &[PathBuf],
+    progress: &dyn Progress,
+) -> Result<Vec<(f64, Option<String>)>, PipelineError> {
+    let Some(first) = recordings.first() else {
+        return Ok(Vec::new());
+    };
+    let options = SyncOptions {
+        bin_us: 20.0,
+        signal: SyncSignal::Reversals,
+        ..SyncOptions::default()
+    };
+    let mut lags = vec![(0.0, None)];
+    for b in &recordings[1..] {
+        let stage = format!(
+            "sync check: {} against {}",
+            b.file_name().unwrap_or_default().to_string_lossy(),
+            first.file_name().unwrap_or_default().to_string_lossy()
+        );
+        let s = sync_events(
+            first,
+            b,
+            options,
+            &Staged {
+                inner: progress,
+                stage: &stage,
+            },
+        )
+        .map_err(|e| match e {
+            PipelineError::Cancelled => PipelineError::Cancelled,
+            e => PipelineError::Invalid {
+                path: b.display().to_string(),
+                what: e.to_string(),
+            },
+        })?;
+        lags.push((s.nearest_zero_us(), s.ambiguity()));
+    }
+    Ok(lags)
 }
 
 /// The offset between event cameras `a` and `b` from their event-count histograms.

@@ -69,9 +69,8 @@ pub struct MeasurementPanel {
     saved: Option<Session>,
     /// The plan as last checked.
     checked_plan: Option<MeasurementPlan>,
-    /// The sync check running on a thread: each camera's lag (µs) and what the user
-    /// must know about it.
-    pub sync: Option<Receiver<SyncAnswer>>,
+    /// Whether the sync check runs on the worker.
+    pub sync_running: bool,
     /// The last sync check's notes, one per camera whose lag is ambiguous.
     pub sync_notes: Vec<String>,
     /// The rigid body's markers as typed (e.g. "0, 1, 2"; empty: every marker).
@@ -91,7 +90,7 @@ impl MeasurementPanel {
             run_error: None,
             saved: None,
             checked_plan: None,
-            sync: None,
+            sync_running: false,
             sync_notes: Vec::new(),
             rigid_markers: String::new(),
             target_picks: Default::default(),
@@ -163,9 +162,30 @@ impl MeasurementPanel {
         changed
     }
 
+    /// Takes the sync check's answer: each event camera's lag into the session, and the
+    /// notes of lags that a repeating correlation leaves ambiguous; or why it failed.
+    pub fn take_sync(&mut self, answer: SyncAnswer, session: &mut Session) {
+        self.sync_running = false;
+        match answer {
+            Ok(lags) => {
+                self.sync_notes.clear();
+                if let SessionInput::Events { cameras, .. } = &mut session.input {
+                    for (c, (lag, note)) in cameras.iter_mut().zip(lags) {
+                        c.lag_us = lag;
+                        if let Some(n) = note {
+                            self.sync_notes.push(format!("{}: {n}", c.camera));
+                        }
+                    }
+                }
+                self.run_error = None;
+            }
+            Err(e) => self.run_error = Some(format!("sync check: {e}")),
+        }
+    }
+
     /// True while a recording is read or the sync check runs.
     pub fn busy(&self) -> bool {
-        self.sync.is_some()
+        self.sync_running
             || self.probes.iter().any(|p| p.receiver.is_some())
             || self.target_picks.busy()
     }
@@ -236,26 +256,6 @@ impl MeasurementPanel {
     pub fn ui(&mut self, ui: &mut Ui, session: &mut Session, busy: bool) -> Option<FlowCommand> {
         if session.plan.is_none() {
             session.plan = Some(MeasurementPlan::default());
-        }
-        if let Some(rx) = &self.sync
-            && let Ok(result) = rx.try_recv()
-        {
-            self.sync = None;
-            match result {
-                Ok(lags) => {
-                    self.sync_notes.clear();
-                    if let SessionInput::Events { cameras, .. } = &mut session.input {
-                        for (c, (lag, note)) in cameras.iter_mut().zip(lags) {
-                            c.lag_us = lag;
-                            if let Some(n) = note {
-                                self.sync_notes.push(format!("{}: {n}", c.camera));
-                            }
-                        }
-                    }
-                    self.run_error = None;
-                }
-                Err(e) => self.run_error = Some(format!("sync check: {e}")),
-            }
         }
         let probed = self.probe(session.plan.as_ref().expect("set above"));
         if self.busy() {

@@ -2,13 +2,11 @@
 //! the frame cameras' sound.
 
 use std::path::PathBuf;
-use std::sync::mpsc::{Receiver, channel};
 
 use egui::Ui;
 use oscilens_core::pipeline::session::{Session, SessionInput};
-use oscilens_core::progress::Silent;
 
-use super::{FlowCommand, MeasurementPanel, SyncAnswer, step_header};
+use super::{FlowCommand, MeasurementPanel, step_header};
 
 impl MeasurementPanel {
     /// Draws step 5; the sync check to start, when asked.
@@ -21,7 +19,7 @@ impl MeasurementPanel {
         let mut command = None;
         let single_target = matches!(session.input, SessionInput::Target(_));
         step_header(ui, "5. Sync", None);
-        if ready && sync_ui(ui, session, self.sync.is_some()) {
+        if ready && sync_ui(ui, session, self.sync_running) {
             command = Some(FlowCommand::SyncEvents);
         }
         if !self.events()
@@ -83,30 +81,6 @@ pub(super) fn sync_ui(ui: &mut Ui, session: &mut Session, running: bool) -> bool
         _ => {}
     }
     run
-}
-
-/// Each event camera's lag behind the first (µs) by the sync check of brightness
-/// reversals, run on a thread; where the correlation repeats (a steady vibration) the
-/// lag nearest zero, with the note that says so.
-pub fn start_sync(recordings: Vec<PathBuf>) -> Receiver<SyncAnswer> {
-    use oscilens_core::pipeline::recordings::{SyncOptions, SyncSignal, sync_events};
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        let options = SyncOptions {
-            bin_us: 20.0,
-            signal: SyncSignal::Reversals,
-            ..SyncOptions::default()
-        };
-        let result = std::iter::once(Ok((0.0, None)))
-            .chain(recordings[1..].iter().map(|b| {
-                sync_events(&recordings[0], b, options, &Silent)
-                    .map(|s| (s.nearest_zero_us(), s.ambiguity()))
-                    .map_err(|e| format!("{}: {e}", b.display()))
-            }))
-            .collect();
-        let _ = tx.send(result);
-    });
-    rx
 }
 
 /// The recordings of an events session, in its order.

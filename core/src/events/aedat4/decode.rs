@@ -7,8 +7,7 @@ use super::{Compression, FrameImage, ImuSample, MAX_PACKET, Packet, Trigger};
 use crate::events::flatbuf::{self, Table};
 use crate::events::{ChunkSummary, Event};
 
-/// The first line of every AEDAT 4.0 file.
-
+/// Decompresses one packet body into `buf` (reused between packets); returns the
 /// decompressed length, refusing more than [`MAX_PACKET`] bytes.
 pub(super) fn decompress_into(
     compression: Compression,

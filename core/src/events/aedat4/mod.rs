@@ -21,6 +21,7 @@ pub use writer::Aedat4Writer;
 
 use super::Event;
 
+/// The first line of every AEDAT 4.0 file.
 pub(super) const MAGIC: &[u8; 14] = b"#!AER-DAT4.0\r\n";
 /// The largest header accepted (bytes).
 pub(super) const MAX_HEADER: u32 = 16 << 20;

@@ -13,8 +13,6 @@ use super::{Aedat4Stream, BATCH_BYTES, Compression, MAGIC, MAX_HEADER, MAX_PACKE
 use crate::events::flatbuf;
 use crate::events::{ChunkSummary, Event, EventError, EventSource, InfoAccumulator, StreamSummary};
 
-/// The first line of every AEDAT 4.0 file.
-
 /// A streaming AEDAT 4.0 reader.
 pub struct Aedat4Reader {
     path: PathBuf,
@@ -413,6 +411,7 @@ impl EventSource for Aedat4Reader {
     }
 }
 
+/// The streams of the header's XML: each `outInfo/<id>/` node with its attributes.
 pub(super) fn parse_streams(xml: &str) -> Vec<Aedat4Stream> {
     let mut streams: Vec<Aedat4Stream> = Vec::new();
     let mut current: Option<i32> = None;
@@ -462,6 +461,7 @@ pub(super) fn attribute<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
     Some(&tag[start..start + len])
 }
 
+/// Reads a file's data table: (byte offset of the packet's body, stream id, body size,
 /// elements, first and last timestamp) per packet; None when the file has none.
 pub fn read_data_table(path: &Path) -> Result<Option<Vec<[i64; 6]>>, EventError> {
     let reader = Aedat4Reader::open(path)?;

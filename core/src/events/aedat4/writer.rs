@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 use super::{Compression, MAGIC, WRITE_PACKET_EVENTS};
 use crate::events::{Event, EventError};
 
-/// The first line of every AEDAT 4.0 file.
-
+/// Writes one event stream to an AEDAT 4.0 file that dv-processing reads.
 pub struct Aedat4Writer {
     path: PathBuf,
     file: BufWriter<std::fs::File>,
