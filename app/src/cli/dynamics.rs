@@ -11,6 +11,8 @@ use oscilens_core::pipeline::dynamics::{
 };
 use oscilens_core::rig::{BeamSpan, Rig};
 
+use super::numbers::{BandText, band_hz, numbers};
+
 #[derive(Debug, clap::Args)]
 pub(crate) struct DynamicsArgs {
     /// 3-D trajectories (frame,t_s,marker,x_mm,y_mm,z_mm); covariance.csv and
@@ -72,22 +74,15 @@ pub(crate) struct DynamicsArgs {
     reference_amplitudes: Option<PathBuf>,
 }
 
-/// Parses `A:B` into two finite numbers.
-fn pair(text: &str, what: &str) -> anyhow::Result<(f64, f64)> {
-    let parsed = text.split_once(':').and_then(|(a, b)| {
-        let a: f64 = a.trim().parse().ok()?;
-        let b: f64 = b.trim().parse().ok()?;
-        (a.is_finite() && b.is_finite()).then_some((a, b))
-    });
-    parsed.with_context(|| format!("{what}: expected two numbers A:B, found {text:?}"))
-}
-
 /// The band-pass of `--bandpass LO:HI` (Hz) and its order.
 pub(crate) fn parse_bandpass(text: &str, order: usize) -> anyhow::Result<BandPass> {
-    let (lo_hz, hi_hz) = pair(text, "--bandpass")?;
-    if !(lo_hz >= 0.0 && hi_hz > lo_hz) {
-        bail!("--bandpass {text}: needs 0 ≤ LO < HI (Hz)");
-    }
+    let (lo_hz, hi_hz) = match band_hz(text) {
+        Ok(band) => band,
+        Err(BandText::NotTwoNumbers) => {
+            bail!("--bandpass: expected two numbers A:B, found {text:?}")
+        }
+        Err(BandText::Order) => bail!("--bandpass {text}: needs 0 ≤ LO < HI (Hz)"),
+    };
     Ok(BandPass {
         lo_hz,
         hi_hz,
@@ -103,7 +98,8 @@ impl DynamicsArgs {
         };
         let beam = match &self.beam {
             Some(text) => {
-                let (clamp_x_mm, length_mm) = pair(text, "--beam")?;
+                let [clamp_x_mm, length_mm] = numbers::<2>(text, ':')
+                    .with_context(|| format!("--beam: expected two numbers A:B, found {text:?}"))?;
                 if length_mm <= 0.0 {
                     bail!("--beam {text}: the length must be positive");
                 }

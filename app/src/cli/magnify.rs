@@ -10,6 +10,7 @@ use oscilens_core::pipeline::magnify::{
     Magnification, MagnifiedOutput, MagnifyMethod, magnify_recording,
 };
 
+use super::numbers::{band_hz, numbers};
 use super::progress::StderrProgress;
 
 #[derive(Debug, clap::Args)]
@@ -41,14 +42,6 @@ pub(crate) struct MagnifyArgs {
     out: PathBuf,
 }
 
-fn numbers<const N: usize>(text: &str, sep: char) -> Option<[f64; N]> {
-    let v: Vec<f64> = text
-        .split(sep)
-        .map(|s| s.trim().parse().ok())
-        .collect::<Option<_>>()?;
-    v.try_into().ok()
-}
-
 pub(crate) fn run(a: MagnifyArgs) -> anyhow::Result<()> {
     let Some([x, y, w, h]) = numbers::<4>(&a.roi, ',').filter(|v| v.iter().all(|n| *n >= 0.0))
     else {
@@ -57,7 +50,7 @@ pub(crate) fn run(a: MagnifyArgs) -> anyhow::Result<()> {
             a.roi
         );
     };
-    let Some([lo, hi]) = numbers::<2>(&a.band, ':') else {
+    let Ok((lo, hi)) = band_hz(&a.band) else {
         bail!("--band {}: expected LO:HI in Hz, e.g. 3:8", a.band);
     };
     if !(a.alpha > 0.0 && a.alpha.is_finite()) {

@@ -6,6 +6,7 @@ mod calibrate;
 mod dynamics;
 mod events;
 mod magnify;
+mod numbers;
 mod platform;
 mod points;
 mod progress;

@@ -273,7 +273,8 @@ fn track_in_cameras(
     if let Some(w) = warning {
         eprintln!("note: {w}");
     }
-    let depth = parse_pair(&a.depth_mm)
+    let depth = super::numbers::numbers::<2>(&a.depth_mm, ',')
+        .map(|[near, far]| (near, far))
         .filter(|(near, far)| *near > 0.0 && far > near && far.is_finite())
         .with_context(|| {
             format!(
@@ -345,12 +346,6 @@ fn track_in_cameras(
         )?;
     }
     Ok(())
-}
-
-/// "A,B" → (A, B).
-fn parse_pair(text: &str) -> Option<(f64, f64)> {
-    let (a, b) = text.split_once(',')?;
-    Some((a.trim().parse().ok()?, b.trim().parse().ok()?))
 }
 
 #[derive(Debug, clap::Args)]

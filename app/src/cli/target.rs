@@ -110,10 +110,7 @@ pub(crate) fn run(a: TrackTargetArgs) -> anyhow::Result<()> {
     };
     let magnify = match (a.magnify, a.band.as_deref()) {
         (Some(alpha), Some(band)) => {
-            let parsed = band
-                .split_once(':')
-                .and_then(|(lo, hi)| Some((lo.trim().parse().ok()?, hi.trim().parse().ok()?)));
-            let Some(band_hz) = parsed else {
+            let Ok(band_hz) = super::numbers::band_hz(band) else {
                 bail!("--band {band}: expected LO:HI in Hz, e.g. 3:8");
             };
             if !(alpha > 0.0 && alpha.is_finite()) {
