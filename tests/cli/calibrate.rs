@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::common::{fails_with, read_json, shared, succeeds, temp_dir};
+use crate::common::{fails_with, read_json, shared, succeeds, synthesised, temp_dir};
 /// OpenCV's sample images of one camera, as command-line arguments.
 fn sample_images(side: &str) -> Vec<String> {
     [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
@@ -259,11 +259,8 @@ fn calibrate_stereo_finds_opencvs_baseline() {
 
 #[test]
 fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
-    let dir = temp_dir("synth-boards");
+    let dir = synthesised("synth-boards", &["boards", "--views", "12", "--seed", "4"]);
     let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth", "boards", "--out", d, "--views", "12", "--seed", "4",
-    ]);
     let truth = read_json(&dir.join("truth.json"));
     assert_eq!(truth["views"].as_array().unwrap().len(), 12);
     let images: Vec<String> = (0..12).map(|i| format!("{d}/view_{i:02}.png")).collect();

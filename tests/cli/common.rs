@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::OnceLock;
 
 pub fn oscilens(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_oscilens"))
@@ -84,4 +85,27 @@ pub fn positions(path: &Path) -> std::collections::HashMap<(u32, u32), [f64; 3]>
 /// The first `n` lines of `text`.
 pub fn text_lines(text: &str, n: usize) -> String {
     text.lines().take(n).map(|l| format!("{l}\n")).collect()
+}
+
+/// A fresh folder `name` with `oscilens synth KIND --out FOLDER ARGS…` written into it
+/// (`kind_and_args`: KIND, then ARGS).
+pub fn synthesised(name: &str, kind_and_args: &[&str]) -> PathBuf {
+    let dir = temp_dir(name);
+    let (kind, args) = kind_and_args.split_first().expect("a kind of synthesis");
+    let mut command = vec!["synth", kind, "--out", dir.to_str().unwrap()];
+    command.extend_from_slice(args);
+    succeeds(&command);
+    dir
+}
+
+/// Three frames of two cameras of the synthetic rig (`synth frames --frames 3 --cameras
+/// 2`), made once per test binary; the tests that share them only read them.
+pub fn two_camera_frames() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        synthesised(
+            "shared-frames",
+            &["frames", "--frames", "3", "--cameras", "2"],
+        )
+    })
 }

@@ -2,7 +2,7 @@
 
 use std::process::Command;
 
-use crate::common::{fails_with, header, oscilens, read_json, succeeds, temp_dir};
+use crate::common::{fails_with, header, oscilens, read_json, succeeds, synthesised, temp_dir};
 #[test]
 fn demo_writes_results_and_reports_errors_at_the_noise_floor() {
     let dir = temp_dir("demo");
@@ -105,18 +105,11 @@ fn process_runs_a_saved_session_like_the_workbench() {
 
 #[test]
 fn process_tracks_the_frames_of_a_session_then_reconstructs() {
-    let dir = temp_dir("process-frames");
+    let dir = synthesised(
+        "process-frames",
+        &["frames", "--frames", "6", "--marker-diameter-mm", "3.8"],
+    );
     let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth",
-        "frames",
-        "--out",
-        d,
-        "--frames",
-        "6",
-        "--marker-diameter-mm",
-        "3.8",
-    ]);
     let corners = read_json(&dir.join("corners.json"));
     let cameras: Vec<serde_json::Value> = ["cam1", "cam2", "cam3", "cam4"]
         .iter()

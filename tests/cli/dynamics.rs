@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::common::{fails_with, header, read_json, succeeds, temp_dir};
+use crate::common::{fails_with, header, read_json, succeeds, synthesised, temp_dir};
 /// Writes a simulated vibrometer file of marker `j`'s Z from `truth.csv`: its clock
 /// `offset_s` ahead, in µm.
 fn vibrometer_from_truth(truth: &Path, j: usize, offset_s: f64, out: &Path) {
@@ -21,9 +21,8 @@ fn vibrometer_from_truth(truth: &Path, j: usize, offset_s: f64, out: &Path) {
 
 #[test]
 fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
-    let dir = temp_dir("dynamics");
+    let dir = synthesised("dynamics", &["tracks", "--frames", "300"]);
     let d = dir.to_str().unwrap();
-    succeeds(&["synth", "tracks", "--out", d, "--frames", "300"]);
     let rec = format!("{d}/rec");
     succeeds(&[
         "reconstruct",

@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
-use crate::common::{fails_with, header, oscilens, read_json, shared, succeeds, temp_dir};
+use crate::common::{
+    fails_with, header, oscilens, read_json, shared, succeeds, synthesised, temp_dir,
+};
 /// The Ladybug BAL problem's initial cost ½Σr² (../shared/data/README.md).
 const BAL_INITIAL_COST: f64 = 2.345198e5;
 
@@ -11,18 +13,11 @@ const BAL_MAX_FINAL_COST: f64 = 3001.40;
 
 #[test]
 fn reconstruct_applies_a_frame_cameras_clock_offset() {
-    let dir = temp_dir("clock-offset");
+    let dir = synthesised(
+        "clock-offset",
+        &["tracks", "--frames", "100", "--late-camera", "cam2:400"],
+    );
     let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth",
-        "tracks",
-        "--out",
-        d,
-        "--frames",
-        "100",
-        "--late-camera",
-        "cam2:400",
-    ]);
     let out = format!("{d}/rec");
     let args = |extra: &[&str]| -> Vec<String> {
         [
@@ -59,9 +54,8 @@ fn reconstruct_applies_a_frame_cameras_clock_offset() {
 
 #[test]
 fn triangulate_makes_3d_from_the_tracks_of_cameras_with_known_poses() {
-    let dir = temp_dir("triangulate");
+    let dir = synthesised("triangulate", &["tracks", "--frames", "50"]);
     let d = dir.to_str().unwrap();
-    succeeds(&["synth", "tracks", "--out", d, "--frames", "50"]);
     let out = dir.join("tri");
     let text = succeeds(&[
         "triangulate",

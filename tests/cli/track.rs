@@ -2,27 +2,29 @@
 
 use std::path::Path;
 
-use crate::common::{fails_with, header, positions, read_json, strs, succeeds, temp_dir};
+use crate::common::{
+    fails_with, header, positions, read_json, strs, succeeds, synthesised, temp_dir,
+    two_camera_frames,
+};
 #[test]
 fn synth_frames_writes_png_frames_truth_and_corners() {
-    let dir = temp_dir("frames");
-    let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth",
+    let dir = synthesised(
         "frames",
-        "--out",
-        d,
-        "--frames",
-        "3",
-        "--cameras",
-        "2",
-        "--clutter",
-        "4",
-        "--occlude",
-        "5:1:1:0.5",
-        "--bits",
-        "16",
-    ]);
+        &[
+            "frames",
+            "--frames",
+            "3",
+            "--cameras",
+            "2",
+            "--clutter",
+            "4",
+            "--occlude",
+            "5:1:1:0.5",
+            "--bits",
+            "16",
+        ],
+    );
+    let d = dir.to_str().unwrap();
     for cam in ["cam1", "cam2"] {
         for f in 0..3 {
             let png = std::fs::read(dir.join(cam).join(format!("frame_{f:06}.png"))).unwrap();
@@ -67,20 +69,19 @@ fn synth_frames_writes_png_frames_truth_and_corners() {
 
 #[test]
 fn track_grid_tracks_rendered_frames_and_merges_cameras() {
-    let dir = temp_dir("track");
+    let dir = synthesised(
+        "track",
+        &[
+            "frames",
+            "--frames",
+            "4",
+            "--cameras",
+            "2",
+            "--marker-diameter-mm",
+            "4.2",
+        ],
+    );
     let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth",
-        "frames",
-        "--out",
-        d,
-        "--frames",
-        "4",
-        "--cameras",
-        "2",
-        "--marker-diameter-mm",
-        "4.2",
-    ]);
     let corners = read_json(&dir.join("corners.json"));
     let rig = format!("{d}/rig.json");
     // The rig names the marker size the frames show: the tracker's template.
@@ -148,9 +149,8 @@ fn track_grid_tracks_rendered_frames_and_merges_cameras() {
 
 #[test]
 fn track_points_with_a_rig_finds_the_picks_in_the_other_camera_and_triangulates() {
-    let dir = temp_dir("stereo-points");
+    let dir = synthesised("stereo-points", &["speckle", "--frames", "2"]);
     let d = dir.to_str().unwrap();
-    succeeds(&["synth", "speckle", "--out", d, "--frames", "2"]);
     let (rig, picks) = (format!("{d}/rig.json"), format!("{d}/picks.csv"));
     let (left, right) = (format!("left={d}/left"), format!("right={d}/right"));
     let tracks = format!("{d}/tracks2d.csv");
@@ -219,24 +219,15 @@ fn track_points_with_a_rig_finds_the_picks_in_the_other_camera_and_triangulates(
 
 #[test]
 fn track_points_writes_points_csv_and_refuses_bad_input() {
-    let dir = temp_dir("points");
-    let d = dir.to_str().unwrap();
-    succeeds(&[
-        "synth",
-        "frames",
-        "--out",
-        d,
-        "--frames",
-        "3",
-        "--cameras",
-        "2",
-    ]);
-    let corners = read_json(&dir.join("corners.json"));
+    let recording = two_camera_frames();
+    let corners = read_json(&recording.join("corners.json"));
     let p: Vec<String> = corners["cameras"]["cam1"].as_array().unwrap()[..2]
         .iter()
         .map(|p| format!("{},{}", p[0], p[1]))
         .collect();
-    let frames = format!("{d}/cam1");
+    let frames = format!("{}/cam1", recording.display());
+    let dir = temp_dir("points");
+    let d = dir.to_str().unwrap();
     let csv = format!("{d}/points.csv");
     succeeds(&[
         "track",
