@@ -29,6 +29,28 @@ impl OscilensApp {
         });
     }
 
+    /// Starts the Recordings tab's sync check on the worker, when it asked for one.
+    pub(super) fn start_recordings_sync(&mut self, ctx: &Context) {
+        let Some(request) = self.recordings.take_sync_request() else {
+            return;
+        };
+        self.start_job(ctx, "sync check of two recordings", move |progress| {
+            let answer = oscilens_core::pipeline::recordings::sync_events(
+                &request.a,
+                &request.b,
+                request.options,
+                progress,
+            )
+            .map_err(|e| e.to_string());
+            Ok(JobOutput::RecordingsSync(Box::new(answer)))
+        });
+        let started = self
+            .worker
+            .as_ref()
+            .is_some_and(|w| w.status.title == "sync check of two recordings");
+        self.recordings.set_sync_running(started);
+    }
+
     pub(super) fn start_job(
         &mut self,
         ctx: &Context,
@@ -54,6 +76,7 @@ impl OscilensApp {
 
     pub(super) fn finish_job(&mut self, ctx: &Context, result: Result<JobOutput, String>) {
         match result {
+            Ok(JobOutput::RecordingsSync(answer)) => self.recordings.take_sync(*answer),
             Ok(JobOutput::Sync(answer)) => {
                 match &answer {
                     Ok(lags) => self.log(
@@ -186,6 +209,7 @@ impl OscilensApp {
             }
             Err(e) => {
                 self.log(true, format!("job failed: {e}"));
+                self.recordings.set_sync_running(false);
                 if let Some(flow) = &mut self.measurement {
                     flow.sync_running = false;
                     flow.run_error = Some(e.clone());

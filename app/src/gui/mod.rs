@@ -344,7 +344,10 @@ impl OscilensApp {
                 match self.tab {
                     Tab::Log => self.log_tab(ui),
                     Tab::Spectra | Tab::Shapes | Tab::Comparison => self.results_tab(ui),
-                    Tab::Recordings => self.recordings.ui(ui),
+                    Tab::Recordings => {
+                        self.recordings.ui(ui);
+                        self.start_recordings_sync(ctx);
+                    }
                     Tab::Motion => self.motion.ui(ui, self.result.as_deref()),
                     Tab::Tracking => {
                         let busy = self.busy();

@@ -14,9 +14,7 @@ use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
 use oscilens_core::events::{EventInfo, OpenOptions};
 use oscilens_core::frames::{self, FrameSource, VideoInfo};
-use oscilens_core::pipeline::recordings::{
-    EventSync, SyncOptions, SyncSignal, event_summary, sync_events,
-};
+use oscilens_core::pipeline::recordings::{EventSync, SyncOptions, SyncSignal, event_summary};
 use oscilens_core::progress::Silent;
 
 /// Event-rate bin of the rate plot (µs).
@@ -135,7 +133,21 @@ pub struct RecordingsPanel {
     pub sync_reversals: bool,
     /// Its result.
     pub sync: Option<Result<EventSync, String>>,
-    sync_receiver: Option<Receiver<Result<EventSync, String>>>,
+    /// The sync check asked for, until the workbench starts it on the worker.
+    sync_request: Option<SyncRequest>,
+    /// Whether the sync check runs on the worker.
+    sync_running: bool,
+}
+
+/// A sync check of two event recordings, for the worker.
+#[derive(Debug, Clone)]
+pub struct SyncRequest {
+    /// The reference recording.
+    pub a: PathBuf,
+    /// The recording whose lag behind `a` is found.
+    pub b: PathBuf,
+    /// How they are compared.
+    pub options: SyncOptions,
 }
 
 impl RecordingsPanel {
@@ -166,7 +178,9 @@ impl RecordingsPanel {
 
     /// True while a summary or the sync check is being computed.
     pub fn busy(&self) -> bool {
-        self.sync_receiver.is_some() || self.recordings.iter().any(|r| r.receiver.is_some())
+        self.sync_running
+            || self.sync_request.is_some()
+            || self.recordings.iter().any(|r| r.receiver.is_some())
     }
 
     fn poll(&mut self) {
@@ -177,12 +191,6 @@ impl RecordingsPanel {
                 r.summary = Some(s);
                 r.receiver = None;
             }
-        }
-        if let Some(rx) = &self.sync_receiver
-            && let Ok(s) = rx.try_recv()
-        {
-            self.sync = Some(s);
-            self.sync_receiver = None;
         }
     }
 
@@ -205,12 +213,24 @@ impl RecordingsPanel {
             },
             ..SyncOptions::default()
         };
-        let (tx, rx) = channel();
-        std::thread::spawn(move || {
-            let _ = tx.send(sync_events(&a, &b, options, &Silent).map_err(|e| e.to_string()));
-        });
         self.sync = None;
-        self.sync_receiver = Some(rx);
+        self.sync_request = Some(SyncRequest { a, b, options });
+    }
+
+    /// The sync check asked for, to start on the worker.
+    pub fn take_sync_request(&mut self) -> Option<SyncRequest> {
+        self.sync_request.take()
+    }
+
+    /// Marks the sync check as running on the worker (or not, when it could not start).
+    pub fn set_sync_running(&mut self, running: bool) {
+        self.sync_running = running;
+    }
+
+    /// Takes the sync check's answer from the worker.
+    pub fn take_sync(&mut self, answer: Result<EventSync, String>) {
+        self.sync_running = false;
+        self.sync = Some(answer);
     }
 
     /// Draws the tab.
@@ -511,7 +531,8 @@ impl RecordingsPanel {
                     .prefix("bin ")
                     .suffix(" µs"),
             );
-            let ready = a.is_some() && b.is_some() && self.sync_receiver.is_none();
+            let ready =
+                a.is_some() && b.is_some() && !self.sync_running && self.sync_request.is_none();
             if ui
                 .add_enabled(ready, egui::Button::new("Check sync"))
                 .clicked()
@@ -520,7 +541,7 @@ impl RecordingsPanel {
             }
         });
         match &self.sync {
-            None if self.sync_receiver.is_some() => {
+            None if self.sync_running || self.sync_request.is_some() => {
                 ui.label("correlating...");
             }
             None => {

@@ -36,6 +36,8 @@ pub enum JobOutput {
     Scene(PathBuf),
     /// The flow's sync check: each event camera's lag (µs) with its note, or why not.
     Sync(super::measurement::SyncAnswer),
+    /// The Recordings tab's sync check of two recordings, or why it failed.
+    RecordingsSync(Box<Result<oscilens_core::pipeline::recordings::EventSync, String>>),
 }
 
 /// A message from the worker.
