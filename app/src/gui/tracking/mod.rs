@@ -397,15 +397,17 @@ impl TrackingPanel {
             }
         });
         ui.label(match self.pick {
-            Pick::Corners => {
-                "Click the markers 0, cols-1, rows*cols-1 and (rows-1)*cols in this order; each \
-                 click snaps to the marker centre (not on frames made from events). Wheel: zoom, \
-                 drag: pan."
-            }
+            Pick::Corners => corner_instruction(
+                self.rig
+                    .as_ref()
+                    .and_then(|(_, r)| r.as_ref().ok())
+                    .map(|r| &r.grid),
+            ),
             Pick::Keypoints => {
                 "Click textured points to track; a point in another camera is proposed along its \
                  epipolar line once the cameras are calibrated (a reconstruction of the grid, or \
                  poses in the rig file). Wheel: zoom, drag: pan."
+                    .to_string()
             }
         });
         command
@@ -757,4 +759,48 @@ fn magnifier(
         Color32::WHITE,
     );
     p
+}
+/// What to click in corner mode: the grid's four corner markers by number, in order
+/// (the rig's grid; the formula when the rig cannot be read or has no grid).
+fn corner_instruction(grid: Option<&oscilens_core::rig::Grid>) -> String {
+    let order = match grid.filter(|g| g.rows > 0 && g.cols > 0) {
+        Some(g) => {
+            let [a, b, c, d] = oscilens_core::track::grid::corner_markers(g);
+            format!("markers {a}, {b}, {c} and {d}")
+        }
+        None => "markers 0, cols−1, rows·cols−1 and (rows−1)·cols".to_string(),
+    };
+    format!(
+        "Click the {order} in this order; each click snaps to the marker centre (not on frames \
+         made from events). Wheel: zoom, drag: pan."
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_corner_instruction_names_the_grids_markers() {
+        let grid = oscilens_core::rig::Grid {
+            rows: 10,
+            cols: 3,
+            nominal_mm: vec![[0.0; 3]; 30],
+            marker_diameter_mm: None,
+            beam: None,
+            dark_markers: false,
+        };
+        let text = corner_instruction(Some(&grid));
+        assert!(
+            text.starts_with("Click the markers 0, 2, 29 and 27 in this order"),
+            "{text}"
+        );
+        let mut empty = grid.clone();
+        empty.rows = 0;
+        let none = corner_instruction(Some(&empty));
+        assert!(
+            none.contains("markers 0, cols−1, rows·cols−1 and (rows−1)·cols"),
+            "{none}"
+        );
+    }
 }
