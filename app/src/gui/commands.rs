@@ -151,14 +151,14 @@ impl OscilensApp {
             FlowCommand::UseCalibrationTab(k) => self.use_calibration_tab(k),
             FlowCommand::SyncEvents => {
                 let recordings = super::measurement::sync::event_recordings(&self.session.input);
-                self.start_job(ctx, "sync check", move |progress| {
+                let started = self.start_job(ctx, "sync check", move |progress| {
                     let answer =
                         oscilens_core::pipeline::recordings::sync_cameras(&recordings, progress)
                             .map_err(|e| error_chain(&e));
                     Ok(JobOutput::Sync(answer))
                 });
-                if let (Some(flow), Some(worker)) = (&mut self.measurement, &self.worker)
-                    && worker.status.title == "sync check"
+                if let Some(flow) = &mut self.measurement
+                    && started
                 {
                     flow.run_error = None;
                     flow.sync_running = true;

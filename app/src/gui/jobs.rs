@@ -34,7 +34,7 @@ impl OscilensApp {
         let Some(request) = self.recordings.take_sync_request() else {
             return;
         };
-        self.start_job(ctx, "sync check of two recordings", move |progress| {
+        let started = self.start_job(ctx, "sync check of two recordings", move |progress| {
             let answer = oscilens_core::pipeline::recordings::sync_events(
                 &request.a,
                 &request.b,
@@ -44,26 +44,24 @@ impl OscilensApp {
             .map_err(|e| e.to_string());
             Ok(JobOutput::RecordingsSync(Box::new(answer)))
         });
-        let started = self
-            .worker
-            .as_ref()
-            .is_some_and(|w| w.status.title == "sync check of two recordings");
         self.recordings.set_sync_running(started);
     }
 
+    /// Starts `job` on the worker; false (and said in the log) when one already runs.
     pub(super) fn start_job(
         &mut self,
         ctx: &Context,
         title: &str,
         job: impl FnOnce(&dyn Progress) -> Result<JobOutput, PipelineError> + Send + 'static,
-    ) {
+    ) -> bool {
         if self.busy() {
             self.log(true, "a job is already running: cancel it first");
-            return;
+            return false;
         }
         let repaint = ctx.clone();
         self.log(false, format!("started: {title}"));
         self.worker = Some(Worker::start(title, job, move || repaint.request_repaint()));
+        true
     }
 
     /// Asks the running job to stop.

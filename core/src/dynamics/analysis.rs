@@ -30,7 +30,7 @@ use crate::bundle::datum::DatumUncertainty;
 use crate::rig::BeamSpan;
 use crate::tracks::Trajectories;
 
-pub use super::signal::{MAX_GAP_FRACTION, bridge_gaps};
+use super::signal::{MAX_GAP_FRACTION, bridge_gaps};
 
 /// Displacement histories to analyse.
 #[derive(Debug, Clone)]

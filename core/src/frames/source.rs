@@ -108,7 +108,7 @@ pub trait FrameSource: Send {
         false
     }
     /// Another reader of the same recording, for reading ahead on other threads
-    /// ([`ahead`]); None when the source cannot open one (it is then read in place).
+    /// ([`super::ahead`]); None when the source cannot open one (it is then read in place).
     fn reopen(&self) -> Option<Result<Box<dyn FrameSource>, FrameError>> {
         None
     }

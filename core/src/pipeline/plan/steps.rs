@@ -359,15 +359,12 @@ impl MeasurementPlan {
             }
             if let Err(e) = crate::track::grid::GridTracker::new(&rig.grid, px, Default::default())
             {
+                let [a, b, c, d] = crate::track::grid::corner_markers(&rig.grid);
                 return Err(at(
                     Step::Target,
                     format!(
-                        "{name}: the clicks do not fit the {}×{} grid ({e}); click markers 0, {}, {}, {} in that order",
-                        rig.grid.rows,
-                        rig.grid.cols,
-                        rig.grid.cols - 1,
-                        rig.grid.rows * rig.grid.cols - 1,
-                        (rig.grid.rows - 1) * rig.grid.cols
+                        "{name}: the clicks do not fit the {}×{} grid ({e}); click markers {a}, {b}, {c}, {d} in that order",
+                        rig.grid.rows, rig.grid.cols,
                     ),
                 ));
             }

@@ -3,7 +3,7 @@
 //! view's first frame, followed and triangulated by [`crate::pipeline::binocular`]; the
 //! marker's 3-D history (the left camera's frame, mm) is the session's trajectories,
 //! for the views and the results layer. The new-measurement flow's plan becomes such
-//! a session here ([`MeasurementPlan::single_target`]).
+//! a session here ([`crate::pipeline::plan::MeasurementPlan::single_target`]).
 
 pub use super::inputs::{TargetInput, TargetView};
 use std::path::Path;
