@@ -21,6 +21,7 @@ use oscilens_core::calib::stereo::StereoCalibration;
 use oscilens_core::imgproc::read_image;
 use oscilens_core::pipeline::calibration::{Board, Detections};
 
+use super::chooser::{self, Mode, Request};
 use super::tracking::grey_texture;
 
 /// What the tab asks the application to do.
@@ -51,6 +52,8 @@ pub struct CalibrationRun {
 }
 
 /// Width of the image list (points).
+/// The results column's width (points): the RMS bars and the parameter table.
+const RESULTS_WIDTH: f32 = 330.0;
 const LIST_WIDTH: f32 = 230.0;
 /// Size of a thumbnail in the list (points).
 const THUMBNAIL: Vec2 = Vec2::new(64.0, 48.0);
@@ -202,32 +205,33 @@ impl CalibrationPanel {
         cameras: &[String],
     ) -> Option<CalibrationCommand> {
         let mut command = None;
-        ui.horizontal(|ui| {
-            if ui
+        ui.horizontal_wrapped(|ui| {
+            let add = ui
                 .add_enabled(!busy, egui::Button::new("Add images..."))
-                .clicked()
-                && let Some(files) = rfd::FileDialog::new()
-                    .add_filter("images", &["png", "jpg", "jpeg", "tif", "tiff", "bmp"])
-                    .pick_files()
-            {
+                .clicked();
+            if let Some(files) = chooser::pick(ui.ctx(), add, "board images", || {
+                Request::new(Mode::Files, "Board images")
+                    .filter("images", &["png", "jpg", "jpeg", "tif", "tiff", "bmp"])
+            }) {
                 let mut all = self.images.clone();
                 all.extend(files);
                 self.set_images(all);
             }
-            if ui
+            let add_video = ui
                 .add_enabled(!busy, egui::Button::new("Add video..."))
                 .on_hover_text(
                     "a video of a moving board (AVI, Photron, CINE): every n-th frame is used",
                 )
-                .clicked()
-                && let Some(file) = rfd::FileDialog::new()
-                    .add_filter("videos", &["avi", "cih", "cihx", "mraw", "cine"])
-                    .pick_file()
-            {
+                .clicked();
+            if let Some(file) = chooser::pick_one(ui.ctx(), add_video, "board video", || {
+                Request::new(Mode::File, "A video of the board")
+                    .filter("videos", &["avi", "cih", "cihx", "mraw", "cine"])
+            }) {
                 self.add_video(&file);
             }
             ui.add(
                 egui::DragValue::new(&mut self.video_every)
+                    .update_while_editing(false)
                     .range(1..=1000)
                     .prefix("every ")
                     .suffix(" frames"),
@@ -237,16 +241,19 @@ impl CalibrationPanel {
             ui.label("board");
             ui.add(
                 egui::DragValue::new(&mut self.cols)
+                    .update_while_editing(false)
                     .range(2..=40)
                     .suffix(" cols"),
             );
             ui.add(
                 egui::DragValue::new(&mut self.rows)
+                    .update_while_editing(false)
                     .range(2..=40)
                     .suffix(" rows"),
             );
             ui.add(
                 egui::DragValue::new(&mut self.square_mm)
+                    .update_while_editing(false)
                     .range(0.1..=1000.0)
                     .speed(0.1)
                     .suffix(" mm"),
@@ -268,7 +275,7 @@ impl CalibrationPanel {
         if let Some(e) = &self.video_error {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             if ui
                 .add_enabled(
                     !busy && !self.images.is_empty(),
@@ -286,14 +293,14 @@ impl CalibrationPanel {
                 command = Some(CalibrationCommand::Recalibrate);
             }
             let calibrated = self.run.as_ref().is_some_and(|r| r.calibration.is_ok());
-            if ui
+            let save = ui
                 .add_enabled(calibrated, egui::Button::new("Save camera file..."))
-                .clicked()
-                && let Some(path) = rfd::FileDialog::new()
-                    .add_filter("camera", &["json", "yml", "yaml", "xml"])
-                    .set_file_name("camera.json")
-                    .save_file()
-            {
+                .clicked();
+            if let Some(path) = chooser::pick_one(ui.ctx(), save, "camera file", || {
+                Request::new(Mode::Save, "Save the camera file")
+                    .filter("camera", &["json", "yml", "yaml", "xml"])
+                    .file_name("camera.json")
+            }) {
                 command = Some(CalibrationCommand::Save(path));
             }
             for name in cameras {
@@ -320,17 +327,28 @@ impl CalibrationPanel {
                     }
                 },
             );
-            let view_w = (full.x - LIST_WIDTH - 330.0).max(200.0);
+            // The results keep their width; the image takes what is left.
+            let spacing = 2.0 * ui.spacing().item_spacing.x;
+            let view_w = (full.x - LIST_WIDTH - RESULTS_WIDTH - spacing).max(160.0);
             ui.allocate_ui_with_layout(
                 Vec2::new(view_w, full.y),
                 egui::Layout::top_down(egui::Align::Min),
                 |ui| self.view(ui),
             );
-            ui.vertical(|ui| {
-                if let Some(c) = self.results(ui) {
-                    command = Some(c);
-                }
-            });
+            ui.allocate_ui_with_layout(
+                Vec2::new(RESULTS_WIDTH, full.y),
+                egui::Layout::top_down(egui::Align::Min),
+                |ui| {
+                    ui.set_max_width(RESULTS_WIDTH);
+                    egui::ScrollArea::vertical()
+                        .id_salt("calibration results")
+                        .show(ui, |ui| {
+                            if let Some(c) = self.results(ui) {
+                                command = Some(c);
+                            }
+                        });
+                },
+            );
         });
         command
     }
@@ -413,6 +431,7 @@ impl CalibrationPanel {
             ui.label(file_name(&path));
             ui.add(
                 egui::DragValue::new(&mut self.magnification)
+                    .update_while_editing(false)
                     .range(1.0..=1000.0)
                     .prefix("residuals ")
                     .suffix("x"),
@@ -604,7 +623,7 @@ pub fn pair_ui(
     busy: bool,
 ) -> Option<PairCommand> {
     let mut command = None;
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         ui.selectable_value(side, 0, "Camera 1");
         ui.selectable_value(side, 1, "Camera 2 (stereo pair)");
         ui.separator();
@@ -619,14 +638,14 @@ pub fn pair_ui(
             command = Some(PairCommand::CalibratePair);
         }
         let calibrated = matches!(pair.map(|p| &p.result), Some(Ok(_)));
-        if ui
+        let save = ui
             .add_enabled(calibrated, egui::Button::new("Save stereo file..."))
-            .clicked()
-            && let Some(path) = rfd::FileDialog::new()
-                .add_filter("stereo", &["json", "yml", "yaml", "xml"])
-                .set_file_name("stereo.json")
-                .save_file()
-        {
+            .clicked();
+        if let Some(path) = chooser::pick_one(ui.ctx(), save, "stereo file", || {
+            Request::new(Mode::Save, "Save the stereo file")
+                .filter("stereo", &["json", "yml", "yaml", "xml"])
+                .file_name("stereo.json")
+        }) {
             command = Some(PairCommand::SaveStereo(path));
         }
     });

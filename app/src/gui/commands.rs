@@ -191,10 +191,13 @@ impl OscilensApp {
         };
         let panel = &self.calibration;
         let saved = match panel.run.as_ref().map(|r| (r, &r.calibration)) {
+            _ if flow.folder.is_none() => {
+                Err("choose the measurement's folder first: the camera file is saved in it".into())
+            }
             Some((run, Ok(cal))) => {
-                let path =
-                    super::measurement::calibration::camera_file_path(&flow.folder, &camera.name);
-                oscilens_core::pipeline::files::ensure_dir(&flow.folder)
+                let folder = flow.folder.as_deref().expect("checked above");
+                let path = super::measurement::calibration::camera_file_path(folder, &camera.name);
+                oscilens_core::pipeline::files::ensure_dir(folder)
                     .and_then(|()| {
                         oscilens_core::pipeline::calibration::save_camera(
                             &path,

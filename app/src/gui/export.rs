@@ -7,6 +7,7 @@ use egui::Context;
 use oscilens_core::pipeline::error_chain;
 use oscilens_core::pipeline::session::SessionInput;
 
+use super::chooser::{self, Mode, Request};
 use super::worker::JobOutput;
 use super::{OscilensApp, Tab};
 
@@ -18,30 +19,29 @@ impl OscilensApp {
             self.log(true, "nothing to report yet");
             return;
         };
-        let recon = processed.reconstruction.clone();
-        let result = match &processed.dynamics {
-            Ok(d) => d.result.clone(),
-            Err(e) => {
-                let text = format!("no dynamics to report: {e}");
-                self.log(true, text);
-                return;
-            }
-        };
+        let processed = processed.clone();
         let inputs: Vec<PathBuf> = match &self.session.input {
             SessionInput::Files { rig, tracks } => vec![rig.clone(), tracks.clone()],
             input => input.rig().map(Path::to_path_buf).into_iter().collect(),
         };
         self.start_job(ctx, "Export report", move |progress| {
             progress.update("reconstruction files", 0.0);
-            oscilens_core::pipeline::files::write_reconstruction(&recon, &dir)?;
+            oscilens_core::pipeline::files::write_reconstruction(&processed.reconstruction, &dir)?;
+            oscilens_core::pipeline::session::run::write_grid_tracks(&processed, &dir)?;
             progress.update("dynamics report", 0.3);
-            let roles = ["rig", "tracks"];
-            let named: Vec<(&str, &Path)> = roles
-                .iter()
-                .copied()
-                .zip(inputs.iter().map(PathBuf::as_path))
-                .collect();
-            oscilens_core::dynamics::files::write_report(&result, &named, &dir)?;
+            match &processed.dynamics {
+                Ok(d) => {
+                    let roles = ["rig", "tracks"];
+                    let named: Vec<(&str, &Path)> = roles
+                        .iter()
+                        .copied()
+                        .zip(inputs.iter().map(PathBuf::as_path))
+                        .collect();
+                    oscilens_core::dynamics::files::write_report(&d.result, &named, &dir)?;
+                }
+                // The files that stand, and why the dynamics are not among them.
+                Err(why) => oscilens_core::dynamics::files::write_not_run(&dir, why)?,
+            }
             progress.update("dynamics report", 1.0);
             Ok(JobOutput::Report(dir))
         });
@@ -101,12 +101,21 @@ impl OscilensApp {
     }
 
     pub(super) fn report_dialog(&mut self, ctx: &Context) {
-        if let Some(dir) = rfd::FileDialog::new()
-            .set_title("Export the report to a folder")
-            .pick_folder()
-        {
-            self.export_report(ctx, dir);
-        }
+        chooser::open(
+            ctx,
+            chooser::id(super::menu::EXPORT_REPORT),
+            Request::new(Mode::Folder, "Export the report to a folder").start(self.report_start()),
+        );
+    }
+
+    /// Where the export choosers start: the last report's folder, or the session's.
+    fn report_start(&self) -> Option<PathBuf> {
+        self.report_dir.clone().or_else(|| {
+            self.session_path
+                .as_ref()
+                .and_then(|p| p.parent())
+                .map(Into::into)
+        })
     }
 
     /// Opens the last report's folder in the system's file manager.
@@ -129,14 +138,12 @@ impl OscilensApp {
         }
     }
 
-    pub(super) fn export_dialog(&mut self) {
-        let Some(dir) = rfd::FileDialog::new()
-            .set_title("Export results to a folder")
-            .pick_folder()
-        else {
-            return;
-        };
-        self.export_results(&dir);
+    pub(super) fn export_dialog(&mut self, ctx: &Context) {
+        chooser::open(
+            ctx,
+            chooser::id(super::menu::EXPORT_RESULTS),
+            Request::new(Mode::Folder, "Export results to a folder").start(self.report_start()),
+        );
     }
 
     /// Saves the central view (the 3D view or the plot, whichever tab is open) as a PNG
@@ -164,13 +171,14 @@ impl OscilensApp {
         } else {
             "3d_view.png"
         };
-        if let Some(path) = rfd::FileDialog::new()
-            .add_filter("PNG image", &["png"])
-            .set_file_name(name)
-            .save_file()
-        {
-            self.export_view_png(ctx, path);
-        }
+        chooser::open(
+            ctx,
+            chooser::id(super::menu::EXPORT_PNG),
+            Request::new(Mode::Save, "Export the view as PNG")
+                .filter("PNG image", &["png"])
+                .file_name(name)
+                .start(self.report_start()),
+        );
     }
 
     /// Writes the last result (`trajectories.csv`, `covariance.csv`, `summary.json`) into

@@ -182,6 +182,8 @@ impl OscilensApp {
                 }
                 match &processed.dynamics {
                     Ok(d) => self.log_dynamics(d),
+                    // The pipeline's chain names the dynamics already, mostly.
+                    Err(e) if e.starts_with("dynamics") => self.log(true, e.clone()),
                     Err(e) => self.log(true, format!("dynamics: {e}")),
                 }
                 self.log_motion(&processed);

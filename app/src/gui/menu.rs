@@ -2,10 +2,19 @@
 
 use egui::{Context, KeyboardShortcut};
 
+use super::chooser::{self, Mode, Request};
+
 use super::{
     OscilensApp, SHORTCUT_OPEN, SHORTCUT_OPEN_DEMO, SHORTCUT_PLAY, SHORTCUT_QUIT, SHORTCUT_SAVE,
-    SceneDemo,
+    SHORTCUT_SIDE_PANEL, SceneDemo,
 };
+
+/// The menu's choosers, by name.
+const OPEN_SESSION: &str = "open session";
+const SAVE_SESSION: &str = "save session";
+pub(super) const EXPORT_REPORT: &str = "export report";
+pub(super) const EXPORT_RESULTS: &str = "export results";
+pub(super) const EXPORT_PNG: &str = "export png";
 
 impl OscilensApp {
     pub(super) fn shortcuts(&mut self, ctx: &Context) {
@@ -17,7 +26,10 @@ impl OscilensApp {
             self.open_dialog(ctx);
         }
         if pressed(&SHORTCUT_SAVE) {
-            self.save_dialog(false);
+            self.save_dialog(ctx, false);
+        }
+        if pressed(&SHORTCUT_SIDE_PANEL) {
+            self.side_panel = !self.side_panel;
         }
         if pressed(&SHORTCUT_QUIT) {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
@@ -28,24 +40,54 @@ impl OscilensApp {
     }
 
     pub(super) fn open_dialog(&mut self, ctx: &Context) {
-        if let Some(path) = rfd::FileDialog::new()
-            .add_filter("Oscilens session", &["json"])
-            .pick_file()
-        {
-            self.open_session(ctx, &path);
+        let start = self
+            .session_path
+            .as_ref()
+            .and_then(|p| p.parent())
+            .map(Into::into);
+        chooser::open(
+            ctx,
+            chooser::id(OPEN_SESSION),
+            Request::new(Mode::File, "Open a session")
+                .filter("Oscilens session", &["json"])
+                .start(start),
+        );
+    }
+
+    pub(super) fn save_dialog(&mut self, ctx: &Context, save_as: bool) {
+        match (&self.session_path, save_as) {
+            (Some(p), false) => self.save_session(&p.clone()),
+            _ => chooser::open(
+                ctx,
+                chooser::id(SAVE_SESSION),
+                Request::new(Mode::Save, "Save the session")
+                    .filter("Oscilens session", &["json"])
+                    .file_name("session.json"),
+            ),
         }
     }
 
-    pub(super) fn save_dialog(&mut self, save_as: bool) {
-        let path = match (&self.session_path, save_as) {
-            (Some(p), false) => Some(p.clone()),
-            _ => rfd::FileDialog::new()
-                .add_filter("Oscilens session", &["json"])
-                .set_file_name("session.json")
-                .save_file(),
-        };
-        if let Some(path) = path {
+    /// Acts on the paths the menu's choosers gave, and logs what went wrong choosing.
+    pub(super) fn menu_choices(&mut self, ctx: &Context) {
+        for e in chooser::take_messages(ctx) {
+            self.log(true, e);
+        }
+        let one =
+            |name: &str| chooser::take(ctx, chooser::id(name)).and_then(|p| p.into_iter().next());
+        if let Some(path) = one(OPEN_SESSION) {
+            self.open_session(ctx, &path);
+        }
+        if let Some(path) = one(SAVE_SESSION) {
             self.save_session(&path);
+        }
+        if let Some(dir) = one(EXPORT_REPORT) {
+            self.export_report(ctx, dir);
+        }
+        if let Some(dir) = one(EXPORT_RESULTS) {
+            self.export_results(&dir);
+        }
+        if let Some(path) = one(EXPORT_PNG) {
+            self.export_view_png(ctx, path);
         }
     }
 
@@ -81,12 +123,7 @@ impl OscilensApp {
                     }
                 });
                 if ui.button("New measurement…").clicked() {
-                    if let Some(folder) = rfd::FileDialog::new()
-                        .set_title("Folder of the new measurement")
-                        .pick_folder()
-                    {
-                        self.new_measurement(folder);
-                    }
+                    self.new_measurement(None);
                     ui.close();
                 }
                 if ui
@@ -106,11 +143,11 @@ impl OscilensApp {
                     )
                     .clicked()
                 {
-                    self.save_dialog(false);
+                    self.save_dialog(ui.ctx(), false);
                     ui.close();
                 }
                 if ui.button("Save as…").clicked() {
-                    self.save_dialog(true);
+                    self.save_dialog(ui.ctx(), true);
                     ui.close();
                 }
                 if ui
@@ -130,7 +167,7 @@ impl OscilensApp {
                     )
                     .clicked()
                 {
-                    self.export_dialog();
+                    self.export_dialog(ui.ctx());
                     ui.close();
                 }
                 if ui
@@ -179,7 +216,25 @@ impl OscilensApp {
                 }
             });
             ui.menu_button("View", |ui| {
+                let side = ui.add(
+                    egui::Button::selectable(self.side_panel, "Side panel")
+                        .shortcut_text(ui.ctx().format_shortcut(&SHORTCUT_SIDE_PANEL)),
+                );
+                if side.clicked() {
+                    self.side_panel = !self.side_panel;
+                    ui.close();
+                }
                 ui.checkbox(&mut self.session.view.dark, "Dark theme");
+                let mut system = chooser::system_dialogs(ui.ctx());
+                if ui
+                    .checkbox(&mut system, "System file dialogs")
+                    .on_hover_text(
+                        "The desktop's file dialog (XDG portal or zenity on Linux); off: Oscilens's own chooser",
+                    )
+                    .changed()
+                {
+                    chooser::set_system_dialogs(ui.ctx(), system);
+                }
             });
             ui.menu_button("Help", |ui| {
                 if ui.button("About").clicked() {
@@ -208,6 +263,7 @@ impl OscilensApp {
                     (SHORTCUT_OPEN_DEMO, "Open demo"),
                     (SHORTCUT_OPEN, "Open session"),
                     (SHORTCUT_SAVE, "Save session"),
+                    (SHORTCUT_SIDE_PANEL, "Show / hide the side panel"),
                     (SHORTCUT_QUIT, "Quit"),
                     (SHORTCUT_PLAY, "Play / pause"),
                 ] {

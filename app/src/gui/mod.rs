@@ -7,9 +7,11 @@
 //! tests drive exactly what the window shows.
 
 pub mod calibration;
+pub mod chooser;
 pub mod colour_map;
 mod commands;
 mod export;
+pub mod fields;
 pub mod frame_stats;
 mod jobs;
 pub mod measurement;
@@ -58,6 +60,7 @@ const SHORTCUT_OPEN: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND
 const SHORTCUT_SAVE: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::S);
 const SHORTCUT_QUIT: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::Q);
 const SHORTCUT_PLAY: KeyboardShortcut = KeyboardShortcut::new(Modifiers::NONE, Key::Space);
+const SHORTCUT_SIDE_PANEL: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND, Key::B);
 
 /// The central tabs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -172,11 +175,14 @@ pub struct OscilensApp {
     pub playing: bool,
     /// Playback speed relative to real time.
     pub playback_speed: f64,
+    /// The side panel (the session, or the new-measurement flow) is shown.
+    pub side_panel: bool,
     started: Instant,
     /// Where the central view was drawn last frame (points), for PNG export.
     view_rect: Option<egui::Rect>,
     exports: (Sender<ExportResult>, Receiver<ExportResult>),
-    notification: Option<(String, Instant)>,
+    /// The last message (and whether it is an error), shown in the status bar a while.
+    notification: Option<(String, bool, Instant)>,
     show_about: bool,
     show_shortcuts: bool,
     offer_demo: bool,
@@ -222,6 +228,7 @@ impl OscilensApp {
             time_s: 0.0,
             playing: false,
             playback_speed: 0.02,
+            side_panel: true,
             started: Instant::now(),
             view_rect: None,
             exports: std::sync::mpsc::channel(),
@@ -235,12 +242,10 @@ impl OscilensApp {
         }
     }
 
-    /// Writes a log line (and, for errors, a notification).
+    /// Writes a log line, shown in the status bar for a while too.
     pub fn log(&mut self, error: bool, text: impl Into<String>) {
         let text = text.into();
-        if error {
-            self.notification = Some((text.clone(), Instant::now()));
-        }
+        self.notification = Some((text.clone(), error, Instant::now()));
         self.log.push(LogLine {
             at_s: self.started.elapsed().as_secs_f64(),
             error,
@@ -316,15 +321,34 @@ impl OscilensApp {
         egui::Panel::bottom("status")
             .frame(side)
             .show(root, |ui| self.status_bar(ui));
+        let mut side_panel = self.side_panel;
         egui::Panel::left("session")
             .frame(side)
-            .default_size(230.0)
-            .show(root, |ui| self.session_panel(ui));
+            .resizable(true)
+            .default_size(if self.measurement.is_some() {
+                440.0
+            } else {
+                230.0
+            })
+            .size_range(160.0..=root.available_width() * 0.6)
+            .show_collapsible(root, &mut side_panel, |ui| self.session_panel(ui));
+        self.side_panel = side_panel;
         let central = egui::Frame::central_panel(root.style()).fill(egui::Color32::TRANSPARENT);
         egui::CentralPanel::default()
             .frame(central)
             .show(root, |ui| {
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
+                    if !self.side_panel
+                        && ui
+                            .button("▶")
+                            .on_hover_text(format!(
+                                "Show the side panel ({})",
+                                ctx.format_shortcut(&SHORTCUT_SIDE_PANEL)
+                            ))
+                            .clicked()
+                    {
+                        self.side_panel = true;
+                    }
                     ui.selectable_value(&mut self.tab, Tab::View3d, "3D view");
                     ui.selectable_value(&mut self.tab, Tab::TimeHistories, "Time histories");
                     ui.selectable_value(&mut self.tab, Tab::Spectra, "Spectra");
@@ -424,6 +448,8 @@ impl OscilensApp {
                 }
             });
         self.windows(ctx);
+        chooser::show(ctx);
+        self.menu_choices(ctx);
     }
 
     /// Selects or deselects a marker.

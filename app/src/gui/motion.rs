@@ -90,7 +90,7 @@ impl MotionPanel {
             );
             return;
         }
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label("σ bands:");
             for k in [0.0, 1.0, 2.0, 3.0] {
                 let text = if k == 0.0 {
@@ -141,7 +141,7 @@ impl MotionPanel {
         ));
         let width = (ui.available_width() - 16.0) / 3.0;
         let sigmas = self.sigmas;
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             let translation = time_plot("rigid_translation", "translation (mm)", (width, height));
             translation.show(ui, |plot_ui| {
                 for (a, name) in ["tx", "ty", "tz"].iter().enumerate() {
@@ -223,7 +223,7 @@ impl MotionPanel {
             Some(b) if self.banded => &b.filtered,
             _ => &c.trajectories,
         };
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             time_plot(
                 "platform_motion",
                 "platform: REF pair's origin (mm, global)",
@@ -284,7 +284,7 @@ impl MotionPanel {
     }
 
     fn audio_ui(&mut self, ui: &mut Ui, a: &AudioOutcome, height: f32) {
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label(format!(
                 "Audio sync on {}'s clock: {}",
                 a.cameras.first().map_or("", |c| c.camera.as_str()),

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, channel};
 
 use egui::{TextureHandle, Ui};
+
+use super::chooser::{self, Mode, Request};
 use egui_plot::{Line, Plot, PlotPoints, VLine};
 use oscilens_core::events::reconstruct::Method;
 use oscilens_core::events::to_frames::{EventFrameOptions, Timing};
@@ -244,18 +246,17 @@ impl RecordingsPanel {
         if !dropped.is_empty() {
             self.open(dropped);
         }
-        ui.horizontal(|ui| {
-            if ui.button("Open recordings...").clicked()
-                && let Some(files) = rfd::FileDialog::new()
-                    .add_filter(
-                        "recordings",
-                        &[
-                            "aedat4", "raw", "dat", "csv", "txt", "cih", "cihx", "mraw", "cine",
-                            "avi", "png", "tif", "tiff", "jpg", "bmp",
-                        ],
-                    )
-                    .pick_files()
-            {
+        ui.horizontal_wrapped(|ui| {
+            let open = ui.button("Open recordings...").clicked();
+            if let Some(files) = chooser::pick(ui.ctx(), open, "recordings tab", || {
+                Request::new(Mode::Files, "Open recordings").filter(
+                    "recordings",
+                    &[
+                        "aedat4", "raw", "dat", "csv", "txt", "cih", "cihx", "mraw", "cine", "avi",
+                        "png", "tif", "tiff", "jpg", "bmp",
+                    ],
+                )
+            }) {
                 self.open(files);
             }
             ui.label(format!(
@@ -372,11 +373,13 @@ impl RecordingsPanel {
                     });
                 ui.add(
                     egui::DragValue::new(&mut self.settings.rate_hz)
+                        .update_while_editing(false)
                         .range(1.0..=20_000.0)
                         .suffix(" frames/s"),
                 );
                 ui.add(
                     egui::DragValue::new(&mut self.settings.overlap)
+                        .update_while_editing(false)
                         .range(0.0..=0.9)
                         .speed(0.01)
                         .prefix("overlap "),
@@ -386,6 +389,7 @@ impl RecordingsPanel {
                 1 => {
                     ui.add(
                         egui::DragValue::new(&mut self.settings.tau_ms)
+                            .update_while_editing(false)
                             .range(0.01..=1000.0)
                             .prefix("τ ")
                             .suffix(" ms"),
@@ -394,6 +398,7 @@ impl RecordingsPanel {
                 2 => {
                     ui.add(
                         egui::DragValue::new(&mut self.settings.cutoff_hz)
+                            .update_while_editing(false)
                             .range(0.0..=1000.0)
                             .prefix("cut-off ")
                             .suffix(" Hz"),
@@ -402,6 +407,7 @@ impl RecordingsPanel {
                 3 => {
                     ui.add(
                         egui::DragValue::new(&mut self.settings.window_ms)
+                            .update_while_editing(false)
                             .range(0.1..=1000.0)
                             .prefix("anchor window ± ")
                             .suffix(" ms"),
@@ -500,7 +506,7 @@ impl RecordingsPanel {
                 })
         };
         let (mut a, mut b) = self.sync_pair;
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label("A");
             egui::ComboBox::from_id_salt("sync a")
                 .selected_text(name(a))
@@ -524,9 +530,10 @@ impl RecordingsPanel {
                 "For a vibrating structure seen from different sides: its turning points are \
                  shared by every view, while the event rates lag them differently in each.",
             );
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.add(
                 egui::DragValue::new(&mut self.sync_bin_us)
+                    .update_while_editing(false)
                     .range(1.0..=100_000.0)
                     .prefix("bin ")
                     .suffix(" µs"),

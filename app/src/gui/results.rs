@@ -9,6 +9,8 @@
 use std::path::PathBuf;
 
 use egui::Ui;
+
+use super::chooser::{self, Mode, Request};
 use egui_plot::{
     CoordinatesFormatter, Corner, Legend, Line, Plot, PlotPoints, Points, Text, VLine,
 };
@@ -92,7 +94,7 @@ impl ResultsPanel {
         let mut command = None;
         let mut marker = self.spectrum_marker.unwrap_or(r.phase_marker);
         let mut axis = self.spectrum_axis.unwrap_or_else(|| r.main_axis());
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             marker_combo(ui, "spectrum marker", r.rest.len(), &mut marker);
             axis_combo(ui, "spectrum axis", r, &mut axis);
             ui.separator();
@@ -204,7 +206,7 @@ impl ResultsPanel {
         let u = r.unit;
         let mut axis = self.shape_axis.unwrap_or_else(|| r.main_axis());
         let fit = |a: usize| r.modes.iter().find(|m| m.axis == a).map(|m| m.fit);
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             axis_combo(ui, "shape axis", r, &mut axis);
             ui.label(format!(
                 "at {:.4} Hz, signed against marker {}",
@@ -295,14 +297,14 @@ impl ResultsPanel {
         let r = &outcome.result;
         let u = r.unit;
         let mut command = None;
-        ui.horizontal(|ui| {
-            if ui
+        ui.horizontal_wrapped(|ui| {
+            let load = ui
                 .add_enabled(!busy, egui::Button::new("Load a reference…"))
-                .clicked()
-                && let Some(path) = rfd::FileDialog::new()
-                    .add_filter("Reference history (t_s,<name>_<unit>)", &["csv"])
-                    .pick_file()
-            {
+                .clicked();
+            if let Some(path) = chooser::pick_one(ui.ctx(), load, "reference file", || {
+                Request::new(Mode::File, "The reference sensor's history")
+                    .filter("Reference history (t_s,<name>_<unit>)", &["csv"])
+            }) {
                 self.reference_file = Some(path);
             }
             match &self.reference_file {

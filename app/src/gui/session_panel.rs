@@ -87,7 +87,7 @@ impl OscilensApp {
             Ok(session) => {
                 self.measurement = session.plan.as_ref().map(|_| {
                     let folder = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-                    super::measurement::MeasurementPanel::new(folder)
+                    super::measurement::MeasurementPanel::new(Some(folder))
                 });
                 self.session = session;
                 self.session_path = Some(path.to_path_buf());
@@ -141,11 +141,12 @@ impl OscilensApp {
         *self = fresh;
     }
 
-    /// Starts the new-measurement flow, writing into `folder`.
-    pub fn new_measurement(&mut self, folder: PathBuf) {
+    /// Starts the new-measurement flow, writing into `folder` (None: the flow's first
+    /// field asks for it).
+    pub fn new_measurement(&mut self, folder: Option<PathBuf>) {
         self.new_session();
         self.session.plan = Some(Default::default());
-        self.session_path = Some(folder.join("session.json"));
+        self.session_path = folder.as_ref().map(|f| f.join("session.json"));
         self.measurement = Some(super::measurement::MeasurementPanel::new(folder));
         self.log(
             false,
@@ -180,6 +181,9 @@ impl OscilensApp {
         if let Some(flow) = &mut self.measurement {
             let busy = self.worker.is_some();
             let command = flow.ui(ui, &mut self.session, busy);
+            if let Some(path) = flow.session_path() {
+                self.session_path = Some(path);
+            }
             if let Some(e) = flow.autosave(&self.session) {
                 self.log(true, format!("the measurement's session file: {e}"));
             }

@@ -6,6 +6,30 @@ use super::{NOTIFICATION_SECS, OscilensApp, Tab};
 
 impl OscilensApp {
     pub(super) fn status_bar(&mut self, ui: &mut egui::Ui) {
+        // The last message on a line of its own above the status, always there (empty
+        // when there is none) so that the status row and its Cancel never move; a
+        // message longer than the window is cut with its whole text on hover and in
+        // the Log.
+        let message = self
+            .notification
+            .as_ref()
+            .filter(|(_, _, at)| at.elapsed().as_secs() < NOTIFICATION_SECS);
+        match message {
+            Some((text, error, _)) => {
+                let colour = if *error {
+                    ui.visuals().error_fg_color
+                } else {
+                    ui.visuals().text_color()
+                };
+                ui.add(egui::Label::new(egui::RichText::new(text).color(colour)).truncate())
+                    .on_hover_text(text);
+                ui.ctx()
+                    .request_repaint_after(std::time::Duration::from_secs(NOTIFICATION_SECS));
+            }
+            None => {
+                ui.label(" ");
+            }
+        }
         ui.horizontal(|ui| {
             let mut cancel = false;
             if let Some(w) = &self.worker {
@@ -49,12 +73,6 @@ impl OscilensApp {
             }
             if cancel {
                 self.cancel();
-            }
-            if let Some((text, at)) = &self.notification
-                && at.elapsed().as_secs() < NOTIFICATION_SECS
-            {
-                ui.separator();
-                ui.colored_label(ui.visuals().error_fg_color, text);
             }
         });
     }

@@ -51,6 +51,7 @@ pub fn settings_ui(ui: &mut Ui, settings: &mut TargetSettings) {
             ui.label("Region about the marker");
             ui.add(
                 egui::DragValue::new(&mut settings.region_px)
+                    .update_while_editing(false)
                     .range(32..=512)
                     .suffix(" px"),
             )
@@ -101,6 +102,7 @@ pub fn settings_ui(ui: &mut Ui, settings: &mut TargetSettings) {
             ui.label("α");
             ui.add(
                 egui::DragValue::new(&mut m.alpha)
+                    .update_while_editing(false)
                     .range(0.1..=200.0)
                     .speed(0.1),
             );
@@ -108,12 +110,14 @@ pub fn settings_ui(ui: &mut Ui, settings: &mut TargetSettings) {
             let (mut lo, mut hi) = m.band_hz;
             ui.add(
                 egui::DragValue::new(&mut lo)
+                    .update_while_editing(false)
                     .range(0.01..=1e5)
                     .suffix(" Hz"),
             );
             ui.label("to");
             ui.add(
                 egui::DragValue::new(&mut hi)
+                    .update_while_editing(false)
                     .range(0.01..=1e5)
                     .suffix(" Hz"),
             );
@@ -134,6 +138,7 @@ fn preprocess_rows(ui: &mut Ui, p: &mut PreprocessOptions) {
     ui.label("Smoothing σ");
     ui.add(
         egui::DragValue::new(&mut p.smoothing_px)
+            .update_while_editing(false)
             .range(0.0..=10.0)
             .speed(0.1)
             .suffix(" px"),
@@ -149,6 +154,7 @@ fn preprocess_rows(ui: &mut Ui, p: &mut PreprocessOptions) {
             let mut level = p.threshold.unwrap_or(128.0);
             ui.add(
                 egui::DragValue::new(&mut level)
+                    .update_while_editing(false)
                     .range(0.0..=65535.0)
                     .suffix(" grey"),
             );
@@ -159,6 +165,7 @@ fn preprocess_rows(ui: &mut Ui, p: &mut PreprocessOptions) {
     ui.label("Opening and closing radius");
     ui.add(
         egui::DragValue::new(&mut p.morphology_px)
+            .update_while_editing(false)
             .range(0..=10)
             .suffix(" px"),
     );

@@ -101,7 +101,7 @@ fn no_side(path: &Path) -> PipelineError {
 }
 
 /// The camera (and pose, from a stereo file) a source names.
-fn read_source(source: &CameraSource) -> Result<(RigCamera, Option<PoseJson>), PipelineError> {
+pub fn read_source(source: &CameraSource) -> Result<(RigCamera, Option<PoseJson>), PipelineError> {
     let path = &source.file;
     let name = &source.name;
     if opencv_files::is_opencv_path(path) {

@@ -7,6 +7,9 @@ use egui::Ui;
 use oscilens_core::pipeline::plan::{CalibrationSource, MeasurementPlan};
 use oscilens_core::pipeline::rig_files::Side;
 
+use crate::gui::chooser::{self, Mode, Request};
+use crate::gui::fields::{browse_button, committed_text};
+
 /// Each camera's calibration source; a camera whose "from the Calibration tab" was
 /// clicked.
 pub(super) fn calibration_ui(ui: &mut Ui, plan: &mut MeasurementPlan) -> Option<usize> {
@@ -35,20 +38,21 @@ pub(super) fn calibration_ui(ui: &mut Ui, plan: &mut MeasurementPlan) -> Option<
                     ui.selectable_value(&mut kind, 1, "stereo: left");
                     ui.selectable_value(&mut kind, 2, "stereo: right");
                 });
-            ui.add(
-                egui::TextEdit::singleline(&mut text)
-                    .hint_text(".json, .yml, .xml")
-                    .desired_width(180.0),
-            )
-            .on_hover_text(format!("{} calibration", c.name));
-            if ui
-                .button("…")
-                .on_hover_text("Choose the camera or stereo file")
-                .clicked()
-                && let Some(p) = rfd::FileDialog::new()
-                    .add_filter("camera or stereo file", &["json", "yml", "yaml", "xml"])
-                    .pick_file()
-            {
+            let (_, typed) = committed_text(
+                ui,
+                ("calibration file", k),
+                &text,
+                (".json, .yml, .xml", 180.0),
+                &format!("{} calibration", c.name),
+            );
+            if let Some(t) = typed {
+                text = t.trim().to_string();
+            }
+            let browse = browse_button(ui, &format!("Choose {}'s camera or stereo file", c.name));
+            if let Some(p) = chooser::pick_one(ui.ctx(), browse, ("calibration file", k), || {
+                Request::new(Mode::File, format!("{}: its camera or stereo file", c.name))
+                    .filter("camera or stereo file", &["json", "yml", "yaml", "xml"])
+            }) {
                 text = p.display().to_string();
             }
             if ui.button("From the Calibration tab").clicked() {

@@ -16,10 +16,15 @@ use std::sync::mpsc::{Receiver, channel};
 
 use egui::{RichText, Ui};
 use oscilens_core::pipeline::plan::Workflow;
-use oscilens_core::pipeline::plan::{MeasurementPlan, RecordingInfo, Step, StepError};
+use oscilens_core::pipeline::plan::{
+    MeasurementPlan, RecordingInfo, RecordingState, Step, StepError,
+};
 use oscilens_core::pipeline::session::{Session, SessionInput};
 use oscilens_core::progress::Silent;
 use oscilens_core::rig::Rig;
+
+use super::chooser::{self, Mode, Request};
+use super::fields::{browse_button, path_field};
 
 /// The sync check's answer: per camera its lag (µs) and, where the correlation
 /// repeats, what the user must know about it; or why it failed.
@@ -56,11 +61,13 @@ struct Probe {
 
 /// The flow's state beside the plan.
 pub struct MeasurementPanel {
-    /// Where `rig.json`, `session.json` and saved camera files go.
-    pub folder: PathBuf,
+    /// Where `rig.json`, `session.json` and saved camera files go (None: not chosen yet).
+    pub folder: Option<PathBuf>,
     probes: Vec<Probe>,
-    /// The rig of the plan once steps 1–3 hold, or where they do not.
+    /// The rig of the plan once steps 1–3 hold, or the first problem.
     pub checked: Option<Result<Rig, StepError>>,
+    /// Every problem of steps 1–3 seen so far.
+    pub problems: Vec<StepError>,
     /// Why the clicks cannot be tracked (checked before a run).
     pub clicks_error: Option<String>,
     /// Why the last run or sync failed.
@@ -80,12 +87,13 @@ pub struct MeasurementPanel {
 }
 
 impl MeasurementPanel {
-    /// A flow writing into `folder`.
-    pub fn new(folder: PathBuf) -> Self {
+    /// A flow writing into `folder` (None: the user chooses it on the first step).
+    pub fn new(folder: Option<PathBuf>) -> Self {
         Self {
             folder,
             probes: Vec::new(),
             checked: None,
+            problems: Vec::new(),
             clicks_error: None,
             run_error: None,
             saved: None,
@@ -97,9 +105,9 @@ impl MeasurementPanel {
         }
     }
 
-    /// The session file of the measurement.
-    pub fn session_path(&self) -> PathBuf {
-        self.folder.join("session.json")
+    /// The session file of the measurement, once its folder is known.
+    pub fn session_path(&self) -> Option<PathBuf> {
+        self.folder.as_ref().map(|f| f.join("session.json"))
     }
 
     /// Each camera's summary, read once per recording path; true when one started or
@@ -120,11 +128,14 @@ impl MeasurementPanel {
                 let p = p.clone();
                 std::thread::spawn(move || {
                     let info = RecordingInfo::read(&p, &Silent).map_err(|e| {
-                        format!(
-                            "{}: {}",
-                            p.display(),
-                            oscilens_core::pipeline::error_chain(&e)
-                        )
+                        // The path once: most errors name their file already.
+                        let chain = oscilens_core::pipeline::error_chain(&e);
+                        let path = p.display().to_string();
+                        if chain.contains(&path) {
+                            chain
+                        } else {
+                            format!("{path}: {chain}")
+                        }
                     });
                     let first = info.is_ok().then(|| {
                         oscilens_core::frames::open_with(&p, events)
@@ -208,48 +219,89 @@ impl MeasurementPanel {
             .collect()
     }
 
-    /// Checks steps 1–3; on success writes `rig.json` and sets the session's input
-    /// (keeping the clicks already made).
+    /// Checks steps 1–3: every problem seen; when there is none, writes `rig.json`
+    /// and sets the session's input (keeping the clicks already made).
     fn check(&mut self, session: &mut Session) {
-        let Some(plan) = &session.plan else { return };
-        if let Some((k, e)) = self.probes.iter().enumerate().find_map(|(k, p)| {
-            p.info
-                .as_ref()
-                .and_then(|i| i.as_ref().err())
-                .map(|e| (k, e))
-        }) {
-            let name = &plan.cameras[k].name;
-            self.checked = Some(Err(StepError {
-                step: Step::Recordings,
-                what: format!("{name}: the recording does not open: {e}"),
-            }));
-            return;
-        }
-        let Some(infos) = self.infos(plan) else {
-            self.checked = Some(Err(StepError {
-                step: Step::Recordings,
-                what: if plan.cameras.iter().any(|c| c.recording.is_none()) {
-                    "every camera needs its recording".into()
-                } else {
-                    "reading the recordings…".into()
-                },
-            }));
+        let Some(plan) = session.plan.clone() else {
             return;
         };
-        let plan = plan.clone();
-        self.checked = Some(plan.apply(&infos, &self.folder, session));
+        let states: Vec<RecordingState> = (0..plan.cameras.len())
+            .map(|k| match self.probes.get(k).and_then(|p| p.info.as_ref()) {
+                Some(Ok(info)) => RecordingState::Read(info),
+                Some(Err(e)) => RecordingState::Failed(e),
+                None => RecordingState::Unknown,
+            })
+            .collect();
+        let mut problems = Vec::new();
+        if self.folder.is_none() {
+            problems.push(StepError {
+                step: Step::Recordings,
+                what:
+                    "choose the measurement's folder (where rig.json and session.json are written)"
+                        .into(),
+            });
+        }
+        problems.extend(plan.problems(&states));
+        let mut rig = None;
+        if problems.is_empty() {
+            match (self.infos(&plan), &self.folder) {
+                (Some(infos), Some(folder)) => match plan.apply(&infos, folder, session) {
+                    Ok(r) => rig = Some(r),
+                    Err(e) => problems.push(e),
+                },
+                _ => problems.push(StepError {
+                    step: Step::Recordings,
+                    what: "reading the recordings…".into(),
+                }),
+            }
+        }
+        self.checked = Some(match (problems.first(), rig) {
+            (Some(e), _) => Err(e.clone()),
+            (None, Some(rig)) => Ok(rig),
+            (None, None) => unreachable!("no problem and no rig"),
+        });
+        self.problems = problems;
     }
 
     /// Writes the session file when it changed; the error, if any.
     pub fn autosave(&mut self, session: &Session) -> Option<String> {
+        let (Some(folder), Some(path)) = (&self.folder, self.session_path()) else {
+            return None;
+        };
         if self.saved.as_ref() == Some(session) {
             return None;
         }
         self.saved = Some(session.clone());
-        oscilens_core::pipeline::files::ensure_dir(&self.folder)
-            .and_then(|()| session.write(&self.session_path()))
+        oscilens_core::pipeline::files::ensure_dir(folder)
+            .and_then(|()| session.write(&path))
             .err()
             .map(|e| e.to_string())
+    }
+
+    /// The measurement's folder: typed or chosen; true when it changed.
+    fn folder_ui(&mut self, ui: &mut Ui) -> bool {
+        let mut changed = false;
+        ui.horizontal(|ui| {
+            ui.label("Folder:");
+            changed |= path_field(
+                ui,
+                "measurement folder",
+                &mut self.folder,
+                ("where rig.json and session.json go", 200.0),
+                "measurement folder",
+            );
+            let browse = browse_button(ui, "Choose the measurement's folder");
+            if let Some(dir) = chooser::pick_one(ui.ctx(), browse, "measurement folder", || {
+                Request::new(Mode::Folder, "The measurement's folder").start(self.folder.clone())
+            }) {
+                self.folder = Some(dir);
+                changed = true;
+            }
+        });
+        if changed {
+            self.saved = None;
+        }
+        changed
     }
 
     /// Draws the flow; edits the plan and the session; what to do next.
@@ -263,16 +315,20 @@ impl MeasurementPanel {
                 .request_repaint_after(std::time::Duration::from_millis(50));
         }
         ui.heading("New measurement");
-        ui.label(format!("Folder: {}", self.folder.display()));
+        let folder_changed = self.folder_ui(ui);
         let mut command = None;
-        let error_on = |checked: &Option<Result<Rig, StepError>>, step: Step| match checked {
-            Some(Err(e)) if e.step == step => Some(e.what.clone()),
-            _ => None,
+        let problems = self.problems.clone();
+        let error_on = |_: &Option<Result<Rig, StepError>>, step: Step| -> Vec<String> {
+            problems
+                .iter()
+                .filter(|e| e.step == step)
+                .map(|e| e.what.clone())
+                .collect()
         };
         let checked = self.checked.clone();
         egui::ScrollArea::vertical().show(ui, |ui| {
             let plan = session.plan.as_mut().expect("set above");
-            step_header(ui, "What is measured", None);
+            step_header(ui, "What is measured", Vec::new());
             target::workflow_ui(ui, plan, &mut self.rigid_markers);
             step_header(
                 ui,
@@ -305,7 +361,7 @@ impl MeasurementPanel {
                 command = Some(c);
             }
         });
-        if probed || session.plan != self.checked_plan || self.checked.is_none() {
+        if probed || folder_changed || session.plan != self.checked_plan || self.checked.is_none() {
             self.checked_plan = session.plan.clone();
             self.check(session);
         }
@@ -313,10 +369,11 @@ impl MeasurementPanel {
     }
 }
 
-pub(super) fn step_header(ui: &mut Ui, title: &str, error: Option<String>) {
+/// A step's title and every problem on it, each on its own line.
+pub(super) fn step_header(ui: &mut Ui, title: &str, problems: impl IntoIterator<Item = String>) {
     ui.separator();
     ui.label(RichText::new(title).strong());
-    if let Some(e) = error {
+    for e in problems {
         ui.colored_label(ui.visuals().error_fg_color, e);
     }
 }

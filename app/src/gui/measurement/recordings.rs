@@ -8,32 +8,36 @@ use oscilens_core::pipeline::plan::{
 };
 
 use super::MeasurementPanel;
+use crate::gui::chooser::{self, Mode, Request};
+use crate::gui::fields::{browse_button, committed_text, field_error, number_field, path_field};
 
 impl MeasurementPanel {
     pub(super) fn recordings_ui(&mut self, ui: &mut Ui, plan: &mut MeasurementPlan) {
         let mut remove = None;
         for (k, c) in plan.cameras.iter_mut().enumerate() {
             ui.horizontal(|ui| {
-                ui.add(egui::TextEdit::singleline(&mut c.name).desired_width(60.0));
-                let mut text = c
-                    .recording
-                    .as_ref()
-                    .map_or(String::new(), |p| p.display().to_string());
-                let edit = ui.add(
-                    egui::TextEdit::singleline(&mut text)
-                        .hint_text("recording: folder, video or events")
-                        .desired_width(220.0),
+                let (_, name) = committed_text(
+                    ui,
+                    ("camera name", k),
+                    &c.name,
+                    ("name", 60.0),
+                    &format!("camera {} name", k + 1),
                 );
-                if edit.changed() {
-                    c.recording = (!text.is_empty()).then(|| PathBuf::from(&text));
+                if let Some(name) = name.filter(|n| !n.trim().is_empty()) {
+                    c.name = name.trim().to_string();
                 }
-                edit.on_hover_text(format!("{} recording", c.name));
-                if ui
-                    .button("…")
-                    .on_hover_text("Choose the recording")
-                    .clicked()
-                    && let Some(p) = rfd::FileDialog::new().pick_file()
-                {
+                path_field(
+                    ui,
+                    ("recording", k),
+                    &mut c.recording,
+                    ("recording: folder, video or events", 220.0),
+                    &format!("{} recording", c.name),
+                );
+                let browse = browse_button(ui, &format!("Choose {}'s recording", c.name));
+                if let Some(p) = chooser::pick_one(ui.ctx(), browse, ("recording", k), || {
+                    Request::new(Mode::FileOrFolder, format!("{}: its recording", c.name))
+                        .start(c.recording.clone())
+                }) {
                     c.recording = Some(p);
                 }
                 if ui
@@ -74,9 +78,8 @@ impl MeasurementPanel {
                         }
                     }
                 }
-                Some((Some(Err(e)), ..)) => {
-                    ui.colored_label(ui.visuals().error_fg_color, format!("  {e}"));
-                }
+                // Said once, on the step's list of problems.
+                Some((Some(Err(_)), ..)) => {}
                 _ if c.recording.is_some() => {
                     ui.label("  reading…");
                 }
@@ -104,20 +107,27 @@ impl MeasurementPanel {
             .iter()
             .any(|p| matches!(&p.info, Some(Ok(RecordingInfo::Frames(v))) if v.fps.is_none()));
         if no_rate {
-            let mut fps = plan.fps.unwrap_or(0.0);
             ui.horizontal(|ui| {
                 ui.label("Frame rate (not in the files):");
-                if ui
-                    .add(
-                        egui::DragValue::new(&mut fps)
-                            .range(0.0..=1e7)
-                            .suffix(" frames/s"),
-                    )
-                    .changed()
-                {
-                    plan.fps = (fps > 0.0).then_some(fps);
-                }
+                number_field(
+                    ui,
+                    "flow frame rate",
+                    &mut plan.fps,
+                    ("frames/s", 80.0),
+                    "frame rate (frames/s)",
+                    |f| {
+                        if f > 0.0 && f.is_finite() {
+                            Ok(())
+                        } else {
+                            Err(format!(
+                                "the frame rate is a positive number of frames/s, not {f}"
+                            ))
+                        }
+                    },
+                );
+                ui.label("frames/s");
             });
+            field_error(ui, "flow frame rate");
         }
     }
 }

@@ -18,7 +18,7 @@ impl MeasurementPanel {
     ) -> Option<FlowCommand> {
         let mut command = None;
         let single_target = matches!(session.input, SessionInput::Target(_));
-        step_header(ui, "5. Sync", None);
+        step_header(ui, "5. Sync", None::<String>);
         if ready && sync_ui(ui, session, self.sync_running) {
             command = Some(FlowCommand::SyncEvents);
         }
@@ -50,7 +50,12 @@ pub(super) fn sync_ui(ui: &mut Ui, session: &mut Session, running: bool) -> bool
             for c in cameras.iter_mut() {
                 ui.horizontal(|ui| {
                     ui.label(format!("{} lag", c.camera));
-                    ui.add(egui::DragValue::new(&mut c.lag_us).speed(1.0).suffix(" µs"));
+                    ui.add(
+                        egui::DragValue::new(&mut c.lag_us)
+                            .update_while_editing(false)
+                            .speed(1.0)
+                            .suffix(" µs"),
+                    );
                 });
             }
             let label = if running {
@@ -72,7 +77,12 @@ pub(super) fn sync_ui(ui: &mut Ui, session: &mut Session, running: bool) -> bool
                     .or_insert(0.0);
                 ui.horizontal(|ui| {
                     ui.label(format!("{} offset", c.camera));
-                    ui.add(egui::DragValue::new(offset).speed(1.0).suffix(" µs"));
+                    ui.add(
+                        egui::DragValue::new(offset)
+                            .update_while_editing(false)
+                            .speed(1.0)
+                            .suffix(" µs"),
+                    );
                 });
             }
             session.settings.clock_offsets_us.retain(|_, v| *v != 0.0);

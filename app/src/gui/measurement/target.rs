@@ -6,6 +6,9 @@ use std::path::PathBuf;
 use egui::{Color32, Ui};
 use oscilens_core::pipeline::plan::{MeasurementPlan, PlannedTarget, Workflow};
 
+use crate::gui::chooser::{self, Mode, Request};
+use crate::gui::fields::{committed_text, path_field};
+
 /// What the measurement gives, and the options of a rigid body or a platform.
 pub(super) fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut String) {
     use oscilens_core::dynamics::rigid::RigidReference;
@@ -50,21 +53,30 @@ pub(super) fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text:
         } => {
             ui.horizontal(|ui| {
                 ui.label("Markers on the body:");
-                if ui
-                    .add(
-                        egui::TextEdit::singleline(markers_text)
-                            .hint_text("all, or e.g. 0, 1, 2, 5"),
-                    )
-                    .changed()
-                {
-                    let parsed: Result<Vec<usize>, _> = markers_text
+                let (_, typed) = committed_text(
+                    ui,
+                    "rigid markers",
+                    markers_text,
+                    ("all, or e.g. 0, 1, 2, 5", 140.0),
+                    "markers on the body",
+                );
+                if let Some(text) = typed {
+                    let parsed: Result<Vec<usize>, _> = text
                         .split(',')
                         .map(str::trim)
                         .filter(|t| !t.is_empty())
                         .map(str::parse)
                         .collect();
-                    if let Ok(m) = parsed {
-                        *markers = m;
+                    match parsed {
+                        Ok(m) => {
+                            *markers = m;
+                            *markers_text = text;
+                            ui.data_mut(|d| { d.remove::<String>(egui::Id::unique("rigid markers error")); });
+                        }
+                        Err(_) => {
+                            let e = format!("markers on the body: {text:?} is not a list of marker numbers (e.g. 0, 1, 2, 5)");
+                            ui.data_mut(|d| d.insert_temp(egui::Id::unique("rigid markers error"), e));
+                        }
                     }
                 }
                 ui.label("from");
@@ -75,6 +87,11 @@ pub(super) fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text:
                         ui.selectable_value(reference, RigidReference::Mean, "mean");
                     });
             });
+            if let Some(e) =
+                ui.data(|d| d.get_temp::<String>(egui::Id::unique("rigid markers error")))
+            {
+                ui.colored_label(ui.visuals().error_fg_color, e);
+            }
             file_field(
                 ui,
                 "One camera: the targets on the body (targets.csv):",
@@ -116,20 +133,11 @@ pub(super) fn file_field(
 ) {
     ui.horizontal(|ui| {
         ui.label(label);
-        let mut text = path
-            .as_ref()
-            .map_or(String::new(), |p| p.display().to_string());
-        if ui
-            .add(egui::TextEdit::singleline(&mut text).hint_text(hint))
-            .changed()
-        {
-            *path = (!text.is_empty()).then(|| PathBuf::from(&text));
-        }
-        if ui.button("Browse…").clicked()
-            && let Some(p) = rfd::FileDialog::new()
-                .add_filter(extension, &[extension])
-                .pick_file()
-        {
+        path_field(ui, ("file field", label), path, (hint, 200.0), label);
+        let browse = ui.button("Browse…").clicked();
+        if let Some(p) = chooser::pick_one(ui.ctx(), browse, ("file field", label), || {
+            Request::new(Mode::File, label.trim_end_matches(':')).filter(extension, &[extension])
+        }) {
             *path = Some(p);
         }
     });
@@ -160,14 +168,23 @@ pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
             .show(ui, |ui| {
                 ui.label("Rows × columns");
                 ui.horizontal(|ui| {
-                    ui.add(egui::DragValue::new(rows).range(2..=100));
+                    ui.add(
+                        egui::DragValue::new(rows)
+                            .update_while_editing(false)
+                            .range(2..=100),
+                    );
                     ui.label("×");
-                    ui.add(egui::DragValue::new(cols).range(2..=100));
+                    ui.add(
+                        egui::DragValue::new(cols)
+                            .update_while_editing(false)
+                            .range(2..=100),
+                    );
                 });
                 ui.end_row();
                 ui.label("Along a row");
                 ui.add(
                     egui::DragValue::new(spacing_mm)
+                        .update_while_editing(false)
                         .range(0.01..=10_000.0)
                         .suffix(" mm"),
                 );
@@ -175,6 +192,7 @@ pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
                 ui.label("Between rows");
                 ui.add(
                     egui::DragValue::new(spacing_y_mm)
+                        .update_while_editing(false)
                         .range(0.01..=10_000.0)
                         .suffix(" mm"),
                 );
@@ -182,6 +200,7 @@ pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
                 ui.label("Marker diameter");
                 ui.add(
                     egui::DragValue::new(marker_mm)
+                        .update_while_editing(false)
                         .range(0.01..=1000.0)
                         .suffix(" mm"),
                 );
@@ -225,6 +244,7 @@ pub(super) fn event_tracker_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
         ui.label("Samples per second");
         ui.add(
             egui::DragValue::new(&mut new_rate)
+                .update_while_editing(false)
                 .range(1.0..=1e6)
                 .suffix(" Hz"),
         );

@@ -184,7 +184,7 @@ impl TrackingPanel {
             }
             SessionInput::Platform(p) => {
                 let before = self.platform_pair;
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.selectable_value(
                         &mut self.platform_pair,
                         0,
@@ -255,7 +255,7 @@ impl TrackingPanel {
         let cam = &mut cameras[self.camera];
         let reprojected =
             result.and_then(|r| overlay::reprojected_markers(r, &cam.camera, self.frame));
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.add(
                 egui::Slider::new(&mut self.frame, 0..=count - 1).text(format!("frame of {count}")),
             );
@@ -309,7 +309,7 @@ impl TrackingPanel {
         result: Option<&Processed>,
     ) -> Option<TrackingCommand> {
         let mut command = None;
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             for (k, c) in cameras.iter().enumerate() {
                 if ui.selectable_label(self.camera == k, &c.camera).clicked() && self.camera != k {
                     self.camera = k;
@@ -358,10 +358,11 @@ impl TrackingPanel {
                 self.pan = Vec2::ZERO;
             }
         });
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.checkbox(&mut self.show_tracks, "Tracks");
             ui.add(
                 egui::DragValue::new(&mut self.amplification)
+                    .update_while_editing(false)
                     .range(1.0..=1000.0)
                     .speed(1.0)
                     .prefix("amplified ")

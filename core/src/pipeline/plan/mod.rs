@@ -5,7 +5,10 @@
 //! same `rig.json` and session input the CLI reads. Every check names its step and
 //! camera.
 
+mod problems;
 mod steps;
+
+pub use problems::RecordingState;
 
 use std::path::{Path, PathBuf};
 

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::problems::{mixed_kinds, no_intrinsics, size_mismatch};
 use super::{
     CalibrationSource, MAX_CAMERAS, MeasurementPlan, PlannedCamera, PlannedTarget, RecordingInfo,
     Step, StepError, Workflow, at, sound_of,
@@ -23,7 +24,7 @@ use crate::rig::Rig;
 impl MeasurementPlan {
     /// Whether the plan is a rigid body resected from one camera (no triangulation:
     /// keypoints from one camera, whose pose is optional).
-    fn resects(&self) -> bool {
+    pub(super) fn resects(&self) -> bool {
         self.cameras.len() == 1
             && matches!(
                 self.workflow,
@@ -75,13 +76,8 @@ impl MeasurementPlan {
                 format!("1 to {MAX_CAMERAS} cameras, not {n}"),
             ));
         }
-        let mut names: Vec<&str> = self.cameras.iter().map(|c| c.name.as_str()).collect();
-        names.sort_unstable();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(at(
-                Step::Recordings,
-                format!("two cameras are named {:?}", w[0]),
-            ));
+        if let Some(e) = self.duplicate_name() {
+            return Err(e);
         }
         if let Some(c) = self.cameras.iter().find(|c| c.recording.is_none()) {
             return Err(at(Step::Recordings, format!("{}: no recording", c.name)));
@@ -93,25 +89,14 @@ impl MeasurementPlan {
             ));
         }
         let events = infos.iter().filter(|i| i.is_events()).count();
-        if events != 0 && events != n {
-            return Err(at(
-                Step::Recordings,
-                "frame cameras and event cameras in one measurement: make frames from the events in the Recordings tab, or measure them apart".into(),
-            ));
+        if let Some(e) = mixed_kinds(infos.iter()) {
+            return Err(e);
         }
         let fps = self.frame_rate(infos)?;
         let mut sources = Vec::new();
         for c in &self.cameras {
             let (file, side) = match &c.calibration {
-                None => {
-                    return Err(at(
-                        Step::Calibration,
-                        format!(
-                            "{}: no intrinsics (a camera file, a stereo file, or the Calibration tab's result)",
-                            c.name
-                        ),
-                    ));
-                }
+                None => return Err(no_intrinsics(&c.name)),
                 Some(CalibrationSource::Camera { path }) => (path.clone(), None),
                 Some(CalibrationSource::Stereo { path, side }) => (path.clone(), Some(*side)),
             };
@@ -121,6 +106,9 @@ impl MeasurementPlan {
                 side,
             });
         }
+        if let Some(e) = self.target_problem(events > 0) {
+            return Err(e);
+        }
         let target = match self.target {
             PlannedTarget::Grid {
                 rows,
@@ -129,73 +117,20 @@ impl MeasurementPlan {
                 spacing_y_mm,
                 marker_mm,
                 dark_markers,
-            } => {
-                if dark_markers && events > 0 {
-                    return Err(at(
-                        Step::Target,
-                        "dark markers with event cameras: not supported yet (the moment tracker and the frames made from events take bright markers)".into(),
-                    ));
-                }
-                if rows * cols < 4 || rows < 2 || cols < 2 {
-                    return Err(at(
-                        Step::Target,
-                        format!("a grid of {rows} × {cols}: two rows and two columns at least"),
-                    ));
-                }
-                if !(spacing_mm > 0.0 && spacing_y_mm > 0.0 && marker_mm > 0.0) {
-                    return Err(at(
-                        Step::Target,
-                        "the spacings and the marker diameter are positive millimetres".into(),
-                    ));
-                }
-                if marker_mm >= spacing_mm.min(spacing_y_mm) {
-                    return Err(at(
-                        Step::Target,
-                        format!(
-                            "markers {marker_mm} mm across do not fit {spacing_mm} × {spacing_y_mm} mm apart"
-                        ),
-                    ));
-                }
-                Target::Grid {
-                    rows,
-                    cols,
-                    spacing_mm: (spacing_mm, spacing_y_mm),
-                    marker_mm,
-                    dark_markers,
-                }
-            }
-            PlannedTarget::Keypoints => {
-                if n < 2 && !self.resects() {
-                    return Err(at(
-                        Step::Target,
-                        format!(
-                            "keypoints are triangulated from two or more cameras; this measurement has one ({})",
-                            self.cameras[0].name
-                        ),
-                    ));
-                }
-                if events > 0 {
-                    return Err(at(
-                        Step::Target,
-                        "keypoints are tracked in frames; event cameras track a marker grid".into(),
-                    ));
-                }
-                Target::Keypoints
-            }
+            } => Target::Grid {
+                rows,
+                cols,
+                spacing_mm: (spacing_mm, spacing_y_mm),
+                marker_mm,
+                dark_markers,
+            },
+            PlannedTarget::Keypoints => Target::Keypoints,
         };
         let rig = build_rig(&sources, target, fps)
             .map_err(|e| at(Step::Calibration, crate::pipeline::error_chain(&e)))?;
-        for ((c, info), rc) in self.cameras.iter().zip(infos).zip(&rig.cameras) {
-            if let Some((w, h)) = info.size()
-                && (w, h) != (rc.width as usize, rc.height as usize)
-            {
-                return Err(at(
-                    Step::Calibration,
-                    format!(
-                        "{}: the intrinsics are for {}×{} px images, the recording is {w}×{h} px",
-                        c.name, rc.width, rc.height
-                    ),
-                ));
+        for (info, rc) in infos.iter().zip(&rig.cameras) {
+            if let Some(e) = size_mismatch(rc, info) {
+                return Err(e);
             }
         }
         if let PlannedTarget::Keypoints = self.target

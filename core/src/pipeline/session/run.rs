@@ -60,6 +60,16 @@ impl Processed {
     }
 }
 
+/// Writes the grid tracker's 2-D tracks of `processed` (`tracks2d.csv`,
+/// `tracking_quality.csv`) into `dir`, as a run with a results folder does; nothing
+/// for sessions tracked otherwise.
+pub fn write_grid_tracks(processed: &Processed, dir: &Path) -> Result<(), PipelineError> {
+    if let Some(grid) = &processed.tracking {
+        write_tracks(Some(dir), &processed.rig, &grid.tracks, Some(grid))?;
+    }
+    Ok(())
+}
+
 /// Writes `tracks2d.csv` (and the grid tracker's `tracking_quality.csv`) into
 /// `results` when given; the tracks file's path.
 fn write_tracks(

@@ -9,6 +9,8 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use oscilens_app::gui::{OscilensApp, Tab, headless_wgpu_setup};
 
+mod newcomer;
+
 /// Longest wait for the worker to finish the demo reconstruction.
 const JOB_TIMEOUT: Duration = Duration::from_secs(120);
 const WINDOW: egui::Vec2 = egui::vec2(1280.0, 800.0);
@@ -918,8 +920,13 @@ fn the_results_tabs_show_the_dynamics_and_process_writes_the_same_figures() {
         .fit
         .mac;
     assert!(mac >= 0.999, "MAC {mac}");
-    harness.get_by_label_contains("fitted: mode 1 × ");
-    harness.get_by_label_contains(&format!("MAC {mac:.6}"));
+    let fitted = harness.get_by_label_contains("fitted: mode 1 × ");
+    use egui_kittest::kittest::NodeT;
+    let text = fitted
+        .value()
+        .or(fitted.accesskit_node().label())
+        .unwrap_or_default();
+    assert!(text.contains(&format!("MAC {mac:.6}")), "{text}");
     save(&mut harness, "shapes.png");
 
     // Comparison: a vibrometer at the tip, 3 ms ahead, from the demo's truth.
@@ -1228,7 +1235,9 @@ fn flow_harness(folder: &std::path::Path) -> Harness<'static, OscilensApp> {
         .with_size(egui::vec2(1600.0, 900.0))
         .wgpu_setup(headless_wgpu_setup())
         .build_eframe(|_| OscilensApp::new(false));
-    harness.state_mut().new_measurement(folder.to_path_buf());
+    harness
+        .state_mut()
+        .new_measurement(Some(folder.to_path_buf()));
     harness.run_steps(2);
     harness.get_by_label("1. Cameras and recordings");
     harness
