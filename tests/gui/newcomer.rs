@@ -28,7 +28,20 @@ fn newcomer_harness() -> Harness<'static, OscilensApp> {
 fn menu_item(harness: &mut Harness<'static, OscilensApp>, menu: &str, item: &str) {
     harness.get_by_label(menu).click();
     harness.run_steps(2);
-    harness.get_by_label(item).click();
+    // An item with a shortcut is named with it ("Open… Ctrl+O").
+    match harness.query_by_label(item) {
+        Some(node) => node.click(),
+        None => harness
+            .query_all_by_label_contains(item)
+            .find(|n| {
+                use egui_kittest::kittest::NodeT;
+                n.accesskit_node()
+                    .label()
+                    .is_some_and(|l| l.starts_with(item) && l.contains("Ctrl"))
+            })
+            .unwrap_or_else(|| panic!("the menu item {item:?}"))
+            .click(),
+    }
     harness.run_steps(3);
 }
 
@@ -248,5 +261,89 @@ fn a_newcomer_measures_at_1280_by_800_with_the_in_app_chooser_only() {
     harness.remove_cursor();
     harness.run_steps(3);
     save_screenshot(&mut harness, "newcomer_result.png");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn every_menu_shortcut_does_what_its_menu_item_does() {
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-shortcuts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut harness = newcomer_harness();
+    harness.run_steps(2);
+    let press = |harness: &mut Harness<'static, OscilensApp>, key: Key| {
+        harness.key_press_modifiers(Modifiers::COMMAND, key);
+        harness.run_steps(2);
+    };
+    // Ctrl+B and View > Side panel.
+    assert!(harness.state().side_panel);
+    press(&mut harness, Key::B);
+    assert!(!harness.state().side_panel, "Ctrl+B hides the side panel");
+    menu_item(&mut harness, "View", "Side panel");
+    assert!(harness.state().side_panel, "View > Side panel shows it");
+    press(&mut harness, Key::B);
+    harness.get_by_label("»").click();
+    harness.run_steps(2);
+    assert!(harness.state().side_panel, "» shows it");
+    // Ctrl+O and File > Open…: the chooser of a session file.
+    for open in [true, false] {
+        if open {
+            press(&mut harness, Key::O);
+        } else {
+            menu_item(&mut harness, "File", "Open…");
+        }
+        assert!(chooser::is_open(&harness.ctx));
+        harness.get_by_label("Open a session");
+        harness.key_press(Key::Escape);
+        harness.run_steps(2);
+        assert!(!chooser::is_open(&harness.ctx), "Escape closes the chooser");
+    }
+    // Ctrl+S and File > Save: without a session file, the chooser saves one; with
+    // one, it is written again.
+    press(&mut harness, Key::S);
+    harness.get_by_label("Save the session");
+    choose(&mut harness, &dir, "Save");
+    let saved = dir.join("session.json");
+    assert!(saved.is_file(), "Ctrl+S saved {}", saved.display());
+    for shortcut in [true, false] {
+        std::fs::remove_file(&saved).unwrap();
+        if shortcut {
+            press(&mut harness, Key::S);
+        } else {
+            menu_item(&mut harness, "File", "Save");
+        }
+        assert!(
+            !chooser::is_open(&harness.ctx),
+            "no chooser once it has a file"
+        );
+        assert!(saved.is_file(), "saved again (shortcut: {shortcut})");
+    }
+    // Ctrl+D and File > Open demo: the demo runs on the worker.
+    menu_item(&mut harness, "File", "Open demo");
+    assert!(harness.state().busy(), "File > Open demo starts the demo");
+    harness.get_by_label("Cancel").click();
+    wait_for_worker(&mut harness);
+    assert!(harness.state().scene.is_none());
+    press(&mut harness, Key::D);
+    assert!(harness.state().busy(), "Ctrl+D starts the demo");
+    wait_for_worker(&mut harness);
+    assert!(harness.state().scene.is_some());
+    // Space plays and pauses (no field has the keyboard).
+    harness.key_press(Key::Space);
+    harness.run_steps(1);
+    assert!(harness.state().playing);
+    harness.key_press(Key::Space);
+    harness.run_steps(1);
+    assert!(!harness.state().playing);
+    // Ctrl+Q and File > Quit ask the window to close.
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Q);
+    harness.step();
+    assert!(harness.state().quit_requested, "Ctrl+Q closes the window");
+    harness.state_mut().quit_requested = false;
+    menu_item(&mut harness, "File", "Quit");
+    assert!(
+        harness.state().quit_requested,
+        "File > Quit closes the window"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -32,11 +32,18 @@ impl OscilensApp {
             self.side_panel = !self.side_panel;
         }
         if pressed(&SHORTCUT_QUIT) {
-            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            self.quit(ctx);
         }
         if !ctx.egui_wants_keyboard_input() && pressed(&SHORTCUT_PLAY) {
             self.playing = !self.playing;
         }
+    }
+
+    /// Closes the window (the session is saved as the user left it: autosaved flows,
+    /// or what File > Save wrote).
+    pub fn quit(&mut self, ctx: &Context) {
+        self.quit_requested = true;
+        ctx.send_viewport_cmd(egui::ViewportCommand::Close);
     }
 
     pub(super) fn open_dialog(&mut self, ctx: &Context) {
@@ -212,7 +219,7 @@ impl OscilensApp {
                     )
                     .clicked()
                 {
-                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                    self.quit(ui.ctx());
                 }
             });
             ui.menu_button("View", |ui| {

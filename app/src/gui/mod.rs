@@ -177,6 +177,8 @@ pub struct OscilensApp {
     pub playback_speed: f64,
     /// The side panel (the session, or the new-measurement flow) is shown.
     pub side_panel: bool,
+    /// File > Quit (or its shortcut) asked the window to close.
+    pub quit_requested: bool,
     started: Instant,
     /// Where the central view was drawn last frame (points), for PNG export.
     view_rect: Option<egui::Rect>,
@@ -229,6 +231,7 @@ impl OscilensApp {
             playing: false,
             playback_speed: 0.02,
             side_panel: true,
+            quit_requested: false,
             started: Instant::now(),
             view_rect: None,
             exports: std::sync::mpsc::channel(),
@@ -340,7 +343,7 @@ impl OscilensApp {
                 ui.horizontal_wrapped(|ui| {
                     if !self.side_panel
                         && ui
-                            .button("▶")
+                            .button("»")
                             .on_hover_text(format!(
                                 "Show the side panel ({})",
                                 ctx.format_shortcut(&SHORTCUT_SIDE_PANEL)

@@ -9,6 +9,9 @@ use egui::{Context, Id, Key, RichText};
 
 use super::{Mode, Request};
 
+/// The recent folders' column (points).
+const RECENT_WIDTH: f32 = 150.0;
+
 /// What the chooser did this frame.
 pub(super) enum Outcome {
     /// Still open.
@@ -88,6 +91,9 @@ impl InApp {
     }
 
     fn shows(&self, e: &Entry) -> bool {
+        if !e.is_dir && self.request.mode == Mode::Folder {
+            return false;
+        }
         if e.is_dir || self.all_files {
             return !e.name.starts_with('.');
         }
@@ -114,7 +120,7 @@ impl InApp {
             .open(&mut open)
             .collapsible(false)
             .resizable(true)
-            .default_size([620.0, 420.0])
+            .default_width(620.0)
             .max_size(screen.size() - egui::vec2(40.0, 60.0))
             .anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0])
             .show(ctx, |ui| outcome = self.contents(ui, recent));
@@ -154,26 +160,39 @@ impl InApp {
             self.go_to(dir);
         }
         let mut choose_now = false;
-        ui.columns_const(|[left, right]| {
-            left.label(RichText::new("Recent folders").small());
-            egui::ScrollArea::vertical()
-                .id_salt("chooser recent")
-                .max_height(260.0)
-                .show(left, |ui| {
-                    for f in recent {
-                        let name = f
-                            .file_name()
-                            .map_or(f.display().to_string(), |n| n.to_string_lossy().into());
-                        if ui
-                            .selectable_label(*f == self.dir, name)
-                            .on_hover_text(f.display().to_string())
-                            .clicked()
-                        {
-                            go = Some(f.clone());
-                        }
-                    }
-                });
-            choose_now = self.entries_ui(right, &mut go);
+        ui.horizontal_top(|ui| {
+            let height = 240.0;
+            ui.allocate_ui_with_layout(
+                egui::vec2(RECENT_WIDTH, height),
+                egui::Layout::top_down(egui::Align::Min),
+                |ui| {
+                    ui.set_width(RECENT_WIDTH);
+                    ui.label(RichText::new("Recent folders").small());
+                    egui::ScrollArea::vertical()
+                        .id_salt("chooser recent")
+                        .max_height(height)
+                        .show(ui, |ui| {
+                            for f in recent {
+                                let name = f.file_name().map_or(f.display().to_string(), |n| {
+                                    n.to_string_lossy().into()
+                                });
+                                if ui
+                                    .selectable_label(*f == self.dir, name)
+                                    .on_hover_text(f.display().to_string())
+                                    .clicked()
+                                {
+                                    go = Some(f.clone());
+                                }
+                            }
+                        });
+                },
+            );
+            ui.add_space(8.0);
+            ui.allocate_ui_with_layout(
+                egui::vec2(ui.available_width(), height),
+                egui::Layout::top_down(egui::Align::Min),
+                |ui| choose_now = self.entries_ui(ui, &mut go),
+            );
         });
         if let Some(dir) = go {
             self.go_to(dir);
