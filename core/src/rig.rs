@@ -147,20 +147,47 @@ pub struct Grid {
     pub dark_markers: bool,
 }
 
-/// Where a clamped-free beam lies in the grid's frame: along world +X from its clamp at
-/// x = `clamp_x_mm` to its free end `length_mm` further on.
+/// Where a clamped-free beam lies in the grid's frame: along world `axis` (+X unless
+/// said) from its clamp at `clamp_x_mm` on that axis to its free end `length_mm`
+/// further on — further towards −axis when `reversed`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BeamSpan {
-    /// World x of the clamp (mm).
+    /// The clamp's coordinate on the beam's axis (mm).
     pub clamp_x_mm: f64,
     /// Free length (mm).
     pub length_mm: f64,
+    /// The world axis the beam lies along: 0 X, 1 Y.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub axis: usize,
+    /// The beam runs from its clamp towards −axis.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub reversed: bool,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl BeamSpan {
-    /// Distance from the clamp along the beam of a point at world x (mm).
-    pub fn along_mm(&self, x_mm: f64) -> f64 {
-        x_mm - self.clamp_x_mm
+    /// A beam along world +X from its clamp at x = `clamp_x_mm`.
+    pub fn along_x(clamp_x_mm: f64, length_mm: f64) -> Self {
+        Self {
+            clamp_x_mm,
+            length_mm,
+            axis: 0,
+            reversed: false,
+        }
+    }
+
+    /// Distance from the clamp along the beam of a point at world `p` (mm).
+    pub fn along_mm(&self, p: &nalgebra::Vector3<f64>) -> f64 {
+        let d = p[self.axis.min(2)] - self.clamp_x_mm;
+        if self.reversed { -d } else { d }
+    }
+
+    /// The world axis's name.
+    pub fn axis_name(&self) -> &'static str {
+        ["x", "y", "z"][self.axis.min(2)]
     }
 }
 
@@ -284,6 +311,14 @@ impl Rig {
             return Err(invalid(format!(
                 "the beam needs a finite clamp_x_mm and a positive length_mm, found {} and {}",
                 b.clamp_x_mm, b.length_mm
+            )));
+        }
+        if let Some(b) = g.beam
+            && b.axis > 1
+        {
+            return Err(invalid(format!(
+                "the beam's axis is 0 (x) or 1 (y), found {}",
+                b.axis
             )));
         }
         Ok(())

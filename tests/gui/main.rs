@@ -1081,6 +1081,21 @@ fn assert_flow_checked(harness: &Harness<'static, OscilensApp>) {
     assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
 }
 
+/// Clicks the flow's Run and waits for the result.
+fn run_the_flow(
+    harness: &mut Harness<'static, OscilensApp>,
+) -> oscilens_core::pipeline::session::run::Processed {
+    flow_click(harness, "Run: track and reconstruct");
+    harness.run_steps(2);
+    wait_for_worker(harness);
+    harness
+        .state()
+        .result
+        .as_deref()
+        .cloned()
+        .expect("reconstructed")
+}
+
 /// Steps until the flow has read every recording.
 fn wait_for_flow(harness: &mut Harness<'static, OscilensApp>) {
     let started = Instant::now();
@@ -1371,15 +1386,7 @@ fn a_new_measurement_goes_from_videos_to_3d_trajectories_by_clicks() {
             .is_empty()
     );
     // Step 5 (frame cameras on one clock: no offset) and 6: run.
-    flow_click(&mut harness, "Run: track and reconstruct");
-    harness.run_steps(2);
-    wait_for_worker(&mut harness);
-    let result = harness
-        .state()
-        .result
-        .as_deref()
-        .cloned()
-        .expect("reconstructed");
+    let result = run_the_flow(&mut harness);
     assert_eq!(result.reconstruction.trajectories.markers, 30);
     let turned = as_the_truth(&result.reconstruction.trajectories);
     let rms = |t: &oscilens_core::tracks::Trajectories| {

@@ -10,7 +10,8 @@ use egui_kittest::kittest::Queryable;
 use oscilens_app::gui::{OscilensApp, Tab, chooser, headless_wgpu_setup};
 
 use super::{
-    WINDOW, click_corners, flow_click, lab_files, save_screenshot, wait_for_flow, wait_for_worker,
+    WINDOW, click_corners, flow_click, lab_files, run_the_flow, save_screenshot, wait_for_flow,
+    wait_for_worker,
 };
 
 /// The window at 1280 × 800 with the in-app chooser (as on a PC without an XDG portal
@@ -210,6 +211,28 @@ fn a_newcomer_measures_at_1280_by_800_with_the_in_app_chooser_only() {
     wait_for_flow(&mut harness);
     let checked = &harness.state().measurement.as_ref().unwrap().checked;
     assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
+    // Step 3: the structure, a cantilever clamped before marker 0's row (the
+    // synthetic beam: its clamp x0 before the first row, 210 mm long).
+    let beam = lab.rec.rig.grid.beam.expect("the synthetic rig's beam");
+    flow_click(&mut harness, "cantilever beam along the grid's longer side");
+    harness.get_by_label_contains("the beam: give its free length (mm)");
+    type_into(
+        &mut harness,
+        "clamp to the nearest markers (mm)",
+        &format!("{}", -beam.clamp_x_mm),
+        false,
+    );
+    type_into(&mut harness, "free length (mm)", "9999x", false);
+    harness.get_by_label_contains("free length (mm): \"9999x\" is not a number");
+    type_into(
+        &mut harness,
+        "free length (mm)",
+        &format!("{}", beam.length_mm),
+        false,
+    );
+    wait_for_flow(&mut harness);
+    let checked = &harness.state().measurement.as_ref().unwrap().checked;
+    assert!(matches!(checked, Some(Ok(_))), "{checked:?}");
     // Step 4: the clicks on the Tracking tab, its instruction and table in the window.
     flow_click(&mut harness, "Click on the frames (Tracking tab)");
     harness.run_steps(2);
@@ -223,10 +246,31 @@ fn a_newcomer_measures_at_1280_by_800_with_the_in_app_chooser_only() {
     harness.run_steps(2);
     save_screenshot(&mut harness, "newcomer_clicks.png");
     // Run: 3-D trajectories of the 30 markers.
-    flow_click(&mut harness, "Run: track and reconstruct");
-    wait_for_worker(&mut harness);
-    let result = harness.state().result.as_deref().expect("reconstructed");
+    let result = run_the_flow(&mut harness);
     assert_eq!(result.reconstruction.trajectories.markers, 30);
+    // Shapes along the beam: mode 1 with MAC ≥ 0.999, the report's shape.png in mm.
+    let dynamics = &result.dynamics.as_ref().expect("dynamics").result;
+    let z = dynamics
+        .modes
+        .iter()
+        .find(|m| m.axis == 2)
+        .expect("a mode fitted on z");
+    println!(
+        "flow: mode {} fitted on z, MAC {:.6}",
+        z.fit.mode, z.fit.mac
+    );
+    assert_eq!(z.fit.mode, 1);
+    assert!(z.fit.mac >= 0.999, "MAC {}", z.fit.mac);
+    std::fs::create_dir_all(dir.join("figures")).unwrap();
+    let figures = oscilens_core::dynamics::figures::write_figures(dynamics, &dir.join("figures"))
+        .expect("figures");
+    let shape = figures.iter().find(|f| f.name == "shape.png").unwrap();
+    assert_eq!(shape.x_desc, "distance from the clamp along y (mm)");
+    harness.get_by_label("Shapes").click();
+    harness.run_steps(3);
+    harness.get_by_label_contains("fitted: mode 1 × ");
+    assert_inside(&mut harness, "fitted: mode 1 × ");
+    save_screenshot(&mut harness, "newcomer_shapes.png");
     harness.get_by_label("Tracking").click();
     harness.run_steps(3);
     assert_inside(&mut harness, "Grid track quality");

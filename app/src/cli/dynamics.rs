@@ -103,10 +103,7 @@ impl DynamicsArgs {
                 if length_mm <= 0.0 {
                     bail!("--beam {text}: the length must be positive");
                 }
-                Some(BeamSpan {
-                    clamp_x_mm,
-                    length_mm,
-                })
+                Some(BeamSpan::along_x(clamp_x_mm, length_mm))
             }
             None => None,
         };

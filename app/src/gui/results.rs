@@ -14,7 +14,7 @@ use super::chooser::{self, Mode, Request};
 use egui_plot::{
     CoordinatesFormatter, Corner, Legend, Line, Plot, PlotPoints, Points, Text, VLine,
 };
-use oscilens_core::dynamics::analysis::{DynamicsResult, ReferenceSensor};
+use oscilens_core::dynamics::analysis::{DynamicsResult, ReferenceSensor, ShapeAbscissa};
 use oscilens_core::dynamics::shapes::cantilever_mode;
 use oscilens_core::dynamics::spectrum::largest_peaks;
 use oscilens_core::pipeline::dynamics::DynamicsOutcome;
@@ -51,6 +51,8 @@ pub struct ResultsPanel {
     pub spectrum_kind: SpectrumKind,
     /// The axis of the shape (None: the main axis).
     pub shape_axis: Option<usize>,
+    /// What the Shapes tab plots along.
+    pub shape_abscissa: ShapeAbscissa,
     /// The reference file chosen on the Comparison tab.
     pub reference_file: Option<PathBuf>,
     /// The marker it measured.
@@ -171,6 +173,7 @@ impl ResultsPanel {
         let name = format!("marker {marker} {}", r.axis_names[axis]);
         let freq = r.freq_hz;
         let peaks = largest_peaks(s, 3);
+        let ui_background = ui.visuals().extreme_bg_color.gamma_multiply(0.85);
         let response = plot.show(ui, |plot_ui| {
             let points: PlotPoints = s
                 .freq_hz
@@ -180,12 +183,19 @@ impl ResultsPanel {
                 .collect();
             plot_ui.line(Line::new(name.clone(), points));
             plot_ui.vline(VLine::new(format!("excitation {freq:.4} Hz"), freq));
+            // Each peak's label above it (the curve ends below the text), readable.
             for (f, v) in &peaks {
-                plot_ui.text(Text::new(
-                    "peaks",
-                    [*f, y(*v)].into(),
-                    format!("{f:.2} Hz\n{v:.3e} {value_unit}"),
-                ));
+                let text = format!("{f:.2} Hz\n{} {value_unit}", readable(*v));
+                plot_ui.text(
+                    Text::new(
+                        "peaks",
+                        [*f, y(*v)].into(),
+                        egui::RichText::new(text)
+                            .size(14.0)
+                            .background_color(ui_background),
+                    )
+                    .anchor(egui::Align2::CENTER_BOTTOM),
+                );
             }
             plot_ui.pointer_coordinate()
         });
@@ -208,6 +218,23 @@ impl ResultsPanel {
         let fit = |a: usize| r.modes.iter().find(|m| m.axis == a).map(|m| m.fit);
         ui.horizontal_wrapped(|ui| {
             axis_combo(ui, "shape axis", r, &mut axis);
+            let names = |a: ShapeAbscissa| match a {
+                ShapeAbscissa::Structure if r.beam.is_some() => "along the beam".to_string(),
+                ShapeAbscissa::Structure => "along the long axis".to_string(),
+                ShapeAbscissa::Axis(k) => format!("along {}", ["x", "y", "z"][k]),
+            };
+            egui::ComboBox::from_id_salt("shape abscissa")
+                .selected_text(names(self.shape_abscissa))
+                .show_ui(ui, |ui| {
+                    for a in [
+                        ShapeAbscissa::Structure,
+                        ShapeAbscissa::Axis(0),
+                        ShapeAbscissa::Axis(1),
+                        ShapeAbscissa::Axis(2),
+                    ] {
+                        ui.selectable_value(&mut self.shape_abscissa, a, names(a));
+                    }
+                });
             ui.label(format!(
                 "at {:.4} Hz, signed against marker {}",
                 r.freq_hz, r.phase_marker
@@ -218,40 +245,56 @@ impl ResultsPanel {
                     "fitted: mode {} × {:.4} {u}, MAC {:.6}, residual {:.5} {u}",
                     m.mode, m.scale, m.mac, m.residual_rms
                 )),
-                None => ui.label("no mode fitted: the beam is not known"),
+                None => ui.label(
+                    "no mode fitted: the structure is not a known beam (its clamp and length: the flow's step 3, or --beam)",
+                ),
             };
         });
         self.shape_axis = Some(axis);
-        let along = |j: usize| -> Option<f64> {
-            let rest = r.rest.get(j).copied().flatten()?;
-            Some(r.beam.map_or(rest.x, |b| b.along_mm(rest.x)))
-        };
+        let (abscissa, x_label) = r.shape_abscissa(self.shape_abscissa);
+        let along = |j: usize| -> Option<f64> { abscissa.get(j).copied().flatten() };
         let (rows, cols) = grid;
-        let x_label = if r.beam.is_some() {
-            format!("distance from the clamp ({u})")
+        // The lines of markers run along the abscissa: the grid's columns (a row
+        // index each) or its rows.
+        let spread = |js: &mut dyn Iterator<Item = usize>| {
+            let v: Vec<f64> = js.filter_map(along).collect();
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if v.is_empty() { 0.0 } else { hi - lo }
+        };
+        let by_columns = spread(&mut (0..rows).map(|row| row * cols)) >= spread(&mut (0..cols));
+        let (lines, points_per_line) = if by_columns {
+            (cols, rows)
         } else {
-            format!("x ({u})")
+            (rows, cols)
+        };
+        let marker = |line: usize, k: usize| {
+            if by_columns {
+                k * cols + line
+            } else {
+                line * cols + k
+            }
         };
         Plot::new("shape")
             .legend(Legend::default().position(Corner::RightBottom))
             .x_axis_label(x_label)
             .y_axis_label(format!("signed amplitude ({u})"))
             .show(ui, |plot_ui| {
-                let mut average: Vec<(f64, f64, usize)> = vec![(0.0, 0.0, 0); rows];
-                for col in 0..cols {
-                    let line: Vec<[f64; 2]> = (0..rows)
-                        .filter_map(|row| {
-                            let j = row * cols + col;
+                let mut average: Vec<(f64, f64, usize)> = vec![(0.0, 0.0, 0); points_per_line];
+                for l in 0..lines {
+                    let line: Vec<[f64; 2]> = (0..points_per_line)
+                        .filter_map(|k| {
+                            let j = marker(l, k);
                             let h = r.harmonic(j, axis)?;
                             let x = along(j)?;
-                            let a = &mut average[row];
+                            let a = &mut average[k];
                             *a = (a.0 + x, a.1 + h.signed_amp, a.2 + 1);
                             Some([x, h.signed_amp])
                         })
                         .collect();
                     plot_ui.points(
                         Points::new(
-                            format!("line {col} (markers {col}, {}, …)", col + cols),
+                            format!("line {l} (markers {}, {}, …)", marker(l, 0), marker(l, 1)),
                             line,
                         )
                         .radius(3.0),
@@ -272,7 +315,9 @@ impl ResultsPanel {
                     .map(|a| [a.0 / a.2 as f64, a.1 / a.2 as f64])
                     .collect();
                 plot_ui.line(Line::new("average over the lines", mean).width(1.5));
-                if let (Some(m), Some(b)) = (fit(axis), r.beam) {
+                if let (Some(m), Some(b), ShapeAbscissa::Structure) =
+                    (fit(axis), r.beam, self.shape_abscissa)
+                {
                     let curve: Vec<[f64; 2]> = (0..=200)
                         .map(|k| {
                             let s = b.length_mm * k as f64 / 200.0;
@@ -297,6 +342,16 @@ impl ResultsPanel {
         let r = &outcome.result;
         let u = r.unit;
         let mut command = None;
+        // The session's own reference, until the user loads another.
+        if self.reference_file.is_none()
+            && let Some(s) = &r.settings.reference
+        {
+            self.reference_file = Some(s.file.clone());
+            self.reference_marker = s.marker;
+            if let Some(a) = r.axis_names.iter().position(|n| *n == s.axis) {
+                self.reference_axis = a;
+            }
+        }
         ui.horizontal_wrapped(|ui| {
             let load = ui
                 .add_enabled(!busy, egui::Button::new("Load a reference…"))
@@ -415,5 +470,15 @@ impl ResultsPanel {
                 plot_ui.line(Line::new("camera − reference", error));
             });
         command
+    }
+}
+
+/// A value as a person reads it: four decimals between 0.001 and 10 000, else
+/// scientific notation.
+fn readable(v: f64) -> String {
+    if (1e-3..1e4).contains(&v.abs()) {
+        format!("{v:.4}")
+    } else {
+        format!("{v:.3e}")
     }
 }

@@ -236,15 +236,7 @@ impl OscilensApp {
         }
         ui.separator();
         ui.label("Steps");
-        let step = |done: bool, running: bool| {
-            if running {
-                "running"
-            } else if done {
-                "done"
-            } else {
-                "pending"
-            }
-        };
+        let step = |done: bool| if done { "done" } else { "pending" };
         let done = self.scene.is_some();
         // The steps each kind of session runs.
         let steps: &[&str] = match self.session.input {
@@ -258,8 +250,13 @@ impl OscilensApp {
             SessionInput::Resection(_) => &["Keypoint tracking", "Resection per frame"],
             SessionInput::Target(_) => &["Target tracking (both views)", "Triangulation"],
         };
+        // One job runs at a time and says its stage: the steps are done or pending,
+        // and the stage running is named once.
         for name in steps {
-            ui.label(format!("{name}: {}", step(done, self.busy())));
+            ui.label(format!("{name}: {}", step(done)));
+        }
+        if let Some(w) = &self.worker {
+            ui.label(format!("running: {} — {}", w.status.title, w.status.stage));
         }
         match self.result.as_ref().map(|p| &p.dynamics) {
             Some(Ok(d)) => ui.label(format!("Dynamics: done, {:.4} Hz", d.result.freq_hz)),
@@ -267,7 +264,7 @@ impl OscilensApp {
                 ui.visuals().error_fg_color,
                 "Dynamics: failed (see the Log)",
             ),
-            None => ui.label(format!("Dynamics: {}", step(false, self.busy()))),
+            None => ui.label(format!("Dynamics: {}", step(false))),
         };
         ui.separator();
         if let Some(scene) = &self.scene {

@@ -71,19 +71,29 @@ impl Default for View3dPanel {
 
 impl View3dPanel {
     /// The default orientation, looking at the markers' centre from a distance at which
-    /// they fill most of the view (the cameras may lie outside it: zoom out for them).
+    /// they fill most of the view (the cameras may lie outside it: "Cameras" shows them).
     pub fn fit(&mut self, scene: &Scene) {
+        self.fit_to(scene, false);
+    }
+
+    /// The default orientation at a distance at which the markers fill most of the
+    /// view, and the cameras too when `cameras` (all from the markers' centre).
+    fn fit_to(&mut self, scene: &Scene, cameras: bool) {
         let defaults = Self::default();
         let centre = scene.centre();
+        let watching = scene.cameras.iter().filter(|_| cameras).map(|c| c.centre);
         let extent = scene
             .mean
             .iter()
+            .copied()
+            .chain(watching)
             .map(|m| (m - centre).norm())
             .fold(10.0, f64::max);
         self.yaw_rad = defaults.yaw_rad;
         self.pitch_rad = defaults.pitch_rad;
         self.target = None;
-        self.distance_mm = 1.5 * extent / (FOV_Y_RAD / 2.0).tan();
+        let margin = if cameras { 1.1 } else { 1.5 };
+        self.distance_mm = margin * extent / (FOV_Y_RAD / 2.0).tan();
     }
 
     /// The virtual camera of this view state for a scene and a screen rectangle.
@@ -122,8 +132,19 @@ impl View3dPanel {
                     .text("magnification"),
             );
             ui.checkbox(&mut self.show_trajectories, "Trajectories");
-            if ui.button("Reset view").clicked() {
+            if ui
+                .button("Reset view")
+                .on_hover_text("Zoom onto the markers")
+                .clicked()
+            {
                 self.fit(scene);
+            }
+            if ui
+                .button("Cameras")
+                .on_hover_text("Zoom out until the cameras are in view")
+                .clicked()
+            {
+                self.fit_to(scene, true);
             }
         });
         let (response, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());

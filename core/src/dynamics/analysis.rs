@@ -264,7 +264,49 @@ pub struct DynamicsResult {
     pub left_out: Vec<String>,
 }
 
+/// What a deflection shape is plotted along.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ShapeAbscissa {
+    /// The distance from the clamp where the beam is known, else the rest positions'
+    /// longer horizontal axis (x or y).
+    #[default]
+    Structure,
+    /// A world axis of the rest positions (0 x, 1 y, 2 z).
+    Axis(usize),
+}
+
 impl DynamicsResult {
+    /// Where each marker lies for a shape plotted along `abscissa` (in the histories'
+    /// unit; None where a marker has no rest position), and the axis's label with unit.
+    pub fn shape_abscissa(&self, abscissa: ShapeAbscissa) -> (Vec<Option<f64>>, String) {
+        let u = self.unit;
+        let coordinate =
+            |a: usize| -> Vec<Option<f64>> { self.rest.iter().map(|r| r.map(|p| p[a])).collect() };
+        match (abscissa, self.beam) {
+            (ShapeAbscissa::Structure, Some(b)) => (
+                self.rest
+                    .iter()
+                    .map(|r| r.map(|p| b.along_mm(&p)))
+                    .collect(),
+                format!("distance from the clamp along {} ({u})", b.axis_name()),
+            ),
+            (ShapeAbscissa::Structure, None) => {
+                let spread = |a: usize| {
+                    let v: Vec<f64> = coordinate(a).into_iter().flatten().collect();
+                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    if v.is_empty() { 0.0 } else { hi - lo }
+                };
+                let a = if spread(1) > spread(0) { 1 } else { 0 };
+                (coordinate(a), format!("{} ({u})", ["x", "y"][a]))
+            }
+            (ShapeAbscissa::Axis(a), _) => {
+                let a = a.min(2);
+                (coordinate(a), format!("{} ({u})", ["x", "y", "z"][a]))
+            }
+        }
+    }
+
     /// The axis whose shape moves most (by the summed squared amplitudes).
     pub fn main_axis(&self) -> usize {
         let energy = |a: usize| {
@@ -523,7 +565,7 @@ pub fn analyse(
                 let (x, s): (Vec<f64>, Vec<f64>) = harmonics
                     .iter()
                     .filter(|h| h.axis == a)
-                    .filter_map(|h| Some((b.along_mm(rest[h.marker]?.x), h.signed_amp)))
+                    .filter_map(|h| Some((b.along_mm(&rest[h.marker]?), h.signed_amp)))
                     .unzip();
                 if let Some(fit) = fit_cantilever_mode(&x, &s, b.length_mm, settings.modes) {
                     modes.push(AxisMode { axis: a, fit });

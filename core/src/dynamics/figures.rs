@@ -28,6 +28,8 @@ pub struct Figure {
     pub name: &'static str,
     /// Its title.
     pub title: String,
+    /// Its x axis's label, with the unit.
+    pub x_desc: String,
     /// RGB pixels, row-major, `FIGURE_SIZE`.
     pub rgb: Vec<u8>,
 }
@@ -66,6 +68,7 @@ type DrawResult = Result<(), Box<dyn std::error::Error>>;
 fn figure(
     name: &'static str,
     title: String,
+    x_desc: &str,
     draw: impl FnOnce(&Area) -> DrawResult,
 ) -> Result<Figure, ReportError> {
     register_font();
@@ -77,7 +80,12 @@ fn figure(
         draw(&root).map_err(|e| drawing(name, e.as_ref()))?;
         root.present().map_err(|e| drawing(name, &e))?;
     }
-    Ok(Figure { name, title, rgb })
+    Ok(Figure {
+        name,
+        title,
+        x_desc: x_desc.to_string(),
+        rgb,
+    })
 }
 
 fn drawing(name: &str, e: &dyn std::fmt::Display) -> ReportError {
@@ -206,7 +214,7 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, ReportError> {
         "Displacement {name} about the mean ({u}), first {:.3} s",
         t_end.min(traj.t_s[traj.frames() - 1]) - traj.t_s[0]
     );
-    figure("time_history.png", title.clone(), |root| {
+    figure("time_history.png", title.clone(), "time (s)", |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(&title, (FONT, 24))
             .margin(16)
@@ -254,7 +262,7 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, ReportError> {
         None => "Amplitude spectrum: no series without gaps".to_string(),
     };
     let freq = result.freq_hz;
-    figure("spectrum.png", title.clone(), |root| {
+    figure("spectrum.png", title.clone(), "frequency (Hz)", |root| {
         let Some((_, s)) = &s else {
             root.draw(&Text::new(title.clone(), (40, 40), (FONT, 22)))?;
             return Ok(());
@@ -307,23 +315,21 @@ fn shape(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let axis = result.main_axis();
     let name = result.axis_names[axis];
     let u = result.unit;
-    let along = |j: usize| -> f64 {
-        match (result.beam, result.rest[j]) {
-            (Some(b), Some(r)) => b.along_mm(r.x),
-            _ => j as f64,
-        }
-    };
+    // Along the structure, in its unit: never the marker index.
+    let (along, x_desc) = result.shape_abscissa(super::analysis::ShapeAbscissa::Structure);
     let points: Vec<(f64, f64, f64)> = result
         .harmonics
         .iter()
         .filter(|h| h.axis == axis)
-        .map(|h| (along(h.marker), h.signed_amp, 2.0 * h.amp_std()))
+        .filter_map(|h| {
+            Some((
+                along.get(h.marker).copied().flatten()?,
+                h.signed_amp,
+                2.0 * h.amp_std(),
+            ))
+        })
         .collect();
     let fit = result.modes.iter().find(|m| m.axis == axis).copied();
-    let x_desc = match result.beam {
-        Some(_) => format!("distance from the clamp ({u})"),
-        None => "marker".to_string(),
-    };
     let title = match fit {
         Some(m) => format!(
             "Deflection shape {name} at {:.4} Hz; mode {} fitted, MAC {:.5}",
@@ -351,7 +357,7 @@ fn shape(result: &DynamicsResult) -> Result<Figure, ReportError> {
             .flat_map(|p| [p.1 - p.2, p.1 + p.2, 0.0])
             .chain(curve.iter().map(|c| c.1)),
     );
-    figure("shape.png", title.clone(), |root| {
+    figure("shape.png", title.clone(), &x_desc, |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(&title, (FONT, 22))
             .margin(16)
@@ -408,7 +414,7 @@ fn comparison(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let t = span(r.overlay.iter().map(|p| p[0]));
     let y = span(r.overlay.iter().flat_map(|p| [p[1], p[2]]));
     let e = span(r.overlay.iter().map(|p| p[1] - p[2]));
-    figure("comparison.png", title.clone(), |root| {
+    figure("comparison.png", title.clone(), "time (s)", |root| {
         let root = root.titled(&title, (FONT, 20))?;
         let (upper, lower) = root.split_vertically(FIGURE_SIZE.1 as i32 * 6 / 10);
         let mut top = ChartBuilder::on(&upper)

@@ -5,7 +5,8 @@
 //! - `shapes.csv`: `marker,x_<unit>,y_<unit>,axis,freq_hz,amp_<unit>,phase_deg,
 //!   amp_std_<unit>,signed_amp_<unit>,amp_std_noise_<unit>,amp_std_datum_<unit>` — amp
 //!   half the peak-to-peak, phase of a cosine, x and y the marker's mean position;
-//! - `modes.csv`: `axis,freq_hz,mode,scale_<unit>,mac,residual_<unit>`;
+//! - `modes.csv`: `axis,freq_hz,mode,scale_<unit>,mac,residual_<unit>` (none fitted: a
+//!   `# no mode fitted: …` line under the header says why);
 //! - `comparison.csv` (with a reference): `t_s,camera_<unit>,reference_<unit>,
 //!   error_<unit>` on the camera's times, means off, the reference aligned;
 //! - `amplitude_comparison.csv` (with a reference table): `marker,axis,camera_amp_<unit>,
@@ -122,6 +123,15 @@ pub fn write_dynamics(
         &dir.join("modes.csv"),
         &format!("axis,freq_hz,mode,scale_{u},mac,residual_{u}"),
         |f| {
+            if result.modes.is_empty() {
+                // An empty table says why, on a comment line under its header.
+                let why = result
+                    .left_out
+                    .iter()
+                    .find(|l| l.starts_with("mode fits"))
+                    .map_or("no axis's shape fits a mode", String::as_str);
+                writeln!(f, "# no mode fitted: {why}")?;
+            }
             for m in &result.modes {
                 writeln!(
                     f,

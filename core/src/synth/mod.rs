@@ -353,10 +353,7 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
         nominal_mm: nominal,
         // ≈ 9 px across in the 640 × 480 px cameras, as in the papers' setups.
         marker_diameter_mm: Some(3.8),
-        beam: Some(crate::rig::BeamSpan {
-            clamp_x_mm: -x0,
-            length_mm: beam.length_mm,
-        }),
+        beam: Some(crate::rig::BeamSpan::along_x(-x0, beam.length_mm)),
         dark_markers: false,
     };
 

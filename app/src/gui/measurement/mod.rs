@@ -326,6 +326,13 @@ impl MeasurementPanel {
                 .collect()
         };
         let checked = self.checked.clone();
+        // The first camera's corner clicks, once made.
+        let clicks = match &session.input {
+            SessionInput::Frames { cameras, .. } => cameras.first().map(|c| c.corners_px),
+            SessionInput::Events { cameras, .. } => cameras.first().map(|c| c.corners_px),
+            _ => None,
+        }
+        .filter(|c| c.iter().flatten().any(|v| *v != 0.0));
         egui::ScrollArea::vertical().show(ui, |ui| {
             let plan = session.plan.as_mut().expect("set above");
             step_header(ui, "What is measured", Vec::new());
@@ -345,7 +352,7 @@ impl MeasurementPanel {
                 Workflow::SingleTarget { settings, .. } => {
                     super::target_flow::settings_ui(ui, settings);
                 }
-                _ => target::target_ui(ui, plan),
+                _ => target::target_ui(ui, plan, clicks),
             }
             if self.events() {
                 target::event_tracker_ui(ui, plan);

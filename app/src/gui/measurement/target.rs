@@ -4,10 +4,10 @@
 use std::path::PathBuf;
 
 use egui::{Color32, Ui};
-use oscilens_core::pipeline::plan::{MeasurementPlan, PlannedTarget, Workflow};
+use oscilens_core::pipeline::plan::{MeasurementPlan, PlannedTarget, Structure, Workflow};
 
 use crate::gui::chooser::{self, Mode, Request};
-use crate::gui::fields::{committed_text, path_field};
+use crate::gui::fields::{committed_text, field_error, number_field, path_field};
 
 /// What the measurement gives, and the options of a rigid body or a platform.
 pub(super) fn workflow_ui(ui: &mut Ui, plan: &mut MeasurementPlan, markers_text: &mut String) {
@@ -143,7 +143,9 @@ pub(super) fn file_field(
     });
 }
 
-pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
+/// The target step; `clicks` are the first camera's corner clicks, when made (they
+/// orient the grid's drawing).
+pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan, clicks: Option<[[f64; 2]; 4]>) {
     let mut grid = matches!(plan.target, PlannedTarget::Grid { .. });
     ui.horizontal(|ui| {
         ui.radio_value(&mut grid, true, "Marker grid");
@@ -210,7 +212,8 @@ pub(super) fn target_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
             ui.radio_value(dark_markers, false, "White markers on a dark face");
             ui.radio_value(dark_markers, true, "Dark markers on a light face");
         });
-        grid_drawing(ui, *rows, *cols);
+        grid_drawing(ui, *rows, *cols, clicks);
+        structure_ui(ui, &mut plan.structure);
     } else {
         ui.label("Keypoints: two or more cameras with known poses (a stereo file).");
     }
@@ -281,16 +284,51 @@ pub(super) fn event_tracker_ui(ui: &mut Ui, plan: &mut MeasurementPlan) {
 }
 
 /// The grid with its marker numbers; the four corners in click order (1–4).
-pub(super) fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
-    // Wider steps along a row than between rows: a label ("27 (4)") is wider than tall.
-    let width = ui.available_width().min(360.0);
-    let step_x = (width / cols.max(1) as f32).clamp(6.0, 60.0);
-    let step_y = (260.0 / rows.max(1) as f32).clamp(6.0, 40.0);
-    let step = step_x.min(step_y);
-    let size = egui::vec2(step_x * cols as f32, step_y * rows as f32);
-    let (rect, _) = ui.allocate_exact_size(size + egui::vec2(8.0, 8.0), egui::Sense::hover());
+/// Where marker (row, col) of a `rows` × `cols` grid is drawn, in units of the
+/// drawing: as the camera sees it from its corner clicks (marker 0, cols − 1 and
+/// (rows − 1)·cols), else with the grid's longer side across, marker 0 top left.
+fn grid_layout(rows: usize, cols: usize, clicks: Option<[[f64; 2]; 4]>) -> Vec<egui::Vec2> {
+    let from_clicks = clicks.and_then(|c| {
+        let d = |a: [f64; 2], b: [f64; 2], n: usize| {
+            egui::vec2((b[0] - a[0]) as f32, (b[1] - a[1]) as f32)
+                / n.saturating_sub(1).max(1) as f32
+        };
+        let (u, v) = (d(c[0], c[1], cols), d(c[0], c[3], rows));
+        // Clicks on a line (or not made) do not orient anything.
+        let turned = (u.x * v.y - u.y * v.x).abs() > 1e-3 * u.length() * v.length()
+            && u.length() > 0.0
+            && v.length() > 0.0;
+        turned.then(|| (u.normalized(), v.normalized()))
+    });
+    let (u, v) = from_clicks.unwrap_or(if rows > cols {
+        (egui::vec2(0.0, 1.0), egui::vec2(1.0, 0.0))
+    } else {
+        (egui::vec2(1.0, 0.0), egui::vec2(0.0, 1.0))
+    });
+    (0..rows * cols)
+        .map(|j| (j % cols) as f32 * u + (j / cols) as f32 * v)
+        .collect()
+}
+
+/// The grid's markers numbered, the four corners to click in order, oriented as
+/// `clicks` (the first camera's corner clicks, when made) show the camera sees it.
+pub(super) fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize, clicks: Option<[[f64; 2]; 4]>) {
+    let at = grid_layout(rows, cols, clicks);
+    let (lo, hi) = at.iter().fold(
+        (
+            egui::vec2(f32::INFINITY, f32::INFINITY),
+            egui::vec2(f32::NEG_INFINITY, f32::NEG_INFINITY),
+        ),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let span = (hi - lo).max(egui::vec2(1.0, 1.0));
+    // A marker's label ("27 (4)") needs about 40 × 24 points.
+    let width = ui.available_width().min(360.0) - 40.0;
+    let step = (width / span.x).min(240.0 / span.y).clamp(6.0, 40.0);
+    let size = span * step + egui::vec2(40.0, 24.0);
+    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
     let painter = ui.painter_at(rect);
-    let origin = rect.min + egui::vec2(4.0 + step_x / 2.0, 4.0 + step_y / 2.0);
+    let origin = rect.min + egui::vec2(20.0, 6.0);
     let corners = oscilens_core::track::grid::corner_markers(&oscilens_core::rig::Grid {
         rows,
         cols,
@@ -301,25 +339,30 @@ pub(super) fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
     });
     ui.label(format!(
         "Click order: 1 = marker {}, 2 = marker {}, 3 = marker {}, 4 = marker {}",
-        corners[0], corners[1], corners[2], corners[3]
+        corners[0], corners[1], corners[2], corners[3],
     ));
+    ui.small(if clicks.is_some() {
+        "Drawn as the first camera sees the grid (from its clicks)."
+    } else {
+        "The grid's longer side across; drawn as the first camera sees it once its corners are clicked."
+    });
     let text = ui.visuals().text_color();
-    for j in 0..rows * cols {
-        let at = origin + egui::vec2((j % cols) as f32 * step_x, (j / cols) as f32 * step_y);
+    for (j, p) in at.iter().enumerate() {
+        let at = origin + (*p - lo) * step;
         let click = corners.iter().position(|&c| c == j);
         let colour = if click.is_some() {
             Color32::from_rgb(255, 160, 40)
         } else {
             text
         };
-        painter.circle_filled(at, (step * 0.18).max(2.0), colour);
-        if step >= 14.0 {
+        painter.circle_filled(at, (step * 0.18).clamp(2.0, 5.0), colour);
+        if step >= 14.0 || click.is_some() {
             let label = match click {
                 Some(i) => format!("{j} ({})", i + 1),
                 None => j.to_string(),
             };
             painter.text(
-                at + egui::vec2(0.0, step * 0.3),
+                at + egui::vec2(0.0, 4.0),
                 egui::Align2::CENTER_TOP,
                 label,
                 egui::FontId::proportional(9.0),
@@ -327,4 +370,89 @@ pub(super) fn grid_drawing(ui: &mut Ui, rows: usize, cols: usize) {
             );
         }
     }
+}
+
+/// How the grid's structure is held: free, or a cantilever beam along the grid's
+/// longer side (its clamped end, the clamp's distance to the nearest markers, its free
+/// length), for the mode fits on the Shapes tab.
+fn structure_ui(ui: &mut Ui, structure: &mut Structure) {
+    let mut beam = matches!(structure, Structure::Cantilever { .. });
+    ui.horizontal_wrapped(|ui| {
+        ui.label("Structure:");
+        ui.radio_value(&mut beam, false, "free (no mode fit)");
+        ui.radio_value(
+            &mut beam,
+            true,
+            "cantilever beam along the grid's longer side",
+        );
+    });
+    match (beam, &*structure) {
+        (true, Structure::Free) => {
+            *structure = Structure::Cantilever {
+                clamped_at_marker_0: true,
+                gap_mm: 0.0,
+                // Not given yet: step 3 asks for it.
+                length_mm: 0.0,
+            };
+        }
+        (false, Structure::Cantilever { .. }) => *structure = Structure::Free,
+        _ => {}
+    }
+    let Structure::Cantilever {
+        clamped_at_marker_0,
+        gap_mm,
+        length_mm,
+    } = structure
+    else {
+        return;
+    };
+    ui.horizontal_wrapped(|ui| {
+        ui.label("Clamped at");
+        ui.radio_value(clamped_at_marker_0, true, "marker 0's end");
+        ui.radio_value(clamped_at_marker_0, false, "the far end");
+    });
+    let positive = |what: &'static str, zero: bool| {
+        move |v: f64| {
+            if v.is_finite() && (v > 0.0 || (zero && v == 0.0)) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{what}: a number of mm {}, not {v}",
+                    if zero { "≥ 0" } else { "> 0" }
+                ))
+            }
+        }
+    };
+    egui::Grid::new("beam").num_columns(3).show(ui, |ui| {
+        ui.label("Clamp to the nearest markers");
+        let mut gap = Some(*gap_mm);
+        if number_field(
+            ui,
+            "beam gap",
+            &mut gap,
+            ("mm", 80.0),
+            "clamp to the nearest markers (mm)",
+            positive("the clamp's distance", true),
+        ) {
+            *gap_mm = gap.unwrap_or(0.0);
+        }
+        ui.label("mm");
+        ui.end_row();
+        ui.label("Free length");
+        let mut length = (*length_mm > 0.0).then_some(*length_mm);
+        if number_field(
+            ui,
+            "beam length",
+            &mut length,
+            ("mm", 80.0),
+            "free length (mm)",
+            positive("the free length", false),
+        ) {
+            *length_mm = length.unwrap_or(0.0);
+        }
+        ui.label("mm");
+        ui.end_row();
+    });
+    field_error(ui, "beam gap");
+    field_error(ui, "beam length");
 }

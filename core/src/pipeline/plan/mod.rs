@@ -119,6 +119,27 @@ pub struct MeasurementPlan {
     /// Synchronise the cameras by their sound (claps at the start).
     #[serde(default)]
     pub audio_sync: bool,
+    /// The structure a marker grid sits on, for the mode fits.
+    #[serde(default)]
+    pub structure: Structure,
+}
+
+/// The structure a marker grid sits on.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Structure {
+    /// A free structure, or one whose modes are not fitted.
+    #[default]
+    Free,
+    /// A clamped-free beam along the grid's longer side (its rows or its columns).
+    Cantilever {
+        /// The clamp is at marker 0's end of the grid (else at the far end).
+        clamped_at_marker_0: bool,
+        /// From the clamp to the nearest line of markers (mm).
+        gap_mm: f64,
+        /// The beam's free length (mm).
+        length_mm: f64,
+    },
 }
 
 impl Default for MeasurementPlan {
@@ -139,6 +160,7 @@ impl Default for MeasurementPlan {
             tracker: EventTracker::default(),
             workflow: Default::default(),
             audio_sync: false,
+            structure: Structure::Free,
         }
     }
 }

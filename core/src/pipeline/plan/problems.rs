@@ -8,8 +8,9 @@ use super::{
     MAX_CAMERAS, MeasurementPlan, PlannedTarget, RecordingInfo, Step, StepError, Workflow, at,
 };
 use crate::pipeline::plan::CalibrationSource;
+use crate::pipeline::plan::Structure;
 use crate::pipeline::rig_files::{CameraSource, read_source};
-use crate::rig::RigCamera;
+use crate::rig::{BeamSpan, RigCamera};
 
 /// What the flow knows of one camera's recording.
 #[derive(Debug, Clone, Copy)]
@@ -169,7 +170,7 @@ impl MeasurementPlan {
                         "markers {marker_mm} mm across do not fit {spacing_mm} × {spacing_y_mm} mm apart"
                     )
                 } else {
-                    return None;
+                    return self.structure_problem();
                 }
             }
             PlannedTarget::Keypoints => {
@@ -187,6 +188,83 @@ impl MeasurementPlan {
                     return None;
                 }
             }
+        };
+        Some(at(Step::Target, what))
+    }
+}
+
+impl MeasurementPlan {
+    /// A grid's longer side: its world axis (0 x along a row, 1 y between rows) and
+    /// its extent (mm, first to last line of markers).
+    fn long_side(&self) -> Option<(usize, f64)> {
+        let PlannedTarget::Grid {
+            rows,
+            cols,
+            spacing_mm,
+            spacing_y_mm,
+            ..
+        } = self.target
+        else {
+            return None;
+        };
+        let extent_x = cols.saturating_sub(1) as f64 * spacing_mm;
+        let extent_y = rows.saturating_sub(1) as f64 * spacing_y_mm;
+        Some(if extent_y > extent_x {
+            (1, extent_y)
+        } else {
+            (0, extent_x)
+        })
+    }
+
+    /// The beam of a grid on a cantilever: along the grid's longer side, from its
+    /// clamp `gap_mm` before the first (or beyond the last) line of markers; None for a
+    /// free structure or keypoints.
+    pub fn beam_span(&self) -> Option<BeamSpan> {
+        let Structure::Cantilever {
+            clamped_at_marker_0,
+            gap_mm,
+            length_mm,
+        } = self.structure
+        else {
+            return None;
+        };
+        let (axis, extent) = self.long_side()?;
+        Some(BeamSpan {
+            clamp_x_mm: if clamped_at_marker_0 {
+                -gap_mm
+            } else {
+                extent + gap_mm
+            },
+            length_mm,
+            axis,
+            reversed: !clamped_at_marker_0,
+        })
+    }
+
+    /// Why the structure cannot be: a cantilever's gap and length, and the grid on it.
+    fn structure_problem(&self) -> Option<StepError> {
+        let Structure::Cantilever {
+            gap_mm, length_mm, ..
+        } = self.structure
+        else {
+            return None;
+        };
+        let (_, extent) = self.long_side()?;
+        let what = if !(gap_mm >= 0.0 && gap_mm.is_finite()) {
+            format!(
+                "the beam: the clamp's distance to the first markers is 0 mm or more, not {gap_mm}"
+            )
+        } else if length_mm == 0.0 {
+            "the beam: give its free length (mm)".into()
+        } else if !(length_mm > 0.0 && length_mm.is_finite()) {
+            format!("the beam: its free length is a positive number of mm, not {length_mm}")
+        } else if gap_mm + extent > length_mm * (1.0 + 1e-9) {
+            format!(
+                "the beam: the grid reaches {} mm from the clamp, beyond its free end at {length_mm} mm",
+                gap_mm + extent
+            )
+        } else {
+            return None;
         };
         Some(at(Step::Target, what))
     }
@@ -335,5 +413,52 @@ mod tests {
         // Cameras synchronised by their sound need not start together.
         plan.audio_sync = true;
         assert_eq!(what(&plan, &long, &short).len(), 1);
+    }
+
+    #[test]
+    fn a_cantilever_lies_along_the_grids_longer_side_from_its_clamp() {
+        // 10 rows 20 mm apart, 3 columns 10 mm apart: the longer side is y, 180 mm.
+        let mut plan = MeasurementPlan {
+            structure: Structure::Cantilever {
+                clamped_at_marker_0: true,
+                gap_mm: 5.0,
+                length_mm: 210.0,
+            },
+            ..MeasurementPlan::default()
+        };
+        let b = plan.beam_span().unwrap();
+        assert_eq!((b.axis, b.clamp_x_mm, b.reversed), (1, -5.0, false));
+        assert_eq!(b.along_mm(&nalgebra::Vector3::new(20.0, 180.0, 0.0)), 185.0);
+        assert_eq!(plan.target_problem(false), None);
+        plan.structure = Structure::Cantilever {
+            clamped_at_marker_0: false,
+            gap_mm: 5.0,
+            length_mm: 210.0,
+        };
+        let b = plan.beam_span().unwrap();
+        assert_eq!((b.clamp_x_mm, b.reversed), (185.0, true));
+        assert_eq!(b.along_mm(&nalgebra::Vector3::new(0.0, 0.0, 0.0)), 185.0);
+        assert_eq!(b.along_mm(&nalgebra::Vector3::new(0.0, 180.0, 0.0)), 5.0);
+        // A grid longer than the beam, and a length not given.
+        plan.structure = Structure::Cantilever {
+            clamped_at_marker_0: true,
+            gap_mm: 40.0,
+            length_mm: 210.0,
+        };
+        assert_eq!(
+            plan.target_problem(false).unwrap().what,
+            "the beam: the grid reaches 220 mm from the clamp, beyond its free end at 210 mm"
+        );
+        plan.structure = Structure::Cantilever {
+            clamped_at_marker_0: true,
+            gap_mm: 0.0,
+            length_mm: 0.0,
+        };
+        assert_eq!(
+            plan.target_problem(false).unwrap().what,
+            "the beam: give its free length (mm)"
+        );
+        plan.structure = Structure::Free;
+        assert_eq!(plan.beam_span(), None);
     }
 }

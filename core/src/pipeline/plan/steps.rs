@@ -126,8 +126,9 @@ impl MeasurementPlan {
             },
             PlannedTarget::Keypoints => Target::Keypoints,
         };
-        let rig = build_rig(&sources, target, fps)
+        let mut rig = build_rig(&sources, target, fps)
             .map_err(|e| at(Step::Calibration, crate::pipeline::error_chain(&e)))?;
+        rig.grid.beam = self.beam_span();
         for (info, rc) in infos.iter().zip(&rig.cameras) {
             if let Some(e) = size_mismatch(rc, info) {
                 return Err(e);
