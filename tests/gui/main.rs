@@ -1642,6 +1642,23 @@ fn the_moving_platform_demo_shows_the_compensation_and_the_aligned_sound() {
     // The legend names the late camera with its offset and match.
     harness.get_by_label_contains("roi_r +7296.9 µs, match 0.51");
     save_screenshot(&mut harness, "motion_platform.png");
+    // The 3D view draws the ROI pair's cameras in the points' (global) frame: each
+    // looks at the wall's points, within its field of view.
+    let scene = harness.state().scene.as_ref().expect("a scene");
+    let centre = scene.centre();
+    for c in &scene.cameras {
+        let towards = (centre - c.centre).normalize();
+        let axis = c.world_from_cam * nalgebra::Vector3::z();
+        let off = towards.dot(&axis).clamp(-1.0, 1.0).acos();
+        let half_fov = c.half_fov_tan[0].max(c.half_fov_tan[1]).atan();
+        assert!(
+            off < half_fov,
+            "{}: the points are {:.1}° off its axis, beyond its {:.1}° half field of view",
+            c.name,
+            off.to_degrees(),
+            half_fov.to_degrees()
+        );
+    }
 }
 
 /// The stereo-camera target demo (`core::pipeline::scenes::binocular`: 2 s of a

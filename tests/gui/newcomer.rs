@@ -140,13 +140,24 @@ fn a_newcomer_measures_at_1280_by_800_with_the_in_app_chooser_only() {
         Some(lab.videos[0].as_path()),
         "the typed path is kept whole"
     );
-    for (k, video) in lab.videos.iter().enumerate().skip(1) {
+    for (k, video) in lab.videos.iter().enumerate().skip(1).take(2) {
         harness
             .get_by_label(&format!("Choose cam{}'s recording", k + 1))
             .click();
         harness.run_steps(3);
         choose(&mut harness, video, "Open");
     }
+    // cam4's recording dropped on its field: that camera's, not a fifth one.
+    let field = harness.get_by_label("cam4 recording").rect();
+    harness.hover_at(field.center());
+    harness.run_steps(1);
+    super::drop_files(&mut harness, &lab.videos[3..]);
+    let cameras = &harness.state().session.plan.as_ref().unwrap().cameras;
+    assert_eq!(cameras.len(), 4, "no camera added by the drop");
+    assert_eq!(
+        cameras[3].recording.as_deref(),
+        Some(lab.videos[3].as_path())
+    );
     wait_for_flow(&mut harness);
     assert_eq!(
         harness

@@ -17,6 +17,7 @@ pub fn committed_text(
     (hint, width): (&str, f32),
     label: &str,
 ) -> (Response, Option<String>) {
+    let rect_id = Id::unique(("oscilens field rect", &id));
     let id = Id::unique(("oscilens field", id));
     let mut text = ui
         .data(|d| d.get_temp::<String>(id))
@@ -28,6 +29,7 @@ pub fn committed_text(
             .desired_width(width),
     );
     let response = response.on_hover_text(label);
+    ui.data_mut(|d| d.insert_temp(rect_id, response.rect));
     ui.ctx()
         .accesskit_node_builder(response.id, |node| node.set_label(label));
     let mut committed = None;
@@ -42,6 +44,11 @@ pub fn committed_text(
         ui.data_mut(|d| d.remove::<String>(id));
     }
     (response, committed)
+}
+
+/// Where the field `id` was drawn last (points): a drop on it goes to it.
+pub fn field_rect(ctx: &egui::Context, id: impl Hash + std::fmt::Debug) -> Option<egui::Rect> {
+    ctx.data(|d| d.get_temp(Id::unique(("oscilens field rect", &id))))
 }
 
 /// A committed field for an optional path (empty: None); true when it changed.

@@ -292,9 +292,10 @@ impl OscilensApp {
         if self.tab != Tab::Recordings
             && let (Some(_), Some(plan)) = (&self.measurement, &mut self.session.plan)
         {
+            let at = ctx.input(|i| i.pointer.latest_pos());
             let errors: Vec<String> = recordings::dropped_paths(ctx)
                 .into_iter()
-                .filter_map(|path| measurement::recordings::drop_file(plan, path).err())
+                .filter_map(|path| measurement::recordings::drop_file_at(ctx, plan, path, at).err())
                 .collect();
             errors.into_iter().for_each(|e| self.log(true, e));
         }

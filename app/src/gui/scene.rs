@@ -75,6 +75,23 @@ impl Scene {
                 }
             }
         }
+        // A platform's ROI cameras are posed in their pair's frame and its points are in
+        // the global frame: the cameras are drawn where the first frame that gives the
+        // global frame puts them (global ← REF pair ← ROI pair).
+        let (turn, shift) = processed
+            .platform
+            .as_ref()
+            .and_then(|p| {
+                let pose = p.compensated.platform.iter().flatten().next()?;
+                let global_from_ref = oscilens_core::dynamics::rigid::rotation_from_euler(
+                    pose.angles_deg.map(f64::to_radians),
+                );
+                Some((
+                    global_from_ref * p.pair.rotation,
+                    global_from_ref * p.pair.translation + pose.position_mm,
+                ))
+            })
+            .unwrap_or((nalgebra::Rotation3::identity(), Vector3::zeros()));
         let cameras = processed
             .rig
             .cameras
@@ -82,8 +99,8 @@ impl Scene {
             .zip(&processed.reconstruction.poses)
             .map(|(c, pose)| SceneCamera {
                 name: c.name.clone(),
-                centre: pose.centre(),
-                world_from_cam: pose.rotation.inverse().into_inner(),
+                centre: turn * pose.centre() + shift,
+                world_from_cam: turn.matrix() * pose.rotation.inverse().into_inner(),
                 half_fov_tan: [
                     c.width as f64 / (2.0 * c.fx),
                     c.height as f64 / (2.0 * c.fy),

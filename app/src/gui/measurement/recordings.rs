@@ -9,7 +9,9 @@ use oscilens_core::pipeline::plan::{
 
 use super::MeasurementPanel;
 use crate::gui::chooser::{self, Mode, Request};
-use crate::gui::fields::{browse_button, committed_text, field_error, number_field, path_field};
+use crate::gui::fields::{
+    browse_button, committed_text, field_error, field_rect, number_field, path_field,
+};
 
 impl MeasurementPanel {
     pub(super) fn recordings_ui(&mut self, ui: &mut Ui, plan: &mut MeasurementPlan) {
@@ -130,6 +132,44 @@ impl MeasurementPanel {
             field_error(ui, "flow frame rate");
         }
     }
+}
+
+/// A file dropped at `at` (points): on a camera's recording field, that camera's
+/// recording; on its calibration field, its calibration (a stereo file's left side, or
+/// its right side where the camera before has the left); elsewhere as [`drop_file`].
+pub fn drop_file_at(
+    ctx: &egui::Context,
+    plan: &mut MeasurementPlan,
+    path: PathBuf,
+    at: Option<egui::Pos2>,
+) -> Result<(), String> {
+    use oscilens_core::pipeline::plan::CalibrationSource;
+    use oscilens_core::pipeline::rig_files::Side;
+    let on = |id: (&str, usize)| {
+        at.zip(field_rect(ctx, id))
+            .is_some_and(|(p, rect)| rect.contains(p))
+    };
+    let n = plan.cameras.len();
+    if let Some(k) = (0..n).find(|&k| on(("recording", k))) {
+        plan.cameras[k].recording = Some(path);
+        return Ok(());
+    }
+    let Some(k) = (0..n).find(|&k| on(("calibration file", k))) else {
+        return drop_file(plan, path);
+    };
+    let sources = oscilens_core::pipeline::plan::calibrations_in(&path)
+        .map_err(|e| oscilens_core::pipeline::error_chain(&e))?;
+    let left_before = k > 0
+        && matches!(
+            &plan.cameras[k - 1].calibration,
+            Some(CalibrationSource::Stereo { path: p, side: Side::Left }) if *p == path
+        );
+    let source = match sources.len() {
+        2 if left_before => sources.into_iter().nth(1),
+        _ => sources.into_iter().next(),
+    };
+    plan.cameras[k].calibration = source;
+    Ok(())
 }
 
 /// A file dropped on the window: a camera or stereo file calibrates the first cameras

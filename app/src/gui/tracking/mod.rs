@@ -107,6 +107,8 @@ pub struct TrackingPanel {
     pub proposal_note: Option<String>,
     /// The image position the magnifier showed last frame (px), None when hidden.
     pub magnified: Option<Vector2<f64>>,
+    /// The magnifier's full-resolution crop, kept alive while drawn.
+    magnifier_crop: Option<egui::TextureHandle>,
     /// A platform session's pair shown: 0 the REF pair, 1 the ROI pair.
     pub platform_pair: usize,
     frames: FrameCache,
@@ -130,6 +132,7 @@ impl Default for TrackingPanel {
             point_tracks: Vec::new(),
             proposal_note: None,
             magnified: None,
+            magnifier_crop: None,
             platform_pair: 0,
             frames: FrameCache::default(),
             rectified: RectifiedView::default(),
@@ -708,17 +711,45 @@ impl TrackingPanel {
         if shown_frame == 0
             && let Some(pointer) = response.hover_pos()
         {
-            let texture = frame.texture.id();
-            self.magnified = Some(magnifier(
-                &painter,
-                view,
-                placement,
-                texture,
-                (w, h),
-                pointer,
-            ));
+            // A frame larger than a texture is shown averaged down: the inset then
+            // shows the frame's own pixels around the pointer.
+            let source = if frame.texture.size()[0] < frame.image.width() {
+                let p = pixel_from(placement, pointer);
+                let side = 2 * MAGNIFIER_HALF_PX as usize + 2;
+                let x0 = (p.x as f32 + 0.5 - MAGNIFIER_HALF_PX).floor() as i64;
+                let y0 = (p.y as f32 + 0.5 - MAGNIFIER_HALF_PX).floor() as i64;
+                let crop = frames::crop_texture(&ctx, &frame.image, (x0, y0), side, frame.white);
+                let source = Inset::Crop {
+                    texture: crop.id(),
+                    origin: (x0 as f32, y0 as f32),
+                    side: side as f32,
+                };
+                self.magnifier_crop = Some(crop);
+                source
+            } else {
+                Inset::Frame {
+                    texture: frame.texture.id(),
+                    size: (w, h),
+                }
+            };
+            self.magnified = Some(magnifier(&painter, view, placement, source, pointer));
         }
     }
+}
+
+/// Where the magnifier's pixels come from.
+enum Inset {
+    /// The frame's texture, of the frame's size (px).
+    Frame {
+        texture: egui::TextureId,
+        size: (f32, f32),
+    },
+    /// A full-resolution crop of the frame: its texture, its top-left pixel and side (px).
+    Crop {
+        texture: egui::TextureId,
+        origin: (f32, f32),
+        side: f32,
+    },
 }
 
 /// An inset in the view's top-right corner: the image around the pointer, enlarged,
@@ -727,16 +758,23 @@ fn magnifier(
     painter: &egui::Painter,
     view: Rect,
     placement: Placement,
-    texture: egui::TextureId,
-    (w, h): (f32, f32),
+    source: Inset,
     pointer: Pos2,
 ) -> Vector2<f64> {
     let p = pixel_from(placement, pointer);
     let (x, y) = (p.x as f32 + 0.5, p.y as f32 + 0.5);
     let half = MAGNIFIER_HALF_PX;
+    let ((ox, oy), (w, h), texture) = match source {
+        Inset::Frame { texture, size } => ((0.0, 0.0), size, texture),
+        Inset::Crop {
+            texture,
+            origin,
+            side,
+        } => (origin, (side, side), texture),
+    };
     let uv = Rect::from_min_max(
-        Pos2::new((x - half) / w, (y - half) / h),
-        Pos2::new((x + half) / w, (y + half) / h),
+        Pos2::new((x - half - ox) / w, (y - half - oy) / h),
+        Pos2::new((x + half - ox) / w, (y + half - oy) / h),
     );
     let inset = Rect::from_min_size(
         Pos2::new(view.max.x - MAGNIFIER_SIDE - 8.0, view.min.y + 8.0),
