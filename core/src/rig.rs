@@ -125,6 +125,75 @@ impl RigCamera {
     }
 }
 
+/// Most a lens may stretch or shrink the radius of a point inside the image: a
+/// distortion that moves a point of the image more than this factor from where the
+/// pinhole puts it (or folds the image back) is not a lens but a wrong file.
+const MAX_DISTORTION_FACTOR: f64 = 2.0;
+
+impl RigCamera {
+    /// What makes the camera impossible: an image with no pixels, a pose whose rotation
+    /// is not one, a radial distortion that folds back or stretches a point of the image
+    /// beyond [`MAX_DISTORTION_FACTOR`].
+    pub fn check(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!(
+                "an image of {} × {} px: a camera has pixels",
+                self.width, self.height
+            ));
+        }
+        if let Some(p) = &self.pose {
+            let r = Matrix3::from_fn(|i, j| p.r[i][j]);
+            let off = (r.transpose() * r - Matrix3::identity()).norm();
+            if !(off < 1e-6 && r.determinant() > 0.0) {
+                return Err(format!(
+                    "the pose's R is not a rotation (‖RᵀR − I‖ = {off:.3e}, det R = {:.6})",
+                    r.determinant()
+                ));
+            }
+        }
+        // The image's farthest corner from the principal point, in distorted
+        // normalised coordinates; the radius the lens maps there must be reached with
+        // the radial map still rising, and not too far from it.
+        let k = self.intrinsics();
+        let corner = [0.0, self.width as f64]
+            .iter()
+            .flat_map(|&u| [0.0, self.height as f64].map(|v| (u, v)))
+            .map(|(u, v)| k.distorted_from_pixel(nalgebra::Vector2::new(u, v)).norm())
+            .fold(0.0, f64::max);
+        let [k1, k2, _, _, k3] = k.dist;
+        let radial = |r: f64| {
+            let r2 = r * r;
+            r * (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+        };
+        let steps = 2000;
+        let r_max = corner * MAX_DISTORTION_FACTOR;
+        let mut before = 0.0;
+        for i in 1..=steps {
+            let r = r_max * i as f64 / steps as f64;
+            let rd = radial(r);
+            if rd <= before {
+                return Err(format!(
+                    "the distortion (k1 {k1}, k2 {k2}, k3 {k3}) folds the image back at {:.0} % of its corner's radius",
+                    100.0 * before / corner
+                ));
+            }
+            if rd >= corner {
+                let factor = rd / r;
+                if !(1.0 / MAX_DISTORTION_FACTOR..=MAX_DISTORTION_FACTOR).contains(&factor) {
+                    return Err(format!(
+                        "the distortion (k1 {k1}, k2 {k2}, k3 {k3}) stretches the image's corner {factor:.3e} times: no lens does"
+                    ));
+                }
+                return Ok(());
+            }
+            before = rd;
+        }
+        Err(format!(
+            "the distortion (k1 {k1}, k2 {k2}, k3 {k3}) shrinks the image's corner over {MAX_DISTORTION_FACTOR} times: no lens does"
+        ))
+    }
+}
+
 /// The nominal marker grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Grid {
@@ -288,6 +357,8 @@ impl Rig {
             c.intrinsics()
                 .validate()
                 .map_err(|e| invalid(format!("camera {k} ({}): {e}", c.name)))?;
+            c.check()
+                .map_err(|e| invalid(format!("camera {k} ({}): {e}", c.name)))?;
             if self.cameras[..k].iter().any(|o| o.name == c.name) {
                 return Err(invalid(format!("camera name {:?} appears twice", c.name)));
             }
@@ -350,6 +421,38 @@ mod tests {
         for (a, b) in back.cameras.iter().zip(&rec.true_rig.cameras) {
             let (pa, pb) = (a.camera().unwrap().pose, b.camera().unwrap().pose);
             assert!((pa.translation - pb.translation).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn impossible_cameras_are_refused_with_the_camera_named() {
+        let refused = |edit: &dyn Fn(&mut RigCamera)| {
+            let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
+            edit(&mut rig.cameras[1]);
+            rig.validate("r.json").unwrap_err().to_string()
+        };
+        let e = refused(&|c| c.width = 0);
+        assert!(e.contains("camera 1 (cam2): an image of 0 × 480 px"), "{e}");
+        let e = refused(&|c| c.pose.as_mut().unwrap().r[0][0] = 2.0);
+        assert!(
+            e.contains("camera 1 (cam2): the pose's R is not a rotation"),
+            "{e}"
+        );
+        let e = refused(&|c| c.dist[0] = 1e6);
+        assert!(e.contains("stretches the image's corner"), "{e}");
+        let e = refused(&|c| c.dist = [-3.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(e.contains("folds the image back"), "{e}");
+        // A mirror is no rotation either.
+        let e = refused(&|c| {
+            let p = c.pose.as_mut().unwrap();
+            p.r[2] = p.r[2].map(|v| -v);
+        });
+        assert!(e.contains("det R = -1"), "{e}");
+        // Lenses as labs have them pass: strong barrel, mild pincushion.
+        for dist in [[-0.35, 0.12, 0.0, 0.0, -0.02], [0.08, 0.0, 0.001, 0.0, 0.0]] {
+            let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
+            rig.cameras[1].dist = dist;
+            rig.validate("r.json").unwrap();
         }
     }
 

@@ -253,6 +253,8 @@ impl Tracks2d {
     /// Reads `tracks2d.csv`, mapping camera names through the rig.
     pub fn read(path: &Path, rig: &Rig) -> Result<Self, TracksError> {
         let mut tracks = Tracks2d::default();
+        let mut times = FrameTimes::default();
+        let mut lines = Vec::new();
         // A rig without a grid (keypoints) takes any marker index.
         let markers = match rig.grid.markers() {
             0 => MAX_MARKERS,
@@ -275,15 +277,47 @@ impl Tracks2d {
             }
             let u: f64 = field(4, "u_px").parse_finite()?;
             let v: f64 = field(5, "v_px").parse_finite()?;
-            tracks.set_time(frame as usize, t_s);
+            // An observation is in the camera's image (a pixel's width of slack).
+            let c = &rig.cameras[camera];
+            for (value, size, name) in [(u, c.width, "u_px"), (v, c.height, "v_px")] {
+                if !(-1.0..=size as f64 + 1.0).contains(&value) {
+                    return Err(
+                        field(if name == "u_px" { 4 } else { 5 }, name).error(format!(
+                            "{value} px is outside {}'s {} × {} px image",
+                            c.name, c.width, c.height
+                        )),
+                    );
+                }
+            }
+            times.set(&field(1, "t_s"), frame as usize, t_s)?;
             tracks.observations.push(MarkerObservation {
                 frame,
                 camera: camera as u16,
                 marker,
                 pixel: Vector2::new(u, v),
             });
+            lines.push(row.line);
             Ok(())
         })?;
+        tracks.t_s = times.checked(path)?;
+        // A (frame, camera, marker) given twice: both lines named.
+        let mut order: Vec<usize> = (0..lines.len()).collect();
+        let id = |k: usize| {
+            let o = &tracks.observations[k];
+            (o.frame, o.camera, o.marker)
+        };
+        order.sort_unstable_by_key(|&k| (id(k), lines[k]));
+        if let Some(w) = order.windows(2).find(|w| id(w[0]) == id(w[1])) {
+            let o = &tracks.observations[w[0]];
+            return Err(twice(
+                path,
+                (lines[w[0]], lines[w[1]]),
+                format!(
+                    "frame {}, camera {}, marker {}",
+                    o.frame, rig.cameras[o.camera as usize].name, o.marker
+                ),
+            ));
+        }
         Ok(tracks)
     }
 
@@ -381,7 +415,7 @@ impl Trajectories {
     }
 
     fn read_rows(path: &Path, markers: Option<usize>) -> Result<Self, TracksError> {
-        let mut t_s = Vec::new();
+        let mut times = FrameTimes::default();
         let mut rows = Vec::new();
         let mut seen = 0;
         for_each_row(path, &TRAJECTORY_HEADER, |row| {
@@ -401,27 +435,33 @@ impl Trajectories {
                     .error(format!("marker {marker} is beyond {whose} {limit} markers")));
             }
             let p = Vector3::new(
-                field(3, "x_mm").parse_finite()?,
-                field(4, "y_mm").parse_finite()?,
-                field(5, "z_mm").parse_finite()?,
+                field(3, "x_mm").parse_coordinate_mm()?,
+                field(4, "y_mm").parse_coordinate_mm()?,
+                field(5, "z_mm").parse_coordinate_mm()?,
             );
-            if frame >= t_s.len() {
-                t_s.resize(frame + 1, f64::NAN);
-            }
-            t_s[frame] = t;
+            times.set(&field(1, "t_s"), frame, t)?;
             seen = seen.max(marker + 1);
-            rows.push((frame, marker, p));
+            rows.push((frame, marker, p, row.line));
             Ok(())
         })?;
+        let t_s = times.checked(path)?;
         let markers = markers.unwrap_or(seen);
         check_positions(path, t_s.len(), markers)?;
         let mut out = Trajectories::new(t_s, markers);
-        for (f, j, p) in rows {
+        let mut lines = vec![0u64; out.positions.len()];
+        for (f, j, p, line) in rows {
+            let first = std::mem::replace(&mut lines[f * markers + j], line);
+            if first != 0 {
+                return Err(twice(path, (first, line), format!("frame {f}, marker {j}")));
+            }
             out.set(f, j, p);
         }
         Ok(out)
     }
 }
+
+/// Largest position coordinate read (mm): 10 km, beyond any camera rig's reach.
+pub const MAX_COORDINATE_MM: f64 = 1e7;
 
 /// Largest number of markers (or points) read from a file that does not say how many
 /// it holds.
@@ -625,6 +665,72 @@ fn open_csv(path: &Path, header: &[&str]) -> Result<csv::Reader<std::fs::File>, 
     Ok(reader)
 }
 
+/// Each frame's time as the rows give it, with the line that gave it first: a frame
+/// given two times, or times that do not rise with the frame, are refused.
+#[derive(Default)]
+struct FrameTimes {
+    t_s: Vec<f64>,
+    lines: Vec<u64>,
+}
+
+impl FrameTimes {
+    /// The time `t` of `frame`, from the field `at`.
+    fn set(&mut self, at: &FieldReader, frame: usize, t: f64) -> Result<(), TracksError> {
+        if frame >= self.t_s.len() {
+            self.t_s.resize(frame + 1, f64::NAN);
+            self.lines.resize(frame + 1, 0);
+        }
+        match self.lines[frame] {
+            0 => {
+                self.t_s[frame] = t;
+                self.lines[frame] = at.line;
+            }
+            first if self.t_s[frame] != t => {
+                return Err(at.error(format!(
+                    "frame {frame} is at {t} s here and at {} s on line {first}",
+                    self.t_s[frame]
+                )));
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The times by frame (NaN for frames no row gives), once they rise with the frame.
+    fn checked(self, path: &Path) -> Result<Vec<f64>, TracksError> {
+        let mut last: Option<(usize, f64)> = None;
+        for (f, (&t, &line)) in self.t_s.iter().zip(&self.lines).enumerate() {
+            if line == 0 {
+                continue;
+            }
+            if let Some((g, before)) = last
+                && t <= before
+            {
+                return Err(TracksError::Field {
+                    path: path.display().to_string(),
+                    line,
+                    field: "t_s",
+                    what: format!(
+                        "frame {f} is at {t} s, not after frame {g} at {before} s: times rise with the frame"
+                    ),
+                });
+            }
+            last = Some((f, t));
+        }
+        Ok(self.t_s)
+    }
+}
+
+/// A key given on two lines, both named.
+fn twice(path: &Path, (first, second): (u64, u64), what: String) -> TracksError {
+    TracksError::Field {
+        path: path.display().to_string(),
+        line: second,
+        field: "record",
+        what: format!("{what} is given twice: on line {first} and here"),
+    }
+}
+
 fn check_frame(field: &FieldReader, frame: usize) -> Result<(), TracksError> {
     if frame > MAX_FRAME_INDEX {
         return Err(field.error(format!(
@@ -672,6 +778,17 @@ impl FieldReader<'_> {
         })
     }
 
+    /// A position coordinate (mm) within [`MAX_COORDINATE_MM`] of the origin.
+    fn parse_coordinate_mm(&self) -> Result<f64, TracksError> {
+        let v = self.parse_finite()?;
+        if v.abs() > MAX_COORDINATE_MM {
+            return Err(self.error(format!(
+                "{v:e} mm is beyond ±{MAX_COORDINATE_MM:e} mm (10 km): no camera rig measures that far"
+            )));
+        }
+        Ok(v)
+    }
+
     fn parse_finite(&self) -> Result<f64, TracksError> {
         let v: f64 = self.parse()?;
         if v.is_finite() {
@@ -689,6 +806,85 @@ mod tests {
 
     fn temp(name: &str) -> std::path::PathBuf {
         std::env::temp_dir().join(format!("oscilens-tracks-{name}-{}", std::process::id()))
+    }
+
+    #[test]
+    fn a_row_given_twice_or_a_time_that_does_not_rise_is_refused_with_both_lines() {
+        let path = temp("twice.csv");
+        let header = "frame,t_s,marker,x_mm,y_mm,z_mm\n";
+        let read = |body: &str| {
+            std::fs::write(&path, format!("{header}{body}")).unwrap();
+            Trajectories::read_all(&path).map_err(|e| e.to_string())
+        };
+        let name = path.display().to_string();
+        // The same (frame, marker) with other values, lines 2 and 4.
+        let e = read("0,0,0,1,2,3\n0,0,1,1,2,3\n0,0,0,1,2,5\n").unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "{name}: line 4, field record: frame 0, marker 0 is given twice: on line 2 and here"
+            )
+        );
+        // One frame at two times.
+        let e = read("0,0,0,1,2,3\n0,0.5,1,1,2,3\n").unwrap_err();
+        assert_eq!(
+            e,
+            format!("{name}: line 3, field t_s: frame 0 is at 0.5 s here and at 0 s on line 2")
+        );
+        // Times that go backwards.
+        let e = read("0,0.1,0,1,2,3\n1,0.1,0,1,2,3\n").unwrap_err();
+        assert!(
+            e.contains("line 3, field t_s: frame 1 is at 0.1 s, not after frame 0"),
+            "{e}"
+        );
+        // An absurd magnitude.
+        let e = read("0,0,0,1,1e308,3\n").unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "{name}: line 2, field y_mm: 1e308 mm is beyond ±1e7 mm (10 km): no camera rig measures that far"
+            )
+        );
+        // Shuffled rows are the same trajectories.
+        let a = read("0,0,0,1,2,3\n1,0.1,0,4,5,6\n0,0,1,7,8,9\n").unwrap();
+        let b = read("0,0,1,7,8,9\n1,0.1,0,4,5,6\n0,0,0,1,2,3\n").unwrap();
+        assert_eq!(a, b);
+
+        // tracks2d.csv: a (frame, camera, marker) twice, 7 px off.
+        let rec = synthesize(&SynthOptions {
+            frames: 2,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let cam = &rec.rig.cameras[1].name;
+        std::fs::write(
+            &path,
+            format!(
+                "frame,t_s,camera,marker,u_px,v_px\n0,0,{cam},3,100,100\n0,0,{cam},4,120,100\n0,0,{cam},3,107,100\n"
+            ),
+        )
+        .unwrap();
+        let e = Tracks2d::read(&path, &rec.rig).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{name}: line 4, field record: frame 0, camera {cam}, marker 3 is given twice: on line 2 and here"
+            )
+        );
+        // An observation outside the image.
+        std::fs::write(
+            &path,
+            format!(
+                "frame,t_s,camera,marker,u_px,v_px\n0,0,{cam},3,100,100\n0,0,{cam},4,120,4000\n"
+            ),
+        )
+        .unwrap();
+        let e = Tracks2d::read(&path, &rec.rig).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!("{name}: line 3, field v_px: 4000 px is outside {cam}'s 640 × 480 px image")
+        );
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]

@@ -167,6 +167,16 @@ pub enum RigidError {
     /// The reference frame does not hold every chosen marker.
     #[error("{0}")]
     Reference(String),
+    /// No frame gives the body a pose: an empty result is no result.
+    #[error(
+        "no frame of {frames} gives the body of markers {markers:?} a pose (each needs three or more of them seen, fitting the reference within the rejection threshold)"
+    )]
+    NoPose {
+        /// Frames looked at.
+        frames: usize,
+        /// The body's markers.
+        markers: Vec<usize>,
+    },
 }
 
 /// ω, φ, κ (rad) of R = Rz(κ)·Ry(φ)·Rx(ω).
@@ -292,6 +302,12 @@ pub fn rigid_motion(
             reference = sum.iter().map(|(s, n)| s / (*n).max(1) as f64).collect();
             fitted = fit(&reference, &reference_cov);
         }
+    }
+    if fitted.iter().all(Option::is_none) {
+        return Err(RigidError::NoPose {
+            frames,
+            markers: markers.to_vec(),
+        });
     }
     let centroid = reference.iter().sum::<Vector3<f64>>() / reference.len() as f64;
     Ok(RigidMotion {
@@ -509,6 +525,33 @@ pub fn write_sixdof(path: &Path, motion: &RigidMotion) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_body_posed_in_no_frame_is_an_error() {
+        // Three markers, each frame seeing two of them: a mean reference, but no frame
+        // with three points to fit.
+        let mut t = Trajectories::new(vec![0.0, 0.1, 0.2], 3);
+        let points = [
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(10.0, 0.0, 0.0),
+            Vector3::new(0.0, 10.0, 0.0),
+        ];
+        for f in 0..3 {
+            for j in (0..3).filter(|&j| j != f) {
+                t.set(f, j, points[j]);
+            }
+        }
+        let options = RigidOptions {
+            reference: RigidReference::Mean,
+            ..RigidOptions::default()
+        };
+        let e = rigid_motion(&t, None, &[0, 1, 2], options).unwrap_err();
+        assert!(matches!(e, RigidError::NoPose { frames: 3, .. }), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("no frame of 3 gives the body of markers [0, 1, 2] a pose")
+        );
+    }
 
     #[test]
     fn euler_angles_round_trip_in_the_papers_order() {
