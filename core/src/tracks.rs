@@ -504,7 +504,8 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
     } else {
         &POINTS_HEADER
     };
-    let mut t_s = Vec::new();
+    let mut times = FrameTimes::default();
+    let mut all_rows = Vec::new();
     let mut rows = Vec::new();
     let mut points = 0;
     for_each_row(path, header, |row| {
@@ -518,11 +519,9 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
                 "point {point} is beyond the supported {MAX_MARKERS} points"
             )));
         }
-        if frame >= t_s.len() {
-            t_s.resize(frame + 1, f64::NAN);
-        }
-        t_s[frame] = t;
+        times.set(&field(1, "t_s"), frame, t)?;
         points = points.max(point + 1);
+        all_rows.push((frame, point, row.line));
         let ok = legacy
             || {
                 let status = field(8, "status");
@@ -546,7 +545,16 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
         }
         Ok(())
     })?;
+    let t_s = times.checked(path)?;
     check_positions(path, t_s.len(), points)?;
+    // A (frame, point) given twice, kept or lost: both lines named.
+    let mut lines = vec![0u64; t_s.len() * points];
+    for (f, j, line) in all_rows {
+        let first = std::mem::replace(&mut lines[f * points + j], line);
+        if first != 0 {
+            return Err(twice(path, (first, line), format!("frame {f}, point {j}")));
+        }
+    }
     if let Some(f) = t_s.iter().position(|t| t.is_nan()) {
         return Err(TracksError::Field {
             path: path.display().to_string(),
@@ -845,6 +853,21 @@ mod tests {
                 "{name}: line 2, field y_mm: 1e308 mm is beyond ±1e7 mm (10 km): no camera rig measures that far"
             )
         );
+        // points.csv: a (frame, point) twice.
+        let points = temp("twice-points.csv");
+        std::fs::write(
+            &points,
+            "frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status\n0,0,0,1,1,0.99,3,0.01,ok\n0,0,0,2,2,0.99,3,0.01,ok\n",
+        )
+        .unwrap();
+        let e = read_points(&points).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "line 3, field record: frame 0, point 0 is given twice: on line 2 and here"
+            ),
+            "{e}"
+        );
+        std::fs::remove_file(&points).unwrap();
         // Shuffled rows are the same trajectories.
         let a = read("0,0,0,1,2,3\n1,0.1,0,4,5,6\n0,0,1,7,8,9\n").unwrap();
         let b = read("0,0,1,7,8,9\n1,0.1,0,4,5,6\n0,0,0,1,2,3\n").unwrap();

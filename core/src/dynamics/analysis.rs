@@ -352,6 +352,20 @@ pub enum AnalysisError {
     /// A setting is out of range.
     #[error("{0}")]
     Setting(String),
+    /// No series could be analysed: an empty result is no result.
+    #[error(
+        "no series of the {series} ({markers} markers × {axes} axes) could be analysed: each has more than {max_gap_percent:.0} % of its frames missing"
+    )]
+    NothingAnalysed {
+        /// Series looked at.
+        series: usize,
+        /// Markers.
+        markers: usize,
+        /// Axes per marker.
+        axes: usize,
+        /// The gap limit (%).
+        max_gap_percent: f64,
+    },
     /// The reference file.
     #[error(transparent)]
     Reference(#[from] ReferenceError),
@@ -447,6 +461,15 @@ pub fn analyse(
                 ));
             }
         }
+    }
+
+    if spectra.is_empty() {
+        return Err(AnalysisError::NothingAnalysed {
+            series: series.len(),
+            markers: traj.markers,
+            axes: histories.axes,
+            max_gap_percent: 100.0 * MAX_GAP_FRACTION,
+        });
     }
 
     // Harmonics with their error bars.
@@ -877,4 +900,36 @@ fn compare_reference(
         comparison,
         overlay: pairs.iter().map(|p| [p.0, p.1 - mc, p.2 - mr]).collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histories_with_no_series_to_analyse_are_an_error() {
+        // Two markers at 1000 frames/s, 37 Hz in z, each missing every 10th frame
+        // (10 % > the 5 % a series may miss).
+        let t: Vec<f64> = (0..200).map(|f| f as f64 / 1000.0).collect();
+        let mut traj = Trajectories::new(t.clone(), 2);
+        for (f, &ts) in t.iter().enumerate().filter(|(f, _)| f % 10 != 0) {
+            for j in 0..2 {
+                let z = (2.0 * std::f64::consts::PI * 37.0 * ts).sin();
+                traj.set(f, j, Vector3::new(j as f64 * 10.0, 0.0, z));
+            }
+        }
+        let settings = DynamicsSettings {
+            freq_hz: Some(37.0),
+            ..DynamicsSettings::default()
+        };
+        let e = analyse(&Histories::trajectories(traj), &settings, None).unwrap_err();
+        assert!(
+            matches!(e, AnalysisError::NothingAnalysed { series: 6, .. }),
+            "{e}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "no series of the 6 (2 markers × 3 axes) could be analysed: each has more than 5 % of its frames missing"
+        );
+    }
 }
