@@ -88,3 +88,24 @@ fn cancelling_stops_the_reconstruction() {
     let err = failure(&rec, &CancelFlag(&flag));
     assert!(format!("{err:?}").contains("Cancelled"), "{err:?}");
 }
+
+/// A camera whose tracks do not fit the others' (here: cam4's observations moved
+/// 7–40 px each way, as another camera's tracks or a wrong file would be) is named in
+/// the error, not quietly left out of the result.
+#[test]
+fn a_camera_whose_tracks_the_robust_fit_mostly_leaves_out_is_an_error() {
+    let mut rec = small();
+    for (i, o) in rec.tracks.observations.iter_mut().enumerate() {
+        if o.camera == 3 && o.frame > 0 {
+            let k = i as f64;
+            o.pixel.x += 7.0 + 33.0 * (0.5 + 0.5 * (1.7 * k).sin());
+            o.pixel.y -= 7.0 + 33.0 * (0.5 + 0.5 * (2.3 * k).cos());
+        }
+    }
+    let err = failure(&rec, &oscilens_core::progress::Silent).to_string();
+    assert!(
+        err.contains("cam4: the robust fit left out")
+            && err.contains("its tracks do not fit the other cameras'"),
+        "{err}"
+    );
+}

@@ -192,9 +192,25 @@ pub fn reconstruct(
     let mut full_iterations = 0;
     let mut rejected = 0;
     if options.loss != RobustLoss::None {
+        let before = observations_per_camera(&problem, n_cams);
         let robust = robust_adjustment(&model, &mut problem, &point_keys, rig, options, progress)?;
         full_iterations += robust.iterations;
         rejected = robust.rejected;
+        // A camera whose observations the robust fit mostly left out does not fit the
+        // others: its result would be the others' alone, or wrong.
+        let after = observations_per_camera(&problem, n_cams);
+        for (k, (b, a)) in before.iter().zip(&after).enumerate() {
+            if *b > 0 && (b - a) as f64 > MAX_REJECTED_FRACTION * *b as f64 {
+                return Err(PipelineError::Session {
+                    what: format!(
+                        "{}: the robust fit left out {} of its {b} observations ({:.0} %): its tracks do not fit the other cameras' (a wrong camera file, another camera's tracks, repeated rows, or a clock offset)",
+                        rig.cameras[k].name,
+                        b - a,
+                        100.0 * (b - a) as f64 / *b as f64
+                    ),
+                });
+            }
+        }
     }
     let sigma_now = pixel_noise_px(&problem, &bundle::residuals(&model, &problem), n_cams);
     set_priors(&mut problem, &point_keys, rig, options, sigma_now);
@@ -654,4 +670,17 @@ fn observations_per_point(problem: &BundleProblem<6>) -> Vec<usize> {
         .iter()
         .for_each(|o| c[o.point as usize] += 1);
     c
+}
+/// Most of a camera's observations the robust fit may leave out.
+const MAX_REJECTED_FRACTION: f64 = 0.5;
+
+/// Observations per camera of a bundle problem.
+fn observations_per_camera(problem: &BundleProblem<6>, cameras: usize) -> Vec<usize> {
+    let mut n = vec![0usize; cameras];
+    for o in &problem.observations {
+        if let Some(c) = n.get_mut(o.camera as usize) {
+            *c += 1;
+        }
+    }
+    n
 }
