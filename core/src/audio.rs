@@ -204,6 +204,10 @@ pub fn envelope(samples: &[f32], bin: usize) -> Vec<f64> {
         .collect()
 }
 
+/// The weakest correlation of the whitened waveforms still taken as one clap heard by
+/// both recordings.
+pub const WEAK_MATCH: f64 = 0.2;
+
 /// Two recordings' claps lined up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClapSync {

@@ -4,7 +4,7 @@
 //! camera's clock).
 
 use anyhow::{Context, bail};
-use oscilens_core::audio::{clap_offset, read_audio};
+use oscilens_core::audio::{WEAK_MATCH, clap_offset, read_audio};
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct AudioSyncArgs {
@@ -22,10 +22,6 @@ pub(crate) struct AudioSyncArgs {
     #[arg(long)]
     json: bool,
 }
-
-/// The weakest correlation of the whitened waveforms still taken as one clap heard
-/// by both.
-const WEAK_MATCH: f64 = 0.2;
 
 pub(crate) fn run(a: AudioSyncArgs) -> anyhow::Result<()> {
     if !(a.seconds > 0.0 && a.max_offset_ms > 0.0) {
@@ -56,9 +52,11 @@ pub(crate) fn run(a: AudioSyncArgs) -> anyhow::Result<()> {
         // frames were exposed d s before their stamps.
         let clock_offset_us = -1e6 * s.offset_s;
         if s.fine_peak < WEAK_MATCH {
-            eprintln!(
-                "warning: {name}: the waveforms match weakly ({:.2}): check that both heard the same claps",
-                s.fine_peak
+            bail!(
+                "{name}: its sound matches {reference_name}'s only at {:.2} (below {WEAK_MATCH}): the two did not hear the same claps ({} against {})",
+                s.fine_peak,
+                sound.path.display(),
+                reference.path.display()
             );
         }
         rows.push((name.clone(), s, clock_offset_us));

@@ -126,6 +126,17 @@ pub fn audio_offsets(sync: &AudioSync) -> Result<AudioOutcome, PipelineError> {
                 super::error_chain(&e)
             ))
         })?;
+        // Two microphones that heard the same claps match in their waveforms; a weak
+        // match is an offset between two different sounds.
+        if s.fine_peak < crate::audio::WEAK_MATCH {
+            return Err(bad(format!(
+                "{name}: its sound matches {reference_name}'s only at {:.2} (below {}): the two did not hear the same claps ({} against {})",
+                s.fine_peak,
+                crate::audio::WEAK_MATCH,
+                sound.path.display(),
+                reference.path.display()
+            )));
+        }
         cameras.push(CameraAudio {
             camera: name.clone(),
             clock_offset_us: -1e6 * s.offset_s,
@@ -146,4 +157,51 @@ pub fn merged_offsets(
         merged.insert(c.camera.clone(), c.clock_offset_us);
     }
     merged
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::claps::{Microphone, clap_audio, write_wav};
+
+    #[test]
+    fn sounds_that_are_not_the_same_claps_are_refused() {
+        let dir = std::env::temp_dir().join(format!("oscilens-weak-claps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let claps = [0.8, 1.35, 2.1];
+        let mic = |seed| Microphone {
+            gain: 0.8,
+            corner_hz: 6000.0,
+            noise: 0.003,
+            seed,
+        };
+        // The same clap times, other claps (another waveform): the envelopes line up,
+        // the waveforms do not.
+        let write = |name: &str, clap_seed: u64, seed: u64| {
+            let path = dir.join(name);
+            write_wav(
+                &path,
+                48000,
+                &clap_audio(48000.0, 3.0, 0.0, &claps, clap_seed, mic(seed)),
+            )
+            .unwrap();
+            CameraSound {
+                camera: name.trim_end_matches(".wav").into(),
+                file: path,
+            }
+        };
+        let sync = |cameras| AudioSync {
+            cameras,
+            seconds: 2.5,
+            max_offset_ms: 100.0,
+        };
+        let same = sync(vec![write("a.wav", 7, 1), write("b.wav", 7, 2)]);
+        let outcome = audio_offsets(&same).unwrap();
+        assert!(outcome.cameras[1].waveform_match > 0.5);
+        let other = sync(vec![write("a.wav", 7, 1), write("c.wav", 8, 3)]);
+        let e = audio_offsets(&other).unwrap_err().to_string();
+        assert!(e.contains("c: its sound matches a's only at"), "{e}");
+        assert!(e.contains("the two did not hear the same claps"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
