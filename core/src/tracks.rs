@@ -447,13 +447,10 @@ impl Trajectories {
         let t_s = times.checked(path)?;
         let markers = markers.unwrap_or(seen);
         check_positions(path, t_s.len(), markers)?;
+        let keys = rows.iter().map(|&(f, j, _, line)| (f, j, line));
+        once_each(path, (t_s.len(), markers), keys, "marker")?;
         let mut out = Trajectories::new(t_s, markers);
-        let mut lines = vec![0u64; out.positions.len()];
-        for (f, j, p, line) in rows {
-            let first = std::mem::replace(&mut lines[f * markers + j], line);
-            if first != 0 {
-                return Err(twice(path, (first, line), format!("frame {f}, marker {j}")));
-            }
+        for (f, j, p, _) in rows {
             out.set(f, j, p);
         }
         Ok(out)
@@ -547,14 +544,8 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
     })?;
     let t_s = times.checked(path)?;
     check_positions(path, t_s.len(), points)?;
-    // A (frame, point) given twice, kept or lost: both lines named.
-    let mut lines = vec![0u64; t_s.len() * points];
-    for (f, j, line) in all_rows {
-        let first = std::mem::replace(&mut lines[f * points + j], line);
-        if first != 0 {
-            return Err(twice(path, (first, line), format!("frame {f}, point {j}")));
-        }
-    }
+    // A (frame, point) given twice, kept or lost.
+    once_each(path, (t_s.len(), points), all_rows, "point")?;
     if let Some(f) = t_s.iter().position(|t| t.is_nan()) {
         return Err(TracksError::Field {
             path: path.display().to_string(),
@@ -727,6 +718,24 @@ impl FrameTimes {
         }
         Ok(self.t_s)
     }
+}
+
+/// Refuses a (frame, `what`) key given on two lines, naming both; the keys lie within
+/// `frames` × `per_frame`.
+fn once_each(
+    path: &Path,
+    (frames, per_frame): (usize, usize),
+    keys: impl IntoIterator<Item = (usize, usize, u64)>,
+    what: &str,
+) -> Result<(), TracksError> {
+    let mut lines = vec![0u64; frames * per_frame];
+    for (f, j, line) in keys {
+        let first = std::mem::replace(&mut lines[f * per_frame + j], line);
+        if first != 0 {
+            return Err(twice(path, (first, line), format!("frame {f}, {what} {j}")));
+        }
+    }
+    Ok(())
 }
 
 /// A key given on two lines, both named.

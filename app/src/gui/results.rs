@@ -256,13 +256,9 @@ impl ResultsPanel {
         let (rows, cols) = grid;
         // The lines of markers run along the abscissa: the grid's columns (a row
         // index each) or its rows.
-        let spread = |js: &mut dyn Iterator<Item = usize>| {
-            let v: Vec<f64> = js.filter_map(along).collect();
-            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if v.is_empty() { 0.0 } else { hi - lo }
-        };
-        let by_columns = spread(&mut (0..rows).map(|row| row * cols)) >= spread(&mut (0..cols));
+        use oscilens_core::stats::spread;
+        let by_columns = spread((0..rows).filter_map(|row| along(row * cols)))
+            >= spread((0..cols).filter_map(along));
         let (lines, points_per_line) = if by_columns {
             (cols, rows)
         } else {

@@ -291,12 +291,7 @@ impl DynamicsResult {
                 format!("distance from the clamp along {} ({u})", b.axis_name()),
             ),
             (ShapeAbscissa::Structure, None) => {
-                let spread = |a: usize| {
-                    let v: Vec<f64> = coordinate(a).into_iter().flatten().collect();
-                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    if v.is_empty() { 0.0 } else { hi - lo }
-                };
+                let spread = |a: usize| crate::stats::spread(coordinate(a).into_iter().flatten());
                 let a = if spread(1) > spread(0) { 1 } else { 0 };
                 (coordinate(a), format!("{} ({u})", ["x", "y"][a]))
             }

@@ -214,7 +214,8 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, ReportError> {
         "Displacement {name} about the mean ({u}), first {:.3} s",
         t_end.min(traj.t_s[traj.frames() - 1]) - traj.t_s[0]
     );
-    figure("time_history.png", title.clone(), "time (s)", |root| {
+    let x_desc = "time (s)";
+    figure("time_history.png", title.clone(), x_desc, |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(&title, (FONT, 24))
             .margin(16)
@@ -223,7 +224,7 @@ fn time_history(result: &DynamicsResult) -> Result<Figure, ReportError> {
             .build_cartesian_2d(t.0..t.1, y.0..y.1)?;
         chart
             .configure_mesh()
-            .x_desc("time (s)")
+            .x_desc(x_desc)
             .y_desc(format!("{name} ({u})"))
             .label_style((FONT, 15))
             .draw()?;
@@ -262,7 +263,8 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, ReportError> {
         None => "Amplitude spectrum: no series without gaps".to_string(),
     };
     let freq = result.freq_hz;
-    figure("spectrum.png", title.clone(), "frequency (Hz)", |root| {
+    let x_desc = "frequency (Hz)";
+    figure("spectrum.png", title.clone(), x_desc, |root| {
         let Some((_, s)) = &s else {
             root.draw(&Text::new(title.clone(), (40, 40), (FONT, 22)))?;
             return Ok(());
@@ -284,7 +286,7 @@ fn spectrum(result: &DynamicsResult) -> Result<Figure, ReportError> {
             .build_cartesian_2d(0.0..f_max, (floor..top * 3.0).log_scale())?;
         chart
             .configure_mesh()
-            .x_desc("frequency (Hz)")
+            .x_desc(x_desc)
             .y_desc(format!("amplitude ({u})"))
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .label_style((FONT, 15))
@@ -414,7 +416,8 @@ fn comparison(result: &DynamicsResult) -> Result<Figure, ReportError> {
     let t = span(r.overlay.iter().map(|p| p[0]));
     let y = span(r.overlay.iter().flat_map(|p| [p[1], p[2]]));
     let e = span(r.overlay.iter().map(|p| p[1] - p[2]));
-    figure("comparison.png", title.clone(), "time (s)", |root| {
+    let x_desc = "time (s)";
+    figure("comparison.png", title.clone(), x_desc, |root| {
         let root = root.titled(&title, (FONT, 20))?;
         let (upper, lower) = root.split_vertically(FIGURE_SIZE.1 as i32 * 6 / 10);
         let mut top = ChartBuilder::on(&upper)
@@ -443,7 +446,7 @@ fn comparison(result: &DynamicsResult) -> Result<Figure, ReportError> {
             .build_cartesian_2d(t.0..t.1, e.0..e.1)?;
         bottom
             .configure_mesh()
-            .x_desc("time (s)")
+            .x_desc(x_desc)
             .y_desc(format!("error ({u})"))
             .label_style((FONT, 14))
             .draw()?;
