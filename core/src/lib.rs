@@ -26,6 +26,7 @@ pub mod rig;
 pub mod stats;
 pub mod sync;
 pub mod synth;
+pub mod text;
 pub mod track;
 pub mod tracks;
 pub mod video;

@@ -13,6 +13,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, Intrinsics, Pose};
+use crate::text::shown;
 
 /// Errors reading or checking a rig.
 #[derive(Debug, thiserror::Error)]
@@ -49,6 +50,7 @@ pub enum RigError {
 
 /// A pose as stored in `rig.json`: rotation rows and translation (mm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PoseJson {
     /// Rotation cam_from_world, row by row.
     #[serde(rename = "R")]
@@ -130,6 +132,23 @@ impl RigCamera {
 /// pinhole puts it (or folds the image back) is not a lens but a wrong file.
 const MAX_DISTORTION_FACTOR: f64 = 2.0;
 
+/// Largest image side read (px): 100,000, several times the largest sensors made.
+pub const MAX_IMAGE_SIDE_PX: u32 = 100_000;
+
+/// Largest focal length read, in image sides: 1000 (a field of view of 0.06°; a
+/// 1000 mm lens on 3.45 µm pixels of a 2448 px sensor is 118).
+pub const MAX_FOCAL_PER_SIDE: f64 = 1000.0;
+
+/// Largest frame rate read (frames/s): 10 million, the fastest cameras made.
+pub const MAX_FPS: f64 = 1e7;
+
+/// The keys a camera of `rig.json` may have: its own, and those of a calibration's
+/// camera file (which can be pasted in whole).
+const CAMERA_KEYS: [&str; 15] = [
+    "name", "width", "height", "fx", "fy", "cx", "cy", "skew", "dist", "pose", "model", "rms_px",
+    "std", "warnings", "views",
+];
+
 impl RigCamera {
     /// What makes the camera impossible: an image with no pixels, a pose whose rotation
     /// is not one, a radial distortion that folds back or stretches a point of the image
@@ -141,6 +160,35 @@ impl RigCamera {
                 self.width, self.height
             ));
         }
+        if self.width.max(self.height) > MAX_IMAGE_SIDE_PX {
+            return Err(format!(
+                "an image of {} × {} px: no camera's side is over {MAX_IMAGE_SIDE_PX} px",
+                self.width, self.height
+            ));
+        }
+        let side = self.width.max(self.height) as f64;
+        if self.fx.max(self.fy) > MAX_FOCAL_PER_SIDE * side {
+            return Err(format!(
+                "a focal length of {} px is over {MAX_FOCAL_PER_SIDE} × the image's {side} px side (a field of view under 0.06°): no lens does",
+                shown(self.fx.max(self.fy))
+            ));
+        }
+        let (w, h) = (self.width as f64, self.height as f64);
+        if !((-w..=2.0 * w).contains(&self.cx) && (-h..=2.0 * h).contains(&self.cy)) {
+            return Err(format!(
+                "the principal point ({}, {}) px is more than an image's size outside the {} × {} px image",
+                shown(self.cx),
+                shown(self.cy),
+                self.width,
+                self.height
+            ));
+        }
+        if !(self.skew.abs() <= self.fx.min(self.fy)) {
+            return Err(format!(
+                "a skew of {} px is over the focal length (pixel axes 45° or more from square)",
+                shown(self.skew)
+            ));
+        }
         if let Some(p) = &self.pose {
             let r = Matrix3::from_fn(|i, j| p.r[i][j]);
             let off = (r.transpose() * r - Matrix3::identity()).norm();
@@ -148,6 +196,18 @@ impl RigCamera {
                 return Err(format!(
                     "the pose's R is not a rotation (‖RᵀR − I‖ = {off:.3e}, det R = {:.6})",
                     r.determinant()
+                ));
+            }
+            if p.t
+                .iter()
+                .any(|v| !(v.abs() <= crate::tracks::MAX_COORDINATE_MM))
+            {
+                return Err(format!(
+                    "the pose's t ({}, {}, {}) mm is beyond ±{:e} mm (10 km): no rig is that large",
+                    shown(p.t[0]),
+                    shown(p.t[1]),
+                    shown(p.t[2]),
+                    crate::tracks::MAX_COORDINATE_MM
                 ));
             }
         }
@@ -196,6 +256,7 @@ impl RigCamera {
 
 /// The nominal marker grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Grid {
     /// Rows (along the beam).
     pub rows: usize,
@@ -220,6 +281,7 @@ pub struct Grid {
 /// said) from its clamp at `clamp_x_mm` on that axis to its free end `length_mm`
 /// further on — further towards −axis when `reversed`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BeamSpan {
     /// The clamp's coordinate on the beam's axis (mm).
     pub clamp_x_mm: f64,
@@ -284,8 +346,31 @@ impl Grid {
     }
 }
 
+/// How far a rig is taken to reach: this many times the distance from the centre of
+/// its cameras and markers to the farthest of them.
+pub const WORKING_VOLUME_REACH: f64 = 10.0;
+
+/// The region a rig can measure in (world frame, mm): a sphere about its cameras and
+/// markers, [`WORKING_VOLUME_REACH`] times as wide as they spread. A position outside
+/// was not seen by these cameras.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkingVolume {
+    /// The centre: the mean of the cameras' centres and the nominal markers (mm).
+    pub centre_mm: Vector3<f64>,
+    /// The radius (mm).
+    pub radius_mm: f64,
+}
+
+impl WorkingVolume {
+    /// Whether `p` (world frame, mm) lies inside.
+    pub fn holds(&self, p: &Vector3<f64>) -> bool {
+        (p - self.centre_mm).norm() <= self.radius_mm
+    }
+}
+
 /// A rig: frame rate, cameras, grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rig {
     /// Frame rate of the synchronised recordings (frames/s).
     pub fps: f64,
@@ -295,21 +380,54 @@ pub struct Rig {
     pub grid: Grid,
 }
 
+/// Refuses a camera key of `rig.json` that is neither a camera's nor a camera file's
+/// (a misspelt `skew` or `dist` would otherwise be read as 0): the rig's other objects
+/// refuse unknown keys as they are parsed.
+fn check_camera_keys(text: &str, path: &str) -> Result<(), RigError> {
+    let Ok(serde_json::Value::Object(root)) =
+        serde_json::from_str::<serde_json::Value>(crate::text::without_bom(text))
+    else {
+        return Ok(());
+    };
+    let cameras = root.get("cameras").and_then(|c| c.as_array());
+    for (k, camera) in cameras.into_iter().flatten().enumerate() {
+        let Some(camera) = camera.as_object() else {
+            continue;
+        };
+        if let Some(key) = camera
+            .keys()
+            .find(|key| !CAMERA_KEYS.contains(&key.as_str()))
+        {
+            let name = camera.get("name").and_then(|n| n.as_str()).unwrap_or("?");
+            return Err(RigError::Invalid {
+                path: path.into(),
+                what: format!(
+                    "camera {k} ({name}): unknown field {key:?}, expected one of {}",
+                    CAMERA_KEYS.join(", ")
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Rig {
     /// Parses and checks `rig.json` text; `path` names the file in errors.
     pub fn from_json(text: &str, path: &str) -> Result<Self, RigError> {
-        let rig: Rig = serde_json::from_str(text).map_err(|e| RigError::Json {
-            path: path.into(),
-            line: e.line(),
-            column: e.column(),
-            // serde_json appends " at line L column C", which the variant already says.
-            message: e
-                .to_string()
-                .split(" at line ")
-                .next()
-                .unwrap_or_default()
-                .to_string(),
-        })?;
+        let rig: Rig =
+            serde_json::from_str(crate::text::without_bom(text)).map_err(|e| RigError::Json {
+                path: path.into(),
+                line: e.line(),
+                column: e.column(),
+                // serde_json appends " at line L column C", which the variant already says.
+                message: e
+                    .to_string()
+                    .split(" at line ")
+                    .next()
+                    .unwrap_or_default()
+                    .to_string(),
+            })?;
+        check_camera_keys(text, path)?;
         rig.validate(path)?;
         Ok(rig)
     }
@@ -317,7 +435,7 @@ impl Rig {
     /// Reads and checks a `rig.json` file.
     pub fn read(path: &Path) -> Result<Self, RigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+        let text = crate::text::read_text(path).map_err(|source| RigError::Io {
             path: name.clone(),
             source,
         })?;
@@ -333,6 +451,34 @@ impl Rig {
         })
     }
 
+    /// The working volume, when the cameras' poses place them (None without a posed
+    /// camera, or when the cameras and markers are all at one point).
+    pub fn working_volume(&self) -> Option<WorkingVolume> {
+        let centres = self
+            .cameras
+            .iter()
+            .filter_map(|c| c.pose.as_ref())
+            .map(|p| {
+                let r = Matrix3::from_fn(|i, j| p.r[i][j]);
+                -(r.transpose() * Vector3::from(p.t))
+            });
+        let points: Vec<Vector3<f64>> = centres
+            .chain((0..self.grid.markers()).map(|j| self.grid.nominal(j)))
+            .collect();
+        if !self.cameras.iter().any(|c| c.pose.is_some()) {
+            return None;
+        }
+        let centre_mm = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+        let spread = points
+            .iter()
+            .map(|p| (p - centre_mm).norm())
+            .fold(0.0, f64::max);
+        (spread > 0.0).then_some(WorkingVolume {
+            centre_mm,
+            radius_mm: WORKING_VOLUME_REACH * spread,
+        })
+    }
+
     /// Index of the camera with this name.
     pub fn camera_index(&self, name: &str) -> Option<usize> {
         self.cameras.iter().position(|c| c.name == name)
@@ -344,10 +490,10 @@ impl Rig {
             path: path.into(),
             what,
         };
-        if !(self.fps > 0.0 && self.fps.is_finite()) {
+        if !(self.fps > 0.0 && self.fps <= MAX_FPS) {
             return Err(invalid(format!(
-                "fps must be a positive number, found {}",
-                self.fps
+                "fps must be a positive number up to {MAX_FPS:e} (the fastest cameras), found {}",
+                shown(self.fps)
             )));
         }
         if self.cameras.is_empty() {
@@ -373,11 +519,28 @@ impl Rig {
                 g.nominal_mm.len()
             )));
         }
-        if g.nominal_mm.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(invalid("a nominal marker coordinate is not finite".into()));
+        let far = crate::tracks::MAX_COORDINATE_MM;
+        if let Some(j) = g
+            .nominal_mm
+            .iter()
+            .position(|p| p.iter().any(|v| !(v.abs() <= far)))
+        {
+            return Err(invalid(format!(
+                "nominal marker {j} at {:?} mm is beyond ±{far:e} mm (10 km)",
+                g.nominal_mm[j]
+            )));
+        }
+        if let Some(d) = g.marker_diameter_mm
+            && !(d > 0.0 && d <= far)
+        {
+            return Err(invalid(format!(
+                "the marker diameter must be a positive length, found {d} mm"
+            )));
         }
         if let Some(b) = g.beam
-            && !(b.clamp_x_mm.is_finite() && b.length_mm.is_finite() && b.length_mm > 0.0)
+            && !(b.clamp_x_mm.abs() <= crate::tracks::MAX_COORDINATE_MM
+                && b.length_mm > 0.0
+                && b.length_mm <= crate::tracks::MAX_COORDINATE_MM)
         {
             return Err(invalid(format!(
                 "the beam needs a finite clamp_x_mm and a positive length_mm, found {} and {}",
@@ -448,6 +611,20 @@ mod tests {
             p.r[2] = p.r[2].map(|v| -v);
         });
         assert!(e.contains("det R = -1"), "{e}");
+        let e = refused(&|c| c.fx = 1e308);
+        assert!(
+            e.contains("a focal length of 1e308 px is over 1000 × the image's 640 px side"),
+            "{e}"
+        );
+        let e = refused(&|c| c.cx = -5000.0);
+        assert!(e.contains("the principal point (-5000, "), "{e}");
+        let e = refused(&|c| c.height = 4_000_000_000);
+        assert!(e.contains("no camera's side is over 100000 px"), "{e}");
+        let e = refused(&|c| c.pose.as_mut().unwrap().t[2] = 1e308);
+        assert!(
+            e.contains("camera 1 (cam2): the pose's t") && e.contains("1e308"),
+            "{e}"
+        );
         // Lenses as labs have them pass: strong barrel, mild pincushion.
         for dist in [[-0.35, 0.12, 0.0, 0.0, -0.02], [0.08, 0.0, 0.001, 0.0, 0.0]] {
             let mut rig: Rig = serde_json::from_str(&rig_json()).unwrap();
@@ -480,5 +657,60 @@ mod tests {
         );
         let err = Rig::from_json("{\"fps\": 100, \"cameras\": []", "short.json").unwrap_err();
         assert!(err.to_string().starts_with("short.json: line 1"), "{err}");
+    }
+
+    #[test]
+    fn unknown_keys_absurd_rates_and_far_markers_are_refused_and_a_bom_is_not() {
+        let text = rig_json();
+        let e = Rig::from_json(&text.replacen("\"skew\"", "\"skwe\"", 1), "r.json")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("camera 0 (cam1): unknown field \"skwe\""), "{e}");
+        let e = Rig::from_json(
+            &text.replacen("\"grid\":{", "\"grid\":{\"cols_mm\":3,", 1),
+            "r.json",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("unknown field `cols_mm`"), "{e}");
+        let mut rig: Rig = serde_json::from_str(&text).unwrap();
+        rig.fps = 1e9;
+        let e = rig.validate("r.json").unwrap_err().to_string();
+        assert!(e.contains("up to 1e7") && e.contains("found 1e9"), "{e}");
+        let mut rig: Rig = serde_json::from_str(&text).unwrap();
+        rig.grid.nominal_mm[4][1] = -2e7;
+        let e = rig.validate("r.json").unwrap_err().to_string();
+        assert!(e.contains("nominal marker 4 at"), "{e}");
+        let with_bom = Rig::from_json(&format!("\u{feff}{text}"), "r.json").unwrap();
+        assert_eq!(with_bom, Rig::from_json(&text, "r.json").unwrap());
+        // A camera file's keys may stand in a rig's camera: it is pasted in whole.
+        let pasted = text.replacen("\"skew\"", "\"rms_px\":0.1,\"model\":\"k1k2\",\"skew\"", 1);
+        Rig::from_json(&pasted, "r.json").unwrap();
+    }
+
+    #[test]
+    fn the_working_volume_holds_the_cameras_and_markers_and_ten_times_their_reach() {
+        let rig = Rig::from_json(&rig_json(), "r.json").unwrap();
+        let v = rig.working_volume().expect("posed cameras");
+        let centres: Vec<Vector3<f64>> = rig
+            .cameras
+            .iter()
+            .map(|c| c.camera().unwrap().pose.centre())
+            .collect();
+        let reach = centres
+            .iter()
+            .chain(
+                &(0..rig.grid.markers())
+                    .map(|j| rig.grid.nominal(j))
+                    .collect::<Vec<_>>(),
+            )
+            .map(|p| (p - v.centre_mm).norm())
+            .fold(0.0, f64::max);
+        assert!((v.radius_mm - 10.0 * reach).abs() < 1e-9 * reach);
+        assert!(centres.iter().all(|c| v.holds(c)));
+        assert!(!v.holds(&(v.centre_mm + Vector3::new(0.0, 0.0, 1.01 * v.radius_mm))));
+        let mut unposed = rig.clone();
+        unposed.cameras.iter_mut().for_each(|c| c.pose = None);
+        assert_eq!(unposed.working_volume(), None);
     }
 }

@@ -18,7 +18,7 @@ use std::path::Path;
 use nalgebra::{Vector2, Vector3};
 
 use crate::report::AtomicFile;
-use crate::rig::Rig;
+use crate::rig::{Rig, WorkingVolume};
 
 /// Largest frame index accepted from a file (10 million frames: 2.8 h at 1000 fps);
 /// beyond it a typo would make the reader allocate without bound.
@@ -283,8 +283,11 @@ impl Tracks2d {
                 if !(-1.0..=size as f64 + 1.0).contains(&value) {
                     return Err(
                         field(if name == "u_px" { 4 } else { 5 }, name).error(format!(
-                            "{value} px is outside {}'s {} × {} px image",
-                            c.name, c.width, c.height
+                            "{} px is outside {}'s {} × {} px image",
+                            crate::text::shown(value),
+                            c.name,
+                            c.width,
+                            c.height
                         )),
                     );
                 }
@@ -406,15 +409,27 @@ impl Trajectories {
 
     /// Reads a trajectories or truth CSV with `markers` markers per frame.
     pub fn read(path: &Path, markers: usize) -> Result<Self, TracksError> {
-        Self::read_rows(path, Some(markers))
+        Self::read_rows(path, Some(markers), None)
     }
 
     /// Reads a trajectories CSV with as many markers as its largest marker index says.
     pub fn read_all(path: &Path) -> Result<Self, TracksError> {
-        Self::read_rows(path, None)
+        Self::read_rows(path, None, None)
     }
 
-    fn read_rows(path: &Path, markers: Option<usize>) -> Result<Self, TracksError> {
+    /// Reads a trajectories CSV measured by `rig`: its grid's markers (any number
+    /// without a grid), every position inside its working volume when its cameras'
+    /// poses give one ([`Rig::working_volume`]).
+    pub fn read_in(path: &Path, rig: &Rig) -> Result<Self, TracksError> {
+        let markers = Some(rig.grid.markers()).filter(|&n| n > 0);
+        Self::read_rows(path, markers, rig.working_volume())
+    }
+
+    fn read_rows(
+        path: &Path,
+        markers: Option<usize>,
+        volume: Option<WorkingVolume>,
+    ) -> Result<Self, TracksError> {
         let mut times = FrameTimes::default();
         let mut rows = Vec::new();
         let mut seen = 0;
@@ -439,6 +454,19 @@ impl Trajectories {
                 field(4, "y_mm").parse_coordinate_mm()?,
                 field(5, "z_mm").parse_coordinate_mm()?,
             );
+            if let Some(v) = &volume
+                && !v.holds(&p)
+            {
+                return Err(field(3, "x_mm").error(format!(
+                    "({}, {}, {}) mm is {:.0} mm from the rig's centre, outside its working volume of radius {:.0} mm ({} × the distance of its farthest camera or marker)",
+                    p.x,
+                    p.y,
+                    p.z,
+                    (p - v.centre_mm).norm(),
+                    v.radius_mm,
+                    crate::rig::WORKING_VOLUME_REACH
+                )));
+            }
             times.set(&field(1, "t_s"), frame, t)?;
             seen = seen.max(marker + 1);
             rows.push((frame, marker, p, row.line));
@@ -695,8 +723,17 @@ impl FrameTimes {
         Ok(())
     }
 
-    /// The times by frame (NaN for frames no row gives), once they rise with the frame.
+    /// The times by frame (NaN for frames no row gives), once they rise with the frame;
+    /// a file with no rows is refused.
     fn checked(self, path: &Path) -> Result<Vec<f64>, TracksError> {
+        if self.t_s.is_empty() {
+            return Err(TracksError::Field {
+                path: path.display().to_string(),
+                line: 2,
+                field: "record",
+                what: "the file has its header and no rows: nothing was measured".into(),
+            });
+        }
         let mut last: Option<(usize, f64)> = None;
         for (f, (&t, &line)) in self.t_s.iter().zip(&self.lines).enumerate() {
             if line == 0 {
@@ -877,6 +914,14 @@ mod tests {
             "{e}"
         );
         std::fs::remove_file(&points).unwrap();
+        // A header and nothing else.
+        let e = read("").unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "{name}: line 2, field record: the file has its header and no rows: nothing was measured"
+            )
+        );
         // Shuffled rows are the same trajectories.
         let a = read("0,0,0,1,2,3\n1,0.1,0,4,5,6\n0,0,1,7,8,9\n").unwrap();
         let b = read("0,0,1,7,8,9\n1,0.1,0,4,5,6\n0,0,0,1,2,3\n").unwrap();
@@ -989,5 +1034,32 @@ mod tests {
                 .contains("field u_px: expected a finite number"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_position_outside_the_rigs_working_volume_is_refused_with_its_line_and_the_bound() {
+        let rec = synthesize(&SynthOptions {
+            frames: 2,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let volume = rec.true_rig.working_volume().unwrap();
+        let path = temp("far.csv");
+        let header = "frame,t_s,marker,x_mm,y_mm,z_mm\n";
+        // 1 km: within the 10 km any file may hold, far beyond this rig's reach.
+        std::fs::write(&path, format!("{header}0,0,0,1,2,3\n0,0,1,1,2,1000000\n")).unwrap();
+        let e = Trajectories::read_in(&path, &rec.true_rig)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 3, field x_mm: (1, 2, 1000000) mm is")
+                && e.contains(&format!("radius {:.0} mm", volume.radius_mm)),
+            "{e}"
+        );
+        assert!(Trajectories::read_all(&path).is_ok(), "no rig, no volume");
+        std::fs::write(&path, format!("{header}0,0,0,1,2,3\n0,0,1,1,2,30\n")).unwrap();
+        let read = Trajectories::read_in(&path, &rec.true_rig).unwrap();
+        assert_eq!(read.markers, rec.true_rig.grid.markers());
+        std::fs::remove_file(&path).unwrap();
     }
 }

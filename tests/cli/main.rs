@@ -7,6 +7,7 @@ mod demo_process;
 mod dynamics;
 mod events;
 mod motion;
+mod mutations;
 mod reconstruct;
 mod track;
 mod video;

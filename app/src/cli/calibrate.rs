@@ -286,7 +286,7 @@ pub fn run_synth_boards(a: SynthBoardsArgs) -> anyhow::Result<()> {
             oscilens_core::calib::opencv_files::read_camera(path, "camera")?
         }
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = oscilens_core::text::read_text(path)
                 .with_context(|| format!("--camera {}", path.display()))?;
             serde_json::from_str(&text).with_context(|| {
                 format!(

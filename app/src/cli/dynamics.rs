@@ -157,10 +157,7 @@ pub(crate) fn run(a: DynamicsArgs) -> anyhow::Result<()> {
     let rig = a.rig.as_deref().map(Rig::read).transpose()?;
     let (histories, input) = match (&a.points, &a.trajectories) {
         (Some(points), _) => (histories_of_points(points)?, points.as_path()),
-        (None, Some(path)) => (
-            histories_from_files(path, rig.as_ref().map(|r| r.grid.markers()))?,
-            path.as_path(),
-        ),
+        (None, Some(path)) => (histories_from_files(path, rig.as_ref())?, path.as_path()),
         (None, None) => unreachable!("clap requires one of the two"),
     };
     let mut inputs: Vec<(&str, &Path)> = vec![("histories", input)];

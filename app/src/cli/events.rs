@@ -480,7 +480,7 @@ pub(crate) struct TrackEventsArgs {
 /// `track events`: the moment tracker over every camera of the corners file.
 pub(crate) fn track_events(a: TrackEventsArgs) -> anyhow::Result<()> {
     let rig = Rig::read(&a.rig)?;
-    let text = std::fs::read_to_string(&a.corners)
+    let text = oscilens_core::text::read_text(&a.corners)
         .with_context(|| format!("reading {}", a.corners.display()))?;
     let corners: Corners = serde_json::from_str(&text).with_context(|| {
         format!(

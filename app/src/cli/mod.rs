@@ -689,7 +689,8 @@ fn run_process(a: ProcessArgs) -> anyhow::Result<()> {
 
 fn run_bal(a: BalArgs) -> anyhow::Result<()> {
     let name = a.file.display().to_string();
-    let text = std::fs::read_to_string(&a.file).with_context(|| format!("{name}: cannot read"))?;
+    let text =
+        oscilens_core::text::read_text(&a.file).with_context(|| format!("{name}: cannot read"))?;
     let mut problem = oscilens_core::bal::parse(&text, &name)?;
     let options = BundleOptions {
         max_iterations: a.max_iterations,

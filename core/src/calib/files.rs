@@ -257,7 +257,7 @@ impl CameraFile {
 
     /// Reads a camera file.
     pub fn read(path: &Path) -> Result<Self, CameraFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CameraFileError::Io {
+        let text = crate::text::read_text(path).map_err(|source| CameraFileError::Io {
             path: path.display().to_string(),
             source,
         })?;

@@ -66,7 +66,7 @@ pub enum OpenCvFileError {
 
 /// Reads a `.yml`/`.yaml` or `.xml` FileStorage file.
 pub fn read(path: &Path) -> Result<Storage, OpenCvFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| OpenCvFileError::Io {
+    let text = crate::text::read_text(path).map_err(|source| OpenCvFileError::Io {
         path: path.display().to_string(),
         source,
     })?;

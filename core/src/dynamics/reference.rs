@@ -67,6 +67,19 @@ fn column_unit(column: &str) -> Option<(&'static str, f64)> {
     }
 }
 
+/// Refuses a value (in `unit`, mm or px) beyond what any sensor reads: 10 km, or
+/// 10⁷ px.
+fn within_reach(value: f64, unit: &str) -> Result<(), String> {
+    let limit = crate::tracks::MAX_COORDINATE_MM;
+    if value.abs() > limit {
+        return Err(format!(
+            "{} {unit} is beyond the ±{limit:e} {unit} any sensor reads",
+            crate::text::shown(value)
+        ));
+    }
+    Ok(())
+}
+
 /// A reference table of amplitudes per marker and axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceAmplitudes {
@@ -79,7 +92,7 @@ pub struct ReferenceAmplitudes {
 /// The file's name (for messages) and text.
 fn read_text(path: &Path) -> Result<(String, String), ReferenceError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
+    let text = crate::text::read_text(path).map_err(|source| ReferenceError::Io {
         path: name.clone(),
         source,
     })?;
@@ -110,6 +123,7 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
         });
     };
     let mut rows = Vec::new();
+    let (mut lines_of, mut first_lines) = (Vec::new(), Vec::new());
     for (i, line) in lines {
         let row = |what: String| ReferenceError::Row {
             path: name.clone(),
@@ -128,6 +142,18 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
             .ok()
             .filter(|v: &f64| v.is_finite() && *v >= 0.0)
             .ok_or_else(|| row(format!("amplitude {amp:?} is not a number ≥ 0")))?;
+        within_reach(amp * scale, unit).map_err(row)?;
+        if let Some(first) = lines_of
+            .iter()
+            .position(|(m, a): &(usize, String)| *m == marker && a == axis)
+        {
+            return Err(row(format!(
+                "marker {marker}, axis {axis} is given twice: on line {} and here",
+                first_lines[first]
+            )));
+        }
+        lines_of.push((marker, axis.to_string()));
+        first_lines.push(i + 1);
         rows.push((marker, axis.to_string(), amp * scale));
     }
     if rows.is_empty() {
@@ -184,7 +210,9 @@ pub fn read_reference(path: &Path) -> Result<ReferenceHistory, ReferenceError> {
             )));
         }
         t_s.push(t);
-        values.push(number(v, "value")? * scale);
+        let value = number(v, "value")? * scale;
+        within_reach(value, unit).map_err(row)?;
+        values.push(value);
     }
     if t_s.len() < 16 {
         return Err(ReferenceError::Row {
@@ -237,6 +265,28 @@ mod tests {
             .unwrap_err();
         assert!(
             e.to_string().contains("line 2") && e.to_string().contains("≥ 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_row_given_twice_or_a_value_beyond_any_sensor_is_refused_with_its_line() {
+        let e = read_reference_amplitudes(&file(
+            "table-twice",
+            "marker,axis,amp_mm\n28,z,4.1\n3,z,1.0\n28,z,4.5\n",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 4") && e.contains("marker 28, axis z is given twice: on line 2"),
+            "{e}"
+        );
+        let rows: String = (0..20).map(|k| format!("{k},1\n")).collect();
+        let e = read_reference(&file("huge", &format!("t_s,z_m\n{rows}30,1e300\n")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 22") && e.contains("1e303 mm is beyond"),
             "{e}"
         );
     }

@@ -54,15 +54,12 @@ pub fn analyse_and_report(
 
 /// The 3-D trajectories (mm) of a `trajectories.csv` with the error bars its
 /// reconstruction wrote beside it, where they are: `covariance.csv`'s variances and
-/// `summary.json`'s datum. `markers`: the grid's marker count, when a rig gives one.
-pub fn histories_from_files(
-    path: &Path,
-    markers: Option<usize>,
-) -> Result<Histories, PipelineError> {
-    // A rig without a grid (keypoints) does not say how many points there are.
-    let traj = match markers {
-        Some(markers) if markers > 0 => Trajectories::read(path, markers)?,
-        _ => Trajectories::read_all(path)?,
+/// `summary.json`'s datum. `rig`, when given, says how many markers there are and
+/// where the positions can be ([`Trajectories::read_in`]).
+pub fn histories_from_files(path: &Path, rig: Option<&Rig>) -> Result<Histories, PipelineError> {
+    let traj = match rig {
+        Some(rig) => Trajectories::read_in(path, rig)?,
+        None => Trajectories::read_all(path)?,
     };
     let beside = |name: &str| -> Option<std::path::PathBuf> {
         let p = path.parent().unwrap_or(Path::new(".")).join(name);

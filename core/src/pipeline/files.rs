@@ -61,7 +61,7 @@ pub fn read_covariances(
         path: name.clone(),
         what,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let text = crate::text::read_text(path).map_err(|e| io_error(path, e))?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == COVARIANCE_HEADER => {}
@@ -73,6 +73,7 @@ pub fn read_covariances(
         }
     }
     let mut out = vec![None; frames * markers];
+    let mut first_line = vec![0usize; frames * markers];
     for (i, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let bad = || {
@@ -111,12 +112,53 @@ pub fn read_covariances(
                 i + 1
             )));
         }
-        out[f * markers + j] = Some(crate::bundle::PointCovariance {
+        if let Some(x) = v.iter().find(|x| !(x.abs() <= MAX_VARIANCE_MM2)) {
+            return Err(invalid(format!(
+                "line {}: {} mm² is beyond the {MAX_VARIANCE_MM2:e} mm² (σ 10 km) of any position",
+                i + 1,
+                crate::text::shown(*x)
+            )));
+        }
+        for (m, which) in [(&v[..6], "s"), (&v[6..], "d")] {
+            if let Some((a, b)) = not_positive_semidefinite(m) {
+                return Err(invalid(format!(
+                    "line {}: {which}{a}{b}_mm2 is larger than √({which}{a}{a}·{which}{b}{b}): no covariance is",
+                    i + 1
+                )));
+            }
+        }
+        let k = f * markers + j;
+        if first_line[k] != 0 {
+            return Err(invalid(format!(
+                "line {}: frame {f}, marker {j} is given twice: on line {} and here",
+                i + 1,
+                first_line[k]
+            )));
+        }
+        first_line[k] = i + 1;
+        out[k] = Some(crate::bundle::PointCovariance {
             full: matrix(&v[..6]),
             given_cameras: matrix(&v[6..]),
         });
     }
     Ok(out)
+}
+
+/// Largest variance read from `covariance.csv` (mm²): that of a σ of 10 km.
+const MAX_VARIANCE_MM2: f64 = crate::tracks::MAX_COORDINATE_MM * crate::tracks::MAX_COORDINATE_MM;
+
+/// The first pair of axes (names x, y, z) whose covariance (xx, yy, zz, xy, xz, yz)
+/// is beyond the Cauchy–Schwarz bound √(σ²_a σ²_b), with a part in 10⁶ for rounding
+/// (the file writes 7 digits).
+fn not_positive_semidefinite(m: &[f64]) -> Option<(char, char)> {
+    [
+        (3, 0, 1, ('x', 'y')),
+        (4, 0, 2, ('x', 'z')),
+        (5, 1, 2, ('y', 'z')),
+    ]
+    .into_iter()
+    .find(|&(c, a, b, _)| m[c].abs() > (m[a] * m[b]).sqrt() * (1.0 + 1e-6))
+    .map(|(.., names)| names)
 }
 
 /// Header of `targets.csv`: targets' positions on a rigid body, in its own frame.
@@ -129,7 +171,7 @@ pub fn read_targets(path: &Path) -> Result<Vec<(usize, nalgebra::Vector3<f64>)>,
         path: path.display().to_string(),
         what,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let text = crate::text::read_text(path).map_err(|e| io_error(path, e))?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == TARGETS_HEADER => {}
@@ -140,7 +182,7 @@ pub fn read_targets(path: &Path) -> Result<Vec<(usize, nalgebra::Vector3<f64>)>,
             )));
         }
     }
-    let mut out: Vec<(usize, nalgebra::Vector3<f64>)> = Vec::new();
+    let mut out: Vec<(usize, nalgebra::Vector3<f64>, usize)> = Vec::new();
     for (i, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let bad = || {
@@ -161,21 +203,32 @@ pub fn read_targets(path: &Path) -> Result<Vec<(usize, nalgebra::Vector3<f64>)>,
                 .filter(|x| x.is_finite())
                 .ok_or_else(bad)?;
         }
-        if out.iter().any(|(m, _)| *m == marker) {
+        if let Some(x) = v
+            .iter()
+            .find(|x| !(x.abs() <= crate::tracks::MAX_COORDINATE_MM))
+        {
             return Err(invalid(format!(
-                "line {}: marker {marker} is given twice",
+                "line {}: {} mm is beyond ±{:e} mm (10 km): no target is that far",
+                i + 1,
+                crate::text::shown(*x),
+                crate::tracks::MAX_COORDINATE_MM
+            )));
+        }
+        if let Some((_, _, first)) = out.iter().find(|(m, ..)| *m == marker) {
+            return Err(invalid(format!(
+                "line {}: marker {marker} is given twice: on line {first} and here",
                 i + 1
             )));
         }
-        out.push((marker, nalgebra::Vector3::from(v)));
+        out.push((marker, nalgebra::Vector3::from(v), i + 1));
     }
-    Ok(out)
+    Ok(out.into_iter().map(|(m, p, _)| (m, p)).collect())
 }
 
 /// The datum's uncertainty that `summary.json` records (`datum`); None when it has
 /// none.
 pub fn read_datum(path: &Path) -> Result<Option<super::DatumUncertainty>, PipelineError> {
-    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let text = crate::text::read_text(path).map_err(|e| io_error(path, e))?;
     let invalid = |what: String| PipelineError::Invalid {
         path: path.display().to_string(),
         what,
@@ -236,4 +289,77 @@ pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), Pi
     let summary_path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&recon.summary).expect("summary serialises");
     write_atomic(&summary_path, text.as_bytes()).map_err(|e| io_error(&summary_path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(name: &str, text: &str) -> std::path::PathBuf {
+        let p = std::env::temp_dir().join(format!("oscilens-files-{name}-{}", std::process::id()));
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    fn covariance_row(frame: usize, sxy: f64) -> String {
+        format!("{frame},0,1e-4,1e-4,4e-4,{sxy},0,0,1e-4,1e-4,4e-4,0,0,0\n")
+    }
+
+    #[test]
+    fn covariances_given_twice_impossible_or_absurd_are_refused_with_their_line() {
+        let header = format!("{COVARIANCE_HEADER}\n");
+        let ok = file("cov-ok", &format!("{header}{}", covariance_row(0, 5e-5)));
+        assert!(read_covariances(&ok, 1, 1).unwrap()[0].is_some());
+        let twice = format!(
+            "{header}{}{}",
+            covariance_row(0, 0.0),
+            covariance_row(0, 1e-5)
+        );
+        let e = read_covariances(&file("cov-twice", &twice), 1, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 3: frame 0, marker 0 is given twice: on line 2"),
+            "{e}"
+        );
+        // |sxy| above √(sxx·syy) = 1e-4: no covariance matrix has it.
+        let e = read_covariances(
+            &file("cov-psd", &format!("{header}{}", covariance_row(0, 2e-4))),
+            1,
+            1,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 2: sxy_mm2 is larger than √(sxx·syy)"),
+            "{e}"
+        );
+        let huge = format!("{header}0,0,1e300,1e-4,4e-4,0,0,0,1e-4,1e-4,4e-4,0,0,0\n");
+        let e = read_covariances(&file("cov-huge", &huge), 1, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2: 1e300 mm² is beyond"), "{e}");
+    }
+
+    #[test]
+    fn targets_given_twice_or_beyond_reach_are_refused_with_both_lines() {
+        let header = format!("{TARGETS_HEADER}\n");
+        let e = read_targets(&file(
+            "targets-twice",
+            &format!("{header}3,0,0,0\n4,10,0,0\n3,0,10,0\n"),
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 4: marker 3 is given twice: on line 2 and here"),
+            "{e}"
+        );
+        let e = read_targets(&file("targets-far", &format!("{header}3,0,0,1e308\n")))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2: 1e308 mm is beyond"), "{e}");
+        let read =
+            read_targets(&file("targets-bom", &format!("\u{feff}{header}3,1,2,3\n"))).unwrap();
+        assert_eq!(read, vec![(3, nalgebra::Vector3::new(1.0, 2.0, 3.0))]);
+    }
 }

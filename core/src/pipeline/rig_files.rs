@@ -117,7 +117,7 @@ pub fn read_source(source: &CameraSource) -> Result<(RigCamera, Option<PoseJson>
             (false, Some(_)) => Err(no_side(path)),
         };
     }
-    let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+    let text = crate::text::read_text(path).map_err(|source| PipelineError::Io {
         path: path.display().to_string(),
         source,
     })?;

@@ -312,7 +312,7 @@ pub fn calibrations_in(path: &Path) -> Result<Vec<CalibrationSource>, PipelineEr
     let stereo = if crate::calib::opencv_files::is_opencv_path(path) {
         crate::calib::opencv_files::is_stereo(&crate::calib::opencv_files::read(path)?)
     } else {
-        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+        let text = crate::text::read_text(path).map_err(|source| PipelineError::Io {
             path: path.display().to_string(),
             source,
         })?;

@@ -206,7 +206,7 @@ impl Session {
     /// Reads a session file.
     pub fn read(path: &Path) -> Result<Self, PipelineError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+        let text = crate::text::read_text(path).map_err(|source| PipelineError::Io {
             path: name.clone(),
             source,
         })?;

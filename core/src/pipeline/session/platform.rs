@@ -48,7 +48,7 @@ pub struct PlatformOutcome {
 
 /// Reads `pair.json`.
 pub fn read_pair(path: &Path) -> Result<PairTransform, PipelineError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Io {
+    let text = crate::text::read_text(path).map_err(|source| PipelineError::Io {
         path: path.display().to_string(),
         source,
     })?;
