@@ -22,7 +22,7 @@ ROOTS = {"core": "core/src", "app": "app/src"}
 MAX_LINES = 1000
 # The core's layers from the bottom up (ARCHITECTURE.md, "Layers").
 LAYERS = [
-    ["progress", "report", "stats", "camera", "lsq"],
+    ["progress", "report", "stats", "text", "camera", "lsq"],
     ["geometry", "bundle", "bal", "rig"],
     ["imgproc", "frames", "video", "events", "tracks", "sync", "audio"],
     ["track", "calib", "dynamics", "evaluate", "synth"],

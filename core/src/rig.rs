@@ -132,6 +132,9 @@ impl RigCamera {
 /// pinhole puts it (or folds the image back) is not a lens but a wrong file.
 const MAX_DISTORTION_FACTOR: f64 = 2.0;
 
+/// Largest position coordinate read (mm): 10 km, beyond any camera rig's reach.
+pub const MAX_COORDINATE_MM: f64 = 1e7;
+
 /// Largest image side read (px): 100,000, several times the largest sensors made.
 pub const MAX_IMAGE_SIDE_PX: u32 = 100_000;
 
@@ -198,16 +201,13 @@ impl RigCamera {
                     r.determinant()
                 ));
             }
-            if p.t
-                .iter()
-                .any(|v| !(v.abs() <= crate::tracks::MAX_COORDINATE_MM))
-            {
+            if p.t.iter().any(|v| !(v.abs() <= MAX_COORDINATE_MM)) {
                 return Err(format!(
                     "the pose's t ({}, {}, {}) mm is beyond ±{:e} mm (10 km): no rig is that large",
                     shown(p.t[0]),
                     shown(p.t[1]),
                     shown(p.t[2]),
-                    crate::tracks::MAX_COORDINATE_MM
+                    MAX_COORDINATE_MM
                 ));
             }
         }
@@ -519,7 +519,7 @@ impl Rig {
                 g.nominal_mm.len()
             )));
         }
-        let far = crate::tracks::MAX_COORDINATE_MM;
+        let far = MAX_COORDINATE_MM;
         if let Some(j) = g
             .nominal_mm
             .iter()
@@ -538,9 +538,9 @@ impl Rig {
             )));
         }
         if let Some(b) = g.beam
-            && !(b.clamp_x_mm.abs() <= crate::tracks::MAX_COORDINATE_MM
+            && !(b.clamp_x_mm.abs() <= MAX_COORDINATE_MM
                 && b.length_mm > 0.0
-                && b.length_mm <= crate::tracks::MAX_COORDINATE_MM)
+                && b.length_mm <= MAX_COORDINATE_MM)
         {
             return Err(invalid(format!(
                 "the beam needs a finite clamp_x_mm and a positive length_mm, found {} and {}",

@@ -18,7 +18,7 @@ use std::path::Path;
 use nalgebra::{Vector2, Vector3};
 
 use crate::report::AtomicFile;
-use crate::rig::{Rig, WorkingVolume};
+use crate::rig::{MAX_COORDINATE_MM, Rig, WorkingVolume};
 
 /// Largest frame index accepted from a file (10 million frames: 2.8 h at 1000 fps);
 /// beyond it a typo would make the reader allocate without bound.
@@ -303,21 +303,29 @@ impl Tracks2d {
             Ok(())
         })?;
         tracks.t_s = times.checked(path)?;
-        // A (frame, camera, marker) given twice: both lines named.
-        let mut order: Vec<usize> = (0..lines.len()).collect();
-        let id = |k: usize| {
-            let o = &tracks.observations[k];
-            (o.frame, o.camera, o.marker)
-        };
-        order.sort_unstable_by_key(|&k| (id(k), lines[k]));
-        if let Some(w) = order.windows(2).find(|w| id(w[0]) == id(w[1])) {
-            let o = &tracks.observations[w[0]];
+        // A (frame, camera, marker) given twice: both lines named. Each observation as
+        // one sortable number: frame, camera, marker, then its line in the low 48 bits.
+        let mut keys: Vec<u128> = tracks
+            .observations
+            .iter()
+            .zip(&lines)
+            .map(|(o, &line)| {
+                (u128::from(o.frame) << 96)
+                    | (u128::from(o.camera) << 80)
+                    | (u128::from(o.marker) << 48)
+                    | u128::from(line)
+            })
+            .collect();
+        keys.sort_unstable();
+        if let Some(w) = keys.windows(2).find(|w| w[0] >> 48 == w[1] >> 48) {
+            let line = |k: u128| (k & ((1 << 48) - 1)) as u64;
+            let (frame, camera, marker) = (w[0] >> 96, (w[0] >> 80) as u16, (w[0] >> 48) as u32);
             return Err(twice(
                 path,
-                (lines[w[0]], lines[w[1]]),
+                (line(w[0]), line(w[1])),
                 format!(
-                    "frame {}, camera {}, marker {}",
-                    o.frame, rig.cameras[o.camera as usize].name, o.marker
+                    "frame {frame}, camera {}, marker {marker}",
+                    rig.cameras[camera as usize].name
                 ),
             ));
         }
@@ -484,9 +492,6 @@ impl Trajectories {
         Ok(out)
     }
 }
-
-/// Largest position coordinate read (mm): 10 km, beyond any camera rig's reach.
-pub const MAX_COORDINATE_MM: f64 = 1e7;
 
 /// Largest number of markers (or points) read from a file that does not say how many
 /// it holds.

@@ -70,7 +70,7 @@ fn column_unit(column: &str) -> Option<(&'static str, f64)> {
 /// Refuses a value (in `unit`, mm or px) beyond what any sensor reads: 10 km, or
 /// 10⁷ px.
 fn within_reach(value: f64, unit: &str) -> Result<(), String> {
-    let limit = crate::tracks::MAX_COORDINATE_MM;
+    let limit = crate::rig::MAX_COORDINATE_MM;
     if value.abs() > limit {
         return Err(format!(
             "{} {unit} is beyond the ±{limit:e} {unit} any sensor reads",

@@ -145,7 +145,7 @@ pub fn read_covariances(
 }
 
 /// Largest variance read from `covariance.csv` (mm²): that of a σ of 10 km.
-const MAX_VARIANCE_MM2: f64 = crate::tracks::MAX_COORDINATE_MM * crate::tracks::MAX_COORDINATE_MM;
+const MAX_VARIANCE_MM2: f64 = crate::rig::MAX_COORDINATE_MM * crate::rig::MAX_COORDINATE_MM;
 
 /// The first pair of axes (names x, y, z) whose covariance (xx, yy, zz, xy, xz, yz)
 /// is beyond the Cauchy–Schwarz bound √(σ²_a σ²_b), with a part in 10⁶ for rounding
@@ -205,13 +205,13 @@ pub fn read_targets(path: &Path) -> Result<Vec<(usize, nalgebra::Vector3<f64>)>,
         }
         if let Some(x) = v
             .iter()
-            .find(|x| !(x.abs() <= crate::tracks::MAX_COORDINATE_MM))
+            .find(|x| !(x.abs() <= crate::rig::MAX_COORDINATE_MM))
         {
             return Err(invalid(format!(
                 "line {}: {} mm is beyond ±{:e} mm (10 km): no target is that far",
                 i + 1,
                 crate::text::shown(*x),
-                crate::tracks::MAX_COORDINATE_MM
+                crate::rig::MAX_COORDINATE_MM
             )));
         }
         if let Some((_, _, first)) = out.iter().find(|(m, ..)| *m == marker) {

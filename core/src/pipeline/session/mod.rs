@@ -226,7 +226,47 @@ impl Session {
                 ),
             });
         }
+        session.check().map_err(|what| PipelineError::Session {
+            what: format!("{name}: {what}"),
+        })?;
         Ok(session)
+    }
+
+    /// What no session can hold: clock offsets not finite or beyond an hour, a view
+    /// that cannot be drawn (a time before 0, a magnification or distance that is not
+    /// positive); named by their key.
+    fn check(&self) -> Result<(), String> {
+        const HOUR_US: f64 = 3.6e9;
+        if let Some((camera, v)) = self
+            .settings
+            .clock_offsets_us
+            .iter()
+            .find(|(_, v)| !(v.abs() <= HOUR_US))
+        {
+            return Err(format!(
+                "settings.clock_offsets_us.{camera}: {} µs is beyond an hour ({HOUR_US:e} µs): cameras of one recording are not that far apart",
+                crate::text::shown(*v)
+            ));
+        }
+        let v = &self.view;
+        for (key, value, ok) in [
+            ("time_s", v.time_s, v.time_s >= 0.0),
+            ("magnification", v.magnification, v.magnification > 0.0),
+            ("distance_mm", v.distance_mm, v.distance_mm > 0.0),
+        ] {
+            if !(ok && value.abs() <= crate::rig::MAX_COORDINATE_MM) {
+                return Err(format!(
+                    "view.{key}: {} is not a {}",
+                    crate::text::shown(value),
+                    if key == "time_s" {
+                        "time (s, 0 or more)"
+                    } else {
+                        "positive number"
+                    }
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Writes the session atomically (temporary file + rename).
@@ -257,6 +297,23 @@ mod tests {
         s.write(&path).unwrap();
         assert_eq!(Session::read(&path).unwrap(), s);
         assert!(s.settings.options().is_ok());
+        // Clock offsets and a view that cannot be right are refused as the file is read.
+        let mut far = s.clone();
+        far.settings.clock_offsets_us.insert("cam2".into(), 1e12);
+        far.write(&path).unwrap();
+        let e = Session::read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("settings.clock_offsets_us.cam2: 1e12 µs is beyond an hour"),
+            "{e}"
+        );
+        let mut flat = s.clone();
+        flat.view.magnification = 0.0;
+        flat.write(&path).unwrap();
+        let e = Session::read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("view.magnification: 0 is not a positive number"),
+            "{e}"
+        );
         s.settings.reference = "rest:x".into();
         assert!(
             s.settings
