@@ -193,9 +193,39 @@ type FrameTransform = (usize, Rotation3<f64>, Vector3<f64>, Vec<f64>);
 /// σ of their spread (rotation angle or translation distance from the median).
 pub const DISAGREEING_SIGMAS: f64 = 5.0;
 
+/// With too few frames (2 or 3) to tell which one is wrong, refuses frames whose
+/// transforms disagree: two that place one of the ROI pair's target points further
+/// apart than [`DISAGREEING_SIGMAS`] × √2 × the best frame's target-fit RMS (at least
+/// 1 µm) of each other.
+fn frames_agree(
+    frames: &[PairCalibrationFrame],
+    each: &[FrameTransform],
+) -> Result<(), PlatformError> {
+    let rms = |k: &FrameTransform| (k.3.iter().sum::<f64>() / k.3.len().max(1) as f64).sqrt();
+    let noise = each.iter().map(rms).fold(f64::INFINITY, f64::min).max(1e-3);
+    let bound = DISAGREEING_SIGMAS * std::f64::consts::SQRT_2 * noise;
+    for (i, a) in each.iter().enumerate() {
+        for b in &each[i + 1..] {
+            let apart = frames[i]
+                .roi
+                .iter()
+                .map(|(_, x)| ((a.1 * x + a.2) - (b.1 * x + b.2)).norm())
+                .fold(0.0, f64::max);
+            if apart > bound {
+                return Err(PlatformError::Geometry(format!(
+                    "pair-to-pair calibration: frames {} and {} place the target {apart:.3} mm apart, beyond the {bound:.3} mm their target fits allow; with four or more frames the one that disagrees is left out",
+                    a.0, b.0
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The ROI → REF transform averaged over the calibration `frames` (quaternion mean,
 /// mean translation); with four or more, a frame whose transform stands out from the
-/// others' (beyond [`DISAGREEING_SIGMAS`] robust σ) is left out and named.
+/// others' (beyond [`DISAGREEING_SIGMAS`] robust σ) is left out and named; with two or
+/// three, frames that disagree are an error.
 pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, PlatformError> {
     if frames.is_empty() {
         return Err(PlatformError::TooFewPoints {
@@ -226,6 +256,9 @@ pub fn pair_transform(frames: &[PairCalibrationFrame]) -> Result<PairTransform, 
         let translation = kept.iter().map(|k| k.2).sum::<Vector3<f64>>() / kept.len() as f64;
         Ok::<_, PlatformError>((rotation, translation))
     };
+    if each.len() < 4 {
+        frames_agree(frames, &each)?;
+    }
     let all: Vec<_> = each.iter().collect();
     let (rotation0, translation0) = mean(&all)?;
     let mut left_out = Vec::new();
@@ -449,6 +482,54 @@ pub fn write_platform(path: &std::path::Path, c: &Compensated) -> std::io::Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A calibration frame: four target points (target frame), seen by the REF pair
+    /// shifted by `shift` and by the ROI pair as they are, with `noise` (mm) on one.
+    fn calibration_frame(frame: usize, shift: Vector3<f64>, noise: f64) -> PairCalibrationFrame {
+        let target = [
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(100.0, 0.0, 0.0),
+            Vector3::new(0.0, 80.0, 0.0),
+            Vector3::new(100.0, 80.0, 20.0),
+        ];
+        PairCalibrationFrame {
+            frame,
+            reference: target.iter().map(|y| (*y, y + shift)).collect(),
+            roi: target
+                .iter()
+                .enumerate()
+                .map(|(k, y)| {
+                    (
+                        *y,
+                        y + Vector3::new(if k == 1 { noise } else { 0.0 }, 0.0, 0.0),
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn two_or_three_calibration_frames_that_disagree_are_refused() {
+        let shift = Vector3::new(500.0, 0.0, 10.0);
+        let agree = [
+            calibration_frame(2, shift, 0.01),
+            calibration_frame(5, shift, -0.01),
+        ];
+        let pair = pair_transform(&agree).unwrap();
+        assert!(
+            (pair.translation - shift).norm() < 0.05,
+            "{}",
+            pair.translation
+        );
+        // A target point tracked 40 mm off in frame 5: two frames cannot say which is
+        // right.
+        let disagree = [
+            calibration_frame(2, shift, 0.01),
+            calibration_frame(5, shift, 40.0),
+        ];
+        let e = pair_transform(&disagree).unwrap_err().to_string();
+        assert!(e.contains("frames 2 and 5 place the target"), "{e}");
+    }
 
     #[test]
     fn the_global_frame_is_right_handed_with_w_towards_the_pair() {
