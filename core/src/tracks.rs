@@ -18,7 +18,7 @@ use std::path::Path;
 use nalgebra::{Vector2, Vector3};
 
 use crate::report::AtomicFile;
-use crate::rig::{MAX_COORDINATE_MM, Rig, WorkingVolume};
+use crate::rig::{MAX_COORDINATE_MM, MAX_IMAGE_SIDE_PX, Rig, WorkingVolume};
 
 /// Largest frame index accepted from a file (10 million frames: 2.8 h at 1000 fps);
 /// beyond it a typo would make the reader allocate without bound.
@@ -567,8 +567,8 @@ pub fn read_points(path: &Path) -> Result<Trajectories, TracksError> {
             };
         if ok {
             let p = Vector3::new(
-                field(3, "u_px").parse_finite()?,
-                field(4, "v_px").parse_finite()?,
+                field(3, "u_px").parse_pixel()?,
+                field(4, "v_px").parse_pixel()?,
                 0.0,
             );
             rows.push((frame, point, p));
@@ -614,8 +614,8 @@ pub fn read_point_list(path: &Path) -> Result<Vec<Vector2<f64>>, TracksError> {
             )));
         }
         out.push(Vector2::new(
-            row.field(1, "u_px").parse_finite()?,
-            row.field(2, "v_px").parse_finite()?,
+            row.field(1, "u_px").parse_pixel()?,
+            row.field(2, "v_px").parse_pixel()?,
         ));
         Ok(())
     })?;
@@ -848,6 +848,18 @@ impl FieldReader<'_> {
         Ok(v)
     }
 
+    /// A pixel coordinate within [`MAX_IMAGE_SIDE_PX`] of the image's origin.
+    fn parse_pixel(&self) -> Result<f64, TracksError> {
+        let v = self.parse_finite()?;
+        if v.abs() > f64::from(MAX_IMAGE_SIDE_PX) {
+            return Err(self.error(format!(
+                "{} px is beyond ±{MAX_IMAGE_SIDE_PX} px: no image is that large",
+                crate::text::shown(v)
+            )));
+        }
+        Ok(v)
+    }
+
     fn parse_finite(&self) -> Result<f64, TracksError> {
         let v: f64 = self.parse()?;
         if v.is_finite() {
@@ -915,6 +927,19 @@ mod tests {
         assert!(
             e.ends_with(
                 "line 3, field record: frame 0, point 0 is given twice: on line 2 and here"
+            ),
+            "{e}"
+        );
+        // A pixel beyond any image.
+        std::fs::write(
+            &points,
+            "frame,t_s,point,u_px,v_px,zncc,iterations,sigma_px,status\n0,0,0,1,1e308,0.99,3,0.01,ok\n",
+        )
+        .unwrap();
+        let e = read_points(&points).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "line 2, field v_px: 1e308 px is beyond ±100000 px: no image is that large"
             ),
             "{e}"
         );
