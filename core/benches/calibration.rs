@@ -1,6 +1,7 @@
 //! Chessboard detection on OpenCV's 640×480 stereo sample (one image per iteration,
 //! the 26 images in turn, JPEG decoding excluded) and the whole calibration of the 13
-//! left views from detected corners (Zhang + Levenberg–Marquardt with covariances).
+//! left views from detected corners (Zhang + Levenberg–Marquardt with covariances);
+//! a circle grid found on a rendered 2448 × 2048 view.
 //!
 //! Run: `cargo bench -p oscilens-core --bench calibration` (the data folder is found as
 //! in the tests: OSCILENS_DATA or ../shared/data).
@@ -64,5 +65,44 @@ fn calibrate_13_left_views(bencher: divan::Bencher) {
     let board = board_points(9, 6, 25.0);
     bencher.bench(|| {
         calibrate(&board, &views, (640, 480), &CalibrationOptions::default()).expect("calibration")
+    });
+}
+
+/// A 9 × 6 circle grid rendered on a 2448 × 2048 image (a 5 MP machine-vision camera,
+/// the view tilted up to 40°), detected once per iteration.
+#[divan::bench(sample_count = 20)]
+fn detect_circle_grid_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::chessboard::BoardKind;
+    use oscilens_core::synth::boards::{BoardRenderOptions, BoardRenderer, BoardTarget};
+    use rand::SeedableRng;
+    let camera = oscilens_core::camera::Intrinsics {
+        fx: 2400.0,
+        fy: 2400.0,
+        cx: 1224.0,
+        cy: 1024.0,
+        skew: 0.0,
+        dist: [-0.1, 0.02, 0.0, 0.0, 0.0],
+    };
+    let target = BoardTarget {
+        kind: BoardKind::Circles,
+        size: size(),
+        square_mm: 20.0,
+        margin_squares: 0.6,
+    };
+    let renderer = BoardRenderer::new(
+        camera,
+        (2448, 2048),
+        target,
+        BoardRenderOptions {
+            supersampling: 2,
+            ..BoardRenderOptions::default()
+        },
+    )
+    .unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let pose = renderer.random_poses(1, 40.0, &mut rng)[0];
+    let img = renderer.render(&pose, 2);
+    bencher.bench(|| {
+        oscilens_core::calib::circles::detect_circle_grid(&img.view(), size()).expect("grid")
     });
 }

@@ -92,6 +92,7 @@ fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
     let corners = |side| -> Vec<_> { views(side).into_iter().map(|v| v.image_px).collect() };
     let (l, r) = (corners("left"), corners("right"));
     let board = Board {
+        kind: Default::default(),
         size: size(),
         square_mm: 25.0,
     };

@@ -26,6 +26,7 @@ fn camera() -> Intrinsics {
 
 fn target() -> BoardTarget {
     BoardTarget {
+        kind: Default::default(),
         size: BoardSize { cols: 9, rows: 6 },
         square_mm: 25.0,
         margin_squares: 0.6,
@@ -146,6 +147,7 @@ fn an_incomplete_or_larger_board_is_no_board() {
     );
     // A 10 × 7 board is not a 9 × 6 one.
     let larger = BoardTarget {
+        kind: Default::default(),
         size: BoardSize { cols: 10, rows: 7 },
         ..target()
     };
@@ -314,6 +316,7 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
         });
     }
     let board = Board {
+        kind: Default::default(),
         size: target.size,
         square_mm: target.square_mm,
     };
@@ -355,6 +358,7 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
     // Intrinsics refined with the pair: the baseline's σ then includes theirs.
     let stereo = calibrate_stereo(
         &Board {
+            kind: Default::default(),
             size: target().size,
             square_mm: 25.0,
         },
@@ -377,11 +381,13 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
 #[test]
 fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
     let symmetric = BoardTarget {
+        kind: Default::default(),
         size: BoardSize { cols: 10, rows: 8 },
         square_mm: 20.0,
         margin_squares: 0.6,
     };
     let board = Board {
+        kind: Default::default(),
         size: symmetric.size,
         square_mm: symmetric.square_mm,
     };
@@ -430,6 +436,7 @@ fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
     assert!(stereo.rms_px < 2.0 * stereo.own_rms_px.0.max(stereo.own_rms_px.1));
     assert!(
         Board {
+            kind: Default::default(),
             size: symmetric.size,
             square_mm: 20.0
         }
@@ -438,6 +445,7 @@ fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
     );
     assert!(
         Board {
+            kind: Default::default(),
             size: target().size,
             square_mm: 25.0
         }
@@ -452,6 +460,7 @@ fn a_symmetric_boards_pairs_are_labelled_alike_and_give_the_true_baseline() {
 #[test]
 fn pairs_not_taken_together_are_left_out_or_refused() {
     let board = Board {
+        kind: Default::default(),
         size: target().size,
         square_mm: 25.0,
     };

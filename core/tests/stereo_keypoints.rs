@@ -184,6 +184,7 @@ fn stereo_and_grid(name: &str) -> Figures {
 
     // The pair calibrated from 14 rendered views of a 9 × 6 board of 10 mm squares.
     let board = BoardTarget {
+        kind: Default::default(),
         size: BoardSize { cols: 9, rows: 6 },
         square_mm: 10.0,
         margin_squares: 0.6,
@@ -194,6 +195,7 @@ fn stereo_and_grid(name: &str) -> Figures {
         &lf,
         &rf,
         &Board {
+            kind: Default::default(),
             size: board.size,
             square_mm: board.square_mm,
         },

@@ -16,6 +16,50 @@ fn sample_images(side: &str) -> Vec<String> {
 }
 
 #[test]
+fn a_circle_grid_rendered_by_synth_boards_calibrates_back_to_its_camera() {
+    let dir = synthesised(
+        "circles",
+        &[
+            "boards",
+            "--board",
+            "circles:9x6",
+            "--square-mm",
+            "20",
+            "--views",
+            "8",
+        ],
+    );
+    let out = dir.join("camera.json");
+    let mut args = vec![
+        "calibrate",
+        "--board",
+        "circles:9x6",
+        "--square-mm",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let images: Vec<String> = (0..8)
+        .map(|k| dir.join(format!("view_{k:02}.png")).display().to_string())
+        .collect();
+    args.extend(images.iter().map(String::as_str));
+    let text = String::from_utf8_lossy(&succeeds(&args).stdout).to_string();
+    assert!(text.contains("8 of 8 images"), "{text}");
+    assert!(
+        text.contains("circle grid looks the same after a half turn"),
+        "{text}"
+    );
+    let file = read_json(&out);
+    // synth boards' default camera: fx 530, cx 322.
+    let (fx, cx) = (file["fx"].as_f64().unwrap(), file["cx"].as_f64().unwrap());
+    assert!(
+        (fx / 530.0 - 1.0).abs() < 1e-3 && (cx - 322.0).abs() < 0.5,
+        "fx {fx}, cx {cx}"
+    );
+    assert!(file["rms_px"].as_f64().unwrap() < 0.05);
+}
+
+#[test]
 fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
     let dir = temp_dir("calibrate");
     // A grey image of the same size has no board: listed, left out.
@@ -66,14 +110,14 @@ fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
         &[
             "calibrate",
             "--board",
-            "circles:4x11",
+            "acircles:4x11",
             "--square-mm",
             "25",
             "--out",
             "x.json",
             "a.png",
         ],
-        "expected chessboard:COLSxROWS",
+        "expected chessboard:COLSxROWS (inner corners) or circles:COLSxROWS (dots)",
     );
     fails_with(
         &[

@@ -4,14 +4,14 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use oscilens_core::calib::calibrate::{CalibrationOptions, DistortionModel};
-use oscilens_core::calib::chessboard::BoardSize;
+use oscilens_core::calib::chessboard::{BoardKind, BoardSize};
 use oscilens_core::pipeline::calibration::{Board, calibrate_images, sample_board_frames};
 
 use super::StderrProgress;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6, or `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch).
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -48,10 +48,16 @@ pub struct CalibrateArgs {
     json: bool,
 }
 
-/// Parses `chessboard:9x6`.
+/// Parses `chessboard:9x6` or `circles:4x11`.
 pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
-    let Some(size) = text.strip_prefix("chessboard:") else {
-        bail!("--board {text:?}: expected chessboard:COLSxROWS, e.g. chessboard:9x6");
+    let (kind, size) = if let Some(size) = text.strip_prefix("chessboard:") {
+        (BoardKind::Chessboard, size)
+    } else if let Some(size) = text.strip_prefix("circles:") {
+        (BoardKind::Circles, size)
+    } else {
+        bail!(
+            "--board {text:?}: expected chessboard:COLSxROWS (inner corners) or circles:COLSxROWS (dots), e.g. chessboard:9x6"
+        );
     };
     let size: BoardSize = size
         .parse()
@@ -59,7 +65,11 @@ pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
     if !(square_mm > 0.0 && square_mm.is_finite()) {
         bail!("--square-mm {square_mm}: must be positive");
     }
-    Ok(Board { size, square_mm })
+    Ok(Board {
+        kind,
+        size,
+        square_mm,
+    })
 }
 
 pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
@@ -150,7 +160,7 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateStereoArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6, or `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch).
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -264,7 +274,7 @@ pub struct SynthBoardsArgs {
     /// YAML / XML file; default a 640 × 480 camera with barrel distortion.
     #[arg(long)]
     camera: Option<PathBuf>,
-    /// The board: chessboard:COLSxROWS inner corners.
+    /// The board: chessboard:COLSxROWS inner corners, or circles:COLSxROWS dots (--square-mm their pitch).
     #[arg(long, default_value = "chessboard:9x6")]
     board: String,
     /// Side of a square (mm).
@@ -301,6 +311,7 @@ pub fn run_synth_boards(a: SynthBoardsArgs) -> anyhow::Result<()> {
         bail!("--noise and --blur-px must not be negative");
     }
     let target = BoardTarget {
+        kind: board.kind,
         size: board.size,
         square_mm: board.square_mm,
         ..default_target()

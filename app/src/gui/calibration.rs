@@ -175,6 +175,7 @@ impl CalibrationPanel {
     /// The board as set.
     pub fn board(&self) -> Board {
         Board {
+            kind: Default::default(),
             size: BoardSize {
                 cols: self.cols,
                 rows: self.rows,

@@ -105,12 +105,25 @@ impl BoardSize {
     }
 }
 
-/// A calibration target: a chessboard's inner corners and its square size.
+/// What is printed on a calibration target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoardKind {
+    /// A chessboard: its inner corners.
+    #[default]
+    Chessboard,
+    /// Dark dots on white, their centres on a square grid (`calib::circles`).
+    Circles,
+}
+
+/// A calibration target: a chessboard's inner corners and its square size, or a
+/// circle grid's dots and their pitch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Board {
-    /// Inner corners.
+    /// What is printed.
+    pub kind: BoardKind,
+    /// Inner corners (a circle grid: dots) along the columns and the rows.
     pub size: BoardSize,
-    /// Side of a square (mm).
+    /// Side of a square (a circle grid: the dots' pitch), mm.
     pub square_mm: f64,
 }
 
@@ -121,15 +134,33 @@ impl Board {
         super::calibrate::board_points(self.size.cols, self.size.rows, self.square_mm)
     }
 
+    /// Every labelling of the points the printed pattern allows (the identity first):
+    /// a chessboard's by its colours ([`BoardSize::labellings`]); a circle grid looks
+    /// the same after a half turn (and a square one after a quarter turn).
+    pub fn labellings(&self) -> Vec<Vec<usize>> {
+        match self.kind {
+            BoardKind::Chessboard => self.size.labellings(),
+            BoardKind::Circles => (0..4).filter_map(|q| self.size.turned(q)).collect(),
+        }
+    }
+
     /// The warning of a symmetric board, None for an asymmetric one.
     pub fn symmetry_warning(&self) -> Option<String> {
+        if self.kind == BoardKind::Circles {
+            let BoardSize { cols, rows } = self.size;
+            return Some(format!(
+                "a {cols}×{rows} circle grid looks the same after a half turn: the dot order (the board's frame) \
+                 of a view is one of several, so the intrinsics hold but the board poses of different views \
+                 or cameras need not agree (a stereo pair is made consistent)"
+            ));
+        }
         let BoardSize { cols, rows } = self.size;
         let turn = if self.size.labellings().len() == 4 {
             "a quarter or half turn"
         } else {
             "a half turn"
         };
-        self.size.is_symmetric().then(|| {
+        (self.labellings().len() > 1).then(|| {
             format!(
                 "a {cols}×{rows} board looks the same after {turn}: the corner order (the board's frame) \
                  of a view is one of several, so the intrinsics hold but the board poses of \
@@ -774,6 +805,7 @@ mod tests {
     /// plane about its centre (no mirror): the same distances to corner 0's neighbours.
     fn is_rotation(size: BoardSize, order: &[usize]) -> bool {
         let points = Board {
+            kind: BoardKind::Chessboard,
             size,
             square_mm: 1.0,
         }

@@ -422,7 +422,7 @@ pub fn calibrate_stereo(
         .iter()
         .map(|p| Vector3::new(p.x, p.y, 0.0))
         .collect();
-    let labellings = board.size.labellings();
+    let labellings = board.labellings();
     let mut poses = Vec::with_capacity(pairs.len());
     for pair in pairs {
         let (left, left_rms) = board_pose(&board3, &pair.left_px, &intrinsics.0, &pair.name)?;

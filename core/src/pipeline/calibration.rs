@@ -10,7 +10,8 @@ use rayon::prelude::*;
 
 use super::PipelineError;
 use crate::calib::calibrate::{BoardView, Calibration, CalibrationOptions, calibrate};
-use crate::calib::chessboard::{ChessboardOptions, detect_chessboard};
+use crate::calib::chessboard::{BoardKind, ChessboardOptions, detect_chessboard};
+use crate::calib::circles::detect_circle_grid;
 use crate::calib::files::{CameraFile, StereoFile};
 use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
@@ -24,6 +25,19 @@ pub type Corners = Option<Vec<nalgebra::Vector2<f64>>>;
 
 /// Every image's detection: its path and its corners.
 pub type Detections = Vec<(PathBuf, Corners)>;
+
+/// The points of `board` found in one image (px, in the order of
+/// [`Board::points_mm`]), or None.
+pub fn detect(
+    board: &Board,
+    img: &crate::imgproc::ImageView,
+    options: &ChessboardOptions,
+) -> Option<Vec<nalgebra::Vector2<f64>>> {
+    match board.kind {
+        BoardKind::Chessboard => detect_chessboard(img, board.size, options).map(|b| b.corners),
+        BoardKind::Circles => detect_circle_grid(img, board.size),
+    }
+}
 
 /// Reads every image and finds the board in it; checks that all have one size.
 pub fn detect_boards(
@@ -45,7 +59,7 @@ pub fn detect_boards(
             } else {
                 read_image(path)?.0
             };
-            let corners = detect_chessboard(&img.view(), board.size, &options).map(|b| b.corners);
+            let corners = detect(board, &img.view(), &options);
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress.update("detecting boards", n as f64 / images.len() as f64);
             Ok((path.clone(), (img.width(), img.height()), corners))
@@ -514,6 +528,7 @@ mod tests {
         target: &crate::synth::boards::BoardTarget,
     ) -> crate::calib::calibrate::Calibration {
         let board = Board {
+            kind: Default::default(),
             size: target.size,
             square_mm: target.square_mm,
         };

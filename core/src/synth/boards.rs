@@ -1,7 +1,9 @@
-//! Rendered chessboard views with known truth, for testing calibration: a board of
-//! `cols × rows` inner corners (dark square outside corner 0, a white margin, a grey
-//! background) at random poses in front of a known camera, imaged through its lens
-//! distortion. A pixel whose four corners see the same square is uniform; the others
+//! Rendered views of a calibration target with known truth, for testing calibration:
+//! a chessboard of `cols × rows` inner corners (dark square outside corner 0), or a
+//! circle grid of `cols × rows` dark dots on white, with a white margin and a grey
+//! background, at random poses in front of a known camera, imaged through its lens
+//! distortion. A pixel whose four corners see the same square (and, on a circle grid,
+//! lie further than its size from a dot's rim) is uniform; the others
 //! are integrated over `supersampling²` sub-pixels (their rays interpolated between
 //! the pixel's corners), so edges are anti-aliased by their exact area to that
 //! resolution. Then an illumination gradient, blur, Gaussian noise and 8-bit
@@ -18,7 +20,10 @@ use rand_distr::{Distribution, Normal};
 
 use super::SynthError;
 use super::render::CornerTable;
-use crate::calib::chessboard::BoardSize;
+use crate::calib::chessboard::{BoardKind, BoardSize};
+
+/// A circle grid's dot diameter, in pitches.
+pub const DOT_DIAMETER: f64 = 0.5;
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::imgproc::GrayImage;
 use crate::imgproc::filter::gaussian_blur;
@@ -26,9 +31,11 @@ use crate::imgproc::filter::gaussian_blur;
 /// The board printed on the target.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoardTarget {
-    /// Inner corners.
+    /// A chessboard, or a circle grid (dots of [`DOT_DIAMETER`] × the pitch).
+    pub kind: BoardKind,
+    /// Inner corners (a circle grid: dots).
     pub size: BoardSize,
-    /// Side of a square (mm).
+    /// Side of a square (a circle grid: the dots' pitch), mm.
     pub square_mm: f64,
     /// White margin around the squares (in squares).
     pub margin_squares: f64,
@@ -82,6 +89,7 @@ pub fn default_camera() -> crate::rig::RigCamera {
 /// 25 mm, as OpenCV's sample.
 pub fn default_target() -> BoardTarget {
     BoardTarget {
+        kind: Default::default(),
         size: BoardSize { cols: 9, rows: 6 },
         square_mm: 25.0,
         margin_squares: 0.6,
@@ -129,11 +137,47 @@ impl BoardRenderer {
         if u < -1.0 || v < -1.0 || u > cols || v > rows {
             return white;
         }
+        if t.kind == BoardKind::Circles {
+            return if self.dot_distance(u, v) < DOT_DIAMETER / 2.0 {
+                dark
+            } else {
+                white
+            };
+        }
         if (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0 {
             dark
         } else {
             white
         }
+    }
+
+    /// Distance (pitches) from board point (u, v) (pitches) to the nearest dot's centre.
+    fn dot_distance(&self, u: f64, v: f64) -> f64 {
+        let t = &self.target;
+        let c = u.round().clamp(0.0, t.size.cols as f64 - 1.0);
+        let r = v.round().clamp(0.0, t.size.rows as f64 - 1.0);
+        (u - c).hypot(v - r)
+    }
+
+    /// Whether a pixel whose corners see board points `points` (mm) is uniform: its
+    /// corners in one region and, on a circle grid, none nearer a dot's rim than the
+    /// pixel's own size (a rim may cross a pixel between its corners).
+    fn uniform(&self, points: &[Vector2<f64>; 4]) -> bool {
+        let region = self.region(points[0]);
+        if !points.iter().all(|p| self.region(*p) == region) {
+            return false;
+        }
+        if self.target.kind == BoardKind::Chessboard {
+            return true;
+        }
+        let pitch = self.target.square_mm;
+        let extent = (points[3] - points[0])
+            .norm()
+            .max((points[2] - points[1]).norm())
+            / pitch;
+        points.iter().all(|p| {
+            (self.dot_distance(p.x / pitch, p.y / pitch) - DOT_DIAMETER / 2.0).abs() > extent
+        })
     }
 
     /// Which uniform region a board point lies in (a square, the margin or outside).
@@ -180,8 +224,7 @@ impl BoardRenderer {
                     self.table.corner(x + 1, y + 1),
                 ];
                 let points = c.map(on_board);
-                let region = self.region(points[0]);
-                let value = if points.iter().all(|p| self.region(*p) == region) {
+                let value = if self.uniform(&points) {
                     self.level(0.25 * (points[0] + points[1] + points[2] + points[3]))
                 } else {
                     let mut sum = 0.0;
