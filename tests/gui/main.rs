@@ -686,6 +686,47 @@ fn speckle_points_picked_in_one_camera_are_proposed_in_the_other() {
 }
 
 #[test]
+fn the_calibration_tab_calibrates_a_circle_grid_chosen_in_its_board_menu() {
+    use oscilens_core::synth::boards::{BoardRenderOptions, BoardTarget, default_camera};
+    let dir = std::env::temp_dir().join(format!("oscilens-gui-circles-{}", std::process::id()));
+    let target = BoardTarget {
+        kind: oscilens_core::calib::chessboard::BoardKind::Circles,
+        size: oscilens_core::calib::chessboard::BoardSize { cols: 9, rows: 6 },
+        square_mm: 25.0,
+        margin_squares: 0.6,
+    };
+    oscilens_core::pipeline::calibration::write_synthetic_boards(
+        &dir,
+        &default_camera(),
+        &target,
+        &BoardRenderOptions::default(),
+        6,
+        4,
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap();
+    let images: Vec<PathBuf> = (0..6)
+        .map(|k| dir.join(format!("view_{k:02}.png")))
+        .collect();
+    let mut harness = harness();
+    harness.get_by_label("Calibration").click();
+    harness.run_steps(2);
+    harness.state_mut().calibration.set_images(images);
+    harness.get_by_value("chessboard (inner corners)").click();
+    harness.run_steps(2);
+    harness.get_by_label("circle grid (dots)").click();
+    harness.run_steps(2);
+    harness.get_by_label("Detect and calibrate").click();
+    harness.run_steps(2);
+    wait_for_worker(&mut harness);
+    harness.get_by_label("6 of 6 images with a complete 9x6 board");
+    let run = harness.state().calibration.run.as_ref().expect("a run");
+    let k = run.calibration.as_ref().expect("calibrated").intrinsics;
+    assert!((k.fx / 530.0 - 1.0).abs() < 1e-3, "fx {}", k.fx);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     let sample = |side: &str| -> Vec<PathBuf> {
         [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
 use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, DistortionModel};
-use oscilens_core::calib::chessboard::BoardSize;
+use oscilens_core::calib::chessboard::{BoardKind, BoardSize};
 use oscilens_core::calib::files::StereoFile;
 use oscilens_core::calib::stereo::StereoCalibration;
 use oscilens_core::imgproc::read_image;
@@ -89,11 +89,21 @@ impl CalibrationRun {
     }
 }
 
+/// A board kind as the Calibration tab names it.
+fn board_kind_name(kind: BoardKind) -> &'static str {
+    match kind {
+        BoardKind::Chessboard => "chessboard (inner corners)",
+        BoardKind::Circles => "circle grid (dots)",
+    }
+}
+
 /// State of the Calibration tab.
 pub struct CalibrationPanel {
     /// The board images.
     pub images: Vec<PathBuf>,
-    /// Inner corners per row.
+    /// What the board is: a chessboard or a circle grid.
+    pub kind: BoardKind,
+    /// Inner corners (a circle grid: dots) per row.
     pub cols: usize,
     /// Inner corners per column.
     pub rows: usize,
@@ -125,6 +135,7 @@ impl Default for CalibrationPanel {
     fn default() -> Self {
         Self {
             images: Vec::new(),
+            kind: BoardKind::Chessboard,
             cols: 9,
             rows: 6,
             square_mm: 25.0,
@@ -175,7 +186,7 @@ impl CalibrationPanel {
     /// The board as set.
     pub fn board(&self) -> Board {
         Board {
-            kind: Default::default(),
+            kind: self.kind,
             size: BoardSize {
                 cols: self.cols,
                 rows: self.rows,
@@ -240,6 +251,13 @@ impl CalibrationPanel {
             ui.label(format!("{} images", self.images.len()));
             ui.separator();
             ui.label("board");
+            egui::ComboBox::from_id_salt("board kind")
+                .selected_text(board_kind_name(self.kind))
+                .show_ui(ui, |ui| {
+                    for kind in [BoardKind::Chessboard, BoardKind::Circles] {
+                        ui.selectable_value(&mut self.kind, kind, board_kind_name(kind));
+                    }
+                });
             ui.add(
                 egui::DragValue::new(&mut self.cols)
                     .update_while_editing(false)
