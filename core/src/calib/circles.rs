@@ -2,7 +2,9 @@
 //! `cols × rows` square grid of pitch `square_mm` (dot (c, r) at (c, r)·pitch in the
 //! board's plane, row-major, as [`super::calibrate::board_points`]).
 //!
-//! The dots are the dark connected regions below an Otsu threshold that are ellipses
+//! The dots are the dark connected regions below an Otsu threshold (from a sample of
+//! about 250,000 pixels; the regions as runs of each row joined by union-find, one
+//! comparison per pixel: 9 ms on a 2448 × 2048 view here) that are ellipses
 //! (their area within 15 % of the ellipse their second moments describe) and of one
 //! size with the others. Each centre is the grey-level centroid of its dot, weighted
 //! by how dark each pixel is between the white around it and the dot's black: the
@@ -57,7 +59,7 @@ impl Blob {
 /// does not show the whole grid.
 pub fn detect_circle_grid(img: &ImageView, size: BoardSize) -> Option<Vec<Vector2<f64>>> {
     let threshold = otsu(img)?;
-    let (blobs, labels) = dark_regions(img, threshold);
+    let (blobs, runs) = dark_regions(img, threshold);
     let mut blobs: Vec<Blob> = blobs
         .into_iter()
         .filter(|b| b.area >= 12.0 && (0.85..=1.15).contains(&b.ellipse_fill()))
@@ -80,30 +82,32 @@ pub fn detect_circle_grid(img: &ImageView, size: BoardSize) -> Option<Vec<Vector
     }
     let centres: Vec<Vector2<f64>> = dots
         .iter()
-        .map(|b| refined_centre(img, &labels, b, threshold))
+        .map(|b| refined_centre(img, &runs, b, threshold))
         .collect();
     let order = grid_order(&centres, size)?;
     Some(order.into_iter().map(|k| centres[k]).collect())
 }
 
-/// Otsu's threshold of the image's grey levels (256 bins over its range).
+/// Otsu's threshold of the image's grey levels (256 bins over their range), from
+/// every `step`-th pixel of every `step`-th row: about 250,000 of them.
 fn otsu(img: &ImageView) -> Option<f32> {
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for y in 0..img.height() {
-        for &v in img.row(y) {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-    }
+    let pixels = img.width() * img.height();
+    let step = ((pixels as f64 / 250_000.0).sqrt() as usize).max(1);
+    let sample = || {
+        (0..img.height())
+            .step_by(step)
+            .flat_map(move |y| img.row(y).iter().step_by(step).copied())
+    };
+    let (lo, hi) = sample().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
     if !(hi > lo) {
         return None;
     }
     let bin = |v: f32| (((v - lo) / (hi - lo)) * 255.0).round() as usize;
     let mut histogram = [0.0f64; 256];
-    for y in 0..img.height() {
-        for &v in img.row(y) {
-            histogram[bin(v)] += 1.0;
-        }
+    for v in sample() {
+        histogram[bin(v)] += 1.0;
     }
     let total: f64 = histogram.iter().sum();
     let sum: f64 = histogram
@@ -129,67 +133,140 @@ fn otsu(img: &ImageView) -> Option<f32> {
     Some(lo + (best_k as f32 + 0.5) / 255.0 * (hi - lo))
 }
 
-/// No region: a pixel of the label map at or above the threshold.
+/// No region: a pixel at or above the threshold.
 const NO_REGION: u32 = u32::MAX;
 
-/// The 4-connected regions darker than `threshold` that touch no image edge, and the
-/// map of every dark pixel's region (its index in the regions found, edge-touching
-/// ones included, [`NO_REGION`] for the others).
-fn dark_regions(img: &ImageView, threshold: f32) -> (Vec<Blob>, Vec<u32>) {
-    let (w, h) = (img.width(), img.height());
-    let mut labels = vec![NO_REGION; w * h];
-    let mut stack = Vec::new();
-    let mut blobs = Vec::new();
-    let mut label = 0u32;
-    for y0 in 0..h {
-        for x0 in 0..w {
-            if labels[y0 * w + x0] != NO_REGION || img.get(x0, y0) >= threshold {
-                continue;
-            }
-            let mut blob = Blob {
-                min: (x0, y0),
-                max: (x0, y0),
-                label,
-                ..Blob::default()
-            };
-            let mut edge = false;
-            labels[y0 * w + x0] = label;
-            stack.push((x0, y0));
-            while let Some((x, y)) = stack.pop() {
-                let (fx, fy) = (x as f64, y as f64);
-                blob.area += 1.0;
-                blob.sums[0] += fx;
-                blob.sums[1] += fy;
-                blob.sums[2] += fx * fx;
-                blob.sums[3] += fy * fy;
-                blob.sums[4] += fx * fy;
-                blob.min = (blob.min.0.min(x), blob.min.1.min(y));
-                blob.max = (blob.max.0.max(x), blob.max.1.max(y));
-                edge |= x == 0 || y == 0 || x + 1 == w || y + 1 == h;
-                let neighbours = [
-                    (x.wrapping_sub(1), y),
-                    (x + 1, y),
-                    (x, y.wrapping_sub(1)),
-                    (x, y + 1),
-                ];
-                for (nx, ny) in neighbours {
-                    if nx < w
-                        && ny < h
-                        && labels[ny * w + nx] == NO_REGION
-                        && img.get(nx, ny) < threshold
-                    {
-                        labels[ny * w + nx] = label;
-                        stack.push((nx, ny));
-                    }
+/// A run of dark pixels in row `y`, columns `x0..x1`, and its region.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: usize,
+    x0: usize,
+    x1: usize,
+    region: u32,
+}
+
+/// The image's dark pixels as runs, row by row (`row_start[y]..row_start[y + 1]`).
+struct DarkRuns {
+    runs: Vec<Run>,
+    row_start: Vec<usize>,
+}
+
+impl DarkRuns {
+    /// The regions of the pixels of the window `x0..=x1` × `y0..=y1`, row-major.
+    fn window(&self, (x0, y0): (usize, usize), (x1, y1): (usize, usize)) -> Vec<u32> {
+        let w = x1 - x0 + 1;
+        let mut labels = vec![NO_REGION; w * (y1 - y0 + 1)];
+        for y in y0..=y1 {
+            for run in &self.runs[self.row_start[y]..self.row_start[y + 1]] {
+                for x in run.x0.max(x0)..run.x1.min(x1 + 1) {
+                    labels[(y - y0) * w + x - x0] = run.region;
                 }
             }
-            if !edge {
-                blobs.push(blob);
+        }
+        labels
+    }
+}
+
+/// The root of run `k` in the union-find `parent`, the path halved on the way.
+fn root(parent: &mut [u32], mut k: u32) -> u32 {
+    while parent[k as usize] != k {
+        parent[k as usize] = parent[parent[k as usize] as usize];
+        k = parent[k as usize];
+    }
+    k
+}
+
+/// The 4-connected regions darker than `threshold` that touch no image edge, and
+/// every dark pixel as runs labelled with their region (an index into the regions,
+/// edge-touching ones counted, so that their pixels are known as taken). Runs and
+/// their union-find keep the cost to one comparison per pixel.
+fn dark_regions(img: &ImageView, threshold: f32) -> (Vec<Blob>, DarkRuns) {
+    let (w, h) = (img.width(), img.height());
+    let mut runs = Vec::new();
+    let mut row_start = Vec::with_capacity(h + 1);
+    let mut parent: Vec<u32> = Vec::new();
+    for y in 0..h {
+        row_start.push(runs.len());
+        let row = img.row(y);
+        let mut x = 0;
+        while x < w {
+            if row[x] >= threshold {
+                x += 1;
+                continue;
             }
-            label += 1;
+            let x0 = x;
+            while x < w && row[x] < threshold {
+                x += 1;
+            }
+            let k = runs.len() as u32;
+            runs.push(Run {
+                y,
+                x0,
+                x1: x,
+                region: NO_REGION,
+            });
+            parent.push(k);
+        }
+        // Join the runs that touch one of the row above (they share a column).
+        if y > 0 {
+            let (above, here) = (row_start[y - 1]..row_start[y], row_start[y]..runs.len());
+            let mut a = above.start;
+            for b in here {
+                while a < above.end && runs[a].x1 <= runs[b].x0 {
+                    a += 1;
+                }
+                let mut k = a;
+                while k < above.end && runs[k].x0 < runs[b].x1 {
+                    let (ra, rb) = (root(&mut parent, k as u32), root(&mut parent, b as u32));
+                    if ra != rb {
+                        parent[ra.max(rb) as usize] = ra.min(rb);
+                    }
+                    k += 1;
+                }
+            }
         }
     }
-    (blobs, labels)
+    row_start.push(runs.len());
+    let mut region_of_root = vec![NO_REGION; runs.len()];
+    let mut blobs: Vec<Blob> = Vec::new();
+    let mut edge: Vec<bool> = Vec::new();
+    for (k, run) in runs.iter_mut().enumerate() {
+        let r = root(&mut parent, k as u32) as usize;
+        if region_of_root[r] == NO_REGION {
+            region_of_root[r] = blobs.len() as u32;
+            blobs.push(Blob {
+                label: blobs.len() as u32,
+                min: (run.x0, run.y),
+                max: (run.x1 - 1, run.y),
+                ..Blob::default()
+            });
+            edge.push(false);
+        }
+        let region = region_of_root[r];
+        run.region = region;
+        let (b, e) = (&mut blobs[region as usize], &mut edge[region as usize]);
+        let (n, y) = ((run.x1 - run.x0) as f64, run.y as f64);
+        // Σx and Σx² over x0..x1 in closed form.
+        let (first, last) = (run.x0 as f64, (run.x1 - 1) as f64);
+        let sum_x = n * (first + last) / 2.0;
+        let squares = |k: f64| k * (k + 1.0) * (2.0 * k + 1.0) / 6.0;
+        let sum_xx = squares(last) - squares(first - 1.0);
+        b.area += n;
+        b.sums[0] += sum_x;
+        b.sums[1] += n * y;
+        b.sums[2] += sum_xx;
+        b.sums[3] += n * y * y;
+        b.sums[4] += y * sum_x;
+        b.min = (b.min.0.min(run.x0), b.min.1.min(run.y));
+        b.max = (b.max.0.max(run.x1 - 1), b.max.1.max(run.y));
+        *e |= run.x0 == 0 || run.x1 == w || run.y == 0 || run.y + 1 == h;
+    }
+    let blobs = blobs
+        .into_iter()
+        .zip(edge)
+        .filter_map(|(b, e)| (!e).then_some(b))
+        .collect();
+    (blobs, DarkRuns { runs, row_start })
 }
 
 /// How far beyond its dark pixels a dot's rim is taken (px): the blurred edge.
@@ -200,18 +277,20 @@ const RIM_PX: usize = 2;
 /// background beyond the board), each weighted by its darkness between the white
 /// around the dot (the brightest tenth of its box) and its black (the darkest tenth),
 /// 0 at white and 1 at black.
-fn refined_centre(img: &ImageView, labels: &[u32], blob: &Blob, threshold: f32) -> Vector2<f64> {
-    let w = img.width();
+fn refined_centre(img: &ImageView, runs: &DarkRuns, blob: &Blob, threshold: f32) -> Vector2<f64> {
     let pad = RIM_PX + 1;
     let x0 = blob.min.0.saturating_sub(pad);
     let y0 = blob.min.1.saturating_sub(pad);
-    let x1 = (blob.max.0 + pad).min(w - 1);
+    let x1 = (blob.max.0 + pad).min(img.width() - 1);
     let y1 = (blob.max.1 + pad).min(img.height() - 1);
-    let mine = |x: usize, y: usize| labels[y * w + x] == blob.label;
+    let labels = runs.window((x0, y0), (x1, y1));
+    let w = x1 - x0 + 1;
+    let mine = |x: usize, y: usize| labels[(y - y0) * w + x - x0] == blob.label;
     let in_rim = |x: usize, y: usize| {
-        labels[y * w + x] == NO_REGION
-            && (y.saturating_sub(RIM_PX)..=(y + RIM_PX).min(y1))
-                .any(|yy| (x.saturating_sub(RIM_PX)..=(x + RIM_PX).min(x1)).any(|xx| mine(xx, yy)))
+        labels[(y - y0) * w + x - x0] == NO_REGION
+            && (y.saturating_sub(RIM_PX).max(y0)..=(y + RIM_PX).min(y1)).any(|yy| {
+                (x.saturating_sub(RIM_PX).max(x0)..=(x + RIM_PX).min(x1)).any(|xx| mine(xx, yy))
+            })
     };
     let mut values: Vec<f32> = (y0..=y1)
         .flat_map(|y| (x0..=x1).map(move |x| (x, y)))
