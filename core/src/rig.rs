@@ -454,20 +454,19 @@ impl Rig {
     /// The working volume, when the cameras' poses place them (None without a posed
     /// camera, or when the cameras and markers are all at one point).
     pub fn working_volume(&self) -> Option<WorkingVolume> {
-        let centres = self
+        let centres: Vec<Vector3<f64>> = self
             .cameras
             .iter()
-            .filter_map(|c| c.pose.as_ref())
-            .map(|p| {
-                let r = Matrix3::from_fn(|i, j| p.r[i][j]);
-                -(r.transpose() * Vector3::from(p.t))
-            });
-        let points: Vec<Vector3<f64>> = centres
-            .chain((0..self.grid.markers()).map(|j| self.grid.nominal(j)))
+            .filter_map(|c| c.camera())
+            .map(|c| c.pose.centre())
             .collect();
-        if !self.cameras.iter().any(|c| c.pose.is_some()) {
+        if centres.is_empty() {
             return None;
         }
+        let points: Vec<Vector3<f64>> = centres
+            .into_iter()
+            .chain((0..self.grid.markers()).map(|j| self.grid.nominal(j)))
+            .collect();
         let centre_mm = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
         let spread = points
             .iter()

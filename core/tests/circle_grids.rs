@@ -7,30 +7,28 @@ use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, board_point
 use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
 use oscilens_core::calib::circles::detect_circle_grid;
 use oscilens_core::camera::Intrinsics;
-use oscilens_core::synth::boards::{BoardRenderOptions, BoardRenderer, BoardTarget};
+use oscilens_core::synth::boards::{
+    BoardRenderOptions, BoardRenderer, BoardTarget, default_camera,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// `synth boards`' camera: 640 × 480 px, barrel distortion.
 fn camera() -> Intrinsics {
-    Intrinsics {
-        fx: 530.0,
-        fy: 531.0,
-        cx: 322.0,
-        cy: 236.0,
-        skew: 0.0,
-        dist: [-0.25, 0.08, 0.0005, -0.0003, 0.0],
-    }
+    default_camera().intrinsics()
 }
 
 const SIZE: BoardSize = BoardSize { cols: 9, rows: 6 };
 
-fn target() -> BoardTarget {
-    BoardTarget {
+/// The camera rendering a 9 × 6 circle grid of 20 mm pitch.
+fn renderer() -> BoardRenderer {
+    let target = BoardTarget {
         kind: BoardKind::Circles,
         size: SIZE,
         square_mm: 20.0,
         margin_squares: 0.6,
-    }
+    };
+    BoardRenderer::new(camera(), (640, 480), target, BoardRenderOptions::default()).unwrap()
 }
 
 /// One view's detected dots and the true images of the dots' centres (px).
@@ -40,13 +38,7 @@ type DetectedAndTrue = (Vec<Vector2<f64>>, Vec<Vector2<f64>>);
 /// images of the dots' centres, the truth turned by a half turn where the grid's
 /// symmetry took the other labelling.
 fn views(count: usize, tilt_deg: f64, seed: u64) -> Vec<DetectedAndTrue> {
-    let renderer = BoardRenderer::new(
-        camera(),
-        (640, 480),
-        target(),
-        BoardRenderOptions::default(),
-    )
-    .unwrap();
+    let renderer = renderer();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let poses = renderer.random_poses(count, tilt_deg, &mut rng);
     assert_eq!(poses.len(), count);
@@ -138,13 +130,7 @@ fn rendered_circle_grids_are_found_in_order_and_calibrate_back_to_their_camera()
 
 #[test]
 fn a_grid_cut_by_the_image_edge_or_of_another_size_is_not_taken_for_the_grid() {
-    let renderer = BoardRenderer::new(
-        camera(),
-        (640, 480),
-        target(),
-        BoardRenderOptions::default(),
-    )
-    .unwrap();
+    let renderer = renderer();
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let pose = renderer.random_poses(1, 20.0, &mut rng)[0];
     let img = renderer.render(&pose, 1);

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::{succeeds, temp_dir};
+use crate::common::{strs, succeeds, synthesised, temp_dir};
 
 /// What a mutated input must give.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,67 +82,42 @@ const RIGID: Reader = Reader {
     result: "sixdof.csv",
 };
 
+/// `COMMAND --rig RIG --tracks TRACKS --out OUT`.
+fn rig_and_tracks(command: &str, rig: String, tracks: String, out: &Path) -> Vec<String> {
+    [
+        command,
+        "--rig",
+        &rig,
+        "--tracks",
+        &tracks,
+        "--out",
+        &s(out),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
 const TRIANGULATE_TRACKS: Reader = Reader {
     name: "triangulate",
-    args: |b, input, out| {
-        vec![
-            "triangulate".into(),
-            "--rig".into(),
-            b.file("truth_rig.json"),
-            "--tracks".into(),
-            s(input),
-            "--out".into(),
-            s(out),
-        ]
-    },
+    args: |b, input, out| rig_and_tracks("triangulate", b.file("truth_rig.json"), s(input), out),
     result: "trajectories.csv",
 };
 
 const RECONSTRUCT_TRACKS: Reader = Reader {
     name: "reconstruct",
-    args: |b, input, out| {
-        vec![
-            "reconstruct".into(),
-            "--rig".into(),
-            b.file("rig.json"),
-            "--tracks".into(),
-            s(input),
-            "--out".into(),
-            s(out),
-        ]
-    },
+    args: |b, input, out| rig_and_tracks("reconstruct", b.file("rig.json"), s(input), out),
     result: "trajectories.csv",
 };
 
 const TRIANGULATE_RIG: Reader = Reader {
     name: "triangulate",
-    args: |b, input, out| {
-        vec![
-            "triangulate".into(),
-            "--rig".into(),
-            s(input),
-            "--tracks".into(),
-            b.file("tracks2d.csv"),
-            "--out".into(),
-            s(out),
-        ]
-    },
+    args: |b, input, out| rig_and_tracks("triangulate", s(input), b.file("tracks2d.csv"), out),
     result: "trajectories.csv",
 };
 
 const RECONSTRUCT_RIG: Reader = Reader {
     name: "reconstruct",
-    args: |b, input, out| {
-        vec![
-            "reconstruct".into(),
-            "--rig".into(),
-            s(input),
-            "--tracks".into(),
-            b.file("tracks2d.csv"),
-            "--out".into(),
-            s(out),
-        ]
-    },
+    args: |b, input, out| rig_and_tracks("reconstruct", s(input), b.file("tracks2d.csv"), out),
     result: "trajectories.csv",
 };
 
@@ -566,24 +541,26 @@ fn sweep(
 
 /// The synthetic rig (9 markers, 4 cameras, 64 frames) and its reconstruction.
 fn base() -> Base {
-    let dir = temp_dir("mutations-base");
-    let d = s(&dir);
-    succeeds(&[
-        "synth", "tracks", "--out", &d, "--frames", "64", "--rows", "3",
-    ]);
-    let r = s(&dir.join("r"));
-    succeeds(&[
+    let dir = synthesised(
+        "mutations-base",
+        &["tracks", "--frames", "64", "--rows", "3"],
+    );
+    let base = Base { dir };
+    let out = base.dir.join("r");
+    let args = rig_and_tracks(
         "reconstruct",
-        "--rig",
-        &format!("{d}/rig.json"),
-        "--tracks",
-        &format!("{d}/tracks2d.csv"),
-        "--out",
-        &r,
-    ]);
+        base.file("rig.json"),
+        base.file("tracks2d.csv"),
+        &out,
+    );
+    succeeds(&strs(&args));
     // Alone in the base folder: no covariance.csv or summary.json beside it.
-    std::fs::copy(dir.join("r/trajectories.csv"), dir.join("trajectories.csv")).unwrap();
-    Base { dir }
+    std::fs::copy(
+        out.join("trajectories.csv"),
+        base.dir.join("trajectories.csv"),
+    )
+    .unwrap();
+    base
 }
 
 #[test]

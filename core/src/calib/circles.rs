@@ -28,11 +28,13 @@ use nalgebra::{Matrix3, Vector2};
 use super::chessboard::BoardSize;
 use crate::imgproc::ImageView;
 
-/// A dark region: its label, pixel count, sums of x, y, x², y², xy and its bounding
-/// box.
+/// A dark region: its label, whether it touches the image's edge, pixel count, sums
+/// of x, y, x², y², xy and its bounding box.
 #[derive(Debug, Clone, Copy, Default)]
 struct Blob {
     label: u32,
+    /// Whether a pixel of it lies on the image's edge.
+    edge: bool,
     area: f64,
     sums: [f64; 5],
     min: (usize, usize),
@@ -229,7 +231,6 @@ fn dark_regions(img: &ImageView, threshold: f32) -> (Vec<Blob>, DarkRuns) {
     row_start.push(runs.len());
     let mut region_of_root = vec![NO_REGION; runs.len()];
     let mut blobs: Vec<Blob> = Vec::new();
-    let mut edge: Vec<bool> = Vec::new();
     for (k, run) in runs.iter_mut().enumerate() {
         let r = root(&mut parent, k as u32) as usize;
         if region_of_root[r] == NO_REGION {
@@ -240,11 +241,10 @@ fn dark_regions(img: &ImageView, threshold: f32) -> (Vec<Blob>, DarkRuns) {
                 max: (run.x1 - 1, run.y),
                 ..Blob::default()
             });
-            edge.push(false);
         }
         let region = region_of_root[r];
         run.region = region;
-        let (b, e) = (&mut blobs[region as usize], &mut edge[region as usize]);
+        let b = &mut blobs[region as usize];
         let (n, y) = ((run.x1 - run.x0) as f64, run.y as f64);
         // Σx and Σx² over x0..x1 in closed form.
         let (first, last) = (run.x0 as f64, (run.x1 - 1) as f64);
@@ -259,13 +259,9 @@ fn dark_regions(img: &ImageView, threshold: f32) -> (Vec<Blob>, DarkRuns) {
         b.sums[4] += y * sum_x;
         b.min = (b.min.0.min(run.x0), b.min.1.min(run.y));
         b.max = (b.max.0.max(run.x1 - 1), b.max.1.max(run.y));
-        *e |= run.x0 == 0 || run.x1 == w || run.y == 0 || run.y + 1 == h;
+        b.edge |= run.x0 == 0 || run.x1 == w || run.y == 0 || run.y + 1 == h;
     }
-    let blobs = blobs
-        .into_iter()
-        .zip(edge)
-        .filter_map(|(b, e)| (!e).then_some(b))
-        .collect();
+    blobs.retain(|b| !b.edge);
     (blobs, DarkRuns { runs, row_start })
 }
 

@@ -122,8 +122,9 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
             found: format!("{header} (a table needs marker,axis,amp_<unit>)"),
         });
     };
-    let mut rows = Vec::new();
-    let (mut lines_of, mut first_lines) = (Vec::new(), Vec::new());
+    let mut rows: Vec<(usize, String, f64)> = Vec::new();
+    // The line of each row, for a row given twice.
+    let mut row_lines = Vec::new();
     for (i, line) in lines {
         let row = |what: String| ReferenceError::Row {
             path: name.clone(),
@@ -143,17 +144,13 @@ pub fn read_reference_amplitudes(path: &Path) -> Result<ReferenceAmplitudes, Ref
             .filter(|v: &f64| v.is_finite() && *v >= 0.0)
             .ok_or_else(|| row(format!("amplitude {amp:?} is not a number ≥ 0")))?;
         within_reach(amp * scale, unit).map_err(row)?;
-        if let Some(first) = lines_of
-            .iter()
-            .position(|(m, a): &(usize, String)| *m == marker && a == axis)
-        {
+        if let Some(first) = rows.iter().position(|(m, a, _)| *m == marker && a == axis) {
             return Err(row(format!(
                 "marker {marker}, axis {axis} is given twice: on line {} and here",
-                first_lines[first]
+                row_lines[first]
             )));
         }
-        lines_of.push((marker, axis.to_string()));
-        first_lines.push(i + 1);
+        row_lines.push(i + 1);
         rows.push((marker, axis.to_string(), amp * scale));
     }
     if rows.is_empty() {
