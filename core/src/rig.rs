@@ -15,6 +15,10 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::text::shown;
 
+pub mod uncertainty;
+
+use uncertainty::{CalibrationCovariance, CalibrationModel};
+
 /// Errors reading or checking a rig.
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
@@ -378,6 +382,10 @@ pub struct Rig {
     pub cameras: Vec<RigCamera>,
     /// The marker grid.
     pub grid: Grid,
+    /// The covariance of the cameras' calibrated parameters, where a calibration gave
+    /// it (a stereo file through `oscilens rig`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationCovariance>,
 }
 
 /// Refuses a camera key of `rig.json` that is neither a camera's nor a camera file's
@@ -554,7 +562,22 @@ impl Rig {
                 b.axis
             )));
         }
+        if let Some(c) = &self.calibration {
+            c.resolve(&self.camera_names()).map_err(invalid)?;
+        }
         Ok(())
+    }
+
+    /// The cameras' names, in order.
+    pub fn camera_names(&self) -> Vec<&str> {
+        self.cameras.iter().map(|c| c.name.as_str()).collect()
+    }
+
+    /// The calibration's uncertainty over the posed cameras, where the rig has it.
+    pub fn calibration_model(&self) -> Option<CalibrationModel> {
+        let covariance = self.calibration.as_ref()?;
+        let cameras = self.cameras.iter().map(|c| c.camera()).collect();
+        CalibrationModel::new(covariance, &self.camera_names(), cameras).ok()
     }
 }
 

@@ -540,3 +540,195 @@ fn the_stereo_baselines_standard_deviation_is_honest() {
 fn the_stereo_baselines_standard_deviation_is_honest_100_trials() {
     honest_baseline(100, &[0.5, 2.0, 5.0]);
 }
+
+/// The share of (marker, axis) amplitudes whose truth lies within 2σ of the measured
+/// one, with the calibration's σ and without (noise only), for one seed: the pair
+/// calibrated (intrinsics refined with it) from rendered boards, twelve markers on a
+/// plate at the boards' depth vibrating at 37 Hz by up to 8 mm, their pixels from the
+/// true cameras with 0.005 px of noise, triangulated with the calibrated ones.
+fn amplitude_coverage(seed: u64) -> [[usize; 3]; 3] {
+    use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
+    use oscilens_core::pipeline::dynamics::calibration_sensitivity;
+    use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
+    use oscilens_core::rig::{Grid, PoseJson, Rig, RigCamera};
+    use oscilens_core::tracks::{MarkerObservation, Tracks2d};
+    use rand_distr::{Distribution, Normal};
+    let set = stereo_set(seed, 10, 2.0, target()).expect("every board found");
+    let stereo = calibrate_stereo(
+        &Board {
+            kind: Default::default(),
+            size: target().size,
+            square_mm: 25.0,
+        },
+        &set.pairs,
+        (set.left.intrinsics, set.right.intrinsics),
+        (640, 480),
+        &StereoOptions {
+            joint: true,
+            ..StereoOptions::default()
+        },
+    )
+    .expect("the pair calibrates");
+    let rig_camera = |name: &str, k: &Intrinsics, pose: &Pose| {
+        let mut c = RigCamera {
+            name: name.into(),
+            width: 640,
+            height: 480,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            skew: k.skew,
+            dist: k.dist,
+            pose: Some(PoseJson::from(pose)),
+        };
+        c.name = name.into();
+        c
+    };
+    let relative = Pose {
+        rotation: stereo.rotation,
+        translation: stereo.translation,
+    };
+    let rig = Rig {
+        fps: 1000.0,
+        cameras: vec![
+            rig_camera("left", &stereo.left, &Pose::identity()),
+            rig_camera("right", &stereo.right, &relative),
+        ],
+        grid: Grid::none(),
+        calibration: Some(stereo.covariance.clone()),
+    };
+    rig.validate("the calibrated pair").unwrap();
+    let mut right_truth = camera();
+    right_truth.fx = 528.0;
+    right_truth.cx = 318.0;
+    let truth = [
+        Camera {
+            intrinsics: camera(),
+            pose: Pose::identity(),
+        },
+        Camera {
+            intrinsics: right_truth,
+            pose: right_from_left(),
+        },
+    ];
+    let depth =
+        set.left.poses.iter().map(|p| p.translation.z).sum::<f64>() / set.left.poses.len() as f64;
+    let (freq, frames, markers) = (37.0, 1000, 12);
+    let rest = |j: usize| {
+        nalgebra::Vector3::new(
+            -75.0 + 50.0 * (j % 4) as f64,
+            -50.0 + 50.0 * (j / 4) as f64,
+            depth + 10.0 * (j % 3) as f64,
+        )
+    };
+    // Amplitude (mm) and phase (rad) of marker j along axis a.
+    let amplitude =
+        |j: usize, a: usize| [3.0, 2.0, 8.0][a] * (0.6 + 0.4 * ((j * 7 + a * 3) % 5) as f64 / 4.0);
+    let phase = |j: usize, a: usize| 0.3 + 0.7 * a as f64 + 0.05 * j as f64;
+    let noise = Normal::new(0.0, 0.005).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 7000);
+    let mut tracks = Tracks2d::default();
+    for f in 0..frames {
+        let t = f as f64 / 1000.0;
+        tracks.set_time(f, t);
+        for j in 0..markers {
+            let d = nalgebra::Vector3::from_fn(|a, _| {
+                amplitude(j, a) * (2.0 * std::f64::consts::PI * freq * t + phase(j, a)).cos()
+            });
+            for (k, cam) in truth.iter().enumerate() {
+                let px = cam.project(&(rest(j) + d)).unwrap();
+                tracks.observations.push(MarkerObservation {
+                    frame: f as u32,
+                    camera: k as u16,
+                    marker: j as u32,
+                    pixel: px + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)),
+                });
+            }
+        }
+    }
+    let triangulated = triangulate_tracks(
+        &rig,
+        &tracks,
+        markers,
+        TriangulateOptions::default(),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap();
+    assert!(
+        triangulated
+            .summary
+            .calibration_uncertainty
+            .starts_with("included")
+    );
+    let traj = triangulated.trajectories;
+    let histories = Histories {
+        calibration: calibration_sensitivity(&rig, &traj),
+        variances: Some(
+            triangulated
+                .covariances
+                .iter()
+                .map(|c| c.map(|c| [0, 1, 2].map(|a| c.given_cameras[(a, a)])))
+                .collect(),
+        ),
+        ..Histories::trajectories(traj)
+    };
+    let settings = DynamicsSettings {
+        freq_hz: Some(freq),
+        ..DynamicsSettings::default()
+    };
+    let result = analyse(&histories, &settings, None).unwrap();
+    // Per axis: within 2σ with the calibration, within without it, amplitudes.
+    let mut counts = [[0; 3]; 3];
+    for h in &result.harmonics {
+        let error = (h.harmonic.amplitude - amplitude(h.marker, h.axis)).abs();
+        let c = &mut counts[h.axis];
+        c[0] += (error <= 2.0 * h.amp_std()) as usize;
+        c[1] += (error <= 2.0 * h.amp_std_noise.hypot(h.amp_std_datum)) as usize;
+        c[2] += 1;
+    }
+    counts
+}
+
+/// The figure: over 20 seeds of rendered calibrations, the truth of each
+/// marker's amplitude within 2σ for ≥ 90 % of markers with the calibration's σ, and
+/// for fewer with the noise's alone.
+#[test]
+fn the_calibrations_uncertainty_covers_the_amplitudes_it_moves() {
+    use rayon::prelude::*;
+    let seeds: Vec<[[usize; 3]; 3]> = (0..20)
+        .into_par_iter()
+        .map(|s| amplitude_coverage(300 + s))
+        .collect();
+    let mut axes = [[0; 3]; 3];
+    for seed in &seeds {
+        for (a, c) in seed.iter().enumerate() {
+            for k in 0..3 {
+                axes[a][k] += c[k];
+            }
+        }
+    }
+    let share = |k: usize| {
+        let (hit, n) = axes
+            .iter()
+            .fold((0, 0), |acc, c| (acc.0 + c[k], acc.1 + c[2]));
+        hit as f64 / n as f64
+    };
+    let (with, without) = (share(0), share(1));
+    for (a, c) in axes.iter().enumerate() {
+        println!(
+            "axis {}: {} amplitudes, truth within 2σ for {} with the calibration, {} with the noise alone",
+            ["X", "Y", "Z"][a],
+            c[2],
+            c[0],
+            c[1]
+        );
+    }
+    println!(
+        "20 seeds: truth within 2σ for {:.1} % of the amplitudes with the calibration, {:.1} % with the noise alone",
+        100.0 * with,
+        100.0 * without
+    );
+    assert!(with >= 0.9, "with the calibration {with:.3}");
+    assert!(without < 0.9, "the noise alone covers {without:.3}");
+}

@@ -227,6 +227,35 @@ fn calibrate_stereo_finds_opencvs_baseline() {
         serde_json::json!([0.0, 0.0, 0.0])
     );
     assert_eq!(r["cameras"][0]["fx"], file["left"]["fx"]);
+    // The calibration's covariance comes with the cameras, named as the rig names
+    // them: each camera's intrinsics (calibrated alone, so uncorrelated with the other
+    // camera's) and the right camera's pose, its σ the stereo file's.
+    let cal = &r["calibration"];
+    let names: Vec<&str> = cal["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    let at = |name: &str| names.iter().position(|n| *n == name).unwrap();
+    let cov = |a: &str, b: &str| cal["covariance"][at(a)][at(b)].as_f64().unwrap();
+    assert_eq!(names.len(), 2 * 9 + 6, "{names:?}");
+    for (name, sigma) in [
+        ("left.fx", &file["left"]["std"]["fx"]),
+        ("right.cy", &file["right"]["std"]["cy"]),
+        ("right.k1", &file["right"]["std"]["dist"][0]),
+        ("right.tx", &file["t_std_mm"][0]),
+        ("right.tz", &file["t_std_mm"][2]),
+    ] {
+        let sigma = sigma.as_f64().unwrap();
+        assert!(
+            (cov(name, name).sqrt() / sigma - 1.0).abs() < 1e-9,
+            "{name}: σ {} against the file's {sigma}",
+            cov(name, name).sqrt()
+        );
+    }
+    assert_eq!(cov("left.fx", "right.fx"), 0.0);
+    assert!(cov("right.tx", "right.tz") != 0.0);
     // The same pair in OpenCV's YAML gives the same rig.
     let yml = dir.join("stereo.yml");
     let stereo: oscilens_core::calib::files::StereoFile =
@@ -256,6 +285,10 @@ fn calibrate_stereo_finds_opencvs_baseline() {
         rig_yml.to_str().unwrap(),
     ]);
     let ry = read_json(&rig_yml);
+    assert!(
+        ry.get("calibration").is_none(),
+        "OpenCV's files hold no covariance"
+    );
     assert_eq!(ry["grid"]["dark_markers"], true);
     assert!(r["grid"].get("dark_markers").is_none(), "bright by default");
     for k in 0..3 {

@@ -118,8 +118,14 @@ fn dynamics_reports_a_reconstruction_and_compares_a_vibrometer() {
         .lines()
         .find(|l| l.starts_with("28,") && l.contains(",z,"))
         .unwrap();
-    let datum_std: f64 = tip.rsplit(',').next().unwrap().parse().unwrap();
-    assert!(datum_std > 0.0, "{tip}");
+    let column = |name: &str| {
+        let head = shapes.lines().next().unwrap();
+        let k = head.split(',').position(|c| c == name).unwrap();
+        tip.split(',').nth(k).unwrap().parse::<f64>().unwrap()
+    };
+    assert!(column("amp_std_datum_mm") > 0.0, "{tip}");
+    // No calibration covariance in this rig: none claimed.
+    assert_eq!(column("amp_std_calibration_mm"), 0.0, "{tip}");
 
     // Refused: a reference in pixels for millimetres, a band that is not one, a
     // frequency past Nyquist, a marker the file does not have.
@@ -218,4 +224,88 @@ fn dynamics_reads_the_points_of_track_points_in_pixels() {
         (amp("0,") - 1.5).abs() < 1e-4 && (amp("1,") + 0.75).abs() < 1e-4,
         "{shapes}"
     );
+}
+
+/// The amplitude σ with the calibration: a rig holding its calibration's covariance
+/// triangulates positions whose full covariance exceeds the one given the cameras, and
+/// `dynamics --rig` adds the calibration's σ to each amplitude (0 without the rig).
+#[test]
+fn a_rigs_calibration_covariance_reaches_the_amplitudes_sigma() {
+    let dir = synthesised("dynamics-calibration", &["tracks", "--frames", "300"]);
+    let d = dir.to_str().unwrap();
+    let mut rig = read_json(&dir.join("truth_rig.json"));
+    // σ: cam1's fx 0.5 px, cam2's tx 0.1 mm, cam3's rotation about z 1e-4 rad.
+    rig["calibration"] = serde_json::json!({
+        "source": "this test",
+        "parameters": ["cam1.fx", "cam2.tx", "cam3.rz"],
+        "covariance": [[0.25, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 1e-8]],
+    });
+    let rig_path = dir.join("calibrated_rig.json");
+    std::fs::write(&rig_path, rig.to_string()).unwrap();
+    let tri = dir.join("tri");
+    succeeds(&[
+        "triangulate",
+        "--rig",
+        rig_path.to_str().unwrap(),
+        "--tracks",
+        &format!("{d}/tracks2d.csv"),
+        "--out",
+        tri.to_str().unwrap(),
+    ]);
+    let summary = read_json(&tri.join("summary.json"));
+    assert_eq!(
+        summary["calibration_uncertainty"],
+        format!("included, from this test")
+    );
+    let covariance = std::fs::read_to_string(tri.join("covariance.csv")).unwrap();
+    let row: Vec<f64> = covariance
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .skip(2)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    // Full sxx, syy, szz against given the cameras': never less, and more in all.
+    for a in 0..3 {
+        assert!(row[a] >= row[6 + a], "axis {a}: {row:?}");
+    }
+    assert!(
+        row[..3].iter().sum::<f64>() > 1.5 * row[6..9].iter().sum::<f64>(),
+        "{row:?}"
+    );
+    let shapes = |with_rig: bool| {
+        let out = dir.join(if with_rig { "with" } else { "without" });
+        let mut args = vec![
+            "dynamics".to_string(),
+            "--trajectories".into(),
+            tri.join("trajectories.csv").display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        if with_rig {
+            args.extend(["--rig".into(), rig_path.display().to_string()]);
+        }
+        succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(
+            header(&out.join("shapes.csv")).ends_with(",amp_std_datum_mm,amp_std_calibration_mm")
+        );
+        let text = std::fs::read_to_string(out.join("shapes.csv")).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<f64> = l.split(',').filter_map(|v| v.parse().ok()).collect();
+                // amp, amp_std, noise, calibration (the axis is not a number).
+                (f[4], f[6], f[8], f[10])
+            })
+            .collect::<Vec<_>>()
+    };
+    let (with, without) = (shapes(true), shapes(false));
+    assert!(without.iter().all(|r| r.3 == 0.0));
+    let largest = with.iter().max_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+    assert!(largest.3 > 0.0, "{with:?}");
+    for r in &with {
+        let total = r.2.hypot(r.3);
+        assert!((r.1 - total).abs() <= 1e-3 * total + 1e-12, "{r:?}");
+    }
 }

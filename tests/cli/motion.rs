@@ -133,6 +133,7 @@ fn resect_writes_the_six_dof_seen_by_one_camera() {
             pose: Some((&pose).into()),
         }],
         grid: Grid::none(),
+        calibration: None,
     };
     let rig_path = dir.join("rig.json");
     rig.write(&rig_path).unwrap();

@@ -25,7 +25,8 @@ pub(crate) struct DynamicsArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-    /// The rig: the marker count and the beam of its grid.
+    /// The rig: the marker count, the beam of its grid, and (for positions
+    /// triangulated with it) its calibration's covariance, for the amplitudes' σ.
     #[arg(long)]
     rig: Option<PathBuf>,
     /// The excitation frequency (Hz); found from the spectra when absent.

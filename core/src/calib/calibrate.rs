@@ -13,6 +13,7 @@ use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
 use super::zhang::{InitError, initial_intrinsics, pose_from_homography, view_homographies};
 use crate::camera::{Intrinsics, Pose, project_cam};
 use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt_normal};
+use crate::rig::uncertainty::CalibrationCovariance;
 
 /// Which distortion coefficients are estimated (OpenCV's order; the others are 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -166,6 +167,10 @@ pub struct Calibration {
     pub correlation: DMatrix<f64>,
     /// Names of the estimated intrinsic parameters.
     pub parameter_names: Vec<&'static str>,
+    /// The covariance of the intrinsics estimated, named as
+    /// [`crate::rig::uncertainty::PARAMETER_NAMES`] (fy with fx when the aspect is
+    /// fixed).
+    pub covariance: CalibrationCovariance,
 }
 
 /// How the intrinsics are laid out in a parameter vector.
@@ -200,6 +205,43 @@ impl Layout {
         const DIST: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
         n.extend(self.options.model.coefficients().iter().map(|&i| DIST[i]));
         n
+    }
+
+    /// The names of the intrinsics estimated (`fx`, `fy`, `cx`, … as
+    /// [`crate::rig::uncertainty::PARAMETER_NAMES`]; fy also when it follows fx) and
+    /// the Jacobian of their values by the packed parameters: exact, the unpacking is
+    /// linear.
+    pub(crate) fn named_jacobian(&self) -> (Vec<String>, DMatrix<f64>) {
+        const NAMES: [&str; 9] = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"];
+        let values = |x: &[f64]| {
+            let k = self.unpack(x);
+            let d = k.dist;
+            [k.fx, k.fy, k.cx, k.cy, d[0], d[1], d[2], d[3], d[4]]
+        };
+        let x = self.pack(&self.base);
+        let base = values(&x);
+        let mut j = DMatrix::zeros(NAMES.len(), x.len());
+        for c in 0..x.len() {
+            let mut moved = x.clone();
+            moved[c] += 1.0;
+            for (r, v) in values(&moved).iter().enumerate() {
+                j[(r, c)] = v - base[r];
+            }
+        }
+        let rows: Vec<usize> = (0..NAMES.len())
+            .filter(|&r| j.row(r).iter().any(|v| *v != 0.0))
+            .collect();
+        (
+            rows.iter().map(|&r| NAMES[r].to_string()).collect(),
+            j.select_rows(&rows),
+        )
+    }
+
+    /// The covariance of the intrinsics by name from the covariance `packed` of the
+    /// packed parameters: J·C·Jᵀ ([`Self::named_jacobian`]).
+    pub(crate) fn named_covariance(&self, packed: &DMatrix<f64>) -> CalibrationCovariance {
+        let (names, j) = self.named_jacobian();
+        CalibrationCovariance::from_matrix(names, &(&j * packed * j.transpose()))
     }
 
     pub(crate) fn count(&self) -> usize {
@@ -485,6 +527,7 @@ pub fn calibrate(
         warnings,
         correlation,
         parameter_names: names,
+        covariance: layout.named_covariance(&covariance.view((0, 0), (ni, ni)).into_owned()),
     })
 }
 

@@ -130,6 +130,12 @@ pub struct StereoFile {
     pub warnings: Vec<String>,
     /// The rectification.
     pub rectification: RectificationJson,
+    /// The covariance of the calibrated parameters: `left.P` and `right.P` for each
+    /// camera's intrinsics (P as [`crate::rig::uncertainty::PARAMETER_NAMES`]) and the
+    /// right camera's pose right_from_left (`right.rx` … `right.tz`); the intrinsics'
+    /// correlation with the pose only when they were refined with it (`joint`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<crate::rig::uncertainty::CalibrationCovariance>,
 }
 
 impl StereoFile {

@@ -35,6 +35,7 @@ use super::chessboard::Board;
 use crate::camera::{Intrinsics, Pose, project_cam};
 use crate::geometry::{exterior_orientation, mean_rotation};
 use crate::lsq::{LeastSquares, levenberg_marquardt_normal};
+use crate::rig::uncertainty::CalibrationCovariance;
 
 /// Settings of the stereo calibration.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -131,6 +132,10 @@ pub struct StereoCalibration {
     pub rms_px: f64,
     /// RMS per pair used, in the order of `used` (px).
     pub view_rms_px: Vec<f64>,
+    /// The covariance of the parameters fitted: `left.P` and `right.P` for refined
+    /// intrinsics, and the relative pose as `right.rx` … `right.tz` (its rotation
+    /// vector, rad; T, mm).
+    pub covariance: CalibrationCovariance,
     /// Indices of the pairs the result comes from (into the given pairs).
     pub used: Vec<usize>,
     /// Each camera's own RMS over the pairs used, its board poses fitted alone with the
@@ -595,6 +600,7 @@ fn fit(
     let angle_std = (w_unit.transpose() * &w_cov * w_unit)[(0, 0)]
         .max(0.0)
         .sqrt();
+    let covariance = named_covariance(problem.layouts.as_ref(), &covariance, ni);
     let per = 4 * board.len();
     let view_rms_px: Vec<f64> = (0..left.len())
         .map(|v| {
@@ -618,12 +624,43 @@ fn fit(
         angle_rad: (angle, angle_std),
         rms_px,
         view_rms_px,
+        covariance,
         used: (0..left.len()).collect(),
         own_rms_px: (0.0, 0.0),
         relabelled: Vec::new(),
         left_out: Vec::new(),
         rectification,
     })
+}
+
+/// The covariance of the pair's parameters by name from that of the fit's first
+/// `ni + 6` (the intrinsics of `layouts` when refined, then the relative pose): `left.P`,
+/// `right.P`, and the relative pose as the right camera's `right.rx` … `right.tz`.
+fn named_covariance(
+    layouts: Option<&(Layout, Layout)>,
+    covariance: &DMatrix<f64>,
+    ni: usize,
+) -> CalibrationCovariance {
+    let mut names: Vec<String> = Vec::new();
+    let mut blocks: Vec<DMatrix<f64>> = Vec::new();
+    if let Some((l, r)) = layouts {
+        for (side, layout) in [("left", l), ("right", r)] {
+            let (n, j) = layout.named_jacobian();
+            names.extend(n.iter().map(|n| format!("{side}.{n}")));
+            blocks.push(j);
+        }
+    }
+    names.extend(["rx", "ry", "rz", "tx", "ty", "tz"].map(|p| format!("right.{p}")));
+    blocks.push(DMatrix::identity(6, 6));
+    let rows: usize = blocks.iter().map(|b| b.nrows()).sum();
+    let mut j = DMatrix::zeros(rows, ni + 6);
+    let (mut r, mut c) = (0, 0);
+    for b in &blocks {
+        j.view_mut((r, c), b.shape()).copy_from(b);
+        (r, c) = (r + b.nrows(), c + b.ncols());
+    }
+    let packed = covariance.view((0, 0), (ni + 6, ni + 6));
+    CalibrationCovariance::from_matrix(names, &(&j * packed * j.transpose()))
 }
 
 /// Bouguet's rectification (OpenCV's `stereoRectify` with zero disparity at infinity):

@@ -25,9 +25,10 @@ use super::reference::{
 use super::shapes::{ModeFit, excitation_frequency, fit_cantilever_mode, signed_shape};
 use super::signal::{Detrend, Window};
 use super::spectrum::{Spectrum, amplitude_spectrum, welch};
-use super::uncertainty::{datum_std, propagated_std};
+use super::uncertainty::{calibration_std, datum_std, propagated_std};
 use crate::bundle::datum::DatumUncertainty;
 use crate::rig::BeamSpan;
+use crate::rig::uncertainty::DisplacementSensitivity;
 use crate::tracks::Trajectories;
 
 use super::signal::{MAX_GAP_FRACTION, bridge_gaps};
@@ -46,6 +47,9 @@ pub struct Histories {
     pub variances: Option<Vec<Option<[f64; 3]>>>,
     /// The datum's uncertainty, where the reconstruction gave it.
     pub datum: Option<DatumUncertainty>,
+    /// Per marker, how the calibration's uncertainty moves its displacements, where
+    /// the rig carries the calibration's covariance.
+    pub calibration: Option<Vec<Option<DisplacementSensitivity>>>,
 }
 
 impl Histories {
@@ -57,6 +61,7 @@ impl Histories {
             axes: 3,
             variances: None,
             datum: None,
+            calibration: None,
         }
     }
 
@@ -162,6 +167,8 @@ pub struct SeriesHarmonic {
     pub amp_std_noise: f64,
     /// σ of the amplitude from the datum's rotation and scale.
     pub amp_std_datum: f64,
+    /// σ of the amplitude from the calibration's parameters.
+    pub amp_std_calibration: f64,
     /// The deflection shape's value: the amplitude signed by the phase against the
     /// phase marker's on the same axis.
     pub signed_amp: f64,
@@ -170,7 +177,9 @@ pub struct SeriesHarmonic {
 impl SeriesHarmonic {
     /// The amplitude's total σ.
     pub fn amp_std(&self) -> f64 {
-        self.amp_std_noise.hypot(self.amp_std_datum)
+        self.amp_std_noise
+            .hypot(self.amp_std_datum)
+            .hypot(self.amp_std_calibration)
     }
 }
 
@@ -516,6 +525,13 @@ pub fn analyse(
             .filter(|_| histories.unit == "mm")
             .map(|d| datum_std(&per_axis.map(|p| p.map(|p| p.0)), &d))
             .unwrap_or([0.0; 3]);
+        let calibration = histories
+            .calibration
+            .as_ref()
+            .filter(|_| histories.unit == "mm")
+            .and_then(|c| c.get(j)?.as_ref())
+            .map(|s| calibration_std(&per_axis.map(|p| p.map(|p| p.0)), s))
+            .unwrap_or([0.0; 3]);
         for (a, p) in per_axis.iter().enumerate() {
             if let Some((h, noise)) = p {
                 harmonics.push(SeriesHarmonic {
@@ -524,6 +540,7 @@ pub fn analyse(
                     harmonic: *h,
                     amp_std_noise: *noise,
                     amp_std_datum: datum[a],
+                    amp_std_calibration: calibration[a],
                     signed_amp: h.amplitude,
                 });
             } else if a < histories.axes && !no_spectrum.contains(&(j, a)) {

@@ -3,8 +3,9 @@
 //! - `spectra.csv`: `marker,axis,freq_hz,amp_<unit>` — single-sided amplitude spectra;
 //! - `psd.csv`: `marker,axis,freq_hz,psd_<unit>2_per_hz` — Welch PSDs;
 //! - `shapes.csv`: `marker,x_<unit>,y_<unit>,axis,freq_hz,amp_<unit>,phase_deg,
-//!   amp_std_<unit>,signed_amp_<unit>,amp_std_noise_<unit>,amp_std_datum_<unit>` — amp
-//!   half the peak-to-peak, phase of a cosine, x and y the marker's mean position;
+//!   amp_std_<unit>,signed_amp_<unit>,amp_std_noise_<unit>,amp_std_datum_<unit>,
+//!   amp_std_calibration_<unit>` — amp half the peak-to-peak, phase of a cosine, x and
+//!   y the marker's mean position, amp_std the three σ's root sum of squares;
 //! - `modes.csv`: `axis,freq_hz,mode,scale_<unit>,mac,residual_<unit>` (none fitted: a
 //!   `# no mode fitted: …` line under the header says why);
 //! - `comparison.csv` (with a reference): `t_s,camera_<unit>,reference_<unit>,
@@ -95,14 +96,14 @@ pub fn write_dynamics(
     write_csv(
         &dir.join("shapes.csv"),
         &format!(
-            "marker,x_{u},y_{u},axis,freq_hz,amp_{u},phase_deg,amp_std_{u},signed_amp_{u},amp_std_noise_{u},amp_std_datum_{u}"
+            "marker,x_{u},y_{u},axis,freq_hz,amp_{u},phase_deg,amp_std_{u},signed_amp_{u},amp_std_noise_{u},amp_std_datum_{u},amp_std_calibration_{u}"
         ),
         |f| {
             for h in &result.harmonics {
                 let rest = result.rest[h.marker].unwrap_or_default();
                 writeln!(
                     f,
-                    "{},{:.6},{:.6},{},{:.6},{:.6e},{:.4},{:.3e},{:.6e},{:.3e},{:.3e}",
+                    "{},{:.6},{:.6},{},{:.6},{:.6e},{:.4},{:.3e},{:.6e},{:.3e},{:.3e},{:.3e}",
                     h.marker,
                     rest.x,
                     rest.y,
@@ -113,7 +114,8 @@ pub fn write_dynamics(
                     h.amp_std(),
                     h.signed_amp,
                     h.amp_std_noise,
-                    h.amp_std_datum
+                    h.amp_std_datum,
+                    h.amp_std_calibration
                 )?;
             }
             Ok(())
@@ -210,6 +212,9 @@ pub fn summary(result: &DynamicsResult, inputs: Value) -> Value {
                 "axis": result.axis_names[h.axis],
                 format!("amp_{u}"): h.harmonic.amplitude,
                 format!("amp_std_{u}"): h.amp_std(),
+                format!("amp_std_noise_{u}"): h.amp_std_noise,
+                format!("amp_std_datum_{u}"): h.amp_std_datum,
+                format!("amp_std_calibration_{u}"): h.amp_std_calibration,
                 "phase_deg": h.harmonic.phase_rad.to_degrees(),
             })
         })

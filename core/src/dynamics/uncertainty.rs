@@ -1,14 +1,16 @@
 //! Error bars of a harmonic beyond its fit's residual: the per-frame covariance of the
-//! positions (`covariance.csv`) carried through the sine fit, and the datum's rotation
-//! and scale (`summary.json`'s `datum`), which are the same in every frame and so move
-//! an amplitude in proportion to the motion instead of averaging out.
+//! positions (`covariance.csv`) carried through the sine fit; the datum's rotation
+//! and scale (`summary.json`'s `datum`) and the calibration's parameters (the rig's
+//! `calibration`), which are the same in every frame and so move an amplitude in
+//! proportion to the motion instead of averaging out.
 //!
 //! Units: the signal's (mm); rotations in rad; the scale is relative.
 
-use nalgebra::{Matrix3, Vector3, Vector4};
+use nalgebra::{Complex, DMatrix, DVector, Matrix3, Vector3};
 
 use super::harmonic::Harmonic;
 use crate::bundle::datum::DatumUncertainty;
+use crate::rig::uncertainty::DisplacementSensitivity;
 
 /// σ of the amplitude and of the phase (rad) of `h` for samples at `t_s` (s) whose
 /// independent errors have the variances `variances` (the signal's unit²):
@@ -46,33 +48,64 @@ pub fn propagated_std(t_s: &[f64], variances: &[f64], h: &Harmonic) -> Option<(f
     Some((var(&ga).sqrt(), var(&gp).sqrt()))
 }
 
-/// σ of each axis's amplitude (X, Y, Z) of one marker from the datum's rotation ω and
-/// scale s: the datum moves the complex amplitude vector c by s·c + ω × c, which
-/// changes |c_a| by Re(conj(c_a)/|c_a| · δc_a). An axis without a harmonic gets 0.
-pub fn datum_std(harmonics: &[Option<Harmonic>; 3], datum: &DatumUncertainty) -> [f64; 3] {
-    use nalgebra::Complex;
-    let c: [Complex<f64>; 3] = std::array::from_fn(|a| {
+/// The complex amplitude vector of a marker's harmonics (mm), 0 on an axis without.
+fn amplitude_vector(harmonics: &[Option<Harmonic>; 3]) -> [Complex<f64>; 3] {
+    std::array::from_fn(|a| {
         harmonics[a].map_or(Complex::new(0.0, 0.0), |h| {
             Complex::from_polar(h.amplitude, h.phase_rad)
         })
-    });
-    let zero = Complex::new(0.0, 0.0);
-    // δc_a by (ωx, ωy, ωz, s).
-    let rows: [[Complex<f64>; 4]; 3] = [
-        [zero, c[2], -c[1], c[0]],
-        [-c[2], zero, c[0], c[1]],
-        [c[1], -c[0], zero, c[2]],
-    ];
-    let cov = nalgebra::Matrix4::from_fn(|r, k| datum.covariance[r][k]);
+    })
+}
+
+/// σ of each axis's amplitude |c_a| when the complex amplitude vector c moves by
+/// Σₖ δₖ·dcₖ with Cov(δ) = `covariance`: |c_a| changes by Re(conj(c_a)/|c_a| · δc_a).
+/// An axis without a harmonic gets 0.
+fn amplitude_std(
+    c: &[Complex<f64>; 3],
+    dc: &[[Complex<f64>; 3]],
+    covariance: &DMatrix<f64>,
+) -> [f64; 3] {
     std::array::from_fn(|a| {
         let norm = c[a].norm();
-        if norm == 0.0 {
+        if norm == 0.0 || dc.len() != covariance.nrows() {
             return 0.0;
         }
         let unit = c[a].conj() / norm;
-        let h = Vector4::from_fn(|k, _| (unit * rows[a][k]).re);
-        (h.transpose() * cov * h)[(0, 0)].max(0.0).sqrt()
+        let h = DVector::from_iterator(dc.len(), dc.iter().map(|d| (unit * d[a]).re));
+        (h.transpose() * covariance * &h)[(0, 0)].max(0.0).sqrt()
     })
+}
+
+/// σ of each axis's amplitude (X, Y, Z) of one marker from the datum's rotation ω and
+/// scale s: the datum moves the complex amplitude vector c by s·c + ω × c.
+pub fn datum_std(harmonics: &[Option<Harmonic>; 3], datum: &DatumUncertainty) -> [f64; 3] {
+    let c = amplitude_vector(harmonics);
+    let zero = Complex::new(0.0, 0.0);
+    // δc by ωx, ωy, ωz and s.
+    let dc = [
+        [zero, -c[2], c[1]],
+        [c[2], zero, -c[0]],
+        [-c[1], c[0], zero],
+        c,
+    ];
+    let cov = DMatrix::from_fn(4, 4, |r, k| datum.covariance[r][k]);
+    amplitude_std(&c, &dc, &cov)
+}
+
+/// σ of each axis's amplitude (X, Y, Z) of one marker from the calibration: its
+/// parameters move the complex amplitude vector c by Σₖ δθₖ·Eₖ·c
+/// ([`crate::rig::uncertainty`]).
+pub fn calibration_std(
+    harmonics: &[Option<Harmonic>; 3],
+    sensitivity: &DisplacementSensitivity,
+) -> [f64; 3] {
+    let c = amplitude_vector(harmonics);
+    let dc: Vec<[Complex<f64>; 3]> = sensitivity
+        .per_parameter
+        .iter()
+        .map(|e| std::array::from_fn(|a| (0..3).map(|b| c[b] * e[(a, b)]).sum()))
+        .collect();
+    amplitude_std(&c, &dc, &sensitivity.covariance)
 }
 
 #[cfg(test)]

@@ -17,6 +17,7 @@ use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
 use crate::imgproc::read_image;
 use crate::progress::Progress;
+use crate::rig::uncertainty::CalibrationCovariance;
 
 pub use crate::calib::chessboard::Board;
 
@@ -353,6 +354,16 @@ pub fn calibrate_pair(
     }
     let t = stereo.translation;
     let rect = &stereo.rectification;
+    // Fixed intrinsics: each camera's own covariance beside the pose's given them.
+    let covariance = if options.joint {
+        stereo.covariance.clone()
+    } else {
+        CalibrationCovariance::block_diagonal(&[
+            &cal_l.covariance.prefixed("left"),
+            &cal_r.covariance.prefixed("right"),
+            &stereo.covariance,
+        ])
+    };
     let file = StereoFile {
         left: left_file,
         right: right_file,
@@ -372,6 +383,7 @@ pub fn calibrate_pair(
         pairs: stereo.used.len(),
         warnings: pair_warnings(board, &stereo, &pairs),
         rectification: rect.into(),
+        covariance: Some(covariance),
     };
     Ok((stereo, file))
 }

@@ -10,6 +10,7 @@ use super::{PipelineError, Reconstruction};
 use crate::dynamics::analysis::{DynamicsResult, DynamicsSettings, Histories, analyse};
 use crate::dynamics::figures::{Figure, draw_figures};
 use crate::dynamics::files::write_report;
+use crate::rig::uncertainty::DisplacementSensitivity;
 use crate::rig::{BeamSpan, Rig};
 use crate::tracks::{Trajectories, read_points};
 
@@ -55,7 +56,9 @@ pub fn analyse_and_report(
 /// The 3-D trajectories (mm) of a `trajectories.csv` with the error bars its
 /// reconstruction wrote beside it, where they are: `covariance.csv`'s variances and
 /// `summary.json`'s datum. `rig`, when given, says how many markers there are and
-/// where the positions can be ([`Trajectories::read_in`]).
+/// where the positions can be ([`Trajectories::read_in`]), and, when `summary.json`
+/// says they were triangulated with its calibration covariance, how the calibration
+/// moves them.
 pub fn histories_from_files(path: &Path, rig: Option<&Rig>) -> Result<Histories, PipelineError> {
     let traj = match rig {
         Some(rig) => Trajectories::read_in(path, rig)?,
@@ -69,9 +72,18 @@ pub fn histories_from_files(path: &Path, rig: Option<&Rig>) -> Result<Histories,
         Some(p) => Some(read_variances(&p, traj.frames(), traj.markers)?),
         None => None,
     };
-    let datum = match beside("summary.json") {
-        Some(p) => read_datum(&p)?,
+    let summary = beside("summary.json");
+    let datum = match &summary {
+        Some(p) => read_datum(p)?,
         None => None,
+    };
+    // Only positions triangulated with the rig's calibration are moved by it the way
+    // the rig says (a grid reconstruction's world is the grid's, its poses its own).
+    let calibration = match (rig, &summary) {
+        (Some(rig), Some(p)) if triangulated_with_calibration(p) => {
+            calibration_sensitivity(rig, &traj)
+        }
+        _ => None,
     };
     Ok(Histories {
         traj,
@@ -79,7 +91,42 @@ pub fn histories_from_files(path: &Path, rig: Option<&Rig>) -> Result<Histories,
         axes: 3,
         variances,
         datum,
+        calibration,
     })
+}
+
+/// Whether the `summary.json` at `path` is a triangulation's that included the rig's
+/// calibration covariance.
+fn triangulated_with_calibration(path: &Path) -> bool {
+    let Ok(text) = crate::text::read_text(path) else {
+        return false;
+    };
+    serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| {
+        v.get("calibration_uncertainty")
+            .and_then(|c| c.as_str())
+            .is_some_and(|c| c.starts_with("included"))
+    })
+}
+
+/// Per marker, how the calibration of `rig` (its `calibration`, over its posed cameras)
+/// moves displacements at the marker's mean position in `traj` (mm, the rig's world
+/// frame, as a triangulation with these cameras gives it); None without one.
+pub fn calibration_sensitivity(
+    rig: &Rig,
+    traj: &Trajectories,
+) -> Option<Vec<Option<DisplacementSensitivity>>> {
+    let model = rig.calibration_model()?;
+    Some(
+        (0..traj.markers)
+            .map(|j| {
+                let seen: Vec<_> = (0..traj.frames()).filter_map(|f| traj.get(f, j)).collect();
+                let mean = seen.iter().sum::<nalgebra::Vector3<f64>>() / seen.len().max(1) as f64;
+                (!seen.is_empty())
+                    .then(|| model.displacement_sensitivity(&mean))
+                    .flatten()
+            })
+            .collect(),
+    )
 }
 
 /// The 2-D tracks (px) of a points file (`track points`), as histories.
@@ -90,6 +137,7 @@ pub fn histories_of_points(path: &Path) -> Result<Histories, PipelineError> {
         axes: 2,
         variances: None,
         datum: None,
+        calibration: None,
     })
 }
 
@@ -108,5 +156,6 @@ pub fn histories(recon: &Reconstruction) -> Histories {
                 .collect(),
         ),
         datum: recon.summary.datum,
+        calibration: None,
     }
 }

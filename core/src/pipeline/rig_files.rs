@@ -229,13 +229,58 @@ pub fn build_rig(cameras: &[CameraSource], target: Target, fps: f64) -> Result<R
         }
         Target::Keypoints => Grid::none(),
     };
+    let calibration = match stereo_file {
+        Some(path) => stereo_covariance(path, cameras)?,
+        None => None,
+    };
     let rig = Rig {
         fps,
         cameras: out,
         grid,
+        calibration,
     };
     rig.validate("the rig")?;
     Ok(rig)
+}
+
+/// The covariance of the parameters of the cameras that `cameras` take from the stereo
+/// file `path` (ours; OpenCV's files hold none), named as the rig names them.
+fn stereo_covariance(
+    path: &Path,
+    cameras: &[CameraSource],
+) -> Result<Option<crate::rig::uncertainty::CalibrationCovariance>, PipelineError> {
+    if opencv_files::is_opencv_path(path) {
+        return Ok(None);
+    }
+    let text = crate::text::read_text(path).map_err(|source| PipelineError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let file: StereoFile = serde_json::from_str(&text)
+        .map_err(|e| invalid(path, format!("not a stereo file: {e}")))?;
+    let Some(covariance) = file.covariance else {
+        return Ok(None);
+    };
+    let name_of = |side: Side| {
+        cameras
+            .iter()
+            .find(|c| c.file == path && c.side == Some(side))
+            .map(|c| c.name.clone())
+    };
+    let (left, right) = (name_of(Side::Left), name_of(Side::Right));
+    let mut selected = covariance.select(|p| {
+        let (side, parameter) = p.split_once('.')?;
+        let name = match side {
+            "left" => left.as_ref(),
+            "right" => right.as_ref(),
+            _ => None,
+        }?;
+        Some(format!("{name}.{parameter}"))
+    });
+    if let Some(c) = &mut selected {
+        c.source = path.display().to_string();
+    }
+    Ok(selected)
 }
 
 #[cfg(test)]

@@ -8,10 +8,12 @@
 //! median of the per-point χ² per degree of freedom, each divided by the median of
 //! its χ² distribution) is left out and counted; the σ reported and used for the
 //! covariances is then that of the points kept (their residuals' sum of squares over
-//! their degrees of freedom). Each point's covariance is
-//! σ²·(JᵀJ)⁻¹ of its projections with the cameras held fixed: the cameras' own
-//! uncertainty (the calibration's) is not in it, so `covariance.csv`'s full and
-//! given-the-cameras columns are equal.
+//! their degrees of freedom). Each point's covariance given the cameras is
+//! σ²·(JᵀJ)⁻¹ of its projections; when the rig carries its calibration's covariance
+//! (`rig.json`'s `calibration`, from a stereo file), the full covariance adds what the
+//! calibration's σ do to the point ([`crate::rig::uncertainty`]), and
+//! `covariance.csv`'s full and given-the-cameras columns differ by it. Without it the
+//! two are equal, and the summary says the calibration is not included.
 
 use std::path::{Path, PathBuf};
 
@@ -69,8 +71,12 @@ pub struct TriangulationSummary {
     pub noise_sigma_px: f64,
     /// RMS reprojection error over every observation kept (px).
     pub reprojection_rms_px: f64,
-    /// Median σ of the positions per axis X, Y, Z (mm).
+    /// Median σ of the positions per axis X, Y, Z (mm), the calibration's included
+    /// where the rig has it.
     pub median_sigma_mm: [f64; 3],
+    /// Where the calibration's covariance came from (the rig's `calibration`), or why
+    /// it is not in the covariances.
+    pub calibration_uncertainty: String,
 }
 
 /// The result of [`triangulate_tracks`].
@@ -90,6 +96,8 @@ struct Candidate {
     point: Vector3<f64>,
     residuals: Vec<(usize, Vector2<f64>)>,
     jtj: Matrix3<f64>,
+    /// What the calibration's uncertainty adds to the point's covariance (mm²).
+    calibration: Option<Matrix3<f64>>,
 }
 
 /// The Gauss–Newton normal matrix JᵀJ (px²/mm²) of a point's projections, by central
@@ -126,6 +134,7 @@ pub fn triangulate_tracks(
     // Cameras without a pose take no part.
     let cameras: Vec<Option<Camera>> = rig.cameras.iter().map(|c| c.camera()).collect();
     let posed = cameras.iter().flatten().count();
+    let calibration = rig.calibration_model();
     if posed < 2 {
         return Err(PipelineError::Session {
             what: format!(
@@ -173,11 +182,15 @@ pub fn triangulate_tracks(
                 .iter()
                 .map(|(k, camera, px)| Some((*k, camera.project(&t.point).ok()? - px)))
                 .collect::<Option<Vec<_>>>()?;
+            let seen: Vec<usize> = views.iter().map(|v| v.0).collect();
             Some(Candidate {
                 index,
                 point: t.point,
                 jtj: normal_matrix(&views, &t.point)?,
                 residuals,
+                calibration: calibration
+                    .as_ref()
+                    .and_then(|m| m.point_covariance(&seen, &t.point)),
             })
         })
         .collect();
@@ -222,7 +235,7 @@ pub fn triangulate_tracks(
         if let Some(inv) = c.jtj.try_inverse() {
             let cov = inv * sigma2;
             covariances[c.index] = Some(PointCovariance {
-                full: cov,
+                full: cov + c.calibration.unwrap_or_default(),
                 given_cameras: cov,
             });
         }
@@ -259,6 +272,10 @@ pub fn triangulate_tracks(
         noise_sigma_px: sigma2.sqrt(),
         reprojection_rms_px: rms(total),
         median_sigma_mm: super::MedianSigma::of(&covariances).absolute,
+        calibration_uncertainty: match (&rig.calibration, &calibration) {
+            (Some(c), Some(_)) => format!("included, from {}", c.source),
+            _ => "not included: the rig holds no calibration covariance (a stereo file of this version through `oscilens rig` gives it)".into(),
+        },
     };
     progress.update("triangulation", 1.0);
     Ok(Triangulation {

@@ -384,7 +384,12 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SyntheticRecording, SynthError>
             pose: Some(PoseJson::from(&pose)),
         });
     }
-    let true_rig = Rig { fps, cameras, grid };
+    let true_rig = Rig {
+        fps,
+        cameras,
+        grid,
+        calibration: None,
+    };
     let mut rig = true_rig.clone();
     rig.cameras.iter_mut().for_each(|c| c.pose = None);
 

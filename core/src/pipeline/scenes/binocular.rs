@@ -201,6 +201,7 @@ pub fn stereo_rig() -> Rig {
             dark_markers: true,
             ..Grid::none()
         },
+        calibration: None,
     }
 }
 

@@ -44,6 +44,7 @@ pub(crate) fn write_known_stereo(rig: &Rig, path: &Path, note: &str) -> Result<(
         pairs: 0,
         warnings: vec![note.into()],
         rectification: (&rect).into(),
+        covariance: None,
     };
     Ok(stereo.write(path)?)
 }

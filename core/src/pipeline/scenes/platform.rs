@@ -189,6 +189,7 @@ fn pair_rig(names: [&str; 2], m: &Mounts) -> Rig {
             rig_camera(names[1], &poses[1]),
         ],
         grid: Grid::none(),
+        calibration: None,
     }
 }
 

@@ -103,6 +103,7 @@ pub fn rig(scale: f64) -> Rig {
             camera("right", at(2800.0, 35.0), scale),
         ],
         grid: Grid::none(),
+        calibration: None,
     }
 }
 

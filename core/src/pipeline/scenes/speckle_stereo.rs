@@ -134,6 +134,7 @@ impl SpeckleStereo {
                 })
                 .collect(),
             grid: Grid::none(),
+            calibration: None,
         };
         let tilt = Rotation3::from_axis_angle(&Vector3::y_axis(), options.tilt_deg.to_radians());
         let states = (0..options.frames)

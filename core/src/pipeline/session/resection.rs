@@ -136,6 +136,7 @@ pub fn run_resection(
         noise_sigma_px: rms_px,
         reprojection_rms_px: rms_px,
         median_sigma_mm: [f64::NAN; 3],
+        calibration_uncertainty: "not included: one camera, resected".into(),
     };
     let triangulation = Triangulation {
         covariances: vec![None; trajectories.positions.len()],
