@@ -68,11 +68,11 @@ fn calibrate_13_left_views(bencher: divan::Bencher) {
     });
 }
 
-/// A 9 × 6 circle grid rendered on a 2448 × 2048 image (a 5 MP machine-vision camera,
-/// the view tilted up to 40°), detected once per iteration.
-#[divan::bench(sample_count = 20)]
-fn detect_circle_grid_2448_by_2048(bencher: divan::Bencher) {
-    use oscilens_core::calib::chessboard::BoardKind;
+/// `board` rendered on a 2448 × 2048 image (a 5 MP machine-vision camera, the view
+/// tilted up to 40°).
+fn view_2448_by_2048(
+    board: &oscilens_core::calib::chessboard::Board,
+) -> oscilens_core::imgproc::GrayImage {
     use oscilens_core::synth::boards::{BoardRenderOptions, BoardRenderer, BoardTarget};
     use rand::SeedableRng;
     let camera = oscilens_core::camera::Intrinsics {
@@ -84,9 +84,9 @@ fn detect_circle_grid_2448_by_2048(bencher: divan::Bencher) {
         dist: [-0.1, 0.02, 0.0, 0.0, 0.0],
     };
     let target = BoardTarget {
-        kind: BoardKind::Circles,
-        size: size(),
-        square_mm: 20.0,
+        kind: board.kind,
+        size: board.size,
+        square_mm: board.square_mm,
         margin_squares: 0.6,
     };
     let renderer = BoardRenderer::new(
@@ -101,8 +101,41 @@ fn detect_circle_grid_2448_by_2048(bencher: divan::Bencher) {
     .unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
     let pose = renderer.random_poses(1, 40.0, &mut rng)[0];
-    let img = renderer.render(&pose, 2);
+    renderer.render(&pose, 2)
+}
+
+/// `board` detected once per iteration on [`view_2448_by_2048`].
+fn bench_circle_grid(bencher: divan::Bencher, board: oscilens_core::calib::chessboard::Board) {
+    let img = view_2448_by_2048(&board);
     bencher.bench(|| {
-        oscilens_core::calib::circles::detect_circle_grid(&img.view(), size()).expect("grid")
+        oscilens_core::calib::circles::detect_circle_grid(&img.view(), &board).expect("grid")
     });
+}
+
+/// A 9 × 6 circle grid on a 2448 × 2048 view.
+#[divan::bench(sample_count = 20)]
+fn detect_circle_grid_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::chessboard::{Board, BoardKind};
+    bench_circle_grid(
+        bencher,
+        Board {
+            kind: BoardKind::Circles,
+            size: size(),
+            square_mm: 20.0,
+        },
+    );
+}
+
+/// OpenCV's asymmetric 4 × 11 circle grid on a 2448 × 2048 view.
+#[divan::bench(sample_count = 20)]
+fn detect_asymmetric_circle_grid_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
+    bench_circle_grid(
+        bencher,
+        Board {
+            kind: BoardKind::AsymmetricCircles,
+            size: BoardSize { cols: 4, rows: 11 },
+            square_mm: 15.0,
+        },
+    );
 }

@@ -16,47 +16,58 @@ fn sample_images(side: &str) -> Vec<String> {
 }
 
 #[test]
-fn a_circle_grid_rendered_by_synth_boards_calibrates_back_to_its_camera() {
-    let dir = synthesised(
-        "circles",
-        &[
-            "boards",
+fn circle_grids_rendered_by_synth_boards_calibrate_back_to_their_camera() {
+    // OpenCV's two patterns; only the symmetric one has a second labelling.
+    for (board, pitch, dots, symmetric) in [
+        ("circles:9x6", "20", 54, true),
+        ("acircles:4x11", "15", 44, false),
+    ] {
+        let name = board.split(':').next().unwrap();
+        let dir = synthesised(
+            name,
+            &[
+                "boards",
+                "--board",
+                board,
+                "--square-mm",
+                pitch,
+                "--views",
+                "8",
+            ],
+        );
+        let truth = read_json(&dir.join("truth.json"));
+        assert_eq!(truth["board"], board);
+        assert_eq!(truth["points_mm"].as_array().unwrap().len(), dots);
+        let out = dir.join("camera.json");
+        let mut args = vec![
+            "calibrate",
             "--board",
-            "circles:9x6",
+            board,
             "--square-mm",
-            "20",
-            "--views",
-            "8",
-        ],
-    );
-    let out = dir.join("camera.json");
-    let mut args = vec![
-        "calibrate",
-        "--board",
-        "circles:9x6",
-        "--square-mm",
-        "20",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    let images: Vec<String> = (0..8)
-        .map(|k| dir.join(format!("view_{k:02}.png")).display().to_string())
-        .collect();
-    args.extend(images.iter().map(String::as_str));
-    let text = String::from_utf8_lossy(&succeeds(&args).stdout).to_string();
-    assert!(text.contains("8 of 8 images"), "{text}");
-    assert!(
-        text.contains("circle grid looks the same after a half turn"),
-        "{text}"
-    );
-    let file = read_json(&out);
-    // synth boards' default camera: fx 530, cx 322.
-    let (fx, cx) = (file["fx"].as_f64().unwrap(), file["cx"].as_f64().unwrap());
-    assert!(
-        (fx / 530.0 - 1.0).abs() < 1e-3 && (cx - 322.0).abs() < 0.5,
-        "fx {fx}, cx {cx}"
-    );
-    assert!(file["rms_px"].as_f64().unwrap() < 0.05);
+            pitch,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        let images: Vec<String> = (0..8)
+            .map(|k| dir.join(format!("view_{k:02}.png")).display().to_string())
+            .collect();
+        args.extend(images.iter().map(String::as_str));
+        let text = String::from_utf8_lossy(&succeeds(&args).stdout).to_string();
+        assert!(text.contains("8 of 8 images"), "{text}");
+        assert_eq!(
+            text.contains("looks the same after a half turn"),
+            symmetric,
+            "{text}"
+        );
+        let file = read_json(&out);
+        // synth boards' default camera: fx 530, cx 322.
+        let (fx, cx) = (file["fx"].as_f64().unwrap(), file["cx"].as_f64().unwrap());
+        assert!(
+            (fx / 530.0 - 1.0).abs() < 1e-3 && (cx - 322.0).abs() < 0.5,
+            "{board}: fx {fx}, cx {cx}"
+        );
+        assert!(file["rms_px"].as_f64().unwrap() < 0.05);
+    }
 }
 
 #[test]
@@ -110,14 +121,14 @@ fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
         &[
             "calibrate",
             "--board",
-            "acircles:4x11",
+            "hexagons:4x11",
             "--square-mm",
             "25",
             "--out",
             "x.json",
             "a.png",
         ],
-        "expected chessboard:COLSxROWS (inner corners) or circles:COLSxROWS (dots)",
+        "expected chessboard:COLSxROWS (inner corners), circles:COLSxROWS or acircles:COLSxROWS",
     );
     fails_with(
         &[

@@ -11,7 +11,7 @@ use super::StderrProgress;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6, or `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch).
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); or `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -48,15 +48,18 @@ pub struct CalibrateArgs {
     json: bool,
 }
 
-/// Parses `chessboard:9x6` or `circles:4x11`.
+/// Parses `chessboard:9x6`, `circles:7x6` or `acircles:4x11`.
 pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
-    let (kind, size) = if let Some(size) = text.strip_prefix("chessboard:") {
-        (BoardKind::Chessboard, size)
-    } else if let Some(size) = text.strip_prefix("circles:") {
-        (BoardKind::Circles, size)
-    } else {
+    let found = text.split_once(':').and_then(|(name, size)| {
+        BoardKind::ALL
+            .into_iter()
+            .find(|k| k.name() == name)
+            .map(|k| (k, size))
+    });
+    let Some((kind, size)) = found else {
         bail!(
-            "--board {text:?}: expected chessboard:COLSxROWS (inner corners) or circles:COLSxROWS (dots), e.g. chessboard:9x6"
+            "--board {text:?}: expected chessboard:COLSxROWS (inner corners), circles:COLSxROWS or \
+             acircles:COLSxROWS (dots; an asymmetric grid's COLS dots per row), e.g. chessboard:9x6"
         );
     };
     let size: BoardSize = size
@@ -160,7 +163,7 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateStereoArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6, or `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch).
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); or `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -274,7 +277,7 @@ pub struct SynthBoardsArgs {
     /// YAML / XML file; default a 640 × 480 camera with barrel distortion.
     #[arg(long)]
     camera: Option<PathBuf>,
-    /// The board: chessboard:COLSxROWS inner corners, or circles:COLSxROWS dots (--square-mm their pitch).
+    /// The board: chessboard:COLSxROWS inner corners, circles:COLSxROWS or acircles:COLSxROWS dots (--square-mm their pitch).
     #[arg(long, default_value = "chessboard:9x6")]
     board: String,
     /// Side of a square (mm).

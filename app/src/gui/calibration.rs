@@ -94,6 +94,7 @@ fn board_kind_name(kind: BoardKind) -> &'static str {
     match kind {
         BoardKind::Chessboard => "chessboard (inner corners)",
         BoardKind::Circles => "circle grid (dots)",
+        BoardKind::AsymmetricCircles => "asymmetric circle grid (dots)",
     }
 }
 
@@ -254,7 +255,7 @@ impl CalibrationPanel {
             egui::ComboBox::from_id_salt("board kind")
                 .selected_text(board_kind_name(self.kind))
                 .show_ui(ui, |ui| {
-                    for kind in [BoardKind::Chessboard, BoardKind::Circles] {
+                    for kind in BoardKind::ALL {
                         ui.selectable_value(&mut self.kind, kind, board_kind_name(kind));
                     }
                 });

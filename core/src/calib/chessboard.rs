@@ -113,6 +113,27 @@ pub enum BoardKind {
     Chessboard,
     /// Dark dots on white, their centres on a square grid (`calib::circles`).
     Circles,
+    /// OpenCV's asymmetric circle grid: `cols` dots per row, every other row shifted by
+    /// half the row's spacing (`calib::circles`).
+    AsymmetricCircles,
+}
+
+impl BoardKind {
+    /// Every kind, in the order menus list them.
+    pub const ALL: [BoardKind; 3] = [
+        BoardKind::Chessboard,
+        BoardKind::Circles,
+        BoardKind::AsymmetricCircles,
+    ];
+
+    /// The kind as `--board` names it: `chessboard`, `circles` or `acircles`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BoardKind::Chessboard => "chessboard",
+            BoardKind::Circles => "circles",
+            BoardKind::AsymmetricCircles => "acircles",
+        }
+    }
 }
 
 /// A calibration target: a chessboard's inner corners and its square size, or a
@@ -129,30 +150,84 @@ pub struct Board {
 
 impl Board {
     /// The inner corners on the board plane (mm), row-major, corner 0 at the origin,
-    /// x along the columns.
+    /// x along the columns: the [`Board::lattice`] times the square.
     pub fn points_mm(&self) -> Vec<Vector2<f64>> {
-        super::calibrate::board_points(self.size.cols, self.size.rows, self.square_mm)
+        self.lattice()
+            .into_iter()
+            .map(|(x, y)| Vector2::new(x as f64, y as f64) * self.square_mm)
+            .collect()
+    }
+
+    /// The points on the board plane in squares (pitches), row-major: (c, r) for a
+    /// chessboard or a symmetric circle grid; for an asymmetric one, OpenCV's
+    /// (2c + r mod 2, r), so that a row's dots are two pitches apart and a dot's
+    /// nearest neighbours lie on the diagonals.
+    pub fn lattice(&self) -> Vec<(i32, i32)> {
+        let (cols, rows) = (self.size.cols as i32, self.size.rows as i32);
+        let asymmetric = self.kind == BoardKind::AsymmetricCircles;
+        (0..rows)
+            .flat_map(|r| {
+                (0..cols).map(move |c| {
+                    if asymmetric {
+                        (2 * c + r % 2, r)
+                    } else {
+                        (c, r)
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// The largest lattice coordinates along x and y (squares): the points span
+    /// 0..=x × 0..=y.
+    pub fn extent(&self) -> (f64, f64) {
+        let (cols, rows) = (self.size.cols as f64, self.size.rows as f64);
+        match self.kind {
+            BoardKind::AsymmetricCircles if rows > 1.0 => (2.0 * cols - 1.0, rows - 1.0),
+            BoardKind::AsymmetricCircles => (2.0 * cols - 2.0, rows - 1.0),
+            _ => (cols - 1.0, rows - 1.0),
+        }
     }
 
     /// Every labelling of the points the printed pattern allows (the identity first):
     /// a chessboard's by its colours ([`BoardSize::labellings`]); a circle grid looks
-    /// the same after a half turn (and a square one after a quarter turn).
+    /// the same after a half turn (and a square one after a quarter turn); an
+    /// asymmetric one after a half turn only when its row count is even (its first
+    /// and last rows then are shifted alike).
     pub fn labellings(&self) -> Vec<Vec<usize>> {
         match self.kind {
             BoardKind::Chessboard => self.size.labellings(),
             BoardKind::Circles => (0..4).filter_map(|q| self.size.turned(q)).collect(),
+            BoardKind::AsymmetricCircles => [0, 2]
+                .into_iter()
+                .filter(|&q| q == 0 || self.size.rows.is_multiple_of(2))
+                .filter_map(|q| self.size.turned(q))
+                .collect(),
         }
     }
 
     /// The warning of a symmetric board, None for an asymmetric one.
     pub fn symmetry_warning(&self) -> Option<String> {
-        if self.kind == BoardKind::Circles {
+        if self.kind != BoardKind::Chessboard {
             let BoardSize { cols, rows } = self.size;
-            return Some(format!(
-                "a {cols}×{rows} circle grid looks the same after a half turn: the dot order (the board's frame) \
-                 of a view is one of several, so the intrinsics hold but the board poses of different views \
-                 or cameras need not agree (a stereo pair is made consistent)"
-            ));
+            let (name, advice) = if self.kind == BoardKind::Circles {
+                (
+                    "circle grid",
+                    "an asymmetric grid, e.g. acircles:4x11".to_string(),
+                )
+            } else {
+                (
+                    "asymmetric circle grid",
+                    format!("an odd number of rows, e.g. acircles:{cols}x{}", rows + 1),
+                )
+            };
+            return (self.labellings().len() > 1).then(|| {
+                format!(
+                    "a {cols}×{rows} {name} looks the same after a half turn: the dot order (the board's frame) \
+                     of a view is one of several, so the intrinsics hold but the board poses of different views \
+                     or cameras need not agree (a stereo pair is made consistent); prefer {advice}"
+                )
+            });
         }
         let BoardSize { cols, rows } = self.size;
         let turn = if self.size.labellings().len() == 4 {

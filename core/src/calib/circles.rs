@@ -1,6 +1,9 @@
-//! Circle grids, OpenCV's symmetric pattern: dark dots on white, their centres on a
-//! `cols × rows` square grid of pitch `square_mm` (dot (c, r) at (c, r)·pitch in the
-//! board's plane, row-major, as [`super::calibrate::board_points`]).
+//! Circle grids: dark dots on white, OpenCV's two patterns. Symmetric
+//! (`circles:COLSxROWS`): the centres on a `cols × rows` square grid of pitch
+//! `square_mm`, dot (c, r) at (c, r)·pitch. Asymmetric (`acircles:COLSxROWS`): `cols`
+//! dots per row two pitches apart, every odd row shifted by one pitch, dot (c, r) at
+//! (2c + r mod 2, r)·pitch — OpenCV's object points for `CALIB_CB_ASYMMETRIC_GRID`.
+//! Both row-major, as [`Board::points_mm`].
 //!
 //! The dots are the dark connected regions below an Otsu threshold (from a sample of
 //! about 250,000 pixels; the regions as runs of each row joined by union-find, one
@@ -13,19 +16,24 @@
 //! (the tests measure it) — and `calibrate` takes the points as they are.
 //!
 //! The order comes from the dots' convex hull: the quadrilateral of its largest area
-//! gives the grid's four corner dots, a homography maps the image onto grid
-//! coordinates, and every dot must fall within 0.3 pitch of a grid point of its own.
-//! Of the labellings the grid allows, the one is taken that keeps the board's
-//! handedness (its x and y axes turn like the image's u and v) with dot 0 the corner
-//! nearest the image's origin; a half turn gives the same picture, so a stereo pair
-//! is made consistent afterwards, as for symmetric chessboards.
+//! is matched to four vertices of the lattice's own hull (the grid's corners; an
+//! asymmetric grid's hull has six), a homography maps the image onto lattice
+//! coordinates, is refitted to every dot, and every dot must fall within 0.3 pitch
+//! of a lattice point of its own. Of the labellings the grid allows, the one is taken
+//! that keeps the board's handedness (its x and y axes turn like the image's u and
+//! v) with dot 0 the corner nearest the image's origin. A symmetric grid, or an
+//! asymmetric one of an even row count, gives the same picture after a half turn, so
+//! a stereo pair is made consistent afterwards, as for symmetric chessboards; an
+//! asymmetric grid of an odd row count (OpenCV's 4 × 11) has one labelling.
 //!
 //! Written here rather than bound to OpenCV (`findCirclesGrid`), which
 //! `scripts/circles_opencv.py` compares against.
 
+use std::collections::HashMap;
+
 use nalgebra::{Matrix3, Vector2};
 
-use super::chessboard::BoardSize;
+use super::chessboard::Board;
 use crate::imgproc::ImageView;
 
 /// A dark region: its label, whether it touches the image's edge, pixel count, sums
@@ -57,16 +65,16 @@ impl Blob {
     }
 }
 
-/// The dot centres of a `size` circle grid (px, row-major), or None when the image
-/// does not show the whole grid.
-pub fn detect_circle_grid(img: &ImageView, size: BoardSize) -> Option<Vec<Vector2<f64>>> {
+/// The dot centres of a circle grid, symmetric or asymmetric (px, in the order of
+/// [`Board::points_mm`]), or None when the image does not show the whole grid.
+pub fn detect_circle_grid(img: &ImageView, board: &Board) -> Option<Vec<Vector2<f64>>> {
     let threshold = otsu(img)?;
     let (blobs, runs) = dark_regions(img, threshold);
     let mut blobs: Vec<Blob> = blobs
         .into_iter()
         .filter(|b| b.area >= 12.0 && (0.85..=1.15).contains(&b.ellipse_fill()))
         .collect();
-    let n = size.corners();
+    let n = board.size.corners();
     if blobs.len() < n {
         return None;
     }
@@ -79,14 +87,15 @@ pub fn detect_circle_grid(img: &ImageView, size: BoardSize) -> Option<Vec<Vector
         })
         .unwrap_or(0);
     let dots = &blobs[best..best + n];
-    if dots[n - 1].area / dots[0].area > 6.0 {
+    // A view tilted to 70° shows its near dots 6–7 times the area of its far ones.
+    if dots[n - 1].area / dots[0].area > 12.0 {
         return None;
     }
     let centres: Vec<Vector2<f64>> = dots
         .iter()
         .map(|b| refined_centre(img, &runs, b, threshold))
         .collect();
-    let order = grid_order(&centres, size)?;
+    let order = grid_order(&centres, &board.lattice())?;
     Some(order.into_iter().map(|k| centres[k]).collect())
 }
 
@@ -318,68 +327,109 @@ fn refined_centre(img: &ImageView, runs: &DarkRuns, blob: &Blob, threshold: f32)
     }
 }
 
-/// The order of `centres` on the grid (`order[k]`: the centre of dot k, row-major), or
-/// None when they do not form the grid.
-fn grid_order(centres: &[Vector2<f64>], size: BoardSize) -> Option<Vec<usize>> {
-    let hull = convex_hull(centres);
-    let corners = largest_quadrilateral(centres, &hull)?;
-    let (cols, rows) = (size.cols as f64 - 1.0, size.rows as f64 - 1.0);
+/// The order of `centres` on the board's `lattice` (`order[k]`: the centre of point
+/// k), or None when they do not form it. The image hull's largest quadrilateral is
+/// matched to every four vertices of the lattice's own hull in the same turning
+/// order; a match holds when the homography of those four, refitted to every dot,
+/// puts each dot within 0.3 squares of a lattice point of its own.
+fn grid_order(centres: &[Vector2<f64>], lattice: &[(i32, i32)]) -> Option<Vec<usize>> {
+    let ideal: Vec<Vector2<f64>> = lattice
+        .iter()
+        .map(|&(x, y)| Vector2::new(x as f64, y as f64))
+        .collect();
+    let slots: HashMap<(i32, i32), usize> =
+        lattice.iter().enumerate().map(|(k, &p)| (p, k)).collect();
+    let ideal_hull = convex_hull(&ideal);
+    let corners = largest_quadrilateral(centres, &convex_hull(centres))?;
+    let src: Vec<Vector2<f64>> = corners.iter().map(|&k| centres[k]).collect();
+    let m = ideal_hull.len();
     let mut best: Option<(f64, Vec<usize>)> = None;
-    // The quadrilateral's corners in hull order (counter-clockwise on screen, with v
-    // down: the board's x then y turn the same way as u then v) taken from each start,
-    // the first edge along the columns or (for a square grid's other labelling) rows.
-    for start in 0..4 {
-        for along_rows in [false, true] {
-            let grid = if along_rows {
-                [(0.0, 0.0), (0.0, rows), (cols, rows), (cols, 0.0)]
-            } else {
-                [(0.0, 0.0), (cols, 0.0), (cols, rows), (0.0, rows)]
-            };
-            let src: Vec<Vector2<f64>> =
-                (0..4).map(|k| centres[corners[(start + k) % 4]]).collect();
-            let dst: Vec<Vector2<f64>> = grid.iter().map(|&(x, y)| Vector2::new(x, y)).collect();
-            let Ok(h) = crate::geometry::homography(&src, &dst) else {
-                continue;
-            };
-            let Some(order) = assign(centres, &h, size) else {
-                continue;
-            };
-            let first = centres[order[0]];
-            let key = first.x + first.y;
-            if best.as_ref().is_none_or(|(k, _)| key < *k) {
-                best = Some((key, order));
+    for a in 0..m {
+        for b in a + 1..m {
+            for c in b + 1..m {
+                for d in c + 1..m {
+                    let four = [a, b, c, d].map(|k| ideal[ideal_hull[k]]);
+                    for turn in 0..4 {
+                        let dst: Vec<Vector2<f64>> = (0..4).map(|k| four[(turn + k) % 4]).collect();
+                        let Some(order) = matched_order(centres, &src, &dst, &ideal, &slots) else {
+                            continue;
+                        };
+                        let first = centres[order[0]];
+                        let key = first.x + first.y;
+                        if best.as_ref().is_none_or(|(k, _)| key < *k) {
+                            best = Some((key, order));
+                        }
+                    }
+                }
             }
         }
     }
     best.map(|(_, order)| order)
 }
 
-/// Every centre mapped through `h` onto grid coordinates, each within 0.3 of a grid
-/// point no other takes; the board's axes must turn like the image's.
-fn assign(centres: &[Vector2<f64>], h: &Matrix3<f64>, size: BoardSize) -> Option<Vec<usize>> {
-    let mut order = vec![usize::MAX; size.corners()];
-    for (k, p) in centres.iter().enumerate() {
-        let g = crate::geometry::apply_h(h, p);
-        let (c, r) = (g.x.round(), g.y.round());
-        if (g - Vector2::new(c, r)).norm() > 0.3
-            || c < 0.0
-            || r < 0.0
-            || c >= size.cols as f64
-            || r >= size.rows as f64
-        {
-            return None;
-        }
-        let slot = &mut order[r as usize * size.cols + c as usize];
-        if *slot != usize::MAX {
-            return None;
-        }
-        *slot = k;
+/// The order of `centres` on the lattice when the homography taking `src` (px) to
+/// `dst` (squares) holds: every centre within 0.45 squares of a lattice point of
+/// its own, then, through the homography of all of them, within 0.3; the board's
+/// axes turning like the image's.
+fn matched_order(
+    centres: &[Vector2<f64>],
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    ideal: &[Vector2<f64>],
+    slots: &HashMap<(i32, i32), usize>,
+) -> Option<Vec<usize>> {
+    let h = crate::geometry::homography(src, dst).ok()?;
+    let coarse = assign(centres, &h, slots, 0.45)?;
+    let refit = crate::geometry::homography(
+        centres,
+        &coarse.iter().map(|&s| ideal[s]).collect::<Vec<_>>(),
+    )
+    .ok()?;
+    let fine = assign(centres, &refit, slots, 0.3)?;
+    let mut order = vec![usize::MAX; ideal.len()];
+    for (k, &slot) in fine.iter().enumerate() {
+        order[slot] = k;
     }
-    // Handedness: x (along the columns) then y (along the rows) turn as u then v.
-    let origin = centres[order[0]];
-    let x = centres[order[size.cols - 1]] - origin;
-    let y = centres[order[(size.rows - 1) * size.cols]] - origin;
-    (x.x * y.y - x.y * y.x > 0.0).then_some(order)
+    // Handedness: the lattice's x then y axes turn as u then v (a board seen from its
+    // front), from its three points of the widest triangle at its hull.
+    let signed = |p: [Vector2<f64>; 3]| {
+        let (e, f) = (p[1] - p[0], p[2] - p[0]);
+        e.x * f.y - e.y * f.x
+    };
+    let (i, j, k) = widest_triangle(ideal);
+    let ideal_turn = signed([ideal[i], ideal[j], ideal[k]]);
+    let image_turn = signed([centres[order[i]], centres[order[j]], centres[order[k]]]);
+    (ideal_turn * image_turn > 0.0).then_some(order)
+}
+
+/// Every centre's lattice slot through `h` (px to squares): each within `tolerance`
+/// squares of a lattice point no other takes.
+fn assign(
+    centres: &[Vector2<f64>],
+    h: &Matrix3<f64>,
+    slots: &HashMap<(i32, i32), usize>,
+    tolerance: f64,
+) -> Option<Vec<usize>> {
+    let mut taken = vec![false; slots.len()];
+    centres
+        .iter()
+        .map(|p| {
+            let g = crate::geometry::apply_h(h, p);
+            let (x, y) = (g.x.round(), g.y.round());
+            if (g - Vector2::new(x, y)).norm() > tolerance {
+                return None;
+            }
+            let slot = *slots.get(&(x as i32, y as i32))?;
+            (!std::mem::replace(&mut taken[slot], true)).then_some(slot)
+        })
+        .collect()
+}
+
+/// The first, middle and last points of `points`' hull: a triangle of positive area
+/// for any lattice of two rows and two columns or more.
+fn widest_triangle(points: &[Vector2<f64>]) -> (usize, usize, usize) {
+    let hull = convex_hull(points);
+    (hull[0], hull[hull.len() / 2], hull[hull.len() - 1])
 }
 
 /// The indices of the convex hull's vertices, counter-clockwise (Andrew's chain).

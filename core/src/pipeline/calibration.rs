@@ -36,7 +36,7 @@ pub fn detect(
 ) -> Option<Vec<nalgebra::Vector2<f64>>> {
     match board.kind {
         BoardKind::Chessboard => detect_chessboard(img, board.size, options).map(|b| b.corners),
-        BoardKind::Circles => detect_circle_grid(img, board.size),
+        BoardKind::Circles | BoardKind::AsymmetricCircles => detect_circle_grid(img, board),
     }
 }
 
@@ -451,6 +451,12 @@ pub struct ViewTruth {
 pub struct BoardsTruth {
     /// The camera that took the views.
     pub camera: crate::rig::RigCamera,
+    /// The target as `--board` names it, e.g. `acircles:4x11`.
+    #[serde(default)]
+    pub board: String,
+    /// The target's points on its plane (mm), in the order of `corners_px`.
+    #[serde(default)]
+    pub points_mm: Vec<[f64; 2]>,
     /// Inner corners per row.
     pub cols: usize,
     /// Inner corners per column.
@@ -514,6 +520,18 @@ pub fn write_synthetic_boards(
         .collect::<Result<_, PipelineError>>()?;
     let truth = BoardsTruth {
         camera: camera.clone(),
+        board: format!(
+            "{}:{}x{}",
+            target.kind.name(),
+            target.size.cols,
+            target.size.rows
+        ),
+        points_mm: target
+            .board()
+            .points_mm()
+            .iter()
+            .map(|p| [p.x, p.y])
+            .collect(),
         cols: target.size.cols,
         rows: target.size.rows,
         square_mm: target.square_mm,

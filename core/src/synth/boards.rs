@@ -1,17 +1,17 @@
 //! Rendered views of a calibration target with known truth, for testing calibration:
 //! a chessboard of `cols × rows` inner corners (dark square outside corner 0), or a
-//! circle grid of `cols × rows` dark dots on white, with a white margin and a grey
-//! background, at random poses in front of a known camera, imaged through its lens
-//! distortion. A pixel whose four corners see the same square (and, on a circle grid,
+//! circle grid of `cols × rows` dark dots on white (symmetric or asymmetric), with a
+//! white margin and a grey background, at random poses in front of a known camera,
+//! imaged through its lens distortion. A pixel whose four corners see the same square (and, on a circle grid,
 //! lie further than its size from a dot's rim) is uniform; the others
 //! are integrated over `supersampling²` sub-pixels (their rays interpolated between
 //! the pixel's corners), so edges are anti-aliased by their exact area to that
 //! resolution. Then an illumination gradient, blur, Gaussian noise and 8-bit
 //! quantisation.
 //!
-//! Frames: board points (mm) in the board's Z = 0 plane, corner (c, r) at
-//! (c·square, r·square); poses map board to camera; pixels in the convention of
-//! [`crate::imgproc`].
+//! Frames: board points (mm) in the board's Z = 0 plane, at [`Board::points_mm`]
+//! (corner (c, r) of a chessboard at (c·square, r·square)); poses map board to
+//! camera; pixels in the convention of [`crate::imgproc`].
 
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -20,7 +20,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::SynthError;
 use super::render::CornerTable;
-use crate::calib::chessboard::{BoardKind, BoardSize};
+use crate::calib::chessboard::{Board, BoardKind, BoardSize};
 
 /// A circle grid's dot diameter, in pitches.
 pub const DOT_DIAMETER: f64 = 0.5;
@@ -31,7 +31,8 @@ use crate::imgproc::filter::gaussian_blur;
 /// The board printed on the target.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoardTarget {
-    /// A chessboard, or a circle grid (dots of [`DOT_DIAMETER`] × the pitch).
+    /// A chessboard, or a circle grid, symmetric or asymmetric (dots of
+    /// [`DOT_DIAMETER`] × the pitch).
     pub kind: BoardKind,
     /// Inner corners (a circle grid: dots).
     pub size: BoardSize,
@@ -39,6 +40,17 @@ pub struct BoardTarget {
     pub square_mm: f64,
     /// White margin around the squares (in squares).
     pub margin_squares: f64,
+}
+
+impl BoardTarget {
+    /// The board without its margin.
+    pub fn board(&self) -> Board {
+        Board {
+            kind: self.kind,
+            size: self.size,
+            square_mm: self.square_mm,
+        }
+    }
 }
 
 /// How views are rendered.
@@ -128,16 +140,16 @@ impl BoardRenderer {
     fn level(&self, p: Vector2<f64>) -> f32 {
         let t = &self.target;
         let (u, v) = (p.x / t.square_mm, p.y / t.square_mm);
-        let (cols, rows) = (t.size.cols as f64, t.size.rows as f64);
+        let (x1, y1) = t.board().extent();
         let [background, dark, white] = self.options.levels;
         let m = t.margin_squares;
-        if u < -1.0 - m || v < -1.0 - m || u > cols + m || v > rows + m {
+        if u < -1.0 - m || v < -1.0 - m || u > x1 + 1.0 + m || v > y1 + 1.0 + m {
             return background;
         }
-        if u < -1.0 || v < -1.0 || u > cols || v > rows {
+        if u < -1.0 || v < -1.0 || u > x1 + 1.0 || v > y1 + 1.0 {
             return white;
         }
-        if t.kind == BoardKind::Circles {
+        if t.kind != BoardKind::Chessboard {
             return if self.dot_distance(u, v) < DOT_DIAMETER / 2.0 {
                 dark
             } else {
@@ -154,9 +166,24 @@ impl BoardRenderer {
     /// Distance (pitches) from board point (u, v) (pitches) to the nearest dot's centre.
     fn dot_distance(&self, u: f64, v: f64) -> f64 {
         let t = &self.target;
-        let c = u.round().clamp(0.0, t.size.cols as f64 - 1.0);
-        let r = v.round().clamp(0.0, t.size.rows as f64 - 1.0);
-        (u - c).hypot(v - r)
+        let last_row = t.size.rows as f64 - 1.0;
+        let last_col = t.size.cols as f64 - 1.0;
+        if t.kind == BoardKind::Circles {
+            let c = u.round().clamp(0.0, last_col);
+            let r = v.round().clamp(0.0, last_row);
+            return (u - c).hypot(v - r);
+        }
+        // Asymmetric: the nearest dot is in the nearest row or one beside it.
+        let nearest = v.round().clamp(0.0, last_row);
+        [nearest - 1.0, nearest, nearest + 1.0]
+            .into_iter()
+            .filter(|r| (0.0..=last_row).contains(r))
+            .map(|r| {
+                let shift = r.rem_euclid(2.0);
+                let x = 2.0 * ((u - shift) / 2.0).round().clamp(0.0, last_col) + shift;
+                (u - x).hypot(v - r)
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Whether a pixel whose corners see board points `points` (mm) is uniform: its
@@ -184,11 +211,11 @@ impl BoardRenderer {
     fn region(&self, p: Vector2<f64>) -> (i64, i64) {
         let t = &self.target;
         let (u, v) = (p.x / t.square_mm, p.y / t.square_mm);
-        let (cols, rows) = (t.size.cols as f64, t.size.rows as f64);
+        let (x1, y1) = t.board().extent();
         let m = t.margin_squares;
-        if u < -1.0 - m || v < -1.0 - m || u > cols + m || v > rows + m {
+        if u < -1.0 - m || v < -1.0 - m || u > x1 + 1.0 + m || v > y1 + 1.0 + m {
             (i64::MIN, 0)
-        } else if u < -1.0 || v < -1.0 || u > cols || v > rows {
+        } else if u < -1.0 || v < -1.0 || u > x1 + 1.0 || v > y1 + 1.0 {
             (i64::MAX, 0)
         } else {
             (u.floor() as i64, v.floor() as i64)
@@ -270,17 +297,11 @@ impl BoardRenderer {
             intrinsics: self.camera,
             pose: *pose,
         };
-        let t = &self.target;
-        (0..t.size.rows)
-            .flat_map(|r| (0..t.size.cols).map(move |c| (c, r)))
-            .filter_map(|(c, r)| {
-                cam.project(&Vector3::new(
-                    c as f64 * t.square_mm,
-                    r as f64 * t.square_mm,
-                    0.0,
-                ))
-                .ok()
-            })
+        self.target
+            .board()
+            .points_mm()
+            .iter()
+            .filter_map(|p| cam.project(&Vector3::new(p.x, p.y, 0.0)).ok())
             .collect()
     }
 
@@ -290,18 +311,12 @@ impl BoardRenderer {
     pub fn random_poses(&self, count: usize, max_tilt_deg: f64, rng: &mut ChaCha8Rng) -> Vec<Pose> {
         let t = &self.target;
         let (w, h) = (self.table.width as f64, self.table.height as f64);
-        let extent = (t.size.cols as f64 + 1.0 + 2.0 * t.margin_squares) * t.square_mm;
-        let centre = Vector3::new(
-            (t.size.cols as f64 - 1.0) * t.square_mm / 2.0,
-            (t.size.rows as f64 - 1.0) * t.square_mm / 2.0,
-            0.0,
-        );
+        let (x_last, y_last) = t.board().extent();
+        let extent = (x_last + 2.0 + 2.0 * t.margin_squares) * t.square_mm;
+        let centre = Vector3::new(x_last * t.square_mm / 2.0, y_last * t.square_mm / 2.0, 0.0);
         let outline: Vec<Vector3<f64>> = {
             let m = (1.0 + t.margin_squares) * t.square_mm;
-            let (x1, y1) = (
-                (t.size.cols as f64 - 1.0) * t.square_mm + m,
-                (t.size.rows as f64 - 1.0) * t.square_mm + m,
-            );
+            let (x1, y1) = (x_last * t.square_mm + m, y_last * t.square_mm + m);
             vec![
                 Vector3::new(-m, -m, 0.0),
                 Vector3::new(x1, -m, 0.0),
