@@ -83,12 +83,7 @@ fn view_2448_by_2048(
         skew: 0.0,
         dist: [-0.1, 0.02, 0.0, 0.0, 0.0],
     };
-    let target = BoardTarget {
-        kind: board.kind,
-        size: board.size,
-        square_mm: board.square_mm,
-        margin_squares: 0.6,
-    };
+    let target = BoardTarget::of(board);
     let renderer = BoardRenderer::new(
         camera,
         (2448, 2048),
@@ -138,4 +133,25 @@ fn detect_asymmetric_circle_grid_2448_by_2048(bencher: divan::Bencher) {
             square_mm: 15.0,
         },
     );
+}
+
+/// A 5 × 7-square ChArUco board (DICT_4X4_50) on a 2448 × 2048 view: the markers
+/// and the corners.
+#[divan::bench(sample_count = 20)]
+fn detect_charuco_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::aruco::Dictionary;
+    use oscilens_core::calib::charuco::{CharucoBoard, detect_charuco};
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize, CharucoMarkers};
+    let board = Board {
+        kind: BoardKind::Charuco(CharucoMarkers {
+            dictionary: Dictionary::named("DICT_4X4_50").expect("a dictionary"),
+            marker_mm: 22.0,
+            legacy: false,
+        }),
+        size: BoardSize { cols: 4, rows: 6 },
+        square_mm: 30.0,
+    };
+    let img = view_2448_by_2048(&board);
+    let charuco = CharucoBoard::of(&board).expect("a ChArUco board");
+    bencher.bench(|| detect_charuco(&img.view(), &charuco));
 }

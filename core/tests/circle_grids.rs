@@ -36,12 +36,7 @@ const ASYMMETRIC: Board = Board {
 
 /// The camera rendering `board`.
 fn renderer(board: &Board) -> BoardRenderer {
-    let target = BoardTarget {
-        kind: board.kind,
-        size: board.size,
-        square_mm: board.square_mm,
-        margin_squares: 0.6,
-    };
+    let target = BoardTarget::of(board);
     BoardRenderer::new(camera(), (640, 480), target, BoardRenderOptions::default()).unwrap()
 }
 

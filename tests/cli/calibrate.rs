@@ -16,24 +16,35 @@ fn sample_images(side: &str) -> Vec<String> {
 }
 
 #[test]
-fn circle_grids_rendered_by_synth_boards_calibrate_back_to_their_camera() {
-    // OpenCV's two patterns; only the symmetric one has a second labelling.
+fn circle_grids_and_charuco_boards_rendered_by_synth_boards_calibrate_back_to_their_camera() {
+    // OpenCV's circle patterns and its ChArUco board; only the symmetric grid has a
+    // second labelling.
     for (board, pitch, dots, symmetric) in [
         ("circles:9x6", "20", 54, true),
         ("acircles:4x11", "15", 44, false),
+        ("charuco:5x7:DICT_4X4_50", "30", 24, false),
     ] {
+        let markers: &[&str] = if board.starts_with("charuco") {
+            &["--marker-mm", "22"]
+        } else {
+            &[]
+        };
         let name = board.split(':').next().unwrap();
         let dir = synthesised(
             name,
             &[
-                "boards",
-                "--board",
-                board,
-                "--square-mm",
-                pitch,
-                "--views",
-                "8",
-            ],
+                &[
+                    "boards",
+                    "--board",
+                    board,
+                    "--square-mm",
+                    pitch,
+                    "--views",
+                    "8",
+                ],
+                markers,
+            ]
+            .concat(),
         );
         let truth = read_json(&dir.join("truth.json"));
         assert_eq!(truth["board"], board);
@@ -48,6 +59,7 @@ fn circle_grids_rendered_by_synth_boards_calibrate_back_to_their_camera() {
             "--out",
             out.to_str().unwrap(),
         ];
+        args.extend(markers);
         let images: Vec<String> = (0..8)
             .map(|k| dir.join(format!("view_{k:02}.png")).display().to_string())
             .collect();
@@ -142,6 +154,28 @@ fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
             "missing.png",
         ],
         "missing.png",
+    );
+    // A ChArUco board without its markers' size, or of a dictionary OpenCV lacks.
+    let charuco = |board: &'static str| {
+        vec![
+            "calibrate",
+            "--board",
+            board,
+            "--square-mm",
+            "30",
+            "--out",
+            "x.json",
+            "a.png",
+        ]
+    };
+    fails_with(&charuco("charuco:5x7:DICT_4X4_50"), "needs --marker-mm");
+    fails_with(
+        &[
+            charuco("charuco:5x7:DICT_4X4_51"),
+            vec!["--marker-mm", "22"],
+        ]
+        .concat(),
+        "not one of OpenCV's dictionaries",
     );
 }
 

@@ -11,12 +11,15 @@ use super::StderrProgress;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); or `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6).
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
     #[arg(long)]
     square_mm: f64,
+    /// Side of a ChArUco board's markers (mm).
+    #[arg(long)]
+    marker_mm: Option<f64>,
     /// The board images, or videos of a moving board sampled every --every frames;
     /// images without a complete board are listed and left out.
     #[arg(required = true, long_help = super::recording_help(
@@ -48,8 +51,18 @@ pub struct CalibrateArgs {
     json: bool,
 }
 
-/// Parses `chessboard:9x6`, `circles:7x6` or `acircles:4x11`.
-pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
+/// Parses `chessboard:9x6`, `circles:7x6`, `acircles:4x11` or
+/// `charuco:5x7:DICT_4X4_50[:legacy]` (with `marker_mm`).
+pub fn parse_board(text: &str, square_mm: f64, marker_mm: Option<f64>) -> anyhow::Result<Board> {
+    if !(square_mm > 0.0 && square_mm.is_finite()) {
+        bail!("--square-mm {square_mm}: must be positive");
+    }
+    if let Some(rest) = text.strip_prefix("charuco:") {
+        return parse_charuco(text, rest, square_mm, marker_mm);
+    }
+    if marker_mm.is_some() {
+        bail!("--marker-mm: only a ChArUco board (--board charuco:COLSxROWS:DICT) has markers");
+    }
     let found = text.split_once(':').and_then(|(name, size)| {
         BoardKind::ALL
             .into_iter()
@@ -59,15 +72,13 @@ pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
     let Some((kind, size)) = found else {
         bail!(
             "--board {text:?}: expected chessboard:COLSxROWS (inner corners), circles:COLSxROWS or \
-             acircles:COLSxROWS (dots; an asymmetric grid's COLS dots per row), e.g. chessboard:9x6"
+             acircles:COLSxROWS (dots; an asymmetric grid's COLS dots per row) or \
+             charuco:COLSxROWS:DICT (squares), e.g. chessboard:9x6"
         );
     };
     let size: BoardSize = size
         .parse()
         .map_err(|e: String| anyhow::anyhow!("--board: {e}"))?;
-    if !(square_mm > 0.0 && square_mm.is_finite()) {
-        bail!("--square-mm {square_mm}: must be positive");
-    }
     Ok(Board {
         kind,
         size,
@@ -75,8 +86,64 @@ pub fn parse_board(text: &str, square_mm: f64) -> anyhow::Result<Board> {
     })
 }
 
+/// `COLSxROWS:DICT[:legacy]` of `--board charuco:…`: squares, OpenCV's dictionary.
+fn parse_charuco(
+    text: &str,
+    rest: &str,
+    square_mm: f64,
+    marker_mm: Option<f64>,
+) -> anyhow::Result<Board> {
+    use oscilens_core::calib::aruco::Dictionary;
+    use oscilens_core::calib::charuco::CharucoBoard;
+    use oscilens_core::calib::chessboard::CharucoMarkers;
+    let mut parts = rest.split(':');
+    let (size, dict) = (parts.next().unwrap_or(""), parts.next());
+    let legacy = match parts.next() {
+        None => false,
+        Some("legacy") => true,
+        Some(other) => {
+            bail!("--board {text:?}: {other:?} after the dictionary: expected legacy or nothing")
+        }
+    };
+    let Some(dict) = dict else {
+        bail!("--board {text:?}: expected charuco:COLSxROWS:DICT, e.g. charuco:5x7:DICT_4X4_50");
+    };
+    let dictionary = Dictionary::named(dict).map_err(|e| anyhow::anyhow!("--board: {e}"))?;
+    let squares = size
+        .split_once(['x', 'X', '×'])
+        .and_then(|(c, r)| {
+            Some((
+                c.trim().parse::<usize>().ok()?,
+                r.trim().parse::<usize>().ok()?,
+            ))
+        })
+        .filter(|&(c, r)| c >= 3 && r >= 3);
+    let Some((cols, rows)) = squares else {
+        bail!(
+            "--board {text:?}: expected COLSxROWS squares, at least 3x3, e.g. charuco:5x7:DICT_4X4_50"
+        );
+    };
+    let Some(marker_mm) = marker_mm else {
+        bail!("--board {text:?}: a ChArUco board needs --marker-mm, the side of its markers");
+    };
+    CharucoBoard::new((cols, rows), square_mm, marker_mm, dictionary, legacy)
+        .map_err(|e| anyhow::anyhow!("--board {text:?}: {e}"))?;
+    Ok(Board {
+        kind: BoardKind::Charuco(CharucoMarkers {
+            dictionary,
+            marker_mm,
+            legacy,
+        }),
+        size: BoardSize {
+            cols: cols - 1,
+            rows: rows - 1,
+        },
+        square_mm,
+    })
+}
+
 pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
-    let board = parse_board(&a.board, a.square_mm)?;
+    let board = parse_board(&a.board, a.square_mm, a.marker_mm)?;
     let model: DistortionModel = a
         .model
         .parse()
@@ -163,12 +230,15 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateStereoArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); or `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6).
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
     #[arg(long)]
     square_mm: f64,
+    /// Side of a ChArUco board's markers (mm).
+    #[arg(long)]
+    marker_mm: Option<f64>,
     /// The left camera's images.
     #[arg(long, num_args = 1.., required = true)]
     left: Vec<PathBuf>,
@@ -194,7 +264,7 @@ pub struct CalibrateStereoArgs {
 pub fn run_stereo(a: CalibrateStereoArgs) -> anyhow::Result<()> {
     use oscilens_core::calib::stereo::StereoOptions;
     use oscilens_core::pipeline::calibration::calibrate_stereo_images;
-    let board = parse_board(&a.board, a.square_mm)?;
+    let board = parse_board(&a.board, a.square_mm, a.marker_mm)?;
     let model: DistortionModel = a
         .model
         .parse()
@@ -277,12 +347,15 @@ pub struct SynthBoardsArgs {
     /// YAML / XML file; default a 640 × 480 camera with barrel distortion.
     #[arg(long)]
     camera: Option<PathBuf>,
-    /// The board: chessboard:COLSxROWS inner corners, circles:COLSxROWS or acircles:COLSxROWS dots (--square-mm their pitch).
+    /// The board: chessboard:COLSxROWS inner corners, circles:COLSxROWS or acircles:COLSxROWS dots (--square-mm their pitch), or charuco:COLSxROWS:DICT squares (with --marker-mm).
     #[arg(long, default_value = "chessboard:9x6")]
     board: String,
     /// Side of a square (mm).
     #[arg(long, default_value_t = 25.0)]
     square_mm: f64,
+    /// Side of a ChArUco board's markers (mm).
+    #[arg(long)]
+    marker_mm: Option<f64>,
     /// Seed of the poses and the noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -293,7 +366,7 @@ pub fn run_synth_boards(a: SynthBoardsArgs) -> anyhow::Result<()> {
     use oscilens_core::synth::boards::{
         BoardRenderOptions, BoardTarget, default_camera, default_target,
     };
-    let board = parse_board(&a.board, a.square_mm)?;
+    let board = parse_board(&a.board, a.square_mm, a.marker_mm)?;
     let camera = match &a.camera {
         Some(path) if oscilens_core::calib::opencv_files::is_opencv_path(path) => {
             oscilens_core::calib::opencv_files::read_camera(path, "camera")?

@@ -95,6 +95,7 @@ fn board_kind_name(kind: BoardKind) -> &'static str {
         BoardKind::Chessboard => "chessboard (inner corners)",
         BoardKind::Circles => "circle grid (dots)",
         BoardKind::AsymmetricCircles => "asymmetric circle grid (dots)",
+        BoardKind::Charuco(_) => "ChArUco board (inner corners)",
     }
 }
 

@@ -106,7 +106,7 @@ impl BoardSize {
 }
 
 /// What is printed on a calibration target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum BoardKind {
     /// A chessboard: its inner corners.
     #[default]
@@ -116,6 +116,20 @@ pub enum BoardKind {
     /// OpenCV's asymmetric circle grid: `cols` dots per row, every other row shifted by
     /// half the row's spacing (`calib::circles`).
     AsymmetricCircles,
+    /// A ChArUco board (`calib::charuco`): its size counts inner corners, one fewer
+    /// than squares each way.
+    Charuco(CharucoMarkers),
+}
+
+/// The markers of a ChArUco board.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CharucoMarkers {
+    /// Their dictionary.
+    pub dictionary: super::aruco::Dictionary,
+    /// Their side (mm).
+    pub marker_mm: f64,
+    /// OpenCV's layout before 4.6 (differs only for an even number of rows).
+    pub legacy: bool,
 }
 
 impl BoardKind {
@@ -132,6 +146,7 @@ impl BoardKind {
             BoardKind::Chessboard => "chessboard",
             BoardKind::Circles => "circles",
             BoardKind::AsymmetricCircles => "acircles",
+            BoardKind::Charuco(_) => "charuco",
         }
     }
 }
@@ -189,6 +204,23 @@ impl Board {
         }
     }
 
+    /// The board as `--board` names it: `chessboard:9x6`, `acircles:4x11`,
+    /// `charuco:5x7:DICT_4X4_50` (squares, not inner corners; `:legacy` after it for
+    /// OpenCV's layout before 4.6).
+    pub fn spec(&self) -> String {
+        let BoardSize { cols, rows } = self.size;
+        match self.kind {
+            BoardKind::Charuco(m) => format!(
+                "charuco:{}x{}:{}{}",
+                cols + 1,
+                rows + 1,
+                m.dictionary.name(),
+                if m.legacy { ":legacy" } else { "" }
+            ),
+            kind => format!("{}:{cols}x{rows}", kind.name()),
+        }
+    }
+
     /// Every labelling of the points the printed pattern allows (the identity first):
     /// a chessboard's by its colours ([`BoardSize::labellings`]); a circle grid looks
     /// the same after a half turn (and a square one after a quarter turn); an
@@ -198,6 +230,7 @@ impl Board {
         match self.kind {
             BoardKind::Chessboard => self.size.labellings(),
             BoardKind::Circles => (0..4).filter_map(|q| self.size.turned(q)).collect(),
+            BoardKind::Charuco(_) => vec![(0..self.size.corners()).collect()],
             BoardKind::AsymmetricCircles => [0, 2]
                 .into_iter()
                 .filter(|&q| q == 0 || self.size.rows.is_multiple_of(2))
@@ -338,6 +371,37 @@ pub fn detect_chessboard(
             .find_map(|r| refine_saddle_lit(&fine.view(), *c, &fits[r - MIN_FIT_RADIUS]))?;
     }
     Some(board)
+}
+
+/// The saddle fits of every window size, made once and used for many corners.
+pub(super) struct CornerRefiner {
+    fits: Vec<QuadraticFit>,
+}
+
+impl CornerRefiner {
+    pub(super) fn new() -> Self {
+        Self {
+            fits: (MIN_FIT_RADIUS..=MAX_FIT_RADIUS)
+                .map(QuadraticFit::new)
+                .collect(),
+        }
+    }
+
+    /// The saddle near `guess` (px) in the blurred image `fine`: the detector's fit,
+    /// then its final fit with a window of half-width `widest` px (3 to 9; smaller
+    /// where that does not converge); None when no saddle is there.
+    pub(super) fn refine(
+        &self,
+        fine: &ImageView,
+        guess: Vector2<f64>,
+        widest: usize,
+    ) -> Option<Vector2<f64>> {
+        let start = refine_saddle(fine, guess, &self.fits[0])?.p;
+        let widest = widest.clamp(MIN_FIT_RADIUS, MAX_FIT_RADIUS);
+        (MIN_FIT_RADIUS..=widest)
+            .rev()
+            .find_map(|r| refine_saddle_lit(fine, start, &self.fits[r - MIN_FIT_RADIUS]))
+    }
 }
 
 /// Each corner's distance to its nearest neighbour on the board (px).

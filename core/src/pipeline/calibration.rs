@@ -37,6 +37,13 @@ pub fn detect(
     match board.kind {
         BoardKind::Chessboard => detect_chessboard(img, board.size, options).map(|b| b.corners),
         BoardKind::Circles | BoardKind::AsymmetricCircles => detect_circle_grid(img, board),
+        // Until calibration takes partial views: the view when every corner is seen.
+        BoardKind::Charuco(_) => {
+            let charuco = crate::calib::charuco::CharucoBoard::of(board)?;
+            let found = crate::calib::charuco::detect_charuco(img, &charuco);
+            (found.len() == board.size.corners())
+                .then(|| found.into_iter().map(|(_, p)| p).collect())
+        }
     }
 }
 
@@ -454,6 +461,9 @@ pub struct BoardsTruth {
     /// The target as `--board` names it, e.g. `acircles:4x11`.
     #[serde(default)]
     pub board: String,
+    /// A ChArUco board's marker side (mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_mm: Option<f64>,
     /// The target's points on its plane (mm), in the order of `corners_px`.
     #[serde(default)]
     pub points_mm: Vec<[f64; 2]>,
@@ -520,12 +530,11 @@ pub fn write_synthetic_boards(
         .collect::<Result<_, PipelineError>>()?;
     let truth = BoardsTruth {
         camera: camera.clone(),
-        board: format!(
-            "{}:{}x{}",
-            target.kind.name(),
-            target.size.cols,
-            target.size.rows
-        ),
+        board: target.board().spec(),
+        marker_mm: match target.kind {
+            crate::calib::chessboard::BoardKind::Charuco(m) => Some(m.marker_mm),
+            _ => None,
+        },
         points_mm: target
             .board()
             .points_mm()

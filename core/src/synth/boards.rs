@@ -20,6 +20,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::SynthError;
 use super::render::CornerTable;
+use crate::calib::charuco::CharucoBoard;
 use crate::calib::chessboard::{Board, BoardKind, BoardSize};
 
 /// A circle grid's dot diameter, in pitches.
@@ -43,6 +44,16 @@ pub struct BoardTarget {
 }
 
 impl BoardTarget {
+    /// `board` printed with `synth boards`' margin of 0.6 squares.
+    pub fn of(board: &Board) -> Self {
+        Self {
+            kind: board.kind,
+            size: board.size,
+            square_mm: board.square_mm,
+            margin_squares: 0.6,
+        }
+    }
+
     /// The board without its margin.
     pub fn board(&self) -> Board {
         Board {
@@ -113,6 +124,8 @@ pub struct BoardRenderer {
     camera: Intrinsics,
     table: CornerTable,
     target: BoardTarget,
+    /// A ChArUco target's board and its squares' marker ids.
+    charuco: Option<(CharucoBoard, Vec<Option<usize>>)>,
     options: BoardRenderOptions,
 }
 
@@ -131,6 +144,7 @@ impl BoardRenderer {
         Ok(Self {
             camera,
             table: CornerTable::new(&posed, width, height)?,
+            charuco: CharucoBoard::of(&target.board()).map(|b| (b, b.marker_table())),
             target,
             options,
         })
@@ -148,6 +162,12 @@ impl BoardRenderer {
         }
         if u < -1.0 || v < -1.0 || u > x1 + 1.0 || v > y1 + 1.0 {
             return white;
+        }
+        if let Some((board, ids)) = &self.charuco {
+            return match board.patch(p, ids) {
+                Some(patch) if patch.white => white,
+                _ => dark,
+            };
         }
         if t.kind != BoardKind::Chessboard {
             return if self.dot_distance(u, v) < DOT_DIAMETER / 2.0 {
@@ -194,7 +214,10 @@ impl BoardRenderer {
         if !points.iter().all(|p| self.region(*p) == region) {
             return false;
         }
-        if self.target.kind == BoardKind::Chessboard {
+        if matches!(
+            self.target.kind,
+            BoardKind::Chessboard | BoardKind::Charuco(_)
+        ) {
             return true;
         }
         let pitch = self.target.square_mm;
@@ -217,6 +240,8 @@ impl BoardRenderer {
             (i64::MIN, 0)
         } else if u < -1.0 || v < -1.0 || u > x1 + 1.0 || v > y1 + 1.0 {
             (i64::MAX, 0)
+        } else if let Some((board, ids)) = &self.charuco {
+            board.patch(p, ids).map_or((i64::MAX, 1), |patch| patch.key)
         } else {
             (u.floor() as i64, v.floor() as i64)
         }

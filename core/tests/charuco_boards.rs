@@ -1,0 +1,157 @@
+//! ChArUco boards on rendered views with known truth: the markers decoded, every
+//! corner whose two markers are seen found where its true image is, views cut by the
+//! image's edge giving the corners they show, and the camera calibrated back.
+
+use nalgebra::Vector2;
+use oscilens_core::calib::aruco::{Dictionary, detect_markers};
+use oscilens_core::calib::charuco::{CharucoBoard, detect_charuco};
+use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize, CharucoMarkers};
+use oscilens_core::synth::boards::{
+    BoardRenderOptions, BoardRenderer, BoardTarget, default_camera,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// A 5 × 7-square board of 30 mm squares and 22 mm DICT_4X4_50 markers.
+fn board() -> Board {
+    Board {
+        kind: BoardKind::Charuco(CharucoMarkers {
+            dictionary: Dictionary::named("DICT_4X4_50").unwrap(),
+            marker_mm: 22.0,
+            legacy: false,
+        }),
+        size: BoardSize { cols: 4, rows: 6 },
+        square_mm: 30.0,
+    }
+}
+
+fn renderer(board: &Board) -> BoardRenderer {
+    let target = BoardTarget::of(board);
+    BoardRenderer::new(
+        default_camera().intrinsics(),
+        (640, 480),
+        target,
+        BoardRenderOptions::default(),
+    )
+    .unwrap()
+}
+
+/// Views of `board` tilted up to `tilt_deg`, each with its markers' ids, its found
+/// corners and the true images of all corners.
+type View = (Vec<usize>, Vec<(usize, Vector2<f64>)>, Vec<Vector2<f64>>);
+
+fn views(board: &Board, count: usize, tilt_deg: f64, seed: u64) -> Vec<View> {
+    let charuco = CharucoBoard::of(board).unwrap();
+    let renderer = renderer(board);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    renderer
+        .random_poses(count, tilt_deg, &mut rng)
+        .iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let img = renderer.render(pose, seed * 100 + i as u64);
+            let ids = detect_markers(&img.view(), &charuco.dictionary)
+                .iter()
+                .map(|m| m.id)
+                .collect();
+            (
+                ids,
+                detect_charuco(&img.view(), &charuco),
+                renderer.corners(pose),
+            )
+        })
+        .collect()
+}
+
+/// RMS and worst distance (px) of found corners to their true images.
+fn errors(views: &[View]) -> (f64, f64, usize) {
+    let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
+    for (_, found, truth) in views {
+        for (k, p) in found {
+            let e = (p - truth[*k]).norm();
+            sq += e * e;
+            n += 1;
+            worst = worst.max(e);
+        }
+    }
+    ((sq / n as f64).sqrt(), worst, n)
+}
+
+#[test]
+fn rendered_charuco_boards_give_their_corners_where_the_truth_is() {
+    let board = board();
+    // Up to 40°: every marker read, every corner found.
+    let upright = views(&board, 8, 40.0, 3);
+    for (i, (ids, found, _)) in upright.iter().enumerate() {
+        assert_eq!(ids, &(0..17).collect::<Vec<_>>(), "view {i}");
+        assert_eq!(found.len(), 24, "view {i}");
+    }
+    // Up to 60°: the corners found where they are, none elsewhere.
+    let tilted = views(&board, 12, 60.0, 4);
+    let found: usize = tilted.iter().map(|v| v.1.len()).sum();
+    let (rms, worst, n) = errors(&upright.into_iter().chain(tilted).collect::<Vec<_>>());
+    println!(
+        "corners: RMS {rms:.4} px, worst {worst:.4} px over {n}; {found} of 288 in the views to 60°"
+    );
+    assert!(rms < 0.03 && worst < 0.15, "RMS {rms} px, worst {worst} px");
+    assert!(found >= 200, "{found} of 288 corners");
+}
+
+#[test]
+fn a_charuco_board_cut_by_the_image_edge_gives_the_corners_it_shows() {
+    let board = board();
+    let charuco = CharucoBoard::of(&board).unwrap();
+    let renderer = renderer(&board);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let pose = renderer.random_poses(1, 20.0, &mut rng)[0];
+    let mut img = renderer.render(&pose, 1);
+    let truth = renderer.corners(&pose);
+    // The image's left half blanked to the background.
+    for y in 0..480 {
+        for x in 0..320 {
+            img.set(x, y, 100.0);
+        }
+    }
+    let found = detect_charuco(&img.view(), &charuco);
+    // Every corner given is right of the cut, where it is; some are given.
+    assert!(found.len() >= 6, "{} corners", found.len());
+    assert!(found.len() < 24);
+    for (k, p) in &found {
+        assert!(
+            p.x > 320.0 && (p - truth[*k]).norm() < 0.1,
+            "corner {k}: {p:?} vs {:?}",
+            truth[*k]
+        );
+    }
+    // A corner is given only where both of its markers are right of the cut.
+    let seen = truth.iter().filter(|t| t.x > 340.0).count();
+    assert!(
+        found.len() <= seen,
+        "{} found, {seen} right of the cut",
+        found.len()
+    );
+}
+
+#[test]
+fn opencvs_layouts_place_the_markers_and_name_the_dictionaries() {
+    let dict = Dictionary::named("4x4_50").unwrap();
+    assert_eq!(dict.name(), "DICT_4X4_50");
+    assert!(Dictionary::named("DICT_4X4_51").is_err());
+    // OpenCV 4.6+: the top-left square black, marker 0 in square (1, 0).
+    let board = CharucoBoard::new((5, 4), 40.0, 30.0, dict, false).unwrap();
+    assert_eq!(board.marker_squares()[..3], [(1, 0), (3, 0), (0, 1)]);
+    assert_eq!(board.marker_count(), 10);
+    // OpenCV's marker 0 corners (0.045, 0.005) … in its frame, one square up-left.
+    let c = board.marker_corners_mm(0).unwrap();
+    assert!((c[0] - Vector2::new(45.0 - 40.0, 5.0 - 40.0)).norm() < 1e-9);
+    assert!((c[2] - Vector2::new(75.0 - 40.0, 35.0 - 40.0)).norm() < 1e-9);
+    // The legacy layout of an even row count: marker 0 in the top-left square.
+    let legacy = CharucoBoard::new((5, 4), 40.0, 30.0, dict, true).unwrap();
+    assert_eq!(legacy.marker_squares()[0], (0, 0));
+    // … and of an odd row count as today's.
+    let odd = CharucoBoard::new((5, 5), 40.0, 30.0, dict, true).unwrap();
+    assert_eq!(odd.marker_squares()[0], (1, 0));
+    // Too many markers for the dictionary, or a marker larger than its square.
+    assert!(CharucoBoard::new((11, 11), 40.0, 30.0, dict, false).is_err());
+    assert!(CharucoBoard::new((5, 4), 40.0, 40.0, dict, false).is_err());
+}
