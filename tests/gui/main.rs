@@ -685,20 +685,24 @@ fn speckle_points_picked_in_one_camera_are_proposed_in_the_other() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn the_calibration_tab_calibrates_a_circle_grid_chosen_in_its_board_menu() {
+/// Renders six views of `board`, picks `menu` in the Calibration tab's board menu,
+/// `set` the rest of the board's settings, calibrates, and checks the focal length.
+fn calibrates_a_board_chosen_in_the_menu(
+    board: oscilens_core::calib::chessboard::Board,
+    menu: &str,
+    set: impl FnOnce(&mut oscilens_app::gui::calibration::CalibrationPanel),
+    screenshot: Option<&str>,
+) {
     use oscilens_core::synth::boards::{BoardRenderOptions, BoardTarget, default_camera};
-    let dir = std::env::temp_dir().join(format!("oscilens-gui-circles-{}", std::process::id()));
-    let target = BoardTarget {
-        kind: oscilens_core::calib::chessboard::BoardKind::Circles,
-        size: oscilens_core::calib::chessboard::BoardSize { cols: 9, rows: 6 },
-        square_mm: 25.0,
-        margin_squares: 0.6,
-    };
+    let dir = std::env::temp_dir().join(format!(
+        "oscilens-gui-{}-{}",
+        board.kind.name(),
+        std::process::id()
+    ));
     oscilens_core::pipeline::calibration::write_synthetic_boards(
         &dir,
         &default_camera(),
-        &target,
+        &BoardTarget::of(&board),
         &BoardRenderOptions::default(),
         6,
         4,
@@ -714,16 +718,63 @@ fn the_calibration_tab_calibrates_a_circle_grid_chosen_in_its_board_menu() {
     harness.state_mut().calibration.set_images(images);
     harness.get_by_value("chessboard (inner corners)").click();
     harness.run_steps(2);
-    harness.get_by_label("circle grid (dots)").click();
+    harness.get_by_label(menu).click();
+    harness.run_steps(2);
+    set(&mut harness.state_mut().calibration);
     harness.run_steps(2);
     harness.get_by_label("Detect and calibrate").click();
     harness.run_steps(2);
     wait_for_worker(&mut harness);
-    harness.get_by_label("6 of 6 images with a complete 9x6 board");
+    let (cols, rows) = (board.size.cols, board.size.rows);
+    harness.get_by_label(&format!(
+        "6 of 6 images with a complete {cols}x{rows} board"
+    ));
     let run = harness.state().calibration.run.as_ref().expect("a run");
     let k = run.calibration.as_ref().expect("calibrated").intrinsics;
     assert!((k.fx / 530.0 - 1.0).abs() < 1e-3, "fx {}", k.fx);
+    if let Some(name) = screenshot {
+        harness.run_steps(2);
+        save_screenshot(&mut harness, name);
+    }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_calibration_tab_calibrates_a_circle_grid_chosen_in_its_board_menu() {
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
+    let board = Board {
+        kind: BoardKind::Circles,
+        size: BoardSize { cols: 9, rows: 6 },
+        square_mm: 25.0,
+    };
+    calibrates_a_board_chosen_in_the_menu(board, "circle grid (dots)", |_| {}, None);
+}
+
+#[test]
+fn the_calibration_tab_calibrates_a_charuco_board_of_its_dictionary_and_marker_size() {
+    use oscilens_core::calib::aruco::Dictionary;
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize, CharucoMarkers};
+    let dictionary = Dictionary::named("DICT_5X5_100").unwrap();
+    let board = Board {
+        kind: BoardKind::Charuco(CharucoMarkers {
+            dictionary,
+            marker_mm: 22.0,
+            legacy: false,
+        }),
+        size: BoardSize { cols: 4, rows: 6 },
+        square_mm: 30.0,
+    };
+    let set = |panel: &mut oscilens_app::gui::calibration::CalibrationPanel| {
+        // The tab counts a ChArUco board's squares.
+        (panel.cols, panel.rows, panel.square_mm) = (5, 7, 30.0);
+        (panel.dictionary, panel.marker_mm) = (dictionary, 22.0);
+    };
+    calibrates_a_board_chosen_in_the_menu(
+        board,
+        "ChArUco board (inner corners)",
+        set,
+        Some("calibration_charuco.png"),
+    );
 }
 
 #[test]

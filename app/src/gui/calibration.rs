@@ -14,8 +14,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
+use oscilens_core::calib::aruco::{Dictionary, dictionaries::PREDEFINED};
 use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, DistortionModel};
-use oscilens_core::calib::chessboard::{BoardKind, BoardSize};
+use oscilens_core::calib::charuco::CharucoBoard;
+use oscilens_core::calib::chessboard::{BoardKind, BoardSize, CharucoMarkers};
 use oscilens_core::calib::files::StereoFile;
 use oscilens_core::calib::stereo::StereoCalibration;
 use oscilens_core::imgproc::read_image;
@@ -103,7 +105,7 @@ fn board_kind_name(kind: BoardKind) -> &'static str {
 pub struct CalibrationPanel {
     /// The board images.
     pub images: Vec<PathBuf>,
-    /// What the board is: a chessboard or a circle grid.
+    /// What the board is: a chessboard, a circle grid or a ChArUco board.
     pub kind: BoardKind,
     /// Inner corners (a circle grid: dots) per row.
     pub cols: usize,
@@ -111,6 +113,12 @@ pub struct CalibrationPanel {
     pub rows: usize,
     /// Side of a square (mm).
     pub square_mm: f64,
+    /// A ChArUco board's dictionary.
+    pub dictionary: Dictionary,
+    /// A ChArUco board's marker side (mm).
+    pub marker_mm: f64,
+    /// A ChArUco board in OpenCV's layout before 4.6.
+    pub legacy: bool,
     /// Distortion model.
     pub model: DistortionModel,
     /// Keep fy = fx.
@@ -141,6 +149,9 @@ impl Default for CalibrationPanel {
             cols: 9,
             rows: 6,
             square_mm: 25.0,
+            dictionary: Dictionary::named("DICT_4X4_50").expect("one of OpenCV's dictionaries"),
+            marker_mm: 18.0,
+            legacy: false,
             model: DistortionModel::default(),
             fix_aspect: false,
             fix_principal_point: false,
@@ -185,16 +196,49 @@ impl CalibrationPanel {
         }
     }
 
-    /// The board as set.
+    /// The board as set (a ChArUco board's columns and rows count squares).
     pub fn board(&self) -> Board {
+        let (kind, size) = match self.kind {
+            BoardKind::Charuco(_) => (
+                BoardKind::Charuco(CharucoMarkers {
+                    dictionary: self.dictionary,
+                    marker_mm: self.marker_mm,
+                    legacy: self.legacy,
+                }),
+                BoardSize {
+                    cols: self.cols.saturating_sub(1),
+                    rows: self.rows.saturating_sub(1),
+                },
+            ),
+            kind => (
+                kind,
+                BoardSize {
+                    cols: self.cols,
+                    rows: self.rows,
+                },
+            ),
+        };
         Board {
-            kind: self.kind,
-            size: BoardSize {
-                cols: self.cols,
-                rows: self.rows,
-            },
+            kind,
+            size,
             square_mm: self.square_mm,
         }
+    }
+
+    /// Why the board as set cannot be (a ChArUco board's marker larger than its
+    /// square, more markers than its dictionary has), None when it can.
+    pub fn board_error(&self) -> Option<String> {
+        let board = self.board();
+        CharucoBoard::of(&board).and_then(|c| {
+            CharucoBoard::new(
+                (c.squares_x, c.squares_y),
+                c.square_mm,
+                c.marker_mm,
+                c.dictionary,
+                c.legacy,
+            )
+            .err()
+        })
     }
 
     /// The calibration options as set.
@@ -256,29 +300,71 @@ impl CalibrationPanel {
             egui::ComboBox::from_id_salt("board kind")
                 .selected_text(board_kind_name(self.kind))
                 .show_ui(ui, |ui| {
-                    for kind in BoardKind::ALL {
-                        ui.selectable_value(&mut self.kind, kind, board_kind_name(kind));
+                    let charuco = BoardKind::Charuco(CharucoMarkers {
+                        dictionary: self.dictionary,
+                        marker_mm: self.marker_mm,
+                        legacy: self.legacy,
+                    });
+                    for kind in BoardKind::ALL.into_iter().chain([charuco]) {
+                        let selected =
+                            std::mem::discriminant(&self.kind) == std::mem::discriminant(&kind);
+                        if ui
+                            .selectable_label(selected, board_kind_name(kind))
+                            .clicked()
+                        {
+                            self.kind = kind;
+                        }
                     }
                 });
+            let is_charuco = matches!(self.kind, BoardKind::Charuco(_));
+            let (cols, rows) = if is_charuco {
+                (" squares across", " squares down")
+            } else {
+                (" cols", " rows")
+            };
             ui.add(
                 egui::DragValue::new(&mut self.cols)
                     .update_while_editing(false)
                     .range(2..=40)
-                    .suffix(" cols"),
+                    .suffix(cols),
             );
             ui.add(
                 egui::DragValue::new(&mut self.rows)
                     .update_while_editing(false)
                     .range(2..=40)
-                    .suffix(" rows"),
+                    .suffix(rows),
             );
             ui.add(
                 egui::DragValue::new(&mut self.square_mm)
                     .update_while_editing(false)
                     .range(0.1..=1000.0)
                     .speed(0.1)
+                    .prefix(if is_charuco { "squares " } else { "" })
                     .suffix(" mm"),
             );
+            if is_charuco {
+                egui::ComboBox::from_id_salt("aruco dictionary")
+                    .selected_text(self.dictionary.name())
+                    .show_ui(ui, |ui| {
+                        for d in &PREDEFINED {
+                            if let Ok(dict) = Dictionary::named(d.name) {
+                                ui.selectable_value(&mut self.dictionary, dict, d.name);
+                            }
+                        }
+                    });
+                ui.add(
+                    egui::DragValue::new(&mut self.marker_mm)
+                        .update_while_editing(false)
+                        .range(0.1..=1000.0)
+                        .speed(0.1)
+                        .prefix("markers ")
+                        .suffix(" mm"),
+                );
+                ui.checkbox(&mut self.legacy, "legacy layout")
+                    .on_hover_text(
+                        "OpenCV's ChArUco layout before 4.6 (differs for an even number of rows)",
+                    );
+            }
             ui.checkbox(&mut self.fix_aspect, "fy = fx");
             ui.checkbox(&mut self.fix_principal_point, "fixed centre");
             egui::ComboBox::from_id_salt("distortion model")
@@ -296,10 +382,14 @@ impl CalibrationPanel {
         if let Some(e) = &self.video_error {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
+        let board_error = self.board_error();
+        if let Some(e) = &board_error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
         ui.horizontal_wrapped(|ui| {
             if ui
                 .add_enabled(
-                    !busy && !self.images.is_empty(),
+                    !busy && !self.images.is_empty() && board_error.is_none(),
                     egui::Button::new("Detect and calibrate"),
                 )
                 .clicked()
