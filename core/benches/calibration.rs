@@ -55,11 +55,13 @@ fn calibrate_13_left_views(bencher: divan::Bencher) {
     let views: Vec<BoardView> = images()[..13]
         .iter()
         .enumerate()
-        .map(|(i, img)| BoardView {
-            name: format!("view {i}"),
-            image_px: detect_chessboard(&img.view(), size(), &options)
-                .expect("board")
-                .corners,
+        .map(|(i, img)| {
+            BoardView::complete(
+                format!("view {i}"),
+                detect_chessboard(&img.view(), size(), &options)
+                    .expect("board")
+                    .corners,
+            )
         })
         .collect();
     let board = board_points(9, 6, 25.0);

@@ -155,3 +155,89 @@ fn opencvs_layouts_place_the_markers_and_name_the_dictionaries() {
     assert!(CharucoBoard::new((11, 11), 40.0, 30.0, dict, false).is_err());
     assert!(CharucoBoard::new((5, 4), 40.0, 40.0, dict, false).is_err());
 }
+
+#[test]
+fn partial_charuco_views_calibrate_back_to_their_camera() {
+    use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, calibrate};
+    let board = board();
+    let charuco = CharucoBoard::of(&board).unwrap();
+    let renderer = renderer(&board);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let poses = renderer.random_poses(12, 50.0, &mut rng);
+    let mut partial = 0;
+    let views: Vec<BoardView> = poses
+        .iter()
+        .enumerate()
+        .filter_map(|(i, pose)| {
+            let mut img = renderer.render(pose, 500 + i as u64);
+            // Every other view loses its left or right third to the background.
+            if i % 2 == 1 {
+                let xs = if i % 4 == 1 { 0..213 } else { 427..640 };
+                for y in 0..480 {
+                    for x in xs.clone() {
+                        img.set(x, y, 100.0);
+                    }
+                }
+            }
+            let found = detect_charuco(&img.view(), &charuco);
+            partial += usize::from(found.len() < 24);
+            (found.len() >= 6).then(|| BoardView {
+                name: format!("view {i}"),
+                image_px: found.iter().map(|f| f.1).collect(),
+                points: Some(found.iter().map(|f| f.0).collect()),
+            })
+        })
+        .collect();
+    assert!(
+        views.len() >= 10 && partial >= 5,
+        "{} views, {partial} partial",
+        views.len()
+    );
+    let c = calibrate(
+        &board.points_mm(),
+        &views,
+        (640, 480),
+        &CalibrationOptions::default(),
+    )
+    .unwrap();
+    let (k, truth) = (c.intrinsics, default_camera().intrinsics());
+    println!(
+        "{} views ({partial} partial): fx {:+.4} %, fy {:+.4} %, cx {:+.3} px, cy {:+.3} px, RMS {:.4} px",
+        views.len(),
+        100.0 * (k.fx / truth.fx - 1.0),
+        100.0 * (k.fy / truth.fy - 1.0),
+        k.cx - truth.cx,
+        k.cy - truth.cy,
+        c.rms_px
+    );
+    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
+    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
+    // A partial view's residuals are its own points'.
+    assert_eq!(c.residuals[1].len(), views[1].image_px.len());
+    // A point off the board, or given twice, is refused by name.
+    let mut bad = views.clone();
+    bad[0].points.as_mut().unwrap()[0] = 24;
+    let e = calibrate(
+        &board.points_mm(),
+        &bad,
+        (640, 480),
+        &CalibrationOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("view 0: point 24 of a board of 24"),
+        "{e}"
+    );
+    let mut twice = views.clone();
+    let p = twice[0].points.as_mut().unwrap();
+    p[1] = p[0];
+    let e = calibrate(
+        &board.points_mm(),
+        &twice,
+        (640, 480),
+        &CalibrationOptions::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("given twice"), "{e}");
+}

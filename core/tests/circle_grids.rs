@@ -103,10 +103,7 @@ fn found_in_order_and_calibrated_back(board: &Board, seed: u64) {
     let board_views: Vec<BoardView> = views
         .iter()
         .enumerate()
-        .map(|(i, (found, _))| BoardView {
-            name: format!("view {i}"),
-            image_px: found.clone(),
-        })
+        .map(|(i, (found, _))| BoardView::complete(format!("view {i}"), found.clone()))
         .collect();
     let c = calibrate(
         &board.points_mm(),

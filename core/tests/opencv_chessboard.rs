@@ -36,10 +36,7 @@ fn views(side: &str) -> Vec<BoardView> {
             let board = detect_chessboard(&img.view(), size(), &ChessboardOptions::default())
                 .unwrap_or_else(|| panic!("{name}: no board found"));
             assert_eq!(board.corners.len(), 54, "{name}");
-            BoardView {
-                name,
-                image_px: board.corners,
-            }
+            BoardView::complete(name, board.corners)
         })
         .collect()
 }

@@ -184,10 +184,7 @@ fn trial(seed: u64, views: usize, noise: f64) -> Option<[f64; 3]> {
             let img = renderer.render(p, seed * 1000 + i as u64);
             let found =
                 detect_chessboard(&img.view(), target().size, &ChessboardOptions::default())?;
-            Some(BoardView {
-                name: format!("view {i}"),
-                image_px: found.corners,
-            })
+            Some(BoardView::complete(format!("view {i}"), found.corners))
         })
         .collect::<Option<_>>()?;
     let board = board_points(9, 6, 25.0);
@@ -323,10 +320,7 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
     let as_views = |side: fn(&StereoPair) -> &Vec<Vector2<f64>>| -> Vec<BoardView> {
         pairs
             .iter()
-            .map(|p| BoardView {
-                name: p.name.clone(),
-                image_px: side(p).clone(),
-            })
+            .map(|p| BoardView::complete(p.name.clone(), side(p).clone()))
             .collect()
     };
     let o = CalibrationOptions::default();

@@ -73,9 +73,76 @@ pub struct CalibrationOptions {
 pub struct BoardView {
     /// Name shown in reports (usually the image file).
     pub name: String,
-    /// Corner pixels, in the order of the board points.
+    /// Corner pixels, in the order of the board points (of `points` when given).
     pub image_px: Vec<Vector2<f64>>,
+    /// The board points `image_px` shows (indices into the board's points) when the
+    /// view shows part of the board (a ChArUco board); None: every point, in order.
+    pub points: Option<Vec<usize>>,
 }
+
+impl BoardView {
+    /// A view of every board point, in order.
+    pub fn complete(name: impl Into<String>, image_px: Vec<Vector2<f64>>) -> Self {
+        Self {
+            name: name.into(),
+            image_px,
+            points: None,
+        }
+    }
+
+    /// The board points (mm) this view shows, in the order of `image_px`.
+    fn shown(&self, board_mm: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+        match &self.points {
+            Some(ids) => ids.iter().map(|&k| board_mm[k]).collect(),
+            None => board_mm.to_vec(),
+        }
+    }
+
+    /// Why the view cannot be used with a board of `board_len` points, None when it
+    /// can: its points and pixels differ in number, a point is not on the board or
+    /// repeats, or a part shows fewer than [`MIN_PARTIAL_POINTS`].
+    fn problem(&self, board_len: usize) -> Option<CalibError> {
+        let bad = |what: String| {
+            Some(CalibError::BadView {
+                view: self.name.clone(),
+                what,
+            })
+        };
+        let Some(ids) = &self.points else {
+            return (self.image_px.len() != board_len).then(|| CalibError::CornerCount {
+                view: self.name.clone(),
+                found: self.image_px.len(),
+                expected: board_len,
+            });
+        };
+        if ids.len() != self.image_px.len() {
+            return bad(format!(
+                "{} points for {} pixels",
+                ids.len(),
+                self.image_px.len()
+            ));
+        }
+        if let Some(k) = ids.iter().find(|&&k| k >= board_len) {
+            return bad(format!("point {k} of a board of {board_len}"));
+        }
+        let mut sorted = ids.clone();
+        sorted.sort_unstable();
+        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+            return bad(format!("point {} given twice", w[0]));
+        }
+        if ids.len() < MIN_PARTIAL_POINTS {
+            return bad(format!(
+                "{} points: a partial view needs at least {MIN_PARTIAL_POINTS}",
+                ids.len()
+            ));
+        }
+        None
+    }
+}
+
+/// Fewest points a partial view must show: enough for its homography with room to
+/// spare, not all in one row.
+pub const MIN_PARTIAL_POINTS: usize = 6;
 
 /// What cannot be calibrated.
 #[derive(Debug, thiserror::Error)]
@@ -97,6 +164,14 @@ pub enum CalibError {
         found: usize,
         /// Corners of the board.
         expected: usize,
+    },
+    /// A partial view's points do not fit the board.
+    #[error("view {view}: {what}")]
+    BadView {
+        /// The view.
+        view: String,
+        /// What is wrong.
+        what: String,
     },
     /// The initialisation failed.
     #[error(transparent)]
@@ -285,8 +360,11 @@ impl Layout {
 /// vector, translation in mm).
 struct Problem<'a> {
     layout: Layout,
-    board: Vec<Vector3<f64>>,
+    /// Each view's board points (mm), in the order of its pixels.
+    board: Vec<Vec<Vector3<f64>>>,
     views: &'a [BoardView],
+    /// Where each view's residuals start; the last entry, their count.
+    offsets: Vec<usize>,
 }
 
 /// A pose from 6 parameters: rotation vector (rad), translation (mm).
@@ -301,7 +379,11 @@ impl Problem<'_> {
     /// Residuals of view `v` (2 per corner) into `out`; false when a point falls
     /// behind the camera.
     fn view_residuals(&self, k: &Intrinsics, pose: &Pose, v: usize, out: &mut [f64]) -> bool {
-        for (i, (b, obs)) in self.board.iter().zip(&self.views[v].image_px).enumerate() {
+        for (i, (b, obs)) in self.board[v]
+            .iter()
+            .zip(&self.views[v].image_px)
+            .enumerate()
+        {
             let Ok(p) = project_cam(k, &pose.transform(b)) else {
                 return false;
             };
@@ -314,7 +396,7 @@ impl Problem<'_> {
 
 impl LeastSquares for Problem<'_> {
     fn residual_count(&self) -> usize {
-        2 * self.board.len() * self.views.len()
+        self.offsets[self.views.len()]
     }
 
     fn evaluate(
@@ -324,13 +406,13 @@ impl LeastSquares for Problem<'_> {
         jac: Option<&mut DMatrix<f64>>,
     ) -> bool {
         let ni = self.layout.count();
-        let per = 2 * self.board.len();
         let k = self.layout.unpack(&x.as_slice()[..ni]);
         let poses: Vec<Pose> = (0..self.views.len())
             .map(|v| pose_from(&x.as_slice()[ni + 6 * v..ni + 6 * v + 6]))
             .collect();
+        let rows = |v: usize| self.offsets[v]..self.offsets[v + 1];
         for (v, pose) in poses.iter().enumerate() {
-            if !self.view_residuals(&k, pose, v, &mut r.as_mut_slice()[v * per..(v + 1) * per]) {
+            if !self.view_residuals(&k, pose, v, &mut r.as_mut_slice()[rows(v)]) {
                 return false;
             }
         }
@@ -339,8 +421,11 @@ impl LeastSquares for Problem<'_> {
         };
         // Central differences: the intrinsics touch every view, a pose only its own.
         jac.fill(0.0);
-        let mut plus = vec![0.0; per];
-        let mut minus = vec![0.0; per];
+        let widest = (0..self.views.len())
+            .map(|v| rows(v).len())
+            .max()
+            .unwrap_or(0);
+        let (mut plus_all, mut minus_all) = (vec![0.0; widest], vec![0.0; widest]);
         let step = |value: f64| 1e-6 * value.abs().max(1e-2);
         for p in 0..ni {
             let h = step(x[p]);
@@ -350,31 +435,35 @@ impl LeastSquares for Problem<'_> {
             xm[p] -= h;
             let (kp, km) = (self.layout.unpack(&xp), self.layout.unpack(&xm));
             for v in 0..self.views.len() {
-                if !self.view_residuals(&kp, &poses[v], v, &mut plus)
-                    || !self.view_residuals(&km, &poses[v], v, &mut minus)
+                let n = rows(v).len();
+                let (plus, minus) = (&mut plus_all[..n], &mut minus_all[..n]);
+                if !self.view_residuals(&kp, &poses[v], v, plus)
+                    || !self.view_residuals(&km, &poses[v], v, minus)
                 {
                     return false;
                 }
-                for i in 0..per {
-                    jac[(v * per + i, p)] = (plus[i] - minus[i]) / (2.0 * h);
+                for i in 0..n {
+                    jac[(self.offsets[v] + i, p)] = (plus[i] - minus[i]) / (2.0 * h);
                 }
             }
         }
         for v in 0..self.views.len() {
             let base = ni + 6 * v;
+            let n = rows(v).len();
+            let (plus, minus) = (&mut plus_all[..n], &mut minus_all[..n]);
             for q in 0..6 {
                 let h = if q < 3 { 1e-7 } else { step(x[base + q]) };
                 let mut xp: Vec<f64> = x.as_slice()[base..base + 6].to_vec();
                 let mut xm = xp.clone();
                 xp[q] += h;
                 xm[q] -= h;
-                if !self.view_residuals(&k, &pose_from(&xp), v, &mut plus)
-                    || !self.view_residuals(&k, &pose_from(&xm), v, &mut minus)
+                if !self.view_residuals(&k, &pose_from(&xp), v, plus)
+                    || !self.view_residuals(&k, &pose_from(&xm), v, minus)
                 {
                     return false;
                 }
-                for i in 0..per {
-                    jac[(v * per + i, base + q)] = (plus[i] - minus[i]) / (2.0 * h);
+                for i in 0..n {
+                    jac[(self.offsets[v] + i, base + q)] = (plus[i] - minus[i]) / (2.0 * h);
                 }
             }
         }
@@ -420,17 +509,17 @@ pub fn calibrate(
             found: views.len(),
         });
     }
-    for v in views {
-        if v.image_px.len() != board_mm.len() {
-            return Err(CalibError::CornerCount {
-                view: v.name.clone(),
-                found: v.image_px.len(),
-                expected: board_mm.len(),
-            });
-        }
+    if let Some(e) = views.iter().find_map(|v| v.problem(board_mm.len())) {
+        return Err(e);
     }
-    let px: Vec<Vec<Vector2<f64>>> = views.iter().map(|v| v.image_px.clone()).collect();
-    let homographies = view_homographies(board_mm, &px)?;
+    let shown: Vec<Vec<Vector2<f64>>> = views.iter().map(|v| v.shown(board_mm)).collect();
+    let homographies = view_homographies(
+        &shown
+            .iter()
+            .zip(views)
+            .map(|(b, v)| (b.as_slice(), v.image_px.as_slice()))
+            .collect::<Vec<_>>(),
+    )?;
     // OpenCV's convention: the image centre is ((w − 1)/2, (h − 1)/2) in pixel-centre
     // coordinates.
     let centre = Vector2::new((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
@@ -447,13 +536,20 @@ pub fn calibrate(
         x0.extend(pose.rotation.scaled_axis().iter());
         x0.extend(pose.translation.iter());
     }
+    let offsets: Vec<usize> = std::iter::once(0)
+        .chain(views.iter().scan(0, |end, v| {
+            *end += 2 * v.image_px.len();
+            Some(*end)
+        }))
+        .collect();
     let problem = Problem {
         layout: layout.clone(),
-        board: board_mm
+        board: shown
             .iter()
-            .map(|p| Vector3::new(p.x, p.y, 0.0))
+            .map(|b| b.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect())
             .collect(),
         views,
+        offsets: offsets.clone(),
     };
     let report = levenberg_marquardt_normal(&problem, DVector::from_vec(x0), &refinement())?;
     let x = report.x.as_slice();
@@ -461,16 +557,11 @@ pub fn calibrate(
     let poses: Vec<Pose> = (0..views.len())
         .map(|v| pose_from(&x[ni + 6 * v..ni + 6 * v + 6]))
         .collect();
-    let per = 2 * board_mm.len();
     let residuals: Vec<Vec<Vector2<f64>>> = (0..views.len())
         .map(|v| {
-            (0..board_mm.len())
-                .map(|i| {
-                    Vector2::new(
-                        report.residuals[v * per + 2 * i],
-                        report.residuals[v * per + 2 * i + 1],
-                    )
-                })
+            report.residuals.as_slice()[offsets[v]..offsets[v + 1]]
+                .chunks(2)
+                .map(|e| Vector2::new(e[0], e[1]))
                 .collect()
         })
         .collect();

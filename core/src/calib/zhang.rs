@@ -29,15 +29,15 @@ pub enum InitError {
     Degenerate,
 }
 
-/// Homographies board plane (mm) → image (px), one per view.
+/// Homographies board plane (mm) → image (px), one per view from its board points
+/// (mm) and their pixels.
 pub fn view_homographies(
-    board_mm: &[Vector2<f64>],
-    views: &[Vec<Vector2<f64>>],
+    views: &[(&[Vector2<f64>], &[Vector2<f64>])],
 ) -> Result<Vec<Matrix3<f64>>, InitError> {
     views
         .iter()
         .enumerate()
-        .map(|(view, px)| {
+        .map(|(view, (board_mm, px))| {
             homography(board_mm, px).map_err(|e| InitError::Homography {
                 view,
                 what: e.to_string(),

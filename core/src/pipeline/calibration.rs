@@ -145,10 +145,10 @@ pub fn calibrate_detections(
         .enumerate()
         .filter(|(i, _)| !excluded.contains(i))
         .filter_map(|(_, (path, corners))| {
-            Some(BoardView {
-                name: path.display().to_string(),
-                image_px: corners.clone()?,
-            })
+            Some(BoardView::complete(
+                path.display().to_string(),
+                corners.clone()?,
+            ))
         })
         .collect();
     let mut calibration = calibrate(&board.points_mm(), &views, size, options)?;
