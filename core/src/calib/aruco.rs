@@ -6,7 +6,8 @@
 //! margin than the mean of a window around them, at two window sizes, so that both
 //! small and large markers separate from their white surround) whose convex hull is
 //! a quadrilateral (the hull's largest quadrilateral covers 80 % of it: the corners of a
-//! small marker are rounded by the blur), at least
+//! small marker are rounded by the blur; the hull first reduced to its 16 most salient
+//! vertices, so that a large region's staircase edges cost nothing), at least
 //! two pixels a cell. Each candidate's cells are read through the homography of its
 //! four corners — the mean of a 4 × 4 sample grid in each cell's central 60 % — and
 //! split at the midpoint of the darkest and lightest cell means; the border cells must
@@ -23,7 +24,7 @@ pub mod dictionaries;
 
 use nalgebra::{Matrix3, Vector2};
 
-use super::regions::{convex_hull, dark_regions, largest_quadrilateral};
+use super::regions::{convex_hull, dark_regions, largest_quadrilateral, simplified_hull};
 use crate::imgproc::{GrayImage, ImageView, sample::bilinear};
 use dictionaries::{PREDEFINED, Predefined};
 
@@ -236,7 +237,8 @@ fn quadrilaterals(binary: &ImageView, side: usize) -> Vec<[Vector2<f64>; 4]> {
         }
         let points = runs.outline(&blob);
         let hull = convex_hull(&points);
-        let Some(quad) = largest_quadrilateral(&points, &hull) else {
+        let Some(quad) = largest_quadrilateral(&points, &simplified_hull(&points, &hull, 16))
+        else {
             continue;
         };
         let corners = quad.map(|k| points[k]);

@@ -227,7 +227,7 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
     }
     let ids = board.marker_table();
     let (cols, rows) = board.inner_corners();
-    let fine = gaussian_blur(&img.to_image(), ChessboardOptions::default().blur_px);
+    let blur = ChessboardOptions::default().blur_px;
     let refiner = CornerRefiner::new();
     let mut corners = Vec::new();
     for r in 0..rows {
@@ -262,7 +262,7 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
                 .map(|q| (q - guess).norm())
                 .fold(f64::INFINITY, f64::min);
             let widest = (0.6 * clearance).floor() as usize;
-            if let Some(p) = refiner.refine(&fine.view(), guess, widest)
+            if let Some(p) = refine_in_patch(img, &refiner, blur, guess, widest)
                 && (p - guess).norm() < 0.25 * square_px
             {
                 corners.push((r * cols + c, p));
@@ -270,4 +270,32 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
         }
     }
     corners
+}
+
+/// Half-width of the patch blurred around a corner (px): the widest fit window, the
+/// fit's travel and the blur's reach.
+const PATCH_RADIUS: usize = 32;
+
+/// [`CornerRefiner::refine`] on the blurred patch of `img` around `guess` (px): the
+/// same fit as on the whole blurred image, at the cost of a patch per corner.
+fn refine_in_patch(
+    img: &ImageView,
+    refiner: &CornerRefiner,
+    blur_px: f64,
+    guess: Vector2<f64>,
+    widest: usize,
+) -> Option<Vector2<f64>> {
+    let (w, h) = (img.width(), img.height());
+    if !(guess.x >= 0.0 && guess.y >= 0.0 && guess.x < w as f64 && guess.y < h as f64) {
+        return None;
+    }
+    let x0 = (guess.x as usize).saturating_sub(PATCH_RADIUS);
+    let y0 = (guess.y as usize).saturating_sub(PATCH_RADIUS);
+    let x1 = (guess.x as usize + PATCH_RADIUS + 1).min(w);
+    let y1 = (guess.y as usize + PATCH_RADIUS + 1).min(h);
+    let patch = gaussian_blur(&img.window(x0, y0, x1 - x0, y1 - y0)?.to_image(), blur_px);
+    let offset = Vector2::new(x0 as f64, y0 as f64);
+    refiner
+        .refine(&patch.view(), guess - offset, widest)
+        .map(|p| p + offset)
 }

@@ -255,3 +255,26 @@ pub(super) fn largest_quadrilateral(points: &[Vector2<f64>], hull: &[usize]) -> 
     }
     (best.0 > 0.0).then_some(best.1)
 }
+
+/// `hull` (indices into `points`, in turning order) reduced to `keep` vertices by
+/// dropping, one at a time, the vertex whose triangle with its neighbours is the
+/// smallest: the staircase of a digitised edge goes first, true corners last.
+pub(super) fn simplified_hull(points: &[Vector2<f64>], hull: &[usize], keep: usize) -> Vec<usize> {
+    let mut kept = hull.to_vec();
+    let triangle = |kept: &[usize], i: usize| {
+        let n = kept.len();
+        let (a, b, c) = (
+            points[kept[(i + n - 1) % n]],
+            points[kept[i]],
+            points[kept[(i + 1) % n]],
+        );
+        ((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs()
+    };
+    while kept.len() > keep.max(3) {
+        let smallest = (0..kept.len())
+            .min_by(|&i, &j| triangle(&kept, i).total_cmp(&triangle(&kept, j)))
+            .unwrap_or(0);
+        kept.remove(smallest);
+    }
+    kept
+}

@@ -29,11 +29,12 @@ pub enum InitError {
     Degenerate,
 }
 
+/// A view's board points (mm) and their pixels, in one order.
+pub type ViewPoints<'a> = (&'a [Vector2<f64>], &'a [Vector2<f64>]);
+
 /// Homographies board plane (mm) → image (px), one per view from its board points
 /// (mm) and their pixels.
-pub fn view_homographies(
-    views: &[(&[Vector2<f64>], &[Vector2<f64>])],
-) -> Result<Vec<Matrix3<f64>>, InitError> {
+pub fn view_homographies(views: &[ViewPoints]) -> Result<Vec<Matrix3<f64>>, InitError> {
     views
         .iter()
         .enumerate()
