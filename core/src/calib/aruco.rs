@@ -150,19 +150,24 @@ pub fn detect_markers(img: &ImageView, dictionary: &Dictionary) -> Vec<Marker> {
     let (w, h) = (img.width(), img.height());
     let sums = integral(img);
     let contrast = contrast_margin(img);
-    let mut markers: Vec<Marker> = Vec::new();
+    use rayon::prelude::*;
     let smaller = w.min(h);
-    for radius in [(smaller / 80).max(3), (smaller / 20).max(7)] {
-        let binary = adaptive_threshold(img, &sums, radius, contrast);
-        for corners in quadrilaterals(&binary.view(), dictionary.side()) {
-            let Some(marker) = read_marker(img, corners, dictionary, contrast) else {
-                continue;
-            };
-            match markers.iter_mut().find(|m| m.id == marker.id) {
-                Some(m) if m.shortest_side() < marker.shortest_side() => *m = marker,
-                Some(_) => {}
-                None => markers.push(marker),
-            }
+    let read: Vec<Vec<Marker>> = [(smaller / 80).max(3), (smaller / 20).max(7)]
+        .par_iter()
+        .map(|&radius| {
+            let binary = adaptive_threshold(img, &sums, radius, contrast);
+            quadrilaterals(&binary.view(), dictionary.side())
+                .into_iter()
+                .filter_map(|corners| read_marker(img, corners, dictionary, contrast))
+                .collect()
+        })
+        .collect();
+    let mut markers: Vec<Marker> = Vec::new();
+    for marker in read.into_iter().flatten() {
+        match markers.iter_mut().find(|m| m.id == marker.id) {
+            Some(m) if m.shortest_side() < marker.shortest_side() => *m = marker,
+            Some(_) => {}
+            None => markers.push(marker),
         }
     }
     markers.sort_by_key(|m| m.id);
@@ -205,21 +210,24 @@ fn contrast_margin(img: &ImageView) -> f32 {
 /// 0 where a pixel is darker than the mean of the `(2·radius + 1)²` window around it
 /// (clipped at the edges) by `contrast`, 1 elsewhere.
 fn adaptive_threshold(img: &ImageView, sums: &[f64], radius: usize, contrast: f32) -> GrayImage {
+    use rayon::prelude::*;
     let (w, h) = (img.width(), img.height());
     let mut out = GrayImage::filled(w, h, 1.0);
-    for y in 0..h {
-        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(h));
-        let row = img.row(y);
-        for (x, &v) in row.iter().enumerate() {
-            let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(w));
-            let at = |xx: usize, yy: usize| sums[yy * (w + 1) + xx];
-            let total = at(x1, y1) - at(x0, y1) - at(x1, y0) + at(x0, y0);
-            let mean = total / ((x1 - x0) * (y1 - y0)) as f64;
-            if (v as f64) < mean - contrast as f64 {
-                out.set(x, y, 0.0);
+    out.data_mut()
+        .par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(y, out_row)| {
+            let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(h));
+            let (top, bottom) = (&sums[y0 * (w + 1)..], &sums[y1 * (w + 1)..]);
+            for (x, (&v, o)) in img.row(y).iter().zip(out_row).enumerate() {
+                let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(w));
+                let total = bottom[x1] - bottom[x0] - top[x1] + top[x0];
+                let mean = total / ((x1 - x0) * (y1 - y0)) as f64;
+                if (v as f64) < mean - contrast as f64 {
+                    *o = 0.0;
+                }
             }
-        }
-    }
+        });
     out
 }
 
