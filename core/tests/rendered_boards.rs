@@ -345,12 +345,14 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
     })
 }
 
-/// One stereo trial: both cameras calibrated alone, then the pair with the
-/// intrinsics refined; returns (baseline error) / σ, or None when a board was missed.
-fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
-    let set = stereo_set(seed, views, noise, target())?;
-    // Intrinsics refined with the pair: the baseline's σ then includes theirs.
-    let stereo = calibrate_stereo(
+/// The pair of `set` calibrated with both cameras' intrinsics refined with it.
+fn joint_stereo(
+    set: &StereoSet,
+) -> Result<
+    oscilens_core::calib::stereo::StereoCalibration,
+    oscilens_core::calib::calibrate::CalibError,
+> {
+    calibrate_stereo(
         &Board {
             kind: Default::default(),
             size: target().size,
@@ -364,7 +366,14 @@ fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
             ..StereoOptions::default()
         },
     )
-    .ok()?;
+}
+
+/// One stereo trial: both cameras calibrated alone, then the pair with the
+/// intrinsics refined; returns (baseline error) / σ, or None when a board was missed.
+fn stereo_trial(seed: u64, views: usize, noise: f64) -> Option<f64> {
+    let set = stereo_set(seed, views, noise, target())?;
+    // Intrinsics refined with the pair: the baseline's σ then includes theirs.
+    let stereo = joint_stereo(&set).ok()?;
     Some((stereo.baseline_mm.0 - right_from_left().translation.norm()) / stereo.baseline_mm.1)
 }
 
@@ -548,36 +557,18 @@ fn amplitude_coverage(seed: u64) -> [[usize; 3]; 3] {
     use oscilens_core::tracks::{MarkerObservation, Tracks2d};
     use rand_distr::{Distribution, Normal};
     let set = stereo_set(seed, 10, 2.0, target()).expect("every board found");
-    let stereo = calibrate_stereo(
-        &Board {
-            kind: Default::default(),
-            size: target().size,
-            square_mm: 25.0,
-        },
-        &set.pairs,
-        (set.left.intrinsics, set.right.intrinsics),
-        (640, 480),
-        &StereoOptions {
-            joint: true,
-            ..StereoOptions::default()
-        },
-    )
-    .expect("the pair calibrates");
-    let rig_camera = |name: &str, k: &Intrinsics, pose: &Pose| {
-        let mut c = RigCamera {
-            name: name.into(),
-            width: 640,
-            height: 480,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            skew: k.skew,
-            dist: k.dist,
-            pose: Some(PoseJson::from(pose)),
-        };
-        c.name = name.into();
-        c
+    let stereo = joint_stereo(&set).expect("the pair calibrates");
+    let rig_camera = |name: &str, k: &Intrinsics, pose: &Pose| RigCamera {
+        name: name.into(),
+        width: 640,
+        height: 480,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        skew: k.skew,
+        dist: k.dist,
+        pose: Some(PoseJson::from(pose)),
     };
     let relative = Pose {
         rotation: stereo.rotation,

@@ -79,9 +79,16 @@ impl Dictionary {
 
     /// Marker `id`'s inner cells, row-major from its first corner, white true.
     pub fn bits(&self, id: usize) -> Option<Vec<bool>> {
+        (0..self.side() * self.side())
+            .map(|k| self.bit(id, k))
+            .collect()
+    }
+
+    /// Cell `k` (row-major from the first corner) of marker `id`: whether it is white.
+    pub fn bit(&self, id: usize, k: usize) -> Option<bool> {
         let code = *self.table.codes[..self.table.count].get(id)?;
         let n = self.side() * self.side();
-        Some((0..n).map(|k| code >> (n - 1 - k) & 1 == 1).collect())
+        (k < n).then(|| code >> (n - 1 - k) & 1 == 1)
     }
 
     /// Bits corrected at most: 60 % of OpenCV's `maxCorrectionBits`, as its detector.

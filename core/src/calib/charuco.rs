@@ -182,8 +182,8 @@ impl CharucoBoard {
         let white = !border && {
             let n = self.dictionary.side();
             self.dictionary
-                .bits(id)
-                .is_some_and(|bits| bits[(b - 1) * n + (a - 1)])
+                .bit(id, (b - 1) * n + (a - 1))
+                .unwrap_or(false)
         };
         Some(Patch { white, key })
     }
@@ -212,15 +212,13 @@ impl CharucoBoard {
 /// inner corners; position, px), ordered by index. A corner is given when both of
 /// its neighbouring markers are found and agree on where it is.
 pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vector2<f64>)> {
-    let markers: Vec<Marker> = detect_markers(img, &board.dictionary)
-        .into_iter()
-        .filter(|m| m.id < board.marker_count())
-        .collect();
-    let mut by_id: Vec<Option<(Marker, Matrix3<f64>)>> = vec![None; board.marker_count()];
-    for m in markers {
-        let Some(printed) = board.marker_corners_mm(m.id) else {
+    let squares = board.marker_squares();
+    let mut by_id: Vec<Option<(Marker, Matrix3<f64>)>> = vec![None; squares.len()];
+    for m in detect_markers(img, &board.dictionary) {
+        let Some(&(i, j)) = squares.get(m.id) else {
             continue;
         };
+        let printed = board.corners_in_square(i, j);
         if let Ok(h) = crate::geometry::homography(&printed, &m.corners) {
             by_id[m.id] = Some((m, h));
         }
