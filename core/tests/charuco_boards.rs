@@ -241,3 +241,111 @@ fn partial_charuco_views_calibrate_back_to_their_camera() {
     .unwrap_err();
     assert!(e.to_string().contains("given twice"), "{e}");
 }
+
+/// The right camera of the pair: 80 mm to the left camera's right, turned 3° inwards.
+fn right_from_left() -> oscilens_core::camera::Pose {
+    oscilens_core::camera::Pose {
+        rotation: nalgebra::Rotation3::from_euler_angles(0.002, -0.05, 0.004),
+        translation: nalgebra::Vector3::new(-80.0, 1.2, 0.5),
+    }
+}
+
+#[test]
+fn partial_charuco_pairs_calibrate_a_stereo_rig_through_the_image_files() {
+    use oscilens_core::calib::stereo::StereoOptions;
+    use oscilens_core::imgproc::{BitDepth, write_png};
+    use oscilens_core::pipeline::calibration::calibrate_stereo_images;
+    let board = board();
+    let renderer = renderer(&board);
+    let rel = right_from_left();
+    let dir = std::env::temp_dir().join(format!("oscilens-charuco-pairs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut left, mut right) = (Vec::new(), Vec::new());
+    for (i, pose) in renderer.random_poses(10, 45.0, &mut rng).iter().enumerate() {
+        let pose_r = oscilens_core::camera::Pose {
+            rotation: rel.rotation * pose.rotation,
+            translation: rel.rotation * pose.translation + rel.translation,
+        };
+        let mut l = renderer.render(pose, 900 + i as u64);
+        let mut r = renderer.render(&pose_r, 950 + i as u64);
+        // Every other pair: the left image loses the board's left 30 %, the right image
+        // its top 30 %; the pair shares the rest.
+        if i % 2 == 1 {
+            let cut = |corners: Vec<Vector2<f64>>, axis: usize| {
+                let (lo, hi) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                    (a.min(p[axis]), b.max(p[axis]))
+                });
+                lo + 0.3 * (hi - lo)
+            };
+            let (x_cut, y_cut) = (
+                cut(renderer.corners(pose), 0),
+                cut(renderer.corners(&pose_r), 1),
+            );
+            for y in 0..480 {
+                for x in 0..640 {
+                    if (x as f64) < x_cut {
+                        l.set(x, y, 100.0);
+                    }
+                    if (y as f64) < y_cut {
+                        r.set(x, y, 100.0);
+                    }
+                }
+            }
+        }
+        for (img, side, list) in [(&l, "l", &mut left), (&r, "r", &mut right)] {
+            let path = dir.join(format!("{side}_{i:02}.png"));
+            write_png(&path, img, BitDepth::Eight).unwrap();
+            list.push(path);
+        }
+    }
+    let options = StereoOptions::default();
+    let out = dir.join("stereo.json");
+    let (stereo, file) = calibrate_stereo_images(
+        &left,
+        &right,
+        &board,
+        &options,
+        Some(&out),
+        &oscilens_core::progress::Silent,
+    )
+    .unwrap();
+    let partial = file
+        .left
+        .views
+        .iter()
+        .filter(|v| v.corner_ids.as_ref().is_some_and(|ids| ids.len() < 24))
+        .count();
+    let t_error = (stereo.translation - rel.translation).norm();
+    let r_error = (stereo.rotation * rel.rotation.inverse())
+        .angle()
+        .to_degrees();
+    println!(
+        "{} pairs ({partial} left views partial): T off by {t_error:.3} mm, R by {r_error:.4}°, RMS {:.4} px; warnings {:?}",
+        file.pairs, stereo.rms_px, file.warnings
+    );
+    assert!(partial >= 4, "{partial} partial left views");
+    assert_eq!(file.pairs, 10, "every pair used: {:?}", file.warnings);
+    assert!(
+        t_error < 0.5 && r_error < 0.05,
+        "T {t_error} mm, R {r_error}°"
+    );
+    assert!(stereo.rms_px < 0.05, "RMS {} px", stereo.rms_px);
+    // Each camera calibrated alone from its views, the partial ones included.
+    let truth = default_camera().intrinsics();
+    for k in [&file.left.camera, &file.right.camera] {
+        println!(
+            "fx {:+.4} %, cx {:+.3} px, cy {:+.3} px",
+            100.0 * (k.fx / truth.fx - 1.0),
+            k.cx - truth.cx,
+            k.cy - truth.cy
+        );
+        assert!((k.fx / truth.fx - 1.0).abs() < 5e-4, "fx {}", k.fx);
+        assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    }
+    // The files say which points each partial view shows.
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("corner_ids"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -97,11 +97,7 @@ fn the_pair_calibrates_to_opencvs_baseline_and_rectifies_rows() {
         .iter()
         .zip(&r)
         .enumerate()
-        .map(|(i, (a, b))| StereoPair {
-            name: format!("pair {i}"),
-            left_px: a.clone(),
-            right_px: b.clone(),
-        })
+        .map(|(i, (a, b))| StereoPair::complete(format!("pair {i}"), a.clone(), b.clone()))
         .collect();
     let s = calibrate_stereo(
         &board,

@@ -306,11 +306,11 @@ fn stereo_set(seed: u64, views: usize, noise: f64, target: BoardTarget) -> Optio
     };
     let mut pairs = Vec::new();
     for (i, p) in poses.iter().enumerate() {
-        pairs.push(StereoPair {
-            name: format!("pair {i}"),
-            left_px: detect(&left, p, seed * 1000 + i as u64)?,
-            right_px: detect(&right, &compose(&rel, p), seed * 1000 + 500 + i as u64)?,
-        });
+        pairs.push(StereoPair::complete(
+            format!("pair {i}"),
+            detect(&left, p, seed * 1000 + i as u64)?,
+            detect(&right, &compose(&rel, p), seed * 1000 + 500 + i as u64)?,
+        ));
     }
     let board = Board {
         kind: Default::default(),

@@ -712,6 +712,26 @@ fn calibrates_a_board_chosen_in_the_menu(
     let images: Vec<PathBuf> = (0..6)
         .map(|k| dir.join(format!("view_{k:02}.png")))
         .collect();
+    // A ChArUco board is also used where the image shows part of it: the first view
+    // loses its left 40 %.
+    let charuco = matches!(
+        board.kind,
+        oscilens_core::calib::chessboard::BoardKind::Charuco(_)
+    );
+    if charuco {
+        let (mut img, _) = oscilens_core::imgproc::read_image(&images[0]).unwrap();
+        for y in 0..img.height() {
+            for x in 0..img.width() * 2 / 5 {
+                img.set(x, y, 100.0);
+            }
+        }
+        oscilens_core::imgproc::write_png(
+            &images[0],
+            &img,
+            oscilens_core::imgproc::BitDepth::Eight,
+        )
+        .unwrap();
+    }
     let mut harness = harness();
     harness.get_by_label("Calibration").click();
     harness.run_steps(2);
@@ -725,9 +745,11 @@ fn calibrates_a_board_chosen_in_the_menu(
     harness.get_by_label("Detect and calibrate").click();
     harness.run_steps(2);
     wait_for_worker(&mut harness);
-    let (cols, rows) = (board.size.cols, board.size.rows);
-    harness.get_by_label(&format!(
-        "6 of 6 images with a complete {cols}x{rows} board"
+    harness.get_by_label(&oscilens_core::pipeline::calibration::found_summary(
+        &board,
+        6,
+        6,
+        usize::from(charuco),
     ));
     let run = harness.state().calibration.run.as_ref().expect("a run");
     let k = run.calibration.as_ref().expect("calibrated").intrinsics;

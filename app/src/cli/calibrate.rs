@@ -1,11 +1,14 @@
-//! `oscilens calibrate`: one camera from images of a chessboard.
+//! `oscilens calibrate`: one camera from images of a board (chessboard, circle grid,
+//! ChArUco).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use oscilens_core::calib::calibrate::{CalibrationOptions, DistortionModel};
+use oscilens_core::calib::calibrate::{CalibrationOptions, DistortionModel, MIN_PARTIAL_POINTS};
 use oscilens_core::calib::chessboard::{BoardKind, BoardSize};
-use oscilens_core::pipeline::calibration::{Board, calibrate_images, sample_board_frames};
+use oscilens_core::pipeline::calibration::{
+    Board, calibrate_images, found_summary, sample_board_frames,
+};
 
 use super::StderrProgress;
 
@@ -172,11 +175,10 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
     let k = &c.intrinsics;
     let s = &c.std;
     let used = file.views.iter().filter(|v| v.rms_px.is_some()).count();
+    let partial = file.views.iter().filter(|v| v.corner_ids.is_some()).count();
     println!(
-        "{used} of {} images with a complete {}x{} board; RMS reprojection error {:.4} px",
-        file.views.len(),
-        board.size.cols,
-        board.size.rows,
+        "{}; RMS reprojection error {:.4} px",
+        found_summary(&board, file.views.len(), used, partial),
         c.rms_px
     );
     println!(
@@ -209,14 +211,22 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
     for v in &file.views {
         match v.rms_px {
             Some(r) => println!(
-                "  {:.4}  {}{}",
+                "  {:.4}  {}{}{}",
                 r,
                 v.image,
+                match &v.corner_ids {
+                    Some(ids) => format!("   ({} of {} points)", ids.len(), board.size.corners()),
+                    None => String::new(),
+                },
                 if v.outlier {
                     "   <- stands out: consider dropping it"
                 } else {
                     ""
                 }
+            ),
+            None if matches!(board.kind, BoardKind::Charuco(_)) => println!(
+                "  ------  {}   (too little of the board found: fewer than {MIN_PARTIAL_POINTS} corners, or one row)",
+                v.image
             ),
             None => println!("  ------  {}   (no complete board found)", v.image),
         }

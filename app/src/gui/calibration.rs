@@ -474,6 +474,7 @@ impl CalibrationPanel {
                     let name = file_name(&self.images[i]);
                     let status = self.run.as_ref().map(|r| match &r.detections.get(i) {
                         Some((_, Some(_))) if r.excluded.contains(&i) => "board, left out",
+                        Some((_, Some(f))) if f.ids.is_some() => "part of the board",
                         Some((_, Some(_))) => "board",
                         _ => "no board",
                     });
@@ -577,12 +578,33 @@ impl CalibrationPanel {
             rect.min + Vec2::new((p.x as f32 + 0.5) * scale, (p.y as f32 + 0.5) * scale)
         };
         let Some(run) = &self.run else { return };
-        let Some((_, Some(corners))) = run.detections.get(self.selected) else {
+        let Some((_, Some(found))) = run.detections.get(self.selected) else {
             return;
         };
         let green = Stroke::new(1.5, Color32::from_rgb(60, 210, 90));
-        for c in corners {
+        for c in &found.px {
             painter.circle_stroke(at(*c), 3.0, green);
+        }
+        // The board's axes: each row's first point found labelled with its row, the
+        // first row found with its columns.
+        let cols = run.board.size.cols.max(1);
+        let ids = found.point_ids();
+        let top = ids.iter().map(|k| k / cols).min().unwrap_or(0);
+        let font = egui::FontId::proportional(11.0);
+        for (i, (&k, c)) in ids.iter().zip(&found.px).enumerate() {
+            let (col, row) = (k % cols, k / cols);
+            let row_start = i == 0 || ids[i - 1] / cols != row;
+            let label = match (row == top, row_start) {
+                (true, true) => format!("{col},{row}"),
+                (true, false) => col.to_string(),
+                (false, true) => row.to_string(),
+                (false, false) => continue,
+            };
+            let galley = painter.layout_no_wrap(label, font.clone(), green.color);
+            let corner = at(*c) + Vec2::new(4.0, -4.0 - galley.size().y);
+            let backing = Rect::from_min_size(corner, galley.size()).expand(1.0);
+            painter.rect_filled(backing, 2.0, Color32::from_black_alpha(170));
+            painter.galley(corner, galley, green.color);
         }
         let Ok(cal) = &run.calibration else { return };
         // The calibration's views are the detected, used ones, in order.
@@ -597,7 +619,7 @@ impl CalibrationPanel {
         };
         let red = Stroke::new(1.2, Color32::from_rgb(240, 70, 60));
         let yellow = Stroke::new(1.5, Color32::from_rgb(255, 220, 60));
-        for (c, e) in corners.iter().zip(residuals) {
+        for (c, e) in found.px.iter().zip(residuals) {
             let reprojected = c + e;
             let s = at(reprojected);
             painter.line_segment([s - Vec2::splat(3.0), s + Vec2::splat(3.0)], red);
@@ -614,11 +636,16 @@ impl CalibrationPanel {
             return None;
         };
         let detected = run.detections.iter().filter(|d| d.1.is_some()).count();
-        ui.label(format!(
-            "{detected} of {} images with a complete {}x{} board",
+        let partial = run
+            .detections
+            .iter()
+            .filter(|d| d.1.as_ref().is_some_and(|f| f.ids.is_some()))
+            .count();
+        ui.label(oscilens_core::pipeline::calibration::found_summary(
+            &run.board,
             run.detections.len(),
-            run.board.size.cols,
-            run.board.size.rows
+            detected,
+            partial,
         ));
         let cal = match &run.calibration {
             Ok(c) => c,

@@ -98,10 +98,11 @@ impl BoardView {
         }
     }
 
-    /// Why the view cannot be used with a board of `board_len` points, None when it
-    /// can: its points and pixels differ in number, a point is not on the board or
-    /// repeats, or a part shows fewer than [`MIN_PARTIAL_POINTS`].
-    fn problem(&self, board_len: usize) -> Option<CalibError> {
+    /// Why the view cannot be used with a board of these points, None when it can:
+    /// its points and pixels differ in number, or its points are not a usable part of
+    /// the board ([`partial_problem`]).
+    fn problem(&self, board_mm: &[Vector2<f64>]) -> Option<CalibError> {
+        let board_len = board_mm.len();
         let bad = |what: String| {
             Some(CalibError::BadView {
                 view: self.name.clone(),
@@ -122,22 +123,40 @@ impl BoardView {
                 self.image_px.len()
             ));
         }
-        if let Some(k) = ids.iter().find(|&&k| k >= board_len) {
-            return bad(format!("point {k} of a board of {board_len}"));
-        }
-        let mut sorted = ids.clone();
-        sorted.sort_unstable();
-        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
-            return bad(format!("point {} given twice", w[0]));
-        }
-        if ids.len() < MIN_PARTIAL_POINTS {
-            return bad(format!(
-                "{} points: a partial view needs at least {MIN_PARTIAL_POINTS}",
-                ids.len()
-            ));
-        }
-        None
+        partial_problem(ids, board_mm).and_then(bad)
     }
+}
+
+/// Why these board points (indices into `board_mm`) are not a usable part of the board,
+/// None when they are: a point not on the board or given twice, fewer than
+/// [`MIN_PARTIAL_POINTS`], or all on one line (no homography).
+pub fn partial_problem(ids: &[usize], board_mm: &[Vector2<f64>]) -> Option<String> {
+    let board_len = board_mm.len();
+    if let Some(k) = ids.iter().find(|&&k| k >= board_len) {
+        return Some(format!("point {k} of a board of {board_len}"));
+    }
+    let mut sorted = ids.to_vec();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Some(format!("point {} given twice", w[0]));
+    }
+    if ids.len() < MIN_PARTIAL_POINTS {
+        return Some(format!(
+            "{} points: a partial view needs at least {MIN_PARTIAL_POINTS}",
+            ids.len()
+        ));
+    }
+    // The points' spread across their main direction, against along it.
+    let mean = ids.iter().map(|&k| board_mm[k]).sum::<Vector2<f64>>() / ids.len() as f64;
+    let scatter = ids.iter().fold(nalgebra::Matrix2::zeros(), |m, &k| {
+        let d = board_mm[k] - mean;
+        m + d * d.transpose()
+    });
+    let e = scatter.symmetric_eigenvalues();
+    if e.min() <= 1e-9 * e.max() {
+        return Some(format!("its {} points lie on one line", ids.len()));
+    }
+    None
 }
 
 /// Fewest points a partial view must show: enough for its homography with room to
@@ -509,7 +528,7 @@ pub fn calibrate(
             found: views.len(),
         });
     }
-    if let Some(e) = views.iter().find_map(|v| v.problem(board_mm.len())) {
+    if let Some(e) = views.iter().find_map(|v| v.problem(board_mm)) {
         return Err(e);
     }
     let shown: Vec<Vec<Vector2<f64>>> = views.iter().map(|v| v.shown(board_mm)).collect();

@@ -37,9 +37,23 @@ pub struct ViewJson {
     /// Whether its error stands out (a candidate to drop).
     #[serde(default)]
     pub outlier: bool,
-    /// Detected corners (px), row-major; empty when no board was found.
+    /// Detected corners (px), row-major (or in the order of `corner_ids`); empty when
+    /// no board was found.
     #[serde(default)]
     pub corners_px: Vec<[f64; 2]>,
+    /// Which board points `corners_px` are (row-major indices) when the view shows part
+    /// of the board; absent: every point, in order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corner_ids: Option<Vec<usize>>,
+}
+
+/// The board points detected in one view, as [`CameraFile::new`] takes them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectedPoints {
+    /// Positions (px).
+    pub px: Vec<[f64; 2]>,
+    /// Board point indices when part of the board is seen; None: every point, in order.
+    pub ids: Option<Vec<usize>>,
 }
 
 /// A calibrated camera.
@@ -200,7 +214,7 @@ impl CameraFile {
         name: &str,
         calibration: &Calibration,
         model: &str,
-        views: &[(String, Option<Vec<[f64; 2]>>)],
+        views: &[(String, Option<DetectedPoints>)],
     ) -> Self {
         let k = &calibration.intrinsics;
         let mut used = 0;
@@ -220,7 +234,8 @@ impl CameraFile {
                     image: image.clone(),
                     rms_px,
                     outlier,
-                    corners_px: corners.clone().unwrap_or_default(),
+                    corners_px: corners.as_ref().map(|c| c.px.clone()).unwrap_or_default(),
+                    corner_ids: corners.as_ref().and_then(|c| c.ids.clone()),
                 }
             })
             .collect();

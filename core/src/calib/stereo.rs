@@ -30,7 +30,9 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
 
-use super::calibrate::{CalibError, CalibrationOptions, Layout, pose_from, refinement};
+use super::calibrate::{
+    CalibError, CalibrationOptions, Layout, partial_problem, pose_from, refinement,
+};
 use super::chessboard::Board;
 use crate::camera::{Intrinsics, Pose, project_cam};
 use crate::geometry::{exterior_orientation, mean_rotation};
@@ -169,6 +171,26 @@ pub struct StereoPair {
     pub left_px: Vec<Vector2<f64>>,
     /// Right image corners.
     pub right_px: Vec<Vector2<f64>>,
+    /// The board points both images show (indices into the board's points, in the
+    /// order of `left_px` and `right_px`) when the pair shows part of a board whose
+    /// points are told apart (ChArUco); None: every point, in the detector's order.
+    pub points: Option<Vec<usize>>,
+}
+
+impl StereoPair {
+    /// A pair of views of every board point.
+    pub fn complete(
+        name: impl Into<String>,
+        left_px: Vec<Vector2<f64>>,
+        right_px: Vec<Vector2<f64>>,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            left_px,
+            right_px,
+            points: None,
+        }
+    }
 }
 
 /// Largest angle between a pair's relative rotation and the one most pairs support
@@ -189,7 +211,10 @@ pub const RMS_MARGIN_PX: f64 = 0.5;
 struct Problem<'a> {
     layouts: Option<(Layout, Layout)>,
     fixed: (Intrinsics, Intrinsics),
-    board: Vec<Vector3<f64>>,
+    /// Each view's board points (mm), in the order of its corners.
+    board: Vec<Vec<Vector3<f64>>>,
+    /// Where each view's residuals start (4 per point: left x, y, then right).
+    offsets: Vec<usize>,
     left: &'a [Vec<Vector2<f64>>],
     right: &'a [Vec<Vector2<f64>>],
 }
@@ -228,12 +253,12 @@ impl Problem<'_> {
         out: &mut [f64],
     ) -> bool {
         let right = compose(relative, left);
-        let n = self.board.len();
+        let n = self.board[v].len();
         for (side, (pose, obs, kk)) in [(left, &self.left[v], &k.0), (&right, &self.right[v], &k.1)]
             .into_iter()
             .enumerate()
         {
-            for (i, (b, o)) in self.board.iter().zip(obs.iter()).enumerate() {
+            for (i, (b, o)) in self.board[v].iter().zip(obs.iter()).enumerate() {
                 let Ok(p) = project_cam(kk, &pose.transform(b)) else {
                     return false;
                 };
@@ -248,17 +273,17 @@ impl Problem<'_> {
         let ni = self.intrinsic_count();
         let k = self.intrinsics(x);
         let relative = pose_from(&x[ni..ni + 6]);
-        let per = 4 * self.board.len();
         (0..self.left.len()).all(|v| {
             let left = pose_from(&x[ni + 6 + 6 * v..ni + 12 + 6 * v]);
-            self.view_residuals(&k, &relative, &left, v, &mut r[v * per..(v + 1) * per])
+            let rows = self.offsets[v]..self.offsets[v + 1];
+            self.view_residuals(&k, &relative, &left, v, &mut r[rows])
         })
     }
 }
 
 impl LeastSquares for Problem<'_> {
     fn residual_count(&self) -> usize {
-        4 * self.board.len() * self.left.len()
+        self.offsets[self.left.len()]
     }
 
     fn evaluate(
@@ -277,7 +302,6 @@ impl LeastSquares for Problem<'_> {
         // view's pose only its own rows.
         jac.fill(0.0);
         let ni = self.intrinsic_count();
-        let per = 4 * self.board.len();
         let m = r.len();
         let step = |value: f64, rotation: bool| {
             if rotation {
@@ -302,8 +326,9 @@ impl LeastSquares for Problem<'_> {
         }
         let k = self.intrinsics(x.as_slice());
         let relative = pose_from(&x.as_slice()[ni..ni + 6]);
-        let (mut vp, mut vm) = (vec![0.0; per], vec![0.0; per]);
         for v in 0..self.left.len() {
+            let (start, per) = (self.offsets[v], self.offsets[v + 1] - self.offsets[v]);
+            let (mut vp, mut vm) = (vec![0.0; per], vec![0.0; per]);
             let base = ni + 6 + 6 * v;
             for q in 0..6 {
                 let h = step(x[base + q], q < 3);
@@ -317,7 +342,7 @@ impl LeastSquares for Problem<'_> {
                     return false;
                 }
                 for i in 0..per {
-                    jac[(v * per + i, base + q)] = (vp[i] - vm[i]) / (2.0 * h);
+                    jac[(start + i, base + q)] = (vp[i] - vm[i]) / (2.0 * h);
                 }
             }
         }
@@ -395,6 +420,36 @@ fn consistent_labellings(poses: &[PairPoses]) -> Vec<(usize, f64)> {
     poses.iter().map(|w| nearest(w, &common)).collect()
 }
 
+/// Why a pair cannot be used with a board of these points, None when it can: a
+/// complete pair's corners differ in number from the board's, a partial pair's points
+/// and corners in number, or its points are not a usable part of the board.
+fn pair_problem(pair: &StereoPair, board_mm: &[Vector2<f64>]) -> Option<CalibError> {
+    for (side, px) in [("left", &pair.left_px), ("right", &pair.right_px)] {
+        let view = format!("{} ({side})", pair.name);
+        match &pair.points {
+            None if px.len() != board_mm.len() => {
+                return Some(CalibError::CornerCount {
+                    view,
+                    found: px.len(),
+                    expected: board_mm.len(),
+                });
+            }
+            Some(ids) => {
+                let what = if ids.len() != px.len() {
+                    Some(format!("{} points for {} pixels", ids.len(), px.len()))
+                } else {
+                    partial_problem(ids, board_mm)
+                };
+                if let Some(what) = what {
+                    return Some(CalibError::BadView { view, what });
+                }
+            }
+            None => {}
+        }
+    }
+    None
+}
+
 /// Calibrates the pair from board poses seen by both cameras, starting from each
 /// camera's intrinsics; pairs whose corner order or relative pose disagrees with the
 /// rest are relabelled or left out (see the module doc).
@@ -413,28 +468,42 @@ pub fn calibrate_stereo(
     }
     let board_mm = board.points_mm();
     for pair in pairs {
-        for (side, px) in [("left", &pair.left_px), ("right", &pair.right_px)] {
-            if px.len() != board_mm.len() {
-                return Err(CalibError::CornerCount {
-                    view: format!("{} ({side})", pair.name),
-                    found: px.len(),
-                    expected: board_mm.len(),
-                });
-            }
+        if let Some(e) = pair_problem(pair, &board_mm) {
+            return Err(e);
         }
     }
-    let board3: Vec<Vector3<f64>> = board_mm
+    // Each pair's board points (mm, Z = 0) in the order of its corners.
+    let shown: Vec<Vec<Vector3<f64>>> = pairs
         .iter()
-        .map(|p| Vector3::new(p.x, p.y, 0.0))
+        .map(|pair| {
+            let at = |k: usize| Vector3::new(board_mm[k].x, board_mm[k].y, 0.0);
+            match &pair.points {
+                Some(ids) => ids.iter().map(|&k| at(k)).collect(),
+                None => (0..board_mm.len()).map(at).collect(),
+            }
+        })
         .collect();
-    let labellings = board.labellings();
+    let all_labellings = board.labellings();
+    let identity = [(0..board_mm.len()).collect::<Vec<usize>>()];
+    // A partial pair's points are named by the board itself: one labelling.
+    let labellings_of = |pair: &StereoPair| -> &[Vec<usize>] {
+        if pair.points.is_some() {
+            &identity
+        } else {
+            &all_labellings
+        }
+    };
     let mut poses = Vec::with_capacity(pairs.len());
-    for pair in pairs {
-        let (left, left_rms) = board_pose(&board3, &pair.left_px, &intrinsics.0, &pair.name)?;
-        let mut relative = Vec::with_capacity(labellings.len());
-        for order in &labellings {
-            let px: Vec<Vector2<f64>> = order.iter().map(|&k| pair.right_px[k]).collect();
-            let (right, rms) = board_pose(&board3, &px, &intrinsics.1, &pair.name)?;
+    for (pair, board3) in pairs.iter().zip(&shown) {
+        let (left, left_rms) = board_pose(board3, &pair.left_px, &intrinsics.0, &pair.name)?;
+        let mut relative = Vec::new();
+        for order in labellings_of(pair) {
+            let px: Vec<Vector2<f64>> = order
+                .iter()
+                .take(pair.right_px.len())
+                .map(|&k| pair.right_px[k])
+                .collect();
+            let (right, rms) = board_pose(board3, &px, &intrinsics.1, &pair.name)?;
             let rotation = right.rotation * left.rotation.inverse();
             let rel = Pose {
                 rotation,
@@ -467,8 +536,9 @@ pub fn calibrate_stereo(
         }
     }
     let right_px = |i: usize| -> Vec<Vector2<f64>> {
-        labellings[chosen[i].0]
+        labellings_of(&pairs[i])[chosen[i].0]
             .iter()
+            .take(pairs[i].right_px.len())
             .map(|&k| pairs[i].right_px[k])
             .collect()
     };
@@ -486,6 +556,7 @@ pub fn calibrate_stereo(
             .iter()
             .map(|&i| (poses[i].left, poses[i].relative[chosen[i].0].0))
             .collect();
+        let board3: Vec<Vec<Vector3<f64>>> = used.iter().map(|&i| shown[i].clone()).collect();
         let mut result = fit(
             &board3, &left, &right, &start, intrinsics, image_size, options,
         )?;
@@ -541,7 +612,7 @@ pub fn calibrate_stereo(
 /// The least-squares fit of the pair over the given (already consistent) corners,
 /// from each view's left pose and relative pose.
 fn fit(
-    board: &[Vector3<f64>],
+    board: &[Vec<Vector3<f64>>],
     left: &[Vec<Vector2<f64>>],
     right: &[Vec<Vector2<f64>>],
     start: &[(Pose, Pose)],
@@ -573,10 +644,17 @@ fn fit(
         x0.extend(p.rotation.scaled_axis().iter());
         x0.extend(p.translation.iter());
     }
+    let offsets: Vec<usize> = std::iter::once(0)
+        .chain(board.iter().scan(0, |end, b| {
+            *end += 4 * b.len();
+            Some(*end)
+        }))
+        .collect();
     let problem = Problem {
         layouts,
         fixed: intrinsics,
         board: board.to_vec(),
+        offsets,
         left,
         right,
     };
@@ -601,11 +679,10 @@ fn fit(
         .max(0.0)
         .sqrt();
     let covariance = named_covariance(problem.layouts.as_ref(), &covariance, ni);
-    let per = 4 * board.len();
     let view_rms_px: Vec<f64> = (0..left.len())
         .map(|v| {
-            let e = &report.residuals.as_slice()[v * per..(v + 1) * per];
-            (e.iter().map(|r| r * r).sum::<f64>() / (per / 2) as f64).sqrt()
+            let e = &report.residuals.as_slice()[problem.offsets[v]..problem.offsets[v + 1]];
+            (e.iter().map(|r| r * r).sum::<f64>() / (e.len() / 2) as f64).sqrt()
         })
         .collect();
     let rms_px = (report.residuals.norm_squared() / (report.residuals.len() / 2) as f64).sqrt();

@@ -1,18 +1,22 @@
 //! Calibrating a camera from image files: every image read and searched for the board
-//! (in parallel, one image in memory per core), the views with a complete board
-//! calibrated, the camera file written. The CLI's `calibrate` and the workbench call
+//! (in parallel, one image in memory per core), the views with the board calibrated
+//! (a ChArUco board's also where part of it is seen), the camera file written; a pair
+//! from the points both of its views show. The CLI's `calibrate` and the workbench call
 //! this.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use nalgebra::Vector2;
 use rayon::prelude::*;
 
 use super::PipelineError;
-use crate::calib::calibrate::{BoardView, Calibration, CalibrationOptions, calibrate};
+use crate::calib::calibrate::{
+    BoardView, Calibration, CalibrationOptions, calibrate, partial_problem,
+};
 use crate::calib::chessboard::{BoardKind, ChessboardOptions, detect_chessboard};
 use crate::calib::circles::detect_circle_grid;
-use crate::calib::files::{CameraFile, StereoFile};
+use crate::calib::files::{CameraFile, DetectedPoints, StereoFile};
 use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
 use crate::imgproc::read_image;
@@ -21,30 +25,91 @@ use crate::rig::uncertainty::CalibrationCovariance;
 
 pub use crate::calib::chessboard::Board;
 
-/// Corners of a board found in an image (px), row-major; None: no complete board.
-pub type Corners = Option<Vec<nalgebra::Vector2<f64>>>;
+/// The points of a board found in one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Found {
+    /// Where they are (px).
+    pub px: Vec<Vector2<f64>>,
+    /// Which board points they are (indices into [`Board::points_mm`], in the order of
+    /// `px`) when the image shows part of the board (ChArUco); None: every point, in
+    /// order.
+    pub ids: Option<Vec<usize>>,
+}
+
+impl Found {
+    /// Every point of the board, in the order of [`Board::points_mm`].
+    pub fn complete(px: Vec<Vector2<f64>>) -> Self {
+        Self { px, ids: None }
+    }
+
+    /// The view of these points for the calibration, named `name`.
+    pub fn view(&self, name: String) -> BoardView {
+        BoardView {
+            name,
+            image_px: self.px.clone(),
+            points: self.ids.clone(),
+        }
+    }
+
+    /// The board point of each found point.
+    pub fn point_ids(&self) -> Vec<usize> {
+        self.ids
+            .clone()
+            .unwrap_or_else(|| (0..self.px.len()).collect())
+    }
+}
+
+/// The board found in an image; None: no board, or too little of it to use.
+pub type Corners = Option<Found>;
 
 /// Every image's detection: its path and its corners.
 pub type Detections = Vec<(PathBuf, Corners)>;
 
-/// The points of `board` found in one image (px, in the order of
-/// [`Board::points_mm`]), or None.
+/// The points of `board` found in one image, or None when too little of the board is
+/// seen to calibrate from (a ChArUco view with fewer than
+/// [`MIN_PARTIAL_POINTS`](crate::calib::calibrate::MIN_PARTIAL_POINTS) corners, or all
+/// in one row).
 pub fn detect(
     board: &Board,
     img: &crate::imgproc::ImageView,
     options: &ChessboardOptions,
-) -> Option<Vec<nalgebra::Vector2<f64>>> {
+) -> Corners {
     match board.kind {
-        BoardKind::Chessboard => detect_chessboard(img, board.size, options).map(|b| b.corners),
-        BoardKind::Circles | BoardKind::AsymmetricCircles => detect_circle_grid(img, board),
-        // Until calibration takes partial views: the view when every corner is seen.
+        BoardKind::Chessboard => {
+            detect_chessboard(img, board.size, options).map(|b| Found::complete(b.corners))
+        }
+        BoardKind::Circles | BoardKind::AsymmetricCircles => {
+            detect_circle_grid(img, board).map(Found::complete)
+        }
         BoardKind::Charuco(_) => {
             let charuco = crate::calib::charuco::CharucoBoard::of(board)?;
-            let found = crate::calib::charuco::detect_charuco(img, &charuco);
-            (found.len() == board.size.corners())
-                .then(|| found.into_iter().map(|(_, p)| p).collect())
+            let (ids, px): (Vec<usize>, Vec<Vector2<f64>>) =
+                crate::calib::charuco::detect_charuco(img, &charuco)
+                    .into_iter()
+                    .unzip();
+            if ids.len() == board.size.corners() {
+                return Some(Found::complete(px));
+            }
+            partial_problem(&ids, &board.points_mm())
+                .is_none()
+                .then_some(Found { px, ids: Some(ids) })
         }
     }
+}
+
+/// How many of `images` showed the board, e.g. "13 of 14 images with a complete 9x6
+/// board" or, when `partial` of the `found` show part of it, "… with the 5x7-square
+/// ChArUco board, 4 of them part of it".
+pub fn found_summary(board: &Board, images: usize, found: usize, partial: usize) -> String {
+    let BoardKind::Charuco(_) = board.kind else {
+        let (cols, rows) = (board.size.cols, board.size.rows);
+        return format!("{found} of {images} images with a complete {cols}x{rows} board");
+    };
+    format!(
+        "{found} of {images} images with the {}x{}-square ChArUco board, {partial} of them part of it",
+        board.size.cols + 1,
+        board.size.rows + 1
+    )
 }
 
 /// Reads every image and finds the board in it; checks that all have one size.
@@ -144,12 +209,7 @@ pub fn calibrate_detections(
         .iter()
         .enumerate()
         .filter(|(i, _)| !excluded.contains(i))
-        .filter_map(|(_, (path, corners))| {
-            Some(BoardView::complete(
-                path.display().to_string(),
-                corners.clone()?,
-            ))
-        })
+        .filter_map(|(_, (path, found))| Some(found.as_ref()?.view(path.display().to_string())))
         .collect();
     let mut calibration = calibrate(&board.points_mm(), &views, size, options)?;
     calibration.warnings.extend(board.symmetry_warning());
@@ -163,12 +223,15 @@ fn camera_file(
     options: &CalibrationOptions,
     detections: &Detections,
 ) -> CameraFile {
-    let views: Vec<(String, Option<Vec<[f64; 2]>>)> = detections
+    let views: Vec<(String, Option<DetectedPoints>)> = detections
         .iter()
         .map(|(p, c)| {
             (
                 p.display().to_string(),
-                c.as_ref().map(|c| c.iter().map(|q| [q.x, q.y]).collect()),
+                c.as_ref().map(|c| DetectedPoints {
+                    px: c.px.iter().map(|q| [q.x, q.y]).collect(),
+                    ids: c.ids.clone(),
+                }),
             )
         })
         .collect();
@@ -322,20 +385,30 @@ pub fn calibrate_pair(
         return Err(unpaired(det_l.len(), det_r.len()));
     }
     let (cal_l, cal_r) = input.calibrations;
+    let board = input.board;
+    let board_mm = board.points_mm();
+    let mut too_little = Vec::new();
     let pairs: Vec<StereoPair> = det_l
         .iter()
         .zip(det_r)
         .enumerate()
         .filter(|(i, _)| !input.excluded.0.contains(i) && !input.excluded.1.contains(i))
         .filter_map(|(_, ((path_l, a), (path_r, b)))| {
-            Some(StereoPair {
-                name: format!("{} + {}", file_name(path_l), file_name(path_r)),
-                left_px: a.clone()?,
-                right_px: b.clone()?,
-            })
+            let name = format!("{} + {}", file_name(path_l), file_name(path_r));
+            let (a, b) = (a.as_ref()?, b.as_ref()?);
+            let pair = shared_points(name, a, b);
+            if let Some(ids) = &pair.points
+                && let Some(why) = partial_problem(ids, &board_mm)
+            {
+                too_little.push(format!(
+                    "left out {}: the points both cameras see are too few ({why})",
+                    pair.name
+                ));
+                return None;
+            }
+            Some(pair)
         })
         .collect();
-    let board = input.board;
     let stereo = calibrate_stereo(
         board,
         &pairs,
@@ -388,11 +461,34 @@ pub fn calibrate_pair(
         rms_px: stereo.rms_px,
         joint: options.joint,
         pairs: stereo.used.len(),
-        warnings: pair_warnings(board, &stereo, &pairs),
+        warnings: [pair_warnings(board, &stereo, &pairs), too_little].concat(),
         rectification: rect.into(),
         covariance: Some(covariance),
     };
     Ok((stereo, file))
+}
+
+/// The pair of two views of one board pose: every point when both show the whole
+/// board, else the points both show, in the order of the board.
+fn shared_points(name: String, left: &Found, right: &Found) -> StereoPair {
+    if left.ids.is_none() && right.ids.is_none() {
+        return StereoPair::complete(name, left.px.clone(), right.px.clone());
+    }
+    let right_ids = right.point_ids();
+    let (mut ids, mut left_px, mut right_px) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, p) in left.point_ids().into_iter().zip(&left.px) {
+        if let Some(j) = right_ids.iter().position(|&r| r == k) {
+            ids.push(k);
+            left_px.push(*p);
+            right_px.push(right.px[j]);
+        }
+    }
+    StereoPair {
+        name,
+        left_px,
+        right_px,
+        points: Some(ids),
+    }
 }
 
 /// The file name of a path, for messages.
@@ -581,6 +677,43 @@ mod tests {
         )
         .unwrap()
         .0
+    }
+
+    #[test]
+    fn a_pair_of_partial_views_keeps_the_points_both_show_in_the_left_order() {
+        let px = |xs: &[f64]| xs.iter().map(|&x| Vector2::new(x, 0.0)).collect::<Vec<_>>();
+        let left = Found {
+            px: px(&[1.0, 2.0, 3.0, 5.0]),
+            ids: Some(vec![1, 2, 3, 5]),
+        };
+        let right = Found {
+            px: px(&[10.0, 30.0, 50.0, 60.0]),
+            ids: Some(vec![1, 3, 5, 6]),
+        };
+        let pair = shared_points("a + b".into(), &left, &right);
+        assert_eq!(pair.points, Some(vec![1, 3, 5]));
+        assert_eq!(pair.left_px, px(&[1.0, 3.0, 5.0]));
+        assert_eq!(pair.right_px, px(&[10.0, 30.0, 50.0]));
+        // A complete view beside a partial one: the partial one's points.
+        let whole = Found::complete(px(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        let pair = shared_points("c + d".into(), &whole, &right);
+        assert_eq!(pair.points, Some(vec![1, 3, 5, 6]));
+        assert_eq!(pair.left_px, px(&[1.0, 3.0, 5.0, 6.0]));
+        // Too few, or all in one row, is not a usable part of a board.
+        let board = Board {
+            kind: Default::default(),
+            size: crate::calib::chessboard::BoardSize { cols: 6, rows: 4 },
+            square_mm: 10.0,
+        };
+        let mm = board.points_mm();
+        assert!(
+            partial_problem(&[1, 3, 5, 6], &mm)
+                .unwrap()
+                .contains("at least 6")
+        );
+        let row = partial_problem(&[0, 1, 2, 3, 4, 5], &mm).unwrap();
+        assert!(row.contains("one line"), "{row}");
+        assert!(partial_problem(&[0, 1, 2, 6, 7, 8], &mm).is_none());
     }
 
     #[test]
