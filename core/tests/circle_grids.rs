@@ -3,10 +3,14 @@
 //! order, and the camera calibrated back from them.
 
 use nalgebra::Vector2;
-use oscilens_core::calib::calibrate::{BoardView, CalibrationOptions, board_points, calibrate};
+use oscilens_core::calib::calibrate::{CalibrationOptions, board_points};
+use oscilens_core::calib::chessboard::ChessboardOptions;
 use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
 use oscilens_core::calib::circles::detect_circle_grid;
 use oscilens_core::camera::Intrinsics;
+use oscilens_core::pipeline::calibration::{
+    Corners, Detections, Found, calibrate_detections, detect,
+};
 use oscilens_core::synth::boards::{
     BoardRenderOptions, BoardRenderer, BoardTarget, default_camera,
 };
@@ -40,8 +44,9 @@ fn renderer(board: &Board) -> BoardRenderer {
     BoardRenderer::new(camera(), (640, 480), target, BoardRenderOptions::default()).unwrap()
 }
 
-/// One view's detected dots and the true images of the dots' centres (px).
-type DetectedAndTrue = (Vec<Vector2<f64>>, Vec<Vector2<f64>>);
+/// One view's detected dots (with their areas) and the true images of the dots'
+/// centres (px).
+type DetectedAndTrue = (Found, Vec<Vector2<f64>>);
 
 /// Views of `board` at random poses tilted up to `tilt_deg`, their detected dots and
 /// the true images of the dots' centres, the truth relabelled where the grid's
@@ -57,13 +62,13 @@ fn views(board: &Board, count: usize, tilt_deg: f64, seed: u64) -> Vec<DetectedA
         .map(|(i, pose)| {
             let img = renderer.render(pose, seed * 100 + i as u64);
             let truth = renderer.corners(pose);
-            let found = detect_circle_grid(&img.view(), board)
+            let found = detect(board, &img.view(), &ChessboardOptions::default())
                 .unwrap_or_else(|| panic!("view {i}: no circle grid"));
             let labelling = board
                 .labellings()
                 .into_iter()
                 .min_by(|a, b| {
-                    let d = |l: &Vec<usize>| (found[0] - truth[l[0]]).norm();
+                    let d = |l: &Vec<usize>| (found.px[0] - truth[l[0]]).norm();
                     d(a).total_cmp(&d(b))
                 })
                 .unwrap();
@@ -78,58 +83,77 @@ fn views(board: &Board, count: usize, tilt_deg: f64, seed: u64) -> Vec<DetectedA
 /// the RMS at the noise level.
 fn found_in_order_and_calibrated_back(board: &Board, seed: u64) {
     let views = views(board, 12, 60.0, seed);
-    let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
-    for (v, (found, truth)) in views.iter().enumerate() {
-        for (k, (p, t)) in found.iter().zip(truth).enumerate() {
-            let e = (p - t).norm();
-            if e > 0.3 {
-                println!(
-                    "view {v} dot {k}: ({:.2}, {:.2}) vs ({:.2}, {:.2}): {e:.3} px",
-                    p.x, p.y, t.x, t.y
-                );
+    let errors = |shifts: Option<&[Vec<Vector2<f64>>]>| {
+        let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
+        for (v, (found, truth)) in views.iter().enumerate() {
+            for (k, (p, t)) in found.px.iter().zip(truth).enumerate() {
+                let e = (p + shifts.map_or(Vector2::zeros(), |s| s[v][k]) - t).norm();
+                sq += e * e;
+                n += 1;
+                worst = worst.max(e);
             }
-            sq += e * e;
-            n += 1;
-            worst = worst.max(e);
         }
-    }
-    let rms = (sq / n as f64).sqrt();
+        ((sq / n as f64).sqrt(), worst, n)
+    };
+    let (rms, worst, n) = errors(None);
     println!("circle centres: RMS {rms:.4} px, worst {worst:.4} px over {n} dots");
     // Centres within the ellipse-centre bias of views tilted to 60°, in order.
     assert!(
         rms < 0.1 && worst < 0.3,
         "RMS {rms:.4} px, worst {worst:.4} px"
     );
-    let board_views: Vec<BoardView> = views
+    let detections: Detections = views
         .iter()
         .enumerate()
-        .map(|(i, (found, _))| BoardView::complete(format!("view {i}"), found.clone()))
+        .map(|(i, (found, _))| (format!("view {i}").into(), Some(found.clone())))
         .collect();
-    let c = calibrate(
-        &board.points_mm(),
-        &board_views,
-        (640, 480),
-        &CalibrationOptions::default(),
-    )
-    .unwrap();
-    let k = c.intrinsics;
-    let truth = camera();
+    let o = CalibrationOptions::default();
+    let c = calibrate_detections((640, 480), &detections, board, &[], &o).unwrap();
+    let plain: Detections = detections
+        .iter()
+        .map(|(p, f)| {
+            (
+                p.clone(),
+                f.clone().map(|f| Found {
+                    dot_areas_px: None,
+                    ..f
+                }),
+            )
+        })
+        .collect();
+    let c0 = calibrate_detections((640, 480), &plain, board, &[], &o).unwrap();
+    let correction = c.dot_correction.as_ref().expect("the centres corrected");
+    let (fixed, fixed_worst, _) = errors(Some(&correction.shifts_px));
     println!(
-        "calibrated: fx {:.3} ({:+.4} %), fy {:.3}, cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), RMS {:.4} px",
-        k.fx,
-        100.0 * (k.fx / truth.fx - 1.0),
-        k.fy,
-        k.cx,
-        k.cx - truth.cx,
-        k.cy,
-        k.cy - truth.cy,
-        c.rms_px
+        "corrected for perspective (radius {:.3} mm from the areas, true {:.3}): RMS {fixed:.4} px, worst {fixed_worst:.4} px",
+        correction.radius_mm,
+        board.square_mm * 0.25
     );
+    let truth = camera();
+    for (name, c) in [("as measured", &c0), ("corrected", &c)] {
+        let k = c.intrinsics;
+        println!(
+            "calibrated, centres {name}: fx {:.3} ({:+.4} %), fy {:.3}, cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), RMS {:.4} px",
+            k.fx,
+            100.0 * (k.fx / truth.fx - 1.0),
+            k.fy,
+            k.cx,
+            k.cx - truth.cx,
+            k.cy,
+            k.cy - truth.cy,
+            c.rms_px
+        );
+    }
+    let k = c.intrinsics;
     assert!((k.fx / truth.fx - 1.0).abs() < 5e-4, "fx {}", k.fx);
     assert!((k.fy / truth.fy - 1.0).abs() < 5e-4, "fy {}", k.fy);
     assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
     // At the noise level: 2 grey levels on a 180-level edge.
     assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
+    assert!(
+        fixed < 0.5 * rms,
+        "corrected {fixed} px vs {rms} px as measured"
+    );
 }
 
 #[test]
@@ -161,6 +185,7 @@ fn an_asymmetric_grid_of_an_even_row_count_is_found_in_both_of_its_labellings() 
     let views = views(&even, 6, 45.0, 9);
     for (found, truth) in &views {
         let worst = found
+            .px
             .iter()
             .zip(truth)
             .map(|(p, t)| (p - t).norm())
@@ -194,4 +219,167 @@ fn a_grid_cut_by_the_image_edge_or_of_another_size_is_not_taken_for_the_grid() {
         }
     }
     assert!(detect_circle_grid(&cut.view(), &SYMMETRIC).is_none());
+}
+
+/// A stereo-DIC dot plate of 16 × 12 dots, 10 mm apart, its origin marker at dot
+/// (4, 3), the x marker 6 dots along and the y marker 4 dots down.
+fn plate(white_on_black: bool) -> Board {
+    use oscilens_core::calib::board::DonutMarkers;
+    Board {
+        kind: BoardKind::DonutDots(DonutMarkers {
+            origin: (4, 3),
+            x_marker: 6,
+            y_marker: 4,
+            white_on_black,
+        }),
+        size: BoardSize { cols: 16, rows: 12 },
+        square_mm: 10.0,
+    }
+}
+
+/// Views of a plate larger than the image (1.1–1.5 times its width across), the
+/// markers in view, tilted up to `tilt_deg`: per view the plate found (None: not
+/// read) and the true images of every dot.
+fn plate_views(
+    board: &Board,
+    count: usize,
+    tilt_deg: f64,
+    seed: u64,
+) -> Vec<(Corners, Vec<Vector2<f64>>)> {
+    let renderer = renderer(board);
+    let BoardKind::DonutDots(m) = board.kind else {
+        unreachable!()
+    };
+    // The markers with a dot's margin around them stay in view.
+    let (c, r) = (m.origin.0 as f64, m.origin.1 as f64);
+    let p = board.square_mm;
+    let keep = [
+        Vector2::new(c - 1.0, r - 1.0) * p,
+        Vector2::new(c + m.x_marker as f64 + 1.0, r - 1.0) * p,
+        Vector2::new(c - 1.0, r + m.y_marker as f64 + 1.0) * p,
+        Vector2::new(c + m.x_marker as f64 + 1.0, r + m.y_marker as f64 + 1.0) * p,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let poses = renderer.random_poses_showing(count, tilt_deg, 1.1..1.5, &keep, &mut rng);
+    assert_eq!(poses.len(), count);
+    poses
+        .iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let img = renderer.render(pose, seed * 100 + i as u64);
+            let found = detect(board, &img.view(), &ChessboardOptions::default());
+            (found, renderer.corners(pose))
+        })
+        .collect()
+}
+
+/// RMS and worst distance (px) of found points, moved by `shifts` (per view, in the
+/// view's order) when given, to their true images.
+fn plate_errors(
+    views: &[(Corners, Vec<Vector2<f64>>)],
+    shifts: Option<&[Vec<Vector2<f64>>]>,
+) -> (f64, f64, usize) {
+    let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
+    let found = views.iter().filter_map(|(f, t)| Some((f.as_ref()?, t)));
+    for (v, (found, truth)) in found.enumerate() {
+        for (j, (k, q)) in found.point_ids().into_iter().zip(&found.px).enumerate() {
+            let shift = shifts.map_or(Vector2::zeros(), |s| s[v][j]);
+            let e = (q + shift - truth[k]).norm();
+            sq += e * e;
+            n += 1;
+            worst = worst.max(e);
+        }
+    }
+    ((sq / n as f64).sqrt(), worst, n)
+}
+
+#[test]
+fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
+    for white_on_black in [false, true] {
+        let board = plate(white_on_black);
+        let views = plate_views(&board, 12, 60.0, 31 + u64::from(white_on_black));
+        let mut unread = Vec::new();
+        for (i, (found, truth)) in views.iter().enumerate() {
+            // Every dot found is the one its index names; most of those in view are
+            // found, or none where a marker is too small to read as hollow.
+            let in_view = truth
+                .iter()
+                .filter(|t| t.x > 8.0 && t.y > 8.0 && t.x < 631.0 && t.y < 471.0)
+                .count();
+            let Some(found) = found else {
+                unread.push(i);
+                continue;
+            };
+            assert!(
+                found.px.len() >= in_view * 3 / 4 && found.ids.is_some(),
+                "view {i}: {} of {in_view} dots in view",
+                found.px.len()
+            );
+            for (k, q) in found.point_ids().into_iter().zip(&found.px) {
+                let e = (q - truth[k]).norm();
+                assert!(e < 0.6, "view {i}: dot {k} {e:.2} px from its truth");
+            }
+        }
+        println!("white on black: {white_on_black}: views {unread:?} unread");
+        assert!(unread.len() <= 3, "views {unread:?} unread");
+        let detections: Detections = views
+            .iter()
+            .enumerate()
+            .map(|(i, (f, _))| (format!("view {i}").into(), f.clone()))
+            .collect();
+        let c = calibrate_detections(
+            (640, 480),
+            &detections,
+            &board,
+            &[],
+            &CalibrationOptions::default(),
+        )
+        .unwrap();
+        // The same without the perspective correction (no dot areas).
+        let plain: Detections = detections
+            .iter()
+            .map(|(p, f)| {
+                let f = f.clone().map(|f| Found {
+                    dot_areas_px: None,
+                    ..f
+                });
+                (p.clone(), f)
+            })
+            .collect();
+        let c0 = calibrate_detections(
+            (640, 480),
+            &plain,
+            &board,
+            &[],
+            &CalibrationOptions::default(),
+        )
+        .unwrap();
+        let correction = c.dot_correction.as_ref().expect("dot centres corrected");
+        let (raw, raw_worst, n) = plate_errors(&views, None);
+        let (fixed, fixed_worst, _) = plate_errors(&views, Some(&correction.shifts_px));
+        let truth = camera();
+        for (name, c) in [("as measured", &c0), ("corrected", &c)] {
+            let k = c.intrinsics;
+            println!(
+                "plate (white on black: {white_on_black}), centres {name}: fx {:+.4} %, fy {:+.4} %, cx {:+.3} px, cy {:+.3} px, RMS {:.4} px",
+                100.0 * (k.fx / truth.fx - 1.0),
+                100.0 * (k.fy / truth.fy - 1.0),
+                k.cx - truth.cx,
+                k.cy - truth.cy,
+                c.rms_px
+            );
+        }
+        println!(
+            "{n} dots from the truth: RMS {raw:.4} px (worst {raw_worst:.3}) as measured, {fixed:.4} px (worst {fixed_worst:.3}) corrected; radius {:.3} mm (true 2.5)",
+            correction.radius_mm
+        );
+        let k = c.intrinsics;
+        assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
+        assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+        assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
+        assert!(
+            fixed < 0.5 * raw,
+            "corrected {fixed} px vs {raw} px as measured"
+        );
+    }
 }

@@ -16,13 +16,20 @@ fn sample_images(side: &str) -> Vec<String> {
 }
 
 #[test]
-fn circle_grids_and_charuco_boards_rendered_by_synth_boards_calibrate_back_to_their_camera() {
-    // OpenCV's circle patterns and its ChArUco board; only the symmetric grid has a
-    // second labelling.
+fn circle_grids_charuco_boards_and_dot_plates_rendered_by_synth_boards_calibrate_back_to_their_camera()
+ {
+    // OpenCV's circle patterns, its ChArUco board and a DIC dot plate; only the
+    // symmetric grid has a second labelling.
     for (board, pitch, dots, symmetric) in [
         ("circles:9x6", "20", 54, true),
         ("acircles:4x11", "15", 44, false),
         ("charuco:5x7:DICT_4X4_50", "30", 24, false),
+        (
+            "donut-dots:12x9,origin=2:2,x-marker=6,y-marker=4",
+            "10",
+            108,
+            false,
+        ),
     ] {
         let markers: &[&str] = if board.starts_with("charuco") {
             &["--marker-mm", "22"]
@@ -79,6 +86,19 @@ fn circle_grids_and_charuco_boards_rendered_by_synth_boards_calibrate_back_to_th
             "{board}: fx {fx}, cx {cx}"
         );
         assert!(file["rms_px"].as_f64().unwrap() < 0.05);
+        // Dots: their centres corrected for perspective, the radius (a quarter of the
+        // pitch) from their areas.
+        let radius = file["dot_radius_mm"].as_f64();
+        match board.starts_with("charuco") {
+            true => assert!(radius.is_none()),
+            false => {
+                let quarter = pitch.parse::<f64>().unwrap() / 4.0;
+                assert!(
+                    radius.is_some_and(|r| (r / quarter - 1.0).abs() < 0.1),
+                    "{board}: radius {radius:?}"
+                );
+            }
+        }
     }
 }
 
@@ -176,6 +196,16 @@ fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
         ]
         .concat(),
         "not one of OpenCV's dictionaries",
+    );
+    // A dot plate without its markers, or with one off the plate.
+    fails_with(&charuco("donut-dots:10x8"), "needs origin=C:R");
+    fails_with(
+        &charuco("donut-dots:10x8,origin=2:2,x-marker=8,y-marker=4"),
+        "beyond a plate of 10x8 dots",
+    );
+    fails_with(
+        &charuco("donut-dots:10x8,origin=2:2,x-marker=6,y-marker=4,centre=1"),
+        "expected origin=C:R",
     );
 }
 

@@ -800,6 +800,33 @@ fn the_calibration_tab_calibrates_a_charuco_board_of_its_dictionary_and_marker_s
 }
 
 #[test]
+fn the_calibration_tab_calibrates_a_dot_plate_of_its_markers() {
+    use oscilens_core::calib::board::DonutMarkers;
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
+    let donut = DonutMarkers {
+        origin: (3, 2),
+        x_marker: 5,
+        y_marker: 4,
+        white_on_black: false,
+    };
+    let board = Board {
+        kind: BoardKind::DonutDots(donut),
+        size: BoardSize { cols: 12, rows: 9 },
+        square_mm: 10.0,
+    };
+    let set = move |panel: &mut oscilens_app::gui::calibration::CalibrationPanel| {
+        (panel.cols, panel.rows, panel.square_mm) = (12, 9, 10.0);
+        panel.donut = donut;
+    };
+    calibrates_a_board_chosen_in_the_menu(
+        board,
+        "dot plate with hollow markers (DIC)",
+        set,
+        Some("calibration_dot_plate.png"),
+    );
+}
+
+#[test]
 fn the_calibration_tab_calibrates_board_images_and_leaves_views_out() {
     let sample = |side: &str| -> Vec<PathBuf> {
         [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
@@ -1318,6 +1345,7 @@ fn camera_files(dir: &std::path::Path, cameras: &[oscilens_core::rig::RigCamera]
                 },
                 warnings: Vec::new(),
                 views: Vec::new(),
+                dot_radius_mm: None,
             };
             file.write(&path).unwrap();
             path

@@ -14,7 +14,7 @@ use super::StderrProgress;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6).
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and, N and M dots from it, the x and y axes; `,white-on-black` after it for white dots.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -66,6 +66,23 @@ pub fn parse_board(text: &str, square_mm: f64, marker_mm: Option<f64>) -> anyhow
     if marker_mm.is_some() {
         bail!("--marker-mm: only a ChArUco board (--board charuco:COLSxROWS:DICT) has markers");
     }
+    if let Some(rest) = text.strip_prefix("donut-dots:") {
+        use oscilens_core::calib::board::DonutMarkers;
+        let (size, options) = rest.split_once(',').unwrap_or((rest, ""));
+        let size: BoardSize = size
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("--board {text:?}: {e}"))?;
+        let markers =
+            DonutMarkers::parse(options).map_err(|e| anyhow::anyhow!("--board {text:?}: {e}"))?;
+        if let Some(e) = markers.problem(size) {
+            bail!("--board {text:?}: {e}");
+        }
+        return Ok(Board {
+            kind: BoardKind::DonutDots(markers),
+            size,
+            square_mm,
+        });
+    }
     let found = text.split_once(':').and_then(|(name, size)| {
         BoardKind::ALL
             .into_iter()
@@ -75,8 +92,9 @@ pub fn parse_board(text: &str, square_mm: f64, marker_mm: Option<f64>) -> anyhow
     let Some((kind, size)) = found else {
         bail!(
             "--board {text:?}: expected chessboard:COLSxROWS (inner corners), circles:COLSxROWS or \
-             acircles:COLSxROWS (dots; an asymmetric grid's COLS dots per row) or \
-             charuco:COLSxROWS:DICT (squares), e.g. chessboard:9x6"
+             acircles:COLSxROWS (dots; an asymmetric grid's COLS dots per row), \
+             charuco:COLSxROWS:DICT (squares) or \
+             donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M (a DIC dot plate), e.g. chessboard:9x6"
         );
     };
     let size: BoardSize = size
@@ -240,7 +258,7 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateStereoArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6).
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and, N and M dots from it, the x and y axes; `,white-on-black` after it for white dots.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -357,7 +375,7 @@ pub struct SynthBoardsArgs {
     /// YAML / XML file; default a 640 × 480 camera with barrel distortion.
     #[arg(long)]
     camera: Option<PathBuf>,
-    /// The board: chessboard:COLSxROWS inner corners, circles:COLSxROWS or acircles:COLSxROWS dots (--square-mm their pitch), or charuco:COLSxROWS:DICT squares (with --marker-mm).
+    /// The board: chessboard:COLSxROWS inner corners, circles:COLSxROWS or acircles:COLSxROWS dots (--square-mm their pitch), charuco:COLSxROWS:DICT squares (with --marker-mm), or donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M (a DIC dot plate), as calibrate reads it.
     #[arg(long, default_value = "chessboard:9x6")]
     board: String,
     /// Side of a square (mm).

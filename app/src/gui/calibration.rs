@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, TextureHandle, Ui, Vec2};
 use oscilens_core::calib::aruco::{Dictionary, dictionaries::PREDEFINED};
+use oscilens_core::calib::board::DonutMarkers;
 use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, DistortionModel};
 use oscilens_core::calib::charuco::CharucoBoard;
 use oscilens_core::calib::chessboard::{BoardKind, BoardSize, CharucoMarkers};
@@ -98,6 +99,7 @@ fn board_kind_name(kind: BoardKind) -> &'static str {
         BoardKind::Circles => "circle grid (dots)",
         BoardKind::AsymmetricCircles => "asymmetric circle grid (dots)",
         BoardKind::Charuco(_) => "ChArUco board (inner corners)",
+        BoardKind::DonutDots(_) => "dot plate with hollow markers (DIC)",
     }
 }
 
@@ -119,6 +121,8 @@ pub struct CalibrationPanel {
     pub marker_mm: f64,
     /// A ChArUco board in OpenCV's layout before 4.6.
     pub legacy: bool,
+    /// A dot plate's hollow markers.
+    pub donut: DonutMarkers,
     /// Distortion model.
     pub model: DistortionModel,
     /// Keep fy = fx.
@@ -152,6 +156,12 @@ impl Default for CalibrationPanel {
             dictionary: Dictionary::named("DICT_4X4_50").expect("one of OpenCV's dictionaries"),
             marker_mm: 18.0,
             legacy: false,
+            donut: DonutMarkers {
+                origin: (2, 2),
+                x_marker: 6,
+                y_marker: 4,
+                white_on_black: false,
+            },
             model: DistortionModel::default(),
             fix_aspect: false,
             fix_principal_point: false,
@@ -210,6 +220,13 @@ impl CalibrationPanel {
                     rows: self.rows.saturating_sub(1),
                 },
             ),
+            BoardKind::DonutDots(_) => (
+                BoardKind::DonutDots(self.donut),
+                BoardSize {
+                    cols: self.cols,
+                    rows: self.rows,
+                },
+            ),
             kind => (
                 kind,
                 BoardSize {
@@ -226,9 +243,13 @@ impl CalibrationPanel {
     }
 
     /// Why the board as set cannot be (a ChArUco board's marker larger than its
-    /// square, more markers than its dictionary has), None when it can.
+    /// square, more markers than its dictionary has; a dot plate's marker off the
+    /// plate), None when it can.
     pub fn board_error(&self) -> Option<String> {
         let board = self.board();
+        if let BoardKind::DonutDots(m) = board.kind {
+            return m.problem(board.size);
+        }
         CharucoBoard::of(&board).and_then(|c| {
             CharucoBoard::new(
                 (c.squares_x, c.squares_y),
@@ -239,6 +260,46 @@ impl CalibrationPanel {
             )
             .err()
         })
+    }
+
+    /// A dot plate's markers: the origin dot, the dots to the x and y markers, the
+    /// colours.
+    fn plate_markers_ui(&mut self, ui: &mut Ui) {
+        let d = &mut self.donut;
+        let count = |value: &mut usize, text: &str, hover: &str, ui: &mut Ui| {
+            ui.add(
+                egui::DragValue::new(value)
+                    .update_while_editing(false)
+                    .range(0..=200)
+                    .prefix(text),
+            )
+            .on_hover_text(hover);
+        };
+        count(
+            &mut d.origin.0,
+            "origin column ",
+            "the origin marker's column, from 0",
+            ui,
+        );
+        count(
+            &mut d.origin.1,
+            "row ",
+            "the origin marker's row, from 0",
+            ui,
+        );
+        count(
+            &mut d.x_marker,
+            "x marker +",
+            "dots from the origin to the x marker",
+            ui,
+        );
+        count(
+            &mut d.y_marker,
+            "y marker +",
+            "dots from the origin to the y marker",
+            ui,
+        );
+        ui.checkbox(&mut d.white_on_black, "white on black");
     }
 
     /// The calibration options as set.
@@ -305,7 +366,8 @@ impl CalibrationPanel {
                         marker_mm: self.marker_mm,
                         legacy: self.legacy,
                     });
-                    for kind in BoardKind::ALL.into_iter().chain([charuco]) {
+                    let plate = BoardKind::DonutDots(self.donut);
+                    for kind in BoardKind::ALL.into_iter().chain([charuco, plate]) {
                         let selected =
                             std::mem::discriminant(&self.kind) == std::mem::discriminant(&kind);
                         if ui
@@ -317,8 +379,11 @@ impl CalibrationPanel {
                     }
                 });
             let is_charuco = matches!(self.kind, BoardKind::Charuco(_));
+            let is_plate = matches!(self.kind, BoardKind::DonutDots(_));
             let (cols, rows) = if is_charuco {
                 (" squares across", " squares down")
+            } else if is_plate {
+                (" dots across", " dots down")
             } else {
                 (" cols", " rows")
             };
@@ -339,9 +404,18 @@ impl CalibrationPanel {
                     .update_while_editing(false)
                     .range(0.1..=1000.0)
                     .speed(0.1)
-                    .prefix(if is_charuco { "squares " } else { "" })
+                    .prefix(if is_charuco {
+                        "squares "
+                    } else if is_plate {
+                        "pitch "
+                    } else {
+                        ""
+                    })
                     .suffix(" mm"),
             );
+            if is_plate {
+                self.plate_markers_ui(ui);
+            }
             if is_charuco {
                 egui::ComboBox::from_id_salt("aruco dictionary")
                     .selected_text(self.dictionary.name())
@@ -619,7 +693,15 @@ impl CalibrationPanel {
         };
         let red = Stroke::new(1.2, Color32::from_rgb(240, 70, 60));
         let yellow = Stroke::new(1.5, Color32::from_rgb(255, 220, 60));
-        for (c, e) in found.px.iter().zip(residuals) {
+        // A dot target's centres as the calibration corrected them.
+        let shifts = cal
+            .dot_correction
+            .as_ref()
+            .and_then(|d| d.shifts_px.get(k))
+            .cloned()
+            .unwrap_or_else(|| vec![nalgebra::Vector2::zeros(); found.px.len()]);
+        for ((c, e), shift) in found.px.iter().zip(residuals).zip(shifts) {
+            let c = &(c + shift);
             let reprojected = c + e;
             let s = at(reprojected);
             painter.line_segment([s - Vec2::splat(3.0), s + Vec2::splat(3.0)], red);

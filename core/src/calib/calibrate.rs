@@ -265,6 +265,9 @@ pub struct Calibration {
     /// [`crate::rig::uncertainty::PARAMETER_NAMES`] (fy with fx when the aspect is
     /// fixed).
     pub covariance: CalibrationCovariance,
+    /// The perspective correction of the dots' centres this calibration used (a dot
+    /// target's, `calib::dot_centres`); None: the points as detected.
+    pub dot_correction: Option<super::dot_centres::DotCorrection>,
 }
 
 /// How the intrinsics are laid out in a parameter vector.
@@ -638,6 +641,7 @@ pub fn calibrate(
         correlation,
         parameter_names: names,
         covariance: layout.named_covariance(&covariance.view((0, 0), (ni, ni)).into_owned()),
+        dot_correction: None,
     })
 }
 

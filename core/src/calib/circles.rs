@@ -38,9 +38,23 @@ use super::regions::{Blob, DarkRuns, NO_REGION, convex_hull, dark_regions, large
 use super::chessboard::Board;
 use crate::imgproc::ImageView;
 
+/// A dot seen in an image: the centre of its imaged ellipse and its area.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeenDot {
+    /// The grey-level centroid (px).
+    pub centre_px: Vector2<f64>,
+    /// Its pixels below the threshold (px²).
+    pub area_px: f64,
+}
+
 /// The dot centres of a circle grid, symmetric or asymmetric (px, in the order of
 /// [`Board::points_mm`]), or None when the image does not show the whole grid.
 pub fn detect_circle_grid(img: &ImageView, board: &Board) -> Option<Vec<Vector2<f64>>> {
+    detect_circle_grid_dots(img, board).map(|dots| dots.into_iter().map(|d| d.centre_px).collect())
+}
+
+/// The dots of a circle grid with their areas, as [`detect_circle_grid`].
+pub fn detect_circle_grid_dots(img: &ImageView, board: &Board) -> Option<Vec<SeenDot>> {
     let threshold = otsu(img)?;
     let (blobs, runs) = dark_regions(img, threshold);
     let mut blobs: Vec<Blob> = blobs
@@ -69,12 +83,20 @@ pub fn detect_circle_grid(img: &ImageView, board: &Board) -> Option<Vec<Vector2<
         .map(|b| refined_centre(img, &runs, b, threshold))
         .collect();
     let order = grid_order(&centres, &board.lattice())?;
-    Some(order.into_iter().map(|k| centres[k]).collect())
+    Some(
+        order
+            .into_iter()
+            .map(|k| SeenDot {
+                centre_px: centres[k],
+                area_px: dots[k].area,
+            })
+            .collect(),
+    )
 }
 
 /// Otsu's threshold of the image's grey levels (256 bins over their range), from
 /// every `step`-th pixel of every `step`-th row: about 250,000 of them.
-fn otsu(img: &ImageView) -> Option<f32> {
+pub(super) fn otsu(img: &ImageView) -> Option<f32> {
     let pixels = img.width() * img.height();
     let step = ((pixels as f64 / 250_000.0).sqrt() as usize).max(1);
     let sample = || {
@@ -125,7 +147,12 @@ const RIM_PX: usize = 2;
 /// background beyond the board), each weighted by its darkness between the white
 /// around the dot (the brightest tenth of its box) and its black (the darkest tenth),
 /// 0 at white and 1 at black.
-fn refined_centre(img: &ImageView, runs: &DarkRuns, blob: &Blob, threshold: f32) -> Vector2<f64> {
+pub(super) fn refined_centre(
+    img: &ImageView,
+    runs: &DarkRuns,
+    blob: &Blob,
+    threshold: f32,
+) -> Vector2<f64> {
     let pad = RIM_PX + 1;
     let x0 = blob.min.0.saturating_sub(pad);
     let y0 = blob.min.1.saturating_sub(pad);

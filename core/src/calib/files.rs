@@ -74,6 +74,11 @@ pub struct CameraFile {
     /// Every image given, in order.
     #[serde(default)]
     pub views: Vec<ViewJson>,
+    /// A dot target's dot radius (mm, from the dots' areas) when their centres were
+    /// corrected for perspective before the calibration (`calib::dot_centres`); the
+    /// views' `corners_px` are the centres as detected.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dot_radius_mm: Option<f64>,
 }
 
 /// The rectification as written.
@@ -204,6 +209,7 @@ impl CameraFile {
             },
             warnings: vec![note.into()],
             views: Vec::new(),
+            dot_radius_mm: None,
         }
     }
 
@@ -264,6 +270,7 @@ impl CameraFile {
             },
             warnings: calibration.warnings.clone(),
             views,
+            dot_radius_mm: calibration.dot_correction.as_ref().map(|c| c.radius_mm),
         }
     }
 

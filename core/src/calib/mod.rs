@@ -6,10 +6,13 @@
 //! (`opencv_files`); the relative pose of a pair and its rectification (`stereo`).
 
 pub mod aruco;
+pub mod board;
 pub mod calibrate;
 pub mod charuco;
 pub mod chessboard;
 pub mod circles;
+pub mod dot_centres;
+pub mod dot_grid;
 pub mod files;
 pub mod opencv_files;
 mod regions;

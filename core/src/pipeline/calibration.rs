@@ -15,7 +15,8 @@ use crate::calib::calibrate::{
     BoardView, Calibration, CalibrationOptions, calibrate, partial_problem,
 };
 use crate::calib::chessboard::{BoardKind, ChessboardOptions, detect_chessboard};
-use crate::calib::circles::detect_circle_grid;
+use crate::calib::circles::detect_circle_grid_dots;
+use crate::calib::dot_centres::dot_correction;
 use crate::calib::files::{CameraFile, DetectedPoints, StereoFile};
 use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
@@ -34,12 +35,19 @@ pub struct Found {
     /// `px`) when the image shows part of the board (ChArUco); None: every point, in
     /// order.
     pub ids: Option<Vec<usize>>,
+    /// A dot target's dots' areas (px², in the order of `px`), for the perspective
+    /// correction of their centres (`calib::dot_centres`); None for corners.
+    pub dot_areas_px: Option<Vec<f64>>,
 }
 
 impl Found {
     /// Every point of the board, in the order of [`Board::points_mm`].
     pub fn complete(px: Vec<Vector2<f64>>) -> Self {
-        Self { px, ids: None }
+        Self {
+            px,
+            ids: None,
+            dot_areas_px: None,
+        }
     }
 
     /// The view of these points for the calibration, named `name`.
@@ -66,7 +74,7 @@ pub type Corners = Option<Found>;
 pub type Detections = Vec<(PathBuf, Corners)>;
 
 /// The points of `board` found in one image, or None when too little of the board is
-/// seen to calibrate from (a ChArUco view with fewer than
+/// seen to calibrate from (a ChArUco view or a dot plate's with fewer than
 /// [`MIN_PARTIAL_POINTS`](crate::calib::calibrate::MIN_PARTIAL_POINTS) corners, or all
 /// in one row).
 pub fn detect(
@@ -79,37 +87,64 @@ pub fn detect(
             detect_chessboard(img, board.size, options).map(|b| Found::complete(b.corners))
         }
         BoardKind::Circles | BoardKind::AsymmetricCircles => {
-            detect_circle_grid(img, board).map(Found::complete)
+            let dots = detect_circle_grid_dots(img, board)?;
+            Some(Found {
+                px: dots.iter().map(|d| d.centre_px).collect(),
+                ids: None,
+                dot_areas_px: Some(dots.iter().map(|d| d.area_px).collect()),
+            })
         }
         BoardKind::Charuco(_) => {
             let charuco = crate::calib::charuco::CharucoBoard::of(board)?;
-            let (ids, px): (Vec<usize>, Vec<Vector2<f64>>) =
-                crate::calib::charuco::detect_charuco(img, &charuco)
-                    .into_iter()
-                    .unzip();
-            if ids.len() == board.size.corners() {
-                return Some(Found::complete(px));
-            }
-            partial_problem(&ids, &board.points_mm())
-                .is_none()
-                .then_some(Found { px, ids: Some(ids) })
+            let (ids, px) = crate::calib::charuco::detect_charuco(img, &charuco)
+                .into_iter()
+                .unzip();
+            usable_part(board, ids, px, None)
+        }
+        BoardKind::DonutDots(_) => {
+            let found = crate::calib::dot_grid::detect_dot_grid(img, board);
+            let areas = found.iter().map(|(_, d)| d.area_px).collect();
+            let (ids, px) = found.into_iter().map(|(k, d)| (k, d.centre_px)).unzip();
+            usable_part(board, ids, px, Some(areas))
         }
     }
 }
 
+/// The points of a board found by index (`ids`, ascending; their pixels `px`, a dot
+/// target's areas `dot_areas_px`), as the view of the whole board when every point is
+/// there, else as a part when it is usable.
+fn usable_part(
+    board: &Board,
+    ids: Vec<usize>,
+    px: Vec<Vector2<f64>>,
+    dot_areas_px: Option<Vec<f64>>,
+) -> Corners {
+    let complete = ids.len() == board.size.corners();
+    if !complete && partial_problem(&ids, &board.points_mm()).is_some() {
+        return None;
+    }
+    Some(Found {
+        px,
+        ids: (!complete).then_some(ids),
+        dot_areas_px,
+    })
+}
+
 /// How many of `images` showed the board, e.g. "13 of 14 images with a complete 9x6
-/// board" or, when `partial` of the `found` show part of it, "… with the 5x7-square
-/// ChArUco board, 4 of them part of it".
+/// board"; for a board that may be seen in part, "… with the whole 12x9-dot plate" or,
+/// when `partial` of the `found` show part of it, "… with the 5x7-square ChArUco
+/// board, 4 of them part of it".
 pub fn found_summary(board: &Board, images: usize, found: usize, partial: usize) -> String {
-    let BoardKind::Charuco(_) = board.kind else {
-        let (cols, rows) = (board.size.cols, board.size.rows);
-        return format!("{found} of {images} images with a complete {cols}x{rows} board");
+    let (cols, rows) = (board.size.cols, board.size.rows);
+    let what = match board.kind {
+        BoardKind::Charuco(_) => format!("{}x{}-square ChArUco board", cols + 1, rows + 1),
+        BoardKind::DonutDots(_) => format!("{cols}x{rows}-dot plate"),
+        _ => return format!("{found} of {images} images with a complete {cols}x{rows} board"),
     };
-    format!(
-        "{found} of {images} images with the {}x{}-square ChArUco board, {partial} of them part of it",
-        board.size.cols + 1,
-        board.size.rows + 1
-    )
+    match partial {
+        0 => format!("{found} of {images} images with the whole {what}"),
+        _ => format!("{found} of {images} images with the {what}, {partial} of them part of it"),
+    }
 }
 
 /// Reads every image and finds the board in it; checks that all have one size.
@@ -205,15 +240,71 @@ pub fn calibrate_detections(
     excluded: &[usize],
     options: &CalibrationOptions,
 ) -> Result<Calibration, PipelineError> {
-    let views: Vec<BoardView> = detections
+    let used: Vec<(&PathBuf, &Found)> = used_views(detections, excluded);
+    let views: Vec<BoardView> = used
+        .iter()
+        .map(|(path, found)| found.view(path.display().to_string()))
+        .collect();
+    let board_mm = board.points_mm();
+    let mut calibration = calibrate(&board_mm, &views, size, options)?;
+    // Dots: their centres moved to the images of the circles' centres by the
+    // calibration, which is then made again from them (twice: the second pass's
+    // shifts differ from the first's by a small fraction of theirs).
+    let areas: Option<Vec<Vec<f64>>> = used.iter().map(|(_, f)| f.dot_areas_px.clone()).collect();
+    if let Some(areas) = areas {
+        for _ in 0..2 {
+            let Some(correction) = dot_correction(&board_mm, &views, &areas, &calibration) else {
+                break;
+            };
+            let corrected: Vec<BoardView> = views
+                .iter()
+                .zip(&correction.shifts_px)
+                .map(|(v, shifts)| BoardView {
+                    image_px: v.image_px.iter().zip(shifts).map(|(p, s)| p + s).collect(),
+                    ..v.clone()
+                })
+                .collect();
+            calibration = calibrate(&board_mm, &corrected, size, options)?;
+            calibration.dot_correction = Some(correction);
+        }
+    }
+    calibration.warnings.extend(board.symmetry_warning());
+    Ok(calibration)
+}
+
+/// The detections a calibration from `detections` uses, in its order: those with a
+/// board that are not `excluded`.
+fn used_views<'a>(detections: &'a Detections, excluded: &[usize]) -> Vec<(&'a PathBuf, &'a Found)> {
+    detections
         .iter()
         .enumerate()
         .filter(|(i, _)| !excluded.contains(i))
-        .filter_map(|(_, (path, found))| Some(found.as_ref()?.view(path.display().to_string())))
-        .collect();
-    let mut calibration = calibrate(&board.points_mm(), &views, size, options)?;
-    calibration.warnings.extend(board.symmetry_warning());
-    Ok(calibration)
+        .filter_map(|(_, (path, found))| Some((path, found.as_ref()?)))
+        .collect()
+}
+
+/// `detections` with the dot centres a calibration from them corrected
+/// ([`Calibration::dot_correction`]) moved as it moved them; as they are otherwise.
+fn corrected_detections(
+    detections: &Detections,
+    excluded: &[usize],
+    calibration: &Calibration,
+) -> Detections {
+    let Some(correction) = &calibration.dot_correction else {
+        return detections.clone();
+    };
+    let mut out = detections.clone();
+    let used = out
+        .iter_mut()
+        .enumerate()
+        .filter(|(i, _)| !excluded.contains(i))
+        .filter_map(|(_, (_, found))| found.as_mut());
+    for (found, shifts) in used.zip(&correction.shifts_px) {
+        for (p, s) in found.px.iter_mut().zip(shifts) {
+            *p += s;
+        }
+    }
+    out
 }
 
 /// The camera file of a calibration from `detections`.
@@ -385,6 +476,9 @@ pub fn calibrate_pair(
         return Err(unpaired(det_l.len(), det_r.len()));
     }
     let (cal_l, cal_r) = input.calibrations;
+    // Dot centres as each camera's calibration corrected them.
+    let det_l = &corrected_detections(det_l, input.excluded.0, cal_l);
+    let det_r = &corrected_detections(det_r, input.excluded.1, cal_r);
     let board = input.board;
     let board_mm = board.points_mm();
     let mut too_little = Vec::new();
@@ -685,10 +779,12 @@ mod tests {
         let left = Found {
             px: px(&[1.0, 2.0, 3.0, 5.0]),
             ids: Some(vec![1, 2, 3, 5]),
+            dot_areas_px: None,
         };
         let right = Found {
             px: px(&[10.0, 30.0, 50.0, 60.0]),
             ids: Some(vec![1, 3, 5, 6]),
+            dot_areas_px: None,
         };
         let pair = shared_points("a + b".into(), &left, &right);
         assert_eq!(pair.points, Some(vec![1, 3, 5]));

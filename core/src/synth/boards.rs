@@ -23,8 +23,11 @@ use super::render::CornerTable;
 use crate::calib::charuco::CharucoBoard;
 use crate::calib::chessboard::{Board, BoardKind, BoardSize};
 
-/// A circle grid's dot diameter, in pitches.
+/// A circle grid's (and a dot plate's) dot diameter, in pitches.
 pub const DOT_DIAMETER: f64 = 0.5;
+
+/// The hole of a dot plate's hollow markers, in pitches.
+pub const DONUT_HOLE_DIAMETER: f64 = 0.25;
 use crate::camera::{Camera, Intrinsics, Pose};
 use crate::imgproc::GrayImage;
 use crate::imgproc::filter::gaussian_blur;
@@ -161,13 +164,31 @@ impl BoardRenderer {
             return background;
         }
         if u < -1.0 || v < -1.0 || u > x1 + 1.0 || v > y1 + 1.0 {
-            return white;
+            return match t.kind {
+                BoardKind::DonutDots(m) if m.white_on_black => dark,
+                _ => white,
+            };
         }
         if let Some((board, ids)) = &self.charuco {
             return match board.patch(p, ids) {
                 Some(patch) if patch.white => white,
                 _ => dark,
             };
+        }
+        if let BoardKind::DonutDots(m) = t.kind {
+            let (paper, ink) = if m.white_on_black {
+                (dark, white)
+            } else {
+                (white, dark)
+            };
+            let d = self.dot_distance(u, v);
+            let (c, r) = (u.round(), v.round());
+            let hollow = m
+                .positions()
+                .iter()
+                .any(|&(mc, mr)| mc as f64 == c && mr as f64 == r);
+            let inside = d < DOT_DIAMETER / 2.0 && !(hollow && d < DONUT_HOLE_DIAMETER / 2.0);
+            return if inside { ink } else { paper };
         }
         if t.kind != BoardKind::Chessboard {
             return if self.dot_distance(u, v) < DOT_DIAMETER / 2.0 {
@@ -188,7 +209,7 @@ impl BoardRenderer {
         let t = &self.target;
         let last_row = t.size.rows as f64 - 1.0;
         let last_col = t.size.cols as f64 - 1.0;
-        if t.kind == BoardKind::Circles {
+        if matches!(t.kind, BoardKind::Circles | BoardKind::DonutDots(_)) {
             let c = u.round().clamp(0.0, last_col);
             let r = v.round().clamp(0.0, last_row);
             return (u - c).hypot(v - r);
@@ -225,8 +246,11 @@ impl BoardRenderer {
             .norm()
             .max((points[2] - points[1]).norm())
             / pitch;
+        let hole = matches!(self.target.kind, BoardKind::DonutDots(_));
         points.iter().all(|p| {
-            (self.dot_distance(p.x / pitch, p.y / pitch) - DOT_DIAMETER / 2.0).abs() > extent
+            let d = self.dot_distance(p.x / pitch, p.y / pitch);
+            (d - DOT_DIAMETER / 2.0).abs() > extent
+                && !(hole && (d - DONUT_HOLE_DIAMETER / 2.0).abs() <= extent)
         })
     }
 
@@ -335,20 +359,38 @@ impl BoardRenderer {
     /// turned freely about its normal, filling roughly 40–70 % of the image width.
     pub fn random_poses(&self, count: usize, max_tilt_deg: f64, rng: &mut ChaCha8Rng) -> Vec<Pose> {
         let t = &self.target;
-        let (w, h) = (self.table.width as f64, self.table.height as f64);
         let (x_last, y_last) = t.board().extent();
+        let m = (1.0 + t.margin_squares) * t.square_mm;
+        let (x1, y1) = (x_last * t.square_mm + m, y_last * t.square_mm + m);
+        let outline = [
+            Vector2::new(-m, -m),
+            Vector2::new(x1, -m),
+            Vector2::new(x1, y1),
+            Vector2::new(-m, y1),
+        ];
+        self.random_poses_showing(count, max_tilt_deg, 0.4..0.7, &outline, rng)
+    }
+
+    /// `count` random poses at which the board (margin included) spans `fill` times
+    /// the image width (above 1: a board larger than the view) about the centre of the
+    /// board points `keep` (mm), which are all in the image 10 px clear of its edges;
+    /// tilted up to `max_tilt_deg` about both board axes, turned freely about its
+    /// normal.
+    pub fn random_poses_showing(
+        &self,
+        count: usize,
+        max_tilt_deg: f64,
+        fill: std::ops::Range<f64>,
+        keep: &[Vector2<f64>],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Pose> {
+        let t = &self.target;
+        let (w, h) = (self.table.width as f64, self.table.height as f64);
+        let (x_last, _) = t.board().extent();
         let extent = (x_last + 2.0 + 2.0 * t.margin_squares) * t.square_mm;
-        let centre = Vector3::new(x_last * t.square_mm / 2.0, y_last * t.square_mm / 2.0, 0.0);
-        let outline: Vec<Vector3<f64>> = {
-            let m = (1.0 + t.margin_squares) * t.square_mm;
-            let (x1, y1) = (x_last * t.square_mm + m, y_last * t.square_mm + m);
-            vec![
-                Vector3::new(-m, -m, 0.0),
-                Vector3::new(x1, -m, 0.0),
-                Vector3::new(x1, y1, 0.0),
-                Vector3::new(-m, y1, 0.0),
-            ]
-        };
+        let mean = keep.iter().sum::<Vector2<f64>>() / keep.len().max(1) as f64;
+        let centre = Vector3::new(mean.x, mean.y, 0.0);
+        let outline: Vec<Vector3<f64>> = keep.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect();
         let mut poses = Vec::with_capacity(count);
         let mut tries = 0;
         while poses.len() < count && tries < 1000 * count.max(1) {
@@ -359,7 +401,7 @@ impl BoardRenderer {
                 rng.random_range(-tilt..=tilt),
                 rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
             );
-            let fill = rng.random_range(0.4..0.7);
+            let fill = rng.random_range(fill.clone());
             let distance = self.camera.fx * extent / (fill * w);
             let offset = Vector3::new(
                 rng.random_range(-0.15..0.15) * distance,
