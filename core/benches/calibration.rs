@@ -157,3 +157,26 @@ fn detect_charuco_2448_by_2048(bencher: divan::Bencher) {
     let charuco = CharucoBoard::of(&board).expect("a ChArUco board");
     bencher.bench(|| detect_charuco(&img.view(), &charuco));
 }
+
+/// A 16 × 12 DIC dot plate (hollow origin, x and y markers) on a 2448 × 2048 view: the
+/// dots, the markers' walks and the grid grown from them (the whole plate in view:
+/// 192 dots).
+#[divan::bench(sample_count = 20)]
+fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::board::DonutMarkers;
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
+    let board = Board {
+        kind: BoardKind::DonutDots(DonutMarkers {
+            origin: (4, 3),
+            x_marker: 6,
+            y_marker: 4,
+            white_on_black: false,
+        }),
+        size: BoardSize { cols: 16, rows: 12 },
+        square_mm: 10.0,
+    };
+    let img = view_2448_by_2048(&board);
+    let found = oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board);
+    assert_eq!(found.len(), 192, "the whole plate");
+    bencher.bench(|| oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board));
+}

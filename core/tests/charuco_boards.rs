@@ -349,3 +349,34 @@ fn partial_charuco_pairs_calibrate_a_stereo_rig_through_the_image_files() {
     assert!(text.contains("corner_ids"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_large_image_is_searched_at_half_its_size_and_its_corners_found_at_full() {
+    let board = board();
+    let charuco = CharucoBoard::of(&board).unwrap();
+    let camera = oscilens_core::camera::Intrinsics {
+        fx: 1500.0,
+        fy: 1500.0,
+        cx: 800.0,
+        cy: 600.0,
+        skew: 0.0,
+        dist: [-0.1, 0.02, 0.0, 0.0, 0.0],
+    };
+    let options = BoardRenderOptions {
+        supersampling: 4,
+        ..BoardRenderOptions::default()
+    };
+    let renderer =
+        BoardRenderer::new(camera, (1600, 1200), BoardTarget::of(&board), options).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let pose = renderer.random_poses(1, 40.0, &mut rng)[0];
+    let img = renderer.render(&pose, 3);
+    let truth = renderer.corners(&pose);
+    let found = detect_charuco(&img.view(), &charuco);
+    assert_eq!(found.len(), 24);
+    let worst = found
+        .iter()
+        .map(|(k, p)| (p - truth[*k]).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "worst corner {worst} px from its truth");
+}

@@ -383,3 +383,66 @@ fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
         );
     }
 }
+
+#[test]
+fn spots_between_dots_and_a_glint_on_a_dot_do_not_move_a_label() {
+    let board = plate(false);
+    let renderer = renderer(&board);
+    let BoardKind::DonutDots(m) = board.kind else {
+        unreachable!()
+    };
+    let keep = [
+        Vector2::new(2.0, 1.0) * 10.0,
+        Vector2::new(12.0, 9.0) * 10.0,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let pose = renderer.random_poses_showing(1, 30.0, 1.0..1.2, &keep, &mut rng)[0];
+    let mut img = renderer.render(&pose, 77);
+    let truth = renderer.corners(&pose);
+    let cols = board.size.cols;
+    let at = |c: usize, r: usize| truth[r * cols + c];
+    let pitch_px = (at(6, 5) - at(5, 5)).norm();
+    let mut disc = |centre: Vector2<f64>, radius: f64, level: f32| {
+        for y in 0..480 {
+            for x in 0..640 {
+                if (Vector2::new(x as f64, y as f64) - centre).norm() < radius {
+                    img.set(x, y, level);
+                }
+            }
+        }
+    };
+    // Dust: dark spots two thirds of a dot across halfway between dots (one beside
+    // the origin marker) and one close beside a dot; a glint on a dot beside the x
+    // axis.
+    for (a, b) in [
+        ((5, 5), (6, 5)),
+        ((7, 6), (7, 7)),
+        ((4, 3), (5, 4)),
+        ((9, 2), (10, 2)),
+    ] {
+        disc(0.5 * (at(a.0, a.1) + at(b.0, b.1)), 0.17 * pitch_px, 35.0);
+    }
+    disc(
+        at(8, 6) + Vector2::new(0.3, 0.3) * pitch_px,
+        0.15 * pitch_px,
+        35.0,
+    );
+    disc(
+        at(7, 4) + Vector2::new(0.05, 0.05) * pitch_px,
+        0.07 * pitch_px,
+        230.0,
+    );
+    let found = detect(&board, &img.view(), &ChessboardOptions::default()).expect("the plate");
+    let ids = found.point_ids();
+    for (k, q) in ids.iter().zip(&found.px) {
+        // The dots the dust or the glint touch are left out, the others where they are.
+        let e = (q - truth[*k]).norm();
+        assert!(e < 0.5, "dot {k}: {e:.2} px from its truth");
+    }
+    let in_view = truth
+        .iter()
+        .filter(|t| t.x > 8.0 && t.y > 8.0 && t.x < 631.0 && t.y < 471.0)
+        .count();
+    assert!(ids.len() >= in_view * 9 / 10, "{} of {in_view}", ids.len());
+    assert!(ids.contains(&(m.origin.1 * cols + m.origin.0)));
+}

@@ -154,17 +154,25 @@ impl Marker {
 /// Every marker of `dictionary` in `img`, at most one per id (the largest where a
 /// candidate is read twice), ordered by id.
 pub fn detect_markers(img: &ImageView, dictionary: &Dictionary) -> Vec<Marker> {
-    let (w, h) = (img.width(), img.height());
-    let sums = integral(img);
-    let contrast = contrast_margin(img);
     use rayon::prelude::*;
-    let smaller = w.min(h);
+    let contrast = contrast_margin(img);
+    // A large image is searched for candidates at half its size (a quarter of the
+    // pixels to threshold and label; its markers keep several pixels a cell), and
+    // each candidate read in the image itself.
+    let half = (img.width().min(img.height()) >= HALVE_FROM_PX).then(|| halved(img));
+    let (search, scale) = match &half {
+        Some(h) => (h.view(), 2.0),
+        None => (*img, 1.0),
+    };
+    let sums = integral(&search);
+    let smaller = search.width().min(search.height());
     let read: Vec<Vec<Marker>> = [(smaller / 80).max(3), (smaller / 20).max(7)]
         .par_iter()
         .map(|&radius| {
-            let binary = adaptive_threshold(img, &sums, radius, contrast);
+            let binary = adaptive_threshold(&search, &sums, radius, contrast);
             quadrilaterals(&binary.view(), dictionary.side())
                 .into_iter()
+                .map(|quad| quad.map(|p| p * scale + Vector2::repeat(0.5 * (scale - 1.0))))
                 .filter_map(|corners| read_marker(img, corners, dictionary, contrast))
                 .collect()
         })
@@ -179,6 +187,19 @@ pub fn detect_markers(img: &ImageView, dictionary: &Dictionary) -> Vec<Marker> {
     }
     markers.sort_by_key(|m| m.id);
     markers
+}
+
+/// Images whose shorter side has this many pixels or more are searched for marker
+/// candidates at half their size.
+const HALVE_FROM_PX: usize = 1200;
+
+/// `img` at half its size, each pixel the mean of a 2 × 2 block (pixel (x, y) centred
+/// on (2x + 0.5, 2y + 0.5) of `img`).
+fn halved(img: &ImageView) -> GrayImage {
+    GrayImage::from_fn(img.width() / 2, img.height() / 2, |x, y| {
+        let (r0, r1) = (img.row(2 * y), img.row(2 * y + 1));
+        0.25 * (r0[2 * x] + r0[2 * x + 1] + r1[2 * x] + r1[2 * x + 1])
+    })
 }
 
 /// The summed-area table of `img`: `(w + 1) × (h + 1)`, entry (x, y) the sum of the

@@ -19,6 +19,7 @@
 //! markers' corners.
 
 use nalgebra::{Matrix3, Vector2};
+use rayon::prelude::*;
 
 use super::aruco::{Dictionary, Marker, detect_markers};
 use super::chessboard::{Board, BoardKind, ChessboardOptions, CornerRefiner};
@@ -227,16 +228,20 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
     let (cols, rows) = board.inner_corners();
     let blur = ChessboardOptions::default().blur_px;
     let refiner = CornerRefiner::new();
-    let mut corners = Vec::new();
-    for r in 0..rows {
-        for c in 0..cols {
+    // Each corner refined on its own patch: in parallel.
+    let places: Vec<(usize, usize)> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| (c, r)))
+        .collect();
+    places
+        .par_iter()
+        .filter_map(|&(c, r)| {
             let around: Vec<&(Marker, Matrix3<f64>)> = board
                 .neighbours(c, r, &ids)
                 .into_iter()
                 .filter_map(|id| by_id[id].as_ref())
                 .collect();
             if around.len() < 2 {
-                continue;
+                return None;
             }
             let at = Vector2::new(c as f64, r as f64) * board.square_mm;
             let predicted: Vec<Vector2<f64>> = around
@@ -250,7 +255,7 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
                 .map(|(m, _)| m.shortest_side() * board.square_mm / board.marker_mm)
                 .fold(f64::INFINITY, f64::min);
             if (predicted[0] - predicted[1]).norm() > 0.25 * square_px {
-                continue;
+                return None;
             }
             // The window stays inside the white margins: short of the nearest
             // marker corner.
@@ -260,14 +265,10 @@ pub fn detect_charuco(img: &ImageView, board: &CharucoBoard) -> Vec<(usize, Vect
                 .map(|q| (q - guess).norm())
                 .fold(f64::INFINITY, f64::min);
             let widest = (0.6 * clearance).floor() as usize;
-            if let Some(p) = refine_in_patch(img, &refiner, blur, guess, widest)
-                && (p - guess).norm() < 0.25 * square_px
-            {
-                corners.push((r * cols + c, p));
-            }
-        }
-    }
-    corners
+            let p = refine_in_patch(img, &refiner, blur, guess, widest)?;
+            ((p - guess).norm() < 0.25 * square_px).then_some((r * cols + c, p))
+        })
+        .collect()
 }
 
 /// Half-width of the patch blurred around a corner (px): the widest fit window, the

@@ -5,8 +5,8 @@
 //! (row-major over all `cols × rows` dots, as [`Board::points_mm`]).
 //!
 //! The dots are the dark regions below an Otsu threshold (of the inverted image for
-//! white dots) that are ellipses (area within 15 % of the ellipse their second moments
-//! describe) and do not touch the image's edge; a hollow dot is a region whose centre
+//! white dots) that are ellipses to within their pixels (`elliptic`) and do not touch
+//! the image's edge; a hollow dot is a region whose centre
 //! is light and enclosed by it. Each centre is the grey-level centroid of the circle
 //! grids' detector (`calib::circles`): for a ring as for a disc, the centre of the
 //! imaged ellipse, with the same perspective bias.
@@ -16,12 +16,14 @@
 //! its front), the axes are walked: from the origin towards each marker, the nearest
 //! dot within 12° of the direction that remains, step after step; the walk must reach
 //! the marker in exactly `x_marker` (`y_marker`) steps over solid dots. The plate then
-//! grows from the two axes: each free grid place beside a labelled one is predicted by
-//! the affine map fitted to the labelled dots within two places of it (local, so that
-//! perspective and lens distortion do not matter) and takes the nearest free solid dot
-//! within 0.3 of the local pitch whose area is within 2.5× of its neighbours'. The
-//! naming that labels most dots is kept. No dot is labelled that this growth did not
-//! reach: spots, glints and dots off the plate are left out.
+//! grows from the two axes: each free grid place beside a labelled one is predicted
+//! from the labelled dots within two places of it (their homography when there are six
+//! or more, else their affine map: local, so that lens distortion does not matter)
+//! and takes the nearest free solid dot within 0.3 of the local pitch whose area is
+//! within 2.5× of its neighbours'. Last, every dot further than 0.1 pitch from where
+//! its neighbours put it is left out (a dot merged with a speck beside it, or partly
+//! covered). The naming that labels most dots is kept. No dot is labelled that this
+//! growth did not reach: spots, glints and dots off the plate are left out.
 //!
 //! Written here: no crate reads these plates, and OpenCV has no detector for them.
 
@@ -32,6 +34,7 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use super::board::{Board, BoardKind, DonutMarkers};
 use super::circles::{SeenDot, otsu, refined_centre};
 use super::regions::{Blob, DarkRuns, NO_REGION, dark_regions};
+use crate::geometry::homography;
 use crate::imgproc::{GrayImage, ImageView, sample::bilinear};
 
 /// A dot: its centre (px), its area (px²) and whether it is hollow.
@@ -125,7 +128,7 @@ fn find_dots(img: &ImageView) -> Option<Vec<Dot>> {
             .filter(|b| b.area >= 12.0 && !b.edge)
             .filter_map(|b| {
                 let hollow = is_hollow(&runs, b) || light_centre(img, b);
-                let solid = (0.85..=1.15).contains(&b.ellipse_fill());
+                let solid = elliptic(b);
                 (hollow || solid).then(|| Dot {
                     centre: refined_centre(img, &runs, b, threshold),
                     area: b.area,
@@ -134,6 +137,16 @@ fn find_dots(img: &ImageView) -> Option<Vec<Dot>> {
             })
             .collect(),
     )
+}
+
+/// Whether a region is an ellipse to within its pixels: its area within
+/// 0.01 + 0.6 / √area (at most 0.15) of that of the ellipse of its second moments. Clean
+/// rendered dots keep within half of that at every size (at 60°: 0.0065 at most above
+/// 250 px², 0.039 at 60–120 px²); a dot merged with a speck of a third its size falls
+/// outside (0.91 at 460 px²).
+fn elliptic(blob: &Blob) -> bool {
+    let tolerance = (0.01 + 0.6 / blob.area.sqrt()).min(0.15);
+    (blob.ellipse_fill() - 1.0).abs() <= tolerance
 }
 
 /// Whether a region is a ring: its centroid light, and the region met before its box
@@ -256,7 +269,46 @@ fn label(
     }
     grid.insert((oc, or + markers.y_marker as i32), y_end);
     grow(dots, index, &mut grid, board);
+    prune_inconsistent(dots, &mut grid);
     Some(grid)
+}
+
+/// Farthest a dot may lie from where its neighbours put it, in local pitches: the
+/// homography of the neighbours within two places predicts a clean dot to 0.015 pitch
+/// (median; 0.04 at the 99th percentile, 0.08 at worst, where lens distortion bends
+/// the grid: rendered views to 60°); a dot merged with a speck beside it, or partly
+/// covered, moves by more.
+const NEIGHBOUR_PITCHES: f64 = 0.1;
+
+/// Leaves out every labelled dot (but the markers, which the walks fixed) further
+/// than [`NEIGHBOUR_PITCHES`] from where its labelled neighbours within two places
+/// put it ([`local_prediction`]).
+fn prune_inconsistent(dots: &[Dot], grid: &mut HashMap<(i32, i32), usize>) {
+    let off: Vec<(i32, i32)> = grid
+        .iter()
+        .filter(|&(&place, &k)| {
+            if dots[k].hollow {
+                return false;
+            }
+            let support: Vec<((i32, i32), usize)> = neighbours(grid, place);
+            local_prediction(&support, dots, place).is_some_and(|(predicted, pitch)| {
+                (predicted - dots[k].centre).norm() > NEIGHBOUR_PITCHES * pitch
+            })
+        })
+        .map(|(&place, _)| place)
+        .collect();
+    for place in off {
+        grid.remove(&place);
+    }
+}
+
+/// The labelled places within two of `place` (not itself) and their dots.
+fn neighbours(grid: &HashMap<(i32, i32), usize>, place: (i32, i32)) -> Vec<((i32, i32), usize)> {
+    (-2..=2)
+        .flat_map(|dr| (-2..=2).map(move |dc| (place.0 + dc, place.1 + dr)))
+        .filter(|&p| p != place)
+        .filter_map(|p| grid.get(&p).map(|&k| (p, k)))
+        .collect()
 }
 
 /// The solid dots met walking from dot `from` to dot `to` in `steps` steps (the
@@ -319,15 +371,12 @@ fn grow(dots: &[Dot], index: &SpatialIndex, grid: &mut HashMap<(i32, i32), usize
             if grid.contains_key(&place) {
                 continue;
             }
-            let support: Vec<((i32, i32), usize)> = (-2..=2)
-                .flat_map(|dr| (-2..=2).map(move |dc| (place.0 + dc, place.1 + dr)))
-                .filter_map(|p| grid.get(&p).map(|&k| (p, k)))
-                .collect();
+            let support = neighbours(grid, place);
             if tried.get(&place).is_some_and(|&n| n >= support.len()) {
                 continue;
             }
             tried.insert(place, support.len());
-            let Some((predicted, pitch)) = local_affine(&support, dots, place) else {
+            let Some((predicted, pitch)) = local_prediction(&support, dots, place) else {
                 continue;
             };
             let area =
@@ -349,6 +398,36 @@ fn grow(dots: &[Dot], index: &SpatialIndex, grid: &mut HashMap<(i32, i32), usize
             }
         }
     }
+}
+
+/// Where grid place `place` images, and the local pitch (px): by the homography of
+/// `support` (places and their dots) when it has six or more, else by their affine
+/// map; None when the support does not span the plane.
+fn local_prediction(
+    support: &[((i32, i32), usize)],
+    dots: &[Dot],
+    place: (i32, i32),
+) -> Option<(Vector2<f64>, f64)> {
+    if support.len() < 6 {
+        return local_affine(support, dots, place);
+    }
+    let grid: Vec<Vector2<f64>> = support
+        .iter()
+        .map(|&((c, r), _)| Vector2::new((c - place.0) as f64, (r - place.1) as f64))
+        .collect();
+    let image: Vec<Vector2<f64>> = support.iter().map(|&(_, k)| dots[k].centre).collect();
+    let Ok(h) = homography(&grid, &image) else {
+        return local_affine(support, dots, place);
+    };
+    let at = |x: f64, y: f64| {
+        let q = h * Vector3::new(x, y, 1.0);
+        Vector2::new(q.x / q.z, q.y / q.z)
+    };
+    let centre = at(0.0, 0.0);
+    let pitch = (at(1.0, 0.0) - centre)
+        .norm()
+        .min((at(0.0, 1.0) - centre).norm());
+    (centre.iter().all(|v| v.is_finite()) && pitch.is_finite()).then_some((centre, pitch))
 }
 
 /// Where grid place `place` images by the affine map fitted to `support` (places and

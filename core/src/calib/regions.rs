@@ -25,13 +25,18 @@ impl Blob {
         Vector2::new(self.sums[0], self.sums[1]) / self.area
     }
 
-    /// Area over that of the ellipse of the same second moments (1 for an ellipse).
-    pub(super) fn ellipse_fill(&self) -> f64 {
+    /// Second moments about the centroid (px², each pixel a unit square).
+    pub(super) fn moments(&self) -> nalgebra::Matrix2<f64> {
         let c = self.centroid();
         let sxx = self.sums[2] / self.area - c.x * c.x + 1.0 / 12.0;
         let syy = self.sums[3] / self.area - c.y * c.y + 1.0 / 12.0;
         let sxy = self.sums[4] / self.area - c.x * c.y;
-        let det = sxx * syy - sxy * sxy;
+        nalgebra::Matrix2::new(sxx, sxy, sxy, syy)
+    }
+
+    /// Area over that of the ellipse of the same second moments (1 for an ellipse).
+    pub(super) fn ellipse_fill(&self) -> f64 {
+        let det = self.moments().determinant();
         self.area / (4.0 * std::f64::consts::PI * det.max(1e-12).sqrt())
     }
 }
