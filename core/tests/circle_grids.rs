@@ -446,3 +446,62 @@ fn spots_between_dots_and_a_glint_on_a_dot_do_not_move_a_label() {
     assert!(ids.len() >= in_view * 9 / 10, "{} of {in_view}", ids.len());
     assert!(ids.contains(&(m.origin.1 * cols + m.origin.0)));
 }
+
+#[test]
+fn a_stereo_pair_calibrates_from_a_dot_plate_larger_than_both_views() {
+    use oscilens_core::calib::stereo::StereoOptions;
+    use oscilens_core::camera::Pose;
+    use oscilens_core::pipeline::calibration::{PairInput, calibrate_pair};
+    let board = plate(false);
+    let renderer = renderer(&board);
+    // A DIC pair: the right camera 40 mm to the right of the left one, turned 19.3°
+    // towards the plate about 114 mm in front of both.
+    let turn = nalgebra::Rotation3::from_euler_angles(0.003, 0.337, 0.002);
+    let rel = Pose {
+        rotation: turn,
+        translation: -(turn * nalgebra::Vector3::new(40.0, 0.5, 0.0)),
+    };
+    let keep = [
+        Vector2::new(4.0, 3.0) * 10.0,
+        Vector2::new(10.0, 7.0) * 10.0,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let poses = renderer.random_poses_showing(10, 40.0, 1.1..1.4, &keep, &mut rng);
+    let options = ChessboardOptions::default();
+    let (mut left, mut right): (Detections, Detections) = (Vec::new(), Vec::new());
+    for (i, pose) in poses.iter().enumerate() {
+        let pose_r = Pose {
+            rotation: rel.rotation * pose.rotation,
+            translation: rel.rotation * pose.translation + rel.translation,
+        };
+        let l = renderer.render(pose, 700 + i as u64);
+        let r = renderer.render(&pose_r, 750 + i as u64);
+        left.push((format!("l{i}").into(), detect(&board, &l.view(), &options)));
+        right.push((format!("r{i}").into(), detect(&board, &r.view(), &options)));
+    }
+    let o = CalibrationOptions::default();
+    let cal_l = calibrate_detections((640, 480), &left, &board, &[], &o).unwrap();
+    let cal_r = calibrate_detections((640, 480), &right, &board, &[], &o).unwrap();
+    let input = PairInput {
+        size: (640, 480),
+        board: &board,
+        detections: (&left, &right),
+        excluded: (&[], &[]),
+        calibrations: (&cal_l, &cal_r),
+    };
+    let (stereo, file) = calibrate_pair(&input, &StereoOptions::default()).unwrap();
+    let t_error = (stereo.translation - rel.translation).norm();
+    let r_error = (stereo.rotation * rel.rotation.inverse())
+        .angle()
+        .to_degrees();
+    println!(
+        "dot plate pair: {} pairs, T off by {t_error:.3} mm, R by {r_error:.4}°, stereo RMS {:.4} px; {:?}",
+        file.pairs, stereo.rms_px, file.warnings
+    );
+    assert!(file.pairs >= 8, "{} pairs", file.pairs);
+    assert!(
+        t_error < 0.3 && r_error < 0.03,
+        "T {t_error} mm, R {r_error}°"
+    );
+    assert!(stereo.rms_px < 0.05, "stereo RMS {} px", stereo.rms_px);
+}
