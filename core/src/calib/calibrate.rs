@@ -163,6 +163,26 @@ pub fn partial_problem(ids: &[usize], board_mm: &[Vector2<f64>]) -> Option<Strin
 /// spare, not all in one row.
 pub const MIN_PARTIAL_POINTS: usize = 6;
 
+/// The perspective correction of a calibration's dot centres (`calib::dot_centres`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DotCorrection {
+    /// The dots' radius from their areas (mm).
+    pub radius_mm: f64,
+    /// Per view, what was added to each measured centre (px), in the view's order.
+    pub shifts_px: Vec<Vec<Vector2<f64>>>,
+}
+
+impl DotCorrection {
+    /// The largest shift (px).
+    pub fn largest_px(&self) -> f64 {
+        self.shifts_px
+            .iter()
+            .flatten()
+            .map(|s| s.norm())
+            .fold(0.0, f64::max)
+    }
+}
+
 /// What cannot be calibrated.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibError {
@@ -267,7 +287,7 @@ pub struct Calibration {
     pub covariance: CalibrationCovariance,
     /// The perspective correction of the dots' centres this calibration used (a dot
     /// target's, `calib::dot_centres`); None: the points as detected.
-    pub dot_correction: Option<super::dot_centres::DotCorrection>,
+    pub dot_correction: Option<DotCorrection>,
 }
 
 /// How the intrinsics are laid out in a parameter vector.

@@ -17,7 +17,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::calibrate::{BoardView, Calibration};
+use super::calibrate::{BoardView, Calibration, DotCorrection};
 use crate::camera::{Camera, Intrinsics, Pose};
 
 /// Points tracing a circle's image.
@@ -95,26 +95,6 @@ pub fn centre_shifts(
             Some(centre - centroid)
         })
         .collect()
-}
-
-/// The perspective correction of a calibration's dot centres.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DotCorrection {
-    /// The dots' radius from their areas (mm).
-    pub radius_mm: f64,
-    /// Per view, what was added to each measured centre (px), in the view's order.
-    pub shifts_px: Vec<Vec<Vector2<f64>>>,
-}
-
-impl DotCorrection {
-    /// The largest shift (px).
-    pub fn largest_px(&self) -> f64 {
-        self.shifts_px
-            .iter()
-            .flatten()
-            .map(|s| s.norm())
-            .fold(0.0, f64::max)
-    }
 }
 
 /// The correction of `views` (their centres measured, `areas_px` their dots' areas in
