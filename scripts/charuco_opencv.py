@@ -1,7 +1,8 @@
 """OpenCV's ChArUco detector beside Oscilens' on the same rendered views, against their
 truth: per view the markers and corners each finds, the time of
 cv2.aruco.CharucoDetector.detectBoard (one core), the distance of each's corners to
-the true images and of Oscilens' to OpenCV's (same corner ids); then calibrateCamera
+the true images and of Oscilens' to OpenCV's (same corner ids), also after OpenCV's
+cornerSubPix with tightened criteria (half-window 3 px, 11 px above 1000 px); then calibrateCamera
 with OpenCV's corners (every view with 6 or more, partial ones too) beside Oscilens'
 calibration, both against the true camera.
 
@@ -40,11 +41,17 @@ def main():
     ours = json.load(open(ours_path)) if os.path.exists(ours_path) else None
     ours_by_image = {}
     if ours:
-        ours_by_image = {os.path.basename(v["image"]): v.get("corners_px") or [] for v in ours["views"]}
+        # A partial view's corners are those its corner_ids name.
+        for v in ours["views"]:
+            px = v.get("corners_px") or []
+            ids_of = v.get("corner_ids") or list(range(len(px)))
+            ours_by_image[os.path.basename(v["image"])] = dict(zip(ids_of, px))
     board = board_of(truth)
     detector = cv2.aruco.CharucoDetector(board)
     objects = board.getChessboardCorners()
     times, e_cv, e_ours, apart = [], [], [], []
+    e_sub, apart_sub = [], []
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
     object_points, image_points = [], []
     size = None
     for view in truth["views"]:
@@ -65,25 +72,33 @@ def main():
             if len(ids) >= 6:
                 object_points.append(objects[ids].astype(np.float32))
                 image_points.append(corners.astype(np.float32))
-            mine = np.array(ours_by_image.get(view["image"]) or [])
-            if len(mine) == len(true_px):
-                apart.extend(np.linalg.norm(mine[ids] - c, axis=1))
+            # OpenCV's corners refined again by cornerSubPix, its criteria tightened.
+            win = 3 if max(size) <= 1000 else 11
+            sub = cv2.cornerSubPix(img, corners.astype(np.float32).copy(), (win, win), (-1, -1), criteria)
+            sub = sub.reshape(-1, 2).astype(np.float64)
+            e_sub.extend(np.linalg.norm(sub - true_px[ids], axis=1))
+            mine = ours_by_image.get(view["image"]) or {}
+            for k, q, qs in zip(ids, c, sub):
+                if int(k) in mine:
+                    apart.append(np.linalg.norm(np.array(mine[int(k)]) - q))
+                    apart_sub.append(np.linalg.norm(np.array(mine[int(k)]) - qs))
         else:
             line += ", no corners"
-        mine = np.array(ours_by_image.get(view["image"]) or [])
-        if len(mine):
-            d = np.linalg.norm(mine - true_px, axis=1)
+        mine = ours_by_image.get(view["image"]) or {}
+        if mine:
+            d = np.array([np.linalg.norm(np.array(q) - true_px[k]) for k, q in mine.items()])
             e_ours.extend(d)
             line += f"; Oscilens {len(mine)} corners, RMS {np.sqrt(np.mean(d ** 2)):.4f} px"
         print(line)
     print(f"OpenCV detectBoard: {1000 * np.median(times):.1f} ms per view (median)")
-    for name, e in [("OpenCV", e_cv), ("Oscilens", e_ours)]:
+    for name, e in [("OpenCV", e_cv), ("OpenCV + cornerSubPix", e_sub), ("Oscilens", e_ours)]:
         if e:
             e = np.array(e)
             print(f"{name} corners against the truth: RMS {np.sqrt(np.mean(e ** 2)):.4f} px, max {e.max():.4f} px over {len(e)}")
-    if apart:
-        apart = np.array(apart)
-        print(f"Oscilens to OpenCV (same ids): RMS {np.sqrt(np.mean(apart ** 2)):.4f} px, max {apart.max():.4f} px over {len(apart)}")
+    for name, a in [("OpenCV", apart), ("OpenCV + cornerSubPix", apart_sub)]:
+        if a:
+            a = np.array(a)
+            print(f"Oscilens to {name} (same ids): RMS {np.sqrt(np.mean(a ** 2)):.4f} px, max {a.max():.4f} px over {len(a)}")
     cam = truth["camera"]
     print(f"truth: fx {cam['fx']:.3f} fy {cam['fy']:.3f} c ({cam['cx']:.3f}, {cam['cy']:.3f})")
     if len(image_points) >= 3:
