@@ -380,3 +380,38 @@ fn a_large_image_is_searched_at_half_its_size_and_its_corners_found_at_full() {
         .fold(0.0, f64::max);
     assert!(worst < 0.05, "worst corner {worst} px from its truth");
 }
+
+#[test]
+fn blurred_noisy_unevenly_lit_charuco_views_give_their_corners() {
+    let board = board();
+    let charuco = CharucoBoard::of(&board).unwrap();
+    let options = BoardRenderOptions {
+        blur_px: 1.5,
+        noise: 6.0,
+        gradient: 0.4,
+        ..BoardRenderOptions::default()
+    };
+    let renderer = BoardRenderer::new(
+        default_camera().intrinsics(),
+        (640, 480),
+        BoardTarget::of(&board),
+        options,
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
+    for (i, pose) in renderer.random_poses(8, 45.0, &mut rng).iter().enumerate() {
+        let img = renderer.render(pose, 300 + i as u64);
+        let truth = renderer.corners(pose);
+        for (k, p) in detect_charuco(&img.view(), &charuco) {
+            let e = (p - truth[k]).norm();
+            sq += e * e;
+            n += 1;
+            worst = worst.max(e);
+        }
+    }
+    let rms = (sq / n as f64).sqrt();
+    println!("blurred ChArUco: {n} of 192 corners, RMS {rms:.4} px, worst {worst:.3} px");
+    assert!(n >= 170, "{n} of 192 corners");
+    assert!(rms < 0.08 && worst < 0.3, "RMS {rms} px, worst {worst} px");
+}

@@ -246,7 +246,19 @@ fn plate_views(
     tilt_deg: f64,
     seed: u64,
 ) -> Vec<(Corners, Vec<Vector2<f64>>)> {
-    let renderer = renderer(board);
+    plate_views_rendered(board, BoardRenderOptions::default(), count, tilt_deg, seed)
+}
+
+/// [`plate_views`] rendered with `options`.
+fn plate_views_rendered(
+    board: &Board,
+    options: BoardRenderOptions,
+    count: usize,
+    tilt_deg: f64,
+    seed: u64,
+) -> Vec<(Corners, Vec<Vector2<f64>>)> {
+    let renderer =
+        BoardRenderer::new(camera(), (640, 480), BoardTarget::of(board), options).unwrap();
     let BoardKind::DonutDots(m) = board.kind else {
         unreachable!()
     };
@@ -504,4 +516,51 @@ fn a_stereo_pair_calibrates_from_a_dot_plate_larger_than_both_views() {
         "T {t_error} mm, R {r_error}°"
     );
     assert!(stereo.rms_px < 0.05, "stereo RMS {} px", stereo.rms_px);
+}
+
+#[test]
+fn a_blurred_noisy_unevenly_lit_dot_plate_calibrates_back() {
+    let board = plate(false);
+    let options = BoardRenderOptions {
+        blur_px: 1.5,
+        noise: 6.0,
+        gradient: 0.4,
+        ..BoardRenderOptions::default()
+    };
+    let views = plate_views_rendered(&board, options, 12, 50.0, 41);
+    let read = views.iter().filter(|v| v.0.is_some()).count();
+    let detections: Detections = views
+        .iter()
+        .enumerate()
+        .map(|(i, (f, _))| (format!("view {i}").into(), f.clone()))
+        .collect();
+    let c = calibrate_detections(
+        (640, 480),
+        &detections,
+        &board,
+        &[],
+        &CalibrationOptions::default(),
+    )
+    .unwrap();
+    let correction = c.dot_correction.as_ref().unwrap();
+    let (fixed, worst, n) = plate_errors(&views, Some(&correction.shifts_px));
+    let (k, truth) = (c.intrinsics, camera());
+    println!(
+        "blurred plate: {read} of 12 views, {n} dots {fixed:.4} px RMS (worst {worst:.3}) from the truth; \
+         fx {:+.4} %, fy {:+.4} %, cx {:+.3} px, cy {:+.3} px, RMS {:.4} px",
+        100.0 * (k.fx / truth.fx - 1.0),
+        100.0 * (k.fy / truth.fy - 1.0),
+        k.cx - truth.cx,
+        k.cy - truth.cy,
+        c.rms_px
+    );
+    assert!(read >= 10, "{read} views read");
+    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
+    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    // At the noise level: the centres' own scatter.
+    assert!(
+        c.rms_px < 1.5 * fixed,
+        "RMS {} px, centres {fixed} px",
+        c.rms_px
+    );
 }
