@@ -239,3 +239,177 @@ fn a_simulated_vibrometer_is_aligned_and_gives_the_cameras_true_error() {
     let wide = compare((&camera_t, &camera_z), (&ref_t, &ref_z), 0.040, None);
     assert!(wide.is_err_and(|e| e.to_string().contains("ambiguous")));
 }
+
+#[test]
+fn a_grid_reconstruction_predicts_what_a_focal_length_error_does_to_its_amplitudes() {
+    use nalgebra::{Complex, Vector3};
+    use oscilens_core::rig::uncertainty::CalibrationCovariance;
+    let rec = synthesize(&SynthOptions {
+        preset: Preset::BeamMode1,
+        seed: 7,
+        ..SynthOptions::default()
+    })
+    .unwrap();
+    // Each camera's intrinsics known to 0.5 px (focal lengths) and 1 px (centre).
+    let mut rig = rec.rig.clone();
+    let (mut names, mut variances) = (Vec::new(), Vec::new());
+    for c in &rig.cameras {
+        for (p, s) in [("fx", 0.5), ("fy", 0.5), ("cx", 1.0), ("cy", 1.0)] {
+            names.push(format!("{}.{p}", c.name));
+            variances.push(s * s);
+        }
+    }
+    let n = names.len();
+    rig.calibration = Some(CalibrationCovariance::from_matrix(
+        names,
+        &nalgebra::DMatrix::from_fn(n, n, |i, j| if i == j { variances[i] } else { 0.0 }),
+    ));
+    let options = ReconstructOptions::default();
+    let recon = reconstruct(&rig, &rec.tracks, &options, &Silent).unwrap();
+    assert!(
+        recon
+            .summary
+            .calibration_uncertainty
+            .starts_with("included")
+    );
+    let file = recon.calibration.as_ref().expect("sensitivities");
+    let sensitivities = file.sensitivities().unwrap();
+    // The same recording reconstructed with camera 0's fx 20 px off.
+    let delta = 20.0;
+    let mut wrong = rig.clone();
+    wrong.cameras[0].fx += delta;
+    let moved = reconstruct(&wrong, &rec.tracks, &options, &Silent).unwrap();
+    let f = rec.frequency_hz;
+    let complex = |h: &[Option<oscilens_core::dynamics::harmonic::Harmonic>; 3]| {
+        Vector3::from_fn(|a, _| {
+            let h = h[a].as_ref().unwrap();
+            Complex::from_polar(h.amplitude, h.phase_rad)
+        })
+    };
+    let (before, after) = (
+        marker_harmonics(&recon.trajectories, f),
+        marker_harmonics(&moved.trajectories, f),
+    );
+    let k = file
+        .parameters
+        .iter()
+        .position(|p| p.ends_with(".fx"))
+        .unwrap();
+    let (mut predicted_sq, mut error_sq) = (0.0, 0.0);
+    for j in 0..recon.trajectories.markers {
+        let Some(s) = &sensitivities[j] else { continue };
+        let c = complex(&before[j]);
+        let e = s.per_parameter[k].map(|v| Complex::new(v, 0.0));
+        let predicted = e * c * Complex::new(delta, 0.0);
+        let actual = complex(&after[j]) - c;
+        predicted_sq += predicted.norm_squared();
+        error_sq += (actual - predicted).norm_squared();
+    }
+    let (predicted, error) = (predicted_sq.sqrt(), error_sq.sqrt());
+    println!(
+        "fx of camera 0 off by {delta} px: amplitude vectors move by {predicted:.5} mm (predicted, all markers), \
+         the prediction off by {error:.5} mm"
+    );
+    // (The cameras kept where they are would predict 0.070 mm, off by 0.098; each
+    // posed again alone on the grid, 0.118 mm, off by 0.052.)
+    assert!(
+        predicted > 0.05,
+        "the focal length must move the amplitudes: {predicted}"
+    );
+    assert!(
+        error < 0.2 * predicted,
+        "predicted {predicted} mm, off by {error} mm"
+    );
+    // Written beside the trajectories, read back by the dynamics.
+    let dir =
+        std::env::temp_dir().join(format!("oscilens-grid-calibration-{}", std::process::id()));
+    oscilens_core::pipeline::files::write_reconstruction(&recon, &dir).unwrap();
+    let histories = oscilens_core::pipeline::dynamics::histories_from_files(
+        &dir.join("trajectories.csv"),
+        Some(&rig),
+    )
+    .unwrap();
+    assert_eq!(
+        histories.calibration.as_ref().map(Vec::len),
+        Some(recon.trajectories.markers)
+    );
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(
+        text.contains("\"calibration_uncertainty\": \"included"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The calibration's part of the σ on grid reconstructions, over 20 seeds: the
+/// intrinsics each reconstruction takes drawn from their covariance (focal lengths
+/// σ 3 px, centre σ 4 px); the truth of each marker's Z amplitude within 2σ with the
+/// calibration included against noise and datum alone.
+#[test]
+#[ignore]
+fn grid_amplitude_sigmas_with_the_calibration_cover_the_truth_over_20_seeds() {
+    use oscilens_core::rig::uncertainty::CalibrationCovariance;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let (mut with, mut without, mut n) = (0, 0, 0);
+    for seed in 0..20u64 {
+        let rec = synthesize(&SynthOptions {
+            preset: Preset::BeamMode1,
+            seed: 300 + seed,
+            ..SynthOptions::default()
+        })
+        .unwrap();
+        let mut rig = rec.rig.clone();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (mut names, mut variances) = (Vec::new(), Vec::new());
+        for c in &mut rig.cameras {
+            for (p, s) in [("fx", 3.0), ("fy", 3.0), ("cx", 4.0), ("cy", 4.0)] {
+                names.push(format!("{}.{p}", c.name));
+                variances.push(s * s);
+                let error = Normal::new(0.0, s).unwrap().sample(&mut rng);
+                match p {
+                    "fx" => c.fx += error,
+                    "fy" => c.fy += error,
+                    "cx" => c.cx += error,
+                    _ => c.cy += error,
+                }
+            }
+        }
+        let m = names.len();
+        rig.calibration = Some(CalibrationCovariance::from_matrix(
+            names,
+            &nalgebra::DMatrix::from_fn(m, m, |i, j| if i == j { variances[i] } else { 0.0 }),
+        ));
+        let options = ReconstructOptions {
+            prior_sigma_mm: PLACEMENT_SIGMA_MM,
+            ..ReconstructOptions::default()
+        };
+        let recon = reconstruct(&rig, &rec.tracks, &options, &Silent).unwrap();
+        let settings = DynamicsSettings {
+            freq_hz: None,
+            ..DynamicsSettings::default()
+        };
+        let result = analyse(
+            &oscilens_core::pipeline::dynamics::histories(&recon),
+            &settings,
+            rec.rig.grid.beam,
+        )
+        .unwrap();
+        let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
+        for (j, truth) in truth.iter().enumerate() {
+            let h = result.harmonic(j, 2).unwrap();
+            let error = (h.harmonic.amplitude - truth[2].unwrap().amplitude).abs();
+            with += (error <= 2.0 * h.amp_std()) as usize;
+            without += (error <= 2.0 * h.amp_std_noise.hypot(h.amp_std_datum)) as usize;
+            n += 1;
+        }
+    }
+    let (with, without) = (with as f64 / n as f64, without as f64 / n as f64);
+    println!(
+        "grid reconstructions, 20 seeds, {n} marker amplitudes (Z): truth within 2σ for {:.1} % with the calibration, {:.1} % with noise and datum alone",
+        100.0 * with,
+        100.0 * without
+    );
+    assert!(with >= 0.9, "{with}");
+    assert!(without < with, "{without}");
+}

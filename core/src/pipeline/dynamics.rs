@@ -79,8 +79,14 @@ pub fn histories_from_files(path: &Path, rig: Option<&Rig>) -> Result<Histories,
     };
     // Only positions triangulated with the rig's calibration are moved by it the way
     // the rig says (a grid reconstruction's world is the grid's, its poses its own).
-    let calibration = match (rig, &summary) {
-        (Some(rig), Some(p)) if triangulated_with_calibration(p) => {
+    // A grid reconstruction writes its markers' sensitivities beside them.
+    let calibration = match (
+        rig,
+        &summary,
+        beside(super::files::CALIBRATION_SENSITIVITY_FILE),
+    ) {
+        (_, _, Some(p)) => Some(super::files::read_calibration_sensitivity(&p)?),
+        (Some(rig), Some(p), None) if triangulated_with_calibration(p) => {
             calibration_sensitivity(rig, &traj)
         }
         _ => None,
@@ -156,6 +162,9 @@ pub fn histories(recon: &Reconstruction) -> Histories {
                 .collect(),
         ),
         datum: recon.summary.datum,
-        calibration: None,
+        calibration: recon
+            .calibration
+            .as_ref()
+            .and_then(|f| f.sensitivities().ok()),
     }
 }

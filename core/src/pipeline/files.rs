@@ -286,9 +286,35 @@ pub fn write_reconstruction(recon: &Reconstruction, dir: &Path) -> Result<(), Pi
         &recon.covariances,
         recon.trajectories.markers,
     )?;
+    if let Some(sensitivity) = &recon.calibration {
+        let path = dir.join(CALIBRATION_SENSITIVITY_FILE);
+        let text = serde_json::to_string_pretty(sensitivity).expect("sensitivities serialise");
+        write_atomic(&path, text.as_bytes()).map_err(|e| io_error(&path, e))?;
+    }
     let summary_path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&recon.summary).expect("summary serialises");
     write_atomic(&summary_path, text.as_bytes()).map_err(|e| io_error(&summary_path, e))
+}
+
+/// The file beside a reconstruction's trajectories with each marker's sensitivity to
+/// the calibration ([`crate::rig::uncertainty::SensitivityFile`]).
+pub const CALIBRATION_SENSITIVITY_FILE: &str = "calibration_sensitivity.json";
+
+/// The sensitivities of a `calibration_sensitivity.json`; an error naming the file
+/// when it is not one.
+pub fn read_calibration_sensitivity(
+    path: &Path,
+) -> Result<Vec<Option<crate::rig::uncertainty::DisplacementSensitivity>>, PipelineError> {
+    let text = crate::text::read_text(path).map_err(|e| io_error(path, e))?;
+    let bad = |what: String| PipelineError::Session {
+        what: format!(
+            "{}: not a calibration sensitivity file: {what}",
+            path.display()
+        ),
+    };
+    let file: crate::rig::uncertainty::SensitivityFile =
+        serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    file.sensitivities().map_err(bad)
 }
 
 #[cfg(test)]

@@ -37,9 +37,10 @@ use crate::progress::{Progress, Staged};
 
 use super::robust;
 use super::summary::{CameraSummary, Iterations, MedianSigma, StageRms, Summary};
+use crate::rig::uncertainty::{CalibrationModel, SensitivityFile};
 use crate::rig::{PoseJson, Rig};
 use crate::stats::median;
-use crate::tracks::{Tracks2d, Trajectories};
+use crate::tracks::{MarkerObservation, Tracks2d, Trajectories};
 
 use super::PipelineError;
 
@@ -152,6 +153,9 @@ pub struct Reconstruction {
     pub covariances: Vec<Option<PointCovariance>>,
     /// Figures for `summary.json`.
     pub summary: Summary,
+    /// Per marker, how the calibration moves its displacements, where the rig carries
+    /// the calibration's covariance (`calibration_sensitivity.json`).
+    pub calibration: Option<SensitivityFile>,
 }
 
 /// Runs resection → partial BA → full BA.
@@ -262,7 +266,10 @@ pub fn reconstruct(
             }
         })
         .collect();
+    let (calibration, calibration_uncertainty) =
+        grid_calibration(rig, tracks, options, &poses, &trajectories);
     let summary = Summary {
+        calibration_uncertainty,
         reprojection_rms_px: StageRms {
             resection: resection.rms_px,
             partial_ba: partial_report.rms_px,
@@ -294,7 +301,102 @@ pub fn reconstruct(
         trajectories,
         covariances,
         summary,
+        calibration,
     })
+}
+
+/// How the rig's calibration moves the reconstructed displacements, per marker at its
+/// mean position: only the intrinsics' covariance takes part (the grid, not the
+/// calibration, poses the cameras), and with each intrinsic moved by ±σ the cameras are
+/// posed again by this reconstruction made on the markers' median observations (one
+/// frame: resection, partial and full adjustment, the same options)
+/// ([`CalibrationModel::reposed`]); with what `summary.json` says of it.
+fn grid_calibration(
+    rig: &Rig,
+    tracks: &Tracks2d,
+    options: &ReconstructOptions,
+    poses: &[Pose],
+    trajectories: &Trajectories,
+) -> (Option<SensitivityFile>, String) {
+    let Some(covariance) = &rig.calibration else {
+        return (
+            None,
+            "not included: the rig carries no calibration covariance".into(),
+        );
+    };
+    let markers = rig.grid.markers();
+    // The markers' median observations as a recording of one frame.
+    let median = reference_pixels(tracks, rig.cameras.len(), markers, Reference::Mean);
+    let still = Tracks2d {
+        t_s: vec![0.0],
+        observations: median
+            .iter()
+            .enumerate()
+            .flat_map(|(k, by_marker)| {
+                by_marker.iter().enumerate().filter_map(move |(j, px)| {
+                    Some(MarkerObservation {
+                        frame: 0,
+                        camera: k as u16,
+                        marker: j as u32,
+                        pixel: (*px)?,
+                    })
+                })
+            })
+            .collect(),
+    };
+    let still_options = ReconstructOptions {
+        reference: Reference::Rest(0),
+        ..*options
+    };
+    let pose = |cameras: &[Option<Camera>]| -> Result<Vec<Pose>, String> {
+        let mut moved = rig.clone();
+        moved.calibration = None;
+        for (c, k) in moved.cameras.iter_mut().zip(cameras) {
+            if let Some(k) = k {
+                let i = &k.intrinsics;
+                (c.fx, c.fy, c.cx, c.cy, c.skew, c.dist) = (i.fx, i.fy, i.cx, i.cy, i.skew, i.dist);
+            }
+        }
+        reconstruct(&moved, &still, &still_options, &crate::progress::Silent)
+            .map(|r| r.poses)
+            .map_err(|e| format!("the cameras could not be posed again: {e}"))
+    };
+    let cameras = rig
+        .cameras
+        .iter()
+        .zip(poses)
+        .map(|(c, pose)| {
+            Some(Camera {
+                intrinsics: c.intrinsics(),
+                pose: *pose,
+            })
+        })
+        .collect();
+    let model = match CalibrationModel::reposed(covariance, &rig.camera_names(), cameras, &pose) {
+        Ok(m) => m,
+        Err(e) => return (None, format!("not included: {e}")),
+    };
+    let per_marker: Vec<_> = (0..trajectories.markers)
+        .map(|j| {
+            let seen: Vec<Vector3<f64>> = (0..trajectories.frames())
+                .filter_map(|f| trajectories.get(f, j))
+                .collect();
+            let mean = seen.iter().sum::<Vector3<f64>>() / seen.len().max(1) as f64;
+            (!seen.is_empty())
+                .then(|| model.displacement_sensitivity(&mean))
+                .flatten()
+        })
+        .collect();
+    let method = format!(
+        "included: the intrinsics' covariance from {}, the cameras posed again on the grid for each",
+        if covariance.source.is_empty() {
+            "the rig"
+        } else {
+            covariance.source.as_str()
+        }
+    );
+    let file = SensitivityFile::of(&method, model.parameters(), &per_marker);
+    (Some(file), method)
 }
 
 /// Stage 1: the linear resections of every camera on the reference observations.

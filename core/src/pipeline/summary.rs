@@ -82,6 +82,10 @@ pub struct Summary {
     /// How uncertain the frame the nominal grid defines is; `None` when the markers
     /// the gauge rests on do not determine a rotation (all on one line).
     pub datum: Option<DatumUncertainty>,
+    /// Whether the amplitudes' σ can include the calibration's uncertainty, and from
+    /// what ("included: …", or "not included: " and why).
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub calibration_uncertainty: String,
     /// Iterations of the partial and the full adjustments.
     pub iterations: Iterations,
     /// Wall time (s).

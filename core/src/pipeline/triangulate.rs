@@ -425,6 +425,7 @@ impl Triangulation {
             median_sigma_mm: super::MedianSigma::of(&self.covariances),
             clock_offsets_s: Default::default(),
             datum: None,
+            calibration_uncertainty: String::new(),
             iterations: super::Iterations {
                 partial_ba: 0,
                 full_ba: 0,
@@ -436,6 +437,7 @@ impl Triangulation {
             trajectories: self.trajectories.clone(),
             covariances: self.covariances.clone(),
             summary,
+            calibration: None,
         })
     }
 }

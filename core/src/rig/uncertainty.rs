@@ -224,13 +224,22 @@ impl CalibrationCovariance {
     }
 }
 
+/// Given the cameras (intrinsics moved), the pose of each as the reconstruction finds it.
+pub type PoseAgain<'a> = dyn Fn(&[Option<Camera>]) -> Result<Vec<crate::camera::Pose>, String> + 'a;
+
+/// One parameter's perturbation: its camera, the cameras with it at +σ and at −σ, σ.
+type Step = (usize, Vec<Option<Camera>>, Vec<Option<Camera>>, f64);
+
 /// The calibration's parameters against the rig's cameras, ready to perturb.
 #[derive(Debug, Clone)]
 pub struct CalibrationModel {
+    /// The parameters taking part, `CAMERA.P`, in the order of `steps`.
+    parameters: Vec<String>,
     /// The cameras as calibrated (None without a pose).
     cameras: Vec<Option<Camera>>,
-    /// Per parameter: its camera, that camera at +σ and at −σ, and σ.
-    steps: Vec<(usize, Camera, Camera, f64)>,
+    /// Per parameter: its camera, every camera with it at +σ and at −σ (the others as
+    /// calibrated, or posed again), and σ.
+    steps: Vec<Step>,
     /// The parameters' covariance.
     covariance: DMatrix<f64>,
 }
@@ -261,16 +270,72 @@ impl CalibrationModel {
             let sigma = matrix[(i, i)].sqrt();
             if let Some(camera) = cameras[k].filter(|_| sigma > 0.0) {
                 kept.push(i);
-                steps.push((k, p.moved(&camera, sigma), p.moved(&camera, -sigma), sigma));
+                let with = |moved: Camera| {
+                    let mut all = cameras.clone();
+                    all[k] = Some(moved);
+                    all
+                };
+                steps.push((
+                    k,
+                    with(p.moved(&camera, sigma)),
+                    with(p.moved(&camera, -sigma)),
+                    sigma,
+                ));
             }
         }
+        let names_kept = kept
+            .iter()
+            .map(|&i| covariance.parameters[i].clone())
+            .collect();
         let covariance =
             DMatrix::from_fn(kept.len(), kept.len(), |i, j| matrix[(kept[i], kept[j])]);
         Ok(Self {
+            parameters: names_kept,
             cameras,
             steps,
             covariance,
         })
+    }
+
+    /// The model of a reconstruction whose cameras' poses come from a grid of known
+    /// points rather than from the calibration: only the intrinsics of `covariance`
+    /// take part, and with each of them moved every camera is posed again by `pose`
+    /// (given the cameras, the new pose of each), as the reconstruction would pose them
+    /// with those intrinsics.
+    pub fn reposed(
+        covariance: &CalibrationCovariance,
+        names: &[&str],
+        cameras: Vec<Option<Camera>>,
+        pose: &PoseAgain,
+    ) -> Result<Self, String> {
+        let intrinsics = covariance
+            .select(|name| {
+                let (_, p) = name.rsplit_once('.')?;
+                let pose = matches!(
+                    Parameter::parse(p)?,
+                    Parameter::Rotation(_) | Parameter::Translation(_)
+                );
+                (!pose).then(|| name.to_string())
+            })
+            .ok_or("the calibration covariance has no intrinsics")?;
+        let mut model = Self::new(&intrinsics, names, cameras)?;
+        for (_, plus, minus, _) in &mut model.steps {
+            for set in [plus, minus] {
+                let poses = pose(set)?;
+                for (camera, p) in set.iter_mut().zip(poses) {
+                    if let Some(c) = camera {
+                        c.pose = p;
+                    }
+                }
+            }
+        }
+        Ok(model)
+    }
+
+    /// The parameters taking part (`CAMERA.P`), in the order of every
+    /// [`DisplacementSensitivity::per_parameter`] it gives.
+    pub fn parameters(&self) -> &[String] {
+        &self.parameters
     }
 
     /// The covariance (mm²) that the calibration adds to a point at `point` (mm, world)
@@ -298,6 +363,7 @@ impl CalibrationModel {
             let Some(v) = views.iter().position(|v| v == k) else {
                 continue;
             };
+            let (plus, minus) = (plus[*k].as_ref()?, minus[*k].as_ref()?);
             let dpi = (plus.project(point).ok()? - minus.project(point).ok()?) / (2.0 * sigma);
             d.set_column(col, &(-inverse * jx[v].transpose() * dpi));
         }
@@ -335,14 +401,8 @@ impl CalibrationModel {
         )?;
         // M(θ')·P: the least-squares inverse of the perturbed cameras' Jacobians (at
         // the point they triangulate from the same pixels) times the calibrated ones'.
-        let mapped = |moved: &Camera, k_moved: usize| -> Option<Matrix3<f64>> {
-            let camera = |k: usize| {
-                if k == k_moved {
-                    *moved
-                } else {
-                    self.cameras[k].expect("seen cameras have poses")
-                }
-            };
+        let mapped = |moved: &[Option<Camera>]| -> Option<Matrix3<f64>> {
+            let camera = |k: usize| moved[k].expect("seen cameras have poses");
             let views: Vec<View> = seen
                 .iter()
                 .map(|(k, _, px)| View {
@@ -363,17 +423,93 @@ impl CalibrationModel {
         let per_parameter = self
             .steps
             .iter()
-            .map(|(k, plus, minus, sigma)| {
-                if !seen.iter().any(|s| s.0 == *k) {
-                    return Some(Matrix3::zeros());
-                }
-                Some((mapped(plus, *k)? - mapped(minus, *k)?) / (2.0 * sigma))
-            })
+            .map(|(_, plus, minus, sigma)| Some((mapped(plus)? - mapped(minus)?) / (2.0 * sigma)))
             .collect::<Option<Vec<_>>>()?;
         Some(DisplacementSensitivity {
             per_parameter,
             covariance: self.covariance.clone(),
         })
+    }
+}
+
+/// Per marker, how a reconstruction's displacements move with the calibration, as
+/// `calibration_sensitivity.json` beside its trajectories holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensitivityFile {
+    /// How the sensitivities were found, in words.
+    pub method: String,
+    /// The parameters, `CAMERA.P`.
+    pub parameters: Vec<String>,
+    /// Their covariance, rows (units of the parameters, squared).
+    pub covariance: Vec<Vec<f64>>,
+    /// Per marker (None: not seen by two cameras), Eₖ per parameter, rows.
+    pub markers: Vec<Option<Vec<[[f64; 3]; 3]>>>,
+}
+
+impl SensitivityFile {
+    /// The file of `per_marker` (each marker's sensitivity to `parameters`).
+    pub fn of(
+        method: &str,
+        parameters: &[String],
+        per_marker: &[Option<DisplacementSensitivity>],
+    ) -> Self {
+        let n = parameters.len();
+        let covariance = per_marker
+            .iter()
+            .flatten()
+            .next()
+            .map(|s| {
+                (0..n)
+                    .map(|i| (0..n).map(|j| s.covariance[(i, j)]).collect())
+                    .collect()
+            })
+            .unwrap_or_default();
+        let rows = |e: &Matrix3<f64>| std::array::from_fn(|r| std::array::from_fn(|c| e[(r, c)]));
+        Self {
+            method: method.to_string(),
+            parameters: parameters.to_vec(),
+            covariance,
+            markers: per_marker
+                .iter()
+                .map(|m| {
+                    m.as_ref()
+                        .map(|s| s.per_parameter.iter().map(rows).collect())
+                })
+                .collect(),
+        }
+    }
+
+    /// The sensitivities again; an error when the covariance is not square over the
+    /// parameters or a marker gives another count.
+    pub fn sensitivities(&self) -> Result<Vec<Option<DisplacementSensitivity>>, String> {
+        let n = self.parameters.len();
+        if self.covariance.len() != n || self.covariance.iter().any(|r| r.len() != n) {
+            return Err(format!(
+                "the covariance is not {n} × {n}, one row per parameter"
+            ));
+        }
+        let covariance = DMatrix::from_fn(n, n, |i, j| self.covariance[i][j]);
+        self.markers
+            .iter()
+            .enumerate()
+            .map(|(j, m)| {
+                let Some(per) = m else { return Ok(None) };
+                if per.len() != n {
+                    return Err(format!(
+                        "marker {j}: {} matrices for {n} parameters",
+                        per.len()
+                    ));
+                }
+                Ok(Some(DisplacementSensitivity {
+                    per_parameter: per
+                        .iter()
+                        .map(|e| Matrix3::from_fn(|r, c| e[r][c]))
+                        .collect(),
+                    covariance: covariance.clone(),
+                }))
+            })
+            .collect()
     }
 }
 
