@@ -215,6 +215,30 @@ fn partial_charuco_views_calibrate_back_to_their_camera() {
     assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
     // A partial view's residuals are its own points'.
     assert_eq!(c.residuals[1].len(), views[1].image_px.len());
+    assert!(
+        c.warnings.iter().all(|w| !w.contains("reprojection")),
+        "{:?}",
+        c.warnings
+    );
+    // A corner 2 px off its place is named (the fit takes 0.4 px of it; its neighbours
+    // pulled by up to 0.32 px are not).
+    let mut moved = views.clone();
+    moved[2].image_px[3].x += 2.0;
+    let id = moved[2].points.as_ref().unwrap()[3];
+    let e = calibrate(
+        &board.points_mm(),
+        &moved,
+        (640, 480),
+        &CalibrationOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        e.warnings
+            .iter()
+            .any(|w| w.starts_with(&format!("view 2: point {id} 1.6"))),
+        "{:?}",
+        e.warnings
+    );
     // A point off the board, or given twice, is refused by name.
     let mut bad = views.clone();
     bad[0].points.as_mut().unwrap()[0] = 24;

@@ -640,13 +640,14 @@ pub fn calibrate(
         let d = (covariance[(i, i)] * covariance[(j, j)]).sqrt();
         if d > 0.0 { covariance[(i, j)] / d } else { 0.0 }
     });
-    let warnings = warnings(
+    let mut warnings = warnings(
         &names,
         &layout.pack(&intrinsics),
         &correlation,
         &covariance,
         views.len(),
     );
+    warnings.extend(stray_points(views, &residuals));
     Ok(Calibration {
         width,
         height,
@@ -712,6 +713,46 @@ fn warnings(
 }
 
 /// Views whose RMS is more than 3 robust σ above the median and above 1.5× the median.
+/// A point whose residual exceeds this many times the median of all points' (and
+/// [`STRAY_FLOOR_PX`]) cannot be where the board puts it.
+pub const STRAY_FACTOR: f64 = 10.0;
+
+/// See [`STRAY_FACTOR`] (px).
+pub const STRAY_FLOOR_PX: f64 = 0.5;
+
+/// Per view, the points whose residual cannot be noise ([`STRAY_FACTOR`]), in words: a
+/// corner or dot the detector put off its place (a speck, a reflection, a fold).
+fn stray_points(views: &[BoardView], residuals: &[Vec<Vector2<f64>>]) -> Vec<String> {
+    let mut norms: Vec<f64> = residuals.iter().flatten().map(|e| e.norm()).collect();
+    let Some(median) = crate::stats::median(&mut norms) else {
+        return Vec::new();
+    };
+    let limit = (STRAY_FACTOR * median).max(STRAY_FLOOR_PX);
+    views
+        .iter()
+        .zip(residuals)
+        .filter_map(|(view, e)| {
+            let stray: Vec<String> = e
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| r.norm() > limit)
+                .map(|(i, r)| {
+                    let point = view.points.as_ref().map_or(i, |ids| ids[i]);
+                    format!("point {point} {:.2} px", r.norm())
+                })
+                .collect();
+            (!stray.is_empty()).then(|| {
+                format!(
+                    "{}: {} off its reprojection by more than {STRAY_FACTOR}× the median residual ({median:.3} px): \
+                     a speck, reflection or fold on the target? Clean it, or leave the view out",
+                    view.name,
+                    stray.join(", ")
+                )
+            })
+        })
+        .collect()
+}
+
 fn outliers(view_rms: &[f64]) -> Vec<usize> {
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
