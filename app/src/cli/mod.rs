@@ -141,8 +141,9 @@ enum SynthCommand {
     /// Renders the frames every camera of the synthetic rig records: rig.json,
     /// truth.csv, corners.json and <camera>/frame_NNNNNN.png.
     Frames(SynthFramesArgs),
-    /// Renders views of a chessboard at random poses seen by a known camera:
-    /// view_NN.png and truth.json (camera, poses, true corners).
+    /// Renders views of a board (chessboard, circle grid, ChArUco, dot plate) at random
+    /// poses seen by a known camera: view_NN.png and truth.json (camera, poses, true
+    /// points).
     Boards(calibrate::SynthBoardsArgs),
     /// Simulates every camera of the synthetic rig as an event camera (640×480):
     /// <camera>.aedat4, rig.json, truth.csv and corners.json.
@@ -645,6 +646,9 @@ fn run_reconstruct(a: ReconstructArgs) -> anyhow::Result<()> {
         s.rejected_observations,
         a.out.display()
     );
+    if !s.calibration_uncertainty.is_empty() {
+        println!("calibration uncertainty: {}", s.calibration_uncertainty);
+    }
     Ok(())
 }
 
