@@ -225,7 +225,8 @@ impl CalibrationCovariance {
 }
 
 /// Given the cameras (intrinsics moved), the pose of each as the reconstruction finds it.
-pub type PoseAgain<'a> = dyn Fn(&[Option<Camera>]) -> Result<Vec<crate::camera::Pose>, String> + 'a;
+pub type PoseAgain<'a> =
+    dyn Fn(&[Option<Camera>]) -> Result<Vec<crate::camera::Pose>, String> + Sync + 'a;
 
 /// One parameter's perturbation: its camera, the cameras with it at +σ and at −σ, σ.
 type Step = (usize, Vec<Option<Camera>>, Vec<Option<Camera>>, f64);
@@ -318,17 +319,22 @@ impl CalibrationModel {
                 (!pose).then(|| name.to_string())
             })
             .ok_or("the calibration covariance has no intrinsics")?;
+        use rayon::prelude::*;
         let mut model = Self::new(&intrinsics, names, cameras)?;
-        for (_, plus, minus, _) in &mut model.steps {
-            for set in [plus, minus] {
+        // Every moved set of cameras posed on its own: in parallel.
+        model
+            .steps
+            .par_iter_mut()
+            .flat_map(|(_, plus, minus, _)| [plus, minus])
+            .try_for_each(|set| -> Result<(), String> {
                 let poses = pose(set)?;
                 for (camera, p) in set.iter_mut().zip(poses) {
                     if let Some(c) = camera {
                         c.pose = p;
                     }
                 }
-            }
-        }
+                Ok(())
+            })?;
         Ok(model)
     }
 
