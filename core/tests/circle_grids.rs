@@ -3,7 +3,7 @@
 //! order, and the camera calibrated back from them.
 
 use nalgebra::Vector2;
-use oscilens_core::calib::calibrate::{CalibrationOptions, board_points};
+use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, board_points};
 use oscilens_core::calib::chessboard::ChessboardOptions;
 use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
 use oscilens_core::calib::circles::detect_circle_grid;
@@ -78,6 +78,45 @@ fn views(board: &Board, count: usize, tilt_deg: f64, seed: u64) -> Vec<DetectedA
         .collect()
 }
 
+/// Each view's board (None: not found), the views named `view 0`, `view 1`, ….
+fn named(found: impl Iterator<Item = Corners>) -> Detections {
+    found
+        .enumerate()
+        .map(|(i, f)| (format!("view {i}").into(), f))
+        .collect()
+}
+
+/// `board` calibrated from `detections` with the default options.
+fn calibrated(detections: &Detections, board: &Board) -> Calibration {
+    calibrate_detections(
+        (640, 480),
+        detections,
+        board,
+        &[],
+        &CalibrationOptions::default(),
+    )
+    .unwrap()
+}
+
+/// [`calibrated`], and the same from the dots' centres as measured (no areas: no
+/// perspective correction).
+fn calibrated_with_and_without_correction(
+    detections: &Detections,
+    board: &Board,
+) -> (Calibration, Calibration) {
+    let plain: Detections = detections
+        .iter()
+        .map(|(p, f)| {
+            let f = f.clone().map(|f| Found {
+                dot_areas_px: None,
+                ..f
+            });
+            (p.clone(), f)
+        })
+        .collect();
+    (calibrated(detections, board), calibrated(&plain, board))
+}
+
 /// Detects `board` in 12 views tilted to 60°, checks the centres against the truth
 /// and calibrates: focal lengths within 0.05 %, the principal point within 0.3 px,
 /// the RMS at the noise level.
@@ -102,26 +141,8 @@ fn found_in_order_and_calibrated_back(board: &Board, seed: u64) {
         rms < 0.1 && worst < 0.3,
         "RMS {rms:.4} px, worst {worst:.4} px"
     );
-    let detections: Detections = views
-        .iter()
-        .enumerate()
-        .map(|(i, (found, _))| (format!("view {i}").into(), Some(found.clone())))
-        .collect();
-    let o = CalibrationOptions::default();
-    let c = calibrate_detections((640, 480), &detections, board, &[], &o).unwrap();
-    let plain: Detections = detections
-        .iter()
-        .map(|(p, f)| {
-            (
-                p.clone(),
-                f.clone().map(|f| Found {
-                    dot_areas_px: None,
-                    ..f
-                }),
-            )
-        })
-        .collect();
-    let c0 = calibrate_detections((640, 480), &plain, board, &[], &o).unwrap();
+    let detections = named(views.iter().map(|(found, _)| Some(found.clone())));
+    let (c, c0) = calibrated_with_and_without_correction(&detections, board);
     let correction = c.dot_correction.as_ref().expect("the centres corrected");
     let (fixed, fixed_worst, _) = errors(Some(&correction.shifts_px));
     println!(
@@ -334,38 +355,8 @@ fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
         }
         println!("white on black: {white_on_black}: views {unread:?} unread");
         assert!(unread.len() <= 3, "views {unread:?} unread");
-        let detections: Detections = views
-            .iter()
-            .enumerate()
-            .map(|(i, (f, _))| (format!("view {i}").into(), f.clone()))
-            .collect();
-        let c = calibrate_detections(
-            (640, 480),
-            &detections,
-            &board,
-            &[],
-            &CalibrationOptions::default(),
-        )
-        .unwrap();
-        // The same without the perspective correction (no dot areas).
-        let plain: Detections = detections
-            .iter()
-            .map(|(p, f)| {
-                let f = f.clone().map(|f| Found {
-                    dot_areas_px: None,
-                    ..f
-                });
-                (p.clone(), f)
-            })
-            .collect();
-        let c0 = calibrate_detections(
-            (640, 480),
-            &plain,
-            &board,
-            &[],
-            &CalibrationOptions::default(),
-        )
-        .unwrap();
+        let detections = named(views.iter().map(|(f, _)| f.clone()));
+        let (c, c0) = calibrated_with_and_without_correction(&detections, &board);
         let correction = c.dot_correction.as_ref().expect("dot centres corrected");
         let (raw, raw_worst, n) = plate_errors(&views, None);
         let (fixed, fixed_worst, _) = plate_errors(&views, Some(&correction.shifts_px));
@@ -491,9 +482,7 @@ fn a_stereo_pair_calibrates_from_a_dot_plate_larger_than_both_views() {
         left.push((format!("l{i}").into(), detect(&board, &l.view(), &options)));
         right.push((format!("r{i}").into(), detect(&board, &r.view(), &options)));
     }
-    let o = CalibrationOptions::default();
-    let cal_l = calibrate_detections((640, 480), &left, &board, &[], &o).unwrap();
-    let cal_r = calibrate_detections((640, 480), &right, &board, &[], &o).unwrap();
+    let (cal_l, cal_r) = (calibrated(&left, &board), calibrated(&right, &board));
     let input = PairInput {
         size: (640, 480),
         board: &board,
@@ -529,19 +518,8 @@ fn a_blurred_noisy_unevenly_lit_dot_plate_calibrates_back() {
     };
     let views = plate_views_rendered(&board, options, 12, 50.0, 41);
     let read = views.iter().filter(|v| v.0.is_some()).count();
-    let detections: Detections = views
-        .iter()
-        .enumerate()
-        .map(|(i, (f, _))| (format!("view {i}").into(), f.clone()))
-        .collect();
-    let c = calibrate_detections(
-        (640, 480),
-        &detections,
-        &board,
-        &[],
-        &CalibrationOptions::default(),
-    )
-    .unwrap();
+    let detections = named(views.iter().map(|(f, _)| f.clone()));
+    let c = calibrated(&detections, &board);
     let correction = c.dot_correction.as_ref().unwrap();
     let (fixed, worst, n) = plate_errors(&views, Some(&correction.shifts_px));
     let (k, truth) = (c.intrinsics, camera());

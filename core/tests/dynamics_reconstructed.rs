@@ -90,6 +90,49 @@ fn reconstructed_mode1_and_mode2_give_their_frequency_shape_and_mode() {
     }
 }
 
+/// The dynamics of a reconstruction of `rec`, its excitation frequency found.
+fn analysed(
+    rec: &SyntheticRecording,
+    recon: &Reconstruction,
+) -> oscilens_core::dynamics::analysis::DynamicsResult {
+    let settings = DynamicsSettings {
+        freq_hz: None,
+        ..DynamicsSettings::default()
+    };
+    analyse(
+        &oscilens_core::pipeline::dynamics::histories(recon),
+        &settings,
+        rec.rig.grid.beam,
+    )
+    .unwrap()
+}
+
+/// Every camera of `rig` with its focal lengths known to `focal_px` and its principal
+/// point to `centre_px` (1σ, independent).
+fn intrinsics_known_to(
+    rig: &oscilens_core::rig::Rig,
+    focal_px: f64,
+    centre_px: f64,
+) -> oscilens_core::rig::uncertainty::CalibrationCovariance {
+    let (mut names, mut variances) = (Vec::new(), Vec::new());
+    for c in &rig.cameras {
+        for (p, s) in [
+            ("fx", focal_px),
+            ("fy", focal_px),
+            ("cx", centre_px),
+            ("cy", centre_px),
+        ] {
+            names.push(format!("{}.{p}", c.name));
+            variances.push(s * s);
+        }
+    }
+    let n = names.len();
+    oscilens_core::rig::uncertainty::CalibrationCovariance::from_matrix(
+        names,
+        &nalgebra::DMatrix::from_fn(n, n, |i, j| if i == j { variances[i] } else { 0.0 }),
+    )
+}
+
 /// The share of markers whose true Z amplitude lies within 2σ of the measured one,
 /// σ from the analysis (the noise's and the datum's), and with the noise's σ alone;
 /// `prior_sigma_mm` is the grid's placement σ told to the reconstruction
@@ -100,16 +143,7 @@ fn within_two_sigma(preset: Preset, seed: u64, prior_sigma_mm: f64) -> (f64, f64
         ..ReconstructOptions::default()
     };
     let (rec, recon) = reconstruction(preset, seed, options);
-    let settings = DynamicsSettings {
-        freq_hz: None,
-        ..DynamicsSettings::default()
-    };
-    let result = analyse(
-        &oscilens_core::pipeline::dynamics::histories(&recon),
-        &settings,
-        rec.rig.grid.beam,
-    )
-    .unwrap();
+    let result = analysed(&rec, &recon);
     let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
     let (mut within, mut within_noise_only) = (0, 0);
     for (j, truth) in truth.iter().enumerate() {
@@ -243,7 +277,6 @@ fn a_simulated_vibrometer_is_aligned_and_gives_the_cameras_true_error() {
 #[test]
 fn a_grid_reconstruction_predicts_what_a_focal_length_error_does_to_its_amplitudes() {
     use nalgebra::{Complex, Vector3};
-    use oscilens_core::rig::uncertainty::CalibrationCovariance;
     let rec = synthesize(&SynthOptions {
         preset: Preset::BeamMode1,
         seed: 7,
@@ -252,18 +285,7 @@ fn a_grid_reconstruction_predicts_what_a_focal_length_error_does_to_its_amplitud
     .unwrap();
     // Each camera's intrinsics known to 0.5 px (focal lengths) and 1 px (centre).
     let mut rig = rec.rig.clone();
-    let (mut names, mut variances) = (Vec::new(), Vec::new());
-    for c in &rig.cameras {
-        for (p, s) in [("fx", 0.5), ("fy", 0.5), ("cx", 1.0), ("cy", 1.0)] {
-            names.push(format!("{}.{p}", c.name));
-            variances.push(s * s);
-        }
-    }
-    let n = names.len();
-    rig.calibration = Some(CalibrationCovariance::from_matrix(
-        names,
-        &nalgebra::DMatrix::from_fn(n, n, |i, j| if i == j { variances[i] } else { 0.0 }),
-    ));
+    rig.calibration = Some(intrinsics_known_to(&rig, 0.5, 1.0));
     let options = ReconstructOptions::default();
     let recon = reconstruct(&rig, &rec.tracks, &options, &Silent).unwrap();
     assert!(
@@ -348,7 +370,6 @@ fn a_grid_reconstruction_predicts_what_a_focal_length_error_does_to_its_amplitud
 #[test]
 #[ignore]
 fn grid_amplitude_sigmas_with_the_calibration_cover_the_truth_over_20_seeds() {
-    use oscilens_core::rig::uncertainty::CalibrationCovariance;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
     let (mut with, mut without, mut n) = (0, 0, 0);
@@ -361,40 +382,24 @@ fn grid_amplitude_sigmas_with_the_calibration_cover_the_truth_over_20_seeds() {
         .unwrap();
         let mut rig = rec.rig.clone();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let (mut names, mut variances) = (Vec::new(), Vec::new());
+        let calibration = intrinsics_known_to(&rig, 3.0, 4.0);
         for c in &mut rig.cameras {
-            for (p, s) in [("fx", 3.0), ("fy", 3.0), ("cx", 4.0), ("cy", 4.0)] {
-                names.push(format!("{}.{p}", c.name));
-                variances.push(s * s);
-                let error = Normal::new(0.0, s).unwrap().sample(&mut rng);
-                match p {
-                    "fx" => c.fx += error,
-                    "fy" => c.fy += error,
-                    "cx" => c.cx += error,
-                    _ => c.cy += error,
-                }
+            for (value, s) in [
+                (&mut c.fx, 3.0),
+                (&mut c.fy, 3.0),
+                (&mut c.cx, 4.0),
+                (&mut c.cy, 4.0),
+            ] {
+                *value += Normal::new(0.0, s).unwrap().sample(&mut rng);
             }
         }
-        let m = names.len();
-        rig.calibration = Some(CalibrationCovariance::from_matrix(
-            names,
-            &nalgebra::DMatrix::from_fn(m, m, |i, j| if i == j { variances[i] } else { 0.0 }),
-        ));
+        rig.calibration = Some(calibration);
         let options = ReconstructOptions {
             prior_sigma_mm: PLACEMENT_SIGMA_MM,
             ..ReconstructOptions::default()
         };
         let recon = reconstruct(&rig, &rec.tracks, &options, &Silent).unwrap();
-        let settings = DynamicsSettings {
-            freq_hz: None,
-            ..DynamicsSettings::default()
-        };
-        let result = analyse(
-            &oscilens_core::pipeline::dynamics::histories(&recon),
-            &settings,
-            rec.rig.grid.beam,
-        )
-        .unwrap();
+        let result = analysed(&rec, &recon);
         let truth = marker_harmonics(&rec.truth, rec.frequency_hz);
         for (j, truth) in truth.iter().enumerate() {
             let h = result.harmonic(j, 2).unwrap();

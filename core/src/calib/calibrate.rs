@@ -91,11 +91,8 @@ impl BoardView {
     }
 
     /// The board points (mm) this view shows, in the order of `image_px`.
-    fn shown(&self, board_mm: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
-        match &self.points {
-            Some(ids) => ids.iter().map(|&k| board_mm[k]).collect(),
-            None => board_mm.to_vec(),
-        }
+    pub fn shown(&self, board_mm: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+        shown_points(self.points.as_deref(), board_mm)
     }
 
     /// Why the view cannot be used with a board of these points, None when it can:
@@ -124,6 +121,15 @@ impl BoardView {
             ));
         }
         partial_problem(ids, board_mm).and_then(bad)
+    }
+}
+
+/// The board points (mm) a view shows: those `points` names (indices into
+/// `board_mm`), or every one, in order, when None.
+pub fn shown_points(points: Option<&[usize]>, board_mm: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    match points {
+        Some(ids) => ids.iter().map(|&k| board_mm[k]).collect(),
+        None => board_mm.to_vec(),
     }
 }
 

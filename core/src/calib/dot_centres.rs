@@ -107,15 +107,9 @@ pub fn dot_correction(
     calibration: &Calibration,
 ) -> Option<DotCorrection> {
     let k = &calibration.intrinsics;
-    let shown = |v: &BoardView| -> Vec<Vector2<f64>> {
-        match &v.points {
-            Some(ids) => ids.iter().map(|&i| board_mm[i]).collect(),
-            None => board_mm.to_vec(),
-        }
-    };
     let mut samples = Vec::new();
     for ((view, areas), pose) in views.iter().zip(areas_px).zip(&calibration.poses) {
-        for (p, &seen) in shown(view).iter().zip(areas) {
+        for (p, &seen) in view.shown(board_mm).iter().zip(areas) {
             samples.push((seen, imaged_circle(k, pose, *p, 1.0)?.1));
         }
     }
@@ -123,7 +117,7 @@ pub fn dot_correction(
     let shifts_px = views
         .iter()
         .zip(&calibration.poses)
-        .map(|(view, pose)| centre_shifts(k, pose, &shown(view), radius_mm))
+        .map(|(view, pose)| centre_shifts(k, pose, &view.shown(board_mm), radius_mm))
         .collect::<Option<_>>()?;
     Some(DotCorrection {
         radius_mm,

@@ -31,7 +31,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
 
 use super::calibrate::{
-    CalibError, CalibrationOptions, Layout, partial_problem, pose_from, refinement,
+    CalibError, CalibrationOptions, Layout, partial_problem, pose_from, refinement, shown_points,
 };
 use super::chessboard::Board;
 use crate::camera::{Intrinsics, Pose, project_cam};
@@ -476,11 +476,10 @@ pub fn calibrate_stereo(
     let shown: Vec<Vec<Vector3<f64>>> = pairs
         .iter()
         .map(|pair| {
-            let at = |k: usize| Vector3::new(board_mm[k].x, board_mm[k].y, 0.0);
-            match &pair.points {
-                Some(ids) => ids.iter().map(|&k| at(k)).collect(),
-                None => (0..board_mm.len()).map(at).collect(),
-            }
+            shown_points(pair.points.as_deref(), &board_mm)
+                .iter()
+                .map(|p| Vector3::new(p.x, p.y, 0.0))
+                .collect()
         })
         .collect();
     let all_labellings = board.labellings();
