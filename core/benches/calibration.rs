@@ -168,14 +168,43 @@ fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
     let board = Board {
         kind: BoardKind::DonutDots(DonutMarkers {
             origin: (4, 3),
-            x_marker: 6,
-            y_marker: 4,
+            x_marker: 7,
+            y_marker: 5,
             white_on_black: false,
         }),
         size: BoardSize { cols: 16, rows: 12 },
         square_mm: 10.0,
     };
     let img = view_2448_by_2048(&board);
+    let found = oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board);
+    assert_eq!(found.len(), 192, "the whole plate");
+    bencher.bench(|| oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board));
+}
+
+/// The plate of [`detect_dot_plate_2448_by_2048`] lit as DICe's photos are (brightest
+/// above the centre, 3.3 : 1 to the bottom corners): the lighting fitted and divided
+/// out before the dots are found.
+#[divan::bench(sample_count = 20)]
+fn detect_dot_plate_unevenly_lit_2448_by_2048(bencher: divan::Bencher) {
+    use oscilens_core::calib::board::DonutMarkers;
+    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
+    let board = Board {
+        kind: BoardKind::DonutDots(DonutMarkers {
+            origin: (4, 3),
+            x_marker: 7,
+            y_marker: 5,
+            white_on_black: false,
+        }),
+        size: BoardSize { cols: 16, rows: 12 },
+        square_mm: 10.0,
+    };
+    let even = view_2448_by_2048(&board);
+    let (w, h) = (even.width() as f64, even.height() as f64);
+    let img = oscilens_core::imgproc::GrayImage::from_fn(even.width(), even.height(), |x, y| {
+        let across = (x as f64 - w / 2.0) / (w / 2.0);
+        let light = (1.0 - 0.55 * y as f64 / h) * (1.0 - 0.45 * across * across);
+        even.get(x, y) * light as f32
+    });
     let found = oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board);
     assert_eq!(found.len(), 192, "the whole plate");
     bencher.bench(|| oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board));

@@ -8,6 +8,7 @@ use oscilens_core::calib::chessboard::ChessboardOptions;
 use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
 use oscilens_core::calib::circles::detect_circle_grid;
 use oscilens_core::camera::Intrinsics;
+use oscilens_core::imgproc::GrayImage;
 use oscilens_core::pipeline::calibration::{
     Corners, Detections, Found, calibrate_detections, detect,
 };
@@ -243,14 +244,15 @@ fn a_grid_cut_by_the_image_edge_or_of_another_size_is_not_taken_for_the_grid() {
 }
 
 /// A stereo-DIC dot plate of 16 × 12 dots, 10 mm apart, its origin marker at dot
-/// (4, 3), the x marker 6 dots along and the y marker 4 dots down.
+/// (4, 3), the x marker 6 places along and the y marker 4 places down (7 and 5 dots
+/// from the origin, both counted).
 fn plate(white_on_black: bool) -> Board {
     use oscilens_core::calib::board::DonutMarkers;
     Board {
         kind: BoardKind::DonutDots(DonutMarkers {
             origin: (4, 3),
-            x_marker: 6,
-            y_marker: 4,
+            x_marker: 7,
+            y_marker: 5,
             white_on_black,
         }),
         size: BoardSize { cols: 16, rows: 12 },
@@ -278,6 +280,19 @@ fn plate_views_rendered(
     tilt_deg: f64,
     seed: u64,
 ) -> Vec<(Corners, Vec<Vector2<f64>>)> {
+    plate_views_edited(board, options, count, tilt_deg, seed, |_, img, _| img)
+}
+
+/// [`plate_views_rendered`], each view's image and true dot images changed by `edit`
+/// (given the view's index) before the plate is looked for.
+fn plate_views_edited(
+    board: &Board,
+    options: BoardRenderOptions,
+    count: usize,
+    tilt_deg: f64,
+    seed: u64,
+    edit: impl Fn(usize, GrayImage, &mut [Vector2<f64>]) -> GrayImage,
+) -> Vec<(Corners, Vec<Vector2<f64>>)> {
     let renderer =
         BoardRenderer::new(camera(), (640, 480), BoardTarget::of(board), options).unwrap();
     let BoardKind::DonutDots(m) = board.kind else {
@@ -285,12 +300,13 @@ fn plate_views_rendered(
     };
     // The markers with a dot's margin around them stay in view.
     let (c, r) = (m.origin.0 as f64, m.origin.1 as f64);
+    let (x, y) = m.steps();
     let p = board.square_mm;
     let keep = [
         Vector2::new(c - 1.0, r - 1.0) * p,
-        Vector2::new(c + m.x_marker as f64 + 1.0, r - 1.0) * p,
-        Vector2::new(c - 1.0, r + m.y_marker as f64 + 1.0) * p,
-        Vector2::new(c + m.x_marker as f64 + 1.0, r + m.y_marker as f64 + 1.0) * p,
+        Vector2::new(c + x as f64 + 1.0, r - 1.0) * p,
+        Vector2::new(c - 1.0, r + y as f64 + 1.0) * p,
+        Vector2::new(c + x as f64 + 1.0, r + y as f64 + 1.0) * p,
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let poses = renderer.random_poses_showing(count, tilt_deg, 1.1..1.5, &keep, &mut rng);
@@ -299,9 +315,10 @@ fn plate_views_rendered(
         .iter()
         .enumerate()
         .map(|(i, pose)| {
-            let img = renderer.render(pose, seed * 100 + i as u64);
+            let mut truth = renderer.corners(pose);
+            let img = edit(i, renderer.render(pose, seed * 100 + i as u64), &mut truth);
             let found = detect(board, &img.view(), &ChessboardOptions::default());
-            (found, renderer.corners(pose))
+            (found, truth)
         })
         .collect()
 }
@@ -350,7 +367,9 @@ fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
             );
             for (k, q) in found.point_ids().into_iter().zip(&found.px) {
                 let e = (q - truth[k]).norm();
-                assert!(e < 0.6, "view {i}: dot {k} {e:.2} px from its truth");
+                // A wrong label is a pitch (30 px or more) off; the ellipse's own
+                // perspective bias reaches 0.6 px on the far side of a 60° view.
+                assert!(e < 1.0, "view {i}: dot {k} {e:.2} px from its truth");
             }
         }
         println!("white on black: {white_on_black}: views {unread:?} unread");
@@ -384,7 +403,76 @@ fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
             fixed < 0.5 * raw,
             "corrected {fixed} px vs {raw} px as measured"
         );
+        // The worst, 0.11 px: a dot of the plate's last column, its box reaching the
+        // plate's border in a 60° view.
+        assert!(fixed_worst < 0.15, "corrected, worst {fixed_worst} px");
     }
+}
+
+/// A plate as a real photo shows it (DICe's 2448 × 2048 calibration set): lit from
+/// above its centre, the ground falling from 190 there to 55 at the bottom corners
+/// (3.3 : 1, as measured on DICe's photos), so that a global threshold between dots
+/// and ground cuts through the dim ground, and printed with y 90° anticlockwise of x
+/// as the camera sees it (here every other image mirrored left to right). Every view
+/// is read, 90 % of the dots in it each named as its truth, and the views calibrate
+/// back.
+#[test]
+fn an_unevenly_lit_plate_with_its_y_axis_either_way_is_read_and_calibrates_back() {
+    let board = plate(false);
+    let (w, h) = (640.0f64, 480.0f64);
+    let lit = |i: usize, img: GrayImage, truth: &mut [Vector2<f64>]| {
+        let mirrored = i % 2 == 1;
+        if mirrored {
+            for t in truth.iter_mut() {
+                t.x = w - 1.0 - t.x;
+            }
+        }
+        GrayImage::from_fn(img.width(), img.height(), |x, y| {
+            let source = if mirrored { img.width() - 1 - x } else { x };
+            let across = (x as f64 - w / 2.0) / (w / 2.0);
+            let light = (1.0 - 0.55 * y as f64 / h) * (1.0 - 0.45 * across * across);
+            img.get(source, y) * light as f32
+        })
+    };
+    // Dots and ground of DICe's photos' contrast (about 10 and 190 where brightest).
+    let options = BoardRenderOptions {
+        levels: [100.0, 10.0, 190.0],
+        ..BoardRenderOptions::default()
+    };
+    let views = plate_views_edited(&board, options, 12, 50.0, 57, lit);
+    for (i, (found, truth)) in views.iter().enumerate() {
+        let found = found
+            .as_ref()
+            .unwrap_or_else(|| panic!("view {i} not read"));
+        let in_view = truth
+            .iter()
+            .filter(|t| t.x > 8.0 && t.y > 8.0 && t.x < 631.0 && t.y < 471.0)
+            .count();
+        println!("view {i}: {} of {in_view}", found.px.len());
+        assert!(
+            found.px.len() * 10 >= in_view * 9,
+            "view {i}: {} of {in_view} dots in view",
+            found.px.len()
+        );
+        for (k, q) in found.point_ids().into_iter().zip(&found.px) {
+            let e = (q - truth[k]).norm();
+            assert!(e < 1.0, "view {i}: dot {k} {e:.2} px from its truth");
+        }
+    }
+    // The unmirrored views calibrate back to the camera.
+    let unmirrored = views.iter().step_by(2).map(|(f, _)| f.clone());
+    let c = calibrated(&named(unmirrored), &board);
+    let (k, truth) = (c.intrinsics, camera());
+    println!(
+        "unevenly lit plate: fx {:+.4} %, cx {:+.3} px, cy {:+.3} px, RMS {:.4} px",
+        100.0 * (k.fx / truth.fx - 1.0),
+        k.cx - truth.cx,
+        k.cy - truth.cy,
+        c.rms_px
+    );
+    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
+    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
 }
 
 #[test]

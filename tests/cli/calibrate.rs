@@ -200,7 +200,7 @@ fn calibrate_writes_a_camera_file_and_leaves_out_images_without_a_board() {
     // A dot plate without its markers, or with one off the plate.
     fails_with(&charuco("donut-dots:10x8"), "needs origin=C:R");
     fails_with(
-        &charuco("donut-dots:10x8,origin=2:2,x-marker=8,y-marker=4"),
+        &charuco("donut-dots:10x8,origin=2:2,x-marker=9,y-marker=4"),
         "beyond a plate of 10x8 dots",
     );
     fails_with(
@@ -461,5 +461,67 @@ fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
     fails_with(
         &["synth", "boards", "--out", d, "--noise=-1"],
         "must not be negative",
+    );
+}
+
+/// DICe's real stereo calibration photos of a dot plate (dicengine/dice,
+/// tests/component/images/CalB-sys2-00NN_{0,1}.jpeg: 14 pairs, 2448 × 2048, Point Grey
+/// Grasshopper; the plate as tests/component/cal/stereo_marker_dots_input.xml gives it:
+/// 10 × 8 dots of 3.5 mm pitch, origin 2:2, 6 dots to the x marker and 4 to the y
+/// marker, y anticlockwise of x as the cameras see it, the plate larger than the
+/// views, lit 3.3 : 1 from above). DICe's own test asks a stereo RMS under 0.75 px.
+/// Ignored: the photos are not in ../shared/data yet; put them in
+/// `dice_stereo_dot_plate/` there (or under OSCILENS_DATA) and run
+/// `cargo test --release -p oscilens --test cli -- --ignored dices_real_dot_plate`.
+#[test]
+#[ignore = "needs DICe's CalB-sys2 photos in shared/data/dice_stereo_dot_plate"]
+fn dices_real_dot_plate_photos_calibrate_as_a_pair_under_its_rms() {
+    let folder = shared("dice_stereo_dot_plate");
+    let side = |suffix: &str| -> Vec<String> {
+        (1..=14)
+            .map(|n| folder.join(format!("CalB-sys2-{n:04}_{suffix}.jpeg")))
+            .map(|p| {
+                assert!(p.exists(), "{} missing (see this test's doc)", p.display());
+                p.to_string_lossy().into_owned()
+            })
+            .collect()
+    };
+    let (left, right) = (side("0"), side("1"));
+    let dir = temp_dir("dice-dot-plate");
+    let out = dir.join("stereo.json");
+    let mut args = vec![
+        "calibrate-stereo",
+        "--board",
+        "donut-dots:10x8,origin=2:2,x-marker=6,y-marker=4",
+        "--square-mm",
+        "3.5",
+        "--out",
+        out.to_str().unwrap(),
+        "--left",
+    ];
+    args.extend(left.iter().map(String::as_str));
+    args.push("--right");
+    args.extend(right.iter().map(String::as_str));
+    succeeds(&args);
+    let stereo = read_json(&out);
+    let rms = |v: &serde_json::Value| v.as_f64().unwrap();
+    println!(
+        "DICe plate: {} pairs, stereo RMS {:.4} px, left {:.4}, right {:.4} px, baseline {:.3} mm",
+        stereo["pairs"],
+        rms(&stereo["rms_px"]),
+        rms(&stereo["left"]["rms_px"]),
+        rms(&stereo["right"]["rms_px"]),
+        rms(&stereo["baseline_mm"])
+    );
+    // Every pair read, each camera from all 14 views.
+    assert_eq!(stereo["pairs"].as_u64(), Some(14));
+    for camera in ["left", "right"] {
+        assert_eq!(stereo[camera]["views"].as_array().unwrap().len(), 14);
+        assert!(rms(&stereo[camera]["rms_px"]) < 0.75);
+    }
+    assert!(
+        rms(&stereo["rms_px"]) < 0.75,
+        "stereo RMS {}",
+        stereo["rms_px"]
     );
 }

@@ -805,8 +805,8 @@ fn the_calibration_tab_calibrates_a_dot_plate_of_its_markers() {
     use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
     let donut = DonutMarkers {
         origin: (3, 2),
-        x_marker: 5,
-        y_marker: 4,
+        x_marker: 6,
+        y_marker: 5,
         white_on_black: false,
     };
     let board = Board {

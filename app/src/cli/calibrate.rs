@@ -14,7 +14,7 @@ use super::StderrProgress;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and, N and M dots from it, the x and y axes; `,white-on-black` after it for white dots.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and the x and y axes, N and M dots from the origin counting both ends (as DICe counts them); `,white-on-black` after it for white dots.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).
@@ -258,7 +258,7 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateStereoArgs {
-    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and, N and M dots from it, the x and y axes; `,white-on-black` after it for white dots.
+    /// The target: `chessboard:COLSxROWS` inner corners, e.g. chessboard:9x6; `circles:COLSxROWS` dots (dark on white, a square grid; --square-mm is their pitch); `acircles:COLSxROWS`, OpenCV's asymmetric grid (COLS dots per row, 2 × --square-mm apart, odd rows shifted by --square-mm), e.g. acircles:4x11; or `charuco:COLSxROWS:DICT` squares, OpenCV's ChArUco board with --marker-mm markers of dictionary DICT, e.g. charuco:5x7:DICT_4X4_50 (`:legacy` after it: OpenCV's layout before 4.6); or `donut-dots:COLSxROWS,origin=C:R,x-marker=N,y-marker=M` dots, a stereo-DIC plate (--square-mm the pitch) whose hollow dots mark the origin (column C, row R, from 0) and the x and y axes, N and M dots from the origin counting both ends (as DICe counts them); `,white-on-black` after it for white dots.
     #[arg(long)]
     board: String,
     /// Side of a square (mm).

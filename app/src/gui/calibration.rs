@@ -289,14 +289,14 @@ impl CalibrationPanel {
         );
         count(
             &mut d.x_marker,
-            "x marker +",
-            "dots from the origin to the x marker",
+            "dots to x marker ",
+            "dots from the origin to the x marker, both counted (DICe's num_cal_fiducials_origin_to_x_marker)",
             ui,
         );
         count(
             &mut d.y_marker,
-            "y marker +",
-            "dots from the origin to the y marker",
+            "to y marker ",
+            "dots from the origin to the y marker, both counted",
             ui,
         );
         ui.checkbox(&mut d.white_on_black, "white on black");

@@ -100,15 +100,18 @@ pub enum BoardKind {
     DonutDots(DonutMarkers),
 }
 
-/// The hollow dots of a dot plate, as VIC-3D and DICe describe them: the origin dot
-/// and how many dots from it the x and the y markers are.
+/// The hollow dots of a dot plate, as DICe describes them (`cal_origin_x`,
+/// `cal_origin_y`, `num_cal_fiducials_origin_to_x_marker`, `…_to_y_marker`): the origin
+/// dot and how many dots lie from it to the x and the y marker, both ends counted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DonutMarkers {
     /// The origin marker's dot (column, row; from 0 at the plate's first dot).
     pub origin: (usize, usize),
-    /// Dots from the origin to the x marker, along the origin's row (+x).
+    /// Dots from the origin to the x marker along the origin's row (+x), the origin
+    /// and the marker counted: the marker is `x_marker − 1` places from the origin.
     pub x_marker: usize,
-    /// Dots from the origin to the y marker, along the origin's column (+y).
+    /// Dots from the origin to the y marker along the origin's column (+y), both
+    /// counted.
     pub y_marker: usize,
     /// White dots on black (else black dots on white).
     pub white_on_black: bool,
@@ -118,11 +121,20 @@ impl DonutMarkers {
     /// The grid positions (column, row) of the origin, x and y markers.
     pub fn positions(&self) -> [(usize, usize); 3] {
         let (c, r) = self.origin;
-        [(c, r), (c + self.x_marker, r), (c, r + self.y_marker)]
+        let (x, y) = self.steps();
+        [(c, r), (c + x, r), (c, r + y)]
+    }
+
+    /// Places from the origin to the x and to the y marker.
+    pub fn steps(&self) -> (usize, usize) {
+        (
+            self.x_marker.saturating_sub(1),
+            self.y_marker.saturating_sub(1),
+        )
     }
 
     /// Why these markers cannot be on a plate of `size` dots, None when they can:
-    /// each marker on the plate, at least 2 dots from the origin.
+    /// each marker on the plate, at least 2 places from the origin.
     pub fn problem(&self, size: BoardSize) -> Option<String> {
         let (c, r) = self.origin;
         if c >= size.cols || r >= size.rows {
@@ -131,17 +143,20 @@ impl DonutMarkers {
                 size.cols, size.rows
             ));
         }
-        if self.x_marker < 2 || self.y_marker < 2 {
+        if self.x_marker < 3 || self.y_marker < 3 {
             return Some(format!(
-                "x-marker {} and y-marker {}: each marker must be at least 2 dots from the origin",
+                "x-marker {} and y-marker {}: each counts the dots from the origin to its \
+                 marker, both included, and must be at least 3",
                 self.x_marker, self.y_marker
             ));
         }
-        if c + self.x_marker >= size.cols || r + self.y_marker >= size.rows {
+        let (x, y) = self.steps();
+        if c + x >= size.cols || r + y >= size.rows {
             return Some(format!(
-                "the x marker (column {}) or the y marker (row {}) is beyond a plate of {}x{} dots",
-                c + self.x_marker,
-                r + self.y_marker,
+                "the x marker (column {}) or the y marker (row {}) is beyond a plate of {}x{} dots \
+                 (x-marker and y-marker count the origin and the marker)",
+                c + x,
+                r + y,
                 size.cols,
                 size.rows
             ));

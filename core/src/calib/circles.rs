@@ -32,6 +32,7 @@
 use std::collections::HashMap;
 
 use nalgebra::{Matrix3, Vector2};
+use rayon::prelude::*;
 
 use super::regions::{Blob, DarkRuns, NO_REGION, convex_hull, dark_regions, largest_quadrilateral};
 
@@ -43,7 +44,8 @@ use crate::imgproc::ImageView;
 pub struct SeenDot {
     /// The grey-level centroid (px).
     pub centre_px: Vector2<f64>,
-    /// Its pixels below the threshold (px²).
+    /// Its area (px²): the sum of its pixels' darkness weights (those of the
+    /// centroid), which blur and the threshold do not change.
     pub area_px: f64,
 }
 
@@ -78,20 +80,13 @@ pub fn detect_circle_grid_dots(img: &ImageView, board: &Board) -> Option<Vec<See
     if dots[n - 1].area / dots[0].area > 12.0 {
         return None;
     }
-    let centres: Vec<Vector2<f64>> = dots
-        .iter()
+    let seen: Vec<SeenDot> = dots
+        .par_iter()
         .map(|b| refined_centre(img, &runs, b, threshold))
         .collect();
+    let centres: Vec<Vector2<f64>> = seen.iter().map(|d| d.centre_px).collect();
     let order = grid_order(&centres, &board.lattice())?;
-    Some(
-        order
-            .into_iter()
-            .map(|k| SeenDot {
-                centre_px: centres[k],
-                area_px: dots[k].area,
-            })
-            .collect(),
-    )
+    Some(order.into_iter().map(|k| seen[k]).collect())
 }
 
 /// Otsu's threshold of the image's grey levels (256 bins over their range), from
@@ -145,28 +140,36 @@ const RIM_PX: usize = 2;
 /// The grey-level centroid of a dot: over its dark pixels and the lighter ones within
 /// [`RIM_PX`] of them that belong to no other dark region (a neighbouring dot, the
 /// background beyond the board), each weighted by its darkness between the white
-/// around the dot (the brightest tenth of its box) and its black (the darkest tenth),
-/// 0 at white and 1 at black.
+/// around the dot and its black (the darkest tenth of its box), 0 at white and 1 at
+/// black. The white is the plane fitted to the light pixels of its box beyond every
+/// region's rim (the brightest tenth where they are too few): under uneven light one side of a
+/// dot's ground is darker than the other, and a single white would weigh it in.
+/// Its area is the sum of those weights (px²; the thresholded pixels' count where no
+/// contrast shows).
 pub(super) fn refined_centre(
     img: &ImageView,
     runs: &DarkRuns,
     blob: &Blob,
     threshold: f32,
-) -> Vector2<f64> {
+) -> SeenDot {
+    let unrefined = SeenDot {
+        centre_px: blob.centroid(),
+        area_px: blob.area,
+    };
     let pad = RIM_PX + 1;
     let x0 = blob.min.0.saturating_sub(pad);
     let y0 = blob.min.1.saturating_sub(pad);
     let x1 = (blob.max.0 + pad).min(img.width() - 1);
     let y1 = (blob.max.1 + pad).min(img.height() - 1);
     let labels = runs.window((x0, y0), (x1, y1));
-    let w = x1 - x0 + 1;
-    let mine = |x: usize, y: usize| labels[(y - y0) * w + x - x0] == blob.label;
-    let in_rim = |x: usize, y: usize| {
-        labels[(y - y0) * w + x - x0] == NO_REGION
-            && (y.saturating_sub(RIM_PX).max(y0)..=(y + RIM_PX).min(y1)).any(|yy| {
-                (x.saturating_sub(RIM_PX).max(x0)..=(x + RIM_PX).min(x1)).any(|xx| mine(xx, yy))
-            })
-    };
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mine_mask: Vec<bool> = labels.iter().map(|&l| l == blob.label).collect();
+    let any_mask: Vec<bool> = labels.iter().map(|&l| l != NO_REGION).collect();
+    // Within RIM_PX of this dot's pixels, and of any region's.
+    let (near_mine, near_any) = (dilated(&mine_mask, w, h), dilated(&any_mask, w, h));
+    let at = |x: usize, y: usize| (y - y0) * w + x - x0;
+    let mine = |x: usize, y: usize| mine_mask[at(x, y)];
+    let in_rim = |x: usize, y: usize| labels[at(x, y)] == NO_REGION && near_mine[at(x, y)];
     let mut values: Vec<f32> = (y0..=y1)
         .flat_map(|y| (x0..=x1).map(move |x| (x, y)))
         .map(|(x, y)| img.get(x, y))
@@ -176,14 +179,21 @@ pub(super) fn refined_centre(
     let black = values[..tenth].iter().sum::<f32>() / tenth as f32;
     let white = values[values.len() - tenth..].iter().sum::<f32>() / tenth as f32;
     if !(white > threshold && threshold > black) {
-        return blob.centroid();
+        return unrefined;
     }
+    // Ground: no region's pixel, nor within a rim of one (this dot's or another's).
+    let near_region = |x: usize, y: usize| near_any[at(x, y)];
+    let ground = ground_plane(img, (x0, y0), (x1, y1), threshold, near_region)
+        .filter(|(_, rms)| *rms < GROUND_FIT * (white - black))
+        .map(|(plane, _)| plane);
+    let white_at = |x: usize, y: usize| ground.as_ref().map_or(white, |g| g(x, y).max(threshold));
     let (mut sum, mut sx, mut sy) = (0.0, 0.0, 0.0);
     for y in y0..=y1 {
         for x in x0..=x1 {
             if !(mine(x, y) || in_rim(x, y)) {
                 continue;
             }
+            let white = white_at(x, y);
             let weight = (((white - img.get(x, y)) / (white - black)).clamp(0.0, 1.0)) as f64;
             sum += weight;
             sx += weight * x as f64;
@@ -191,10 +201,94 @@ pub(super) fn refined_centre(
         }
     }
     if sum > 0.0 {
-        Vector2::new(sx / sum, sy / sum)
+        SeenDot {
+            centre_px: Vector2::new(sx / sum, sy / sum),
+            area_px: sum,
+        }
     } else {
-        blob.centroid()
+        unrefined
     }
+}
+
+/// `mask` (w × h, row-major) grown by [`RIM_PX`] each way (a square), in two
+/// one-dimensional passes.
+fn dilated(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut rows = vec![false; w * h];
+    for y in 0..h {
+        let line = &mask[y * w..(y + 1) * w];
+        for x in 0..w {
+            let (a, b) = (x.saturating_sub(RIM_PX), (x + RIM_PX).min(w - 1));
+            rows[y * w + x] = line[a..=b].iter().any(|&m| m);
+        }
+    }
+    let mut out = vec![false; w * h];
+    for y in 0..h {
+        let (a, b) = (y.saturating_sub(RIM_PX), (y + RIM_PX).min(h - 1));
+        for x in 0..w {
+            out[y * w + x] = (a..=b).any(|yy| rows[yy * w + x]);
+        }
+    }
+    out
+}
+
+/// Fewest light pixels a ground plane is fitted to.
+const GROUND_PIXELS: usize = 12;
+
+/// Largest RMS misfit of a ground plane, in the dot's contrast: ground that is not a
+/// plane (the board's edge, a neighbour's blur) is not lighting, and the brightest
+/// tenth serves instead.
+const GROUND_FIT: f32 = 0.04;
+
+/// The plane v = a + b·(x − x0) + c·(y − y0) fitted to the pixels of box (x0, y0) …
+/// (x1, y1) lighter than `threshold` and not `skipped`, and its RMS misfit (grey
+/// levels); None when they are fewer than [`GROUND_PIXELS`], or than a quarter of
+/// that in a quarter of the box.
+fn ground_plane(
+    img: &ImageView,
+    (x0, y0): (usize, usize),
+    (x1, y1): (usize, usize),
+    threshold: f32,
+    skipped: impl Fn(usize, usize) -> bool,
+) -> Option<(impl Fn(usize, usize) -> f32, f32)> {
+    let mut normal = nalgebra::Matrix3::<f64>::zeros();
+    let mut rhs = nalgebra::Vector3::<f64>::zeros();
+    let mut count = 0;
+    // Ground pixels per quarter of the box: a plane extrapolated over a quarter with
+    // none tilts with the noise.
+    let mut quarters = [0usize; 4];
+    let (mx, my) = ((x0 + x1) / 2, (y0 + y1) / 2);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let v = img.get(x, y);
+            if v <= threshold || skipped(x, y) {
+                continue;
+            }
+            let q = nalgebra::Vector3::new(1.0, (x - x0) as f64, (y - y0) as f64);
+            normal += q * q.transpose();
+            rhs += q * v as f64;
+            count += 1;
+            quarters[usize::from(x > mx) + 2 * usize::from(y > my)] += 1;
+        }
+    }
+    if count < GROUND_PIXELS || quarters.iter().any(|&n| n < GROUND_PIXELS / 4) {
+        return None;
+    }
+    let p = normal.try_inverse()? * rhs;
+    if !p.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let plane =
+        move |x: usize, y: usize| (p.x + p.y * (x - x0) as f64 + p.z * (y - y0) as f64) as f32;
+    let mut squares = 0.0f64;
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let v = img.get(x, y);
+            if v > threshold && !skipped(x, y) {
+                squares += ((v - plane(x, y)) as f64).powi(2);
+            }
+        }
+    }
+    Some((plane, (squares / count as f64).sqrt() as f32))
 }
 
 /// The order of `centres` on the board's `lattice` (`order[k]`: the centre of point

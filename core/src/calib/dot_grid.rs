@@ -4,18 +4,23 @@
 //! than the view, so a view gives the dots it shows, named by their place on the plate
 //! (row-major over all `cols × rows` dots, as [`Board::points_mm`]).
 //!
-//! The dots are the dark regions below an Otsu threshold (of the inverted image for
-//! white dots) that are ellipses to within their pixels (`elliptic`) and do not touch
+//! The dots are the dark regions below an Otsu threshold (of the image with its uneven
+//! lighting divided out, `imgproc::flat_field`; inverted first for white dots) that
+//! are ellipses to within their pixels (`elliptic`) and do not touch
 //! the image's edge; a hollow dot is a region whose centre
 //! is light and enclosed by it. Each centre is the grey-level centroid of the circle
 //! grids' detector (`calib::circles`): for a ring as for a disc, the centre of the
 //! imaged ellipse, with the same perspective bias.
 //!
 //! Labelling. Of every three hollow dots and each way of naming them origin, x and y
-//! marker that keeps the plate's handedness (x × y into the image: the plate seen from
-//! its front), the axes are walked: from the origin towards each marker, the nearest
-//! dot within 12° of the direction that remains, step after step; the walk must reach
-//! the marker in exactly `x_marker` (`y_marker`) steps over solid dots. The plate then
+//! marker, the axes are walked: from the origin towards each marker, the nearest dot
+//! within 12° of the direction that remains, step after step; the walk must reach the
+//! marker in exactly `x_marker − 1` (`y_marker − 1`) steps over solid dots (DICe counts
+//! the origin and the marker). Either handedness is read: DICe's and VIC-3D's plates
+//! put y 90° anticlockwise of x as the camera sees them, OpenCV's boards clockwise (a
+//! plane's mirror labelling is the same plane seen from its other side); where both
+//! namings hold, as when the markers are equally far from the origin, the clockwise
+//! one is kept, so that every camera of a rig names the plate alike. The plate then
 //! grows from the two axes: each free grid place beside a labelled one is predicted
 //! from the labelled dots within two places of it (their homography when there are six
 //! or more, else their affine map: local, so that lens distortion does not matter)
@@ -30,18 +35,21 @@
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use nalgebra::{Matrix3, Vector2, Vector3};
+use rayon::prelude::*;
 
 use super::board::{Board, BoardKind, DonutMarkers};
 use super::circles::{SeenDot, otsu, refined_centre};
 use super::regions::{Blob, DarkRuns, NO_REGION, dark_regions};
 use crate::geometry::homography;
-use crate::imgproc::{GrayImage, ImageView, sample::bilinear};
+use crate::imgproc::{GrayImage, ImageView, flat_field::Lighting, sample::bilinear};
 
-/// A dot: its centre (px), its area (px²) and whether it is hollow.
+/// A dot: its centre (px), its area (px²: its region's pixels), its area as its grey
+/// levels weigh it (px², [`SeenDot::area_px`]) and whether it is hollow.
 #[derive(Debug, Clone, Copy)]
 struct Dot {
     centre: Vector2<f64>,
     area: f64,
+    ink_area: f64,
     hollow: bool,
 }
 
@@ -70,11 +78,12 @@ pub fn detect_dot_grid(img: &ImageView, board: &Board) -> Vec<(usize, SeenDot)> 
         return Vec::new();
     };
     let index = SpatialIndex::new(&dots);
-    let hollow: Vec<usize> = (0..dots.len()).filter(|&k| dots[k].hollow).collect();
+    let hollow = marker_candidates(&dots);
     if hollow.len() < 3 || hollow.len() > MAX_HOLLOW {
         return Vec::new();
     }
-    let mut best: HashMap<(i32, i32), usize> = HashMap::new();
+    // The labelling with most dots; of two alike, the clockwise one.
+    let mut best: (usize, bool, HashMap<(i32, i32), usize>) = (0, false, HashMap::new());
     for a in 0..hollow.len() {
         for b in 0..hollow.len() {
             for c in 0..hollow.len() {
@@ -82,27 +91,60 @@ pub fn detect_dot_grid(img: &ImageView, board: &Board) -> Vec<(usize, SeenDot)> 
                     continue;
                 }
                 let named = [hollow[a], hollow[b], hollow[c]];
+                let clockwise = clockwise(&dots, named);
                 if let Some(grid) = label(&dots, &index, named, &markers, board)
-                    && grid.len() > best.len()
+                    && (grid.len(), clockwise) > (best.0, best.1)
                 {
-                    best = grid;
+                    best = (grid.len(), clockwise, grid);
                 }
             }
         }
     }
+    let best = best.2;
     let cols = board.size.cols;
     let mut out: Vec<(usize, SeenDot)> = best
         .into_iter()
         .map(|((c, r), k)| {
             let dot = SeenDot {
                 centre_px: dots[k].centre,
-                area_px: dots[k].area,
+                area_px: dots[k].ink_area,
             };
             (r as usize * cols + c as usize, dot)
         })
         .collect();
     out.sort_by_key(|p| p.0);
     out
+}
+
+/// Least and most area of a hollow dot, in the solid dots' typical area: a ring whose
+/// hole is half its diameter covers 0.75 of a dot, and a view tilted to 60° images its
+/// far dots at a third of its near ones' area; a photo's grain regions are a few
+/// hundredths of a dot.
+const HOLLOW_AREA: std::ops::RangeInclusive<f64> = 0.1..=4.0;
+
+/// The hollow dots that may be markers: those of about a solid dot's area (a real
+/// photo's grain and shading give small hollow-looking regions by the dozen).
+fn marker_candidates(dots: &[Dot]) -> Vec<usize> {
+    let Some(typical) = typical_area(dots) else {
+        return Vec::new();
+    };
+    (0..dots.len())
+        .filter(|&k| dots[k].hollow && HOLLOW_AREA.contains(&(dots[k].area / typical)))
+        .collect()
+}
+
+/// The area (px²) of the plate's solid dots: the area-weighted median of the solid
+/// regions, so that specks, however many, do not count for their number. None
+/// without a solid region.
+fn typical_area(dots: &[Dot]) -> Option<f64> {
+    let mut solid: Vec<f64> = dots.iter().filter(|d| !d.hollow).map(|d| d.area).collect();
+    solid.sort_by(f64::total_cmp);
+    let half = solid.iter().sum::<f64>() / 2.0;
+    let mut below = 0.0;
+    solid.into_iter().find(|&a| {
+        below += a;
+        below >= half
+    })
 }
 
 /// The image with dark and light swapped (about the mean of its extremes).
@@ -117,22 +159,42 @@ fn inverted(img: &ImageView) -> GrayImage {
     GrayImage::from_fn(img.width(), img.height(), |x, y| lo + hi - img.get(x, y))
 }
 
+/// Light brighter than its dimmest by at most this factor is even enough for one
+/// threshold (dots are 5–20 times darker than their ground).
+const EVEN_LIGHT: f64 = 1.25;
+
 /// Every dot of the image, solid and hollow, with its refined centre; None when the
-/// image has no two grey levels.
+/// image has no two grey levels. The regions are those of the image with its lighting
+/// made even (where it is not even to within [`EVEN_LIGHT`]); each centre is weighed
+/// in the image's own grey levels, against its own ground (`circles::refined_centre`).
 fn find_dots(img: &ImageView) -> Option<Vec<Dot>> {
-    let threshold = otsu(img)?;
-    let (blobs, runs) = dark_regions(img, threshold);
+    let lighting = Lighting::of(img)?;
+    let flattened = (lighting.spread() > EVEN_LIGHT).then(|| lighting.flatten(img));
+    let flat = flattened.as_ref().map_or(*img, |f| f.view());
+    let threshold = otsu(&flat)?;
+    let (blobs, runs) = dark_regions(&flat, threshold);
     Some(
         blobs
-            .iter()
+            .par_iter()
             .filter(|b| b.area >= 12.0 && !b.edge)
             .filter_map(|b| {
-                let hollow = is_hollow(&runs, b) || light_centre(img, b);
+                let hollow = is_hollow(&runs, b) || light_centre(&flat, b);
                 let solid = elliptic(b);
-                (hollow || solid).then(|| Dot {
-                    centre: refined_centre(img, &runs, b, threshold),
-                    area: b.area,
-                    hollow,
+                let c = b.centroid();
+                let gain = if flattened.is_some() {
+                    lighting.gain_at(c.x, c.y)
+                } else {
+                    1.0
+                };
+                let local_threshold = threshold / gain;
+                (hollow || solid).then(|| {
+                    let seen = refined_centre(img, &runs, b, local_threshold);
+                    Dot {
+                        centre: seen.centre_px,
+                        area: b.area,
+                        ink_area: seen.area_px,
+                        hollow,
+                    }
                 })
             })
             .collect(),
@@ -203,10 +265,7 @@ struct SpatialIndex {
 
 impl SpatialIndex {
     fn new(dots: &[Dot]) -> Self {
-        let mut areas: Vec<f64> = dots.iter().map(|d| d.area).collect();
-        areas.sort_by(f64::total_cmp);
-        let median = areas.get(areas.len() / 2).copied().unwrap_or(16.0);
-        let cell = 4.0 * median.sqrt();
+        let cell = 4.0 * typical_area(dots).unwrap_or(16.0).sqrt();
         let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
         for (k, d) in dots.iter().enumerate() {
             cells.entry(Self::key(cell, d.centre)).or_default().push(k);
@@ -241,6 +300,14 @@ impl SpatialIndex {
     }
 }
 
+/// Whether hollow dots `named` (origin, x and y marker) turn clockwise from x to y
+/// in the image (its y axis pointing down).
+fn clockwise(dots: &[Dot], [origin, x_end, y_end]: [usize; 3]) -> bool {
+    let o = dots[origin].centre;
+    let (ex, ey) = (dots[x_end].centre - o, dots[y_end].centre - o);
+    ex.x * ey.y - ex.y * ey.x > 0.0
+}
+
 /// The plate labelled from hollow dots `named` taken as the origin, x and y markers:
 /// grid place (column, row) → dot; None when the naming does not hold.
 fn label(
@@ -250,24 +317,20 @@ fn label(
     markers: &DonutMarkers,
     board: &Board,
 ) -> Option<HashMap<(i32, i32), usize>> {
-    let (o, x, y) = (dots[origin].centre, dots[x_end].centre, dots[y_end].centre);
-    let (ex, ey) = (x - o, y - o);
-    if ex.x * ey.y - ex.y * ey.x <= 0.0 {
-        return None;
-    }
-    let along_x = walk(dots, index, origin, x_end, markers.x_marker)?;
-    let along_y = walk(dots, index, origin, y_end, markers.y_marker)?;
+    let (x_steps, y_steps) = markers.steps();
+    let along_x = walk(dots, index, origin, x_end, x_steps)?;
+    let along_y = walk(dots, index, origin, y_end, y_steps)?;
     let (oc, or) = (markers.origin.0 as i32, markers.origin.1 as i32);
     let mut grid: HashMap<(i32, i32), usize> = HashMap::new();
     grid.insert((oc, or), origin);
     for (k, &d) in along_x.iter().enumerate() {
         grid.insert((oc + 1 + k as i32, or), d);
     }
-    grid.insert((oc + markers.x_marker as i32, or), x_end);
+    grid.insert((oc + x_steps as i32, or), x_end);
     for (k, &d) in along_y.iter().enumerate() {
         grid.insert((oc, or + 1 + k as i32), d);
     }
-    grid.insert((oc, or + markers.y_marker as i32), y_end);
+    grid.insert((oc, or + y_steps as i32), y_end);
     grow(dots, index, &mut grid, board);
     prune_inconsistent(dots, &mut grid);
     Some(grid)

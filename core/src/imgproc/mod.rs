@@ -3,7 +3,8 @@
 //! prefiltered coefficients with its gradient (`bspline`), PNG reading and writing at 8
 //! and 16 bits (`io`), and one marker's extraction from an over-exposed or cluttered
 //! scene (`preprocess`: threshold, morphology, components, centroid), and linear
-//! Eulerian motion magnification (`magnify`).
+//! Eulerian motion magnification (`magnify`), and uneven lighting divided out of a
+//! target's photo (`flat_field`).
 //!
 //! Pixel convention, as everywhere in Oscilens: (0, 0) is the centre of the top-left
 //! pixel, x grows to the right and y downwards; pixel (i, j) covers
@@ -12,6 +13,7 @@
 
 pub mod bspline;
 pub mod filter;
+pub mod flat_field;
 pub mod image;
 pub mod io;
 pub mod magnify;
