@@ -525,3 +525,94 @@ fn dices_real_dot_plate_photos_calibrate_as_a_pair_under_its_rms() {
         stereo["rms_px"]
     );
 }
+
+/// Calibrates `images` (in `folder` of the shared data) with `board`, asserting every
+/// image is there (the photos are not in ../shared/data yet: see each test's doc), and
+/// returns the camera file.
+fn calibrated_photos(folder: &str, images: &[&str], board: &[&str]) -> serde_json::Value {
+    let folder = shared(folder);
+    let paths: Vec<String> = images
+        .iter()
+        .map(|name| {
+            let p = folder.join(name);
+            assert!(p.exists(), "{} missing (see this test's doc)", p.display());
+            p.to_string_lossy().into_owned()
+        })
+        .collect();
+    let out = temp_dir("real-photos").join("camera.json");
+    let mut args = vec!["calibrate", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(board);
+    args.extend(paths.iter().map(String::as_str));
+    succeeds(&args);
+    read_json(&out)
+}
+
+/// BoofCV's real photos of a symmetric circle grid (lessthanoptimal/BoofCV-Data,
+/// example/calibration/mono/Sony_DSC-HX5V_CircleRegular/image0000{0..5}.jpg: 640 × 480,
+/// Sony DSC-HX5V, a printed 10 × 8 grid of 15 mm dots 25 mm apart on a clipboard, per its
+/// calibration_target.yaml). OpenCV (findCirclesGrid with CALIB_CB_CLUSTERING and blob
+/// areas widened; 4 of 6 without) reads all 6; calibrateCamera on the 5 views Oscilens
+/// reads: RMS 0.447 px. Ignored until the photos are in `boofcv_circle_grid/` of the
+/// shared data: `cargo test --release -p oscilens --test cli -- --ignored real_circle_grid`.
+#[test]
+#[ignore = "needs BoofCV's CircleRegular photos in shared/data/boofcv_circle_grid"]
+fn a_real_circle_grid_calibrates_within_one_and_a_half_times_opencvs_rms() {
+    let images: Vec<String> = (0..6).map(|k| format!("image{k:05}.jpg")).collect();
+    let images: Vec<&str> = images.iter().map(String::as_str).collect();
+    let camera = calibrated_photos(
+        "boofcv_circle_grid",
+        &images,
+        &["--board", "circles:10x8", "--square-mm", "25"],
+    );
+    let read = camera["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|v| v["corners_px"].as_array().is_some_and(|c| !c.is_empty()))
+        .count();
+    let rms = camera["rms_px"].as_f64().unwrap();
+    println!("BoofCV circle grid: {read} of 6 views, RMS {rms:.4} px (OpenCV 0.447)");
+    assert!(read >= 5, "{read} of 6 views read");
+    assert!(rms < 1.5 * 0.447, "RMS {rms} px");
+}
+
+/// Real webcam photos of a ChArUco board (AlexEra/camera_calibrating_Charuco,
+/// res0…res5.png: 640 × 480, a 4 × 4-square board of DICT_5X5_100, 45 mm squares and 30
+/// mm markers, made by OpenCV before 4.6: the legacy layout). OpenCV's CharucoDetector
+/// reads 9 corners in each; calibrateCamera on them: RMS 0.1225 px. Ignored until the
+/// photos are in `charuco_webcam_4x4/` of the shared data:
+/// `cargo test --release -p oscilens --test cli -- --ignored real_charuco`.
+#[test]
+#[ignore = "needs AlexEra's res0-5.png in shared/data/charuco_webcam_4x4"]
+fn a_real_charuco_board_calibrates_within_one_and_a_half_times_opencvs_rms() {
+    let images = [
+        "res0.png", "res1.png", "res2.png", "res3.png", "res4.png", "res5.png",
+    ];
+    let camera = calibrated_photos(
+        "charuco_webcam_4x4",
+        &images,
+        &[
+            "--board",
+            "charuco:4x4:DICT_5X5_100:legacy",
+            "--square-mm",
+            "45",
+            "--marker-mm",
+            "30",
+        ],
+    );
+    let views = camera["views"].as_array().unwrap();
+    let rms = camera["rms_px"].as_f64().unwrap();
+    println!(
+        "webcam ChArUco: {} views, RMS {rms:.4} px (OpenCV 0.1225)",
+        views.len()
+    );
+    for v in views {
+        assert_eq!(
+            v["corners_px"].as_array().unwrap().len(),
+            9,
+            "{}",
+            v["image"]
+        );
+    }
+    assert!(rms < 1.5 * 0.1225, "RMS {rms} px");
+}

@@ -653,6 +653,7 @@ pub fn calibrate(
         &covariance,
         views.len(),
     );
+    warnings.extend(principal_point_outside(&intrinsics, (width, height)));
     warnings.extend(stray_points(views, &residuals));
     Ok(Calibration {
         width,
@@ -669,6 +670,21 @@ pub fn calibrate(
         parameter_names: names,
         covariance: layout.named_covariance(&covariance.view((0, 0), (ni, ni)).into_owned()),
         dot_correction: None,
+    })
+}
+
+/// Words for a principal point outside the image (px), which the views cannot have
+/// determined: a lens is centred within its sensor.
+fn principal_point_outside(k: &Intrinsics, (width, height): (u32, u32)) -> Option<String> {
+    let inside = (0.0..=width as f64).contains(&k.cx) && (0.0..=height as f64).contains(&k.cy);
+    (!inside).then(|| {
+        format!(
+            "the principal point ({:.1}, {:.1}) px lies outside the {width}×{height} image: \
+             these views cannot determine the camera; fix the principal point \
+             (--fix-principal-point), use a simpler distortion model, or add views tilted \
+             about both axes",
+            k.cx, k.cy
+        )
     })
 }
 
@@ -773,4 +789,28 @@ fn outliers(view_rms: &[f64]) -> Vec<usize> {
         .filter(|(_, r)| **r > m + 3.0 * robust_sigma && **r > 1.5 * m)
         .map(|(i, _)| i)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A principal point off the image is named (as a webcam's six views of a 4 × 4
+    /// ChArUco board put it at (−456, −468) px); one inside, even at the edge, is not.
+    #[test]
+    fn a_principal_point_outside_the_image_is_named() {
+        let at = |cx: f64, cy: f64| Intrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx,
+            cy,
+            skew: 0.0,
+            dist: [0.0; 5],
+        };
+        let warning = principal_point_outside(&at(-456.1, -467.8), (640, 480)).unwrap();
+        assert!(warning.contains("(-456.1, -467.8) px lies outside the 640×480 image"));
+        assert!(principal_point_outside(&at(700.0, 240.0), (640, 480)).is_some());
+        assert!(principal_point_outside(&at(320.0, 240.0), (640, 480)).is_none());
+        assert!(principal_point_outside(&at(0.0, 480.0), (640, 480)).is_none());
+    }
 }
