@@ -6,7 +6,7 @@ use nalgebra::Vector2;
 use oscilens_core::calib::calibrate::{Calibration, CalibrationOptions, board_points};
 use oscilens_core::calib::chessboard::ChessboardOptions;
 use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
-use oscilens_core::calib::circles::detect_circle_grid;
+use oscilens_core::calib::circles::{detect_circle_grid, detect_circle_grid_dots};
 use oscilens_core::camera::Intrinsics;
 use oscilens_core::imgproc::GrayImage;
 use oscilens_core::pipeline::calibration::{
@@ -241,6 +241,55 @@ fn a_grid_cut_by_the_image_edge_or_of_another_size_is_not_taken_for_the_grid() {
         }
     }
     assert!(detect_circle_grid(&cut.view(), &SYMMETRIC).is_none());
+}
+
+/// A dark mark of a dot's size beside the grid that is nearly but not quite an ellipse
+/// (a half disc, its area 0.946 of its moments' ellipse; on BoofCV's real photos a
+/// piece of the clipboard's edge, 0.915) is not taken for a dot: the grid is found as
+/// without it. With the looser test of before (0.85–1.15) it displaced a real dot.
+#[test]
+fn a_nearly_elliptic_mark_beside_a_circle_grid_is_not_taken_for_a_dot() {
+    let renderer = renderer(&SYMMETRIC);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let pose = renderer.random_poses(1, 40.0, &mut rng)[0];
+    let img = renderer.render(&pose, 3);
+    let clean = detect_circle_grid_dots(&img.view(), &SYMMETRIC).expect("the grid");
+    let mut areas: Vec<f64> = clean.iter().map(|d| d.area_px).collect();
+    areas.sort_by(f64::total_cmp);
+    // Of the size of the grid's larger dots (those of the near side).
+    let r = (2.0 * 0.9 * areas[areas.len() - 1] / std::f64::consts::PI).sqrt();
+    // A white label in the emptiest corner with the half disc on it.
+    let corners = [(0.0, 0.0), (639.0, 0.0), (0.0, 479.0), (639.0, 479.0)];
+    let far = |c: &(f64, f64)| {
+        clean
+            .iter()
+            .map(|d| (d.centre_px - Vector2::new(c.0, c.1)).norm())
+            .fold(f64::MAX, f64::min)
+    };
+    let corner = corners
+        .iter()
+        .max_by(|a, b| far(a).total_cmp(&far(b)))
+        .unwrap();
+    assert!(far(corner) > 5.0 * r, "no room for the mark");
+    let centre = Vector2::new(
+        corner.0 + if corner.0 > 0.0 { -2.5 * r } else { 2.5 * r },
+        corner.1 + if corner.1 > 0.0 { -2.5 * r } else { 2.5 * r },
+    );
+    let mut marked = img.clone();
+    for y in 0..480 {
+        for x in 0..640 {
+            let d = Vector2::new(x as f64, y as f64) - centre;
+            if d.x.abs() < 2.2 * r && d.y.abs() < 2.2 * r {
+                let half_disc = d.norm() < r && d.y < 0.0;
+                marked.set(x, y, if half_disc { 35.0 } else { 215.0 });
+            }
+        }
+    }
+    let found =
+        detect_circle_grid_dots(&marked.view(), &SYMMETRIC).expect("the grid, mark beside it");
+    for (a, b) in found.iter().zip(&clean) {
+        assert!((a.centre_px - b.centre_px).norm() < 0.01);
+    }
 }
 
 /// A stereo-DIC dot plate of 16 × 12 dots, 10 mm apart, its origin marker at dot

@@ -551,8 +551,9 @@ fn calibrated_photos(folder: &str, images: &[&str], board: &[&str]) -> serde_jso
 /// example/calibration/mono/Sony_DSC-HX5V_CircleRegular/image0000{0..5}.jpg: 640 × 480,
 /// Sony DSC-HX5V, a printed 10 × 8 grid of 15 mm dots 25 mm apart on a clipboard, per its
 /// calibration_target.yaml). OpenCV (findCirclesGrid with CALIB_CB_CLUSTERING and blob
-/// areas widened; 4 of 6 without) reads all 6; calibrateCamera on the 5 views Oscilens
-/// reads: RMS 0.447 px. Ignored until the photos are in `boofcv_circle_grid/` of the
+/// areas widened; 4 of 6 without) reads all 6 as Oscilens does (a piece of the
+/// clipboard's edge of a dot's size beside the grid is not taken for a dot);
+/// calibrateCamera on them: RMS 0.4755 px. Ignored until the photos are in `boofcv_circle_grid/` of the
 /// shared data: `cargo test --release -p oscilens --test cli -- --ignored real_circle_grid`.
 #[test]
 #[ignore = "needs BoofCV's CircleRegular photos in shared/data/boofcv_circle_grid"]
@@ -571,9 +572,9 @@ fn a_real_circle_grid_calibrates_within_one_and_a_half_times_opencvs_rms() {
         .filter(|v| v["corners_px"].as_array().is_some_and(|c| !c.is_empty()))
         .count();
     let rms = camera["rms_px"].as_f64().unwrap();
-    println!("BoofCV circle grid: {read} of 6 views, RMS {rms:.4} px (OpenCV 0.447)");
-    assert!(read >= 5, "{read} of 6 views read");
-    assert!(rms < 1.5 * 0.447, "RMS {rms} px");
+    println!("BoofCV circle grid: {read} of 6 views, RMS {rms:.4} px (OpenCV 0.4755)");
+    assert_eq!(read, 6, "{read} of 6 views read");
+    assert!(rms < 1.5 * 0.4755, "RMS {rms} px");
 }
 
 /// Real webcam photos of a ChArUco board (AlexEra/camera_calibrating_Charuco,

@@ -61,7 +61,7 @@ pub fn detect_circle_grid_dots(img: &ImageView, board: &Board) -> Option<Vec<See
     let (blobs, runs) = dark_regions(img, threshold);
     let mut blobs: Vec<Blob> = blobs
         .into_iter()
-        .filter(|b| b.area >= 12.0 && (0.85..=1.15).contains(&b.ellipse_fill()))
+        .filter(|b| b.area >= 12.0 && b.is_elliptic())
         .collect();
     let n = board.size.corners();
     if blobs.len() < n {

@@ -6,7 +6,7 @@
 //!
 //! The dots are the dark regions below an Otsu threshold (of the image with its uneven
 //! lighting divided out, `imgproc::flat_field`; inverted first for white dots) that
-//! are ellipses to within their pixels (`elliptic`) and do not touch
+//! are ellipses to within their pixels (`Blob::is_elliptic`) and do not touch
 //! the image's edge; a hollow dot is a region whose centre
 //! is light and enclosed by it. Each centre is the grey-level centroid of the circle
 //! grids' detector (`calib::circles`): for a ring as for a disc, the centre of the
@@ -179,7 +179,7 @@ fn find_dots(img: &ImageView) -> Option<Vec<Dot>> {
             .filter(|b| b.area >= 12.0 && !b.edge)
             .filter_map(|b| {
                 let hollow = is_hollow(&runs, b) || light_centre(&flat, b);
-                let solid = elliptic(b);
+                let solid = b.is_elliptic();
                 let c = b.centroid();
                 let gain = if flattened.is_some() {
                     lighting.gain_at(c.x, c.y)
@@ -199,16 +199,6 @@ fn find_dots(img: &ImageView) -> Option<Vec<Dot>> {
             })
             .collect(),
     )
-}
-
-/// Whether a region is an ellipse to within its pixels: its area within
-/// 0.01 + 0.6 / √area (at most 0.15) of that of the ellipse of its second moments. Clean
-/// rendered dots keep within half of that at every size (at 60°: 0.0065 at most above
-/// 250 px², 0.039 at 60–120 px²); a dot merged with a speck of a third its size falls
-/// outside (0.91 at 460 px²).
-fn elliptic(blob: &Blob) -> bool {
-    let tolerance = (0.01 + 0.6 / blob.area.sqrt()).min(0.15);
-    (blob.ellipse_fill() - 1.0).abs() <= tolerance
 }
 
 /// Whether a region is a ring: its centroid light, and the region met before its box

@@ -39,6 +39,17 @@ impl Blob {
         let det = self.moments().determinant();
         self.area / (4.0 * std::f64::consts::PI * det.max(1e-12).sqrt())
     }
+
+    /// Whether the region is an ellipse to within its pixels: its area within
+    /// 0.01 + 0.6 / √area (at most 0.15) of that of the ellipse of its second moments.
+    /// Clean rendered dots keep within half of that at every size (at 60°: 0.0065 at
+    /// most above 250 px², 0.039 at 60–120 px²), real photos' dots within 0.006
+    /// (BoofCV's Sony circle grid); a dot merged with a speck of a third its size falls
+    /// outside (0.91 at 460 px²), as does a piece of a clipboard's edge (0.915 at 448).
+    pub(super) fn is_elliptic(&self) -> bool {
+        let tolerance = (0.01 + 0.6 / self.area.sqrt()).min(0.15);
+        (self.ellipse_fill() - 1.0).abs() <= tolerance
+    }
 }
 
 /// No region: a pixel at or above the threshold.
