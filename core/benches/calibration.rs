@@ -158,14 +158,12 @@ fn detect_charuco_2448_by_2048(bencher: divan::Bencher) {
     bencher.bench(|| detect_charuco(&img.view(), &charuco));
 }
 
-/// A 16 × 12 DIC dot plate (hollow origin, x and y markers) on a 2448 × 2048 view: the
-/// dots, the markers' walks and the grid grown from them (the whole plate in view:
-/// 192 dots).
-#[divan::bench(sample_count = 20)]
-fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
+/// A 16 × 12 DIC dot plate of 10 mm pitch, its origin marker at dot (4, 3), 7 dots to
+/// the x marker and 5 to the y marker.
+fn plate_16_by_12() -> oscilens_core::calib::chessboard::Board {
     use oscilens_core::calib::board::DonutMarkers;
     use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
-    let board = Board {
+    Board {
         kind: BoardKind::DonutDots(DonutMarkers {
             origin: (4, 3),
             x_marker: 7,
@@ -174,7 +172,15 @@ fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
         }),
         size: BoardSize { cols: 16, rows: 12 },
         square_mm: 10.0,
-    };
+    }
+}
+
+/// A 16 × 12 DIC dot plate (hollow origin, x and y markers) on a 2448 × 2048 view: the
+/// dots, the markers' walks and the grid grown from them (the whole plate in view:
+/// 192 dots).
+#[divan::bench(sample_count = 20)]
+fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
+    let board = plate_16_by_12();
     let img = view_2448_by_2048(&board);
     let found = oscilens_core::calib::dot_grid::detect_dot_grid(&img.view(), &board);
     assert_eq!(found.len(), 192, "the whole plate");
@@ -186,18 +192,7 @@ fn detect_dot_plate_2448_by_2048(bencher: divan::Bencher) {
 /// out before the dots are found.
 #[divan::bench(sample_count = 20)]
 fn detect_dot_plate_unevenly_lit_2448_by_2048(bencher: divan::Bencher) {
-    use oscilens_core::calib::board::DonutMarkers;
-    use oscilens_core::calib::chessboard::{Board, BoardKind, BoardSize};
-    let board = Board {
-        kind: BoardKind::DonutDots(DonutMarkers {
-            origin: (4, 3),
-            x_marker: 7,
-            y_marker: 5,
-            white_on_black: false,
-        }),
-        size: BoardSize { cols: 16, rows: 12 },
-        square_mm: 10.0,
-    };
+    let board = plate_16_by_12();
     let even = view_2448_by_2048(&board);
     let (w, h) = (even.width() as f64, even.height() as f64);
     let img = oscilens_core::imgproc::GrayImage::from_fn(even.width(), even.height(), |x, y| {

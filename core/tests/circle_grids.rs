@@ -292,6 +292,14 @@ fn a_nearly_elliptic_mark_beside_a_circle_grid_is_not_taken_for_a_dot() {
     }
 }
 
+/// The bounds on a calibration from renders: focal lengths within 0.05 % and
+/// the principal point within 0.3 px of `synth boards`' camera.
+fn assert_near_the_camera(k: &Intrinsics) {
+    let truth = camera();
+    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
+    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+}
+
 /// A stereo-DIC dot plate of 16 × 12 dots, 10 mm apart, its origin marker at dot
 /// (4, 3), the x marker 6 places along and the y marker 4 places down (7 and 5 dots
 /// from the origin, both counted).
@@ -445,8 +453,7 @@ fn dot_plates_larger_than_the_view_label_their_dots_and_calibrate_back() {
             correction.radius_mm
         );
         let k = c.intrinsics;
-        assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
-        assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+        assert_near_the_camera(&k);
         assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
         assert!(
             fixed < 0.5 * raw,
@@ -519,8 +526,7 @@ fn an_unevenly_lit_plate_with_its_y_axis_either_way_is_read_and_calibrates_back(
         k.cy - truth.cy,
         c.rms_px
     );
-    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
-    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    assert_near_the_camera(&k);
     assert!(c.rms_px < 0.05, "RMS {} px", c.rms_px);
 }
 
@@ -670,8 +676,7 @@ fn a_blurred_noisy_unevenly_lit_dot_plate_calibrates_back() {
         c.rms_px
     );
     assert!(read >= 10, "{read} views read");
-    assert!((k.fx / truth.fx - 1.0).abs() < 5e-4 && (k.fy / truth.fy - 1.0).abs() < 5e-4);
-    assert!((k.cx - truth.cx).abs() < 0.3 && (k.cy - truth.cy).abs() < 0.3);
+    assert_near_the_camera(&k);
     // At the noise level: the centres' own scatter.
     assert!(
         c.rms_px < 1.5 * fixed,

@@ -476,15 +476,11 @@ fn rendered_boards_calibrate_back_to_their_camera_in_json_and_opencv_files() {
 #[test]
 #[ignore = "needs DICe's CalB-sys2 photos in shared/data/dice_stereo_dot_plate"]
 fn dices_real_dot_plate_photos_calibrate_as_a_pair_under_its_rms() {
-    let folder = shared("dice_stereo_dot_plate");
     let side = |suffix: &str| -> Vec<String> {
-        (1..=14)
-            .map(|n| folder.join(format!("CalB-sys2-{n:04}_{suffix}.jpeg")))
-            .map(|p| {
-                assert!(p.exists(), "{} missing (see this test's doc)", p.display());
-                p.to_string_lossy().into_owned()
-            })
-            .collect()
+        let names: Vec<String> = (1..=14)
+            .map(|n| format!("CalB-sys2-{n:04}_{suffix}.jpeg"))
+            .collect();
+        photo_paths("dice_stereo_dot_plate", &names)
     };
     let (left, right) = (side("0"), side("1"));
     let dir = temp_dir("dice-dot-plate");
@@ -526,19 +522,24 @@ fn dices_real_dot_plate_photos_calibrate_as_a_pair_under_its_rms() {
     );
 }
 
-/// Calibrates `images` (in `folder` of the shared data) with `board`, asserting every
-/// image is there (the photos are not in ../shared/data yet: see each test's doc), and
-/// returns the camera file.
-fn calibrated_photos(folder: &str, images: &[&str], board: &[&str]) -> serde_json::Value {
+/// The paths of photos `names` in `folder` of the shared data, asserting each is
+/// there (the real photo sets are not in ../shared/data yet: see each test's doc).
+fn photo_paths(folder: &str, names: &[impl AsRef<str>]) -> Vec<String> {
     let folder = shared(folder);
-    let paths: Vec<String> = images
+    names
         .iter()
         .map(|name| {
-            let p = folder.join(name);
+            let p = folder.join(name.as_ref());
             assert!(p.exists(), "{} missing (see this test's doc)", p.display());
             p.to_string_lossy().into_owned()
         })
-        .collect();
+        .collect()
+}
+
+/// Calibrates `images` (in `folder` of the shared data) with `board` and returns the
+/// camera file.
+fn calibrated_photos(folder: &str, images: &[&str], board: &[&str]) -> serde_json::Value {
+    let paths = photo_paths(folder, images);
     let out = temp_dir("real-photos").join("camera.json");
     let mut args = vec!["calibrate", "--out", out.to_str().unwrap()];
     args.extend_from_slice(board);

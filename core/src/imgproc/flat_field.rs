@@ -156,7 +156,6 @@ impl Lighting {
         use rayon::prelude::*;
         let (w, h) = (img.width(), img.height());
         let mut data = vec![0.0f32; w * h];
-        let floor = 0.05 * self.brightest;
         data.par_chunks_mut(w.max(1))
             .enumerate()
             .for_each(|(y, out)| {
@@ -174,8 +173,7 @@ impl Lighting {
                 // smooth enough that this misses by under 1e-5 of it.
                 let gain = |x: usize| {
                     let u = 2.0 * x as f64 / self.size.0 as f64 - 1.0;
-                    let level = along.iter().rev().fold(0.0, |acc, c| acc * u + c);
-                    (self.brightest / level.max(floor)) as f32
+                    self.gain_of(along.iter().rev().fold(0.0, |acc, c| acc * u + c))
                 };
                 for (k, (o, value)) in out
                     .chunks_mut(KNOT_PX)
