@@ -581,7 +581,10 @@ fn a_real_circle_grid_calibrates_within_one_and_a_half_times_opencvs_rms() {
 /// Real webcam photos of a ChArUco board (AlexEra/camera_calibrating_Charuco,
 /// res0…res5.png: 640 × 480, a 4 × 4-square board of DICT_5X5_100, 45 mm squares and 30
 /// mm markers, made by OpenCV before 4.6: the legacy layout). OpenCV's CharucoDetector
-/// reads 9 corners in each; calibrateCamera on them: RMS 0.1225 px. Ignored until the
+/// reads 9 corners in each. Nine corners a view do not determine the 5-coefficient
+/// model: Oscilens refuses it (its principal point lands off the image; OpenCV's
+/// calibrateCamera returns one, RMS 0.1225 px); with k1 and k2 only, calibrateCamera
+/// (CALIB_FIX_K3 | CALIB_ZERO_TANGENT_DIST) gives RMS 0.1586 px. Ignored until the
 /// photos are in `charuco_webcam_4x4/` of the shared data:
 /// `cargo test --release -p oscilens --test cli -- --ignored real_charuco`.
 #[test]
@@ -590,22 +593,29 @@ fn a_real_charuco_board_calibrates_within_one_and_a_half_times_opencvs_rms() {
     let images = [
         "res0.png", "res1.png", "res2.png", "res3.png", "res4.png", "res5.png",
     ];
+    let board = [
+        "--board",
+        "charuco:4x4:DICT_5X5_100:legacy",
+        "--square-mm",
+        "45",
+        "--marker-mm",
+        "30",
+    ];
+    let out = temp_dir("real-charuco").join("camera.json");
+    let mut args = vec!["calibrate", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(&board);
+    let paths = photo_paths("charuco_webcam_4x4", &images);
+    args.extend(paths.iter().map(String::as_str));
+    fails_with(&args, "lies outside the 640×480 image");
     let camera = calibrated_photos(
         "charuco_webcam_4x4",
         &images,
-        &[
-            "--board",
-            "charuco:4x4:DICT_5X5_100:legacy",
-            "--square-mm",
-            "45",
-            "--marker-mm",
-            "30",
-        ],
+        &[&board[..], &["--model", "k1k2"]].concat(),
     );
     let views = camera["views"].as_array().unwrap();
     let rms = camera["rms_px"].as_f64().unwrap();
     println!(
-        "webcam ChArUco: {} views, RMS {rms:.4} px (OpenCV 0.1225)",
+        "webcam ChArUco: {} views, RMS {rms:.4} px (OpenCV 0.1586)",
         views.len()
     );
     for v in views {
@@ -616,5 +626,5 @@ fn a_real_charuco_board_calibrates_within_one_and_a_half_times_opencvs_rms() {
             v["image"]
         );
     }
-    assert!(rms < 1.5 * 0.1225, "RMS {rms} px");
+    assert!(rms < 1.5 * 0.1586, "RMS {rms} px");
 }

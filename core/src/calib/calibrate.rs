@@ -218,6 +218,9 @@ pub enum CalibError {
         /// What is wrong.
         what: String,
     },
+    /// The result cannot be a camera (a principal point off the image).
+    #[error("{0}")]
+    NotACamera(String),
     /// The initialisation failed.
     #[error(transparent)]
     Init(#[from] InitError),
@@ -653,7 +656,9 @@ pub fn calibrate(
         &covariance,
         views.len(),
     );
-    warnings.extend(principal_point_outside(&intrinsics, (width, height)));
+    if let Some(why) = principal_point_outside(&intrinsics, (width, height)) {
+        return Err(CalibError::NotACamera(why));
+    }
     warnings.extend(stray_points(views, &residuals));
     Ok(Calibration {
         width,
@@ -673,8 +678,8 @@ pub fn calibrate(
     })
 }
 
-/// Words for a principal point outside the image (px), which the views cannot have
-/// determined: a lens is centred within its sensor.
+/// Why a principal point outside the image (px) cannot be this camera's — the views
+/// did not determine it (a lens is centred within its sensor) — or None when inside.
 fn principal_point_outside(k: &Intrinsics, (width, height): (u32, u32)) -> Option<String> {
     let inside = (0.0..=width as f64).contains(&k.cx) && (0.0..=height as f64).contains(&k.cy);
     (!inside).then(|| {
@@ -795,8 +800,9 @@ fn outliers(view_rms: &[f64]) -> Vec<usize> {
 mod tests {
     use super::*;
 
-    /// A principal point off the image is named (as a webcam's six views of a 4 × 4
-    /// ChArUco board put it at (−456, −468) px); one inside, even at the edge, is not.
+    /// A principal point off the image is refused, saying why (as a webcam's six
+    /// views of a 4 × 4 ChArUco board put it at (−456, −468) px); one inside, even at
+    /// the edge, is not.
     #[test]
     fn a_principal_point_outside_the_image_is_named() {
         let at = |cx: f64, cy: f64| Intrinsics {
