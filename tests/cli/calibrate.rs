@@ -578,6 +578,42 @@ fn a_real_circle_grid_calibrates_within_one_and_a_half_times_opencvs_rms() {
     assert!(rms < 1.5 * 0.4755, "RMS {rms} px");
 }
 
+/// Real webcam photos of OpenCV's asymmetric circle pattern (CloudCV/cloudcv-bootstrap,
+/// test/calibration_2/grid_01…10.png at cd4ba55: 1280 × 720 grey, OpenCV's 4 × 11
+/// acircles pattern printed on paper; BSD). The print's pitch is not given, so only the
+/// pixel figures mean anything (20 mm is a stand-in). OpenCV (findCirclesGrid; every view
+/// read without CALIB_CB_CLUSTERING) and calibrateCamera: RMS 0.3547 px, fx 985.8 px
+/// (`scripts/photos_opencv.py --board acircles:4x11 --square-mm 20 …`). Ignored until the
+/// photos are in `cloudcv_acircles/` of the shared data:
+/// `cargo test --release -p oscilens --test cli -- --ignored real_asymmetric`.
+#[test]
+#[ignore = "needs CloudCV's grid_01-10.png in shared/data/cloudcv_acircles"]
+fn a_real_asymmetric_circle_grid_calibrates_within_one_and_a_half_times_opencvs_rms() {
+    let images: Vec<String> = (1..=10).map(|k| format!("grid_{k:02}.png")).collect();
+    let images: Vec<&str> = images.iter().map(String::as_str).collect();
+    let camera = calibrated_photos(
+        "cloudcv_acircles",
+        &images,
+        &["--board", "acircles:4x11", "--square-mm", "20"],
+    );
+    let views = camera["views"].as_array().unwrap();
+    let rms = camera["rms_px"].as_f64().unwrap();
+    println!(
+        "CloudCV acircles: {} of 10 views, RMS {rms:.4} px (OpenCV 0.3547)",
+        views.len()
+    );
+    for v in views {
+        assert_eq!(
+            v["corners_px"].as_array().unwrap().len(),
+            44,
+            "{}",
+            v["image"]
+        );
+    }
+    assert_eq!(views.len(), 10);
+    assert!(rms < 1.5 * 0.3547, "RMS {rms} px");
+}
+
 /// Real webcam photos of a ChArUco board (AlexEra/camera_calibrating_Charuco,
 /// res0…res5.png: 640 × 480, a 4 × 4-square board of DICT_5X5_100, 45 mm squares and 30
 /// mm markers, made by OpenCV before 4.6: the legacy layout). OpenCV's CharucoDetector
