@@ -178,3 +178,56 @@ fn opencvs_own_calibration_files_are_read() {
     assert!((k2.cx - 334.55744527912015).abs() < 1e-9);
     assert_eq!(k2.dist[2..], [0.0; 3]);
 }
+
+/// The sample's board is not where its nominal geometry puts it: both cameras, each
+/// calibrated alone through its own lens, find the same displacement of each corner on
+/// the board (a lens's error would sit at different places of two images), and the
+/// calibration says so.
+#[test]
+fn both_cameras_find_the_same_misprint_of_the_samples_board() {
+    let (left, right) = (calibrated("left"), calibrated("right"));
+    let (l, r) = (
+        left.residual_pattern.as_ref().unwrap(),
+        right.residual_pattern.as_ref().unwrap(),
+    );
+    let pairs: Vec<_> = l
+        .shift_mm
+        .iter()
+        .zip(&r.shift_mm)
+        .map(|(a, b)| (a.unwrap(), b.unwrap()))
+        .collect();
+    type Pair = (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>);
+    let norm =
+        |f: &dyn Fn(&Pair) -> f64| (pairs.iter().map(f).sum::<f64>() / pairs.len() as f64).sqrt();
+    let (rms_l, rms_r) = (norm(&|p| p.0.norm_squared()), norm(&|p| p.1.norm_squared()));
+    let apart = norm(&|p| (p.0 - p.1).norm_squared());
+    let correlation = pairs.iter().map(|(a, b)| a.dot(b)).sum::<f64>()
+        / pairs
+            .iter()
+            .map(|(a, _)| a.norm_squared())
+            .sum::<f64>()
+            .sqrt()
+        / pairs
+            .iter()
+            .map(|(_, b)| b.norm_squared())
+            .sum::<f64>()
+            .sqrt();
+    println!(
+        "shared displacement RMS: left {:.1} µm, right {:.1} µm, apart {:.1} µm, correlation {correlation:.3}; \
+         largest at points {} and {}",
+        1e3 * rms_l,
+        1e3 * rms_r,
+        1e3 * apart,
+        l.largest_point,
+        r.largest_point
+    );
+    for c in [&left, &right] {
+        assert!(
+            c.warnings.iter().any(|w| w.contains("every view shares")),
+            "{:?}",
+            c.warnings
+        );
+    }
+    assert!(correlation > 0.8, "correlation {correlation}");
+    assert!(apart < 0.6 * rms_l.min(rms_r), "apart {apart} mm");
+}

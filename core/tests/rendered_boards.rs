@@ -33,8 +33,8 @@ fn target() -> BoardTarget {
     }
 }
 
-#[test]
-fn rendered_corners_are_found_where_they_are() {
+/// The default renderer of the board and `count` random poses to 40° drawn with `seed`.
+fn clean_views(count: usize, seed: u64) -> (BoardRenderer, Vec<Pose>) {
     let renderer = BoardRenderer::new(
         camera(),
         (640, 480),
@@ -42,8 +42,14 @@ fn rendered_corners_are_found_where_they_are() {
         BoardRenderOptions::default(),
     )
     .unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let poses = renderer.random_poses(8, 40.0, &mut rng);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let poses = renderer.random_poses(count, 40.0, &mut rng);
+    (renderer, poses)
+}
+
+#[test]
+fn rendered_corners_are_found_where_they_are() {
+    let (renderer, poses) = clean_views(8, 3);
     assert_eq!(poses.len(), 8);
     let (mut sq, mut n, mut worst) = (0.0, 0, 0.0f64);
     for (i, pose) in poses.iter().enumerate() {
@@ -716,4 +722,87 @@ fn the_calibrations_uncertainty_covers_the_amplitudes_it_moves() {
     );
     assert!(with >= 0.9, "with the calibration {with:.3}");
     assert!(without < 0.9, "the noise alone covers {without:.3}");
+}
+
+/// A board whose printed points are not where its nominal geometry puts them: the
+/// calibration names the pattern the views share, the board point it is largest at and
+/// its size on the board; a true board's residuals share nothing beyond the noise.
+#[test]
+fn a_misprinted_board_is_named_by_the_residuals_every_view_shares() {
+    use rand_distr::{Distribution, Normal};
+    let (_, poses) = clean_views(12, 21);
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let nominal = board_points(9, 6, 25.0);
+    // The printer fed row 4 (points 36..45) 0.5 mm further than the rest.
+    let misprinted: Vec<Vector2<f64>> = nominal
+        .iter()
+        .enumerate()
+        .map(|(i, p)| p + Vector2::new(0.0, if i / 9 == 4 { 0.5 } else { 0.0 }))
+        .collect();
+    let noise = Normal::new(0.0, 0.03).unwrap();
+    let views = |printed: &[Vector2<f64>], rng: &mut ChaCha8Rng| -> Vec<BoardView> {
+        poses
+            .iter()
+            .enumerate()
+            .map(|(v, pose)| {
+                let cam = Camera {
+                    intrinsics: camera(),
+                    pose: *pose,
+                };
+                let px = printed
+                    .iter()
+                    .map(|p| {
+                        let q = cam.project(&nalgebra::Vector3::new(p.x, p.y, 0.0)).unwrap();
+                        q + Vector2::new(noise.sample(rng), noise.sample(rng))
+                    })
+                    .collect();
+                BoardView::complete(format!("view {v}"), px)
+            })
+            .collect()
+    };
+    let calibrated = |printed: &[Vector2<f64>], rng: &mut ChaCha8Rng| {
+        calibrate(
+            &nominal,
+            &views(printed, rng),
+            (640, 480),
+            &CalibrationOptions::default(),
+        )
+        .unwrap()
+    };
+    // The residual's length from noise of 0.03 px on each axis.
+    let noise_px = 0.03 * 2f64.sqrt();
+    let named = |c: &Calibration| c.warnings.iter().any(|w| w.contains("every view shares"));
+    let figures = |what: &str,
+                   c: &Calibration,
+                   p: &oscilens_core::calib::residual_pattern::ResidualPattern| {
+        println!(
+            "{what}: fx {:+.3} % ± {:.3} %, RMS {:.4} px; shared {:.4} px (from noise {:.4}), scatter {:.4} px; largest {:.3} mm at point {}",
+            100.0 * (c.intrinsics.fx / camera().fx - 1.0),
+            100.0 * c.std.fx / camera().fx,
+            c.rms_px,
+            p.shared_rms_px,
+            p.shared_from_noise_px,
+            p.scatter_rms_px,
+            p.largest_mm,
+            p.largest_point
+        )
+    };
+
+    let fine = calibrated(&nominal, &mut rng);
+    let p = fine.residual_pattern.clone().unwrap();
+    figures("true board", &fine, &p);
+    assert!(!named(&fine), "{:?}", fine.warnings);
+    assert!(p.shared_rms_px < 2.0 * p.shared_from_noise_px, "{p:?}");
+    assert!((p.scatter_rms_px / noise_px - 1.0).abs() < 0.2, "{p:?}");
+
+    let bad = calibrated(&misprinted, &mut rng);
+    let p = bad.residual_pattern.clone().unwrap();
+    figures("misprinted board", &bad, &p);
+    assert!(named(&bad), "{:?}", bad.warnings);
+    assert!(p.shared_rms_px > 3.0 * p.scatter_rms_px, "{p:?}");
+    assert_eq!(p.largest_point / 9, 4, "{p:?}");
+    // The fit takes up the part of the misprint a pose or the intrinsics can explain.
+    // The poses take up a little of it in each view its own way: the scatter grows.
+    assert!((0.3..0.55).contains(&p.largest_mm), "{p:?}");
+    assert!(p.scatter_rms_px < 1.5 * noise_px, "{p:?}");
 }

@@ -1346,6 +1346,7 @@ fn camera_files(dir: &std::path::Path, cameras: &[oscilens_core::rig::RigCamera]
                 warnings: Vec::new(),
                 views: Vec::new(),
                 dot_radius_mm: None,
+                residual_pattern: None,
             };
             file.write(&path).unwrap();
             path

@@ -353,6 +353,11 @@ pub fn run_stereo(a: CalibrateStereoArgs) -> anyhow::Result<()> {
     for w in &file.warnings {
         println!("warning: {w}");
     }
+    for (side, camera) in [("left", &file.left), ("right", &file.right)] {
+        for w in &camera.warnings {
+            println!("warning ({side} camera): {w}");
+        }
+    }
     println!("wrote {}", a.out.display());
     Ok(())
 }

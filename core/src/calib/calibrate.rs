@@ -10,6 +10,7 @@
 
 use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
 
+use super::residual_pattern::ResidualPattern;
 use super::zhang::{InitError, initial_intrinsics, pose_from_homography, view_homographies};
 use crate::camera::{Intrinsics, Pose, project_cam};
 use crate::lsq::{LeastSquares, LmOptions, levenberg_marquardt_normal};
@@ -297,6 +298,9 @@ pub struct Calibration {
     /// The perspective correction of the dots' centres this calibration used (a dot
     /// target's, `calib::dot_centres`); None: the points as detected.
     pub dot_correction: Option<DotCorrection>,
+    /// The residuals split into what every view shares point by point and the scatter
+    /// about it; None when no board point is in enough views.
+    pub residual_pattern: Option<ResidualPattern>,
 }
 
 /// How the intrinsics are laid out in a parameter vector.
@@ -660,6 +664,18 @@ pub fn calibrate(
         return Err(CalibError::NotACamera(why));
     }
     warnings.extend(stray_points(views, &residuals));
+    let points: Vec<Vec<usize>> = views
+        .iter()
+        .map(|v| {
+            v.points
+                .clone()
+                .unwrap_or_else(|| (0..v.image_px.len()).collect())
+        })
+        .collect();
+    let residual_pattern = ResidualPattern::of(&intrinsics, &poses, board_mm, &points, &residuals);
+    if let Some(p) = residual_pattern.as_ref().filter(|p| p.is_significant()) {
+        warnings.push(p.words());
+    }
     Ok(Calibration {
         width,
         height,
@@ -675,6 +691,7 @@ pub fn calibrate(
         parameter_names: names,
         covariance: layout.named_covariance(&covariance.view((0, 0), (ni, ni)).into_owned()),
         dot_correction: None,
+        residual_pattern,
     })
 }
 

@@ -79,6 +79,35 @@ pub struct CameraFile {
     /// views' `corners_px` are the centres as detected.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dot_radius_mm: Option<f64>,
+    /// The residuals split into what every view shares point by point and the scatter
+    /// about it (`calib::residual_pattern`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_pattern: Option<ResidualPatternJson>,
+}
+
+/// [`super::residual_pattern::ResidualPattern`] as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResidualPatternJson {
+    /// RMS of the part every view shares (px).
+    pub shared_rms_px: f64,
+    /// RMS of the residuals less that part (px).
+    pub scatter_rms_px: f64,
+    /// What the shared part would be from the scatter alone (px).
+    pub shared_from_noise_px: f64,
+    /// Per board point, its shared displacement on the board (mm, board frame; null
+    /// where it is in too few views).
+    pub shift_mm: Vec<Option<[f64; 2]>>,
+}
+
+impl From<&super::residual_pattern::ResidualPattern> for ResidualPatternJson {
+    fn from(p: &super::residual_pattern::ResidualPattern) -> Self {
+        Self {
+            shared_rms_px: p.shared_rms_px,
+            scatter_rms_px: p.scatter_rms_px,
+            shared_from_noise_px: p.shared_from_noise_px,
+            shift_mm: p.shift_mm.iter().map(|d| d.map(|d| [d.x, d.y])).collect(),
+        }
+    }
 }
 
 /// The rectification as written.
@@ -210,6 +239,7 @@ impl CameraFile {
             warnings: vec![note.into()],
             views: Vec::new(),
             dot_radius_mm: None,
+            residual_pattern: None,
         }
     }
 
@@ -271,6 +301,7 @@ impl CameraFile {
             warnings: calibration.warnings.clone(),
             views,
             dot_radius_mm: calibration.dot_correction.as_ref().map(|c| c.radius_mm),
+            residual_pattern: calibration.residual_pattern.as_ref().map(Into::into),
         }
     }
 

@@ -16,5 +16,6 @@ pub mod dot_grid;
 pub mod files;
 pub mod opencv_files;
 mod regions;
+pub mod residual_pattern;
 pub mod stereo;
 pub mod zhang;
