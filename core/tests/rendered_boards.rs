@@ -724,12 +724,41 @@ fn the_calibrations_uncertainty_covers_the_amplitudes_it_moves() {
     assert!(without < 0.9, "the noise alone covers {without:.3}");
 }
 
+/// The views from `poses` of a board whose points are printed at `printed` (mm): their
+/// exact images through `camera()` plus Gaussian noise of `noise_px` on each axis.
+fn projected_views(
+    poses: &[Pose],
+    printed: &[Vector2<f64>],
+    noise_px: f64,
+    rng: &mut ChaCha8Rng,
+) -> Vec<BoardView> {
+    use rand_distr::{Distribution, Normal};
+    let noise = Normal::new(0.0, noise_px).unwrap();
+    poses
+        .iter()
+        .enumerate()
+        .map(|(v, pose)| {
+            let cam = Camera {
+                intrinsics: camera(),
+                pose: *pose,
+            };
+            let px = printed
+                .iter()
+                .map(|p| {
+                    let q = cam.project(&nalgebra::Vector3::new(p.x, p.y, 0.0)).unwrap();
+                    q + Vector2::new(noise.sample(rng), noise.sample(rng))
+                })
+                .collect();
+            BoardView::complete(format!("view {v}"), px)
+        })
+        .collect()
+}
+
 /// A board whose printed points are not where its nominal geometry puts them: the
 /// calibration names the pattern the views share, the board point it is largest at and
 /// its size on the board; a true board's residuals share nothing beyond the noise.
 #[test]
 fn a_misprinted_board_is_named_by_the_residuals_every_view_shares() {
-    use rand_distr::{Distribution, Normal};
     let (_, poses) = clean_views(12, 21);
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     let nominal = board_points(9, 6, 25.0);
@@ -739,31 +768,10 @@ fn a_misprinted_board_is_named_by_the_residuals_every_view_shares() {
         .enumerate()
         .map(|(i, p)| p + Vector2::new(0.0, if i / 9 == 4 { 0.5 } else { 0.0 }))
         .collect();
-    let noise = Normal::new(0.0, 0.03).unwrap();
-    let views = |printed: &[Vector2<f64>], rng: &mut ChaCha8Rng| -> Vec<BoardView> {
-        poses
-            .iter()
-            .enumerate()
-            .map(|(v, pose)| {
-                let cam = Camera {
-                    intrinsics: camera(),
-                    pose: *pose,
-                };
-                let px = printed
-                    .iter()
-                    .map(|p| {
-                        let q = cam.project(&nalgebra::Vector3::new(p.x, p.y, 0.0)).unwrap();
-                        q + Vector2::new(noise.sample(rng), noise.sample(rng))
-                    })
-                    .collect();
-                BoardView::complete(format!("view {v}"), px)
-            })
-            .collect()
-    };
     let calibrated = |printed: &[Vector2<f64>], rng: &mut ChaCha8Rng| {
         calibrate(
             &nominal,
-            &views(printed, rng),
+            &projected_views(&poses, printed, 0.03, rng),
             (640, 480),
             &CalibrationOptions::default(),
         )

@@ -129,13 +129,11 @@ impl ResidualPattern {
     /// The pattern in words, for the calibration's warnings.
     pub fn words(&self) -> String {
         format!(
-            "the residuals hold a pattern every view shares ({:.3} px RMS; the scatter \
-             about it {:.3} px is the image noise): the target's points are not where its \
-             nominal geometry puts them — up to {:.1} µm on the board at point {} (a misprint, \
-             a target that is not flat) — or the lens has error the distortion model lacks. \
-             The calibration is limited by it, not by the noise, and its σ (which take the \
-             residuals for independent noise) understate its error; views with the target \
-             over the whole image at several tilts tell the two causes apart",
+            "the residuals hold a pattern every view shares ({:.3} px RMS; the scatter about \
+             it, the image noise, {:.3} px): the target's points are off their nominal places \
+             by up to {:.1} µm (point {}) — a misprint, a target not flat — or the lens has \
+             error the distortion model lacks; it limits the calibration, not the noise \
+             (views with the target all over the image at several tilts tell the two apart)",
             self.shared_rms_px,
             self.scatter_rms_px,
             1000.0 * self.largest_mm,
