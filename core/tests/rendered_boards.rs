@@ -358,6 +358,18 @@ fn joint_stereo(
     oscilens_core::calib::stereo::StereoCalibration,
     oscilens_core::calib::calibrate::CalibError,
 > {
+    stereo_of(set, true)
+}
+
+/// The pair of `set` calibrated with the intrinsics refined with it (`joint`) or held
+/// as each camera's own calibration gave them.
+fn stereo_of(
+    set: &StereoSet,
+    joint: bool,
+) -> Result<
+    oscilens_core::calib::stereo::StereoCalibration,
+    oscilens_core::calib::calibrate::CalibError,
+> {
     calibrate_stereo(
         &Board {
             kind: Default::default(),
@@ -368,7 +380,7 @@ fn joint_stereo(
         (set.left.intrinsics, set.right.intrinsics),
         (640, 480),
         &StereoOptions {
-            joint: true,
+            joint,
             ..StereoOptions::default()
         },
     )
@@ -536,6 +548,52 @@ fn honest_baseline(trials: u64, noises: &[f64]) {
             "noise {noise}: baseline within 3σ in only {within} of {trials}"
         );
     }
+}
+
+/// With the intrinsics held as each camera's own calibration gave them, the relative
+/// pose's σ as the fit alone gives them leave out the intrinsics' error (a principal
+/// point σ of 0.3 px turns the pair by 0.03°); taken in
+/// (`StereoCalibration::include_intrinsics`), the true rotation vector and T lie within
+/// 3σ in ≥ 95 % of the components over 20 rendered sets (held: under 60 %).
+#[test]
+fn the_held_intrinsics_error_is_in_the_pairs_sigma() {
+    use rayon::prelude::*;
+    let truth = right_from_left();
+    let z: Vec<([f64; 6], [f64; 6])> = (0..20u64)
+        .into_par_iter()
+        .map(|t| {
+            let set = stereo_set(700 + t, 10, 2.0, target()).expect("every board found");
+            let mut stereo = stereo_of(&set, false).expect("the pair calibrates");
+            let error = |s: &oscilens_core::calib::stereo::StereoCalibration| -> [f64; 6] {
+                let dw = s.rotation.scaled_axis() - truth.rotation.scaled_axis();
+                let dt = s.translation - truth.translation;
+                let m = s.covariance.matrix();
+                let n = m.nrows();
+                std::array::from_fn(|i| {
+                    let e = if i < 3 { dw[i] } else { dt[i - 3] };
+                    e / m[(n - 6 + i, n - 6 + i)].sqrt()
+                })
+            };
+            let held = error(&stereo);
+            stereo.include_intrinsics(&set.left.covariance, &set.right.covariance);
+            (held, error(&stereo))
+        })
+        .collect();
+    type Scores = ([f64; 6], [f64; 6]);
+    let within = |pick: &dyn Fn(&Scores) -> [f64; 6], k: f64| -> [usize; 6] {
+        std::array::from_fn(|i| z.iter().filter(|e| pick(e)[i].abs() <= k).count())
+    };
+    let total = |w: [usize; 6]| w.iter().sum::<usize>() as f64;
+    for k in [2.0, 3.0] {
+        println!(
+            "within {k}σ of 20 (rx ry rz tx ty tz): held {:?}, with the intrinsics' error {:?}",
+            within(&|e| e.0, k),
+            within(&|e| e.1, k)
+        );
+    }
+    let (held, included) = (within(&|e| e.0, 3.0), within(&|e| e.1, 3.0));
+    assert!(total(included) >= 0.95 * 120.0, "{included:?}");
+    assert!(total(held) < 0.6 * 120.0, "{held:?}");
 }
 
 #[test]

@@ -34,10 +34,10 @@ use super::calibrate::{
     CalibError, CalibrationOptions, Layout, partial_problem, pose_from, refinement, shown_points,
 };
 use super::chessboard::Board;
-use crate::camera::{Intrinsics, Pose, project_cam};
+use crate::camera::{Camera, Intrinsics, Pose, project_cam};
 use crate::geometry::{exterior_orientation, mean_rotation};
 use crate::lsq::{LeastSquares, levenberg_marquardt_normal};
-use crate::rig::uncertainty::CalibrationCovariance;
+use crate::rig::uncertainty::{CalibrationCovariance, Parameter};
 
 /// Settings of the stereo calibration.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -150,6 +150,101 @@ pub struct StereoCalibration {
     pub left_out: Vec<LeftOutPair>,
     /// The rectification.
     pub rectification: Rectification,
+    /// With the intrinsics held as given: how the relative pose moves with each of them
+    /// (None when they were refined with the pair). Until
+    /// [`StereoCalibration::include_intrinsics`] takes their covariance in, the σ and
+    /// the covariance above hold for the intrinsics as given, without their error.
+    pub pose_sensitivity: Option<PoseSensitivity>,
+}
+
+/// d(relative pose)/d(intrinsics) of a stereo fit with the intrinsics held: the
+/// relative pose right_from_left (`rx ry rz`, rad; `tx ty tz`, mm) the fit would find
+/// were a camera's parameter moved, to first order (the implicit function of the fit's
+/// optimum: −(J_pᵀJ_p)⁻¹ J_pᵀ ∂r/∂k).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseSensitivity {
+    /// The intrinsics, `left.P` and `right.P` (P of [`INTRINSIC_NAMES`]).
+    pub parameters: Vec<String>,
+    /// 6 × parameters: each column the pose's change per unit of the parameter.
+    pub derivative: DMatrix<f64>,
+}
+
+/// The intrinsic parameters a [`PoseSensitivity`] covers (skew is never estimated).
+pub const INTRINSIC_NAMES: [&str; 9] = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"];
+
+/// The names of the relative pose's parameters in a pair's covariance.
+const POSE_NAMES: [&str; 6] = [
+    "right.rx", "right.ry", "right.rz", "right.tx", "right.ty", "right.tz",
+];
+
+/// σ of T's components (mm), of the baseline |T| (mm) and of the rotation angle (rad)
+/// from the relative pose `relative` and its 6 × 6 covariance (rotation vector, T).
+fn pose_sigmas(relative: &Pose, covariance: &DMatrix<f64>) -> (Vector3<f64>, f64, f64) {
+    let t = relative.translation;
+    let t_cov = covariance.view((3, 3), (3, 3)).into_owned();
+    let unit = t / t.norm().max(f64::MIN_POSITIVE);
+    let baseline_std = (unit.transpose() * &t_cov * unit)[(0, 0)].max(0.0).sqrt();
+    let w = relative.rotation.scaled_axis();
+    let w_unit = w / w.norm().max(f64::MIN_POSITIVE);
+    let w_cov = covariance.view((0, 0), (3, 3)).into_owned();
+    let angle_std = (w_unit.transpose() * &w_cov * w_unit)[(0, 0)]
+        .max(0.0)
+        .sqrt();
+    let t_std = Vector3::from_fn(|i, _| t_cov[(i, i)].max(0.0).sqrt());
+    (t_std, baseline_std, angle_std)
+}
+
+impl StereoCalibration {
+    /// Takes each camera's intrinsic covariance (`left`, `right`: as its own
+    /// calibration gives it, parameters named `P`) into a fit with the intrinsics
+    /// held: the covariance becomes the joint one of both cameras' intrinsics and the
+    /// relative pose, [[Σₖ, Σₖ Aᵀ], [A Σₖ, Σₚ + A Σₖ Aᵀ]] with A the pose's
+    /// sensitivity, and the σ of T, baseline and angle include the intrinsics' error. A
+    /// no-op for a joint fit, whose covariance holds them already.
+    pub fn include_intrinsics(
+        &mut self,
+        left: &CalibrationCovariance,
+        right: &CalibrationCovariance,
+    ) {
+        let Some(sensitivity) = &self.pose_sensitivity else {
+            return;
+        };
+        let intrinsics = CalibrationCovariance::block_diagonal(&[
+            &left.prefixed("left"),
+            &right.prefixed("right"),
+        ]);
+        let sigma_k = intrinsics.matrix();
+        let nk = intrinsics.parameters.len();
+        let a = DMatrix::from_fn(6, nk, |r, c| {
+            sensitivity
+                .parameters
+                .iter()
+                .position(|p| *p == intrinsics.parameters[c])
+                .map_or(0.0, |j| sensitivity.derivative[(r, j)])
+        });
+        let pose_names: Vec<String> = POSE_NAMES.iter().map(|n| n.to_string()).collect();
+        if self.covariance.parameters != pose_names {
+            return;
+        }
+        let held = self.covariance.matrix();
+        let k_a = &sigma_k * a.transpose();
+        let pose = held + &a * &k_a;
+        let mut full = DMatrix::zeros(nk + 6, nk + 6);
+        full.view_mut((0, 0), (nk, nk)).copy_from(&sigma_k);
+        full.view_mut((0, nk), (nk, 6)).copy_from(&k_a);
+        full.view_mut((nk, 0), (6, nk)).copy_from(&k_a.transpose());
+        full.view_mut((nk, nk), (6, 6)).copy_from(&pose);
+        let names = [intrinsics.parameters, pose_names].concat();
+        self.covariance = CalibrationCovariance::from_matrix(names, &full);
+        let relative = Pose {
+            rotation: self.rotation,
+            translation: self.translation,
+        };
+        let (t_std, baseline_std, angle_std) = pose_sigmas(&relative, &pose);
+        self.translation_std_mm = t_std;
+        self.baseline_mm.1 = baseline_std;
+        self.angle_rad.1 = angle_std;
+    }
 }
 
 /// A pair of images that the stereo calibration did not use.
@@ -277,6 +372,67 @@ impl Problem<'_> {
             let left = pose_from(&x[ni + 6 + 6 * v..ni + 12 + 6 * v]);
             let rows = self.offsets[v]..self.offsets[v + 1];
             self.view_residuals(&k, &relative, &left, v, &mut r[rows])
+        })
+    }
+}
+
+impl Problem<'_> {
+    /// With the intrinsics held (`fixed`): d(relative pose)/d(each intrinsic of
+    /// [`INTRINSIC_NAMES`] of each camera) at the fit's optimum `x`, whose Jacobian
+    /// over the poses is `jacobian`; None when JᵀJ is singular.
+    fn pose_sensitivity(&self, x: &[f64], jacobian: &DMatrix<f64>) -> Option<PoseSensitivity> {
+        let m = jacobian.nrows();
+        let mut parameters = Vec::new();
+        let mut d_residuals = DMatrix::zeros(m, 2 * INTRINSIC_NAMES.len());
+        let (mut plus, mut minus) = (vec![0.0; m], vec![0.0; m]);
+        for side in ["left", "right"] {
+            for name in INTRINSIC_NAMES {
+                let c = parameters.len();
+                let parameter = Parameter::parse(name)?;
+                let k = if side == "left" {
+                    self.fixed.0
+                } else {
+                    self.fixed.1
+                };
+                let h = if matches!(parameter, Parameter::Dist(_)) {
+                    1e-6
+                } else {
+                    1e-4 * k.fx
+                };
+                let moved = |delta: f64| {
+                    let camera = Camera {
+                        intrinsics: k,
+                        pose: Pose::identity(),
+                    };
+                    let moved = parameter.moved(&camera, delta).intrinsics;
+                    Problem {
+                        layouts: None,
+                        fixed: if side == "left" {
+                            (moved, self.fixed.1)
+                        } else {
+                            (self.fixed.0, moved)
+                        },
+                        board: self.board.clone(),
+                        offsets: self.offsets.clone(),
+                        left: self.left,
+                        right: self.right,
+                    }
+                };
+                if !moved(h).all_residuals(x, &mut plus) || !moved(-h).all_residuals(x, &mut minus)
+                {
+                    return None;
+                }
+                for i in 0..m {
+                    d_residuals[(i, c)] = (plus[i] - minus[i]) / (2.0 * h);
+                }
+                parameters.push(format!("{side}.{name}"));
+            }
+        }
+        let normal = (jacobian.transpose() * jacobian).try_inverse()?;
+        let derivative = -(normal * jacobian.transpose() * d_residuals);
+        Some(PoseSensitivity {
+            parameters,
+            derivative: derivative.rows(0, 6).into_owned(),
         })
     }
 }
@@ -666,17 +822,13 @@ fn fit(
         .covariance()
         .unwrap_or_else(|| DMatrix::zeros(x.len(), x.len()));
     let t = relative.translation;
-    let t_cov = covariance.view((ni + 3, ni + 3), (3, 3)).into_owned();
-    let baseline = t.norm();
-    let unit = t / baseline.max(f64::MIN_POSITIVE);
-    let baseline_std = (unit.transpose() * &t_cov * unit)[(0, 0)].max(0.0).sqrt();
-    let w = relative.rotation.scaled_axis();
-    let angle = w.norm();
-    let w_unit = w / angle.max(f64::MIN_POSITIVE);
-    let w_cov = covariance.view((ni, ni), (3, 3)).into_owned();
-    let angle_std = (w_unit.transpose() * &w_cov * w_unit)[(0, 0)]
-        .max(0.0)
-        .sqrt();
+    let (t_std, baseline_std, angle_std) =
+        pose_sigmas(&relative, &covariance.view((ni, ni), (6, 6)).into_owned());
+    let pose_sensitivity = problem
+        .layouts
+        .is_none()
+        .then(|| problem.pose_sensitivity(x, &report.jacobian))
+        .flatten();
     let covariance = named_covariance(problem.layouts.as_ref(), &covariance, ni);
     let view_rms_px: Vec<f64> = (0..left.len())
         .map(|v| {
@@ -691,13 +843,9 @@ fn fit(
         right: kr,
         rotation: relative.rotation,
         translation: t,
-        translation_std_mm: Vector3::new(
-            t_cov[(0, 0)].max(0.0).sqrt(),
-            t_cov[(1, 1)].max(0.0).sqrt(),
-            t_cov[(2, 2)].max(0.0).sqrt(),
-        ),
-        baseline_mm: (baseline, baseline_std),
-        angle_rad: (angle, angle_std),
+        translation_std_mm: t_std,
+        baseline_mm: (t.norm(), baseline_std),
+        angle_rad: (relative.rotation.angle(), angle_std),
         rms_px,
         view_rms_px,
         covariance,
@@ -706,6 +854,7 @@ fn fit(
         relabelled: Vec::new(),
         left_out: Vec::new(),
         rectification,
+        pose_sensitivity,
     })
 }
 
@@ -726,7 +875,7 @@ fn named_covariance(
             blocks.push(j);
         }
     }
-    names.extend(["rx", "ry", "rz", "tx", "ty", "tz"].map(|p| format!("right.{p}")));
+    names.extend(POSE_NAMES.map(String::from));
     blocks.push(DMatrix::identity(6, 6));
     let rows: usize = blocks.iter().map(|b| b.nrows()).sum();
     let mut j = DMatrix::zeros(rows, ni + 6);

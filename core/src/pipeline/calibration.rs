@@ -22,7 +22,6 @@ use crate::calib::opencv_files;
 use crate::calib::stereo::{StereoCalibration, StereoOptions, StereoPair, calibrate_stereo, rows};
 use crate::imgproc::read_image;
 use crate::progress::Progress;
-use crate::rig::uncertainty::CalibrationCovariance;
 
 pub use crate::calib::chessboard::Board;
 
@@ -503,7 +502,7 @@ pub fn calibrate_pair(
             Some(pair)
         })
         .collect();
-    let stereo = calibrate_stereo(
+    let mut stereo = calibrate_stereo(
         board,
         &pairs,
         (cal_l.intrinsics, cal_r.intrinsics),
@@ -526,18 +525,11 @@ pub fn calibrate_pair(
             file.camera.dist = k.dist;
         }
     }
+    // Fixed intrinsics: each camera's own covariance, and what it does to the pose.
+    stereo.include_intrinsics(&cal_l.covariance, &cal_r.covariance);
+    let covariance = stereo.covariance.clone();
     let t = stereo.translation;
     let rect = &stereo.rectification;
-    // Fixed intrinsics: each camera's own covariance beside the pose's given them.
-    let covariance = if options.joint {
-        stereo.covariance.clone()
-    } else {
-        CalibrationCovariance::block_diagonal(&[
-            &cal_l.covariance.prefixed("left"),
-            &cal_r.covariance.prefixed("right"),
-            &stereo.covariance,
-        ])
-    };
     let file = StereoFile {
         left: left_file,
         right: right_file,
