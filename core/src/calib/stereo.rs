@@ -1,7 +1,9 @@
 //! Stereo calibration of a camera pair from simultaneous views of a board: the
 //! relative pose (right_from_left: `x_r = R·x_l + T`, mm) by Levenberg–Marquardt over
 //! R, T and every view's board pose, with each camera's intrinsics fixed (as
-//! calibrated alone) or refined jointly; its standard deviations from the covariance;
+//! calibrated alone) or refined jointly; its standard deviations from the covariance
+//! (with fixed intrinsics, their own covariance taken in through the pose's
+//! sensitivity to each: [`StereoCalibration::include_intrinsics`]);
 //! and the stereo rectification of Bouguet's method as OpenCV's `stereoRectify`
 //! computes it (each camera turned by half the relative rotation, then both so that
 //! the baseline runs along x; a common virtual focal length and principal point).
