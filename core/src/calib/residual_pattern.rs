@@ -64,7 +64,8 @@ impl ResidualPattern {
             let in_plane: Matrix3x2<f64> = pose.rotation.matrix().fixed_view::<3, 2>(0, 0).into();
             let mut view = Vec::with_capacity(ids.len());
             for (&id, e) in ids.iter().zip(r) {
-                let b = Vector3::new(board_mm[id].x, board_mm[id].y, 0.0);
+                let Some(p) = board_mm.get(id) else { continue };
+                let b = Vector3::new(p.x, p.y, 0.0);
                 let Ok((_, d_cam)) = project_cam_with_jacobian(k, &pose.transform(&b)) else {
                     continue;
                 };
