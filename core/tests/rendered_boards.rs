@@ -614,14 +614,25 @@ fn the_stereo_baselines_standard_deviation_is_honest_100_trials() {
 /// plate at the boards' depth vibrating at 37 Hz by up to 8 mm, their pixels from the
 /// true cameras with 0.005 px of noise, triangulated with the calibrated ones.
 fn amplitude_coverage(seed: u64) -> [[usize; 3]; 3] {
+    let set = stereo_set(seed, 10, 2.0, target()).expect("every board found");
+    let stereo = joint_stereo(&set).expect("the pair calibrates");
+    amplitude_coverage_with(seed, &set, &stereo, stereo.covariance.clone())
+}
+
+/// [`amplitude_coverage`] for the pair `stereo` calibrated from `set`, the rig's
+/// calibration covariance `calibration`.
+fn amplitude_coverage_with(
+    seed: u64,
+    set: &StereoSet,
+    stereo: &oscilens_core::calib::stereo::StereoCalibration,
+    calibration: oscilens_core::rig::uncertainty::CalibrationCovariance,
+) -> [[usize; 3]; 3] {
     use oscilens_core::dynamics::analysis::{DynamicsSettings, Histories, analyse};
     use oscilens_core::pipeline::dynamics::calibration_sensitivity;
     use oscilens_core::pipeline::triangulate::{TriangulateOptions, triangulate_tracks};
     use oscilens_core::rig::{Grid, PoseJson, Rig, RigCamera};
     use oscilens_core::tracks::{MarkerObservation, Tracks2d};
     use rand_distr::{Distribution, Normal};
-    let set = stereo_set(seed, 10, 2.0, target()).expect("every board found");
-    let stereo = joint_stereo(&set).expect("the pair calibrates");
     let rig_camera = |name: &str, k: &Intrinsics, pose: &Pose| RigCamera {
         name: name.into(),
         width: 640,
@@ -645,7 +656,7 @@ fn amplitude_coverage(seed: u64) -> [[usize; 3]; 3] {
             rig_camera("right", &stereo.right, &relative),
         ],
         grid: Grid::none(),
-        calibration: Some(stereo.covariance.clone()),
+        calibration: Some(calibration),
     };
     rig.validate("the calibrated pair").unwrap();
     let mut right_truth = camera();
@@ -780,6 +791,54 @@ fn the_calibrations_uncertainty_covers_the_amplitudes_it_moves() {
     );
     assert!(with >= 0.9, "with the calibration {with:.3}");
     assert!(without < 0.9, "the noise alone covers {without:.3}");
+}
+
+/// The same coverage with the intrinsics held as each camera gave them (the default of
+/// `calibrate-stereo`): the stereo file's joint covariance (the pose's sensitivity to
+/// the intrinsics taken in) against the block-diagonal one written before (each
+/// camera's covariance beside the pose's, the intrinsics taken as exact for the pose,
+/// which overstates the amplitudes' σ: the pose moves to make up for an intrinsic's
+/// error).
+/// `cargo test --release -p oscilens-core --test rendered_boards -- --ignored held_intrinsics_amplitudes --nocapture`.
+#[test]
+#[ignore = "20 rendered seeds twice: about 10 s here"]
+fn held_intrinsics_amplitudes_are_covered_by_the_joint_covariance() {
+    use oscilens_core::rig::uncertainty::CalibrationCovariance;
+    use rayon::prelude::*;
+    /// Per axis: hits within 2σ, hits without the calibration, amplitudes.
+    type Counts = [[usize; 3]; 3];
+    let seeds: Vec<(Counts, Counts)> = (0..20)
+        .into_par_iter()
+        .map(|s| {
+            let seed = 300 + s;
+            let set = stereo_set(seed, 10, 2.0, target()).expect("every board found");
+            let mut stereo = stereo_of(&set, false).expect("the pair calibrates");
+            let block = CalibrationCovariance::block_diagonal(&[
+                &set.left.covariance.prefixed("left"),
+                &set.right.covariance.prefixed("right"),
+                &stereo.covariance,
+            ]);
+            let before = amplitude_coverage_with(seed, &set, &stereo, block);
+            stereo.include_intrinsics(&set.left.covariance, &set.right.covariance);
+            let joint = stereo.covariance.clone();
+            (before, amplitude_coverage_with(seed, &set, &stereo, joint))
+        })
+        .collect();
+    let share = |pick: &dyn Fn(&(Counts, Counts)) -> Counts| {
+        let (hit, n) = seeds
+            .iter()
+            .flat_map(pick)
+            .fold((0, 0), |acc, c| (acc.0 + c[0], acc.1 + c[2]));
+        hit as f64 / n as f64
+    };
+    let (before, after) = (share(&|s| s.0), share(&|s| s.1));
+    println!(
+        "held intrinsics: truth within 2σ for {:.1} % of the amplitudes with the joint covariance, {:.1} % with the block-diagonal one",
+        100.0 * after,
+        100.0 * before
+    );
+    // Neither too small nor too large: the block-diagonal one covered everything.
+    assert!((0.9..0.99).contains(&after), "{after}");
 }
 
 /// The views from `poses` of a board whose points are printed at `printed` (mm): their
