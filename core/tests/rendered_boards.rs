@@ -930,4 +930,22 @@ fn a_misprinted_board_is_named_by_the_residuals_every_view_shares() {
     // The poses take up a little of it in each view its own way: the scatter grows.
     assert!((0.3..0.55).contains(&p.largest_mm), "{p:?}");
     assert!(p.scatter_rms_px < 1.5 * noise_px, "{p:?}");
+    // The shared part as each view images it (what the Calibration tab draws) leaves
+    // the scatter.
+    let ids: Vec<usize> = (0..nominal.len()).collect();
+    let (mut left, mut n) = (0.0, 0);
+    for (pose, residuals) in bad.poses.iter().zip(&bad.residuals) {
+        for (e, s) in residuals
+            .iter()
+            .zip(p.in_view(&bad.intrinsics, pose, &nominal, &ids))
+        {
+            left += (e - s.unwrap()).norm_squared();
+            n += 1;
+        }
+    }
+    let left = (left / n as f64).sqrt();
+    assert!(
+        (left / p.scatter_rms_px - 1.0).abs() < 0.05,
+        "{left} against {p:?}"
+    );
 }

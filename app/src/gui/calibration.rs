@@ -1,7 +1,8 @@
 //! The Calibration tab: board images in, a calibrated camera out. The images are
 //! listed with their detection status (and a checkbox to use each); the selected one
 //! is shown with its detected corners (green), the reprojected corners (red crosses)
-//! and the residual vectors magnified (yellow); a bar chart of the per-view RMS —
+//! and the residual vectors magnified (yellow) with, where the calibration names a
+//! pattern every view shares, that part of them (cyan); a bar chart of the per-view RMS —
 //! click a bar to leave that view out and recalibrate; the parameter table with
 //! standard deviations and the warnings; Save writes the camera file (JSON, or
 //! OpenCV's YAML/XML by extension); "Assign to" writes the intrinsics into a camera of
@@ -700,14 +701,27 @@ impl CalibrationPanel {
             .and_then(|d| d.shifts_px.get(k))
             .cloned()
             .unwrap_or_else(|| vec![nalgebra::Vector2::zeros(); found.px.len()]);
-        for ((c, e), shift) in found.px.iter().zip(residuals).zip(shifts) {
-            let c = &(c + shift);
+        let centres: Vec<nalgebra::Vector2<f64>> =
+            found.px.iter().zip(&shifts).map(|(c, s)| c + s).collect();
+        for (c, e) in centres.iter().zip(residuals) {
             let reprojected = c + e;
             let s = at(reprojected);
             painter.line_segment([s - Vec2::splat(3.0), s + Vec2::splat(3.0)], red);
             painter.line_segment([s + Vec2::new(-3.0, 3.0), s + Vec2::new(3.0, -3.0)], red);
             let m = self.magnification as f64;
             painter.line_segment([at(*c), at(c + e * m)], yellow);
+        }
+        // The part of the residuals every view shares, where the calibration names one.
+        let Some(pattern) = cal.residual_pattern.as_ref().filter(|p| p.is_significant()) else {
+            return;
+        };
+        let Some(pose) = cal.poses.get(k) else { return };
+        let cyan = Stroke::new(1.5, Color32::from_rgb(80, 220, 240));
+        let shared = pattern.in_view(&cal.intrinsics, pose, &run.board.points_mm(), &ids);
+        for (c, s) in centres.iter().zip(shared) {
+            if let Some(s) = s {
+                painter.line_segment([at(*c), at(c + s * self.magnification as f64)], cyan);
+            }
         }
     }
 

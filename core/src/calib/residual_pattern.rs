@@ -11,7 +11,7 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3x2, Vector2, Vector3};
 
-use crate::camera::{Intrinsics, Pose, project_cam_with_jacobian};
+use crate::camera::{Intrinsics, Pose, project_cam, project_cam_with_jacobian};
 
 /// Fewest views a board point must be in for its shared displacement to be fitted.
 pub const MIN_VIEWS_PER_POINT: usize = 3;
@@ -28,8 +28,10 @@ pub struct ResidualPattern {
     pub shared_from_noise_px: f64,
     /// The largest shared displacement on the board's plane (mm) …
     pub largest_mm: f64,
-    /// … and the board point (index into the board's points) it belongs to.
+    /// … the board point (index into the board's points) it belongs to …
     pub largest_point: usize,
+    /// … and where that point is on the board (mm, board frame).
+    pub largest_at_mm: Vector2<f64>,
     /// Board points fitted (in at least [`MIN_VIEWS_PER_POINT`] views).
     pub points: usize,
     /// Per board point, the displacement on the board's plane (mm, board frame) its
@@ -115,9 +117,33 @@ impl ResidualPattern {
             shared_from_noise_px: scatter_rms_px / (mean_views - 1.0).sqrt(),
             largest_mm,
             largest_point,
+            largest_at_mm: board_mm[largest_point],
             points: fitted.len(),
             shift_mm: shift,
         })
+    }
+
+    /// The shared part of one view's residuals (reprojected − detected, px) at its
+    /// board points `points` (indices into the board at `board_mm`) seen from `pose` by
+    /// `k`: each point's shared displacement imaged in that view; None where the point
+    /// has none.
+    pub fn in_view(
+        &self,
+        k: &Intrinsics,
+        pose: &Pose,
+        board_mm: &[Vector2<f64>],
+        points: &[usize],
+    ) -> Vec<Option<Vector2<f64>>> {
+        let image =
+            |p: Vector2<f64>| project_cam(k, &pose.transform(&Vector3::new(p.x, p.y, 0.0))).ok();
+        points
+            .iter()
+            .map(|&id| {
+                let (b, d) = (board_mm.get(id)?, self.shift_mm.get(id).copied().flatten()?);
+                // Detected where the displaced point images: the residual is the negative.
+                Some(image(*b)? - image(b + d)?)
+            })
+            .collect()
     }
 
     /// True when the shared part is well beyond what the scatter gives and large
@@ -132,13 +158,16 @@ impl ResidualPattern {
         format!(
             "the residuals hold a pattern every view shares ({:.3} px RMS; the scatter about \
              it, the image noise, {:.3} px): the target's points are off their nominal places \
-             by up to {:.1} µm (point {}) — a misprint, a target not flat — or the lens has \
-             error the distortion model lacks; it limits the calibration, not the noise \
-             (views with the target all over the image at several tilts tell the two apart)",
+             by up to {:.1} µm (point {}, at ({:.1}, {:.1}) mm on the board) — a misprint, a \
+             target not flat — or the lens has error the distortion model lacks; it limits \
+             the calibration, not the noise (views with the target all over the image at \
+             several tilts tell the two apart)",
             self.shared_rms_px,
             self.scatter_rms_px,
             1000.0 * self.largest_mm,
-            self.largest_point
+            self.largest_point,
+            self.largest_at_mm.x,
+            self.largest_at_mm.y
         )
     }
 }
