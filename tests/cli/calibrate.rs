@@ -536,6 +536,18 @@ fn photo_paths(folder: &str, names: &[impl AsRef<str>]) -> Vec<String> {
         .collect()
 }
 
+/// Asserts that each of a camera file's `views` has `corners` points.
+fn assert_corners_in_every_view(views: &[serde_json::Value], corners: usize) {
+    for v in views {
+        assert_eq!(
+            v["corners_px"].as_array().unwrap().len(),
+            corners,
+            "{}",
+            v["image"]
+        );
+    }
+}
+
 /// Calibrates `images` (in `folder` of the shared data) with `board` and returns the
 /// camera file.
 fn calibrated_photos(folder: &str, images: &[&str], board: &[&str]) -> serde_json::Value {
@@ -602,14 +614,7 @@ fn a_real_asymmetric_circle_grid_calibrates_within_one_and_a_half_times_opencvs_
         "CloudCV acircles: {} of 10 views, RMS {rms:.4} px (OpenCV 0.3547)",
         views.len()
     );
-    for v in views {
-        assert_eq!(
-            v["corners_px"].as_array().unwrap().len(),
-            44,
-            "{}",
-            v["image"]
-        );
-    }
+    assert_corners_in_every_view(views, 44);
     assert_eq!(views.len(), 10);
     assert!(rms < 1.5 * 0.3547, "RMS {rms} px");
 }
@@ -654,13 +659,6 @@ fn a_real_charuco_board_calibrates_within_one_and_a_half_times_opencvs_rms() {
         "webcam ChArUco: {} views, RMS {rms:.4} px (OpenCV 0.1586)",
         views.len()
     );
-    for v in views {
-        assert_eq!(
-            v["corners_px"].as_array().unwrap().len(),
-            9,
-            "{}",
-            v["image"]
-        );
-    }
+    assert_corners_in_every_view(views, 9);
     assert!(rms < 1.5 * 0.1586, "RMS {rms} px");
 }

@@ -367,13 +367,17 @@ impl Problem<'_> {
     }
 
     fn all_residuals(&self, x: &[f64], r: &mut [f64]) -> bool {
+        self.residuals_with(&self.intrinsics(x), x, r)
+    }
+
+    /// [`Self::all_residuals`] with the intrinsics `k` in place of those of `x`.
+    fn residuals_with(&self, k: &(Intrinsics, Intrinsics), x: &[f64], r: &mut [f64]) -> bool {
         let ni = self.intrinsic_count();
-        let k = self.intrinsics(x);
         let relative = pose_from(&x[ni..ni + 6]);
         (0..self.left.len()).all(|v| {
             let left = pose_from(&x[ni + 6 + 6 * v..ni + 12 + 6 * v]);
             let rows = self.offsets[v]..self.offsets[v + 1];
-            self.view_residuals(&k, &relative, &left, v, &mut r[rows])
+            self.view_residuals(k, &relative, &left, v, &mut r[rows])
         })
     }
 }
@@ -407,20 +411,14 @@ impl Problem<'_> {
                         pose: Pose::identity(),
                     };
                     let moved = parameter.moved(&camera, delta).intrinsics;
-                    Problem {
-                        layouts: None,
-                        fixed: if side == "left" {
-                            (moved, self.fixed.1)
-                        } else {
-                            (self.fixed.0, moved)
-                        },
-                        board: self.board.clone(),
-                        offsets: self.offsets.clone(),
-                        left: self.left,
-                        right: self.right,
+                    if side == "left" {
+                        (moved, self.fixed.1)
+                    } else {
+                        (self.fixed.0, moved)
                     }
                 };
-                if !moved(h).all_residuals(x, &mut plus) || !moved(-h).all_residuals(x, &mut minus)
+                if !self.residuals_with(&moved(h), x, &mut plus)
+                    || !self.residuals_with(&moved(-h), x, &mut minus)
                 {
                     return None;
                 }
